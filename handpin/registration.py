@@ -34,7 +34,7 @@ from typing import Callable
 import numpy as np
 
 from handpin.exceptions import CalibrationError, InputError
-from handpin.opencv_yaml import YamlReader, write_yaml
+from handpin.io.opencv_yaml import YamlReader, write_yaml
 
 HAND_LENGTH_BOUNDS = (0.14, 0.26)  # [m] search range of fit_hand_length, adult hands with margin
 _MIN_SPREAD = 1e-4  # second / first singular value of centred points below this = collinear

@@ -3,8 +3,8 @@
 :class:`Tracker` composes the steps of DESIGN.md's data flow and owns the only
 per-frame state (detector windows, occlusion history, the registration hold,
 the previous q, the output filter). It does no I/O: the command line (or any
-program) feeds it :class:`~handpin.capture.StereoFrame` objects and sends the
-:class:`~handpin.frame.FrameRecord` it returns wherever it wants.
+program) feeds it :class:`~handpin.io.capture.StereoFrame` objects and sends the
+:class:`~handpin.io.frame.FrameRecord` it returns wherever it wants.
 
 Per frame: detect the six markers in both images (colour LUT, blob centroids)
 -> fill short occlusions per camera -> undistort and triangulate, rejecting
@@ -24,12 +24,12 @@ import numpy as np
 
 from handpin.exceptions import InputError
 from handpin.filters import OneEuroFilter
-from handpin.frame import FrameRecord
+from handpin.io.frame import FrameRecord
 from handpin.hold import NeutralHold
-from handpin.ik import CCDConfig, solve_ccd
-from handpin.markers import REFRESH_EVERY, ColorLUT, MarkerDetector, find_markers
-from handpin.partial import PartialMarkers
-from handpin.occlusion import OcclusionFilter, OcclusionPolicy
+from handpin.ik.ccd import CCDConfig, solve_ccd
+from handpin.vision.markers import REFRESH_EVERY, ColorLUT, MarkerDetector, find_markers
+from handpin.vision.partial import PartialMarkers
+from handpin.vision.occlusion import OcclusionFilter, OcclusionPolicy
 from handpin.registration import Registration, estimate_registration
 
 STAGES = ("detect", "triangulate", "register", "ik", "filter", "total")
@@ -52,10 +52,10 @@ class TrackerConfig:
         fast_detection: windowed OpenCV detection (True) or the full-table lookup
             of every pixel (the paper); both give the same centroids.
         partial_markers: correct the centre of a partly covered marker from its
-            outline, or drop it if too little is in view (see :mod:`handpin.partial`);
+            outline, or drop it if too little is in view (see :mod:`handpin.vision.partial`);
             the paper takes every blob's centroid.
         occlusion, max_gap: what a camera reports for a marker it lost (see
-            :class:`~handpin.occlusion.OcclusionFilter`); the paper reuses the
+            :class:`~handpin.vision.occlusion.OcclusionFilter`); the paper reuses the
             previous centroid indefinitely.
         max_reprojection_px, max_epipolar_px: a stereo pair worse than this is
             rejected (the marker is treated as not seen) rather than fed to the IK.
@@ -121,8 +121,8 @@ class Tracker:
 
     Args:
         hand: the :class:`~handpin.model.HandModel` to fit.
-        rig: the calibrated :class:`~handpin.stereo.StereoRig`.
-        lut: the marker :class:`~handpin.markers.ColorLUT`.
+        rig: the calibrated :class:`~handpin.vision.stereo.StereoRig`.
+        lut: the marker :class:`~handpin.vision.markers.ColorLUT`.
         registration: camera -> model transform; None = estimate it from the
             neutral-pose hold at the start.
         config: :class:`TrackerConfig`.
@@ -187,7 +187,7 @@ class Tracker:
         return tuple(p.apply(image, det) for p, image, det in zip(self._partial, (left, right), detections))
 
     def step(self, frame) -> FrameRecord:
-        """Process one :class:`~handpin.capture.StereoFrame`."""
+        """Process one :class:`~handpin.io.capture.StereoFrame`."""
         cfg = self.config
         t0 = time.perf_counter()
         uv_l, uv_r = self.detect(frame.left, frame.right)

@@ -11,8 +11,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from handpin.calibration import Chessboard
-from handpin.stereo import StereoRig
+from handpin.vision.calibration import Chessboard
+from handpin.vision.stereo import StereoRig
 
 IMAGE_SIZE = (640, 480)  # (width, height) px
 

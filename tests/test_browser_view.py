@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 import handpin
-from handpin.browser import INSTALL_HINT, BrowserError, Page, find_chromium, screenshot
-from handpin.viz import HandViewer
-from handpin.viz_scene import HIDE_PANEL_JS, ready_js
-from handpin.viz_server import server_pids
+from handpin.viz.browser import INSTALL_HINT, BrowserError, Page, find_chromium, screenshot
+from handpin.viz.viewer import HandViewer
+from handpin.viz.scene import HIDE_PANEL_JS, ready_js
+from handpin.viz.server import server_pids
 
 pytestmark = [
     pytest.mark.skipif(find_chromium() is None, reason=f"no Chromium: {INSTALL_HINT}"),
@@ -68,7 +68,7 @@ def skin_mask(img: np.ndarray) -> np.ndarray:
 
 
 def colour_mask(img: np.ndarray, name: str) -> np.ndarray:
-    """Pixels of a marker's display colour (handpin.viz_scene.MARKER_RGB), under shading."""
+    """Pixels of a marker's display colour (handpin.viz.scene.MARKER_RGB), under shading."""
     r, g, b = (img[..., i].astype(int) for i in range(3))
     return {
         "wrist": (r > 200) & (g > 200) & (b > 200) & (np.abs(r - b) < 25),
@@ -180,7 +180,7 @@ def test_screenshot_command_writes_the_readme_picture(tmp_path):
 
     out = tmp_path / "docs" / "hand_viewer.png"
     assert main(["--screenshot", str(out), "--size", "600x400"]) == 0
-    from handpin.browser import decode_png
+    from handpin.viz.browser import decode_png
 
     img = decode_png(out.read_bytes())
     assert img.shape == (400, 600, 3)

@@ -6,9 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
-from handpin import images
+from handpin.synthetic import images
 from handpin.cli.calibrate import main
-from handpin.lut import MARKER_NAMES, ColorLUT
+from handpin.vision.lut import MARKER_NAMES, ColorLUT
 
 # The user's own paints, none of them a default colour (HSV: hue [deg], saturation, value).
 PAINTS = [images.hsv_to_bgr(h, s, v) for h, s, v in

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import handpin.capture as capture
-from handpin.capture import MemoryStereoSource, StereoFrame, VideoStereoSource
-from handpin.recording import StereoRecorder
+import handpin.io.capture as capture
+from handpin.io.capture import MemoryStereoSource, StereoFrame, VideoStereoSource
+from handpin.io.recording import StereoRecorder
 from handpin.exceptions import CaptureError, InputError
 
 SIZE = (64, 48)  # (width, height) px

@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from handpin.dls import DLSConfig, solve_dls
+from handpin.ik.dls import DLSConfig, solve_dls
 from handpin.model import DIGIT_JOINTS, KEYPOINT_NAMES
-from handpin.motions import natural_sequence
-from handpin.priors import Priors, prior_terms
+from handpin.synthetic.motions import natural_sequence
+from handpin.ik.priors import Priors, prior_terms
 
 DEG = math.pi / 180
 

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 import handpin
-from handpin import images, lut as lut_module
+from handpin.synthetic import images
+from handpin.vision import lut as lut_module
 from handpin.exceptions import CalibrationError, InputError
-from handpin.lut import MARKER_NAMES, ColorLUT
+from handpin.vision.lut import MARKER_NAMES, ColorLUT
 
 
 @pytest.fixture(scope="module")

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from handpin import images
+from handpin.synthetic import images
 from handpin.exceptions import InputError
-from handpin.lut import MARKER_NAMES, ColorLUT
-from handpin.markers import MIN_AREA, Detection, MarkerDetector, find_markers
+from handpin.vision.lut import MARKER_NAMES, ColorLUT
+from handpin.vision.markers import MIN_AREA, Detection, MarkerDetector, find_markers
 
 SIZE = (640, 480)  # (width, height) px
 

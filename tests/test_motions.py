@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from handpin import motions
+from handpin.synthetic import motions
 from handpin.model import FINGERS
 
 DEG = np.pi / 180

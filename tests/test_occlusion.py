@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from handpin.exceptions import InputError
-from handpin.occlusion import OcclusionFilter, OcclusionPolicy
+from handpin.vision.occlusion import OcclusionFilter, OcclusionPolicy
 
 NAN = [np.nan, np.nan]
 

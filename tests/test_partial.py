@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from handpin.images import MARKER_BGR, SKIN_BGR, draw_sphere
-from handpin.lut import ColorLUT
-from handpin.markers import MarkerDetector
-from handpin.partial import PartialMarkers
+from handpin.synthetic.images import MARKER_BGR, SKIN_BGR, draw_sphere
+from handpin.vision.lut import ColorLUT
+from handpin.vision.markers import MarkerDetector
+from handpin.vision.partial import PartialMarkers
 
 CENTRE = np.array([320.3, 240.6])  # [px], sub-pixel on purpose
 RADIUS = 9.0  # [px]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from handpin.exceptions import CalibrationError, InputError
-from handpin.stereo import StereoRig
+from handpin.vision.stereo import StereoRig
 from helpers_stereo import make_rig
 
 

@@ -5,9 +5,9 @@ import pinocchio as pin
 import pytest
 
 import handpin
-from handpin.capture import VideoStereoSource
+from handpin.io.capture import VideoStereoSource
 from handpin.exceptions import InputError
-from handpin.stereo import StereoRig
+from handpin.vision.stereo import StereoRig
 from handpin.synthetic import (Lighting, SensorNoise, SyntheticScene, demo_sequence, rig_for_hand, virtual_rig,
                                write_sequence)
 from handpin.synthetic.rig import DEFAULT_TARGET, look_at

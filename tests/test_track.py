@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 import handpin
-from handpin.capture import StereoFrame
-from handpin.recording import StereoRecorder
+from handpin.io.capture import StereoFrame
+from handpin.io.recording import StereoRecorder
 from handpin.cli.track import main
-from handpin.evaluation import accuracy
-from handpin.motions import natural_sequence
-from handpin.sinks import read_jsonl
+from handpin.synthetic.evaluation import accuracy
+from handpin.synthetic.motions import natural_sequence
+from handpin.io.sinks import read_jsonl
 from handpin.synthetic import SyntheticScene
 
 SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "track.py"
@@ -195,10 +195,10 @@ class _Unplugged:
     (KeyboardInterrupt(), 130),
 ])
 def test_camera_lost_or_ctrl_c_mid_run_keeps_every_frame(recording, tmp_path, monkeypatch, capsys, error, code):
-    import handpin.capture
+    import handpin.io.capture
 
-    real = handpin.capture.VideoStereoSource
-    monkeypatch.setattr(handpin.capture, "VideoStereoSource", lambda *a, **k: _Unplugged(real, recording, 45, error))
+    real = handpin.io.capture.VideoStereoSource
+    monkeypatch.setattr(handpin.io.capture, "VideoStereoSource", lambda *a, **k: _Unplugged(real, recording, 45, error))
     out, argv = _track(recording, tmp_path)
     assert main(argv) == code
     assert [r["frame"] for r in read_jsonl(out)] == list(range(45))

@@ -7,11 +7,11 @@ import pytest
 
 import handpin
 from handpin.bench.e2e import true_registration
-from handpin.capture import StereoFrame
-from handpin.evaluation import accuracy, jitter_at_rest
+from handpin.io.capture import StereoFrame
+from handpin.synthetic.evaluation import accuracy, jitter_at_rest
 from handpin.exceptions import InputError
 from handpin.hold import NeutralHold
-from handpin.status import StatusLine
+from handpin.cli.status import StatusLine
 from handpin.synthetic import SyntheticScene
 from handpin.tracker import SmoothingConfig, Tracker, TrackerConfig
 
@@ -163,7 +163,7 @@ def test_neutral_hold_needs_unbroken_still_frames():
 
 
 def test_status_line_reports_fps_stages_markers_and_residual(hand):
-    from handpin.frame import FrameRecord
+    from handpin.io.frame import FrameRecord
 
     stream = io.StringIO()
     status = StatusLine(total_frames=10, stream=stream, interval=0.0)

@@ -24,11 +24,11 @@ import pytest
 
 import handpin
 from handpin.exceptions import InputError
-from handpin.viz import HandViewer
-from handpin.viz_camera import ViewCamera
-from handpin.viz_scene import MARKER_RGB, STAMP_PATH, HandScene, _segment_matrix, frustum_segments, ready_js, rgb_int
-from handpin.viz_wire import TransformWire
-from handpin.viz_server import MeshcatServer, ViewerError, connect, probe, server_pids
+from handpin.viz.viewer import HandViewer
+from handpin.viz.camera import ViewCamera
+from handpin.viz.scene import MARKER_RGB, STAMP_PATH, HandScene, _segment_matrix, frustum_segments, ready_js, rgb_int
+from handpin.viz.wire import TransformWire
+from handpin.viz.server import MeshcatServer, ViewerError, connect, probe, server_pids
 
 pytestmark = pytest.mark.filterwarnings("ignore:zmq.eventloop.ioloop is deprecated:DeprecationWarning")
 
@@ -265,7 +265,7 @@ def test_no_server_at_url_is_a_one_line_error():
 def test_server_exits_when_its_parent_is_killed():
     """SIGKILL leaves no chance to clean up; the server notices its parent is gone and exits."""
     code = ("import sys, time; sys.path.insert(0, sys.argv[1]);"
-            "from handpin.viz_server import MeshcatServer; s = MeshcatServer(); print(s.pid, flush=True);"
+            "from handpin.viz.server import MeshcatServer; s = MeshcatServer(); print(s.pid, flush=True);"
             "time.sleep(60)")
     parent = subprocess.Popen([sys.executable, "-c", code, str(REPO)], stdout=subprocess.PIPE, text=True)
     try:
@@ -293,7 +293,7 @@ def _alive(pid: int) -> bool:
 
 def test_viewer_processes_exit_when_the_tracker_is_killed():
     code = ("import sys, time; sys.path.insert(0, sys.argv[1]); import handpin;"
-            "from handpin.viz import HandViewer; v = HandViewer(handpin.load_hand()).start();"
+            "from handpin.viz.viewer import HandViewer; v = HandViewer(handpin.load_hand()).start();"
             "print(v.server.pid, v._process.pid, flush=True); time.sleep(60)")
     tracker = subprocess.Popen([sys.executable, "-c", code, str(REPO)], stdout=subprocess.PIPE, text=True)
     try:
@@ -491,7 +491,7 @@ def test_cli_benchmark_reports_fps_with_and_without_viewer(capsys):
 
 
 def test_missing_chromium_says_how_to_install_it():
-    from handpin.browser import BrowserError, screenshot
+    from handpin.viz.browser import BrowserError, screenshot
 
     with pytest.raises(BrowserError, match="apt-get install -y chromium"):
         screenshot("about:blank", chromium="/nonexistent/chromium")
@@ -499,7 +499,7 @@ def test_missing_chromium_says_how_to_install_it():
 
 def test_overhead_measure_finds_a_known_cost():
     """A submit that costs a quarter of a frame must show as a ~20 % slowdown (1 / 1.25)."""
-    from handpin.viz_bench import measure_viewer_overhead
+    from handpin.viz.bench import measure_viewer_overhead
 
     def busy(seconds):  # a fixed amount of CPU work, however the machine shares its cores
         until = time.thread_time() + seconds

@@ -60,9 +60,9 @@ def render_frames(hand, seconds: float, seed: int):
 
 def run_pipeline(hand, scene, pairs, truths, config, viewer=None) -> dict:
     """Time one pass of a pipeline over the frames; returns fps, per-stage medians and accuracy."""
-    from handpin.capture import StereoFrame
-    from handpin.evaluation import accuracy
-    from handpin.markers import ColorLUT
+    from handpin.io.capture import StereoFrame
+    from handpin.synthetic.evaluation import accuracy
+    from handpin.vision.markers import ColorLUT
     from handpin.tracker import Tracker
 
     walls, records, q_est = [], [], []
@@ -119,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
     viewer = None
     with contextlib.ExitStack() as stack:
         if args.viewer:
-            from handpin.viz import HandViewer
+            from handpin.viz.viewer import HandViewer
 
             viewer = stack.enter_context(HandViewer(hand))
             viewer.start()

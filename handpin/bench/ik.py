@@ -1,6 +1,6 @@
 """``scripts/benchmark.py ik``: CCD against damped least squares on natural motions.
 
-Seeded natural motions (:mod:`handpin.motions`: grasp, tapping, opposition,
+Seeded natural motions (:mod:`handpin.synthetic.motions`: grasp, tapping, opposition,
 wrist, forearm) at 30 fps, each after a short hold at q = 0 where tracking
 starts; targets are the six markers by Pinocchio FK plus Gaussian noise of
 0, 1 and 2 mm per coordinate; every frame is warm-started from the previous
@@ -37,13 +37,13 @@ def add_arguments(parser):
     parser.add_argument("--solvers", nargs="+", choices=SOLVERS, default=list(SOLVERS),
                         help="solvers to compare (default all)")
     parser.add_argument("--motions", nargs="+", default=None, metavar="NAME",
-                        help="motions to run (default all of handpin.motions.MOTIONS)")
+                        help="motions to run (default all of handpin.synthetic.motions.MOTIONS)")
     parser.add_argument("--hand-length", type=positive_float, default=0.20, help="hand length [m] (default 0.20)")
 
 
 def _solvers(names):
-    from handpin.dls import DLSConfig, solve_dls
-    from handpin.ik import CCDConfig, solve_ccd
+    from handpin.ik.dls import DLSConfig, solve_dls
+    from handpin.ik.ccd import CCDConfig, solve_ccd
 
     table = {
         "ccd": (solve_ccd, CCDConfig()),
@@ -57,7 +57,7 @@ def _solvers(names):
 
 
 def _sequences(hand, names, seconds, seed):
-    from handpin.motions import MOTIONS, natural_sequence
+    from handpin.synthetic.motions import MOTIONS, natural_sequence
 
     names = list(MOTIONS) if names is None else names
     rng = np.random.default_rng(seed)
@@ -119,7 +119,7 @@ def format_table(rows):
 def run(args) -> int:
     import handpin
     from handpin.exceptions import InputError
-    from handpin.motions import MOTIONS
+    from handpin.synthetic.motions import MOTIONS
 
     if args.motions is not None:
         unknown = [m for m in args.motions if m not in MOTIONS]

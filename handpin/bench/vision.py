@@ -1,6 +1,6 @@
 """``benchmark.py vision``: marker detection per stereo pair, the paper's way vs ours.
 
-A seeded 2-D stereo scene (:mod:`handpin.images`): a skin-coloured hand with the
+A seeded 2-D stereo scene (:mod:`handpin.synthetic.images`): a skin-coloured hand with the
 six default-colour markers moves, turns, scales and flexes its fingers over a
 cluttered background with near-marker colours, with sensor noise; in each camera
 markers are now and then hidden for a few frames or half covered by skin. Per
@@ -27,10 +27,10 @@ import time
 
 import numpy as np
 
-from handpin import images
+from handpin.synthetic import images
 from handpin.cli import int_at_least, positive_float
-from handpin.lut import ColorLUT
-from handpin.markers import REFRESH_EVERY, MarkerDetector, find_markers
+from handpin.vision.lut import ColorLUT
+from handpin.vision.markers import REFRESH_EVERY, MarkerDetector, find_markers
 
 SIZE = (640, 480)  # (width, height) px
 # Hand-local marker positions [px at scale 1]: wrist at the origin, fingers toward -y.

@@ -25,8 +25,8 @@ import numpy as np
 
 from handpin.cli import EXIT_OK, positive_float
 from handpin.exceptions import InputError
-from handpin.lut import BACKGROUND, DEFAULT_THRESHOLD, MARKER_NAMES, ColorLUT
-from handpin.markers import find_markers
+from handpin.vision.lut import BACKGROUND, DEFAULT_THRESHOLD, MARKER_NAMES, ColorLUT
+from handpin.vision.markers import find_markers
 
 SAMPLE_NAMES = MARKER_NAMES + (BACKGROUND,)
 

@@ -21,7 +21,7 @@ from typing import Iterator, Sequence
 
 import cv2
 
-from handpin.calibration import MIN_PAIRS, Chessboard, calibrate_stereo, find_corners
+from handpin.vision.calibration import MIN_PAIRS, Chessboard, calibrate_stereo, find_corners
 from handpin.cli import ArgumentParser, parse, positive_float
 from handpin.cli import run as run_cli
 from handpin.exceptions import CalibrationError, CaptureError, InputError

@@ -114,7 +114,7 @@ def _tracker_config(args, live: bool):
 
 
 def _open_outputs(args, stack: contextlib.ExitStack):
-    from handpin.sinks import MultiSink, UdpSink, sink_for_path
+    from handpin.io.sinks import MultiSink, UdpSink, sink_for_path
 
     sinks = []
     if args.out:
@@ -127,7 +127,7 @@ def _open_outputs(args, stack: contextlib.ExitStack):
 def _open_viewer(args, hand, stack: contextlib.ExitStack):
     if args.no_viz:
         return None
-    from handpin.viz import HandViewer
+    from handpin.viz.viewer import HandViewer
 
     viewer = stack.enter_context(HandViewer(hand, url=args.viz_url))
     viewer.start()
@@ -137,10 +137,10 @@ def _open_viewer(args, hand, stack: contextlib.ExitStack):
 
 def track(args) -> int:
     _check_args(args)
-    from handpin.markers import ColorLUT
+    from handpin.vision.markers import ColorLUT
     from handpin.model import load_hand
     from handpin.registration import Registration
-    from handpin.status import StatusLine
+    from handpin.cli.status import StatusLine
     from handpin.tracker import Tracker
 
     hand = load_hand(args.hand_length or 0.20, args.side)
@@ -149,13 +149,13 @@ def track(args) -> int:
     demo = None
     with contextlib.ExitStack() as stack:
         if args.demo:
-            from handpin.demo import DemoRun
+            from handpin.synthetic.demo import DemoRun
 
             demo = DemoRun(hand, seconds=args.seconds or DEMO_SECONDS, seed=args.seed or 0)
             rig, source = demo.rig, stack.enter_context(demo.source())
         else:
-            from handpin.capture import VideoStereoSource
-            from handpin.stereo import StereoRig
+            from handpin.io.capture import VideoStereoSource
+            from handpin.vision.stereo import StereoRig
 
             rig = StereoRig.load(args.calib)
             source = stack.enter_context(VideoStereoSource(*args.cams))
@@ -165,7 +165,7 @@ def track(args) -> int:
         outputs = _open_outputs(args, stack)
         recorder = None
         if args.record:
-            from handpin.recording import StereoRecorder
+            from handpin.io.recording import StereoRecorder
 
             recorder = stack.enter_context(StereoRecorder(args.record, source.fps or 30.0, source.image_size))
         viewer = _open_viewer(args, hand, stack)

@@ -95,15 +95,15 @@ def simulated_markers(hand, q, rng: np.random.Generator) -> np.ndarray:
 
 def screenshot_pose(hand) -> tuple[np.ndarray, np.ndarray]:
     """The README picture's pose: a relaxed hand (seeded), markers with simulated noise."""
-    from handpin.motions import base_pose
+    from handpin.synthetic.motions import base_pose
 
     q = base_pose(hand, SCREENSHOT_SEED)
     return q, simulated_markers(hand, q, np.random.default_rng(SCREENSHOT_SEED))
 
 
 def _capture_page(url: str, path: Path, size, ready: str) -> int:
-    from handpin.browser import save_png, screenshot
-    from handpin.viz_scene import HIDE_PANEL_JS
+    from handpin.viz.browser import save_png, screenshot
+    from handpin.viz.scene import HIDE_PANEL_JS
 
     image = screenshot(url, size, ready_js=ready, prepare_js=HIDE_PANEL_JS, timeout=60.0)
     print(f"wrote {save_png(path, image)} ({image.shape[1]}x{image.shape[0]})")
@@ -117,7 +117,7 @@ def _capture_demo(path: Path, size, frames: int) -> int:
     import subprocess
     import threading
 
-    from handpin.viz_scene import ready_js
+    from handpin.viz.scene import ready_js
 
     script = Path(__file__).resolve().parents[2] / "scripts" / "track.py"
     demo = subprocess.Popen([sys.executable, str(script), "--demo", "--seconds", f"{frames / 30 + 30:.0f}"],
@@ -147,7 +147,7 @@ def _capture_demo(path: Path, size, frames: int) -> int:
 
 def _animate(viewer, hand, seconds: float | None) -> None:
     """Submit natural motions at SUBMIT_HZ, looping, until ``seconds`` have passed (None: forever)."""
-    from handpin.motions import natural_sequence
+    from handpin.synthetic.motions import natural_sequence
 
     rng = np.random.default_rng(0)
     sequence = natural_sequence(hand, seconds=20.0, fps=SUBMIT_HZ, rng=0, neutral_hold=0.0)
@@ -161,13 +161,13 @@ def _animate(viewer, hand, seconds: float | None) -> None:
 
 
 def _benchmark(viewer, hand, seconds: float, rounds: int, with_browser: bool) -> None:
-    from handpin.viz_bench import measure_viewer_overhead, representative_step
-    from handpin.viz_scene import ready_js
+    from handpin.viz.bench import measure_viewer_overhead, representative_step
+    from handpin.viz.scene import ready_js
 
     step = representative_step(hand)
     page = None
     if with_browser:
-        from handpin.browser import Page
+        from handpin.viz.browser import Page
 
         page = Page(viewer.url, (1024, 768))
     try:
@@ -197,15 +197,15 @@ def _run(args) -> int:
     if args.demo:
         return _capture_demo(args.screenshot, args.size, args.after_frames)
     if args.capture:
-        from handpin.viz_scene import ready_js
+        from handpin.viz.scene import ready_js
 
         return _capture_page(args.capture, args.screenshot, args.size, ready_js(args.after_frames))
 
     import handpin
-    from handpin.viz import HandViewer
+    from handpin.viz.viewer import HandViewer
 
-    from handpin.viz_camera import ViewCamera
-    from handpin.viz_scene import ready_js
+    from handpin.viz.camera import ViewCamera
+    from handpin.viz.scene import ready_js
 
     hand = handpin.load_hand(hand_length=args.hand_length, side=args.side)
     pose = screenshot_pose(hand) if args.screenshot is not None else None

@@ -8,7 +8,7 @@ faces. Shapes are drawn back to front by the distance of their centres from
 the camera (the painter's algorithm), each with one Lambert shade from the
 light, so fingers and palm really cover the markers behind them. The markers
 are shaded spheres (radius ``hand.marker_offset``: balls on the skin) of
-:data:`handpin.images.MARKER_BGR`, centred exactly on the projection of the
+:data:`handpin.synthetic.images.MARKER_BGR`, centred exactly on the projection of the
 ``<name>_marker`` frames, with distortion.
 
 While drawing, a label image records which marker (or skin) owns each pixel;
@@ -30,7 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from handpin.exceptions import InputError
-from handpin.images import MARKER_BGR, SKIN_BGR, add_sensor_noise, draw_sphere
+from handpin.synthetic.images import MARKER_BGR, SKIN_BGR, add_sensor_noise, draw_sphere
 from handpin.synthetic.rig import Camera, project_camera_frame
 from handpin.synthetic.skin import BOX, BOX_FACES, CYLINDER, SPHERE, SkinGeometry
 
@@ -259,7 +259,7 @@ def render_view(hand, q, camera: Camera, background: np.ndarray | None = None, l
     """(H, W, 3) uint8 BGR image of the hand at ``q`` seen by ``camera``.
 
     ``noise_sigma`` [8-bit levels] > 0 adds Gaussian sensor noise drawn from
-    ``rng`` (:func:`handpin.images.add_sensor_noise`, ~9 ms a frame; the
+    ``rng`` (:func:`handpin.synthetic.images.add_sensor_noise`, ~9 ms a frame; the
     scene's :class:`~handpin.synthetic.scene.SensorNoise` is the fast path).
     """
     image = renderer_for(hand).render(q, camera, background, light).image

@@ -24,10 +24,10 @@ import numpy as np
 import pinocchio as pin
 
 from handpin.exceptions import InputError
-from handpin.stereo import StereoRig
+from handpin.vision.stereo import StereoRig
 
 # Where the cameras aim [m, model frame]: the middle of the volume the natural motions
-# (handpin.motions) sweep with the default right hand (forearm 0.26 m, hand 0.20 m):
+# (handpin.synthetic.motions) sweep with the default right hand (forearm 0.26 m, hand 0.20 m):
 # x 0.21..0.46, y -0.14..0.25 (the forearm swings toward the thumb side), z -0.16..0.18.
 DEFAULT_TARGET = (0.34, 0.05, 0.0)
 # Where the cameras stand (see virtual_rig). Measured over natural motions (both cameras
@@ -69,7 +69,7 @@ class Camera:
 
     @classmethod
     def stereo_pair(cls, rig, cMm: pin.SE3) -> tuple["Camera", "Camera"]:
-        """The (left, right) cameras of a :class:`~handpin.stereo.StereoRig` whose left camera sees the model at ``cMm``."""
+        """The (left, right) cameras of a :class:`~handpin.vision.stereo.StereoRig` whose left camera sees the model at ``cMm``."""
         rMl = pin.SE3(np.array(rig.R), np.array(rig.T))
         return (cls(rig.K1, rig.D1, cMm, rig.image_size),
                 cls(rig.K2, rig.D2, rMl * cMm, rig.image_size))
@@ -150,7 +150,7 @@ def virtual_rig(baseline: float = 0.12, distance: float = 0.5, image_size=(640, 
         target: the point both cameras look at [m, model frame].
 
     Returns:
-        ``rig``: a :class:`~handpin.stereo.StereoRig` (left camera = world frame).
+        ``rig``: a :class:`~handpin.vision.stereo.StereoRig` (left camera = world frame).
         ``cMm``: the placement of the model frame in the left camera frame.
     """
     if not 0.0 < baseline < distance:

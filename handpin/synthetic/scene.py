@@ -23,7 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from handpin.exceptions import InputError
-from handpin.images import cluttered_background
+from handpin.synthetic.images import cluttered_background
 from handpin.synthetic.render import Camera, HandRenderer, Light
 from handpin.synthetic.rig import rig_for_hand
 
@@ -134,7 +134,7 @@ class SyntheticScene:
 
     Args:
         hand: a :class:`~handpin.model.HandModel`.
-        rig, cMm: a :class:`~handpin.stereo.StereoRig` and the placement of the
+        rig, cMm: a :class:`~handpin.vision.stereo.StereoRig` and the placement of the
             model frame in its left camera; default :func:`~handpin.synthetic.rig.rig_for_hand`
             (the virtual rig aimed at this hand's working volume).
         seed: seeds the backgrounds, the light's phases and the noise.
@@ -193,7 +193,7 @@ class SyntheticScene:
 def demo_sequence(hand, seconds: float = 20.0, fps: float = 30.0, seed: int = 0,
                   neutral_hold: float = 1.0) -> np.ndarray:
     """Natural motions (grasp, tapping, opposition, wrist, forearm) after a neutral hold: (F, 27) [rad]."""
-    from handpin.motions import natural_sequence
+    from handpin.synthetic.motions import natural_sequence
 
     return natural_sequence(hand, seconds, fps, np.random.default_rng(seed), neutral_hold=neutral_hold)
 
@@ -201,7 +201,7 @@ def demo_sequence(hand, seconds: float = 20.0, fps: float = 30.0, seed: int = 0,
 def write_sequence(directory, scene: SyntheticScene, q_sequence, fps: float = 30.0, codec: str = "HFYU",
                    overwrite: bool = False) -> Path:
     """Record a sequence to ``directory``: left.avi, right.avi, timestamps.csv (written by
-    :class:`~handpin.recording.StereoRecorder`; the default HuffYUV is lossless, ~0.5 MB per
+    :class:`~handpin.io.recording.StereoRecorder`; the default HuffYUV is lossless, ~0.5 MB per
     noisy frame), ``rig.yaml`` (the scene's rig) and ``truth.npz``.
 
     ``truth.npz`` holds per frame (F leading): ``t`` [s], ``q`` [rad],
@@ -210,8 +210,8 @@ def write_sequence(directory, scene: SyntheticScene, q_sequence, fps: float = 30
     ``cMm`` (4, 4), ``joint_names``, ``marker_names``, ``keypoint_names``.
     Returns the path of ``truth.npz``.
     """
-    from handpin.capture import StereoFrame
-    from handpin.recording import StereoRecorder
+    from handpin.io.capture import StereoFrame
+    from handpin.io.recording import StereoRecorder
 
     fields = [f for f in FrameTruth.__dataclass_fields__ if f != "index"]
     rows = {f: [] for f in fields}

@@ -18,9 +18,9 @@ number, so a browser (or a test) can tell which draw it has received
 
 Coordinates: meshcat's orbit camera always looks at the scene origin, so the
 scene is placed under a root node translated by ``-camera.target`` (model
-frame) and :class:`handpin.viz_camera.ViewCamera` puts the eye relative to
+frame) and :class:`handpin.viz.camera.ViewCamera` puts the eye relative to
 that point. Per draw, the nodes that moved get their new transform through
-:class:`handpin.viz_wire.TransformWire` (~40 commands, ~3.5 ms of CPU).
+:class:`handpin.viz.wire.TransformWire` (~40 commands, ~3.5 ms of CPU).
 """
 
 from __future__ import annotations
@@ -30,9 +30,9 @@ import pinocchio as pin
 
 from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES, HandModel
-from handpin.viz_camera import ViewCamera
-from handpin.viz_server import REPLY_TIMEOUT_S, import_meshcat
-from handpin.viz_wire import TransformWire
+from handpin.viz.camera import ViewCamera
+from handpin.viz.server import REPLY_TIMEOUT_S, import_meshcat
+from handpin.viz.wire import TransformWire
 
 # Display colours, RGB in 0..1, in MARKER_NAMES order.
 MARKER_RGB = {

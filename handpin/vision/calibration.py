@@ -26,7 +26,7 @@ import numpy as np
 
 from handpin.checks import is_positive
 from handpin.exceptions import CalibrationError, InputError
-from handpin.stereo import StereoRig
+from handpin.vision.stereo import StereoRig
 
 MIN_PAIRS = 3
 MAX_POSE_DISAGREEMENT_DEG = 5.0  # relative rotation of one pair vs the consensus

@@ -10,10 +10,10 @@ for cameras and video files):
 
 - cameras: a monotonic clock read when both frames have been grabbed;
 - video files: ``DIR/timestamps.csv`` next to the videos if there is one (as
-  written by :class:`~handpin.recording.StereoRecorder`), else frame index / frame rate (videos of
+  written by :class:`~handpin.io.recording.StereoRecorder`), else frame index / frame rate (videos of
   variable frame rate should therefore carry a timestamps file).
 
-A recording made with :class:`~handpin.recording.StereoRecorder` into ``DIR`` replays with
+A recording made with :class:`~handpin.io.recording.StereoRecorder` into ``DIR`` replays with
 ``VideoStereoSource("DIR/left.avi", "DIR/right.avi")``. Its default codec,
 HuffYUV, is lossless, so marker colours replay exactly.
 """

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from handpin.viz_server import REPLY_TIMEOUT_S, ViewerError
+from handpin.viz.server import REPLY_TIMEOUT_S, ViewerError
 
 
 class TransformWire:

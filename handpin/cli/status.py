@@ -38,7 +38,7 @@ class StatusLine:
         self._dirty = False
 
     def update(self, record) -> None:
-        """Add one :class:`~handpin.frame.FrameRecord`; print if it is time."""
+        """Add one :class:`~handpin.io.frame.FrameRecord`; print if it is time."""
         now = time.perf_counter()
         self.frames += 1
         self._times.append(now)

@@ -30,7 +30,7 @@ class PartialMarkers:
     """Corrects or rejects the centroids of partly covered markers of one camera.
 
     Args:
-        lut: the :class:`~handpin.lut.ColorLUT` that labelled the image.
+        lut: the :class:`~handpin.vision.lut.ColorLUT` that labelled the image.
         n_markers: number of markers (labels 1..n).
     """
 

@@ -40,7 +40,7 @@ that follows converges in a few steps.
 
 from __future__ import annotations
 
-from handpin.ccd_plan import COUPLED
+from handpin.ik._plan import COUPLED
 
 
 def _digit_groups(plan):

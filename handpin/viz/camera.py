@@ -1,7 +1,7 @@
 """The browser's view of the hand: where meshcat's orbit camera looks from, and the pixels it maps points to.
 
 meshcat's camera always orbits the scene origin (three.js ``OrbitControls``
-target), so :class:`handpin.viz_scene.HandScene` shifts the scene by
+target), so :class:`handpin.viz.scene.HandScene` shifts the scene by
 ``-target`` and puts the eye at :meth:`ViewCamera.eye_offset`.
 :meth:`ViewCamera.project` is the same pinhole, so tests (and overlays) know
 where a model point appears in a screenshot.

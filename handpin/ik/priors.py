@@ -4,7 +4,7 @@ Six points do not pin down 27 angles: each finger has four joints and one
 marker, the thumb six and one, and a wrist pitch moves the fingertips much as a
 common MP flexion does. The paper (Fujiki et al. 2004) relies on the joint
 limits and the warm start alone. These priors add what is known about hands;
-both solvers (:mod:`handpin.ik`, :mod:`handpin.dls`) minimise the same objective
+both solvers (:mod:`handpin.ik.ccd`, :mod:`handpin.ik.dls`) minimise the same objective
 
     E(q) = sum_k w_k |p_k(q) - g_k|^2                          data    [m^2]
          + rest_weight^2   sum_j s_j (q_j - rest_j)^2          rest    [m^2]

@@ -171,7 +171,7 @@ class ColorLUT:
 
     Build it with :meth:`default` or :meth:`from_samples`, or :meth:`load` a
     saved one. :meth:`label` labels an image; :meth:`detect` finds the six
-    markers' centroids in it (see :mod:`handpin.markers` for the fast, stateful
+    markers' centroids in it (see :mod:`handpin.vision.markers` for the fast, stateful
     per-camera detector).
     """
 
@@ -349,8 +349,8 @@ class ColorLUT:
     # -- detection (stateless, whole frame) -----------------------------------------
 
     def detect_full(self, image: np.ndarray, *, min_area: int | None = None):
-        """:class:`handpin.markers.Detection` of the six markers in one image, whole frame."""
-        from handpin.markers import MIN_AREA, find_markers  # markers imports this module
+        """:class:`handpin.vision.markers.Detection` of the six markers in one image, whole frame."""
+        from handpin.vision.markers import MIN_AREA, find_markers  # markers imports this module
 
         return find_markers(self.label(image), MIN_AREA if min_area is None else min_area)
 

@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 from handpin.exceptions import InputError
-from handpin.lut import MARKER_NAMES, ColorLUT, check_bgr_image
+from handpin.vision.lut import MARKER_NAMES, ColorLUT, check_bgr_image
 
 __all__ = ["MARKER_NAMES", "MIN_AREA", "ColorLUT", "Detection", "MarkerDetector", "find_markers"]
 

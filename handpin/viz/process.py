@@ -6,7 +6,7 @@ drawing process copies it when it is ready for the next draw. A ``flock`` on
 the file guards each copy; the kernel drops the lock if a process dies, so a
 crash on one side can never block the other.
 
-The drawing process is ``python -m handpin.viz_process FD``: FD is one end of a
+The drawing process is ``python -m handpin.viz.process FD``: FD is one end of a
 socket pair to the parent. Over it the parent sends the set-up (the URDF, the
 server URL, the camera, the slot's path) and later commands (camera frustums,
 "stop"); the child answers "ready" or the error that stopped it. When the
@@ -88,7 +88,7 @@ class PoseSlot:
 
 
 def main(argv: list[str]) -> int:
-    """``python -m handpin.viz_process FD``: build the scene, then draw the newest pose until told to stop."""
+    """``python -m handpin.viz.process FD``: build the scene, then draw the newest pose until told to stop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it stops us
     os.nice(NICE)  # when the CPU is short, the tracker goes first and the view slows down
     conn = Connection(int(argv[0]))
@@ -99,8 +99,8 @@ def main(argv: list[str]) -> int:
     slot = None
     try:
         from handpin.model import HandModel
-        from handpin.viz_scene import HandScene
-        from handpin.viz_server import connect
+        from handpin.viz.scene import HandScene
+        from handpin.viz.server import connect
 
         slot = PoseSlot(spec["slot_path"], spec["nq"], spec["n_markers"], create=False)
         hand = HandModel(spec["urdf_xml"], spec["hand_length"], spec["side"], marker_offset=spec["marker_offset"])

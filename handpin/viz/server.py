@@ -3,7 +3,7 @@
 meshcat 0.3.2 starts its server with pipes it never reads, no start-up timeout
 and only an ``atexit`` kill, and ``Visualizer.close()`` is broken. Here:
 
-* :class:`MeshcatServer` starts ``python -m handpin.viz_server``, which runs
+* :class:`MeshcatServer` starts ``python -m handpin.viz.server``, which runs
   meshcat's own server (``meshcat.servers.zmqserver.main``) but also exits as
   soon as its stdin reaches end-of-file, i.e. when the process that started it
   is gone -- even after a SIGKILL of that process. Its output goes to a log
@@ -68,11 +68,11 @@ class MeshcatServer:
         self._log = tempfile.NamedTemporaryFile(prefix="handpin-meshcat-", suffix=".log", delete=False)
         self.log_path = Path(self._log.name)
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        # The package root on the child's path, so `-m handpin.viz_server` works from any directory.
-        root = str(Path(__file__).resolve().parent.parent)
+        # The package root on the child's path, so `-m handpin.viz.server` works from any directory.
+        root = str(Path(__file__).resolve().parents[2])
         env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
         self._proc = subprocess.Popen(
-            [sys.executable, "-m", "handpin.viz_server"], stdin=subprocess.PIPE,
+            [sys.executable, "-m", "handpin.viz.server"], stdin=subprocess.PIPE,
             stdout=self._log, stderr=subprocess.STDOUT, env=env,
             start_new_session=True)  # Ctrl-C in a terminal goes to us, and we stop it cleanly
         self.pid = self._proc.pid
@@ -165,7 +165,7 @@ def connect(zmq_url: str, timeout: float = REPLY_TIMEOUT_S):
     return vis
 
 
-_SERVER_COMMANDS = ("meshcat.servers.zmqserver", "handpin.viz_server", "meshcat-server")
+_SERVER_COMMANDS = ("meshcat.servers.zmqserver", "handpin.viz.server", "meshcat-server")
 
 
 def server_pids(parent: int | None = None) -> list[int]:
@@ -208,7 +208,7 @@ def _exit_when_stdin_closes() -> None:
 
 
 def _serve(argv: list[str]) -> None:
-    """``python -m handpin.viz_server [meshcat-server args]``: meshcat's server, tied to its parent."""
+    """``python -m handpin.viz.server [meshcat-server args]``: meshcat's server, tied to its parent."""
     threading.Thread(target=_exit_when_stdin_closes, name="parent-watch", daemon=True).start()
     os.nice(SERVER_NICE)  # the tracker first: under load the view slows down, not the tracking
     from meshcat.servers import zmqserver

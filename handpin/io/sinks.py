@@ -1,10 +1,10 @@
 """Outputs of the tracker: a pose stream to JSONL or CSV files and to UDP.
 
-Every sink takes :class:`~handpin.frame.FrameRecord` objects through the same
+Every sink takes :class:`~handpin.io.frame.FrameRecord` objects through the same
 small interface: ``write(record)``, ``flush()``, ``close()``, and ``with``.
 
 - :class:`JsonlSink` writes DESIGN.md's Poses JSONL: one JSON object per line
-  per frame (see :mod:`handpin.frame` for the object).
+  per frame (see :mod:`handpin.io.frame` for the object).
 - :class:`CsvSink` writes one row per frame: ``frame, t``, the joint names
   (rad), ``<marker>_x/_y/_z`` (m, model frame), ``<marker>_error_mm`` and
   ``<stage>_ms``; an empty cell is a missing value.
@@ -25,7 +25,7 @@ import socket
 from pathlib import Path
 
 from handpin.exceptions import InputError
-from handpin.frame import FrameRecord
+from handpin.io.frame import FrameRecord
 
 SINK_EXTENSIONS = {".jsonl": "JsonlSink", ".csv": "CsvSink"}
 

@@ -1,7 +1,7 @@
 """Damped least squares (Levenberg-Marquardt) IK on Pinocchio frame Jacobians.
 
 The baseline for :func:`handpin.solve_ccd`, and a solver in its own right. It
-minimises the same objective as CCD (:mod:`handpin.priors`: weighted squared
+minimises the same objective as CCD (:mod:`handpin.ik.priors`: weighted squared
 target error plus the optional rest, smoothness and DIP-PIP coupling terms)
 within the joint limits. Each iteration linearises the targets with
 ``getFrameJacobian`` (LOCAL_WORLD_ALIGNED, linear rows), solves
@@ -24,9 +24,9 @@ import pinocchio as pin
 
 from handpin.checks import is_positive, is_real
 from handpin.exceptions import InputError
-from handpin.ik import _check_common
-from handpin.ik_problem import IKResult, finish, prepare
-from handpin.priors import Priors, prior_terms
+from handpin.ik.ccd import _check_common
+from handpin.ik.problem import IKResult, finish, prepare
+from handpin.ik.priors import Priors, prior_terms
 
 __all__ = ["DLSConfig", "solve_dls"]
 

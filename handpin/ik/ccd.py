@@ -12,7 +12,7 @@ points are moved rigidly with each accepted turn, and the joint geometry is
 re-read after a stage that moved. The returned errors are Pinocchio FK at the
 returned q.
 
-The priors of :mod:`handpin.priors` (DIP-PIP coupling, rest pull, temporal
+The priors of :mod:`handpin.ik.priors` (DIP-PIP coupling, rest pull, temporal
 smoothness) enter every 1-D step as quadratic terms. Six markers leave a null
 space that only the priors decide, and inside one 1-D step the priors are
 orders of magnitude weaker than the markers, so plain CCD with priors reaches
@@ -20,9 +20,9 @@ the markers long before the priors' optimum. By default (``CCDConfig()``) the
 null space is taken out of the 1-D steps instead:
 
 * the DIP-PIP coupling is hard (``hard_coupling``): a finger's PIP step turns
-  the DIP along (:mod:`handpin.ccd_steps`) and there is no DIP step, so each
+  the DIP along (:mod:`handpin.ik._steps`) and there is no DIP step, so each
   finger has three coordinates for its three-dimensional marker;
-* the arm steps (the paper's stages 1-2) are palm steps (:mod:`handpin.ccd_palm`):
+* the arm steps (the paper's stages 1-2) are palm steps (:mod:`handpin.ik._palm`):
   each arm joint turns by the minimiser of the objective in which the digits
   follow it, so the palm takes the orientation that leaves the digits closest
   to their priors; each digit then moves to the minimiser of its own
@@ -37,7 +37,7 @@ damped least squares on the same objective in one or two sweeps.
 ``CCDConfig.paper()`` switches all of that off: plain CCD as in the paper; and
 ``CCDConfig(palm_steps=False, hard_coupling=False)`` is the earlier variant
 whose arm steps weigh the tips by what the digits can still do
-(:mod:`handpin.ccd_sweep`).
+(:mod:`handpin.ik._sweep`).
 """
 
 from __future__ import annotations
@@ -47,12 +47,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from handpin.ccd_plan import COUPLED, build_plan
-from handpin.ccd_sweep import Sweep
+from handpin.ik._plan import COUPLED, build_plan
+from handpin.ik._sweep import Sweep
 from handpin.checks import is_nonnegative, is_positive
 from handpin.exceptions import InputError
-from handpin.ik_problem import IKResult, finish, prepare
-from handpin.priors import Priors, prior_terms
+from handpin.ik.problem import IKResult, finish, prepare
+from handpin.ik.priors import Priors, prior_terms
 
 __all__ = ["CCDConfig", "IKResult", "solve_ccd"]
 
@@ -68,7 +68,7 @@ def _check_common(cfg):
             raise InputError(f"weights must be finite and >= 0, got {weights}")
         object.__setattr__(cfg, "weights", weights)
     if not isinstance(cfg.priors, Priors):
-        raise InputError(f"priors must be a handpin.priors.Priors, got {type(cfg.priors).__name__}")
+        raise InputError(f"priors must be a handpin.ik.priors.Priors, got {type(cfg.priors).__name__}")
 
 
 def _positive(name, value, integer=False):
@@ -92,7 +92,7 @@ class CCDConfig:
         arm_tip_weight: factor on the weight, in the elbow and wrist steps, of a
             target a digit can still move (a fingertip). None: the digits' prior
             stiffness, with the tips placed as the digits at their prior centre
-            would place them (see :mod:`handpin.ccd_sweep`); 1: the paper's arm
+            would place them (see :mod:`handpin.ik._sweep`); 1: the paper's arm
             steps, every target alike.
         priors: the priors (default on); ``Priors.none()`` for the paper's plain CCD.
         hard_coupling: with the priors' DIP-PIP coupling on, hold DIP = ratio x PIP exactly
@@ -100,7 +100,7 @@ class CCDConfig:
             finger's one flexion coordinate, so a finger has three for its 3-D marker and the
             finger's own null space (MP vs PIP vs DIP) is gone.
         palm_steps: turn each arm joint with the digits following, at the minimiser of the
-            objective reduced to the arm (:mod:`handpin.ccd_palm`), which is what resolves the
+            objective reduced to the arm (:mod:`handpin.ik._palm`), which is what resolves the
             palm-orientation null space (wrist pitch / yaw, elbow roll vs the digits). Needs a
             prior on every digit joint and one target per digit (e.g. the six markers); else
             the arm steps of ``arm_tip_weight``.

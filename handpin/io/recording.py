@@ -1,7 +1,7 @@
 """Recording both camera streams for replay: ``DIR/left.avi``, ``DIR/right.avi``, ``DIR/timestamps.csv``.
 
 A recording replays with ``VideoStereoSource("DIR/left.avi", "DIR/right.avi")``
-(:mod:`handpin.capture`), which picks up the timestamps file next to the videos.
+(:mod:`handpin.io.capture`), which picks up the timestamps file next to the videos.
 The default codec, HuffYUV, is lossless, so marker colours replay exactly.
 """
 
@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from handpin.capture import LEFT_NAME, RIGHT_NAME, TIMESTAMPS_NAME, StereoFrame, _opencv_quiet
+from handpin.io.capture import LEFT_NAME, RIGHT_NAME, TIMESTAMPS_NAME, StereoFrame, _opencv_quiet
 from handpin.checks import is_positive
 from handpin.exceptions import InputError
 

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from handpin.capture import MemoryStereoSource
-from handpin.evaluation import accuracy, jitter_at_rest
+from handpin.io.capture import MemoryStereoSource
+from handpin.synthetic.evaluation import accuracy, jitter_at_rest
 from handpin.synthetic import SyntheticScene, demo_sequence
 
 DEMO_FPS = 30.0

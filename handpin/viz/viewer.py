@@ -16,7 +16,7 @@ at its own rate, skipping any that were overwritten meanwhile::
 Lifecycle: ``close()`` (idempotent; also ``with``, ``atexit`` and SIGTERM) stops
 the child and the meshcat server this viewer started; a server given by URL or
 a ``meshcat.Visualizer`` passed in is left running. If the tracker is killed
-outright, the server exits on its own (see :mod:`handpin.viz_server`) and the
+outright, the server exits on its own (see :mod:`handpin.viz.server`) and the
 child notices that its parent is gone.
 """
 
@@ -41,10 +41,10 @@ import numpy as np
 
 from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES, HandModel
-from handpin.viz_process import DRAW_S, DRAWN, DRAWS, FAILED, PoseSlot
-from handpin.viz_camera import ViewCamera
-from handpin.viz_scene import check_camera, ready_js  # noqa: F401 - ready_js: the API for HandViewer.show
-from handpin.viz_server import REPLY_TIMEOUT_S, MeshcatServer, ViewerError, import_meshcat, probe
+from handpin.viz.process import DRAW_S, DRAWN, DRAWS, FAILED, PoseSlot
+from handpin.viz.camera import ViewCamera
+from handpin.viz.scene import check_camera, ready_js  # noqa: F401 - ready_js: the API for HandViewer.show
+from handpin.viz.server import REPLY_TIMEOUT_S, MeshcatServer, ViewerError, import_meshcat, probe
 
 DEFAULT_RATE_HZ = 30.0
 MAX_RATE_HZ = 120.0
@@ -146,11 +146,11 @@ class HandViewer:
         ours, theirs = socket.socketpair()
         self._conn = Connection(ours.detach())
         env = dict(os.environ)
-        root = str(Path(__file__).resolve().parent.parent)  # so `-m handpin.viz_process` works from anywhere
+        root = str(Path(__file__).resolve().parents[2])  # so `-m handpin.viz.process` works from anywhere
         env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
         fd = theirs.fileno()
         try:
-            self._process = subprocess.Popen([sys.executable, "-m", "handpin.viz_process", str(fd)],
+            self._process = subprocess.Popen([sys.executable, "-m", "handpin.viz.process", str(fd)],
                                              pass_fds=(fd,), stdin=subprocess.DEVNULL, env=env,
                                              start_new_session=True)  # Ctrl-C goes to us; we stop it
         finally:
@@ -283,7 +283,7 @@ class HandViewer:
             time.sleep(0.005)
 
     def show_camera(self, name: str, mMc, K, image_size: tuple[int, int], depth: float = 0.12) -> None:
-        """Draw a camera frustum; arguments as in :func:`handpin.viz_scene.check_camera` (checked here)."""
+        """Draw a camera frustum; arguments as in :func:`handpin.viz.scene.check_camera` (checked here)."""
         if not self.running:
             raise ViewerError(f"the viewer is not running: {self.error or 'call start() first'}")
         mMc, _ = check_camera(name, mMc, K, image_size, depth)

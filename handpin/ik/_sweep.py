@@ -17,7 +17,7 @@ motion into the distal joints). Without a previous frame (a cold start) and
 with ``arm_tip_weight=1`` the arm steps are the paper's.
 
 With palm steps (the default, :meth:`Sweep.run_palm`) the elbow and wrist
-stages are instead the palm stage of :mod:`handpin.ccd_palm`: one read of
+stages are instead the palm stage of :mod:`handpin.ik._palm`: one read of
 Pinocchio, the arm turned on the objective reduced to it with the digits
 following, the digits moved as blocks, one more read to check the stage (undone
 if the objective went up) and to give the digits' 1-D steps fresh geometry.
@@ -30,9 +30,9 @@ import weakref
 import numpy as np
 import pinocchio as pin
 
-from handpin.ccd_palm import palm_for
-from handpin.ccd_plan import SINGLE
-from handpin.ccd_steps import coupled_step, single_step
+from handpin.ik._palm import palm_for
+from handpin.ik._plan import SINGLE
+from handpin.ik._steps import coupled_step, single_step
 from handpin.model import DIGIT_JOINTS
 
 
@@ -109,7 +109,7 @@ class Sweep:
         return rows, self._positions()
 
     def run_palm(self, q, check_first=False, last=False):
-        """One sweep with palm steps (see :mod:`handpin.ccd_palm`).
+        """One sweep with palm steps (see :mod:`handpin.ik._palm`).
 
         Returns (objective decrease / 2 [m^2], weighted squared error, worst squared error, final),
         or None (no step) with ``check_first`` if every target is already within ``tol``. Unless
