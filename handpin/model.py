@@ -179,7 +179,7 @@ class HandModel:
     # -- configurations ----------------------------------------------------------
 
     def neutral(self) -> np.ndarray:
-        """q = 0: the flat, open hand with the forearm along +x (the registration pose)."""
+        """Q = 0: the flat, open hand with the forearm along +x (the registration pose)."""
         return np.zeros(self.nq)
 
     def check_q(self, q) -> np.ndarray:

@@ -24,13 +24,13 @@ import numpy as np
 
 from handpin.exceptions import InputError
 from handpin.filters import OneEuroFilter
-from handpin.io.frame import FrameRecord
 from handpin.hold import NeutralHold
 from handpin.ik.ccd import CCDConfig, solve_ccd
-from handpin.vision.markers import REFRESH_EVERY, ColorLUT, MarkerDetector, find_markers
-from handpin.vision.partial import PartialMarkers
-from handpin.vision.occlusion import OcclusionFilter, OcclusionPolicy
+from handpin.io.frame import FrameRecord
 from handpin.registration import Registration, estimate_registration
+from handpin.vision.markers import REFRESH_EVERY, ColorLUT, MarkerDetector, find_markers
+from handpin.vision.occlusion import OcclusionFilter, OcclusionPolicy
+from handpin.vision.partial import PartialMarkers
 
 STAGES = ("detect", "triangulate", "register", "ik", "filter", "total")
 

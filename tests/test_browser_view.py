@@ -13,11 +13,10 @@ import time
 import numpy as np
 import pytest
 
-import handpin
 from handpin.viz.browser import INSTALL_HINT, BrowserError, Page, find_chromium, screenshot
-from handpin.viz.viewer import HandViewer
 from handpin.viz.scene import HIDE_PANEL_JS, ready_js
 from handpin.viz.server import server_pids
+from handpin.viz.viewer import HandViewer
 
 pytestmark = [
     pytest.mark.skipif(find_chromium() is None, reason=f"no Chromium: {INSTALL_HINT}"),

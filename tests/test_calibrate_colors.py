@@ -6,8 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from handpin.synthetic import images
 from handpin.cli.calibrate import main
+from handpin.synthetic import images
 from handpin.vision.lut import MARKER_NAMES, ColorLUT
 
 # The user's own paints, none of them a default colour (HSV: hue [deg], saturation, value).

@@ -5,12 +5,12 @@ import re
 import cv2
 import numpy as np
 import pytest
+from helpers_stereo import make_rig, random_board_poses, render_pairs, rotation_angle_deg
 
-from handpin.vision.calibration import Chessboard, calibrate_stereo, find_corners
 from handpin.cli.calibrate_stereo import main
 from handpin.exceptions import CalibrationError, InputError
+from handpin.vision.calibration import Chessboard, calibrate_stereo, find_corners
 from handpin.vision.stereo import StereoRig
-from helpers_stereo import make_rig, random_board_poses, render_pairs, rotation_angle_deg
 
 BOARD = Chessboard(9, 6, 0.025)
 

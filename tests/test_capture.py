@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import handpin.io.capture as capture
+from handpin.exceptions import CaptureError, InputError
 from handpin.io.capture import MemoryStereoSource, StereoFrame, VideoStereoSource
 from handpin.io.recording import StereoRecorder
-from handpin.exceptions import CaptureError, InputError
 
 SIZE = (64, 48)  # (width, height) px
 

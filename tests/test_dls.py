@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from handpin.ik.dls import DLSConfig, solve_dls
+from handpin.ik.priors import Priors, prior_terms
 from handpin.model import DIGIT_JOINTS, KEYPOINT_NAMES
 from handpin.synthetic.motions import natural_sequence
-from handpin.ik.priors import Priors, prior_terms
 
 DEG = math.pi / 180
 

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from handpin.ik._steps import coupled_step, single_step
-from handpin.ik.dls import DLSConfig, solve_dls
 from handpin.ik.ccd import CCDConfig, solve_ccd
+from handpin.ik.dls import DLSConfig, solve_dls
+from handpin.ik.priors import DIP_PIP_RATIO, Priors, prior_terms
 from handpin.model import DIGIT_JOINTS, FINGERS, KEYPOINT_NAMES, TIP_KEYPOINTS
 from handpin.synthetic.motions import natural_sequence
-from handpin.ik.priors import DIP_PIP_RATIO, Priors, prior_terms
 
 DEG = math.pi / 180
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import handpin
+from handpin.exceptions import CalibrationError, InputError
 from handpin.synthetic import images
 from handpin.vision import lut as lut_module
-from handpin.exceptions import CalibrationError, InputError
 from handpin.vision.lut import MARKER_NAMES, ColorLUT
 
 

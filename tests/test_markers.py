@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from handpin.synthetic import images
 from handpin.exceptions import InputError
+from handpin.synthetic import images
 from handpin.vision.lut import MARKER_NAMES, ColorLUT
 from handpin.vision.markers import MIN_AREA, Detection, MarkerDetector, find_markers
 

@@ -8,8 +8,7 @@ import pytest
 
 import handpin
 from handpin.exceptions import ModelError
-from handpin.model import (DIGITS, FINGERS, JOINT_LIMITS_DEG, KEYPOINT_NAMES, MARKER_NAMES, TIP_KEYPOINTS,
-                           render_urdf)
+from handpin.model import DIGITS, FINGERS, JOINT_LIMITS_DEG, KEYPOINT_NAMES, MARKER_NAMES, TIP_KEYPOINTS, render_urdf
 
 # DESIGN.md's table, written out independently of handpin.model.
 TABLE_1 = {

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from handpin.synthetic import motions
 from handpin.model import FINGERS
+from handpin.synthetic import motions
 
 DEG = np.pi / 180
 

@@ -8,9 +8,17 @@ import pytest
 
 import handpin
 from handpin.exceptions import InputError
+from handpin.synthetic import (
+    Camera,
+    HandRenderer,
+    Light,
+    SyntheticScene,
+    demo_sequence,
+    render_stereo,
+    render_view,
+    virtual_rig,
+)
 from handpin.synthetic.images import MARKER_BGR
-from handpin.synthetic import (Camera, HandRenderer, Light, SyntheticScene, demo_sequence, render_stereo, render_view,
-                               virtual_rig)
 from handpin.synthetic.skin import CYLINDER, SPHERE, SkinGeometry
 
 DEG = np.pi / 180

@@ -12,8 +12,8 @@ import pytest
 
 from handpin.exceptions import InputError
 from handpin.io.frame import FrameRecord
-from handpin.model import MARKER_NAMES
 from handpin.io.sinks import CsvSink, JsonlSink, MultiSink, UdpSink, read_jsonl, sink_for_path
+from handpin.model import MARKER_NAMES
 
 # Stand-in joint names: the sinks take names from the record, so the model is not needed here.
 JOINTS = tuple(f"joint_{i:02d}" for i in range(27))

@@ -4,10 +4,10 @@ import time
 
 import numpy as np
 import pytest
+from helpers_stereo import make_rig
 
 from handpin.exceptions import CalibrationError, InputError
 from handpin.vision.stereo import StereoRig
-from helpers_stereo import make_rig
 
 
 def points_in_view(rng, n):

@@ -5,12 +5,19 @@ import pinocchio as pin
 import pytest
 
 import handpin
-from handpin.io.capture import VideoStereoSource
 from handpin.exceptions import InputError
-from handpin.vision.stereo import StereoRig
-from handpin.synthetic import (Lighting, SensorNoise, SyntheticScene, demo_sequence, rig_for_hand, virtual_rig,
-                               write_sequence)
+from handpin.io.capture import VideoStereoSource
+from handpin.synthetic import (
+    Lighting,
+    SensorNoise,
+    SyntheticScene,
+    demo_sequence,
+    rig_for_hand,
+    virtual_rig,
+    write_sequence,
+)
 from handpin.synthetic.rig import DEFAULT_TARGET, look_at
+from handpin.vision.stereo import StereoRig
 
 DEG = np.pi / 180
 

@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 
 import handpin
+from handpin.cli.track import main
 from handpin.io.capture import StereoFrame
 from handpin.io.recording import StereoRecorder
-from handpin.cli.track import main
-from handpin.synthetic.evaluation import accuracy
-from handpin.synthetic.motions import natural_sequence
 from handpin.io.sinks import read_jsonl
 from handpin.synthetic import SyntheticScene
+from handpin.synthetic.evaluation import accuracy
+from handpin.synthetic.motions import natural_sequence
 
 SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "track.py"
 FPS = 30.0

@@ -7,12 +7,12 @@ import pytest
 
 import handpin
 from handpin.bench.e2e import true_registration
-from handpin.io.capture import StereoFrame
-from handpin.synthetic.evaluation import accuracy, jitter_at_rest
+from handpin.cli.status import StatusLine
 from handpin.exceptions import InputError
 from handpin.hold import NeutralHold
-from handpin.cli.status import StatusLine
+from handpin.io.capture import StereoFrame
 from handpin.synthetic import SyntheticScene
+from handpin.synthetic.evaluation import accuracy, jitter_at_rest
 from handpin.tracker import SmoothingConfig, Tracker, TrackerConfig
 
 

@@ -24,11 +24,11 @@ import pytest
 
 import handpin
 from handpin.exceptions import InputError
-from handpin.viz.viewer import HandViewer
 from handpin.viz.camera import ViewCamera
 from handpin.viz.scene import MARKER_RGB, STAMP_PATH, HandScene, _segment_matrix, frustum_segments, ready_js, rgb_int
-from handpin.viz.wire import TransformWire
 from handpin.viz.server import MeshcatServer, ViewerError, connect, probe, server_pids
+from handpin.viz.viewer import HandViewer
+from handpin.viz.wire import TransformWire
 
 pytestmark = pytest.mark.filterwarnings("ignore:zmq.eventloop.ioloop is deprecated:DeprecationWarning")
 

@@ -62,8 +62,8 @@ def run_pipeline(hand, scene, pairs, truths, config, viewer=None) -> dict:
     """Time one pass of a pipeline over the frames; returns fps, per-stage medians and accuracy."""
     from handpin.io.capture import StereoFrame
     from handpin.synthetic.evaluation import accuracy
-    from handpin.vision.markers import ColorLUT
     from handpin.tracker import Tracker
+    from handpin.vision.markers import ColorLUT
 
     walls, records, q_est = [], [], []
     tracker = Tracker(hand, scene.rig, ColorLUT.default(), true_registration(scene.cMm), config)

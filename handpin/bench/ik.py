@@ -42,8 +42,8 @@ def add_arguments(parser):
 
 
 def _solvers(names):
-    from handpin.ik.dls import DLSConfig, solve_dls
     from handpin.ik.ccd import CCDConfig, solve_ccd
+    from handpin.ik.dls import DLSConfig, solve_dls
 
     table = {
         "ccd": (solve_ccd, CCDConfig()),

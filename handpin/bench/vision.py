@@ -27,8 +27,8 @@ import time
 
 import numpy as np
 
-from handpin.synthetic import images
 from handpin.cli import int_at_least, positive_float
+from handpin.synthetic import images
 from handpin.vision.lut import ColorLUT
 from handpin.vision.markers import REFRESH_EVERY, MarkerDetector, find_markers
 
@@ -106,7 +106,7 @@ PAPER = "full table, numpy lookup (paper)"
 
 
 def _methods(lut: ColorLUT) -> dict[str, tuple]:
-    """name -> (left detector, right detector), each image -> Detection."""
+    """Name -> (left detector, right detector), each image -> Detection."""
     def paper(image):
         return find_markers(lut.label_reference(image))
 

@@ -42,7 +42,7 @@ def run(prog: str, body: Callable[[], int]) -> int:
 
 
 def positive_float(text: str) -> float:
-    """argparse type: a finite float > 0."""
+    """Argparse type: a finite float > 0."""
     try:
         value = float(text)
     except ValueError:
@@ -53,7 +53,7 @@ def positive_float(text: str) -> float:
 
 
 def int_at_least(minimum: int, what: str = "whole number") -> Callable[[str], int]:
-    """argparse type: an integer >= ``minimum``; ``what`` names it in the error ("whole number of frames")."""
+    """Argparse type: an integer >= ``minimum``; ``what`` names it in the error ("whole number of frames")."""
     def parse_int(text: str) -> int:
         try:
             value = int(text)

@@ -21,14 +21,14 @@ from typing import Iterator, Sequence
 
 import cv2
 
-from handpin.vision.calibration import MIN_PAIRS, Chessboard, calibrate_stereo, find_corners
 from handpin.cli import ArgumentParser, parse, positive_float
 from handpin.cli import run as run_cli
 from handpin.exceptions import CalibrationError, CaptureError, InputError
+from handpin.vision.calibration import MIN_PAIRS, Chessboard, calibrate_stereo, find_corners
 
 
 def board_spec(text: str) -> tuple[int, int]:
-    """argparse type: ``COLSxROWS`` inner corners, e.g. ``9x6``."""
+    """Argparse type: ``COLSxROWS`` inner corners, e.g. ``9x6``."""
     try:
         board = Chessboard.parse(text, 1.0)
     except InputError as exc:
@@ -37,7 +37,7 @@ def board_spec(text: str) -> tuple[int, int]:
 
 
 def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
+    """Argparse type: an integer >= 1."""
     if not text.strip().isdigit() or int(text) < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
     return int(text)

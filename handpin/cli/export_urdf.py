@@ -8,7 +8,7 @@ from typing import Sequence
 
 import numpy as np
 
-from handpin.cli import ArgumentParser, EXIT_OK, parse, positive_float, run
+from handpin.cli import EXIT_OK, ArgumentParser, parse, positive_float, run
 from handpin.exceptions import InputError
 
 

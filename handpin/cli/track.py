@@ -137,11 +137,11 @@ def _open_viewer(args, hand, stack: contextlib.ExitStack):
 
 def track(args) -> int:
     _check_args(args)
-    from handpin.vision.markers import ColorLUT
+    from handpin.cli.status import StatusLine
     from handpin.model import load_hand
     from handpin.registration import Registration
-    from handpin.cli.status import StatusLine
     from handpin.tracker import Tracker
+    from handpin.vision.markers import ColorLUT
 
     hand = load_hand(args.hand_length or 0.20, args.side)
     lut = ColorLUT.load(args.colors) if args.colors else ColorLUT.default()

@@ -33,7 +33,7 @@ SCREENSHOT_SEED = 3
 
 
 def image_size(text: str) -> tuple[int, int]:
-    """argparse type: ``WIDTHxHEIGHT`` in pixels."""
+    """Argparse type: ``WIDTHxHEIGHT`` in pixels."""
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
@@ -202,10 +202,9 @@ def _run(args) -> int:
         return _capture_page(args.capture, args.screenshot, args.size, ready_js(args.after_frames))
 
     import handpin
-    from handpin.viz.viewer import HandViewer
-
     from handpin.viz.camera import ViewCamera
     from handpin.viz.scene import ready_js
+    from handpin.viz.viewer import HandViewer
 
     hand = handpin.load_hand(hand_length=args.hand_length, side=args.side)
     pose = screenshot_pose(hand) if args.screenshot is not None else None

@@ -45,7 +45,8 @@ from handpin.ik._plan import COUPLED
 
 def _digit_groups(plan):
     """Per digit: (its single target row, ((kind, qi, partner), ...)); None if a digit drives
-    several targets (e.g. all keypoints as frames: the palm steps then do not apply)."""
+    several targets (e.g. all keypoints as frames: the palm steps then do not apply).
+    """
     groups = {}
     for step in plan.stages[2]:
         digit = step.name.split("_", 1)[0]

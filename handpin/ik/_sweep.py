@@ -35,12 +35,11 @@ from handpin.ik._plan import SINGLE
 from handpin.ik._steps import coupled_step, single_step
 from handpin.model import DIGIT_JOINTS
 
-
 _DIGITS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
 def _digit_indices(hand):
-    """q indices of every digit joint (cached per hand)."""
+    """Q indices of every digit joint (cached per hand)."""
     if hand not in _DIGITS:
         _DIGITS[hand] = [hand.q_index[j] for joints in DIGIT_JOINTS.values() for j in joints]
     return _DIGITS[hand]
@@ -115,7 +114,8 @@ class Sweep:
         or None (no step) with ``check_first`` if every target is already within ``tol``. Unless
         ``every_sweep``, the digits' 1-D steps run only in the final sweep: the one that is
         ``last``, or whose palm stage reached ``tol`` or stalled; earlier sweeps leave the digits
-        where their blocks put them, and the next sweep reuses this sweep's FK."""
+        where their blocks put them, and the next sweep reuses this sweep's FK.
+        """
         geo, self._geo = self._geo, None
         rows, E = geo if geo is not None and not check_first else self._fk(q)
         if check_first and self.worst(E)[1] < self.tol2:
@@ -171,7 +171,8 @@ class Sweep:
     def run(self, q, check_first=False):
         """One sweep. Returns (objective decrease / 2 [m^2], weighted squared error, worst squared
         error), the errors at the end; with ``check_first``, None (and no step) if every target
-        is already within ``tol`` at the start."""
+        is already within ``tol`` at the start.
+        """
         model, data = self.model, self.data
         qa = np.array(q)
         rows = pin.computeJointJacobians(model, data, qa).T.tolist()

@@ -47,12 +47,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from handpin.ik._plan import COUPLED, build_plan
-from handpin.ik._sweep import Sweep
 from handpin.checks import is_nonnegative, is_positive
 from handpin.exceptions import InputError
-from handpin.ik.problem import IKResult, finish, prepare
+from handpin.ik._plan import COUPLED, build_plan
+from handpin.ik._sweep import Sweep
 from handpin.ik.priors import Priors, prior_terms
+from handpin.ik.problem import IKResult, finish, prepare
 
 __all__ = ["CCDConfig", "IKResult", "solve_ccd"]
 

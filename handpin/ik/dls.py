@@ -25,8 +25,8 @@ import pinocchio as pin
 from handpin.checks import is_positive, is_real
 from handpin.exceptions import InputError
 from handpin.ik.ccd import _check_common
-from handpin.ik.problem import IKResult, finish, prepare
 from handpin.ik.priors import Priors, prior_terms
+from handpin.ik.problem import IKResult, finish, prepare
 
 __all__ = ["DLSConfig", "solve_dls"]
 
@@ -113,7 +113,8 @@ class _Objective:
 
 def solve_dls(hand, targets, q0=None, config: DLSConfig | None = None, frames=None, q_prev=None) -> IKResult:
     """Fit the hand to target points by damped least squares; same arguments and result as
-    :func:`handpin.solve_ccd` (``q_prev`` defaults to ``q0``)."""
+    :func:`handpin.solve_ccd` (``q_prev`` defaults to ``q0``).
+    """
     cfg = DLSConfig() if config is None else config
     if not isinstance(cfg, DLSConfig):
         raise InputError(f"config must be a DLSConfig, got {type(cfg).__name__}")

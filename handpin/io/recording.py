@@ -13,9 +13,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from handpin.io.capture import LEFT_NAME, RIGHT_NAME, TIMESTAMPS_NAME, StereoFrame, _opencv_quiet
 from handpin.checks import is_positive
 from handpin.exceptions import InputError
+from handpin.io.capture import LEFT_NAME, RIGHT_NAME, TIMESTAMPS_NAME, StereoFrame, _opencv_quiet
 
 # fourcc -> what it is. All three write and read back with the OpenCV build here (FFmpeg
 # backend). Measured at 640x480 (write / read per stereo pair): HFYU 6 / 8 ms, FFV1 33 / 25 ms,

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from handpin.cli import ArgumentParser, EXIT_OK, parse, positive_float, run
+from handpin.cli import EXIT_OK, ArgumentParser, parse, positive_float, run
 
 
 def main(argv: list[str] | None = None) -> int:

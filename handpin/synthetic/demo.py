@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from handpin.io.capture import MemoryStereoSource
-from handpin.synthetic.evaluation import accuracy, jitter_at_rest
 from handpin.synthetic import SyntheticScene, demo_sequence
+from handpin.synthetic.evaluation import accuracy, jitter_at_rest
 
 DEMO_FPS = 30.0
 NEUTRAL_HOLD = 1.5  # [s] registration takes ~0.7 s of it

@@ -62,7 +62,8 @@ def _check_size(size) -> tuple[int, int]:
 
 def gradient_background(rng: np.random.Generator, size=(640, 480)) -> np.ndarray:
     """A smooth linear gradient between two muted colours (saturation <= 0.25,
-    value 0.2-0.65: a wall or a table), unlabelled by the default colour table."""
+    value 0.2-0.65: a wall or a table), unlabelled by the default colour table.
+    """
     width, height = _check_size(size)
     c0, c1 = (np.array(hsv_to_bgr(rng.uniform(0, 360), rng.uniform(0.0, 0.25), rng.uniform(0.2, 0.65)),
                        np.float32) for _ in range(2))
@@ -76,7 +77,8 @@ def gradient_background(rng: np.random.Generator, size=(640, 480)) -> np.ndarray
 
 def cluttered_background(rng: np.random.Generator, size=(640, 480), n_patches: int = 30) -> np.ndarray:
     """A gradient with soft texture, ``n_patches`` rectangles, ellipses and bars in
-    :data:`DECOY_BGR` and skin colours, and a slow illumination falloff."""
+    :data:`DECOY_BGR` and skin colours, and a slow illumination falloff.
+    """
     width, height = _check_size(size)
     image = gradient_background(rng, size).astype(np.float32)
     grid = (max(height // 24, 2), max(width // 24, 2))

@@ -175,7 +175,8 @@ class HandRenderer:
 
     def _normals(self, pc: np.ndarray, dist: np.ndarray) -> np.ndarray:
         """(P, 3) one shading normal per primitive [camera frame]: toward the camera for a
-        sphere, perpendicular to the axis and toward the camera for a cylinder."""
+        sphere, perpendicular to the axis and toward the camera for a cylinder.
+        """
         normals = -pc[self._centre_rows] / dist[:, None]
         if len(self._cyl):
             start = self._centre_rows[self._cyl]

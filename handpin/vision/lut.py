@@ -45,7 +45,8 @@ BINS = 256 // CELL
 class HSVRange:
     """A box in HSV: hue [deg] from ``hue[0]`` to ``hue[1]`` (wrapping through 0
     when ``hue[0] > hue[1]``), saturation and value in [0, 1], and a lowest
-    chroma ``S * V`` = (max - min) / 255, which keeps dim, greyish surfaces out."""
+    chroma ``S * V`` = (max - min) / 255, which keeps dim, greyish surfaces out.
+    """
 
     hue: tuple[float, float]
     sat: tuple[float, float]

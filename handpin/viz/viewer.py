@@ -41,8 +41,8 @@ import numpy as np
 
 from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES, HandModel
-from handpin.viz.process import DRAW_S, DRAWN, DRAWS, FAILED, PoseSlot
 from handpin.viz.camera import ViewCamera
+from handpin.viz.process import DRAW_S, DRAWN, DRAWS, FAILED, PoseSlot
 from handpin.viz.scene import check_camera, ready_js  # noqa: F401 - ready_js: the API for HandViewer.show
 from handpin.viz.server import REPLY_TIMEOUT_S, MeshcatServer, ViewerError, import_meshcat, probe
 
