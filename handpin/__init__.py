@@ -1,13 +1,29 @@
 """handpin: real-time 27-DoF hand pose from two cameras and six colour markers.
 
 The public names are imported lazily, so ``import handpin`` is fast and a
-command that needs only the model does not load OpenCV or meshcat.
+command that needs only the model does not load OpenCV or meshcat. Type
+checkers and IDEs see them through the ``TYPE_CHECKING`` imports below.
 """
 
+from __future__ import annotations
+
 from importlib import import_module
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from handpin.exceptions import HandpinError, InputError
+    from handpin.ik.ccd import CCDConfig, solve_ccd
+    from handpin.ik.dls import DLSConfig, solve_dls
+    from handpin.ik.problem import IKResult
+    from handpin.model import JOINT_LIMITS_DEG, MARKER_NAMES, HandModel, load_hand
+    from handpin.registration import Registration
+    from handpin.tracker import Tracker
+    from handpin.vision.lut import ColorLUT
+    from handpin.vision.stereo import StereoRig
 
 __version__ = "0.1.0"
 
+# public name -> the module that defines it (imported on first use)
 _EXPORTS = {
     "load_hand": "handpin.model",
     "HandModel": "handpin.model",
@@ -15,21 +31,24 @@ _EXPORTS = {
     "JOINT_LIMITS_DEG": "handpin.model",
     "solve_ccd": "handpin.ik.ccd",
     "CCDConfig": "handpin.ik.ccd",
-    "IKResult": "handpin.ik.ccd",
+    "IKResult": "handpin.ik.problem",
     "solve_dls": "handpin.ik.dls",
     "DLSConfig": "handpin.ik.dls",
     "StereoRig": "handpin.vision.stereo",
-    "ColorLUT": "handpin.vision.markers",
+    "ColorLUT": "handpin.vision.lut",
     "Registration": "handpin.registration",
     "Tracker": "handpin.tracker",
     "HandpinError": "handpin.exceptions",
     "InputError": "handpin.exceptions",
 }
 
-__all__ = sorted(_EXPORTS)
+__all__ = [  # the keys of _EXPORTS
+    "CCDConfig", "ColorLUT", "DLSConfig", "HandModel", "HandpinError", "IKResult", "InputError", "JOINT_LIMITS_DEG",
+    "MARKER_NAMES", "Registration", "StereoRig", "Tracker", "load_hand", "solve_ccd", "solve_dls",
+]
 
 
-def __getattr__(name):
+def __getattr__(name: str) -> object:
     module = _EXPORTS.get(name)
     if module is None:
         raise AttributeError(f"module 'handpin' has no attribute {name!r}")
@@ -38,5 +57,5 @@ def __getattr__(name):
     return value
 
 
-def __dir__():
+def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_EXPORTS))

@@ -3,20 +3,25 @@
 from __future__ import annotations
 
 import math
+from typing import TypeGuard
 
 
-def is_real(value) -> bool:
-    """A finite Python ``int`` or ``float`` (a ``bool`` is not a number here; NaN and inf are not finite)."""
+def _real(value: object) -> TypeGuard[int | float]:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return False
     return isinstance(value, int) or math.isfinite(value)
 
 
-def is_positive(value) -> bool:
+def is_real(value: object) -> bool:
+    """A finite Python ``int`` or ``float`` (a ``bool`` is not a number here; NaN and inf are not finite)."""
+    return _real(value)
+
+
+def is_positive(value: object) -> bool:
     """A finite number > 0 (see :func:`is_real`)."""
-    return is_real(value) and value > 0
+    return _real(value) and value > 0
 
 
-def is_nonnegative(value) -> bool:
+def is_nonnegative(value: object) -> bool:
     """A finite number >= 0 (see :func:`is_real`)."""
-    return is_real(value) and value >= 0
+    return _real(value) and value >= 0

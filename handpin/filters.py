@@ -1,34 +1,23 @@
 """Temporal smoothing of the pose stream: the One Euro filter, and a jitter measure.
 
-The One Euro filter (Casiez, Roussel & Vogel, "1 Euro filter: a simple
-speed-based low-pass filter for noisy input in interactive systems", CHI 2012)
-is a first-order low-pass filter whose cutoff rises with the signal's speed:
-at rest a low cutoff removes jitter, in motion a higher cutoff removes lag.
-Per sample ``x``, with ``x_prev`` and ``dt`` the previous sample of that
-channel and the time since it::
-
-    alpha(fc) = 1 / (1 + 1 / (2 pi fc dt))       # first-order low-pass factor
-    dx_hat    = dx_hat + alpha(d_cutoff) * ((x - x_prev) / dt - dx_hat)
-    fc        = min_cutoff + beta * |dx_hat|
-    x_hat     = x_hat + alpha(fc) * (x - x_hat)
-
-The speed is that of the raw signal, as in the authors' reference code, so on
-a ramp of slope s the filter settles to a lag of exactly
-``s / (2 pi (min_cutoff + beta |s|))`` (units of x).
-
-Tuning (the paper's recipe): with ``beta = 0``, lower ``min_cutoff`` until the
-jitter at rest is acceptable; then raise ``beta`` until fast motions no longer
-lag. ``d_cutoff`` rarely needs changing.
+The One Euro filter (Casiez, Roussel & Vogel, CHI 2012) is a first-order
+low-pass whose cutoff rises with the signal's speed: at rest a low cutoff
+removes jitter, in motion a higher one removes lag. Its equations and the
+tuning recipe are in ``docs/tracking.md``.
 """
 
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Literal, overload
 
 import numpy as np
 
 from handpin.checks import is_real
 from handpin.exceptions import InputError
+
+if TYPE_CHECKING:
+    from handpin.types import ArrayLike, BoolArray, FloatArray
 
 
 class OneEuroFilter:
@@ -54,7 +43,7 @@ class OneEuroFilter:
     every channel's first sample after :meth:`reset`.
     """
 
-    def __init__(self, min_cutoff: float = 1.0, beta: float = 0.0, d_cutoff: float = 1.0):
+    def __init__(self, min_cutoff: float = 1.0, beta: float = 0.0, d_cutoff: float = 1.0) -> None:
         for name, value, lowest in (("min_cutoff", min_cutoff, "> 0 Hz"), ("beta", beta, ">= 0"),
                                     ("d_cutoff", d_cutoff, "> 0 Hz")):
             if not is_real(value) or (value < 0 if name == "beta" else value <= 0):
@@ -64,19 +53,19 @@ class OneEuroFilter:
         self.d_cutoff = float(d_cutoff)
         self.reset()
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"OneEuroFilter(min_cutoff={self.min_cutoff}, beta={self.beta}, d_cutoff={self.d_cutoff})"
 
     def reset(self) -> None:
         """Forget the past: the next sample passes through unchanged."""
-        self._shape = None
-        self._x_hat = None  # (n,) filtered value
-        self._x_prev = None  # (n,) last finite raw sample
-        self._dx_hat = None  # (n,) filtered speed [unit/s]
-        self._t_prev = None  # (n,) time of the channel's last finite sample [s], NaN = never
-        self._t_last = None  # time of the last call [s]
+        self._shape: tuple[int, ...] | None = None  # None until the first sample
+        self._x_hat: FloatArray = np.empty(0)  # (n,) filtered value
+        self._x_prev: FloatArray = np.empty(0)  # (n,) last finite raw sample
+        self._dx_hat: FloatArray = np.empty(0)  # (n,) filtered speed [unit/s]
+        self._t_prev: FloatArray = np.empty(0)  # (n,) time of the channel's last finite sample [s], NaN = never
+        self._t_last = -math.inf  # time of the last call [s]
 
-    def filter(self, x, t: float) -> np.ndarray:
+    def filter(self, x: ArrayLike, t: float) -> FloatArray:
         """Filter one sample.
 
         Args:
@@ -86,34 +75,34 @@ class OneEuroFilter:
         Returns:
             The filtered sample, a new float64 array of the same shape.
         """
-        x = np.asarray(x, dtype=np.float64)
+        sample = np.asarray(x, dtype=np.float64)
         t = float(t)
         if not math.isfinite(t):
             raise InputError(f"OneEuroFilter timestamp must be finite seconds, got {t!r}")
         if self._shape is None:
-            self._shape = x.shape
-            n = x.size
+            self._shape = sample.shape
+            n = sample.size
             self._x_hat = np.full(n, np.nan)
             self._x_prev = np.full(n, np.nan)
             self._dx_hat = np.zeros(n)
             self._t_prev = np.full(n, np.nan)
-        elif x.shape != self._shape:
-            raise InputError(f"OneEuroFilter was started on shape {self._shape}, got a sample of shape {x.shape}")
+        elif sample.shape != self._shape:
+            raise InputError(f"OneEuroFilter was started on shape {self._shape}, got a sample of shape {sample.shape}")
         elif not t > self._t_last:
             raise InputError(f"OneEuroFilter timestamps must increase: got t={t!r} s after t={self._t_last!r} s")
         self._t_last = t
 
-        x = x.reshape(-1)
-        valid = np.isfinite(x)
+        flat = sample.reshape(-1)
+        valid = np.isfinite(flat)
         first = valid & np.isnan(self._t_prev)
         update = valid & ~first
         if update.all():  # the usual case: no gap, no new channel
-            self._step(x, t, slice(None))
+            self._step(flat, t, slice(None))
         elif update.any():
-            self._step(x[update], t, update)
+            self._step(flat[update], t, update)
         if first.any():
-            self._x_hat[first] = x[first]
-            self._x_prev[first] = x[first]
+            self._x_hat[first] = flat[first]
+            self._x_prev[first] = flat[first]
             self._dx_hat[first] = 0.0
             self._t_prev[first] = t
         out = self._x_hat.copy()
@@ -122,7 +111,7 @@ class OneEuroFilter:
 
     __call__ = filter
 
-    def _step(self, x, t, index) -> None:
+    def _step(self, x: FloatArray, t: float, index: slice | BoolArray) -> None:
         """One filter step for the channels ``index`` (their finite samples ``x``)."""
         dt = t - self._t_prev[index]
         x_hat = self._x_hat[index]
@@ -135,12 +124,20 @@ class OneEuroFilter:
         self._t_prev[index] = t
 
 
-def _alpha(cutoff, dt):
+def _alpha(cutoff: float | FloatArray, dt: FloatArray) -> FloatArray:
     """Smoothing factor of a first-order low-pass with ``cutoff`` [Hz] over ``dt`` [s]."""
     return 1.0 / (1.0 + 1.0 / (2.0 * math.pi * cutoff * dt))
 
 
-def jitter_rms_deg(q_series, per_joint: bool = False):
+@overload
+def jitter_rms_deg(q_series: ArrayLike, per_joint: Literal[False] = False) -> float: ...
+
+
+@overload
+def jitter_rms_deg(q_series: ArrayLike, per_joint: Literal[True]) -> FloatArray: ...
+
+
+def jitter_rms_deg(q_series: ArrayLike, per_joint: bool = False) -> float | FloatArray:
     """RMS deviation of each joint angle from its mean over a window, in degrees.
 
     Meant for a window in which the hand rests: what is left is jitter.

@@ -10,10 +10,14 @@ recent ones; once the window is full and still (every marker within
 from __future__ import annotations
 
 from collections import deque
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from handpin.exceptions import InputError
+
+if TYPE_CHECKING:
+    from handpin.types import FloatArray
 
 
 class NeutralHold:
@@ -24,21 +28,21 @@ class NeutralHold:
         max_spread: largest distance of a marker from its window median [m].
     """
 
-    def __init__(self, frames: int = 20, max_spread: float = 0.004):
+    def __init__(self, frames: int = 20, max_spread: float = 0.004) -> None:
         if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 1:
             raise InputError(f"registration hold must be an integer number of frames >= 1, got {frames!r}")
         if not max_spread > 0:
             raise InputError(f"max_spread must be a positive distance in metres, got {max_spread!r}")
         self.frames = int(frames)
         self.max_spread = float(max_spread)
-        self._window: deque[np.ndarray] = deque(maxlen=self.frames)
+        self._window: deque[FloatArray] = deque(maxlen=self.frames)
 
     @property
     def collected(self) -> int:
         """Frames in the current window."""
         return len(self._window)
 
-    def add(self, points_cam: np.ndarray) -> bool:
+    def add(self, points_cam: FloatArray) -> bool:
         """Add one frame's (6, 3) camera-frame markers; True once the hold is complete.
 
         A frame with a missing marker restarts the window (the hold must be unbroken);
@@ -57,9 +61,10 @@ class NeutralHold:
             return False
         return True
 
-    def samples(self) -> np.ndarray:
+    def samples(self) -> FloatArray:
         """(F, 6, 3) the frames of the hold [m, camera frame]."""
         return np.stack(self._window) if self._window else np.zeros((0, 6, 3))
 
     def reset(self) -> None:
+        """Forget the frames collected so far."""
         self._window.clear()

@@ -10,12 +10,19 @@ the elbow, see the xacro's header).
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable, Hashable, Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 import pinocchio as pin
 
 from handpin.exceptions import ModelError
+
+if TYPE_CHECKING:
+    from handpin.types import ArrayLike, FloatArray, IntArray
+
+T = TypeVar("T")
 
 XACRO_PATH = Path(__file__).resolve().parent / "models" / "hand.urdf.xacro"
 
@@ -69,14 +76,15 @@ SIDES = ("right", "left")
 HAND_LENGTH_RANGE = (0.05, 0.40)  # [m] plausible adult and child hands, with margin
 
 
-def _as_float(value):
+def _as_float(value: Any) -> Any:
     """Numbers (Python or numpy, not bool) as float, so they hash alike in the cache; others as given."""
     if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
         return float(value)
     return value
 
 
-def _check_args(hand_length, side, forearm_length, marker_offset):
+def _check_args(hand_length: object, side: object, forearm_length: object, marker_offset: object) -> None:
+    """Raise a :class:`ModelError` naming the first argument of :func:`load_hand` that is out of range."""
     lo, hi = HAND_LENGTH_RANGE
     if not isinstance(hand_length, (int, float)) or not lo <= hand_length <= hi:
         hint = " (did you give millimetres?)" if isinstance(hand_length, (int, float)) and hand_length > hi else ""
@@ -84,7 +92,8 @@ def _check_args(hand_length, side, forearm_length, marker_offset):
     if side not in SIDES:
         raise ModelError(f"side must be one of {SIDES}, got {side!r}")
     if forearm_length is not None and (not isinstance(forearm_length, (int, float)) or not 0 < forearm_length <= 1.0):
-        raise ModelError(f"forearm_length must be None (1.3 x hand_length) or in metres in (0, 1], got {forearm_length!r}")
+        raise ModelError(f"forearm_length must be None (1.3 x hand_length) or in metres in (0, 1], "
+                         f"got {forearm_length!r}")
     if not isinstance(marker_offset, (int, float)) or not 0 <= marker_offset <= 0.05:
         raise ModelError(f"marker_offset must be in metres in [0, 0.05], got {marker_offset!r}")
 
@@ -94,7 +103,7 @@ def render_urdf(hand_length: float = 0.20, side: str = "right", forearm_length: 
                 marker_offset: float = 0.005) -> str:
     """The URDF text of the hand for these arguments (cached per argument set)."""
     _check_args(hand_length, side, forearm_length, marker_offset)
-    import xacro  # the one place that needs it; ~0.3 s to import and render
+    import xacro  # the one place that needs it, and slow to import
 
     mappings = {
         "hand_length": repr(float(hand_length)),
@@ -119,10 +128,13 @@ class HandModel:
         keypoint_names, keypoint_frame_ids: the 21 keypoints of :data:`KEYPOINT_FRAMES`.
         lower, upper: (27,) joint limits [rad]; q_index: joint name -> index in q.
         urdf_xml: the URDF text the model was built from.
+
+    Objects derived from the model (IK schedules, prior terms, a renderer) are kept by
+    :meth:`memo`, so they live exactly as long as the hand.
     """
 
     def __init__(self, urdf_xml: str, hand_length: float, side: str,
-                 forearm_length: float | None = None, marker_offset: float = 0.005):
+                 forearm_length: float | None = None, marker_offset: float = 0.005) -> None:
         self.urdf_xml = urdf_xml
         self.hand_length = float(hand_length)
         self.side = side
@@ -142,10 +154,25 @@ class HandModel:
         self.marker_frame_ids = np.array([self.frame_id(f"{m}_marker") for m in MARKER_NAMES])
         self.keypoint_names = KEYPOINT_NAMES
         self.keypoint_frame_ids = np.array([self.frame_id(k) for k in KEYPOINT_NAMES])
+        self._memo: dict[Hashable, Any] = {}
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"HandModel(hand_length={self.hand_length}, side={self.side!r}, "
                 f"forearm_length={self.forearm_length:.3f}, nq={self.nq})")
+
+    def memo(self, key: Hashable, build: Callable[[], T]) -> T:
+        """The object stored under ``key``, made by ``build()`` on the first call and kept with this hand.
+
+        The one cache of everything derived from a hand: the store is this instance's
+        own, so nothing outlives the hand and nothing grows at module level. Keys are
+        tuples (or strings) led by the using module's name, e.g. ``("ik.plan", ...)``;
+        what is stored must not change afterwards.
+        """
+        try:
+            return self._memo[key]
+        except KeyError:
+            value = self._memo[key] = build()
+            return value
 
     # -- names and frames --------------------------------------------------------
 
@@ -163,13 +190,13 @@ class HandModel:
                              f"(see HandModel.frame_names)")
         return self.model.getFrameId(frame)
 
-    def frame_ids(self, names) -> np.ndarray:
+    def frame_ids(self, names: Iterable[str]) -> IntArray:
         """Frame ids for a sequence of keypoint or frame names."""
         if isinstance(names, str):
             raise ModelError(f"frames must be a sequence of names, got the string {names!r}")
         return np.array([self.frame_id(n) for n in names], dtype=int)
 
-    def joint_indices(self, names) -> np.ndarray:
+    def joint_indices(self, names: Iterable[str]) -> IntArray:
         """Indices into q of the given joint names."""
         try:
             return np.array([self.q_index[n] for n in names], dtype=int)
@@ -178,11 +205,11 @@ class HandModel:
 
     # -- configurations ----------------------------------------------------------
 
-    def neutral(self) -> np.ndarray:
+    def neutral(self) -> FloatArray:
         """Q = 0: the flat, open hand with the forearm along +x (the registration pose)."""
         return np.zeros(self.nq)
 
-    def check_q(self, q) -> np.ndarray:
+    def check_q(self, q: ArrayLike) -> FloatArray:
         """``q`` as a finite (27,) float array, or a ModelError saying what is wrong."""
         arr = np.asarray(q, dtype=float)
         if arr.shape != (self.nq,):
@@ -191,40 +218,40 @@ class HandModel:
             raise ModelError("q must be finite, got NaN or inf")
         return arr
 
-    def clip(self, q) -> np.ndarray:
+    def clip(self, q: ArrayLike) -> FloatArray:
         """``q`` clipped into the joint limits."""
         return np.clip(q, self.lower, self.upper)
 
-    def random_q(self, rng: np.random.Generator, scale: float = 1.0) -> np.ndarray:
+    def random_q(self, rng: np.random.Generator, scale: float = 1.0) -> FloatArray:
         """A uniform random q within the limits (``scale`` < 1 shrinks toward q = 0 where 0 is inside)."""
         q = rng.uniform(self.lower, self.upper)
         return self.clip(scale * q)
 
     # -- forward kinematics ------------------------------------------------------
 
-    def forward(self, q) -> pin.Data:
+    def forward(self, q: ArrayLike) -> pin.Data:
         """Run Pinocchio FK and frame placements at ``q`` into ``self.data``."""
         pin.framesForwardKinematics(self.model, self.data, self.check_q(q))
         return self.data
 
-    def frame_positions(self, q, frame_ids) -> np.ndarray:
+    def frame_positions(self, q: ArrayLike, frame_ids: Iterable[int]) -> FloatArray:
         """(K, 3) positions of the given frames at ``q`` [m, model frame]."""
         data = self.forward(q)
         return np.array([data.oMf[int(i)].translation for i in frame_ids])
 
-    def marker_positions(self, q) -> np.ndarray:
+    def marker_positions(self, q: ArrayLike) -> FloatArray:
         """(6, 3) marker centres at ``q`` in ``MARKER_NAMES`` order [m, model frame]."""
         return self.frame_positions(q, self.marker_frame_ids)
 
-    def keypoint_positions(self, q) -> np.ndarray:
+    def keypoint_positions(self, q: ArrayLike) -> FloatArray:
         """(21, 3) keypoints at ``q`` in ``KEYPOINT_NAMES`` order [m, model frame]."""
         return self.frame_positions(q, self.keypoint_frame_ids)
 
-    def keypoints(self, q) -> dict[str, np.ndarray]:
+    def keypoints(self, q: ArrayLike) -> dict[str, FloatArray]:
         """Keypoint name -> (3,) position at ``q`` [m, model frame]."""
-        return dict(zip(self.keypoint_names, self.keypoint_positions(q)))
+        return dict(zip(self.keypoint_names, self.keypoint_positions(q), strict=True))
 
-    def frame_placement(self, q, name: str) -> pin.SE3:
+    def frame_placement(self, q: ArrayLike, name: str) -> pin.SE3:
         """The placement ``oMf`` of a keypoint or frame at ``q``."""
         return self.forward(q).oMf[self.frame_id(name)].copy()
 
@@ -251,7 +278,8 @@ def load_hand(hand_length: float = 0.20, side: str = "right", forearm_length: fl
         forearm_length: elbow to wrist centre [m]; None = 1.3 x hand_length.
         marker_offset: skin surface to marker centre [m].
 
-    The URDF rendering is cached per argument set, so loading again is fast.
+    The URDF text is cached per argument set (:func:`render_urdf`, at most 32 sets), so
+    loading again is fast; the :class:`HandModel` itself is new each call and not kept.
     """
     hand_length, forearm_length, marker_offset = map(_as_float, (hand_length, forearm_length, marker_offset))
     urdf = render_urdf(hand_length, side, forearm_length, marker_offset)

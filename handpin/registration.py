@@ -1,27 +1,10 @@
-"""Camera frame -> model frame: the similarity of the paper's section 3.3.
+"""Camera frame -> model frame: the similarity ``mMc`` of the paper's section 3.3.
 
-The triangulated markers are in the left-camera frame; the IK wants them in
-the hand model's frame (``base``, origin at the elbow). The map between the
-two is a similarity, named Pinocchio-style ``mMc`` (the camera frame's
-placement in the model frame, plus a scale)::
-
-    p_model = s * R @ p_cam + t
-
-It is found once, from frames where the user holds the neutral pose (q = 0:
-forearm and hand flat, fingers straight and together as in the model), by
-matching the six measured markers to the model's markers at q = 0 with
-Umeyama's closed-form least squares.
-
-Two ways to deal with a user whose hand is not the model's size:
-
-* :func:`estimate_registration` with ``with_scale=True`` (the paper's way):
-  the scale ``s`` shrinks or stretches the measurements to the model.
-  Simple, but every distance the IK sees is then off by ``s`` (the forearm
-  swing too), and errors are no longer in true millimetres.
-* :func:`fit_hand_length` (recommended): the cameras are metric, so keep
-  ``s = 1`` and instead choose the model's ``hand_length`` that fits the
-  user's markers best. The model then has the user's size and the residuals
-  are real millimetres. Use the returned ``hand_length`` for the tracker.
+``p_model = s * R @ p_cam + t``, fitted once (Umeyama's closed form) to the
+six markers of a neutral-pose hold against the model's markers at q = 0.
+:func:`estimate_registration` fits the scale too (the paper);
+:func:`fit_hand_length` keeps ``s = 1`` and fits the model's size instead
+(recommended: residuals stay in true millimetres). See ``docs/tracking.md``.
 """
 
 from __future__ import annotations
@@ -29,24 +12,28 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
 from handpin.exceptions import CalibrationError, InputError
 from handpin.io.opencv_yaml import YamlReader, write_yaml
 
+if TYPE_CHECKING:
+    from handpin.model import HandModel
+    from handpin.types import ArrayLike, FloatArray, PathLike
+
 HAND_LENGTH_BOUNDS = (0.14, 0.26)  # [m] search range of fit_hand_length, adult hands with margin
 _MIN_SPREAD = 1e-4  # second / first singular value of centred points below this = collinear
 
 
 # ---------------------------------------------------------------- Umeyama
-def umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool = True) -> tuple[float, np.ndarray, np.ndarray]:
+def umeyama(src: ArrayLike, dst: ArrayLike, with_scale: bool = True) -> tuple[float, FloatArray, FloatArray]:
     """Least-squares similarity with ``dst ≈ s * R @ src + t`` (Umeyama 1991).
 
     Args:
-        src, dst: (N, 3) corresponding points (m); a row that is NaN in
-            either array is ignored.
+        src: (N, 3) points (m); a row that is NaN in either array is ignored.
+        dst: (N, 3) the corresponding points (m).
         with_scale: estimate ``s``; otherwise ``s = 1`` (a rigid fit).
 
     Returns:
@@ -56,18 +43,18 @@ def umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool = True) -> tuple[
     Raises:
         InputError: fewer than 3 usable rows, or collinear points.
     """
-    src = _points3(src, "src")
-    dst = _points3(dst, "dst")
-    if len(src) != len(dst):
-        raise InputError(f"src and dst must have the same number of rows, got {len(src)} and {len(dst)}")
-    ok = np.isfinite(src).all(axis=1) & np.isfinite(dst).all(axis=1)
+    p_src = _points3(src, "src")
+    p_dst = _points3(dst, "dst")
+    if len(p_src) != len(p_dst):
+        raise InputError(f"src and dst must have the same number of rows, got {len(p_src)} and {len(p_dst)}")
+    ok = np.all(np.isfinite(p_src), axis=1) & np.all(np.isfinite(p_dst), axis=1)
     if ok.sum() < 3:
         raise InputError(f"a similarity needs at least 3 points finite in both src and dst, got {int(ok.sum())}")
-    src, dst = src[ok], dst[ok]
-    mean_src, mean_dst = src.mean(axis=0), dst.mean(axis=0)
-    a, b = src - mean_src, dst - mean_dst
-    for name, centred in (("src", a), ("dst", b)):
-        spread = np.linalg.svd(centred, compute_uv=False)
+    p_src, p_dst = p_src[ok], p_dst[ok]
+    mean_src, mean_dst = p_src.mean(axis=0), p_dst.mean(axis=0)
+    a, b = p_src - mean_src, p_dst - mean_dst
+    for name, centered in (("src", a), ("dst", b)):
+        spread = np.linalg.svd(centered, compute_uv=False)
         if not spread[1] > _MIN_SPREAD * spread[0]:
             raise InputError(f"the {name} points are collinear (or coincide); a rotation needs 3 non-collinear points")
     U, S, Vt = np.linalg.svd(b.T @ a / len(a))
@@ -94,13 +81,13 @@ class Registration:
     """
 
     scale: float
-    rotation: np.ndarray
-    translation: np.ndarray
+    rotation: FloatArray
+    translation: FloatArray
     hand_length: float | None = None
     side: str | None = None
-    _sR: np.ndarray = field(init=False, repr=False)
+    _sR: FloatArray = field(init=False, repr=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         try:
             scale = float(self.scale)
         except (TypeError, ValueError):
@@ -127,40 +114,40 @@ class Registration:
         object.__setattr__(self, "_sR", scale * R)
 
     @classmethod
-    def identity(cls) -> "Registration":
+    def identity(cls) -> Registration:
         """The model frame is the camera frame."""
         return cls(1.0, np.eye(3), np.zeros(3))
 
     @property
-    def matrix(self) -> np.ndarray:
+    def matrix(self) -> FloatArray:
         """(4, 4) homogeneous ``mMc``, the scale in the upper-left block."""
         M = np.eye(4)
         M[:3, :3] = self._sR
         M[:3, 3] = self.translation
         return M
 
-    def apply(self, points_cam: np.ndarray) -> np.ndarray:
+    def apply(self, points_cam: ArrayLike) -> FloatArray:
         """(N, 3) left-camera points (m) -> (N, 3) model-frame points (m); NaN rows stay NaN."""
         return _points3(points_cam, "points_cam") @ self._sR.T + self.translation
 
-    def inverse_apply(self, points_model: np.ndarray) -> np.ndarray:
+    def inverse_apply(self, points_model: ArrayLike) -> FloatArray:
         """(N, 3) model-frame points (m) -> (N, 3) left-camera points (m), i.e. ``cMm``."""
         return (_points3(points_model, "points_model") - self.translation) @ self.rotation / self.scale
 
     # ------------------------------------------------------------ files
-    def save(self, path: str | Path) -> None:
+    def save(self, path: PathLike) -> None:
         """Write as OpenCV FileStorage YAML: ``scale``, ``R`` (3x3), ``t`` (3x1, m)[, ``hand_length``, ``side``]."""
-        nodes = {"scale": self.scale, "R": self.rotation, "t": self.translation.reshape(3, 1)}
+        nodes: dict[str, object] = {"scale": self.scale, "R": self.rotation, "t": self.translation.reshape(3, 1)}
         if self.hand_length is not None:
             nodes["hand_length"] = self.hand_length
         if self.side is not None:
             nodes["side"] = self.side
-        write_yaml(path, nodes, "registration")
+        write_yaml(Path(path), nodes, "registration")
 
     @classmethod
-    def load(cls, path: str | Path) -> "Registration":
+    def load(cls, path: PathLike) -> Registration:
         """Read a file written by :meth:`save`; :class:`CalibrationError` if malformed."""
-        with YamlReader(path, "registration") as y:
+        with YamlReader(Path(path), "registration") as y:
             scale = y.real("scale", "a positive number")
             R = y.matrix("R", ((3, 3),), "a 3x3 rotation matrix")
             t = y.matrix("t", ((3, 1), (1, 3)), "a 3x1 matrix in metres")
@@ -187,12 +174,12 @@ class RegistrationFit:
     """
 
     registration: Registration
-    marker_residual_mm: np.ndarray
+    marker_residual_mm: FloatArray
     rms_mm: float
     hand_length: float
 
 
-def neutral_markers(samples_cam: np.ndarray, n_markers: int = 6) -> np.ndarray:
+def neutral_markers(samples_cam: ArrayLike, n_markers: int = 6) -> FloatArray:
     """(F, M, 3) or (M, 3) camera-frame samples (m) -> (M, 3) per-marker median, NaNs ignored.
 
     A marker never seen gives a NaN row.
@@ -203,7 +190,7 @@ def neutral_markers(samples_cam: np.ndarray, n_markers: int = 6) -> np.ndarray:
     if samples.ndim != 3 or samples.shape[1:] != (n_markers, 3) or len(samples) == 0:
         raise InputError(f"samples_cam must be (F, {n_markers}, 3) metres (frames, markers, xyz), "
                          f"got {np.shape(samples_cam)}")
-    seen = np.isfinite(samples).all(axis=2)
+    seen = np.all(np.isfinite(samples), axis=2)
     out = np.full((n_markers, 3), np.nan)
     for k in range(n_markers):
         if seen[:, k].any():
@@ -211,7 +198,7 @@ def neutral_markers(samples_cam: np.ndarray, n_markers: int = 6) -> np.ndarray:
     return out
 
 
-def estimate_registration(hand, samples_cam: np.ndarray, with_scale: bool = True) -> RegistrationFit:
+def estimate_registration(hand: HandModel, samples_cam: ArrayLike, with_scale: bool = True) -> RegistrationFit:
     """Fit ``mMc`` so the neutral-pose samples land on the model's markers at q = 0.
 
     Args:
@@ -237,9 +224,9 @@ def estimate_registration(hand, samples_cam: np.ndarray, with_scale: bool = True
     return RegistrationFit(registration, residual_mm, rms_mm, hand.hand_length)
 
 
-def fit_hand_length(samples_cam: np.ndarray, side: str = "right", *,
+def fit_hand_length(samples_cam: ArrayLike, side: str = "right", *,
                     bounds: tuple[float, float] = HAND_LENGTH_BOUNDS, tolerance: float = 2.5e-4,
-                    load: Callable | None = None, **model_options) -> RegistrationFit:
+                    load: Callable[..., HandModel] | None = None, **model_options: Any) -> RegistrationFit:
     """The model hand length, and its rigid registration, that best fit the user's markers.
 
     A golden-section search over ``hand_length`` in ``bounds`` (m) of the
@@ -259,12 +246,15 @@ def fit_hand_length(samples_cam: np.ndarray, side: str = "right", *,
     if not tolerance > 0:
         raise InputError(f"tolerance must be a positive length in metres, got {tolerance!r}")
     if load is None:
-        from handpin.model import load_hand as load
+        from handpin.model import load_hand
+
+        load = load_hand
     neutral = neutral_markers(samples_cam)
     fits: dict[float, RegistrationFit] = {}
 
     def rms(length: float) -> float:
         if length not in fits:
+            assert load is not None
             fits[length] = estimate_registration(load(hand_length=length, side=side, **model_options),
                                                  neutral, with_scale=False)
         return fits[length].rms_mm
@@ -295,7 +285,7 @@ def _golden_section(f: Callable[[float], float], lo: float, hi: float, tolerance
     return c if fc <= fd else d
 
 
-def _points3(points, name: str) -> np.ndarray:
+def _points3(points: ArrayLike, name: str) -> FloatArray:
     array = np.asarray(points, dtype=np.float64)
     if array.ndim != 2 or array.shape[1] != 3:
         raise InputError(f"{name} must be (N, 3) metres, got {tuple(array.shape)}")

@@ -1,24 +1,17 @@
 """The per-frame pipeline: stereo images in, joint angles out.
 
-:class:`Tracker` composes the steps of DESIGN.md's data flow and owns the only
-per-frame state (detector windows, occlusion history, the registration hold,
-the previous q, the output filter). It does no I/O: the command line (or any
-program) feeds it :class:`~handpin.io.capture.StereoFrame` objects and sends the
-:class:`~handpin.io.frame.FrameRecord` it returns wherever it wants.
-
-Per frame: detect the six markers in both images (colour LUT, blob centroids)
--> fill short occlusions per camera -> undistort and triangulate, rejecting
-pairs that break the epipolar constraint -> map into the model frame with the
-registration -> CCD IK warm-started from the previous frame -> optional One
-Euro filter. Until a registration exists, the tracker waits for the user to
-hold the neutral pose and estimates it from that hold (paper 3.3).
+:class:`Tracker` composes the steps of the data flow (detect, fill occlusions,
+triangulate, register, CCD IK, smooth) and owns the only per-frame state. It
+does no I/O: a program feeds it :class:`~handpin.io.capture.StereoFrame` objects
+and sends each :class:`~handpin.io.frame.FrameRecord` wherever it wants. The
+steps are described in ``docs/tracking.md``.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
-from typing import Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
@@ -27,10 +20,18 @@ from handpin.filters import OneEuroFilter
 from handpin.hold import NeutralHold
 from handpin.ik.ccd import CCDConfig, solve_ccd
 from handpin.io.frame import FrameRecord
-from handpin.registration import Registration, estimate_registration
-from handpin.vision.markers import REFRESH_EVERY, ColorLUT, MarkerDetector, find_markers
+from handpin.registration import Registration, RegistrationFit, estimate_registration
+from handpin.vision.blobs import find_markers
+from handpin.vision.lut import ColorLUT
+from handpin.vision.markers import REFRESH_EVERY, MarkerDetector
 from handpin.vision.occlusion import OcclusionFilter, OcclusionPolicy
 from handpin.vision.partial import PartialMarkers
+
+if TYPE_CHECKING:
+    from handpin.io.capture import StereoFrame
+    from handpin.model import HandModel
+    from handpin.types import BoolArray, FloatArray, Image
+    from handpin.vision.stereo import StereoRig
 
 STAGES = ("detect", "triangulate", "register", "ik", "filter", "total")
 
@@ -78,14 +79,14 @@ class TrackerConfig:
     ik: CCDConfig | None = None
     smoothing: SmoothingConfig | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not (self.max_reprojection_px > 0 and self.max_epipolar_px > 0):
             raise InputError("max_reprojection_px and max_epipolar_px must be positive pixels, got "
                              f"{self.max_reprojection_px!r} and {self.max_epipolar_px!r}")
         OcclusionFilter(self.occlusion, self.max_gap)  # validates both
 
     @classmethod
-    def paper(cls, **overrides) -> "TrackerConfig":
+    def paper(cls, **overrides: Any) -> TrackerConfig:
         """Fujiki et al. 2004: full-table lookup, previous centroid on occlusion, plain CCD."""
         base = cls(fast_detection=False, partial_markers=False, occlusion=OcclusionPolicy.PREVIOUS.value, max_gap=None,
                    ik=CCDConfig.paper(), smoothing=None)
@@ -96,15 +97,15 @@ class TrackerConfig:
 class FrameStats:
     """What the last frame did, for status lines and tests (not part of the output format)."""
 
-    seen_left: np.ndarray = field(default_factory=lambda: np.zeros(6, bool))
-    seen_right: np.ndarray = field(default_factory=lambda: np.zeros(6, bool))
-    triangulated: np.ndarray = field(default_factory=lambda: np.zeros(6, bool))
-    rejected: np.ndarray = field(default_factory=lambda: np.zeros(6, bool))
+    seen_left: BoolArray = field(default_factory=lambda: np.zeros(6, bool))
+    seen_right: BoolArray = field(default_factory=lambda: np.zeros(6, bool))
+    triangulated: BoolArray = field(default_factory=lambda: np.zeros(6, bool))
+    rejected: BoolArray = field(default_factory=lambda: np.zeros(6, bool))
     iterations: int = 0
     converged: bool = False
 
 
-def _check_registration_fits(registration: Registration | None, hand) -> None:
+def _check_registration_fits(registration: Registration | None, hand: HandModel) -> None:
     """A registration fitted to another model (side, hand length) would map the markers wrongly."""
     if registration is None:
         return
@@ -122,23 +123,23 @@ class Tracker:
     Args:
         hand: the :class:`~handpin.model.HandModel` to fit.
         rig: the calibrated :class:`~handpin.vision.stereo.StereoRig`.
-        lut: the marker :class:`~handpin.vision.markers.ColorLUT`.
+        lut: the marker :class:`~handpin.vision.lut.ColorLUT`.
         registration: camera -> model transform; None = estimate it from the
             neutral-pose hold at the start.
         config: :class:`TrackerConfig`.
         log: called with a one-line message on events (registration waiting / done).
     """
 
-    def __init__(self, hand, rig, lut: ColorLUT, registration: Registration | None = None,
-                 config: TrackerConfig | None = None, log: Callable[[str], None] | None = None):
+    def __init__(self, hand: HandModel, rig: StereoRig, lut: ColorLUT, registration: Registration | None = None,
+                 config: TrackerConfig | None = None, log: Callable[[str], None] | None = None) -> None:
         _check_registration_fits(registration, hand)
         self.hand = hand
         self.rig = rig
         self.lut = lut
         self.config = config or TrackerConfig()
-        self.log = log or (lambda message: None)
+        self.log: Callable[[str], None] = log or (lambda message: None)
         self.registration = registration
-        self.registration_fit = None
+        self.registration_fit: RegistrationFit | None = None
         self.stats = FrameStats()
         cfg = self.config
         self._ik_config = cfg.ik or CCDConfig()
@@ -155,10 +156,11 @@ class Tracker:
 
     @property
     def registered(self) -> bool:
+        """A registration exists (given, or estimated from the neutral-pose hold)."""
         return self.registration is not None
 
     @property
-    def q(self) -> np.ndarray:
+    def q(self) -> FloatArray:
         """The last IK solution (unfiltered), the warm start of the next frame."""
         return self._q.copy()
 
@@ -174,25 +176,26 @@ class Tracker:
             self._filter.reset()
         self._q = self.hand.neutral()
 
-    def detect(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def detect(self, left: Image, right: Image) -> tuple[FloatArray, FloatArray]:
         """(6, 2) centroids [px] in each image, before occlusion filling."""
         self.rig.check_image_size(left, "left")
         self.rig.check_image_size(right, "right")
         if self._detectors is None:  # the paper: the full table looked up at every pixel
             detections = [find_markers(self.lut.label_reference(image)) for image in (left, right)]
         else:
-            detections = [d.detect_full(image) for d, image in zip(self._detectors, (left, right))]
+            detections = [d.detect_full(image) for d, image in zip(self._detectors, (left, right), strict=True)]
         if self._partial is None:
             return detections[0].centroids, detections[1].centroids
-        return tuple(p.apply(image, det) for p, image, det in zip(self._partial, (left, right), detections))
+        return self._partial[0].apply(left, detections[0]), self._partial[1].apply(right, detections[1])
 
-    def step(self, frame) -> FrameRecord:
+    def step(self, frame: StereoFrame) -> FrameRecord:
         """Process one :class:`~handpin.io.capture.StereoFrame`."""
         cfg = self.config
         t0 = time.perf_counter()
         uv_l, uv_r = self.detect(frame.left, frame.right)
-        self.stats.seen_left = np.isfinite(uv_l).all(axis=1)
-        self.stats.seen_right = np.isfinite(uv_r).all(axis=1)
+        # numpy's stubs type .all(axis=...) as "bool or array"; np.all(...) would be typed, and slower
+        self.stats.seen_left = np.isfinite(uv_l).all(axis=1)  # type: ignore[assignment]
+        self.stats.seen_right = np.isfinite(uv_r).all(axis=1)  # type: ignore[assignment]
         uv_l = self._occlusion[0].update(uv_l)
         uv_r = self._occlusion[1].update(uv_r)
         t1 = time.perf_counter()
@@ -205,11 +208,12 @@ class Tracker:
         self.stats.rejected = both & ~tri.valid
         t2 = time.perf_counter()
 
-        if not self.registered:
+        if self.registration is None:
             self._register_from_hold(points_cam)
         t3 = time.perf_counter()
-        if self.registered:
-            targets = self.registration.apply(points_cam)
+        registration = self.registration
+        if registration is not None:
+            targets = registration.apply(points_cam)
             result = solve_ccd(self.hand, targets, q0=self._q, config=self._ik_config)
             self._q = result.q
             errors = result.marker_error
@@ -219,7 +223,7 @@ class Tracker:
             targets, errors = np.full((n, 3), np.nan), np.full(n, np.nan)
             self.stats.iterations, self.stats.converged = 0, False
         t4 = time.perf_counter()
-        q_out = self._q if self._filter is None or not self.registered else self._filter(self._q, frame.t)
+        q_out = self._q if self._filter is None or registration is None else self._filter(self._q, frame.t)
         t5 = time.perf_counter()
 
         ms = {"detect": (t1 - t0) * 1e3, "triangulate": (t2 - t1) * 1e3, "register": (t3 - t2) * 1e3,
@@ -228,7 +232,7 @@ class Tracker:
                            markers=targets, marker_error=errors, ms=ms, marker_names=self.hand.marker_names,
                            seen=self.stats.triangulated.copy())
 
-    def _register_from_hold(self, points_cam: np.ndarray) -> None:
+    def _register_from_hold(self, points_cam: FloatArray) -> None:
         if not self._announced:
             self.log("registering: hold the hand still in the neutral pose (flat, fingers straight, "
                      "forearm on the table) with all six markers in view")

@@ -71,14 +71,14 @@ def board_outline(board: Chessboard) -> np.ndarray:
 def random_board_poses(rig: StereoRig, board: Chessboard, count: int, seed: int = 0, margin: float = 15.0):
     """``count`` board poses (rvec, tvec) in the left frame, fully visible in both images."""
     rng = np.random.default_rng(seed)
-    centre = np.array([(board.cols - 1) / 2, (board.rows - 1) / 2, 0.0]) * board.square
+    center = np.array([(board.cols - 1) / 2, (board.rows - 1) / 2, 0.0]) * board.square
     outline = board_outline(board)
     poses = []
     while len(poses) < count:
         angles = np.radians([rng.uniform(-35, 35), rng.uniform(-35, 35), rng.uniform(-20, 20)])
         R, _ = cv2.Rodrigues(angles)
         position = np.array([rng.uniform(-0.05, 0.1), rng.uniform(-0.06, 0.06), rng.uniform(0.45, 0.8)])
-        t = position - R @ centre
+        t = position - R @ center
         corners_left = outline @ R.T + t
         uv_l, uv_r = rig.project(corners_left)
         w, h = rig.image_size

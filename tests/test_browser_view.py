@@ -19,6 +19,7 @@ from handpin.viz.server import server_pids
 from handpin.viz.viewer import HandViewer
 
 pytestmark = [
+    pytest.mark.slow,  # every test starts a browser, and most a viewer
     pytest.mark.skipif(find_chromium() is None, reason=f"no Chromium: {INSTALL_HINT}"),
     pytest.mark.filterwarnings("ignore:zmq.eventloop.ioloop is deprecated:DeprecationWarning"),
 ]

@@ -14,7 +14,7 @@ from handpin.vision.lut import MARKER_NAMES, ColorLUT
 PAINTS = [images.hsv_to_bgr(h, s, v) for h, s, v in
           ((40, 0.08, 0.90), (275, 0.65, 0.75), (22, 0.90, 0.95), (80, 0.80, 0.70), (330, 0.70, 0.85),
            (150, 0.75, 0.55))]
-CENTRES = np.array([(100.5, 80.0), (200.0, 80.25), (300.0, 80.0), (100.0, 180.0), (200.25, 180.5), (300.0, 180.0)])
+CENTERS = np.array([(100.5, 80.0), (200.0, 80.25), (300.0, 80.0), (100.0, 180.0), (200.25, 180.5), (300.0, 180.0)])
 
 
 @pytest.fixture
@@ -25,7 +25,7 @@ def shots(tmp_path):
     for i, shift in enumerate(((0.0, 0.0), (20.0, 10.0))):
         image = images.gradient_background(rng, (400, 260))
         for k in range(6):
-            images.draw_sphere(image, CENTRES[k] + shift, 11.0, PAINTS[k])
+            images.draw_sphere(image, CENTERS[k] + shift, 11.0, PAINTS[k])
         path = tmp_path / f"shot{i}.png"
         cv2.imwrite(str(path), images.add_sensor_noise(image, rng, 2.0))
         paths.append(str(path))
@@ -36,8 +36,8 @@ def shots(tmp_path):
 
 
 def points(names, shift=(0.0, 0.0)):
-    return ";".join(f"{n}={CENTRES[MARKER_NAMES.index(n), 0] + shift[0]:g},"
-                    f"{CENTRES[MARKER_NAMES.index(n), 1] + shift[1]:g}" for n in names)
+    return ";".join(f"{n}={CENTERS[MARKER_NAMES.index(n), 0] + shift[0]:g},"
+                    f"{CENTERS[MARKER_NAMES.index(n), 1] + shift[1]:g}" for n in names)
 
 
 def test_points_and_masks_over_two_images_make_a_table_that_finds_the_markers(shots, tmp_path, capsys):
@@ -51,7 +51,7 @@ def test_points_and_masks_over_two_images_make_a_table_that_finds_the_markers(sh
     lut = ColorLUT.load(out)
     for shot, shift in ((shot0, (0, 0)), (shot1, (20, 10))):
         found = lut.detect(cv2.imread(shot))
-        assert np.all(np.linalg.norm(found - (CENTRES + shift), axis=1) < 0.3)
+        assert np.all(np.linalg.norm(found - (CENTERS + shift), axis=1) < 0.3)
         assert shot in report
     assert re.search(r"\nindex\s+29\s", report)  # a radius-3 disc around a pixel centre holds 29 pixels
     ring_pixels = int((cv2.imread(ring_mask, cv2.IMREAD_GRAYSCALE) > 0).sum())

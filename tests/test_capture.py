@@ -55,7 +55,7 @@ def test_lossless_recording_replays_exactly_with_its_timestamps(tmp_path, codec)
         assert src.read() is None and src.read() is None  # read after the end
     assert [f.index for f in frames] == list(range(9))
     np.testing.assert_allclose([f.t for f in frames], times, atol=1e-6)
-    for f, (left, right) in zip(frames, pairs):
+    for f, (left, right) in zip(frames, pairs, strict=True):
         np.testing.assert_array_equal(f.left, left)
         np.testing.assert_array_equal(f.right, right)
 

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from handpin.exceptions import InputError
 from handpin.ik.dls import DLSConfig, solve_dls
 from handpin.ik.priors import Priors, prior_terms
 from handpin.model import DIGIT_JOINTS, KEYPOINT_NAMES
@@ -87,11 +88,11 @@ def test_missing_targets_are_ignored(hand):
 
 
 def test_wrong_input_says_what_is_expected(hand):
-    with pytest.raises(ValueError, match=r"\(6, 3\)"):
+    with pytest.raises(InputError, match=r"\(6, 3\)"):
         solve_dls(hand, np.zeros((6, 2)))
-    with pytest.raises(ValueError, match="wrist"):
+    with pytest.raises(InputError, match="wrist"):
         solve_dls(hand, np.zeros((1, 3)), frames=["elbow_tip"])
-    with pytest.raises(ValueError, match="DLSConfig"):
+    with pytest.raises(InputError, match="DLSConfig"):
         solve_dls(hand, np.zeros((6, 3)), config=object())
 
 
@@ -100,5 +101,5 @@ def test_wrong_input_says_what_is_expected(hand):
     ({"stall": -0.1}, "stall"), ({"weights": ("a",)}, "weights"),
 ])
 def test_config_is_checked(kwargs, word):
-    with pytest.raises(ValueError, match=word):
+    with pytest.raises(InputError, match=word):
         DLSConfig(**kwargs)

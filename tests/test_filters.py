@@ -12,7 +12,7 @@ from handpin.filters import OneEuroFilter, jitter_rms_deg
 
 
 def run(filt, xs, ts):
-    return np.array([filt.filter(x, t) for x, t in zip(xs, ts)])
+    return np.array([filt.filter(x, t) for x, t in zip(xs, ts, strict=True)])
 
 
 def irregular_times(n, rate=30.0, seed=0):

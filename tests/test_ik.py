@@ -5,7 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from handpin.ik._steps import coupled_step, single_step
+from handpin.exceptions import InputError
+from handpin.ik._plan import COUPLED, SINGLE, Step
+from handpin.ik._steps import Solve, coupled_step, single_step
 from handpin.ik.ccd import CCDConfig, solve_ccd
 from handpin.ik.dls import DLSConfig, solve_dls
 from handpin.ik.priors import DIP_PIP_RATIO, Priors, prior_terms
@@ -22,6 +24,26 @@ def _rot(axis, angle, point, x):
     return point + r * math.cos(angle) + np.cross(a, r) * math.sin(angle) + a * a.dot(r) * (1 - math.cos(angle))
 
 
+def _column(axis, point):
+    """A joint's world Jacobian column (v, a) for a unit axis through a point: a x v is the point's
+    foot on the plane through 0 normal to a, a point of the same axis line."""
+    a = np.asarray(axis, float)
+    return [*np.cross(point, a), *a]
+
+
+def _single(E, G, W, idx, axis, p, lam, b, lo, hi, cap):
+    """single_step for one joint at q = 0: the prior (lam / 2)(theta - b)^2, theta in [lo, hi], |theta| <= cap."""
+    ctx = Solve(G, W, [lam], [b], [lo], [hi], 0.0, 0.0, cap)
+    return single_step(ctx, Step(SINGLE, 0, -1, tuple(idx), (), "joint"), [_column(axis, p)], E, [0.0])
+
+
+def _coupled(E, G, W, idx, distal, k, axis, p1, p2, lam, b, lo, hi, cap):
+    """coupled_step for a PIP (q index 0) turning its DIP (1) along, both at 0; the DIP's limits are open."""
+    ctx = Solve(G, W, [lam, 0.0], [b, 0.0], [lo, -math.inf], [hi, math.inf], k, 0.0, cap)
+    step = Step(COUPLED, 0, 1, tuple(idx), tuple(distal), "pip")
+    return coupled_step(ctx, step, [_column(axis, p1), _column(axis, p2)], E, [0.0, 0.0])
+
+
 # -- the 1-D steps against brute force ------------------------------------------------
 
 def test_single_step_is_the_exact_weighted_minimiser():
@@ -33,14 +55,14 @@ def test_single_step_is_the_exact_weighted_minimiser():
     goals = rng.normal(size=(3, 3)) * 0.1
     weights = [1.0, 0.3, 2.0]
     grid = np.linspace(-math.pi, math.pi, 20001)
-    cost = [sum(w * np.sum((_rot(axis, t, p, e) - g) ** 2) for w, e, g in zip(weights, effectors, goals))
-            for t in grid]
+    cost = [sum(w * np.sum((_rot(axis, t, p, e) - g) ** 2)
+                for w, e, g in zip(weights, effectors, goals, strict=True)) for t in grid]
     best = grid[int(np.argmin(cost))]
     E = effectors.tolist()
-    th, change = single_step(E, goals.tolist(), weights, (0, 1, 2), *axis, *p, 0.0, 0.0, -10, 10, 10)
+    th, change = _single(E, goals.tolist(), weights, (0, 1, 2), axis, p, 0.0, 0.0, -10, 10, 10)
     assert th == pytest.approx(best, abs=1e-3)
     assert 2 * change == pytest.approx(min(cost) - cost[10000], rel=1e-6)  # exact objective change
-    for e_new, e_old in zip(E, effectors):  # the effectors were turned by th
+    for e_new, e_old in zip(E, effectors, strict=True):  # the effectors were turned by th
         np.testing.assert_allclose(e_new, _rot(axis, th, p, e_old), atol=1e-12)
 
 
@@ -48,7 +70,7 @@ def test_single_step_with_a_prior_minimises_the_sum():
     axis, p = np.array([0.0, 0.0, 1.0]), np.zeros(3)
     E, G = [[0.1, 0.0, 0.0]], [[0.0, 0.1, 0.0]]  # data alone: +90 deg
     lam, b = 0.01, 0.0  # [m^2/rad^2] a pull back to 0 as stiff as the data
-    th, _ = single_step(E, G, [1.0], (0,), *axis, *p, lam, b, -10, 10, 10)
+    th, _ = _single(E, G, [1.0], (0,), axis, p, lam, b, -10, 10, 10)
     grid = np.linspace(-1, 2.5, 35001)
     f = -(0.01 * np.sin(grid)) + 0.5 * lam * grid ** 2  # -(A cos + B sin) with A = 0, B = 0.01
     assert th == pytest.approx(grid[np.argmin(f)], abs=1e-4)
@@ -58,11 +80,11 @@ def test_single_step_with_a_prior_minimises_the_sum():
 def test_single_step_respects_cap_limits_and_never_worsens():
     axis, p = (0.0, 0.0, 1.0), (0.0, 0.0, 0.0)
     E, G = [[0.1, 0.0, 0.0]], [[0.0, 0.1, 0.0]]
-    assert single_step([e[:] for e in E], G, [1.0], (0,), *axis, *p, 0, 0, -1, 1, 0.2)[0] == pytest.approx(0.2)
-    assert single_step([e[:] for e in E], G, [1.0], (0,), *axis, *p, 0, 0, -1, 0.05, 1)[0] == pytest.approx(0.05)
+    assert _single([e[:] for e in E], G, [1.0], (0,), axis, p, 0, 0, -1, 1, 0.2)[0] == pytest.approx(0.2)
+    assert _single([e[:] for e in E], G, [1.0], (0,), axis, p, 0, 0, -1, 0.05, 1)[0] == pytest.approx(0.05)
     # the only allowed direction makes things worse: undone (paper, step 4)
     E2 = [e[:] for e in E]
-    assert single_step(E2, G, [1.0], (0,), *axis, *p, 0, 0, -1, 0.0, 1) == (0.0, 0.0)
+    assert _single(E2, G, [1.0], (0,), axis, p, 0, 0, -1, 0.0, 1) == (0.0, 0.0)
     assert E2 == E
 
 
@@ -80,7 +102,7 @@ def test_coupled_step_minimises_along_the_coupled_path():
     grid = np.linspace(-1.0, 1.0, 20001)
     best = grid[np.argmin([np.sum((moved(d) - g) ** 2) for d in grid])]
     E = [e.tolist()]
-    d, _ = coupled_step(E, [g.tolist()], [1.0], (0,), (0,), k, *axis, tuple(p1), tuple(p2), 0.0, 0.0, -1, 1, 1)
+    d, _ = _coupled(E, [g.tolist()], [1.0], (0,), (0,), k, axis, p1, p2, 0.0, 0.0, -1, 1, 1)
     assert d == pytest.approx(best, abs=1e-3)
     np.testing.assert_allclose(E[0], moved(d), atol=1e-12)
 
@@ -253,19 +275,19 @@ def test_q0_outside_the_limits_is_clipped(hand):
 # -- wrong input -------------------------------------------------------------------------
 
 def test_wrong_shapes_and_names_say_what_is_expected(hand):
-    with pytest.raises(ValueError, match=r"\(6, 3\)"):
+    with pytest.raises(InputError, match=r"\(6, 3\)"):
         solve_ccd(hand, np.zeros((5, 3)))
-    with pytest.raises(ValueError, match=r"\(2, 3\)"):
+    with pytest.raises(InputError, match=r"\(2, 3\)"):
         solve_ccd(hand, np.zeros(6), frames=["index_tip", "thumb_tip"])
-    with pytest.raises(ValueError, match="index_tip"):  # lists the valid keypoints
+    with pytest.raises(InputError, match="index_tip"):  # lists the valid keypoints
         solve_ccd(hand, np.zeros((1, 3)), frames=["index_nail"])
-    with pytest.raises(ValueError, match=r"q0.*\(27,\)"):
+    with pytest.raises(InputError, match=r"q0.*\(27,\)"):
         solve_ccd(hand, np.zeros((6, 3)), q0=np.zeros(26))
-    with pytest.raises(ValueError, match="string"):
+    with pytest.raises(InputError, match="string"):
         solve_ccd(hand, np.zeros((1, 3)), frames="index_tip")
-    with pytest.raises(ValueError, match=r"\(6,\)"):
+    with pytest.raises(InputError, match=r"\(6,\)"):
         solve_ccd(hand, np.zeros((6, 3)), config=CCDConfig(weights=(1.0, 2.0)))
-    with pytest.raises(ValueError, match="CCDConfig"):
+    with pytest.raises(InputError, match="CCDConfig"):
         solve_ccd(hand, np.zeros((6, 3)), config={"tol": 1e-3})
 
 
@@ -277,7 +299,7 @@ def test_wrong_shapes_and_names_say_what_is_expected(hand):
     ({"digit_blocks": None}, "digit_blocks"), ({"every_sweep": "no"}, "every_sweep"),
 ])
 def test_config_is_checked(kwargs, word):
-    with pytest.raises(ValueError, match=word):
+    with pytest.raises(InputError, match=word):
         CCDConfig(**kwargs)
 
 
@@ -286,5 +308,5 @@ def test_config_is_checked(kwargs, word):
     ({"rest_pose_deg": {"index_knuckle": 3.0}}, "index_knuckle"),
 ])
 def test_priors_are_checked(kwargs, word):
-    with pytest.raises(ValueError, match=word):
+    with pytest.raises(InputError, match=word):
         Priors(**kwargs)

@@ -13,7 +13,7 @@ from handpin.vision.lut import MARKER_NAMES, ColorLUT
 
 
 @pytest.fixture(scope="module")
-def every_colour():
+def every_color():
     """A 4096 x 4096 BGR image holding each of the 2^24 colours once."""
     c = np.arange(2**24, dtype=np.uint32)
     return np.stack([c & 255, (c >> 8) & 255, c >> 16], axis=-1).astype(np.uint8).reshape(4096, 4096, 3)
@@ -52,7 +52,7 @@ def test_default_labels_marker_paints_under_shading(brightness):
         assert label_of(lut, shaded) == k, f"{MARKER_NAMES[k - 1]} at {brightness}"
 
 
-def test_default_leaves_near_colours_skin_and_highlights_alone():
+def test_default_leaves_near_colors_skin_and_highlights_alone():
     lut = ColorLUT.default()
     for bgr in images.DECOY_BGR:
         assert label_of(lut, bgr) == 0, bgr
@@ -72,29 +72,29 @@ def test_cyan_blue_green_are_separated():
         assert label_of(lut, images.hsv_to_bgr(hue, 0.8, 0.8)) == 0
 
 
-def test_fast_labels_equal_full_table_on_every_colour(every_colour):
+def test_fast_labels_equal_full_table_on_every_color(every_color):
     lut = ColorLUT.default()
     assert lut.cell == 4
-    np.testing.assert_array_equal(lut.label(every_colour), lut.label_reference(every_colour))
+    np.testing.assert_array_equal(lut.label(every_color), lut.label_reference(every_color))
 
 
-def test_a_table_that_is_not_cell_constant_is_still_labelled_exactly(every_colour):
+def test_a_table_that_is_not_cell_constant_is_still_labelled_exactly(every_color):
     table = ColorLUT.default().table.copy()
     table[200, 10, 10] = 0  # one colour in a red cell
     table[0, 255, 1] = 5
     lut = ColorLUT(table)
     assert lut.cell == 1
-    labels = lut.label(every_colour)
-    np.testing.assert_array_equal(labels, lut.label_reference(every_colour))
+    labels = lut.label(every_color)
+    np.testing.assert_array_equal(labels, lut.label_reference(every_color))
     assert labels.ravel()[(200 << 16) | (10 << 8) | 10] == 0  # pixel index == colour r << 16 | g << 8 | b
     assert labels.ravel()[(0 << 16) | (255 << 8) | 1] == 5
     assert labels.ravel()[(200 << 16) | (10 << 8) | 11] == 3
 
 
-def test_color_boxes_hold_every_labelled_colour(every_colour):
+def test_color_boxes_hold_every_labelled_color(every_color):
     lut = ColorLUT.default()
-    labels = lut.label_reference(every_colour).ravel()
-    pixels = every_colour.reshape(-1, 3)
+    labels = lut.label_reference(every_color).ravel()
+    pixels = every_color.reshape(-1, 3)
     for k in range(1, 7):
         lo, hi = lut.color_boxes[k - 1]
         px = pixels[labels == k]
@@ -107,11 +107,11 @@ def _shaded_samples(rng, bgr, n=400):
     return np.clip(np.asarray(bgr) * light + rng.normal(0, 2.0, (n, 3)), 0, 255).astype(np.uint8)
 
 
-def test_from_samples_labels_the_sampled_colours_and_separates_them(every_colour):
+def test_from_samples_labels_the_sampled_colors_and_separates_them(every_color):
     rng = np.random.default_rng(3)
     paints = [images.hsv_to_bgr(h, s, v) for h, s, v in
               ((40, 0.05, 0.95), (280, 0.7, 0.7), (20, 0.9, 0.9), (100, 0.8, 0.6), (200, 0.8, 0.8), (60, 0.9, 0.9))]
-    samples = {name: _shaded_samples(rng, bgr) for name, bgr in zip(MARKER_NAMES, paints)}
+    samples = {name: _shaded_samples(rng, bgr) for name, bgr in zip(MARKER_NAMES, paints, strict=True)}
     lut = ColorLUT.from_samples(samples)
     for k, name in enumerate(MARKER_NAMES, start=1):
         fresh = _shaded_samples(rng, paints[k - 1])
@@ -119,12 +119,12 @@ def test_from_samples_labels_the_sampled_colours_and_separates_them(every_colour
         assert np.mean(labels == k) > 0.98, name
     assert label_of(lut, images.hsv_to_bgr(150, 0.8, 0.7)) == 0  # far from every sample
     assert lut.meta["samples"]["thumb"] == 400
-    np.testing.assert_array_equal(lut.label(every_colour), lut.label_reference(every_colour))
+    np.testing.assert_array_equal(lut.label(every_color), lut.label_reference(every_color))
 
 
 def test_from_samples_background_pixels_stay_unlabelled():
     rng = np.random.default_rng(4)
-    samples = {name: _shaded_samples(rng, bgr) for name, bgr in zip(MARKER_NAMES, images.MARKER_BGR)}
+    samples = {name: _shaded_samples(rng, bgr) for name, bgr in zip(MARKER_NAMES, images.MARKER_BGR, strict=True)}
     near_red = np.array([images.hsv_to_bgr(5, 0.75, 0.8)] * 20, np.uint8)
     assert label_of(ColorLUT.from_samples(samples), near_red[0]) == 3
     lut = ColorLUT.from_samples({**samples, "background": near_red})
@@ -144,7 +144,8 @@ def test_from_samples_rejects_unknown_and_missing_names():
 
 def test_save_load_round_trip(tmp_path):
     rng = np.random.default_rng(5)
-    lut = ColorLUT.from_samples({n: _shaded_samples(rng, c) for n, c in zip(MARKER_NAMES, images.MARKER_BGR)})
+    samples = {n: _shaded_samples(rng, c) for n, c in zip(MARKER_NAMES, images.MARKER_BGR, strict=True)}
+    lut = ColorLUT.from_samples(samples)
     path = lut.save(tmp_path / "colors.npz")
     assert path.stat().st_size < 2_000_000  # compressed
     back = ColorLUT.load(path)

@@ -5,8 +5,9 @@ import pytest
 
 from handpin.exceptions import InputError
 from handpin.synthetic import images
+from handpin.vision.blobs import MIN_AREA, Detection, find_markers
 from handpin.vision.lut import MARKER_NAMES, ColorLUT
-from handpin.vision.markers import MIN_AREA, Detection, MarkerDetector, find_markers
+from handpin.vision.markers import MarkerDetector
 
 SIZE = (640, 480)  # (width, height) px
 
@@ -16,51 +17,51 @@ def lut():
     return ColorLUT.default()
 
 
-def grid_centres(rng):
+def grid_centers(rng):
     """Six non-overlapping sub-pixel centres [px], one per cell of a 3 x 2 grid."""
     cells = np.array([(x, y) for y in (140, 340) for x in (120, 320, 520)], float)
     return cells + rng.uniform(-40, 40, (6, 2))
 
 
-def draw(background, centres, radii, present=(True,) * 6, rng=None, noise=2.5):
+def draw(background, centers, radii, present=(True,) * 6, rng=None, noise=2.5):
     image = background.copy()
     for k in range(6):
         if present[k]:
-            images.draw_sphere(image, centres[k], radii[k], images.MARKER_BGR[k])
+            images.draw_sphere(image, centers[k], radii[k], images.MARKER_BGR[k])
     return images.add_sensor_noise(image, rng, noise) if rng is not None else image
 
 
 @pytest.mark.parametrize("seed", range(5))
 def test_discs_on_clutter_are_found_within_0_3_px_and_an_absent_one_is_nan(lut, seed):
     rng = np.random.default_rng(seed)
-    centres, radii = grid_centres(rng), rng.uniform(7, 14, 6)
+    centers, radii = grid_centers(rng), rng.uniform(7, 14, 6)
     absent = seed % 6
     present = [k != absent for k in range(6)]
-    image = draw(images.cluttered_background(rng, SIZE), centres, radii, present, rng)
+    image = draw(images.cluttered_background(rng, SIZE), centers, radii, present, rng)
     det = lut.detect_full(image)
     assert isinstance(det, Detection)
     assert det.centroids.shape == (6, 2) and det.centroids.dtype == np.float64
     assert np.isnan(det.centroids[absent]).all() and det.areas[absent] == 0 and not det.seen[absent]
-    err = np.linalg.norm(det.centroids - centres, axis=1)
+    err = np.linalg.norm(det.centroids - centers, axis=1)
     assert np.all(err[present] < 0.3), err
-    coloured = [k for k in range(1, 6) if present[k]]  # white shows only its lit core
-    assert np.all(det.areas[coloured] > 0.7 * np.pi * radii[coloured] ** 2)
+    colored = [k for k in range(1, 6) if present[k]]  # white shows only its lit core
+    assert np.all(det.areas[colored] > 0.7 * np.pi * radii[colored] ** 2)
     np.testing.assert_array_equal(lut.detect(image), det.centroids)
 
 
-def test_specks_and_a_smaller_same_coloured_blob_do_not_pull_the_centroid(lut):
+def test_specks_and_a_smaller_same_colored_blob_do_not_pull_the_centroid(lut):
     rng = np.random.default_rng(11)
-    centres, radii = grid_centres(rng), np.full(6, 10.0)
-    image = draw(images.cluttered_background(rng, SIZE), centres, radii)
+    centers, radii = grid_centers(rng), np.full(6, 10.0)
+    image = draw(images.cluttered_background(rng, SIZE), centers, radii)
     red = images.MARKER_BGR[2]
     ys, xs = rng.integers(0, SIZE[1], 300), rng.integers(0, SIZE[0], 300)
     image[ys, xs] = red  # 300 single-pixel specks of the exact marker colour
     images.draw_sphere(image, (600.0, 450.0), 5.0, red)  # a smaller red blob
     image = images.add_sensor_noise(image, rng, 2.5)
     det = lut.detect_full(image)
-    assert np.linalg.norm(det.centroids[2] - centres[2]) < 0.3
+    assert np.linalg.norm(det.centroids[2] - centers[2]) < 0.3
     assert abs(det.areas[2] - np.pi * 10.0**2) < 40
-    assert np.all(np.linalg.norm(det.centroids - centres, axis=1) < 0.3)
+    assert np.all(np.linalg.norm(det.centroids - centers, axis=1) < 0.3)
 
 
 def test_a_blob_smaller_than_min_area_is_not_a_marker(lut):
@@ -87,21 +88,21 @@ def test_find_markers_on_a_known_label_image():
 def moving_sequence(rng, n_frames=60):
     """Frames of six markers that move, vanish, get half covered, leave the image and jump."""
     background = images.add_sensor_noise(images.cluttered_background(rng, SIZE), rng, 1.0)
-    start = grid_centres(rng)
+    start = grid_centers(rng)
     rate, phase = rng.uniform(0.1, 0.3, 6), rng.uniform(0, 2 * np.pi, 6)  # up to ~15 px per frame
     for t in range(n_frames):
         angle = rate * t + phase
-        centres = start + np.column_stack([50 * np.sin(angle), 35 * np.cos(1.3 * angle)])
+        centers = start + np.column_stack([50 * np.sin(angle), 35 * np.cos(1.3 * angle)])
         radii = 8 + 2 * np.sin(t / 5.0 + np.arange(6))
-        centres[4, 0] = -30 + 25 * t if t < 20 else centres[4, 0]  # ring enters from the left edge
+        centers[4, 0] = -30 + 25 * t if t < 20 else centers[4, 0]  # ring enters from the left edge
         if t >= 40:
-            centres[1] = (80.0, 420.0)  # thumb jumps across the image
+            centers[1] = (80.0, 420.0)  # thumb jumps across the image
         if t == 50:
             radii[3] = 50.0  # middle suddenly fills a big window
         present = [not (10 <= t < 16 and k == 2) and not (t % 7 == 3 and k == 5) for k in range(6)]
-        image = draw(background, centres, radii, present)
+        image = draw(background, centers, radii, present)
         if 25 <= t < 30:
-            images.draw_sphere(image, centres[0] + (6.0, 0.0), 7.0, images.SKIN_BGR)  # wrist half covered
+            images.draw_sphere(image, centers[0] + (6.0, 0.0), 7.0, images.SKIN_BGR)  # wrist half covered
         yield images.add_sensor_noise(image, rng, 2.5)
 
 
@@ -162,7 +163,7 @@ def test_fast_detector_follows_a_marker_out_of_the_image_and_back(lut):
 
 def test_fast_detector_resets_when_the_image_size_changes(lut):
     detector = MarkerDetector(lut)
-    big = draw(np.full((480, 640, 3), 80, np.uint8), grid_centres(np.random.default_rng(0)), np.full(6, 9.0))
+    big = draw(np.full((480, 640, 3), 80, np.uint8), grid_centers(np.random.default_rng(0)), np.full(6, 9.0))
     detector.detect(big)
     small = np.ascontiguousarray(big[200:, 300:])
     np.testing.assert_allclose(detector.detect(small), lut.detect(small), atol=1e-9, rtol=0)
@@ -186,7 +187,7 @@ def test_detectors_reject_grayscale_and_wrong_dtype(lut):
         MarkerDetector(lut, refresh_every=2.5)
 
 
-def test_a_table_from_samples_finds_markers_of_the_users_own_colours(lut):
+def test_a_table_from_samples_finds_markers_of_the_users_own_colors(lut):
     rng = np.random.default_rng(21)
     paints = [images.hsv_to_bgr(h, s, v) for h, s, v in          # none of them a default colour:
               ((40, 0.08, 0.90),                                  # cream white
@@ -195,16 +196,17 @@ def test_a_table_from_samples_finds_markers_of_the_users_own_colours(lut):
                (80, 0.80, 0.70),                                  # lime middle
                (330, 0.70, 0.85),                                 # pink ring
                (150, 0.75, 0.55))]                                # teal little
-    centres, radii = grid_centres(rng), rng.uniform(8, 12, 6)
+    centers, radii = grid_centers(rng), rng.uniform(8, 12, 6)
     background = images.gradient_background(rng, SIZE)
     image = background.copy()
     for k in range(6):
-        images.draw_sphere(image, centres[k], radii[k], paints[k])
+        images.draw_sphere(image, centers[k], radii[k], paints[k])
     image = images.add_sensor_noise(image, rng, 2.5)
     ys, xs = np.mgrid[0:SIZE[1], 0:SIZE[0]]
-    samples = {name: image[np.hypot(xs - cx, ys - cy) <= 4] for name, (cx, cy) in zip(MARKER_NAMES, centres)}
+    samples = {name: image[np.hypot(xs - cx, ys - cy) <= 4]
+               for name, (cx, cy) in zip(MARKER_NAMES, centers, strict=True)}
     samples["background"] = images.add_sensor_noise(background, rng, 2.5)[::7, ::7].reshape(-1, 3)
     own = ColorLUT.from_samples(samples)
-    err = np.linalg.norm(own.detect(image) - centres, axis=1)
+    err = np.linalg.norm(own.detect(image) - centers, axis=1)
     assert np.all(err < 0.3), err
     assert np.isnan(lut.detect(image)[1:]).all()  # the default table sees none of the coloured ones

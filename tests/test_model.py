@@ -68,7 +68,7 @@ def test_fk_agrees_with_yourdfpy_at_100_random_configurations(hand):
     worst = 0.0
     for _ in range(100):
         q = hand.random_q(rng)
-        robot.update_cfg(dict(zip(hand.joint_names, q)))
+        robot.update_cfg(dict(zip(hand.joint_names, q, strict=True)))
         ours = hand.frame_positions(q, ids)
         theirs = np.array([robot.get_transform(f, "base")[:3, 3] for f in frames])
         worst = max(worst, np.abs(ours - theirs).max())
@@ -189,7 +189,7 @@ def test_doubling_hand_length_doubles_every_segment():
     for i in range(1, small.model.njoints):
         np.testing.assert_allclose(big.model.jointPlacements[i].translation,
                                    2 * small.model.jointPlacements[i].translation, atol=1e-12)
-    for f_small, f_big in zip(small.model.frames, big.model.frames):
+    for f_small, f_big in zip(small.model.frames, big.model.frames, strict=True):
         np.testing.assert_allclose(f_big.placement.translation, 2 * f_small.placement.translation, atol=1e-12)
     kp_s, kp_b = small.keypoint_positions(small.neutral()), big.keypoint_positions(big.neutral())
     np.testing.assert_allclose(kp_b, 2 * kp_s, atol=1e-12)
@@ -242,6 +242,44 @@ def test_rendering_is_cached_per_argument_set():
     handpin.load_hand(np.float64(0.17))
     after = render_urdf.cache_info()
     assert after.hits == before.hits + 2 and after.misses == before.misses
+
+
+def test_memo_builds_once_per_key_and_per_hand(hand):
+    built = []
+
+    def build():
+        built.append(1)
+        return object()
+
+    first = hand.memo(("test", 1), build)
+    assert hand.memo(("test", 1), build) is first and len(built) == 1
+    assert hand.memo(("test", 2), build) is not first and len(built) == 2
+    other = handpin.load_hand()
+    assert other.memo(("test", 1), build) is not first and len(built) == 3  # each hand its own store
+
+
+def test_hands_die_with_what_was_derived_from_them():
+    """Loading, solving with and dropping many hands leaves nothing behind: every cache is the hand's."""
+    import gc
+    import weakref
+
+    from handpin.ik import CCDConfig, solve_ccd, solve_dls
+    from handpin.synthetic.render import renderer_for
+
+    refs = []
+    for length in (0.16, 0.18, 0.20, 0.22):
+        hand = handpin.load_hand(length)
+        targets = hand.marker_positions(hand.random_q(np.random.default_rng(0), 0.3))
+        for cfg in (CCDConfig(), CCDConfig.paper(), CCDConfig(palm_steps=False)):
+            solve_ccd(hand, targets, q0=hand.neutral(), config=cfg)
+        solve_ccd(hand, targets[:5], frames=TIP_KEYPOINTS)
+        solve_dls(hand, targets)
+        renderer = renderer_for(hand)
+        assert renderer_for(hand) is renderer
+        refs += [weakref.ref(hand), weakref.ref(renderer)]
+        del hand, renderer
+    gc.collect()
+    assert all(ref() is None for ref in refs)
 
 
 def test_plain_xacro_command_renders_the_same_model(tmp_path):

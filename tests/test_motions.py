@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from handpin.exceptions import InputError
 from handpin.model import FINGERS
 from handpin.synthetic import motions
 
@@ -77,15 +78,15 @@ def test_natural_sequence_starts_with_the_neutral_hold_and_is_smooth(hand):
 
 
 def test_bad_arguments_name_what_is_valid(hand):
-    with pytest.raises(ValueError, match="grasp, tapping"):
+    with pytest.raises(InputError, match="grasp, tapping"):
         motions.motion(hand, "juggling")
-    with pytest.raises(ValueError, match="seconds"):
+    with pytest.raises(InputError, match="seconds"):
         motions.motion(hand, "grasp", seconds=0.2)
-    with pytest.raises(ValueError, match="fps"):
+    with pytest.raises(InputError, match="fps"):
         motions.motion(hand, "grasp", fps=-1)
-    with pytest.raises(ValueError, match="at least"):
+    with pytest.raises(InputError, match="at least"):
         motions.natural_sequence(hand, seconds=3.0)
-    with pytest.raises(ValueError, match="finger"):
+    with pytest.raises(InputError, match="finger"):
         motions.opposition_pose(hand, "thumb")
-    with pytest.raises(ValueError, match="rng"):
+    with pytest.raises(InputError, match="rng"):
         motions.motion(hand, "grasp", rng="seed")

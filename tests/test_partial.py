@@ -8,7 +8,7 @@ from handpin.vision.lut import ColorLUT
 from handpin.vision.markers import MarkerDetector
 from handpin.vision.partial import PartialMarkers
 
-CENTRE = np.array([320.3, 240.6])  # [px], sub-pixel on purpose
+CENTER = np.array([320.3, 240.6])  # [px], sub-pixel on purpose
 RADIUS = 9.0  # [px]
 RED = 2  # index marker (label 3), row 2
 
@@ -21,7 +21,7 @@ def lut():
 def _image(cover_from_x=None):
     """A red ball on grey; optionally skin covering every column x >= cover_from_x."""
     image = np.full((480, 640, 3), 90, np.uint8)
-    draw_sphere(image, CENTRE, RADIUS, MARKER_BGR[RED], light_dir=(0, 0, 1), antialias=True)
+    draw_sphere(image, CENTER, RADIUS, MARKER_BGR[RED], light_dir=(0, 0, 1), antialias=True)
     if cover_from_x is not None:
         image[:, int(cover_from_x):] = SKIN_BGR
     return image
@@ -41,30 +41,30 @@ def test_a_complete_marker_keeps_its_centroid(lut):
     (plain, fixed, corrected, rejected), = _run(lut, [_image()])
     np.testing.assert_array_equal(plain, fixed)
     assert not corrected and not rejected
-    assert np.linalg.norm(fixed - CENTRE) < 0.3
+    assert np.linalg.norm(fixed - CENTER) < 0.3
 
 
-def test_a_marker_a_third_covered_gets_its_centre_back(lut):
-    cover = CENTRE[0] + RADIUS / 3  # the right third of the ball is under skin
+def test_a_marker_a_third_covered_gets_its_center_back(lut):
+    cover = CENTER[0] + RADIUS / 3  # the right third of the ball is under skin
     (_, _, _, _), (plain, fixed, corrected, _) = _run(lut, [_image(), _image(cover)])
-    assert np.linalg.norm(plain - CENTRE) > 1.5  # the centroid is pulled to the visible side
-    assert corrected and np.linalg.norm(fixed - CENTRE) < 0.6
+    assert np.linalg.norm(plain - CENTER) > 1.5  # the centroid is pulled to the visible side
+    assert corrected and np.linalg.norm(fixed - CENTER) < 0.6
 
 
 def test_a_marker_two_thirds_covered_is_biased_less(lut):
-    cover = CENTRE[0] - RADIUS / 3  # two thirds hidden: the centre itself is covered
+    cover = CENTER[0] - RADIUS / 3  # two thirds hidden: the centre itself is covered
     (_, _, _, _), (plain, fixed, corrected, _) = _run(lut, [_image(), _image(cover)])
     assert corrected
-    assert np.linalg.norm(fixed - CENTRE) < 0.8 * np.linalg.norm(plain - CENTRE)
+    assert np.linalg.norm(fixed - CENTER) < 0.8 * np.linalg.norm(plain - CENTER)
 
 
 def test_a_sliver_of_a_marker_is_dropped(lut):
-    cover = CENTRE[0] - 0.6 * RADIUS  # 85 % hidden
+    cover = CENTER[0] - 0.6 * RADIUS  # 85 % hidden
     (_, _, _, _), (plain, fixed, corrected, rejected) = _run(lut, [_image(), _image(cover)])
     assert np.all(np.isfinite(plain))  # the plain centroid would have been passed on, biased
     assert rejected and not corrected and np.all(np.isnan(fixed))
 
 
 def test_without_a_complete_view_first_a_partial_marker_is_dropped(lut):
-    (plain, fixed, _, rejected), = _run(lut, [_image(CENTRE[0] + RADIUS / 3)])
+    (plain, fixed, _, rejected), = _run(lut, [_image(CENTER[0] + RADIUS / 3)])
     assert np.all(np.isfinite(plain)) and rejected and np.all(np.isnan(fixed))

@@ -193,7 +193,7 @@ def test_painter_visibility_agrees_with_exact_ray_casting(hand):
         _, _, truth = scene.render(q, index)
         pin.forwardKinematics(hand.model, data, q)
         pin.updateGeometryPlacements(hand.model, data, hand.visual_model, gdata)
-        for camera, coverage in zip(scene.cameras, (truth.coverage_left, truth.coverage_right)):
+        for camera, coverage in zip(scene.cameras, (truth.coverage_left, truth.coverage_right), strict=True):
             eye = camera.cMm.inverse().translation
             for k, p in enumerate(truth.markers):
                 if 0.1 < coverage[k] < 0.9:

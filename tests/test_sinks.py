@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import csv
+import errno
 import json
 import math
 import socket
+import time
 
 import numpy as np
 import pytest
@@ -29,7 +31,7 @@ def make_record(frame: int, rng: np.random.Generator, lost=("thumb",)) -> FrameR
         error[i] = np.nan
     return FrameRecord(frame=frame, t=frame / 30.0, q=rng.uniform(-1.5, 1.0, 27), joint_names=JOINTS,
                        markers=markers, marker_error=error,
-                       ms={s: float(v) for s, v in zip(STAGES, rng.uniform(0.1, 9, 3))})
+                       ms={s: float(v) for s, v in zip(STAGES, rng.uniform(0.1, 9, 3), strict=True)})
 
 
 def records(n=5, seed=0):
@@ -62,7 +64,7 @@ def test_jsonl_round_trip_with_nan_as_null(tmp_path):
     assert "NaN" not in text and text.count("\n") == len(recs)
     objs = read_jsonl(path)
     assert len(objs) == len(recs)
-    for obj, rec in zip(objs, recs):
+    for obj, rec in zip(objs, recs, strict=True):
         check_object(obj, rec)
 
 
@@ -104,7 +106,7 @@ def test_csv_round_trip(tmp_path):
     assert header[-3:] == ["detect_ms", "triangulate_ms", "ik_ms"]
     assert "little_error_mm" in header and len(header) == 2 + 27 + 18 + 6 + 3
     assert len(rows) == len(recs)
-    for row, rec in zip(rows, recs):
+    for row, rec in zip(rows, recs, strict=True):
         assert int(row["frame"]) == rec.frame
         np.testing.assert_allclose([float(row[j]) for j in JOINTS], rec.q, atol=1e-6)
         assert row["thumb_x"] == row["thumb_y"] == row["thumb_z"] == row["thumb_error_mm"] == ""
@@ -155,15 +157,84 @@ def test_udp_sends_one_json_datagram_per_frame_on_loopback():
         receiver.close()
 
 
+def loopback_receiver() -> socket.socket:
+    """A UDP socket on 127.0.0.1 with room for far more than the datagrams a test sends."""
+    receiver = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    receiver.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+    receiver.bind(("127.0.0.1", 0))
+    receiver.settimeout(2.0)
+    return receiver
+
+
+def received_frames(receiver: socket.socket, expected: int) -> list[int]:
+    """The frame numbers of the datagrams that arrived: up to ``expected`` of them, and no more."""
+    frames = []
+    for _ in range(expected):
+        try:
+            frames.append(json.loads(receiver.recv(65536))["frame"])
+        except TimeoutError:
+            break
+    receiver.settimeout(0.2)
+    with pytest.raises(TimeoutError):  # nothing beyond what was sent
+        receiver.recv(65536)
+    return frames
+
+
 def test_udp_without_a_listener_does_not_raise_or_block():
     probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     probe.bind(("127.0.0.1", 0))
     port = probe.getsockname()[1]
     probe.close()  # now nobody listens on that port
+    started = time.monotonic()
     with UdpSink(f"localhost:{port}") as sink:
         for r in records(20):
             sink.write(r)
-    assert sink.sent + sink.dropped == 20
+    assert time.monotonic() - started < 1.0
+    # Nobody listening is not an error: the operating system takes every datagram.
+    assert (sink.sent, sink.dropped, sink.last_error) == (20, 0, None)
+
+
+def test_udp_every_datagram_counted_as_sent_arrives():
+    receiver = loopback_receiver()
+    try:
+        with UdpSink(f"127.0.0.1:{receiver.getsockname()[1]}") as sink:
+            for r in records(20):
+                sink.write(r)
+        assert (sink.sent, sink.dropped) == (20, 0)
+        assert received_frames(receiver, sink.sent) == list(range(20))
+    finally:
+        receiver.close()
+
+
+class RefusingSocket:
+    """A socket whose ``sendto`` fails like a full send buffer for the chosen calls (0-based)."""
+
+    def __init__(self, real: socket.socket, refuse: set[int]):
+        self.real, self.refuse, self.calls = real, refuse, 0
+
+    def sendto(self, payload: bytes, address) -> int:
+        call, self.calls = self.calls, self.calls + 1
+        if call in self.refuse:
+            raise BlockingIOError(errno.EAGAIN, "Resource temporarily unavailable")
+        return self.real.sendto(payload, address)
+
+    def close(self) -> None:
+        self.real.close()
+
+
+def test_udp_a_datagram_the_os_refuses_is_dropped_counted_and_the_rest_arrive(monkeypatch):
+    receiver = loopback_receiver()
+    try:
+        sink = UdpSink(f"127.0.0.1:{receiver.getsockname()[1]}")
+        monkeypatch.setattr(sink, "_socket", RefusingSocket(sink._socket, refuse={3, 4, 11}))
+        with sink:
+            for r in records(20):
+                sink.write(r)  # never raises: a refused datagram is lost, as UDP allows
+        assert (sink.sent, sink.dropped) == (17, 3)
+        assert sink.last_error == "BlockingIOError: Resource temporarily unavailable"
+        assert received_frames(receiver, sink.sent) == [i for i in range(20) if i not in (3, 4, 11)]
+    finally:
+        receiver.close()
 
 
 @pytest.mark.parametrize("spec", ["9870", "localhost", ":9870", "host:", "host:port", "host:70000", "host:0"])

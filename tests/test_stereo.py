@@ -120,7 +120,7 @@ def test_triangulating_six_points_is_fast(rig):
         for _ in range(200):
             rig.triangulate(uv_l, uv_r)
         best = min(best, (time.perf_counter() - start) / 200)
-    assert best < 2e-4  # s per call; ~3e-5 measured on the 2-core dev machine
+    assert best < 2e-4  # s per call: a generous bound for a real-time loop
 
 
 # ---------------------------------------------------------------- rig files

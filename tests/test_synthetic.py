@@ -101,7 +101,7 @@ def test_frames_carry_the_ground_truth(hand, scene):
     qs = np.stack([hand.neutral(), hand.random_q(np.random.default_rng(1), scale=0.5)])
     frames = list(scene.frames(qs, fps=25.0))
     assert [(i, t) for i, t, *_ in frames] == [(0, 0.0), (1, 0.04)]
-    for (index, t, left, right, truth), q in zip(frames, qs):
+    for (index, t, left, right, truth), q in zip(frames, qs, strict=True):
         assert left.shape == right.shape == (480, 640, 3) and left.dtype == np.uint8
         assert truth.index == index and truth.t == t
         assert np.array_equal(truth.q, q)
@@ -135,7 +135,7 @@ def test_rendering_is_deterministic_for_a_seed(hand, scene):
     again = SyntheticScene(hand, seed=0)
     for index in (0, 5):
         a, b = scene.render(q, index, 0.2)[:2], again.render(q, index, 0.2)[:2]
-        assert all(np.array_equal(x, y) for x, y in zip(a, b))
+        assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
     other = SyntheticScene(hand, seed=1).render(q, 0, 0.2)[0]
     assert not np.array_equal(other, scene.render(q, 0, 0.2)[0])
     assert not np.array_equal(scene.render(q, 1, 0.2)[0], scene.render(q, 2, 0.2)[0])  # fresh noise per frame
@@ -183,7 +183,7 @@ def test_write_sequence_records_videos_truth_and_rig(hand, scene, tmp_path):
     with VideoStereoSource(tmp_path / "rec" / "left.avi", tmp_path / "rec" / "right.avi") as source:
         replayed = list(source)
     assert len(replayed) == 6
-    for frame, (_, t, left, right, _) in zip(replayed, scene.frames(qs, 30.0)):
+    for frame, (_, t, left, right, _) in zip(replayed, scene.frames(qs, 30.0), strict=True):
         assert frame.t == pytest.approx(t, abs=1e-6)
         assert np.array_equal(frame.left, left) and np.array_equal(frame.right, right)  # lossless
 

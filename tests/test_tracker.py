@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 import handpin
-from handpin.bench.e2e import true_registration
 from handpin.cli.status import StatusLine
 from handpin.exceptions import InputError
 from handpin.hold import NeutralHold
@@ -40,7 +39,7 @@ def test_registers_from_the_neutral_hold_then_tracks(hand, scene, lut):
         assert np.isnan(record.markers).all() == (i < 9)
     assert tracker.registered and "registering" in messages[0] and "registered from 10 frames" in messages[1]
     # the estimated registration is the scene's true one, to within a millimetre
-    truth = true_registration(scene.cMm)
+    truth = scene.true_registration()
     markers = hand.marker_positions(q0) @ scene.cMm.rotation.T + scene.cMm.translation
     np.testing.assert_allclose(tracker.registration.apply(markers), truth.apply(markers), atol=1e-3)
     # a flexed pose is then tracked: markers reached, the pose close to the truth
@@ -56,7 +55,7 @@ def test_registers_from_the_neutral_hold_then_tracks(hand, scene, lut):
 
 
 def test_lost_and_one_camera_markers_are_missing_not_errors(hand, scene, lut):
-    tracker = Tracker(hand, scene.rig, lut, registration=true_registration(scene.cMm))
+    tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration())
     q = hand.neutral()
     frame, truth = _frame(scene, q, 0)
     tracker.step(frame)
@@ -85,7 +84,7 @@ def test_lost_and_one_camera_markers_are_missing_not_errors(hand, scene, lut):
 
 
 def test_a_mismatched_stereo_pair_is_rejected(hand, scene, lut):
-    tracker = Tracker(hand, scene.rig, lut, registration=true_registration(scene.cMm))
+    tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration())
     q = hand.neutral()
     frame, truth = _frame(scene, q, 0)
     tracker.step(frame)
@@ -102,7 +101,7 @@ def test_a_mismatched_stereo_pair_is_rejected(hand, scene, lut):
 
 
 def test_paper_configuration_reuses_the_previous_centroid(hand, scene, lut):
-    tracker = Tracker(hand, scene.rig, lut, registration=true_registration(scene.cMm), config=TrackerConfig.paper())
+    tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration(), config=TrackerConfig.paper())
     frame, truth = _frame(scene, hand.neutral(), 0)
     first = tracker.step(frame)
     blank = np.zeros_like(frame.left)
@@ -112,7 +111,7 @@ def test_paper_configuration_reuses_the_previous_centroid(hand, scene, lut):
 
 
 def test_wrong_image_size_is_a_clear_error(hand, scene, lut):
-    tracker = Tracker(hand, scene.rig, lut, registration=true_registration(scene.cMm))
+    tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration())
     small = np.zeros((240, 320, 3), np.uint8)
     with pytest.raises(InputError, match="320x240.*640x480"):
         tracker.step(StereoFrame(0, 0.0, small, small))
@@ -121,7 +120,7 @@ def test_wrong_image_size_is_a_clear_error(hand, scene, lut):
 def test_a_registration_of_another_hand_model_is_refused(hand, scene, lut):
     from dataclasses import replace
 
-    registration = true_registration(scene.cMm)
+    registration = scene.true_registration()
     Tracker(hand, scene.rig, lut, registration=replace(registration, side=hand.side,
                                                         hand_length=hand.hand_length))
     with pytest.raises(InputError, match="left hand.*right hand"):
@@ -138,11 +137,32 @@ def test_smoothing_reduces_jitter_at_rest(hand, scene, lut):
     rest = np.ones(len(q_true), bool)  # the hand never moves
     raw, filtered = jitter_at_rest(q_raw, t, rest, SmoothingConfig())
     assert raw == pytest.approx(0.5, rel=0.15) and filtered < 0.5 * raw
-    tracker = Tracker(hand, scene.rig, lut, registration=true_registration(scene.cMm),
-                      config=TrackerConfig(smoothing=SmoothingConfig()))
-    frame, _ = _frame(scene, hand.neutral(), 0)
-    record = tracker.step(frame)
-    np.testing.assert_array_equal(record.q, tracker.q)  # the first sample passes through the filter
+
+
+def test_smoothing_filters_the_output_not_the_warm_start(hand, scene, lut):
+    """With smoothing the second frame's output lies between the previous output and the raw IK
+    solution (and differs from it); without smoothing the output is the raw solution."""
+    q_moved = hand.neutral()
+    for j in ("index_mp_pitch", "index_pip", "middle_pip", "wrist_pitch"):
+        q_moved[hand.q_index[j]] = -0.3
+    frames = [_frame(scene, hand.neutral(), 0)[0], _frame(scene, q_moved, 1)[0]]
+    outputs = {}
+    for smoothing in (SmoothingConfig(), None):
+        tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration(),
+                          config=TrackerConfig(smoothing=smoothing))
+        outputs[smoothing is not None] = [(tracker.step(frame).q, tracker.q) for frame in frames]
+    (first, raw_first), (second, raw_second) = outputs[True]
+    np.testing.assert_array_equal(first, raw_first)  # the first sample passes through the filter
+    moved = np.abs(raw_second - first) > 1e-3
+    assert moved.sum() >= 4  # the IK followed the flexed joints
+    assert np.all(np.abs(second - raw_second)[moved] > 1e-4)  # the output lags the raw solution ...
+    lo, hi = np.minimum(first, raw_second), np.maximum(first, raw_second)
+    assert np.all((second >= lo - 1e-12) & (second <= hi + 1e-12))  # ... between it and the last output
+    assert np.all(np.abs(second - first)[moved] > 1e-4)  # and moves toward it
+    # the raw solutions do not depend on the output filter
+    np.testing.assert_allclose(raw_second, outputs[False][1][1], atol=1e-12)
+    for output, raw in outputs[False]:
+        np.testing.assert_array_equal(output, raw)  # no smoothing: the output is the raw solution
 
 
 def test_neutral_hold_needs_unbroken_still_frames():

@@ -4,6 +4,8 @@ What a browser would show is checked through the meshcat server itself: it
 keeps the last command for every node and hands the whole scene to each new
 browser, so reading that scene back (``get_scene``) tells what any browser
 opened now would display. tests/test_browser_view.py looks at real pixels.
+Tests that start a meshcat server, the drawing process or a subprocess are
+marked ``slow`` (``pytest -m "not slow"`` skips them).
 """
 
 from __future__ import annotations
@@ -23,10 +25,10 @@ import pinocchio as pin
 import pytest
 
 import handpin
-from handpin.exceptions import InputError
+from handpin.exceptions import BrowserError, HandpinRuntimeError, InputError, ViewerError
 from handpin.viz.camera import ViewCamera
-from handpin.viz.scene import MARKER_RGB, STAMP_PATH, HandScene, _segment_matrix, frustum_segments, ready_js, rgb_int
-from handpin.viz.server import MeshcatServer, ViewerError, connect, probe, server_pids
+from handpin.viz.scene import MARKER_RGB, STAMP_PATH, HandScene, frustum_segments, ready_js, rgb_int, segment_matrix
+from handpin.viz.server import MeshcatServer, connect, probe, server_pids
 from handpin.viz.viewer import HandViewer
 from handpin.viz.wire import TransformWire
 
@@ -93,11 +95,11 @@ def test_camera_projects_its_target_to_the_image_centre_and_up_to_up():
 
 
 def test_camera_rejects_nonsense():
-    with pytest.raises(ValueError, match="distance"):
+    with pytest.raises(InputError, match="distance"):
         ViewCamera(distance=0.0)
-    with pytest.raises(ValueError, match="target"):
+    with pytest.raises(InputError, match="target"):
         ViewCamera(target=(0.0, np.nan, 0.0))
-    with pytest.raises(ValueError, match="elevation"):
+    with pytest.raises(InputError, match="elevation"):
         ViewCamera(elevation=math.pi / 2)
 
 
@@ -113,13 +115,13 @@ def test_segment_matrix_maps_the_unit_cylinder_onto_the_segment():
     rng = np.random.default_rng(0)
     for _ in range(20):
         a, b = rng.normal(size=3), rng.normal(size=3)
-        T = _segment_matrix(a, b)
+        T = segment_matrix(a, b)
         ends = T @ np.array([[0, -0.5, 0, 1], [0, 0.5, 0, 1]]).T
         np.testing.assert_allclose(ends[:3, 0], a, atol=1e-12)
         np.testing.assert_allclose(ends[:3, 1], b, atol=1e-12)
         # The radius directions keep unit length: the cylinder is not squashed.
         np.testing.assert_allclose(np.linalg.norm(T[:3, [0, 2]], axis=0), 1.0)
-    assert np.max(np.abs(_segment_matrix(a, a)[:3, :3])) < 1e-6  # zero length: hidden
+    assert np.max(np.abs(segment_matrix(a, a)[:3, :3])) < 1e-6  # zero length: hidden
 
 
 def test_frustum_corners_reproject_to_the_image_corners():
@@ -130,7 +132,7 @@ def test_frustum_corners_reproject_to_the_image_corners():
     uv = (K @ corners.T).T
     np.testing.assert_allclose(uv[:, :2] / uv[:, 2:], [[0, 0], [640, 0], [640, 480], [0, 480]], atol=1e-9)
     np.testing.assert_allclose(corners[:, 2], 0.2)
-    with pytest.raises(ValueError, match="K must be"):
+    with pytest.raises(InputError, match="K must be"):
         frustum_segments(np.eye(2), (640, 480), 0.2)
 
 
@@ -158,13 +160,14 @@ def test_wire_bytes_are_exactly_meshcats():
 
 def test_ready_js_needs_a_real_stamp():
     assert "handpin_stamp" in ready_js(3) and ">= 3" in ready_js(3)
-    with pytest.raises(ValueError):
+    with pytest.raises(InputError, match="start at 1"):
         ready_js(0)
 
 
 # -- the scene, drawn synchronously into a server ------------------------------------
 
 
+@pytest.mark.slow
 def test_scene_puts_every_joint_node_where_pinocchio_says(hand):
     rng = np.random.default_rng(2)
     q = hand.random_q(rng, 0.7)
@@ -200,6 +203,7 @@ def test_scene_puts_every_joint_node_where_pinocchio_says(hand):
     assert "/meshcat/handpin/hand/visuals/index_pip/index_middle_0" in stored
 
 
+@pytest.mark.slow
 def test_scene_skips_nodes_that_did_not_move(hand, monkeypatch):
     with MeshcatServer() as server:
         scene = HandScene(hand, connect(server.zmq_url))
@@ -221,12 +225,13 @@ def test_scene_skips_nodes_that_did_not_move(hand, monkeypatch):
         scene.close()
 
 
+@pytest.mark.slow
 def test_scene_checks_shapes(hand):
     with MeshcatServer() as server:
         scene = HandScene(hand, connect(server.zmq_url))
-        with pytest.raises(ValueError, match=r"\(6, 3\)"):
+        with pytest.raises(InputError, match=r"\(6, 3\)"):
             scene.draw(hand.neutral(), np.zeros((5, 3)))
-        with pytest.raises(handpin.HandpinError, match="shape"):
+        with pytest.raises(InputError, match="shape"):
             scene.draw(np.zeros(26))
         scene.close()
 
@@ -234,6 +239,7 @@ def test_scene_checks_shapes(hand):
 # -- server lifecycle ---------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_server_starts_reports_urls_and_stops(hand):
     server = MeshcatServer()
     try:
@@ -258,10 +264,11 @@ def test_no_server_at_url_is_a_one_line_error():
     with pytest.raises(ViewerError, match=f"no meshcat server answers at tcp://127.0.0.1:{port}"):
         probe(f"tcp://127.0.0.1:{port}", timeout=0.5)
     assert time.monotonic() - started < 3.0
-    with pytest.raises(ViewerError, match="looks like tcp://"):
+    with pytest.raises(InputError, match="looks like tcp://"):
         probe("localhost:6000")
 
 
+@pytest.mark.slow
 def test_server_exits_when_its_parent_is_killed():
     """SIGKILL leaves no chance to clean up; the server notices its parent is gone and exits."""
     code = ("import sys, time; sys.path.insert(0, sys.argv[1]);"
@@ -291,6 +298,7 @@ def _alive(pid: int) -> bool:
         return False
 
 
+@pytest.mark.slow
 def test_viewer_processes_exit_when_the_tracker_is_killed():
     code = ("import sys, time; sys.path.insert(0, sys.argv[1]); import handpin;"
             "from handpin.viz.viewer import HandViewer; v = HandViewer(handpin.load_hand()).start();"
@@ -314,6 +322,7 @@ def test_viewer_processes_exit_when_the_tracker_is_killed():
 # -- the viewer: a drawing process fed through a latest-value slot -----------------------
 
 
+@pytest.mark.slow
 def test_viewer_draws_the_newest_pose_and_drops_stale_ones(hand):
     rng = np.random.default_rng(3)
     poses = [hand.random_q(rng, 0.5) for _ in range(300)]
@@ -321,7 +330,7 @@ def test_viewer_draws_the_newest_pose_and_drops_stale_ones(hand):
     with HandViewer(hand, rate_hz=30) as viewer:
         assert viewer.running and viewer.server is not None
         costs = []
-        for q, t in zip(poses, targets):
+        for q, t in zip(poses, targets, strict=True):
             started = time.perf_counter()
             stamp = viewer.submit(q, t)
             costs.append(time.perf_counter() - started)
@@ -340,13 +349,14 @@ def test_viewer_draws_the_newest_pose_and_drops_stale_ones(hand):
     np.testing.assert_allclose(node_matrix(stored, "/meshcat/handpin/targets/little")[:3, 3], targets[-1][5])
 
 
+@pytest.mark.slow
 def test_viewer_draws_camera_frustums(hand):
     K = np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]])
     mMc = pin.SE3(pin.rpy.rpyToMatrix(np.pi, 0, 0), np.array([0.35, 0.0, 0.5])).homogeneous  # looking down
     with HandViewer(hand) as viewer:
         viewer.show_camera("left", mMc, K, (640, 480), depth=0.1)
         viewer.show(hand.neutral())  # the camera command is handled before the next draw
-        with pytest.raises(ValueError, match="K must be"):
+        with pytest.raises(InputError, match="K must be"):
             viewer.show_camera("right", mMc, np.eye(4), (640, 480))
         stored = server_scene(viewer.zmq_url)
     node = "/meshcat/handpin/cameras/left"
@@ -354,6 +364,7 @@ def test_viewer_draws_camera_frustums(hand):
     assert stored[node]["set_object"]["object"]["object"]["type"] == "LineSegments"
 
 
+@pytest.mark.slow
 def test_viewer_rate_limits_its_draws(hand):
     rng = np.random.default_rng(4)
     with HandViewer(hand, rate_hz=10) as viewer:
@@ -365,6 +376,7 @@ def test_viewer_rate_limits_its_draws(hand):
     assert 3 <= drawn <= 12  # ~10 draws in 1 s (fewer if the machine is busy), whatever the submit rate
 
 
+@pytest.mark.slow
 def test_viewer_close_stops_its_process_and_server_and_is_idempotent(hand):
     viewer = HandViewer(hand).start()
     child, server = viewer._process, viewer.server
@@ -376,6 +388,7 @@ def test_viewer_close_stops_its_process_and_server_and_is_idempotent(hand):
         viewer.start()
 
 
+@pytest.mark.slow
 def test_viewer_attaches_to_a_running_server_and_leaves_it_running(hand):
     with MeshcatServer() as server:
         with HandViewer(hand, url=server.zmq_url) as viewer:
@@ -391,6 +404,7 @@ def test_viewer_attaches_to_a_running_server_and_leaves_it_running(hand):
         assert "/meshcat/elsewhere/handpin/hand/visuals/index_pip" in stored
 
 
+@pytest.mark.slow
 def test_viewer_reports_a_dead_server_without_stopping_the_caller(hand):
     with HandViewer(hand, rate_hz=60, reply_timeout=1.0) as viewer:
         viewer.show(hand.neutral())
@@ -420,6 +434,10 @@ def test_viewer_checks_its_arguments(hand):
     with pytest.raises(InputError, match="finite"):
         viewer.submit(np.full(27, np.nan))
     assert viewer.submit(hand.neutral()) == 0  # not started: nothing to do
+
+
+@pytest.mark.slow  # waits for the probe's timeout
+def test_viewer_at_a_url_without_a_server_does_not_start(hand):
     with pytest.raises(ViewerError, match="no meshcat server"):
         HandViewer(hand, url="tcp://127.0.0.1:1").start()
 
@@ -439,6 +457,7 @@ def _start_cli(*args):
     return proc, servers[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 128 + signal.SIGTERM), (signal.SIGINT, 130)])
 def test_cli_stops_its_server_on_sigterm_and_ctrl_c(sig, code):
     proc, server = _start_cli("--animate")
@@ -455,6 +474,7 @@ def test_cli_stops_its_server_on_sigterm_and_ctrl_c(sig, code):
         proc.stderr.close()
 
 
+@pytest.mark.slow
 def test_cli_runs_for_the_given_seconds_then_cleans_up():
     proc, server = _start_cli("--seconds", "1")
     try:
@@ -482,6 +502,7 @@ def test_cli_user_mistakes_are_one_line_errors(capsys):
     assert exc.value.code == 2
 
 
+@pytest.mark.slow
 def test_cli_benchmark_reports_fps_with_and_without_viewer(capsys):
     from handpin.cli.view_model import main
 
@@ -490,13 +511,23 @@ def test_cli_benchmark_reports_fps_with_and_without_viewer(capsys):
     assert re.search(r"\d+ fps without viewer, \d+ fps with viewer: slowdown [+-]\d+\.\d %", out), out
 
 
+def test_viewer_and_browser_errors_are_runtime_failures_importable_where_they_were():
+    import handpin.viz.browser
+    import handpin.viz.server
+
+    assert handpin.viz.server.ViewerError is ViewerError and handpin.viz.browser.BrowserError is BrowserError
+    assert issubclass(ViewerError, HandpinRuntimeError) and issubclass(BrowserError, HandpinRuntimeError)
+    assert not issubclass(ViewerError, InputError) and not issubclass(BrowserError, InputError)
+
+
 def test_missing_chromium_says_how_to_install_it():
-    from handpin.viz.browser import BrowserError, screenshot
+    from handpin.viz.browser import screenshot
 
     with pytest.raises(BrowserError, match="apt-get install -y chromium"):
         screenshot("about:blank", chromium="/nonexistent/chromium")
 
 
+@pytest.mark.slow  # seconds of measuring, though no server
 def test_overhead_measure_finds_a_known_cost():
     """A submit that costs a quarter of a frame must show as a ~20 % slowdown (1 / 1.25)."""
     from handpin.viz.bench import measure_viewer_overhead

@@ -1,17 +1,11 @@
 """``benchmark.py e2e``: the whole pipeline, two 640x480 images in memory -> joint angles.
 
-Frames of the synthetic scene (natural motions, clutter, noise, occlusions by
-the hand itself) are rendered first and kept in memory; then each pipeline
-runs over the same frames, with no rendering, viewer or output in the timed
-loop. The registration is the scene's true one, so every frame runs the IK.
-
-Pipelines, side by side in one run:
-- handpin: windowed OpenCV detection, predicted occlusion fill, checked
-  triangulation, CCD with priors (the defaults of ``track.py``);
-- paper: the 2004 paper's choices: the full 256^3 table looked up per pixel in
-  numpy, the previous centroid on occlusion, plain CCD;
-- optionally (``--viewer``) handpin with the meshcat viewer attached, to show
-  that the viewer does not slow the tracker.
+Frames of the synthetic scene are rendered first and kept in memory; then each
+pipeline runs over the same frames (nothing but the tracker in the timed loop,
+the scene's true registration, so every frame runs the IK), side by side in
+alternating rounds: handpin's defaults (as ``track.py``), the 2004 paper's choices
+(full-table lookup, previous centroid, plain CCD), and with ``--viewer`` handpin
+with the meshcat viewer attached.
 """
 
 from __future__ import annotations
@@ -19,15 +13,24 @@ from __future__ import annotations
 import argparse
 import contextlib
 import time
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from handpin.cli import int_at_least, positive_float
 
+if TYPE_CHECKING:
+    from handpin.model import HandModel
+    from handpin.synthetic.scene import FrameTruth, SyntheticScene
+    from handpin.tracker import TrackerConfig
+    from handpin.types import Image
+    from handpin.viz.viewer import HandViewer
+
 STAGES = ("detect", "triangulate", "ik", "total")
 
 
-def add_arguments(parser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``benchmark.py e2e``."""
     parser.add_argument("--seconds", type=positive_float, default=9.0,
                         help="length of the rendered sequence [s] at 30 fps (default 9)")
     parser.add_argument("--seed", type=int, default=0)
@@ -37,36 +40,33 @@ def add_arguments(parser) -> None:
                         help="also run handpin with the meshcat viewer attached (starts a meshcat server)")
 
 
-def true_registration(cMm):
-    """The scene's camera -> model registration: mMc = cMm^-1 (scale 1)."""
-    from handpin.registration import Registration
-
-    R = cMm.rotation.T
-    return Registration(1.0, R, -R @ cMm.translation)
-
-
-def render_frames(hand, seconds: float, seed: int):
+def render_frames(hand: HandModel, seconds: float,
+                  seed: int) -> tuple[SyntheticScene, list[tuple[Image, Image]], list[FrameTruth]]:
     """Rendered (left, right) pairs and their ground truth, in memory."""
     from handpin.synthetic import SyntheticScene, demo_sequence
 
     scene = SyntheticScene(hand, seed=seed)
     q_true = demo_sequence(hand, seconds, 30.0, seed=seed, neutral_hold=0.0)
-    pairs, truths = [], []
+    pairs: list[tuple[Image, Image]] = []
+    truths: list[FrameTruth] = []
     for _, _, left, right, truth in scene.frames(q_true):
         pairs.append((left, right))
         truths.append(truth)
     return scene, pairs, truths
 
 
-def run_pipeline(hand, scene, pairs, truths, config, viewer=None) -> dict:
+def run_pipeline(hand: HandModel, scene: SyntheticScene, pairs: list[tuple[Image, Image]], truths: list[FrameTruth],
+                 config: TrackerConfig, viewer: HandViewer | None = None) -> dict[str, Any]:
     """Time one pass of a pipeline over the frames; returns fps, per-stage medians and accuracy."""
     from handpin.io.capture import StereoFrame
     from handpin.synthetic.evaluation import accuracy
     from handpin.tracker import Tracker
-    from handpin.vision.markers import ColorLUT
+    from handpin.vision.lut import ColorLUT
 
-    walls, records, q_est = [], [], []
-    tracker = Tracker(hand, scene.rig, ColorLUT.default(), true_registration(scene.cMm), config)
+    walls: list[float] = []
+    records = []
+    q_est = []
+    tracker = Tracker(hand, scene.rig, ColorLUT.default(), scene.true_registration(), config)
     frames = [StereoFrame(i, i / 30.0, left, right) for i, (left, right) in enumerate(pairs)]
     start = time.perf_counter()
     for frame in frames:
@@ -88,7 +88,8 @@ def run_pipeline(hand, scene, pairs, truths, config, viewer=None) -> dict:
             "stage_ms": ms, "accuracy": acc}
 
 
-def format_table(rows: dict[str, dict]) -> str:
+def format_table(rows: dict[str, dict[str, Any]]) -> str:
+    """A Markdown table, one row per pipeline."""
     header = ("| pipeline | fps | median ms | p95 ms | detect ms | triangulate ms | ik ms | keypoint mm | "
               "tip mm | joint deg |")
     lines = [header, "|" + "---|" * 10]
@@ -100,12 +101,13 @@ def format_table(rows: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
-def _median_round(rounds: list[dict]) -> dict:
+def _median_round(rounds: list[dict[str, Any]]) -> dict[str, Any]:
     """The round with the median fps (its other figures come with it)."""
     return sorted(rounds, key=lambda r: r["fps"])[len(rounds) // 2]
 
 
 def run(args: argparse.Namespace) -> int:
+    """Render the frames, then time every pipeline over them in alternating rounds; print the table."""
     from handpin.model import load_hand
     from handpin.tracker import TrackerConfig
 
@@ -115,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
     names = {"ours": "handpin", "paper": "paper (full table, previous centroid, plain CCD)",
              "viewer": "handpin + meshcat viewer"}
     configs = {"ours": TrackerConfig(), "paper": TrackerConfig.paper()}
-    rounds = {key: [] for key in names}
+    rounds: dict[str, list[dict[str, Any]]] = {key: [] for key in names}
     viewer = None
     with contextlib.ExitStack() as stack:
         if args.viewer:

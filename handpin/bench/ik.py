@@ -1,34 +1,40 @@
 """``scripts/benchmark.py ik``: CCD against damped least squares on natural motions.
 
-Seeded natural motions (:mod:`handpin.synthetic.motions`: grasp, tapping, opposition,
-wrist, forearm) at 30 fps, each after a short hold at q = 0 where tracking
-starts; targets are the six markers by Pinocchio FK plus Gaussian noise of
-0, 1 and 2 mm per coordinate; every frame is warm-started from the previous
-frame's solution (the smoothness prior pulls toward it too). ``ccd`` is the default
-CCD (palm steps, hard DIP-PIP coupling), ``ccd-arm`` the earlier arm steps,
-``ccd-paper`` the paper's plain CCD. All solvers run in
-the same process on the same targets, interleaved per frame, so a busy machine
-slows them alike. Per solver and noise level it prints the median and p95
-milliseconds per frame, the median marker error (the residual the solver
-reports), the mean keypoint position error over the 21 keypoints and at the 5
-tips (against ground truth; the paper's Fig. 7 measure), the mean joint-angle
-error and the mean iterations (CCD sweeps / LM iterations).
+Seeded natural motions (:mod:`handpin.synthetic.motions`) at 30 fps, each after a
+short hold at q = 0; targets are the six markers by Pinocchio FK plus Gaussian
+noise per coordinate; every frame is warm-started from the previous solution. All
+solvers run interleaved per frame on the same targets, so a busy machine slows
+them alike. Per solver and noise level: milliseconds per frame, the marker
+residual, keypoint errors against the truth (the paper's Fig. 7), joint-angle
+error and iterations. ``ccd`` is the default CCD, ``ccd-arm`` the earlier arm
+steps, ``ccd-paper`` the paper's plain CCD.
 """
 
 from __future__ import annotations
 
+import argparse
 import time
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
 
 from handpin.cli import positive_float
+
+if TYPE_CHECKING:
+    from handpin.ik.problem import IKResult
+    from handpin.model import HandModel
+    from handpin.types import FloatArray
+
+    Solver = tuple[Callable[..., IKResult], Any]  # (solve function, its config)
+    Row = tuple[str, float, float, float, float, float, float, float, float]
 
 SOLVERS = ("ccd", "ccd-arm", "ccd-paper", "dls", "dls-plain")
 NOISE_MM = (0.0, 1.0, 2.0)
 HOLD = 0.5  # [s] at q = 0 before each motion; run but not scored
 
 
-def add_arguments(parser):
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``benchmark.py ik``."""
     parser.add_argument("--seconds", type=positive_float, default=4.0,
                         help="length of each motion after the hold [s] (default 4)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the motions and the noise (default 0)")
@@ -41,11 +47,11 @@ def add_arguments(parser):
     parser.add_argument("--hand-length", type=positive_float, default=0.20, help="hand length [m] (default 0.20)")
 
 
-def _solvers(names):
+def _solvers(names: Sequence[str]) -> dict[str, Solver]:
     from handpin.ik.ccd import CCDConfig, solve_ccd
     from handpin.ik.dls import DLSConfig, solve_dls
 
-    table = {
+    table: dict[str, Solver] = {
         "ccd": (solve_ccd, CCDConfig()),
         # the earlier default: soft coupling, arm steps on the tips as the digits' priors place them
         "ccd-arm": (solve_ccd, CCDConfig(palm_steps=False, hard_coupling=False, settled=0.0)),
@@ -56,22 +62,25 @@ def _solvers(names):
     return {name: table[name] for name in names}
 
 
-def _sequences(hand, names, seconds, seed):
+def _sequences(hand: HandModel, names: Sequence[str] | None, seconds: float,
+               seed: int) -> list[tuple[str, FloatArray]]:
     from handpin.synthetic.motions import MOTIONS, natural_sequence
 
-    names = list(MOTIONS) if names is None else names
+    chosen = list(MOTIONS) if names is None else names
     rng = np.random.default_rng(seed)
     return [(name, natural_sequence(hand, HOLD + 0.8 + seconds, 30.0, rng, neutral_hold=HOLD, names=[name]))
-            for name in names]
+            for name in chosen]
 
 
-def measure(hand, solvers, sequences, noise_mm, seed):
+def measure(hand: HandModel, solvers: dict[str, Solver], sequences: list[tuple[str, FloatArray]], noise_mm: float,
+            seed: int) -> dict[str, dict[str, FloatArray]]:
     """Per solver: dict of arrays over the scored frames (times [s], errors [m], angles [rad])."""
     rng = np.random.default_rng(seed + 1)
     kp_ids = hand.keypoint_frame_ids
     tips = np.array([hand.keypoint_names.index(n) for n in ("thumb_tip", "index_tip", "middle_tip",
                                                             "ring_tip", "little_tip")])
-    out = {name: {"ms": [], "marker": [], "kp": [], "tip": [], "joint": [], "iters": []} for name in solvers}
+    out: dict[str, dict[str, list[Any]]] = {
+        name: {"ms": [], "marker": [], "kp": [], "tip": [], "joint": [], "iters": []} for name in solvers}
     n_hold = int(round(HOLD * 30.0))
     for _, truth in sequences:
         markers = np.array([hand.marker_positions(q) for q in truth])
@@ -97,18 +106,21 @@ def measure(hand, solvers, sequences, noise_mm, seed):
     return {name: {k: np.asarray(v) for k, v in rec.items()} for name, rec in out.items()}
 
 
-def table_rows(results, noise_mm):
-    rows = []
+def table_rows(results: dict[str, dict[str, FloatArray]], noise_mm: float) -> list[Row]:
+    """One row per solver: timings, errors and iterations over the scored frames."""
+    rows: list[Row] = []
     for name, r in results.items():
-        rows.append((name, noise_mm, np.median(r["ms"]), np.percentile(r["ms"], 95), np.median(r["marker"]) * 1e3,
-                     r["kp"].mean() * 1e3, r["tip"].mean() * 1e3, np.degrees(r["joint"].mean()), r["iters"].mean()))
+        rows.append((name, noise_mm, float(np.median(r["ms"])), float(np.percentile(r["ms"], 95)),
+                     float(np.median(r["marker"]) * 1e3), float(r["kp"].mean() * 1e3), float(r["tip"].mean() * 1e3),
+                     float(np.degrees(r["joint"].mean())), float(r["iters"].mean())))
     return rows
 
 
 HEADER = ("solver", "noise mm", "median ms", "p95 ms", "marker mm", "keypoint mm", "tip mm", "joint deg", "iters")
 
 
-def format_table(rows):
+def format_table(rows: list[Row]) -> str:
+    """A Markdown table of :func:`table_rows`."""
     lines = ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
     for name, noise, med, p95, marker, kp, tip, joint, iters in rows:
         lines.append(f"| {name} | {noise:g} | {med:.3f} | {p95:.3f} | {marker:.3f} | {kp:.2f} | {tip:.2f} "
@@ -116,7 +128,8 @@ def format_table(rows):
     return "\n".join(lines)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
+    """Solve every motion with every solver at every noise level; print the table."""
     import handpin
     from handpin.exceptions import InputError
     from handpin.synthetic.motions import MOTIONS

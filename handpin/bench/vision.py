@@ -1,36 +1,33 @@
 """``benchmark.py vision``: marker detection per stereo pair, the paper's way vs ours.
 
-A seeded 2-D stereo scene (:mod:`handpin.synthetic.images`): a skin-coloured hand with the
-six default-colour markers moves, turns, scales and flexes its fingers over a
-cluttered background with near-marker colours, with sensor noise; in each camera
-markers are now and then hidden for a few frames or half covered by skin. Per
-stereo pair (both 640 x 480 images, six markers each) it times:
-
-- the paper's method: the full 256^3 table looked up per pixel in numpy, then
-  the largest blob's centroid per marker (``ColorLUT.label_reference`` +
-  ``find_markers``);
-- ``ColorLUT.detect``: the same table applied by ``calcBackProject`` on 64^3
-  cells (exactly the same labels), whole frame;
-- ``MarkerDetector`` (one per camera): windows around the last blobs, a
-  whole-frame search only for a lost (or suspiciously shrunken) marker, a
-  whole-frame refresh every 30 frames, staggered between the cameras.
-
-It prints median and p95 milliseconds per pair, the speed-up, how often and by
-how much the centroids differ from the paper's method, the detection rate of
-the markers in view, detections of hidden markers (same-coloured clutter), and
-the median distance to the drawn marker centres.
+A seeded 2-D stereo scene (:mod:`handpin.synthetic.images`): a skin-coloured hand
+with the six markers moves over clutter in near-marker colours, with sensor noise,
+markers now and then hidden or half covered. Per pair it times the paper's method
+(the full 256^3 table per pixel in numpy, ``ColorLUT.label_reference`` +
+``find_markers``), ``ColorLUT.detect`` (the same labels by ``calcBackProject``)
+and ``MarkerDetector`` (windows around the last blobs, whole-frame search only when
+needed), and compares their centroids with the paper's method and the drawn centres.
 """
 
 from __future__ import annotations
 
+import argparse
 import time
+from typing import TYPE_CHECKING, Callable, Iterator
 
 import numpy as np
 
 from handpin.cli import int_at_least, positive_float
 from handpin.synthetic import images
+from handpin.vision.blobs import find_markers
 from handpin.vision.lut import ColorLUT
-from handpin.vision.markers import REFRESH_EVERY, MarkerDetector, find_markers
+from handpin.vision.markers import REFRESH_EVERY, MarkerDetector
+
+if TYPE_CHECKING:
+    from handpin.types import FloatArray, Image, IntArray
+    from handpin.vision.blobs import Detection
+
+    Detect = Callable[[Image], Detection]
 
 SIZE = (640, 480)  # (width, height) px
 # Hand-local marker positions [px at scale 1]: wrist at the origin, fingers toward -y.
@@ -38,8 +35,10 @@ _TIPS = np.array([(-78.0, -85.0), (-38.0, -170.0), (0.0, -182.0), (34.0, -168.0)
 _RADII = np.array([9.0, 7.0, 7.0, 7.0, 7.0, 6.5])  # marker radius [px at scale 1]
 
 
-def add_arguments(parser) -> None:
-    parser.add_argument("--frames", type=int_at_least(2, "whole number of frames"), default=300, help="stereo pairs to time (default 300)")
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``benchmark.py vision``."""
+    parser.add_argument("--frames", type=int_at_least(2, "whole number of frames"), default=300,
+                        help="stereo pairs to time (default 300)")
     parser.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
     parser.add_argument("--noise", type=positive_float, default=2.5, help="sensor noise sigma [levels] (default 2.5)")
     parser.add_argument("--occlusion", type=positive_float, default=0.02,
@@ -50,12 +49,13 @@ def add_arguments(parser) -> None:
 class _Occluder:
     """Per camera and marker: now and then hidden or half covered for 1..8 frames."""
 
-    def __init__(self, rng: np.random.Generator, rate: float = 0.02):
+    def __init__(self, rng: np.random.Generator, rate: float = 0.02) -> None:
         self.rng, self.rate = rng, rate
         self.left = np.zeros(6, int)  # frames the current occlusion lasts
         self.kind = np.zeros(6, int)  # 1 hidden, 2 half covered
 
-    def step(self) -> np.ndarray:
+    def step(self) -> IntArray:
+        """(6,) this frame's state of each marker: 0 in view, 1 hidden, 2 half covered."""
         start = (self.left == 0) & (self.rng.random(6) < self.rate)
         self.left[start] = self.rng.integers(1, 9, int(start.sum()))
         self.kind[start] = self.rng.integers(1, 3, int(start.sum()))
@@ -64,19 +64,20 @@ class _Occluder:
         return state
 
 
-def _hand_pose(t: int, camera: int) -> tuple[np.ndarray, float]:
+def _hand_pose(t: int, camera: int) -> tuple[FloatArray, float]:
     """(6, 2) marker centres [px] and scale of the hand at frame ``t`` in one camera."""
     scale = 1.0 + 0.12 * np.sin(0.031 * t)
-    centre = np.array([320 + 70 * np.sin(0.023 * t) - 30 * camera * scale, 330 + 30 * np.sin(0.037 * t + 1)])
+    center = np.array([320 + 70 * np.sin(0.023 * t) - 30 * camera * scale, 330 + 30 * np.sin(0.037 * t + 1)])
     angle = 0.35 * np.sin(0.019 * t + 0.5) + 0.05 * camera
     flex = 0.65 + 0.35 * np.abs(np.sin(0.09 * t + np.arange(5)))  # 1 = straight finger
     tips = _TIPS * flex[:, None] * scale
     c, s = np.cos(angle), np.sin(angle)
     tips = tips @ np.array([[c, s], [-s, c]])
-    return np.vstack([centre, centre + tips]), scale
+    return np.vstack([center, center + tips]), scale
 
 
-def scene(n_frames: int, seed: int, noise: float, occlusion: float = 0.02):
+def scene(n_frames: int, seed: int, noise: float,
+          occlusion: float = 0.02) -> Iterator[tuple[Image, Image, FloatArray, IntArray]]:
     """Yield ``(left, right, centres (2, 6, 2) [px], state (2, 6))`` for ``n_frames`` stereo pairs.
 
     state: 0 = marker in full view, 1 = hidden, 2 = half covered by skin.
@@ -85,19 +86,21 @@ def scene(n_frames: int, seed: int, noise: float, occlusion: float = 0.02):
     backgrounds = [images.cluttered_background(rng, SIZE) for _ in range(2)]
     occluders = [_Occluder(rng, occlusion), _Occluder(rng, occlusion)]
     for t in range(n_frames):
-        views, truth, states = [], [], []
+        views: list[Image] = []
+        truth: list[FloatArray] = []
+        states: list[IntArray] = []
         for cam in range(2):
-            centres, scale = _hand_pose(t, cam)
+            centers, scale = _hand_pose(t, cam)
             image = backgrounds[cam].copy()
-            images.draw_hand(image, centres[0], centres[1:], finger_radius_px=8 * scale)
+            images.draw_hand(image, centers[0], centers[1:], finger_radius_px=8 * scale)
             state = occluders[cam].step()
             for k in np.flatnonzero(state != 1):
                 radius = _RADII[k] * scale
-                images.draw_sphere(image, centres[k], radius, images.MARKER_BGR[k])
+                images.draw_sphere(image, centers[k], radius, images.MARKER_BGR[k])
                 if state[k] == 2:
-                    images.draw_sphere(image, centres[k] + (0.0, 0.6 * radius), 0.8 * radius, images.SKIN_BGR)
+                    images.draw_sphere(image, centers[k] + (0.0, 0.6 * radius), 0.8 * radius, images.SKIN_BGR)
             views.append(images.add_sensor_noise(image, rng, noise))
-            truth.append(centres)
+            truth.append(centers)
             states.append(state)
         yield views[0], views[1], np.array(truth), np.array(states)
 
@@ -105,9 +108,10 @@ def scene(n_frames: int, seed: int, noise: float, occlusion: float = 0.02):
 PAPER = "full table, numpy lookup (paper)"
 
 
-def _methods(lut: ColorLUT) -> dict[str, tuple]:
+def _methods(lut: ColorLUT) -> dict[str, tuple[Detect, Detect]]:
     """Name -> (left detector, right detector), each image -> Detection."""
-    def paper(image):
+
+    def paper(image: Image) -> Detection:
         return find_markers(lut.label_reference(image))
 
     return {
@@ -118,8 +122,8 @@ def _methods(lut: ColorLUT) -> dict[str, tuple]:
     }
 
 
-def _row(name: str, times: np.ndarray, centroids: np.ndarray, reference: np.ndarray, truth: np.ndarray,
-         states: np.ndarray, base_ms: float) -> str:
+def _row(name: str, times: FloatArray, centroids: FloatArray, reference: FloatArray, truth: FloatArray,
+         states: IntArray, base_ms: float) -> str:
     """One table row; arrays are (frames, 2 cameras, 6 markers, ...)."""
     seen, ref_seen = np.isfinite(centroids[..., 0]), np.isfinite(reference[..., 0])
     both = seen & ref_seen
@@ -133,20 +137,22 @@ def _row(name: str, times: np.ndarray, centroids: np.ndarray, reference: np.ndar
             f"{int((seen & (states == 1)).sum()):5d} {np.median(err):6.3f}")
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
+    """Time every detection method on the same stereo pairs; print the table."""
     methods = _methods(ColorLUT.default())
-    ms = {name: [] for name in methods}
-    found = {name: [] for name in methods}
-    truth, states = [], []
-    for left, right, centres, state in scene(args.frames, args.seed, args.noise, args.occlusion):
-        truth.append(centres)
-        states.append(state)
+    ms: dict[str, list[float]] = {name: [] for name in methods}
+    found: dict[str, list[FloatArray]] = {name: [] for name in methods}
+    truth_rows: list[FloatArray] = []
+    state_rows: list[IntArray] = []
+    for left, right, centers, state in scene(args.frames, args.seed, args.noise, args.occlusion):
+        truth_rows.append(centers)
+        state_rows.append(state)
         for name, (detect_left, detect_right) in methods.items():
             start = time.perf_counter()
             pair = detect_left(left), detect_right(right)
             ms[name].append(1e3 * (time.perf_counter() - start))
             found[name].append(np.stack([d.centroids for d in pair]))
-    truth, states = np.array(truth), np.array(states)  # (frames, 2, 6, 2), (frames, 2, 6)
+    truth, states = np.array(truth_rows), np.array(state_rows)  # (frames, 2, 6, 2), (frames, 2, 6)
     reference = np.array(found[PAPER])
     print(f"vision: {args.frames} stereo pairs of {SIZE[0]}x{SIZE[1]} (seed {args.seed}, noise sigma {args.noise:g}),"
           f" six markers each; marker views hidden {100 * (states == 1).mean():.1f} %, "

@@ -17,4 +17,5 @@ SUBCOMMANDS = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run one benchmark subcommand (ik, vision, e2e); returns the exit code."""
     return dispatch("benchmark.py", __doc__, SUBCOMMANDS, argv)

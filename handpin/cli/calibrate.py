@@ -13,4 +13,5 @@ SUBCOMMANDS = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run one calibration subcommand (stereo, colors); returns the exit code."""
     return dispatch("calibrate.py", __doc__, SUBCOMMANDS, argv)

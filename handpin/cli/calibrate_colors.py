@@ -1,9 +1,9 @@
-"""``calibrate.py colors``: a marker colour table from sample pixels of your own markers.
+r"""``calibrate.py colors``: a marker colour table from sample pixels of your own markers.
 
 Each ``--points`` / ``--mask`` belongs to the ``--image`` before it::
 
-    calibrate.py colors --image left.png --points 'wrist=320,240;thumb=300,200;...' \\
-                        --image right.png --points 'wrist=...' --mask ring=right_ring.png \\
+    calibrate.py colors --image left.png --points 'wrist=320,240;thumb=300,200;...' \
+                        --image right.png --points 'wrist=...' --mask ring=right_ring.png \
                         --out lut.npz
 
 ``--points NAME=X,Y;...`` samples a disc of ``--radius`` px around each point
@@ -19,41 +19,58 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal, Sequence, TypedDict
 
 import cv2
 import numpy as np
 
 from handpin.cli import EXIT_OK, positive_float
 from handpin.exceptions import InputError
+from handpin.vision.blobs import find_markers
 from handpin.vision.lut import BACKGROUND, DEFAULT_THRESHOLD, MARKER_NAMES, ColorLUT
-from handpin.vision.markers import find_markers
+
+if TYPE_CHECKING:
+    from handpin.types import Image
 
 SAMPLE_NAMES = MARKER_NAMES + (BACKGROUND,)
+
+
+class _Group(TypedDict):
+    """One ``--image`` and the ``--points`` / ``--mask`` options that follow it."""
+
+    image: str
+    points: list[str]
+    masks: list[str]
 
 
 class _NewImage(argparse.Action):
     """``--image PATH``: start a group that the following --points/--mask belong to."""
 
-    def __call__(self, parser, namespace, value, option_string=None):
-        groups = getattr(namespace, "groups", None) or []
-        groups.append({"image": value, "points": [], "masks": []})
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 value: str | Sequence[Any] | None, option_string: str | None = None) -> None:
+        groups: list[_Group] = getattr(namespace, "groups", None) or []
+        groups.append({"image": str(value), "points": [], "masks": []})
         namespace.groups = groups
 
 
 class _ToLastImage(argparse.Action):
     """``--points`` / ``--mask``: add to the most recent ``--image``."""
 
-    def __call__(self, parser, namespace, value, option_string=None):
-        groups = getattr(namespace, "groups", None)
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 value: str | Sequence[Any] | None, option_string: str | None = None) -> None:
+        groups: list[_Group] | None = getattr(namespace, "groups", None)
         if not groups:
             parser.error(f"{option_string} must follow the --image it refers to")
-        groups[-1][self.dest].append(value)
+        key: Literal["points", "masks"] = "points" if self.dest == "points" else "masks"
+        groups[-1][key].append(str(value))
 
 
-def add_arguments(parser) -> None:
-    parser.description = __doc__.split("\n\n")[0]
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``calibrate.py colors``."""
+    doc = __doc__ or ""
+    parser.description = doc.split("\n\n")[0]
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
-    parser.epilog = "\n\n".join(__doc__.split("\n\n")[1:])
+    parser.epilog = "\n\n".join(doc.split("\n\n")[1:])
     parser.add_argument("--image", action=_NewImage, dest="groups", metavar="PATH", required=True,
                         help="an image of the markers (repeatable)")
     parser.add_argument("--points", action=_ToLastImage, dest="points", metavar="NAME=X,Y;...",
@@ -67,13 +84,13 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", type=Path, required=True, metavar="LUT.npz", help="the colour table to write")
 
 
-def _read_image(path: str, flags: int, what: str) -> np.ndarray:
+def _read_image(path: str, flags: int, what: str) -> Image:
     if not Path(path).is_file():
         raise InputError(f"{what} {path} does not exist")
     image = cv2.imread(path, flags)
     if image is None:
         raise InputError(f"{what} {path} could not be read as an image")
-    return image
+    return np.asarray(image, dtype=np.uint8)  # already 8-bit: these flags read 8 bits per channel
 
 
 def _name(name: str, where: str) -> str:
@@ -97,7 +114,7 @@ def parse_points(spec: str) -> list[tuple[str, float, float]]:
     return points
 
 
-def _disc(image: np.ndarray, x: float, y: float, radius: float) -> np.ndarray:
+def _disc(image: Image, x: float, y: float, radius: float) -> Image:
     """(N, 3) pixels of ``image`` within ``radius`` px of (x, y)."""
     height, width = image.shape[:2]
     x0, x1 = max(int(np.floor(x - radius)), 0), min(int(np.ceil(x + radius)) + 1, width)
@@ -107,10 +124,10 @@ def _disc(image: np.ndarray, x: float, y: float, radius: float) -> np.ndarray:
     return image[y0:y1, x0:x1][inside]
 
 
-def collect_samples(groups: list[dict], radius: float) -> tuple[dict[str, np.ndarray], list]:
+def collect_samples(groups: list[_Group], radius: float) -> tuple[dict[str, Image], list[tuple[str, Image]]]:
     """(name -> (N, 3) uint8 BGR samples, [(image path, image), ...]) from the parsed groups."""
-    samples: dict[str, list[np.ndarray]] = {}
-    loaded = []
+    samples: dict[str, list[Image]] = {}
+    loaded: list[tuple[str, Image]] = []
     for group in groups:
         path = group["image"]
         image = _read_image(path, cv2.IMREAD_COLOR, "image")
@@ -137,7 +154,7 @@ def collect_samples(groups: list[dict], radius: float) -> tuple[dict[str, np.nda
     return {name: np.concatenate(parts) for name, parts in samples.items()}, loaded
 
 
-def _report(lut: ColorLUT, samples: dict[str, np.ndarray], loaded: list) -> None:
+def _report(lut: ColorLUT, samples: dict[str, Image], loaded: list[tuple[str, Image]]) -> None:
     print(f"{'marker':10s} {'sampled px':>10s} {'labelled as it':>14s}")
     for k, name in enumerate(SAMPLE_NAMES, start=1):
         if name not in samples:
@@ -157,7 +174,8 @@ def _report(lut: ColorLUT, samples: dict[str, np.ndarray], loaded: list) -> None
             print(f"  {name:8s} {counts[k + 1]:8d}  {where}")
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
+    """Build the table from the samples, report how it labels them, and write it."""
     if args.out.suffix != ".npz":
         raise InputError(f"--out {args.out}: a colour table is written as .npz")
     samples, loaded = collect_samples(args.groups, args.radius)

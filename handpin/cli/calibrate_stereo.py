@@ -1,8 +1,8 @@
-"""``calibrate.py stereo``: chessboard stereo calibration -> rig YAML.
+r"""``calibrate.py stereo``: chessboard stereo calibration -> rig YAML.
 
 From image files (pairs matched in sorted order)::
 
-    scripts/calibrate.py stereo --left 'l/*.png' --right 'r/*.png' \\
+    scripts/calibrate.py stereo --left 'l/*.png' --right 'r/*.png' \
         --board 9x6 --square 0.025 --out rig.yaml
 
 or live from two cameras, capturing a pair whenever the board is seen in
@@ -17,14 +17,20 @@ import argparse
 import glob
 import time
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import TYPE_CHECKING, Iterable, Iterator, Sequence
 
 import cv2
+import numpy as np
 
-from handpin.cli import ArgumentParser, parse, positive_float
+from handpin.cli import ArgumentParser, parse, positive_float, positive_int
 from handpin.cli import run as run_cli
 from handpin.exceptions import CalibrationError, CaptureError, InputError
 from handpin.vision.calibration import MIN_PAIRS, Chessboard, calibrate_stereo, find_corners
+
+if TYPE_CHECKING:
+    from handpin.types import Image
+
+ImagePair = tuple["Image", "Image"]  # (left, right) 8-bit images, grey or BGR
 
 
 def board_spec(text: str) -> tuple[int, int]:
@@ -34,13 +40,6 @@ def board_spec(text: str) -> tuple[int, int]:
     except InputError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return board.pattern_size
-
-
-def positive_int(text: str) -> int:
-    """Argparse type: an integer >= 1."""
-    if not text.strip().isdigit() or int(text) < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return int(text)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -70,7 +69,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Calibrate and write the rig; handpin errors are reported by the caller."""
-    board = Chessboard(*args.board, square=args.square)
+    cols, rows = args.board
+    board = Chessboard(cols, rows, square=args.square)
     if not args.out.parent.is_dir():
         raise InputError(f"--out {args.out}: folder {args.out.parent} does not exist")
     if args.cams is not None:
@@ -78,13 +78,14 @@ def run(args: argparse.Namespace) -> int:
             raise InputError("give either --left/--right image globs or --cams, not both")
         if args.save_dir is not None and not args.save_dir.is_dir():
             raise InputError(f"--save-dir {args.save_dir}: no such folder")
-        pairs = capture_pairs(args.cams, board, args.pairs, args.interval, args.save_dir)
-        labels = [f"capture {i}" for i in range(len(pairs))]
+        captured = capture_pairs(args.cams, board, args.pairs, args.interval, args.save_dir)
+        labels = [f"capture {i}" for i in range(len(captured))]
+        pairs: Iterable[ImagePair] = captured
     else:
         if args.left is None or args.right is None:
             raise InputError("give --left and --right image globs, or --cams LEFT RIGHT")
         left, right = _globbed_pairs(args.left, args.right)
-        labels = [f"{l.name} + {r.name}" for l, r in zip(left, right)]
+        labels = [f"{lp.name} + {rp.name}" for lp, rp in zip(left, right, strict=True)]
         pairs = _read_pairs(left, right)
     rig, report = calibrate_stereo(pairs, board, labels=labels, min_pairs=args.min_pairs)
     rig.save(args.out)
@@ -112,7 +113,7 @@ def _globbed_pairs(left_patterns: Sequence[str], right_patterns: Sequence[str]) 
 
 def _expand(option: str, patterns: Sequence[str]) -> list[Path]:
     """Files named or matched by ``patterns`` (the shell may have expanded them already), sorted."""
-    files = set()
+    files: set[Path] = set()
     for pattern in patterns:
         matches = glob.glob(pattern)
         if not matches:
@@ -123,26 +124,28 @@ def _expand(option: str, patterns: Sequence[str]) -> list[Path]:
     return sorted(files)
 
 
-def _read_pairs(left: list[Path], right: list[Path]) -> Iterator:
-    for l_path, r_path in zip(left, right):
+def _read_pairs(left: list[Path], right: list[Path]) -> Iterator[ImagePair]:
+    """The image pairs, read one at a time as the calibration asks for them."""
+    for l_path, r_path in zip(left, right, strict=True):
         yield _read_image(l_path), _read_image(r_path)
 
 
-def _read_image(path: Path):
+def _read_image(path: Path) -> Image:
     image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
     if image is None:
         raise CalibrationError(f"{path}: cannot read the image (missing, or not an image file)")
-    return image
+    return np.asarray(image, dtype=np.uint8)  # no copy: IMREAD_GRAYSCALE reads 8 bits
 
 
 def capture_pairs(cams: Sequence[str], board: Chessboard, count: int, interval: float,
-                  save_dir: Path | None = None) -> list:
+                  save_dir: Path | None = None) -> list[ImagePair]:
     """Grab up to ``count`` image pairs in which the board is seen by both cameras.
 
     ``cams`` are device indices ("0") or video files. Ctrl-C, or the end of
     a video, stops early with the pairs captured so far.
     """
-    captures, pairs = [], []
+    captures: list[cv2.VideoCapture] = []
+    pairs: list[ImagePair] = []
     last = -float("inf")
     try:
         for source in cams:
@@ -153,7 +156,7 @@ def capture_pairs(cams: Sequence[str], board: Chessboard, count: int, interval: 
             if not all(ok for ok, _ in frames):
                 print(f"a camera stopped delivering frames after {len(pairs)} pairs")
                 break
-            (_, left), (_, right) = frames
+            left, right = (np.asarray(image, dtype=np.uint8) for _, image in frames)  # no copy: 8-bit frames
             if time.monotonic() - last < interval:
                 continue
             if find_corners(left, board) is None or find_corners(right, board) is None:

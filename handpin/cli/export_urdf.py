@@ -2,17 +2,22 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
 from handpin.cli import EXIT_OK, ArgumentParser, parse, positive_float, run
 from handpin.exceptions import InputError
 
+if TYPE_CHECKING:
+    from handpin.model import HandModel
+
 
 def build_parser() -> ArgumentParser:
+    """The options of ``export_urdf.py``."""
     p = ArgumentParser(prog="export_urdf.py", description=__doc__)
     p.add_argument("--hand-length", type=positive_float, default=0.20,
                    help="wrist crease to middle fingertip [m] (default 0.20)")
@@ -26,7 +31,7 @@ def build_parser() -> ArgumentParser:
     return p
 
 
-def summary(hand) -> str:
+def summary(hand: HandModel) -> str:
     """A few lines describing the model: joints, limits, key dimensions."""
     kp = hand.keypoints(hand.neutral())
     lines = [f"{hand!r}",
@@ -34,12 +39,13 @@ def summary(hand) -> str:
              f"  wrist -> middle tip at q = 0: {np.linalg.norm(kp['middle_tip'] - kp['wrist']) * 1000:.1f} mm",
              f"  mass of the moving links: {sum(i.mass for i in hand.model.inertias):.3f} kg",
              "  joint                lower   upper [deg]"]
-    for name, lo, hi in zip(hand.joint_names, hand.lower, hand.upper):
+    for name, lo, hi in zip(hand.joint_names, hand.lower, hand.upper, strict=True):
         lines.append(f"  {name:<18} {np.degrees(lo):7.1f} {np.degrees(hi):7.1f}")
     return "\n".join(lines)
 
 
-def export(args) -> int:
+def export(args: argparse.Namespace) -> int:
+    """Build the model the options describe and write its URDF (and the summary)."""
     from handpin.model import load_hand
 
     hand = load_hand(args.hand_length, args.side, args.forearm_length, args.marker_offset)
@@ -59,5 +65,6 @@ def export(args) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """``export_urdf.py [options]``; returns the exit code."""
     args = parse(build_parser(), argv)
     return run("export_urdf.py", lambda: export(args))

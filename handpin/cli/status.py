@@ -9,8 +9,12 @@ from __future__ import annotations
 import sys
 import time
 from collections import deque
+from typing import TYPE_CHECKING, TextIO
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from handpin.io.frame import FrameRecord
 
 SHOWN_STAGES = ("detect", "triangulate", "ik", "total")
 
@@ -24,20 +28,21 @@ class StatusLine:
         interval: seconds between updates (default 0.25 on a terminal, 2 otherwise).
     """
 
-    def __init__(self, total_frames: int | None = None, stream=None, interval: float | None = None):
+    def __init__(self, total_frames: int | None = None, stream: TextIO | None = None,
+                 interval: float | None = None) -> None:
         self.stream = stream or sys.stderr
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self.interval = interval if interval is not None else (0.25 if self.tty else 2.0)
         self.total = total_frames
         self.frames = 0
         self._times: deque[float] = deque(maxlen=120)
-        self._ms: deque[dict] = deque(maxlen=120)
+        self._ms: deque[dict[str, float]] = deque(maxlen=120)
         self._seen: deque[int] = deque(maxlen=120)
         self._residual: deque[float] = deque(maxlen=120)
         self._last_print = 0.0
         self._dirty = False
 
-    def update(self, record) -> None:
+    def update(self, record: FrameRecord) -> None:
         """Add one :class:`~handpin.io.frame.FrameRecord`; print if it is time."""
         now = time.perf_counter()
         self.frames += 1
@@ -54,6 +59,7 @@ class StatusLine:
 
     @property
     def fps(self) -> float:
+        """Frames per second over the last 120 frames (0 before the second frame)."""
         if len(self._times) < 2:
             return 0.0
         return (len(self._times) - 1) / max(self._times[-1] - self._times[0], 1e-9)
@@ -78,6 +84,7 @@ class StatusLine:
         return " | ".join(parts)
 
     def print(self, text: str) -> None:
+        """Show ``text`` as the status: redrawn in place on a terminal, a new line otherwise."""
         if self.tty:
             self.stream.write("\r\x1b[2K" + text)
             self._dirty = True

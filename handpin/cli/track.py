@@ -17,11 +17,25 @@ import os
 import signal
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from types import FrameType
+from typing import TYPE_CHECKING, NoReturn, Sequence
 
-from handpin.cli import EXIT_OK, ArgumentParser, parse, positive_float, positive_int, run
+from handpin.cli import EXIT_ERROR, EXIT_INTERRUPTED, EXIT_OK, ArgumentParser, parse, positive_float, positive_int, run
 from handpin.exceptions import CaptureError, InputError
+
+if TYPE_CHECKING:
+    from handpin.cli.status import StatusLine
+    from handpin.io.capture import StereoFrame, StereoSource
+    from handpin.io.recording import StereoRecorder
+    from handpin.io.sinks import MultiSink
+    from handpin.model import HandModel
+    from handpin.registration import Registration
+    from handpin.synthetic.demo import DemoRun
+    from handpin.tracker import Tracker, TrackerConfig
+    from handpin.vision.stereo import StereoRig
+    from handpin.viz.viewer import HandViewer
 
 EXIT_TERMINATED = 143  # SIGTERM, after outputs were flushed
 DEFAULT_CALIB = "rig.yaml"  # what scripts/calibrate.py stereo is told to write in the README
@@ -33,6 +47,7 @@ class Terminated(BaseException):
 
 
 def build_parser() -> ArgumentParser:
+    """The options of ``track.py``."""
     p = ArgumentParser(prog="track.py", description=__doc__.split("\n\n")[0],
                        formatter_class=argparse.RawDescriptionHelpFormatter,
                        epilog="\n\n".join(__doc__.split("\n\n")[1:]))
@@ -78,7 +93,7 @@ def build_parser() -> ArgumentParser:
     return p
 
 
-def _check_args(args) -> None:
+def _check_args(args: argparse.Namespace) -> None:
     if args.cams and (args.seconds is not None or args.seed is not None or args.realtime is not None):
         raise InputError("--seconds, --seed, --realtime and --fast are for --demo; cameras and video files "
                          "run at their own pace")
@@ -102,18 +117,19 @@ def _check_args(args) -> None:
         raise InputError("--viz-url and --no-viz contradict each other; give one")
 
 
-def _tracker_config(args, live: bool):
+def _tracker_config(args: argparse.Namespace, live: bool) -> TrackerConfig:
     from handpin.tracker import SmoothingConfig, TrackerConfig
 
     smooth = live if args.smooth is None else args.smooth
-    options = dict(smoothing=SmoothingConfig() if smooth else None,
-                   registration_scale=args.hand_length is None)
+    smoothing = SmoothingConfig() if smooth else None
+    registration_scale = args.hand_length is None
     if args.paper:
-        return TrackerConfig.paper(**options)
-    return TrackerConfig(occlusion=args.occlusion, max_gap=3, **options)
+        return TrackerConfig.paper(smoothing=smoothing, registration_scale=registration_scale)
+    return TrackerConfig(occlusion=args.occlusion, max_gap=3, smoothing=smoothing,
+                         registration_scale=registration_scale)
 
 
-def _open_outputs(args, stack: contextlib.ExitStack):
+def _open_outputs(args: argparse.Namespace, stack: contextlib.ExitStack) -> MultiSink | None:
     from handpin.io.sinks import MultiSink, UdpSink, sink_for_path
 
     sinks = []
@@ -124,7 +140,7 @@ def _open_outputs(args, stack: contextlib.ExitStack):
     return MultiSink(sinks) if sinks else None
 
 
-def _open_viewer(args, hand, stack: contextlib.ExitStack):
+def _open_viewer(args: argparse.Namespace, hand: HandModel, stack: contextlib.ExitStack) -> HandViewer | None:
     if args.no_viz:
         return None
     from handpin.viz.viewer import HandViewer
@@ -135,19 +151,37 @@ def _open_viewer(args, hand, stack: contextlib.ExitStack):
     return viewer
 
 
-def track(args) -> int:
+@dataclass
+class _Run:
+    """What one run wires together: a source, the tracker, and where its records go."""
+
+    source: StereoSource
+    tracker: Tracker
+    status: StatusLine
+    outputs: MultiSink | None = None
+    recorder: StereoRecorder | None = None
+    viewer: HandViewer | None = None
+    demo: DemoRun | None = None
+    realtime: bool = False  # pace the frames at the source's frame rate
+    max_frames: int | None = None
+    cameras_shown: bool = False
+
+
+def track(args: argparse.Namespace) -> int:
+    """Open the source, the outputs and the viewer the options name, and track until the end."""
     _check_args(args)
     from handpin.cli.status import StatusLine
     from handpin.model import load_hand
     from handpin.registration import Registration
     from handpin.tracker import Tracker
-    from handpin.vision.markers import ColorLUT
+    from handpin.vision.lut import ColorLUT
 
     hand = load_hand(args.hand_length or 0.20, args.side)
     lut = ColorLUT.load(args.colors) if args.colors else ColorLUT.default()
     registration = Registration.load(args.registration) if args.registration else None
     demo = None
     with contextlib.ExitStack() as stack:
+        source: StereoSource
         if args.demo:
             from handpin.synthetic.demo import DemoRun
 
@@ -173,8 +207,8 @@ def track(args) -> int:
         stack.callback(status.close)
         tracker = Tracker(hand, rig, lut, registration, _tracker_config(args, source.live), log=status.message)
         realtime = args.demo and (args.realtime if args.realtime is not None else viewer is not None)
-        code = _loop(args, source, tracker, outputs, recorder, viewer, status, demo, realtime)
-        if args.save_registration and tracker.registered and registration is None:
+        code = _loop(_Run(source, tracker, status, outputs, recorder, viewer, demo, realtime, args.max_frames))
+        if args.save_registration and tracker.registration is not None and registration is None:
             tracker.registration.save(args.save_registration)
             status.message(f"registration written to {args.save_registration}")
     if demo is not None and code == EXIT_OK:
@@ -182,50 +216,57 @@ def track(args) -> int:
     return code
 
 
-def _loop(args, source, tracker, outputs, recorder, viewer, status, demo, realtime) -> int:
+def _loop(run: _Run) -> int:
+    """Track every frame of the source; the exit code says how the run ended."""
+    status = run.status
     previous = signal.signal(signal.SIGTERM, _raise_terminated)
     start = time.perf_counter()
     code = EXIT_OK
-    cameras_shown = False
     try:
-        for frame in source:
-            if recorder is not None:
-                recorder.write(frame)
-            record = tracker.step(frame)
-            if outputs is not None:
-                outputs.write(record)
-            if viewer is not None:
-                viewer.submit(record.q, record.markers)
-                if tracker.registered and not cameras_shown and viewer.running:
-                    _show_cameras(viewer, tracker.registration, tracker.rig)
-                    cameras_shown = True
-            if demo is not None:
-                demo.observe(record, tracker.q)
-            status.update(record)
-            if args.max_frames and status.frames >= args.max_frames:
+        for frame in run.source:
+            _step(run, frame)
+            if run.max_frames and status.frames >= run.max_frames:
                 break
-            if realtime:
-                delay = start + (frame.index + 1) / source.fps - time.perf_counter()
+            if run.realtime and run.source.fps:
+                delay = start + (frame.index + 1) / run.source.fps - time.perf_counter()
                 if delay > 0:
                     time.sleep(delay)
     except CaptureError as exc:
         status.message(f"track.py: error: {exc} (the {status.frames} frames tracked so far are saved)")
-        code = 1
+        code = EXIT_ERROR
     except KeyboardInterrupt:
         status.message(f"track.py: interrupted after {status.frames} frames; outputs saved")
-        code = 130
+        code = EXIT_INTERRUPTED
     except Terminated:
         status.message(f"track.py: terminated after {status.frames} frames; outputs saved")
         code = EXIT_TERMINATED
     finally:
         signal.signal(signal.SIGTERM, previous)
-    if code == EXIT_OK and not tracker.registered:
+    if code == EXIT_OK and not run.tracker.registered:
         status.message("track.py: warning: the hand was never registered (no steady neutral pose with all "
                        "six markers seen); no joint angles were measured")
     return code
 
 
-def _show_cameras(viewer, registration, rig) -> None:
+def _step(run: _Run, frame: StereoFrame) -> None:
+    """One frame: record it, track it, and hand the record to every output."""
+    tracker = run.tracker
+    if run.recorder is not None:
+        run.recorder.write(frame)
+    record = tracker.step(frame)
+    if run.outputs is not None:
+        run.outputs.write(record)
+    if run.viewer is not None:
+        run.viewer.submit(record.q, record.markers)
+        if tracker.registration is not None and not run.cameras_shown and run.viewer.running:
+            _show_cameras(run.viewer, tracker.registration, tracker.rig)
+            run.cameras_shown = True
+    if run.demo is not None:
+        run.demo.observe(record, tracker.q)
+    run.status.update(record)
+
+
+def _show_cameras(viewer: HandViewer, registration: Registration, rig: StereoRig) -> None:
     """Draw both cameras' frustums in the model frame (from the registration and the rig)."""
     import numpy as np
 
@@ -240,10 +281,11 @@ def _show_cameras(viewer, registration, rig) -> None:
     viewer.show_camera("right", mMr, rig.K2, rig.image_size)
 
 
-def _raise_terminated(signum, frame):
+def _raise_terminated(signum: int, frame: FrameType | None) -> NoReturn:
     raise Terminated()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """``track.py [options]``; returns the exit code (0 done, 1 runtime failure, 2 user mistake, 130, 143)."""
     args = parse(build_parser(), argv)
     return run("track.py", lambda: track(args))

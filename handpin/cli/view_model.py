@@ -19,12 +19,17 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from handpin.cli import EXIT_OK, ArgumentParser, parse, positive_float, positive_int, run
-from handpin.exceptions import InputError
+from handpin.cli import EXIT_ERROR, EXIT_OK, ArgumentParser, parse, positive_float, positive_int, run
+from handpin.exceptions import InputError, ViewerError
+
+if TYPE_CHECKING:
+    from handpin.model import HandModel
+    from handpin.types import FloatArray
+    from handpin.viz.viewer import HandViewer
 
 PROG = "view_model.py"
 SUBMIT_HZ = 60.0  # [Hz] how often --animate hands a pose to the viewer (a tracker's rate)
@@ -44,6 +49,7 @@ def image_size(text: str) -> tuple[int, int]:
 
 
 def build_parser() -> ArgumentParser:
+    """The options of ``view_model.py``."""
     p = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
                        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n\n", 1)[1])
     p.add_argument("--hand-length", type=positive_float, default=0.20,
@@ -73,7 +79,7 @@ def build_parser() -> ArgumentParser:
     return p
 
 
-def _check(args) -> None:
+def _check(args: argparse.Namespace) -> None:
     if (args.capture or args.demo) and not args.screenshot:
         raise InputError("--capture and --demo need --screenshot PNG (where to write the picture)")
     if args.capture and args.demo:
@@ -88,12 +94,12 @@ def _check(args) -> None:
         raise InputError(f"--screenshot writes PNG; give a .png path, got {str(args.screenshot)!r}")
 
 
-def simulated_markers(hand, q, rng: np.random.Generator) -> np.ndarray:
+def simulated_markers(hand: HandModel, q: FloatArray, rng: np.random.Generator) -> FloatArray:
     """(6, 3) stand-in measurements [m, model frame]: the model's markers plus Gaussian noise."""
     return hand.marker_positions(q) + rng.normal(0.0, MARKER_NOISE, (len(hand.marker_names), 3))
 
 
-def screenshot_pose(hand) -> tuple[np.ndarray, np.ndarray]:
+def screenshot_pose(hand: HandModel) -> tuple[FloatArray, FloatArray]:
     """The README picture's pose: a relaxed hand (seeded), markers with simulated noise."""
     from handpin.synthetic.motions import base_pose
 
@@ -101,7 +107,7 @@ def screenshot_pose(hand) -> tuple[np.ndarray, np.ndarray]:
     return q, simulated_markers(hand, q, np.random.default_rng(SCREENSHOT_SEED))
 
 
-def _capture_page(url: str, path: Path, size, ready: str) -> int:
+def _capture_page(url: str, path: Path, size: tuple[int, int], ready: str) -> int:
     from handpin.viz.browser import save_png, screenshot
     from handpin.viz.scene import HIDE_PANEL_JS
 
@@ -110,7 +116,7 @@ def _capture_page(url: str, path: Path, size, ready: str) -> int:
     return EXIT_OK
 
 
-def _capture_demo(path: Path, size, frames: int) -> int:
+def _capture_demo(path: Path, size: tuple[int, int], frames: int) -> int:
     """Run ``scripts/track.py --demo`` and capture its viewer once it has shown ``frames`` poses."""
     import re
     import signal
@@ -122,9 +128,11 @@ def _capture_demo(path: Path, size, frames: int) -> int:
     script = Path(__file__).resolve().parents[2] / "scripts" / "track.py"
     demo = subprocess.Popen([sys.executable, str(script), "--demo", "--seconds", f"{frames / 30 + 30:.0f}"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    assert demo.stderr is not None  # stderr=PIPE
+    stderr = demo.stderr
     lines: list[str] = []
     try:
-        for line in demo.stderr:
+        for line in stderr:
             lines.append(line.rstrip())
             found = re.search(r"viewer: (http://\S+)", line)
             if found:
@@ -133,7 +141,7 @@ def _capture_demo(path: Path, size, frames: int) -> int:
             raise InputError(f"{script.name} --demo exited with code {demo.wait()} before printing its viewer URL: "
                              f"{' | '.join(lines[-3:]) or 'no output'}")
         # Keep reading its status lines, or a full pipe would stall the demo.
-        threading.Thread(target=lambda: [None for _ in demo.stderr], daemon=True).start()
+        threading.Thread(target=lambda: [None for _ in stderr], daemon=True).start()
         return _capture_page(found.group(1), path, size, ready_js(frames))
     finally:
         if demo.poll() is None:
@@ -145,7 +153,14 @@ def _capture_demo(path: Path, size, frames: int) -> int:
                 demo.wait()
 
 
-def _animate(viewer, hand, seconds: float | None) -> None:
+def _web_url(viewer: HandViewer) -> str:
+    """The page of a started viewer."""
+    if viewer.url is None:
+        raise ViewerError("the viewer has no page URL: it was not started")
+    return viewer.url
+
+
+def _animate(viewer: HandViewer, hand: HandModel, seconds: float | None) -> None:
     """Submit natural motions at SUBMIT_HZ, looping, until ``seconds`` have passed (None: forever)."""
     from handpin.synthetic.motions import natural_sequence
 
@@ -160,7 +175,7 @@ def _animate(viewer, hand, seconds: float | None) -> None:
         time.sleep(max(0.0, started + frame / SUBMIT_HZ - time.monotonic()))
 
 
-def _benchmark(viewer, hand, seconds: float, rounds: int, with_browser: bool) -> None:
+def _benchmark(viewer: HandViewer, hand: HandModel, seconds: float, rounds: int, with_browser: bool) -> None:
     from handpin.viz.bench import measure_viewer_overhead, representative_step
     from handpin.viz.scene import ready_js
 
@@ -169,7 +184,7 @@ def _benchmark(viewer, hand, seconds: float, rounds: int, with_browser: bool) ->
     if with_browser:
         from handpin.viz.browser import Page
 
-        page = Page(viewer.url, (1024, 768))
+        page = Page(_web_url(viewer), (1024, 768))
     try:
         if page is not None:
             page.wait_for(ready_js(viewer.show(*step(0))), timeout=60.0)
@@ -178,7 +193,7 @@ def _benchmark(viewer, hand, seconds: float, rounds: int, with_browser: bool) ->
             step(i)
         step_ms = 1e3 * (time.perf_counter() - t0) / 50
         load = os.getloadavg()[0]
-        # A software-rendered browser works through its backlog for ~1 s after the draws stop.
+        # A software-rendered browser works through its backlog for a while after the draws stop.
         result = measure_viewer_overhead(step, viewer.submit, seconds=seconds, rounds=rounds,
                                          settle=1.5 if with_browser else 0.5)
     finally:
@@ -192,7 +207,7 @@ def _benchmark(viewer, hand, seconds: float, rounds: int, with_browser: bool) ->
           f"{stats.mean_draw_ms:.1f} ms per draw")
 
 
-def _run(args) -> int:
+def _run(args: argparse.Namespace) -> int:
     _check(args)
     if args.demo:
         return _capture_demo(args.screenshot, args.size, args.after_frames)
@@ -212,7 +227,7 @@ def _run(args) -> int:
     with HandViewer(hand, url=args.viz_url, rate_hz=args.rate, camera=camera) as viewer:
         print(f"viewer: {viewer.url}", flush=True)
         if pose is not None:
-            return _capture_page(viewer.url, args.screenshot, args.size, ready_js(viewer.show(*pose)))
+            return _capture_page(_web_url(viewer), args.screenshot, args.size, ready_js(viewer.show(*pose)))
         if args.benchmark is not None:
             _benchmark(viewer, hand, args.benchmark, args.rounds, args.with_browser)
             return EXIT_OK
@@ -226,10 +241,11 @@ def _run(args) -> int:
             time.sleep(args.seconds)
         if viewer.error:
             print(f"{PROG}: the viewer stopped: {viewer.error}", file=sys.stderr)
-            return 1
+            return EXIT_ERROR
     return EXIT_OK
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """``view_model.py [options]``; returns the exit code."""
     args = parse(build_parser(), argv)
     return run(PROG, lambda: _run(args))

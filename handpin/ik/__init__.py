@@ -2,12 +2,14 @@
 
 :func:`solve_ccd` is the tracker's solver (cyclic coordinate descent with
 priors); :func:`solve_dls` is the damped-least-squares baseline on the same
-objective. Modules starting with ``_`` are the CCD's private kernels.
+objective. Modules starting with ``_`` are the CCD's private kernels; the
+method is described in ``docs/ik.md``.
 """
 
 from handpin.ik.ccd import CCDConfig, solve_ccd
+from handpin.ik.config import SolverConfig
 from handpin.ik.dls import DLSConfig, solve_dls
 from handpin.ik.priors import Priors
 from handpin.ik.problem import IKResult
 
-__all__ = ["CCDConfig", "DLSConfig", "IKResult", "Priors", "solve_ccd", "solve_dls"]
+__all__ = ["CCDConfig", "DLSConfig", "IKResult", "Priors", "SolverConfig", "solve_ccd", "solve_dls"]

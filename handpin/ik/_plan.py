@@ -1,29 +1,20 @@
-"""The paper's CCD schedule, resolved once per model and target set.
+"""The paper's CCD schedule for one set of target frames, resolved once per hand.
 
-Fujiki et al. 2004, section 3.4, run CCD in three stages and repeat them:
-
-1. the elbow joints, with every target (the wrist marker and the five tips);
-2. the wrist joints, with the targets beyond the wrist (the five fingertips);
-3. each digit from its last joint back to its MP joint (the thumb to its CM
-   joint), with the digit's own targets.
-
-Within a stage, joints go child first (the CCD order of the paper's Fig. 5).
-A joint drives every seen target whose frame lies beyond it in the kinematic
-tree, so any frames work: the six markers, the five tips, or all 21 keypoints.
-
-With the DIP-PIP coupling on, a finger's PIP step becomes a coupled step that
-turns the PIP by d and the DIP by ratio * d together (one coordinate along the
-coupling), and the DIP step is kept for what the data says beyond the ratio --
-unless the coupling is hard: then the coupled step is the finger's only flexion
-coordinate and each finger has three (MP yaw, MP pitch, flexion) for its marker.
+Three stages, repeated (Fujiki et al. 2004, section 3.4): the elbow joints, the
+wrist joints, then each digit from its last joint back to its MP (thumb: CM)
+joint; child first within a stage. Each joint drives the seen targets beyond it
+in the kinematic tree, so any frames work. The DIP-PIP coupling turns a finger's
+PIP step into a coupled PIP + DIP step (``docs/ik.md``).
 """
 
 from __future__ import annotations
 
-import weakref
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 from handpin.model import DIGIT_JOINTS, ELBOW_JOINTS, FINGERS, WRIST_JOINTS
+
+if TYPE_CHECKING:
+    from handpin.model import HandModel
 
 SINGLE, COUPLED = 0, 1
 
@@ -47,15 +38,15 @@ class Step(NamedTuple):
 
 
 class Plan(NamedTuple):
+    """The schedule of one target set: its three stages of steps and what the arm steps need."""
+
     stages: tuple[tuple[Step, ...], ...]  # elbow, wrist, digits
     deferred: tuple[bool, ...]  # per target: a digit joint moves it (the digit stage can still reach it)
     arm_anchor: bool  # a seen target is moved by the arm alone (e.g. the wrist marker)
+    key: tuple[object, ...]  # the hand's memo key of this plan, for what is derived from it
 
 
-_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
-
-
-def _beyond(hand, frame_ids):
+def _beyond(hand: HandModel, frame_ids: tuple[int, ...]) -> list[set[int]]:
     """For each frame, the set of q indices of the joints that move it.
 
     A frame at its parent joint's origin (a joint keypoint) is not moved by that joint.
@@ -72,28 +63,31 @@ def _beyond(hand, frame_ids):
     return out
 
 
-def build_plan(hand, frame_ids: tuple[int, ...], seen: tuple[bool, ...], coupled: bool,
+def build_plan(hand: HandModel, frame_ids: tuple[int, ...], seen: tuple[bool, ...], coupled: bool,
                hard: bool = False) -> Plan:
-    """The schedule for these target frames (only the seen ones are driven).
+    """The schedule for these target frames (only the seen ones are driven), kept by the hand.
 
     ``hard``: the coupling is a constraint (DIP = ratio x PIP): a coupled finger has no DIP step.
     """
     hard = hard and coupled
-    key = (frame_ids, seen, coupled, hard)
-    per_hand = _CACHE.setdefault(hand, {})
-    if key in per_hand:
-        return per_hand[key]
+    key = ("ik.plan", frame_ids, seen, coupled, hard)
+    return hand.memo(key, lambda: _build(hand, frame_ids, seen, coupled, hard, key))
+
+
+def _build(hand: HandModel, frame_ids: tuple[int, ...], seen: tuple[bool, ...], coupled: bool, hard: bool,
+           key: tuple[object, ...]) -> Plan:
+    """The :class:`Plan` of :func:`build_plan`, built."""
     moved_by = _beyond(hand, frame_ids)
     qi = hand.q_index
 
-    def targets_of(index):
+    def targets_of(index: int) -> tuple[int, ...]:
         return tuple(k for k, joints in enumerate(moved_by) if seen[k] and index in joints)
 
-    def single(name, partner=-1):
+    def single(name: str, partner: int = -1) -> Step:
         return Step(SINGLE, qi[name], partner, targets_of(qi[name]), (), name)
 
     stages = [tuple(single(j) for j in reversed(ELBOW_JOINTS)), tuple(single(j) for j in reversed(WRIST_JOINTS))]
-    digits = []
+    digits: list[Step] = []
     for digit, joints in DIGIT_JOINTS.items():
         for name in reversed(joints):
             if coupled and digit in FINGERS and name == f"{digit}_pip":
@@ -107,10 +101,8 @@ def build_plan(hand, frame_ids: tuple[int, ...], seen: tuple[bool, ...], coupled
             else:
                 digits.append(single(name))
     stages.append(tuple(digits))
-    stages = tuple(tuple(s for s in stage if s.targets) for stage in stages)
+    driven = tuple(tuple(s for s in stage if s.targets) for stage in stages)
     digit_joints = {qi[j] for joints in DIGIT_JOINTS.values() for j in joints}
     deferred = tuple(bool(joints & digit_joints) for joints in moved_by)
     anchor = any(seen[k] and moved_by[k] and not deferred[k] for k in range(len(frame_ids)))
-    plan = Plan(stages, deferred, anchor)
-    per_hand[key] = plan
-    return plan
+    return Plan(driven, deferred, anchor, key)

@@ -1,46 +1,62 @@
-"""One CCD step about one axis, in plain Python floats (numpy is slow on 3-vectors).
+"""The 1-D CCD steps: one joint, or a PIP turning its DIP along, by the exact minimiser.
 
-Single joint. Turning the effectors e_i by theta about the unit axis a through
-p, toward goals g_i with weights w_i, with r_i = e_i - p and s_i = g_i - p:
-
-    sum_i w_i |R(theta) r_i - s_i|^2 = const - 2 (A cos(theta) + B sin(theta)),
-    A = sum_i w_i (r_i . s_i - (a . r_i)(a . s_i))      (r, s projected normal to a)
-    B = sum_i w_i a . (r_i x s_i),
-
-because R r = (a.r) a + cos(theta) r_perp + sin(theta) a x r and
-(a x r) . s = a . (r x s). The exact minimiser is theta* = atan2(B, A): the
-paper's steps 1-2 (bring the effector toward the goal), for several targets at
-once. A quadratic prior (lam / 2)(theta - b)^2 (rest, smoothness, coupling;
-all in the same [m^2] units) is added to half that objective; then a Newton
-step or two from the closed form finds the minimum. The step is capped
-(damping), clamped into the joint limits (step 3) and dropped if the objective
-did not decrease (step 4) -- a test that is exact and free here, because the
-1-D objective is known in closed form.
-
-Coupled PIP + DIP. Turning the PIP by d and the DIP by k d (parallel axes
-through p1 and p2) moves an effector beyond the DIP to
-p1 + R(d)(u + R(k d) v), u = p2 - p1, v = e - p2. With s = g - p1 its
-squared distance to g is, up to a constant,
-
-    2 [C(u, v) cos(k d) + S(u, v) sin(k d)] - 2 [C(s, u) cos d + S(s, u) sin d]
-      - 2 [C(s, v) cos((1 + k) d) + S(s, v) sin((1 + k) d)],
-
-with C(x, y) = x . y - (a . x)(a . y) and S(x, y) = a . (y x x); effectors
-between PIP and DIP keep the single-joint form. That sum of three harmonics is
-minimised by safeguarded Newton steps from d = 0.
-
-Both return the objective change (half the change of E [m^2]); 0 if rejected.
+Each step turns its joint(s) by the minimiser of the weighted squared target error
+plus the quadratic priors along that coordinate (closed form, then a few Newton
+steps), capped (damping), clamped into the joint limits and dropped if the
+objective did not go down (the paper's steps 1-4). Plain Python floats: numpy is
+slow on 3-vectors. The closed forms: ``docs/ik.md``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from dataclasses import dataclass
 from math import atan2, cos, sin
+
+from handpin.ik._plan import Step
 
 NEWTON_STEPS = 3
 
+Points = list[list[float]]
+"""Per target an ``[x, y, z]`` position [m], model frame."""
+Rows = list[list[float]]
+"""Per joint ``[vx, vy, vz, ax, ay, az]``: the world Jacobian's column (a point p on the axis is a x v)."""
 
-def _rotate(E, idx, ax, ay, az, px, py, pz, c, s):
-    """Turn the points E[i], i in idx, about the axis (a, p) by the angle with cos c, sin s."""
+
+@dataclass(slots=True)
+class Solve:
+    """The constants of one solve that every step reads (not changed once built).
+
+    Attributes:
+        G: per target the goal ``[x, y, z]`` [m].
+        W: per target its weight >= 0.
+        lam, center: per joint the prior ``lam (q - center)^2`` [m^2/rad^2, rad].
+        lower, upper: per joint the limits [rad].
+        k: the DIP / PIP ratio of a coupled step.
+        lam_c: [m^2/rad^2] the soft coupling prior ``lam_c (dip - k pip)^2``.
+        cap: [rad] the largest turn of one joint in one step.
+    """
+
+    G: Points
+    W: list[float]
+    lam: list[float]
+    center: list[float]
+    lower: list[float]
+    upper: list[float]
+    k: float
+    lam_c: float
+    cap: float
+
+    def weighted(self, W: list[float]) -> Solve:
+        """The same constants with other target weights (the arm stages of the plain arm steps)."""
+        return Solve(self.G, W, self.lam, self.center, self.lower, self.upper, self.k, self.lam_c, self.cap)
+
+
+def _rotate(E: Points, idx: Iterable[int], axis: tuple[float, float, float], p: tuple[float, float, float],
+            c: float, s: float) -> None:
+    """Turn the points E[i], i in idx, about the axis through p by the angle with cos c, sin s (Rodrigues)."""
+    ax, ay, az = axis
+    px, py, pz = p
     t = 1.0 - c
     for i in idx:
         e = E[i]
@@ -51,13 +67,25 @@ def _rotate(E, idx, ax, ay, az, px, py, pz, c, s):
         e[2] = pz + rz * c + (ax * ry - ay * rx) * s + az * ar
 
 
-def single_step(E, G, W, idx, ax, ay, az, px, py, pz, lam, b, lo, hi, cap):
-    """Best turn theta [rad] of one joint (axis a through p) for the targets idx; moves E.
+def single_step(ctx: Solve, step: Step, rows: Rows, E: Points, q: list[float]) -> tuple[float, float]:
+    """Turn the joint of ``step`` by its best angle theta for the step's targets; moves E and q.
 
-    E, G: lists of [x, y, z] effector / goal positions [m]; W: weights; lam [m^2/rad^2]
-    and b [rad]: the prior (lam / 2)(theta - b)^2; lo, hi: allowed theta (limits minus
-    the current angle); cap: the largest |theta| (damping). Returns (theta, change).
+    The prior is the joint's own, plus the coupling prior for the DIP of a softly coupled
+    finger (``step.partner`` >= 0); theta is capped by ``ctx.cap`` and kept within the limits.
+    Returns (theta [rad], change): the objective change (half the change of E [m^2]),
+    both 0 if the step was rejected.
     """
+    G, W, idx = ctx.G, ctx.W, step.targets
+    j = step.qi
+    vx, vy, vz, ax, ay, az = rows[j]
+    px, py, pz = ay * vz - az * vy, az * vx - ax * vz, ax * vy - ay * vx  # p = a x v: on the axis
+    qj = q[j]
+    lam, b = ctx.lam[j], ctx.center[j] - qj
+    if step.partner >= 0:  # DIP of a coupled finger: add the coupling prior
+        lam_c = ctx.lam_c
+        lt_c = lam + lam_c
+        b = (lam * b + lam_c * (ctx.k * q[step.partner] - qj)) / lt_c if lt_c > 0 else 0.0
+        lam = lt_c
     A = B = 0.0
     for i in idx:
         e, g, w = E[i], G[i], W[i]
@@ -76,14 +104,16 @@ def single_step(E, G, W, idx, ax, ay, az, px, py, pz, lam, b, lo, hi, cap):
             h = A * c + B * s + lam
             if h <= 0.0:
                 break
-            step = (A * s - B * c + lam * (th - b)) / h
-            th -= step
-            if -1e-9 < step < 1e-9:
+            step_ = (A * s - B * c + lam * (th - b)) / h
+            th -= step_
+            if -1e-9 < step_ < 1e-9:
                 break
+    cap = ctx.cap
     if th > cap:
         th = cap
     elif th < -cap:
         th = -cap
+    hi, lo = ctx.upper[j] - qj, ctx.lower[j] - qj
     if th > hi:
         th = hi
     elif th < lo:
@@ -94,11 +124,13 @@ def single_step(E, G, W, idx, ax, ay, az, px, py, pz, lam, b, lo, hi, cap):
     change = -(A * (c - 1.0) + B * s) + 0.5 * lam * (th * th - 2.0 * th * b)
     if change >= 0.0:
         return 0.0, 0.0
-    _rotate(E, idx, ax, ay, az, px, py, pz, c, s)  # turn the effectors: Rodrigues about (a, p)
+    _rotate(E, idx, (ax, ay, az), (px, py, pz), c, s)
+    q[j] = qj + th
     return th, change
 
 
-def _cs(ax, ay, az, x, y):
+def _cs(ax: float, ay: float, az: float, x: tuple[float, float, float],
+        y: tuple[float, float, float]) -> tuple[float, float]:
     """C(x, y) = x.y - (a.x)(a.y) and S(x, y) = a.(y x x) for 3-tuples x, y."""
     x0, x1, x2 = x
     y0, y1, y2 = y
@@ -107,13 +139,30 @@ def _cs(ax, ay, az, x, y):
     return C, S
 
 
-def coupled_step(E, G, W, idx, distal, k, ax, ay, az, p1, p2, lam, b, lo, hi, cap):
-    """Best d [rad] for turning PIP by d and DIP by k d (parallel axes a through p1, p2); moves E.
+def coupled_step(ctx: Solve, step: Step, rows: Rows, E: Points, q: list[float]) -> tuple[float, float]:
+    """Turn the PIP of ``step`` by d and its DIP (``step.partner``) by k d, d the best for its targets.
 
-    idx: all targets beyond the PIP; distal: those beyond the DIP. lam, b: the prior
-    (lam / 2)(d - b)^2; lo, hi: allowed d (both joints' limits). Returns (d, change).
+    The axes are parallel (the PIP's, through each joint's origin); ``step.targets`` are all
+    targets beyond the PIP, ``step.distal`` those beyond the DIP. The prior is both joints',
+    d is capped and kept within both joints' limits. Moves E and q; returns (d [rad], change),
+    both 0 if the step was rejected.
     """
-    p1x, p1y, p1z = p1
+    G, W, k, idx, distal = ctx.G, ctx.W, ctx.k, step.targets, step.distal
+    j, dj = step.qi, step.partner
+    vx, vy, vz, ax, ay, az = rows[j]
+    p1x, p1y, p1z = ay * vz - az * vy, az * vx - ax * vz, ax * vy - ay * vx  # on the PIP axis
+    wx, wy, wz = rows[dj][:3]
+    p2 = (ay * wz - az * wy, az * wx - ax * wz, ax * wy - ay * wx)  # on the DIP axis
+    qj, qd = q[j], q[dj]
+    lam, center, lower, upper = ctx.lam, ctx.center, ctx.lower, ctx.upper
+    lj, ld = lam[j], lam[dj]
+    lt = lj + k * k * ld
+    b = (lj * (center[j] - qj) + k * ld * (center[dj] - qd)) / lt if lt > 0 else 0.0
+    lo, hi = lower[j] - qj, upper[j] - qj
+    if k > 0:
+        lo = max(lo, (lower[dj] - qd) / k)
+        hi = min(hi, (upper[dj] - qd) / k)
+    cap = ctx.cap
     u = (p2[0] - p1x, p2[1] - p1y, p2[2] - p1z)
     # coefficients of cos(w d), sin(w d) for w = k, 1, 1 + k
     ak = bk = a1 = b1 = a2 = b2 = 0.0
@@ -141,10 +190,10 @@ def coupled_step(E, G, W, idx, distal, k, ax, ay, az, p1, p2, lam, b, lo, hi, ca
     ck = c1 = c2 = 1.0
     sk = s1 = s2 = 0.0
     for _ in range(NEWTON_STEPS):
-        g1 = k * (bk * ck - ak * sk) + (b1 * c1 - a1 * s1) + k1 * (b2 * c2 - a2 * s2) + lam * (d - b)
-        h = -(kk * (ak * ck + bk * sk) + (a1 * c1 + b1 * s1) + k1k1 * (a2 * c2 + b2 * s2)) + lam
-        step = -g1 / h if h > 0.0 else (-cap if g1 > 0.0 else cap)
-        d_new = min(max(d + step, -cap, lo), cap, hi)
+        g1 = k * (bk * ck - ak * sk) + (b1 * c1 - a1 * s1) + k1 * (b2 * c2 - a2 * s2) + lt * (d - b)
+        h = -(kk * (ak * ck + bk * sk) + (a1 * c1 + b1 * s1) + k1k1 * (a2 * c2 + b2 * s2)) + lt
+        step_ = -g1 / h if h > 0.0 else (-cap if g1 > 0.0 else cap)
+        d_new = min(max(d + step_, -cap, lo), cap, hi)
         if abs(d_new - d) < 1e-9:
             break
         d = d_new
@@ -152,13 +201,15 @@ def coupled_step(E, G, W, idx, distal, k, ax, ay, az, p1, p2, lam, b, lo, hi, ca
         c2, s2 = c1 * ck - s1 * sk, s1 * ck + c1 * sk  # (1 + k) d by the addition formulas
     if d == 0.0:
         return 0.0, 0.0
-    # f(d) - f(0), f(d) = sum of the three harmonics + lam / 2 (d - b)^2; the trig is at the last d
+    # f(d) - f(0), f(d) = sum of the three harmonics + lt / 2 (d - b)^2; the trig is at the last d
     change = (ak * (ck - 1.0) + bk * sk + a1 * (c1 - 1.0) + b1 * s1 + a2 * (c2 - 1.0) + b2 * s2
-              + 0.5 * lam * (d * d - 2.0 * d * b))
+              + 0.5 * lt * (d * d - 2.0 * d * b))
     if change >= 0.0:
         return 0.0, 0.0
     # move: beyond the DIP by k d about p2 first, then everything by d about p1
-    _rotate(E, distal, ax, ay, az, p2[0], p2[1], p2[2], ck, sk)
-    _rotate(E, idx, ax, ay, az, p1x, p1y, p1z, c1, s1)
+    axis = (ax, ay, az)
+    _rotate(E, distal, axis, p2, ck, sk)
+    _rotate(E, idx, axis, (p1x, p1y, p1z), c1, s1)
+    q[dj] += k * d
+    q[j] = qj + d
     return d, change
-

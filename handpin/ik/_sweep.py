@@ -1,164 +1,103 @@
 """One CCD sweep: the three stages of the schedule over q, geometry from Pinocchio.
 
-Each sweep starts from Pinocchio: ``computeJointJacobians`` gives every
-joint's world axis a (angular rows) and a point on it p = a x v (linear rows),
-and the frame placements ``oMf`` give the target frames. Within a stage the
-cached target points move rigidly with each accepted turn; after an arm stage
-that moved, the joint geometry (and, before the digits, the target points) is
-read again from Pinocchio, so no step ever works on stale axes.
-
-The arm and the digits share the tips. With priors on, the elbow and wrist
-steps do not chase the tips as they are, but as the digits would place them at
-their prior centre (mostly the previous frame's pose), each tip weighed by the
-digits' prior stiffness (``lam_digit / (hand_length / 2)^2``): so a tip that moved because its finger
-flexed does not drag the wrist along, and the arm does not hand its own motion
-to the fingers one sweep at a time (the leak of plain CCD, which puts the
-motion into the distal joints). Without a previous frame (a cold start) and
-with ``arm_tip_weight=1`` the arm steps are the paper's.
-
-With palm steps (the default, :meth:`Sweep.run_palm`) the elbow and wrist
-stages are instead the palm stage of :mod:`handpin.ik._palm`: one read of
-Pinocchio, the arm turned on the objective reduced to it with the digits
-following, the digits moved as blocks, one more read to check the stage (undone
-if the objective went up) and to give the digits' 1-D steps fresh geometry.
+Each sweep reads the joint axes (``computeJointJacobians``) and the target frames
+(``oMf``) from Pinocchio; within a stage the cached target points move rigidly with
+each accepted turn, and the geometry is read again after an arm stage that moved.
+The arm stages are either the palm stage of :mod:`handpin.ik._palm` or, without
+palm steps, 1-D steps on the tips weighed by what the digits can still do
+(``docs/ik.md``).
 """
 
 from __future__ import annotations
 
-import weakref
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
 from handpin.ik._palm import palm_for
-from handpin.ik._plan import SINGLE
-from handpin.ik._steps import coupled_step, single_step
+from handpin.ik._plan import SINGLE, Plan, Step
+from handpin.ik._steps import Points, Rows, Solve, coupled_step, single_step
 from handpin.model import DIGIT_JOINTS
 
-_DIGITS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+if TYPE_CHECKING:
+    from handpin.ik.ccd import CCDConfig
+    from handpin.ik.priors import PriorTerms
+    from handpin.ik.problem import IKProblem
+    from handpin.model import HandModel
+
+    SweepOut = tuple[float, float, float]  # objective decrease / 2, weighted and worst squared error [m^2]
+    PalmOut = tuple[float, float, float, bool]  # the same and whether it was the final sweep
 
 
-def _digit_indices(hand):
-    """Q indices of every digit joint (cached per hand)."""
-    if hand not in _DIGITS:
-        _DIGITS[hand] = [hand.q_index[j] for joints in DIGIT_JOINTS.values() for j in joints]
-    return _DIGITS[hand]
+def _digit_indices(hand: HandModel) -> list[int]:
+    """Q indices of every digit joint."""
+    return [hand.q_index[j] for joints in DIGIT_JOINTS.values() for j in joints]
+
+
+def _tip_weight(cfg: CCDConfig, lam_digit: float, tracking: bool, hand_length: float) -> float:
+    """The factor on the tips' weight in the plain arm steps (``CCDConfig.arm_tip_weight``)."""
+    if cfg.arm_tip_weight is not None:
+        return cfg.arm_tip_weight
+    if tracking and lam_digit > 0:  # the digits' last pose is known: their prior stiffness
+        return min(1.0, lam_digit / (0.5 * hand_length) ** 2)
+    return 1.0  # a cold start: no pose to expect the digits in
 
 
 class Sweep:
-    """The constants of one solve, and :meth:`run` for one sweep over q (a list, changed in place)."""
+    """The constants of one solve, and one sweep over q (a list, changed in place)."""
 
-    def __init__(self, hand, problem, plan, terms, cfg):
+    def __init__(self, hand: HandModel, problem: IKProblem, plan: Plan, terms: PriorTerms, cfg: CCDConfig) -> None:
         self.model, self.data = hand.model, hand.data
         self.stages = plan.stages
         self.ids = problem.frame_ids
         self.seen = [i for i, s in enumerate(problem.seen) if s]
-        self.G = problem.targets.tolist()
-        self.W = W = problem.weights.tolist()
-        self.lam, self.center = terms.lam.tolist(), terms.center.tolist()
-        self.k, self.lam_c = terms.ratio, terms.lam_coupling
-        self.lower, self.upper = hand.lower.tolist(), hand.upper.tolist()
+        W = problem.weights.tolist()
+        self.ctx = ctx = Solve(problem.targets.tolist(), W, terms.lam.tolist(), terms.center.tolist(),
+                               hand.lower.tolist(), hand.upper.tolist(), terms.ratio, terms.lam_coupling,
+                               cfg.max_step)
+        self.pairs = terms.pairs
         self.tol2 = cfg.tol ** 2
-        self.cap = cfg.max_step
         self.settled2 = cfg.settled ** 2
-        self.every_sweep, self.stall, self._geo = cfg.every_sweep, cfg.stall, None
-        digits = _digit_indices(hand)
-        lam = self.lam
+        self.every_sweep, self.stall = cfg.every_sweep, cfg.stall
+        self._geo: tuple[Rows, Points] | None = None
+        digits = hand.memo("ik.digit_joints", lambda: _digit_indices(hand))
+        lam = ctx.lam
         # palm steps: the arm joints turned with the digits following (needs a prior on every digit joint)
         self.palm = None
-        self.pairs = terms.pairs
+        self.virtual = False
         if cfg.palm_steps and min(lam[i] for i in digits) > 0:
-            palm = palm_for(plan, W, cfg.digit_blocks, cfg.palm_passes)
-            if palm.ok:
-                self.palm = palm
-                self.virtual = False
+            self.palm = palm_for(hand, plan, W, cfg.digit_blocks, cfg.palm_passes)
+            if self.palm is not None:
                 return
         lam_digit = sum(lam[i] for i in digits) / len(digits)
-        if cfg.arm_tip_weight is not None:
-            w_tip = cfg.arm_tip_weight
-        elif problem.q_prev is not None and lam_digit > 0:  # tracking: the digits' last pose is known
-            w_tip = min(1.0, lam_digit / (0.5 * hand.hand_length) ** 2)
-        else:  # a cold start: no pose to expect the digits in
-            w_tip = 1.0
+        w_tip = _tip_weight(cfg, lam_digit, problem.q_prev is not None, hand.hand_length)
         self.virtual = w_tip < 1.0 and lam_digit > 0 and any(plan.deferred)
-        W_wrist = [w * w_tip if d else w for w, d in zip(W, plan.deferred)]
-        self.W_arm = (W_wrist if plan.arm_anchor else W, W_wrist)  # no wrist marker: all alike
+        wrist = ctx.weighted([w * w_tip if d else w for w, d in zip(W, plan.deferred, strict=True)])
+        self.arm_ctx = (wrist if plan.arm_anchor else ctx, wrist)  # no wrist marker: all alike
         if self.virtual:
             self.digits = np.array(digits)
-            self.digit_centre = terms.center[digits]
+            self.digit_center = terms.center[digits]
 
-    def objective(self, E, q):
+    def objective(self, E: Points, q: list[float]) -> float:
         """Half of E(q) [m^2]: weighted squared target error plus the priors, at effectors E."""
-        G, W = self.G, self.W
+        ctx = self.ctx
+        G, W = ctx.G, ctx.W
         data = 0.0
         for i in self.seen:
             e, g = E[i], G[i]
             data += W[i] * ((e[0] - g[0]) ** 2 + (e[1] - g[1]) ** 2 + (e[2] - g[2]) ** 2)
         prior = 0.0
-        for lj, cj, qj in zip(self.lam, self.center, q):
+        for lj, cj, qj in zip(ctx.lam, ctx.center, q, strict=True):
             prior += lj * (qj - cj) ** 2
-        k = self.k
+        k, lam_c = ctx.k, ctx.lam_c
         for pip, dip in self.pairs:
-            prior += self.lam_c * (q[dip] - k * q[pip]) ** 2
+            prior += lam_c * (q[dip] - k * q[pip]) ** 2
         return 0.5 * (data + prior)
 
-    def _fk(self, q):
-        rows = pin.computeJointJacobians(self.model, self.data, np.array(q)).T.tolist()
-        pin.updateFramePlacements(self.model, self.data)
-        return rows, self._positions()
-
-    def run_palm(self, q, check_first=False, last=False):
-        """One sweep with palm steps (see :mod:`handpin.ik._palm`).
-
-        Returns (objective decrease / 2 [m^2], weighted squared error, worst squared error, final),
-        or None (no step) with ``check_first`` if every target is already within ``tol``. Unless
-        ``every_sweep``, the digits' 1-D steps run only in the final sweep: the one that is
-        ``last``, or whose palm stage reached ``tol`` or stalled; earlier sweeps leave the digits
-        where their blocks put them, and the next sweep reuses this sweep's FK.
-        """
-        geo, self._geo = self._geo, None
-        rows, E = geo if geo is not None and not check_first else self._fk(q)
-        if check_first and self.worst(E)[1] < self.tol2:
-            return None
-        gain = 0.0
-        before = q[:]
-        obj0 = self.objective(E, q)
-        predicted = self.palm.run(rows, E, self.G, self.W, q, self.lam, self.center,
-                      self.lower, self.upper, self.k, self.cap)
-        if q != before:
-            rows_new, E_new = self._fk(q)
-            obj1 = self.objective(E_new, q)
-            if obj1 < obj0:
-                rows, E = rows_new, E_new
-                gain = obj0 - obj1
-            else:  # undo the palm stage (the paper's step 4)
-                q[:] = before
-                predicted = {}
-        err2, worst = self.worst(E)
-        if not (self.every_sweep or last or worst < self.tol2 or 2.0 * gain <= self.stall * err2):
-            self._geo = (rows, E)  # Pinocchio's geometry at q, for the next sweep
-            return gain, err2, worst, False
-        stage = self.stages[2]
-        if self.settled2 > 0.0 and predicted:
-            # a digit whose marker is where its block's linearised model put it (within settled)
-            # is at the minimum of its own problem: it takes no 1-D steps this sweep
-            s2, far = self.settled2, set()
-            for i in self.seen:
-                e, p = E[i], predicted.get(i)
-                if p is None or (e[0] - p[0]) ** 2 + (e[1] - p[1]) ** 2 + (e[2] - p[2]) ** 2 >= s2:
-                    far.add(i)
-            stage = [step for step in stage if not far.isdisjoint(step.targets)]
-        g, _ = self._stage(stage, rows, E, self.W, q)
-        err2, worst = self.worst(E)
-        return gain + g, err2, worst, True
-
-    def _positions(self):
-        oMf = self.data.oMf
-        return [oMf[f].translation.tolist() for f in self.ids]
-
-    def worst(self, E):
+    def worst(self, E: Points) -> tuple[float, float]:
         """(weighted squared error [m^2], largest squared error [m^2]) of the seen targets at E."""
-        G, W = self.G, self.W
+        G, W = self.ctx.G, self.ctx.W
         err2 = worst = 0.0
         for i in self.seen:
             e, g = E[i], G[i]
@@ -168,10 +107,80 @@ class Sweep:
                 worst = d2
         return err2, worst
 
-    def run(self, q, check_first=False):
-        """One sweep. Returns (objective decrease / 2 [m^2], weighted squared error, worst squared
-        error), the errors at the end; with ``check_first``, None (and no step) if every target
-        is already within ``tol`` at the start.
+    def _positions(self) -> Points:
+        """The target frames' positions from Pinocchio's last frame placements."""
+        oMf = self.data.oMf
+        return [oMf[f].translation.tolist() for f in self.ids]
+
+    def _fk(self, q: list[float]) -> tuple[Rows, Points]:
+        """Joint Jacobian rows and target positions at q, by Pinocchio."""
+        rows = pin.computeJointJacobians(self.model, self.data, np.array(q)).T.tolist()
+        pin.updateFramePlacements(self.model, self.data)
+        return rows, self._positions()
+
+    def run_palm(self, q: list[float], check_first: bool = False, last: bool = False) -> PalmOut | None:
+        """One sweep with palm steps (see :mod:`handpin.ik._palm`).
+
+        Returns (objective decrease / 2 [m^2], weighted squared error, worst squared error, final),
+        or None (no step) with ``check_first`` if every target is already within ``tol``. Unless
+        ``every_sweep``, the digits' 1-D steps run only in the final sweep: the one that is
+        ``last``, or whose palm stage reached ``tol`` or stalled; earlier sweeps leave the digits
+        where their blocks put them, and the next sweep reuses this sweep's FK.
+        """
+        assert self.palm is not None
+        geo, self._geo = self._geo, None
+        rows, E = geo if geo is not None and not check_first else self._fk(q)
+        if check_first and self.worst(E)[1] < self.tol2:
+            return None
+        gain, rows, E, predicted = self._palm_stage(rows, E, q)
+        err2, worst = self.worst(E)
+        if not (self.every_sweep or last or worst < self.tol2 or 2.0 * gain <= self.stall * err2):
+            self._geo = (rows, E)  # Pinocchio's geometry at q, for the next sweep
+            return gain, err2, worst, False
+        g, _ = self._stage(self._unsettled(E, predicted), self.ctx, rows, E, q)
+        err2, worst = self.worst(E)
+        return gain + g, err2, worst, True
+
+    def _palm_stage(self, rows: Rows, E: Points, q: list[float]) -> tuple[float, Rows, Points, dict]:
+        """The palm stage, kept only if the objective went down (the paper's step 4).
+
+        Returns (objective decrease / 2, the geometry at the new q, the digits' predicted markers).
+        """
+        assert self.palm is not None
+        before = q[:]
+        obj0 = self.objective(E, q)
+        predicted = self.palm.run(self.ctx, rows, E, q)
+        if q == before:
+            return 0.0, rows, E, predicted
+        rows_new, E_new = self._fk(q)
+        obj1 = self.objective(E_new, q)
+        if obj1 < obj0:
+            return obj0 - obj1, rows_new, E_new, predicted
+        q[:] = before  # undo
+        return 0.0, rows, E, {}
+
+    def _unsettled(self, E: Points, predicted: dict) -> tuple[Step, ...] | list[Step]:
+        """The digit steps still to run in this sweep.
+
+        A digit whose marker is where its block's linearised model put it (within
+        ``settled``) is at the minimum of its own problem and takes no 1-D steps.
+        """
+        stage = self.stages[2]
+        if not (self.settled2 > 0.0 and predicted):
+            return stage
+        s2, far = self.settled2, set()
+        for i in self.seen:
+            e, p = E[i], predicted.get(i)
+            if p is None or (e[0] - p[0]) ** 2 + (e[1] - p[1]) ** 2 + (e[2] - p[2]) ** 2 >= s2:
+                far.add(i)
+        return [step for step in stage if not far.isdisjoint(step.targets)]
+
+    def run(self, q: list[float], check_first: bool = False) -> SweepOut | None:
+        """One sweep with the plain arm steps.
+
+        Returns (objective decrease / 2 [m^2], weighted squared error, worst squared error), the
+        errors at the end; with ``check_first``, None (and no step) if every target is already
+        within ``tol`` at the start.
         """
         model, data = self.model, self.data
         qa = np.array(q)
@@ -179,63 +188,35 @@ class Sweep:
         if check_first or not self.virtual:
             pin.updateFramePlacements(model, data)
             E = self._positions()
-            if check_first:
-                if self.worst(E)[1] < self.tol2:
-                    return None
+            if check_first and self.worst(E)[1] < self.tol2:
+                return None
         if self.virtual:  # the tips as the digits at their prior centre would place them
-            qa[self.digits] = self.digit_centre
+            qa[self.digits] = self.digit_center
             pin.framesForwardKinematics(model, data, qa)
             E = self._positions()
         elbow, wrist, digits = self.stages
-        gain, moved = self._stage(elbow, rows, E, self.W_arm[0], q)
+        gain, moved = self._stage(elbow, self.arm_ctx[0], rows, E, q)
         if moved:
             rows = pin.computeJointJacobians(model, data, np.array(q)).T.tolist()
-        g, moved_w = self._stage(wrist, rows, E, self.W_arm[1], q)
+        g, moved_w = self._stage(wrist, self.arm_ctx[1], rows, E, q)
         gain += g
         if moved or moved_w or self.virtual:
             rows = pin.computeJointJacobians(model, data, np.array(q)).T.tolist()
             pin.updateFramePlacements(model, data)
             E = self._positions()
-        g, _ = self._stage(digits, rows, E, self.W, q)
+        g, _ = self._stage(digits, self.ctx, rows, E, q)
         err2, worst = self.worst(E)
         return gain + g, err2, worst
 
-    def _stage(self, stage, rows, E, W, q):
+    @staticmethod
+    def _stage(stage: tuple[Step, ...] | list[Step], ctx: Solve, rows: Rows, E: Points,
+               q: list[float]) -> tuple[float, bool]:
         """The steps of one stage; returns (objective decrease / 2, whether any joint turned)."""
-        G, lam, center, lower, upper = self.G, self.lam, self.center, self.lower, self.upper
-        k, lam_c, cap = self.k, self.lam_c, self.cap
         gain = 0.0
         moved = False
         for step in stage:
-            j = step.qi
-            vx, vy, vz, ax, ay, az = rows[j]
-            px, py, pz = ay * vz - az * vy, az * vx - ax * vz, ax * vy - ay * vx  # p = a x v: on the axis
-            qj = q[j]
-            if step.kind == SINGLE:
-                lt, b = lam[j], center[j] - qj
-                if step.partner >= 0:  # DIP of a coupled finger: add the coupling prior
-                    lt_c = lt + lam_c
-                    b = (lt * b + lam_c * (k * q[step.partner] - qj)) / lt_c if lt_c > 0 else 0.0
-                    lt = lt_c
-                th, change = single_step(E, G, W, step.targets, ax, ay, az, px, py, pz,
-                                         lt, b, lower[j] - qj, upper[j] - qj, cap)
-            else:  # PIP turning the DIP along: both priors, both joints' limits
-                d = step.partner
-                wx, wy, wz = rows[d][:3]
-                p2 = (ay * wz - az * wy, az * wx - ax * wz, ax * wy - ay * wx)
-                lj, ld = lam[j], lam[d]
-                lt = lj + k * k * ld
-                b = (lj * (center[j] - qj) + k * ld * (center[d] - q[d])) / lt if lt > 0 else 0.0
-                lo, hi = lower[j] - qj, upper[j] - qj
-                if k > 0:
-                    lo = max(lo, (lower[d] - q[d]) / k)
-                    hi = min(hi, (upper[d] - q[d]) / k)
-                th, change = coupled_step(E, G, W, step.targets, step.distal, k, ax, ay, az,
-                                          (px, py, pz), p2, lt, b, lo, hi, cap)
-                if th:
-                    q[d] += k * th
+            th, change = (single_step if step.kind == SINGLE else coupled_step)(ctx, step, rows, E, q)
             if th:
-                q[j] = qj + th
                 gain -= change
                 moved = True
         return gain, moved

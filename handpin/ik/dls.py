@@ -1,40 +1,37 @@
 """Damped least squares (Levenberg-Marquardt) IK on Pinocchio frame Jacobians.
 
-The baseline for :func:`handpin.solve_ccd`, and a solver in its own right. It
-minimises the same objective as CCD (:mod:`handpin.ik.priors`: weighted squared
-target error plus the optional rest, smoothness and DIP-PIP coupling terms)
-within the joint limits. Each iteration linearises the targets with
-``getFrameJacobian`` (LOCAL_WORLD_ALIGNED, linear rows), solves
-
-    (J^T W J + P + mu I) dq = -(J^T W r + grad prior),    P: the priors' Hessian
-
-for the joints that are free (a joint at a limit whose step would push it out
-is held there: a projected active set), clamps q + dq into the limits, and
-keeps the step only if the objective decreased (mu / 3, else mu x 4 and retry):
-Levenberg 1944, Marquardt 1963; for IK, Wampler 1986 and Nakamura & Hanafusa
-1986 (damped least squares). The damping mu is in [m^2 / rad^2].
+The baseline for :func:`handpin.solve_ccd`, and a solver in its own right: the same
+objective (:mod:`handpin.ik.priors`) within the joint limits, minimised by damped
+Gauss-Newton steps on the free joints (a projected active set), each kept only if
+the objective went down. Levenberg 1944, Marquardt 1963; for IK, Wampler 1986 and
+Nakamura & Hanafusa 1986. The normal equations: ``docs/ik.md``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
 
-from handpin.checks import is_positive, is_real
 from handpin.exceptions import InputError
-from handpin.ik.ccd import _check_common
-from handpin.ik.priors import Priors, prior_terms
-from handpin.ik.problem import IKResult, finish, prepare
+from handpin.ik.config import SolverConfig, check_positive
+from handpin.ik.priors import Priors, PriorTerms, prior_terms
+from handpin.ik.problem import IKProblem, IKResult, finish, prepare
+
+if TYPE_CHECKING:
+    from handpin.model import HandModel
+    from handpin.types import ArrayLike, FloatArray
 
 __all__ = ["DLSConfig", "solve_dls"]
 
 _LWA = pin.LOCAL_WORLD_ALIGNED
 
 
-@dataclass(frozen=True)
-class DLSConfig:
+@dataclass(frozen=True, kw_only=True)
+class DLSConfig(SolverConfig):
     """Settings of :func:`solve_dls`.
 
     Attributes:
@@ -46,29 +43,21 @@ class DLSConfig:
             fraction of the squared target error.
         weights: (K,) per-target weights >= 0 (None: all 1), in target order.
         priors: the same priors as CCD (default on); ``Priors.none()`` for plain DLS.
+
+    Every field is keyword-only.
     """
 
-    tol: float = 0.5e-3
+    stall: float = 0.01  # the base's field, with this solver's default
     max_iters: int = 30
     damping: float = 1e-6
-    max_step: float = 0.35
-    stall: float = 0.01
-    weights: tuple[float, ...] | None = None
-    priors: Priors = field(default_factory=Priors)
 
-    def __post_init__(self):
-        for name in ("tol", "damping", "max_step"):
-            value = getattr(self, name)
-            if not is_positive(value):
-                raise InputError(f"{name} must be a positive number, got {value!r}")
-        if not isinstance(self.max_iters, int) or isinstance(self.max_iters, bool) or self.max_iters < 1:
-            raise InputError(f"max_iters must be a positive integer, got {self.max_iters!r}")
-        if not (is_real(self.stall) and 0 <= self.stall < 1):
-            raise InputError(f"stall must be a fraction in [0, 1), got {self.stall!r}")
-        _check_common(self)
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_positive("damping", self.damping)
+        check_positive("max_iters", self.max_iters, integer=True)
 
     @classmethod
-    def plain(cls, **overrides) -> "DLSConfig":
+    def plain(cls, **overrides: Any) -> DLSConfig:
         """Levenberg-Marquardt on the target error alone (no priors)."""
         return cls(priors=Priors.none(), **overrides)
 
@@ -76,14 +65,14 @@ class DLSConfig:
 class _Objective:
     """E(q) and its Gauss-Newton model for one problem."""
 
-    def __init__(self, hand, problem, priors):
+    def __init__(self, hand: HandModel, problem: IKProblem, priors: Priors) -> None:
         self.model, self.data = hand.model, hand.data
         self.ids = [problem.frame_ids[i] for i in np.flatnonzero(problem.seen)]
         seen = problem.seen
         self.goals = problem.targets[seen]
         self.w3 = np.repeat(problem.weights[seen], 3)  # per residual row
         terms = prior_terms(hand, priors, problem.q_prev)
-        self.terms = terms
+        self.terms: PriorTerms = terms
         self.hess_prior = np.diag(terms.lam)
         for pip, dip in terms.pairs:  # lam_c (dip - k pip)^2
             k, lc = terms.ratio, terms.lam_coupling
@@ -92,7 +81,7 @@ class _Objective:
             self.hess_prior[dip, pip] -= lc * k
             self.hess_prior[pip, dip] -= lc * k
 
-    def at(self, q):
+    def at(self, q: FloatArray) -> tuple[float, FloatArray, float, float]:
         """FK at q: (E [m^2], residuals (3K,) [m], data E part [m^2], worst target error^2 [m^2])."""
         pin.computeJointJacobians(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
@@ -103,7 +92,7 @@ class _Objective:
         data_e = float(np.dot(self.w3[::3], d2))
         return data_e + self.terms.cost(q), res.ravel(), data_e, float(d2.max())
 
-    def normal_equations(self, q, res):
+    def normal_equations(self, q: FloatArray, res: FloatArray) -> tuple[FloatArray, FloatArray]:
         """J^T W J + P and the gradient J^T W r + grad prior at the point of the last ``at``."""
         J = np.vstack([pin.getFrameJacobian(self.model, self.data, i, _LWA)[:3] for i in self.ids])
         WJ = self.w3[:, None] * J
@@ -111,9 +100,12 @@ class _Objective:
         return J.T @ WJ + self.hess_prior, grad
 
 
-def solve_dls(hand, targets, q0=None, config: DLSConfig | None = None, frames=None, q_prev=None) -> IKResult:
-    """Fit the hand to target points by damped least squares; same arguments and result as
-    :func:`handpin.solve_ccd` (``q_prev`` defaults to ``q0``).
+def solve_dls(hand: HandModel, targets: ArrayLike, q0: ArrayLike | None = None, config: DLSConfig | None = None,
+              frames: Sequence[str] | None = None, q_prev: ArrayLike | None = None) -> IKResult:
+    """Fit the hand to target points by damped least squares.
+
+    The arguments and the result are those of :func:`handpin.solve_ccd` (``q_prev``
+    defaults to ``q0``), with a :class:`DLSConfig`.
     """
     cfg = DLSConfig() if config is None else config
     if not isinstance(cfg, DLSConfig):

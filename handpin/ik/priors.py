@@ -1,38 +1,17 @@
-"""Priors on the joint angles that resolve what six markers cannot.
+"""Priors on the joint angles that resolve what six markers cannot pin down.
 
-Six points do not pin down 27 angles: each finger has four joints and one
-marker, the thumb six and one, and a wrist pitch moves the fingertips much as a
-common MP flexion does. The paper (Fujiki et al. 2004) relies on the joint
-limits and the warm start alone. These priors add what is known about hands;
-both solvers (:mod:`handpin.ik.ccd`, :mod:`handpin.ik.dls`) minimise the same objective
-
-    E(q) = sum_k w_k |p_k(q) - g_k|^2                          data    [m^2]
-         + rest_weight^2   sum_j s_j (q_j - rest_j)^2          rest    [m^2]
-         + smooth_weight^2 sum_j (q_j - q_prev_j)^2            smooth  [m^2]
-         + coupling_weight^2 sum_f (dip_f - ratio * pip_f)^2   coupling [m^2]
-
-within the joint limits. Each weight is in metres per radian: a deviation of
-1 rad costs as much as that many metres of marker error, so ``rest_weight =
-0.005`` trades 1 rad of departure from rest against 5 mm at a marker.
-
-Sources:
-    * DIP-PIP coupling, DIP ~ 2/3 PIP: Rijpkema & Girard, "Computer animation of
-      knowledge-based human grasping", SIGGRAPH 1991; a soft prior, since
-      Roda-Sales et al. (2022) measure 6-14 deg deviations in daily tasks.
-    * Rest pose: a relaxed, lightly flexed hand (MP and PIP flexed 20-25 deg,
-      DIP 2/3 of PIP, thumb resting beside the index) -- rounded typical values,
-      not a measurement; the weight is small so it only breaks ties. The arm
-      joints get no rest pull (s_j = 0): where the forearm lies is the data's.
-    * Temporal smoothness: a pull toward the previous frame's solution, the
-      discrete form of a penalty on joint velocity (a constant-position motion
-      model); it keeps the unobservable part of the pose from wandering.
+Both solvers (:mod:`handpin.ik.ccd`, :mod:`handpin.ik.dls`) minimise the weighted
+squared target error plus these quadratic terms -- a pull toward a relaxed rest
+pose, toward the previous frame's q, and DIP toward a fixed ratio of PIP -- within
+the joint limits; the paper (Fujiki et al. 2004) relies on the limits and the warm
+start alone. The objective and the sources: ``docs/ik.md``.
 """
 
 from __future__ import annotations
 
 import math
-import weakref
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -40,9 +19,20 @@ from handpin.checks import is_nonnegative
 from handpin.exceptions import InputError
 from handpin.model import ELBOW_JOINTS, FINGERS, JOINT_LIMITS_DEG
 
-DIP_PIP_RATIO = 2.0 / 3.0  # Rijpkema & Girard 1991
+if TYPE_CHECKING:
+    from handpin.model import HandModel
+    from handpin.types import ArrayLike, FloatArray
 
-# Relaxed rest pose [deg]; joints not listed rest at 0.
+    _Static = tuple[FloatArray, FloatArray, tuple[tuple[int, int], ...]]
+
+# DIP ~ 2/3 PIP: Rijpkema & Girard, "Computer animation of knowledge-based human grasping",
+# SIGGRAPH 1991. A soft prior by default: Roda-Sales et al. (2022) measure 6-14 deg
+# deviations from it in daily tasks.
+DIP_PIP_RATIO = 2.0 / 3.0
+
+# Relaxed rest pose [deg]: a lightly flexed hand, thumb beside the index; rounded typical
+# values, not a measurement (the rest weight is small, it only breaks ties). Joints not
+# listed rest at 0.
 REST_POSE_DEG = {
     **{f"{f}_mp_pitch": -20.0 for f in FINGERS},
     **{f"{f}_pip": -25.0 for f in FINGERS},
@@ -52,7 +42,8 @@ REST_POSE_DEG = {
 REST_FREE_JOINTS = ELBOW_JOINTS  # no rest pull on the arm
 
 
-def _weight(name, value):
+def _weight(name: str, value: float) -> float:
+    """``value`` as a weight [m/rad], or an InputError naming ``name``."""
     if not is_nonnegative(value):
         raise InputError(f"{name} must be a finite weight >= 0 in metres per radian, got {value!r}")
     return float(value)
@@ -62,12 +53,17 @@ def _weight(name, value):
 class Priors:
     """Which priors to use and how strongly (weights in metres per radian; 0 = off).
 
+    A weight in metres per radian prices a deviation of 1 rad like that many metres of
+    marker error: ``rest_weight = 0.005`` trades 1 rad of departure from rest against
+    5 mm at a marker.
+
     Attributes:
         dip_pip_ratio: DIP / PIP of the coupling, or None for no coupling.
         coupling_weight: [m/rad] soft strength of the coupling.
         rest_weight: [m/rad] pull toward ``rest_pose_deg`` (default :data:`REST_POSE_DEG`).
         smooth_weight: [m/rad] pull toward the previous frame's q (``q_prev``).
-        rest_pose_deg: joint name -> rest angle [deg] overriding :data:`REST_POSE_DEG`.
+        rest_pose_deg: joint name -> rest angle [deg] overriding :data:`REST_POSE_DEG`
+            (a dict or pairs; stored as sorted pairs).
     """
 
     dip_pip_ratio: float | None = DIP_PIP_RATIO
@@ -76,7 +72,7 @@ class Priors:
     smooth_weight: float = 0.02
     rest_pose_deg: tuple[tuple[str, float], ...] | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.dip_pip_ratio is not None and (
                 not isinstance(self.dip_pip_ratio, (int, float)) or not 0 <= self.dip_pip_ratio <= 1.5):
             raise InputError(f"dip_pip_ratio must be None or a ratio in [0, 1.5], got {self.dip_pip_ratio!r}")
@@ -86,11 +82,12 @@ class Priors:
             pose = dict(self.rest_pose_deg) if not isinstance(self.rest_pose_deg, dict) else self.rest_pose_deg
             unknown = sorted(set(pose) - set(JOINT_LIMITS_DEG))
             if unknown:
-                raise InputError(f"rest_pose_deg names unknown joints {unknown}; joints are {', '.join(JOINT_LIMITS_DEG)}")
+                raise InputError(f"rest_pose_deg names unknown joints {unknown}; "
+                                 f"joints are {', '.join(JOINT_LIMITS_DEG)}")
             object.__setattr__(self, "rest_pose_deg", tuple(sorted((k, float(v)) for k, v in pose.items())))
 
     @classmethod
-    def none(cls) -> "Priors":
+    def none(cls) -> Priors:
         """No priors: the paper's plain objective (limits and warm start only)."""
         return cls(dip_pip_ratio=None, coupling_weight=0.0, rest_weight=0.0, smooth_weight=0.0)
 
@@ -100,7 +97,7 @@ class Priors:
         return self.dip_pip_ratio is not None
 
 
-def rest_pose(hand, priors: Priors) -> np.ndarray:
+def rest_pose(hand: HandModel, priors: Priors) -> FloatArray:
     """(27,) rest pose [rad] in q order, clipped into the limits."""
     pose = dict(REST_POSE_DEG)
     if priors.rest_pose_deg is not None:
@@ -119,13 +116,13 @@ class PriorTerms:
     ratio, lam_coupling [m^2/rad^2]: the coupling term lam_coupling (dip - ratio pip)^2.
     """
 
-    lam: np.ndarray
-    center: np.ndarray
+    lam: FloatArray
+    center: FloatArray
     pairs: tuple[tuple[int, int], ...]
     ratio: float
     lam_coupling: float
 
-    def cost(self, q) -> float:
+    def cost(self, q: ArrayLike) -> float:
         """The prior part of E at ``q`` [m^2], up to a constant."""
         q = np.asarray(q, dtype=float)
         c = float(np.dot(self.lam, (q - self.center) ** 2))
@@ -134,25 +131,19 @@ class PriorTerms:
         return c
 
 
-_STATIC: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+def _static(hand: HandModel, priors: Priors) -> _Static:
+    """Lam_rest (27,), lam_rest * rest (27,) and the coupled (pip, dip) pairs of these priors."""
+    lam_rest = np.full(hand.nq, priors.rest_weight ** 2)
+    lam_rest[hand.joint_indices(REST_FREE_JOINTS)] = 0.0
+    pairs: tuple[tuple[int, int], ...] = ()
+    if priors.coupled:
+        pairs = tuple((hand.q_index[f"{f}_pip"], hand.q_index[f"{f}_dip"]) for f in FINGERS)
+    return lam_rest, lam_rest * rest_pose(hand, priors), pairs
 
 
-def _static(hand, priors):
-    """Per (hand, priors): lam_rest (27,), lam_rest * rest (27,), the coupled (pip, dip) pairs."""
-    per_hand = _STATIC.setdefault(hand, {})
-    if priors not in per_hand:
-        lam_rest = np.full(hand.nq, priors.rest_weight ** 2)
-        lam_rest[hand.joint_indices(REST_FREE_JOINTS)] = 0.0
-        pairs = ()
-        if priors.coupled:
-            pairs = tuple((hand.q_index[f"{f}_pip"], hand.q_index[f"{f}_dip"]) for f in FINGERS)
-        per_hand[priors] = (lam_rest, lam_rest * rest_pose(hand, priors), pairs)
-    return per_hand[priors]
-
-
-def prior_terms(hand, priors: Priors, q_prev=None) -> PriorTerms:
+def prior_terms(hand: HandModel, priors: Priors, q_prev: ArrayLike | None = None) -> PriorTerms:
     """Combine rest and smoothness into one quadratic per joint (``q_prev`` None: no smoothness)."""
-    lam_rest, lam_rest_rest, pairs = _static(hand, priors)
+    lam_rest, lam_rest_rest, pairs = hand.memo(("ik.priors", priors), lambda: _static(hand, priors))
     if q_prev is None or priors.smooth_weight == 0:
         lam, weighted = lam_rest, lam_rest_rest
     else:

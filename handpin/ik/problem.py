@@ -9,12 +9,18 @@ returned q by Pinocchio forward kinematics into an :class:`IKResult`.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
 from handpin.exceptions import InputError
+
+if TYPE_CHECKING:
+    from handpin.model import HandModel
+    from handpin.types import ArrayLike, BoolArray, FloatArray
 
 
 @dataclass(frozen=True)
@@ -31,8 +37,8 @@ class IKResult:
         frames: the K frame (or keypoint) names the rows of ``targets`` aimed at.
     """
 
-    q: np.ndarray
-    marker_error: np.ndarray
+    q: FloatArray
+    marker_error: FloatArray
     iterations: int
     converged: bool
     wall_time: float
@@ -49,47 +55,48 @@ class IKResult:
 class IKProblem:
     """Validated inputs: K targets, which are seen, their frame ids, the start and previous q."""
 
-    targets: np.ndarray  # (K, 3) [m], model frame; rows not seen are NaN
-    seen: np.ndarray  # (K,) bool
+    targets: FloatArray  # (K, 3) [m], model frame; rows not seen are NaN
+    seen: BoolArray  # (K,)
     frame_ids: tuple[int, ...]
     frame_names: tuple[str, ...]
-    q0: np.ndarray  # (27,) [rad] within the limits
-    q_prev: np.ndarray | None  # (27,) [rad] or None
-    weights: np.ndarray  # (K,) >= 0
+    q0: FloatArray  # (27,) [rad] within the limits
+    q_prev: FloatArray | None  # (27,) [rad] or None
+    weights: FloatArray  # (K,) >= 0
     t_start: float
 
 
-_MARKER_FRAMES: dict = {}
-
-
-def _clip(hand, q):
+def _clip(hand: HandModel, q: FloatArray) -> FloatArray:
     """``q`` into the limits (np.clip is several times slower on 27 numbers)."""
     return np.minimum(np.maximum(q, hand.lower), hand.upper)
 
 
-def _frames(hand, frames):
+def _marker_frames(hand: HandModel) -> tuple[tuple[int, ...], tuple[str, ...]]:
+    """The default frames: the ids and names of the six ``<marker>_marker`` frames."""
+    return tuple(int(i) for i in hand.marker_frame_ids), tuple(f"{m}_marker" for m in hand.marker_names)
+
+
+def _frames(hand: HandModel, frames: Sequence[str] | None) -> tuple[Sequence[int], tuple[str, ...]]:
+    """Frame ids and names of ``frames`` (None: the markers), or an InputError."""
     if frames is None:
-        hit = _MARKER_FRAMES.get(id(hand))
-        if hit is None or hit[0] is not hand:
-            ids = tuple(int(i) for i in hand.marker_frame_ids)
-            hit = _MARKER_FRAMES[id(hand)] = (hand, ids, tuple(f"{m}_marker" for m in hand.marker_names))
-        return hit[1], hit[2]
+        return hand.memo("ik.marker_frames", lambda: _marker_frames(hand))
     if isinstance(frames, str):
         raise InputError(f"frames must be a sequence of keypoint or frame names, got the string {frames!r}")
     names = tuple(frames)
     if not names:
         raise InputError("frames must name at least one keypoint or frame")
-    return hand.frame_ids(names), names
+    return hand.frame_ids(names).tolist(), names
 
 
-def _q(hand, q, what):
+def _q(hand: HandModel, q: ArrayLike, what: str) -> FloatArray:
+    """``q`` checked and clipped into the limits; an error names the argument ``what``."""
     try:
         return _clip(hand, hand.check_q(q))
     except InputError as exc:
         raise InputError(f"{what}: {exc}") from None
 
 
-def prepare(hand, targets, q0=None, frames=None, q_prev=None, weights=None) -> IKProblem:
+def prepare(hand: HandModel, targets: ArrayLike, q0: ArrayLike | None = None, frames: Sequence[str] | None = None,
+            q_prev: ArrayLike | None = None, weights: ArrayLike | None = None) -> IKProblem:
     """Check and normalise one solve's inputs.
 
     ``targets`` (K, 3) [m] in the model frame; a row with a NaN (or inf) is a
@@ -118,7 +125,7 @@ def prepare(hand, targets, q0=None, frames=None, q_prev=None, weights=None) -> I
     return IKProblem(arr, seen, tuple(int(i) for i in ids), names, q0, q_prev, w, t_start)
 
 
-def errors_at(hand, problem: IKProblem, q) -> np.ndarray:
+def errors_at(hand: HandModel, problem: IKProblem, q: FloatArray) -> FloatArray:
     """(K,) distances [m] from the targets to their frames at ``q`` by Pinocchio FK (NaN if not seen)."""
     pin.framesForwardKinematics(hand.model, hand.data, q)
     oMf = hand.data.oMf
@@ -126,7 +133,7 @@ def errors_at(hand, problem: IKProblem, q) -> np.ndarray:
     return np.linalg.norm(pos - problem.targets, axis=1)
 
 
-def finish(hand, problem: IKProblem, q, iterations: int, tol: float) -> IKResult:
+def finish(hand: HandModel, problem: IKProblem, q: ArrayLike, iterations: int, tol: float) -> IKResult:
     """The result at ``q`` (clipped into the limits), errors recomputed by Pinocchio FK."""
     q = _clip(hand, np.asarray(q, dtype=float))
     err = errors_at(hand, problem, q)

@@ -1,21 +1,10 @@
 """Stereo image sources: two cameras, two video files, frames in memory.
 
-Every source yields :class:`StereoFrame` objects from ``read()`` -- ``None`` at
-the end of the stream -- and can be used with ``with`` and ``for``. Images are
-BGR ``uint8`` arrays of shape ``(height, width, 3)``; ``image_size`` is
-``(width, height)`` in pixels, OpenCV's order.
-
-Timestamps ``t`` are seconds from the first frame of the source (its ``t`` is 0
-for cameras and video files):
-
-- cameras: a monotonic clock read when both frames have been grabbed;
-- video files: ``DIR/timestamps.csv`` next to the videos if there is one (as
-  written by :class:`~handpin.io.recording.StereoRecorder`), else frame index / frame rate (videos of
-  variable frame rate should therefore carry a timestamps file).
-
-A recording made with :class:`~handpin.io.recording.StereoRecorder` into ``DIR`` replays with
-``VideoStereoSource("DIR/left.avi", "DIR/right.avi")``. Its default codec,
-HuffYUV, is lossless, so marker colours replay exactly.
+Every source yields :class:`StereoFrame` objects from ``read()`` (``None`` at
+the end of the stream) and works with ``with`` and ``for``. Images are BGR
+``uint8`` arrays ``(height, width, 3)``; ``image_size`` is ``(width, height)``
+in pixels, OpenCV's order. A recording that :class:`~handpin.io.recording.StereoRecorder`
+made in ``DIR`` replays with ``VideoStereoSource("DIR/left.avi", "DIR/right.avi")``.
 """
 
 from __future__ import annotations
@@ -24,14 +13,21 @@ import contextlib
 import csv
 import math
 import time
+from collections.abc import Iterable, Iterator, Sized
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Literal, TypeVar, Union
 
 import cv2
 import numpy as np
 
 from handpin.checks import is_positive
 from handpin.exceptions import CaptureError, InputError
+from handpin.types import FloatArray, Image, PathLike
+
+SourceSpec = Union[int, str, Path]
+"""A camera device index (an int, or a string of digits such as ``"0"``) or a video file path."""
+_S = TypeVar("_S", bound="StereoSource")
 
 TIMESTAMPS_NAME = "timestamps.csv"
 LEFT_NAME, RIGHT_NAME = "left.avi", "right.avi"
@@ -43,14 +39,20 @@ class StereoFrame:
 
     Attributes:
         index: frame number in the source, 0-based.
-        t: timestamp [s] (see the module docstring for the clock).
-        left, right: BGR uint8 images, (height, width, 3).
+        t: timestamp [s] from the source's first frame (0 for cameras and video
+            files). Cameras: a monotonic clock read when both frames have been
+            grabbed. Video files: ``timestamps.csv`` next to the videos if there
+            is one (as :class:`~handpin.io.recording.StereoRecorder` writes it),
+            else frame index / frame rate -- so videos of variable frame rate
+            should carry a timestamps file.
+        left: BGR uint8 image, (height, width, 3).
+        right: BGR uint8 image, (height, width, 3).
     """
 
     index: int
     t: float
-    left: np.ndarray
-    right: np.ndarray
+    left: Image
+    right: Image
 
 
 class StereoSource:
@@ -79,21 +81,21 @@ class StereoSource:
         """Release the cameras or files (idempotent)."""
         self.closed = True
 
-    def __enter__(self):
+    def __enter__(self: _S) -> _S:
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> Literal[False]:
         self.close()
         return False
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[StereoFrame]:
         while (frame := self.read()) is not None:
             yield frame
 
-    def _check_pair(self, index: int, left, right, names: tuple[str, str]) -> None:
+    def _check_pair(self, index: int, left: object, right: object, names: tuple[str, str]) -> None:
         """Images are BGR uint8 of ``image_size``, or an InputError naming the frame and side."""
         width, height = self.image_size
-        for name, image in zip(names, (left, right)):
+        for name, image in zip(names, (left, right), strict=True):
             if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.shape != (height, width, 3):
                 got = f"{image.dtype} {image.shape}" if isinstance(image, np.ndarray) else type(image).__name__
                 raise InputError(f"frame {index} of {name}: expected a BGR uint8 image of shape "
@@ -101,8 +103,8 @@ class StereoSource:
 
 
 @contextlib.contextmanager
-def _opencv_quiet():
-    """Silence OpenCV's own log lines while a capture opens; we report failures ourselves."""
+def opencv_quiet() -> Iterator[None]:
+    """Silence OpenCV's own log lines (while a capture or writer opens); the caller reports failures itself."""
     log = cv2.utils.logging
     level = log.getLogLevel()
     log.setLogLevel(log.LOG_LEVEL_SILENT)
@@ -112,7 +114,7 @@ def _opencv_quiet():
         log.setLogLevel(level)
 
 
-def parse_source(spec) -> int | Path:
+def parse_source(spec: SourceSpec) -> int | Path:
     """A source spec as a camera device index (int, or a string of digits) or a video file Path."""
     if isinstance(spec, bool):
         raise InputError(f"a source must be a camera index or a video file path, got {spec!r}")
@@ -128,6 +130,7 @@ def parse_source(spec) -> int | Path:
 
 
 def _describe(spec: int | Path) -> str:
+    """How errors name a source: ``camera 0`` or the file path."""
     return f"camera {spec}" if isinstance(spec, int) else str(spec)
 
 
@@ -136,7 +139,7 @@ def _open(spec: int | Path) -> cv2.VideoCapture:
     if isinstance(spec, Path) and not spec.is_file():
         raise InputError(f"video file {spec} does not exist" if not spec.exists()
                          else f"video source {spec} is not a file")
-    with _opencv_quiet():
+    with opencv_quiet():
         cap = cv2.VideoCapture(spec if isinstance(spec, int) else str(spec))
     if not cap.isOpened():
         cap.release()
@@ -146,7 +149,7 @@ def _open(spec: int | Path) -> cv2.VideoCapture:
     return cap
 
 
-def load_timestamps(path) -> np.ndarray:
+def load_timestamps(path: PathLike) -> FloatArray:
     """The ``t`` column [s] of a timestamps CSV (header ``frame,t``; frames 0, 1, ...; t increasing)."""
     path = Path(path)
     try:
@@ -156,7 +159,7 @@ def load_timestamps(path) -> np.ndarray:
         raise InputError(f"cannot read timestamps file {path}: {exc.strerror or exc}") from None
     if not rows or [c.strip() for c in rows[0]] != ["frame", "t"]:
         raise InputError(f"timestamps file {path}: expected the header 'frame,t', got {rows[0] if rows else 'nothing'}")
-    times = []
+    times: list[float] = []
     for line, row in enumerate(rows[1:], start=2):
         try:
             frame, t = int(row[0]), float(row[1])
@@ -192,14 +195,14 @@ class VideoStereoSource(StereoSource):
     if a camera stops delivering frames (the caller flushes its outputs).
     """
 
-    def __init__(self, left, right, timestamps="auto"):
+    def __init__(self, left: SourceSpec, right: SourceSpec, timestamps: PathLike | None = "auto"):
         specs = (parse_source(left), parse_source(right))
         kinds = {isinstance(s, int) for s in specs}
         if len(kinds) != 1:
             raise InputError(f"give two cameras or two video files, got {_describe(specs[0])} and "
                              f"{_describe(specs[1])}")
         self.specs = specs
-        self.names = tuple(_describe(s) for s in specs)
+        self.names = (_describe(specs[0]), _describe(specs[1]))
         self.live = isinstance(specs[0], int)
         if self.live and specs[0] == specs[1]:
             raise InputError(f"left and right are the same camera ({specs[0]}); give two device indices")
@@ -213,11 +216,13 @@ class VideoStereoSource(StereoSource):
             self.close()
             raise
 
-    def _setup(self, timestamps) -> None:
+    def _setup(self, timestamps: PathLike | None) -> None:
+        """Frame rate, length and timestamps of the sources; reads the first pair to learn the image size."""
         fps = self._caps[0].get(cv2.CAP_PROP_FPS)
         self.fps = float(fps) if math.isfinite(fps) and fps > 0 else None
         self.frame_count = None
-        self._timestamps = None
+        self._timestamps: FloatArray | None = None
+        self._timestamps_path: Path | None = None
         if not self.live:
             counts = [int(c.get(cv2.CAP_PROP_FRAME_COUNT)) for c in self._caps]
             if counts[0] > 0 and counts[1] > 0 and counts[0] != counts[1]:
@@ -235,19 +240,24 @@ class VideoStereoSource(StereoSource):
         elif timestamps != "auto":
             raise InputError("a timestamps file applies to video files only, not to cameras")
         # The first pair now: it proves both sources deliver and gives the true image size.
-        self._t0 = None
-        self._pending = self._next(first=True)
-        self.image_size = (self._pending.left.shape[1], self._pending.left.shape[0])
-        if self._pending.right.shape != self._pending.left.shape:
-            (hl, wl), (hr, wr) = self._pending.left.shape[:2], self._pending.right.shape[:2]
+        self._t0: float | None = None
+        first = self._next(first=True)
+        assert first is not None  # _next(first=True) raises rather than return None
+        self._pending: StereoFrame | None = first
+        self.image_size = (first.left.shape[1], first.left.shape[0])
+        if first.right.shape != first.left.shape:
+            (hl, wl), (hr, wr) = first.left.shape[:2], first.right.shape[:2]
             raise InputError(f"left and right image sizes differ: {self.names[0]} is {wl}x{hl}, "
                              f"{self.names[1]} is {wr}x{hr}")
 
-    def _find_timestamps(self, timestamps) -> Path | None:
+    def _find_timestamps(self, timestamps: PathLike | None) -> Path | None:
+        """The timestamps CSV of two video files, or None to use frame index / fps."""
         if timestamps is None:
             return None
         if isinstance(timestamps, str) and timestamps == "auto":
             left, right = self.specs
+            if not (isinstance(left, Path) and isinstance(right, Path)):
+                return None  # cameras: their clock is read live
             candidate = left.parent / TIMESTAMPS_NAME
             return candidate if left.parent.resolve() == right.parent.resolve() and candidate.is_file() else None
         if isinstance(timestamps, (str, Path)):
@@ -258,18 +268,19 @@ class VideoStereoSource(StereoSource):
 
     def _stopped(self, failed: list[bool], why: str = "") -> CaptureError:
         """The error for a source that fails mid-stream (``failed``: per side)."""
-        names = " and ".join(n for n, bad in zip(self.names, failed) if bad)
+        names = " and ".join(n for n, bad in zip(self.names, failed, strict=True) if bad)
         kind = "" if self.live else "video file "
         return CaptureError(f"{kind}{names} stopped delivering frames after {self.frames_read} frames{why}")
 
     def _next(self, first: bool = False) -> StereoFrame | None:
+        """Grab both sources, then decode both: the next pair, None at the end of the files."""
         index = self.frames_read
         grabbed = [cap.grab() for cap in self._caps]  # both grabs before any decoding
         now = time.monotonic()
         if not all(grabbed):
             if self.live:
                 if first:
-                    raise CaptureError(f"{' and '.join(n for n, g in zip(self.names, grabbed) if not g)} "
+                    raise CaptureError(f"{' and '.join(n for n, g in zip(self.names, grabbed, strict=True) if not g)} "
                                        "opened but delivered no frame")
                 raise self._stopped([not g for g in grabbed])
             if any(grabbed):
@@ -292,14 +303,18 @@ class VideoStereoSource(StereoSource):
                                  "but the videos have more frames")
             t = float(self._timestamps[index])
         else:
+            assert self.fps is not None  # _setup refuses video files with neither timestamps nor a frame rate
             t = index / self.fps
-        return StereoFrame(index, t, images[0][1], images[1][1])
+        # OpenCV's stubs type a decoded frame as any numeric array; 8-bit BGR is checked by read().
+        return StereoFrame(index, t, images[0][1], images[1][1])  # type: ignore[arg-type]
 
     def read(self) -> StereoFrame | None:
+        """The next frame; None at the end of the videos; CaptureError if a camera stops delivering."""
         if self.closed:
             raise ValueError("read from a closed VideoStereoSource")
         if self._ended:
             return None
+        frame: StereoFrame | None
         if self._pending is not None:
             frame, self._pending = self._pending, None
         else:
@@ -312,12 +327,13 @@ class VideoStereoSource(StereoSource):
         return frame
 
     def close(self) -> None:
+        """Release both captures (idempotent)."""
         for cap in self._caps:
             cap.release()
         self._caps = []
         self.closed = True
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"VideoStereoSource({self.names[0]!r}, {self.names[1]!r}, live={self.live}, "
                 f"frame_count={self.frame_count}, fps={self.fps})")
 
@@ -331,18 +347,19 @@ class MemoryStereoSource(StereoSource):
         timestamps: optional t [s] per frame, increasing (a sequence or iterable).
     """
 
-    def __init__(self, frames, fps: float = 30.0, timestamps=None):
+    def __init__(self, frames: Iterable[tuple[Image, Image]], fps: float = 30.0,
+                 timestamps: Iterable[float] | None = None):
         if not is_positive(fps):
             raise InputError(f"fps must be a positive number of frames per second, got {fps!r}")
-        self.fps = float(fps)
-        self.frame_count = len(frames) if hasattr(frames, "__len__") else None
-        if timestamps is not None and hasattr(timestamps, "__len__") and self.frame_count is not None \
+        self.fps = self._fps = float(fps)
+        self.frame_count = len(frames) if isinstance(frames, Sized) else None
+        if timestamps is not None and isinstance(timestamps, Sized) and self.frame_count is not None \
                 and len(timestamps) != self.frame_count:
             raise InputError(f"got {len(timestamps)} timestamps for {self.frame_count} frames")
         self._frames = iter(frames)
         self._times = None if timestamps is None else iter(timestamps)
         self._t_prev = -math.inf
-        self._pending = next(self._frames, None)
+        self._pending: object = next(self._frames, None)
         if self._pending is None:
             raise InputError("MemoryStereoSource needs at least one (left, right) image pair")
         left = self._pair(0, self._pending)[0]
@@ -352,12 +369,14 @@ class MemoryStereoSource(StereoSource):
         self.image_size = (left.shape[1], left.shape[0])
 
     @staticmethod
-    def _pair(index, item):
+    def _pair(index: int, item: object) -> tuple[Any, Any]:
+        """``item`` as (left, right), or an InputError naming the frame (the images are checked later)."""
         if not isinstance(item, (tuple, list)) or len(item) != 2:
             raise InputError(f"frame {index}: expected a (left, right) image pair, got {type(item).__name__}")
-        return item
+        return item[0], item[1]
 
     def read(self) -> StereoFrame | None:
+        """The next pair as a frame, or None when the frames run out."""
         if self.closed:
             raise ValueError("read from a closed MemoryStereoSource")
         index = self.frames_read
@@ -370,16 +389,16 @@ class MemoryStereoSource(StereoSource):
         left, right = self._pair(index, item)
         self._check_pair(index, left, right, ("left", "right"))
         if self._times is None:
-            t = index / self.fps
+            t = index / self._fps
         else:
-            t = next(self._times, None)
-            if t is None or not math.isfinite(t) or not t > self._t_prev:
+            given = next(self._times, None)
+            if given is None or not math.isfinite(given) or not given > self._t_prev:
                 raise InputError(f"frame {index}: timestamps must be finite seconds, increasing, one per frame; "
-                                 f"got {t!r} after {self._t_prev!r}")
-            t = float(t)
+                                 f"got {given!r} after {self._t_prev!r}")
+            t = float(given)
         self._t_prev = t
         self.frames_read += 1
         return StereoFrame(index, t, left, right)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"MemoryStereoSource(frame_count={self.frame_count}, fps={self.fps}, image_size={self.image_size})"

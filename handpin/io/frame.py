@@ -19,11 +19,13 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES
+from handpin.types import BoolArray, FloatArray
 
 # Decimal places of each kind of value in the JSON form.
 Q_DECIMALS = 6  # rad -> 1 urad
@@ -62,15 +64,15 @@ class FrameRecord:
 
     frame: int
     t: float
-    q: np.ndarray
+    q: FloatArray
     joint_names: tuple[str, ...]
-    markers: np.ndarray
-    marker_error: np.ndarray
+    markers: FloatArray
+    marker_error: FloatArray
     ms: dict[str, float] = field(default_factory=dict)
     marker_names: tuple[str, ...] = MARKER_NAMES
-    seen: np.ndarray | None = None
+    seen: BoolArray | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if isinstance(self.frame, bool) or not isinstance(self.frame, (int, np.integer)) or self.frame < 0:
             raise InputError(f"FrameRecord.frame must be an int >= 0, got {self.frame!r}")
         self.frame = int(self.frame)
@@ -97,19 +99,19 @@ class FrameRecord:
                                  f"got {seen.dtype} {seen.shape}")
             self.seen = seen
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The Poses JSONL object of this frame (plain Python; NaN -> None)."""
-        markers = {}
-        for name, row in zip(self.marker_names, self.markers.tolist()):
+        markers: dict[str, list[float] | None] = {}
+        for name, row in zip(self.marker_names, self.markers.tolist(), strict=True):
             finite = all(math.isfinite(v) for v in row)
             markers[name] = [round(v, POSITION_DECIMALS) for v in row] if finite else None
         return {
             "frame": self.frame,
             "t": round(self.t, T_DECIMALS),
-            "q": {n: _number(v, Q_DECIMALS) for n, v in zip(self.joint_names, self.q.tolist())},
+            "q": {n: _number(v, Q_DECIMALS) for n, v in zip(self.joint_names, self.q.tolist(), strict=True)},
             "markers": markers,
             "marker_error_mm": {n: _number(1e3 * v, ERROR_MM_DECIMALS)
-                                for n, v in zip(self.marker_names, self.marker_error.tolist())},
+                                for n, v in zip(self.marker_names, self.marker_error.tolist(), strict=True)},
             "ms": {k: _number(v, MS_DECIMALS) for k, v in self.ms.items()},
         }
 
@@ -118,7 +120,7 @@ class FrameRecord:
         return json.dumps(self.to_dict(), allow_nan=False, separators=(",", ":"))
 
 
-def _array(name: str, value, shape: tuple[int, ...], expected: str) -> np.ndarray:
+def _array(name: str, value: object, shape: tuple[int, ...], expected: str) -> FloatArray:
     """``value`` as a float64 array of ``shape``, or an InputError naming the field."""
     try:
         arr = np.asarray(value, dtype=np.float64)

@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 
 from handpin.exceptions import CalibrationError
+from handpin.types import FloatArray, PathLike
 
 _ERRORS = (cv2.error, SystemError)  # a parse error surfaces as SystemError from the binding
 
@@ -25,7 +26,7 @@ _ERRORS = (cv2.error, SystemError)  # a parse error surfaces as SystemError from
 class YamlReader:
     """Typed access to the top-level nodes of one FileStorage YAML file."""
 
-    def __init__(self, path: str | Path, what: str):
+    def __init__(self, path: PathLike, what: str):
         """Open ``path``; ``what`` names the content in errors (e.g. "stereo rig")."""
         self.path = Path(path)
         if not self.path.is_file():
@@ -40,34 +41,35 @@ class YamlReader:
             raise CalibrationError(
                 f"{self.path}: not an OpenCV YAML {what} file (expected a map of named nodes)")
 
-    def __enter__(self) -> "YamlReader":
+    def __enter__(self) -> YamlReader:
         return self
 
-    def __exit__(self, *exc_info) -> None:
+    def __exit__(self, *exc_info: object) -> None:
         self._fs.release()
 
     def has(self, name: str) -> bool:
         """True if the top-level node ``name`` exists."""
         return not self._fs.getNode(name).empty()
 
-    def _node(self, name: str, expected: str):
+    def _node(self, name: str, expected: str) -> cv2.FileNode:
+        """The top-level node ``name``, or a CalibrationError saying it is missing."""
         node = self._fs.getNode(name)
         if node.empty():
             raise CalibrationError(f"{self.path}: node '{name}' is missing (expected {expected})")
         return node
 
-    def matrix(self, name: str, shapes: tuple[tuple[int, int], ...], expected: str) -> np.ndarray:
+    def matrix(self, name: str, shapes: tuple[tuple[int, int], ...], expected: str) -> FloatArray:
         """The ``!!opencv-matrix`` node ``name`` as float64, its shape one of ``shapes``."""
         node = self._node(name, expected)
-        value = None
+        raw = None
         if node.isMap():
             try:
-                value = node.mat()
+                raw = node.mat()
             except _ERRORS:
-                value = None
-        if value is None:
+                raw = None
+        if raw is None:
             raise CalibrationError(f"{self.path}: node '{name}' is not an opencv-matrix (expected {expected})")
-        value = np.asarray(value, dtype=np.float64)
+        value = np.asarray(raw, dtype=np.float64)
         if value.ndim == 1:  # OpenCV may hand back an N x 1 matrix as a 1-D array
             value = value.reshape(-1, 1)
         if value.shape not in shapes:
@@ -102,7 +104,7 @@ class YamlReader:
         return node.string()
 
 
-def write_yaml(path: str | Path, nodes: Mapping[str, object], what: str) -> None:
+def write_yaml(path: PathLike, nodes: Mapping[str, object], what: str) -> None:
     """Write ``nodes`` (name -> int, float, str or 2-D float64 array) to ``path``.
 
     A 1-D array is written as a column (N x 1) matrix, as OpenCV does.

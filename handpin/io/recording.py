@@ -9,21 +9,21 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import IO, Literal
 
 import cv2
 import numpy as np
 
 from handpin.checks import is_positive
 from handpin.exceptions import InputError
-from handpin.io.capture import LEFT_NAME, RIGHT_NAME, TIMESTAMPS_NAME, StereoFrame, _opencv_quiet
+from handpin.io.capture import LEFT_NAME, RIGHT_NAME, TIMESTAMPS_NAME, StereoFrame, opencv_quiet
+from handpin.types import PathLike
 
-# fourcc -> what it is. All three write and read back with the OpenCV build here (FFmpeg
-# backend). Measured at 640x480 (write / read per stereo pair): HFYU 6 / 8 ms, FFV1 33 / 25 ms,
-# MJPG 4 / 1.4 ms.
+# fourcc -> what it is. All three write and read back with OpenCV's FFmpeg backend.
 CODECS = {
-    "HFYU": "HuffYUV, lossless, ~0.65 MB per 640x480 image, fast enough for live recording",
-    "FFV1": "FFV1, lossless, ~25% smaller than HuffYUV but ~5x slower to write (too slow live on 2 cores)",
-    "MJPG": "Motion JPEG, lossy: marker edges change by up to ~100 levels (chroma subsampling); ~100x smaller",
+    "HFYU": "HuffYUV, lossless, fast enough for live recording",
+    "FFV1": "FFV1, lossless, smaller than HuffYUV but much slower to write (too slow for live recording)",
+    "MJPG": "Motion JPEG, lossy: chroma subsampling changes the colours at marker edges; far smaller files",
 }
 
 
@@ -43,7 +43,8 @@ class StereoRecorder:
         overwrite: replace a recording already in ``directory`` (else an InputError).
     """
 
-    def __init__(self, directory, fps: float, image_size, codec: str = "HFYU", overwrite: bool = False):
+    def __init__(self, directory: PathLike, fps: float, image_size: tuple[int, int], codec: str = "HFYU",
+                 overwrite: bool = False):
         if not is_positive(fps):
             raise InputError(f"recording fps must be a positive number of frames per second, got {fps!r}")
         try:
@@ -61,7 +62,7 @@ class StereoRecorder:
         self.codec = codec
         self.frames_written = 0
         self.closed = False
-        self._last_stamp = None
+        self._last_stamp: str | None = None
         self.paths = (self.directory / LEFT_NAME, self.directory / RIGHT_NAME, self.directory / TIMESTAMPS_NAME)
         try:
             self.directory.mkdir(parents=True, exist_ok=True)
@@ -72,18 +73,18 @@ class StereoRecorder:
             raise InputError(f"recording directory {self.directory} already holds {', '.join(existing)}; "
                              "choose another directory")
         self._writers: list[cv2.VideoWriter] = []
-        self._csv = None
+        self._csv: IO[str] | None = None
         try:
-            fourcc = cv2.VideoWriter_fourcc(*codec)
+            fourcc = cv2.VideoWriter_fourcc(*codec)  # type: ignore[attr-defined]  # missing from OpenCV's stubs
             for path in self.paths[:2]:
-                with _opencv_quiet():
+                with opencv_quiet():
                     writer = cv2.VideoWriter(str(path), fourcc, self.fps, self.image_size, True)
                 if not writer.isOpened():
                     raise InputError(f"cannot write video file {path} with codec {codec}")
                 self._writers.append(writer)
-            self._csv = open(self.paths[2], "w", encoding="utf-8", newline="")
-            self._csv.write("frame,t\n")
-            self._csv.flush()
+            self._csv = csv_file = open(self.paths[2], "w", encoding="utf-8", newline="")
+            csv_file.write("frame,t\n")
+            csv_file.flush()
         except OSError as exc:
             self.close()
             raise InputError(f"cannot write {self.paths[2]}: {exc.strerror or exc}") from None
@@ -105,9 +106,10 @@ class StereoRecorder:
         if not math.isfinite(frame.t) or (self._last_stamp is not None and not float(stamp) > float(self._last_stamp)):
             raise InputError(f"recording {self.directory}: frame {frame.index} has t={frame.t!r} s, which does not "
                              f"follow the previous frame's {self._last_stamp} s (timestamps must increase by >= 1 us)")
-        for writer, image in zip(self._writers, (frame.left, frame.right)):
+        for writer, image in zip(self._writers, (frame.left, frame.right), strict=True):
             writer.write(image)
         self._last_stamp = stamp
+        assert self._csv is not None  # open from __init__ until close()
         try:
             self._csv.write(f"{self.frames_written},{stamp}\n")
             self._csv.flush()
@@ -125,12 +127,12 @@ class StereoRecorder:
         if self._csv is not None:
             self._csv.close()
 
-    def __enter__(self):
+    def __enter__(self) -> StereoRecorder:
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> Literal[False]:
         self.close()
         return False
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"StereoRecorder({str(self.directory)!r}, codec={self.codec!r}, frames_written={self.frames_written})"

@@ -11,9 +11,9 @@ small interface: ``write(record)``, ``flush()``, ``close()``, and ``with``.
 - :class:`UdpSink` sends the JSONL object of each frame as one UDP datagram.
 
 The file sinks flush to the operating system after every ``flush_every``
-frames (default 1, i.e. every frame: one ``write`` call of ~1.5 kB) and on
-close, so a run that stops abruptly -- Ctrl-C, a lost camera, a crash of the
-process -- leaves every frame written so far in the file, each line whole.
+frames (default 1: every frame, one ``write`` call) and on close, so a run
+that stops abruptly -- Ctrl-C, a lost camera, a crash of the process --
+leaves every frame written so far in the file, each line whole.
 """
 
 from __future__ import annotations
@@ -22,10 +22,15 @@ import csv
 import io
 import json
 import socket
+from collections.abc import Iterable
 from pathlib import Path
+from typing import Any, Literal, TypeVar
 
 from handpin.exceptions import InputError
 from handpin.io.frame import FrameRecord
+from handpin.types import PathLike
+
+_S = TypeVar("_S", bound="Sink")
 
 SINK_EXTENSIONS = {".jsonl": "JsonlSink", ".csv": "CsvSink"}
 
@@ -50,16 +55,17 @@ class Sink:
         """Flush and release the output."""
         self.closed = True
 
-    def _check_open(self, record) -> None:
+    def _check_open(self, record: object) -> None:
+        """A ValueError if this sink is closed, a TypeError if ``record`` is not a FrameRecord."""
         if self.closed:
             raise ValueError(f"write to a closed {type(self).__name__}")
         if not isinstance(record, FrameRecord):
             raise TypeError(f"{type(self).__name__}.write expects a FrameRecord, got {type(record).__name__}")
 
-    def __enter__(self):
+    def __enter__(self: _S) -> _S:
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> Literal[False]:
         self.close()
         return False
 
@@ -67,7 +73,7 @@ class Sink:
 class _FileSink(Sink):
     """A text file written line by line, flushed every ``flush_every`` frames and on close."""
 
-    def __init__(self, path, flush_every: int = 1):
+    def __init__(self, path: PathLike, flush_every: int = 1):
         if isinstance(flush_every, bool) or not isinstance(flush_every, int) or flush_every < 1:
             raise InputError(f"flush_every must be an int >= 1 (frames), got {flush_every!r}")
         self.path = Path(path)
@@ -81,6 +87,7 @@ class _FileSink(Sink):
             raise InputError(f"cannot write output file {self.path}: {exc.strerror or exc}") from None
 
     def _write_text(self, text: str) -> None:
+        """Write one frame's text; flush every ``flush_every`` frames."""
         try:
             self._file.write(text)
             self.frames_written += 1
@@ -105,7 +112,7 @@ class _FileSink(Sink):
         except OSError as exc:
             raise InputError(f"cannot write output file {self.path}: {exc.strerror or exc}") from None
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"{type(self).__name__}({str(self.path)!r}, frames_written={self.frames_written})"
 
 
@@ -118,6 +125,7 @@ class JsonlSink(_FileSink):
     """
 
     def write(self, record: FrameRecord) -> None:
+        """Append the frame as one JSON line."""
         self._check_open(record)
         self._write_text(record.to_json() + "\n")
 
@@ -134,14 +142,15 @@ class CsvSink(_FileSink):
     cannot change mid-file). A run with no frames leaves an empty file.
     """
 
-    def __init__(self, path, flush_every: int = 1):
+    def __init__(self, path: PathLike, flush_every: int = 1):
         super().__init__(path, flush_every)
         self._buffer = io.StringIO()
         self._writer = csv.writer(self._buffer, lineterminator="\n")
-        self._layout = None  # (joint_names, marker_names, stages) of the header
+        # (joint_names, marker_names, stages) of the header, once the first record has fixed them
+        self._layout: tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]] | None = None
 
     @staticmethod
-    def header(joint_names, marker_names, stages) -> list[str]:
+    def header(joint_names: Iterable[str], marker_names: Iterable[str], stages: Iterable[str]) -> list[str]:
         """The column names for these joints, markers and stages."""
         return (["frame", "t", *joint_names]
                 + [f"{m}_{axis}" for m in marker_names for axis in "xyz"]
@@ -149,6 +158,7 @@ class CsvSink(_FileSink):
                 + [f"{s}_ms" for s in stages])
 
     def write(self, record: FrameRecord) -> None:
+        """Append the frame as one row (the first record also writes the header)."""
         self._check_open(record)
         if self._layout is None:
             self._layout = (record.joint_names, record.marker_names, tuple(record.ms))
@@ -175,7 +185,7 @@ class CsvSink(_FileSink):
         self._write_text(text)
 
 
-def _cell(value) -> object:
+def _cell(value: object) -> object:
     """A CSV cell: the value, or empty for None."""
     return "" if value is None else value
 
@@ -222,6 +232,7 @@ class UdpSink(Sink):
         self._socket.setblocking(False)
 
     def write(self, record: FrameRecord) -> None:
+        """Send the frame as one datagram, or count it in ``dropped`` if the OS refuses it now."""
         self._check_open(record)
         payload = record.to_json().encode("utf-8")
         try:
@@ -232,11 +243,12 @@ class UdpSink(Sink):
             self.last_error = f"{type(exc).__name__}: {exc.strerror or exc}"
 
     def close(self) -> None:
+        """Close the socket (idempotent)."""
         if not self.closed:
             self.closed = True
             self._socket.close()
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"UdpSink({self.spec!r}, sent={self.sent}, dropped={self.dropped})"
 
 
@@ -246,26 +258,29 @@ class MultiSink(Sink):
     ``close`` closes every sink even if one fails, then raises the first error.
     """
 
-    def __init__(self, sinks):
+    def __init__(self, sinks: Iterable[Sink]):
         self.sinks = list(sinks)
         for s in self.sinks:
             if not isinstance(s, Sink):
                 raise TypeError(f"MultiSink takes Sink objects, got {type(s).__name__}")
 
     def write(self, record: FrameRecord) -> None:
+        """Write the frame to every sink, in order."""
         self._check_open(record)
         for s in self.sinks:
             s.write(record)
 
     def flush(self) -> None:
+        """Flush every sink."""
         for s in self.sinks:
             s.flush()
 
     def close(self) -> None:
+        """Close every sink, even if one fails; then raise the first error (idempotent)."""
         if self.closed:
             return
         self.closed = True
-        first_error = None
+        first_error: Exception | None = None
         for s in self.sinks:
             try:
                 s.close()
@@ -274,11 +289,11 @@ class MultiSink(Sink):
         if first_error is not None:
             raise first_error
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"MultiSink({self.sinks!r})"
 
 
-def sink_for_path(path, flush_every: int = 1) -> Sink:
+def sink_for_path(path: PathLike, flush_every: int = 1) -> Sink:
     """A file sink chosen by the extension of ``path``: ``.jsonl`` or ``.csv``."""
     path = Path(path)
     suffix = path.suffix.lower()
@@ -290,7 +305,7 @@ def sink_for_path(path, flush_every: int = 1) -> Sink:
     raise InputError(f"output file {path} has extension {suffix or '(none)'!r}; valid extensions are {valid}")
 
 
-def read_jsonl(path) -> list[dict]:
+def read_jsonl(path: PathLike) -> list[dict[str, Any]]:
     """The objects of a JSONL file, one per non-empty line (for tests and tools)."""
     path = Path(path)
     try:

@@ -11,16 +11,20 @@ fully visible markers. ``--out DIR`` also records the sequence
 
 from __future__ import annotations
 
+import argparse
 import time
+from typing import Sequence
 
 import numpy as np
 
 from handpin.cli import EXIT_OK, ArgumentParser, parse, positive_float, run
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = ArgumentParser(prog="python -m handpin.synthetic", description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=positive_float, default=10.0, help="sequence length [s]; at least 6.8 (neutral hold + 5 motions)")
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m handpin.synthetic [options]``; returns the exit code."""
+    parser = ArgumentParser(prog="python -m handpin.synthetic", description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--seconds", type=positive_float, default=10.0,
+                        help="sequence length [s]; at least 6.8 (neutral hold + 5 motions)")
     parser.add_argument("--fps", type=positive_float, default=30.0, help="frame rate [Hz]")
     parser.add_argument("--seed", type=int, default=0, help="seed of the motions, background, light and noise")
     parser.add_argument("--out", help="also write left.avi, right.avi, timestamps.csv, truth.npz, rig.yaml here")
@@ -28,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     return run(parser.prog, lambda: _report(args))
 
 
-def _report(args) -> int:
+def _report(args: argparse.Namespace) -> int:
     import handpin
     from handpin.synthetic import SyntheticScene, demo_sequence, write_sequence
 
@@ -36,7 +40,9 @@ def _report(args) -> int:
     qs = demo_sequence(hand, args.seconds, args.fps, seed=args.seed)
     scene = SyntheticScene(hand, seed=args.seed)
     lut = handpin.ColorLUT.default()
-    render_s, visible, errors = 0.0, [], []
+    render_s = 0.0
+    visible: list[np.ndarray] = []
+    errors: list[float] = []
     frames = scene.frames(qs, args.fps)
     while True:
         start = time.perf_counter()
@@ -54,11 +60,12 @@ def _report(args) -> int:
     seen = np.mean(visible, axis=0)
     print(f"{n} frames ({args.seconds:g} s at {args.fps:g} Hz), seed {args.seed}")
     print(f"render: {1e3 * render_s / n:.2f} ms per stereo pair (640x480, skin, markers, light, noise)")
-    print("in sight of a camera: " + ", ".join(f"{m} {100 * s:.0f}%" for m, s in zip(hand.marker_names, seen)))
+    print("in sight of a camera: " + ", ".join(f"{m} {100 * s:.0f}%"
+                                               for m, s in zip(hand.marker_names, seen, strict=True)))
     if errors:
-        errors = np.array(errors)
-        print(f"default colour table on fully visible markers: median {np.median(errors):.3f} px, "
-              f"95% {np.percentile(errors, 95):.3f} px, max {errors.max():.3f} px")
+        px = np.array(errors)
+        print(f"default colour table on fully visible markers: median {np.median(px):.3f} px, "
+              f"95% {np.percentile(px, 95):.3f} px, max {px.max():.3f} px")
     if args.out:
         path = write_sequence(args.out, scene, qs, args.fps)
         print(f"wrote {path.parent}: left.avi, right.avi, timestamps.csv, {path.name}, rig.yaml")

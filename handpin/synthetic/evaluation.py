@@ -7,11 +7,17 @@ every figure is computed one way.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from handpin.filters import OneEuroFilter
 from handpin.model import KEYPOINT_NAMES, TIP_KEYPOINTS
+
+if TYPE_CHECKING:
+    from handpin.model import HandModel
+    from handpin.tracker import SmoothingConfig
+    from handpin.types import ArrayLike, BoolArray, FloatArray
 
 
 @dataclass(frozen=True)
@@ -33,14 +39,14 @@ class Accuracy:
     joint_deg: float
 
 
-def keypoint_errors(hand, q_estimates: np.ndarray, keypoints_true: np.ndarray) -> np.ndarray:
+def keypoint_errors(hand: HandModel, q_estimates: FloatArray, keypoints_true: FloatArray) -> FloatArray:
     """(F, 21) distances [m] between the keypoints of ``hand`` at each estimate and the truth (F, 21, 3)."""
     est = np.stack([hand.keypoint_positions(q) for q in q_estimates])
     return np.linalg.norm(est - keypoints_true, axis=2)
 
 
-def accuracy(hand, q_est: np.ndarray, q_true: np.ndarray, keypoints_true: np.ndarray,
-             marker_error: np.ndarray | None = None) -> Accuracy:
+def accuracy(hand: HandModel, q_est: FloatArray, q_true: FloatArray, keypoints_true: FloatArray,
+             marker_error: FloatArray | None = None) -> Accuracy:
     """Compare (F, 27) estimates with (F, 27) true angles and (F, 21, 3) true keypoints [model frame]."""
     if len(q_est) == 0:
         nan = float("nan")
@@ -53,7 +59,7 @@ def accuracy(hand, q_est: np.ndarray, q_true: np.ndarray, keypoints_true: np.nda
                     marker_mm=marker, joint_deg=float(np.degrees(np.abs(q_est - q_true).mean())))
 
 
-def frame_jitter_deg(q_series: np.ndarray) -> float:
+def frame_jitter_deg(q_series: ArrayLike) -> float:
     """Frame-to-frame jitter [deg RMS] of a (T, J) q series [rad]: RMS(q_t - q_t-1) / sqrt(2).
 
     For white noise this is its standard deviation; a slow drift (the IK settling
@@ -64,9 +70,9 @@ def frame_jitter_deg(q_series: np.ndarray) -> float:
     return float(np.degrees(np.sqrt(np.nanmean(steps ** 2) / 2.0)))
 
 
-def jitter_at_rest(q_raw: np.ndarray, t: np.ndarray, rest: np.ndarray, smoothing) -> tuple[float, float]:
-    """Jitter [deg RMS, :func:`frame_jitter_deg`] over the rest frames of a raw q stream,
-    without and with the One Euro filter.
+def jitter_at_rest(q_raw: FloatArray, t: FloatArray, rest: BoolArray,
+                   smoothing: SmoothingConfig) -> tuple[float, float]:
+    """Jitter [deg RMS, :func:`frame_jitter_deg`] over the rest frames of a raw q stream, without and with smoothing.
 
     ``smoothing`` has ``min_cutoff``, ``beta``, ``d_cutoff`` (a
     :class:`~handpin.tracker.SmoothingConfig`). Returns (raw, filtered); NaN if
@@ -75,5 +81,5 @@ def jitter_at_rest(q_raw: np.ndarray, t: np.ndarray, rest: np.ndarray, smoothing
     if np.count_nonzero(rest) < 3:
         return float("nan"), float("nan")
     one_euro = OneEuroFilter(smoothing.min_cutoff, smoothing.beta, smoothing.d_cutoff)
-    filtered = np.stack([one_euro(q, ti) for q, ti in zip(q_raw, t)])
+    filtered = np.stack([one_euro(q, ti) for q, ti in zip(q_raw, t, strict=True)])
     return frame_jitter_deg(q_raw[rest]), frame_jitter_deg(filtered[rest])

@@ -13,18 +13,29 @@ unlabelled, for realistic clutter.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Sequence, Tuple, Union
+
 import cv2
 import numpy as np
 
+from handpin.exceptions import InputError
+
+if TYPE_CHECKING:
+    from handpin.types import ArrayLike, FloatArray, Image
+
+BGR = Tuple[int, int, int]
+"""An 8-bit colour, OpenCV's order (blue, green, red)."""
+Pixel = Union[Sequence[float], "FloatArray"]
+"""A point (x, y) in an image [px], sub-pixel."""
 __all__ = ["MARKER_BGR", "DECOY_BGR", "SKIN_BGR", "hsv_to_bgr", "gradient_background",
            "cluttered_background", "draw_sphere", "draw_capsule", "draw_hand", "add_sensor_noise"]
 
 
-def hsv_to_bgr(hue_deg: float, sat: float, val: float) -> tuple[int, int, int]:
+def hsv_to_bgr(hue_deg: float, sat: float, val: float) -> BGR:
     """One HSV colour (hue [deg], saturation and value in [0, 1]) as an 8-bit BGR tuple."""
     hsv = np.array([[[hue_deg % 360.0, sat, val]]], np.float32)
-    bgr = cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR)[0, 0]
-    return tuple(int(round(c)) for c in np.clip(bgr * 255.0, 0, 255))
+    b, g, r = (int(round(c)) for c in np.clip(cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR)[0, 0] * 255.0, 0, 255))
+    return b, g, r
 
 
 # MARKER_NAMES order: wrist white, thumb blue, index red, middle green, ring cyan, little yellow.
@@ -53,16 +64,17 @@ DECOY_BGR = tuple(hsv_to_bgr(h, s, v) for h, s, v in (
 SKIN_BGR = hsv_to_bgr(22, 0.42, 0.85)
 
 
-def _check_size(size) -> tuple[int, int]:
+def _check_size(size: Sequence[int]) -> tuple[int, int]:
     width, height = (int(v) for v in size)
     if width < 1 or height < 1:
-        raise ValueError(f"size must be (width, height) >= 1 px, got {size}")
+        raise InputError(f"size must be (width, height) >= 1 px, got {size}")
     return width, height
 
 
-def gradient_background(rng: np.random.Generator, size=(640, 480)) -> np.ndarray:
-    """A smooth linear gradient between two muted colours (saturation <= 0.25,
-    value 0.2-0.65: a wall or a table), unlabelled by the default colour table.
+def gradient_background(rng: np.random.Generator, size: Sequence[int] = (640, 480)) -> Image:
+    """A smooth linear gradient between two muted colours: a wall or a table.
+
+    Saturation <= 0.25 and value 0.2-0.65, so the default colour table leaves it unlabelled.
     """
     width, height = _check_size(size)
     c0, c1 = (np.array(hsv_to_bgr(rng.uniform(0, 360), rng.uniform(0.0, 0.25), rng.uniform(0.2, 0.65)),
@@ -75,9 +87,10 @@ def gradient_background(rng: np.random.Generator, size=(640, 480)) -> np.ndarray
     return np.clip(image, 0, 255).astype(np.uint8)
 
 
-def cluttered_background(rng: np.random.Generator, size=(640, 480), n_patches: int = 30) -> np.ndarray:
-    """A gradient with soft texture, ``n_patches`` rectangles, ellipses and bars in
-    :data:`DECOY_BGR` and skin colours, and a slow illumination falloff.
+def cluttered_background(rng: np.random.Generator, size: Sequence[int] = (640, 480), n_patches: int = 30) -> Image:
+    """A gradient with soft texture, clutter in near-marker colours, and a slow illumination falloff.
+
+    The clutter is ``n_patches`` rectangles, ellipses and bars in :data:`DECOY_BGR` and skin colours.
     """
     width, height = _check_size(size)
     image = gradient_background(rng, size).astype(np.float32)
@@ -87,25 +100,25 @@ def cluttered_background(rng: np.random.Generator, size=(640, 480), n_patches: i
     image = np.clip(image, 0, 255).astype(np.uint8)
     palette = DECOY_BGR + (SKIN_BGR,)
     for _ in range(n_patches):
-        colour = palette[int(rng.integers(len(palette)))]
+        color = palette[int(rng.integers(len(palette)))]
         cx, cy = int(rng.integers(width)), int(rng.integers(height))
         a, b = (int(v) for v in rng.integers(8, max(min(width, height) // 6, 9), 2))
         kind = int(rng.integers(3))
         if kind == 0:
-            cv2.rectangle(image, (cx - a, cy - b), (cx + a, cy + b), colour, -1, cv2.LINE_AA)
+            cv2.rectangle(image, (cx - a, cy - b), (cx + a, cy + b), color, -1, cv2.LINE_AA)
         elif kind == 1:
-            cv2.ellipse(image, (cx, cy), (a, b), float(rng.uniform(0, 180)), 0, 360, colour, -1, cv2.LINE_AA)
+            cv2.ellipse(image, (cx, cy), (a, b), float(rng.uniform(0, 180)), 0, 360, color, -1, cv2.LINE_AA)
         else:
             end = (cx + int(rng.integers(-3 * a, 3 * a + 1)), cy + int(rng.integers(-3 * b, 3 * b + 1)))
-            cv2.line(image, (cx, cy), end, colour, max(a // 3, 2), cv2.LINE_AA)
+            cv2.line(image, (cx, cy), end, color, max(a // 3, 2), cv2.LINE_AA)
     ys, xs = np.mgrid[0:height, 0:width].astype(np.float32)
     lx, ly = rng.uniform(0, width), rng.uniform(0, height)
     falloff = 1.0 - 0.25 * np.hypot(xs - lx, ys - ly) / np.hypot(width, height)
     return np.clip(image * falloff[..., None], 0, 255).astype(np.uint8)
 
 
-def draw_sphere(image: np.ndarray, center_px, radius_px: float, bgr, *, light_dir=(0.0, 0.0, 1.0),
-                ambient: float = 0.45, antialias: bool = True) -> np.ndarray:
+def draw_sphere(image: Image, center_px: Pixel, radius_px: float, bgr: Sequence[float], *,
+                light_dir: Sequence[float] = (0.0, 0.0, 1.0), ambient: float = 0.45, antialias: bool = True) -> Image:
     """Draw a Lambert-shaded sphere (a round marker) into ``image``, in place; returns it.
 
     center_px: (x, y) [px], sub-pixel; radius_px [px]; bgr: paint colour (0..255).
@@ -133,14 +146,14 @@ def draw_sphere(image: np.ndarray, center_px, radius_px: float, bgr, *, light_di
     nx, ny = dx * scale, dy * scale
     nz = np.sqrt(np.clip(1.0 - nx**2 - ny**2, 0.0, 1.0))
     shade = ambient + (1.0 - ambient) * np.clip(nx * light[0] + ny * light[1] + nz * light[2], 0.0, 1.0)
-    colour = shade[..., None] * np.asarray(bgr, np.float32)
+    color = shade[..., None] * np.asarray(bgr, np.float32)
     patch = image[y0:y1, x0:x1].astype(np.float32)
     a = coverage[..., None]
-    image[y0:y1, x0:x1] = np.clip(a * colour + (1.0 - a) * patch + 0.5, 0, 255).astype(np.uint8)
+    image[y0:y1, x0:x1] = np.clip(a * color + (1.0 - a) * patch + 0.5, 0, 255).astype(np.uint8)
     return image
 
 
-def draw_capsule(image: np.ndarray, p0, p1, radius_px: float, bgr) -> np.ndarray:
+def draw_capsule(image: Image, p0: Pixel, p1: Pixel, radius_px: float, bgr: Sequence[float]) -> Image:
     """A flat, antialiased capsule (a finger segment) from ``p0`` to ``p1`` [px], in place."""
     a = (int(round(p0[0])), int(round(p0[1])))
     b = (int(round(p1[0])), int(round(p1[1])))
@@ -148,8 +161,8 @@ def draw_capsule(image: np.ndarray, p0, p1, radius_px: float, bgr) -> np.ndarray
     return image
 
 
-def draw_hand(image: np.ndarray, wrist_px, tips_px, *, finger_radius_px: float = 7.0,
-              bgr=SKIN_BGR) -> np.ndarray:
+def draw_hand(image: Image, wrist_px: ArrayLike, tips_px: ArrayLike, *, finger_radius_px: float = 7.0,
+              bgr: Sequence[float] = SKIN_BGR) -> Image:
     """A flat skin-coloured 2-D hand, in place: a palm and a capsule from it to each tip.
 
     wrist_px: (2,) [px]; tips_px: (5, 2) [px], thumb first. The palm is the ellipse
@@ -158,19 +171,19 @@ def draw_hand(image: np.ndarray, wrist_px, tips_px, *, finger_radius_px: float =
     wrist = np.asarray(wrist_px, float)
     tips = np.asarray(tips_px, float).reshape(5, 2)
     bases = wrist + 0.5 * (tips - wrist)
-    centre = 0.5 * (wrist + bases.mean(axis=0))
+    center = 0.5 * (wrist + bases.mean(axis=0))
     length = max(float(np.linalg.norm(bases.mean(axis=0) - wrist)), 1.0)
     width = max(float(np.linalg.norm(bases[1] - bases[4])), length * 0.6)
     angle = float(np.degrees(np.arctan2(*(bases.mean(axis=0) - wrist)[::-1])))
-    cv2.ellipse(image, (int(round(centre[0])), int(round(centre[1]))),
+    cv2.ellipse(image, (int(round(center[0])), int(round(center[1]))),
                 (int(round(0.6 * length)), int(round(0.55 * width))), angle, 0, 360,
                 tuple(int(c) for c in bgr), -1, cv2.LINE_AA)
-    for base, tip in zip(bases, tips):
+    for base, tip in zip(bases, tips, strict=True):
         draw_capsule(image, base, tip, finger_radius_px, bgr)
     return image
 
 
-def add_sensor_noise(image: np.ndarray, rng: np.random.Generator, sigma: float) -> np.ndarray:
+def add_sensor_noise(image: Image, rng: np.random.Generator, sigma: float) -> Image:
     """A copy of ``image`` with independent Gaussian noise of ``sigma`` [8-bit levels] per channel."""
     noise = rng.standard_normal(image.shape, dtype=np.float32) * np.float32(sigma)
     return np.clip(image.astype(np.float32) + noise + 0.5, 0, 255).astype(np.uint8)

@@ -1,32 +1,29 @@
 """Natural hand motions with ground truth: joint-angle sequences within the limits.
 
-Used by the IK benchmark and by the synthetic stereo scene. Every motion is a
-seeded, smooth (C1: raised-cosine and sinusoidal profiles) sequence ``(F, 27)``
-of joint angles [rad] in ``hand.joint_names`` order, sampled at ``fps``. A
-motion starts and ends at rest in a relaxed base posture, so motions
-concatenate smoothly (:func:`natural_sequence`).
-
-Anatomy that shapes them (a prior in the IK; here a rule with seeded deviations):
-
-* DIP ~ 2/3 PIP (Rijpkema & Girard, "Computer animation of knowledge-based
-  human grasping", SIGGRAPH 1991), with a slowly varying ratio 2/3 +- 0.12 and
-  an additive few-degree term, so the deviation reaches 6-14 deg at full
-  flexion as Roda-Sales et al. (2022) report for daily tasks.
-* MP abduction (yaw) shrinks as the MP joint flexes: flexed fingers converge.
-* In a grasp MP flexion follows PIP flexion with a small seeded lead or lag.
-* A tapping finger drags its neighbours a little (10-30 %; the limited
-  independence of finger movements, Haeger-Ross & Schieber, J. Neurosci. 2000).
-* Thumb opposition moves CM, MP and IP together to a pad-to-pad contact with
-  a flexing fingertip; the contact pose is solved on the model itself.
+Every motion is a seeded, smooth (C1) sequence ``(F, 27)`` of joint angles
+[rad] in ``hand.joint_names`` order that starts and ends at rest in a relaxed
+base posture, so motions concatenate smoothly (:func:`natural_sequence`). The
+anatomy that shapes them (DIP/PIP coupling, converging fingers, enslaved
+neighbours, thumb opposition) and its sources are in ``docs/synthetic.md``.
+Used by the IK benchmark, the demo and the synthetic stereo scene.
 """
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING, Callable, Sequence, Union
 
 import numpy as np
 import pinocchio as pin
 
 from handpin.exceptions import InputError
 from handpin.model import DIGIT_JOINTS, FINGERS
+
+if TYPE_CHECKING:
+    from handpin.model import HandModel
+    from handpin.types import FloatArray
+
+RngLike = Union[np.random.Generator, int, None]
+"""A numpy Generator, an int seed, or None (seed 0)."""
 
 MOTIONS = ("grasp", "tapping", "opposition", "wrist", "forearm")
 
@@ -39,32 +36,32 @@ _D = np.pi / 180.0
 # Relaxed base posture [deg], before seeded offsets: a light flexion cascade from
 # index to little, fingers slightly spread, thumb resting beside the index.
 _BASE_DEG = {
-    **{f"{f}_mp_pitch": v for f, v in zip(FINGERS, (-12.0, -16.0, -20.0, -24.0))},
-    **{f"{f}_pip": v for f, v in zip(FINGERS, (-18.0, -22.0, -26.0, -30.0))},
-    **{f"{f}_mp_yaw": v for f, v in zip(FINGERS, (6.0, 1.0, -4.0, -9.0))},
+    **{f"{f}_mp_pitch": v for f, v in zip(FINGERS, (-12.0, -16.0, -20.0, -24.0), strict=True)},
+    **{f"{f}_pip": v for f, v in zip(FINGERS, (-18.0, -22.0, -26.0, -30.0), strict=True)},
+    **{f"{f}_mp_yaw": v for f, v in zip(FINGERS, (6.0, 1.0, -4.0, -9.0), strict=True)},
     "thumb_cm_yaw": -5.0, "thumb_cm_pitch": 12.0, "thumb_mp_pitch": -8.0, "thumb_ip": -10.0,
     "wrist_pitch": 8.0, "elbow_roll": -10.0,
 }
 
 
-def ramp(u):
+def ramp(u: FloatArray) -> FloatArray:
     """C1 raised-cosine step: 0 for u <= 0, 1 for u >= 1."""
     return 0.5 - 0.5 * np.cos(np.pi * np.clip(u, 0.0, 1.0))
 
 
-def pulse(t, start, rise, hold, fall):
+def pulse(t: FloatArray, start: float, rise: float, hold: float, fall: float) -> FloatArray:
     """C1 pulse [0, 1]: rises over ``rise`` s from ``start``, holds, falls over ``fall`` s."""
     return ramp((t - start) / rise) - ramp((t - start - rise - hold) / fall)
 
 
-def _wobble(t, rng, n=2):
+def _wobble(t: FloatArray, rng: np.random.Generator, n: int = 2) -> FloatArray:
     """A smooth seeded signal in [-1, 1]: a sum of slow sinusoids (0.15-0.6 Hz)."""
     f = rng.uniform(0.15, 0.6, n)
     phase = rng.uniform(0, 2 * np.pi, n)
     return np.sin(2 * np.pi * f[:, None] * t[None] + phase[:, None]).sum(0) / n
 
 
-def _rng(rng):
+def _rng(rng: RngLike) -> np.random.Generator:
     if rng is None or isinstance(rng, (int, np.integer)):
         return np.random.default_rng(0 if rng is None else int(rng))
     if not isinstance(rng, np.random.Generator):
@@ -72,7 +69,7 @@ def _rng(rng):
     return rng
 
 
-def _frames(seconds, fps):
+def _frames(seconds: float, fps: float) -> FloatArray:
     if not isinstance(fps, (int, float)) or not 0 < fps < 10_000:
         raise InputError(f"fps must be a positive number of frames per second, got {fps!r}")
     if not isinstance(seconds, (int, float)) or not MIN_SECONDS <= seconds < 1e5:
@@ -83,18 +80,20 @@ def _frames(seconds, fps):
 class _Track:
     """Joint-angle columns being written by name: base + deltas [rad]."""
 
-    def __init__(self, hand, t, base):
+    def __init__(self, hand: HandModel, t: FloatArray, base: FloatArray) -> None:
         self.hand, self.t = hand, t
         self.q = np.tile(base, (len(t), 1))
 
-    def add(self, joint, values_rad):
+    def add(self, joint: str, values_rad: FloatArray) -> None:
+        """Add ``values_rad`` (one per frame) to a joint's column."""
         self.q[:, self.hand.q_index[joint]] += values_rad
 
-    def col(self, joint):
+    def col(self, joint: str) -> FloatArray:
+        """A joint's column, a view."""
         return self.q[:, self.hand.q_index[joint]]
 
 
-def base_pose(hand, rng=None) -> np.ndarray:
+def base_pose(hand: HandModel, rng: RngLike = None) -> FloatArray:
     """A relaxed posture (27,) [rad]: the nominal one with seeded offsets of a few degrees."""
     rng = _rng(rng)
     q = np.zeros(hand.nq)
@@ -105,7 +104,7 @@ def base_pose(hand, rng=None) -> np.ndarray:
 
 # -- the motions (deltas from the base; each returns to zero at both ends) ------
 
-def _grasp(track, rng, seconds):
+def _grasp(track: _Track, rng: np.random.Generator, seconds: float) -> None:
     t = track.t
     n = max(1, int(round(seconds / rng.uniform(1.6, 2.4))))
     period = seconds / n
@@ -126,7 +125,7 @@ def _grasp(track, rng, seconds):
             track.add(joint, g * size * deg * rng.uniform(0.8, 1.2) * _D)
 
 
-def _tapping(track, rng, seconds):
+def _tapping(track: _Track, rng: np.random.Generator, seconds: float) -> None:
     t = track.t
     start = 0.15
     order = list(FINGERS) + ["thumb"]
@@ -149,7 +148,7 @@ def _tapping(track, rng, seconds):
         start += rise + fall + rng.uniform(0.05, 0.25)
 
 
-def _opposition(track, rng, seconds):
+def _opposition(track: _Track, rng: np.random.Generator, seconds: float) -> None:
     hand, t = track.hand, track.t
     order = list(FINGERS)
     if rng.random() < 0.5:
@@ -164,7 +163,7 @@ def _opposition(track, rng, seconds):
         track.q += p[:, None] * (target - base)[None]
 
 
-def _wrist(track, rng, seconds):
+def _wrist(track: _Track, rng: np.random.Generator, seconds: float) -> None:
     t = track.t
     w = ramp(t / 0.6) * ramp((seconds - t) / 0.6)
     f = rng.uniform(0.3, 0.5)
@@ -179,7 +178,7 @@ def _wrist(track, rng, seconds):
         track.add(f"{f_}_pip", -0.25 * extension)
 
 
-def _forearm(track, rng, seconds):
+def _forearm(track: _Track, rng: np.random.Generator, seconds: float) -> None:
     t = track.t
     w = ramp(t / 0.6) * ramp((seconds - t) / 0.6)
     f = rng.uniform(0.25, 0.45)
@@ -191,11 +190,11 @@ def _forearm(track, rng, seconds):
     track.add("elbow_pitch", -lift * rng.uniform(5, 20) * _D)
 
 
-_MOTION_FNS = {"grasp": _grasp, "tapping": _tapping, "opposition": _opposition,
-               "wrist": _wrist, "forearm": _forearm}
+_MOTION_FNS: dict[str, Callable[[_Track, np.random.Generator, float], None]] = {
+    "grasp": _grasp, "tapping": _tapping, "opposition": _opposition, "wrist": _wrist, "forearm": _forearm}
 
 
-def _anatomy(hand, q, t, rng):
+def _anatomy(hand: HandModel, q: FloatArray, t: FloatArray, rng: np.random.Generator) -> FloatArray:
     """Couplings applied to a whole sequence: DIP from PIP, MP yaw shrinking with MP flexion."""
     for f in FINGERS:
         pip = q[:, hand.q_index[f"{f}_pip"]]
@@ -207,7 +206,7 @@ def _anatomy(hand, q, t, rng):
     return hand.clip(q)
 
 
-def _drift(hand, t, rng):
+def _drift(hand: HandModel, t: FloatArray, rng: np.random.Generator) -> FloatArray:
     """Small slow wandering of the finger and thumb joints [rad], so nothing is ever still."""
     d = np.zeros((len(t), hand.nq))
     for digit in DIGIT_JOINTS:
@@ -216,7 +215,8 @@ def _drift(hand, t, rng):
     return d
 
 
-def _raw_motion(hand, name, t, base, rng):
+def _raw_motion(hand: HandModel, name: str, t: FloatArray, base: FloatArray,
+                rng: np.random.Generator) -> FloatArray:
     if name not in _MOTION_FNS:
         raise InputError(f"unknown motion {name!r}; motions are {', '.join(MOTIONS)}")
     track = _Track(hand, t, base)
@@ -227,7 +227,7 @@ def _raw_motion(hand, name, t, base, rng):
     return track.q
 
 
-def motion(hand, name: str, seconds: float = 4.0, fps: float = 30.0, rng=None) -> np.ndarray:
+def motion(hand: HandModel, name: str, seconds: float = 4.0, fps: float = 30.0, rng: RngLike = None) -> FloatArray:
     """One named motion of :data:`MOTIONS`, (F, 27) [rad] within the limits, F = round(seconds * fps).
 
     Starts and ends at rest in a seeded relaxed posture (:func:`base_pose`).
@@ -239,8 +239,8 @@ def motion(hand, name: str, seconds: float = 4.0, fps: float = 30.0, rng=None) -
     return _anatomy(hand, q, t, rng)
 
 
-def natural_sequence(hand, seconds: float = 20.0, fps: float = 30.0, rng=None,
-                     neutral_hold: float = 1.0, names=None) -> np.ndarray:
+def natural_sequence(hand: HandModel, seconds: float = 20.0, fps: float = 30.0, rng: RngLike = None,
+                     neutral_hold: float = 1.0, names: Sequence[str] | None = None) -> FloatArray:
     """Several motions back to back, (F, 27) [rad], F = round(seconds * fps).
 
     Holds q = 0 (the registration pose) for ``neutral_hold`` s, moves smoothly to
@@ -250,30 +250,31 @@ def natural_sequence(hand, seconds: float = 20.0, fps: float = 30.0, rng=None,
     """
     rng = _rng(rng)
     t = _frames(seconds, fps)
-    names = list(rng.permutation(MOTIONS)) if names is None else list(names)
-    if not names or isinstance(names, str):
-        raise InputError(f"names must be a non-empty sequence of motions from {MOTIONS}, got {names!r}")
+    order = [str(n) for n in rng.permutation(MOTIONS)] if names is None else list(names)
+    if not order or isinstance(names, str):
+        raise InputError(f"names must be a non-empty sequence of motions from {MOTIONS}, got {order!r}")
     if not isinstance(neutral_hold, (int, float)) or neutral_hold < 0:
         raise InputError(f"neutral_hold must be a duration >= 0 s, got {neutral_hold!r}")
     lead = neutral_hold + TRANSITION if neutral_hold > 0 else 0.0
     n_lead = int(round(lead * fps))
-    share = (len(t) - n_lead) // len(names)
+    share = (len(t) - n_lead) // len(order)
     if share < MIN_SECONDS * fps:
-        raise InputError(f"seconds={seconds} leaves under {MIN_SECONDS} s per motion for {len(names)} "
+        raise InputError(f"seconds={seconds} leaves under {MIN_SECONDS} s per motion for {len(order)} "
                          f"motions after the {lead:.1f} s neutral hold; give at least "
-                         f"{lead + MIN_SECONDS * len(names):.1f} s")
+                         f"{lead + MIN_SECONDS * len(order):.1f} s")
     base = base_pose(hand, rng)
     q = np.tile(base, (len(t), 1))
     if n_lead:
         q[:n_lead] = ramp((t[:n_lead] - neutral_hold) / TRANSITION)[:, None] * base[None]
-    for k, name in enumerate(names):
+    for k, name in enumerate(order):
         lo = n_lead + k * share
-        hi = len(t) if k == len(names) - 1 else lo + share
+        hi = len(t) if k == len(order) - 1 else lo + share
         q[lo:hi] = _raw_motion(hand, name, t[lo:hi] - t[lo], base, rng)
     return _anatomy(hand, q, t, rng)
 
 
-def opposition_pose(hand, finger: str, base=None, rng=None, iterations: int = 60) -> np.ndarray:
+def opposition_pose(hand: HandModel, finger: str, base: FloatArray | None = None, rng: RngLike = None,
+                    iterations: int = 60) -> FloatArray:
     """A pose (27,) [rad] with the thumb pad on the pad of ``finger``'s tip.
 
     The finger flexes to a seeded template (more for the ulnar fingers); the

@@ -1,29 +1,17 @@
-"""Render the hand model at any q as one camera would see it.
+"""Render the hand model at any q as one camera would see it, with the truth of what is visible.
 
-Each visual primitive of the URDF is projected through the camera with
-OpenCV's distortion model (``cv2.projectPoints``) and filled as a 2-D shape:
-a sphere as a disc, a cylinder as the convex hull of its two projected end
-circles (exact for a convex body, up to the polygon), a box as its visible
-faces. Shapes are drawn back to front by the distance of their centres from
-the camera (the painter's algorithm), each with one Lambert shade from the
-light, so fingers and palm really cover the markers behind them. The markers
-are shaded spheres (radius ``hand.marker_offset``: balls on the skin) of
-:data:`handpin.synthetic.images.MARKER_BGR`, centred exactly on the projection of the
-``<name>_marker`` frames, with distortion.
-
-While drawing, a label image records which marker (or skin) owns each pixel;
-a marker's ``coverage`` is the fraction of its disc still its own at the end:
-that is the ground truth of visibility, consistent with the picture.
-
-Frames: ``cMm`` is the placement of the model frame in the camera frame
-(OpenCV camera axes: x right, y down, z forward); pixels have their centres at
-integer coordinates (OpenCV's convention).
+Every visual primitive of the URDF is projected with OpenCV's distortion model
+and filled as a 2-D shape, back to front (the painter's algorithm), so fingers
+and palm really cover the markers behind them; a label image of who owns each
+pixel gives each marker's ``coverage``. ``cMm`` is the model frame's placement
+in the camera frame (OpenCV axes). How the shapes are drawn is in
+``docs/synthetic.md``.
 """
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Sequence
 
 import cv2
 import numpy as np
@@ -33,6 +21,13 @@ from handpin.exceptions import InputError
 from handpin.synthetic.images import MARKER_BGR, SKIN_BGR, add_sensor_noise, draw_sphere
 from handpin.synthetic.rig import Camera, project_camera_frame
 from handpin.synthetic.skin import BOX, BOX_FACES, CYLINDER, SPHERE, SkinGeometry
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+
+    from handpin.model import HandModel
+    from handpin.types import ArrayLike, BoolArray, FloatArray, Image, IntArray
+    from handpin.vision.stereo import StereoRig
 
 NEAR = 0.02  # [m] primitives with a point nearer than this to the camera plane are not drawn
 VISIBLE_COVERAGE = 0.5  # a marker with at least this fraction of its disc in sight is "visible"
@@ -59,7 +54,7 @@ class Light:
     ambient: float = 0.4
     marker_ambient: float = 0.7
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         d = np.asarray(self.direction, dtype=float)
         if d.shape != (3,) or not np.linalg.norm(d) > 0:
             raise InputError(f"Light.direction must be a non-zero 3-vector, got {self.direction!r}")
@@ -82,13 +77,13 @@ class View:
         visible: (6,) ``coverage >= VISIBLE_COVERAGE``.
     """
 
-    image: np.ndarray
-    uv: np.ndarray
-    coverage: np.ndarray
-    visible: np.ndarray
+    image: Image
+    uv: FloatArray
+    coverage: FloatArray
+    visible: BoolArray
 
 
-def _radius_px(focal_px: float, radius_m, distance_m: np.ndarray) -> np.ndarray:
+def _radius_px(focal_px: float, radius_m: float | FloatArray, distance_m: FloatArray) -> FloatArray:
     """Apparent radius [px] of spheres of ``radius_m`` whose centres are ``distance_m`` from the camera."""
     return focal_px * radius_m / np.sqrt(np.maximum(distance_m**2 - np.square(radius_m), 1e-12))
 
@@ -102,32 +97,34 @@ class HandRenderer:
     hides them), e.g. to check their centres or to sample their colours.
     """
 
-    def __init__(self, hand, ring: int = 12, draw_skin: bool = True):
+    def __init__(self, hand: HandModel, ring: int = 12, draw_skin: bool = True) -> None:
         self.hand = hand
         self.draw_skin = bool(draw_skin)
         self.skin = SkinGeometry(hand, ring=ring)
         prims = self.skin.primitives
-        self._centre_rows = np.array([p.start for p in prims])
+        self._center_rows = np.array([p.start for p in prims])
         self._radii = np.array([p.radius for p in prims])
         self._kinds = [p.kind for p in prims]
         cyl = [i for i, p in enumerate(prims) if p.kind == CYLINDER]
         self._cyl = np.array(cyl, dtype=int)
         self._rows = [np.arange(p.start + (3 if p.kind == CYLINDER else 1), p.start + p.count) for p in prims]
-        self._marker_colours = [tuple(float(c) for c in bgr) for bgr in MARKER_BGR]
+        self._marker_colors = [tuple(float(c) for c in bgr) for bgr in MARKER_BGR]
         self._skin = np.array(SKIN_BGR, dtype=float)
 
-    def render(self, q, camera: Camera, background: np.ndarray | None = None, light: Light = Light()) -> View:
+    def render(self, q: ArrayLike, camera: Camera, background: Image | None = None, light: Light = Light()) -> View:
         """The hand at ``q`` seen by ``camera`` over ``background`` (default: mid grey)."""
         return self._draw(self.skin.points(q), camera, background, light)
 
-    def render_stereo(self, q, cameras, backgrounds=(None, None), light: Light = Light()) -> tuple[View, View]:
+    def render_stereo(self, q: ArrayLike, cameras: Sequence[Camera],
+                      backgrounds: Sequence[Image | None] = (None, None), light: Light = Light()) -> tuple[View, View]:
         """The hand at ``q`` in both cameras of a pair (forward kinematics once)."""
         points = self.skin.points(q)
-        return tuple(self._draw(points, cam, bg, light) for cam, bg in zip(cameras, backgrounds))
+        (left, right), (bg_left, bg_right) = cameras, backgrounds
+        return self._draw(points, left, bg_left, light), self._draw(points, right, bg_right, light)
 
     # -- drawing -----------------------------------------------------------------
 
-    def _draw(self, points_m: np.ndarray, camera: Camera, background, light: Light) -> View:
+    def _draw(self, points_m: FloatArray, camera: Camera, background: Image | None, light: Light) -> View:
         w, h = camera.image_size
         image = self._canvas(background, (w, h))
         labels = np.zeros((h, w), np.uint8)  # who owns each pixel: 0 nobody, k + 1 marker k, 255 skin
@@ -138,11 +135,11 @@ class HandRenderer:
         light_c = R @ (np.asarray(light.direction, float) / np.linalg.norm(light.direction))
         f = float(camera.K[0, 0])
 
-        dist = np.linalg.norm(pc[self._centre_rows], axis=1)
-        colours = self._shade(self._normals(pc, dist) @ light_c, light.ambient).tolist()
+        dist = np.linalg.norm(pc[self._center_rows], axis=1)
+        colors = self._shade(self._normals(pc, dist) @ light_c, light.ambient).tolist()
         radius_px = _radius_px(f, self._radii, dist)
         in_front = [bool(pc[rows, 2].min() > NEAR) if len(rows) else bool(pc[c, 2] > NEAR)
-                    for rows, c in zip(self._rows, self._centre_rows)]
+                    for rows, c in zip(self._rows, self._center_rows, strict=True)]
         m_rows = self.skin.marker_rows
         m_dist = np.linalg.norm(pc[m_rows], axis=1)
         m_radius_px = _radius_px(f, self.hand.marker_offset, m_dist)
@@ -158,28 +155,29 @@ class HandRenderer:
             elif self.draw_skin and in_front[i]:
                 kind = self._kinds[i]
                 if kind == SPHERE:
-                    c = tuple(fixed[self._centre_rows[i]].tolist())
+                    c = tuple(fixed[self._center_rows[i]].tolist())
                     r = int(round(radius_px[i] * _ONE))
-                    cv2.circle(image, c, r, colours[i], -1, cv2.LINE_AA, _SHIFT)
+                    cv2.circle(image, c, r, colors[i], -1, cv2.LINE_AA, _SHIFT)
                     cv2.circle(labels, c, r, _SKIN_LABEL, -1, cv2.LINE_8, _SHIFT)
                 elif kind == CYLINDER:
                     hull = cv2.convexHull(fixed[self._rows[i]])
-                    cv2.fillConvexPoly(image, hull, colours[i], cv2.LINE_AA, _SHIFT)
+                    cv2.fillConvexPoly(image, hull, colors[i], cv2.LINE_AA, _SHIFT)
                     cv2.fillConvexPoly(labels, hull, _SKIN_LABEL, cv2.LINE_8, _SHIFT)
                 elif kind == BOX:
                     self._draw_box(image, labels, pc, fixed, self._rows[i], light_c, light.ambient)
         coverage = self._coverage(labels, uv[m_rows], m_radius_px, drawn)
         if light.gain != 1.0:
-            image = cv2.convertScaleAbs(image, alpha=light.gain)
+            image = cv2.convertScaleAbs(image, alpha=light.gain)  # type: ignore[assignment]  # uint8 out; stubs: any
         return View(image, uv[m_rows], coverage, coverage >= VISIBLE_COVERAGE)
 
-    def _normals(self, pc: np.ndarray, dist: np.ndarray) -> np.ndarray:
-        """(P, 3) one shading normal per primitive [camera frame]: toward the camera for a
-        sphere, perpendicular to the axis and toward the camera for a cylinder.
+    def _normals(self, pc: FloatArray, dist: FloatArray) -> FloatArray:
+        """(P, 3) one shading normal per primitive [camera frame].
+
+        Toward the camera for a sphere, perpendicular to the axis and toward the camera for a cylinder.
         """
-        normals = -pc[self._centre_rows] / dist[:, None]
+        normals = -pc[self._center_rows] / dist[:, None]
         if len(self._cyl):
-            start = self._centre_rows[self._cyl]
+            start = self._center_rows[self._cyl]
             axis = pc[start + 2] - pc[start + 1]
             axis /= np.linalg.norm(axis, axis=1)[:, None]
             n = normals[self._cyl]
@@ -188,7 +186,7 @@ class HandRenderer:
         return normals
 
     @staticmethod
-    def _canvas(background, size) -> np.ndarray:
+    def _canvas(background: object, size: tuple[int, int]) -> Image:
         w, h = size
         if background is None:
             return np.full((h, w, 3), 128, np.uint8)
@@ -197,29 +195,30 @@ class HandRenderer:
             raise InputError(f"background must be a ({h}, {w}, 3) uint8 BGR image for a {w}x{h} camera, got {got}")
         return background.copy()
 
-    def _shade(self, cos_light: np.ndarray, ambient: float) -> np.ndarray:
+    def _shade(self, cos_light: FloatArray, ambient: float) -> FloatArray:
         """(P, 3) BGR of skin with Lambert factor ``ambient + (1 - ambient) * max(0, n.l)``."""
         lam = ambient + (1.0 - ambient) * np.clip(cos_light, 0.0, 1.0)
         return lam[:, None] * self._skin[None]
 
-    def _draw_box(self, image, labels, pc, fixed, corner_rows, light_c, ambient) -> None:
+    def _draw_box(self, image: Image, labels: Image, pc: FloatArray, fixed: npt.NDArray[np.int32],
+                  corner_rows: IntArray, light_c: FloatArray, ambient: float) -> None:
         """The faces of a box that face the camera, each with its own shade."""
         corners = pc[corner_rows]
-        centre = corners.mean(axis=0)
+        center = corners.mean(axis=0)
         for face, _, _ in BOX_FACES:
             fc = corners[list(face)].mean(axis=0)
-            normal = fc - centre
+            normal = fc - center
             normal /= np.linalg.norm(normal)
             if normal @ -fc <= 0:  # facing away from the camera
                 continue
             quad = fixed[corner_rows[list(face)]]
-            colour = self._shade(np.array([normal @ light_c]), ambient)[0].tolist()
-            cv2.fillConvexPoly(image, quad, colour, cv2.LINE_AA, _SHIFT)
+            color = self._shade(np.array([normal @ light_c]), ambient)[0].tolist()
+            cv2.fillConvexPoly(image, quad, color, cv2.LINE_AA, _SHIFT)
             cv2.fillConvexPoly(labels, quad, _SKIN_LABEL, cv2.LINE_8, _SHIFT)
 
-    def _draw_marker(self, image, labels, uv, radius_px, k, light) -> int:
+    def _draw_marker(self, image: Image, labels: Image, uv: FloatArray, radius_px: float, k: int, light: Light) -> int:
         """Draw marker k; returns the pixel count of its full disc (inside the image or not)."""
-        draw_sphere(image, uv, radius_px, self._marker_colours[k], ambient=light.marker_ambient)
+        draw_sphere(image, uv, radius_px, self._marker_colors[k], ambient=light.marker_ambient)
         c = (int(round(uv[0] * _ONE)), int(round(uv[1] * _ONE)))
         r = int(round(radius_px * _ONE))
         cv2.circle(labels, c, r, k + 1, -1, cv2.LINE_8, _SHIFT)
@@ -231,10 +230,11 @@ class HandRenderer:
         return int(np.count_nonzero(scratch))
 
     @staticmethod
-    def _coverage(labels, uv, radius_px, drawn) -> np.ndarray:
+    def _coverage(labels: Image, uv: FloatArray, radius_px: FloatArray, drawn: FloatArray) -> FloatArray:
+        """(6,) the fraction of each marker's full disc that is still labelled as it."""
         h, w = labels.shape
         coverage = np.zeros(len(uv))
-        for k, ((x, y), r, area) in enumerate(zip(uv, radius_px, drawn)):
+        for k, ((x, y), r, area) in enumerate(zip(uv, radius_px, drawn, strict=True)):
             if area <= 0:
                 continue
             x0, y0 = max(int(np.floor(x - r - 2)), 0), max(int(np.floor(y - r - 2)), 0)
@@ -244,37 +244,32 @@ class HandRenderer:
         return coverage
 
 
-_RENDERERS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+def renderer_for(hand: HandModel) -> HandRenderer:
+    """The :class:`HandRenderer` of a hand model, made once and kept by the hand (``HandModel.memo``)."""
+    return hand.memo("synthetic.renderer", lambda: HandRenderer(hand))
 
 
-def renderer_for(hand) -> HandRenderer:
-    """The (cached) :class:`HandRenderer` of a hand model."""
-    renderer = _RENDERERS.get(hand)
-    if renderer is None:
-        renderer = _RENDERERS[hand] = HandRenderer(hand)
-    return renderer
-
-
-def render_view(hand, q, camera: Camera, background: np.ndarray | None = None, light: Light = Light(),
-                noise_sigma: float = 0.0, rng: np.random.Generator | None = None) -> np.ndarray:
+def render_view(hand: HandModel, q: ArrayLike, camera: Camera, background: Image | None = None,
+                light: Light = Light(), noise_sigma: float = 0.0, rng: np.random.Generator | None = None) -> Image:
     """(H, W, 3) uint8 BGR image of the hand at ``q`` seen by ``camera``.
 
     ``noise_sigma`` [8-bit levels] > 0 adds Gaussian sensor noise drawn from
-    ``rng`` (:func:`handpin.synthetic.images.add_sensor_noise`, ~9 ms a frame; the
-    scene's :class:`~handpin.synthetic.scene.SensorNoise` is the fast path).
+    ``rng`` (:func:`handpin.synthetic.images.add_sensor_noise`, fresh noise per
+    pixel; the scene's :class:`~handpin.synthetic.scene.SensorNoise` is the fast path).
     """
     image = renderer_for(hand).render(q, camera, background, light).image
     return _noisy(image, noise_sigma, rng)
 
 
-def render_stereo(hand, q, rig, cMm: pin.SE3, backgrounds=(None, None), light: Light = Light(),
-                  noise_sigma: float = 0.0, rng: np.random.Generator | None = None):
+def render_stereo(hand: HandModel, q: ArrayLike, rig: StereoRig, cMm: pin.SE3,
+                  backgrounds: Sequence[Image | None] = (None, None), light: Light = Light(),
+                  noise_sigma: float = 0.0, rng: np.random.Generator | None = None) -> tuple[Image, Image]:
     """(left, right) images of the hand at ``q`` through a stereo rig whose left camera sees the model at ``cMm``."""
-    views = renderer_for(hand).render_stereo(q, Camera.stereo_pair(rig, cMm), backgrounds, light)
-    return tuple(_noisy(view.image, noise_sigma, rng) for view in views)
+    left, right = renderer_for(hand).render_stereo(q, Camera.stereo_pair(rig, cMm), backgrounds, light)
+    return _noisy(left.image, noise_sigma, rng), _noisy(right.image, noise_sigma, rng)
 
 
-def _noisy(image: np.ndarray, sigma: float, rng) -> np.ndarray:
+def _noisy(image: Image, sigma: float, rng: np.random.Generator | None) -> Image:
     if sigma == 0:
         return image
     if not isinstance(rng, np.random.Generator) or not sigma > 0:

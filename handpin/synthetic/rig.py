@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Sequence
 
 import cv2
 import numpy as np
@@ -26,14 +27,16 @@ import pinocchio as pin
 from handpin.exceptions import InputError
 from handpin.vision.stereo import StereoRig
 
+if TYPE_CHECKING:
+    from handpin.model import HandModel
+    from handpin.types import ArrayLike, FloatArray
+
 # Where the cameras aim [m, model frame]: the middle of the volume the natural motions
 # (handpin.synthetic.motions) sweep with the default right hand (forearm 0.26 m, hand 0.20 m):
 # x 0.21..0.46, y -0.14..0.25 (the forearm swings toward the thumb side), z -0.16..0.18.
 DEFAULT_TARGET = (0.34, 0.05, 0.0)
-# Where the cameras stand (see virtual_rig). Measured over natural motions (both cameras
-# must see a marker): 60 deg up in front of the fingertips sees 91 % of the marker views,
-# 45 deg up and 30 deg toward the little finger's side 96 %, since in a grasp the ring and
-# little nails turn away from a camera straight ahead.
+# Where the cameras stand (see virtual_rig): a little toward the little finger's side, since
+# in a grasp the ring and little nails turn away from a camera straight ahead (docs/synthetic.md).
 DEFAULT_ELEVATION_DEG = 45.0
 DEFAULT_AZIMUTH_DEG = -30.0
 DEFAULT_REACH = 0.46  # [m] elbow to middle fingertip of that hand; rig_for_hand scales by it
@@ -52,12 +55,12 @@ class Camera:
         image_size: (width, height) [px].
     """
 
-    K: np.ndarray
-    D: np.ndarray
+    K: FloatArray
+    D: FloatArray
     cMm: pin.SE3
     image_size: tuple[int, int] = (640, 480)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         K, D = np.asarray(self.K, dtype=float), np.asarray(self.D, dtype=float).ravel()
         if K.shape != (3, 3):
             raise InputError(f"Camera.K must be a 3x3 intrinsic matrix, got shape {K.shape}")
@@ -68,19 +71,19 @@ class Camera:
         object.__setattr__(self, "image_size", (int(self.image_size[0]), int(self.image_size[1])))
 
     @classmethod
-    def stereo_pair(cls, rig, cMm: pin.SE3) -> tuple["Camera", "Camera"]:
-        """The (left, right) cameras of a :class:`~handpin.vision.stereo.StereoRig` whose left camera sees the model at ``cMm``."""
+    def stereo_pair(cls, rig: StereoRig, cMm: pin.SE3) -> tuple[Camera, Camera]:
+        """The (left, right) cameras of a stereo rig whose left camera sees the model at ``cMm``."""
         rMl = pin.SE3(np.array(rig.R), np.array(rig.T))
         return (cls(rig.K1, rig.D1, cMm, rig.image_size),
                 cls(rig.K2, rig.D2, rMl * cMm, rig.image_size))
 
-    def project(self, points_m: np.ndarray) -> np.ndarray:
+    def project(self, points_m: ArrayLike) -> FloatArray:
         """(N, 3) model-frame points [m] -> (N, 2) distorted pixels; NaN rows behind the camera."""
         pc = np.asarray(points_m, dtype=float) @ self.cMm.rotation.T + self.cMm.translation
         return project_camera_frame(pc, self.K, self.D)
 
 
-def project_camera_frame(pc: np.ndarray, K: np.ndarray, D: np.ndarray) -> np.ndarray:
+def project_camera_frame(pc: FloatArray, K: FloatArray, D: FloatArray) -> FloatArray:
     """(N, 3) camera-frame points [m] -> (N, 2) distorted pixels (OpenCV model); NaN rows behind the camera."""
     out = np.full((len(pc), 2), np.nan)
     ok = pc[:, 2] > 0
@@ -90,15 +93,15 @@ def project_camera_frame(pc: np.ndarray, K: np.ndarray, D: np.ndarray) -> np.nda
     return out
 
 
-def look_at(eye, target) -> pin.SE3:
+def look_at(eye: ArrayLike, target: ArrayLike) -> pin.SE3:
     """The placement ``mMc`` of an OpenCV camera at ``eye`` aimed at ``target`` (both m, model frame).
 
     The camera's x axis (image right) is horizontal, i.e. perpendicular to the
     table normal +z, and its y axis (image down) points downward-ish, so the
     image is not rolled. The camera must not look straight up or down.
     """
-    eye = np.asarray(eye, dtype=float)
-    z = np.asarray(target, dtype=float) - eye
+    eye_m = np.asarray(eye, dtype=float)
+    z = np.asarray(target, dtype=float) - eye_m
     if not np.linalg.norm(z) > 0:
         raise InputError("the camera's eye and target must be different points")
     z /= np.linalg.norm(z)
@@ -107,10 +110,11 @@ def look_at(eye, target) -> pin.SE3:
         raise InputError("the camera must not look straight up or down (its image roll is undefined)")
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
-    return pin.SE3(np.column_stack([x, y, z]), eye)
+    return pin.SE3(np.column_stack([x, y, z]), eye_m)
 
 
-def intrinsics(image_size, fov_deg: float, principal_offset=(0.0, 0.0), focal_scale: float = 1.0) -> np.ndarray:
+def intrinsics(image_size: Sequence[int], fov_deg: float, principal_offset: Sequence[float] = (0.0, 0.0),
+               focal_scale: float = 1.0) -> FloatArray:
     """A (3, 3) pinhole matrix for a horizontal field of view ``fov_deg`` [deg] (square pixels).
 
     The principal point is the image centre ((w - 1) / 2, (h - 1) / 2) px plus
@@ -125,10 +129,10 @@ def intrinsics(image_size, fov_deg: float, principal_offset=(0.0, 0.0), focal_sc
                      [0.0, 0.0, 1.0]])
 
 
-def virtual_rig(baseline: float = 0.12, distance: float = 0.5, image_size=(640, 480), fov_deg: float = 60.0,
-                distortion=MILD_DISTORTION, elevation_deg: float = DEFAULT_ELEVATION_DEG,
-                azimuth_deg: float = DEFAULT_AZIMUTH_DEG,
-                target=DEFAULT_TARGET) -> tuple[StereoRig, pin.SE3]:
+def virtual_rig(baseline: float = 0.12, distance: float = 0.5, image_size: Sequence[int] = (640, 480),
+                fov_deg: float = 60.0, distortion: ArrayLike = MILD_DISTORTION,
+                elevation_deg: float = DEFAULT_ELEVATION_DEG, azimuth_deg: float = DEFAULT_AZIMUTH_DEG,
+                target: ArrayLike = DEFAULT_TARGET) -> tuple[StereoRig, pin.SE3]:
     """Two cameras over the hand; returns ``(rig, cMm)``.
 
     Args:
@@ -160,25 +164,27 @@ def virtual_rig(baseline: float = 0.12, distance: float = 0.5, image_size=(640, 
     if not 0.0 < elevation_deg < 90.0:
         raise InputError(f"elevation_deg must be in (0, 90) degrees above the table, got {elevation_deg!r}")
     d1, d2 = _distortion_pair(distortion)
-    target = np.asarray(target, dtype=float)
-    if target.shape != (3,):
-        raise InputError(f"target must be a 3-D point in metres (model frame), got shape {target.shape}")
+    aim = np.asarray(target, dtype=float)
+    if aim.shape != (3,):
+        raise InputError(f"target must be a 3-D point in metres (model frame), got shape {aim.shape}")
 
     el, az = math.radians(elevation_deg), math.radians(azimuth_deg)
     toward_eye = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
-    mMl = look_at(target + distance * toward_eye, target)
+    mMl = look_at(aim + distance * toward_eye, aim)
     eye_right = mMl.act(np.array([baseline, 0.0, 0.0]))
-    mMr = look_at(eye_right, target)
+    mMr = look_at(eye_right, aim)
     rMl = mMr.actInv(mMl)  # left-camera coordinates -> right-camera coordinates
 
     K1 = intrinsics(image_size, fov_deg)
     K2 = intrinsics(image_size, fov_deg, principal_offset=(3.0, -2.0), focal_scale=1.01)
-    rig = StereoRig(image_size=tuple(image_size), K1=K1, D1=d1, K2=K2, D2=d2,
+    width, height = image_size
+    rig = StereoRig(image_size=(width, height), K1=K1, D1=d1, K2=K2, D2=d2,
                     R=rMl.rotation, T=rMl.translation)
     return rig, mMl.inverse()
 
 
-def rig_for_hand(hand, distance: float = 0.5, baseline: float = 0.12, **kwargs) -> tuple[StereoRig, pin.SE3]:
+def rig_for_hand(hand: HandModel, distance: float = 0.5, baseline: float = 0.12,
+                 **kwargs: Any) -> tuple[StereoRig, pin.SE3]:
     """:func:`virtual_rig` aimed at this hand's working volume; returns ``(rig, cMm)``.
 
     The default target and ``distance`` [m] are scaled by the hand's reach
@@ -195,7 +201,7 @@ def rig_for_hand(hand, distance: float = 0.5, baseline: float = 0.12, **kwargs) 
     return virtual_rig(baseline=baseline, distance=scale * distance, target=target, **kwargs)
 
 
-def _distortion_pair(distortion):
+def _distortion_pair(distortion: ArrayLike) -> tuple[FloatArray, FloatArray]:
     arr = np.asarray(distortion, dtype=float)
     if arr.ndim == 1:
         return arr, arr

@@ -17,15 +17,22 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Iterator, Sequence
 
 import cv2
 import numpy as np
 import pinocchio as pin
 
 from handpin.exceptions import InputError
+from handpin.registration import Registration
 from handpin.synthetic.images import cluttered_background
 from handpin.synthetic.render import Camera, HandRenderer, Light
 from handpin.synthetic.rig import rig_for_hand
+
+if TYPE_CHECKING:
+    from handpin.model import HandModel
+    from handpin.types import ArrayLike, BoolArray, FloatArray, Image, PathLike
+    from handpin.vision.stereo import StereoRig
 
 TRUTH_NAME, RIG_NAME = "truth.npz", "rig.yaml"
 _NOISE_MARGIN = 32  # [px] a noise field is this much larger than the image; frames take shifted crops
@@ -49,7 +56,7 @@ class Lighting:
     gain_amplitude: float = 0.08
     gain_period: float = 7.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not isinstance(self.base, Light):
             raise InputError(f"Lighting.base must be a Light, got {type(self.base).__name__}")
         if not 0.0 <= self.gain_amplitude < 0.5:
@@ -60,7 +67,7 @@ class Lighting:
             if not getattr(self, name) > 0:
                 raise InputError(f"Lighting.{name} must be a positive number of seconds, got {getattr(self, name)!r}")
 
-    def at(self, t: float, phases=(0.0, 0.0)) -> Light:
+    def at(self, t: float, phases: Sequence[float] = (0.0, 0.0)) -> Light:
         """The :class:`Light` at time ``t`` [s]; ``phases`` [rad] shift the swing and the gain cycles."""
         d = np.asarray(self.base.direction, dtype=float)
         d /= np.linalg.norm(d)
@@ -74,15 +81,15 @@ class Lighting:
 
 
 class SensorNoise:
-    """Gaussian sensor noise of ``sigma`` [8-bit levels] per channel and pixel, ~0.5 ms a frame.
+    """Gaussian sensor noise of ``sigma`` [8-bit levels] per channel and pixel, cheap per frame.
 
-    Drawing 640 x 480 x 3 normal deviates costs ~9 ms here, so one field a
+    Drawing a whole image of normal deviates per frame is slow, so one field a
     little larger than the image is drawn once and every frame adds a crop of
     it at a random offset: per frame the noise is Gaussian and independent
     between pixels; frames share shifted copies of one field.
     """
 
-    def __init__(self, rng: np.random.Generator, sigma: float, image_size):
+    def __init__(self, rng: np.random.Generator, sigma: float, image_size: Sequence[int]) -> None:
         if not 0.0 <= sigma <= 50.0:
             raise InputError(f"noise sigma must be in [0, 50] 8-bit levels, got {sigma!r}")
         self.sigma = float(sigma)
@@ -91,13 +98,13 @@ class SensorNoise:
         field = rng.standard_normal((h + _NOISE_MARGIN, w + _NOISE_MARGIN, 3), dtype=np.float32) * np.float32(sigma)
         self._field = np.round(field).astype(np.int16)
 
-    def apply(self, image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    def apply(self, image: Image, rng: np.random.Generator) -> Image:
         """A noisy copy of ``image`` ((H, W, 3) uint8 of ``image_size``)."""
         if self.sigma == 0.0:
             return image
         w, h = self.image_size
         dx, dy = (int(v) for v in rng.integers(0, _NOISE_MARGIN + 1, 2))
-        return cv2.add(image, self._field[dy:dy + h, dx:dx + w], dtype=cv2.CV_8U)
+        return cv2.add(image, self._field[dy:dy + h, dx:dx + w], dtype=cv2.CV_8U)  # type: ignore[return-value]  # CV_8U
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,16 +124,16 @@ class FrameTruth:
 
     index: int
     t: float
-    q: np.ndarray
-    markers: np.ndarray
-    keypoints: np.ndarray
-    markers_camera: np.ndarray
-    uv_left: np.ndarray
-    uv_right: np.ndarray
-    coverage_left: np.ndarray
-    coverage_right: np.ndarray
-    visible_left: np.ndarray
-    visible_right: np.ndarray
+    q: FloatArray
+    markers: FloatArray
+    keypoints: FloatArray
+    markers_camera: FloatArray
+    uv_left: FloatArray
+    uv_right: FloatArray
+    coverage_left: FloatArray
+    coverage_right: FloatArray
+    visible_left: BoolArray
+    visible_right: BoolArray
 
 
 class SyntheticScene:
@@ -143,11 +150,11 @@ class SyntheticScene:
         clutter: a cluttered background per camera (else plain mid grey).
     """
 
-    def __init__(self, hand, rig=None, cMm: pin.SE3 | None = None, seed: int = 0, noise_sigma: float = 2.0,
-                 lighting: Lighting = Lighting(), clutter: bool = True):
+    def __init__(self, hand: HandModel, rig: StereoRig | None = None, cMm: pin.SE3 | None = None, seed: int = 0,
+                 noise_sigma: float = 2.0, lighting: Lighting = Lighting(), clutter: bool = True) -> None:
         if (rig is None) != (cMm is None):
             raise InputError("give both rig and cMm (the model's placement in its left camera), or neither")
-        if rig is None:
+        if rig is None or cMm is None:
             rig, cMm = rig_for_hand(hand)
         self.hand, self.rig, self.cMm, self.seed = hand, rig, cMm, int(seed)
         self.cameras = Camera.stereo_pair(rig, cMm)
@@ -160,24 +167,29 @@ class SyntheticScene:
         self._phases = tuple(rng.uniform(0.0, 2 * math.pi, 2))
         self._noise = tuple(SensorNoise(rng, noise_sigma, rig.image_size) for _ in range(2))
 
-    def render(self, q, index: int = 0, t: float = 0.0):
+    def true_registration(self) -> Registration:
+        """The exact camera -> model registration of this scene: ``mMc = cMm^-1``, scale 1."""
+        R = self.cMm.rotation.T
+        return Registration(1.0, R, -R @ self.cMm.translation)
+
+    def render(self, q: ArrayLike, index: int = 0, t: float = 0.0) -> tuple[Image, Image, FrameTruth]:
         """``(left, right, truth)`` of the hand at ``q`` as frame ``index`` at time ``t`` [s]."""
-        q = self.hand.check_q(q)
+        q_checked = self.hand.check_q(q)
         light = self.lighting.at(t, self._phases)
-        views = self.renderer.render_stereo(q, self.cameras, self.backgrounds, light)
+        views = self.renderer.render_stereo(q_checked, self.cameras, self.backgrounds, light)
         rng = np.random.default_rng((self.seed, int(index)))
-        left, right = (noise.apply(view.image, rng) for noise, view in zip(self._noise, views))
-        markers = self.hand.marker_positions(q)
+        left, right = (noise.apply(view.image, rng) for noise, view in zip(self._noise, views, strict=True))
+        markers = self.hand.marker_positions(q_checked)
         truth = FrameTruth(
-            index=int(index), t=float(t), q=q.copy(), markers=markers,
-            keypoints=self.hand.keypoint_positions(q),
+            index=int(index), t=float(t), q=q_checked.copy(), markers=markers,
+            keypoints=self.hand.keypoint_positions(q_checked),
             markers_camera=markers @ self.cMm.rotation.T + self.cMm.translation,
             uv_left=views[0].uv, uv_right=views[1].uv,
             coverage_left=views[0].coverage, coverage_right=views[1].coverage,
             visible_left=views[0].visible, visible_right=views[1].visible)
         return left, right, truth
 
-    def frames(self, q_sequence, fps: float = 30.0):
+    def frames(self, q_sequence: ArrayLike, fps: float = 30.0) -> Iterator[tuple[int, float, Image, Image, FrameTruth]]:
         """Yield ``(index, t, left, right, truth)`` for each row of ``q_sequence`` (F, 27); t = index / fps."""
         if not fps > 0:
             raise InputError(f"fps must be a positive number of frames per second, got {fps!r}")
@@ -190,19 +202,21 @@ class SyntheticScene:
             yield index, t, left, right, truth
 
 
-def demo_sequence(hand, seconds: float = 20.0, fps: float = 30.0, seed: int = 0,
-                  neutral_hold: float = 1.0) -> np.ndarray:
+def demo_sequence(hand: HandModel, seconds: float = 20.0, fps: float = 30.0, seed: int = 0,
+                  neutral_hold: float = 1.0) -> FloatArray:
     """Natural motions (grasp, tapping, opposition, wrist, forearm) after a neutral hold: (F, 27) [rad]."""
     from handpin.synthetic.motions import natural_sequence
 
     return natural_sequence(hand, seconds, fps, np.random.default_rng(seed), neutral_hold=neutral_hold)
 
 
-def write_sequence(directory, scene: SyntheticScene, q_sequence, fps: float = 30.0, codec: str = "HFYU",
-                   overwrite: bool = False) -> Path:
-    """Record a sequence to ``directory``: left.avi, right.avi, timestamps.csv (written by
-    :class:`~handpin.io.recording.StereoRecorder`; the default HuffYUV is lossless, ~0.5 MB per
-    noisy frame), ``rig.yaml`` (the scene's rig) and ``truth.npz``.
+def write_sequence(directory: PathLike, scene: SyntheticScene, q_sequence: ArrayLike, fps: float = 30.0,
+                   codec: str = "HFYU", overwrite: bool = False) -> Path:
+    """Record a sequence to ``directory``: the two videos, ``rig.yaml`` and ``truth.npz``.
+
+    left.avi, right.avi and timestamps.csv are written by
+    :class:`~handpin.io.recording.StereoRecorder` (the default HuffYUV is
+    lossless, and large on noisy frames); ``rig.yaml`` is the scene's rig.
 
     ``truth.npz`` holds per frame (F leading): ``t`` [s], ``q`` [rad],
     ``markers``, ``keypoints`` [m, model frame], ``markers_camera`` [m, left
@@ -214,16 +228,17 @@ def write_sequence(directory, scene: SyntheticScene, q_sequence, fps: float = 30
     from handpin.io.recording import StereoRecorder
 
     fields = [f for f in FrameTruth.__dataclass_fields__ if f != "index"]
-    rows = {f: [] for f in fields}
+    rows: dict[str, list[Any]] = {f: [] for f in fields}
     with StereoRecorder(directory, fps, scene.rig.image_size, codec=codec, overwrite=overwrite) as recorder:
         for index, t, left, right, truth in scene.frames(q_sequence, fps):
             recorder.write(StereoFrame(index, t, left, right))
             for f in fields:
                 rows[f].append(getattr(truth, f))
-    directory = Path(directory)
-    scene.rig.save(directory / RIG_NAME)
-    path = directory / TRUTH_NAME
-    np.savez_compressed(path, **{f: np.array(v) for f, v in rows.items()}, cMm=scene.cMm.homogeneous,
+    folder = Path(directory)
+    scene.rig.save(folder / RIG_NAME)
+    path = folder / TRUTH_NAME
+    arrays: dict[str, Any] = {f: np.array(v) for f, v in rows.items()}
+    np.savez_compressed(path, **arrays, cMm=scene.cMm.homogeneous,
                         joint_names=np.array(scene.hand.joint_names), marker_names=np.array(scene.hand.marker_names),
                         keypoint_names=np.array(scene.hand.keypoint_names))
     return path

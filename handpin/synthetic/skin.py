@@ -12,11 +12,16 @@ frames) are carried the same way. All positions are metres in the model frame.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
 from handpin.exceptions import ModelError
+
+if TYPE_CHECKING:
+    from handpin.model import HandModel
+    from handpin.types import ArrayLike, FloatArray
 
 SPHERE, CYLINDER, BOX = "sphere", "cylinder", "box"
 
@@ -34,9 +39,10 @@ class Primitive:
     """One visual primitive: its rows in :attr:`SkinGeometry.local_points`.
 
     Rows from ``start``: a sphere has its centre; a cylinder (or a piece of
-    one, named ``<visual>.<k>``) its centre, the two axis ends and then ``2 * ring`` points on the end circles; a box its
-    centre and the 8 corners (:data:`BOX_FACES` order). ``radius`` [m] is the
-    sphere's or cylinder's radius (0 for a box).
+    one, named ``<visual>.<k>``) its centre, the two axis ends and then
+    ``2 * ring`` points on the end circles; a box its centre and the 8 corners
+    (:data:`BOX_FACES` order). ``radius`` [m] is the sphere's or cylinder's
+    radius (0 for a box).
     """
 
     name: str
@@ -56,7 +62,7 @@ class SkinGeometry:
         marker_rows: (6,) rows of the marker centres, ``MARKER_NAMES`` order.
     """
 
-    def __init__(self, hand, ring: int = 12, max_aspect: float = 2.5):
+    def __init__(self, hand: HandModel, ring: int = 12, max_aspect: float = 2.5) -> None:
         if ring < 6:
             raise ModelError(f"ring must be at least 6 points per cylinder end circle, got {ring}")
         if not max_aspect > 0:
@@ -65,7 +71,9 @@ class SkinGeometry:
         self.ring = ring
         self.max_aspect = float(max_aspect)
         self._data = hand.model.createData()  # our own, so hand.data is left alone
-        points, parents, primitives = [], [], []
+        points: list[FloatArray] = []
+        parents: list[int] = []
+        primitives: list[Primitive] = []
         for geom in hand.visual_model.geometryObjects:
             kind = self._kind(geom)
             for piece, local in enumerate(self._primitive_points(geom, kind)):
@@ -84,14 +92,14 @@ class SkinGeometry:
         self.parents = np.array(parents, dtype=int)
 
     @staticmethod
-    def _kind(geom) -> str:
+    def _kind(geom: pin.GeometryObject) -> str:
         kind = type(geom.geometry).__name__.lower()
         if kind not in (SPHERE, CYLINDER, BOX):
             raise ModelError(f"visual {geom.name!r} is a {type(geom.geometry).__name__}; the synthetic "
                              f"renderer draws spheres, cylinders and boxes only")
         return kind
 
-    def _primitive_points(self, geom, kind: str) -> list[list[np.ndarray]]:
+    def _primitive_points(self, geom: pin.GeometryObject, kind: str) -> list[list[FloatArray]]:
         """The points of each piece of a primitive, in its own geometry frame (cylinder axis = local z).
 
         A cylinder longer than ``max_aspect`` radii is cut into equal pieces
@@ -107,7 +115,7 @@ class SkinGeometry:
             n = max(1, int(np.ceil(2.0 * h / (self.max_aspect * r))))
             angles = np.linspace(0.0, 2.0 * np.pi, self.ring, endpoint=False)
             pieces = []
-            for z0, z1 in zip(np.linspace(-h, h, n + 1)[:-1], np.linspace(-h, h, n + 1)[1:]):
+            for z0, z1 in zip(np.linspace(-h, h, n + 1)[:-1], np.linspace(-h, h, n + 1)[1:], strict=True):
                 rings = [np.array([r * np.cos(a), r * np.sin(a), z]) for z in (z0, z1) for a in angles]
                 ends = [np.array([0.0, 0.0, (z0 + z1) / 2]), np.array([0.0, 0.0, z0]), np.array([0.0, 0.0, z1])]
                 pieces.append(ends + rings)
@@ -117,7 +125,7 @@ class SkinGeometry:
                    for i in range(8)]
         return [[np.zeros(3)] + corners]
 
-    def points(self, q) -> np.ndarray:
+    def points(self, q: ArrayLike) -> FloatArray:
         """(M, 3) all points at ``q`` [m, model frame]; rows as :attr:`local_points`."""
         q = self.hand.check_q(q)
         pin.forwardKinematics(self.hand.model, self._data, q)

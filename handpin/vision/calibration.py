@@ -1,32 +1,28 @@
-"""Stereo calibration from chessboard image pairs (OpenCV's method).
+"""Stereo calibration from chessboard image pairs (OpenCV's method), producing a :class:`StereoRig`.
 
-Print a chessboard, glue it flat, and photograph it with both cameras at once
-from a dozen or more poses (tilted, near and far, covering the image). Each
-pair is searched for the board's inner corners (refined to sub-pixel), each
-camera is calibrated on its own (``cv2.calibrateCamera``), then the relative
-pose of the cameras is fitted with the intrinsics held fixed
-(``cv2.stereoCalibrate`` with ``CALIB_FIX_INTRINSIC``). The square size is in
-metres, so the rig's ``T`` is in metres.
-
-A board is ``cols x rows`` *inner* corners (a 10 x 7 squares board is 9x6).
-Prefer one odd and one even count: such a board looks different when turned
-upside down, so both cameras number its corners the same way. A pair whose
-relative camera pose disagrees with the others (corner order flipped, a
-moved board between two unsynchronised shots) is rejected and reported.
+Each pair is searched for the board's inner corners, each camera is calibrated on its own, then the cameras'
+relative pose is fitted with the intrinsics held fixed; pairs whose pose disagrees with the others are
+rejected and reported. A board is ``cols x rows`` *inner* corners, its square in metres, so the rig's ``T`` is
+in metres. How to take the pictures is in ``docs/vision.md``.
 """
 
 from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
-from typing import Iterable, Sequence
+from typing import TYPE_CHECKING, Iterable, Sequence
 
 import cv2
 import numpy as np
+import numpy.typing as npt
 
 from handpin.checks import is_positive
 from handpin.exceptions import CalibrationError, InputError
+from handpin.types import BoolArray, FloatArray, Image
 from handpin.vision.stereo import StereoRig
+
+if TYPE_CHECKING:
+    from cv2.typing import MatLike
 
 MIN_PAIRS = 3
 MAX_POSE_DISAGREEMENT_DEG = 5.0  # relative rotation of one pair vs the consensus
@@ -49,14 +45,14 @@ class Chessboard:
     rows: int
     square: float
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not (isinstance(self.cols, int) and isinstance(self.rows, int) and self.cols >= 2 and self.rows >= 2):
             raise InputError(f"a chessboard needs at least 2x2 inner corners, got {self.cols}x{self.rows}")
         if not is_positive(self.square):
             raise InputError(f"the chessboard square must be a positive size in metres, got {self.square!r}")
 
     @classmethod
-    def parse(cls, spec: str, square: float) -> "Chessboard":
+    def parse(cls, spec: str, square: float) -> Chessboard:
         """``"9x6"`` (inner corners, COLSxROWS) and a square size in metres."""
         match = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", spec)
         if match is None:
@@ -68,14 +64,14 @@ class Chessboard:
         """(cols, rows), as OpenCV's ``patternSize``."""
         return (self.cols, self.rows)
 
-    def object_points(self) -> np.ndarray:
+    def object_points(self) -> npt.NDArray[np.float32]:
         """(cols*rows, 1, 3) float32 corner positions (m) in the board frame, OpenCV's order (row by row)."""
         j, i = np.mgrid[0:self.rows, 0:self.cols]
         xyz = np.column_stack([i.ravel(), j.ravel(), np.zeros(i.size)]) * self.square
         return xyz.astype(np.float32).reshape(-1, 1, 3)
 
 
-def find_corners(image: np.ndarray, board: Chessboard) -> np.ndarray | None:
+def find_corners(image: Image, board: Chessboard) -> npt.NDArray[np.float32] | None:
     """The board's inner corners in ``image`` (BGR or grey), (cols*rows, 1, 2) float32 px, or None."""
     grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     found, corners = cv2.findChessboardCorners(grey, board.pattern_size, None, _FIND_FLAGS)
@@ -86,7 +82,7 @@ def find_corners(image: np.ndarray, board: Chessboard) -> np.ndarray | None:
     spacing = min(np.linalg.norm(np.diff(grid, axis=0), axis=2).min(),
                   np.linalg.norm(np.diff(grid, axis=1), axis=2).min())
     half = int(np.clip(spacing * 0.4, 2, 11))
-    return cv2.cornerSubPix(grey, corners, (half, half), (-1, -1), _SUBPIX_CRITERIA)
+    return np.asarray(cv2.cornerSubPix(grey, corners, (half, half), (-1, -1), _SUBPIX_CRITERIA), np.float32)
 
 
 @dataclass
@@ -125,7 +121,7 @@ class CalibrationReport:
         return "\n".join(lines)
 
 
-def calibrate_stereo(pairs: Iterable[tuple[np.ndarray, np.ndarray]], board: Chessboard, *,
+def calibrate_stereo(pairs: Iterable[tuple[Image, Image]], board: Chessboard, *,
                      labels: Sequence[str] | None = None, min_pairs: int = MIN_PAIRS,
                      fix_k3: bool = True) -> tuple[StereoRig, CalibrationReport]:
     """Calibrate a stereo rig from chessboard image pairs.
@@ -147,8 +143,9 @@ def calibrate_stereo(pairs: Iterable[tuple[np.ndarray, np.ndarray]], board: Ches
             than ``min_pairs`` pairs, or a fit that fails.
     """
     report = CalibrationReport()
-    corners_l, corners_r = [], []
-    size = None
+    corners_l: list[npt.NDArray[np.float32]] = []
+    corners_r: list[npt.NDArray[np.float32]] = []
+    size: tuple[int, int] | None = None
     for index, (left, right) in enumerate(pairs):
         if labels is not None and index >= len(labels):
             raise InputError(f"got more image pairs than labels ({len(labels)})")
@@ -183,33 +180,40 @@ def calibrate_stereo(pairs: Iterable[tuple[np.ndarray, np.ndarray]], board: Ches
     report.rejected += [(label, f"camera pose disagrees with the other pairs by more than "
                                 f"{MAX_POSE_DISAGREEMENT_DEG:g} degrees (corner order flipped, "
                                 "or the board moved between the two shots?)")
-                        for label, ok in zip(report.used, keep) if not ok]
-    report.used, corners_l, corners_r, objects = (
-        [item for item, ok in zip(items, keep) if ok] for items in (report.used, corners_l, corners_r, objects))
+                        for label, ok in zip(report.used, keep, strict=True) if not ok]
+    kept = np.flatnonzero(keep).tolist()
+    report.used = [report.used[i] for i in kept]
+    corners_l, corners_r, objects = ([items[i] for i in kept] for items in (corners_l, corners_r, objects))
     _require_pairs(report, board, min_pairs)
 
     try:
-        rms, K1, D1, K2, D2, R, T, _, _, per_view = cv2.stereoCalibrate(
+        # CALIB_FIX_INTRINSIC: the intrinsics come back as they went in; R, T are fitted
+        rms, K1_out, D1_out, K2_out, D2_out, R, T, _, _, per_view = cv2.stereoCalibrate(
             objects, corners_l, corners_r, K1, D1, K2, D2, size, np.eye(3), np.zeros((3, 1)),
             perViewErrors=None, flags=cv2.CALIB_FIX_INTRINSIC, criteria=_STEREO_CRITERIA)
     except cv2.error as exc:
         raise CalibrationError(f"stereo calibration failed: {' '.join(str(exc).split())}") from None
     report.rms_stereo = float(rms)
     report.pair_rms = [float(np.sqrt(np.mean(np.square(e)))) for e in np.asarray(per_view).reshape(len(objects), -1)]
-    rig = StereoRig(size, K1, D1, K2, D2, R, T)
+    K1, D1, K2, D2 = (np.asarray(m, np.float64) for m in (K1_out, D1_out, K2_out, D2_out))
+    rig = StereoRig(size, K1, D1, K2, D2, np.asarray(R, np.float64), np.asarray(T, np.float64))
     report.baseline = rig.baseline
     return rig, report
 
 
-def _calibrate_camera(objects, corners, size, flags, which):
+def _calibrate_camera(objects: Sequence[npt.NDArray[np.float32]], corners: Sequence[npt.NDArray[np.float32]],
+                      size: tuple[int, int], flags: int,
+                      which: str) -> tuple[float, FloatArray, FloatArray, Sequence[MatLike]]:
+    """(RMS reprojection error [px], K, D as a vector, rotation vector of the board per view) of one camera."""
     try:
         rms, K, D, rvecs, _ = cv2.calibrateCamera(objects, corners, size, None, None, flags=flags)
     except cv2.error as exc:
         raise CalibrationError(f"{which} camera calibration failed: {' '.join(str(exc).split())}") from None
-    return float(rms), K, D.ravel(), rvecs
+    return float(rms), np.asarray(K, np.float64), np.asarray(D, np.float64).ravel(), rvecs
 
 
 def _require_pairs(report: CalibrationReport, board: Chessboard, min_pairs: int) -> None:
+    """CalibrationError unless at least ``min_pairs`` pairs are still used."""
     if len(report.used) < min_pairs:
         total = len(report.used) + len(report.rejected)
         raise CalibrationError(
@@ -217,13 +221,14 @@ def _require_pairs(report: CalibrationReport, board: Chessboard, min_pairs: int)
             f"at least {min_pairs} are needed (is --board the number of inner corners, COLSxROWS?)")
 
 
-def _consistent_pairs(rvecs_l, rvecs_r) -> np.ndarray:
+def _consistent_pairs(rvecs_l: Sequence[MatLike], rvecs_r: Sequence[MatLike]) -> BoolArray:
     """Mask of pairs whose right-from-left rotation agrees with the consensus.
 
     The consensus is the pair's rotation closest, in total angle, to all the
     others (a medoid: robust without averaging rotations).
     """
-    relative = [cv2.Rodrigues(r)[0] @ cv2.Rodrigues(l)[0].T for l, r in zip(rvecs_l, rvecs_r)]
+    relative = [cv2.Rodrigues(right)[0] @ cv2.Rodrigues(left)[0].T
+                for left, right in zip(rvecs_l, rvecs_r, strict=True)]
     n = len(relative)
     angle = np.zeros((n, n))
     for a in range(n):

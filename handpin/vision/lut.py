@@ -1,19 +1,10 @@
 """The colour look-up table: every 8-bit RGB colour -> a marker label (paper 3.1).
 
-A :class:`ColorLUT` holds the full ``256 x 256 x 256`` table of the paper,
-indexed ``table[r, g, b]``, ``uint8``: ``0`` = background, ``k`` = marker
-``MARKER_NAMES[k - 1]`` (wrist white, thumb blue, index red, middle green,
-ring cyan, little yellow).
-
-The tables this module builds are constant on ``4 x 4 x 4`` colour cells: they
-are decided on the 64^3 cell centres and expanded. The same table can then be
-applied by OpenCV's ``calcBackProject`` on 64 bins per channel, which gives
-exactly the labels of the full-table lookup (tested on all 2^24 colours) at a
-fifth of its cost. A table loaded from a file that is not cell-constant is still
-applied exactly, on finer bins or by the plain lookup.
-
-Images are OpenCV's ``(H, W, 3) uint8`` BGR; sample pixels are ``(N, 3) uint8``
-BGR rows, as read from such an image.
+A :class:`ColorLUT` holds the full ``256 x 256 x 256`` table of the paper, indexed ``table[r, g, b]``,
+``uint8``: ``0`` = background, ``k`` = marker ``MARKER_NAMES[k - 1]``. It is built from HSV ranges
+(:meth:`ColorLUT.default`) or from sample pixels (:meth:`ColorLUT.from_samples`), and applied exactly but faster
+than the plain lookup by OpenCV's ``calcBackProject`` (``docs/vision.md`` says how). Images are OpenCV's
+``(H, W, 3) uint8`` BGR; sample pixels are ``(N, 3) uint8`` BGR rows.
 """
 
 from __future__ import annotations
@@ -23,16 +14,23 @@ import json
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 import cv2
 import numpy as np
+import numpy.typing as npt
 
 from handpin.checks import is_positive
 from handpin.exceptions import CalibrationError, InputError
 from handpin.model import MARKER_NAMES
+from handpin.types import ArrayLike, BoolArray, FloatArray, Image, IntArray, PathLike
+from handpin.vision.blobs import MIN_AREA, Detection, find_markers
 
-__all__ = ["MARKER_NAMES", "BACKGROUND", "DEFAULT_HSV_RANGES", "HSVRange", "ColorLUT", "check_bgr_image"]
+if TYPE_CHECKING:
+    from cv2.typing import MatLike
+
+__all__ = ["MARKER_NAMES", "BACKGROUND", "DEFAULT_HSV_RANGES", "DEFAULT_THRESHOLD", "HSVRange", "ColorLUT",
+           "check_bgr_image"]
 
 BACKGROUND = "background"  # the sample name for pixels that must stay unlabelled
 FORMAT = "handpin-color-lut/1"
@@ -43,9 +41,11 @@ BINS = 256 // CELL
 
 @dataclass(frozen=True)
 class HSVRange:
-    """A box in HSV: hue [deg] from ``hue[0]`` to ``hue[1]`` (wrapping through 0
-    when ``hue[0] > hue[1]``), saturation and value in [0, 1], and a lowest
-    chroma ``S * V`` = (max - min) / 255, which keeps dim, greyish surfaces out.
+    """A box in HSV with a lowest chroma.
+
+    Hue [deg] runs from ``hue[0]`` to ``hue[1]`` (wrapping through 0 when
+    ``hue[0] > hue[1]``), saturation and value are in [0, 1], and the lowest
+    chroma ``S * V`` = (max - min) / 255 keeps dim, greyish surfaces out.
     """
 
     hue: tuple[float, float]
@@ -53,7 +53,9 @@ class HSVRange:
     val: tuple[float, float]
     chroma: float = 0.0
 
-    def contains(self, h: np.ndarray, s: np.ndarray, v: np.ndarray) -> np.ndarray:
+    def contains(self, h: npt.NDArray[np.float32], s: npt.NDArray[np.float32],
+                 v: npt.NDArray[np.float32]) -> BoolArray:
+        """(N,) mask of the colours (hue [deg], saturation, value; (N,) each) inside the box."""
         lo, hi = self.hue
         in_hue = (h >= lo) & (h <= hi) if lo <= hi else (h >= lo) | (h <= hi)
         return (in_hue & (s >= self.sat[0]) & (s <= self.sat[1]) & (v >= self.val[0]) & (v <= self.val[1])
@@ -81,7 +83,7 @@ SHADE_SIGMA = 0.07  # extra std along black -> mean colour, / |mean|: 3 std = +-
 DEFAULT_THRESHOLD = 3.0  # Mahalanobis radius of a marker's colour region
 
 
-def check_bgr_image(image, what: str = "image") -> np.ndarray:
+def check_bgr_image(image: object, what: str = "image") -> Image:
     """Return ``image`` if it is a ``(H, W, 3) uint8`` BGR array, else raise InputError."""
     if not isinstance(image, np.ndarray):
         raise InputError(f"{what} must be a (H, W, 3) uint8 BGR image, got {type(image).__name__}")
@@ -92,24 +94,24 @@ def check_bgr_image(image, what: str = "image") -> np.ndarray:
     return image
 
 
-def _cell_centres_rgb01() -> np.ndarray:
+def _cell_centers_rgb01() -> npt.NDArray[np.float32]:
     """(BINS^3, 3) float32 RGB in [0, 1] of the colour cell centres, in table[r, g, b] order."""
     levels = (np.arange(BINS, dtype=np.float32) * CELL + (CELL - 1) / 2.0) / 255.0
     r, g, b = np.meshgrid(levels, levels, levels, indexing="ij")
     return np.stack([r.ravel(), g.ravel(), b.ravel()], axis=1)
 
 
-def _convert(rgb01: np.ndarray, code: int) -> np.ndarray:
+def _convert(rgb01: npt.NDArray[np.float32], code: int) -> npt.NDArray[np.float32]:
     """cv2.cvtColor on an (N, 3) float32 array of colours."""
-    return cv2.cvtColor(rgb01.reshape(1, -1, 3), code).reshape(-1, 3)
+    return np.asarray(cv2.cvtColor(rgb01.reshape(1, -1, 3), code), np.float32).reshape(-1, 3)
 
 
-def _expand(coarse: np.ndarray) -> np.ndarray:
+def _expand(coarse: Image) -> Image:
     """(BINS, BINS, BINS) cell labels -> the full (256, 256, 256) table."""
     return np.repeat(np.repeat(np.repeat(coarse, CELL, axis=0), CELL, axis=1), CELL, axis=2)
 
 
-def _coarsest_exact(table: np.ndarray) -> tuple[int, np.ndarray]:
+def _coarsest_exact(table: Image) -> tuple[int, Image]:
     """(cell edge, cell labels) for the largest cell in (4, 2, 1) the table is constant on."""
     for cell in (4, 2):
         n = 256 // cell
@@ -121,8 +123,9 @@ def _coarsest_exact(table: np.ndarray) -> tuple[int, np.ndarray]:
 
 
 @functools.lru_cache(maxsize=1)
-def _default_coarse() -> np.ndarray:
-    hsv = _convert(_cell_centres_rgb01(), cv2.COLOR_RGB2HSV)  # H [deg], S, V in [0, 1]
+def _default_coarse() -> Image:
+    """(BINS, BINS, BINS) read-only cell labels of :data:`DEFAULT_HSV_RANGES`."""
+    hsv = _convert(_cell_centers_rgb01(), cv2.COLOR_RGB2HSV)  # H [deg], S, V in [0, 1]
     h, s, v = hsv[:, 0], hsv[:, 1], hsv[:, 2]
     labels = np.zeros(len(hsv), np.uint8)
     for k, name in enumerate(MARKER_NAMES, start=1):
@@ -131,7 +134,7 @@ def _default_coarse() -> np.ndarray:
     return labels.reshape(BINS, BINS, BINS)
 
 
-def _check_samples(name: str, pixels) -> np.ndarray:
+def _check_samples(name: str, pixels: ArrayLike) -> Image:
     pixels = np.asarray(pixels)
     if pixels.ndim != 2 or pixels.shape[1] != 3 or len(pixels) == 0 or pixels.dtype != np.uint8:
         raise CalibrationError(f"samples for {name!r} must be an (N, 3) uint8 BGR array with N >= 1, "
@@ -139,11 +142,12 @@ def _check_samples(name: str, pixels) -> np.ndarray:
     return pixels
 
 
-def _lab(bgr_pixels: np.ndarray) -> np.ndarray:
+def _lab(bgr_pixels: Image) -> npt.NDArray[np.float32]:
+    """(N, 3) CIE Lab of (N, 3) uint8 BGR pixels."""
     return _convert(bgr_pixels[:, ::-1].astype(np.float32) / 255.0, cv2.COLOR_RGB2Lab)
 
 
-def _mahalanobis2(points: np.ndarray, samples: np.ndarray) -> np.ndarray:
+def _mahalanobis2(points: npt.NDArray[np.float32], samples: npt.NDArray[np.float32]) -> FloatArray:
     """Squared Mahalanobis distance of (N, 3) Lab points to the ellipsoid of (M, 3) Lab samples.
 
     The covariance of the samples gets a floor per axis (noise-free samples would
@@ -161,7 +165,7 @@ def _mahalanobis2(points: np.ndarray, samples: np.ndarray) -> np.ndarray:
     return np.einsum("ni,ij,nj->n", d, np.linalg.inv(cov), d)
 
 
-def _cell_index(bgr_pixels: np.ndarray) -> np.ndarray:
+def _cell_index(bgr_pixels: Image) -> IntArray:
     """Flat cell index (r, g, b order) of each (N, 3) BGR pixel."""
     c = bgr_pixels.astype(np.intp) // CELL
     return (c[:, 2] * BINS + c[:, 1]) * BINS + c[:, 0]
@@ -178,7 +182,7 @@ class ColorLUT:
 
     names = MARKER_NAMES
 
-    def __init__(self, table: np.ndarray, meta: Mapping | None = None):
+    def __init__(self, table: Image, meta: Mapping[str, Any] | None = None):
         """``table``: (256, 256, 256) uint8 indexed [r, g, b], values 0..6; ``meta``: JSON-able notes."""
         if not isinstance(table, np.ndarray) or table.shape != TABLE_SHAPE or table.dtype != np.uint8:
             got = f"shape {table.shape} {table.dtype}" if isinstance(table, np.ndarray) else type(table).__name__
@@ -186,21 +190,21 @@ class ColorLUT:
         if int(table.max()) > len(MARKER_NAMES):
             raise CalibrationError(f"colour table labels must be 0..{len(MARKER_NAMES)}, got {int(table.max())}")
         self.table = table
-        self.meta = dict(meta or {})
-        self._coarse: tuple[int, np.ndarray] | None = None
+        self.meta: dict[str, Any] = dict(meta or {})  # JSON-able notes, saved with the table
+        self._coarse: tuple[int, Image] | None = None
 
     # -- building -------------------------------------------------------------------
 
     @classmethod
-    def default(cls) -> "ColorLUT":
+    def default(cls) -> ColorLUT:
         """The table of :data:`DEFAULT_HSV_RANGES` (cached; a fresh object each call)."""
         lut = cls(_default_full(), meta={"source": "default HSV ranges"})
         lut._coarse = (CELL, _default_coarse())
         return lut
 
     @classmethod
-    def from_samples(cls, pixels_by_marker: Mapping[str, np.ndarray], *,
-                     threshold: float = DEFAULT_THRESHOLD) -> "ColorLUT":
+    def from_samples(cls, pixels_by_marker: Mapping[str, ArrayLike], *,
+                     threshold: float = DEFAULT_THRESHOLD) -> ColorLUT:
         """A table from sample pixels of the user's own markers under their own light.
 
         ``pixels_by_marker``: marker name -> (N, 3) uint8 BGR pixels, for all six
@@ -223,10 +227,10 @@ class ColorLUT:
         if not is_positive(threshold):
             raise CalibrationError(f"threshold must be a positive number of standard deviations, got {threshold}")
         samples = {name: _check_samples(name, pixels) for name, pixels in pixels_by_marker.items()}
-        centres = _convert(_cell_centres_rgb01(), cv2.COLOR_RGB2Lab)
-        d2 = np.stack([_mahalanobis2(centres, _lab(samples[m])) for m in MARKER_NAMES])
+        centers = _convert(_cell_centers_rgb01(), cv2.COLOR_RGB2Lab)
+        d2 = np.stack([_mahalanobis2(centers, _lab(samples[m])) for m in MARKER_NAMES])
         nearest = np.argmin(d2, axis=0)
-        inside = d2[nearest, np.arange(len(centres))] <= threshold**2
+        inside = d2[nearest, np.arange(len(centers))] <= threshold**2
         labels = np.where(inside, nearest + 1, 0).astype(np.uint8)
         if BACKGROUND in samples:
             bg_cells = np.zeros(len(labels), bool)
@@ -245,7 +249,7 @@ class ColorLUT:
 
     # -- files ----------------------------------------------------------------------
 
-    def save(self, path) -> Path:
+    def save(self, path: PathLike) -> Path:
         """Write a compressed .npz (``table``, ``names``, ``meta`` as JSON, ``format``)."""
         path = Path(path)
         if path.suffix != ".npz":
@@ -256,7 +260,7 @@ class ColorLUT:
         return path
 
     @classmethod
-    def load(cls, path) -> "ColorLUT":
+    def load(cls, path: PathLike) -> ColorLUT:
         """Read a table written by :meth:`save`; anything else -> CalibrationError naming the file."""
         path = Path(path)
         if not path.is_file():
@@ -298,13 +302,14 @@ class ColorLUT:
         """Edge [levels] of the colour cells the table is constant on: 4, 2 or 1."""
         return self._cells()[0]
 
-    def _cells(self) -> tuple[int, np.ndarray]:
+    def _cells(self) -> tuple[int, Image]:
+        """(cell edge, cell labels): the coarsest cells the table is constant on."""
         if self._coarse is None:
             self._coarse = _coarsest_exact(self.table)
         return self._coarse
 
     @functools.cached_property
-    def _backproject_hist(self):
+    def _backproject_hist(self) -> MatLike | None:
         """The cell table as OpenCV's histogram over (B, G, R) bins, or None if cell == 1."""
         cell, coarse = self._cells()
         if cell == 1:
@@ -312,23 +317,29 @@ class ColorLUT:
         hist = np.ascontiguousarray(coarse.transpose(2, 1, 0), dtype=np.float32)
         return cv2.Mat(hist, wrap_channels=False)  # a 3-D histogram, not a 2-D image of N channels
 
-    def label(self, image: np.ndarray) -> np.ndarray:
+    def label(self, image: Image) -> Image:
         """(H, W) uint8 label of every pixel of a (H, W, 3) uint8 BGR image (exact table labels)."""
-        return self._label(check_bgr_image(image))
+        return self.label_unchecked(check_bgr_image(image))
 
-    def _label(self, image: np.ndarray) -> np.ndarray:
+    def label_unchecked(self, image: Image) -> Image:
+        """:meth:`label` without checking the image, for the hot path of a caller that checked it already.
+
+        ``image`` must be a (H, W, 3) uint8 BGR array or a window of one (the
+        detectors label many windows of a frame they checked once).
+        """
         hist = self._backproject_hist
         if hist is None:
-            return self.label_reference(image)
-        return cv2.calcBackProject([image], [0, 1, 2], hist, [0, 256, 0, 256, 0, 256], 1)
+            return self.table[image[..., 2], image[..., 1], image[..., 0]]
+        # a uint8 image gives uint8 labels; the stub says any numeric Mat
+        return cv2.calcBackProject([image], [0, 1, 2], hist, [0, 256, 0, 256, 0, 256], 1)  # type: ignore[return-value]
 
-    def label_reference(self, image: np.ndarray) -> np.ndarray:
-        """The paper's straightforward lookup ``table[r, g, b]`` per pixel, in numpy (slow, ~7 ms)."""
+    def label_reference(self, image: Image) -> Image:
+        """The paper's straightforward lookup ``table[r, g, b]`` per pixel, in numpy (slower than :meth:`label`)."""
         image = check_bgr_image(image)
         return self.table[image[..., 2], image[..., 1], image[..., 0]]
 
     @functools.cached_property
-    def color_boxes(self) -> np.ndarray:
+    def color_boxes(self) -> npt.NDArray[np.uint8]:
         """(6, 2, 3) uint8: per marker the lowest and highest BGR of its colours.
 
         Every pixel the table labels as marker k lies in box k, so a frame with
@@ -349,24 +360,24 @@ class ColorLUT:
 
     # -- detection (stateless, whole frame) -----------------------------------------
 
-    def detect_full(self, image: np.ndarray, *, min_area: int | None = None):
-        """:class:`handpin.vision.markers.Detection` of the six markers in one image, whole frame."""
-        from handpin.vision.markers import MIN_AREA, find_markers  # markers imports this module
-
+    def detect_full(self, image: Image, *, min_area: int | None = None) -> Detection:
+        """:class:`~handpin.vision.blobs.Detection` of the six markers in one image, whole frame."""
         return find_markers(self.label(image), MIN_AREA if min_area is None else min_area)
 
-    def detect(self, image: np.ndarray, *, min_area: int | None = None) -> np.ndarray:
+    def detect(self, image: Image, *, min_area: int | None = None) -> FloatArray:
         """(6, 2) float64 centroids (x, y) [px] of the markers' largest blobs; NaN = not seen."""
         return self.detect_full(image, min_area=min_area).centroids
 
     def __repr__(self) -> str:
         cell, coarse = self._cells()
         counts = np.bincount(coarse.ravel(), minlength=len(MARKER_NAMES) + 1)[1:] * cell**3
-        return f"ColorLUT(colours per marker: {dict(zip(MARKER_NAMES, counts.tolist()))}, meta={self.meta})"
+        per_marker = dict(zip(MARKER_NAMES, counts.tolist(), strict=True))
+        return f"ColorLUT(colours per marker: {per_marker}, meta={self.meta})"
 
 
 @functools.lru_cache(maxsize=1)
-def _default_full() -> np.ndarray:
+def _default_full() -> Image:
+    """The read-only full table of :data:`DEFAULT_HSV_RANGES`."""
     table = _expand(_default_coarse())
     table.flags.writeable = False
     return table

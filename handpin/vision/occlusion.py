@@ -1,14 +1,8 @@
-"""Filling in markers a camera did not see (paper 3.2).
+"""Filling in markers a camera did not see (paper 3.2): the last sighting, a short prediction, or nothing.
 
-The paper reuses a lost marker's previous centroid, assuming it moves little
-in one frame (policy ``previous``). That holds a fast fingertip still, and holds
-it for as long as the occlusion lasts. The default here (``predict``) reports a
-lost marker for at most ``max_gap`` frames, extrapolating its last two
-sightings at constant velocity, and reports it missing (NaN) after that or
-when there is no velocity to go on. ``none`` passes the detections through.
-
-One filter per camera (or per 3-D point set): it works on any ``(N, D)`` array
-of points with a NaN row for a missing one, e.g. ``(6, 2)`` centroids [px].
+One :class:`OcclusionFilter` per camera (or per 3-D point set); it works on any ``(N, D)`` array of points
+with a NaN row for a missing one, e.g. ``(6, 2)`` centroids [px]. Why the default predicts rather than
+holds, as the paper does, is in ``docs/vision.md``.
 """
 
 from __future__ import annotations
@@ -18,6 +12,7 @@ from enum import Enum
 import numpy as np
 
 from handpin.exceptions import InputError
+from handpin.types import ArrayLike, BoolArray, FloatArray, IntArray
 
 __all__ = ["OcclusionPolicy", "OcclusionFilter"]
 
@@ -40,6 +35,12 @@ class OcclusionFilter:
     After :meth:`update`, ``predicted`` is the (N,) bool mask of filled-in rows.
     """
 
+    # per point: the last two sightings and their frame numbers (-1 = none), allocated on the first frame
+    _last: FloatArray
+    _prev: FloatArray
+    _last_frame: IntArray
+    _prev_frame: IntArray
+
     def __init__(self, policy: OcclusionPolicy | str = OcclusionPolicy.PREDICT, max_gap: int | None = 3):
         try:
             self.policy = OcclusionPolicy(policy)
@@ -58,10 +59,10 @@ class OcclusionFilter:
     def reset(self) -> None:
         """Forget all sightings."""
         self._frame = -1
-        self._last = self._last_frame = self._prev = self._prev_frame = None
-        self.predicted = np.zeros(0, bool)
+        self._shape: tuple[int, ...] | None = None  # of the points, set by the first frame
+        self.predicted: BoolArray = np.zeros(0, bool)
 
-    def update(self, points: np.ndarray) -> np.ndarray:
+    def update(self, points: ArrayLike) -> FloatArray:
         """(N, D) float64: this frame's points with missing (NaN) rows filled in per the policy."""
         points = self._check(points)
         self._frame += 1
@@ -71,13 +72,15 @@ class OcclusionFilter:
         out[~seen] = np.nan
         missing = ~seen & (self._last_frame >= 0)
         gap = t - self._last_frame
-        if self.max_gap is not None:
-            missing &= gap <= self.max_gap
+        max_gap = self.max_gap
+        if max_gap is not None:
+            missing &= gap <= max_gap
         if self.policy is OcclusionPolicy.PREVIOUS:
             out[missing] = self._last[missing]
         elif self.policy is OcclusionPolicy.PREDICT:
+            assert max_gap is not None  # __init__ requires it for this policy
             span = self._last_frame - self._prev_frame
-            missing &= (self._prev_frame >= 0) & (span <= self.max_gap)
+            missing &= (self._prev_frame >= 0) & (span <= max_gap)
             rows = np.flatnonzero(missing)
             velocity = (self._last[rows] - self._prev[rows]) / span[rows, None]
             out[rows] = self._last[rows] + velocity * gap[rows, None]
@@ -88,16 +91,17 @@ class OcclusionFilter:
         self._last[seen], self._last_frame[seen] = points[seen], t
         return out
 
-    def _check(self, points) -> np.ndarray:
-        points = np.asarray(points, dtype=np.float64)
-        if points.ndim != 2 or points.shape[0] < 1:
+    def _check(self, points: ArrayLike) -> FloatArray:
+        """``points`` as (N, D) float64; the first frame fixes N and D (and allocates the history)."""
+        array = np.asarray(points, dtype=np.float64)
+        if array.ndim != 2 or array.shape[0] < 1:
             raise InputError(f"points must be an (N, D) array with a NaN row for a missing point, "
-                             f"got shape {points.shape}")
-        if self._last is None:
-            n, d = points.shape
+                             f"got shape {array.shape}")
+        if self._shape is None:
+            n, d = self._shape = array.shape
             self._last, self._prev = np.full((n, d), np.nan), np.full((n, d), np.nan)
-            self._last_frame, self._prev_frame = np.full(n, -1), np.full(n, -1)
-        elif points.shape != self._last.shape:
-            raise InputError(f"points must keep the shape {self._last.shape} of the first frame, "
-                             f"got {points.shape}")
-        return points
+            self._last_frame, self._prev_frame = np.full(n, -1, np.intp), np.full(n, -1, np.intp)
+        elif array.shape != self._shape:
+            raise InputError(f"points must keep the shape {self._shape} of the first frame, "
+                             f"got {array.shape}")
+        return array

@@ -1,26 +1,25 @@
-"""Centres of partly hidden markers.
+"""Centres of partly hidden markers: the smallest circle around the blob, or the marker dropped.
 
-A ball marker that a finger half covers leaves a blob whose centroid (eq. 1)
-lies off the ball's centre, toward the visible side: a pixel of bias is several
-millimetres of depth at 0.5 m with a 0.12 m baseline. While more than half of
-the ball's outline is in view, the smallest circle enclosing the blob is still
-the ball's own outline, so its centre is the ball's centre. With less in view
-it is the circle on the longest chord of the visible part, whose centre is
-still nearer the ball's centre than the blob's centroid is (measured on the
-synthetic scene, this beats dropping such markers). Once the visible part is
-a small sliver, the enclosing circle is clearly smaller than the ball, and the
-marker is reported not seen rather than passed on with a biased centre.
-
-:class:`PartialMarkers` (one per camera) remembers each marker's radius from its
-last complete view, so it can tell the two cases apart.
+A finger that half covers a ball marker pulls its blob's centroid toward the visible side. While enough of
+the ball's outline is in view, the smallest circle enclosing the blob is the ball's own outline and gives its
+centre back; once only a sliver is left, the marker is reported not seen rather than passed on biased. The
+reasoning is in ``docs/vision.md``.
 """
 
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
+
+from handpin.vision.blobs import label_mask
+
+if TYPE_CHECKING:
+    from handpin.types import BoolArray, FloatArray, Image
+    from handpin.vision.blobs import Detection
+    from handpin.vision.lut import ColorLUT
 
 FULL_FILL = 0.80  # blob area / area of the circle through its bounding box: above = a complete view
 RADIUS_MATCH = 0.85  # enclosing radius / last complete radius: below = too little in view
@@ -29,21 +28,27 @@ RADIUS_MATCH = 0.85  # enclosing radius / last complete radius: below = too litt
 class PartialMarkers:
     """Corrects or rejects the centroids of partly covered markers of one camera.
 
+    It remembers each marker's radius from its last complete view, so it can
+    tell a partly covered marker (enclosing circle as large as the ball) from a
+    sliver. After :meth:`apply`, ``corrected`` and ``rejected`` are the (n,)
+    masks of the markers it moved or dropped.
+
     Args:
         lut: the :class:`~handpin.vision.lut.ColorLUT` that labelled the image.
         n_markers: number of markers (labels 1..n).
     """
 
-    def __init__(self, lut, n_markers: int = 6):
+    def __init__(self, lut: ColorLUT, n_markers: int = 6):
         self.lut = lut
-        self.full_radius = np.full(n_markers, np.nan)  # [px] from the last complete view
-        self.corrected = np.zeros(n_markers, bool)
-        self.rejected = np.zeros(n_markers, bool)
+        self.full_radius: FloatArray = np.full(n_markers, np.nan)  # [px] from the last complete view
+        self.corrected: BoolArray = np.zeros(n_markers, bool)
+        self.rejected: BoolArray = np.zeros(n_markers, bool)
 
     def reset(self) -> None:
+        """Forget the markers' radii: a partly covered marker is dropped until seen whole again."""
         self.full_radius[:] = np.nan
 
-    def apply(self, image: np.ndarray, detection) -> np.ndarray:
+    def apply(self, image: Image, detection: Detection) -> FloatArray:
         """(6, 2) centroids [px]: ``detection``'s, with partly covered markers corrected or NaN."""
         out = detection.centroids.copy()
         self.corrected[:] = False
@@ -64,10 +69,11 @@ class PartialMarkers:
                 self.corrected[k] = True
         return out
 
-    def _enclosing_circle(self, image, label: int, x: int, y: int, w: int, h: int):
+    def _enclosing_circle(self, image: Image, label: int, x: int, y: int, w: int,
+                          h: int) -> tuple[float, float, float] | None:
         """(cx, cy, r) [px] of the smallest circle around the largest blob of ``label`` in the box."""
         crop = image[y:y + h, x:x + w]
-        mask = cv2.compare(self.lut.label(crop), label, cv2.CMP_EQ)
+        mask = label_mask(self.lut.label(crop), label)
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         if not contours:
             return None

@@ -22,14 +22,13 @@ import numpy as np
 
 from handpin.exceptions import CalibrationError, InputError
 from handpin.io.opencv_yaml import YamlReader, write_yaml
+from handpin.types import ArrayLike, BoolArray, FloatArray, PathLike
 
 DISTORTION_LENGTHS = (4, 5, 8, 12, 14)  # the distortion models OpenCV knows
 CAMERAS = ("left", "right")
 
-# Undistortion is a fixed-point iteration. OpenCV's default stops early: near
-# the image corners it leaves ~1e-5 px with mild distortion (k1 = -0.12) but
-# ~1e-2 px with strong (k1 = -0.35), i.e. ~0.05 mm of depth at 0.6 m. Iterating
-# to convergence costs ~4 us more for 6 points.
+# Undistortion is a fixed-point iteration whose OpenCV default stops early near the image corners of a
+# strongly distorted lens; iterate to convergence (docs/vision.md).
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-12)
 
 
@@ -49,10 +48,24 @@ class Triangulation:
             both thresholds.
     """
 
-    points: np.ndarray
-    reprojection_px: np.ndarray
-    epipolar_px: np.ndarray
-    valid: np.ndarray
+    points: FloatArray
+    reprojection_px: FloatArray
+    epipolar_px: FloatArray
+    valid: BoolArray
+
+
+@dataclass(frozen=True)
+class _Derived:
+    """What the per-frame calls of a :class:`StereoRig` need, computed once; per camera keyed by name."""
+
+    P1: FloatArray
+    P2: FloatArray
+    E: FloatArray
+    F: FloatArray
+    rvec: dict[str, FloatArray]
+    tvec: dict[str, FloatArray]
+    K: dict[str, FloatArray]
+    D: dict[str, FloatArray]
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,20 +79,21 @@ class StereoRig:
         R: (3, 3) rotation, left-camera to right-camera coordinates.
         T: (3,) translation (m), ``p_right = R @ p_left + T``.
 
-    The arrays are stored as read-only float64 copies, so the matrices cached
-    for triangulation can never go stale.
+    The arrays may be given as any array-like; they are checked and stored as
+    read-only float64 copies, so the matrices cached for triangulation can
+    never go stale.
     """
 
     image_size: tuple[int, int]
-    K1: np.ndarray
-    D1: np.ndarray
-    K2: np.ndarray
-    D2: np.ndarray
-    R: np.ndarray
-    T: np.ndarray
-    _cache: dict = field(init=False, repr=False, compare=False)
+    K1: FloatArray
+    D1: FloatArray
+    K2: FloatArray
+    D2: FloatArray
+    R: FloatArray
+    T: FloatArray
+    _cache: _Derived = field(init=False, repr=False, compare=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         try:
             size = tuple(self.image_size)
             ok = len(size) == 2 and all(float(v).is_integer() and v > 0 for v in size)
@@ -96,7 +110,7 @@ class StereoRig:
         _set(self, "T", _vector3(self.T, "T"))
         _set(self, "_cache", self._build_cache())
 
-    def _build_cache(self) -> dict:
+    def _build_cache(self) -> _Derived:
         """Everything per-frame calls need, computed once."""
         P1 = self.K1 @ np.hstack([np.eye(3), np.zeros((3, 1))])
         P2 = self.K2 @ np.hstack([self.R, self.T.reshape(3, 1)])
@@ -105,13 +119,13 @@ class StereoRig:
         E = T_cross @ self.R
         F = np.linalg.inv(self.K2).T @ E @ np.linalg.inv(self.K1)
         rvec_right, _ = cv2.Rodrigues(self.R)
-        return {
-            "P1": _frozen(P1), "P2": _frozen(P2), "E": _frozen(E), "F": _frozen(F / np.linalg.norm(F)),
-            "rvec": {"left": np.zeros(3), "right": rvec_right.ravel()},
-            "tvec": {"left": np.zeros(3), "right": self.T.copy()},
-            "K": {"left": self.K1, "right": self.K2},
-            "D": {"left": self.D1, "right": self.D2},
-        }
+        return _Derived(
+            P1=_frozen(P1), P2=_frozen(P2), E=_frozen(E), F=_frozen(F / np.linalg.norm(F)),
+            rvec={"left": np.zeros(3), "right": np.asarray(rvec_right, np.float64).ravel()},
+            tvec={"left": np.zeros(3), "right": self.T.copy()},
+            K={"left": self.K1, "right": self.K2},
+            D={"left": self.D1, "right": self.D2},
+        )
 
     # ------------------------------------------------------------ properties
     @property
@@ -122,28 +136,28 @@ class StereoRig:
     @property
     def P1(self) -> np.ndarray:
         """(3, 4) projection of left-frame points to undistorted left pixels."""
-        return self._cache["P1"]
+        return self._cache.P1
 
     @property
     def P2(self) -> np.ndarray:
         """(3, 4) projection of left-frame points to undistorted right pixels."""
-        return self._cache["P2"]
+        return self._cache.P2
 
     @property
     def E(self) -> np.ndarray:
         """(3, 3) essential matrix, ``x_r^T E x_l = 0`` on normalised coordinates."""
-        return self._cache["E"]
+        return self._cache.E
 
     @property
     def F(self) -> np.ndarray:
         """(3, 3) fundamental matrix (unit Frobenius norm), ``u_r^T F u_l = 0`` on undistorted pixels."""
-        return self._cache["F"]
+        return self._cache.F
 
     # ------------------------------------------------------------ files
     @classmethod
-    def load(cls, path: str | Path) -> "StereoRig":
+    def load(cls, path: PathLike) -> StereoRig:
         """Read a rig from OpenCV FileStorage YAML; :class:`CalibrationError` if malformed."""
-        with YamlReader(path, "stereo rig") as y:
+        with YamlReader(Path(path), "stereo rig") as y:
             width = y.integer("image_width", "the image width in pixels, an integer")
             height = y.integer("image_height", "the image height in pixels, an integer")
             K = ((3, 3),)
@@ -162,9 +176,9 @@ class StereoRig:
         except InputError as exc:
             raise CalibrationError(f"{Path(path)}: {exc}") from None
 
-    def save(self, path: str | Path) -> None:
+    def save(self, path: PathLike) -> None:
         """Write the rig as OpenCV FileStorage YAML (exact float64 round trip)."""
-        write_yaml(path, {
+        write_yaml(Path(path), {
             "image_width": self.image_size[0],
             "image_height": self.image_size[1],
             "K1": self.K1,
@@ -176,7 +190,7 @@ class StereoRig:
         }, "stereo rig")
 
     # ------------------------------------------------------------ images
-    def check_image_size(self, image: np.ndarray, which: str) -> None:
+    def check_image_size(self, image: object, which: str) -> None:
         """Raise :class:`InputError` unless ``image`` (H x W [x C]) matches the rig's size."""
         _check_camera(which)
         shape = getattr(image, "shape", None)
@@ -189,7 +203,7 @@ class StereoRig:
             raise InputError(f"{which} image is {width}x{height} but the rig was calibrated at {w}x{h}")
 
     # ------------------------------------------------------------ geometry
-    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def project(self, points: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Project (N, 3) left-frame points (m) into both images, with distortion.
 
         Returns ``(uv_left, uv_right)``, each (N, 2) pixels; a row is NaN where
@@ -198,39 +212,41 @@ class StereoRig:
         points = _points(points, 3, "points")
         return self._project(points, "left"), self._project(points, "right")
 
-    def project_camera(self, points: np.ndarray, camera: str) -> np.ndarray:
+    def project_camera(self, points: ArrayLike, camera: str) -> FloatArray:
         """Project (N, 3) left-frame points (m) into one camera ("left" or "right"): (N, 2) px."""
         _check_camera(camera)
         return self._project(_points(points, 3, "points"), camera)
 
-    def _project(self, points: np.ndarray, camera: str) -> np.ndarray:
+    def _project(self, points: FloatArray, camera: str) -> FloatArray:
+        """(N, 2) distorted pixels of (N, 3) left-frame points in one camera; NaN where not in front of it."""
         c = self._cache
         out = np.full((len(points), 2), np.nan)
         depth = points[:, 2] if camera == "left" else points @ self.R[2] + self.T[2]
         ok = depth > 0  # False for NaN rows too
         if ok.any():
-            uv, _ = cv2.projectPoints(points[ok].reshape(-1, 1, 3), c["rvec"][camera], c["tvec"][camera],
-                                      c["K"][camera], c["D"][camera])
+            uv, _ = cv2.projectPoints(points[ok].reshape(-1, 1, 3), c.rvec[camera], c.tvec[camera],
+                                      c.K[camera], c.D[camera])
             out[ok] = uv.reshape(-1, 2)
         return out
 
-    def undistort(self, uv: np.ndarray, camera: str) -> np.ndarray:
+    def undistort(self, uv: ArrayLike, camera: str) -> FloatArray:
         """Observed (N, 2) pixels of one camera -> ideal (distortion-free) pixels, NaN preserved."""
         _check_camera(camera)
-        uv = _points(uv, 2, f"uv_{camera}")
-        out = np.full_like(uv, np.nan)
-        ok = np.isfinite(uv).all(axis=1)
+        observed = _points(uv, 2, f"uv_{camera}")
+        out = np.full_like(observed, np.nan)
+        ok = np.isfinite(observed).all(axis=1)
         if ok.any():
-            out[ok] = self._undistort(uv[ok], camera)
+            out[ok] = self._undistort(observed[ok], camera)
         return out
 
-    def _undistort(self, uv: np.ndarray, camera: str) -> np.ndarray:
-        K = self._cache["K"][camera]
-        ideal = cv2.undistortPoints(uv.reshape(-1, 1, 2), K, self._cache["D"][camera], None, None, K,
+    def _undistort(self, uv: FloatArray, camera: str) -> FloatArray:
+        """Undistort (N, 2) finite observed pixels of one camera (no checks)."""
+        K = self._cache.K[camera]
+        ideal = cv2.undistortPoints(uv.reshape(-1, 1, 2), K, self._cache.D[camera], None, None, K,
                                     _UNDISTORT_CRITERIA)
-        return ideal.reshape(-1, 2)
+        return ideal.reshape(-1, 2)  # type: ignore[return-value]  # float64 points in, float64 out
 
-    def triangulate(self, uv_left: np.ndarray, uv_right: np.ndarray) -> np.ndarray:
+    def triangulate(self, uv_left: ArrayLike, uv_right: ArrayLike) -> FloatArray:
         """Triangulate matching observed pixels into (N, 3) left-frame points (m).
 
         ``uv_left`` and ``uv_right`` are (N, 2) observed (distorted) pixels,
@@ -246,7 +262,7 @@ class StereoRig:
             out[ok] = self._dlt(ideal_l, ideal_r)
         return out
 
-    def triangulate_checked(self, uv_left: np.ndarray, uv_right: np.ndarray, *,
+    def triangulate_checked(self, uv_left: ArrayLike, uv_right: ArrayLike, *,
                             max_reprojection_px: float = 3.0,
                             max_epipolar_px: float = 4.0) -> Triangulation:
         """Triangulate like :meth:`triangulate` and reject inconsistent pairs.
@@ -281,19 +297,22 @@ class StereoRig:
             points[np.flatnonzero(ok)[good]] = xyz[good]
         return Triangulation(points, reprojection, epipolar, valid)
 
-    def _pair(self, uv_left, uv_right):
+    def _pair(self, uv_left: ArrayLike, uv_right: ArrayLike) -> tuple[FloatArray, FloatArray, BoolArray]:
+        """Both cameras' (N, 2) pixels, checked, and the (N,) mask of rows seen in both."""
         uv_l = _points(uv_left, 2, "uv_left")
         uv_r = _points(uv_right, 2, "uv_right")
         if len(uv_l) != len(uv_r):
             raise InputError(f"uv_left and uv_right must have the same number of rows, got {len(uv_l)} and {len(uv_r)}")
         ok = np.isfinite(uv_l).all(axis=1) & np.isfinite(uv_r).all(axis=1)
-        return uv_l, uv_r, ok
+        return uv_l, uv_r, ok  # type: ignore[return-value]  # (N,) from (N, 2); the stub allows a scalar
 
-    def _dlt(self, ideal_l: np.ndarray, ideal_r: np.ndarray) -> np.ndarray:
+    def _dlt(self, ideal_l: FloatArray, ideal_r: FloatArray) -> FloatArray:
+        """Linear (DLT) triangulation of undistorted pixel pairs: (N, 3) m, left-camera frame."""
         homogeneous = cv2.triangulatePoints(self.P1, self.P2, ideal_l.T, ideal_r.T)
         return (homogeneous[:3] / homogeneous[3]).T
 
-    def _epipolar_distance(self, ideal_l: np.ndarray, ideal_r: np.ndarray) -> np.ndarray:
+    def _epipolar_distance(self, ideal_l: FloatArray, ideal_r: FloatArray) -> FloatArray:
+        """(N,) the larger of each pair's two point-to-epipolar-line distances (undistorted px)."""
         hl = np.column_stack([ideal_l, np.ones(len(ideal_l))])
         hr = np.column_stack([ideal_r, np.ones(len(ideal_r))])
         lines_r = hl @ self.F.T  # epipolar lines in the right image, one per row
@@ -305,17 +324,19 @@ class StereoRig:
 
 
 # ---------------------------------------------------------------- validation
-def _set(obj, name, value):
+def _set(obj: object, name: str, value: object) -> None:
+    """Set a field of a frozen dataclass while it is built."""
     object.__setattr__(obj, name, value)
 
 
-def _frozen(array: np.ndarray) -> np.ndarray:
+def _frozen(array: ArrayLike) -> FloatArray:
+    """A read-only float64 copy."""
     array = np.array(array, dtype=np.float64)
     array.setflags(write=False)
     return array
 
 
-def _points(points, dim: int, name: str) -> np.ndarray:
+def _points(points: ArrayLike, dim: int, name: str) -> FloatArray:
     """``points`` as an (N, dim) float64 array, or :class:`InputError`."""
     array = np.asarray(points, dtype=np.float64)
     if array.ndim != 2 or array.shape[1] != dim:
@@ -325,10 +346,12 @@ def _points(points, dim: int, name: str) -> np.ndarray:
 
 
 def _shape(array: np.ndarray) -> str:
+    """The shape as Python prints it: ``(3,)``, ``(3, 3)``."""
     return "(" + ", ".join(str(s) for s in array.shape) + (",)" if array.ndim == 1 else ")")
 
 
-def _intrinsics(K, name: str) -> np.ndarray:
+def _intrinsics(K: ArrayLike, name: str) -> FloatArray:
+    """A checked, frozen 3x3 intrinsic matrix."""
     K = np.asarray(K, dtype=np.float64)
     if K.shape != (3, 3) or not np.all(np.isfinite(K)):
         raise InputError(f"{name} must be a finite 3x3 intrinsic matrix, got shape {_shape(K)}")
@@ -337,7 +360,8 @@ def _intrinsics(K, name: str) -> np.ndarray:
     return _frozen(K)
 
 
-def _distortion(D, name: str) -> np.ndarray:
+def _distortion(D: ArrayLike, name: str) -> FloatArray:
+    """Checked, frozen distortion coefficients as a (k,) vector."""
     D = np.asarray(D, dtype=np.float64)
     if D.ndim == 2 and 1 in D.shape:
         D = D.ravel()
@@ -347,7 +371,8 @@ def _distortion(D, name: str) -> np.ndarray:
     return _frozen(D)
 
 
-def _rotation(R) -> np.ndarray:
+def _rotation(R: ArrayLike) -> FloatArray:
+    """A checked, frozen 3x3 rotation matrix."""
     R = np.asarray(R, dtype=np.float64)
     if R.shape != (3, 3) or not np.all(np.isfinite(R)):
         raise InputError(f"R must be a finite 3x3 rotation matrix, got shape {_shape(R)}")
@@ -356,7 +381,8 @@ def _rotation(R) -> np.ndarray:
     return _frozen(R)
 
 
-def _vector3(v, name: str) -> np.ndarray:
+def _vector3(v: ArrayLike, name: str) -> FloatArray:
+    """A checked, frozen non-zero (3,) translation."""
     v = np.asarray(v, dtype=np.float64)
     if v.size != 3 or (v.ndim == 2 and 1 not in v.shape) or v.ndim > 2 or not np.all(np.isfinite(v)):
         raise InputError(f"{name} must be 3 finite numbers (m), got shape {_shape(v)}")
@@ -367,5 +393,6 @@ def _vector3(v, name: str) -> np.ndarray:
 
 
 def _check_camera(camera: str) -> None:
+    """InputError unless ``camera`` is "left" or "right"."""
     if camera not in CAMERAS:
         raise InputError(f"camera must be 'left' or 'right', got {camera!r}")

@@ -11,14 +11,17 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from handpin.exceptions import InputError
-from handpin.model import HandModel
+from handpin.types import FloatArray
 
-Step = Callable[[int], tuple[np.ndarray, np.ndarray]]  # frame index -> (q (27,), targets (6, 3))
+if TYPE_CHECKING:
+    from handpin.model import HandModel
+
+Step = Callable[[int], tuple[FloatArray, FloatArray]]  # frame index -> (q (27,), targets (6, 3))
 
 
 @dataclass(frozen=True)
@@ -37,13 +40,15 @@ class ViewerOverhead:
 
     @property
     def median_fps_without(self) -> float:
+        """Median loop rate over the rounds without the viewer [frames/s]."""
         return float(np.median(self.fps_without))
 
     @property
     def median_fps_with(self) -> float:
+        """Median loop rate over the rounds with the viewer [frames/s]."""
         return float(np.median(self.fps_with))
 
-    def __str__(self):
+    def __str__(self) -> str:
         return (f"{self.median_fps_without:.0f} fps without viewer, {self.median_fps_with:.0f} fps with viewer: "
                 f"slowdown {100 * self.slowdown:+.1f} % (median of {len(self.fps_with)} paired rounds "
                 f"of {self.seconds_per_round:.2f} s, each after {self.settle:.2f} s to settle)")
@@ -71,7 +76,7 @@ def representative_step(hand: HandModel, numpy_ms: float = 1.0, fk_calls: int = 
     amplitude = 0.5 * hand.lower  # half-way into flexion for every joint that flexes
     phases = rng.uniform(0, 2 * np.pi, hand.nq)
 
-    def step(i: int):
+    def step(i: int) -> tuple[FloatArray, FloatArray]:
         q = hand.clip(amplitude * (0.5 + 0.5 * np.sin(0.05 * i + phases)))
         for _ in range(fk_calls):
             targets = hand.marker_positions(q)
@@ -97,7 +102,7 @@ def measure_viewer_overhead(step: Step, submit: Callable[[np.ndarray, np.ndarray
     if not (seconds > 0 and rounds >= 1 and settle >= 0):
         raise InputError(f"seconds must be > 0, rounds >= 1 and settle >= 0, got {seconds!r}, {rounds!r}, {settle!r}")
     per_round = seconds / (2 * rounds)
-    rates = {False: [], True: []}
+    rates: dict[bool, list[float]] = {False: [], True: []}
     frame = 0
 
     def loop(duration: float, with_viewer: bool) -> float:

@@ -1,16 +1,10 @@
 """Screenshots of a web page in headless Chromium, for the viewer's tests and the README pictures.
 
-:func:`screenshot` starts a private Chromium (fresh profile in a temporary
-directory, no network but 127.0.0.1), drives it over the DevTools protocol on a
-pipe (``--remote-debugging-pipe``: the browser reads commands on its fd 3 and
-writes replies on fd 4, one JSON message per NUL-terminated chunk), waits until
-a JavaScript condition holds on the page -- for the viewer: "the scene up to
-draw N has arrived" -- and returns the rendered pixels. Waiting on a condition
-rather than a fixed delay keeps the tests both fast and robust on slow machines.
-
-The browser runs in its own session (process group), which is killed when the
-screenshot is done, so no renderer or GPU helper outlives the call. Only the
-standard library and OpenCV (to decode the PNG) are needed.
+:func:`screenshot` (and :class:`Page`, to keep a page open) starts a private
+Chromium, drives it over the DevTools protocol on a pipe, waits until a
+JavaScript condition holds on the page and returns the rendered pixels; the
+browser's whole process group is killed afterwards. Only the standard library
+and OpenCV are needed. See docs/viewer.md, "Screenshots".
 """
 
 from __future__ import annotations
@@ -26,10 +20,14 @@ import signal
 import tempfile
 import time
 from pathlib import Path
+from typing import Any, Callable, TypeVar
 
 import numpy as np
 
-from handpin.exceptions import HandpinError
+from handpin.exceptions import BrowserError, InputError  # BrowserError: also importable from here, as before
+from handpin.types import Image, PathLike
+
+T = TypeVar("T")
 
 CHROMIUM_ENV = "HANDPIN_CHROMIUM"
 CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
@@ -41,10 +39,6 @@ _FRAMES_AFTER_READY = 3
 _POLL_S = 0.05  # [s] between evaluations of the ready condition
 # Chromium's stderr lines that say nothing about a failure here (no D-Bus in a container, software GL).
 _LOG_NOISE = re.compile(r"dbus|GL Driver Message|GPU stall|Fontconfig|ALSA")
-
-
-class BrowserError(HandpinError):
-    """Chromium is missing, did not start, or the page did not become ready in time."""
 
 
 def find_chromium(explicit: str | None = None) -> str | None:
@@ -59,7 +53,7 @@ def find_chromium(explicit: str | None = None) -> str | None:
     return None
 
 
-def chromium_args(user_data_dir: str | os.PathLike, size: tuple[int, int]) -> list[str]:
+def chromium_args(user_data_dir: PathLike, size: tuple[int, int]) -> list[str]:
     """Command-line flags for a quiet, offline, headless Chromium with software WebGL.
 
     ``--no-sandbox`` is always given: the browser only loads pages served from
@@ -87,11 +81,11 @@ class _DevToolsPipe:
         self._next_id = 0
         self.exceptions: list[str] = []  # uncaught JavaScript exceptions seen on the page
 
-    def call(self, method: str, params: dict | None = None, session: str | None = None,
-             deadline: float | None = None) -> dict:
+    def call(self, method: str, params: dict[str, Any] | None = None, session: str | None = None,
+             deadline: float | None = None) -> dict[str, Any]:
         """Send one command and return its ``result``; a protocol error raises BrowserError."""
         self._next_id += 1
-        message = {"id": self._next_id, "method": method, "params": params or {}}
+        message: dict[str, Any] = {"id": self._next_id, "method": method, "params": params or {}}
         if session is not None:
             message["sessionId"] = session
         data = json.dumps(message).encode() + b"\0"
@@ -107,7 +101,7 @@ class _DevToolsPipe:
                 details = reply["params"]["exceptionDetails"]
                 self.exceptions.append(details.get("exception", {}).get("description", details.get("text", "?")))
 
-    def _receive(self, deadline: float | None) -> dict:
+    def _receive(self, deadline: float | None) -> dict[str, Any]:
         while b"\0" not in self._buffer:
             remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
             ready, _, _ = select.select([self._read_fd], [], [], remaining)
@@ -118,7 +112,8 @@ class _DevToolsPipe:
                 raise BrowserError("Chromium closed its DevTools pipe (it exited)")
             self._buffer += chunk
         message, self._buffer = self._buffer.split(b"\0", 1)
-        return json.loads(message)
+        reply: dict[str, Any] = json.loads(message)
+        return reply
 
 
 def _above_4(fd: int) -> int:
@@ -206,18 +201,20 @@ class Page:
                  chromium: str | None = None):
         width, height = (int(v) for v in size)
         if width <= 0 or height <= 0:
-            raise BrowserError(f"size must be positive (width, height) in pixels, got {size!r}")
+            raise InputError(f"size must be positive (width, height) in pixels, got {size!r}")
         binary = find_chromium(chromium)
         if binary is None:
             raise BrowserError(f"no Chromium found ({chromium or ', '.join(CHROMIUM_NAMES)}); {INSTALL_HINT}")
         self.url, self.size = url, (width, height)
         self._browser = _Chromium(binary, self.size)
+        self._closed = False
         self._cdp = self._browser.devtools
+        self._session: str | None = None
         try:
             deadline = time.monotonic() + timeout
             self._guard(self._open, deadline)
         except BaseException:
-            self._browser.close()
+            self.close()
             raise
 
     def _open(self, deadline: float) -> None:
@@ -231,10 +228,11 @@ class Page:
         if nav.get("errorText"):
             raise BrowserError(f"cannot load {self.url}: {nav['errorText']}")
 
-    def _call(self, method: str, params: dict | None = None, deadline: float | None = None) -> dict:
+    def _call(self, method: str, params: dict[str, Any] | None = None,
+              deadline: float | None = None) -> dict[str, Any]:
         return self._cdp.call(method, params, session=self._session, deadline=deadline)
 
-    def _guard(self, action, deadline: float, what: str = "", *args):
+    def _guard(self, action: Callable[..., T], deadline: float, what: str = "", *args: Any) -> T:
         """Run ``action(deadline, *args)``, turning a timeout or failure into a BrowserError with context."""
         try:
             return action(deadline, *args)
@@ -245,12 +243,12 @@ class Page:
         except BrowserError as exc:
             raise BrowserError(f"{exc}; chromium: {self._browser.log_tail() or 'no output'}") from None
 
-    def evaluate(self, expression: str, timeout: float = 10.0, await_promise: bool = False):
+    def evaluate(self, expression: str, timeout: float = 10.0, await_promise: bool = False) -> Any:
         """The value of a JavaScript expression on the page (JSON-like values only)."""
         return self._guard(self._evaluate, time.monotonic() + timeout, f" evaluating {expression!r}",
                            expression, await_promise)
 
-    def _evaluate(self, deadline, expression, await_promise=False):
+    def _evaluate(self, deadline: float, expression: str, await_promise: bool = False) -> Any:
         result = self._call("Runtime.evaluate", {"expression": expression, "returnByValue": True,
                                                  "awaitPromise": await_promise}, deadline=deadline)
         if "exceptionDetails" in result:
@@ -263,7 +261,7 @@ class Page:
         """Poll a JavaScript condition every 50 ms until it is true, then let the page paint."""
         self._guard(self._wait_for, time.monotonic() + timeout, f" waiting for {condition_js}", condition_js)
 
-    def _wait_for(self, deadline, condition_js):
+    def _wait_for(self, deadline: float, condition_js: str) -> None:
         while not self._evaluate(deadline, f"Boolean({condition_js})"):
             if time.monotonic() > deadline:
                 raise TimeoutError
@@ -271,7 +269,7 @@ class Page:
         frames = " ".join(["await new Promise(r => requestAnimationFrame(r));"] * _FRAMES_AFTER_READY)
         self._evaluate(deadline, f"(async () => {{ {frames} return true; }})()", await_promise=True)
 
-    def capture(self, timeout: float = 10.0) -> np.ndarray:
+    def capture(self, timeout: float = 10.0) -> Image:
         """The viewport as an (height, width, 3) uint8 RGB image."""
         png = self._guard(lambda deadline: self._call("Page.captureScreenshot", {"format": "png"},
                                                       deadline=deadline)["data"], time.monotonic() + timeout)
@@ -279,19 +277,19 @@ class Page:
 
     def close(self) -> None:
         """Quit the browser and kill its process group (idempotent)."""
-        if self._browser is not None:
+        if not self._closed:
+            self._closed = True
             self._browser.close()
-            self._browser = None
 
     def __enter__(self) -> Page:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 
 def screenshot(url: str, size: tuple[int, int] = (1024, 768), ready_js: str = "document.readyState === 'complete'",
-               prepare_js: str | None = None, timeout: float = 30.0, chromium: str | None = None) -> np.ndarray:
+               prepare_js: str | None = None, timeout: float = 30.0, chromium: str | None = None) -> Image:
     """Load ``url`` in a fresh headless Chromium, wait for ``ready_js``, and return the rendered page.
 
     Args:
@@ -306,8 +304,9 @@ def screenshot(url: str, size: tuple[int, int] = (1024, 768), ready_js: str = "d
         (height, width, 3) uint8 RGB image.
 
     Raises:
+        InputError: ``size`` is not positive.
         BrowserError: no Chromium (with how to install it), it did not start,
-        or ``ready_js`` was still false after ``timeout`` (with the page's errors).
+            or ``ready_js`` was still false after ``timeout`` (with the page's errors).
     """
     with Page(url, size, timeout, chromium) as page:
         page.wait_for(ready_js, timeout)
@@ -317,7 +316,7 @@ def screenshot(url: str, size: tuple[int, int] = (1024, 768), ready_js: str = "d
         return page.capture()
 
 
-def decode_png(data: bytes) -> np.ndarray:
+def decode_png(data: bytes) -> Image:
     """PNG bytes -> (H, W, 3) uint8 RGB."""
     import cv2
 
@@ -327,12 +326,19 @@ def decode_png(data: bytes) -> np.ndarray:
     return np.ascontiguousarray(image[:, :, ::-1])
 
 
-def save_png(path: str | os.PathLike, rgb: np.ndarray) -> Path:
-    """Write an (H, W, 3) uint8 RGB image as PNG; creates the parent directory."""
+def save_png(path: PathLike, rgb: Image) -> Path:
+    """Write an (H, W, 3) uint8 RGB image as PNG; creates the parent directory.
+
+    Raises:
+        InputError: the file cannot be written there.
+    """
     import cv2
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
     if not cv2.imwrite(str(path), np.ascontiguousarray(rgb[:, :, ::-1])):
-        raise BrowserError(f"cannot write {path}")
+        raise InputError(f"cannot write {path}")
     return path

@@ -1,21 +1,22 @@
 """The browser's view of the hand: where meshcat's orbit camera looks from, and the pixels it maps points to.
 
-meshcat's camera always orbits the scene origin (three.js ``OrbitControls``
-target), so :class:`handpin.viz.scene.HandScene` shifts the scene by
-``-target`` and puts the eye at :meth:`ViewCamera.eye_offset`.
-:meth:`ViewCamera.project` is the same pinhole, so tests (and overlays) know
-where a model point appears in a screenshot.
+:meth:`ViewCamera.project` is the browser's pinhole, so tests (and overlays)
+know where a model point appears in a screenshot (docs/viewer.md, "The scene").
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from handpin.exceptions import InputError
-from handpin.model import HandModel
+
+if TYPE_CHECKING:
+    from handpin.model import HandModel
+    from handpin.types import ArrayLike, FloatArray
 
 
 @dataclass(frozen=True)
@@ -36,7 +37,7 @@ class ViewCamera:
     distance: float = 0.37
     fov_deg: float = 40.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         target = np.asarray(self.target, dtype=float)
         if target.shape != (3,) or not np.all(np.isfinite(target)):
             raise InputError(f"target must be a finite (3,) point in metres, got {self.target!r}")
@@ -50,8 +51,8 @@ class ViewCamera:
                              f"got {self.elevation!r}")
 
     @classmethod
-    def for_hand(cls, hand: HandModel, q=None, elevation: float = math.radians(50.0), fov_deg: float = 40.0,
-                 distance: float | None = None) -> "ViewCamera":
+    def for_hand(cls, hand: HandModel, q: ArrayLike | None = None, elevation: float = math.radians(50.0),
+                 fov_deg: float = 40.0, distance: float | None = None) -> ViewCamera:
         """The default view of a hand: from above, behind the wrist, slightly from the little-finger side.
 
         Centred just past the palm of the pose ``q`` (default q = 0, the open
@@ -64,13 +65,13 @@ class ViewCamera:
         return cls(tuple(target), azimuth, elevation, 1.85 * hand.hand_length if distance is None else distance,
                    fov_deg)
 
-    def eye_offset(self) -> np.ndarray:
+    def eye_offset(self) -> FloatArray:
         """(3,) eye minus target [m, model frame axes]."""
         ce = math.cos(self.elevation)
         return self.distance * np.array([ce * math.cos(self.azimuth), ce * math.sin(self.azimuth),
                                          math.sin(self.elevation)])
 
-    def project(self, points, size: tuple[int, int]) -> np.ndarray:
+    def project(self, points: ArrayLike, size: tuple[int, int]) -> FloatArray:
         """(N, 2) pixel coordinates (x right, y down) of model-frame points in a (width, height) view.
 
         The same pinhole as three.js's PerspectiveCamera looking at ``target``

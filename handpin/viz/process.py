@@ -1,16 +1,9 @@
 """The viewer's drawing process and the shared slot through which it gets the newest pose.
 
-:class:`PoseSlot` is a latest-value slot in a small memory-mapped file: the
-tracker writes the pose (a few microseconds, never waiting for the drawer), the
-drawing process copies it when it is ready for the next draw. A ``flock`` on
-the file guards each copy; the kernel drops the lock if a process dies, so a
-crash on one side can never block the other.
-
-The drawing process is ``python -m handpin.viz.process FD``: FD is one end of a
-socket pair to the parent. Over it the parent sends the set-up (the URDF, the
-server URL, the camera, the slot's path) and later commands (camera frustums,
-"stop"); the child answers "ready" or the error that stopped it. When the
-parent's end closes -- also when the parent is killed -- the child exits.
+:class:`PoseSlot` is a latest-value slot in a small memory-mapped file, guarded
+by ``flock`` (released by the kernel if either side dies). The drawing process
+is ``python -m handpin.viz.process FD``, FD one end of a socket pair to the
+parent; it exits when the parent's end closes. See docs/viewer.md, "Processes".
 """
 
 from __future__ import annotations
@@ -22,14 +15,19 @@ import signal
 import sys
 import time
 from multiprocessing.connection import Connection
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from handpin.types import FloatArray
+    from handpin.viz.scene import HandScene
 
 # Header fields (float64): newest stamp written, last stamp drawn, number of draws,
 # total drawing time [s], failed flag. Then q (nq) and targets (n_markers x 3).
 SEQ, DRAWN, DRAWS, DRAW_S, FAILED = range(5)
 HEADER = 5
-NICE = 10  # scheduling niceness added to the drawing process and to the meshcat server we start
+NICE = 10  # scheduling niceness added to the drawing process (the tracker goes first)
 
 
 class PoseSlot:
@@ -37,7 +35,8 @@ class PoseSlot:
 
     Args:
         path: the backing file (created and sized by the writer side).
-        nq: joints; n_markers: rows of targets.
+        nq: number of joints.
+        n_markers: rows of targets.
         create: True on the tracker's side.
     """
 
@@ -57,7 +56,7 @@ class PoseSlot:
         self._q = self.data[HEADER:HEADER + nq]
         self._targets = self.data[HEADER + nq:]
 
-    def write(self, stamp: int, q: np.ndarray, targets: np.ndarray | None) -> bool:
+    def write(self, stamp: int, q: FloatArray, targets: FloatArray | None) -> bool:
         """Store a pose under ``stamp``; False (nothing stored) if the reader holds the lock right now."""
         try:
             fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -71,7 +70,7 @@ class PoseSlot:
             fcntl.flock(self._fd, fcntl.LOCK_UN)
         return True
 
-    def read(self) -> tuple[int, np.ndarray, np.ndarray]:
+    def read(self) -> tuple[int, FloatArray, FloatArray]:
         """(stamp, q copy, (n_markers, 3) targets copy) of the newest pose."""
         fcntl.flock(self._fd, fcntl.LOCK_EX)
         try:
@@ -125,7 +124,7 @@ def main(argv: list[str]) -> int:
         return 1
 
 
-def _draw_loop(conn: Connection, slot: PoseSlot, scene, period: float) -> None:
+def _draw_loop(conn: Connection, slot: PoseSlot, scene: HandScene, period: float) -> None:
     """Draw whenever a newer pose is in the slot, at most once per ``period`` [s]."""
     drawn = 0
     header = slot.header

@@ -1,38 +1,33 @@
 """What the viewer draws: the hand's skin, the measured markers, the residuals, the cameras.
 
 :class:`HandScene` draws synchronously into a ``meshcat.Visualizer`` that the
-caller passes in (no global state). The skin comes from the URDF visuals
-through Pinocchio's ``MeshcatVisualizer``; on top of it:
-
-* each measured marker (a target of the IK, model frame) is a sphere in its
-  marker colour (DESIGN.md: wrist white, thumb blue, index red, middle green,
-  ring cyan, little yellow);
-* the model's ``<name>_marker`` frames are small RGB triads;
-* a thin cylinder in the marker colour joins each model marker to its target,
-  so the IK residual is visible; a missing marker (NaN row) hides both;
-* optionally, camera frustums (:meth:`HandScene.show_camera`).
-
-Every :meth:`HandScene.draw` ends by setting a "stamp" node to the draw's
-number, so a browser (or a test) can tell which draw it has received
-(:func:`ready_js`).
-
-Coordinates: meshcat's orbit camera always looks at the scene origin, so the
-scene is placed under a root node translated by ``-camera.target`` (model
-frame) and :class:`handpin.viz.camera.ViewCamera` puts the eye relative to
-that point. Per draw, the nodes that moved get their new transform through
-:class:`handpin.viz.wire.TransformWire` (~40 commands, ~3.5 ms of CPU).
+caller passes in (no global state): the URDF skin, a sphere per measured
+marker in its colour, a line from each model marker to its measurement, and
+camera frustums. Each draw ends by publishing its number on a "stamp" node
+(:func:`ready_js`). See docs/viewer.md, "The scene".
 """
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING, Iterable
 
 import numpy as np
 import pinocchio as pin
 
 from handpin.exceptions import InputError
-from handpin.model import MARKER_NAMES, HandModel
+from handpin.model import MARKER_NAMES
 from handpin.viz.camera import ViewCamera
 from handpin.viz.server import REPLY_TIMEOUT_S, import_meshcat
 from handpin.viz.wire import TransformWire
+
+if TYPE_CHECKING:
+    from types import ModuleType
+
+    import meshcat
+    import meshcat.geometry
+
+    from handpin.model import HandModel
+    from handpin.types import ArrayLike, FloatArray
 
 # Display colours, RGB in 0..1, in MARKER_NAMES order.
 MARKER_RGB = {
@@ -54,7 +49,7 @@ CAMERA_OBJECT = "/Cameras/default/rotated/<object>"
 _HIDDEN = np.diag([1e-9, 1e-9, 1e-9, 1.0])  # a transform that shrinks a node to nothing
 
 
-def rgb_int(rgb) -> int:
+def rgb_int(rgb: Iterable[float]) -> int:
     """0..1 RGB -> the 0xRRGGBB integer that three.js materials take."""
     r, g, b = (int(round(255 * min(max(float(c), 0.0), 1.0))) for c in rgb)
     return (r << 16) | (g << 8) | b
@@ -74,8 +69,8 @@ HIDE_PANEL_JS = "document.querySelectorAll('.dg.main').forEach(e => e.style.disp
 """JavaScript that hides meshcat's "Open Controls" panel (for clean screenshots)."""
 
 
-def _segment_matrix(start: np.ndarray, end: np.ndarray) -> np.ndarray:
-    """4x4 transform taking a unit cylinder along y, centred at 0, onto the segment start -> end."""
+def segment_matrix(start: FloatArray, end: FloatArray) -> FloatArray:
+    """4x4 transform taking a unit cylinder along y, centred at 0, onto the segment start -> end (hidden if empty)."""
     d = end - start
     length = float(np.linalg.norm(d))
     if not length > 1e-9:
@@ -91,13 +86,14 @@ def _segment_matrix(start: np.ndarray, end: np.ndarray) -> np.ndarray:
     return T
 
 
-def _translation(p) -> np.ndarray:
+def _translation(p: ArrayLike) -> FloatArray:
+    """4x4 transform: a pure translation by ``p`` (3,)."""
     T = np.eye(4)
     T[:3, 3] = p
     return T
 
 
-def frustum_segments(K, image_size: tuple[int, int], depth: float) -> np.ndarray:
+def frustum_segments(K: ArrayLike, image_size: tuple[int, int], depth: float) -> FloatArray:
     """(16, 3) endpoints of the 8 edges of a camera's viewing pyramid [m, camera frame, OpenCV axes].
 
     ``K`` is the 3x3 intrinsic matrix [px], ``image_size`` (width, height) [px],
@@ -109,23 +105,24 @@ def frustum_segments(K, image_size: tuple[int, int], depth: float) -> np.ndarray
     width, height = image_size
     if not (width > 0 and height > 0 and depth > 0):
         raise InputError(f"image_size must be positive pixels and depth positive metres, got {image_size!r}, {depth!r}")
-    corners = []
-    for u, v in ((0, 0), (width, 0), (width, height), (0, height)):
-        corners.append([(u - K[0, 2]) / K[0, 0] * depth, (v - K[1, 2]) / K[1, 1] * depth, depth])
-    corners = np.array(corners)
+    corners = np.array([[(u - K[0, 2]) / K[0, 0] * depth, (v - K[1, 2]) / K[1, 1] * depth, depth]
+                        for u, v in ((0, 0), (width, 0), (width, height), (0, height))])
     apex = np.zeros(3)
     segments = [p for c in corners for p in (apex, c)]
     segments += [p for i in range(4) for p in (corners[i], corners[(i + 1) % 4])]
     return np.array(segments)
 
 
-def check_camera(name: str, mMc, K, image_size: tuple[int, int], depth: float) -> tuple[np.ndarray, np.ndarray]:
+def check_camera(name: str, mMc: ArrayLike, K: ArrayLike, image_size: tuple[int, int],
+                 depth: float) -> tuple[FloatArray, FloatArray]:
     """Check a camera to draw; returns (mMc as 4x4, the frustum's (16, 3) segment ends in the camera frame).
 
     Args:
         name: a label for its node (e.g. ``"left"``), no ``/``.
         mMc: 4x4 placement of the camera in the model frame (OpenCV camera axes: z forward, y down).
-        K: 3x3 intrinsics [px]; image_size: (width, height) [px]; depth: pyramid length [m].
+        K: 3x3 intrinsics [px].
+        image_size: (width, height) [px].
+        depth: length of the viewing pyramid [m].
     """
     if not isinstance(name, str) or not name or "/" in name:
         raise InputError(f"camera name must be a non-empty string without '/', got {name!r}")
@@ -143,14 +140,15 @@ class _SkinVisualizer:
     joint, a draw only moves the joint nodes (27 here).
     """
 
-    def __init__(self, hand: HandModel, root):
+    def __init__(self, hand: HandModel, root: meshcat.Visualizer):
         from pinocchio.visualize import MeshcatVisualizer
         from pinocchio.visualize.meshcat_visualizer import applyScalingOnHomegeneousTransform
 
         model = hand.model
 
         class PerJoint(MeshcatVisualizer):
-            def getViewerNodeName(self, geometry_object, geometry_type):  # noqa: N802 - Pinocchio's API
+            def getViewerNodeName(self, geometry_object: pin.GeometryObject, geometry_type: object) -> str:
+                """The node of a geometry: below its parent joint's node (Pinocchio's API, overridden)."""
                 return f"{self.viewerVisualGroupName}/{model.names[geometry_object.parentJoint]}/{geometry_object.name}"
 
         self.pin = PerJoint(model, None, hand.visual_model)
@@ -184,9 +182,9 @@ class HandScene:
             :meth:`draw` raises ViewerError (the server is taken for dead).
     """
 
-    def __init__(self, hand: HandModel, vis, camera: ViewCamera | None = None, marker_radius: float = 0.0065,
-                 residual_radius: float = 0.0012, frame_axis_length: float = 0.02, resend_tolerance: float = 2e-5,
-                 reply_timeout: float = REPLY_TIMEOUT_S):
+    def __init__(self, hand: HandModel, vis: meshcat.Visualizer, camera: ViewCamera | None = None,
+                 marker_radius: float = 0.0065, residual_radius: float = 0.0012, frame_axis_length: float = 0.02,
+                 resend_tolerance: float = 2e-5, reply_timeout: float = REPLY_TIMEOUT_S):
         import_meshcat()
         import meshcat.geometry as mg
 
@@ -199,7 +197,7 @@ class HandScene:
         self._wire = TransformWire(vis.window.zmq_url, reply_timeout)
         self._data = hand.model.createData()
         self._skin = _SkinVisualizer(hand, self._root)
-        self._sent: dict[str, np.ndarray] = {}  # path -> the last matrix sent there
+        self._sent: dict[str, FloatArray] = {}  # path -> the last matrix sent there
         self._joint_paths = [(j, self._root[self._skin.joint_node(j)].path.lower()) for j in self._skin.joint_ids]
         # The model's marker frames: triads fixed to their joint's node, so they cost nothing per draw.
         self._marker_fids = [int(i) for i in hand.marker_frame_ids]
@@ -208,7 +206,8 @@ class HandScene:
             node = self._root[f"{self._skin.joint_node(int(frame.parentJoint))}/{frame.name}"]
             node.set_object(_triad(mg, frame_axis_length))
             node.set_transform(frame.placement.homogeneous)
-        self._target_paths, self._residual_paths = [], []
+        self._target_paths: list[str] = []
+        self._residual_paths: list[str] = []
         for name in MARKER_NAMES:
             color = rgb_int(MARKER_RGB[name])
             emissive = rgb_int(0.35 * np.asarray(MARKER_RGB[name]))
@@ -226,7 +225,7 @@ class HandScene:
         vis["/Axes"].set_property("visible", False)  # the world origin is the camera target, not the model's
         self.set_camera(self.camera)
 
-    def _send(self, path: str, matrix: np.ndarray, force: bool = False) -> None:
+    def _send(self, path: str, matrix: FloatArray, force: bool = False) -> None:
         """Queue a transform unless the node is already there (within ``resend_tolerance``)."""
         last = self._sent.get(path)
         if force or last is None or np.max(np.abs(matrix - last)) > self.resend_tolerance:
@@ -250,7 +249,8 @@ class HandScene:
         camera_object.set_property("fov", float(camera.fov_deg))
         self.vis[CAMERA_PATH].set_transform(np.eye(4))
 
-    def show_camera(self, name: str, mMc, K, image_size: tuple[int, int], depth: float = 0.12) -> None:
+    def show_camera(self, name: str, mMc: ArrayLike, K: ArrayLike, image_size: tuple[int, int],
+                    depth: float = 0.12) -> None:
         """Draw a camera's viewing pyramid (arguments as in :func:`check_camera`)."""
         import meshcat.geometry as mg
 
@@ -260,7 +260,7 @@ class HandScene:
                                         mg.LineBasicMaterial(color=rgb_int(FRUSTUM_RGB))))
         node.set_transform(mMc)
 
-    def check_targets(self, targets) -> np.ndarray:
+    def check_targets(self, targets: ArrayLike) -> FloatArray:
         """``targets`` as a (6, 3) float array in MARKER_NAMES order [m, model frame]; NaN rows = not seen."""
         arr = np.asarray(targets, dtype=float)
         if arr.shape != (len(MARKER_NAMES), 3):
@@ -268,7 +268,7 @@ class HandScene:
                              f"(NaN rows for unseen markers), got shape {arr.shape}")
         return arr
 
-    def draw(self, q, targets=None, stamp: int | None = None) -> int:
+    def draw(self, q: ArrayLike, targets: ArrayLike | None = None, stamp: int | None = None) -> int:
         """Show the model at ``q`` (27,) [rad] and the measured markers ``targets`` (6, 3) [m] or None.
 
         ``stamp`` is the number to publish for this draw (default: the last one + 1);
@@ -277,27 +277,27 @@ class HandScene:
         skipping nodes that did not move.
         """
         q = self.hand.check_q(q)
-        targets = None if targets is None else self.check_targets(targets)
+        measured = None if targets is None else self.check_targets(targets)
         data = self._data
         pin.forwardKinematics(self.hand.model, data, q)
         for joint_id, path in self._joint_paths:
             self._send(path, data.oMi[joint_id].homogeneous)
         pin.updateFramePlacements(self.hand.model, data)
         for i, fid in enumerate(self._marker_fids):
-            if targets is None or not np.all(np.isfinite(targets[i])):
+            if measured is None or not np.all(np.isfinite(measured[i])):
                 self._send(self._target_paths[i], _HIDDEN)
                 self._send(self._residual_paths[i], _HIDDEN)
                 continue
             model_marker = np.array(data.oMf[fid].translation)
-            self._send(self._target_paths[i], _translation(targets[i]))
-            self._send(self._residual_paths[i], _segment_matrix(model_marker, targets[i]))
+            self._send(self._target_paths[i], _translation(measured[i]))
+            self._send(self._residual_paths[i], segment_matrix(model_marker, measured[i]))
         self.stamp = self.stamp + 1 if stamp is None else int(stamp)
         self._send(STAMP_PATH, _translation([self.stamp, 0.0, 0.0]), force=True)
         self._wire.flush()
         return self.stamp
 
 
-def _triad(mg, length: float):
+def _triad(mg: ModuleType, length: float) -> meshcat.geometry.LineSegments:
     """x, y, z axes in red, green, blue, ``length`` [m] long, as meshcat line segments."""
     points = np.array([[0, 0, 0], [length, 0, 0], [0, 0, 0], [0, length, 0], [0, 0, 0], [0, 0, length]],
                       dtype=np.float32).T

@@ -1,24 +1,15 @@
 """The meshcat server process and client connections, with a lifecycle that leaves nothing running.
 
-meshcat 0.3.2 starts its server with pipes it never reads, no start-up timeout
-and only an ``atexit`` kill, and ``Visualizer.close()`` is broken. Here:
-
-* :class:`MeshcatServer` starts ``python -m handpin.viz.server``, which runs
-  meshcat's own server (``meshcat.servers.zmqserver.main``) but also exits as
-  soon as its stdin reaches end-of-file, i.e. when the process that started it
-  is gone -- even after a SIGKILL of that process. Its output goes to a log
-  file, so a full pipe can never block it. :meth:`MeshcatServer.stop` ends it.
-* :func:`connect` makes a ``meshcat.Visualizer`` for a server's ZMQ URL after
-  checking that a server answers there, so a wrong ``--viz-url`` is a one-line
-  error rather than a hang.
-
-meshcat is imported lazily (:func:`import_meshcat`): ``import handpin`` and
-the tracker without a viewer do not need it.
+:class:`MeshcatServer` runs ``python -m handpin.viz.server`` (meshcat's own
+server, which also exits when the process that started it is gone);
+:func:`connect` checks that a server answers before making a client. meshcat
+is imported lazily (:func:`import_meshcat`). See docs/viewer.md, "Processes".
 """
 
 from __future__ import annotations
 
 import contextlib
+import importlib
 import io
 import os
 import re
@@ -28,8 +19,13 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING
 
-from handpin.exceptions import HandpinError
+from handpin.exceptions import InputError, ViewerError  # ViewerError: also importable from here, as before
+
+if TYPE_CHECKING:
+    import meshcat
 
 START_TIMEOUT_S = 20.0  # [s] for the server to report its URLs (it imports tornado and zmq)
 PROBE_TIMEOUT_S = 3.0  # [s] for an existing server to answer on its ZMQ URL
@@ -39,11 +35,7 @@ _ZMQ_URL = re.compile(r"^zmq_url=(\S+)$", re.M)
 _WEB_URL = re.compile(r"^web_url=(\S+)$", re.M)
 
 
-class ViewerError(HandpinError):
-    """meshcat is missing, its server did not start, or no server answers at the given URL."""
-
-
-def import_meshcat():
+def import_meshcat() -> ModuleType:
     """The ``meshcat`` module, or a ViewerError that says how to install it."""
     try:
         import meshcat
@@ -118,24 +110,28 @@ class MeshcatServer:
             self._log.close()
             self.log_path.unlink(missing_ok=True)
 
-    def __enter__(self):
+    def __enter__(self) -> MeshcatServer:
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.stop()
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"MeshcatServer(pid={self.pid}, web_url={self.web_url!r}, running={self.running})"
 
 
 def probe(zmq_url: str, timeout: float = PROBE_TIMEOUT_S) -> str:
-    """The web URL that the meshcat server at ``zmq_url`` reports, or a ViewerError if none answers."""
+    """The web URL that the meshcat server at ``zmq_url`` reports.
+
+    Raises:
+        InputError: ``zmq_url`` is not a ZMQ URL.
+        ViewerError: no server answers there within ``timeout`` [s].
+    """
     import zmq
 
     if not isinstance(zmq_url, str) or not re.match(r"^(tcp|ipc)://\S+$", zmq_url):
-        raise ViewerError(f"a meshcat server URL looks like tcp://127.0.0.1:6000, got {zmq_url!r}")
-    context = zmq.Context.instance()
-    socket = context.socket(zmq.REQ)
+        raise InputError(f"a meshcat server URL looks like tcp://127.0.0.1:6000, got {zmq_url!r}")
+    socket: zmq.Socket[bytes] = zmq.Context.instance().socket(zmq.REQ)
     socket.setsockopt(zmq.LINGER, 0)
     try:
         socket.connect(zmq_url)
@@ -148,7 +144,7 @@ def probe(zmq_url: str, timeout: float = PROBE_TIMEOUT_S) -> str:
         socket.close()
 
 
-def connect(zmq_url: str, timeout: float = REPLY_TIMEOUT_S):
+def connect(zmq_url: str, timeout: float = REPLY_TIMEOUT_S) -> meshcat.Visualizer:
     """A ``meshcat.Visualizer`` talking to the server at ``zmq_url`` (checked with :func:`probe` first).
 
     Replies slower than ``timeout`` s raise ``zmq.Again`` instead of blocking
@@ -174,7 +170,7 @@ def server_pids(parent: int | None = None) -> list[int]:
     ``parent``: only the servers that this process id started. Reads ``/proc``
     (Linux), else uses psutil if it is installed.
     """
-    found = []
+    found: list[int] = []
     if os.path.isdir("/proc"):
         for entry in os.scandir("/proc"):
             if not entry.name.isdigit():
@@ -190,7 +186,7 @@ def server_pids(parent: int | None = None) -> list[int]:
                 found.append(int(entry.name))
         return sorted(found)
     try:
-        import psutil
+        psutil = importlib.import_module("psutil")  # optional, and without type stubs
     except ImportError:
         raise ViewerError("listing meshcat servers needs /proc (Linux) or the psutil package") from None
     for proc in psutil.process_iter(["pid", "ppid", "cmdline"]):

@@ -4,17 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from handpin.viz.server import REPLY_TIMEOUT_S, ViewerError
+from handpin.exceptions import ViewerError
+from handpin.types import FloatArray
+from handpin.viz.server import REPLY_TIMEOUT_S
 
 
 class TransformWire:
     """Batches of meshcat ``set_transform`` commands, pipelined on a ZMQ DEALER socket.
 
-    meshcat's client sends one command per REQ/REP round trip (~230 us of CPU
-    here, client and server together) and packs it in pure Python. This sends
-    the same bytes (checked in the tests) for a whole draw before reading the
-    server's replies, and encodes the per-path part of each message once:
-    ~90 us per command all told, so a draw of 40 commands costs ~3.5 ms of CPU.
+    meshcat's client sends one command per REQ/REP round trip and packs it in
+    pure Python. This sends the same bytes (checked in the tests) for a whole
+    draw before reading the server's replies, and encodes the per-path part of
+    each message once (docs/viewer.md, "The wire").
     """
 
     def __init__(self, zmq_url: str, timeout: float = REPLY_TIMEOUT_S):
@@ -23,7 +24,7 @@ class TransformWire:
 
         self._umsgpack, self._zmq = umsgpack, zmq
         self._timeout_ms = int(1000 * timeout)
-        self._socket = zmq.Context.instance().socket(zmq.DEALER)
+        self._socket: zmq.Socket[bytes] = zmq.Context.instance().socket(zmq.DEALER)
         self._socket.setsockopt(zmq.LINGER, 0)
         self._socket.connect(zmq_url)
         self._url = zmq_url
@@ -32,7 +33,7 @@ class TransformWire:
         self._floats["tag"] = 0xCB
         self._pending = 0
 
-    def encode(self, path: str, matrix: np.ndarray) -> bytes:
+    def encode(self, path: str, matrix: FloatArray) -> bytes:
         """The msgpack body of a set_transform of ``matrix`` (4x4) at the absolute ``path``."""
         if path not in self._prefix:
             pack = self._umsgpack.packb
@@ -41,7 +42,7 @@ class TransformWire:
         self._floats["value"] = np.asarray(matrix, dtype=float).T.ravel()  # column-major, as meshcat sends it
         return self._prefix[path][1] + self._floats.tobytes()
 
-    def send(self, path: str, matrix: np.ndarray) -> None:
+    def send(self, path: str, matrix: FloatArray) -> None:
         """Queue one set_transform; :meth:`flush` waits for the server to acknowledge all of them."""
         body = self.encode(path, matrix)
         self._socket.send_multipart([b"", b"set_transform", self._prefix[path][0], body])
