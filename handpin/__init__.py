@@ -17,6 +17,9 @@ if TYPE_CHECKING:
     from handpin.ik.problem import IKResult
     from handpin.model import JOINT_LIMITS_DEG, MARKER_NAMES, HandModel, load_hand
     from handpin.registration import Registration
+    from handpin.shape.calibrate import ShapeFit, calibrate_shape
+    from handpin.shape.fit import fit_shape
+    from handpin.shape.hand import HandShape
     from handpin.tracker import Tracker
     from handpin.vision.lut import ColorLUT
     from handpin.vision.stereo import StereoRig
@@ -37,14 +40,19 @@ _EXPORTS = {
     "StereoRig": "handpin.vision.stereo",
     "ColorLUT": "handpin.vision.lut",
     "Registration": "handpin.registration",
+    "HandShape": "handpin.shape.hand",
+    "fit_shape": "handpin.shape.fit",
+    "calibrate_shape": "handpin.shape.calibrate",
+    "ShapeFit": "handpin.shape.calibrate",
     "Tracker": "handpin.tracker",
     "HandpinError": "handpin.exceptions",
     "InputError": "handpin.exceptions",
 }
 
 __all__ = [  # the keys of _EXPORTS
-    "CCDConfig", "ColorLUT", "DLSConfig", "HandModel", "HandpinError", "IKResult", "InputError", "JOINT_LIMITS_DEG",
-    "MARKER_NAMES", "Registration", "StereoRig", "Tracker", "load_hand", "solve_ccd", "solve_dls",
+    "CCDConfig", "ColorLUT", "DLSConfig", "HandModel", "HandShape", "HandpinError", "IKResult", "InputError",
+    "JOINT_LIMITS_DEG", "MARKER_NAMES", "Registration", "ShapeFit", "StereoRig", "Tracker", "calibrate_shape",
+    "fit_shape", "load_hand", "solve_ccd", "solve_dls",
 ]
 
 

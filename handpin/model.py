@@ -1,15 +1,19 @@
 """The hand model: ``models/hand.urdf.xacro`` rendered to URDF and loaded into Pinocchio.
 
-:func:`load_hand` is the entry point. The resulting :class:`HandModel` owns the
-Pinocchio ``Model``/``Data`` pair, the joint and marker names and the frame ids
-that later stages (IK, viewer, registration) use, so nothing downstream parses
-the URDF again. All positions are metres in the model frame (``base``: origin at
-the elbow, see the xacro's header).
+:func:`load_hand` is the entry point. The hand's geometry is a
+:class:`~handpin.shape.hand.HandShape` (the default proportions scaled to a hand length,
+or a person's own); the xacro reads it as a YAML file. The resulting
+:class:`HandModel` owns the Pinocchio ``Model``/``Data`` pair, the shape, the joint
+and marker names and the frame ids that later stages (IK, viewer, registration)
+use, so nothing downstream parses the URDF again. All positions are metres in the
+model frame (``base``: origin at the elbow, see the xacro's header).
 """
 
 from __future__ import annotations
 
 import functools
+import numbers
+import tempfile
 from collections.abc import Callable, Hashable, Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
@@ -18,17 +22,20 @@ import numpy as np
 import pinocchio as pin
 
 from handpin.exceptions import ModelError
+from handpin.shape.hand import DIGITS as DIGITS  # the digit names live with the shape; re-exported here
+from handpin.shape.hand import FINGERS as FINGERS
+from handpin.shape.hand import HAND_LENGTH_RANGE as HAND_LENGTH_RANGE
+from handpin.shape.hand import SIDES as SIDES
+from handpin.shape.hand import HandShape, as_shape
 
 if TYPE_CHECKING:
-    from handpin.types import ArrayLike, FloatArray, IntArray
+    from handpin.types import ArrayLike, FloatArray, IntArray, PathLike
 
 T = TypeVar("T")
 
 XACRO_PATH = Path(__file__).resolve().parent / "models" / "hand.urdf.xacro"
 
 MARKER_NAMES = ("wrist", "thumb", "index", "middle", "ring", "little")
-FINGERS = ("index", "middle", "ring", "little")
-DIGITS = ("thumb",) + FINGERS
 
 # Fujiki et al. 2004, Table 1 [deg]: joint -> (lower, upper).
 JOINT_LIMITS_DEG = {
@@ -72,49 +79,18 @@ KEYPOINT_FRAMES = {
 KEYPOINT_NAMES = tuple(KEYPOINT_FRAMES)
 TIP_KEYPOINTS = tuple(f"{d}_tip" for d in DIGITS)
 
-SIDES = ("right", "left")
-HAND_LENGTH_RANGE = (0.05, 0.40)  # [m] plausible adult and child hands, with margin
-
-
-def _as_float(value: Any) -> Any:
-    """Numbers (Python or numpy, not bool) as float, so they hash alike in the cache; others as given."""
-    if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
-        return float(value)
-    return value
-
-
-def _check_args(hand_length: object, side: object, forearm_length: object, marker_offset: object) -> None:
-    """Raise a :class:`ModelError` naming the first argument of :func:`load_hand` that is out of range."""
-    lo, hi = HAND_LENGTH_RANGE
-    if not isinstance(hand_length, (int, float)) or not lo <= hand_length <= hi:
-        hint = " (did you give millimetres?)" if isinstance(hand_length, (int, float)) and hand_length > hi else ""
-        raise ModelError(f"hand_length must be in metres between {lo} and {hi}, got {hand_length!r}{hint}")
-    if side not in SIDES:
-        raise ModelError(f"side must be one of {SIDES}, got {side!r}")
-    if forearm_length is not None and (not isinstance(forearm_length, (int, float)) or not 0 < forearm_length <= 1.0):
-        raise ModelError(f"forearm_length must be None (1.3 x hand_length) or in metres in (0, 1], "
-                         f"got {forearm_length!r}")
-    if not isinstance(marker_offset, (int, float)) or not 0 <= marker_offset <= 0.05:
-        raise ModelError(f"marker_offset must be in metres in [0, 0.05], got {marker_offset!r}")
-
-
 @functools.lru_cache(maxsize=32)
-def render_urdf(hand_length: float = 0.20, side: str = "right", forearm_length: float | None = None,
-                marker_offset: float = 0.005) -> str:
-    """The URDF text of the hand for these arguments (cached per argument set)."""
-    _check_args(hand_length, side, forearm_length, marker_offset)
+def render_urdf(shape: HandShape) -> str:
+    """The URDF text of the hand of this shape (cached per shape: a HandShape hashes by its values)."""
     import xacro  # the one place that needs it, and slow to import
 
-    mappings = {
-        "hand_length": repr(float(hand_length)),
-        "side": side,
-        "forearm_length": "auto" if forearm_length is None else repr(float(forearm_length)),
-        "marker_offset": repr(float(marker_offset)),
-    }
-    try:
-        doc = xacro.process_file(str(XACRO_PATH), mappings=mappings)
-    except xacro.XacroException as exc:  # the xacro's own argument checks
-        raise ModelError(f"{XACRO_PATH.name}: {str(exc).splitlines()[0].strip()}") from None
+    with tempfile.TemporaryDirectory(prefix="handpin-shape-") as folder:
+        path = Path(folder) / "shape.yaml"
+        shape.save(path)
+        try:
+            doc = xacro.process_file(str(XACRO_PATH), mappings={"shape": str(path)})
+        except xacro.XacroException as exc:  # the xacro's own argument checks
+            raise ModelError(f"{XACRO_PATH.name}: {str(exc).splitlines()[0].strip()}") from None
     return doc.toprettyxml(indent="  ")
 
 
@@ -128,17 +104,18 @@ class HandModel:
         keypoint_names, keypoint_frame_ids: the 21 keypoints of :data:`KEYPOINT_FRAMES`.
         lower, upper: (27,) joint limits [rad]; q_index: joint name -> index in q.
         urdf_xml: the URDF text the model was built from.
+        shape: the :class:`~handpin.shape.hand.HandShape` it was built from; hand_length, side,
+            forearm_length and marker_offset are the shape's.
 
     Objects derived from the model (IK schedules, prior terms, a renderer) are kept by
     :meth:`memo`, so they live exactly as long as the hand.
     """
 
     def __init__(self, urdf_xml: str, hand_length: float, side: str,
-                 forearm_length: float | None = None, marker_offset: float = 0.005) -> None:
+                 forearm_length: float | None = None, marker_offset: float = 0.005, *,
+                 shape: HandShape | None = None) -> None:
+        """``shape``: the shape ``urdf_xml`` was rendered from (None: the default proportions of the arguments)."""
         self.urdf_xml = urdf_xml
-        self.hand_length = float(hand_length)
-        self.side = side
-        self.marker_offset = float(marker_offset)
         self.model = pin.buildModelFromXML(urdf_xml)
         self.data = self.model.createData()
         names = tuple(self.model.names)[1:]
@@ -150,6 +127,13 @@ class HandModel:
         self.lower = np.array(self.model.lowerPositionLimit, dtype=float)
         self.upper = np.array(self.model.upperPositionLimit, dtype=float)
         self.forearm_length = float(self.model.jointPlacements[self.model.getJointId("wrist_pitch")].translation[0])
+        if shape is None:
+            shape = HandShape.default(hand_length, side, forearm_length=self.forearm_length,
+                                      marker_offset=marker_offset)
+        self.shape = shape
+        self.hand_length = shape.hand_length
+        self.side = shape.side
+        self.marker_offset = shape.marker_offset
         self.marker_names = MARKER_NAMES
         self.marker_frame_ids = np.array([self.frame_id(f"{m}_marker") for m in MARKER_NAMES])
         self.keypoint_names = KEYPOINT_NAMES
@@ -157,8 +141,9 @@ class HandModel:
         self._memo: dict[Hashable, Any] = {}
 
     def __repr__(self) -> str:
+        own = "" if self.shape.is_default() else ", own shape"
         return (f"HandModel(hand_length={self.hand_length}, side={self.side!r}, "
-                f"forearm_length={self.forearm_length:.3f}, nq={self.nq})")
+                f"forearm_length={self.forearm_length:.3f}, nq={self.nq}{own})")
 
     def memo(self, key: Hashable, build: Callable[[], T]) -> T:
         """The object stored under ``key``, made by ``build()`` on the first call and kept with this hand.
@@ -268,19 +253,41 @@ class HandModel:
         return pin.buildGeomFromUrdfString(self.model, self.urdf_xml, pin.GeometryType.COLLISION)
 
 
-def load_hand(hand_length: float = 0.20, side: str = "right", forearm_length: float | None = None,
-              marker_offset: float = 0.005) -> HandModel:
+def load_hand(hand_length: float | None = None, side: str | None = None, shape: HandShape | PathLike | None = None,
+              *, forearm_length: float | None = None, marker_offset: float | None = None) -> HandModel:
     """Build the hand model.
 
     Args:
-        hand_length: wrist crease to middle fingertip [m] (default 0.20).
-        side: ``"right"`` or ``"left"`` (the mirror image).
-        forearm_length: elbow to wrist centre [m]; None = 1.3 x hand_length.
-        marker_offset: skin surface to marker centre [m].
+        hand_length: wrist crease to middle fingertip [m]; None = 0.20 m, or the shape's.
+        side: ``"right"`` or ``"left"`` (the mirror image); None = right, or the shape's.
+        shape: a :class:`~handpin.shape.hand.HandShape` or the path of its YAML file: the
+            person's own geometry. None = the default proportions scaled to ``hand_length``.
+            With a shape, ``hand_length`` and ``side`` if given must agree with it.
+        forearm_length: elbow to wrist centre [m]; None = 1.3 x hand_length, or the shape's.
+        marker_offset: skin surface to marker centre [m]; None = 0.005, or the shape's.
 
-    The URDF text is cached per argument set (:func:`render_urdf`, at most 32 sets), so
-    loading again is fast; the :class:`HandModel` itself is new each call and not kept.
+    The URDF text is cached per shape (:func:`render_urdf`, at most 32 shapes), so loading
+    again is fast; the :class:`HandModel` itself is new each call and not kept.
     """
-    hand_length, forearm_length, marker_offset = map(_as_float, (hand_length, forearm_length, marker_offset))
-    urdf = render_urdf(hand_length, side, forearm_length, marker_offset)
-    return HandModel(urdf, hand_length, side, forearm_length, marker_offset)
+    if shape is None:
+        resolved = HandShape.default(0.20 if hand_length is None else hand_length, "right" if side is None else side,
+                                     forearm_length=forearm_length,
+                                     marker_offset=0.005 if marker_offset is None else marker_offset)
+    else:
+        resolved = as_shape(shape)
+        where = f" of {shape}" if not isinstance(shape, HandShape) else ""
+        if side is not None and side not in SIDES:
+            raise ModelError(f"side must be one of {SIDES}, got {side!r}")
+        if side is not None and side != resolved.side:
+            raise ModelError(f"side {side!r} disagrees with the {resolved.side} hand's shape{where} "
+                             f"(leave side out, or use the shape's mirrored())")
+        if hand_length is not None and not (isinstance(hand_length, numbers.Real)
+                                            and abs(float(hand_length) - resolved.hand_length) <= 1e-9):
+            raise ModelError(f"hand_length {hand_length!r} disagrees with the shape{where}, "
+                             f"whose hand_length is {resolved.hand_length:g} m (leave hand_length out)")
+        changes = {k: v for k, v in (("forearm_length", forearm_length), ("marker_offset", marker_offset))
+                   if v is not None}
+        if changes:
+            resolved = resolved.replace(**changes)
+    return HandModel(render_urdf(resolved), resolved.hand_length, resolved.side, resolved.forearm_length,
+                     resolved.marker_offset, shape=resolved)

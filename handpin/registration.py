@@ -4,7 +4,10 @@
 six markers of a neutral-pose hold against the model's markers at q = 0.
 :func:`estimate_registration` fits the scale too (the paper);
 :func:`fit_hand_length` keeps ``s = 1`` and fits the model's size instead
-(recommended: residuals stay in true millimetres). See ``docs/tracking.md``.
+(recommended: residuals stay in true millimetres). :func:`check_neutral_fit`
+decides whether a neutral-pose fit may be used: it refuses a large residual
+(naming the marker that is off) and a mirrored hand (the markers of a left
+hand against a right-hand model, or the reverse). See ``docs/tracking.md``.
 """
 
 from __future__ import annotations
@@ -25,6 +28,17 @@ if TYPE_CHECKING:
 
 HAND_LENGTH_BOUNDS = (0.14, 0.26)  # [m] search range of fit_hand_length, adult hands with margin
 _MIN_SPREAD = 1e-4  # second / first singular value of centred points below this = collinear
+
+MAX_NEUTRAL_RMS_MM = 3.0  # [mm] default limit of check_neutral_fit's RMS residual
+REFUSED = "neutral pose not accepted"  # how every refusal of check_neutral_fit begins
+# The other side's model "fits much better" when its RMS residual is below this fraction of
+# ours and at least _MIRROR_MARGIN_MM smaller (so sub-millimetre noise never decides).
+_MIRROR_RATIO = 0.5
+_MIRROR_MARGIN_MM = 1.0
+# The back of the hand faces the cameras when the cosine between the back's normal and the
+# direction to a camera exceeds this for at least one camera, and faces away when it is below
+# minus this for both; in between (a hand seen edge-on) the test does not decide.
+_FACING_COS = 0.25
 
 
 # ---------------------------------------------------------------- Umeyama
@@ -222,6 +236,186 @@ def estimate_registration(hand: HandModel, samples_cam: ArrayLike, with_scale: b
     residual_mm = np.linalg.norm(registration.apply(measured) - targets, axis=1) * 1000.0
     rms_mm = float(np.sqrt(np.nanmean(residual_mm ** 2)))
     return RegistrationFit(registration, residual_mm, rms_mm, hand.hand_length)
+
+
+# ---------------------------------------------------------------- checking a neutral-pose fit
+@dataclass(frozen=True, eq=False)
+class NeutralCheck:
+    """Whether a neutral-pose registration may be used, and why not.
+
+    Attributes:
+        fit: the fit against the requested side's model.
+        ok: accept this registration.
+        message: one line; when not ``ok`` it says what happened and ends with
+            the fix (e.g. ``... the markers look like a left hand: use --side left``).
+        per_marker_mm: (6,) residual of each marker in ``fit`` (mm; NaN if never seen).
+        mirror_rms_mm: RMS residual of the same markers against the other side's model (mm).
+        faces_cameras: the fitted hand's back faces the cameras (True), away
+            from them (False), or undecided / no cameras given (None).
+    """
+
+    fit: RegistrationFit
+    ok: bool
+    message: str
+    per_marker_mm: FloatArray
+    mirror_rms_mm: float = math.nan
+    faces_cameras: bool | None = None
+
+
+def check_neutral_fit(hand: HandModel, samples_cam: ArrayLike, *, with_scale: bool = True,
+                      max_rms_mm: float = MAX_NEUTRAL_RMS_MM,
+                      camera_centers: ArrayLike | None = None) -> NeutralCheck:
+    """Fit the neutral pose as :func:`estimate_registration` does, and say whether to accept it.
+
+    Refused, in this order: a mirrored hand -- the other side's model (same
+    size) fits much better, or the fitted hand's back, where the markers sit,
+    faces away from both cameras while the other side's faces them (a flat
+    hand's mirror image is the hand turned over, so its residual alone can be
+    small); a back that faces away for either side (the geometry is wrong:
+    calibration or camera order); an RMS residual above ``max_rms_mm``, naming
+    the marker that is furthest from where the other markers place it.
+
+    Args:
+        hand: the model to register against (its ``side`` is the one requested).
+        samples_cam: (F, 6, 3) neutral-pose markers in the left-camera frame (m), NaN = unseen.
+        with_scale: fit the scale too (see :func:`estimate_registration`).
+        max_rms_mm: the largest RMS residual accepted (mm).
+        camera_centers: (2, 3) the two camera centres in the left-camera frame
+            (m): ``(0, 0, 0)`` and ``-R.T @ T`` of the rig; None skips the facing test.
+
+    Raises:
+        InputError: fewer than 3 markers seen, collinear markers, or bad arguments.
+    """
+    if not (isinstance(max_rms_mm, (int, float)) and math.isfinite(max_rms_mm) and max_rms_mm > 0):
+        raise InputError(f"max_rms_mm must be a positive number of millimetres, got {max_rms_mm!r}")
+    centers = None
+    if camera_centers is not None:
+        centers = np.asarray(camera_centers, dtype=np.float64)
+        if centers.shape != (2, 3) or not np.all(np.isfinite(centers)):
+            raise InputError(f"camera_centers must be (2, 3) finite metres (left, right camera centre), "
+                             f"got shape {centers.shape}")
+    measured = neutral_markers(samples_cam, len(hand.marker_names))
+    fit = estimate_registration(hand, measured, with_scale=with_scale)
+    other = _other_side(hand)
+    other_fit = estimate_registration(other, measured, with_scale=with_scale)
+    facing = _faces_cameras(hand, fit.registration, measured, centers)
+    other_facing = _faces_cameras(other, other_fit.registration, measured, centers)
+    rms, other_rms = fit.rms_mm, other_fit.rms_mm
+
+    def result(ok: bool, message: str) -> NeutralCheck:
+        return NeutralCheck(fit, ok, message, fit.marker_residual_mm, other_rms, facing)
+
+    refused = REFUSED
+    fix_side = f"the markers look like a {other.side} hand: use --side {other.side}"
+    if other_rms < _MIRROR_RATIO * rms and rms - other_rms > _MIRROR_MARGIN_MM:
+        return result(False, f"{refused} (residual {rms:.1f} mm RMS as a {hand.side} hand, "
+                             f"{other_rms:.1f} mm as a {other.side} hand); {fix_side}")
+    if facing is False and other_facing is True:
+        return result(False, f"{refused} (as a {hand.side} hand its back, where the markers sit, "
+                             f"would face away from the cameras); {fix_side}")
+    if rms > max_rms_mm:
+        residual = f"{refused} (residual {rms:.1f} mm RMS, limit {max_rms_mm:.1f} mm)"
+        if not with_scale:  # a rigid fit: the hand may just be another size than the model
+            scaled = estimate_registration(hand, measured, with_scale=True)
+            if scaled.rms_mm <= max_rms_mm and scaled.rms_mm < _MIRROR_RATIO * rms:
+                length = hand.hand_length / scaled.registration.scale
+                return result(False, f"{residual}; the hand looks {length:.3f} m long, the model is "
+                                     f"{hand.hand_length:.3f} m: use --hand-length {length:.3f}")
+        name, off_mm = _worst_marker(hand, measured, with_scale)
+        return result(False, f"{residual}; the {name} marker is {off_mm:.0f} mm off: hold the hand flat "
+                             "with the fingers straight, and check where that marker sits")
+    if facing is False:
+        return result(False, f"{refused} (the fitted hand's back, where the markers sit, faces away from "
+                             "both cameras); the geometry is inverted: check --calib, and that --cams names "
+                             "the left camera first")
+    worst = int(np.nanargmax(fit.marker_residual_mm))
+    return result(True, f"neutral pose accepted: residual {rms:.1f} mm RMS (limit {max_rms_mm:.1f} mm), "
+                        f"largest {hand.marker_names[worst]} {fit.marker_residual_mm[worst]:.1f} mm")
+
+
+def _other_side(hand: HandModel) -> HandModel:
+    """The mirror-image model of ``hand``: the other side, same size and options (kept with the hand)."""
+    def build() -> HandModel:
+        from handpin.model import load_hand
+
+        return load_hand(shape=hand.shape.mirrored())
+
+    return hand.memo(("registration.other_side",), build)
+
+
+def _dorsal_direction(hand: HandModel) -> FloatArray:
+    """(3,) unit normal of the back of the hand at q = 0 (model frame), from where the markers sit.
+
+    Each marker sits above the bone that carries it (the distal phalanx, or the
+    forearm for the wrist marker); the mean of the unit offsets perpendicular to
+    those bones is the dorsal direction, right for either side without knowing
+    how the model mirrors.
+    """
+    def build() -> FloatArray:
+        q0 = np.zeros(hand.model.nq)
+        keypoints = hand.keypoints(q0)
+        bones = {"wrist": (np.zeros(3), keypoints["wrist"]), "thumb": (keypoints["thumb_ip"], keypoints["thumb_tip"]),
+                 **{f: (keypoints[f"{f}_dip"], keypoints[f"{f}_tip"]) for f in hand.marker_names[2:]}}
+        total = np.zeros(3)
+        for name, marker in zip(hand.marker_names, hand.marker_positions(q0), strict=True):
+            start, end = bones[name]
+            axis = (end - start) / np.linalg.norm(end - start)
+            offset = marker - start
+            offset = offset - (offset @ axis) * axis
+            total += offset / np.linalg.norm(offset)
+        direction = total / np.linalg.norm(total)
+        direction.setflags(write=False)
+        return direction
+
+    return hand.memo(("registration.dorsal",), build)
+
+
+def _faces_cameras(hand: HandModel, registration: Registration, measured: FloatArray,
+                   centers: FloatArray | None) -> bool | None:
+    """Whether the registered hand's back faces the cameras (True), away (False), or None (undecided)."""
+    if centers is None:
+        return None
+    back_cam = registration.rotation.T @ _dorsal_direction(hand)  # a model direction in the camera frame
+    seen = np.all(np.isfinite(measured), axis=1)
+    to_cameras = centers - measured[seen].mean(axis=0)
+    cosines = to_cameras @ back_cam / np.linalg.norm(to_cameras, axis=1)
+    if cosines.max() > _FACING_COS:
+        return True
+    if cosines.max() < -_FACING_COS:
+        return False
+    return None
+
+
+def _worst_marker(hand: HandModel, measured: FloatArray, with_scale: bool) -> tuple[str, float]:
+    """The marker furthest from where the others place it: name and distance (mm, model frame).
+
+    Each seen marker is left out in turn; the one whose absence fits the rest
+    best is the odd one, and its distance from that fit says how far off it is
+    (a least-squares fit of all six spreads one bad marker's error over the others).
+    """
+    targets = hand.marker_positions(np.zeros(hand.model.nq))
+    seen = np.flatnonzero(np.all(np.isfinite(measured), axis=1))
+    best: tuple[float, int, float] | None = None  # (RMS of the rest, marker, its distance)
+    if len(seen) > 3:
+        for k in seen:
+            rest = measured.copy()
+            rest[k] = np.nan
+            try:
+                s, R, t = umeyama(rest, targets, with_scale=with_scale)
+            except InputError:
+                continue
+            placed = s * measured @ R.T + t
+            distance = np.linalg.norm(placed - targets, axis=1)
+            others = distance[seen[seen != k]]
+            rms = float(np.sqrt(np.mean(others ** 2)))
+            if best is None or rms < best[0]:
+                best = (rms, int(k), float(distance[k]))
+    if best is None:  # too few markers to leave one out: the largest residual of the full fit
+        s, R, t = umeyama(measured, targets, with_scale=with_scale)
+        distance = np.linalg.norm(s * measured @ R.T + t - targets, axis=1)
+        worst = int(seen[np.argmax(distance[seen])])
+        return hand.marker_names[worst], 1000.0 * float(distance[worst])
+    return hand.marker_names[best[1]], 1000.0 * best[2]
 
 
 def fit_hand_length(samples_cam: ArrayLike, side: str = "right", *,

@@ -10,6 +10,7 @@ steps are described in ``docs/tracking.md``.
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any, Callable
 
@@ -20,10 +21,13 @@ from handpin.filters import OneEuroFilter
 from handpin.hold import NeutralHold
 from handpin.ik.ccd import CCDConfig, solve_ccd
 from handpin.io.frame import FrameRecord
-from handpin.registration import Registration, RegistrationFit, estimate_registration
-from handpin.vision.blobs import find_markers
+from handpin.registration import Registration, RegistrationFit, check_neutral_fit
+from handpin.vision import assignment
+from handpin.vision.assignment import Assignment, assign, place_template
+from handpin.vision.blobs import Blob, Detection, find_markers
+from handpin.vision.candidates import CameraCandidates, CandidateDetector, MarkerGate
 from handpin.vision.lut import ColorLUT
-from handpin.vision.markers import REFRESH_EVERY, MarkerDetector
+from handpin.vision.markers import REFRESH_EVERY
 from handpin.vision.occlusion import OcclusionFilter, OcclusionPolicy
 from handpin.vision.partial import PartialMarkers
 
@@ -34,6 +38,28 @@ if TYPE_CHECKING:
     from handpin.vision.stereo import StereoRig
 
 STAGES = ("detect", "triangulate", "register", "ik", "filter", "total")
+
+# How far from its prediction a marker may be (docs/tracking.md): GATE_M when it was triangulated in the
+# previous frame, growing by GATE_GROWTH_M per frame it was not, up to GATE_MAX_M.
+GATE_M = 0.04
+GATE_GROWTH_M = 0.005
+GATE_MAX_M = 0.06
+# A marker lost for more than REACH_AFTER frames may also reappear anywhere within reach of its finger: within the
+# finger's straight length (base joint to marker) plus REACH_MARGIN_M of the finger's base on the model.
+REACH_AFTER = 3
+REACH_MARGIN_M = 0.015
+REACH_BASES = {"wrist": "wrist", "thumb": "thumb_cm"}  # the others: the finger's "<name>_mp" keypoint
+# The assignment's stereo checks are this much looser than the tracker's: it sees the raw centroids, before a
+# partly covered marker's centre is corrected; the corrected pair then meets the tracker's own thresholds.
+ASSIGN_SLACK = 2.0
+REACQUIRE_FRAMES = 15  # [frames] with no marker triangulated: look for a hand-like group again, not the prediction
+HAND_MIN_MARKERS = 3  # a hand-like group (no prediction) needs this many markers, else no hand is in view
+MOVING_FRAMES = 5  # [frames] over which the hand must have moved ...
+MOVING_M = 0.005  # ... this far (some marker) for the background memory to learn
+SWAP_FRAMES = 3  # consecutive frames that fit only with the images swapped before saying so
+LOG_EVERY = 60  # [frames] a changed registration problem is logged at most this often (the same one once)
+TOO_LITTLE = "too little in view"  # a reason: the partly covered marker was dropped (handpin.vision.partial)
+SWAPPED_MESSAGE = "the cameras look swapped: give them in the other order, e.g. --cams RIGHT LEFT"
 
 
 @dataclass(frozen=True)
@@ -50,8 +76,10 @@ class TrackerConfig:
     """How the tracker runs; :meth:`paper` gives the 2004 paper's choices.
 
     Attributes:
-        fast_detection: windowed OpenCV detection (True) or the full-table lookup
-            of every pixel (the paper); both give the same centroids.
+        fast_detection: candidate blobs of every marker colour per camera, gated by
+            the marker's size and the background memory, and a stereo assignment
+            of each marker's left/right pair (True); or the largest blob of each
+            colour from the full-table lookup of every pixel (False, the paper).
         partial_markers: correct the centre of a partly covered marker from its
             outline, or drop it if too little is in view (see :mod:`handpin.vision.partial`);
             the paper takes every blob's centroid.
@@ -63,6 +91,12 @@ class TrackerConfig:
         hold_frames, hold_spread: the neutral-pose hold that registers the hand.
         registration_scale: estimate the camera -> model scale (the paper) or keep
             it 1 (metric cameras and a model of the user's own hand length).
+        max_registration_rms_mm: a neutral-pose registration with a larger RMS
+            residual [mm] is refused (and the hold starts again).
+        working_range: (near, far) distance [m] of the hand from the cameras: it
+            sizes the marker gate and bounds the working volume of the assignment.
+        background: learn static blobs of the marker colours as background (fast
+            detection only).
         ik: the CCD configuration (None = handpin's default, with priors).
         smoothing: One Euro filter on the output q, or None.
     """
@@ -76,6 +110,9 @@ class TrackerConfig:
     hold_frames: int = 20
     hold_spread: float = 0.004
     registration_scale: bool = True
+    max_registration_rms_mm: float = 3.0
+    working_range: tuple[float, float] = (0.25, 1.5)
+    background: bool = True
     ik: CCDConfig | None = None
     smoothing: SmoothingConfig | None = None
 
@@ -83,6 +120,17 @@ class TrackerConfig:
         if not (self.max_reprojection_px > 0 and self.max_epipolar_px > 0):
             raise InputError("max_reprojection_px and max_epipolar_px must be positive pixels, got "
                              f"{self.max_reprojection_px!r} and {self.max_epipolar_px!r}")
+        if not self.max_registration_rms_mm > 0:
+            raise InputError(f"max_registration_rms_mm must be a positive number of millimetres, "
+                             f"got {self.max_registration_rms_mm!r}")
+        try:
+            near, far = (float(v) for v in self.working_range)
+            ok = 0 < near < far < np.inf
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise InputError(f"working_range must be (near, far) metres with 0 < near < far, "
+                             f"got {self.working_range!r}")
         OcclusionFilter(self.occlusion, self.max_gap)  # validates both
 
     @classmethod
@@ -95,12 +143,33 @@ class TrackerConfig:
 
 @dataclass
 class FrameStats:
-    """What the last frame did, for status lines and tests (not part of the output format)."""
+    """What the last frame did, for status lines and tests (not part of the output format).
+
+    Attributes:
+        seen_left, seen_right: (6,) a blob was taken as the marker in that image
+            (before the occlusion fill-in).
+        triangulated: (6,) the marker has a 3-D point (seen in both images, or
+            filled in for a short occlusion, and the pair is consistent).
+        rejected: (6,) the marker had blobs in both images but no consistent pair.
+        points_cam: (6, 3) the triangulated markers [m, left-camera frame], NaN
+            where not triangulated.
+        uv_left, uv_right: (6, 2) centroids of the blobs taken as the markers [px],
+            NaN = none (fast detection: the chosen candidates' centroids, before the
+            partly-covered correction).
+        candidates: both cameras' candidates (fast detection), else None.
+        assignment_reasons: per marker None = triangulated, else why not.
+        iterations, converged: of the IK.
+    """
 
     seen_left: BoolArray = field(default_factory=lambda: np.zeros(6, bool))
     seen_right: BoolArray = field(default_factory=lambda: np.zeros(6, bool))
     triangulated: BoolArray = field(default_factory=lambda: np.zeros(6, bool))
     rejected: BoolArray = field(default_factory=lambda: np.zeros(6, bool))
+    points_cam: FloatArray = field(default_factory=lambda: np.full((6, 3), np.nan))
+    uv_left: FloatArray = field(default_factory=lambda: np.full((6, 2), np.nan))
+    uv_right: FloatArray = field(default_factory=lambda: np.full((6, 2), np.nan))
+    candidates: tuple[CameraCandidates, CameraCandidates] | None = None
+    assignment_reasons: tuple[str | None, ...] = (assignment.NOT_SEEN,) * 6
     iterations: int = 0
     converged: bool = False
 
@@ -127,7 +196,14 @@ class Tracker:
         registration: camera -> model transform; None = estimate it from the
             neutral-pose hold at the start.
         config: :class:`TrackerConfig`.
-        log: called with a one-line message on events (registration waiting / done).
+        log: called with a one-line message on events (registration waiting,
+            refused, done; cameras that look swapped).
+
+    Attributes:
+        stats: :class:`FrameStats` of the last frame.
+        ever_triangulated: some marker was triangulated in some frame so far.
+        registration_problem: the last reason a registration was refused (or
+            the cameras look swapped); None if none, or once registered.
     """
 
     def __init__(self, hand: HandModel, rig: StereoRig, lut: ColorLUT, registration: Registration | None = None,
@@ -140,19 +216,49 @@ class Tracker:
         self.log: Callable[[str], None] = log or (lambda message: None)
         self.registration = registration
         self.registration_fit: RegistrationFit | None = None
+        self.registration_problem: str | None = None
+        self.ever_triangulated = False
         self.stats = FrameStats()
         cfg = self.config
         self._ik_config = cfg.ik or CCDConfig()
-        # the two cameras refresh their whole-frame search in different frames
-        self._detectors = [MarkerDetector(lut, refresh_offset=k * (REFRESH_EVERY // 2)) for k in range(2)] \
-            if cfg.fast_detection else None
+        self._candidates: list[CandidateDetector] | None = None
+        self._diameter = 2.0 * hand.marker_offset  # [m] a ball on the skin: its centre is marker_offset from it
+        if cfg.fast_detection:
+            # the two cameras refresh their whole-frame search in different frames
+            self._candidates = [
+                CandidateDetector(lut, MarkerGate.for_camera(rig, camera, self._diameter, cfg.working_range),
+                                  background=cfg.background, refresh_offset=k * (REFRESH_EVERY // 2))
+                for k, camera in enumerate(("left", "right"))]
         self._partial = [PartialMarkers(lut) for _ in range(2)] if cfg.partial_markers else None
         self._occlusion = [OcclusionFilter(cfg.occlusion, cfg.max_gap) for _ in range(2)]
         self._hold = NeutralHold(cfg.hold_frames, cfg.hold_spread)
         self._filter = None if cfg.smoothing is None else OneEuroFilter(
             cfg.smoothing.min_cutoff, cfg.smoothing.beta, cfg.smoothing.d_cutoff)
+        self._camera_centers = np.stack([np.zeros(3), -rig.R.T @ rig.T])
+        q0 = np.zeros(hand.model.nq)
+        self._template = hand.marker_positions(q0)  # the neutral pose, what the hold looks for
+        self._reach_bases = [hand.keypoint_names.index(REACH_BASES.get(name, f"{name}_mp"))
+                             for name in hand.marker_names]
+        self._reach_m = np.linalg.norm(self._template - hand.keypoint_positions(q0)[self._reach_bases],
+                                       axis=1) + REACH_MARGIN_M
         self._q = hand.neutral()
         self._announced = False
+        self._logged: tuple[str | None, int] = (None, 0)  # the last problem logged, and when (frame count)
+        self._reset_motion()
+
+    def _reset_motion(self) -> None:
+        """Forget where the markers were: the state the predictions are made from."""
+        n = len(self.hand.marker_names)
+        self._frames = 0  # frames stepped since the last reset
+        self._last_cam = np.full((n, 3), np.nan)  # triangulated in the previous frame [m, left camera]
+        self._prev_cam = np.full((n, 3), np.nan)  # and in the one before
+        self._last_seen = np.full(n, -(10 ** 9))  # frame count when each marker was last triangulated
+        self._last_any = -(10 ** 9)  # when any marker was
+        self._uv_last = [np.full((n, 2), np.nan) for _ in range(2)]  # chosen centroids of the previous frame
+        self._uv_prev = [np.full((n, 2), np.nan) for _ in range(2)]
+        self._recent: deque[FloatArray] = deque(maxlen=MOVING_FRAMES + 1)
+        self._swap_streak = 0
+        self._hint: FloatArray | None = None  # (6, 3) with no prediction: where the hand-like group puts the markers
 
     @property
     def registered(self) -> bool:
@@ -165,8 +271,8 @@ class Tracker:
         return self._q.copy()
 
     def reset(self) -> None:
-        """Forget the per-frame state (detector windows, occlusion history, warm start, filter)."""
-        for d in self._detectors or ():
+        """Forget the per-frame state (candidates, background, occlusion history, warm start, filter)."""
+        for d in self._candidates or ():
             d.reset()
         for o in self._occlusion:
             o.reset()
@@ -175,41 +281,151 @@ class Tracker:
         if self._filter is not None:
             self._filter.reset()
         self._q = self.hand.neutral()
+        self._reset_motion()
+
+    def missing(self) -> list[str]:
+        """What the last frame lacked: per marker not triangulated, the cameras that did not find it.
+
+        E.g. ``["thumb L", "index R"]``; a marker found in both images whose
+        pair was still rejected is named alone.
+        """
+        out: list[str] = []
+        s = self.stats
+        for k, name in enumerate(self.hand.marker_names):
+            if s.triangulated[k]:
+                continue
+            cameras = [c for c, seen in (("L", s.seen_left[k]), ("R", s.seen_right[k])) if not seen]
+            out.extend([f"{name} {c}" for c in cameras] or [name])
+        return out
 
     def detect(self, left: Image, right: Image) -> tuple[FloatArray, FloatArray]:
-        """(6, 2) centroids [px] in each image, before occlusion filling."""
+        """(6, 2) centroids [px] of the markers in each image, before occlusion filling.
+
+        Fast detection: the candidates of both cameras, assigned to the markers
+        (see :mod:`handpin.vision.assignment`). Else the largest blob of each
+        colour (the paper). Updates ``stats`` (seen, uv, candidates, reasons).
+        """
         self.rig.check_image_size(left, "left")
         self.rig.check_image_size(right, "right")
-        if self._detectors is None:  # the paper: the full table looked up at every pixel
+        if self._candidates is None:  # the paper: the full table looked up at every pixel
             detections = [find_markers(self.lut.label_reference(image)) for image in (left, right)]
+            uv_l, uv_r = detections[0].centroids, detections[1].centroids
+            self.stats.candidates = None
+            self.stats.assignment_reasons = tuple(
+                _seen_reason(bool(sl), bool(sr)) for sl, sr in zip(detections[0].seen, detections[1].seen, strict=True))
         else:
-            detections = [d.detect_full(image) for d, image in zip(self._detectors, (left, right), strict=True)]
-        if self._partial is None:
-            return detections[0].centroids, detections[1].centroids
-        return self._partial[0].apply(left, detections[0]), self._partial[1].apply(right, detections[1])
-
-    def step(self, frame: StereoFrame) -> FrameRecord:
-        """Process one :class:`~handpin.io.capture.StereoFrame`."""
-        cfg = self.config
-        t0 = time.perf_counter()
-        uv_l, uv_r = self.detect(frame.left, frame.right)
+            detections, uv_l, uv_r = self._detect_candidates(left, right)
+        self.stats.uv_left, self.stats.uv_right = uv_l, uv_r
+        if self._partial is not None:
+            uv_l, uv_r = self._partial[0].apply(left, detections[0]), self._partial[1].apply(right, detections[1])
         # numpy's stubs type .all(axis=...) as "bool or array"; np.all(...) would be typed, and slower
         self.stats.seen_left = np.isfinite(uv_l).all(axis=1)  # type: ignore[assignment]
         self.stats.seen_right = np.isfinite(uv_r).all(axis=1)  # type: ignore[assignment]
+        return uv_l, uv_r
+
+    def _detect_candidates(self, left: Image, right: Image) -> tuple[list[Detection], FloatArray, FloatArray]:
+        """Candidates of both cameras, their assignment, and the chosen blobs as Detections."""
+        assert self._candidates is not None
+        cfg = self.config
+        predicted, gate, reach = self._predict()
+        # the detectors' windows: the last chosen centroids, moved as they moved last; else the prediction's image
+        windows = [np.where(np.isfinite(prev), 2 * last - prev, last)
+                   for last, prev in zip(self._uv_last, self._uv_prev, strict=True)]
+        if predicted is not None:
+            need = np.isnan(windows[0][:, 0]) | np.isnan(windows[1][:, 0])
+            if need.any():
+                for window, projected in zip(windows, self.rig.project(predicted[need]), strict=True):
+                    rows = window[need]
+                    window[need] = np.where(np.isnan(rows), projected, rows)
+        elif self._hint is not None:  # a marker not found: where the hand-like group says it is
+            need = np.isnan(windows[0][:, 0]) | np.isnan(windows[1][:, 0])
+            if need.any():
+                for window, projected in zip(windows, self.rig.project(self._hint[need]), strict=True):
+                    rows = window[need]
+                    window[need] = np.where(np.isnan(rows), projected, rows)
+        found = (self._candidates[0].detect(left, windows[0]), self._candidates[1].detect(right, windows[1]))
+        template = None
+        if predicted is None:  # the neutral pose until registered, then the last pose
+            template = self._template if self.registration is None else self.hand.marker_positions(self._q)
+        result = assign(self.rig, found[0], found[1], predicted=predicted, gate_m=gate, reach=reach,
+                        working_range=cfg.working_range, max_epipolar_px=ASSIGN_SLACK * cfg.max_epipolar_px,
+                        max_reprojection_px=ASSIGN_SLACK * cfg.max_reprojection_px, min_markers=HAND_MIN_MARKERS,
+                        template=template, marker_diameter_m=self._diameter)
+        self.stats.candidates = found
+        self.stats.assignment_reasons = result.reasons
+        self._assignment = result
+        # with no prediction: the template placed on the group found, for the next frame's windows (a marker a
+        # larger look-alike kept out of the candidates is looked for where the hand says it is)
+        self._hint = None if template is None else place_template(result.points, template)
+        if not self.registered:
+            self._check_swapped(found, result)
+        self._uv_prev, self._uv_last = self._uv_last, [result.uv_left, result.uv_right]
+        detections = [_chosen_blobs(found[0], result.index_left), _chosen_blobs(found[1], result.index_right)]
+        return detections, result.uv_left, result.uv_right
+
+    def _predict(self) -> tuple[FloatArray | None, FloatArray, tuple[FloatArray, FloatArray] | None]:
+        """Where each marker should be [m, left camera], how far from there it may be [m], and its reach.
+
+        None until registered, and after ``REACQUIRE_FRAMES`` frames without any
+        marker: then the assignment looks for a hand-like group instead. A marker
+        triangulated in the previous frame is predicted at constant velocity,
+        any other at the model's marker at the last solution; its gate grows
+        with the frames since it was last triangulated. One lost for more than
+        ``REACH_AFTER`` frames may also be anywhere within reach of its finger's
+        base on the model: ``(centres, radii)``, NaN rows for the others.
+        """
+        n = len(self.hand.marker_names)
+        registration = self.registration
+        if registration is None or self._frames - self._last_any > REACQUIRE_FRAMES:
+            return None, np.full(n, GATE_M), None
+        since = self._frames - self._last_seen  # 1 = triangulated in the previous frame (this is frame _frames)
+        velocity = np.where(np.isfinite(self._prev_cam), self._last_cam - self._prev_cam, 0.0)
+        predicted = self._last_cam + velocity
+        stale = since > 1
+        reach = None
+        if stale.any():
+            model = registration.inverse_apply(self.hand.marker_positions(self._q))
+            predicted[stale] = model[stale]
+            lost = since > REACH_AFTER
+            if lost.any():
+                bases = registration.inverse_apply(self.hand.keypoint_positions(self._q)[self._reach_bases])
+                bases[~lost] = np.nan
+                reach = (bases, self._reach_m / registration.scale)
+        gate = np.minimum(GATE_M + GATE_GROWTH_M * (since - 1), GATE_MAX_M)
+        return predicted, gate, reach
+
+    def _check_swapped(self, found: tuple[CameraCandidates, CameraCandidates], result: Assignment) -> None:
+        """While unregistered: say so if the markers fit the epipolar geometry only with the images swapped."""
+        both = sum(bool(a) and bool(b) for a, b in zip(found[0].accepted, found[1].accepted, strict=True))
+        assigned = int(result.assigned.sum())
+        if both >= 4 and 2 * assigned < both:
+            cfg = self.config
+            swapped = assign(self.rig, found[1], found[0], working_range=cfg.working_range,
+                             max_epipolar_px=ASSIGN_SLACK * cfg.max_epipolar_px,
+                             max_reprojection_px=ASSIGN_SLACK * cfg.max_reprojection_px,
+                             min_markers=HAND_MIN_MARKERS, marker_diameter_m=self._diameter)
+            fits = int(swapped.assigned.sum()) >= max(both - 1, 2 * assigned + 1)
+        else:
+            fits = False
+        self._swap_streak = self._swap_streak + 1 if fits else 0
+        if self._swap_streak >= SWAP_FRAMES:
+            self._problem(SWAPPED_MESSAGE)
+
+    def step(self, frame: StereoFrame) -> FrameRecord:
+        """Process one :class:`~handpin.io.capture.StereoFrame`."""
+        t0 = time.perf_counter()
+        uv_l, uv_r = self.detect(frame.left, frame.right)
         uv_l = self._occlusion[0].update(uv_l)
         uv_r = self._occlusion[1].update(uv_r)
         t1 = time.perf_counter()
 
-        tri = self.rig.triangulate_checked(uv_l, uv_r, max_reprojection_px=cfg.max_reprojection_px,
-                                           max_epipolar_px=cfg.max_epipolar_px)
-        points_cam = tri.points
-        both = np.isfinite(uv_l).all(axis=1) & np.isfinite(uv_r).all(axis=1)
-        self.stats.triangulated = tri.valid  # seen in both images and consistent
-        self.stats.rejected = both & ~tri.valid
+        points_cam, valid = self._triangulate(uv_l, uv_r)
+        self._remember(points_cam, valid)
         t2 = time.perf_counter()
 
         if self.registration is None:
             self._register_from_hold(points_cam)
+        self._confirm(valid)
         t3 = time.perf_counter()
         registration = self.registration
         if registration is not None:
@@ -230,7 +446,78 @@ class Tracker:
               "ik": (t4 - t3) * 1e3, "filter": (t5 - t4) * 1e3, "total": (t5 - t0) * 1e3}
         return FrameRecord(frame=frame.index, t=frame.t, q=q_out, joint_names=self.hand.joint_names,
                            markers=targets, marker_error=errors, ms=ms, marker_names=self.hand.marker_names,
-                           seen=self.stats.triangulated.copy())
+                           seen=self.stats.triangulated.copy(), registered=self.registered)
+
+    def _triangulate(self, uv_l: FloatArray, uv_r: FloatArray) -> tuple[FloatArray, BoolArray]:
+        """(6, 3) points [m, left camera] and (6,) valid: the checked triangulation of this frame's pairs.
+
+        A pair the assignment triangulated unchanged (not corrected, not filled
+        in) keeps its point and is only held to the tracker's thresholds; the
+        others are triangulated here.
+        """
+        cfg = self.config
+        n = len(uv_l)
+        # numpy's stubs type .all(axis=...) as "bool or array"
+        both: BoolArray = np.isfinite(uv_l).all(axis=1) & np.isfinite(uv_r).all(axis=1)  # type: ignore[assignment]
+        points: FloatArray = np.full((n, 3), np.nan)
+        valid: BoolArray = np.zeros(n, np.bool_)
+        redo = both
+        chosen = self._assignment if self._candidates is not None else None
+        if chosen is not None and chosen.epipolar_px is not None and chosen.reprojection_px is not None:
+            same = (both & np.isfinite(chosen.points[:, 0]) & (uv_l == chosen.uv_left).all(axis=1)
+                    & (uv_r == chosen.uv_right).all(axis=1))
+            ok = (same & (chosen.epipolar_px <= cfg.max_epipolar_px)
+                  & (chosen.reprojection_px <= cfg.max_reprojection_px))
+            points[ok], valid[ok] = chosen.points[ok], True
+            redo = both & ~same
+        if redo.any():
+            tri = self.rig.triangulate_checked(uv_l[redo], uv_r[redo], max_reprojection_px=cfg.max_reprojection_px,
+                                               max_epipolar_px=cfg.max_epipolar_px)
+            points[redo], valid[redo] = tri.points, tri.valid
+        return points, valid
+
+    def _remember(self, points_cam: FloatArray, valid: BoolArray) -> None:
+        """Keep this frame's markers for the next frame's predictions and the frame's stats."""
+        s = self.stats
+        s.triangulated = valid  # seen in both images (or filled in) and consistent
+        s.points_cam = points_cam
+        if self._candidates is None:
+            s.rejected = s.seen_left & s.seen_right & ~valid
+            s.assignment_reasons = tuple(None if v else (assignment.NO_EPIPOLAR if r is None else r)
+                                         for v, r in zip(valid.tolist(), s.assignment_reasons, strict=True))
+        else:
+            assert s.candidates is not None
+            both = np.array([bool(a) and bool(b) for a, b in zip(s.candidates[0].accepted,
+                                                                 s.candidates[1].accepted, strict=True)])
+            s.rejected = both & ~valid
+            # assigned, and still not triangulated: too little of it in view, or the corrected pair failed
+            partly = (np.isfinite(s.uv_left[:, 0]) & ~s.seen_left) | (np.isfinite(s.uv_right[:, 0]) & ~s.seen_right)
+            s.assignment_reasons = tuple(
+                None if v else r if r is not None else TOO_LITTLE if p else assignment.NO_EPIPOLAR
+                for v, r, p in zip(valid.tolist(), s.assignment_reasons, partly.tolist(), strict=True))
+        self._prev_cam, self._last_cam = self._last_cam, points_cam
+        self._last_seen[valid] = self._frames
+        if valid.any():
+            self._last_any = self._frames
+            self.ever_triangulated = True
+        self._recent.append(points_cam)
+        self._frames += 1
+
+    def _confirm(self, valid: BoolArray) -> None:
+        """Tell the candidate detectors which blobs were used, and whether the background may learn now.
+
+        It may while the hand moves (some marker moved more than ``MOVING_M``
+        over the last ``MOVING_FRAMES`` frames) or no marker is in view, never
+        during the neutral-pose hold.
+        """
+        if self._candidates is None:
+            return
+        holding = not self.registered and self._hold.collected > 0
+        moved = np.linalg.norm(self._recent[-1] - self._recent[0], axis=1)
+        moving = bool(np.any(moved > MOVING_M))  # NaN (not seen at both ends) compares False
+        learning = not holding and (moving or not valid.any())
+        self._candidates[0].confirm(self._assignment.uv_left, learning)
+        self._candidates[1].confirm(self._assignment.uv_right, learning)
 
     def _register_from_hold(self, points_cam: FloatArray) -> None:
         if not self._announced:
@@ -239,9 +526,51 @@ class Tracker:
             self._announced = True
         if not self._hold.add(points_cam):
             return
-        fit = estimate_registration(self.hand, self._hold.samples(), with_scale=self.config.registration_scale)
+        cfg = self.config
+        try:
+            check = check_neutral_fit(self.hand, self._hold.samples(), with_scale=cfg.registration_scale,
+                                      max_rms_mm=cfg.max_registration_rms_mm, camera_centers=self._camera_centers)
+        except InputError as exc:
+            self._hold.reset()
+            self._problem(f"neutral pose not accepted: {exc}")
+            return
+        if not check.ok:
+            self._hold.reset()
+            self._problem(check.message)
+            return
+        fit = check.fit
         self.registration, self.registration_fit = fit.registration, fit
+        self.registration_problem = None
         implied = self.hand.hand_length / fit.registration.scale
         self.log(f"registered from {self._hold.collected} frames: residual {fit.rms_mm:.1f} mm RMS, "
                  f"scale {fit.registration.scale:.3f} (your hand is about {implied:.3f} m long)")
         self._q = self.hand.neutral()
+
+    def _problem(self, message: str) -> None:
+        """Record why the hand is not registered; log it when it changes, at most every ``LOG_EVERY`` frames."""
+        self.registration_problem = message
+        last, when = self._logged
+        if message != last and (last is None or self._frames - when >= LOG_EVERY):
+            self.log(message)
+            self._logged = (message, self._frames)
+
+
+def _chosen_blobs(found: CameraCandidates, index: tuple[int | None, ...]) -> Detection:
+    """The chosen candidate of each marker (or none) as a :class:`~handpin.vision.blobs.Detection`."""
+    blobs: list[Blob | None] = []
+    for k, i in enumerate(index):
+        if i is None:
+            blobs.append(None)
+        else:
+            c = found.accepted[k][i]
+            blobs.append(Blob(c.area, c.uv[0], c.uv[1], *c.box))
+    return Detection.from_blobs(blobs)
+
+
+def _seen_reason(left: bool, right: bool) -> str | None:
+    """Why a marker has no stereo pair from what the two cameras saw; None if both saw it."""
+    if left and right:
+        return None
+    if left:
+        return assignment.NOT_RIGHT
+    return assignment.NOT_LEFT if right else assignment.NOT_SEEN

@@ -3,15 +3,24 @@
   handpin hand model: a 27-DoF human hand and forearm, rooted at the fixed elbow.
 
     xacro hand.urdf.xacro hand_length:=0.19 side:=left > hand.urdf
+    xacro hand.urdf.xacro shape:=my_hand.yaml > my_hand.urdf
 
   Arguments
+    shape               a hand shape YAML file (handpin.HandShape.save, fit_shape,
+                        calibrate_shape; docs/shape.md): the person's own MP / CM joint
+                        positions and segment lengths, and the values of the arguments
+                        below. A relative path is taken from the current directory ($PWD).
+                        Default: none, the proportions below scaled to hand_length.
     hand_length    [m]  wrist crease to the tip of the middle finger (default 0.20,
-                        the subject of Fujiki et al. 2004)
+                        the subject of Fujiki et al. 2004; with a shape: the file's, and
+                        if given it must agree with the file)
     side                right | left; left is the true mirror image of right across
                         the palm's x-z plane (same joint names, limits and signs)
+                        (default right; with a shape: the file's, and it must agree)
     forearm_length [m]  elbow centre to wrist centre; "auto" = 1.3 x hand_length
+                        (default: auto, or the shape file's; given, it replaces the file's)
     marker_offset  [m]  skin surface to marker centre (marker radius for a ball on the
-                        skin, default 0.005)
+                        skin, default 0.005 or the shape file's; given, it replaces the file's)
 
   Frames (right hand; left: mirror)
     base           the model frame: origin at the elbow centre, which rests on the table.
@@ -53,28 +62,51 @@
   typical values (not from the source above); they shape the look and the inertia,
   not the kinematics the tracker relies on, except the marker heights above the bones.
   Inertia: every moving link has the mass of its skin primitives at the density of
-  soft tissue (1060 kg/m^3), so physics engines accept the model.
+  soft tissue (1060 kg/m^3), so physics engines accept the model. The fixed frames
+  (tips, markers) and the root carry a negligible mass (1e-6 kg): a link without
+  <inertial> is massless to Pinocchio and MuJoCo but 1 kg with unit inertia to PyBullet.
+  With a shape file the bones, their skin and mass follow the file's lengths, the palm
+  its knuckle line and the thenar pad the thumb's CM joint; the skin radii scale with
+  hand_length.
 -->
 <robot xmlns:xacro="http://www.ros.org/wiki/xacro" name="handpin_hand">
 
-  <xacro:arg name="hand_length" default="0.20"/>
-  <xacro:arg name="side" default="right"/>
-  <xacro:arg name="forearm_length" default="auto"/>
-  <xacro:arg name="marker_offset" default="0.005"/>
+  <xacro:arg name="shape" default=""/>
+  <xacro:arg name="hand_length" default=""/>
+  <xacro:arg name="side" default=""/>
+  <xacro:arg name="forearm_length" default=""/>
+  <xacro:arg name="marker_offset" default=""/>
 
-  <xacro:property name="side" value="$(arg side)"/>
+  <!-- the shape file, if any (S: its contents; xacro.load_yaml resolves a relative path
+       against this file's folder, so it is made absolute against $PWD first) -->
+  <xacro:property name="shape_arg" value="$(arg shape)"/>
+  <xacro:property name="cwd" value="$(optenv PWD .)"/>
+  <xacro:property name="use_shape" value="${shape_arg != ''}"/>
+  <xacro:property name="S" value="${xacro.load_yaml(shape_arg if shape_arg.startswith('/') else cwd + '/' + shape_arg) if use_shape else None}"/>
+
+  <xacro:property name="side_arg" value="$(arg side)"/>
+  <xacro:property name="side" value="${side_arg if side_arg != '' else (str(S.side) if use_shape else 'right')}"/>
   <xacro:unless value="${side in ('right', 'left')}">
     ${xacro.fatal("side must be 'right' or 'left', got '" + side + "'")}
   </xacro:unless>
-  <xacro:property name="L" value="${float('$(arg hand_length)')}"/>
+  <xacro:if value="${use_shape and side != S.side}">
+    ${xacro.fatal("side:=" + side + " disagrees with the shape file's side " + str(S.side))}
+  </xacro:if>
+  <xacro:property name="hl_arg" value="$(arg hand_length)"/>
+  <xacro:property name="L" value="${float(hl_arg) if hl_arg != '' else (float(S.hand_length) if use_shape else 0.20)}"/>
   <xacro:unless value="${L > 0}">
     ${xacro.fatal("hand_length must be a positive length in metres, got $(arg hand_length)")}
   </xacro:unless>
-  <xacro:property name="FL" value="${1.3 * L if '$(arg forearm_length)' == 'auto' else float('$(arg forearm_length)')}"/>
+  <xacro:if value="${use_shape and max(L - S.hand_length, S.hand_length - L) > 1e-9}">
+    ${xacro.fatal("hand_length:=$(arg hand_length) disagrees with the shape file's hand_length " + str(S.hand_length))}
+  </xacro:if>
+  <xacro:property name="fl_arg" value="$(arg forearm_length)"/>
+  <xacro:property name="FL" value="${1.3 * L if fl_arg == 'auto' or (fl_arg == '' and not use_shape) else (float(fl_arg) if fl_arg != '' else float(S.forearm_length))}"/>
   <xacro:unless value="${FL > 0}">
     ${xacro.fatal("forearm_length must be 'auto' or a positive length in metres, got $(arg forearm_length)")}
   </xacro:unless>
-  <xacro:property name="MO" value="${float('$(arg marker_offset)')}"/>
+  <xacro:property name="mo_arg" value="$(arg marker_offset)"/>
+  <xacro:property name="MO" value="${float(mo_arg) if mo_arg != '' else (float(S.marker_offset) if use_shape else 0.005)}"/>
   <xacro:unless value="${MO >= 0}">
     ${xacro.fatal("marker_offset must be >= 0 metres, got $(arg marker_offset)")}
   </xacro:unless>
@@ -82,6 +114,16 @@
   <!-- s mirrors: y -> s*y; an axis (x, y, z) -> (s*x, y, s*z); rpy (r, p, y) -> (s*r, p, s*y) -->
   <xacro:property name="s" value="${1 if side == 'right' else -1}"/>
   <xacro:property name="B" value="${0.45 * L}"/>
+
+  <!-- the shape: per digit the MP joint (thumb: CM joint) in the palm frame and the three
+       segment lengths (fingers: proximal, middle, distal; thumb: metacarpal, proximal,
+       distal). Default: the proportions above, base = (distal x L, s x radial x B, 0). -->
+  <xacro:property name="D" value="${S.digits if use_shape else dict(
+      thumb=dict(base=[0.073 * L, s * 0.196 * B, 0], lengths=[0.251 * L, 0.196 * L, 0.158 * L]),
+      index=dict(base=[0.447 * L, s * 0.251 * B, 0], lengths=[0.245 * L, 0.143 * L, 0.097 * L]),
+      middle=dict(base=[0.446 * L, s * 0.0 * B, 0], lengths=[0.266 * L, 0.170 * L, 0.108 * L]),
+      ring=dict(base=[0.409 * L, s * -0.206 * B, 0], lengths=[0.244 * L, 0.165 * L, 0.107 * L]),
+      little=dict(base=[0.368 * L, s * -0.402 * B, 0], lengths=[0.204 * L, 0.117 * L, 0.093 * L]))}"/>
   <xacro:property name="rho" value="1060.0"/>
   <xacro:property name="effort" value="5.0"/>
   <xacro:property name="velocity" value="10.0"/>
@@ -177,19 +219,32 @@
     </joint>
   </xacro:macro>
 
+  <!-- a negligible mass (a 1.6 mm bead of tissue) for links that only mark a frame: without
+       <inertial> PyBullet would give them 1 kg, Pinocchio and MuJoCo nothing -->
+  <xacro:macro name="negligible_inertial">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1e-06"/>
+      <inertia ixx="1e-12" ixy="0" ixz="0" iyy="1e-12" iyz="0" izz="1e-12"/>
+    </inertial>
+  </xacro:macro>
+
   <xacro:macro name="fixed_frame" params="name parent xyz">
     <joint name="${name}_joint" type="fixed">
       <parent link="${parent}"/>
       <child link="${name}"/>
       <origin xyz="${xyz}" rpy="0 0 0"/>
     </joint>
-    <link name="${name}"/>
+    <link name="${name}">
+      <xacro:negligible_inertial/>
+    </link>
   </xacro:macro>
 
   <!-- ===== elbow and forearm ===== -->
 
   <link name="base">
     <xacro:skin_sphere radius="${r_forearm_elbow}"/>
+    <xacro:negligible_inertial/>
   </link>
   <xacro:revolute name="elbow_yaw" parent="base" child="elbow_link_1"
                   xyz="0 0 0" axis="0 0 ${-s}" lower="-100" upper="60"/>
@@ -217,10 +272,13 @@
                   xyz="0 0 0" axis="0 0 ${s}" lower="-30" upper="30"/>
 
   <!-- palm: a slab from the wrist to the knuckles, a roll across the knuckles and the
-       thenar eminence toward the thumb -->
-  <xacro:property name="palm_y_thumb" value="${0.251 * B + 0.05 * L}"/>
-  <xacro:property name="palm_y_little" value="${-0.402 * B - 0.045 * L}"/>
-  <xacro:property name="palm_len" value="${0.40 * L}"/>
+       thenar eminence toward the thumb; its sides follow the index and little MP joints,
+       its length the middle one's, the thenar pad the thumb's CM joint -->
+  <xacro:property name="palm_y_thumb" value="${s * D['index']['base'][1] + 0.05 * L}"/>
+  <xacro:property name="palm_y_little" value="${s * D['little']['base'][1] - 0.045 * L}"/>
+  <xacro:property name="palm_len" value="${0.40 * L * (D['middle']['base'][0] / (0.446 * L))}"/>
+  <xacro:property name="thenar_x" value="${0.16 * L + (D['thumb']['base'][0] - 0.073 * L)}"/>
+  <xacro:property name="thenar_y" value="${s * 0.17 * B + (D['thumb']['base'][1] - s * 0.196 * B)}"/>
   <link name="palm">
     <visual>
       <origin xyz="${palm_len / 2} ${s * (palm_y_thumb + palm_y_little) / 2} 0" rpy="0 0 0"/>
@@ -241,12 +299,12 @@
       <geometry><cylinder radius="${palm_thickness / 2}" length="${palm_y_thumb - palm_y_little}"/></geometry>
     </collision>
     <visual>
-      <origin xyz="${0.16 * L} ${s * 0.17 * B} ${-0.02 * L}" rpy="0 ${pi / 2} ${s * radians(20)}"/>
+      <origin xyz="${thenar_x} ${thenar_y} ${-0.02 * L}" rpy="0 ${pi / 2} ${s * radians(20)}"/>
       <geometry><cylinder radius="${0.07 * L}" length="${0.22 * L}"/></geometry>
       <material name="skin"/>
     </visual>
     <collision>
-      <origin xyz="${0.16 * L} ${s * 0.17 * B} ${-0.02 * L}" rpy="0 ${pi / 2} ${s * radians(20)}"/>
+      <origin xyz="${thenar_x} ${thenar_y} ${-0.02 * L}" rpy="0 ${pi / 2} ${s * radians(20)}"/>
       <geometry><cylinder radius="${0.07 * L}" length="${0.22 * L}"/></geometry>
     </collision>
     <xacro:property name="m_palm" value="${rho * palm_len * (palm_y_thumb - palm_y_little) * palm_thickness}"/>
@@ -261,11 +319,12 @@
 
   <!-- ===== thumb: CM yaw, pitch, roll; MP yaw, pitch; IP ===== -->
 
-  <xacro:property name="t1" value="${0.251 * L}"/>
-  <xacro:property name="t2" value="${0.196 * L}"/>
-  <xacro:property name="t3" value="${0.158 * L}"/>
+  <xacro:property name="t1" value="${D['thumb']['lengths'][0]}"/>
+  <xacro:property name="t2" value="${D['thumb']['lengths'][1]}"/>
+  <xacro:property name="t3" value="${D['thumb']['lengths'][2]}"/>
+  <xacro:property name="tb" value="${D['thumb']['base']}"/>
   <xacro:revolute name="thumb_cm_yaw" parent="palm" child="thumb_cm_link_1"
-                  xyz="${0.073 * L} ${s * 0.196 * B} 0" rpy="0 0 ${s * thumb_spread}"
+                  xyz="${tb[0]} ${tb[1]} ${tb[2]}" rpy="0 0 ${s * thumb_spread}"
                   axis="0 0 ${s}" lower="-32" upper="5"/>
   <xacro:knuckle_link name="thumb_cm_link_1" radius="${1.1 * r_thumb}"/>
   <xacro:revolute name="thumb_cm_pitch" parent="thumb_cm_link_1" child="thumb_cm_link_2"
@@ -290,28 +349,32 @@
 
   <!-- ===== fingers: MP yaw, MP pitch, PIP, DIP ===== -->
 
-  <xacro:macro name="finger" params="name mp_x mp_y l1 l2 l3 radius">
+  <xacro:macro name="finger" params="name radius">
+    <xacro:property name="base" value="${D[name]['base']}"/>
+    <xacro:property name="l1" value="${D[name]['lengths'][0]}"/>
+    <xacro:property name="l2" value="${D[name]['lengths'][1]}"/>
+    <xacro:property name="l3" value="${D[name]['lengths'][2]}"/>
     <xacro:revolute name="${name}_mp_yaw" parent="palm" child="${name}_knuckle"
-                    xyz="${mp_x * L} ${s * mp_y * B} 0" axis="0 0 ${s}" lower="-25" upper="25"/>
+                    xyz="${base[0]} ${base[1]} ${base[2]}" axis="0 0 ${s}" lower="-25" upper="25"/>
     <xacro:knuckle_link name="${name}_knuckle" radius="${1.05 * radius}"/>
     <xacro:revolute name="${name}_mp_pitch" parent="${name}_knuckle" child="${name}_proximal"
                     xyz="0 0 0" axis="0 -1 0" lower="-90" upper="45"/>
-    <xacro:bone_link name="${name}_proximal" length="${l1 * L}" radius="${radius}" end_radius="${0.95 * radius}"/>
+    <xacro:bone_link name="${name}_proximal" length="${l1}" radius="${radius}" end_radius="${0.95 * radius}"/>
     <xacro:revolute name="${name}_pip" parent="${name}_proximal" child="${name}_middle"
-                    xyz="${l1 * L} 0 0" axis="0 -1 0" lower="-100" upper="0"/>
-    <xacro:bone_link name="${name}_middle" length="${l2 * L}" radius="${0.92 * radius}" end_radius="${0.88 * radius}"/>
+                    xyz="${l1} 0 0" axis="0 -1 0" lower="-100" upper="0"/>
+    <xacro:bone_link name="${name}_middle" length="${l2}" radius="${0.92 * radius}" end_radius="${0.88 * radius}"/>
     <xacro:revolute name="${name}_dip" parent="${name}_middle" child="${name}_distal"
-                    xyz="${l2 * L} 0 0" axis="0 -1 0" lower="-80" upper="0"/>
-    <xacro:bone_link name="${name}_distal" length="${l3 * L}" radius="${0.85 * radius}" end_radius="${0.8 * radius}"/>
-    <xacro:fixed_frame name="${name}_tip" parent="${name}_distal" xyz="${l3 * L} 0 0"/>
+                    xyz="${l2} 0 0" axis="0 -1 0" lower="-80" upper="0"/>
+    <xacro:bone_link name="${name}_distal" length="${l3}" radius="${0.85 * radius}" end_radius="${0.8 * radius}"/>
+    <xacro:fixed_frame name="${name}_tip" parent="${name}_distal" xyz="${l3} 0 0"/>
     <!-- on the nail: over the distal half of the distal phalanx -->
     <xacro:fixed_frame name="${name}_marker" parent="${name}_distal"
-                       xyz="${0.6 * l3 * L} 0 ${0.85 * radius + MO}"/>
+                       xyz="${0.6 * l3} 0 ${0.85 * radius + MO}"/>
   </xacro:macro>
 
-  <xacro:finger name="index" mp_x="0.447" mp_y="0.251" l1="0.245" l2="0.143" l3="0.097" radius="${0.047 * L}"/>
-  <xacro:finger name="middle" mp_x="0.446" mp_y="0.0" l1="0.266" l2="0.170" l3="0.108" radius="${0.048 * L}"/>
-  <xacro:finger name="ring" mp_x="0.409" mp_y="-0.206" l1="0.244" l2="0.165" l3="0.107" radius="${0.045 * L}"/>
-  <xacro:finger name="little" mp_x="0.368" mp_y="-0.402" l1="0.204" l2="0.117" l3="0.093" radius="${0.040 * L}"/>
+  <xacro:finger name="index" radius="${0.047 * L}"/>
+  <xacro:finger name="middle" radius="${0.048 * L}"/>
+  <xacro:finger name="ring" radius="${0.045 * L}"/>
+  <xacro:finger name="little" radius="${0.040 * L}"/>
 
 </robot>

@@ -118,6 +118,49 @@ def test_cli_calibrates_image_files_and_writes_a_loadable_rig(board_files, truth
     assert StereoRig.load(out).baseline == pytest.approx(truth.baseline, rel=0.02)
 
 
+def test_cli_prints_focal_lengths_and_baseline_and_no_warning_for_a_plausible_rig(board_files, tmp_path, capsys):
+    out = tmp_path / "rig.yaml"
+    assert main(["--left", str(board_files / "l" / "*.png"), "--right", str(board_files / "r" / "*.png"),
+                 "--board", "9x6", "--square", "0.025", "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    focal = re.search(r"focal length: left ([\d.]+) x ([\d.]+) px, right ([\d.]+) x ([\d.]+) px", captured.out)
+    assert focal, captured.out
+    assert [float(v) for v in focal.groups()] == pytest.approx([600, 598, 612, 609], rel=0.01)
+    assert re.search(r"baseline: 1[12]\d\.\d mm", captured.out)
+    assert "warning" not in captured.err
+
+
+def test_cli_warns_that_square_is_in_metres_when_given_millimetres(board_files, tmp_path, capsys):
+    out = tmp_path / "rig.yaml"
+    assert main(["--left", str(board_files / "l" / "*.png"), "--right", str(board_files / "r" / "*.png"),
+                 "--board", "9x6", "--square", "25", "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert re.search(r"baseline: 1[12]\d{4}\.\d mm", captured.out)  # 1000 x too long: what the user saw
+    warnings = captured.err.strip().splitlines()
+    assert len(warnings) == 2 and all(w.startswith("calibrate.py stereo: warning: ") for w in warnings)
+    assert "--square is in metres" in warnings[0] and "give --square 0.025" in warnings[0]
+    assert re.search(r"the baseline is 1[12]\d{4} mm, implausible .*--square is in metres", warnings[1])
+
+
+def test_swapped_image_sets_put_the_right_camera_at_negative_x(pairs, truth):
+    """OpenCV's T (left-camera origin in the right camera's frame) has T[0] < 0 for a right camera at +x."""
+    assert truth.T[0] < 0 and (-truth.R.T @ truth.T)[0] > 0  # the rendering rig: right camera at +x
+    swapped, _ = calibrate_stereo([(right, left) for left, right in pairs[:8]], BOARD)
+    assert swapped.T[0] > 0 and (-swapped.R.T @ swapped.T)[0] < 0
+    assert swapped.baseline == pytest.approx(truth.baseline, rel=0.02)
+
+
+def test_cli_reports_swapped_image_sets_with_the_fix(board_files, tmp_path, capsys):
+    out = tmp_path / "rig.yaml"
+    assert main(["--left", str(board_files / "r" / "*.png"), "--right", str(board_files / "l" / "*.png"),
+                 "--board", "9x6", "--square", "0.025", "--out", str(out)]) == 0
+    warnings = capsys.readouterr().err.strip().splitlines()
+    assert len(warnings) == 1, warnings
+    assert re.search(r"right camera sits 1[12]\d mm to the left of the left camera .*look swapped; "
+                     r"swap --left and --right and calibrate again", warnings[0])
+    assert out.is_file()  # still written: it works with the cameras in this order
+
+
 def test_cli_accepts_file_lists_expanded_by_the_shell(board_files, tmp_path):
     left = sorted(str(p) for p in (board_files / "l").glob("*.png"))
     right = sorted(str(p) for p in (board_files / "r").glob("*.png"))

@@ -208,3 +208,64 @@ def test_recorder_refusals(tmp_path):
         rec.write(StereoFrame(0, 1.0, left, right))
         with pytest.raises(InputError, match="timestamps must increase"):
             rec.write(StereoFrame(1, 1.0, left, right))
+
+
+# ---------------------------------------------------------------- a recording carries its rig and registration
+def _rig(size=SIZE):
+    from handpin.vision.stereo import StereoRig
+
+    K = [[60.0, 0, 32], [0, 60.0, 24], [0, 0, 1]]
+    return StereoRig(size, K, np.zeros(5), K, np.zeros(5), np.eye(3), [-0.1, 0.0, 0.0])
+
+
+def test_a_recording_carries_its_rig_and_registration_and_is_found_by_its_folder(tmp_path):
+    from handpin.io.recording import find_recording
+    from handpin.registration import Registration
+    from handpin.vision.stereo import StereoRig
+
+    rig = _rig()
+    source = MemoryStereoSource(make_pairs(3))
+    with StereoRecorder(tmp_path / "rec", 30.0, SIZE, rig=rig) as rec:
+        assert (tmp_path / "rec" / "rig.yaml").is_file()  # at once: a recording cut short still has it
+        for frame in source:
+            rec.write(frame)
+        found = find_recording(tmp_path / "rec")
+        assert found.rig == tmp_path / "rec" / "rig.yaml" and found.registration is None
+        registration = Registration(0.9, np.eye(3), [0.01, 0.02, -0.3], hand_length=0.2, side="right")
+        rec.save_registration(registration)
+    found = find_recording(tmp_path / "rec")
+    assert (found.left.name, found.right.name) == ("left.avi", "right.avi")
+    loaded = StereoRig.load(found.rig)
+    np.testing.assert_allclose(loaded.T, rig.T)
+    np.testing.assert_allclose(loaded.K1, rig.K1)
+    assert Registration.load(found.registration).scale == pytest.approx(0.9)
+    with VideoStereoSource(found.left, found.right) as src:
+        assert len(list(src)) == 3
+
+
+def test_overwriting_a_recording_drops_its_old_registration(tmp_path):
+    from handpin.io.recording import find_recording
+    from handpin.registration import Registration
+
+    with StereoRecorder(tmp_path, 30.0, SIZE, rig=_rig()) as rec:
+        rec.write(StereoFrame(0, 0.0, *make_pairs(1)[0]))
+        rec.save_registration(Registration.identity())
+    with pytest.raises(InputError, match="already holds left.avi, right.avi, timestamps.csv, rig.yaml, "
+                                         "registration.yaml"):
+        StereoRecorder(tmp_path, 30.0, SIZE)
+    with StereoRecorder(tmp_path, 30.0, SIZE, overwrite=True) as rec:  # no rig given this time
+        rec.write(StereoFrame(0, 0.0, *make_pairs(1)[0]))
+    found = find_recording(tmp_path)
+    assert found.rig is None and found.registration is None
+
+
+def test_a_folder_that_is_not_a_recording_is_named_with_what_it_lacks(tmp_path):
+    from handpin.io.recording import find_recording
+
+    with pytest.raises(InputError, match=r"recording folder .*nope does not exist"):
+        find_recording(tmp_path / "nope")
+    (tmp_path / "left.avi").write_bytes(b"")
+    with pytest.raises(InputError, match=r"is not a recording folder: it has no right.avi"):
+        find_recording(tmp_path)
+    with pytest.raises(InputError, match=r"left.avi is not a recording folder"):
+        find_recording(tmp_path / "left.avi")

@@ -4,10 +4,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pinocchio as pin
 import pytest
 
+import handpin
 from handpin.cli.export_urdf import main
+from handpin.shape.hand import HandShape, random_shape
 
 SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "export_urdf.py"
 
@@ -63,3 +66,35 @@ def test_as_a_subprocess(tmp_path):
     bad = subprocess.run([sys.executable, str(SCRIPT), "--side", "middle"], capture_output=True, text=True,
                          timeout=120)
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
+
+
+def test_shape_file_gives_the_persons_urdf(tmp_path, capsys):
+    shape = random_shape(np.random.default_rng(2), 0.18, "left")
+    shape.save(tmp_path / "my_hand.yaml")
+    out = tmp_path / "my_hand.urdf"
+    assert main(["--shape", str(tmp_path / "my_hand.yaml"), "-o", str(out)]) == 0
+    assert "shape" in capsys.readouterr().err
+    model = pin.buildModelFromUrdf(str(out))
+    ours = handpin.load_hand(shape=shape).model
+    for a, b in zip(model.jointPlacements, ours.jointPlacements, strict=True):
+        assert np.allclose(a.translation, b.translation, atol=1e-12)
+    assert np.allclose(model.jointPlacements[model.getJointId("index_pip")].translation,
+                       [shape.digits["index"].lengths[0], 0, 0], atol=1e-12)
+
+
+@pytest.mark.parametrize("text, extra, match", [
+    ("side: right\n", [], "my_hand.yaml: hand_length is missing"),
+    (None, ["--side", "left"], "side 'left' disagrees with the right hand's shape"),
+    ("not: [valid\n", [], "my_hand.yaml: not a valid YAML file"),
+])
+def test_bad_shape_file_exits_2_with_one_line(tmp_path, capsys, text, extra, match):
+    path = tmp_path / "my_hand.yaml"
+    if text is None:
+        HandShape.default().save(path)
+    else:
+        path.write_text(text)
+    assert main(["--shape", str(path), "-o", str(tmp_path / "h.urdf")] + extra) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("export_urdf.py: error: ") and match in err and len(err.splitlines()) == 1
+    assert main(["--shape", str(tmp_path / "none.yaml")]) == 2
+    assert "cannot read the hand shape" in capsys.readouterr().err

@@ -33,13 +33,13 @@ def _column(axis, point):
 
 def _single(E, G, W, idx, axis, p, lam, b, lo, hi, cap):
     """single_step for one joint at q = 0: the prior (lam / 2)(theta - b)^2, theta in [lo, hi], |theta| <= cap."""
-    ctx = Solve(G, W, [lam], [b], [lo], [hi], 0.0, 0.0, cap)
+    ctx = Solve(G, W, [lam], [b], [lo], [hi], (0.0,), 0.0, cap)
     return single_step(ctx, Step(SINGLE, 0, -1, tuple(idx), (), "joint"), [_column(axis, p)], E, [0.0])
 
 
 def _coupled(E, G, W, idx, distal, k, axis, p1, p2, lam, b, lo, hi, cap):
     """coupled_step for a PIP (q index 0) turning its DIP (1) along, both at 0; the DIP's limits are open."""
-    ctx = Solve(G, W, [lam, 0.0], [b, 0.0], [lo, -math.inf], [hi, math.inf], k, 0.0, cap)
+    ctx = Solve(G, W, [lam, 0.0], [b, 0.0], [lo, -math.inf], [hi, math.inf], (k, k), 0.0, cap)
     step = Step(COUPLED, 0, 1, tuple(idx), tuple(distal), "pip")
     return coupled_step(ctx, step, [_column(axis, p1), _column(axis, p2)], E, [0.0, 0.0])
 

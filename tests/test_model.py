@@ -1,4 +1,8 @@
-"""The hand model: names, limits, kinematics against a second parser, anatomy, mirroring."""
+"""The hand model: names, limits, kinematics against a second parser, anatomy, mirroring.
+
+The tests of the ``hand`` fixture run for the default proportions and for a hand of other
+proportions (every segment up to 15 % off, the MP / CM joints moved by up to 3 mm).
+"""
 
 import io
 
@@ -9,6 +13,7 @@ import pytest
 import handpin
 from handpin.exceptions import ModelError
 from handpin.model import DIGITS, FINGERS, JOINT_LIMITS_DEG, KEYPOINT_NAMES, MARKER_NAMES, TIP_KEYPOINTS, render_urdf
+from handpin.shape.hand import random_shape
 
 # DESIGN.md's table, written out independently of handpin.model.
 TABLE_1 = {
@@ -24,9 +29,18 @@ for _f in ("index", "middle", "ring", "little"):
 FINGER_PITCH_JOINTS = [j for j in TABLE_1 if j.endswith(("_mp_pitch", "_pip", "_dip", "_ip"))]
 
 
+CUSTOM = random_shape(np.random.default_rng(11))
+
+
+@pytest.fixture(scope="module", params=["default", "custom"])
+def hand(request):
+    """The default right hand (as conftest's), and a right hand of the proportions CUSTOM."""
+    return handpin.load_hand() if request.param == "default" else handpin.load_hand(shape=CUSTOM)
+
+
 @pytest.fixture(scope="module")
-def left():
-    return handpin.load_hand(side="left")
+def left(hand):
+    return handpin.load_hand(side="left") if hand.shape.is_default() else handpin.load_hand(shape=CUSTOM.mirrored())
 
 
 def test_joint_names_and_limits_are_table_1(hand):
@@ -106,7 +120,29 @@ def test_urdf_loads_in_mujoco_with_all_27_joints(hand):
     assert np.all(np.isfinite(data.qpos))
 
 
-def test_every_moving_link_has_visual_collision_and_inertia(hand):
+def test_mujoco_has_pinocchios_masses_and_gravity_torques(hand):
+    mujoco = pytest.importorskip("mujoco")
+    m = mujoco.MjModel.from_xml_string(hand.urdf_xml)
+    # the root is fixed to the world: its (negligible) mass is in MuJoCo's sum, not in Pinocchio's
+    moving_mass = m.body_mass.sum() - m.body_mass[m.body("base").id]
+    assert moving_mass == pytest.approx(pin.computeTotalMass(hand.model), rel=1e-12)
+    m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT  # gravity alone: no contacts or limits
+    data = mujoco.MjData(m)
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        q = hand.random_q(rng)
+        for name in hand.joint_names:
+            data.qpos[m.joint(name).qposadr[0]] = q[hand.q_index[name]]
+        data.qvel[:] = 0.0
+        data.qacc[:] = 0.0
+        mujoco.mj_inverse(m, data)
+        theirs = np.array([data.qfrc_inverse[m.joint(name).dofadr[0]] for name in hand.joint_names])
+        ours = pin.rnea(hand.model, hand.data, q, np.zeros(hand.nq), np.zeros(hand.nq))
+        ours = np.array([ours[hand.q_index[name]] for name in hand.joint_names])
+        np.testing.assert_allclose(theirs, ours, atol=1e-9 * np.abs(ours).max())
+
+
+def test_every_moving_link_has_visual_collision_and_inertia_and_every_link_a_mass(hand):
     import xml.etree.ElementTree as ET
 
     root = ET.fromstring(hand.urdf_xml)
@@ -119,6 +155,10 @@ def test_every_moving_link_has_visual_collision_and_inertia(hand):
         assert link.find("collision") is not None, name
         mass = float(link.find("inertial/mass").get("value"))
         assert 1e-4 < mass < 2.0, (name, mass)
+    # The fixed frames and the root have a negligible mass: a link without <inertial> is 1 kg to PyBullet.
+    for name, link in links.items():
+        mass = float(link.find("inertial/mass").get("value"))
+        assert name in moving or mass <= 1e-5, (name, mass)
     # Link and joint names differ, so every Pinocchio frame name is unambiguous.
     assert not set(links) & {j.get("name") for j in root.findall("joint")}
 
@@ -133,7 +173,10 @@ def test_flat_open_hand_at_zero(hand):
     q = hand.neutral()
     kp = hand.keypoints(q)
     length = np.linalg.norm(kp["middle_tip"] - kp["wrist"])
-    assert length == pytest.approx(hand.hand_length, rel=0.02)
+    middle = hand.shape.digits["middle"]
+    assert length == pytest.approx(np.linalg.norm(np.add(middle.base, [sum(middle.lengths), 0, 0])), abs=1e-12)
+    if hand.shape.is_default():
+        assert length == pytest.approx(hand.hand_length, rel=0.02)
     # flat: every keypoint of the hand lies in the palm's x-y plane
     pts = _in_palm(hand, q, np.array([kp[k] for k in KEYPOINT_NAMES]))
     np.testing.assert_allclose(pts[:, 2], 0.0, atol=1e-12)

@@ -1,4 +1,6 @@
-"""Camera -> model registration: Umeyama, the Registration file, neutral-pose fits."""
+"""Camera -> model registration: Umeyama, the Registration file, neutral-pose fits and their checks."""
+
+import re
 
 import cv2
 import numpy as np
@@ -6,7 +8,14 @@ import pytest
 
 import handpin
 from handpin.exceptions import CalibrationError, InputError
-from handpin.registration import Registration, estimate_registration, fit_hand_length, umeyama
+from handpin.registration import (
+    Registration,
+    check_neutral_fit,
+    estimate_registration,
+    fit_hand_length,
+    umeyama,
+)
+from handpin.synthetic import SyntheticScene
 
 
 def random_similarity(rng):
@@ -161,3 +170,118 @@ def test_fit_hand_length_refuses_a_best_fit_at_the_edge_of_the_range():
     user = handpin.load_hand(hand_length=0.18)
     with pytest.raises(CalibrationError, match="at the edge of the search range 0.2..0.24 m"):
         fit_hand_length(neutral_samples(user, CAMERA_R, CAMERA_T), bounds=(0.20, 0.24), tolerance=0.002)
+
+
+# ---------------------------------------------------------------- checking a neutral-pose fit
+HANDS = {side: handpin.load_hand(side=side) for side in ("right", "left")}
+
+
+def synthetic_neutral(side, frames=20, noise=0.0005, seed=0):
+    """(frames, 6, 3) neutral-pose markers of the synthetic world's ``side`` hand, noisy, and its camera centres."""
+    scene = SyntheticScene(HANDS[side], clutter=False, noise_sigma=0.0)
+    _, _, truth = scene.render(np.zeros(27))
+    rng = np.random.default_rng(seed)
+    samples = truth.markers_camera + rng.normal(scale=noise, size=(frames, 6, 3))
+    centers = np.stack([np.zeros(3), -scene.rig.R.T @ scene.rig.T])
+    return samples, centers
+
+
+@pytest.fixture(scope="module")
+def neutral():
+    return {side: synthetic_neutral(side) for side in HANDS}
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+@pytest.mark.parametrize("with_cameras", [True, False])
+def test_neutral_check_accepts_the_right_side(neutral, side, with_cameras):
+    samples, centers = neutral[side]
+    check = check_neutral_fit(HANDS[side], samples, camera_centers=centers if with_cameras else None)
+    assert check.ok and check.message.startswith("neutral pose accepted: residual")
+    assert check.fit.rms_mm < 1.0 and check.per_marker_mm.shape == (6,) and np.nanmax(check.per_marker_mm) < 1.5
+    assert check.faces_cameras is (True if with_cameras else None)
+    assert check.mirror_rms_mm > 3.0  # the mirror image does not fit the true side
+    # the same registration as estimate_registration gives
+    np.testing.assert_allclose(check.fit.registration.matrix,
+                               estimate_registration(HANDS[side], samples).registration.matrix)
+
+
+@pytest.mark.parametrize(("true_side", "model_side"), [("left", "right"), ("right", "left")])
+@pytest.mark.parametrize("with_cameras", [True, False])
+def test_neutral_check_refuses_a_mirrored_hand_and_names_the_side(neutral, true_side, model_side, with_cameras):
+    samples, centers = neutral[true_side]
+    check = check_neutral_fit(HANDS[model_side], samples, camera_centers=centers if with_cameras else None)
+    assert not check.ok and "\n" not in check.message
+    assert check.message.startswith("neutral pose not accepted")
+    assert check.message.endswith(f"the markers look like a {true_side} hand: use --side {true_side}")
+    assert check.mirror_rms_mm < 1.0
+    if with_cameras:  # the mirror image fits as the hand turned over: its back faces away
+        assert check.faces_cameras is False
+
+
+def flat_markers(side):
+    """The model's neutral markers pressed into one plane (z = mean), placed as the synthetic scene places them.
+
+    A planar marker set and its mirror image are congruent, so the residual
+    cannot tell the sides apart: only which way the hand's back faces can.
+    """
+    hand = HANDS[side]
+    scene = SyntheticScene(hand, clutter=False, noise_sigma=0.0)
+    model = hand.marker_positions(np.zeros(27))
+    model[:, 2] = model[:, 2].mean()
+    centers = np.stack([np.zeros(3), -scene.rig.R.T @ scene.rig.T])
+    return model @ scene.cMm.rotation.T + scene.cMm.translation, centers
+
+
+def test_neutral_check_tells_a_mirrored_flat_hand_by_where_its_back_faces():
+    for true_side, model_side in (("left", "right"), ("right", "left"), ("right", "right")):
+        markers, centers = flat_markers(true_side)
+        check = check_neutral_fit(HANDS[model_side], markers, max_rms_mm=20.0, camera_centers=centers)
+        assert check.mirror_rms_mm == pytest.approx(check.fit.rms_mm, abs=0.5)  # the residual cannot tell
+        if true_side == model_side:
+            assert check.ok and check.faces_cameras is True
+        else:
+            assert not check.ok and check.faces_cameras is False
+            assert "back, where the markers sit, would face away from the cameras" in check.message
+            assert check.message.endswith(f"use --side {true_side}")
+        assert check_neutral_fit(HANDS[model_side], markers, max_rms_mm=20.0).ok  # no cameras: cannot tell
+
+
+@pytest.mark.parametrize(("marker", "seed"), [("thumb", 1), ("index", 2), ("middle", 3), ("little", 4)])
+def test_neutral_check_refuses_a_displaced_marker_and_names_it(neutral, marker, seed):
+    samples, centers = neutral["right"]
+    direction = np.random.default_rng(seed).normal(size=3)
+    displaced = samples.copy()
+    displaced[:, handpin.MARKER_NAMES.index(marker)] += 0.015 * direction / np.linalg.norm(direction)
+    check = check_neutral_fit(HANDS["right"], displaced, camera_centers=centers)
+    assert not check.ok and check.fit.rms_mm > 3.0
+    match = re.search(r"the (\w+) marker is (\d+) mm off", check.message)
+    assert match and match[1] == marker and 12 <= int(match[2]) <= 18
+    assert check.message.startswith("neutral pose not accepted (residual ")
+    assert "limit 3.0 mm" in check.message and "\n" not in check.message
+
+
+def test_neutral_check_fits_the_scale_of_a_smaller_or_larger_hand(neutral):
+    samples, centers = neutral["right"]
+    center = samples.reshape(-1, 3).mean(axis=0)
+    for factor in (0.85, 1.15):
+        scaled = center + factor * (samples - center)
+        check = check_neutral_fit(HANDS["right"], scaled, camera_centers=centers)
+        assert check.ok and check.fit.registration.scale == pytest.approx(1 / factor, rel=0.01)
+        rigid = check_neutral_fit(HANDS["right"], scaled, camera_centers=centers, with_scale=False)
+        assert not rigid.ok
+        length = 0.20 * factor
+        assert rigid.message.endswith(f"use --hand-length {length:.3f}")
+
+
+def test_neutral_check_limit_and_arguments(neutral):
+    samples, centers = neutral["right"]
+    check = check_neutral_fit(HANDS["right"], samples, max_rms_mm=0.1)
+    assert not check.ok and "limit 0.1 mm" in check.message
+    with pytest.raises(InputError, match=r"camera_centers must be \(2, 3\)"):
+        check_neutral_fit(HANDS["right"], samples, camera_centers=np.zeros(3))
+    with pytest.raises(InputError, match="max_rms_mm must be a positive number"):
+        check_neutral_fit(HANDS["right"], samples, max_rms_mm=0.0)
+    few = samples.copy()
+    few[:, 2:] = np.nan
+    with pytest.raises(InputError, match="cannot register the neutral pose"):
+        check_neutral_fit(HANDS["right"], few)

@@ -243,3 +243,18 @@ def test_render_time_per_stereo_pair(hand):
     ms = 1e3 * (time.perf_counter() - start) / len(qs)
     print(f"render: {ms:.2f} ms per stereo pair")
     assert ms < 40.0  # ~7 ms measured on 2 cores; the bound leaves room for a loaded CI machine
+
+
+def test_a_view_carries_its_label_image_and_marker_radii(hand, cameras, renderer):
+    q = closed_fist(hand)
+    for camera in cameras:
+        view = renderer.render(q, camera)
+        assert view.labels.shape == (480, 640) and view.balls is None
+        p_c = hand.marker_positions(q) @ camera.cMm.rotation.T + camera.cMm.translation
+        assert np.allclose(view.radius_px, camera.K[0, 0] * hand.marker_offset / np.linalg.norm(p_c, axis=1),
+                           rtol=1e-3)
+        for k in range(6):  # what the labels show of each marker is its coverage of the full disc
+            own = np.count_nonzero(view.labels == k + 1)
+            assert own == pytest.approx(view.coverage[k] * np.pi * view.radius_px[k] ** 2, rel=0.3, abs=3)
+            assert (own == 0) == (view.coverage[k] == 0)
+        assert np.count_nonzero(view.labels == 255) > 5000  # the skin

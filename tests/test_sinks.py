@@ -22,7 +22,7 @@ JOINTS = tuple(f"joint_{i:02d}" for i in range(27))
 STAGES = ("detect", "triangulate", "ik")
 
 
-def make_record(frame: int, rng: np.random.Generator, lost=("thumb",)) -> FrameRecord:
+def make_record(frame: int, rng: np.random.Generator, lost=("thumb",), registered: bool = True) -> FrameRecord:
     markers = rng.uniform(-0.3, 0.3, (6, 3))
     error = rng.uniform(0, 0.004, 6)
     for name in lost:
@@ -31,7 +31,8 @@ def make_record(frame: int, rng: np.random.Generator, lost=("thumb",)) -> FrameR
         error[i] = np.nan
     return FrameRecord(frame=frame, t=frame / 30.0, q=rng.uniform(-1.5, 1.0, 27), joint_names=JOINTS,
                        markers=markers, marker_error=error,
-                       ms={s: float(v) for s, v in zip(STAGES, rng.uniform(0.1, 9, 3), strict=True)})
+                       ms={s: float(v) for s, v in zip(STAGES, rng.uniform(0.1, 9, 3), strict=True)},
+                       registered=registered)
 
 
 def records(n=5, seed=0):
@@ -41,10 +42,14 @@ def records(n=5, seed=0):
 
 def check_object(obj: dict, rec: FrameRecord):
     """A parsed JSON object holds the record's values (to the documented rounding)."""
-    assert list(obj) == ["frame", "t", "q", "markers", "marker_error_mm", "ms"]
+    assert list(obj) == ["frame", "t", "registered", "q", "markers", "marker_error_mm", "ms"]
     assert obj["frame"] == rec.frame and obj["t"] == pytest.approx(rec.t, abs=1e-6)
-    assert list(obj["q"]) == list(JOINTS)
-    np.testing.assert_allclose(list(obj["q"].values()), rec.q, atol=1e-6)
+    assert obj["registered"] is rec.registered
+    if not rec.registered:
+        assert obj["q"] is None  # no joint angles before registration, not the neutral pose
+    else:
+        assert list(obj["q"]) == list(JOINTS)
+        np.testing.assert_allclose(list(obj["q"].values()), rec.q, atol=1e-6)
     for i, name in enumerate(MARKER_NAMES):
         if np.isnan(rec.markers[i, 0]):
             assert obj["markers"][name] is None and obj["marker_error_mm"][name] is None
@@ -101,13 +106,13 @@ def test_csv_round_trip(tmp_path):
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
     header = list(rows[0])
-    assert header[:29] == ["frame", "t", *JOINTS]
-    assert header[29:32] == ["wrist_x", "wrist_y", "wrist_z"]
+    assert header[:30] == ["frame", "t", "registered", *JOINTS]
+    assert header[30:33] == ["wrist_x", "wrist_y", "wrist_z"]
     assert header[-3:] == ["detect_ms", "triangulate_ms", "ik_ms"]
-    assert "little_error_mm" in header and len(header) == 2 + 27 + 18 + 6 + 3
+    assert "little_error_mm" in header and len(header) == 3 + 27 + 18 + 6 + 3
     assert len(rows) == len(recs)
     for row, rec in zip(rows, recs, strict=True):
-        assert int(row["frame"]) == rec.frame
+        assert int(row["frame"]) == rec.frame and row["registered"] == "true"
         np.testing.assert_allclose([float(row[j]) for j in JOINTS], rec.q, atol=1e-6)
         assert row["thumb_x"] == row["thumb_y"] == row["thumb_z"] == row["thumb_error_mm"] == ""
         assert float(row["index_y"]) == pytest.approx(rec.markers[2, 1], abs=1e-6)
@@ -292,4 +297,62 @@ def test_csv_header_with_the_hand_models_joint_names(tmp_path):
     with CsvSink(tmp_path / "p.csv") as sink:
         sink.write(rec)
     header = (tmp_path / "p.csv").read_text().splitlines()[0].split(",")
-    assert header[2:29] == list(hand.joint_names) and "middle_z" in header and header[-1] == "ik_ms"
+    assert header[3:30] == list(hand.joint_names) and "middle_z" in header and header[-1] == "ik_ms"
+
+
+# ---------------------------------------------------------------- registered or not
+def mixed_records(seed=3):
+    """Two frames before registration (q null in the outputs), then three after."""
+    rng = np.random.default_rng(seed)
+    return [make_record(i, rng, registered=i >= 2) for i in range(5)]
+
+
+def test_jsonl_round_trip_of_registered_and_unregistered_records(tmp_path):
+    recs = mixed_records()
+    path = tmp_path / "poses.jsonl"
+    with JsonlSink(path) as sink:
+        for r in recs:
+            sink.write(r)
+    objs = read_jsonl(path)
+    assert [o["registered"] for o in objs] == [False, False, True, True, True]
+    for obj, rec in zip(objs, recs, strict=True):
+        check_object(obj, rec)  # q null before registration; markers and times as written
+    assert '"registered":false,"q":null' in path.read_text().splitlines()[0]
+
+
+def test_csv_round_trip_of_registered_and_unregistered_records(tmp_path):
+    recs = mixed_records()
+    path = tmp_path / "poses.csv"
+    with CsvSink(path) as sink:
+        for r in recs:
+            sink.write(r)
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [row["registered"] for row in rows] == ["false", "false", "true", "true", "true"]
+    for row, rec in zip(rows, recs, strict=True):
+        if rec.registered:
+            np.testing.assert_allclose([float(row[j]) for j in JOINTS], rec.q, atol=1e-6)
+        else:
+            assert all(row[j] == "" for j in JOINTS)  # empty cells, not the neutral pose
+        assert float(row["index_x"]) == pytest.approx(rec.markers[2, 0], abs=1e-6)
+        assert float(row["detect_ms"]) == pytest.approx(rec.ms["detect"], abs=1e-3)
+
+
+def test_read_jsonl_reads_records_written_before_the_registered_field(tmp_path):
+    old = records(2)[0].to_dict()
+    del old["registered"]
+    path = tmp_path / "old.jsonl"
+    path.write_text(json.dumps(old) + "\n" + json.dumps({**old, "frame": 1, "q": None}) + "\n")
+    first, second = read_jsonl(path)
+    assert list(first) == ["frame", "t", "registered", "q", "markers", "marker_error_mm", "ms"]
+    assert first["registered"] is True and second["registered"] is False
+    assert first["q"] == old["q"]
+
+
+def test_frame_record_registered_must_be_a_bool():
+    rec = records(1)[0]
+    with pytest.raises(InputError, match="FrameRecord.registered must be True or False, got 'no'"):
+        FrameRecord(frame=0, t=0.0, q=rec.q, joint_names=JOINTS, markers=rec.markers,
+                    marker_error=rec.marker_error, registered="no")
+    assert FrameRecord(frame=0, t=0.0, q=rec.q, joint_names=JOINTS, markers=rec.markers,
+                       marker_error=rec.marker_error).registered is True  # callers that do not say

@@ -64,7 +64,7 @@ def test_end_to_end_from_video_files(recording, hand, tmp_path):
     records = read_jsonl(out)
     assert [r["frame"] for r in records] == list(range(len(q_true)))  # every frame present
     rec0 = records[-1]
-    assert set(rec0) == {"frame", "t", "q", "markers", "marker_error_mm", "ms"}
+    assert set(rec0) == {"frame", "t", "registered", "q", "markers", "marker_error_mm", "ms"}
     assert list(rec0["q"]) == list(hand.joint_names)
 
     tracked = [r for r in records if any(v is not None for v in r["markers"].values())]
@@ -84,13 +84,115 @@ def test_end_to_end_from_video_files(recording, hand, tmp_path):
     assert all(r["markers"]["middle"] is not None for r in hidden)
 
 
-def test_csv_output_and_max_frames(recording, tmp_path):
+def test_csv_output_and_max_frames(recording, tmp_path, capsys):
     _, argv = _track(recording, tmp_path)
     csv_path = tmp_path / "poses.csv"
     argv[argv.index("--out") + 1] = str(csv_path)
-    assert main(argv + ["--max-frames", "12"]) == 0
+    # 12 frames are too few for the neutral-pose hold: nothing was measured, so the run failed (after writing)
+    assert main(argv + ["--max-frames", "12"]) == 1
     lines = csv_path.read_text().splitlines()
     assert len(lines) == 13 and lines[0].startswith("frame,t,")
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-2] == f"track.py: wrote 12 frames (0 registered) to {csv_path}"
+    assert err[-1].startswith("track.py: error: the hand was never registered") and "12 frames" in err[-1]
+
+
+def _stderr_lines(capsys):
+    return capsys.readouterr().err.strip().splitlines()
+
+
+def test_a_video_run_ends_with_what_was_written_where_after_the_last_progress_line(recording, tmp_path, capsys):
+    out, argv = _track(recording, tmp_path)
+    assert main(argv + ["--max-frames", "60", "--udp", "127.0.0.1:9"]) == 0
+    err = _stderr_lines(capsys)
+    progress = [i for i, line in enumerate(err) if line.startswith("[")]
+    assert progress and err[progress[-1]].startswith("[") and "60/210" in err[progress[-1]]
+    registered = [line for line in err if line.startswith("registered from")]
+    assert len(registered) == 1
+    closing = err[-1]
+    n_registered = sum(r["registered"] for r in read_jsonl(out))
+    assert closing.startswith(f"track.py: wrote 60 frames ({n_registered} registered) to {out} and UDP 127.0.0.1:9")
+    assert progress[-1] == len(err) - 2  # nothing between the last progress line and the closing line
+    assert 0 < n_registered < 60
+
+
+def test_a_rig_that_does_not_belong_to_the_videos_is_named_and_exits_1(recording, tmp_path, capsys):
+    """Every frame 'markers 0/6' against a chessboard rig of other cameras: say so, do not exit 0."""
+    from dataclasses import replace
+
+    directory, _, _ = recording
+    rig = handpin.StereoRig.load(directory / "rig.yaml")
+    other = replace(rig, T=np.array([0.0, -0.12, 0.0]))  # a camera above, not beside: no epipolar pair fits
+    other.save(tmp_path / "other.yaml")
+    out, argv = _track(recording, tmp_path)
+    argv[argv.index("--calib") + 1] = str(tmp_path / "other.yaml")
+    assert main(argv + ["--max-frames", "40"]) == 1
+    assert len(read_jsonl(out)) == 40  # written and flushed all the same
+    err = _stderr_lines(capsys)
+    assert err[-1].startswith("track.py: error: no marker was ever triangulated in both cameras in 40 frames")
+    assert f"the calibration {tmp_path / 'other.yaml'} likely does not belong to these cameras/videos" in err[-1]
+    assert "Traceback" not in "\n".join(err)
+
+
+def test_a_run_that_never_registers_exits_1_with_the_trackers_reason(recording, tmp_path, capsys):
+    """A right hand tracked as a left one: refused, and the last line names the fix."""
+    out, argv = _track(recording, tmp_path)
+    assert main(argv + ["--side", "left", "--max-frames", "60"]) == 1
+    records = read_jsonl(out)
+    assert len(records) == 60 and not any(r["registered"] for r in records)
+    err = _stderr_lines(capsys)
+    assert err[-2] == f"track.py: wrote 60 frames (0 registered) to {out}"
+    assert err[-1].startswith("track.py: error: the hand was never registered, no joint angles were measured: ")
+    assert err[-1].endswith("use --side right")
+
+
+def test_demo_recording_carries_its_rig_and_registration_and_replays_from_its_folder(hand, tmp_path, capsys):
+    rec, first, replay = tmp_path / "rec", tmp_path / "first.jsonl", tmp_path / "replay.jsonl"
+    assert main(["--demo", "--no-viz", "--fast", "--seconds", "8", "--max-frames", "90", "--record", str(rec),
+                 "--out", str(first)]) == 0
+    assert (rec / "rig.yaml").is_file() and (rec / "registration.yaml").is_file()
+    err = _stderr_lines(capsys)
+    assert any(line.startswith("track.py: wrote 90 frames (") and f"the recording {rec} (videos, timestamps, "
+               "rig, registration)" in line for line in err), err
+
+    # the recorded rig and registration are used: registered from the first frame
+    assert main(["--cams", str(rec), "--no-viz", "--out", str(replay)]) == 0
+    err = _stderr_lines(capsys)
+    assert f"using the recording's stereo calibration {rec / 'rig.yaml'}" in err
+    assert f"using the recording's registration {rec / 'registration.yaml'}" in err
+    assert err[-1] == f"track.py: wrote 90 frames (90 registered) to {replay}"
+    original, replayed = read_jsonl(first), read_jsonl(replay)
+    assert [r["frame"] for r in replayed] == list(range(90)) and all(r["registered"] for r in replayed)
+    assert [r["t"] for r in replayed] == [r["t"] for r in original]  # the recording's timestamps
+    # lossless videos, the same rig and registration: the same markers in the model frame
+    both = [(a["markers"][m], b["markers"][m]) for a, b in zip(original, replayed, strict=True)
+            for m in hand.marker_names if a["markers"][m] is not None and b["markers"][m] is not None]
+    assert len(both) > 0.4 * 90 * 6
+    close = [np.allclose(a, b, atol=1e-5) for a, b in both]
+    assert np.mean(close) > 0.9
+
+    # --save-registration estimates it again from the recording's neutral hold, and writes it
+    assert main(["--cams", str(rec), "--no-viz", "--save-registration", str(tmp_path / "again.yaml")]) == 0
+    err = "\n".join(_stderr_lines(capsys))
+    assert "registered from" in err and (tmp_path / "again.yaml").is_file()
+    np.testing.assert_allclose(handpin.Registration.load(tmp_path / "again.yaml").matrix,
+                               handpin.Registration.load(rec / "registration.yaml").matrix, atol=1e-6)
+
+
+def test_a_recording_without_its_rig_needs_calib(recording, tmp_path, capsys):
+    directory, _, _ = recording
+    cap = [cv2.VideoCapture(str(directory / name)) for name in ("left.avi", "right.avi")]
+    with StereoRecorder(tmp_path / "old", FPS, (640, 480)) as rec:  # as recorded before rigs were kept
+        for i in range(3):
+            rec.write(StereoFrame(i, i / FPS, cap[0].read()[1], cap[1].read()[1]))
+    for c in cap:
+        c.release()
+    assert main(["--cams", str(tmp_path / "old"), "--no-viz"]) == 2
+    err = _stderr_lines(capsys)
+    assert len(err) == 1 and "has no rig.yaml" in err[0] and "--calib" in err[0]
+    # with --calib it replays (and, too short to register, says so and exits 1)
+    assert main(["--cams", str(tmp_path / "old"), "--calib", str(directory / "rig.yaml"), "--no-viz"]) == 1
+    assert "before a neutral-pose hold" in _stderr_lines(capsys)[-1]
 
 
 def test_missing_calibration_file(recording, tmp_path, capsys):
@@ -158,6 +260,15 @@ def test_camera_that_does_not_open(recording, tmp_path, capsys):
     (["--demo", "--no-viz", "--save-registration", "no_such_folder/reg.yaml"], "not a writable folder"),
     (["--demo", "--calib", "rig.yaml", "--no-viz"], "--calib is for --cams"),
     (["--demo", "--registration", "a.yaml", "--save-registration", "b.yaml", "--no-viz"], "give one of them"),
+    (["--cams", "no_such_recording", "--no-viz"], "recording folder no_such_recording does not exist"),
+    (["--cams", ".", "--no-viz"], "is not a recording folder: it has no left.avi and no right.avi"),
+    (["--cams", "0", "--no-viz"], "give two camera indices"),
+    (["--cams", "0", "1", "2", "--no-viz"], "got 3 sources"),
+    (["--demo", "--no-viz", "--debug-images", "no/such/folder"], "cannot write --debug-images no/such/folder"),
+    (["--demo", "--no-viz", "--debug-every", "0"], "--debug-every"),
+    (["--demo", "--no-viz", "--debug-every", "5"], "--debug-every is for --debug-images DIR"),
+    (["--demo", "--no-viz", "--working-range", "1.5", "0.25"], "working_range must be (near, far)"),
+    (["--demo", "--no-viz", "--working-range", "0.3"], "--working-range: expected 2 arguments"),
 ])
 def test_bad_arguments(argv, match, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
@@ -256,3 +367,10 @@ def test_demo_stopped_before_its_final_rest_reports_no_jitter_instead_of_nan(cap
     report = capsys.readouterr().err.split("demo: ")[-1]
     assert "frames tracked against ground truth" in report and "jitter at rest not measured" in report
     assert "nan" not in report
+
+
+def test_the_working_range_default_is_the_trackers():
+    from handpin.cli import track
+    from handpin.tracker import TrackerConfig
+
+    assert track.WORKING_RANGE == TrackerConfig().working_range

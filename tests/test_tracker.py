@@ -2,6 +2,7 @@
 
 import io
 
+import cv2
 import numpy as np
 import pytest
 
@@ -198,3 +199,172 @@ def test_status_line_reports_fps_stages_markers_and_residual(hand):
     last = stream.getvalue().strip().splitlines()[-1]
     assert "10/10" in last and "fps" in last and "detect 1.00" in last and "markers 5/6" in last
     assert "residual 1.2 mm" in last
+
+
+# ---------------------------------------------------------------- issue 10: clutter, refusals, diagnostics
+def _disc(image, uv, color, radius=6):
+    out = image.copy()
+    cv2.circle(out, tuple(int(round(v)) for v in uv), radius, color, -1, lineType=cv2.LINE_AA)
+    return out
+
+
+def _marker_color(image, uv):
+    """The mean BGR of the 3x3 pixels at a marker's centre (the renderer's shading of its colour)."""
+    x, y = (int(round(v)) for v in uv)
+    return tuple(int(c) for c in image[y - 1:y + 2, x - 1:x + 2].reshape(-1, 3).mean(axis=0))
+
+
+def _hide(image, background, uv, r=14):
+    out = image.copy()
+    x, y = (int(round(v)) for v in uv)
+    out[y - r:y + r, x - r:x + r] = background[y - r:y + r, x - r:x + r]
+    return out
+
+
+def test_registers_beside_a_look_alike_and_keeps_a_hidden_marker_missing(hand, scene, lut):
+    """A disc of the index marker's colour, 12 cm from the hand and seen by both cameras (a consistent stereo
+    pair in the working volume), stands in for no marker: not during registration, not when the index is hidden."""
+    k = hand.marker_names.index("index")
+    q0 = hand.neutral()
+    first, _, truth0 = scene.render(q0, 0, 0.0)
+    color = _marker_color(first, truth0.uv_left[k])
+    look_alike = truth0.markers_camera[k] + (0.12, 0.04, 0.02)
+    uv_l, uv_r = scene.rig.project(look_alike[None])
+    messages = []
+    tracker = Tracker(hand, scene.rig, lut, config=TrackerConfig(hold_frames=10), log=messages.append)
+
+    def step(i, hide=False):
+        left, right, truth = scene.render(q0, i, i / 30.0)
+        left, right = _disc(left, uv_l[0], color), _disc(right, uv_r[0], color)
+        if hide:
+            left = _hide(left, scene.backgrounds[0], truth.uv_left[k])
+            right = _hide(right, scene.backgrounds[1], truth.uv_right[k])
+        return tracker.step(StereoFrame(i, i / 30.0, left, right))
+
+    def is_candidate():
+        cands = tracker.stats.candidates
+        return (any(np.hypot(*(np.array(c.uv) - uv_l[0])) < 1.5 for c in cands[0].accepted[k])
+                and any(np.hypot(*(np.array(c.uv) - uv_r[0])) < 1.5 for c in cands[1].accepted[k]))
+
+    records = [step(0)]
+    assert is_candidate()  # the look-alike passes the marker gate in both images
+    records += [step(i) for i in range(1, 12)]
+    assert tracker.registered and tracker.registration_problem is None, messages
+    assert [r.registered for r in records[:9]] == [False] * 9 and records[-1].registered
+    np.testing.assert_allclose(tracker.stats.uv_left[k], truth0.uv_left[k], atol=1.0)  # the hand does not move
+    truth = scene.true_registration()
+    markers = hand.marker_positions(q0) @ scene.cMm.rotation.T + scene.cMm.translation
+    np.testing.assert_allclose(tracker.registration.apply(markers), truth.apply(markers), atol=1e-3)
+    # the index marker hidden in both images: missing for as long as it is hidden, the look-alike never used
+    searched = False
+    for i in range(12, 40):
+        record = step(i, hide=True)
+        searched |= is_candidate()
+        assert np.isnan(record.markers[k]).all() or i < 12 + 4, i  # at most the short occlusion fill-in
+        assert not np.isclose(tracker.stats.uv_left[k], uv_l[0], atol=1.5).all()
+        assert not np.isclose(tracker.stats.uv_right[k], uv_r[0], atol=1.5).all()
+    assert searched and tracker.stats.assignment_reasons[k] == "far from the prediction"
+    assert set(tracker.missing()) == {"index L", "index R"}
+    assert np.isfinite(np.delete(record.markers, k, axis=0)).all()
+    # and found again when it comes back
+    record = step(40)
+    assert np.isfinite(record.markers[k]).all() and tracker.missing() == []
+
+
+def test_registers_when_larger_look_alikes_crowd_out_the_marker(hand, scene, lut):
+    """Five discs of the thumb's colour, each larger than the thumb marker looks, in both images: the detector
+    keeps only the largest few candidates of a colour, so the thumb is first found where the other markers say it
+    should be (the neutral hand placed on them), and the hand is registered as on a plain background."""
+    k = hand.marker_names.index("thumb")
+    rng = np.random.default_rng(4)
+    q0 = hand.neutral()
+    first, _, truth0 = scene.render(q0, 0, 0.0)
+    color = _marker_color(first, truth0.uv_left[k])
+    spots = [[], []]
+    for side, uv in enumerate((truth0.uv_left, truth0.uv_right)):
+        while len(spots[side]) < 5:
+            spot = rng.uniform((20, 20), (620, 460))
+            if np.min(np.linalg.norm(uv - spot, axis=1)) > 60:  # away from the hand's markers
+                spots[side].append(spot)
+    tracker = Tracker(hand, scene.rig, lut, config=TrackerConfig(hold_frames=10))
+    for i in range(14):
+        left, right, truth = scene.render(q0, i, i / 30.0)
+        for spot_l, spot_r in zip(*spots, strict=True):
+            left, right = _disc(left, spot_l, color, radius=9), _disc(right, spot_r, color, radius=9)
+        tracker.step(StereoFrame(i, i / 30.0, left, right))
+        if i == 0:  # the thumb is not among the candidates kept, at first
+            kept = tracker.stats.candidates[0].accepted[k]
+            assert not any(np.hypot(*(np.array(c.uv) - truth.uv_left[k])) < 2 for c in kept)
+    assert tracker.registered, tracker.registration_problem
+    np.testing.assert_allclose(tracker.stats.uv_left[k], truth.uv_left[k], atol=1.0)
+    np.testing.assert_allclose(tracker.stats.uv_right[k], truth.uv_right[k], atol=1.0)
+
+
+def test_a_mirrored_hand_is_refused_with_the_fix(hand, lut):
+    """The markers of a left hand against the right-hand model: never registered, never a joint angle, and told."""
+    left_hand = handpin.load_hand(side="left")
+    scene = SyntheticScene(left_hand, seed=5)
+    messages = []
+    tracker = Tracker(hand, scene.rig, lut, config=TrackerConfig(hold_frames=10), log=messages.append)
+    for i in range(45):
+        left, right, _ = scene.render(left_hand.neutral(), i, i / 30.0)
+        record = tracker.step(StereoFrame(i, i / 30.0, left, right))
+        assert not record.registered and record.to_dict()["q"] is None
+    assert not tracker.registered and tracker.ever_triangulated
+    assert "use --side left" in tracker.registration_problem
+    assert sum("use --side left" in m for m in messages) == 1  # said once, not every hold
+    assert tracker.stats.triangulated.all()  # the markers themselves were fine
+
+
+def test_swapped_cameras_are_named(hand, scene, lut):
+    messages = []
+    tracker = Tracker(hand, scene.rig, lut, config=TrackerConfig(hold_frames=10), log=messages.append)
+    for i in range(20):
+        left, right, _ = scene.render(hand.neutral(), i, i / 30.0)
+        record = tracker.step(StereoFrame(i, i / 30.0, right, left))  # the images in the wrong order
+    assert not tracker.registered and not record.registered
+    assert tracker.registration_problem is not None and "--cams RIGHT LEFT" in tracker.registration_problem
+    assert "swapped" in messages[-1]
+    # the right order: registered, and the problem is gone
+    tracker = Tracker(hand, scene.rig, lut, config=TrackerConfig(hold_frames=10))
+    for i in range(12):
+        left, right, _ = scene.render(hand.neutral(), i, i / 30.0)
+        tracker.step(StereoFrame(i, i / 30.0, left, right))
+    assert tracker.registered and tracker.registration_problem is None and tracker.ever_triangulated
+
+
+def test_missing_names_the_marker_and_camera(hand, scene, lut):
+    tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration(),
+                      config=TrackerConfig(occlusion="none"))
+    q = hand.neutral()
+    left, right, truth = scene.render(q, 0, 0.0)
+    tracker.step(StereoFrame(0, 0.0, left, right))
+    assert tracker.missing() == [] and tracker.stats.assignment_reasons == (None,) * 6
+    thumb, ring = hand.marker_names.index("thumb"), hand.marker_names.index("ring")
+    left, right, truth = scene.render(q, 1, 1 / 30.0)
+    left = _hide(left, scene.backgrounds[0], truth.uv_left[thumb])
+    right = _hide(right, scene.backgrounds[1], truth.uv_right[ring])
+    tracker.step(StereoFrame(1, 1 / 30.0, left, right))
+    assert tracker.missing() == ["thumb L", "ring R"]
+    assert np.isnan(tracker.stats.points_cam[[thumb, ring]]).all()
+    assert np.isfinite(np.delete(tracker.stats.points_cam, [thumb, ring], axis=0)).all()
+    assert tracker.stats.assignment_reasons[thumb] == "not in the left image"
+    assert tracker.stats.assignment_reasons[ring] == "not in the right image"
+    # the thumb's right blob and the ring's left one were still taken (for a short fill-in)
+    assert tracker.stats.seen_right[thumb] and tracker.stats.seen_left[ring]
+    blank = np.zeros_like(left)
+    tracker.step(StereoFrame(2, 2 / 30.0, blank, blank))
+    assert tracker.missing() == [f"{name} {c}" for name in hand.marker_names for c in ("L", "R")]
+    assert not tracker.stats.triangulated.any() and tracker.ever_triangulated
+
+
+def test_a_rig_that_does_not_fit_the_images_never_triangulates(hand, scene, lut):
+    """The chessboard rig of another camera pair: no consistent pair, so nothing is registered or triangulated."""
+    from dataclasses import replace
+
+    wrong = replace(scene.rig, T=np.array([0.0, 0.12, 0.0]))  # a vertical baseline instead of a horizontal one
+    tracker = Tracker(hand, wrong, lut, config=TrackerConfig(hold_frames=10))
+    for i in range(15):
+        left, right, _ = scene.render(hand.neutral(), i, i / 30.0)
+        record = tracker.step(StereoFrame(i, i / 30.0, left, right))
+    assert not tracker.ever_triangulated and not tracker.registered and not record.registered

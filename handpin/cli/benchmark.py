@@ -13,9 +13,11 @@ SUBCOMMANDS = {
     "ik": ("handpin.bench.ik", "CCD vs damped least squares on seeded natural motions"),
     "vision": ("handpin.bench.vision", "marker detection per stereo pair: full-table lookup vs ours"),
     "e2e": ("handpin.bench.e2e", "whole pipeline fps from two images to joint angles"),
+    "clutter": ("handpin.bench.clutter", "registration, accuracy and wrong blobs in a cluttered room"),
+    "shape": ("handpin.bench.shape", "calibrate_shape and tracking on a population of hands"),
 }
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run one benchmark subcommand (ik, vision, e2e); returns the exit code."""
+    """Run one benchmark subcommand (ik, vision, e2e, clutter, shape); returns the exit code."""
     return dispatch("benchmark.py", __doc__, SUBCOMMANDS, argv)

@@ -13,11 +13,23 @@ ring, little) or ``background`` (pixels that must stay unlabelled, e.g. skin).
 All six markers need samples. The report gives, per marker, the pixels sampled
 and the share of them the new table labels as that marker, and per image the
 pixels it labels and the largest blob's size and centroid.
+
+What the tracker's detector sees in one image, with a table (``--colors``,
+default: the default marker colours)::
+
+    calibrate.py colors --check left.png --calib rig.yaml [--colors lut.npz] [--out-image seen.png]
+
+prints every blob of each marker colour -- position, area, fill, elongation,
+colour distance, accepted or why not -- and draws them into
+``left_candidates.png`` next to the image (or ``--out-image``). Whether a blob
+is marker-sized depends on the camera's focal length: ``--calib`` gives it
+(``--camera right`` for the rig's right camera), else a stated assumption is used.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, Sequence, TypedDict
 
@@ -27,12 +39,16 @@ import numpy as np
 from handpin.cli import EXIT_OK, positive_float
 from handpin.exceptions import InputError
 from handpin.vision.blobs import find_markers
+from handpin.vision.candidates import WORKING_RANGE, MarkerGate
 from handpin.vision.lut import BACKGROUND, DEFAULT_THRESHOLD, MARKER_NAMES, ColorLUT
+from handpin.vision.stereo import CAMERAS
 
 if TYPE_CHECKING:
     from handpin.types import Image
+    from handpin.vision.candidates import Candidate
 
 SAMPLE_NAMES = MARKER_NAMES + (BACKGROUND,)
+ASSUMED_FOV_DEG = 60.0  # [deg] horizontal field of view assumed without --calib (a common webcam's)
 
 
 class _Group(TypedDict):
@@ -71,7 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.description = doc.split("\n\n")[0]
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = "\n\n".join(doc.split("\n\n")[1:])
-    parser.add_argument("--image", action=_NewImage, dest="groups", metavar="PATH", required=True,
+    parser.add_argument("--image", action=_NewImage, dest="groups", metavar="PATH",
                         help="an image of the markers (repeatable)")
     parser.add_argument("--points", action=_ToLastImage, dest="points", metavar="NAME=X,Y;...",
                         help="sample points in the last --image, e.g. 'wrist=320,240;thumb=300,200'")
@@ -81,7 +97,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="radius of the sampled disc around each point [px] (default 4)")
     parser.add_argument("--threshold", type=positive_float, default=DEFAULT_THRESHOLD,
                         help=f"size of each colour region [standard deviations] (default {DEFAULT_THRESHOLD:g})")
-    parser.add_argument("--out", type=Path, required=True, metavar="LUT.npz", help="the colour table to write")
+    parser.add_argument("--out", type=Path, metavar="LUT.npz", help="the colour table to write")
+    check = parser.add_argument_group("checking a table on one image (--check)")
+    check.add_argument("--check", metavar="IMAGE", help="print and draw the marker candidates the tracker's "
+                       "detector finds in IMAGE, instead of building a table")
+    check.add_argument("--colors", metavar="LUT.npz", help="the colour table to check (default: the default "
+                       "marker colours)")
+    check.add_argument("--calib", metavar="RIG.yaml", help="the stereo calibration: its focal length says how "
+                       f"large a marker looks (default: a {ASSUMED_FOV_DEG:g} degree horizontal field of view)")
+    check.add_argument("--camera", choices=CAMERAS, default="left",
+                       help="which camera of --calib took IMAGE (default left)")
+    check.add_argument("--working-range", type=positive_float, nargs=2, metavar=("NEAR", "FAR"),
+                       default=WORKING_RANGE, help="nearest and farthest marker distance from the camera [m] "
+                       f"(default {WORKING_RANGE[0]:g} {WORKING_RANGE[1]:g})")
+    check.add_argument("--out-image", type=Path, metavar="PNG", help="the annotated image to write "
+                       "(default: IMAGE_candidates.png next to IMAGE)")
 
 
 def _read_image(path: str, flags: int, what: str) -> Image:
@@ -175,7 +205,22 @@ def _report(lut: ColorLUT, samples: dict[str, Image], loaded: list[tuple[str, Im
 
 
 def run(args: argparse.Namespace) -> int:
-    """Build the table from the samples, report how it labels them, and write it."""
+    """Build the table from the samples, report how it labels them, and write it (or ``--check`` an image)."""
+    building = [option for option, given in (("--image", args.groups), ("--out", args.out)) if given]
+    checking = [option for option, given in (("--colors", args.colors), ("--calib", args.calib),
+                                             ("--out-image", args.out_image)) if given]
+    if args.check is not None:
+        if building:
+            raise InputError(f"--check looks at one image with an existing table (--colors); {building[0]} is "
+                             "for building a new table: give one or the other")
+        return check_image(args)
+    if checking:
+        raise InputError(f"{checking[0]} is for --check IMAGE")
+    if not args.groups:
+        raise InputError("give --image PATH with --points/--mask samples and --out LUT.npz to build a table, "
+                         "or --check IMAGE to see what a table finds")
+    if args.out is None:
+        raise InputError("--out LUT.npz is needed: the colour table to write")
     if args.out.suffix != ".npz":
         raise InputError(f"--out {args.out}: a colour table is written as .npz")
     samples, loaded = collect_samples(args.groups, args.radius)
@@ -184,4 +229,84 @@ def run(args: argparse.Namespace) -> int:
     _report(lut, samples, loaded)
     path = lut.save(args.out)
     print(f"\nwrote {path}")
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------- --check IMAGE
+def _assumed_focal(width: int) -> float:
+    """Focal length [px] of a camera of :data:`ASSUMED_FOV_DEG` horizontal field of view, ``width`` px wide."""
+    return 0.5 * width / math.tan(math.radians(ASSUMED_FOV_DEG) / 2)
+
+
+def _gate(args: argparse.Namespace, image: Image, diameter: float) -> tuple[MarkerGate, str]:
+    """The size gate for ``--check`` and a line saying where its focal length comes from."""
+    from handpin.vision.stereo import StereoRig
+
+    height, width = image.shape[:2]
+    working_range = (float(args.working_range[0]), float(args.working_range[1]))
+    if args.calib is None:
+        focal = _assumed_focal(width)
+        return MarkerGate(diameter, focal, working_range), (
+            f"no --calib: assuming a focal length of {focal:.0f} px (a {ASSUMED_FOV_DEG:g} degree horizontal field "
+            f"of view at {width} px wide); give --calib RIG.yaml for your camera's own")
+    rig = StereoRig.load(args.calib)
+    if tuple(rig.image_size) != (width, height):
+        raise InputError(f"image {args.check} is {width}x{height} px but {args.calib} was calibrated at "
+                         f"{rig.image_size[0]}x{rig.image_size[1]}")
+    gate = MarkerGate.for_camera(rig, args.camera, diameter, working_range)
+    return gate, f"focal length {gate.focal_px:.0f} px: the {args.camera} camera of {args.calib}"
+
+
+def _measure(value: float, spec: str) -> str:
+    return "-" if not math.isfinite(value) else format(value, spec)
+
+
+def _candidate_line(candidate: Candidate, verdict: str) -> str:
+    """One row of the --check table."""
+    x, y = candidate.uv
+    return (f"  {x:7.1f} {y:7.1f} {candidate.area:7d} {_measure(candidate.fill, '5.2f'):>5s} "
+            f"{_measure(candidate.elongation, '6.2f'):>6s} {_measure(candidate.color_distance, '7.1f'):>7s}  {verdict}")
+
+
+def check_image(args: argparse.Namespace) -> int:
+    """``--check IMAGE``: print every candidate per colour and write the annotated image."""
+    from handpin.model import load_hand
+    from handpin.vision.candidates import CandidateDetector
+    from handpin.vision.debug import draw_candidates
+
+    image = _read_image(args.check, cv2.IMREAD_COLOR, "image")
+    out_image: Path = args.out_image or Path(args.check).with_name(f"{Path(args.check).stem}_candidates.png")
+    if not out_image.parent.is_dir():
+        raise InputError(f"--out-image {out_image}: folder {out_image.parent} does not exist")
+    lut = ColorLUT.load(args.colors) if args.colors else ColorLUT.default()
+    diameter = 2.0 * load_hand().marker_offset  # the model's marker, as the tracker gates it
+    gate, focal = _gate(args, image, diameter)
+    near, far = gate.working_range
+    candidates = CandidateDetector(lut, gate, background=False).detect(image)
+    height, width = image.shape[:2]
+    print(f"{args.check}: {width}x{height} px, colour table {args.colors or 'default'}")
+    print(focal)
+    print(f"a {diameter * 1000:g} mm marker {near:g} to {far:g} m away: blobs of {gate.min_area} to "
+          f"{gate.max_area} px may be markers")
+    chosen = np.full((len(MARKER_NAMES), 2), np.nan)
+    for k, name in enumerate(MARKER_NAMES):
+        accepted = candidates.accepted[k]
+        rejected = [c for c in candidates.rejected if c.marker == k]
+        print(f"\n{name}: {len(accepted)} accepted, {len(rejected)} rejected")
+        if not accepted and not rejected:
+            continue
+        print(f"  {'x [px]':>7s} {'y [px]':>7s} {'area':>7s} {'fill':>5s} {'elong.':>6s} {'colour':>7s}")
+        for i, candidate in enumerate(accepted):
+            print(_candidate_line(candidate, "accepted" + (" (the largest: drawn as chosen)" if i == 0 else "")))
+        for candidate in rejected:
+            print(_candidate_line(candidate, f"rejected: {candidate.reason}"))
+        if accepted:
+            chosen[k] = accepted[0].uv
+    found = [name for name, accepted in zip(MARKER_NAMES, candidates.accepted, strict=True) if accepted]
+    missing = [name for name in MARKER_NAMES if name not in found]
+    print(f"\nmarkers with a candidate: {', '.join(found) or 'none'}"
+          + (f"; none for: {', '.join(missing)}" if missing else ""))
+    if not cv2.imwrite(str(out_image), draw_candidates(image, candidates, chosen)):
+        raise InputError(f"--out-image {out_image}: cannot write the image (is the extension one OpenCV knows?)")
+    print(f"wrote {out_image}")
     return EXIT_OK

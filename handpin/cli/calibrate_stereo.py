@@ -9,12 +9,19 @@ or live from two cameras, capturing a pair whenever the board is seen in
 both (move the board between captures; Ctrl-C stops early)::
 
     scripts/calibrate.py stereo --cams 0 1 --pairs 15 --board 9x6 --square 0.025 --out rig.yaml
+
+Besides the reprojection errors it prints each camera's focal length and the
+baseline, and warns about what usually means a wrong argument: a square size
+that looks like millimetres (``--square`` is in metres), a baseline no desk rig
+has, and image sets given the wrong way round (the ``--right`` camera to the
+left of the ``--left`` one).
 """
 
 from __future__ import annotations
 
 import argparse
 import glob
+import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Iterable, Iterator, Sequence
@@ -29,8 +36,11 @@ from handpin.vision.calibration import MIN_PAIRS, Chessboard, calibrate_stereo, 
 
 if TYPE_CHECKING:
     from handpin.types import Image
+    from handpin.vision.stereo import StereoRig
 
 ImagePair = tuple["Image", "Image"]  # (left, right) 8-bit images, grey or BGR
+SQUARE_RANGE = (0.003, 0.2)  # [m] plausible sides of a printed chessboard square
+BASELINE_RANGE = (0.02, 2.0)  # [m] plausible distances between the two cameras of a desk rig
 
 
 def board_spec(text: str) -> tuple[int, int]:
@@ -73,6 +83,9 @@ def run(args: argparse.Namespace) -> int:
     board = Chessboard(cols, rows, square=args.square)
     if not args.out.parent.is_dir():
         raise InputError(f"--out {args.out}: folder {args.out.parent} does not exist")
+    square = square_warning(args.square)
+    if square is not None:  # now, before a capture that may take minutes
+        _warn(square)
     if args.cams is not None:
         if args.left is not None or args.right is not None:
             raise InputError("give either --left/--right image globs or --cams, not both")
@@ -90,8 +103,57 @@ def run(args: argparse.Namespace) -> int:
     rig, report = calibrate_stereo(pairs, board, labels=labels, min_pairs=args.min_pairs)
     rig.save(args.out)
     print(report.summary())
+    print(focal_lengths(rig))
     print(f"wrote {args.out}")
+    for warning in rig_warnings(rig, args.square, "the two --cams" if args.cams is not None else "--left and --right"):
+        _warn(warning)
     return 0
+
+
+def _warn(text: str) -> None:
+    print(f"calibrate.py stereo: warning: {text}", file=sys.stderr, flush=True)
+
+
+def focal_lengths(rig: StereoRig) -> str:
+    """One line: both cameras' focal lengths (fx, fy) [px]."""
+    return "focal length: " + ", ".join(f"{name} {K[0, 0]:.1f} x {K[1, 1]:.1f} px"
+                                         for name, K in (("left", rig.K1), ("right", rig.K2)))
+
+
+def square_warning(square: float) -> str | None:
+    """Why a ``--square`` of ``square`` metres is implausible for a printed board, or None."""
+    low, high = SQUARE_RANGE
+    if low <= square <= high:
+        return None
+    hint = "measure one square of the printed board"
+    for divisor, unit in ((1000, "mm"), (100, "cm")):
+        if low <= square / divisor <= high:
+            hint = f"for {square:g} {unit} squares give --square {square / divisor:g}"
+            break
+    return (f"--square {square:g} means squares of {square * 1000:g} mm, but --square is in metres "
+            f"(a printed board has {low * 1000:g} to {high * 1000:g} mm squares): {hint}")
+
+
+def rig_warnings(rig: StereoRig, square: float, sets: str) -> list[str]:
+    """One line per implausible result: a baseline no desk rig has, the cameras given the wrong way round.
+
+    ``square`` is the ``--square`` given [m] (a baseline far off usually comes from it); ``sets`` names how
+    the cameras were given (``--left/--right`` or ``--cams``), for the fix.
+    """
+    warnings = []
+    baseline = rig.baseline
+    if not BASELINE_RANGE[0] <= baseline <= BASELINE_RANGE[1]:
+        cause = f"--square is in metres (got {square:g})" if square_warning(square) is not None else \
+            "check --square (in metres) and that both cameras saw the same board at the same moment"
+        warnings.append(f"the baseline is {baseline * 1000:.0f} mm, implausible for a stereo rig (expected "
+                        f"{BASELINE_RANGE[0] * 1000:.0f} mm to {BASELINE_RANGE[1]:g} m): {cause}")
+    # p_right = R p_left + T: the right camera's centre in the left camera's frame is -R^T T
+    right_x = float((-rig.R.T @ rig.T)[0])
+    if right_x < 0:
+        warnings.append(f"the right camera sits {-right_x * 1000:.0f} mm to the left of the left camera "
+                        f"(x = {right_x * 1000:.0f} mm in the left camera's frame): the two cameras look swapped; "
+                        f"swap {sets} and calibrate again (this rig works only with the cameras in this order)")
+    return warnings
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -2,6 +2,10 @@
 
 On a terminal the line is redrawn in place a few times a second; into a file or
 pipe a full line is written every few seconds instead, so logs stay readable.
+It also names the markers each camera is missing (``missing: thumb L, index R``)
+and, until the hand is registered, why a neutral pose was not accepted; to make
+room for these it gives up detail (the stage times, the progress bar) so the
+line stays within :data:`WIDTH` characters.
 """
 
 from __future__ import annotations
@@ -9,14 +13,20 @@ from __future__ import annotations
 import sys
 import time
 from collections import deque
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, TextIO
 
 import numpy as np
+
+from handpin.registration import REFUSED
 
 if TYPE_CHECKING:
     from handpin.io.frame import FrameRecord
 
 SHOWN_STAGES = ("detect", "triangulate", "ik", "total")
+WIDTH = 120  # [characters] the longest line the missing markers and a registration problem may make
+PROBLEM_ROOM = 48  # [characters] a registration problem is cut to this before the missing names are counted
+CAMERAS = ("L", "R")  # how the tracker names the cameras in its missing list ("thumb L")
 
 
 class StatusLine:
@@ -41,10 +51,24 @@ class StatusLine:
         self._residual: deque[float] = deque(maxlen=120)
         self._last_print = 0.0
         self._dirty = False
+        self._registered = True
+        self._missing: tuple[str, ...] = ()
+        self._problem: str | None = None
 
-    def update(self, record: FrameRecord) -> None:
-        """Add one :class:`~handpin.io.frame.FrameRecord`; print if it is time."""
+    def update(self, record: FrameRecord, missing: Sequence[str] = (), problem: str | None = None) -> None:
+        """Add one :class:`~handpin.io.frame.FrameRecord`; print if it is time.
+
+        Args:
+            record: the frame's record.
+            missing: what the tracker did not find in this frame, ``"<marker> <camera>"``
+                with camera ``L`` or ``R`` (``Tracker.missing()``).
+            problem: why the last neutral pose was not accepted
+                (``Tracker.registration_problem``); shown while not registered.
+        """
         now = time.perf_counter()
+        self._registered = record.registered
+        self._missing = tuple(missing)
+        self._problem = problem or None
         self.frames += 1
         self._times.append(now)
         self._ms.append(record.ms)
@@ -65,22 +89,57 @@ class StatusLine:
         return (len(self._times) - 1) / max(self._times[-1] - self._times[0], 1e-9)
 
     def line(self) -> str:
-        """The current status as one line of text."""
+        """The current status as one line of text.
+
+        With nothing missing and no registration problem it is the full line.
+        Otherwise detail goes, step by step, until the line fits in
+        :data:`WIDTH`: the stage times but the total, the total, the progress
+        bar, the end of the problem's text (cut to :data:`PROBLEM_ROOM`), the
+        full marker names (three letters each), the names (a count instead),
+        and last the problem is cut to what room is left.
+        """
+        problem = None if self._registered or self._problem is None else short_problem(self._problem)
+        if not self._missing and problem is None:
+            return self._join(True, SHOWN_STAGES, None, None)
+        steps: tuple[tuple[bool, tuple[str, ...], int, int | None], ...] = (
+            (True, SHOWN_STAGES, 0, None), (True, ("total",), 0, None), (True, (), 0, None),
+            (False, (), 0, None), (False, (), 0, PROBLEM_ROOM), (False, (), 1, PROBLEM_ROOM),
+            (False, (), 2, PROBLEM_ROOM))
+        for bar, stages, level, room in steps:
+            shown = problem if problem is None or room is None else _clip(problem, room)
+            text = self._join(bar, stages, format_missing(self._missing, level), shown)
+            if len(text) <= WIDTH:
+                return text
+        if problem is None:
+            return text
+        rest = WIDTH - len(self._join(False, (), format_missing(self._missing, 2), ""))
+        return self._join(False, (), format_missing(self._missing, 2), _clip(problem, rest))
+
+    def _join(self, bar: bool, stages: Sequence[str], missing: str | None, problem: str | None) -> str:
+        """The line from its parts: progress (with the bar?), fps, these stages, markers, missing, state."""
         parts = []
         if self.total:
             done = min(self.frames / self.total, 1.0)
-            bar = "#" * int(done * 20)
-            parts.append(f"[{bar:<20}] {self.frames}/{self.total}")
+            bars = "#" * int(done * 20)
+            parts.append(f"[{bars:<20}] {self.frames}/{self.total}" if bar else f"{self.frames}/{self.total}")
         else:
             parts.append(f"frame {self.frames}")
         parts.append(f"{self.fps:6.1f} fps")
-        if self._ms:
-            stages = [f"{s} {np.median([m.get(s, np.nan) for m in self._ms]):.2f}" for s in SHOWN_STAGES
-                      if s in self._ms[-1]]
-            parts.append("ms " + " ".join(stages))
+        if self._ms and stages:
+            shown = [f"{s} {np.median([m.get(s, np.nan) for m in self._ms]):.2f}" for s in stages
+                     if s in self._ms[-1]]
+            if shown:
+                parts.append("ms " + " ".join(shown))
         if self._seen:
             parts.append(f"markers {self._seen[-1]}/6")
-        parts.append(f"residual {np.median(self._residual):.1f} mm" if self._residual else "residual -")
+        if missing:
+            parts.append(missing)
+        if problem is not None:
+            parts.append(f"waiting: {problem}")
+        elif not self._registered:
+            parts.append("registering")
+        else:
+            parts.append(f"residual {np.median(self._residual):.1f} mm" if self._residual else "residual -")
         return " | ".join(parts)
 
     def print(self, text: str) -> None:
@@ -108,3 +167,59 @@ class StatusLine:
             self.stream.write("\n")
             self._dirty = False
         self.stream.flush()
+
+
+def format_missing(missing: Sequence[str], level: int = 0) -> str | None:
+    """``missing: thumb L, index L+R`` from ``["thumb L", "index L", "index R"]``; None if nothing is missing.
+
+    A marker missing in both cameras is named once (``L+R``). ``level`` 1
+    shortens the names to three letters (``thu L, ind L+R``), 2 only counts
+    (``missing 3 (L 2, R 1)``; a camera with none is left out). An entry that
+    is not ``"<name> L"`` or ``"<name> R"`` is shown as given.
+    """
+    if not missing:
+        return None
+    cameras: dict[str, list[str]] = {}
+    for entry in missing:
+        name, _, camera = entry.strip().rpartition(" ")
+        if not name or camera not in CAMERAS:
+            name, camera = entry.strip(), ""
+        seen = cameras.setdefault(name, [])
+        if camera and camera not in seen:
+            seen.append(camera)
+    if level >= 2:
+        counts = {c: sum(c in cams for cams in cameras.values()) for c in CAMERAS}
+        counts["other"] = sum(not cams for cams in cameras.values())
+        total = sum(len(cams) or 1 for cams in cameras.values())
+        return f"missing {total} (" + ", ".join(f"{c} {n}" for c, n in counts.items() if n) + ")"
+    names = []
+    for name, cams in cameras.items():
+        shown = name[:3] if level == 1 and " " not in name else name
+        names.append(f"{shown} {'+'.join(c for c in CAMERAS if c in cams)}" if cams else shown)
+    return "missing: " + ", ".join(names)
+
+
+def short_problem(message: str) -> str:
+    """What a user should know of a registration problem, for the status line.
+
+    A refusal of :func:`handpin.registration.check_neutral_fit` reads
+    ``neutral pose not accepted (...); <what is wrong>: <the fix>``; the part
+    after the last ``"; "`` is kept, without a leading ``"the "``. Other text is
+    kept whole, but for a leading ``"neutral pose not accepted: "``.
+    """
+    text = " ".join(message.split())
+    if "; " in text:
+        text = text.rsplit("; ", 1)[1]
+    text = text.removeprefix(f"{REFUSED}: ")
+    return text[4:] if text.startswith("the ") else text
+
+
+def _clip(text: str, room: int) -> str:
+    """``text`` cut to at most ``room`` characters (at least a few words) at a word, marked with ``...``."""
+    room = max(room, 24)
+    if len(text) <= room:
+        return text
+    cut = text[:room - 3]
+    if " " in cut:
+        cut = cut[:cut.rindex(" ")]
+    return cut.rstrip(" ,;:") + "..."

@@ -63,7 +63,7 @@ class _Reduced:
     def add_digit(self, ctx: Solve, rows: Rows, q: list[float], digit: Digit, moved: tuple[int, ...]) -> Follower:
         """Add a digit following the arm optimally (Woodbury); returns what moving it later needs."""
         t, coords = digit
-        lam, center, k = ctx.lam, ctx.center, ctx.k
+        lam, center, ratio = ctx.lam, ctx.center, ctx.k
         ex, ey, ez = self.E[t]
         gx, gy, gz = ctx.G[t]
         iw = 1.0 / ctx.W[t]
@@ -75,6 +75,7 @@ class _Reduced:
             vx, vy, vz, ax, ay, az = rows[i]
             cx, cy, cz = vx + ay * ez - az * ey, vy + az * ex - ax * ez, vz + ax * ey - ay * ex
             if kind == COUPLED:
+                k = ratio[i]
                 vx, vy, vz, ax, ay, az = rows[d]
                 cx += k * (vx + ay * ez - az * ey)
                 cy += k * (vy + az * ex - ax * ez)
@@ -176,7 +177,7 @@ def _move_digits(ctx: Solve, followers: list[Follower], th: list[float], q: list
     Returns, with ``blocks``, target row -> where the linearised model puts that digit's
     marker (else empty).
     """
-    G, lower, upper, k = ctx.G, ctx.lower, ctx.upper, ctx.k
+    G, lower, upper, ratio = ctx.G, ctx.lower, ctx.upper, ctx.k
     predicted = {}
     for (i00, i01, i02, i11, i12, i22), s0, cols, moved, C, t, iw in followers:
         dsx = dsy = dsz = 0.0
@@ -204,7 +205,7 @@ def _move_digits(ctx: Solve, followers: list[Follower], th: list[float], q: list
                 dx += b
             q[i] = min(max(q[i] + dx, lower[i]), upper[i])
             if kind == COUPLED:
-                q[d] = min(max(q[d] + k * dx, lower[d]), upper[d])
+                q[d] = min(max(q[d] + ratio[i] * dx, lower[d]), upper[d])
     return predicted
 
 

@@ -32,7 +32,7 @@ class Solve:
         W: per target its weight >= 0.
         lam, center: per joint the prior ``lam (q - center)^2`` [m^2/rad^2, rad].
         lower, upper: per joint the limits [rad].
-        k: the DIP / PIP ratio of a coupled step.
+        k: per joint the DIP / PIP ratio of its finger (at its PIP and DIP index; 0 elsewhere).
         lam_c: [m^2/rad^2] the soft coupling prior ``lam_c (dip - k pip)^2``.
         cap: [rad] the largest turn of one joint in one step.
     """
@@ -43,7 +43,7 @@ class Solve:
     center: list[float]
     lower: list[float]
     upper: list[float]
-    k: float
+    k: tuple[float, ...]
     lam_c: float
     cap: float
 
@@ -84,7 +84,7 @@ def single_step(ctx: Solve, step: Step, rows: Rows, E: Points, q: list[float]) -
     if step.partner >= 0:  # DIP of a coupled finger: add the coupling prior
         lam_c = ctx.lam_c
         lt_c = lam + lam_c
-        b = (lam * b + lam_c * (ctx.k * q[step.partner] - qj)) / lt_c if lt_c > 0 else 0.0
+        b = (lam * b + lam_c * (ctx.k[j] * q[step.partner] - qj)) / lt_c if lt_c > 0 else 0.0
         lam = lt_c
     A = B = 0.0
     for i in idx:
@@ -147,8 +147,9 @@ def coupled_step(ctx: Solve, step: Step, rows: Rows, E: Points, q: list[float]) 
     d is capped and kept within both joints' limits. Moves E and q; returns (d [rad], change),
     both 0 if the step was rejected.
     """
-    G, W, k, idx, distal = ctx.G, ctx.W, ctx.k, step.targets, step.distal
+    G, W, idx, distal = ctx.G, ctx.W, step.targets, step.distal
     j, dj = step.qi, step.partner
+    k = ctx.k[j]
     vx, vy, vz, ax, ay, az = rows[j]
     p1x, p1y, p1z = ay * vz - az * vy, az * vx - ax * vz, ax * vy - ay * vx  # on the PIP axis
     wx, wy, wz = rows[dj][:3]

@@ -92,7 +92,7 @@ class Sweep:
             prior += lj * (qj - cj) ** 2
         k, lam_c = ctx.k, ctx.lam_c
         for pip, dip in self.pairs:
-            prior += lam_c * (q[dip] - k * q[pip]) ** 2
+            prior += lam_c * (q[dip] - k[pip] * q[pip]) ** 2
         return 0.5 * (data + prior)
 
     def worst(self, E: Points) -> tuple[float, float]:

@@ -99,13 +99,13 @@ class CCDConfig(SolverConfig):
                    digit_blocks=False, settled=0.0, **overrides)
 
 
-def _onto_coupling(q: list[float], plan: Plan, ratio: float, hand: HandModel) -> None:
-    """Set DIP = ratio x PIP (within the DIP's limits) for every finger the plan drives by a coupled step."""
+def _onto_coupling(q: list[float], plan: Plan, ratio: tuple[float, ...], hand: HandModel) -> None:
+    """Set DIP = ratio x PIP (within the DIP's limits; ``ratio`` per joint) for every coupled finger of the plan."""
     lower, upper = hand.lower, hand.upper
     for step in plan.stages[2]:
         if step.kind == COUPLED:
             d = step.partner
-            q[d] = min(max(ratio * q[step.qi], lower[d]), upper[d])
+            q[d] = min(max(ratio[step.qi] * q[step.qi], lower[d]), upper[d])
 
 
 def _run(sweep: Sweep, q: list[float], cfg: CCDConfig) -> int:

@@ -75,7 +75,7 @@ class _Objective:
         self.terms: PriorTerms = terms
         self.hess_prior = np.diag(terms.lam)
         for pip, dip in terms.pairs:  # lam_c (dip - k pip)^2
-            k, lc = terms.ratio, terms.lam_coupling
+            k, lc = terms.ratio[pip], terms.lam_coupling
             self.hess_prior[dip, dip] += lc
             self.hess_prior[pip, pip] += lc * k * k
             self.hess_prior[dip, pip] -= lc * k

@@ -4,7 +4,9 @@ Both solvers (:mod:`handpin.ik.ccd`, :mod:`handpin.ik.dls`) minimise the weighte
 squared target error plus these quadratic terms -- a pull toward a relaxed rest
 pose, toward the previous frame's q, and DIP toward a fixed ratio of PIP -- within
 the joint limits; the paper (Fujiki et al. 2004) relies on the limits and the warm
-start alone. The objective and the sources: ``docs/ik.md``.
+start alone. The DIP/PIP ratio is each finger's own, from the hand's shape
+(``hand.shape``, fitted by :func:`handpin.calibrate_shape`), unless the priors
+give one for all. The objective and the sources: ``docs/ik.md``.
 """
 
 from __future__ import annotations
@@ -23,12 +25,13 @@ if TYPE_CHECKING:
     from handpin.model import HandModel
     from handpin.types import ArrayLike, FloatArray
 
-    _Static = tuple[FloatArray, FloatArray, tuple[tuple[int, int], ...]]
+    _Static = tuple[FloatArray, FloatArray, tuple[tuple[int, int], ...], tuple[float, ...]]
 
 # DIP ~ 2/3 PIP: Rijpkema & Girard, "Computer animation of knowledge-based human grasping",
 # SIGGRAPH 1991. A soft prior by default: Roda-Sales et al. (2022) measure 6-14 deg
-# deviations from it in daily tasks.
+# deviations from it in daily tasks. The default of every finger of HandShape.default.
 DIP_PIP_RATIO = 2.0 / 3.0
+FROM_SHAPE = "shape"  # Priors.dip_pip_ratio: each finger's ratio from hand.shape
 
 # Relaxed rest pose [deg]: a lightly flexed hand, thumb beside the index; rounded typical
 # values, not a measurement (the rest weight is small, it only breaks ties). Joints not
@@ -58,7 +61,8 @@ class Priors:
     5 mm at a marker.
 
     Attributes:
-        dip_pip_ratio: DIP / PIP of the coupling, or None for no coupling.
+        dip_pip_ratio: DIP / PIP of the coupling: ``"shape"`` (default) each finger's own
+            ratio from ``hand.shape``; a number for every finger; None for no coupling.
         coupling_weight: [m/rad] soft strength of the coupling.
         rest_weight: [m/rad] pull toward ``rest_pose_deg`` (default :data:`REST_POSE_DEG`).
         smooth_weight: [m/rad] pull toward the previous frame's q (``q_prev``).
@@ -66,16 +70,17 @@ class Priors:
             (a dict or pairs; stored as sorted pairs).
     """
 
-    dip_pip_ratio: float | None = DIP_PIP_RATIO
+    dip_pip_ratio: float | str | None = FROM_SHAPE
     coupling_weight: float = 0.02
     rest_weight: float = 0.005
     smooth_weight: float = 0.02
     rest_pose_deg: tuple[tuple[str, float], ...] | None = None
 
     def __post_init__(self) -> None:
-        if self.dip_pip_ratio is not None and (
-                not isinstance(self.dip_pip_ratio, (int, float)) or not 0 <= self.dip_pip_ratio <= 1.5):
-            raise InputError(f"dip_pip_ratio must be None or a ratio in [0, 1.5], got {self.dip_pip_ratio!r}")
+        ratio = self.dip_pip_ratio
+        if ratio is not None and ratio != FROM_SHAPE and (
+                not isinstance(ratio, (int, float)) or isinstance(ratio, bool) or not 0 <= ratio <= 1.5):
+            raise InputError(f"dip_pip_ratio must be None, {FROM_SHAPE!r} or a ratio in [0, 1.5], got {ratio!r}")
         for name in ("coupling_weight", "rest_weight", "smooth_weight"):
             _weight(name, getattr(self, name))
         if self.rest_pose_deg is not None:
@@ -113,13 +118,14 @@ class PriorTerms:
     """The priors of one solve as per-joint quadratics: sum_j lam_j (q_j - center_j)^2 + coupling.
 
     lam: (27,) [m^2/rad^2]; center: (27,) [rad]; pairs: ((pip index, dip index), ...) in q;
-    ratio, lam_coupling [m^2/rad^2]: the coupling term lam_coupling (dip - ratio pip)^2.
+    ratio: per joint (27,) the DIP/PIP ratio of its finger at its PIP and DIP index (0
+    elsewhere); lam_coupling [m^2/rad^2]: the coupling terms lam_coupling (dip - ratio pip)^2.
     """
 
     lam: FloatArray
     center: FloatArray
     pairs: tuple[tuple[int, int], ...]
-    ratio: float
+    ratio: tuple[float, ...]
     lam_coupling: float
 
     def cost(self, q: ArrayLike) -> float:
@@ -127,23 +133,36 @@ class PriorTerms:
         q = np.asarray(q, dtype=float)
         c = float(np.dot(self.lam, (q - self.center) ** 2))
         for pip, dip in self.pairs:
-            c += self.lam_coupling * (q[dip] - self.ratio * q[pip]) ** 2
+            c += self.lam_coupling * (q[dip] - self.ratio[pip] * q[pip]) ** 2
         return c
 
 
+def finger_ratios(hand: HandModel, priors: Priors) -> dict[str, float]:
+    """Finger -> the DIP/PIP ratio of the coupling (empty without coupling)."""
+    ratio = priors.dip_pip_ratio
+    if ratio is None:
+        return {}
+    if ratio == FROM_SHAPE:
+        return {f: float(hand.shape.digits[f].dip_pip_ratio) for f in FINGERS}
+    return {f: float(ratio) for f in FINGERS}
+
+
 def _static(hand: HandModel, priors: Priors) -> _Static:
-    """Lam_rest (27,), lam_rest * rest (27,) and the coupled (pip, dip) pairs of these priors."""
+    """Lam_rest (27,), lam_rest * rest (27,), the coupled (pip, dip) pairs and the per-joint ratio."""
     lam_rest = np.full(hand.nq, priors.rest_weight ** 2)
     lam_rest[hand.joint_indices(REST_FREE_JOINTS)] = 0.0
     pairs: tuple[tuple[int, int], ...] = ()
-    if priors.coupled:
-        pairs = tuple((hand.q_index[f"{f}_pip"], hand.q_index[f"{f}_dip"]) for f in FINGERS)
-    return lam_rest, lam_rest * rest_pose(hand, priors), pairs
+    ratio = [0.0] * hand.nq
+    for f, k in finger_ratios(hand, priors).items():
+        pip, dip = hand.q_index[f"{f}_pip"], hand.q_index[f"{f}_dip"]
+        pairs += ((pip, dip),)
+        ratio[pip] = ratio[dip] = k
+    return lam_rest, lam_rest * rest_pose(hand, priors), pairs, tuple(ratio)
 
 
 def prior_terms(hand: HandModel, priors: Priors, q_prev: ArrayLike | None = None) -> PriorTerms:
     """Combine rest and smoothness into one quadratic per joint (``q_prev`` None: no smoothness)."""
-    lam_rest, lam_rest_rest, pairs = hand.memo(("ik.priors", priors), lambda: _static(hand, priors))
+    lam_rest, lam_rest_rest, pairs, ratio = hand.memo(("ik.priors", priors), lambda: _static(hand, priors))
     if q_prev is None or priors.smooth_weight == 0:
         lam, weighted = lam_rest, lam_rest_rest
     else:
@@ -151,5 +170,4 @@ def prior_terms(hand: HandModel, priors: Priors, q_prev: ArrayLike | None = None
         lam = lam_rest + lam_smooth
         weighted = lam_rest_rest + lam_smooth * np.asarray(q_prev, dtype=float)
     center = np.divide(weighted, lam, out=np.zeros(hand.nq), where=lam > 0)
-    return PriorTerms(lam, center, pairs, float(priors.dip_pip_ratio or 0.0),
-                      priors.coupling_weight ** 2 if pairs else 0.0)
+    return PriorTerms(lam, center, pairs, ratio, priors.coupling_weight ** 2 if pairs else 0.0)

@@ -4,7 +4,8 @@ Every source yields :class:`StereoFrame` objects from ``read()`` (``None`` at
 the end of the stream) and works with ``with`` and ``for``. Images are BGR
 ``uint8`` arrays ``(height, width, 3)``; ``image_size`` is ``(width, height)``
 in pixels, OpenCV's order. A recording that :class:`~handpin.io.recording.StereoRecorder`
-made in ``DIR`` replays with ``VideoStereoSource("DIR/left.avi", "DIR/right.avi")``.
+made in ``DIR`` replays with ``VideoStereoSource("DIR/left.avi", "DIR/right.avi")``
+(:func:`~handpin.io.recording.find_recording` names its files, rig and registration included).
 """
 
 from __future__ import annotations

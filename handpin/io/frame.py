@@ -3,8 +3,8 @@
 A :class:`FrameRecord` is what every output (files, UDP, viewer) consumes. Its
 :meth:`FrameRecord.to_dict` is the object of DESIGN.md's Poses JSONL format::
 
-    {"frame": 12, "t": 0.4,
-     "q": {"elbow_roll": -0.01, ...},                 # joint name -> rad, all 27
+    {"frame": 12, "t": 0.4, "registered": true,
+     "q": {"elbow_roll": -0.01, ...},                 # joint name -> rad, all 27; null while not registered
      "markers": {"wrist": [x, y, z], "thumb": null, ...},   # m, model frame
      "marker_error_mm": {"wrist": 1.2, "thumb": null, ...}, # mm
      "ms": {"detect": 1.3, "ik": 4.1, ...}}           # stage -> milliseconds
@@ -34,7 +34,7 @@ ERROR_MM_DECIMALS = 3  # mm -> 1 um
 MS_DECIMALS = 3  # ms -> 1 us
 T_DECIMALS = 6  # s -> 1 us
 
-JSON_KEYS = ("frame", "t", "q", "markers", "marker_error_mm", "ms")
+JSON_KEYS = ("frame", "t", "registered", "q", "markers", "marker_error_mm", "ms")
 
 
 def _number(value: float, decimals: int) -> float | None:
@@ -60,6 +60,9 @@ class FrameRecord:
         marker_names: the M marker names (default ``MARKER_NAMES``).
         seen: optional (M,) bool, the marker was found in both images. For
             in-process consumers (viewer, statistics); not part of the JSON form.
+        registered: the camera -> model registration was known, so ``q`` was
+            measured; when False the outputs write ``q`` as null (``q`` itself is
+            kept, e.g. the neutral pose a viewer shows).
     """
 
     frame: int
@@ -71,11 +74,15 @@ class FrameRecord:
     ms: dict[str, float] = field(default_factory=dict)
     marker_names: tuple[str, ...] = MARKER_NAMES
     seen: BoolArray | None = None
+    registered: bool = True
 
     def __post_init__(self) -> None:
         if isinstance(self.frame, bool) or not isinstance(self.frame, (int, np.integer)) or self.frame < 0:
             raise InputError(f"FrameRecord.frame must be an int >= 0, got {self.frame!r}")
         self.frame = int(self.frame)
+        if not isinstance(self.registered, (bool, np.bool_)):
+            raise InputError(f"FrameRecord.registered must be True or False, got {self.registered!r}")
+        self.registered = bool(self.registered)
         try:
             self.t = float(self.t)
         except (TypeError, ValueError):
@@ -100,15 +107,18 @@ class FrameRecord:
             self.seen = seen
 
     def to_dict(self) -> dict[str, Any]:
-        """The Poses JSONL object of this frame (plain Python; NaN -> None)."""
+        """The Poses JSONL object of this frame (plain Python; NaN -> None; ``q`` None while not registered)."""
         markers: dict[str, list[float] | None] = {}
         for name, row in zip(self.marker_names, self.markers.tolist(), strict=True):
             finite = all(math.isfinite(v) for v in row)
             markers[name] = [round(v, POSITION_DECIMALS) for v in row] if finite else None
+        q = ({n: _number(v, Q_DECIMALS) for n, v in zip(self.joint_names, self.q.tolist(), strict=True)}
+             if self.registered else None)
         return {
             "frame": self.frame,
             "t": round(self.t, T_DECIMALS),
-            "q": {n: _number(v, Q_DECIMALS) for n, v in zip(self.joint_names, self.q.tolist(), strict=True)},
+            "registered": self.registered,
+            "q": q,
             "markers": markers,
             "marker_error_mm": {n: _number(1e3 * v, ERROR_MM_DECIMALS)
                                 for n, v in zip(self.marker_names, self.marker_error.tolist(), strict=True)},

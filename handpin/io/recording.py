@@ -1,15 +1,19 @@
 """Recording both camera streams for replay: ``DIR/left.avi``, ``DIR/right.avi``, ``DIR/timestamps.csv``.
 
-A recording replays with ``VideoStereoSource("DIR/left.avi", "DIR/right.avi")``
-(:mod:`handpin.io.capture`), which picks up the timestamps file next to the videos.
-The default codec, HuffYUV, is lossless, so marker colours replay exactly.
+A recording carries what replaying it needs: ``DIR/rig.yaml``, the stereo
+calibration the videos were taken with, and ``DIR/registration.yaml`` once the
+hand was registered. ``track.py --cams DIR`` replays it (:func:`find_recording`);
+``VideoStereoSource("DIR/left.avi", "DIR/right.avi")`` (:mod:`handpin.io.capture`)
+reads the videos and picks up the timestamps file next to them. The default
+codec, HuffYUV, is lossless, so marker colours replay exactly.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Literal
+from typing import IO, TYPE_CHECKING, Literal
 
 import cv2
 import numpy as np
@@ -19,6 +23,13 @@ from handpin.exceptions import InputError
 from handpin.io.capture import LEFT_NAME, RIGHT_NAME, TIMESTAMPS_NAME, StereoFrame, opencv_quiet
 from handpin.types import PathLike
 
+if TYPE_CHECKING:
+    from handpin.registration import Registration
+    from handpin.vision.stereo import StereoRig
+
+RIG_NAME = "rig.yaml"
+REGISTRATION_NAME = "registration.yaml"
+
 # fourcc -> what it is. All three write and read back with OpenCV's FFmpeg backend.
 CODECS = {
     "HFYU": "HuffYUV, lossless, fast enough for live recording",
@@ -27,13 +38,45 @@ CODECS = {
 }
 
 
+@dataclass(frozen=True)
+class RecordingFolder:
+    """The files of a recording folder; ``rig`` and ``registration`` are None when the folder has none."""
+
+    directory: Path
+    left: Path
+    right: Path
+    rig: Path | None
+    registration: Path | None
+
+
+def find_recording(directory: PathLike) -> RecordingFolder:
+    """The files of the recording in ``directory``, or an InputError naming what is missing."""
+    directory = Path(directory)
+    if not directory.is_dir():
+        raise InputError(f"recording folder {directory} does not exist" if not directory.exists()
+                         else f"{directory} is not a recording folder")
+    missing = [name for name in (LEFT_NAME, RIGHT_NAME) if not (directory / name).is_file()]
+    if missing:
+        raise InputError(f"{directory} is not a recording folder: it has no {' and no '.join(missing)} "
+                         "(track.py --record DIR writes left.avi, right.avi, timestamps.csv and rig.yaml)")
+
+    def optional(name: str) -> Path | None:
+        path = directory / name
+        return path if path.is_file() else None
+
+    return RecordingFolder(directory, directory / LEFT_NAME, directory / RIGHT_NAME, optional(RIG_NAME),
+                           optional(REGISTRATION_NAME))
+
+
 class StereoRecorder:
     """Writes stereo frames to ``DIR/left.avi``, ``DIR/right.avi`` and ``DIR/timestamps.csv``.
 
     ``timestamps.csv`` has the header ``frame,t``: the frame's position in the
     videos (0, 1, ...) and its source timestamp [s, 1 us resolution]. It is
     flushed every frame; the videos are complete once :meth:`close` has run
-    (use ``with``), which is what replaying needs.
+    (use ``with``), which is what replaying needs. The rig, when given, is
+    written to ``DIR/rig.yaml`` at once; :meth:`save_registration` adds
+    ``DIR/registration.yaml``.
 
     Args:
         directory: created if missing (with parents).
@@ -41,10 +84,11 @@ class StereoRecorder:
         image_size: (width, height) [px] of both images.
         codec: a key of :data:`CODECS`; the default HuffYUV is lossless.
         overwrite: replace a recording already in ``directory`` (else an InputError).
+        rig: the stereo calibration of the cameras recorded, or None.
     """
 
     def __init__(self, directory: PathLike, fps: float, image_size: tuple[int, int], codec: str = "HFYU",
-                 overwrite: bool = False):
+                 overwrite: bool = False, rig: StereoRig | None = None):
         if not is_positive(fps):
             raise InputError(f"recording fps must be a positive number of frames per second, got {fps!r}")
         try:
@@ -68,10 +112,20 @@ class StereoRecorder:
             self.directory.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise InputError(f"cannot create recording directory {self.directory}: {exc.strerror or exc}") from None
-        existing = [p.name for p in self.paths if p.exists()]
+        self.rig_path = self.directory / RIG_NAME
+        self.registration_path = self.directory / REGISTRATION_NAME
+        existing = [p.name for p in (*self.paths, self.rig_path, self.registration_path) if p.exists()]
         if existing and not overwrite:
             raise InputError(f"recording directory {self.directory} already holds {', '.join(existing)}; "
                              "choose another directory")
+        try:  # a registration left by an earlier recording would not belong to this one
+            self.registration_path.unlink(missing_ok=True)
+            if rig is not None:
+                rig.save(self.rig_path)
+            else:
+                self.rig_path.unlink(missing_ok=True)
+        except OSError as exc:
+            raise InputError(f"cannot write {self.rig_path}: {exc.strerror or exc}") from None
         self._writers: list[cv2.VideoWriter] = []
         self._csv: IO[str] | None = None
         try:
@@ -116,6 +170,13 @@ class StereoRecorder:
         except OSError as exc:
             raise InputError(f"cannot write {self.paths[2]}: {exc.strerror or exc}") from None
         self.frames_written += 1
+
+    def save_registration(self, registration: Registration) -> None:
+        """Write ``DIR/registration.yaml``: the camera -> model registration of the hand recorded."""
+        try:
+            registration.save(self.registration_path)
+        except OSError as exc:
+            raise InputError(f"cannot write {self.registration_path}: {exc.strerror or exc}") from None
 
     def close(self) -> None:
         """Finish both videos and the timestamps file (idempotent)."""

@@ -5,8 +5,9 @@ small interface: ``write(record)``, ``flush()``, ``close()``, and ``with``.
 
 - :class:`JsonlSink` writes DESIGN.md's Poses JSONL: one JSON object per line
   per frame (see :mod:`handpin.io.frame` for the object).
-- :class:`CsvSink` writes one row per frame: ``frame, t``, the joint names
-  (rad), ``<marker>_x/_y/_z`` (m, model frame), ``<marker>_error_mm`` and
+- :class:`CsvSink` writes one row per frame: ``frame, t, registered``
+  (``true``/``false``), the joint names (rad, empty while not registered),
+  ``<marker>_x/_y/_z`` (m, model frame), ``<marker>_error_mm`` and
   ``<stage>_ms``; an empty cell is a missing value.
 - :class:`UdpSink` sends the JSONL object of each frame as one UDP datagram.
 
@@ -133,7 +134,8 @@ class JsonlSink(_FileSink):
 class CsvSink(_FileSink):
     """One CSV row per frame; the columns are fixed by the first record.
 
-    Columns: ``frame``, ``t`` [s], one per joint name [rad], ``<marker>_x``,
+    Columns: ``frame``, ``t`` [s], ``registered`` (``true`` / ``false``), one
+    per joint name [rad; empty cells while not registered], ``<marker>_x``,
     ``<marker>_y``, ``<marker>_z`` [m, model frame], ``<marker>_error_mm``
     [mm], ``<stage>_ms`` [ms] for the stages of the first record. A missing
     value (marker not measured, NaN) is an empty cell; a stage absent from a
@@ -152,7 +154,7 @@ class CsvSink(_FileSink):
     @staticmethod
     def header(joint_names: Iterable[str], marker_names: Iterable[str], stages: Iterable[str]) -> list[str]:
         """The column names for these joints, markers and stages."""
-        return (["frame", "t", *joint_names]
+        return (["frame", "t", "registered", *joint_names]
                 + [f"{m}_{axis}" for m in marker_names for axis in "xyz"]
                 + [f"{m}_error_mm" for m in marker_names]
                 + [f"{s}_ms" for s in stages])
@@ -172,7 +174,9 @@ class CsvSink(_FileSink):
             raise InputError(f"{self.path}: frame {record.frame} has stage(s) {extra} that the CSV header "
                              f"lacks; the header's stages are {list(stages)}")
         d = record.to_dict()
-        row = [d["frame"], d["t"], *(_cell(d["q"][n]) for n in joints)]
+        q = d["q"]
+        row = [d["frame"], d["t"], "true" if d["registered"] else "false",
+               *(("",) * len(joints) if q is None else (_cell(q[n]) for n in joints))]
         for m in markers:
             xyz = d["markers"][m]
             row.extend(("", "", "") if xyz is None else xyz)
@@ -306,7 +310,11 @@ def sink_for_path(path: PathLike, flush_every: int = 1) -> Sink:
 
 
 def read_jsonl(path: PathLike) -> list[dict[str, Any]]:
-    """The objects of a JSONL file, one per non-empty line (for tests and tools)."""
+    """The objects of a JSONL file, one per non-empty line (for tests and tools).
+
+    Files written before records carried ``registered`` read as if they did:
+    the key is added after ``t``, true where ``q`` is not null.
+    """
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -322,5 +330,18 @@ def read_jsonl(path: PathLike) -> list[dict[str, Any]]:
             raise InputError(f"{path}:{number}: not valid JSON ({exc.msg})") from None
         if not isinstance(obj, dict):
             raise InputError(f"{path}:{number}: expected a JSON object, got {type(obj).__name__}")
+        if "registered" not in obj and "q" in obj:
+            obj = _with_registered(obj)
         records.append(obj)
     return records
+
+
+def _with_registered(obj: dict[str, Any]) -> dict[str, Any]:
+    """An older Poses object with ``registered`` added after ``t`` (true where ``q`` is not null)."""
+    out: dict[str, Any] = {}
+    for key, value in obj.items():
+        out[key] = value
+        if key == "t":
+            out["registered"] = obj["q"] is not None
+    out.setdefault("registered", obj["q"] is not None)
+    return out

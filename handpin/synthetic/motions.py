@@ -273,6 +273,43 @@ def natural_sequence(hand: HandModel, seconds: float = 20.0, fps: float = 30.0, 
     return _anatomy(hand, q, t, rng)
 
 
+def random_sequence(hand: HandModel, seconds: float = 20.0, fps: float = 30.0, rng: RngLike = None,
+                    neutral_hold: float = 1.0, reach: float = 0.6, arm_reach: float = 0.25,
+                    segment: tuple[float, float] = (0.5, 1.3)) -> FloatArray:
+    """Random smooth joint trajectories within the limits, (F, 27) [rad]: motion not made like the others.
+
+    None of the anatomy of :func:`natural_sequence` (no DIP/PIP coupling, no converging
+    or enslaved fingers, no opposition): after a neutral hold of ``neutral_hold`` s
+    (q = 0), every joint moves on its own from one random key pose to the next with
+    C1 raised-cosine steps of seeded length in ``segment`` [s]. Key angles are uniform
+    in ``reach`` times each joint's limits (``arm_reach`` for the elbow and wrist, so
+    the hand stays in view); q = 0 is inside every joint's limits.
+    """
+    rng = _rng(rng)
+    t = _frames(seconds, fps)
+    if not 0.0 < reach <= 1.0 or not 0.0 <= arm_reach <= 1.0:
+        raise InputError(f"reach must be in (0, 1] and arm_reach in [0, 1], got {reach!r}, {arm_reach!r}")
+    if not 0.05 <= segment[0] <= segment[1]:
+        raise InputError(f"segment must be (shortest, longest) seconds with 0.05 <= shortest <= longest, "
+                         f"got {segment!r}")
+    if not isinstance(neutral_hold, (int, float)) or neutral_hold < 0:
+        raise InputError(f"neutral_hold must be a duration >= 0 s, got {neutral_hold!r}")
+    arm = np.zeros(hand.nq, bool)
+    for joint in ("elbow_yaw", "elbow_pitch", "elbow_roll", "wrist_pitch", "wrist_yaw"):
+        arm[hand.q_index[joint]] = True
+    scale = np.where(arm, arm_reach, reach)
+    lo, hi = scale * hand.lower, scale * hand.upper
+    q = np.zeros((len(t), hand.nq))
+    for j in range(hand.nq):
+        start, previous = float(neutral_hold), 0.0
+        while start < t[-1]:
+            length = float(rng.uniform(*segment))
+            target = float(rng.uniform(lo[j], hi[j]))
+            q[:, j] += (target - previous) * ramp((t - start) / length)
+            start, previous = start + length, target
+    return hand.clip(q)
+
+
 def opposition_pose(hand: HandModel, finger: str, base: FloatArray | None = None, rng: RngLike = None,
                     iterations: int = 60) -> FloatArray:
     """A pose (27,) [rad] with the thumb pad on the pad of ``finger``'s tip.

@@ -34,6 +34,8 @@ VISIBLE_COVERAGE = 0.5  # a marker with at least this fraction of its disc in si
 _SHIFT = 4  # fixed-point bits of sub-pixel vertex positions for OpenCV drawing
 _ONE = 1 << _SHIFT
 _SKIN_LABEL = 255
+_FIRST_BALL_LABEL = 7  # label of the first extra ball (after nobody 0 and the markers 1..6)
+MAX_BALLS = _SKIN_LABEL - _FIRST_BALL_LABEL  # extra balls one render can draw (labels are uint8)
 
 
 @dataclass(frozen=True)
@@ -66,6 +68,47 @@ class Light:
 
 
 @dataclass(frozen=True, eq=False)
+class Balls:
+    """Coloured balls drawn with the hand, in one depth order with it (clutter at hand depth).
+
+    Attributes:
+        centers: (n, 3) ball centres [m, model frame].
+        radii: (n,) [m].
+        colors: n BGR paints; balls are shaded like the markers.
+    """
+
+    centers: FloatArray
+    radii: FloatArray
+    colors: tuple[tuple[float, float, float], ...]
+
+    def __post_init__(self) -> None:
+        centers = np.asarray(self.centers, dtype=float).reshape(-1, 3)
+        radii = np.asarray(self.radii, dtype=float).ravel()
+        if len(radii) != len(centers) or len(self.colors) != len(centers) or not np.all(radii > 0):
+            raise InputError(f"Balls needs as many positive radii [m] and colours as centres, got {len(centers)} "
+                             f"centres, {len(radii)} radii, {len(self.colors)} colours")
+        if len(centers) > MAX_BALLS:
+            raise InputError(f"at most {MAX_BALLS} extra balls per render, got {len(centers)}")
+        object.__setattr__(self, "centers", centers)
+        object.__setattr__(self, "radii", radii)
+
+
+@dataclass(frozen=True, eq=False)
+class BallView:
+    """Where the extra balls of a render are in its image.
+
+    Attributes:
+        uv: (n, 2) projected centres [px, distorted]; NaN if behind the camera.
+        radius_px: (n,) apparent radii [px].
+        coverage: (n,) fraction of each ball's disc in the image and not hidden by nearer skin or balls.
+    """
+
+    uv: FloatArray
+    radius_px: FloatArray
+    coverage: FloatArray
+
+
+@dataclass(frozen=True, eq=False)
 class View:
     """One rendered image and the truth about its markers (``MARKER_NAMES`` order).
 
@@ -73,14 +116,21 @@ class View:
         image: (H, W, 3) uint8 BGR.
         uv: (6, 2) true marker centres [px, distorted]; NaN if behind the camera.
         coverage: (6,) fraction of each marker's disc in the image and not
-            hidden by nearer skin, 0..1.
+            hidden by nearer skin (or nearer balls), 0..1.
         visible: (6,) ``coverage >= VISIBLE_COVERAGE``.
+        radius_px: (6,) apparent marker radii [px].
+        labels: (H, W) uint8, who owns each pixel: 0 nobody (the background),
+            k + 1 marker k, 7 + j extra ball j, 255 skin.
+        balls: where the extra balls are (None if none were drawn).
     """
 
     image: Image
     uv: FloatArray
     coverage: FloatArray
     visible: BoolArray
+    radius_px: FloatArray | None = None
+    labels: Image | None = None
+    balls: BallView | None = None
 
 
 def _radius_px(focal_px: float, radius_m: float | FloatArray, distance_m: FloatArray) -> FloatArray:
@@ -111,23 +161,26 @@ class HandRenderer:
         self._marker_colors = [tuple(float(c) for c in bgr) for bgr in MARKER_BGR]
         self._skin = np.array(SKIN_BGR, dtype=float)
 
-    def render(self, q: ArrayLike, camera: Camera, background: Image | None = None, light: Light = Light()) -> View:
-        """The hand at ``q`` seen by ``camera`` over ``background`` (default: mid grey)."""
-        return self._draw(self.skin.points(q), camera, background, light)
+    def render(self, q: ArrayLike, camera: Camera, background: Image | None = None, light: Light = Light(),
+               balls: Balls | None = None) -> View:
+        """The hand at ``q`` seen by ``camera`` over ``background`` (default: mid grey), with any extra ``balls``."""
+        return self._draw(self.skin.points(q), camera, background, light, balls)
 
     def render_stereo(self, q: ArrayLike, cameras: Sequence[Camera],
-                      backgrounds: Sequence[Image | None] = (None, None), light: Light = Light()) -> tuple[View, View]:
+                      backgrounds: Sequence[Image | None] = (None, None), light: Light = Light(),
+                      balls: Balls | None = None) -> tuple[View, View]:
         """The hand at ``q`` in both cameras of a pair (forward kinematics once)."""
         points = self.skin.points(q)
         (left, right), (bg_left, bg_right) = cameras, backgrounds
-        return self._draw(points, left, bg_left, light), self._draw(points, right, bg_right, light)
+        return self._draw(points, left, bg_left, light, balls), self._draw(points, right, bg_right, light, balls)
 
     # -- drawing -----------------------------------------------------------------
 
-    def _draw(self, points_m: FloatArray, camera: Camera, background: Image | None, light: Light) -> View:
+    def _draw(self, points_m: FloatArray, camera: Camera, background: Image | None, light: Light,
+              balls: Balls | None = None) -> View:
         w, h = camera.image_size
         image = self._canvas(background, (w, h))
-        labels = np.zeros((h, w), np.uint8)  # who owns each pixel: 0 nobody, k + 1 marker k, 255 skin
+        labels = np.zeros((h, w), np.uint8)  # who owns each pixel: 0 nobody, k + 1 marker k, 7 + j ball j, 255 skin
         R = camera.cMm.rotation
         pc = points_m @ R.T + camera.cMm.translation  # [m, camera frame]
         uv = project_camera_frame(pc, camera.K, camera.D)
@@ -144,11 +197,24 @@ class HandRenderer:
         m_dist = np.linalg.norm(pc[m_rows], axis=1)
         m_radius_px = _radius_px(f, self.hand.marker_offset, m_dist)
         m_drawable = pc[m_rows, 2] > NEAR
+        if balls is not None:
+            b_pc = balls.centers @ R.T + camera.cMm.translation
+            b_uv = project_camera_frame(b_pc, camera.K, camera.D)
+            b_dist = np.linalg.norm(b_pc, axis=1)
+            b_radius_px = _radius_px(f, balls.radii, b_dist)
+        else:
+            b_pc, b_uv, b_dist, b_radius_px = (np.zeros((0, 3)), np.zeros((0, 2)), np.zeros(0), np.zeros(0))
+        b_drawn = np.zeros(len(b_dist))
 
-        n_prims = len(dist)
+        n_prims, n_hand = len(dist), len(dist) + len(m_rows)
         drawn = np.zeros(len(m_rows))  # each marker's full disc area [px], 0 if not drawn
-        for i in np.argsort(-np.concatenate([dist, m_dist]), kind="stable").tolist():  # far to near
-            if i >= n_prims:
+        for i in np.argsort(-np.concatenate([dist, m_dist, b_dist]), kind="stable").tolist():  # far to near
+            if i >= n_hand:
+                j = i - n_hand
+                if balls is not None and b_pc[j, 2] > NEAR:
+                    b_drawn[j] = self._draw_ball(image, labels, b_uv[j], b_radius_px[j], balls.colors[j],
+                                                 _FIRST_BALL_LABEL + j, light.marker_ambient)
+            elif i >= n_prims:
                 k = i - n_prims
                 if m_drawable[k]:
                     drawn[k] = self._draw_marker(image, labels, uv[m_rows[k]], m_radius_px[k], k, light)
@@ -166,9 +232,11 @@ class HandRenderer:
                 elif kind == BOX:
                     self._draw_box(image, labels, pc, fixed, self._rows[i], light_c, light.ambient)
         coverage = self._coverage(labels, uv[m_rows], m_radius_px, drawn)
+        ball_view = None if balls is None else BallView(
+            b_uv, b_radius_px, self._coverage(labels, b_uv, b_radius_px, b_drawn, _FIRST_BALL_LABEL))
         if light.gain != 1.0:
             image = cv2.convertScaleAbs(image, alpha=light.gain)  # type: ignore[assignment]  # uint8 out; stubs: any
-        return View(image, uv[m_rows], coverage, coverage >= VISIBLE_COVERAGE)
+        return View(image, uv[m_rows], coverage, coverage >= VISIBLE_COVERAGE, m_radius_px, labels, ball_view)
 
     def _normals(self, pc: FloatArray, dist: FloatArray) -> FloatArray:
         """(P, 3) one shading normal per primitive [camera frame].
@@ -218,10 +286,16 @@ class HandRenderer:
 
     def _draw_marker(self, image: Image, labels: Image, uv: FloatArray, radius_px: float, k: int, light: Light) -> int:
         """Draw marker k; returns the pixel count of its full disc (inside the image or not)."""
-        draw_sphere(image, uv, radius_px, self._marker_colors[k], ambient=light.marker_ambient)
+        return self._draw_ball(image, labels, uv, radius_px, self._marker_colors[k], k + 1, light.marker_ambient)
+
+    @staticmethod
+    def _draw_ball(image: Image, labels: Image, uv: FloatArray, radius_px: float, color: Sequence[float],
+                   label: int, ambient: float) -> int:
+        """Draw a shaded ball labelled ``label``; returns the pixel count of its full disc (inside the image or not)."""
+        draw_sphere(image, uv, radius_px, color, ambient=ambient)
         c = (int(round(uv[0] * _ONE)), int(round(uv[1] * _ONE)))
         r = int(round(radius_px * _ONE))
-        cv2.circle(labels, c, r, k + 1, -1, cv2.LINE_8, _SHIFT)
+        cv2.circle(labels, c, r, label, -1, cv2.LINE_8, _SHIFT)
         # the same disc on a scratch patch big enough to hold it whole: its unclipped area
         size = int(np.ceil(radius_px)) * 2 + 5
         ox, oy = int(np.floor(uv[0])) - size // 2, int(np.floor(uv[1])) - size // 2
@@ -230,8 +304,9 @@ class HandRenderer:
         return int(np.count_nonzero(scratch))
 
     @staticmethod
-    def _coverage(labels: Image, uv: FloatArray, radius_px: FloatArray, drawn: FloatArray) -> FloatArray:
-        """(6,) the fraction of each marker's full disc that is still labelled as it."""
+    def _coverage(labels: Image, uv: FloatArray, radius_px: FloatArray, drawn: FloatArray,
+                  first_label: int = 1) -> FloatArray:
+        """(n,) the fraction of each disc (marker k labelled ``first_label + k``) still labelled as it."""
         h, w = labels.shape
         coverage = np.zeros(len(uv))
         for k, ((x, y), r, area) in enumerate(zip(uv, radius_px, drawn, strict=True)):
@@ -240,7 +315,7 @@ class HandRenderer:
             x0, y0 = max(int(np.floor(x - r - 2)), 0), max(int(np.floor(y - r - 2)), 0)
             x1, y1 = min(int(np.ceil(x + r + 3)), w), min(int(np.ceil(y + r + 3)), h)
             if x0 < x1 and y0 < y1:
-                coverage[k] = np.count_nonzero(labels[y0:y1, x0:x1] == k + 1) / area
+                coverage[k] = np.count_nonzero(labels[y0:y1, x0:x1] == first_label + k) / area
         return coverage
 
 

@@ -3,7 +3,8 @@
 :class:`SyntheticScene` renders stereo pairs of the hand at given joint angles
 over a fixed cluttered background per camera, under slowly varying light, with
 sensor noise, and reports for every frame what a perfect tracker would
-measure (:class:`FrameTruth`). :func:`demo_sequence` gives natural motions
+measure (:class:`FrameTruth`). ``room=`` adds coloured objects in 3-D around
+the hand (:mod:`handpin.synthetic.room`), with their truth per frame. :func:`demo_sequence` gives natural motions
 that start in the neutral pose (for registration); :func:`write_sequence`
 records a sequence as the capture module's two videos plus ``truth.npz`` and
 ``rig.yaml``.
@@ -31,6 +32,7 @@ from handpin.synthetic.rig import rig_for_hand
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
+    from handpin.synthetic.room import ClutterTruth, Room, RoomClutter
     from handpin.types import ArrayLike, BoolArray, FloatArray, Image, PathLike
     from handpin.vision.stereo import StereoRig
 
@@ -120,6 +122,8 @@ class FrameTruth:
         uv_left, uv_right: (6, 2) true marker centres in each image [px, distorted].
         coverage_left, coverage_right: (6,) fraction of each marker's disc seen, 0..1.
         visible_left, visible_right: (6,) bool, coverage >= ``render.VISIBLE_COVERAGE``.
+        radius_left, radius_right: (6,) apparent marker radii in each image [px].
+        clutter: where each room object is in this frame (None without a room).
     """
 
     index: int
@@ -134,6 +138,21 @@ class FrameTruth:
     coverage_right: FloatArray
     visible_left: BoolArray
     visible_right: BoolArray
+    radius_left: FloatArray | None = None
+    radius_right: FloatArray | None = None
+    clutter: ClutterTruth | None = None
+
+    def swapped(self) -> FrameTruth:
+        """The truth of the same frame with its two images exchanged (left <-> right).
+
+        Only what describes an image moves (``uv_*``, ``coverage_*``, ``visible_*``, ``radius_*``, the
+        clutter's); ``markers_camera`` stays in the real left camera's frame.
+        """
+        return replace(self, uv_left=self.uv_right, uv_right=self.uv_left,
+                       coverage_left=self.coverage_right, coverage_right=self.coverage_left,
+                       visible_left=self.visible_right, visible_right=self.visible_left,
+                       radius_left=self.radius_right, radius_right=self.radius_left,
+                       clutter=None if self.clutter is None else self.clutter.swapped())
 
 
 class SyntheticScene:
@@ -148,10 +167,14 @@ class SyntheticScene:
         noise_sigma: sensor noise [8-bit levels]; 0 for none.
         lighting: how the light varies (:class:`Lighting`).
         clutter: a cluttered background per camera (else plain mid grey).
+        room: coloured objects in 3-D around the hand (:class:`~handpin.synthetic.room.RoomClutter`),
+            or None (the default) for none. The room has its own random stream: a scene with a room
+            has the same background, light and noise as the one without.
     """
 
     def __init__(self, hand: HandModel, rig: StereoRig | None = None, cMm: pin.SE3 | None = None, seed: int = 0,
-                 noise_sigma: float = 2.0, lighting: Lighting = Lighting(), clutter: bool = True) -> None:
+                 noise_sigma: float = 2.0, lighting: Lighting = Lighting(), clutter: bool = True,
+                 room: RoomClutter | None = None) -> None:
         if (rig is None) != (cMm is None):
             raise InputError("give both rig and cMm (the model's placement in its left camera), or neither")
         if rig is None or cMm is None:
@@ -166,6 +189,14 @@ class SyntheticScene:
                                  else np.full((h, w, 3), 128, np.uint8) for _ in range(2))
         self._phases = tuple(rng.uniform(0.0, 2 * math.pi, 2))
         self._noise = tuple(SensorNoise(rng, noise_sigma, rig.image_size) for _ in range(2))
+        self.room: Room | None = None
+        if room is not None:
+            from handpin.synthetic.room import Room, RoomClutter
+
+            if not isinstance(room, RoomClutter):
+                raise InputError(f"room must be a RoomClutter or None, got {type(room).__name__}")
+            self.room = Room(room, hand, rig, cMm, self.seed)
+            self.backgrounds = self.room.paint(self.backgrounds)
 
     def true_registration(self) -> Registration:
         """The exact camera -> model registration of this scene: ``mMc = cMm^-1``, scale 1."""
@@ -176,7 +207,8 @@ class SyntheticScene:
         """``(left, right, truth)`` of the hand at ``q`` as frame ``index`` at time ``t`` [s]."""
         q_checked = self.hand.check_q(q)
         light = self.lighting.at(t, self._phases)
-        views = self.renderer.render_stereo(q_checked, self.cameras, self.backgrounds, light)
+        balls = None if self.room is None else self.room.balls(t)
+        views = self.renderer.render_stereo(q_checked, self.cameras, self.backgrounds, light, balls)
         rng = np.random.default_rng((self.seed, int(index)))
         left, right = (noise.apply(view.image, rng) for noise, view in zip(self._noise, views, strict=True))
         markers = self.hand.marker_positions(q_checked)
@@ -186,7 +218,9 @@ class SyntheticScene:
             markers_camera=markers @ self.cMm.rotation.T + self.cMm.translation,
             uv_left=views[0].uv, uv_right=views[1].uv,
             coverage_left=views[0].coverage, coverage_right=views[1].coverage,
-            visible_left=views[0].visible, visible_right=views[1].visible)
+            visible_left=views[0].visible, visible_right=views[1].visible,
+            radius_left=views[0].radius_px, radius_right=views[1].radius_px,
+            clutter=None if self.room is None else self.room.truth(t, views))
         return left, right, truth
 
     def frames(self, q_sequence: ArrayLike, fps: float = 30.0) -> Iterator[tuple[int, float, Image, Image, FrameTruth]]:
@@ -220,24 +254,38 @@ def write_sequence(directory: PathLike, scene: SyntheticScene, q_sequence: Array
 
     ``truth.npz`` holds per frame (F leading): ``t`` [s], ``q`` [rad],
     ``markers``, ``keypoints`` [m, model frame], ``markers_camera`` [m, left
-    camera], ``uv_left``, ``uv_right`` [px], ``coverage_*``, ``visible_*``; and
+    camera], ``uv_left``, ``uv_right`` [px], ``coverage_*``, ``visible_*``,
+    ``radius_*`` [px]; and
     ``cMm`` (4, 4), ``joint_names``, ``marker_names``, ``keypoint_names``.
+    With a room it also holds the clutter's per frame (``clutter_centers``,
+    ``clutter_markers``, ``clutter_uv_*``, ``clutter_radius_*``,
+    ``clutter_coverage_*``) and ``clutter_kinds``, ``clutter_sizes``.
     Returns the path of ``truth.npz``.
     """
     from handpin.io.capture import StereoFrame
     from handpin.io.recording import StereoRecorder
 
-    fields = [f for f in FrameTruth.__dataclass_fields__ if f != "index"]
+    fields = [f for f in FrameTruth.__dataclass_fields__ if f not in ("index", "clutter")]
+    clutter_fields = ("centers", "markers", "uv_left", "uv_right", "radius_left", "radius_right",
+                      "coverage_left", "coverage_right")
     rows: dict[str, list[Any]] = {f: [] for f in fields}
+    if scene.room is not None:
+        rows.update({f"clutter_{f}": [] for f in clutter_fields})
     with StereoRecorder(directory, fps, scene.rig.image_size, codec=codec, overwrite=overwrite) as recorder:
         for index, t, left, right, truth in scene.frames(q_sequence, fps):
             recorder.write(StereoFrame(index, t, left, right))
             for f in fields:
                 rows[f].append(getattr(truth, f))
+            if truth.clutter is not None:
+                for f in clutter_fields:
+                    rows[f"clutter_{f}"].append(getattr(truth.clutter, f))
     folder = Path(directory)
     scene.rig.save(folder / RIG_NAME)
     path = folder / TRUTH_NAME
     arrays: dict[str, Any] = {f: np.array(v) for f, v in rows.items()}
+    if scene.room is not None:
+        arrays["clutter_kinds"] = np.array([o.kind for o in scene.room.objects])
+        arrays["clutter_sizes"] = np.array([o.size for o in scene.room.objects])
     np.savez_compressed(path, **arrays, cMm=scene.cMm.homogeneous,
                         joint_names=np.array(scene.hand.joint_names), marker_names=np.array(scene.hand.marker_names),
                         keypoint_names=np.array(scene.hand.keypoint_names))

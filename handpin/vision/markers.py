@@ -27,7 +27,8 @@ from handpin.vision.blobs import (
 from handpin.vision.lut import MARKER_NAMES, ColorLUT, check_bgr_image
 
 # ColorLUT, MARKER_NAMES, MIN_AREA, Detection and find_markers are re-exported: callers import them from here.
-__all__ = ["MARKER_NAMES", "MIN_AREA", "REFRESH_EVERY", "ColorLUT", "Detection", "MarkerDetector", "find_markers"]
+__all__ = ["MARKER_NAMES", "MIN_AREA", "REFRESH_EVERY", "WINDOW_MARGIN", "ColorLUT", "Detection", "FrameSearch",
+           "MarkerDetector", "find_markers"]
 
 WINDOW_MARGIN = 24  # [px] a window reaches this far (or half the blob size) beyond the predicted blob
 REFRESH_EVERY = 30  # [frames] between whole-frame detections (a second of 30 Hz video)
@@ -120,7 +121,7 @@ class MarkerDetector:
         blobs = [self._track(image, k) if track[k] else None for k in range(len(MARKER_NAMES))]
         self.searched = np.array([b is None for b in blobs])
         if self.searched.any():
-            search = _FrameSearch(self.lut, image, self.min_area)
+            search = FrameSearch(self.lut, image, self.min_area)
             for k in np.flatnonzero(self.searched).tolist():
                 blobs[k] = search.find(k + 1)
         return Detection.from_blobs(blobs)
@@ -149,21 +150,25 @@ class MarkerDetector:
         return None  # a blob that keeps growing: leave it to the whole-frame search
 
 
-class _FrameSearch:
+class FrameSearch:
     """Whole-frame search for lost markers in one image, labelling only what it must.
 
     A marker's pixels all lie in its colour box (``ColorLUT.color_boxes``), so a
     cheap ``inRange`` rules a marker out, or bounds the rectangle to label.
+    :class:`~handpin.vision.candidates.CandidateDetector` uses :meth:`region` too.
     """
 
     def __init__(self, lut: ColorLUT, image: Image, min_area: int):
         self.lut, self.image, self.min_area = lut, image, min_area
         self._labels: Image | None = None  # the whole frame's labels, once a search needs most of it
 
-    def find(self, label: int) -> Blob | None:
-        """The largest blob of ``label`` in the whole image, or None."""
+    def region(self, label: int) -> tuple[Image, int, int] | None:
+        """(labels, x, y): a labelled rectangle at ``(x, y)`` [px] holding every pixel of ``label``, or None.
+
+        None = fewer than ``min_area`` pixels of the frame can have the label.
+        """
         if self._labels is not None:
-            return largest_blob_of_label(self._labels, label, self.min_area)
+            return self._labels, 0, 0
         lo, hi = self.lut.color_boxes[label - 1]
         candidates = cv2.inRange(self.image, lo, hi)
         if cv2.countNonZero(candidates) < self.min_area:
@@ -172,6 +177,14 @@ class _FrameSearch:
         height, width = self.image.shape[:2]
         if 2 * w * h > width * height:
             self._labels = self.lut.label_unchecked(self.image)
-            return largest_blob_of_label(self._labels, label, self.min_area)
-        blob = largest_blob_of_label(self.lut.label_unchecked(self.image[y:y + h, x:x + w]), label, self.min_area)
+            return self._labels, 0, 0
+        return self.lut.label_unchecked(self.image[y:y + h, x:x + w]), x, y
+
+    def find(self, label: int) -> Blob | None:
+        """The largest blob of ``label`` in the whole image, or None."""
+        region = self.region(label)
+        if region is None:
+            return None
+        labels, x, y = region
+        blob = largest_blob_of_label(labels, label, self.min_area)
         return None if blob is None else blob.shifted(x, y)

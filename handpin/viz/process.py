@@ -102,7 +102,8 @@ def main(argv: list[str]) -> int:
         from handpin.viz.server import connect
 
         slot = PoseSlot(spec["slot_path"], spec["nq"], spec["n_markers"], create=False)
-        hand = HandModel(spec["urdf_xml"], spec["hand_length"], spec["side"], marker_offset=spec["marker_offset"])
+        hand = HandModel(spec["urdf_xml"], spec["hand_length"], spec["side"], marker_offset=spec["marker_offset"],
+                         shape=spec["shape"])
         vis = connect(spec["zmq_url"], timeout=spec["reply_timeout"])[spec["path"]]
         scene = HandScene(hand, vis, spec["camera"], reply_timeout=spec["reply_timeout"])
         started = time.perf_counter()

@@ -162,7 +162,8 @@ class HandViewer:
             theirs.close()
         try:
             conn.send({"urdf_xml": hand.urdf_xml, "hand_length": hand.hand_length, "side": hand.side,
-                       "marker_offset": hand.marker_offset, "nq": hand.nq, "n_markers": len(MARKER_NAMES),
+                       "marker_offset": hand.marker_offset, "shape": hand.shape, "nq": hand.nq,
+                       "n_markers": len(MARKER_NAMES),
                        "zmq_url": self.zmq_url, "path": path, "camera": self.camera,
                        "rate_hz": self.rate_hz, "reply_timeout": self.reply_timeout, "slot_path": slot_path})
             deadline = time.monotonic() + timeout

@@ -1,0 +1,530 @@
+"""``calibrate.py hand``: your own hand's shape, from a guided range of motion or from 3-D keypoints.
+
+With the tracker's cameras (live, two video files, or a recording folder)::
+
+    scripts/calibrate.py hand --cams 0 1 --calib rig.yaml --out my_hand.yaml
+    scripts/calibrate.py hand --cams left.avi right.avi --calib rig.yaml --out my_hand.yaml
+    scripts/calibrate.py hand --cams rec --out my_hand.yaml       # a folder made with track.py --record
+
+it guides you through the subject calibration protocol (``handpin.shape.protocol``):
+one line per phase says what to do, a bar shows how long the phase still lasts.
+Live, the protocol starts once all six markers are in view (hold the neutral pose);
+in video files the phases run by the frames' time from ``--start``. Then the
+shape, the registration and every frame's pose are fitted together
+(``handpin.calibrate_shape``) and the fitted segment lengths are printed next to
+the default proportions, with the MP / CM joints, each finger's DIP/PIP ratio,
+the residual and what the motion could not determine.
+
+From keypoints of the 21 ``KEYPOINT_NAMES`` (motion capture, a markerless
+tracker; an ``(F, 21, 3)`` ``.npy`` file in metres, any frame, NaN = not seen)::
+
+    scripts/calibrate.py hand --from-keypoints keypoints.npy --out my_hand.yaml
+
+Use the file with ``track.py --shape my_hand.yaml`` and ``export_urdf.py --shape my_hand.yaml``.
+The reasoning: ``docs/shape.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Sequence, TextIO
+
+import numpy as np
+
+from handpin.cli import EXIT_ERROR, EXIT_OK, ArgumentParser, parse, positive_float
+from handpin.cli import run as run_cli
+from handpin.exceptions import CaptureError, InputError
+from handpin.model import DIGITS, FINGERS, KEYPOINT_NAMES, MARKER_NAMES
+from handpin.shape.hand import SEGMENTS, HandShape
+from handpin.shape.protocol import PROTOCOL
+
+if TYPE_CHECKING:
+    from handpin.io.capture import StereoSource
+    from handpin.shape.calibrate import ShapeFit
+    from handpin.tracker import Tracker
+    from handpin.types import FloatArray
+
+PROG = "calibrate.py hand"
+DEFAULT_CALIB = "rig.yaml"  # as track.py: what the README tells calibrate.py stereo to write
+DEFAULT_HAND_LENGTH = 0.20  # [m] the tracker's model while it finds the markers
+PROTOCOL_SECONDS = sum(seconds for _, seconds, _ in PROTOCOL)
+MIN_SEEN = 0.5  # a marker triangulated in fewer than this share of the protocol's frames: too few usable frames
+MIN_FRAMES = 30  # frames the protocol must yield at least
+MIN_NEUTRAL_MARKERS = 3  # what calibrate_shape needs for the registration
+WAIT_SECONDS = 60.0  # live: how long to wait for all six markers before giving up
+MAX_METRES = 5.0  # a keypoint coordinate beyond this is not metres
+BAR_WIDTH = 24  # [characters]
+REDRAW_SECONDS = 0.1  # the progress bar on a terminal is redrawn at most this often
+TIME_EPS = 1e-6  # [s] a frame this close to a phase's end belongs to the next phase (float timestamps)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``calibrate.py hand``."""
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.epilog = "\n\n".join((__doc__ or "").split("\n\n")[1:])
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--cams", nargs="+", metavar="SOURCE",
+                        help="two camera device indices (0 1), two video files (left.avi right.avi), or one "
+                             "recording folder (track.py --record DIR; its rig.yaml is used unless --calib is given)")
+    source.add_argument("--from-keypoints", metavar="KEYPOINTS.npy",
+                        help="fit from 3-D keypoints instead: an (F, 21, 3) .npy array in metres, KEYPOINT_NAMES "
+                             "order, any frame, NaN = not seen (no cameras)")
+    parser.add_argument("--out", required=True, metavar="HAND.yaml", help="the hand shape file to write")
+    parser.add_argument("--side", choices=("right", "left"), default="right", help="the hand (default right)")
+    cams = parser.add_argument_group("with --cams")
+    cams.add_argument("--calib", metavar="RIG.yaml", help="stereo calibration (calibrate.py stereo); default: "
+                      f"the recording's rig.yaml, else ./{DEFAULT_CALIB}")
+    cams.add_argument("--colors", metavar="LUT.npz", help="marker colour table (calibrate.py colors); default: "
+                      "the default marker colours")
+    cams.add_argument("--hand-length", type=positive_float, default=None, metavar="M",
+                      help="your wrist-crease-to-middle-fingertip length [m]: the size the fit starts from and "
+                           f"its prior (default: what the neutral pose shows; the tracker finds the markers with a "
+                           f"{DEFAULT_HAND_LENGTH:g} m hand)")
+    cams.add_argument("--seconds", type=positive_float, default=None, metavar="S",
+                      help=f"length of the whole protocol [s] (default {PROTOCOL_SECONDS:g}: "
+                           f"{', '.join(f'{name} {s:g}' for name, s, _ in PROTOCOL)}); every phase is scaled alike")
+    cams.add_argument("--start", type=float, default=None, metavar="S",
+                      help="video files: the time in the videos where the protocol starts [s] (default 0)")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Stand-alone entry point, same as ``calibrate.py hand ...``."""
+    parser = ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    args = parse(parser, argv)
+    return run_cli(PROG, lambda: run(args))
+
+
+def run(args: argparse.Namespace) -> int:
+    """Measure the hand the options say, write the shape, print the report; the caller maps handpin errors."""
+    out = _check_out(args.out)
+    if args.from_keypoints is not None:
+        given = [name for name, value in (("--calib", args.calib), ("--colors", args.colors),
+                                          ("--hand-length", args.hand_length), ("--seconds", args.seconds),
+                                          ("--start", args.start)) if value is not None]
+        if given:
+            raise InputError(f"{', '.join(given)} {'is' if len(given) == 1 else 'are'} for --cams; "
+                             "--from-keypoints needs no cameras")
+        return _from_keypoints(Path(args.from_keypoints), args.side, out)
+    return _from_cameras(args, out)
+
+
+# -- the options ---------------------------------------------------------------------
+
+
+def _check_out(given: str) -> Path:
+    """``--out`` as a path whose folder exists and is writable (checked before any run)."""
+    out = Path(given)
+    if out.is_dir():
+        raise InputError(f"--out {given} is a folder; give the shape file to write, e.g. {out / 'my_hand.yaml'}")
+    folder = out.resolve().parent
+    if not folder.is_dir():
+        raise InputError(f"cannot write --out {given}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK) or (out.exists() and not os.access(out, os.W_OK)):
+        raise InputError(f"cannot write --out {given}: {out if out.exists() else folder} is not writable")
+    return out
+
+
+def _cameras(args: argparse.Namespace) -> tuple[list[str], str]:
+    """(the two sources, the rig file) from ``--cams`` and ``--calib``; ``--start`` checked against them."""
+    from handpin.io.recording import find_recording
+
+    cams, calib = list(args.cams), args.calib
+    if len(cams) == 1:
+        (source,) = cams
+        if source.strip().isdigit():
+            raise InputError(f"--cams {source}: give two camera indices (--cams 0 1), two video files, or one "
+                             "recording folder")
+        recording = find_recording(source)
+        cams = [str(recording.left), str(recording.right)]
+        if calib is None:
+            if recording.rig is None:
+                raise InputError(f"the recording {recording.directory} has no rig.yaml; give the stereo calibration "
+                                 "it was recorded with: --calib RIG.yaml")
+            calib = str(recording.rig)
+            print(f"using the recording's stereo calibration {calib}", file=sys.stderr)
+    elif len(cams) != 2:
+        raise InputError(f"--cams takes two cameras (0 1), two video files or one recording folder, "
+                         f"got {len(cams)} sources")
+    if calib is None:
+        if not Path(DEFAULT_CALIB).is_file():
+            raise InputError(f"--cams needs a stereo calibration: no --calib given and no ./{DEFAULT_CALIB} "
+                             f"(make one with calibrate.py stereo --out {DEFAULT_CALIB})")
+        calib = DEFAULT_CALIB
+        print(f"using the stereo calibration ./{DEFAULT_CALIB}", file=sys.stderr)
+    videos = not all(c.strip().isdigit() for c in cams)
+    if args.start is not None and (not videos or not math.isfinite(args.start) or args.start < 0):
+        raise InputError("--start is a time in video files, >= 0 seconds" if videos else
+                         "--start is for video files; live, the protocol starts once all six markers are in view")
+    return cams, calib
+
+
+# -- from keypoints ------------------------------------------------------------------
+
+
+def load_keypoints(path: Path) -> FloatArray:
+    """The ``--from-keypoints`` file as an (F, 21, 3) float array, or a one-line InputError naming it."""
+    what = f"--from-keypoints {path}"
+    expected = f"an (F, {len(KEYPOINT_NAMES)}, 3) array of keypoints in metres saved with numpy.save"
+    if not path.exists():
+        raise InputError(f"{what}: no such file")
+    if not path.is_file():
+        raise InputError(f"{what}: not a file; expected {expected}")
+    if path.suffix.lower() != ".npy":
+        raise InputError(f"{what}: not a .npy file; expected {expected}")
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(f"{what}: not a readable .npy file ({reason}); expected {expected}") from None
+    if not isinstance(arr, np.ndarray) or arr.dtype.kind not in "fiu":
+        raise InputError(f"{what}: holds {getattr(arr, 'dtype', type(arr).__name__)}, not numbers; expected {expected}")
+    if arr.ndim != 3 or arr.shape[1:] != (len(KEYPOINT_NAMES), 3) or len(arr) == 0:
+        raise InputError(f"{what}: shape {arr.shape}; expected (F, {len(KEYPOINT_NAMES)}, 3): frames, the keypoints "
+                         "in KEYPOINT_NAMES order, x y z")
+    values = np.asarray(arr, dtype=float)
+    finite = np.abs(values[np.isfinite(values)])
+    if finite.size == 0:
+        raise InputError(f"{what}: no finite value (all NaN)")
+    if finite.max() > MAX_METRES:
+        raise InputError(f"{what}: coordinates up to {finite.max():.4g}, expected metres (millimetres? divide by "
+                         "1000)")
+    return values
+
+
+def _from_keypoints(path: Path, side: str, out: Path) -> int:
+    """``--from-keypoints``: fit_shape, write, report."""
+    from handpin.shape.fit import fit_shape
+
+    keypoints = load_keypoints(path)
+    try:
+        shape = fit_shape(keypoints, side)
+    except InputError as exc:
+        raise InputError(f"--from-keypoints {path}: {exc}") from None
+    shape.save(out)
+    print(f"{PROG}: the shape of a {side} hand from {len(keypoints)} frames of keypoints ({path})")
+    print(shape_report(shape))
+    _closing(out)
+    return EXIT_OK
+
+
+# -- from the cameras ----------------------------------------------------------------
+
+
+def protocol_schedule(seconds: float | None = None) -> list[tuple[str, float, float, str]]:
+    """The protocol's phases as (name, start, end [s from the protocol's start], instruction).
+
+    ``seconds``: the whole protocol's length; every phase scaled alike (None: the default timing).
+    """
+    scale = 1.0 if seconds is None else seconds / PROTOCOL_SECONDS
+    out, start = [], 0.0
+    for name, length, instruction in PROTOCOL:
+        out.append((name, start, start + length * scale, instruction))
+        start += length * scale
+    return out
+
+
+@dataclass
+class Collected:
+    """The markers of the protocol's frames, and which phase each belongs to."""
+
+    markers: list[FloatArray] = field(default_factory=list)  # per frame (6, 3) [m, left camera], NaN = missing
+    times: list[float] = field(default_factory=list)  # [s] from the protocol's start
+    phase: list[int] = field(default_factory=list)  # index into the schedule
+    note: str | None = None  # the frames stopped before the protocol's end, or went on after it: said at the end
+    failure: str | None = None  # the protocol never started: nothing measured
+
+    def phases(self, schedule: Sequence[tuple[str, float, float, str]]) -> list[tuple[str, int, int]]:
+        """[(phase name, first frame, end frame), ...] of the frames collected, as calibrate_shape takes them."""
+        out = []
+        index = np.asarray(self.phase)
+        for k, (name, _, _, _) in enumerate(schedule):
+            frames = np.flatnonzero(index == k)
+            if len(frames):
+                out.append((name, int(frames[0]), int(frames[-1]) + 1))
+        return out
+
+
+class Guide:
+    """The prompts and the progress bar on stderr: one line per phase, a bar redrawn in place on a terminal.
+
+    Off a terminal (a file, a pipe) the bar is written once per phase, when it ends.
+    """
+
+    def __init__(self, schedule: Sequence[tuple[str, float, float, str]], stream: TextIO | None = None) -> None:
+        self.schedule = list(schedule)
+        self.stream = stream or sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.phase = -1
+        self._frames = 0
+        self._all_six = 0
+        self._t = 0.0
+        self._drawn = 0.0
+        self._bar_shown = False
+
+    def say(self, text: str) -> None:
+        """A line of its own (below the bar, which is redrawn after it)."""
+        self._clear()
+        print(text, file=self.stream, flush=True)
+
+    def waiting(self, missing: Sequence[str]) -> None:
+        """Live, before the start: which markers are still not seen (redrawn on a terminal)."""
+        if self.tty and time.perf_counter() - self._drawn >= REDRAW_SECONDS:
+            self._drawn = time.perf_counter()
+            text = f"  waiting for all six markers: missing {', '.join(missing)}" if missing else "  starting"
+            self.stream.write("\r\033[K" + text[:100])
+            self.stream.flush()
+            self._bar_shown = True
+
+    def frame(self, k: int, t: float, seen: int) -> None:
+        """One frame of phase ``k`` at ``t`` [s] from the protocol's start with ``seen`` markers triangulated."""
+        while self.phase < k:
+            self._finish()
+            self.phase += 1
+            self._frames = self._all_six = 0
+            name, start, end, instruction = self.schedule[self.phase]
+            self.say(f"[{self.phase + 1}/{len(self.schedule)}] {name} ({end - start:.1f} s): {instruction}")
+        self._frames += 1
+        self._all_six += seen == len(MARKER_NAMES)
+        self._t = t
+        if self.tty and time.perf_counter() - self._drawn >= REDRAW_SECONDS:
+            self._drawn = time.perf_counter()
+            self._draw(f"markers {seen}/{len(MARKER_NAMES)}")
+
+    def close(self) -> None:
+        """End the last phase's bar."""
+        self._finish()
+
+    def _bar(self) -> str:
+        name, start, end, _ = self.schedule[self.phase]
+        u = min(max((self._t - start) / max(end - start, 1e-9), 0.0), 1.0)
+        total = self.schedule[-1][2]
+        filled = int(round(u * BAR_WIDTH))
+        return (f"  [{'#' * filled}{'-' * (BAR_WIDTH - filled)}] {name} {max(end - self._t, 0.0):4.1f} s left, "
+                f"protocol {100 * min(self._t / total, 1.0):3.0f} %")
+
+    def _draw(self, tail: str) -> None:
+        self.stream.write("\r\033[K" + self._bar() + "  " + tail)
+        self.stream.flush()
+        self._bar_shown = True
+
+    def _clear(self) -> None:
+        if self._bar_shown:
+            self.stream.write("\r\033[K")
+            self._bar_shown = False
+
+    def _finish(self) -> None:
+        """The bar of the phase that ends, with what it saw, as a line of its own."""
+        if self.phase < 0 or self._frames == 0:
+            return
+        _, _, end, _ = self.schedule[self.phase]
+        self._t = max(self._t, end)
+        share = 100.0 * self._all_six / self._frames
+        self._clear()
+        bar = self._bar().split("]")[0] + "]"
+        print(f"{bar} {self._frames} frames, all six markers in {share:.0f} %", file=self.stream, flush=True)
+        self._frames = 0
+
+
+def collect(source: StereoSource, tracker: Tracker, schedule: Sequence[tuple[str, float, float, str]], guide: Guide,
+            start: float | None = None) -> Collected:
+    """Step the tracker over the source and keep each protocol frame's triangulated markers.
+
+    Video files: the protocol starts at ``start`` [s] of the videos (default 0) and the
+    phases follow the frames' timestamps. Live cameras: it starts at the first frame with
+    all six markers triangulated (given up after :data:`WAIT_SECONDS`), in real time.
+    """
+    got = Collected()
+    total = schedule[-1][2]
+    ends = [end for _, _, end, _ in schedule]
+    t0 = None if source.live else (start or 0.0)
+    waited_from, last_t = None, None
+    try:
+        for frame in source:
+            last_t = frame.t
+            tracker.step(frame)
+            points = np.array(tracker.stats.points_cam, dtype=np.float64)
+            points[~np.asarray(tracker.stats.triangulated, dtype=bool)] = np.nan
+            seen = int(np.isfinite(points).all(axis=1).sum())
+            if t0 is None:  # live, before the start
+                waited_from = frame.t if waited_from is None else waited_from
+                if seen == len(MARKER_NAMES):
+                    t0 = frame.t
+                elif frame.t - waited_from > WAIT_SECONDS:
+                    got.failure = (f"no frame showed all six markers in {WAIT_SECONDS:g} s, the protocol did not "
+                                   f"start (missing at the end: {', '.join(tracker.missing()) or 'none'}; check the "
+                                   "lighting, --colors and --calib)")
+                    break
+                else:
+                    guide.waiting(tracker.missing())
+                    continue
+            t = frame.t - t0
+            if t < 0:  # a video before --start
+                continue
+            if t >= total - TIME_EPS:
+                if not source.live:
+                    got.note = (f"the protocol ends {t0 + total:g} s into the videos; the frames after it are not "
+                                "used (--seconds for a longer protocol)")
+                break
+            k = next(i for i, end in enumerate(ends) if t < end - TIME_EPS)
+            guide.frame(k, t, seen)
+            got.markers.append(points)
+            got.times.append(t)
+            got.phase.append(k)
+        else:
+            if not source.live and not got.times:
+                got.failure = (f"the videos end at {last_t or 0.0:.2f} s, before the protocol's start (--start "
+                               f"{t0:g} s)")
+            elif not source.live and got.times[-1] < total - 1.5 / (source.fps or 30.0):
+                got.note = f"the videos end {got.times[-1]:.1f} s into the protocol's {total:g} s"
+    except CaptureError as exc:
+        got.note = f"{exc}; the protocol stopped {got.times[-1] if got.times else 0.0:.1f} s in"
+    finally:
+        guide.close()
+    return got
+
+
+def usable_problem(markers: FloatArray, phases: Sequence[tuple[str, int, int]]) -> str | None:
+    """Why the frames cannot be fitted (too few, markers missing in most of them), in one line; None if they can."""
+    n = len(markers)
+    if n == 0:
+        return "no frame of the protocol was seen"
+    seen = np.asarray(np.isfinite(markers).all(axis=2), dtype=bool)  # (F, 6)
+    if not seen.any():
+        return (f"no marker was ever triangulated in both cameras in {n} frames: the calibration likely does not "
+                "belong to these cameras/videos (calibrate.py stereo; --cams in the calibration's left, right "
+                "order), or the markers' colours are not the table's (calibrate.py colors --check IMAGE)")
+    share = seen.mean(axis=0)
+    rare = [f"{name} {100 * s:.0f} %" for name, s in zip(MARKER_NAMES, share, strict=True) if s < MIN_SEEN]
+    if rare:
+        return (f"too few usable frames: of {n} frames, markers triangulated in few: {', '.join(rare)} (keep all six "
+                "markers in view of both cameras; check the lighting and --colors)")
+    if n < MIN_FRAMES:
+        return f"too few usable frames: {n}, at least {MIN_FRAMES} needed (a longer --seconds, or longer videos)"
+    for name, first, end in phases:
+        if name == "neutral":
+            shown = np.asarray(seen[first:end].any(axis=0), dtype=bool)
+            if shown.sum() < MIN_NEUTRAL_MARKERS:
+                missing = [m for m, s in zip(MARKER_NAMES, shown, strict=True) if not s]
+                return (f"the neutral phase did not show the markers {', '.join(missing)}: hold the neutral pose "
+                        "with all six markers in view at the start")
+    return None
+
+
+def _from_cameras(args: argparse.Namespace, out: Path) -> int:
+    """``--cams``: guide the protocol, fit, write, report."""
+    import contextlib
+
+    from handpin.io.capture import VideoStereoSource
+    from handpin.model import load_hand
+    from handpin.shape.calibrate import calibrate_shape
+    from handpin.tracker import SWAPPED_MESSAGE, Tracker, TrackerConfig
+    from handpin.vision.lut import ColorLUT
+    from handpin.vision.stereo import StereoRig
+
+    cams, calib = _cameras(args)
+    rig = StereoRig.load(calib)
+    lut = ColorLUT.load(args.colors) if args.colors else ColorLUT.default()
+    hand = load_hand(args.hand_length or DEFAULT_HAND_LENGTH, args.side)
+    schedule = protocol_schedule(args.seconds)
+    guide = Guide(schedule)
+
+    def log(message: str) -> None:  # the registration's own prompts would contradict the protocol's
+        if message == SWAPPED_MESSAGE:
+            guide.say(f"{PROG}: warning: {message}")
+
+    with contextlib.ExitStack() as stack:
+        source = stack.enter_context(VideoStereoSource(*cams))
+        if tuple(source.image_size) != tuple(rig.image_size):
+            raise InputError(f"the cameras give {source.image_size[0]}x{source.image_size[1]} images but {calib} "
+                             f"was calibrated at {rig.image_size[0]}x{rig.image_size[1]}")
+        if not source.live and args.start and source.frame_count and source.fps \
+                and args.start >= source.frame_count / source.fps:
+            raise InputError(f"--start {args.start:g} is past the end of the videos "
+                             f"({source.frame_count / source.fps:.2f} s)")
+        tracker = Tracker(hand, rig, lut, None, TrackerConfig(), log=log)
+        total = schedule[-1][2]
+        if source.live:
+            guide.say(f"{PROG}: {len(schedule)} phases, {total:g} s. Put the hand in view of both cameras in the "
+                      "neutral pose, all six markers showing; the protocol starts when they are seen.")
+        else:
+            guide.say(f"{PROG}: the protocol's {len(schedule)} phases ({total:g} s) by the videos' time from "
+                      f"{args.start or 0.0:g} s")
+        got = collect(source, tracker, schedule, guide, args.start)
+    if got.note is not None:
+        print(f"{PROG}: {got.note}", file=sys.stderr)
+    markers = np.array(got.markers, dtype=float).reshape(-1, len(MARKER_NAMES), 3)
+    phases = got.phases(schedule)
+    problem = got.failure or usable_problem(markers, phases)
+    if problem is not None:
+        print(f"{PROG}: error: {problem}", file=sys.stderr)
+        return EXIT_ERROR
+    print(f"{PROG}: fitting the shape to {len(markers)} frames ...", file=sys.stderr, flush=True)
+    started = time.perf_counter()
+    fit = calibrate_shape(markers, args.side, phases, hand_length=args.hand_length)
+    fit.shape.save(out)
+    print(f"{PROG}: the shape of a {args.side} hand from {len(markers)} frames of {', '.join(cams)} "
+          f"(fitted in {time.perf_counter() - started:.1f} s)")
+    print(shape_report(fit.shape, fit))
+    _closing(out)
+    return EXIT_OK
+
+
+# -- the report ----------------------------------------------------------------------
+
+
+def shape_report(shape: HandShape, fit: ShapeFit | None = None) -> str:
+    """The fitted shape next to the default proportions of its hand length, as lines of text.
+
+    With ``fit`` (``calibrate_shape``): also the marker residual and what the motion could not
+    determine (marked ``*`` in the tables).
+    """
+    default = HandShape.default(shape.hand_length, shape.side)
+    undetermined = set(fit.undetermined) if fit is not None else set()
+
+    def mark(*names: str) -> str:
+        return " *" if undetermined.intersection(names) else ""
+
+    lines = [f"hand length {1000 * shape.hand_length:.1f} mm (the default proportions compared with are of it)",
+             "", f"{'segment':<18} {'default mm':>10} {'fitted mm':>10} {'change %':>9}"]
+    for d in DIGITS:
+        for segment, ref, value in zip(SEGMENTS[d], default.digits[d].lengths, shape.digits[d].lengths, strict=True):
+            name = f"{d}_{segment}"
+            lines.append(f"{name:<18} {1000 * ref:>10.1f} {1000 * value:>10.1f} {100 * (value / ref - 1):>+9.1f}"
+                         + mark(name))
+    lines += ["", f"{'joint (palm frame)':<18} {'default x, y, z mm':>22} {'fitted x, y, z mm':>22} {'moved mm':>9}"]
+    for d in DIGITS:
+        base_ref, base = np.array(default.digits[d].base), np.array(shape.digits[d].base)
+        name = f"{d}_{'cm' if d == 'thumb' else 'mp'}"
+        moved = 1000 * np.linalg.norm(base - base_ref)
+        lines.append(f"{name:<18} {_xyz(base_ref):>22} {_xyz(base):>22} {moved:>9.1f}"
+                     + mark(*(f"{d}_base_{c}" for c in "xyz")))
+    lines += ["", "DIP/PIP ratio: " + ", ".join(
+        f"{f} {shape.digits[f].dip_pip_ratio:.2f}{mark(f'{f}_dip_pip_ratio')}" for f in FINGERS)
+        + f" (default {default.digits['index'].dip_pip_ratio:.2f})"]
+    if fit is not None:
+        lines.append(f"residual: {fit.residual_mm:.2f} mm RMS (the markers from the fitted hand, over the fitted "
+                     "frames)")
+        if undetermined:
+            lines.append(f"* not determined by the motion (kept near the default): {', '.join(fit.undetermined)}")
+        else:
+            lines.append("every shape parameter was determined by the motion")
+    return "\n".join(lines)
+
+
+def _xyz(v: FloatArray) -> str:
+    """(3,) metres as 'x, y, z' millimetres."""
+    return ", ".join(f"{1000 * c:.1f}" for c in v)
+
+
+def _closing(out: Path) -> None:
+    """Where the shape went and how to use it."""
+    print(f"\nwrote {out}")
+    print(f"use it:  python scripts/track.py --cams 0 1 --shape {out}\n"
+          f"         python scripts/export_urdf.py --shape {out} -o {out.with_suffix('.urdf').name}")

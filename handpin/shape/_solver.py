@@ -1,0 +1,204 @@
+"""The least-squares problem of :func:`handpin.calibrate_shape` and its Levenberg-Marquardt solver.
+
+Per frame the 27 joint angles; shared, the shape parameters, the registration and
+the centres of the joints held still. The normal equations have one 27 x 27 block
+per frame bordered by the shared parameters (block-arrow), solved by a Schur
+complement on the shared block. Residuals, weights and the derivation:
+``docs/shape.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+
+from handpin.model import FINGERS
+from handpin.shape._chain import PARAMETERS
+
+if TYPE_CHECKING:
+    from handpin.shape._chain import ShapeChain
+    from handpin.types import FloatArray, IntArray
+
+    State = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]  # theta, R, t, centres, q
+
+MARKER_SIGMA = 1e-3  # [m] the markers' noise the residuals are scaled by
+HOLD_SIGMA = math.radians(4.0)  # how still a held joint is: "within a few degrees"
+REST_SIGMA = 10.0  # [rad] the weak pull of every joint toward 0, which only breaks ties
+COUPLING_SIGMA = math.radians(5.0)  # DIP off ratio x PIP
+LIMIT_SIGMA = math.radians(1.0)  # beyond a joint limit
+STILL_SIGMA = math.radians(4.0)  # how still a joint held still is, about its phase's centre
+GAUGE = ("middle_base_y", "middle_base_z")  # zero by the palm frame's definition: held there
+UNDETERMINED = 0.5  # posterior / prior standard deviation above which a parameter is "undetermined"
+N_SHAPE = len(PARAMETERS)
+_RATIO = {f: PARAMETERS.index(f"{f}_dip_pip_ratio") for f in FINGERS}
+
+
+class Problem:
+    """The least-squares problem over the fitted frames: residuals, Jacobians, normal equations.
+
+    The shared parameters are the shape (``N_SHAPE``), the registration's rotation (3,
+    ``R <- exp(omega) R``) and translation (3), and one centre per (phase, joint held still).
+    """
+
+    def __init__(self, chain: ShapeChain, markers: FloatArray, held: FloatArray, still: IntArray,
+                 n_centers: int, theta0: FloatArray, sigma0: FloatArray) -> None:
+        hand = chain.hand
+        self.chain = chain
+        self.cam = np.nan_to_num(markers)  # (F, 6, 3)
+        self.w = np.isfinite(markers).all(axis=2).astype(float) / MARKER_SIGMA  # (F, 6)
+        self.prior_w2 = np.where(held, 1.0 / HOLD_SIGMA ** 2, 1.0 / REST_SIGMA ** 2)  # (F, 27), toward 0
+        self.still = still  # (F, 27): index of the centre the joint is held still at, or -1
+        self.still_w2 = np.where(still >= 0, 1.0 / STILL_SIGMA ** 2, 0.0)
+        self.n_shared = N_SHAPE + 6 + n_centers
+        self.theta0, self.sigma0 = theta0, sigma0
+        self.lower, self.upper = hand.lower, hand.upper
+        self.pairs = [(hand.q_index[f"{f}_pip"], hand.q_index[f"{f}_dip"], _RATIO[f]) for f in FINGERS]
+
+    def _still_offsets(self, q: FloatArray, centers: FloatArray) -> FloatArray:
+        """(F, 27) q minus the centre each still joint is held at (0 where none)."""
+        return np.where(self.still >= 0, q - np.append(centers, 0.0)[self.still], 0.0)
+
+    def cost(self, theta: FloatArray, R: FloatArray, t: FloatArray, centers: FloatArray, q: FloatArray) -> float:
+        """Half the sum of squared scaled residuals."""
+        chain = self.chain
+        chain.set(theta)
+        g = self.cam @ R.T + t
+        P = np.array([chain.markers(qf) for qf in q])
+        c = float(np.sum(self.w[..., None] ** 2 * (P - g) ** 2))
+        c += float(np.sum(self.prior_w2 * q ** 2))
+        c += float(np.sum(self.still_w2 * self._still_offsets(q, centers) ** 2))
+        c += float(np.sum((np.maximum(q - self.upper, 0) + np.minimum(q - self.lower, 0)) ** 2)) / LIMIT_SIGMA ** 2
+        for pip, dip, k in self.pairs:
+            c += float(np.sum((q[:, dip] - theta[k] * q[:, pip]) ** 2)) / COUPLING_SIGMA ** 2
+        c += float(np.sum(((theta - self.theta0) / self.sigma0) ** 2))
+        return 0.5 * c
+
+    def normal(self, theta: FloatArray, R: FloatArray, t: FloatArray, centers: FloatArray,
+               q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Blocks of the Gauss-Newton normal equations: A (F,27,27), B (F,27,S), C (S,S), g_q (F,27), g_s (S,).
+
+        Also the squared marker residuals (F, 6) [m^2].
+        """
+        chain = self.chain
+        chain.set(theta)
+        F, n = q.shape
+        S = self.n_shared
+        Rc = self.cam @ R.T
+        P = np.empty((F, 6, 3))
+        Jq = np.empty((F, 6, 3, n))
+        Jsh = np.zeros((F, 6, 3, S))
+        for f in range(F):
+            P[f], Jq[f], Jsh[f, :, :, :N_SHAPE] = chain.marker_jacobians(q[f])
+        # d(p - (R c + t)) / d omega = [R c]_x (R <- exp(omega) R), / d t = -I
+        x, y, z = Rc[..., 0], Rc[..., 1], Rc[..., 2]
+        zero = np.zeros_like(x)
+        Jsh[..., N_SHAPE:N_SHAPE + 3] = np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1),
+                                                  np.stack([-y, x, zero], -1)], -2)
+        Jsh[..., N_SHAPE + 3:N_SHAPE + 6] = -np.eye(3)
+        res = P - (Rc + t)
+        err2 = np.sum(res ** 2, axis=2)
+        w = self.w[..., None]
+        r = (w * res).reshape(F, 18)
+        Jq_rows = (w[..., None] * Jq).reshape(F, 18, n)
+        Jsh_rows = (w[..., None] * Jsh).reshape(F, 18, S)
+        # the coupling rows (dip - k pip) / sigma: 4 per frame
+        rc = np.empty((F, len(self.pairs)))
+        Jqc = np.zeros((F, len(self.pairs), n))
+        Jsc = np.zeros((F, len(self.pairs), S))
+        for row, (pip, dip, k) in enumerate(self.pairs):
+            rc[:, row] = (q[:, dip] - theta[k] * q[:, pip]) / COUPLING_SIGMA
+            Jqc[:, row, dip] = 1.0 / COUPLING_SIGMA
+            Jqc[:, row, pip] = -theta[k] / COUPLING_SIGMA
+            Jsc[:, row, k] = -q[:, pip] / COUPLING_SIGMA
+        r = np.concatenate([r, rc], axis=1)
+        Jq_rows = np.concatenate([Jq_rows, Jqc], axis=1)
+        Jsh_rows = np.concatenate([Jsh_rows, Jsc], axis=1)
+        JqT = Jq_rows.transpose(0, 2, 1)
+        A = JqT @ Jq_rows
+        B = JqT @ Jsh_rows
+        flat = Jsh_rows.reshape(-1, S)
+        C = flat.T @ flat
+        gq = (JqT @ r[..., None])[..., 0]
+        gs = flat.T @ r.reshape(-1)
+        # diagonal priors on q: toward 0 (rest, held), back into the limits, toward a still joint's centre
+        over = np.maximum(q - self.upper, 0) + np.minimum(q - self.lower, 0)
+        out = (over != 0) / LIMIT_SIGMA ** 2
+        offset = self._still_offsets(q, centers)
+        w2 = self.still_w2
+        gq += self.prior_w2 * q + out * over + w2 * offset
+        idx = np.arange(n)
+        A[:, idx, idx] += self.prior_w2 + out + w2
+        fs, js = np.nonzero(self.still >= 0)
+        cs = N_SHAPE + 6 + self.still[fs, js]
+        np.add.at(B, (fs, js, cs), -w2[fs, js])
+        np.add.at(C, (cs, cs), w2[fs, js])
+        np.add.at(gs, cs, -w2[fs, js] * offset[fs, js])
+        # the weak shape prior
+        inv = 1.0 / self.sigma0 ** 2
+        C[np.arange(N_SHAPE), np.arange(N_SHAPE)] += inv
+        gs[:N_SHAPE] += inv * (theta - self.theta0)
+        return A, B, C, gq, gs, err2
+
+
+def damped_step(A: FloatArray, B: FloatArray, C: FloatArray, gq: FloatArray, gs: FloatArray,
+          mu: float) -> tuple[FloatArray, FloatArray]:
+    """The damped Gauss-Newton step (dq (F, 27), ds (S,)) by the Schur complement on the shared block."""
+    n = A.shape[1]
+    idx = np.arange(n)
+    Ad = A.copy()
+    Ad[:, idx, idx] += mu * (A[:, idx, idx] + 1e-9)
+    Cd = C + mu * np.diag(np.diag(C) + 1e-9)
+    X = np.linalg.solve(Ad, np.concatenate([B, gq[..., None]], axis=2))  # A^-1 [B, g_q]
+    XB, Xg = X[..., :-1], X[..., -1]
+    Bf = B.reshape(-1, B.shape[2])
+    S = Cd - Bf.T @ XB.reshape(Bf.shape)
+    rhs = gs - Bf.T @ Xg.reshape(-1)
+    ds = -np.linalg.solve(S, rhs)
+    dq = -(Xg + XB @ ds)
+    return dq, ds
+
+
+def undetermined_parameters(A: FloatArray, B: FloatArray, C: FloatArray, sigma0: FloatArray) -> tuple[str, ...]:
+    """Shape parameters whose posterior standard deviation is near the prior's."""
+    X = np.linalg.solve(A, B)
+    Bf = B.reshape(-1, B.shape[2])
+    S = C - Bf.T @ X.reshape(Bf.shape)
+    try:
+        cov = np.linalg.inv(S)
+    except np.linalg.LinAlgError:
+        return PARAMETERS
+    post = np.sqrt(np.maximum(np.diag(cov)[:N_SHAPE], 0.0))
+    return tuple(name for name, p, s in zip(PARAMETERS, post, sigma0, strict=True)
+                 if p > UNDETERMINED * s and name not in GAUGE)
+
+
+def levenberg_marquardt(problem: Problem, state: State, lo: FloatArray, hi: FloatArray,
+                         iterations: int) -> tuple[State, tuple[FloatArray, FloatArray, FloatArray, FloatArray]]:
+    """Damped Gauss-Newton steps from ``state`` (theta, R, t, centres, q); each kept only if the cost went down.
+
+    Returns the final state and (A, B, C, squared marker residuals) there.
+    """
+    cost = problem.cost(*state)
+    mu = 1e-3
+    A, B, C, gq, gs, err2 = problem.normal(*state)
+    for _ in range(iterations):
+        theta, R, t, centers, q = state
+        dq, ds = damped_step(A, B, C, gq, gs, mu)
+        trial = (np.clip(theta + ds[:N_SHAPE], lo, hi), pin.exp3(ds[N_SHAPE:N_SHAPE + 3]) @ R,
+                 t + ds[N_SHAPE + 3:N_SHAPE + 6], centers + ds[N_SHAPE + 6:], q + dq)
+        cost_try = problem.cost(*trial)
+        if cost_try < cost:
+            gain = cost - cost_try
+            state, cost = trial, cost_try
+            mu = max(mu / 3.0, 1e-9)
+            A, B, C, gq, gs, err2 = problem.normal(*state)
+            if gain < 1e-6 * cost:
+                break
+        else:
+            mu *= 4.0
+            if mu > 1e6:
+                break
+    return state, (A, B, C, err2)

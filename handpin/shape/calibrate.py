@@ -1,0 +1,254 @@
+"""Subject calibration: a hand's shape, its registration and every frame's pose from six markers.
+
+:func:`calibrate_shape` fits, over a range of motion that follows
+:data:`~handpin.shape.protocol.PROTOCOL`, the shape parameters (per digit the MP / CM
+position and three segment lengths, each finger's DIP/PIP ratio, the forearm
+length), the rigid camera -> model registration and each frame's 27 joint angles
+together: one sparse least-squares problem solved by Levenberg-Marquardt, whose
+normal equations have one 27 x 27 block per frame bordered by the shared
+parameters, reduced to the shared ones by a Schur complement. The default
+proportions are a weak prior, so what the motion does not show stays anatomical;
+the protocol's held joints are priors on each phase's frames. The derivation:
+``docs/shape.md``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from handpin.exceptions import InputError
+from handpin.model import MARKER_NAMES, SIDES, load_hand
+from handpin.registration import Registration, umeyama
+from handpin.shape._chain import PARAMETERS, ShapeChain, shape_vector, vector_shape
+from handpin.shape._solver import GAUGE, N_SHAPE, Problem, levenberg_marquardt, undetermined_parameters
+from handpin.shape.hand import HandShape
+from handpin.shape.protocol import HELD, STILL, check_phases, default_phases
+
+if TYPE_CHECKING:
+    from handpin.model import HandModel
+    from handpin.types import ArrayLike, FloatArray, IntArray
+
+LENGTH_PRIOR = 0.10  # the prior's standard deviation of a segment, as a fraction of its default
+BASE_PRIOR = 0.05  # [hand lengths] the prior's standard deviation of a base coordinate in the palm plane
+BASE_Z_PRIOR = 0.015  # [hand lengths] and across it: the MP and CM joints lie close to the palm's plane
+RATIO_PRIOR = 0.10  # of a DIP/PIP ratio
+FOREARM_PRIOR = 0.10  # of the forearm length, as a fraction
+LENGTH_BOUNDS = (0.6, 1.8)  # a fitted segment or forearm within these factors of its default
+BASE_BOUND = 0.12  # [hand lengths] a fitted base within this of its default, per coordinate
+RATIO_BOUNDS = (0.3, 1.0)
+GAUGE_SIGMA = 1e-6  # [m]
+MAX_FRAMES = 300  # frames fitted at most (evenly subsampled beyond)
+MAX_ITERATIONS = 60
+
+
+
+@dataclass(frozen=True)
+class ShapeFit:
+    """The result of :func:`calibrate_shape`.
+
+    Attributes:
+        shape: the fitted :class:`~handpin.shape.hand.HandShape`.
+        registration: camera -> model (rigid, scale 1), for a model built from ``shape``.
+        residual_mm: RMS marker residual over all fitted frames [mm].
+        q: (F, 27) each frame's joint angles [rad], within the limits.
+        undetermined: shape parameters the motion could not determine (left near the prior).
+    """
+
+    shape: HandShape
+    registration: Registration
+    residual_mm: float
+    q: FloatArray
+    undetermined: tuple[str, ...]
+
+
+def _markers(markers_cam: ArrayLike) -> FloatArray:
+    """``markers_cam`` as an (F, 6, 3) float array, or an InputError saying what is wrong."""
+    try:
+        arr = np.asarray(markers_cam, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("markers_cam must be an (F, 6, 3) array of marker positions in metres") from None
+    if arr.ndim != 3 or arr.shape[1:] != (len(MARKER_NAMES), 3) or len(arr) == 0:
+        raise InputError(f"markers_cam must have shape (F, 6, 3) (frames, {', '.join(MARKER_NAMES)}, xyz), "
+                         f"got {arr.shape}")
+    arr = np.where(np.isfinite(arr).all(axis=2, keepdims=True), arr, np.nan)
+    if not np.isfinite(arr).any():
+        raise InputError("markers_cam has no finite marker: nothing to calibrate from")
+    return arr
+
+
+def _prior_sigma(shape: HandShape) -> FloatArray:
+    """The standard deviation of the weak prior of each shape parameter."""
+    theta0 = shape_vector(shape)
+    sigma = np.empty(N_SHAPE)
+    for i, name in enumerate(PARAMETERS):
+        if name in GAUGE:
+            sigma[i] = GAUGE_SIGMA
+        elif name.endswith("_base_z"):
+            sigma[i] = BASE_Z_PRIOR * shape.hand_length
+        elif "_base_" in name:
+            sigma[i] = BASE_PRIOR * shape.hand_length
+        elif name.endswith("_dip_pip_ratio"):
+            sigma[i] = RATIO_PRIOR
+        elif name == "forearm_length":
+            sigma[i] = FOREARM_PRIOR * theta0[i]
+        else:
+            sigma[i] = LENGTH_PRIOR * theta0[i]
+    return sigma
+
+
+def _bounds(shape: HandShape) -> tuple[FloatArray, FloatArray]:
+    """Lower and upper bounds of the shape parameters: well inside what a HandShape accepts."""
+    theta0 = shape_vector(shape)
+    lo, hi = theta0.copy(), theta0.copy()
+    for i, name in enumerate(PARAMETERS):
+        if "_base_" in name:
+            lo[i] -= BASE_BOUND * shape.hand_length
+            hi[i] += BASE_BOUND * shape.hand_length
+        elif name.endswith("_dip_pip_ratio"):
+            lo[i], hi[i] = RATIO_BOUNDS
+        else:
+            lo[i], hi[i] = LENGTH_BOUNDS[0] * theta0[i], LENGTH_BOUNDS[1] * theta0[i]
+    return lo, hi
+
+
+def _neutral(markers: FloatArray, phases: list[tuple[str, int, int]]) -> FloatArray:
+    """(6, 3) per-marker median over the neutral phase (or the first frames without one)."""
+    spans = [(a, b) for name, a, b in phases if name == "neutral"] or [(0, min(len(markers), 30))]
+    rows = np.concatenate([markers[a:b] for a, b in spans])
+    with np.errstate(all="ignore"):
+        neutral = np.nanmedian(rows, axis=0) if np.isfinite(rows).any() else rows[0]
+    if np.isfinite(neutral).all(axis=1).sum() < 3:
+        raise InputError("the neutral phase must show at least 3 markers for the registration")
+    return neutral
+
+
+def _start(markers: FloatArray, side: str, hand_length: float | None,
+           phases: list[tuple[str, int, int]]) -> tuple[HandModel, FloatArray, FloatArray]:
+    """The starting model (default proportions), and the rigid registration (R, t) of the neutral pose."""
+    neutral = _neutral(markers, phases)
+    if hand_length is None:  # the size of the default hand whose neutral markers fit best
+        ref = load_hand(0.20, side)
+        s, _, _ = umeyama(neutral, ref.marker_positions(ref.neutral()), with_scale=True)
+        hand_length = float(np.clip(0.20 * s, 0.10, 0.30))
+    hand = load_hand(hand_length, side)
+    _, R, t = umeyama(neutral, hand.marker_positions(hand.neutral()), with_scale=False)
+    return hand, R, t
+
+
+def _initial_q(hand: HandModel, markers: FloatArray, R: FloatArray, t: FloatArray) -> FloatArray:
+    """Each frame's q by the tracker's CCD, warm-started, in the starting model."""
+    from handpin.ik.ccd import solve_ccd
+
+    q = np.zeros((len(markers), hand.nq))
+    prev = hand.neutral()
+    for f, frame in enumerate(markers):
+        prev = solve_ccd(hand, frame @ R.T + t, q0=prev).q
+        q[f] = prev
+    return q
+
+
+def _held(phases: list[tuple[str, int, int]], n_frames: int, hand: HandModel) -> tuple[FloatArray, IntArray, int]:
+    """Per frame and joint: held at 0 (F, 27) bool; the index of the centre it is held still at, or -1."""
+    held = np.zeros((n_frames, hand.nq), dtype=bool)
+    still = np.full((n_frames, hand.nq), -1, dtype=int)
+    n = 0
+    for name, a, b in phases:
+        if HELD[name]:
+            held[a:b, hand.joint_indices(HELD[name])] = True
+        for j in hand.joint_indices(STILL[name]):
+            still[a:b, j] = n
+            n += 1
+    return held, still, n
+
+
+def _centers(still: IntArray, n: int, q: FloatArray) -> FloatArray:
+    """The mean q of each still joint over its frames: the centres' start."""
+    centers = np.zeros(n)
+    for c in range(n):
+        centers[c] = q[still == c].mean() if (still == c).any() else 0.0
+    return centers
+
+
+def calibrate_shape(markers_cam: ArrayLike, side: str = "right", phases: Sequence[tuple[str, int, int]] | None = None,
+                    *, hand_length: float | None = None, max_frames: int = MAX_FRAMES) -> ShapeFit:
+    """Fit a hand's shape, its registration and each frame's q to a range of motion of the six markers.
+
+    Args:
+        markers_cam: (F, 6, 3) [m] the markers in ``MARKER_NAMES`` order in the left-camera
+            frame, as triangulated; a NaN row is a marker not seen in that frame.
+        side: ``"right"`` or ``"left"``.
+        phases: [(phase name, first frame, end frame), ...] of
+            :data:`~handpin.shape.protocol.PROTOCOL`; None = its default timing at 30 fps
+            from frame 0. Frames outside every phase are fitted without held joints.
+        hand_length: [m] the size of the starting (and prior) default proportions; None =
+            from the neutral phase.
+        max_frames: at most this many frames are fitted, evenly spread (the poses of the
+            others come from the tracker's CCD in the fitted model).
+
+    Returns:
+        :class:`ShapeFit`.
+
+    Raises:
+        InputError: markers_cam not (F, 6, 3) or with no finite marker, an unknown side,
+            bad phases, or a neutral phase showing fewer than 3 markers.
+    """
+    if side not in SIDES:
+        raise InputError(f"side must be one of {SIDES}, got {side!r}")
+    markers = _markers(markers_cam)
+    n_frames = len(markers)
+    phase_list = default_phases(n_frames) if phases is None else check_phases(phases, n_frames)
+    if hand_length is not None and (not isinstance(hand_length, (int, float)) or not 0.05 <= hand_length <= 0.4):
+        raise InputError(f"hand_length must be None or in metres between 0.05 and 0.4, got {hand_length!r}")
+    if not isinstance(max_frames, int) or max_frames < 10:
+        raise InputError(f"max_frames must be an integer >= 10, got {max_frames!r}")
+    hand, R, t = _start(markers, side, hand_length, phase_list)
+    held_all, still_all, n_centers = _held(phase_list, n_frames, hand)
+    q_all = _initial_q(hand, markers, R, t)
+    seen = np.any(np.isfinite(markers).all(axis=2), axis=1)
+    frames = np.flatnonzero(seen)
+    if len(frames) > max_frames:
+        frames = frames[np.unique(np.linspace(0, len(frames) - 1, max_frames).round().astype(int))]
+    chain = ShapeChain(hand)
+    theta0 = shape_vector(hand.shape)
+    sigma0 = _prior_sigma(hand.shape)
+    still = still_all[frames]
+    problem = Problem(chain, markers[frames], held_all[frames], still, n_centers, theta0, sigma0)
+    theta, q = theta0.copy(), hand.clip(q_all[frames])
+    centers = _centers(still, n_centers, q)
+    lo, hi = _bounds(hand.shape)
+    state, (A, B, C, err2) = levenberg_marquardt(problem, (theta, R, t, centers, q), lo, hi, MAX_ITERATIONS)
+    theta, R, t, centers, q = state
+    shape = vector_shape(theta, hand.shape)
+    undetermined = undetermined_parameters(A, B, C, sigma0)
+    seen_rows = problem.w > 0
+    residual_mm = float(np.sqrt(np.mean(err2[seen_rows]))) * 1000.0
+    q_out = _final_q(shape, markers, R, t, frames, q)
+    registration = Registration(1.0, R, t, shape.hand_length, side)
+    return ShapeFit(shape, registration, residual_mm, q_out, undetermined)
+
+
+def _final_q(shape: HandShape, markers: FloatArray, R: FloatArray, t: FloatArray, frames: IntArray,
+             q_fit: FloatArray) -> FloatArray:
+    """(F, 27): the fitted frames' q, and the CCD's in the fitted model for the others; within the limits."""
+    fitted = load_hand(shape=shape)
+    q = np.zeros((len(markers), fitted.nq))
+    q[frames] = q_fit
+    done = np.zeros(len(markers), dtype=bool)
+    done[frames] = True
+    if not done.all():
+        from handpin.ik.ccd import solve_ccd
+
+        prev = fitted.neutral()
+        for f in range(len(markers)):
+            if done[f]:
+                prev = q[f]
+                continue
+            prev = q[f] = solve_ccd(fitted, markers[f] @ R.T + t, q0=fitted.clip(prev)).q
+    return fitted.clip(q)
+
+
+__all__ = ["ShapeFit", "calibrate_shape"]

@@ -1,0 +1,473 @@
+"""Marker candidates: every blob of each marker colour in one camera, measured and gated by the marker's size.
+
+Where :class:`~handpin.vision.markers.MarkerDetector` keeps the largest blob of a colour, a
+:class:`CandidateDetector` keeps several (:class:`Candidate`, largest first) and leaves the choice to the
+stereo assignment. A :class:`MarkerGate` rejects what cannot be the physical marker at any working distance:
+too large, too small, elongated or hollow; partly covered and motion-blurred markers pass. Static clutter is
+learnt as background (:mod:`handpin.vision.background`). The reasoning is in ``docs/vision.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+
+from handpin.exceptions import InputError
+from handpin.model import MARKER_NAMES
+from handpin.vision.background import BackgroundMemory, Region
+from handpin.vision.blobs import check_count, label_mask
+from handpin.vision.lut import ColorLUT, check_bgr_image
+from handpin.vision.markers import REFRESH_EVERY, WINDOW_MARGIN, FrameSearch
+
+if TYPE_CHECKING:
+    from cv2.typing import MatLike
+
+    from handpin.types import FloatArray, Image
+    from handpin.vision.stereo import StereoRig
+
+__all__ = ["MAX_PER_MARKER", "WORKING_RANGE", "Candidate", "CameraCandidates", "CandidateDetector", "MarkerGate"]
+
+WORKING_RANGE = (0.25, 1.5)  # [m] nearest and farthest distance of a marker from a camera
+MAX_PER_MARKER = 4  # candidates kept per marker colour
+# The gate (docs/vision.md derives each bound):
+MIN_VISIBLE = 0.25  # x the far disc's area: a third of it in view, of which the table may label three quarters
+BLUR_GROWTH = 4.0  # x the near disc's area: a disc smeared to aspect 3 covers 3.5 times its area
+MIN_AREA_FLOOR = 6  # [px] fewer pixels have no measurable shape
+NOISE_AREA = 4  # [px] smaller blobs are noise: not even reported as rejected
+MAX_ELONGATION = 4.0  # smeared to aspect 3 a disc has 2.5, a third of a disc 2.4
+MIN_FILL = 0.2  # the same two fill 0.39 and 0.36 of their enclosing circle; an ellipse of aspect 5 0.2
+MIN_SOLIDITY = 0.5  # area / convex hull area: a disc with a third left behind a finger as wide has 0.56
+MAX_HOLES = 0.25  # unlabelled part of the outline's inside: a ring of inner radius R / 2 has 0.25, a disc 0
+MAX_TOO_SMALL = 8  # "too small" blobs reported per colour (the largest), for diagnostics
+_MAX_GROWTH = 6  # window enlargements before the colour is searched for in the whole frame
+_LABEL_WHOLE_FROM = 2  # markers without a prediction from which the whole frame is labelled at once
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One blob of a marker colour in one image.
+
+    Attributes:
+        marker: 0..5, ``MARKER_NAMES`` order.
+        uv: centroid (x, y) [px].
+        area: pixels of the blob.
+        box: bounding box (x, y, w, h) [px].
+        fill: area / area of the minimum enclosing circle (1 = a full disc); NaN = not measured.
+        elongation: major / minor axis of the blob's second moments (>= 1); NaN = not measured.
+        color_distance: Mahalanobis distance of the blob's mean colour to the colours the table gives the
+            marker (0 = their mean); NaN = not measured.
+        reason: None = accepted; else why rejected: "too large", "too small", "elongated", "hollow",
+            "background", "too many" (beyond ``max_per_marker``).
+        solidity: area / convex hull area (1 = convex); NaN = not measured.
+        holes: fraction of the area inside the blob's outline that is not the blob (0 = no hole); NaN = not
+            measured.
+    """
+
+    marker: int
+    uv: tuple[float, float]
+    area: int
+    box: tuple[int, int, int, int]
+    fill: float
+    elongation: float
+    color_distance: float
+    reason: str | None = None
+    solidity: float = math.nan
+    holes: float = math.nan
+
+    @property
+    def name(self) -> str:
+        """The marker's name."""
+        return MARKER_NAMES[self.marker]
+
+
+@dataclass(frozen=True)
+class MarkerGate:
+    """Which blobs can be a marker of diameter ``diameter_m`` seen by a camera of focal length ``focal_px``.
+
+    A ball of diameter ``d`` at distance ``Z`` appears ``f d / Z`` pixels
+    across. Anywhere in ``working_range`` [m] a marker is neither larger than
+    the near disc smeared by motion blur (``BLUR_GROWTH``), nor smaller than a
+    third of the far disc (``MIN_VISIBLE``); motion-blurred markers (ellipses
+    along the motion, up to about 3 long) and partly covered ones pass the
+    shape tests (``MAX_ELONGATION``, ``MIN_FILL``, ``MIN_SOLIDITY``).
+    """
+
+    diameter_m: float
+    focal_px: float
+    working_range: tuple[float, float] = WORKING_RANGE
+
+    def __post_init__(self) -> None:
+        for what, value in (("diameter_m", self.diameter_m), ("focal_px", self.focal_px)):
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) \
+                    or not math.isfinite(value) or value <= 0:
+                raise InputError(f"{what} must be a positive number, got {value!r}")
+        try:
+            near, far = (float(v) for v in self.working_range)
+        except (TypeError, ValueError):
+            raise InputError(f"working_range must be (near, far) in metres, got {self.working_range!r}") from None
+        if not (0 < near < far and math.isfinite(far)):
+            raise InputError(f"working_range must be (near, far) metres with 0 < near < far, "
+                             f"got {self.working_range!r}")
+        object.__setattr__(self, "working_range", (near, far))
+        object.__setattr__(self, "diameter_m", float(self.diameter_m))
+        object.__setattr__(self, "focal_px", float(self.focal_px))
+
+    @classmethod
+    def for_camera(cls, rig: StereoRig, camera: str, diameter_m: float,
+                   working_range: tuple[float, float] = WORKING_RANGE) -> MarkerGate:
+        """The gate of one camera (``"left"`` or ``"right"``) of a rig: its focal length sqrt(fx fy)."""
+        if camera not in ("left", "right"):
+            raise InputError(f"camera must be 'left' or 'right', got {camera!r}")
+        K = rig.K1 if camera == "left" else rig.K2
+        return cls(diameter_m, math.sqrt(float(K[0, 0]) * float(K[1, 1])), working_range)
+
+    def diameter_px(self, distance_m: float) -> float:
+        """Apparent diameter [px] of the marker at ``distance_m``."""
+        return self.focal_px * self.diameter_m / distance_m
+
+    @functools.cached_property
+    def min_area(self) -> int:
+        """Smallest blob [px] that may be a marker."""
+        far = math.pi / 4 * self.diameter_px(self.working_range[1]) ** 2
+        return max(MIN_AREA_FLOOR, math.ceil(MIN_VISIBLE * far))
+
+    @functools.cached_property
+    def max_area(self) -> int:
+        """Largest blob [px] that may be a marker."""
+        near = math.pi / 4 * self.diameter_px(self.working_range[0]) ** 2
+        return max(self.min_area, math.floor(BLUR_GROWTH * near))
+
+    def reason(self, area: int, fill: float, elongation: float, solidity: float = 1.0,
+               holes: float = 0.0) -> str | None:
+        """None if a blob of these measures may be a marker, else why not (NaN measures pass)."""
+        if area < self.min_area:
+            return "too small"
+        if area > self.max_area:
+            return "too large"
+        if elongation > MAX_ELONGATION or fill < MIN_FILL:
+            return "elongated"
+        if holes > MAX_HOLES or solidity < MIN_SOLIDITY:
+            return "hollow"
+        return None
+
+
+@dataclass(frozen=True)
+class CameraCandidates:
+    """The candidates of one image.
+
+    Attributes:
+        accepted: 6 tuples, one per marker, best (largest) first, at most ``max_per_marker`` each.
+        rejected: every other blob of at least ``NOISE_AREA`` pixels, with ``reason`` set.
+    """
+
+    accepted: tuple[tuple[Candidate, ...], ...]
+    rejected: tuple[Candidate, ...]
+
+    def uv(self, marker: int) -> FloatArray:
+        """(n, 2) float64 accepted centroids [px] of that marker, best first."""
+        return np.array([c.uv for c in self.accepted[marker]], dtype=np.float64).reshape(-1, 2)
+
+    @classmethod
+    def empty(cls) -> CameraCandidates:
+        """No candidate at all."""
+        return cls(tuple(() for _ in MARKER_NAMES), ())
+
+
+class _ColorModel:
+    """Mean and inverse covariance (BGR) of the colours a table gives each marker."""
+
+    def __init__(self, lut: ColorLUT) -> None:
+        cells = lut.table[::4, ::4, ::4]  # exact for cell-constant tables, a fair sample of any other
+        n = len(MARKER_NAMES)
+        self.mean = np.zeros((n, 3))
+        self.inv_cov = np.zeros((n, 3, 3))
+        for k in range(n):
+            r, g, b = np.nonzero(cells == k + 1)
+            if len(r) == 0:
+                continue
+            bgr = np.stack([b, g, r], axis=1) * 4.0 + 1.5
+            self.mean[k] = bgr.mean(axis=0)
+            cov = np.cov(bgr.T, bias=True) if len(bgr) > 1 else np.zeros((3, 3))
+            self.inv_cov[k] = np.linalg.inv(cov + np.eye(3))
+        self._params = [(tuple(m), tuple(tuple(row) for row in c))
+                        for m, c in zip(self.mean.tolist(), self.inv_cov.tolist(), strict=True)]
+
+    def distance(self, marker: int, b: float, g: float, r: float) -> float:
+        """Mahalanobis distance of one colour (B, G, R) to the marker's colours."""
+        (mb, mg, mr), ((a00, a01, a02), (_, a11, a12), (_, _, a22)) = self._params[marker]
+        db, dg, dr = b - mb, g - mg, r - mr
+        d2 = a00 * db * db + a11 * dg * dg + a22 * dr * dr + 2 * (a01 * db * dg + a02 * db * dr + a12 * dg * dr)
+        return math.sqrt(max(d2, 0.0))
+
+
+class CandidateDetector:
+    """Per-camera detection of every marker-like blob of each colour.
+
+    Keep one per camera and feed it that camera's frames in order. Each marker
+    with a predicted position is looked for in a window around it (windows
+    grow until no blob touches their edge, so a blob found in a window is
+    whole); a marker with no prediction, or none accepted in its window, is
+    searched for in the whole frame, labelling only the rectangle its colour
+    box allows. Every ``refresh_every`` frames (0 = never) the whole frame is
+    labelled, so static clutter is seen and a marker that jumped is found; give
+    the second camera ``refresh_offset=refresh_every // 2``. After each frame,
+    :meth:`confirm` tells which candidates the tracker used, and the
+    background memory learns the others that stay put.
+
+    Args:
+        lut: the colour table that labels the pixels.
+        gate: what a marker looks like in this camera.
+        max_per_marker: accepted candidates kept per marker, largest first.
+        background: learn static clutter as background.
+        refresh_every: frames between whole-frame detections; 0 = never.
+        refresh_offset: frames by which this camera's refreshes are shifted.
+        margin: how far [px] a window reaches beyond the predicted blob.
+    """
+
+    def __init__(self, lut: ColorLUT, gate: MarkerGate, *, max_per_marker: int = MAX_PER_MARKER,
+                 background: bool = True, refresh_every: int = REFRESH_EVERY, refresh_offset: int = 0,
+                 margin: int = WINDOW_MARGIN) -> None:
+        if not isinstance(lut, ColorLUT):
+            raise InputError(f"lut must be a ColorLUT, got {type(lut).__name__}")
+        if not isinstance(gate, MarkerGate):
+            raise InputError(f"gate must be a MarkerGate, got {type(gate).__name__}")
+        self.lut, self.gate = lut, gate
+        self._min_area, self._max_area = gate.min_area, gate.max_area
+        self._near_px = gate.diameter_px(gate.working_range[0])  # window size of a marker of unknown size
+        self.max_per_marker = check_count("max_per_marker", max_per_marker, 1)
+        self.refresh_every = check_count("refresh_every", refresh_every, 0)
+        self.refresh_offset = check_count("refresh_offset", refresh_offset, 0)
+        self.margin = check_count("margin", margin, 1)
+        self.background: BackgroundMemory | None = BackgroundMemory(len(MARKER_NAMES)) if background else None
+        self._colors: _ColorModel | None = None
+        self._shape: tuple[int, ...] | None = None
+        self._frame = -1
+        n = len(MARKER_NAMES)
+        self.searched = np.zeros(n, bool)  # markers searched for in the whole frame by the last call
+        self.last: CameraCandidates = CameraCandidates.empty()  # what the last call returned
+        self._observed: list[list[Candidate]] = [[] for _ in range(n)]  # not background: accepted + too many
+        self._regions: list[list[Region]] = [[] for _ in range(n)]  # searched rectangles per marker
+        self._size = [0] * n  # [px] the chosen blob's size (max of w, h), 0 = unknown
+
+    def reset(self) -> None:
+        """Forget the markers' sizes and the background: the next frame starts afresh."""
+        self._size = [0] * len(MARKER_NAMES)
+        self.last = CameraCandidates.empty()
+        self._observed = [[] for _ in MARKER_NAMES]
+        if self.background is not None:
+            self.background.reset()
+
+    # -- detection ----------------------------------------------------------------------
+
+    def detect(self, image: Image, predicted_uv: FloatArray | None = None) -> CameraCandidates:
+        """The candidates of this camera's next frame.
+
+        Args:
+            image: (H, W, 3) uint8 BGR.
+            predicted_uv: (6, 2) [px] where each marker is expected, NaN rows = no idea.
+        """
+        image = check_bgr_image(image)
+        n = len(MARKER_NAMES)
+        if predicted_uv is None:
+            predicted = np.full((n, 2), np.nan)
+        else:
+            predicted = np.asarray(predicted_uv, dtype=np.float64)
+            if predicted.shape != (n, 2):
+                raise InputError(f"predicted_uv must be ({n}, 2) pixels or None, got shape {predicted.shape}")
+        if image.shape != self._shape:
+            self._shape = image.shape
+            self.reset()
+        self._frame += 1
+        height, width = image.shape[:2]
+        whole: Region = (0, 0, width, height)
+        accepted: list[tuple[Candidate, ...]] = []
+        rejected: list[Candidate] = []
+        self.searched = np.zeros(n, bool)
+        refresh = bool(self.refresh_every) and (self._frame + self.refresh_offset) % self.refresh_every == 0
+        unknown = int(np.count_nonzero(~np.isfinite(predicted).all(axis=1)))
+        # several colours to search for everywhere: labelling the frame once beats a colour box test each
+        labels = self.lut.label_unchecked(image) if refresh or unknown >= _LABEL_WHOLE_FROM else None
+        search: FrameSearch | None = None
+        for k, (u, v) in enumerate(predicted.tolist()):
+            found: tuple[list[Candidate], list[Candidate]] | None = None
+            if not refresh and math.isfinite(u) and math.isfinite(v):
+                found = self._window(image, k, u, v, labels)
+                if found is not None and not found[0]:
+                    found = None  # nothing accepted near the prediction: the marker may be anywhere
+            if found is None:
+                self.searched[k] = True
+                self._regions[k] = [whole]
+                if labels is not None:
+                    found = self._blobs(image, labels, k, 0, 0)
+                else:
+                    search = search or FrameSearch(self.lut, image, NOISE_AREA)
+                    region = search.region(k + 1)
+                    found = ([], []) if region is None else self._blobs(image, region[0], k, region[1], region[2])
+            ok, bad = found
+            self._observed[k] = ok
+            accepted.append(tuple(ok[:self.max_per_marker]))
+            rejected.extend(bad)
+            rejected.extend(_with_reason(c, "too many") for c in ok[self.max_per_marker:])
+        self.last = CameraCandidates(tuple(accepted), tuple(rejected))
+        return self.last
+
+    def _window(self, image: Image, k: int, u: float, v: float,
+                frame_labels: Image | None) -> tuple[list[Candidate], list[Candidate]] | None:
+        """Candidates of marker k in a window around ``(u, v)`` [px], or None if the window keeps growing.
+
+        ``frame_labels``: the whole frame's labels if this frame has them, else None (the window is labelled).
+        """
+        height, width = image.shape[:2]
+        size = self._size[k] or self._near_px
+        pad = self.margin + int(math.ceil(size / 2))
+        cx, cy = int(round(u)), int(round(v))
+        x0, y0, x1, y1 = cx - pad, cy - pad, cx + pad + 1, cy + pad + 1
+        for _ in range(_MAX_GROWTH):
+            x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, width), min(y1, height)
+            if x0 >= x1 or y0 >= y1:
+                return [], []
+            labels = (self.lut.label_unchecked(image[y0:y1, x0:x1]) if frame_labels is None
+                      else frame_labels[y0:y1, x0:x1])
+            ok, bad = self._blobs(image, labels, k, x0, y0)
+            clipped = [c.box for c in ok + bad
+                       if (c.box[0] == x0 and x0 > 0) or (c.box[1] == y0 and y0 > 0)
+                       or (c.box[0] + c.box[2] == x1 and x1 < width) or (c.box[1] + c.box[3] == y1 and y1 < height)]
+            if not clipped:
+                self._regions[k] = [(x0, y0, x1, y1)]
+                return ok, bad
+            for bx, by, bw, bh in clipped:  # grow the window around each blob that touches its edge
+                grow = self.margin + max(bw, bh) // 2
+                x0, y0 = min(x0, bx - grow), min(y0, by - grow)
+                x1, y1 = max(x1, bx + bw + grow), max(y1, by + bh + grow)
+        return None
+
+    def _blobs(self, image: Image, labels: Image, k: int, dx: int, dy: int) -> tuple[list[Candidate], list[Candidate]]:
+        """(accepted, rejected) blobs of marker k in a label image cut at ``(dx, dy)`` [px] from ``image``.
+
+        Accepted ones are sorted largest first; beyond ``max_per_marker`` they are
+        not measured (NaN measures), and :meth:`detect` marks them "too many".
+        """
+        mask = label_mask(labels, k + 1)
+        if cv2.countNonZero(mask) < NOISE_AREA:
+            return [], []
+        bx, by, bw, bh = cv2.boundingRect(mask)
+        mask = mask[by:by + bh, bx:bx + bw]
+        dx, dy = dx + bx, dy + by
+        ltype = cv2.CV_16U if ((bh + 1) // 2) * ((bw + 1) // 2) < 65535 else cv2.CV_32S
+        count, components, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=ltype)
+        rows = stats.tolist()
+        centers = centroids.tolist()
+        order = sorted(range(1, count), key=lambda i: -rows[i][4]) if count > 2 else range(1, count)
+        min_area, max_area, memory = self._min_area, self._max_area, self.background
+        ok: list[Candidate] = []
+        bad: list[Candidate] = []
+        small = 0
+        nan = math.nan
+        for i in order:
+            x, y, w, h, area = rows[i]
+            if area < NOISE_AREA:
+                break  # sorted: the rest are smaller
+            uv = (centers[i][0] + dx, centers[i][1] + dy)
+            box = (x + dx, y + dy, w, h)
+            if area < min_area:
+                small += 1
+                if small <= MAX_TOO_SMALL:
+                    bad.append(Candidate(k, uv, area, box, nan, nan, nan, "too small"))
+                continue
+            if area > max_area:
+                bad.append(Candidate(k, uv, area, box, nan, nan, nan, "too large"))
+                continue
+            if memory is not None and memory.is_background(k, uv[0], uv[1], area):
+                bad.append(Candidate(k, uv, area, box, nan, nan, nan, "background"))
+                continue
+            if len(ok) >= self.max_per_marker:  # surplus: not measured, but the background memory sees it
+                ok.append(Candidate(k, uv, area, box, nan, nan, nan))
+                continue
+            blob: Image = mask if count == 2 else _component_mask(components[y:y + h, x:x + w], i)
+            fill, elongation, solidity, holes = _shape(blob, area)
+            bgr = cv2.mean(image[box[1]:box[1] + h, box[0]:box[0] + w], mask=blob)
+            distance = self._color_model().distance(k, bgr[0], bgr[1], bgr[2])
+            why = self.gate.reason(area, fill, elongation, solidity, holes)
+            cand = Candidate(k, uv, area, box, fill, elongation, distance, why, solidity, holes)
+            (ok if why is None else bad).append(cand)
+        return ok, bad
+
+    def _color_model(self) -> _ColorModel:
+        if self._colors is None:
+            self._colors = _ColorModel(self.lut)
+        return self._colors
+
+    # -- feedback -----------------------------------------------------------------------
+
+    def confirm(self, chosen_uv: FloatArray, learning: bool) -> None:
+        """After assignment: the (6, 2) centroids [px] the tracker used (NaN = none) for the last frame.
+
+        Candidates not chosen that stay put for ``LEARN_FRAMES`` frames with
+        ``learning`` True become background; a chosen candidate never does.
+        """
+        n = len(MARKER_NAMES)
+        chosen_uv = np.asarray(chosen_uv, dtype=np.float64)
+        if chosen_uv.shape != (n, 2):
+            raise InputError(f"chosen_uv must be ({n}, 2) pixels, got shape {chosen_uv.shape}")
+        for k in range(n):
+            observed = self._observed[k]
+            chosen = _chosen_index(observed, chosen_uv[k])
+            if chosen is not None:
+                _, _, w, h = observed[chosen].box
+                self._size[k] = max(w, h)
+            if self.background is not None:
+                self.background.update(k, [(c.uv[0], c.uv[1], c.area) for c in observed], chosen,
+                                       self._regions[k], bool(learning))
+
+
+def _with_reason(c: Candidate, reason: str) -> Candidate:
+    return dataclasses.replace(c, reason=reason)
+
+
+def _chosen_index(observed: list[Candidate], uv: FloatArray) -> int | None:
+    """The candidate whose box (grown by 2 px) holds ``uv``, nearest centroid first; None if none."""
+    if not np.isfinite(uv).all():
+        return None
+    best, best_d2 = None, math.inf
+    u, v = float(uv[0]), float(uv[1])
+    for i, c in enumerate(observed):
+        x, y, w, h = c.box
+        if x - 2 <= u <= x + w + 1 and y - 2 <= v <= y + h + 1:
+            d2 = (u - c.uv[0]) ** 2 + (v - c.uv[1]) ** 2
+            if d2 < best_d2:
+                best, best_d2 = i, d2
+    return best
+
+
+def _component_mask(components: MatLike, index: int) -> Image:
+    """0/255 ``uint8`` mask of one component of a connected-components image (or a crop of one)."""
+    return cv2.compare(components, index, cv2.CMP_EQ)  # type: ignore[call-overload]  # the stub lacks a scalar src2
+
+
+def _shape(blob: Image, area: int) -> tuple[float, float, float, float]:
+    """(fill, elongation, solidity, holes) of one blob's 0/255 mask (cut to its box).
+
+    Contours run through pixel centres, so the enclosing circle is widened by half
+    a pixel, and the areas inside the hull and the outline by half a pixel all
+    round, as the pixels themselves are.
+    """
+    m = cv2.moments(blob, binaryImage=True)
+    m00 = m["m00"]
+    a, c, b = m["mu20"] / m00 + 1 / 12, m["mu02"] / m00 + 1 / 12, m["mu11"] / m00  # a pixel is a unit square
+    half_sum, half_diff = (a + c) / 2, math.hypot((a - c) / 2, b)
+    elongation = math.sqrt((half_sum + half_diff) / max(half_sum - half_diff, 1e-12))
+    contours, _ = cv2.findContours(blob, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    outline = contours[0] if len(contours) == 1 else max(contours, key=len)  # 8-connected: one outline
+    _, radius = cv2.minEnclosingCircle(outline)
+    fill = min(1.0, area / (math.pi * (radius + 0.5) ** 2))
+    hull = cv2.convexHull(outline)
+    solidity = min(1.0, area / (cv2.contourArea(hull) + 0.5 * cv2.arcLength(hull, True) + math.pi / 4))
+    inside = cv2.contourArea(outline) + 0.5 * cv2.arcLength(outline, True) + math.pi / 4
+    holes = max(0.0, 1.0 - area / inside)
+    return fill, elongation, solidity, holes

@@ -1,0 +1,254 @@
+"""``calibrate.py hand``: a person's shape from keypoints and from rendered range-of-motion videos, and bad input."""
+
+import re
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from handpin.cli.calibrate import main
+from handpin.cli.calibrate_hand import Guide, collect, protocol_schedule, usable_problem
+from handpin.exceptions import CaptureError
+from handpin.io.capture import StereoFrame
+from handpin.io.recording import StereoRecorder
+from handpin.model import FINGERS, load_hand
+from handpin.shape.hand import HandShape
+from handpin.shape.hand import random_shape as custom_shape
+from handpin.shape.protocol import PROTOCOL
+from handpin.synthetic.population import natural_motion, range_of_motion
+from handpin.synthetic.population import random_shape as population_shape
+from handpin.synthetic.scene import SyntheticScene, write_sequence
+from handpin.tracker import FrameStats
+
+SPEED = 2.0  # the rendered protocol runs at twice the default pace: 10 s of video
+
+
+def _exit_code(argv):
+    """``main(argv)``'s exit code, whether returned or raised by argparse (its own usage errors)."""
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return exc.code
+
+
+def _one_error_line(capsys):
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("calibrate.py hand: error: "), err
+    return err[0]
+
+
+def _reach(shape, finger):
+    """Base x plus the finger's length to its marker: what the protocol's neutral pose and knuckle bends show."""
+    d = shape.digits[finger]
+    return d.base[0] + d.lengths[0] + d.lengths[1] + 0.6 * d.lengths[2]
+
+
+def _shape_error(shape, truth):
+    """Mean error [m] of what the protocol determines best: each finger's reach and its MP joint's place across."""
+    reach = [abs(_reach(shape, f) - _reach(truth, f)) for f in FINGERS]
+    across = [abs(shape.digits[f].base[1] - truth.digits[f].base[1]) for f in FINGERS]
+    return float(np.mean(reach + across))
+
+
+def test_from_keypoints_recovers_a_known_shape(tmp_path, capsys):
+    rng = np.random.default_rng(0)
+    truth = custom_shape(np.random.default_rng(7))
+    hand = load_hand(shape=truth)
+    q_rom, _ = range_of_motion(hand, rng=1)
+    q = np.concatenate([q_rom, natural_motion(hand, 8.0, 30.0, rng=2)])
+    kp = np.array([hand.keypoint_positions(x) for x in q])
+    R = pin.exp3(rng.normal(size=3))
+    kp = kp @ R.T + np.array([0.2, -0.1, 0.9]) + rng.normal(0.0, 0.002, kp.shape)  # a mocap room, 2 mm noise
+    kp[rng.random(kp.shape[:2]) < 0.05] = np.nan
+    np.save(tmp_path / "kp.npy", kp)
+    out = tmp_path / "my_hand.yaml"
+    assert main(["hand", "--from-keypoints", str(tmp_path / "kp.npy"), "--out", str(out)]) == 0
+    fitted = HandShape.load(out)
+    for name, length in truth.segment_lengths().items():  # the fit_shape goals
+        assert abs(fitted.segment_lengths()[name] - length) < 1e-3, name
+    for d, digit in truth.digits.items():
+        assert np.linalg.norm(np.subtract(fitted.digits[d].base, digit.base)) < 2e-3, d
+    printed = capsys.readouterr().out
+    for text in ("index_proximal", "default mm", "fitted mm", "change %", "thumb_cm", "DIP/PIP ratio",
+                 f"wrote {out}", f"track.py --cams 0 1 --shape {out}", f"export_urdf.py --shape {out}"):
+        assert text in printed, text
+
+
+@pytest.fixture(scope="module")
+def person(tmp_path_factory):
+    """A hand 15 % off the default proportions following the protocol, rendered to two videos and a rig."""
+    truth = population_shape(6)
+    hand = load_hand(shape=truth)
+    q, phases = range_of_motion(hand, fps=30.0, rng=6, speed=SPEED)
+    folder = tmp_path_factory.mktemp("rom")
+    write_sequence(folder, SyntheticScene(hand, seed=6), q, fps=30.0, overwrite=True)
+    return truth, folder, phases
+
+
+def test_videos_of_the_protocol_give_a_shape_closer_to_the_truth_than_the_default(person, tmp_path, capsys):
+    truth, folder, phases = person
+    out = tmp_path / "my_hand.yaml"
+    seconds = sum(s for _, s, _ in PROTOCOL) / SPEED
+    code = main(["hand", "--cams", str(folder / "left.avi"), str(folder / "right.avi"), "--calib",
+                 str(folder / "rig.yaml"), "--out", str(out), "--seconds", f"{seconds:g}"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    # the prompts: one line per phase with its instruction, in order, and each phase's bar
+    prompts = [line for line in captured.err.splitlines() if line.startswith("[")]
+    assert [p.split()[1] for p in prompts] == [name for name, _, _ in PROTOCOL]
+    for prompt, (_, _, instruction) in zip(prompts, PROTOCOL, strict=True):
+        assert prompt.endswith(instruction)
+    # the phases ran by the frames' time: each as many frames as the rendered phase
+    counts = [int(line.split("] ")[1].split()[0]) for line in captured.err.splitlines() if "all six markers in" in line]
+    assert counts == [end - first for _, first, end in phases]
+    fitted = HandShape.load(out)
+    for default in (HandShape.default(fitted.hand_length), HandShape.default(0.20)):
+        assert _shape_error(fitted, truth) < 0.5 * _shape_error(default, truth)
+    for text in ("middle_middle", "change %", "residual:", "mm RMS", f"track.py --cams 0 1 --shape {out}"):
+        assert text in captured.out, text
+    # what the motion could not determine is listed, and marked in the table
+    listed = [line for line in captured.out.splitlines() if line.startswith("* not determined by the motion")]
+    assert len(listed) == 1
+    names = listed[0].split(": ", 1)[1].split(", ")
+    rows = {line.split()[0]: line for line in captured.out.splitlines() if line.split()}
+    segments = [name for name in names if name in truth.segment_lengths()]
+    assert segments and all(rows[name].endswith(" *") for name in segments)
+    assert not any(rows[name].endswith(" *") for name in truth.segment_lengths() if name not in names)
+
+
+def test_a_recording_folder_where_no_marker_is_seen_is_a_failure(tmp_path, capsys):
+    """A run that measured nothing exits 1 with the likely cause, and writes no shape."""
+    hand = load_hand()
+    scene = SyntheticScene(hand)
+    grey = np.full((scene.rig.image_size[1], scene.rig.image_size[0], 3), 128, np.uint8)
+    with StereoRecorder(tmp_path / "rec", 30.0, scene.rig.image_size, rig=scene.rig) as recorder:
+        for i in range(40):
+            recorder.write(StereoFrame(i, i / 30.0, grey, grey))
+    out = tmp_path / "my_hand.yaml"
+    assert main(["hand", "--cams", str(tmp_path / "rec"), "--out", str(out), "--seconds", "1"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("calibrate.py hand: error: no marker was ever triangulated")
+    assert not out.exists()
+
+
+def test_markers_missing_in_most_frames_are_named():
+    markers = np.zeros((100, 6, 3))
+    markers[:70, 1] = np.nan  # the thumb in 30 % of the frames
+    markers[:, 4] = np.nan  # the ring finger never
+    phases = [("neutral", 0, 20), ("spread", 20, 100)]
+    problem = usable_problem(markers, phases)
+    assert problem.startswith("too few usable frames") and "thumb 30 %" in problem and "ring 0 %" in problem
+    assert "index" not in problem
+    assert usable_problem(np.zeros((100, 6, 3)), phases) is None
+    assert usable_problem(np.zeros((10, 6, 3)), phases).startswith("too few usable frames: 10")
+
+
+def test_the_protocol_schedule_scales_every_phase():
+    default = protocol_schedule()
+    assert [p[0] for p in default] == [name for name, _, _ in PROTOCOL]
+    assert default[0][1:3] == (0.0, 2.0) and default[-1][2] == pytest.approx(20.0)
+    half = protocol_schedule(10.0)
+    assert [p[2] for p in half] == pytest.approx([p[2] / 2 for p in default])
+
+
+def _bad_npy(tmp_path, kind):
+    path = tmp_path / "kp.npy"
+    if kind == "missing":
+        return tmp_path / "nothing.npy"
+    if kind == "not npy":
+        path = tmp_path / "kp.txt"
+        path.write_text("1 2 3\n")
+    elif kind == "not numpy":
+        path.write_bytes(b"this is not a numpy file")
+    elif kind == "wrong shape":
+        np.save(path, np.zeros((10, 6, 3)))
+    elif kind == "millimetres":
+        np.save(path, np.full((10, 21, 3), 120.0))
+    elif kind == "all nan":
+        np.save(path, np.full((10, 21, 3), np.nan))
+    return path
+
+
+@pytest.mark.parametrize("kind, match", [
+    ("missing", "no such file"), ("not npy", "not a .npy file"), ("not numpy", "not a readable .npy file"),
+    ("wrong shape", r"shape \(10, 6, 3\); expected \(F, 21, 3\)"), ("millimetres", "expected metres"),
+    ("all nan", "no finite value"),
+])
+def test_a_bad_keypoints_file_is_a_one_line_error(tmp_path, capsys, kind, match):
+    path = _bad_npy(tmp_path, kind)
+    assert main(["hand", "--from-keypoints", str(path), "--out", str(tmp_path / "h.yaml")]) == 2
+    line = _one_error_line(capsys)
+    assert f"--from-keypoints {path}" in line
+    assert re.search(match, line), line
+    assert not (tmp_path / "h.yaml").exists()
+
+
+def test_bad_options_are_one_line_errors(tmp_path, capsys):
+    kp = tmp_path / "kp.npy"
+    np.save(kp, np.zeros((3, 21, 3)))
+    out = str(tmp_path / "h.yaml")
+    cases = [
+        (["--cams", "a.avi", "b.avi", "--from-keypoints", str(kp), "--out", out], "not allowed with"),
+        (["--out", out], "one of the arguments --cams --from-keypoints is required"),
+        (["--from-keypoints", str(kp), "--out", str(tmp_path / "no" / "h.yaml")], "does not exist"),
+        (["--from-keypoints", str(kp), "--out", str(tmp_path)], "is a folder"),
+        (["--from-keypoints", str(kp), "--out", out, "--calib", "rig.yaml"], "--calib is for --cams"),
+        (["--cams", "0", "--out", out], "give two camera indices"),
+        (["--cams", str(tmp_path / "nowhere"), "--out", out], "does not exist"),
+        (["--cams", "l.avi", "r.avi", "--calib", str(tmp_path / "rig.yaml"), "--out",
+          str(tmp_path / "no" / "h.yaml")], "cannot write --out"),
+    ]
+    for argv, match in cases:
+        assert _exit_code(["hand", *argv]) == 2, argv
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("calibrate.py hand: error: ") and match in err[0], (argv, err)
+
+
+class _Live:
+    """A stand-in for two live cameras: frames at 30 fps, then the camera stops."""
+
+    live, fps = True, 30.0
+
+    def __init__(self, n, dt=1 / 30.0):
+        self.n, self.dt = n, dt
+
+    def __iter__(self):
+        for i in range(self.n):
+            yield StereoFrame(i, i * self.dt, None, None)
+        raise CaptureError("camera 1 stopped delivering frames")
+
+
+class _Front:
+    """A stand-in for the tracker's front end: the thumb is missing until frame ``hidden``."""
+
+    def __init__(self, hidden):
+        self.hidden = hidden
+        self.stats = None
+
+    def step(self, frame):
+        points = np.arange(18, dtype=float).reshape(6, 3) + frame.index
+        valid = np.ones(6, bool)
+        valid[1] = frame.index >= self.hidden
+        self.stats = FrameStats(triangulated=valid, points_cam=np.where(valid[:, None], points, np.nan))
+
+    def missing(self):
+        return [] if self.stats.triangulated.all() else ["thumb L"]
+
+
+def test_live_the_protocol_starts_once_all_six_markers_are_seen_and_runs_in_real_time(capsys):
+    schedule = protocol_schedule(2.0)
+    got = collect(_Live(200), _Front(hidden=12), schedule, Guide(schedule))
+    assert got.failure is None and got.note is None
+    assert len(got.markers) == 60 and got.times[0] == 0.0  # 2 s at 30 fps, from frame 12 on
+    assert got.markers[0][0, 0] == 12.0
+    assert got.phases(schedule)[0] == ("neutral", 0, 6) and got.phases(schedule)[-1] == ("wrist", 54, 60)
+    assert "all six markers in 100 %" in capsys.readouterr().err
+
+
+def test_live_a_camera_that_stops_or_markers_never_seen():
+    schedule = protocol_schedule(4.0)
+    got = collect(_Live(90), _Front(hidden=0), schedule, Guide(schedule))
+    assert len(got.markers) == 90 and "camera 1 stopped" in got.note and "3.0 s in" in got.note
+    got = collect(_Live(70, dt=1.0), _Front(hidden=10 ** 6), schedule, Guide(schedule))
+    assert got.markers == [] and "no frame showed all six markers in 60 s" in got.failure and "thumb L" in got.failure

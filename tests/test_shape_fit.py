@@ -1,0 +1,180 @@
+"""A person's hand shape from keypoints (fit_shape) and from a range of motion of the markers (calibrate_shape)."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from handpin.exceptions import InputError
+from handpin.ik.ccd import solve_ccd
+from handpin.model import FINGERS, load_hand
+from handpin.registration import Registration, estimate_registration
+from handpin.shape._chain import PARAMETERS, ShapeChain, shape_vector
+from handpin.shape.calibrate import calibrate_shape
+from handpin.shape.fit import PROTOCOL, fit_shape
+from handpin.shape.hand import HandShape
+from handpin.shape.protocol import default_phases
+from handpin.synthetic.population import natural_motion, population, random_shape, range_of_motion
+
+
+@pytest.fixture(scope="module")
+def person():
+    """A hand 15 % off the default proportions, its model and a range of motion."""
+    shape = random_shape(3)
+    hand = load_hand(shape=shape)
+    q, phases = range_of_motion(hand, rng=3)
+    return shape, hand, q, phases
+
+
+def _reach(shape, finger):
+    """Base x plus the finger's length to its marker: what the neutral pose and the knuckle bends show."""
+    d = shape.digits[finger]
+    return d.base[0] + d.lengths[0] + d.lengths[1] + 0.6 * d.lengths[2]
+
+
+def test_population_is_seeded_and_within_the_spread():
+    a, b = population(3, seed=4), population(3, seed=4)
+    assert a == b and a[0] != a[1]
+    default = HandShape.default(0.20)
+    for shape in a:
+        for name, length in shape.segment_lengths().items():
+            assert 0.85 - 1e-9 <= length / default.segment_lengths()[name] <= 1.15 + 1e-9
+        assert shape.digits["middle"].base[1:] == (0.0, 0.0)  # the palm frame's x axis
+
+
+def test_shape_chain_is_the_model_of_the_shape():
+    """Shape parameters written into a default model's placements give the shape's own model."""
+    shape = random_shape(1)
+    chain = ShapeChain(load_hand())
+    chain.set(shape_vector(shape))
+    custom = load_hand(shape=shape)
+    for q in (custom.neutral(), custom.random_q(np.random.default_rng(0), 0.6)):
+        np.testing.assert_allclose(chain.markers(q), custom.marker_positions(q), atol=1e-12)
+    pos, Jq, Js = chain.marker_jacobians(q)
+    eps = 1e-7
+    for i in (0, 4, PARAMETERS.index("index_distal"), PARAMETERS.index("forearm_length")):
+        theta = shape_vector(shape)
+        theta[i] += eps
+        chain.set(theta)
+        np.testing.assert_allclose((chain.markers(q) - pos) / eps, Js[:, :, i], atol=1e-5)
+
+
+def test_the_ik_takes_each_fingers_dip_pip_ratio_from_the_shape():
+    shape = HandShape.default(0.20).with_digit("index", dip_pip_ratio=0.5).with_digit("ring", dip_pip_ratio=0.8)
+    hand = load_hand(shape=shape)
+    q = hand.neutral()
+    for f in FINGERS:
+        q[hand.q_index[f"{f}_pip"]] = -0.9
+    targets = hand.marker_positions(q)
+    res = solve_ccd(hand, targets)
+    for f, ratio in (("index", 0.5), ("middle", 2 / 3), ("ring", 0.8)):
+        pip, dip = res.q[hand.q_index[f"{f}_pip"]], res.q[hand.q_index[f"{f}_dip"]]
+        assert pip < -0.3 and dip == pytest.approx(ratio * pip, abs=1e-9)
+
+
+def test_fit_shape_recovers_a_known_shape_from_noisy_keypoints_in_any_frame(person):
+    shape, hand, q_rom, _ = person
+    rng = np.random.default_rng(0)
+    q = np.concatenate([q_rom, natural_motion(hand, 8.0, 30.0, rng=1)])
+    kp = np.array([hand.keypoint_positions(x) for x in q])
+    R = pin.exp3(rng.normal(size=3))
+    kp = kp @ R.T + np.array([0.3, -0.2, 1.1]) + rng.normal(0.0, 0.002, kp.shape)
+    kp[rng.random(kp.shape[:2]) < 0.05] = np.nan  # keypoints not seen
+    kp[rng.choice(len(kp), 8, replace=False)] = rng.uniform(-0.3, 0.3, (8, 21, 3))  # frames that are wrong
+    fitted = fit_shape(kp, "right")
+    for name, length in shape.segment_lengths().items():
+        assert abs(fitted.segment_lengths()[name] - length) < 1e-3, name
+    for d, digit in shape.digits.items():
+        assert np.linalg.norm(np.subtract(fitted.digits[d].base, digit.base)) < 2e-3, d
+    for f in FINGERS:
+        assert fitted.digits[f].dip_pip_ratio == pytest.approx(shape.digits[f].dip_pip_ratio, abs=0.1)
+    load_hand(shape=fitted)  # a valid shape
+
+
+def test_fit_shape_of_a_left_hand():
+    shape = random_shape(2, side="left")
+    hand = load_hand(shape=shape)
+    q = natural_motion(hand, 8.0, 30.0, rng=2)
+    kp = np.array([hand.keypoint_positions(x) for x in q])
+    fitted = fit_shape(kp, "left")
+    assert fitted.side == "left"
+    for d, digit in shape.digits.items():
+        assert np.allclose(fitted.digits[d].base, digit.base, atol=1e-6)
+        assert np.allclose(fitted.digits[d].lengths, digit.lengths, atol=1e-6)
+
+
+def test_calibrate_shape_recovers_a_known_shape_from_range_of_motion_markers(person):
+    shape, hand, q, phases = person
+    rng = np.random.default_rng(1)
+    R, t = pin.exp3(rng.normal(size=3) * 0.5), np.array([0.1, -0.05, 0.6])  # p_model = R p_cam + t
+    markers_cam = (np.array([hand.marker_positions(x) for x in q]) - t) @ R
+    markers_cam += rng.normal(0.0, 0.001, markers_cam.shape)
+    markers_cam[rng.random(markers_cam.shape[:2]) < 0.03] = np.nan
+    fit = calibrate_shape(markers_cam, "right", phases)
+    assert fit.q.shape == (len(q), 27) and np.all(fit.q >= hand.lower) and np.all(fit.q <= hand.upper)
+    assert fit.residual_mm < 2.5
+    assert np.abs(fit.registration.rotation - R).max() < 0.05  # 3 deg: turning about the elbow is nearly free
+    default = HandShape.default(fit.shape.hand_length)
+    for f in FINGERS:  # what the protocol shows: each finger's MP joint and reach
+        assert abs(_reach(fit.shape, f) - _reach(shape, f)) < 4.5e-3, f
+        assert abs(fit.shape.digits[f].base[1] - shape.digits[f].base[1]) < 7e-3, f
+    err_fit = np.mean([abs(_reach(fit.shape, f) - _reach(shape, f)) for f in FINGERS])
+    err_default = np.mean([abs(_reach(default, f) - _reach(shape, f)) for f in FINGERS])
+    assert err_fit < 0.3 * err_default
+    assert "middle_base_y" not in fit.undetermined and "thumb_metacarpal" in fit.undetermined
+    # tracking another motion of the person: the fitted hand places the joints better than the default
+    q_new = natural_motion(hand, 8.0, 30.0, rng=9, names=["grasp", "opposition"])
+    new_cam = (np.array([hand.marker_positions(x) for x in q_new]) - t) @ R
+    new_cam += rng.normal(0.0, 0.001, new_cam.shape)
+    kp_true = (np.array([hand.keypoint_positions(x) for x in q_new]) - t) @ R  # camera frame
+    plain = load_hand(hand_length=fit.shape.hand_length)
+    errors = []
+    for model, reg in ((load_hand(shape=fit.shape), fit.registration),
+                       (plain, estimate_registration(plain, new_cam[:30], with_scale=False).registration),
+                       (hand, Registration(1.0, R, t))):
+        qf, err = model.neutral(), []
+        for frame, truth in zip(new_cam[30:], kp_true[30:], strict=True):
+            qf = solve_ccd(model, reg.apply(frame), q0=qf).q
+            err.append(np.linalg.norm(reg.inverse_apply(model.keypoint_positions(qf)) - truth, axis=1).mean())
+        errors.append(np.mean(err))
+    assert errors[2] < errors[0] < 0.85 * errors[1]
+
+
+def test_protocol_and_default_phases():
+    assert [p[0] for p in PROTOCOL] == ["neutral", "spread", "knuckles", "hook", "fist", "thumb", "wrist"]
+    phases = default_phases()
+    assert phases[0] == ("neutral", 0, 60) and phases[-1][2] == 600
+    assert default_phases(100)[-1] == ("spread", 60, 100)
+
+
+@pytest.mark.parametrize("keypoints, match", [
+    (np.zeros((5, 20, 3)), "shape"),
+    (np.zeros((0, 21, 3)), "shape"),
+    ("not numbers", "array"),
+    (np.full((4, 21, 3), np.nan), "palm frame"),
+])
+def test_fit_shape_bad_input(keypoints, match):
+    with pytest.raises(InputError, match=match):
+        fit_shape(keypoints)
+
+
+def test_fit_shape_wrong_side_and_millimetres():
+    hand = load_hand()
+    kp = hand.keypoint_positions(hand.neutral())[None]
+    with pytest.raises(InputError, match="side"):
+        fit_shape(kp, "both")
+    with pytest.raises(InputError, match="millimetres"):
+        fit_shape(kp * 1000.0)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"markers_cam": np.zeros((10, 5, 3))}, "shape"),
+    ({"markers_cam": np.full((10, 6, 3), np.nan)}, "no finite marker"),
+    ({"markers_cam": np.zeros((10, 6, 3)), "side": "middle"}, "side"),
+    ({"markers_cam": np.zeros((10, 6, 3)), "phases": [("jump", 0, 5)]}, "unknown phase"),
+    ({"markers_cam": np.zeros((10, 6, 3)), "phases": [("neutral", 0, 50)]}, "frames"),
+    ({"markers_cam": np.zeros((10, 6, 3)), "phases": "neutral"}, "phases"),
+    ({"markers_cam": np.zeros((10, 6, 3)), "hand_length": 190}, "hand_length"),
+])
+def test_calibrate_shape_bad_input(kwargs, match):
+    with pytest.raises(InputError, match=match):
+        calibrate_shape(**kwargs)
