@@ -13,7 +13,6 @@ from handpin.io.capture import StereoFrame
 from handpin.io.recording import StereoRecorder
 from handpin.model import FINGERS, load_hand
 from handpin.shape.hand import HandShape
-from handpin.shape.hand import random_shape as custom_shape
 from handpin.shape.protocol import PROTOCOL
 from handpin.synthetic.population import natural_motion, range_of_motion
 from handpin.synthetic.population import random_shape as population_shape
@@ -53,7 +52,7 @@ def _shape_error(shape, truth):
 
 def test_from_keypoints_recovers_a_known_shape(tmp_path, capsys):
     rng = np.random.default_rng(0)
-    truth = custom_shape(np.random.default_rng(7))
+    truth = population_shape(np.random.default_rng(7))
     hand = load_hand(shape=truth)
     q_rom, _ = range_of_motion(hand, rng=1)
     q = np.concatenate([q_rom, natural_motion(hand, 8.0, 30.0, rng=2)])

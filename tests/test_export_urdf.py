@@ -10,7 +10,8 @@ import pytest
 
 import handpin
 from handpin.cli.export_urdf import main
-from handpin.shape.hand import HandShape, random_shape
+from handpin.shape.hand import HandShape
+from handpin.synthetic.population import random_shape
 
 SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "export_urdf.py"
 

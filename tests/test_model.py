@@ -13,7 +13,7 @@ import pytest
 import handpin
 from handpin.exceptions import ModelError
 from handpin.model import DIGITS, FINGERS, JOINT_LIMITS_DEG, KEYPOINT_NAMES, MARKER_NAMES, TIP_KEYPOINTS, render_urdf
-from handpin.shape.hand import random_shape
+from handpin.synthetic.population import random_shape
 
 # DESIGN.md's table, written out independently of handpin.model.
 TABLE_1 = {
@@ -177,9 +177,10 @@ def test_flat_open_hand_at_zero(hand):
     assert length == pytest.approx(np.linalg.norm(np.add(middle.base, [sum(middle.lengths), 0, 0])), abs=1e-12)
     if hand.shape.is_default():
         assert length == pytest.approx(hand.hand_length, rel=0.02)
-    # flat: every keypoint of the hand lies in the palm's x-y plane
+    # flat: every keypoint of a digit lies in the plane of its base parallel to the palm's x-y plane
     pts = _in_palm(hand, q, np.array([kp[k] for k in KEYPOINT_NAMES]))
-    np.testing.assert_allclose(pts[:, 2], 0.0, atol=1e-12)
+    base_z = [0.0 if k == "wrist" else hand.shape.digits[k.split("_")[0]].base[2] for k in KEYPOINT_NAMES]
+    np.testing.assert_allclose(pts[:, 2], base_z, atol=1e-12)
     # open: along each finger, the keypoints move away from the wrist
     for f in FINGERS:
         d = [np.linalg.norm(kp[f"{f}_{k}"] - kp["wrist"]) for k in ("mp", "pip", "dip", "tip")]

@@ -11,7 +11,7 @@ import pybullet as p  # in the test extra: this check must not be skipped
 import pytest
 
 import handpin
-from handpin.shape.hand import random_shape
+from handpin.synthetic.population import random_shape
 
 SHAPES = {
     "default": None,

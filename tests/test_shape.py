@@ -17,7 +17,8 @@ import pytest
 import handpin
 from handpin.exceptions import InputError, ModelError
 from handpin.model import KEYPOINT_NAMES, XACRO_PATH, render_urdf
-from handpin.shape.hand import DIGITS, FINGERS, SEGMENTS, DigitShape, HandShape, random_shape
+from handpin.shape.hand import DIGITS, FINGERS, SEGMENTS, DigitShape, HandShape
+from handpin.synthetic.population import random_shape
 
 CUSTOM = random_shape(np.random.default_rng(3))
 

@@ -435,31 +435,3 @@ def as_shape(shape: HandShape | PathLike) -> HandShape:
     if isinstance(shape, (str, Path)) or hasattr(shape, "__fspath__"):
         return HandShape.load(shape)
     raise ModelError(f"shape must be a HandShape or the path of a hand shape YAML file, got {shape!r}")
-
-
-def random_shape(rng: np.random.Generator, hand_length: float = 0.20, side: str = "right", *, spread: float = 0.15,
-                 base_shift: float = 0.003, ratio_range: tuple[float, float] | None = (0.55, 0.8)) -> HandShape:
-    """A hand of other proportions: the default of ``hand_length`` with every segment drawn off it.
-
-    Args:
-        rng: the random generator (seeded for a reproducible hand).
-        hand_length: [m] the nominal size.
-        side: ``"right"`` or ``"left"``.
-        spread: each segment length is its default times a factor drawn uniformly from
-            ``1 +- spread``, independently per segment and digit.
-        base_shift: [m] each MP / CM joint moves by up to this much along x and y of the
-            palm (uniformly; z stays in the palm plane).
-        ratio_range: each digit's DIP/PIP ratio drawn uniformly from it; None keeps 2/3.
-    """
-    default = HandShape.default(hand_length, side)
-    digits = {}
-    for name in DIGITS:
-        digit = default.digits[name]
-        x, y, z = digit.base
-        dx, dy = rng.uniform(-base_shift, base_shift, 2)
-        factors = rng.uniform(1.0 - spread, 1.0 + spread, 3)
-        ratio = DIP_PIP_RATIO if ratio_range is None else float(rng.uniform(*ratio_range))
-        digits[name] = DigitShape((x + float(dx), y + float(dy), z),
-                                  (digit.lengths[0] * float(factors[0]), digit.lengths[1] * float(factors[1]),
-                                   digit.lengths[2] * float(factors[2])), ratio)
-    return default.replace(digits=digits)

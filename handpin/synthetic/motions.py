@@ -61,7 +61,8 @@ def _wobble(t: FloatArray, rng: np.random.Generator, n: int = 2) -> FloatArray:
     return np.sin(2 * np.pi * f[:, None] * t[None] + phase[:, None]).sum(0) / n
 
 
-def _rng(rng: RngLike) -> np.random.Generator:
+def as_rng(rng: RngLike) -> np.random.Generator:
+    """A numpy Generator from a Generator, an int seed or None (seed 0)."""
     if rng is None or isinstance(rng, (int, np.integer)):
         return np.random.default_rng(0 if rng is None else int(rng))
     if not isinstance(rng, np.random.Generator):
@@ -95,7 +96,7 @@ class _Track:
 
 def base_pose(hand: HandModel, rng: RngLike = None) -> FloatArray:
     """A relaxed posture (27,) [rad]: the nominal one with seeded offsets of a few degrees."""
-    rng = _rng(rng)
+    rng = as_rng(rng)
     q = np.zeros(hand.nq)
     for joint, deg in _BASE_DEG.items():
         q[hand.q_index[joint]] = (deg + rng.uniform(-4.0, 4.0)) * _D
@@ -233,7 +234,7 @@ def motion(hand: HandModel, name: str, seconds: float = 4.0, fps: float = 30.0, 
     Starts and ends at rest in a seeded relaxed posture (:func:`base_pose`).
     ``rng``: a numpy Generator, an int seed, or None (seed 0).
     """
-    rng = _rng(rng)
+    rng = as_rng(rng)
     t = _frames(seconds, fps)
     q = _raw_motion(hand, name, t, base_pose(hand, rng), rng)
     return _anatomy(hand, q, t, rng)
@@ -248,7 +249,7 @@ def natural_sequence(hand: HandModel, seconds: float = 20.0, fps: float = 30.0, 
     ``names`` (default: every motion of :data:`MOTIONS` in a seeded order), each
     for an equal share of the remaining time.
     """
-    rng = _rng(rng)
+    rng = as_rng(rng)
     t = _frames(seconds, fps)
     order = [str(n) for n in rng.permutation(MOTIONS)] if names is None else list(names)
     if not order or isinstance(names, str):
@@ -285,7 +286,7 @@ def random_sequence(hand: HandModel, seconds: float = 20.0, fps: float = 30.0, r
     in ``reach`` times each joint's limits (``arm_reach`` for the elbow and wrist, so
     the hand stays in view); q = 0 is inside every joint's limits.
     """
-    rng = _rng(rng)
+    rng = as_rng(rng)
     t = _frames(seconds, fps)
     if not 0.0 < reach <= 1.0 or not 0.0 <= arm_reach <= 1.0:
         raise InputError(f"reach must be in (0, 1] and arm_reach in [0, 1], got {reach!r}, {arm_reach!r}")
@@ -322,7 +323,7 @@ def opposition_pose(hand: HandModel, finger: str, base: FloatArray | None = None
     """
     if finger not in FINGERS:
         raise InputError(f"finger must be one of {FINGERS}, got {finger!r}")
-    rng = _rng(rng)
+    rng = as_rng(rng)
     model, data, qi = hand.model, hand.data, hand.q_index
     q = np.zeros(hand.nq) if base is None else hand.check_q(base).copy()
     i = FINGERS.index(finger)

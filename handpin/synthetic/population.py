@@ -22,7 +22,7 @@ from handpin.exceptions import InputError
 from handpin.model import DIGIT_JOINTS, ELBOW_JOINTS, FINGERS, WRIST_JOINTS
 from handpin.shape.hand import DIGITS, HandShape
 from handpin.shape.protocol import FPS, PROTOCOL
-from handpin.synthetic.motions import RngLike, natural_sequence, opposition_pose, ramp
+from handpin.synthetic.motions import RngLike, as_rng, natural_sequence, opposition_pose, ramp
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
@@ -31,15 +31,6 @@ if TYPE_CHECKING:
 _D = math.pi / 180.0
 MOTION_RATIO = 2.0 / 3.0  # the DIP/PIP ratio handpin.synthetic.motions builds its motions with
 RATIO_RANGE = (0.55, 0.80)  # the fingers' DIP/PIP ratios drawn (people: roughly 0.5-0.8)
-
-
-def _rng(rng: RngLike) -> np.random.Generator:
-    """A numpy Generator from a Generator, an int seed or None (seed 0)."""
-    if rng is None or isinstance(rng, (int, np.integer)):
-        return np.random.default_rng(0 if rng is None else int(rng))
-    if not isinstance(rng, np.random.Generator):
-        raise InputError(f"rng must be a numpy Generator, an int seed or None, got {type(rng).__name__}")
-    return rng
 
 
 def random_shape(rng: RngLike = None, hand_length: float = 0.20, side: str = "right",
@@ -54,7 +45,7 @@ def random_shape(rng: RngLike = None, hand_length: float = 0.20, side: str = "ri
     """
     if not isinstance(spread, (int, float)) or not 0 <= spread <= 0.3:
         raise InputError(f"spread must be a fraction in [0, 0.3], got {spread!r}")
-    rng = _rng(rng)
+    rng = as_rng(rng)
     default = HandShape.default(hand_length, side)
     L = default.hand_length
     digits = {}
@@ -121,7 +112,7 @@ def range_of_motion(hand: HandModel, fps: float = FPS, rng: RngLike = None,
         raise InputError(f"fps must be a frame rate in [1, 1000], got {fps!r}")
     if not isinstance(speed, (int, float)) or not 0.25 <= speed <= 4:
         raise InputError(f"speed must be in [0.25, 4], got {speed!r}")
-    rng = _rng(rng)
+    rng = as_rng(rng)
     qi = hand.q_index
     phases, start = [], 0
     for name, seconds, _ in PROTOCOL:
