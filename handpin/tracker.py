@@ -34,6 +34,7 @@ from handpin.vision.partial import PartialMarkers
 if TYPE_CHECKING:
     from handpin.io.capture import StereoFrame
     from handpin.model import HandModel
+    from handpin.registration import NeutralCheck
     from handpin.types import BoolArray, FloatArray, Image
     from handpin.vision.stereo import StereoRig
 
@@ -59,7 +60,12 @@ MOVING_M = 0.005  # ... this far (some marker) for the background memory to lear
 SWAP_FRAMES = 3  # consecutive frames that fit only with the images swapped before saying so
 LOG_EVERY = 60  # [frames] a changed registration problem is logged at most this often (the same one once)
 TOO_LITTLE = "too little in view"  # a reason: the partly covered marker was dropped (handpin.vision.partial)
+OFF_REASON = "off in the neutral pose, still there"  # a reason: the marker the registration left out as off
 SWAPPED_MESSAGE = "the cameras look swapped: give them in the other order, e.g. --cams RIGHT LEFT"
+# The neutral-pose hold and its fit may do without this many markers (one hidden, unsteady, or off while the others
+# fit: a marker in front of a blob of its colour); never more, so a registration rests on at least five.
+SPARE_MARKERS = 1
+OFF_HINT = "a same-coloured object behind it?"  # why a marker is off while the other five fit the neutral pose
 
 
 @dataclass(frozen=True)
@@ -204,6 +210,8 @@ class Tracker:
         ever_triangulated: some marker was triangulated in some frame so far.
         registration_problem: the last reason a registration was refused (or
             the cameras look swapped); None if none, or once registered.
+        skew_ms: the estimated delay of the right camera behind the left [ms]
+            that every record carries; None while there is no estimate.
     """
 
     def __init__(self, hand: HandModel, rig: StereoRig, lut: ColorLUT, registration: Registration | None = None,
@@ -231,7 +239,7 @@ class Tracker:
                 for k, camera in enumerate(("left", "right"))]
         self._partial = [PartialMarkers(lut) for _ in range(2)] if cfg.partial_markers else None
         self._occlusion = [OcclusionFilter(cfg.occlusion, cfg.max_gap) for _ in range(2)]
-        self._hold = NeutralHold(cfg.hold_frames, cfg.hold_spread)
+        self._hold = NeutralHold(cfg.hold_frames, cfg.hold_spread, spare=SPARE_MARKERS)
         self._filter = None if cfg.smoothing is None else OneEuroFilter(
             cfg.smoothing.min_cutoff, cfg.smoothing.beta, cfg.smoothing.d_cutoff)
         self._camera_centers = np.stack([np.zeros(3), -rig.R.T @ rig.T])
@@ -243,7 +251,10 @@ class Tracker:
                                        axis=1) + REACH_MARGIN_M
         self._q = hand.neutral()
         self._announced = False
+        # a marker the registration left out because it was off: its index and where it was in the hold [m, camera]
+        self._off: tuple[int, FloatArray] | None = None
         self._logged: tuple[str | None, int] = (None, 0)  # the last problem logged, and when (frame count)
+        self.skew_ms: float | None = None
         self._reset_motion()
 
     def _reset_motion(self) -> None:
@@ -281,6 +292,7 @@ class Tracker:
         if self._filter is not None:
             self._filter.reset()
         self._q = self.hand.neutral()
+        self._off = None
         self._reset_motion()
 
     def missing(self) -> list[str]:
@@ -415,12 +427,18 @@ class Tracker:
         """Process one :class:`~handpin.io.capture.StereoFrame`."""
         t0 = time.perf_counter()
         uv_l, uv_r = self.detect(frame.left, frame.right)
-        uv_l = self._occlusion[0].update(uv_l)
-        uv_r = self._occlusion[1].update(uv_r)
+        uv_l = self._occlusion[0].update(uv_l, frame.t_left)  # each camera predicts on its own clock
+        uv_r = self._occlusion[1].update(uv_r, frame.t_right)
         t1 = time.perf_counter()
 
         points_cam, valid = self._triangulate(uv_l, uv_r)
+        off = self._off is not None and self._still_off(points_cam, valid)
         self._remember(points_cam, valid)
+        if off:
+            assert self._off is not None
+            reasons = list(self.stats.assignment_reasons)
+            reasons[self._off[0]] = OFF_REASON
+            self.stats.assignment_reasons = tuple(reasons)
         t2 = time.perf_counter()
 
         if self.registration is None:
@@ -444,9 +462,11 @@ class Tracker:
 
         ms = {"detect": (t1 - t0) * 1e3, "triangulate": (t2 - t1) * 1e3, "register": (t3 - t2) * 1e3,
               "ik": (t4 - t3) * 1e3, "filter": (t5 - t4) * 1e3, "total": (t5 - t0) * 1e3}
+        ms["latency"] = (time.monotonic() - frame.t_capture) * 1e3  # capture to output
         return FrameRecord(frame=frame.index, t=frame.t, q=q_out, joint_names=self.hand.joint_names,
                            markers=targets, marker_error=errors, ms=ms, marker_names=self.hand.marker_names,
-                           seen=self.stats.triangulated.copy(), registered=self.registered)
+                           seen=self.stats.triangulated.copy(), registered=self.registered,
+                           t_cams=(frame.t_left, frame.t_right), skew_ms=self.skew_ms)
 
     def _triangulate(self, uv_l: FloatArray, uv_r: FloatArray) -> tuple[FloatArray, BoolArray]:
         """(6, 3) points [m, left camera] and (6,) valid: the checked triangulation of this frame's pairs.
@@ -520,6 +540,12 @@ class Tracker:
         self._candidates[1].confirm(self._assignment.uv_right, learning)
 
     def _register_from_hold(self, points_cam: FloatArray) -> None:
+        """Add the frame to the neutral-pose hold; once it is complete, register from it if the fit is accepted.
+
+        The fit may do without one marker (``SPARE_MARKERS``): one the hold left
+        out (not triangulated, or not still, for another hold length), or one
+        that is off while the other five fit; the log line then names it and why.
+        """
         if not self._announced:
             self.log("registering: hold the hand still in the neutral pose (flat, fingers straight, "
                      "forearm on the table) with all six markers in view")
@@ -529,7 +555,8 @@ class Tracker:
         cfg = self.config
         try:
             check = check_neutral_fit(self.hand, self._hold.samples(), with_scale=cfg.registration_scale,
-                                      max_rms_mm=cfg.max_registration_rms_mm, camera_centers=self._camera_centers)
+                                      max_rms_mm=cfg.max_registration_rms_mm, camera_centers=self._camera_centers,
+                                      leave_out_one=SPARE_MARKERS > 0)
         except InputError as exc:
             self._hold.reset()
             self._problem(f"neutral pose not accepted: {exc}")
@@ -542,9 +569,41 @@ class Tracker:
         self.registration, self.registration_fit = fit.registration, fit
         self.registration_problem = None
         implied = self.hand.hand_length / fit.registration.scale
-        self.log(f"registered from {self._hold.collected} frames: residual {fit.rms_mm:.1f} mm RMS, "
+        without = "" if check.left_out is None else f" without the {self.hand.marker_names[check.left_out]} marker " \
+            f"({self._why_left_out(check)})"
+        of = "" if check.left_out is None else f" of the other {len(self.hand.marker_names) - 1}"
+        self.log(f"registered{without} from {self._hold.collected} frames: residual {fit.rms_mm:.1f} mm RMS{of}, "
                  f"scale {fit.registration.scale:.3f} (your hand is about {implied:.3f} m long)")
+        if check.left_out is not None and np.isfinite(check.left_out_mm):
+            self._off = (check.left_out, np.median(self._hold.samples()[:, check.left_out], axis=0))
         self._q = self.hand.neutral()
+
+    def _still_off(self, points_cam: FloatArray, valid: BoolArray) -> bool:
+        """Drop the marker the registration left out as off while it stays where it was in the hold (in place).
+
+        Its centroid there was pulled off (by a blob of its colour behind it, say),
+        so it is not fed to the IK until it has moved away from that place; from
+        then on it is a marker like the others. True if it was dropped.
+        """
+        assert self._off is not None
+        k, where = self._off
+        if not valid[k]:
+            return False
+        if np.linalg.norm(points_cam[k] - where) > self.config.hold_spread:
+            self._off = None
+            return False
+        points_cam[k], valid[k] = np.nan, False
+        return True
+
+    def _why_left_out(self, check: NeutralCheck) -> str:
+        """Why an accepted neutral-pose fit does without its ``left_out`` marker, as a phrase."""
+        if np.isfinite(check.left_out_mm):
+            return f"{check.left_out_mm:.0f} mm off: {OFF_HINT}"
+        why = self._hold.why_left_out() or "not triangulated in the hold"
+        k = check.left_out
+        assert k is not None
+        reason = self.stats.assignment_reasons[k]  # in the last frame of the hold
+        return f"{why}: {reason}" if reason else why
 
     def _problem(self, message: str) -> None:
         """Record why the hand is not registered; log it when it changes, at most every ``LOG_EVERY`` frames."""

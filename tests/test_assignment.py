@@ -237,3 +237,29 @@ def test_a_blob_too_large_for_its_distance_is_not_the_marker(setup):
     smeared = CameraCandidates(tuple((Candidate(k, tuple(uv_l[k]), int(2.5 * disc[k]), (0, 0, 10, 10), 0.5, 2.5, 0.9),)
                                      for k in range(N)), ())
     assert assign(rig, smeared, cameras(disc)[1], marker_diameter_m=0.01).reasons == (None,) * N
+
+
+def test_an_elongated_blob_beside_a_round_one_is_not_a_smeared_marker(setup):
+    """Both cameras see one motion's smear: elongated in one image and round in the other is a merged blob."""
+    rig, markers, template = setup
+    uv_l, uv_r = _views(rig, markers)
+    disc_l = np.pi / 4 * (rig.K1[0, 0] * 0.01 / markers[:, 2]) ** 2  # [px] a 10 mm ball's area at each depth
+    disc_r = np.pi / 4 * (rig.K2[0, 0] * 0.01 / markers[:, 2]) ** 2
+
+    def camera(uvs, areas, elongation):
+        return CameraCandidates(tuple((Candidate(k, tuple(uvs[k]), int(areas[k]), (0, 0, 10, 10), 0.4, e, 0.3),)
+                                      for k, e in enumerate(elongation)), ())
+
+    round_ = [1.05] * N
+    long_ = list(round_)
+    long_[2] = 2.7  # the index blob: a marker merged with an elongated blob of its colour behind it
+    merged = disc_l.copy()
+    merged[2] *= 4.0
+    result = assign(rig, camera(uv_l, merged, long_), camera(uv_r, disc_r, round_), marker_diameter_m=0.01)
+    assert result.reasons[2] == OVERSIZE and np.isnan(result.points[2]).all()
+    assert np.isfinite(np.delete(result.points, 2, axis=0)).all()
+    # the same blob smeared alike in both images is a fast marker
+    smeared_r = disc_r.copy()
+    smeared_r[2] *= 3.5
+    both = assign(rig, camera(uv_l, merged, long_), camera(uv_r, smeared_r, long_), marker_diameter_m=0.01)
+    assert both.reasons == (None,) * N

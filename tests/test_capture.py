@@ -269,3 +269,160 @@ def test_a_folder_that_is_not_a_recording_is_named_with_what_it_lacks(tmp_path):
         find_recording(tmp_path)
     with pytest.raises(InputError, match=r"left.avi is not a recording folder"):
         find_recording(tmp_path / "left.avi")
+
+
+# ---------------------------------------------------------------- issue 12: each camera's own timestamps, lost frames
+def test_video_files_carry_each_files_own_position(tmp_path):
+    """Two files of different frame rates: each frame carries each file's own time."""
+    pairs = make_pairs(6)
+    for name, fps in (("left", 25.0), ("right", 30.0)):
+        with StereoRecorder(tmp_path / name, fps, SIZE) as rec:
+            for i, pair in enumerate(pairs):
+                rec.write(StereoFrame(i, i / fps, *pair))
+    with VideoStereoSource(tmp_path / "left" / "left.avi", tmp_path / "right" / "right.avi") as src:
+        frames = list(src)
+    np.testing.assert_allclose([f.t for f in frames], np.arange(6) / 25.0)  # the pair's time: the left file's rate
+    np.testing.assert_allclose([f.t_left for f in frames], np.arange(6) / 25.0, atol=1e-6)
+    np.testing.assert_allclose([f.t_right for f in frames], np.arange(6) / 30.0, atol=1e-6)
+    assert src.dropped == 0 and all(f.dropped_before == 0 for f in frames)
+
+
+def test_a_recording_stores_both_cameras_timestamps_and_replays_them(tmp_path):
+    rng = np.random.default_rng(7)
+    pairs, times = make_pairs(8), jittered_times(8)
+    t_left = times - rng.uniform(0.0, 0.004, 8)
+    t_right = times + 0.0123 + rng.uniform(-0.002, 0.002, 8)  # the right camera late, jittering
+    with StereoRecorder(tmp_path, 30.0, SIZE) as rec:
+        for i, pair in enumerate(pairs):
+            rec.write(StereoFrame(i, times[i], *pair, t_left=t_left[i], t_right=t_right[i]))
+    lines = (tmp_path / "timestamps.csv").read_text().splitlines()
+    assert lines[0] == "frame,t,t_left,t_right" and len(lines) == 9
+    with VideoStereoSource(tmp_path / "left.avi", tmp_path / "right.avi") as src:
+        frames = list(src)
+    np.testing.assert_allclose([f.t for f in frames], times, atol=1e-6)
+    np.testing.assert_allclose([f.t_left for f in frames], t_left, atol=1e-6)
+    np.testing.assert_allclose([f.t_right for f in frames], t_right, atol=1e-6)
+    assert capture.load_camera_timestamps(tmp_path / "timestamps.csv").shape == (8, 3)
+
+
+def test_an_old_timestamps_file_with_only_frame_and_t_still_reads(tmp_path):
+    record(tmp_path, make_pairs(4), None)
+    (tmp_path / "timestamps.csv").write_text("frame,t\n0,1.0\n1,1.04\n2,1.07\n3,1.1\n")
+    with VideoStereoSource(tmp_path / "left.avi", tmp_path / "right.avi") as src:
+        frames = list(src)
+    np.testing.assert_allclose([f.t for f in frames], [1.0, 1.04, 1.07, 1.1])
+    assert all(f.t_left == f.t == f.t_right for f in frames)  # one clock for both cameras, as recorded
+    np.testing.assert_allclose(capture.load_timestamps(tmp_path / "timestamps.csv"), [1.0, 1.04, 1.07, 1.1])
+    (tmp_path / "timestamps.csv").write_text("frame,t,t_left\n0,1.0,1.0\n")
+    with pytest.raises(InputError, match=r"expected the header 'frame,t,t_left,t_right' \(or 'frame,t'\)"):
+        VideoStereoSource(tmp_path / "left.avi", tmp_path / "right.avi")
+    (tmp_path / "timestamps.csv").write_text("frame,t,t_left,t_right\n0,1.0,1.0,nan\n")
+    with pytest.raises(InputError, match=r"timestamps.csv:2: t_left and t_right must be finite"):
+        VideoStereoSource(tmp_path / "left.avi", tmp_path / "right.avi")
+
+
+def test_lost_frames_are_counted_from_a_gap_in_the_timestamps(tmp_path):
+    record(tmp_path, make_pairs(10), None)  # 30 fps
+    period = 1 / 30
+    t = np.arange(10) * period
+    t[5:] += 2 * period  # two frames lost before frame 5 (both cameras)
+    t_right = t.copy()
+    t_right[8:] += period  # and the right camera alone lost one before frame 8
+    t_left = t.copy()
+    t_left[3] += 0.4 * period  # jitter under 1.5 periods is no loss
+    rows = "".join(f"{i},{a:.6f},{b:.6f},{c:.6f}\n" for i, (a, b, c) in enumerate(zip(t, t_left, t_right, strict=True)))
+    (tmp_path / "timestamps.csv").write_text("frame,t,t_left,t_right\n" + rows)
+    with VideoStereoSource(tmp_path / "left.avi", tmp_path / "right.avi") as src:
+        lost = [f.dropped_before for f in src]
+    assert lost == [0, 0, 0, 0, 0, 2, 0, 0, 1, 0] and src.dropped == 3
+
+    src = MemoryStereoSource(make_pairs(4), fps=10.0, timestamps=[0.0, 0.1, 0.42, 0.5])
+    assert [f.dropped_before for f in src] == [0, 0, 2, 0] and src.dropped == 2
+
+
+class FakeClock:
+    """time.monotonic for the capture module: advanced by the fake cameras' grabs."""
+
+    def __init__(self, start=100.0):
+        self.now = start
+
+    def monotonic(self):
+        return self.now
+
+
+class TimedCamera(FakeCamera):
+    """A camera whose grab takes ``grab_s`` of the fake clock; 30 fps."""
+
+    def __init__(self, index, frames, clock, grab_s):
+        super().__init__(index, frames)
+        self.clock, self.grab_s = clock, grab_s
+
+    def grab(self):
+        self.clock.now += self.grab_s
+        return super().grab()
+
+
+def test_live_cameras_carry_each_cameras_grab_time_and_the_capture_time(monkeypatch):
+    clock = FakeClock()
+    monkeypatch.setattr(capture, "time", clock)
+    grab_s = {0: 0.030, 1: 0.004}  # the left grab waits for its frame, the right one has it ready
+    monkeypatch.setattr(capture.cv2, "VideoCapture", lambda index: TimedCamera(index, 50, clock, grab_s[index]))
+    src = VideoStereoSource(0, 1)
+    frames = [src.read() for _ in range(4)]
+    src.close()
+    assert frames[0].t == 0.0
+    for k, f in enumerate(frames):
+        assert f.t_right == pytest.approx(f.t) and f.t_left == pytest.approx(f.t - 0.004)
+        assert f.t == pytest.approx(0.034 * k) and f.t_capture == pytest.approx(100.030 + 0.034 * k)
+    assert src.dropped == 0
+    grab_s[0] = 0.1  # a pair every ~3 frame periods: the frames in between were lost
+    monkeypatch.setattr(capture.cv2, "VideoCapture", lambda index: TimedCamera(index, 50, clock, grab_s[index]))
+    with VideoStereoSource(0, 1) as src:
+        assert [src.read().dropped_before for _ in range(3)] == [0, 2, 2] and src.dropped == 4
+
+
+class SettableCamera(FakeCamera):
+    """A camera that records ``set`` calls and refuses the properties in ``refuse`` (or values in it)."""
+
+    calls: list = []
+
+    def __init__(self, index, refuse=()):
+        super().__init__(index, 100)
+        self.refuse = refuse
+
+    def set(self, prop, value):
+        SettableCamera.calls.append((self.index, prop, value))
+        return prop not in self.refuse and (prop, value) not in self.refuse
+
+
+def test_camera_controls_are_set_on_both_cameras_and_a_refusal_is_a_warning(monkeypatch):
+    cv2 = capture.cv2
+    refuse = {1: {cv2.CAP_PROP_WB_TEMPERATURE, (cv2.CAP_PROP_AUTO_EXPOSURE, 1.0)}}
+    monkeypatch.setattr(cv2, "VideoCapture", lambda index: SettableCamera(index, refuse.get(index, ())))
+    SettableCamera.calls = []
+    logged = []
+    controls = capture.CameraControls(exposure=156.0, white_balance=4500.0)
+    with VideoStereoSource(0, 1, controls=controls, log=logged.append) as src:
+        assert src.read() is not None
+    for index in (0, 1):
+        calls = [(prop, value) for i, prop, value in SettableCamera.calls if i == index]
+        expected = [(cv2.CAP_PROP_AUTO_EXPOSURE, 1.0), (cv2.CAP_PROP_EXPOSURE, 156.0),
+                    (cv2.CAP_PROP_AUTO_WB, 0.0), (cv2.CAP_PROP_WB_TEMPERATURE, 4500.0)]
+        if index == 1:  # V4L2's "manual" refused: the older normalised value is tried
+            expected.insert(1, (cv2.CAP_PROP_AUTO_EXPOSURE, 0.25))
+        assert calls == expected
+    assert logged == src.warnings == [
+        "warning: camera 1 refused CAP_PROP_WB_TEMPERATURE = 4500; it keeps its own setting"]
+
+    SettableCamera.calls = []
+    with VideoStereoSource(0, 1, controls=capture.CameraControls(auto_exposure=True)):
+        assert SettableCamera.calls == [(0, cv2.CAP_PROP_AUTO_EXPOSURE, 3.0), (1, cv2.CAP_PROP_AUTO_EXPOSURE, 3.0)]
+    with pytest.raises(InputError, match="needs auto exposure off"):
+        capture.CameraControls(auto_exposure=True, exposure=100.0)
+
+
+def test_camera_controls_with_video_files_are_an_input_error(tmp_path):
+    record(tmp_path, make_pairs(2), None)
+    with pytest.raises(InputError, match="video files keep what they recorded"):
+        VideoStereoSource(tmp_path / "left.avi", tmp_path / "right.avi",
+                          controls=capture.CameraControls(white_balance=4000.0))

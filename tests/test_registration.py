@@ -285,3 +285,80 @@ def test_neutral_check_limit_and_arguments(neutral):
     few[:, 2:] = np.nan
     with pytest.raises(InputError, match="cannot register the neutral pose"):
         check_neutral_fit(HANDS["right"], few)
+
+
+# ---------------------------------------------------------------- a fit without one marker (leave_out_one)
+def _displace(samples, markers, seed):
+    """The samples with each named marker moved 15 mm in a seeded random direction, in every frame."""
+    out = samples.copy()
+    rng = np.random.default_rng(seed)
+    for marker in markers:
+        direction = rng.normal(size=3)
+        out[:, handpin.MARKER_NAMES.index(marker)] += 0.015 * direction / np.linalg.norm(direction)
+    return out
+
+
+@pytest.mark.parametrize(("marker", "seed"), [("thumb", 1), ("index", 2), ("middle", 3), ("little", 4)])
+def test_neutral_check_registers_without_one_displaced_marker(neutral, marker, seed):
+    """A marker 15 mm off in every frame (a same-coloured blob behind it): refused with six, accepted from five."""
+    samples, centers = neutral["right"]
+    displaced = _displace(samples, [marker], seed)
+    k = handpin.MARKER_NAMES.index(marker)
+    assert not check_neutral_fit(HANDS["right"], displaced, camera_centers=centers).ok  # as before by default
+    check = check_neutral_fit(HANDS["right"], displaced, camera_centers=centers, leave_out_one=True)
+    assert check.ok and check.left_out == k and 12 <= check.left_out_mm <= 18
+    assert check.message.startswith(f"neutral pose accepted without the {marker} marker (")
+    assert "mm off): residual" in check.message and "of the other 5 (limit 3.0 mm)" in check.message
+    assert check.fit.rms_mm < 1.0 and np.isnan(check.fit.marker_residual_mm[k])
+    assert check.per_marker_mm[k] == pytest.approx(check.left_out_mm)
+    assert check.faces_cameras is True and check.mirror_rms_mm > check.fit.rms_mm  # the five tell the side
+    # the registration of the other five is the one of the undisplaced markers
+    clean = estimate_registration(HANDS["right"], samples).registration
+    points = samples[0]
+    np.testing.assert_allclose(check.fit.registration.apply(points), clean.apply(points), atol=1e-3)
+
+
+@pytest.mark.parametrize(("markers", "seed"), [(("thumb", "ring"), 5), (("index", "little"), 6),
+                                               (("wrist", "middle"), 7), (("thumb", "index"), 8)])
+def test_neutral_check_refuses_two_displaced_markers(neutral, markers, seed):
+    samples, centers = neutral["right"]
+    check = check_neutral_fit(HANDS["right"], _displace(samples, markers, seed), camera_centers=centers,
+                              leave_out_one=True)
+    assert not check.ok and check.left_out is None
+    assert check.message.startswith("neutral pose not accepted (residual ") and "limit 3.0 mm" in check.message
+    match = re.search(r"the (\w+) marker is (\d+) mm off", check.message)
+    assert match and match[1] in markers
+
+
+@pytest.mark.parametrize(("true_side", "model_side"), [("left", "right"), ("right", "left")])
+@pytest.mark.parametrize("marker", ["wrist", "thumb", "index", "ring"])
+def test_neutral_check_refuses_a_mirrored_hand_with_one_marker_off(neutral, true_side, model_side, marker):
+    """Leaving a marker out never lets a mirrored hand through (without the wrist, five markers of a flat hand
+    nearly match their mirror image; where the back faces still tells)."""
+    samples, centers = neutral[true_side]
+    for seed in range(3):
+        check = check_neutral_fit(HANDS[model_side], _displace(samples, [marker], seed), camera_centers=centers,
+                                  leave_out_one=True)
+        assert not check.ok and check.left_out is None
+        assert check.message.startswith("neutral pose not accepted")
+        assert check.message.endswith(f"the markers look like a {true_side} hand: use --side {true_side}")
+
+
+def test_neutral_check_with_one_marker_never_seen(neutral):
+    samples, centers = neutral["right"]
+    k = handpin.MARKER_NAMES.index("ring")
+    five = samples.copy()
+    five[:, k] = np.nan
+    check = check_neutral_fit(HANDS["right"], five, camera_centers=centers, leave_out_one=True)
+    assert check.ok and check.left_out == k and np.isnan(check.left_out_mm)
+    four = five.copy()
+    four[:, handpin.MARKER_NAMES.index("thumb")] = np.nan
+    check = check_neutral_fit(HANDS["right"], four, camera_centers=centers, leave_out_one=True)
+    assert not check.ok  # never from fewer than five
+    assert check.message == ("neutral pose not accepted (the thumb and ring markers not seen: at least 5 of the 6 "
+                             "are needed); keep all the markers in view of both cameras")
+    # a mirrored hand seen with five markers is still refused with the fix
+    mirrored = neutral["left"][0].copy()
+    mirrored[:, k] = np.nan
+    check = check_neutral_fit(HANDS["right"], mirrored, camera_centers=centers, leave_out_one=True)
+    assert not check.ok and check.message.endswith("use --side left")

@@ -42,7 +42,7 @@ def records(n=5, seed=0):
 
 def check_object(obj: dict, rec: FrameRecord):
     """A parsed JSON object holds the record's values (to the documented rounding)."""
-    assert list(obj) == ["frame", "t", "registered", "q", "markers", "marker_error_mm", "ms"]
+    assert list(obj) == ["frame", "t", "registered", "q", "markers", "marker_error_mm", "ms", "t_cams", "skew_ms"]
     assert obj["frame"] == rec.frame and obj["t"] == pytest.approx(rec.t, abs=1e-6)
     assert obj["registered"] is rec.registered
     if not rec.registered:
@@ -57,6 +57,8 @@ def check_object(obj: dict, rec: FrameRecord):
             np.testing.assert_allclose(obj["markers"][name], rec.markers[i], atol=1e-6)
             assert obj["marker_error_mm"][name] == pytest.approx(1e3 * rec.marker_error[i], abs=1e-3)
     assert obj["ms"] == pytest.approx(rec.ms, abs=1e-3)
+    assert obj["t_cams"] == pytest.approx(list(rec.t_cams), abs=1e-6)
+    assert obj["skew_ms"] == (None if rec.skew_ms is None else pytest.approx(rec.skew_ms, abs=1e-3))
 
 
 def test_jsonl_round_trip_with_nan_as_null(tmp_path):
@@ -108,8 +110,9 @@ def test_csv_round_trip(tmp_path):
     header = list(rows[0])
     assert header[:30] == ["frame", "t", "registered", *JOINTS]
     assert header[30:33] == ["wrist_x", "wrist_y", "wrist_z"]
-    assert header[-3:] == ["detect_ms", "triangulate_ms", "ik_ms"]
-    assert "little_error_mm" in header and len(header) == 3 + 27 + 18 + 6 + 3
+    assert header[-6:-3] == ["detect_ms", "triangulate_ms", "ik_ms"]
+    assert header[-3:] == ["t_left", "t_right", "skew_ms"]
+    assert "little_error_mm" in header and len(header) == 3 + 27 + 18 + 6 + 3 + 3
     assert len(rows) == len(recs)
     for row, rec in zip(rows, recs, strict=True):
         assert int(row["frame"]) == rec.frame and row["registered"] == "true"
@@ -297,7 +300,7 @@ def test_csv_header_with_the_hand_models_joint_names(tmp_path):
     with CsvSink(tmp_path / "p.csv") as sink:
         sink.write(rec)
     header = (tmp_path / "p.csv").read_text().splitlines()[0].split(",")
-    assert header[3:30] == list(hand.joint_names) and "middle_z" in header and header[-1] == "ik_ms"
+    assert header[3:30] == list(hand.joint_names) and "middle_z" in header and header[-4] == "ik_ms"
 
 
 # ---------------------------------------------------------------- registered or not
@@ -344,7 +347,7 @@ def test_read_jsonl_reads_records_written_before_the_registered_field(tmp_path):
     path = tmp_path / "old.jsonl"
     path.write_text(json.dumps(old) + "\n" + json.dumps({**old, "frame": 1, "q": None}) + "\n")
     first, second = read_jsonl(path)
-    assert list(first) == ["frame", "t", "registered", "q", "markers", "marker_error_mm", "ms"]
+    assert list(first) == ["frame", "t", "registered", "q", "markers", "marker_error_mm", "ms", "t_cams", "skew_ms"]
     assert first["registered"] is True and second["registered"] is False
     assert first["q"] == old["q"]
 
@@ -356,3 +359,74 @@ def test_frame_record_registered_must_be_a_bool():
                     marker_error=rec.marker_error, registered="no")
     assert FrameRecord(frame=0, t=0.0, q=rec.q, joint_names=JOINTS, markers=rec.markers,
                        marker_error=rec.marker_error).registered is True  # callers that do not say
+
+
+# ---------------------------------------------------------------- issue 12: each camera's time, delay, latency
+def timed_records(seed=5):
+    """Records as the tracker makes them from real cameras: both cameras' times, a delay once estimated, latency."""
+    rng = np.random.default_rng(seed)
+    recs = []
+    for i in range(4):
+        rec = make_record(i, rng)
+        rec.t_cams = (rec.t - 0.001, rec.t + 0.0125)
+        rec.skew_ms = None if i < 2 else 13.4 + 0.1 * i
+        rec.ms["latency"] = 20.0 + i
+        recs.append(rec)
+    return recs
+
+
+def test_jsonl_records_carry_both_cameras_times_the_delay_and_the_latency(tmp_path):
+    recs = timed_records()
+    with JsonlSink(tmp_path / "p.jsonl") as sink:
+        for r in recs:
+            sink.write(r)
+    objs = read_jsonl(tmp_path / "p.jsonl")
+    for obj, rec in zip(objs, recs, strict=True):
+        check_object(obj, rec)
+        assert obj["t_cams"] == pytest.approx([rec.t - 0.001, rec.t + 0.0125], abs=1e-6)
+        assert obj["ms"]["latency"] == pytest.approx(20.0 + rec.frame)
+    assert [o["skew_ms"] for o in objs] == [None, None, pytest.approx(13.6), pytest.approx(13.7)]
+    assert '"skew_ms":null' in (tmp_path / "p.jsonl").read_text().splitlines()[0]
+
+
+def test_csv_rows_carry_both_cameras_times_the_delay_and_the_latency(tmp_path):
+    recs = timed_records()
+    with CsvSink(tmp_path / "p.csv") as sink:
+        for r in recs:
+            sink.write(r)
+    with open(tmp_path / "p.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0])[-4:] == ["latency_ms", "t_left", "t_right", "skew_ms"]
+    for row, rec in zip(rows, recs, strict=True):
+        assert float(row["t_left"]) == pytest.approx(rec.t - 0.001, abs=1e-6)
+        assert float(row["t_right"]) == pytest.approx(rec.t + 0.0125, abs=1e-6)
+        assert float(row["latency_ms"]) == pytest.approx(20.0 + rec.frame)
+        if rec.skew_ms is None:
+            assert row["skew_ms"] == ""  # no estimate yet: an empty cell
+        else:
+            assert float(row["skew_ms"]) == pytest.approx(rec.skew_ms)
+
+
+def test_a_record_without_camera_times_has_both_at_t_and_bad_ones_are_named():
+    rec = records(1)[0]
+    assert rec.t_cams == (rec.t, rec.t) and rec.skew_ms is None
+    assert json.loads(rec.to_json())["t_cams"] == [rec.t, rec.t]
+    with pytest.raises(InputError, match="FrameRecord.t_cams must be finite seconds"):
+        FrameRecord(frame=0, t=0.0, q=rec.q, joint_names=JOINTS, markers=rec.markers,
+                    marker_error=rec.marker_error, t_cams=(0.0, math.nan))
+    with pytest.raises(InputError, match=r"FrameRecord.t_cams must be \(left, right\) seconds"):
+        FrameRecord(frame=0, t=0.0, q=rec.q, joint_names=JOINTS, markers=rec.markers,
+                    marker_error=rec.marker_error, t_cams=0.0)
+    with pytest.raises(InputError, match="FrameRecord.skew_ms must be milliseconds or None"):
+        FrameRecord(frame=0, t=0.0, q=rec.q, joint_names=JOINTS, markers=rec.markers,
+                    marker_error=rec.marker_error, skew_ms="12")
+
+
+def test_read_jsonl_reads_records_written_before_the_cameras_had_their_own_times(tmp_path):
+    old = records(1)[0].to_dict()
+    del old["t_cams"], old["skew_ms"]
+    path = tmp_path / "old.jsonl"
+    path.write_text(json.dumps(old) + "\n")
+    (obj,) = read_jsonl(path)
+    assert list(obj) == ["frame", "t", "registered", "q", "markers", "marker_error_mm", "ms", "t_cams", "skew_ms"]
+    assert obj["t_cams"] == [old["t"], old["t"]] and obj["skew_ms"] is None and "latency" not in obj["ms"]

@@ -16,6 +16,7 @@ from handpin.synthetic import (
     virtual_rig,
     write_sequence,
 )
+from handpin.synthetic.cameras import AutoAdjust, CameraDrift, CameraEffects, interpolate_q
 from handpin.synthetic.rig import DEFAULT_TARGET, look_at
 from handpin.vision.stereo import StereoRig
 
@@ -196,3 +197,71 @@ def test_scene_arguments_are_checked(hand, scene):
         next(scene.frames(np.zeros((3, 5))))
     with pytest.raises(InputError, match="noise sigma"):
         SyntheticScene(hand, noise_sigma=-1.0)
+
+
+# -- cameras that are not synchronised and adjust themselves (handpin.synthetic.cameras) ----------
+
+def test_inactive_camera_effects_render_as_the_default_scene(hand, scene):
+    q = hand.random_q(np.random.default_rng(4), scale=0.5)
+    plain = SyntheticScene(hand, seed=0, effects=CameraEffects())
+    for a, b in zip(scene.render(q, 3, 0.4)[:2], plain.render(q, 3, 0.4)[:2], strict=True):
+        assert np.array_equal(a, b)
+    assert scene.render(q, 3, 0.4)[2].t_right == 0.4
+
+
+def test_the_delayed_right_image_is_the_scene_at_the_shifted_time(hand, scene):
+    delay = 0.017
+    delayed = SyntheticScene(hand, seed=0, effects=CameraEffects(right_delay_s=delay))
+    qs = demo_sequence(hand, 8.0, fps=30.0, seed=2)[60:64]
+    for index, t, left, right, truth in delayed.frames(qs, fps=30.0):
+        q_shifted = interpolate_q(qs, 30.0, t + delay)
+        assert index == len(qs) - 1 or not np.array_equal(q_shifted, qs[index])  # the hand moves (the last holds)
+        left_now, _, truth_now = scene.render(qs[index], index, t)
+        _, right_later, truth_later = scene.render(q_shifted, index, t + delay)
+        assert np.array_equal(left, left_now) and np.array_equal(right, right_later)
+        assert truth.t == t and truth.t_right == pytest.approx(t + delay)
+        assert np.array_equal(truth.q, qs[index]) and np.array_equal(truth.keypoints, truth_now.keypoints)
+        assert np.array_equal(truth.uv_left, truth_now.uv_left)
+        assert np.array_equal(truth.uv_right, truth_later.uv_right)
+    np.testing.assert_allclose(interpolate_q(qs, 30.0, 1.5 / 30.0), 0.5 * (qs[1] + qs[2]))
+    np.testing.assert_array_equal(interpolate_q(qs, 30.0, 10.0), qs[-1])
+
+
+def test_exposure_and_white_balance_drift_within_their_ranges_slowly_and_seeded():
+    adjust = AutoAdjust(gain=0.25, balance=0.12)
+    times = np.arange(0.0, 60.0, 1 / 30)
+    drifts = [CameraDrift(adjust, np.random.default_rng(seed)) for seed in (0, 0, 1)]
+    factors = [np.array([d.factors(t) for t in times]) for d in drifts]  # (F, 3) B, G, R
+    np.testing.assert_array_equal(factors[0], factors[1])
+    assert not np.allclose(factors[0], factors[2])
+    for f in factors:
+        gain = f[:, 1]
+        blue, red = f[:, 0] / gain, f[:, 2] / gain
+        assert gain.min() >= 0.75 - 1e-12 and gain.max() <= 1.25 + 1e-12
+        assert gain.min() < 0.78 and gain.max() > 1.22  # the whole range is swept
+        for balance in (blue, red):
+            assert balance.min() >= 0.88 - 1e-12 and balance.max() <= 1.12 + 1e-12
+            assert balance.min() < 0.9 and balance.max() > 1.1
+        assert np.abs(np.diff(f, axis=0)).max() < 0.03  # slowly: under 3 % per frame at 30 Hz
+    with pytest.raises(InputError, match="gain"):
+        AutoAdjust(gain=1.5)
+
+
+def test_the_drift_scales_each_cameras_channels(hand):
+    effects = CameraEffects(drift=AutoAdjust())
+    steady = SyntheticScene(hand, seed=3, clutter=False, noise_sigma=0.0)
+    drifting = SyntheticScene(hand, seed=3, clutter=False, noise_sigma=0.0, effects=effects)
+    again = SyntheticScene(hand, seed=3, clutter=False, noise_sigma=0.0, effects=effects)
+    q = hand.neutral()
+    for t in (0.0, 2.5, 7.0):
+        plain = steady.render(q, 0, t)[:2]
+        drifted = drifting.render(q, 0, t)[:2]
+        assert all(np.array_equal(a, b) for a, b in zip(drifted, again.render(q, 0, t)[:2], strict=True))
+        for camera, (a, b) in enumerate(zip(plain, drifted, strict=True)):
+            expected = drifting.drift[camera].factors(t)
+            ok = (a > 40) & (a < 200)
+            ratio = np.array([b[..., c][ok[..., c]].mean() / a[..., c][ok[..., c]].mean() for c in range(3)])
+            np.testing.assert_allclose(ratio, expected, atol=0.01)
+    assert drifting.drift is not None and steady.drift is None
+    factors = [d.factors(2.5) for d in drifting.drift]
+    assert not np.allclose(factors[0], factors[1])  # each camera wanders on its own

@@ -64,7 +64,7 @@ def test_end_to_end_from_video_files(recording, hand, tmp_path):
     records = read_jsonl(out)
     assert [r["frame"] for r in records] == list(range(len(q_true)))  # every frame present
     rec0 = records[-1]
-    assert set(rec0) == {"frame", "t", "registered", "q", "markers", "marker_error_mm", "ms"}
+    assert set(rec0) == {"frame", "t", "registered", "q", "markers", "marker_error_mm", "ms", "t_cams", "skew_ms"}
     assert list(rec0["q"]) == list(hand.joint_names)
 
     tracked = [r for r in records if any(v is not None for v in r["markers"].values())]
@@ -374,3 +374,92 @@ def test_the_working_range_default_is_the_trackers():
     from handpin.tracker import TrackerConfig
 
     assert track.WORKING_RANGE == TrackerConfig().working_range
+
+
+# ---------------------------------------------------------------- issue 12: camera settings, camera times, latency
+@pytest.mark.parametrize("extra, match", [
+    (["--exposure", "100"], "--exposure sets live cameras (--cams 0 1); video files cannot change"),
+    (["--white-balance", "4500", "--auto-exposure", "off"],
+     "--white-balance, --auto-exposure set live cameras (--cams 0 1)"),
+])
+def test_camera_settings_with_video_files_are_a_one_line_error(recording, tmp_path, capsys, extra, match):
+    _, argv = _track(recording, tmp_path)
+    assert main(argv + extra) == 2
+    err = capsys.readouterr().err.strip()
+    assert match in err and len(err.splitlines()) == 1
+
+
+def test_camera_settings_with_the_demo_or_contradicting_each_other_are_one_line_errors(capsys):
+    assert main(["--demo", "--no-viz", "--auto-exposure", "off"]) == 2
+    assert "--demo cannot change its exposure" in capsys.readouterr().err
+    assert main(["--cams", "0", "1", "--no-viz", "--calib", "rig.yaml", "--exposure", "50",
+                 "--auto-exposure", "on"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "needs auto exposure off" in err and len(err.splitlines()) == 1
+
+
+class _SettableCamera:
+    """cv2.VideoCapture on a device: grey 64x48 frames at 30 fps; records ``set`` calls, camera 1 refuses WB."""
+
+    calls: list = []
+
+    def __init__(self, index):
+        self.index = index
+
+    def isOpened(self):
+        return True
+
+    def get(self, prop):
+        return 30.0 if prop == cv2.CAP_PROP_FPS else 0.0
+
+    def set(self, prop, value):
+        _SettableCamera.calls.append((self.index, prop, value))
+        return not (self.index == 1 and prop == cv2.CAP_PROP_WB_TEMPERATURE)
+
+    def grab(self):
+        return True
+
+    def retrieve(self):
+        return True, np.full((48, 64, 3), 90, np.uint8)
+
+    def release(self):
+        pass
+
+
+def test_cams_set_exposure_and_white_balance_and_warn_of_a_refused_property(tmp_path, monkeypatch, capsys):
+    import handpin.io.capture as capture
+    from handpin.vision.stereo import StereoRig
+
+    K = [[60.0, 0, 32], [0, 60.0, 24], [0, 0, 1]]
+    StereoRig((64, 48), K, np.zeros(5), K, np.zeros(5), np.eye(3), [-0.1, 0.0, 0.0]).save(tmp_path / "rig.yaml")
+    monkeypatch.setattr(capture.cv2, "VideoCapture", _SettableCamera)
+    _SettableCamera.calls = []
+    out = tmp_path / "poses.jsonl"
+    code = main(["--cams", "0", "1", "--calib", str(tmp_path / "rig.yaml"), "--no-viz", "--max-frames", "3",
+                 "--exposure", "156", "--white-balance", "4500", "--out", str(out)])
+    assert code == 1  # grey images: nothing measured, which the run says after the warning
+    expected = [(cv2.CAP_PROP_AUTO_EXPOSURE, 1.0), (cv2.CAP_PROP_EXPOSURE, 156.0), (cv2.CAP_PROP_AUTO_WB, 0.0),
+                (cv2.CAP_PROP_WB_TEMPERATURE, 4500.0)]
+    for index in (0, 1):
+        assert [(p, v) for i, p, v in _SettableCamera.calls if i == index] == expected
+    err = capsys.readouterr().err.splitlines()
+    assert [line for line in err if "warning" in line] == [
+        "track.py: warning: camera 1 refused CAP_PROP_WB_TEMPERATURE = 4500; it keeps its own setting"]
+    records = read_jsonl(out)
+    assert len(records) == 3
+    for r in records:  # each camera's grab time: the left one first, both on the clock of t
+        t_left, t_right = r["t_cams"]
+        assert t_left <= t_right <= r["t"] + 1e-6 and r["skew_ms"] is None and r["ms"]["latency"] > 0
+
+
+def test_records_from_a_recording_carry_camera_times_and_a_plausible_latency(recording, tmp_path):
+    out, argv = _track(recording, tmp_path)
+    assert main(argv + ["--max-frames", "40"]) in (0, 1)
+    records = read_jsonl(out)
+    assert len(records) == 40
+    for r in records:
+        assert r["t_cams"] == pytest.approx([r["t"], r["t"]], abs=1e-6)  # recorded from one synthetic clock
+        assert r["skew_ms"] is None
+        assert r["ms"]["total"] - 0.5 <= r["ms"]["latency"] < 2000.0
+    # the frame's time from reading it to its record: its decoding plus the pipeline, not the run's start-up
+    assert np.median([r["ms"]["latency"] for r in records]) < 10 * np.median([r["ms"]["total"] for r in records]) + 50

@@ -1,6 +1,7 @@
 """The Tracker on synthetic frames: registration from the hold, lost and mismatched markers, state."""
 
 import io
+import re
 
 import cv2
 import numpy as np
@@ -52,7 +53,7 @@ def test_registers_from_the_neutral_hold_then_tracks(hand, scene, lut):
     assert np.nanmax(record.marker_error) < 2e-3
     acc = accuracy(hand, tracker.q[None], q[None], hand.keypoint_positions(q)[None])
     assert acc.keypoint_mm < 8.0
-    assert set(record.ms) == {"detect", "triangulate", "register", "ik", "filter", "total"}
+    assert set(record.ms) == {"detect", "triangulate", "register", "ik", "filter", "total", "latency"}
 
 
 def test_lost_and_one_camera_markers_are_missing_not_errors(hand, scene, lut):
@@ -181,6 +182,40 @@ def test_neutral_hold_needs_unbroken_still_frames():
     assert not any(moving.add(base + 0.01 * i) for i in range(20))  # 1 cm per frame is not a hold
     with pytest.raises(InputError):
         NeutralHold(frames=0)
+
+
+def test_neutral_hold_with_a_spare_marker_prefers_all_six():
+    rng = np.random.default_rng(2)
+    base = rng.normal(size=(6, 3))
+
+    def frame(missing=(), jitter=None):
+        points = base + rng.normal(0, 1e-4, (6, 3))
+        points[list(missing)] = np.nan
+        if jitter is not None:
+            points[jitter] += rng.normal(0, 0.01, 3)
+        return points
+
+    # a marker lost in one frame: no restart, and the hold completes with all six once that frame left the window
+    hold = NeutralHold(frames=5, spare=1)
+    results = [hold.add(frame(missing=[2]))] + [hold.add(frame()) for _ in range(5)]
+    assert results == [False] * 5 + [True] and hold.left_out is None and np.isfinite(hold.samples()).all()
+    # a marker never seen: it waits another hold for it, then settles for the other five
+    hold = NeutralHold(frames=5, spare=1)
+    results = [hold.add(frame(missing=[4])) for _ in range(10)]
+    assert results == [False] * 9 + [True] and hold.left_out == 4 and hold.collected == 5
+    samples = hold.samples()
+    assert np.isnan(samples[:, 4]).all() and np.isfinite(np.delete(samples, 4, axis=1)).all()
+    assert hold.why_left_out() == "not triangulated in 5 of the 5 frames of the hold"
+    # a marker that is not still: the same
+    hold = NeutralHold(frames=5, spare=1)
+    results = [hold.add(frame(jitter=1)) for _ in range(10)]
+    assert results == [False] * 9 + [True] and hold.left_out == 1 and np.isnan(hold.samples()[:, 1]).all()
+    assert hold.why_left_out().startswith("not still in the hold: ")
+    # two markers missing restart it; two not still never make a hold
+    assert not hold.add(frame(missing=[0, 3])) and hold.collected == 0 and hold.left_out is None
+    assert not any(hold.add(frame(jitter=[1, 5])) for _ in range(20))
+    with pytest.raises(InputError, match="spare must be 0 or 1"):
+        NeutralHold(spare=2)
 
 
 def test_status_line_reports_fps_stages_markers_and_residual(hand):
@@ -368,3 +403,168 @@ def test_a_rig_that_does_not_fit_the_images_never_triangulates(hand, scene, lut)
         left, right, _ = scene.render(hand.neutral(), i, i / 30.0)
         record = tracker.step(StereoFrame(i, i / 30.0, left, right))
     assert not tracker.ever_triangulated and not tracker.registered and not record.registered
+
+
+# ---------------------------------------------------------------- issue 12: camera times, delay, latency, time steps
+def test_records_carry_the_cameras_times_the_trackers_delay_and_the_latency(hand, scene, lut):
+    import time
+
+    tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration())
+    assert tracker.skew_ms is None  # no estimate until the delay estimator sets one
+    frame, _ = _frame(scene, hand.neutral(), 0)
+    record = tracker.step(frame)
+    assert record.t_cams == (0.0, 0.0) and record.skew_ms is None  # a frame without camera times: both at t
+    assert 0.0 < record.ms["latency"] < 1000.0
+    assert record.ms["latency"] >= record.ms["total"] - 0.5  # capture to output covers the whole pipeline
+
+    left, right, _ = scene.render(hand.neutral(), 1, 1 / 30.0)
+    grabbed = time.monotonic() - 0.020  # grabbed 20 ms before it reached the tracker
+    frame = StereoFrame(1, 1 / 30.0, left, right, t_left=1 / 30.0 - 0.002, t_right=1 / 30.0 + 0.011,
+                        t_capture=grabbed)
+    tracker.skew_ms = 13.0
+    record = tracker.step(frame)
+    assert record.t_cams == pytest.approx((1 / 30.0 - 0.002, 1 / 30.0 + 0.011)) and record.skew_ms == 13.0
+    assert 20.0 + record.ms["total"] - 0.5 <= record.ms["latency"] < 20.0 + record.ms["total"] + 200.0
+    obj = record.to_dict()
+    assert obj["skew_ms"] == 13.0 and obj["t_cams"] == pytest.approx([1 / 30.0 - 0.002, 1 / 30.0 + 0.011], abs=1e-6)
+
+
+def test_the_output_filter_uses_the_real_time_step_after_lost_frames(hand, scene, lut):
+    """The same two images with lost frames between them: the One Euro filter follows farther."""
+    q_moved = hand.neutral()
+    for j in ("index_mp_pitch", "index_pip", "middle_pip", "wrist_pitch"):
+        q_moved[hand.q_index[j]] = -0.3
+    first = _frame(scene, hand.neutral(), 0)[0]
+    moved = _frame(scene, q_moved, 1)[0]
+    lag = {}
+    for lost in (0, 3):
+        tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration(),
+                          config=TrackerConfig(smoothing=SmoothingConfig()))
+        tracker.step(first)
+        t = (1 + lost) / 30.0
+        out = tracker.step(StereoFrame(1 + lost, t, moved.left, moved.right, dropped_before=lost)).q
+        lag[lost] = np.abs(out - tracker.q).sum()
+    assert lag[3] < 0.8 * lag[0]
+
+
+def test_status_line_shows_the_latency_and_once_known_the_delay(hand):
+    from handpin.io.frame import FrameRecord
+
+    status = StatusLine(total_frames=None, stream=io.StringIO(), interval=1e9)
+    for i in range(5):
+        status.update(FrameRecord(frame=i, t=i / 30, q=np.zeros(27), joint_names=hand.joint_names,
+                                  markers=np.zeros((6, 3)), marker_error=np.full(6, 0.001),
+                                  ms={"detect": 1.0, "total": 2.0, "latency": 3.0 + 0.1 * i},
+                                  skew_ms=None if i < 4 else 12.25))
+    assert "| lat 3.2 ms |" in status.line() and "skew 12.2 ms" in status.line()
+    status = StatusLine(total_frames=None, stream=io.StringIO(), interval=1e9)
+    status.update(FrameRecord(frame=0, t=0.0, q=np.zeros(27), joint_names=hand.joint_names,
+                              markers=np.zeros((6, 3)), marker_error=np.full(6, 0.001), ms={"total": 2.0}))
+    assert "lat" not in status.line() and "skew" not in status.line()  # records of before: nothing invented
+
+
+# ---------------------------------------------------------------- registration without one marker
+def _behind(image, uv, color, radius):
+    """A disc of a marker's colour partly behind it (to its right): the marker's blob merges with it."""
+    return _disc(image, uv + (0.9 * radius, 0.0), color, radius=int(round(1.3 * radius)))
+
+
+def test_registers_without_a_marker_that_merges_with_a_same_colour_object(hand, scene, lut):
+    """In the right image the thumb marker merges with a disc of its colour behind it for the whole hold: its
+    centroid, and so its 3-D point, is off; the hand is registered from the other five, and the log says so."""
+    k = hand.marker_names.index("thumb")
+    q0 = hand.neutral()
+    first, _, truth0 = scene.render(q0, 0, 0.0)
+    color = _marker_color(first, truth0.uv_left[k])
+    messages = []
+    tracker = Tracker(hand, scene.rig, lut, config=TrackerConfig(hold_frames=10), log=messages.append)
+    for i in range(12):
+        left, right, truth = scene.render(q0, i, i / 30.0)
+        right = _behind(right, truth.uv_right[k], color, truth.radius_right[k])
+        record = tracker.step(StereoFrame(i, i / 30.0, left, right))
+    assert tracker.registered and tracker.registration_problem is None, messages
+    line = next(m for m in messages if m.startswith("registered"))
+    match = re.match(r"registered without the thumb marker \((\d+) mm off: a same-coloured object behind it\?\) "
+                     r"from 10 frames: residual \d\.\d mm RMS of the other 5, scale ", line)
+    assert match and 8 <= int(match[1]) <= 25, line
+    truth_reg = scene.true_registration()
+    markers = hand.marker_positions(q0) @ scene.cMm.rotation.T + scene.cMm.translation
+    np.testing.assert_allclose(tracker.registration.apply(markers), truth_reg.apply(markers), atol=1e-3)
+    # while it stays where it was off it is not fed to the IK; once the object is gone it is a marker again
+    assert np.isnan(record.markers[k]).all() and tracker.stats.assignment_reasons[k] == "off in the neutral pose, " \
+        "still there"
+    assert np.isfinite(np.delete(record.markers, k, axis=0)).all()
+    for i in range(12, 15):
+        record = tracker.step(_frame(scene, q0, i)[0])
+    assert np.isfinite(record.markers).all() and np.nanmax(record.marker_error) < 2e-3
+
+
+def test_registers_without_a_marker_hidden_for_the_whole_hold(hand, scene, lut):
+    """The thumb never in the right image: the hold waits another hold length for it, then registers from five."""
+    k = hand.marker_names.index("thumb")
+    q0 = hand.neutral()
+    messages = []
+    tracker = Tracker(hand, scene.rig, lut, config=TrackerConfig(hold_frames=10), log=messages.append)
+    registered = []
+    for i in range(22):
+        left, right, truth = scene.render(q0, i, i / 30.0)
+        right = _hide(right, scene.backgrounds[1], truth.uv_right[k])
+        registered.append(tracker.step(StereoFrame(i, i / 30.0, left, right)).registered)
+    assert registered.index(True) == 19  # 10 frames still, then 10 more waiting for the sixth marker
+    assert messages[1].startswith("registered without the thumb marker (not triangulated in 10 of the 10 frames "
+                                  "of the hold: not in the right image) from 10 frames: residual "), messages
+    truth_reg = scene.true_registration()
+    markers = hand.marker_positions(q0) @ scene.cMm.rotation.T + scene.cMm.translation
+    np.testing.assert_allclose(tracker.registration.apply(markers), truth_reg.apply(markers), atol=1e-3)
+
+
+def test_two_markers_off_or_a_mirrored_hand_with_one_off_are_refused(hand, scene, lut):
+    """Five markers are the fewest a registration rests on, and leaving one out never admits a mirrored hand."""
+    q0 = hand.neutral()
+    thumb, little = hand.marker_names.index("thumb"), hand.marker_names.index("little")
+    first, _, truth0 = scene.render(q0, 0, 0.0)
+    colors = {k: _marker_color(first, truth0.uv_left[k]) for k in (thumb, little)}
+    tracker = Tracker(hand, scene.rig, lut, config=TrackerConfig(hold_frames=10))
+    for i in range(25):
+        left, right, truth = scene.render(q0, i, i / 30.0)
+        for k in (thumb, little):
+            right = _behind(right, truth.uv_right[k], colors[k], truth.radius_right[k])
+        assert not tracker.step(StereoFrame(i, i / 30.0, left, right)).registered
+    assert re.search(r"\(residual \d+\.\d mm RMS, limit 3\.0 mm\); the \w+ marker is \d+ mm off",
+                     tracker.registration_problem)
+    # the markers of a left hand, one of them off
+    left_hand = handpin.load_hand(side="left")
+    mirrored = SyntheticScene(left_hand, seed=5)
+    first, _, truth0 = mirrored.render(left_hand.neutral(), 0, 0.0)
+    color = _marker_color(first, truth0.uv_left[thumb])
+    messages = []
+    tracker = Tracker(hand, mirrored.rig, lut, config=TrackerConfig(hold_frames=10), log=messages.append)
+    for i in range(25):
+        left, right, truth = mirrored.render(left_hand.neutral(), i, i / 30.0)
+        right = _behind(right, truth.uv_right[thumb], color, truth.radius_right[thumb])
+        assert not tracker.step(StereoFrame(i, i / 30.0, left, right)).registered
+    assert tracker.registration_problem.endswith("use --side left"), messages
+
+
+def test_a_marker_lost_after_dropped_frames_is_predicted_over_the_real_time_step(hand, scene, lut):
+    """Frames 10 and 11 lost, and the index marker hidden from the left camera in frame 12: its filled-in
+    centroid is extrapolated over the three frame periods that really passed, not over one."""
+    k = hand.marker_names.index("index")
+
+    def q_at(i):
+        q = hand.neutral()
+        q[hand.q_index["elbow_yaw"]] = 0.012 * i  # the whole hand swings sideways at constant speed
+        return q
+
+    tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration())
+    for i in range(10):
+        tracker.step(_frame(scene, q_at(i), i)[0])
+    left, right, truth = scene.render(q_at(12), 12, 12 / 30.0)
+    left = _hide(left, scene.backgrounds[0], truth.uv_left[k])
+    tracker.step(StereoFrame(12, 12 / 30.0, left, right, dropped_before=2))
+    assert not tracker.stats.seen_left[k] and tracker.stats.triangulated[k]  # filled in, then triangulated
+    error = np.linalg.norm(tracker.stats.points_cam[k] - truth.markers_camera[k])
+    _, _, truth_10 = scene.render(q_at(10), 10, 10 / 30.0)
+    stride = np.linalg.norm(truth.markers_camera[k] - truth_10.markers_camera[k])  # two frames of motion
+    print(f"\nprediction error {1e3 * error:.2f} mm over a two-frame stride of {1e3 * stride:.2f} mm")
+    assert stride > 0.01 and error < 0.25 * stride

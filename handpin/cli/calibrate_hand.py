@@ -440,7 +440,7 @@ def _from_cameras(args: argparse.Namespace, out: Path) -> int:
             guide.say(f"{PROG}: warning: {message}")
 
     with contextlib.ExitStack() as stack:
-        source = stack.enter_context(VideoStereoSource(*cams))
+        source = stack.enter_context(VideoStereoSource(cams[0], cams[1]))
         if tuple(source.image_size) != tuple(rig.image_size):
             raise InputError(f"the cameras give {source.image_size[0]}x{source.image_size[1]} images but {calib} "
                              f"was calibrated at {rig.image_size[0]}x{rig.image_size[1]}")

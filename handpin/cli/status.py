@@ -1,4 +1,4 @@
-"""The tracker's status line: fps, per-stage milliseconds, markers seen, residual, progress.
+"""The tracker's status line: fps, capture-to-output latency, per-stage milliseconds, markers seen, residual.
 
 On a terminal the line is redrawn in place a few times a second; into a file or
 pipe a full line is written every few seconds instead, so logs stay readable.
@@ -54,6 +54,7 @@ class StatusLine:
         self._registered = True
         self._missing: tuple[str, ...] = ()
         self._problem: str | None = None
+        self._skew_ms: float | None = None
 
     def update(self, record: FrameRecord, missing: Sequence[str] = (), problem: str | None = None) -> None:
         """Add one :class:`~handpin.io.frame.FrameRecord`; print if it is time.
@@ -72,6 +73,7 @@ class StatusLine:
         self.frames += 1
         self._times.append(now)
         self._ms.append(record.ms)
+        self._skew_ms = record.skew_ms
         seen = record.seen if record.seen is not None else np.isfinite(record.markers).all(axis=1)
         self._seen.append(int(np.count_nonzero(seen)))
         err = record.marker_error[np.isfinite(record.marker_error)]
@@ -125,6 +127,11 @@ class StatusLine:
         else:
             parts.append(f"frame {self.frames}")
         parts.append(f"{self.fps:6.1f} fps")
+        latency = [m["latency"] for m in self._ms if "latency" in m]
+        if latency:
+            parts.append(f"lat {np.median(latency):.1f} ms")
+        if self._skew_ms is not None:
+            parts.append(f"skew {self._skew_ms:.1f} ms")
         if self._ms and stages:
             shown = [f"{s} {np.median([m.get(s, np.nan) for m in self._ms]):.2f}" for s in stages
                      if s in self._ms[-1]]

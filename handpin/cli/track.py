@@ -32,7 +32,7 @@ from handpin.exceptions import CaptureError, InputError
 
 if TYPE_CHECKING:
     from handpin.cli.status import StatusLine
-    from handpin.io.capture import StereoFrame, StereoSource
+    from handpin.io.capture import CameraControls, StereoFrame, StereoSource
     from handpin.io.recording import StereoRecorder
     from handpin.io.sinks import MultiSink
     from handpin.model import HandModel
@@ -67,6 +67,16 @@ def build_parser() -> ArgumentParser:
                           "recording folder (made with --record; its rig and registration are used unless "
                           "--calib / --registration are given)")
     src.add_argument("--demo", action="store_true", help="the built-in synthetic stereo scene instead of cameras")
+    cams = p.add_argument_group("camera settings (--cams with device indices; set when the cameras open, lock "
+                                "them so the marker colours stay put)")
+    cams.add_argument("--exposure", type=float, default=None, metavar="E",
+                      help="a fixed exposure in the camera driver's units (Linux V4L2: steps of 100 us, e.g. 100; "
+                           "Windows: log2 seconds, e.g. -6); turns auto exposure off")
+    cams.add_argument("--white-balance", type=positive_float, default=None, metavar="K",
+                      help="a fixed white balance [K], e.g. 4500; turns auto white balance off")
+    cams.add_argument("--auto-exposure", choices=("on", "off"), default=None,
+                      help="the camera's auto exposure on or off (off: the driver's manual exposure; "
+                           "--exposure chooses it)")
     p.add_argument("--calib", metavar="RIG.yaml", help="stereo calibration (scripts/calibrate.py stereo); "
                    f"default with --cams: ./{DEFAULT_CALIB} if it exists")
     p.add_argument("--colors", metavar="LUT.npz", help="marker colour table (scripts/calibrate.py colors); "
@@ -127,6 +137,7 @@ def _check_args(args: argparse.Namespace) -> None:
                          "run at their own pace")
     if args.cams:
         _check_cams(args)
+    args.controls = _camera_controls(args)
     if args.save_registration:
         _check_writable_folder("--save-registration", args.save_registration, Path(args.save_registration).parent)
     if args.demo and args.calib:
@@ -166,6 +177,22 @@ def _check_cams(args: argparse.Namespace) -> None:
     elif len(args.cams) != 2:
         raise InputError(f"--cams takes two cameras (0 1), two video files or one recording folder, "
                          f"got {len(args.cams)} sources")
+
+
+def _camera_controls(args: argparse.Namespace) -> CameraControls | None:
+    """``--exposure``, ``--white-balance``, ``--auto-exposure`` for two cameras; an InputError for any other source."""
+    given = [option for option, value in (("--exposure", args.exposure), ("--white-balance", args.white_balance),
+                                          ("--auto-exposure", args.auto_exposure)) if value is not None]
+    if not given:
+        return None
+    if not args.cams or not all(str(c).strip().isdigit() for c in args.cams):
+        source = "--demo" if args.demo else "video files"
+        raise InputError(f"{', '.join(given)} set{'s' if len(given) == 1 else ''} live cameras (--cams 0 1); "
+                         f"{source} cannot change {'their' if not args.demo else 'its'} exposure or white balance")
+    from handpin.io.capture import CameraControls
+
+    auto = None if args.auto_exposure is None else args.auto_exposure == "on"
+    return CameraControls(auto_exposure=auto, exposure=args.exposure, white_balance=args.white_balance)
 
 
 def _default_calib(args: argparse.Namespace) -> str:
@@ -335,7 +362,9 @@ def track(args: argparse.Namespace) -> int:
             from handpin.vision.stereo import StereoRig
 
             rig = StereoRig.load(args.calib)
-            source = stack.enter_context(VideoStereoSource(*args.cams))
+            source = stack.enter_context(VideoStereoSource(
+                args.cams[0], args.cams[1], controls=args.controls,
+                log=lambda warning: print(f"track.py: {warning}", file=sys.stderr)))
         if tuple(source.image_size) != tuple(rig.image_size):
             raise InputError(f"the cameras give {source.image_size[0]}x{source.image_size[1]} images but "
                              f"{args.calib or 'the rig'} was calibrated at {rig.image_size[0]}x{rig.image_size[1]}")

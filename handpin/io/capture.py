@@ -15,9 +15,9 @@ import csv
 import math
 import time
 from collections.abc import Iterable, Iterator, Sized
-from dataclasses import dataclass
+from dataclasses import KW_ONLY, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Literal, TypeVar, Union
+from typing import Any, Callable, Literal, TypeVar, Union
 
 import cv2
 import numpy as np
@@ -32,6 +32,8 @@ _S = TypeVar("_S", bound="StereoSource")
 
 TIMESTAMPS_NAME = "timestamps.csv"
 LEFT_NAME, RIGHT_NAME = "left.avi", "right.avi"
+TIMESTAMP_COLUMNS = ("frame", "t", "t_left", "t_right")  # timestamps.csv; older files have only frame,t
+DROP_GAP = 1.5  # [nominal frame periods] a longer gap between two frames of a camera means frames were lost
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,12 +50,91 @@ class StereoFrame:
             should carry a timestamps file.
         left: BGR uint8 image, (height, width, 3).
         right: BGR uint8 image, (height, width, 3).
+        t_left, t_right: each camera's own timestamp of its image [s], on the
+            clock of ``t`` (default: ``t``). Cameras: the monotonic clock read
+            right after that camera's grab (so on the first frame they are at or
+            just before 0). Video files: the file's position (its presentation
+            time, else index / its frame rate). Recordings: the ``t_left`` and
+            ``t_right`` columns of ``timestamps.csv``.
+        t_capture: ``time.monotonic()`` when the pair was grabbed or read (the
+            start of the capture-to-output latency); default: when the frame was made.
+        dropped_before: frames the source lost just before this one, from a gap of
+            more than :data:`DROP_GAP` nominal frame periods in either camera's timestamps.
     """
 
     index: int
     t: float
     left: Image
     right: Image
+    _: KW_ONLY
+    t_left: float = math.nan  # NaN: t (set in __post_init__)
+    t_right: float = math.nan
+    t_capture: float = field(default_factory=time.monotonic)
+    dropped_before: int = 0
+
+    def __post_init__(self) -> None:
+        if math.isnan(self.t_left):
+            object.__setattr__(self, "t_left", self.t)
+        if math.isnan(self.t_right):
+            object.__setattr__(self, "t_right", self.t)
+
+
+@dataclass(frozen=True)
+class CameraControls:
+    """What ``--cams`` sets on live cameras when they open (None = leave the camera's own setting).
+
+    Attributes:
+        auto_exposure: turn auto exposure on or off.
+        exposure: a fixed exposure, in the backend's own units (V4L2: steps of
+            100 us; DirectShow / Media Foundation: log2 seconds, e.g. -6); it
+            turns auto exposure off.
+        white_balance: a fixed white balance [K]; it turns auto white balance off.
+    """
+
+    auto_exposure: bool | None = None
+    exposure: float | None = None
+    white_balance: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.exposure is not None and self.auto_exposure:
+            raise InputError("a fixed exposure needs auto exposure off; give --exposure or --auto-exposure on, "
+                             "not both")
+        if self.exposure is not None and not math.isfinite(self.exposure):
+            raise InputError(f"exposure must be a finite number in the camera driver's units, got {self.exposure!r}")
+        if self.white_balance is not None and not (math.isfinite(self.white_balance) and self.white_balance > 0):
+            raise InputError(f"white balance must be a colour temperature in K (e.g. 4500), got {self.white_balance!r}")
+
+    @property
+    def empty(self) -> bool:
+        """Nothing to set."""
+        return self.auto_exposure is None and self.exposure is None and self.white_balance is None
+
+    def settings(self) -> list[tuple[str, int, tuple[float, ...]]]:
+        """(property name, OpenCV property id, values to try in turn) in the order they are set.
+
+        Auto exposure: V4L2's menu values (1 manual, 3 auto) first, then the
+        normalised 0.25 / 0.75 older backends take. Auto modes go off before a
+        fixed value is set.
+        """
+        out: list[tuple[str, int, tuple[float, ...]]] = []
+        auto = False if self.exposure is not None else self.auto_exposure
+        if auto is not None:
+            out.append(("CAP_PROP_AUTO_EXPOSURE", cv2.CAP_PROP_AUTO_EXPOSURE, (3.0, 0.75) if auto else (1.0, 0.25)))
+        if self.exposure is not None:
+            out.append(("CAP_PROP_EXPOSURE", cv2.CAP_PROP_EXPOSURE, (float(self.exposure),)))
+        if self.white_balance is not None:
+            out.append(("CAP_PROP_AUTO_WB", cv2.CAP_PROP_AUTO_WB, (0.0,)))
+            out.append(("CAP_PROP_WB_TEMPERATURE", cv2.CAP_PROP_WB_TEMPERATURE, (float(self.white_balance),)))
+        return out
+
+
+def apply_controls(cap: cv2.VideoCapture, controls: CameraControls, name: str) -> list[str]:
+    """Set ``controls`` on one opened camera; one warning line per property it refuses (none: all taken)."""
+    warnings = []
+    for prop_name, prop, values in controls.settings():
+        if not any(cap.set(prop, value) for value in values):
+            warnings.append(f"warning: {name} refused {prop_name} = {values[0]:g}; it keeps its own setting")
+    return warnings
 
 
 class StereoSource:
@@ -65,6 +146,8 @@ class StereoSource:
         fps: nominal frame rate [Hz], or None if the source does not say.
         image_size: (width, height) [px] of both images.
         frames_read: frames returned by ``read`` so far.
+        dropped: frames lost so far, counted from the timestamps (see
+            ``StereoFrame.dropped_before``); needs ``fps`` (the nominal frame period).
     """
 
     live = False
@@ -72,7 +155,9 @@ class StereoSource:
     fps: float | None = None
     image_size: tuple[int, int]
     frames_read = 0
+    dropped = 0
     closed = False
+    _t_prev_cams: tuple[float, float] | None = None
 
     def read(self) -> StereoFrame | None:
         """The next frame, or None at the end of the stream (and on every later call)."""
@@ -92,6 +177,25 @@ class StereoSource:
     def __iter__(self) -> Iterator[StereoFrame]:
         while (frame := self.read()) is not None:
             yield frame
+
+    def _count_dropped(self, t_left: float, t_right: float) -> int:
+        """Frames lost before a frame with these camera timestamps: the larger of the two cameras' gaps.
+
+        A gap of more than :data:`DROP_GAP` nominal periods (``1 / fps``) of a
+        camera's timestamps counts as ``round(gap / period) - 1`` lost frames.
+        Adds them to ``dropped``.
+        """
+        previous, self._t_prev_cams = self._t_prev_cams, (t_left, t_right)
+        if previous is None or not self.fps:
+            return 0
+        period = 1.0 / self.fps
+        lost = 0
+        for now, before in zip((t_left, t_right), previous, strict=True):
+            gap = now - before
+            if gap > DROP_GAP * period:
+                lost = max(lost, round(gap / period) - 1)
+        self.dropped += lost
+        return lost
 
     def _check_pair(self, index: int, left: object, right: object, names: tuple[str, str]) -> None:
         """Images are BGR uint8 of ``image_size``, or an InputError naming the frame and side."""
@@ -151,27 +255,46 @@ def _open(spec: int | Path) -> cv2.VideoCapture:
 
 
 def load_timestamps(path: PathLike) -> FloatArray:
-    """The ``t`` column [s] of a timestamps CSV (header ``frame,t``; frames 0, 1, ...; t increasing)."""
+    """The ``t`` column [s] of a timestamps CSV (see :func:`load_camera_timestamps`)."""
+    return load_camera_timestamps(path)[:, 0]
+
+
+def load_camera_timestamps(path: PathLike) -> FloatArray:
+    """(N, 3) ``t, t_left, t_right`` [s] of a timestamps CSV.
+
+    The header is ``frame,t,t_left,t_right`` (frames 0, 1, ...; t increasing;
+    each camera's own timestamps finite), or ``frame,t`` in files written
+    before the cameras had their own: then both cameras' columns are ``t``.
+    """
     path = Path(path)
     try:
         with open(path, newline="", encoding="utf-8") as f:
             rows = list(csv.reader(f))
     except OSError as exc:
         raise InputError(f"cannot read timestamps file {path}: {exc.strerror or exc}") from None
-    if not rows or [c.strip() for c in rows[0]] != ["frame", "t"]:
-        raise InputError(f"timestamps file {path}: expected the header 'frame,t', got {rows[0] if rows else 'nothing'}")
-    times: list[float] = []
+    header = [c.strip() for c in rows[0]] if rows else []
+    if header not in (list(TIMESTAMP_COLUMNS), list(TIMESTAMP_COLUMNS[:2])):
+        raise InputError(f"timestamps file {path}: expected the header '{','.join(TIMESTAMP_COLUMNS)}' "
+                         f"(or 'frame,t'), got {rows[0] if rows else 'nothing'}")
+    columns = ",".join(header)
+    times: list[tuple[float, float, float]] = []
     for line, row in enumerate(rows[1:], start=2):
         try:
+            if len(row) != len(header):
+                raise ValueError
             frame, t = int(row[0]), float(row[1])
-        except (ValueError, IndexError):
-            raise InputError(f"timestamps file {path}:{line}: expected 'frame,t' numbers, got {row}") from None
+            t_left, t_right = (float(row[2]), float(row[3])) if len(header) == 4 else (t, t)
+        except ValueError:
+            raise InputError(f"timestamps file {path}:{line}: expected '{columns}' numbers, got {row}") from None
         if frame != len(times):
             raise InputError(f"timestamps file {path}:{line}: expected frame {len(times)}, got {frame}")
-        if not math.isfinite(t) or (times and not t > times[-1]):
+        if not math.isfinite(t) or (times and not t > times[-1][0]):
             raise InputError(f"timestamps file {path}:{line}: t must be finite seconds, increasing; got {t}")
-        times.append(t)
-    return np.array(times, dtype=np.float64)
+        if not (math.isfinite(t_left) and math.isfinite(t_right)):
+            raise InputError(f"timestamps file {path}:{line}: t_left and t_right must be finite seconds, "
+                             f"got {t_left} and {t_right}")
+        times.append((t, t_left, t_right))
+    return np.array(times, dtype=np.float64).reshape(-1, 3)
 
 
 class VideoStereoSource(StereoSource):
@@ -186,6 +309,12 @@ class VideoStereoSource(StereoSource):
         timestamps: for video files, ``"auto"`` (use ``timestamps.csv`` next to
             the videos if both are in one directory and it exists), a path to a
             timestamps CSV, or None (frame index / fps). Must be "auto" for cameras.
+        controls: exposure and white balance set on both cameras when they open
+            (cameras only); a property a camera refuses is a warning, not an error.
+        log: called with each such warning (default: they are only kept in ``warnings``).
+
+    Each frame carries both cameras' own timestamps (``t_left``, ``t_right``)
+    and the frames lost before it (``dropped_before``, in total ``dropped``).
 
     Raises:
         CaptureError: a camera does not open or delivers no first frame.
@@ -196,7 +325,8 @@ class VideoStereoSource(StereoSource):
     if a camera stops delivering frames (the caller flushes its outputs).
     """
 
-    def __init__(self, left: SourceSpec, right: SourceSpec, timestamps: PathLike | None = "auto"):
+    def __init__(self, left: SourceSpec, right: SourceSpec, timestamps: PathLike | None = "auto",
+                 controls: CameraControls | None = None, log: Callable[[str], None] | None = None):
         specs = (parse_source(left), parse_source(right))
         kinds = {isinstance(s, int) for s in specs}
         if len(kinds) != 1:
@@ -207,11 +337,20 @@ class VideoStereoSource(StereoSource):
         self.live = isinstance(specs[0], int)
         if self.live and specs[0] == specs[1]:
             raise InputError(f"left and right are the same camera ({specs[0]}); give two device indices")
+        if controls is not None and not controls.empty and not self.live:
+            raise InputError("exposure and white balance are set on cameras; video files keep what they recorded")
+        self.warnings: list[str] = []
         self._caps: list[cv2.VideoCapture] = []
         self._ended = False
         try:
-            for spec in specs:
-                self._caps.append(_open(spec))
+            for spec, name in zip(specs, self.names, strict=True):
+                cap = _open(spec)
+                self._caps.append(cap)
+                if controls is not None:
+                    for warning in apply_controls(cap, controls, name):
+                        self.warnings.append(warning)
+                        if log is not None:
+                            log(warning)
             self._setup(timestamps)
         except BaseException:
             self.close()
@@ -219,8 +358,11 @@ class VideoStereoSource(StereoSource):
 
     def _setup(self, timestamps: PathLike | None) -> None:
         """Frame rate, length and timestamps of the sources; reads the first pair to learn the image size."""
-        fps = self._caps[0].get(cv2.CAP_PROP_FPS)
-        self.fps = float(fps) if math.isfinite(fps) and fps > 0 else None
+        rates = [cap.get(cv2.CAP_PROP_FPS) for cap in self._caps]
+        self._rates = [float(r) if math.isfinite(r) and r > 0 else None for r in rates]  # per file (positions)
+        self.fps = self._rates[0]
+        self._use_position = [not self.live, not self.live]  # a file's own position, until it gives a bad one
+        self._position_prev = [-math.inf, -math.inf]
         self.frame_count = None
         self._timestamps: FloatArray | None = None
         self._timestamps_path: Path | None = None
@@ -232,7 +374,7 @@ class VideoStereoSource(StereoSource):
             self.frame_count = counts[0] if counts[0] > 0 and counts[1] > 0 else None
             self._timestamps_path = self._find_timestamps(timestamps)
             if self._timestamps_path is not None:
-                self._timestamps = load_timestamps(self._timestamps_path)
+                self._timestamps = load_camera_timestamps(self._timestamps_path)
                 if self.frame_count is not None and len(self._timestamps) != self.frame_count:
                     raise InputError(f"timestamps file {self._timestamps_path} has {len(self._timestamps)} rows but "
                                      f"the videos have {self.frame_count} frames (fix or remove it)")
@@ -276,8 +418,11 @@ class VideoStereoSource(StereoSource):
     def _next(self, first: bool = False) -> StereoFrame | None:
         """Grab both sources, then decode both: the next pair, None at the end of the files."""
         index = self.frames_read
-        grabbed = [cap.grab() for cap in self._caps]  # both grabs before any decoding
-        now = time.monotonic()
+        grabbed, grab_times = [], []
+        for cap in self._caps:  # both grabs before any decoding, each camera's time right after its grab
+            grabbed.append(cap.grab())
+            grab_times.append(time.monotonic())
+        now = grab_times[-1]
         if not all(grabbed):
             if self.live:
                 if first:
@@ -298,16 +443,36 @@ class VideoStereoSource(StereoSource):
             if self._t0 is None:
                 self._t0 = now
             t = now - self._t0
+            t_left, t_right = grab_times[0] - self._t0, grab_times[1] - self._t0
         elif self._timestamps is not None:
             if index >= len(self._timestamps):
                 raise InputError(f"timestamps file {self._timestamps_path} has {len(self._timestamps)} rows "
                                  "but the videos have more frames")
-            t = float(self._timestamps[index])
+            t, t_left, t_right = (float(v) for v in self._timestamps[index])
         else:
             assert self.fps is not None  # _setup refuses video files with neither timestamps nor a frame rate
             t = index / self.fps
+            t_left, t_right = self._position(0, index), self._position(1, index)
         # OpenCV's stubs type a decoded frame as any numeric array; 8-bit BGR is checked by read().
-        return StereoFrame(index, t, images[0][1], images[1][1])  # type: ignore[arg-type]
+        return StereoFrame(index, t, images[0][1], images[1][1],  # type: ignore[arg-type]
+                           t_left=t_left, t_right=t_right, t_capture=grab_times[0],
+                           dropped_before=self._count_dropped(t_left, t_right))
+
+    def _position(self, side: int, index: int) -> float:
+        """Where the frame just grabbed sits in its file [s]: its presentation time, else index / the file's fps.
+
+        A file that once gives no usable position (none, or not after the
+        previous frame's) is timed by index / fps from then on.
+        """
+        if self._use_position[side]:
+            position = self._caps[side].get(cv2.CAP_PROP_POS_MSEC) / 1e3
+            if math.isfinite(position) and position >= 0 and position > self._position_prev[side]:
+                self._position_prev[side] = position
+                return position
+            self._use_position[side] = False
+        rate = self._rates[side] or self.fps
+        assert rate is not None  # _setup refuses video files with neither timestamps nor a frame rate
+        return index / rate
 
     def read(self) -> StereoFrame | None:
         """The next frame; None at the end of the videos; CaptureError if a camera stops delivering."""
@@ -318,6 +483,8 @@ class VideoStereoSource(StereoSource):
         frame: StereoFrame | None
         if self._pending is not None:
             frame, self._pending = self._pending, None
+            if not self.live:  # read when the source opened: a file's frame is "captured" when it is asked for
+                frame = replace(frame, t_capture=time.monotonic())
         else:
             frame = self._next()
         if frame is None:
@@ -399,7 +566,7 @@ class MemoryStereoSource(StereoSource):
             t = float(given)
         self._t_prev = t
         self.frames_read += 1
-        return StereoFrame(index, t, left, right)
+        return StereoFrame(index, t, left, right, dropped_before=self._count_dropped(t, t))
 
     def __repr__(self) -> str:
         return f"MemoryStereoSource(frame_count={self.frame_count}, fps={self.fps}, image_size={self.image_size})"

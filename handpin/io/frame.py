@@ -7,7 +7,9 @@ A :class:`FrameRecord` is what every output (files, UDP, viewer) consumes. Its
      "q": {"elbow_roll": -0.01, ...},                 # joint name -> rad, all 27; null while not registered
      "markers": {"wrist": [x, y, z], "thumb": null, ...},   # m, model frame
      "marker_error_mm": {"wrist": 1.2, "thumb": null, ...}, # mm
-     "ms": {"detect": 1.3, "ik": 4.1, ...}}           # stage -> milliseconds
+     "ms": {"detect": 1.3, "ik": 4.1, ..., "latency": 9.8},  # stage -> milliseconds; latency: capture to output
+     "t_cams": [0.4, 0.412],                          # s, each camera's own timestamp [left, right]
+     "skew_ms": 12.0}                                 # ms, estimated delay of the right camera; null if unknown
 
 NaN becomes ``null`` (a marker row with any NaN is ``null`` as a whole), so
 the text is always valid JSON. Values are rounded far below what the system
@@ -34,7 +36,8 @@ ERROR_MM_DECIMALS = 3  # mm -> 1 um
 MS_DECIMALS = 3  # ms -> 1 us
 T_DECIMALS = 6  # s -> 1 us
 
-JSON_KEYS = ("frame", "t", "registered", "q", "markers", "marker_error_mm", "ms")
+JSON_KEYS = ("frame", "t", "registered", "q", "markers", "marker_error_mm", "ms", "t_cams", "skew_ms")
+SKEW_DECIMALS = 3  # ms -> 1 us
 
 
 def _number(value: float, decimals: int) -> float | None:
@@ -63,6 +66,10 @@ class FrameRecord:
         registered: the camera -> model registration was known, so ``q`` was
             measured; when False the outputs write ``q`` as null (``q`` itself is
             kept, e.g. the neutral pose a viewer shows).
+        t_cams: (left, right) each camera's own timestamp of its image [s]
+            (``StereoFrame.t_left``, ``t_right``); None = both ``t``.
+        skew_ms: the estimated delay of the right camera behind the left [ms],
+            or None while there is no estimate.
     """
 
     frame: int
@@ -75,6 +82,8 @@ class FrameRecord:
     marker_names: tuple[str, ...] = MARKER_NAMES
     seen: BoolArray | None = None
     registered: bool = True
+    t_cams: tuple[float, float] | None = None
+    skew_ms: float | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.frame, bool) or not isinstance(self.frame, (int, np.integer)) or self.frame < 0:
@@ -89,6 +98,20 @@ class FrameRecord:
             raise InputError(f"FrameRecord.t must be a number of seconds, got {self.t!r}") from None
         if not math.isfinite(self.t):
             raise InputError(f"FrameRecord.t must be finite seconds, got {self.t!r}")
+        if self.t_cams is None:
+            self.t_cams = (self.t, self.t)
+        else:
+            try:
+                left, right = (float(v) for v in self.t_cams)
+            except (TypeError, ValueError):
+                raise InputError(f"FrameRecord.t_cams must be (left, right) seconds, got {self.t_cams!r}") from None
+            if not (math.isfinite(left) and math.isfinite(right)):
+                raise InputError(f"FrameRecord.t_cams must be finite seconds, got {self.t_cams!r}")
+            self.t_cams = (left, right)
+        if self.skew_ms is not None:
+            if isinstance(self.skew_ms, bool) or not isinstance(self.skew_ms, (int, float, np.integer, np.floating)):
+                raise InputError(f"FrameRecord.skew_ms must be milliseconds or None, got {self.skew_ms!r}")
+            self.skew_ms = float(self.skew_ms)
         self.joint_names = tuple(self.joint_names)
         self.marker_names = tuple(self.marker_names)
         n_joints, n_markers = len(self.joint_names), len(self.marker_names)
@@ -123,6 +146,8 @@ class FrameRecord:
             "marker_error_mm": {n: _number(1e3 * v, ERROR_MM_DECIMALS)
                                 for n, v in zip(self.marker_names, self.marker_error.tolist(), strict=True)},
             "ms": {k: _number(v, MS_DECIMALS) for k, v in self.ms.items()},
+            "t_cams": [round(v, T_DECIMALS) for v in self.t_cams or (self.t, self.t)],
+            "skew_ms": None if self.skew_ms is None else _number(self.skew_ms, SKEW_DECIMALS),
         }
 
     def to_json(self) -> str:

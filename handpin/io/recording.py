@@ -20,7 +20,7 @@ import numpy as np
 
 from handpin.checks import is_positive
 from handpin.exceptions import InputError
-from handpin.io.capture import LEFT_NAME, RIGHT_NAME, TIMESTAMPS_NAME, StereoFrame, opencv_quiet
+from handpin.io.capture import LEFT_NAME, RIGHT_NAME, TIMESTAMP_COLUMNS, TIMESTAMPS_NAME, StereoFrame, opencv_quiet
 from handpin.types import PathLike
 
 if TYPE_CHECKING:
@@ -71,8 +71,9 @@ def find_recording(directory: PathLike) -> RecordingFolder:
 class StereoRecorder:
     """Writes stereo frames to ``DIR/left.avi``, ``DIR/right.avi`` and ``DIR/timestamps.csv``.
 
-    ``timestamps.csv`` has the header ``frame,t``: the frame's position in the
-    videos (0, 1, ...) and its source timestamp [s, 1 us resolution]. It is
+    ``timestamps.csv`` has the header ``frame,t,t_left,t_right``: the frame's
+    position in the videos (0, 1, ...), its source timestamp and each camera's
+    own (``StereoFrame.t_left``, ``t_right``) [s, 1 us resolution]. It is
     flushed every frame; the videos are complete once :meth:`close` has run
     (use ``with``), which is what replaying needs. The rig, when given, is
     written to ``DIR/rig.yaml`` at once; :meth:`save_registration` adds
@@ -137,7 +138,7 @@ class StereoRecorder:
                     raise InputError(f"cannot write video file {path} with codec {codec}")
                 self._writers.append(writer)
             self._csv = csv_file = open(self.paths[2], "w", encoding="utf-8", newline="")
-            csv_file.write("frame,t\n")
+            csv_file.write(",".join(TIMESTAMP_COLUMNS) + "\n")
             csv_file.flush()
         except OSError as exc:
             self.close()
@@ -160,12 +161,16 @@ class StereoRecorder:
         if not math.isfinite(frame.t) or (self._last_stamp is not None and not float(stamp) > float(self._last_stamp)):
             raise InputError(f"recording {self.directory}: frame {frame.index} has t={frame.t!r} s, which does not "
                              f"follow the previous frame's {self._last_stamp} s (timestamps must increase by >= 1 us)")
+        if not (math.isfinite(frame.t_left) and math.isfinite(frame.t_right)):
+            raise InputError(f"recording {self.directory}: frame {frame.index} has camera timestamps "
+                             f"{frame.t_left!r} and {frame.t_right!r} s; they must be finite")
+        cameras = f"{frame.t_left:.6f},{frame.t_right:.6f}"
         for writer, image in zip(self._writers, (frame.left, frame.right), strict=True):
             writer.write(image)
         self._last_stamp = stamp
         assert self._csv is not None  # open from __init__ until close()
         try:
-            self._csv.write(f"{self.frames_written},{stamp}\n")
+            self._csv.write(f"{self.frames_written},{stamp},{cameras}\n")
             self._csv.flush()
         except OSError as exc:
             raise InputError(f"cannot write {self.paths[2]}: {exc.strerror or exc}") from None

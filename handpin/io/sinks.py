@@ -7,8 +7,9 @@ small interface: ``write(record)``, ``flush()``, ``close()``, and ``with``.
   per frame (see :mod:`handpin.io.frame` for the object).
 - :class:`CsvSink` writes one row per frame: ``frame, t, registered``
   (``true``/``false``), the joint names (rad, empty while not registered),
-  ``<marker>_x/_y/_z`` (m, model frame), ``<marker>_error_mm`` and
-  ``<stage>_ms``; an empty cell is a missing value.
+  ``<marker>_x/_y/_z`` (m, model frame), ``<marker>_error_mm``,
+  ``<stage>_ms`` (``latency_ms``: capture to output), ``t_left``, ``t_right``
+  (s, each camera's own timestamp) and ``skew_ms``; an empty cell is a missing value.
 - :class:`UdpSink` sends the JSONL object of each frame as one UDP datagram.
 
 The file sinks flush to the operating system after every ``flush_every``
@@ -137,7 +138,10 @@ class CsvSink(_FileSink):
     Columns: ``frame``, ``t`` [s], ``registered`` (``true`` / ``false``), one
     per joint name [rad; empty cells while not registered], ``<marker>_x``,
     ``<marker>_y``, ``<marker>_z`` [m, model frame], ``<marker>_error_mm``
-    [mm], ``<stage>_ms`` [ms] for the stages of the first record. A missing
+    [mm], ``<stage>_ms`` [ms] for the stages of the first record (with the
+    tracker's ``latency``: ``latency_ms``, capture to output), ``t_left``,
+    ``t_right`` [s, each camera's own timestamp], ``skew_ms`` [ms, the right
+    camera's estimated delay; empty while unknown]. A missing
     value (marker not measured, NaN) is an empty cell; a stage absent from a
     later record is an empty cell too. A later record with other joint or
     marker names, or a stage the header lacks, is an InputError (the columns
@@ -157,7 +161,8 @@ class CsvSink(_FileSink):
         return (["frame", "t", "registered", *joint_names]
                 + [f"{m}_{axis}" for m in marker_names for axis in "xyz"]
                 + [f"{m}_error_mm" for m in marker_names]
-                + [f"{s}_ms" for s in stages])
+                + [f"{s}_ms" for s in stages]
+                + ["t_left", "t_right", "skew_ms"])
 
     def write(self, record: FrameRecord) -> None:
         """Append the frame as one row (the first record also writes the header)."""
@@ -182,6 +187,7 @@ class CsvSink(_FileSink):
             row.extend(("", "", "") if xyz is None else xyz)
         row.extend(_cell(d["marker_error_mm"][m]) for m in markers)
         row.extend(_cell(d["ms"].get(s)) for s in stages)
+        row.extend((*d["t_cams"], _cell(d["skew_ms"])))
         self._writer.writerow(row)
         text = self._buffer.getvalue()
         self._buffer.seek(0)
@@ -313,7 +319,10 @@ def read_jsonl(path: PathLike) -> list[dict[str, Any]]:
     """The objects of a JSONL file, one per non-empty line (for tests and tools).
 
     Files written before records carried ``registered`` read as if they did:
-    the key is added after ``t``, true where ``q`` is not null.
+    the key is added after ``t``, true where ``q`` is not null. Files written
+    before the cameras had their own timestamps get ``t_cams`` = ``[t, t]`` and
+    ``skew_ms`` = null (at the end, as new records have them); their ``ms``
+    has no ``latency``.
     """
     path = Path(path)
     try:
@@ -332,6 +341,9 @@ def read_jsonl(path: PathLike) -> list[dict[str, Any]]:
             raise InputError(f"{path}:{number}: expected a JSON object, got {type(obj).__name__}")
         if "registered" not in obj and "q" in obj:
             obj = _with_registered(obj)
+        if "t" in obj:
+            obj.setdefault("t_cams", [obj["t"], obj["t"]])
+            obj.setdefault("skew_ms", None)
         records.append(obj)
     return records
 

@@ -26,12 +26,14 @@ import pinocchio as pin
 
 from handpin.exceptions import InputError
 from handpin.registration import Registration
+from handpin.synthetic.cameras import CameraDrift, CameraEffects, interpolate_q
 from handpin.synthetic.images import cluttered_background
 from handpin.synthetic.render import Camera, HandRenderer, Light
 from handpin.synthetic.rig import rig_for_hand
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
+    from handpin.synthetic.render import View
     from handpin.synthetic.room import ClutterTruth, Room, RoomClutter
     from handpin.types import ArrayLike, BoolArray, FloatArray, Image, PathLike
     from handpin.vision.stereo import StereoRig
@@ -124,6 +126,9 @@ class FrameTruth:
         visible_left, visible_right: (6,) bool, coverage >= ``render.VISIBLE_COVERAGE``.
         radius_left, radius_right: (6,) apparent marker radii in each image [px].
         clutter: where each room object is in this frame (None without a room).
+        t_right: when the right image was exposed [s]; ``t`` plus the scene's right-camera delay
+            (``q``, ``markers``, ``keypoints`` and ``markers_camera`` are of ``t``, the left
+            image's instant; ``uv_right`` and the right camera's coverage are of ``t_right``).
     """
 
     index: int
@@ -141,6 +146,7 @@ class FrameTruth:
     radius_left: FloatArray | None = None
     radius_right: FloatArray | None = None
     clutter: ClutterTruth | None = None
+    t_right: float | None = None
 
     def swapped(self) -> FrameTruth:
         """The truth of the same frame with its two images exchanged (left <-> right).
@@ -170,11 +176,14 @@ class SyntheticScene:
         room: coloured objects in 3-D around the hand (:class:`~handpin.synthetic.room.RoomClutter`),
             or None (the default) for none. The room has its own random stream: a scene with a room
             has the same background, light and noise as the one without.
+        effects: how the cameras differ from an ideal synchronised pair
+            (:class:`~handpin.synthetic.cameras.CameraEffects`: right camera delay, auto exposure and
+            white balance drift), or None (the default) for none. The drift has its own random stream.
     """
 
     def __init__(self, hand: HandModel, rig: StereoRig | None = None, cMm: pin.SE3 | None = None, seed: int = 0,
                  noise_sigma: float = 2.0, lighting: Lighting = Lighting(), clutter: bool = True,
-                 room: RoomClutter | None = None) -> None:
+                 room: RoomClutter | None = None, effects: CameraEffects | None = None) -> None:
         if (rig is None) != (cMm is None):
             raise InputError("give both rig and cMm (the model's placement in its left camera), or neither")
         if rig is None or cMm is None:
@@ -197,20 +206,47 @@ class SyntheticScene:
                 raise InputError(f"room must be a RoomClutter or None, got {type(room).__name__}")
             self.room = Room(room, hand, rig, cMm, self.seed)
             self.backgrounds = self.room.paint(self.backgrounds)
+        if effects is not None and not isinstance(effects, CameraEffects):
+            raise InputError(f"effects must be a CameraEffects or None, got {type(effects).__name__}")
+        self.effects = effects if effects is not None and effects.active else None
+        self.drift: tuple[CameraDrift, CameraDrift] | None = None  # (left, right) with the effects' drift
+        if self.effects is not None and self.effects.drift is not None:
+            drift_rng = np.random.default_rng((self.seed, 0xD21F7))  # its own stream: nothing else changes
+            self.drift = (CameraDrift(self.effects.drift, drift_rng), CameraDrift(self.effects.drift, drift_rng))
+
+    @property
+    def right_delay_s(self) -> float:
+        """How long after the left camera the right one exposes [s] (0 for a synchronised pair)."""
+        return 0.0 if self.effects is None else float(self.effects.right_delay_s)
 
     def true_registration(self) -> Registration:
         """The exact camera -> model registration of this scene: ``mMc = cMm^-1``, scale 1."""
         R = self.cMm.rotation.T
         return Registration(1.0, R, -R @ self.cMm.translation)
 
-    def render(self, q: ArrayLike, index: int = 0, t: float = 0.0) -> tuple[Image, Image, FrameTruth]:
-        """``(left, right, truth)`` of the hand at ``q`` as frame ``index`` at time ``t`` [s]."""
+    def render(self, q: ArrayLike, index: int = 0, t: float = 0.0,
+               q_right: ArrayLike | None = None) -> tuple[Image, Image, FrameTruth]:
+        """``(left, right, truth)`` of the hand at ``q`` as frame ``index`` at time ``t`` [s].
+
+        ``q_right``: the joint angles when the right camera exposes, ``t + right_delay_s``
+        (default ``q``; :meth:`frames` interpolates them from the sequence).
+        """
         q_checked = self.hand.check_q(q)
+        t_right = float(t) + self.right_delay_s
         light = self.lighting.at(t, self._phases)
         balls = None if self.room is None else self.room.balls(t)
-        views = self.renderer.render_stereo(q_checked, self.cameras, self.backgrounds, light, balls)
+        if q_right is None and self.right_delay_s == 0.0:
+            views = self.renderer.render_stereo(q_checked, self.cameras, self.backgrounds, light, balls)
+        else:
+            q_r = q_checked if q_right is None else self.hand.check_q(q_right)
+            balls_r = None if self.room is None else self.room.balls(t_right)
+            views = (self.renderer.render(q_checked, self.cameras[0], self.backgrounds[0], light, balls),
+                     self.renderer.render(q_r, self.cameras[1], self.backgrounds[1],
+                                          self.lighting.at(t_right, self._phases), balls_r))
         rng = np.random.default_rng((self.seed, int(index)))
         left, right = (noise.apply(view.image, rng) for noise, view in zip(self._noise, views, strict=True))
+        if self.drift is not None:
+            left, right = self.drift[0].apply(left, float(t)), self.drift[1].apply(right, t_right)
         markers = self.hand.marker_positions(q_checked)
         truth = FrameTruth(
             index=int(index), t=float(t), q=q_checked.copy(), markers=markers,
@@ -220,19 +256,36 @@ class SyntheticScene:
             coverage_left=views[0].coverage, coverage_right=views[1].coverage,
             visible_left=views[0].visible, visible_right=views[1].visible,
             radius_left=views[0].radius_px, radius_right=views[1].radius_px,
-            clutter=None if self.room is None else self.room.truth(t, views))
+            clutter=None if self.room is None else self._clutter_truth(float(t), t_right, views),
+            t_right=t_right)
         return left, right, truth
 
+    def _clutter_truth(self, t: float, t_right: float, views: Sequence[View]) -> ClutterTruth:
+        """The room's truth: the left image's of ``t``, the right image's of ``t_right``."""
+        assert self.room is not None
+        truth = self.room.truth(t, views)
+        if t_right == t:
+            return truth
+        right = self.room.truth(t_right, views)
+        return replace(truth, uv_right=right.uv_right, radius_right=right.radius_right,
+                       coverage_right=right.coverage_right, visible_right=right.visible_right)
+
     def frames(self, q_sequence: ArrayLike, fps: float = 30.0) -> Iterator[tuple[int, float, Image, Image, FrameTruth]]:
-        """Yield ``(index, t, left, right, truth)`` for each row of ``q_sequence`` (F, 27); t = index / fps."""
+        """Yield ``(index, t, left, right, truth)`` for each row of ``q_sequence`` (F, 27); t = index / fps.
+
+        With a right-camera delay the right image shows the joint angles interpolated at
+        ``t + right_delay_s`` (:func:`~handpin.synthetic.cameras.interpolate_q`).
+        """
         if not fps > 0:
             raise InputError(f"fps must be a positive number of frames per second, got {fps!r}")
         qs = np.asarray(q_sequence, dtype=float)
         if qs.ndim != 2 or qs.shape[1] != self.hand.nq:
             raise InputError(f"q_sequence must be (F, {self.hand.nq}) joint angles in rad, got shape {qs.shape}")
+        delay = self.right_delay_s
         for index, q in enumerate(qs):
             t = index / fps
-            left, right, truth = self.render(q, index, t)
+            q_right = interpolate_q(qs, fps, t + delay) if delay else None
+            left, right, truth = self.render(q, index, t, q_right)
             yield index, t, left, right, truth
 
 
@@ -255,7 +308,7 @@ def write_sequence(directory: PathLike, scene: SyntheticScene, q_sequence: Array
     ``truth.npz`` holds per frame (F leading): ``t`` [s], ``q`` [rad],
     ``markers``, ``keypoints`` [m, model frame], ``markers_camera`` [m, left
     camera], ``uv_left``, ``uv_right`` [px], ``coverage_*``, ``visible_*``,
-    ``radius_*`` [px]; and
+    ``radius_*`` [px], ``t_right`` [s, the right image's instant]; and
     ``cMm`` (4, 4), ``joint_names``, ``marker_names``, ``keypoint_names``.
     With a room it also holds the clutter's per frame (``clutter_centers``,
     ``clutter_markers``, ``clutter_uv_*``, ``clutter_radius_*``,

@@ -49,6 +49,10 @@ FEW = "too few markers for a hand"
 # pair's distance, times what a linear motion smear of the blob's elongation adds (docs/tracking.md): larger is a
 # marker merged with a blob of its colour behind it, whose centroid is off.
 MAX_AREA_RATIO = 1.4
+# Both cameras see the same smear: the smear a blob's elongation claims counts only up to the other camera's
+# smear plus this many marker diameters (the two views of one motion differ by the angle between the cameras'
+# rays, a small fraction of the smear; docs/vision.md). An elongated blob beside a round one is a merged blob.
+SMEAR_SLACK = 1.0
 TEMPLATE_OPTIONS = 4  # pairs per marker (nearest the hand's centre) tried against the template
 TEMPLATE_MAX_M = 0.06  # a marker this far from where the template, fitted to the others, puts it is dropped
 
@@ -104,6 +108,11 @@ class _Pairs:
     stereo_ok: list[bool]  # the stereo checks (epipolar, reprojection, in front)
     inside: list[bool]  # the depth is inside the working volume
     sized: list[bool]  # the blobs' areas fit the marker at that distance (True without a diameter)
+    # the same as Python rows, for the per-pair loops (numpy's per-call cost would dominate on a few pairs)
+    index_rows: list[tuple[int, int]]  # (il, ir) per pair
+    point_rows: list[list[float]]  # points
+    epipolar_rows: list[float]
+    reprojection_rows: list[float]
 
 
 def assign(rig: StereoRig, left: CameraCandidates, right: CameraCandidates, *,
@@ -171,7 +180,14 @@ def assign(rig: StereoRig, left: CameraCandidates, right: CameraCandidates, *,
     any_pred = bool(has_pred.any())
     predicted_k = has_pred.tolist()
     gate_k = gates.tolist()
-    d_pred = np.linalg.norm(pairs.points - pred[pairs.marker], axis=1).tolist() if any_pred else []
+    marker_p = pairs.marker.tolist()
+    d_pred: list[float] = []  # [m] per pair, from its marker's prediction (NaN without one)
+    if any_pred:
+        pred_k = pred.tolist()
+        for k, (x, y, z) in zip(marker_p, pairs.point_rows, strict=True):
+            px, py, pz = pred_k[k]
+            dx, dy, dz = x - px, y - py, z - pz
+            d_pred.append(math.sqrt(dx * dx + dy * dy + dz * dz))
     in_reach = [False] * len(d_pred)
     if reach is not None and any_pred:
         centers, radii = _reach(reach, n)
@@ -182,7 +198,6 @@ def assign(rig: StereoRig, left: CameraCandidates, right: CameraCandidates, *,
     level = [0] * n
     cost = [math.inf] * len(pairs.marker)
     free: list[int] = []  # usable pairs of markers without a prediction
-    marker_p = pairs.marker.tolist()
     for p, (k, epi, ok, inside, sized) in enumerate(zip(marker_p, pairs.epipolar_ok, pairs.stereo_ok, pairs.inside,
                                                         pairs.sized, strict=True)):
         level[k] = max(level[k], 0 if not epi else 1 if not ok else 2 if not inside else 3 if not sized else 4)
@@ -214,19 +229,24 @@ def assign(rig: StereoRig, left: CameraCandidates, right: CameraCandidates, *,
         chosen = [None] * n
         reasons = [r or FEW for r in reasons]
 
-    out_l, out_r = np.full((n, 2), np.nan), np.full((n, 2), np.nan)
-    points = np.full((n, 3), np.nan)
-    epipolar, reprojection = np.full(n, np.nan), np.full(n, np.nan)
+    # the outputs built as lists of rows: a handful of numpy calls instead of a fancy-indexed one per field
+    nan = math.nan
+    rows_l: list[tuple[float, float]] = [(nan, nan)] * n
+    rows_r: list[tuple[float, float]] = [(nan, nan)] * n
+    rows_p: list[tuple[float, float, float] | list[float]] = [(nan, nan, nan)] * n
+    epi_k, rep_k = [nan] * n, [nan] * n
     index_l: list[int | None] = [None] * n
     index_r: list[int | None] = [None] * n
-    ks = [k for k in range(n) if chosen[k] is not None]
-    if ks:
-        rows = [p for p in chosen if p is not None]
-        out_l[ks], out_r[ks], points[ks] = pairs.uv_l[rows], pairs.uv_r[rows], pairs.points[rows]
-        epipolar[ks], reprojection[ks] = pairs.epipolar_px[rows], pairs.reprojection_px[rows]
-        il, ir = pairs.il[rows].tolist(), pairs.ir[rows].tolist()
-        for k, i, j in zip(ks, il, ir, strict=True):
+    for k, pair in enumerate(chosen):
+        if pair is not None:
+            i, j = pairs.index_rows[pair]
+            rows_l[k], rows_r[k] = left.accepted[k][i].uv, right.accepted[k][j].uv
+            rows_p[k], epi_k[k] = pairs.point_rows[pair], pairs.epipolar_rows[pair]
+            rep_k[k] = pairs.reprojection_rows[pair]
             index_l[k], index_r[k], reasons[k] = i, j, None
+    out_l, out_r = np.array(rows_l, dtype=np.float64), np.array(rows_r, dtype=np.float64)
+    points = np.array(rows_p, dtype=np.float64)
+    epipolar, reprojection = np.array(epi_k, dtype=np.float64), np.array(rep_k, dtype=np.float64)
     if any_pred and any(c is None and predicted_k[k] for k, c in enumerate(chosen)):
         _one_camera(rig, pred, gates, left, right, points, out_l, out_r, index_l, index_r)
     return Assignment(out_l, out_r, points, tuple(index_l), tuple(index_r), tuple(reasons), epipolar, reprojection)
@@ -276,7 +296,7 @@ def _all_pairs(rig: StereoRig, left: CameraCandidates, right: CameraCandidates, 
     if not marker:
         empty = np.zeros(0, np.intp)
         return _Pairs(empty, empty, empty, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 3)), np.zeros(0),
-                      np.zeros(0), [], [], [], [])
+                      np.zeros(0), [], [], [], [], [], [], [], [])
     uvs_l, uvs_r = np.array(uv_l, dtype=np.float64), np.array(uv_r, dtype=np.float64)
     tri = rig.triangulate_checked(uvs_l, uvs_r, max_reprojection_px=max_reprojection_px,
                                   max_epipolar_px=max_epipolar_px)
@@ -287,28 +307,40 @@ def _all_pairs(rig: StereoRig, left: CameraCandidates, right: CameraCandidates, 
     r0, r1, r2 = rig.R[2].tolist()
     tz = float(rig.T[2])
     f_left, f_right = float(rig.K1[0, 0]), float(rig.K2[0, 0])
-    for p, (x, y, z) in enumerate(tri.points.tolist()):
+    point_rows = tri.points.tolist()
+    for p, (x, y, z) in enumerate(point_rows):
         inside.append(near <= z <= far)  # False for NaN (failed) rows
         if diameter is None or not valid[p]:
             sized.append(True)
             continue
         z_right = r0 * x + r1 * y + r2 * z + tz
-        sized.append(area[p] <= _largest_area(f_left * diameter / z, elongation[p])
-                     and right_area[p] <= _largest_area(f_right * diameter / z_right, right_elongation[p]))
+        smear_l, smear_r = _smear(elongation[p]), _smear(right_elongation[p])
+        sized.append(area[p] <= _largest_area(f_left * diameter / z, min(smear_l, smear_r + SMEAR_SLACK))
+                     and right_area[p] <= _largest_area(f_right * diameter / z_right,
+                                                        min(smear_r, smear_l + SMEAR_SLACK)))
+    epipolar = tri.epipolar_px.tolist()
     return _Pairs(np.array(marker), np.array(il), np.array(ir), uvs_l, uvs_r, tri.points, tri.epipolar_px,
-                  tri.reprojection_px, (tri.epipolar_px <= max_epipolar_px).tolist(), valid, inside, sized)
+                  tri.reprojection_px, [e <= max_epipolar_px for e in epipolar], valid, inside, sized,
+                  list(zip(il, ir, strict=True)), point_rows, epipolar, tri.reprojection_px.tolist())
 
 
-def _largest_area(diameter_px: float, elongation: float) -> float:
-    """The largest area [px] a marker of this apparent diameter may have with this elongation (its smear).
+def _smear(elongation: float) -> float:
+    """The smear length over the diameter, ``L / d``, of a blob of this elongation (0 for NaN or round).
 
-    A disc of diameter d smeared over a length L covers ``pi d^2 / 4 + d L``;
-    its second moments give an elongation e with ``L / d = sqrt(3 (e^2 - 1)) / 2``,
-    so the smear multiplies the disc's area by ``1 + (2 / pi) sqrt(3 (e^2 - 1))``.
-    An unmeasured (NaN) elongation counts as a round blob.
+    A disc of diameter d smeared over a length L has second moments that give
+    an elongation e with ``L / d = sqrt(3 (e^2 - 1)) / 2``.
     """
     e2 = elongation * elongation if elongation > 1.0 else 1.0  # NaN compares False
-    return MAX_AREA_RATIO * (math.pi / 4.0) * diameter_px ** 2 * (1.0 + (2.0 / math.pi) * math.sqrt(3.0 * (e2 - 1.0)))
+    return math.sqrt(3.0 * (e2 - 1.0)) / 2.0
+
+
+def _largest_area(diameter_px: float, smear: float) -> float:
+    """The largest area [px] a marker of this apparent diameter may have, smeared over ``smear`` diameters.
+
+    A disc of diameter d smeared over a length L covers ``pi d^2 / 4 + d L``:
+    the smear multiplies the disc's area by ``1 + (4 / pi) L / d``.
+    """
+    return MAX_AREA_RATIO * (math.pi / 4.0) * diameter_px ** 2 * (1.0 + (4.0 / math.pi) * smear)
 
 
 def _choose_free(pairs: _Pairs, free: IntArray, pred: FloatArray, has_pred: BoolArray, reasons: list[str | None],
@@ -471,13 +503,14 @@ def _choose(pairs: _Pairs, cost: list[float], left: CameraCandidates, right: Cam
     used_l: set[tuple[float, float]] = set()
     used_r: set[tuple[float, float]] = set()
     usable = sorted((c, p) for p, c in enumerate(cost) if c < math.inf)
-    marker, il, ir = pairs.marker.tolist(), pairs.il.tolist(), pairs.ir.tolist()
+    marker = pairs.marker.tolist()
     for _, p in usable:
         k = marker[p]
         if chosen[k] is not None:
             continue
-        key_l = left.accepted[k][il[p]].uv
-        key_r = right.accepted[k][ir[p]].uv
+        i, j = pairs.index_rows[p]
+        key_l = left.accepted[k][i].uv
+        key_r = right.accepted[k][j].uv
         if key_l in used_l or key_r in used_r:
             continue
         chosen[k] = p

@@ -290,11 +290,12 @@ class CandidateDetector:
         rejected: list[Candidate] = []
         self.searched = np.zeros(n, bool)
         refresh = bool(self.refresh_every) and (self._frame + self.refresh_offset) % self.refresh_every == 0
-        unknown = int(np.count_nonzero(~np.isfinite(predicted).all(axis=1)))
+        rows = predicted.tolist()
+        unknown = sum(not (math.isfinite(u) and math.isfinite(v)) for u, v in rows)
         # several colours to search for everywhere: labelling the frame once beats a colour box test each
         labels = self.lut.label_unchecked(image) if refresh or unknown >= _LABEL_WHOLE_FROM else None
         search: FrameSearch | None = None
-        for k, (u, v) in enumerate(predicted.tolist()):
+        for k, (u, v) in enumerate(rows):
             found: tuple[list[Candidate], list[Candidate]] | None = None
             if not refresh and math.isfinite(u) and math.isfinite(v):
                 found = self._window(image, k, u, v, labels)
@@ -364,7 +365,9 @@ class CandidateDetector:
         rows = stats.tolist()
         centers = centroids.tolist()
         order = sorted(range(1, count), key=lambda i: -rows[i][4]) if count > 2 else range(1, count)
-        min_area, max_area, memory = self._min_area, self._max_area, self.background
+        min_area, max_area, memory, limit = self._min_area, self._max_area, self.background, self.max_per_marker
+        colors = self._color_model()
+        gate_reason = self.gate.reason
         ok: list[Candidate] = []
         bad: list[Candidate] = []
         small = 0
@@ -386,14 +389,14 @@ class CandidateDetector:
             if memory is not None and memory.is_background(k, uv[0], uv[1], area):
                 bad.append(Candidate(k, uv, area, box, nan, nan, nan, "background"))
                 continue
-            if len(ok) >= self.max_per_marker:  # surplus: not measured, but the background memory sees it
+            if len(ok) >= limit:  # surplus: not measured, but the background memory sees it
                 ok.append(Candidate(k, uv, area, box, nan, nan, nan))
                 continue
             blob: Image = mask if count == 2 else _component_mask(components[y:y + h, x:x + w], i)
             fill, elongation, solidity, holes = _shape(blob, area)
             bgr = cv2.mean(image[box[1]:box[1] + h, box[0]:box[0] + w], mask=blob)
-            distance = self._color_model().distance(k, bgr[0], bgr[1], bgr[2])
-            why = self.gate.reason(area, fill, elongation, solidity, holes)
+            distance = colors.distance(k, bgr[0], bgr[1], bgr[2])
+            why = gate_reason(area, fill, elongation, solidity, holes)
             cand = Candidate(k, uv, area, box, fill, elongation, distance, why, solidity, holes)
             (ok if why is None else bad).append(cand)
         return ok, bad

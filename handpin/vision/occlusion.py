@@ -33,6 +33,11 @@ class OcclusionFilter:
     ``previous``) = for ever, as in the paper. For ``predict`` the last two
     sightings must also be at most ``max_gap`` frames apart.
     After :meth:`update`, ``predicted`` is the (N,) bool mask of filled-in rows.
+
+    :meth:`update` takes an optional time stamp ``t`` [s] per frame: given in
+    every frame, ``predict`` extrapolates with the real time steps (a dropped
+    frame or a camera's irregular rate moves the prediction accordingly);
+    without it each frame is one time unit. ``max_gap`` counts frames either way.
     """
 
     # per point: the last two sightings and their frame numbers (-1 = none), allocated on the first frame
@@ -40,6 +45,8 @@ class OcclusionFilter:
     _prev: FloatArray
     _last_frame: IntArray
     _prev_frame: IntArray
+    _last_t: FloatArray  # the sightings' times [s], or frame numbers without time stamps
+    _prev_t: FloatArray
 
     def __init__(self, policy: OcclusionPolicy | str = OcclusionPolicy.PREDICT, max_gap: int | None = 3):
         try:
@@ -62,16 +69,22 @@ class OcclusionFilter:
         self._shape: tuple[int, ...] | None = None  # of the points, set by the first frame
         self.predicted: BoolArray = np.zeros(0, bool)
 
-    def update(self, points: ArrayLike) -> FloatArray:
-        """(N, D) float64: this frame's points with missing (NaN) rows filled in per the policy."""
+    def update(self, points: ArrayLike, t: float | None = None) -> FloatArray:
+        """(N, D) float64: this frame's points with missing (NaN) rows filled in per the policy.
+
+        ``t``: the frame's time [s]; give it in every frame or in none (see the class).
+        """
         points = self._check(points)
         self._frame += 1
-        t = self._frame
+        frame = self._frame
+        now = float(frame) if t is None else float(t)
+        if not np.isfinite(now):
+            raise InputError(f"t must be a finite time in seconds or None, got {t!r}")
         seen = np.isfinite(points).all(axis=1)
         out = points.copy()
         out[~seen] = np.nan
         missing = ~seen & (self._last_frame >= 0)
-        gap = t - self._last_frame
+        gap = frame - self._last_frame
         max_gap = self.max_gap
         if max_gap is not None:
             missing &= gap <= max_gap
@@ -81,14 +94,18 @@ class OcclusionFilter:
             assert max_gap is not None  # __init__ requires it for this policy
             span = self._last_frame - self._prev_frame
             missing &= (self._prev_frame >= 0) & (span <= max_gap)
+            dt = self._last_t - self._prev_t
+            missing &= dt > 0  # a repeated time stamp gives no velocity
             rows = np.flatnonzero(missing)
-            velocity = (self._last[rows] - self._prev[rows]) / span[rows, None]
-            out[rows] = self._last[rows] + velocity * gap[rows, None]
+            velocity = (self._last[rows] - self._prev[rows]) / dt[rows, None]
+            out[rows] = self._last[rows] + velocity * (now - self._last_t[rows])[:, None]
         else:
             missing[:] = False
         self.predicted = missing
         self._prev[seen], self._prev_frame[seen] = self._last[seen], self._last_frame[seen]
-        self._last[seen], self._last_frame[seen] = points[seen], t
+        self._prev_t[seen] = self._last_t[seen]
+        self._last[seen], self._last_frame[seen] = points[seen], frame
+        self._last_t[seen] = now
         return out
 
     def _check(self, points: ArrayLike) -> FloatArray:
@@ -101,6 +118,7 @@ class OcclusionFilter:
             n, d = self._shape = array.shape
             self._last, self._prev = np.full((n, d), np.nan), np.full((n, d), np.nan)
             self._last_frame, self._prev_frame = np.full(n, -1, np.intp), np.full(n, -1, np.intp)
+            self._last_t, self._prev_t = np.full(n, np.nan), np.full(n, np.nan)
         elif array.shape != self._shape:
             raise InputError(f"points must keep the shape {self._shape} of the first frame, "
                              f"got {array.shape}")

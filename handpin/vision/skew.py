@@ -1,0 +1,474 @@
+"""The delay between two free-running cameras: estimated from the marker tracks, and compensated.
+
+Two unsynchronised cameras expose at different instants; a marker moving
+across the image is then triangulated from two different positions. The
+delay is the one that makes the tracks agree with the rig's epipolar
+geometry: bring the right camera's centroids to the left camera's instants by
+linear interpolation between neighbouring right frames, and the mean squared
+distance to the epipolar lines of the left centroids is least at the true
+delay. :class:`SkewEstimator` keeps a short history of both tracks, fits the
+delay every few frames (a grid over +-1 frame, then a golden-section search),
+smooths the fits and keeps its estimate while the hand is too still to tell;
+:meth:`SkewEstimator.compensate` brings the later camera's centroids to the
+earlier camera's instant before triangulation. The derivation and its limits
+are in ``docs/vision.md``.
+
+Times: the left camera's exposure of a frame is at its time stamp
+``t_left``; the right one's at ``t_right + offset_s``. The delay of a frame
+pair (``skew_s``) is ``t_right - t_left + offset_s``; for two video files
+(equal time stamps) it is the offset itself.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from handpin.exceptions import InputError
+
+if TYPE_CHECKING:
+    from handpin.types import ArrayLike, BoolArray, FloatArray
+    from handpin.vision.stereo import StereoRig
+
+__all__ = ["SkewEstimator", "SkewFit", "compensate", "fit_skew"]
+
+_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+_GRID = 9  # grid points over the search range before the golden-section refinement
+_TOLERANCE = 5e-5  # [s] golden-section stopping width of the final pass
+_COARSE = 0.02  # the first pass stops at this fraction of the search range
+_MAX_GAP_FRAMES = 2.5  # right frames further apart than this (dropped frames) are not interpolated between
+_CORRELATION = 2.0  # neighbouring samples share a right frame's noise: the variance is inflated by this
+
+
+@dataclass(frozen=True)
+class SkewFit:
+    """One fit of the clock offset on a history of both tracks.
+
+    Attributes:
+        offset_s: the right camera exposes at ``t_right + offset_s`` on the left camera's time line [s].
+        uncertainty_s: its standard error [s] (inf when the tracks cannot tell).
+        motion_px_s: RMS speed of the markers across the epipolar lines [px/s]: only this motion
+            tells the delay (motion along the lines is a change of depth).
+        residual_px: RMS epipolar distance at the fit [px, undistorted].
+        samples: (left frame, marker) pairs used.
+    """
+
+    offset_s: float
+    uncertainty_s: float
+    motion_px_s: float
+    residual_px: float
+    samples: int
+
+
+def fit_skew(t_left: ArrayLike, uv_left: ArrayLike, t_right: ArrayLike, uv_right: ArrayLike, F: ArrayLike,
+             search_s: tuple[float, float], *, outlier_px: float = 3.0) -> SkewFit | None:
+    """Fit the offset of the right track's time stamps that minimises the epipolar error.
+
+    Two passes: a fit over the whole range with capped distances, then, without the centroids
+    that disagree with the other camera's track by more than ``outlier_px`` at that fit (wrong
+    pairs, which interpolation would spread over the neighbouring frames), a fit near it.
+
+    Args:
+        t_left: (H,) the left camera's time stamps [s], increasing.
+        uv_left: (H, N, 2) its undistorted centroids [px], NaN = not seen.
+        t_right: (H,) the right camera's time stamps [s], increasing.
+        uv_right: (H, N, 2) its undistorted centroids [px], NaN = not seen.
+        F: (3, 3) fundamental matrix, ``u_r^T F u_l = 0``.
+        search_s: (lowest, highest) offset searched [s].
+        outlier_px: squared distances are capped at this many pixels (wrong pairs do not pull).
+
+    Returns:
+        The fit, or None when no left sample has right frames around it over the whole range.
+    """
+    tl = np.asarray(t_left, dtype=np.float64)
+    tr = np.asarray(t_right, dtype=np.float64)
+    L = np.asarray(uv_left, dtype=np.float64)
+    R = np.asarray(uv_right, dtype=np.float64)
+    F = np.asarray(F, dtype=np.float64)
+    lo, hi = float(search_s[0]), float(search_s[1])
+    if len(tr) < 4 or len(tl) < 4 or not lo < hi:
+        return None
+    first = _fit_once(tl, L, tr, R, F, lo, hi, outlier_px, True, _COARSE * (hi - lo))
+    if first is None:
+        return None
+    offset = first.offset_s
+    # drop right centroids off the epipolar lines of the left track brought to their instants, and left
+    # centroids whose lines the right track brought to their instants misses
+    R_clean, L_clean = R.copy(), L.copy()
+    R_clean[_line_distance(F, _interpolate(tl, L, tr + offset), R) > outlier_px] = np.nan
+    L_clean[_line_distance(F, L, _interpolate(tr, R, tl - offset)) > outlier_px] = np.nan
+    reach = 0.5 * (hi - lo) / (_GRID - 1)
+    second = _fit_once(tl, L_clean, tr, R_clean, F, max(lo, offset - reach), min(hi, offset + reach), outlier_px,
+                       False, _TOLERANCE)
+    return first if second is None else second
+
+
+def _interpolate(times: FloatArray, track: FloatArray, query: FloatArray) -> FloatArray:
+    """(Q, N, 2) the (H, N, 2) ``track`` at the ``query`` times, Catmull-Rom; NaN where it cannot tell."""
+    j = np.searchsorted(times, query, side="right") - 1
+    ok = (j >= 1) & (j <= len(times) - 3)
+    j = np.clip(j, 1, len(times) - 3)
+    a = ((query - times[j]) / (times[j + 1] - times[j]))[:, None, None]
+    a2, a3 = a * a, a * a * a
+    out = (0.5 * (2 * a2 - a - a3) * track[j - 1] + 0.5 * (2 - 5 * a2 + 3 * a3) * track[j]
+           + 0.5 * (a + 4 * a2 - 3 * a3) * track[j + 1] + 0.5 * (a3 - a2) * track[j + 2])
+    out[~ok] = np.nan
+    return out
+
+
+def _line_distance(F: FloatArray, left: FloatArray, right: FloatArray) -> FloatArray:
+    """(..., N) distance of each right point to the epipolar line of its left partner [px]; NaN if either is."""
+    lines = left[..., 0, None] * F[:, 0] + left[..., 1, None] * F[:, 1] + F[:, 2]
+    return np.abs(lines[..., 0] * right[..., 0] + lines[..., 1] * right[..., 1] + lines[..., 2]) \
+        / np.hypot(lines[..., 0], lines[..., 1])
+
+
+def _fit_once(tl: FloatArray, L: FloatArray, tr: FloatArray, R: FloatArray, F: FloatArray, lo: float, hi: float,
+              outlier_px: float, coarse: bool, tolerance: float) -> SkewFit | None:
+    """One pass of :func:`fit_skew` over the offsets [lo, hi], to ``tolerance`` [s].
+
+    ``coarse``: a grid and golden-section search over the whole range, the offset alone; else
+    parabolic steps from the middle of the range (which must hold the minimum), with the statistics.
+    """
+    if not lo < hi:
+        return None
+    period = float(np.median(np.diff(tr)))
+    if not period > 0:
+        return None
+    # the right frames that bracket each left instant, for every offset of the range
+    first = np.searchsorted(tr, tl - hi, side="right") - 1
+    last = np.searchsorted(tr, tl - lo, side="left")
+    # cubic (Catmull-Rom) interpolation needs one more right frame on each side of the bracket
+    first, last = first - 1, last + 1
+    usable = (first >= 0) & (last <= len(tr) - 1)
+    # markers seen in every right frame of the bracket (cumulative count of misses)
+    missing = np.concatenate([np.zeros((1, R.shape[1]), np.intp),
+                              np.cumsum(~np.isfinite(R).all(axis=2), axis=0)])
+    k = np.flatnonzero(usable)
+    if not len(k):
+        return None
+    a, b = first[k], last[k]
+    seen = ((missing[b + 1] - missing[a]) == 0) & np.isfinite(L[k]).all(axis=2)  # (K, N)
+    gaps = np.diff(tr) <= _MAX_GAP_FRAMES * period
+    gap_ok = np.array([gaps[i:j].all() for i, j in zip(a.tolist(), b.tolist(), strict=True)], bool)
+    seen &= gap_ok[:, None]
+    kk, mm = np.nonzero(seen)
+    if len(kk) < 2:
+        return None
+    rows = k[kk]
+    hom = np.column_stack([L[rows, mm], np.ones(len(rows))])
+    lines = hom @ F.T  # epipolar lines in the right image
+    lines /= np.hypot(lines[:, 0], lines[:, 1])[:, None]
+    s0 = tl[rows]
+    cap = float(outlier_px) ** 2
+
+    # the cubic of each sample's distance to its line, for each right interval its bracket may use:
+    # e(alpha) = c0 + c1 alpha + c2 alpha^2 + c3 alpha^3 (Catmull-Rom through right frames j - 1 .. j + 2,
+    # exact for cubic motion, so a fingertip's acceleration between frames does not bias the delay)
+    j_first = a[kk] + 1  # the first interval that may hold a sample's instant
+    n_cand = int((b[kk] - a[kk] - 2).max())
+    j_cand = np.minimum(j_first[:, None] + np.arange(n_cand), len(tr) - 3)  # (S, C)
+    frames = j_cand[..., None] + np.arange(-1, 3)  # (S, C, 4)
+    points = R[frames, mm[:, None, None]]  # (S, C, 4, 2)
+    d = lines[:, None, None, 0] * points[..., 0] + lines[:, None, None, 1] * points[..., 1]  # (S, C, 4)
+    coefs = 0.5 * np.stack([2 * d[..., 1], d[..., 2] - d[..., 0], 2 * d[..., 0] - 5 * d[..., 1] + 4 * d[..., 2]
+                            - d[..., 3], -d[..., 0] + 3 * d[..., 1] - 3 * d[..., 2] + d[..., 3]], axis=-1)
+    coefs[..., 0] += lines[:, None, 2]
+    coefs = coefs.reshape(-1, 4)
+    c0, c1, c2, c3 = coefs[:, 0].copy(), coefs[:, 1].copy(), coefs[:, 2].copy(), coefs[:, 3].copy()
+    base = np.arange(len(kk)) * n_cand - j_first
+    top = len(tr) - 3
+
+    def residuals(offset: float) -> FloatArray:
+        """Each sample's squared epipolar distance at ``offset``, over its noise variance [px^2]."""
+        s = s0 - offset
+        j = np.minimum(np.searchsorted(tr, s, side="right") - 1, top)
+        alpha = (s - tr[j]) / (tr[j + 1] - tr[j])
+        at = base + j
+        e = ((c3[at] * alpha + c2[at]) * alpha + c1[at]) * alpha + c0[at]
+        # the interpolated point's noise variance, relative to one centroid's, plus the left one's:
+        # dividing by it removes the pull toward mid-frame (where interpolation averages the noise)
+        a2 = alpha * alpha
+        a3 = a2 * alpha
+        w0, w3 = 2 * a2 - alpha - a3, a3 - a2
+        w1, w2 = 2 - 5 * a2 + 3 * a3, alpha + 4 * a2 - 3 * a3
+        var = 0.25 * (w0 * w0 + w1 * w1 + w2 * w2 + w3 * w3) + 1.0
+        return e * e / var
+
+    def cost(offset: float) -> float:
+        r2 = residuals(offset)
+        return float(np.minimum(r2, cap).sum()) / len(r2)
+
+    if coarse:  # a grid, then golden-section search around its best point, to ``tolerance``
+        offsets = np.linspace(lo, hi, _GRID)
+        best = int(np.argmin([cost(float(o)) for o in offsets]))
+        step = float(offsets[1] - offsets[0])
+        x0, x3 = max(lo, float(offsets[best]) - step), min(hi, float(offsets[best]) + step)
+        x1, x2 = x3 - _GOLDEN * (x3 - x0), x0 + _GOLDEN * (x3 - x0)
+        f1, f2 = cost(x1), cost(x2)
+        while x3 - x0 > tolerance:
+            if f1 <= f2:
+                x3, x2, f2 = x2, x1, f1
+                x1 = x3 - _GOLDEN * (x3 - x0)
+                f1 = cost(x1)
+            else:
+                x0, x1, f1 = x1, x2, f2
+                x2 = x0 + _GOLDEN * (x3 - x0)
+                f2 = cost(x2)
+        return SkewFit(offset_s=0.5 * (x0 + x3), uncertainty_s=math.inf, motion_px_s=math.nan,
+                       residual_px=math.nan, samples=len(kk))
+    # near the minimum the cost is a parabola: two parabolic steps, each on a narrower bracket
+    offset, h = 0.5 * (lo + hi), 0.25 * (hi - lo)
+    while h > tolerance:
+        f_minus, f_0, f_plus = cost(offset - h), cost(offset), cost(offset + h)
+        bend = f_minus - 2.0 * f_0 + f_plus
+        if bend > 0:
+            offset += float(np.clip(0.5 * h * (f_minus - f_plus) / bend, -h, h))
+        elif f_minus < f_0 or f_plus < f_0:
+            offset += -h if f_minus < f_plus else h
+        offset = min(max(offset, lo), hi)
+        h *= 0.2
+    r2 = residuals(offset)
+    inliers = r2 < cap
+    n = int(inliers.sum())
+    j_min = cost(offset)
+    # curvature of the cost at the fit -> standard error of the offset (Gauss-Newton)
+    h = 0.05 * period
+    curvature = (cost(offset + h) - 2.0 * j_min + cost(offset - h)) / (h * h)
+    sigma2 = float(np.mean(r2[inliers])) if n else cap
+    uncertainty = (math.sqrt(_CORRELATION * 2.0 * sigma2 / (n * curvature))
+                   if n and curvature > 0 else math.inf)
+    # speed across the epipolar lines, from the right frames that bracket each sample's range (not
+    # from neighbouring frames, whose centroid noise alone looks like motion)
+    span = tr[b[kk]] - tr[a[kk]]
+    velocity = (R[b[kk], mm] - R[a[kk], mm]) / np.maximum(span, 1e-9)[:, None]
+    across = velocity[:, 0] * lines[:, 0] + velocity[:, 1] * lines[:, 1]
+    motion = float(np.sqrt(np.mean(across[inliers] ** 2))) if n else 0.0
+    return SkewFit(offset_s=offset, uncertainty_s=uncertainty, motion_px_s=motion,
+                   residual_px=math.sqrt(sigma2), samples=n)
+
+
+def compensate(uv_now: ArrayLike, t_now: float, uv_history: ArrayLike, t_history: ArrayLike,
+               t_target: float, max_horizon_s: float = math.inf) -> tuple[FloatArray, BoolArray]:
+    """Bring one camera's centroids from its instant ``t_now`` to ``t_target`` [s], marker by marker.
+
+    Linear through each marker's latest earlier sighting in ``uv_history``
+    (interpolation for a target between the two, extrapolation otherwise),
+    taken only if it is at most ``max_horizon_s`` before ``t_now``.
+
+    Args:
+        uv_now: (N, 2) this frame's centroids [px], NaN = not seen.
+        t_now: this frame's time [s], on the same time line as ``t_history`` and ``t_target``.
+        uv_history: (K, N, 2) earlier frames' centroids, oldest first.
+        t_history: (K,) their times [s], each before ``t_now``.
+        t_target: the instant wanted [s].
+        max_horizon_s: the oldest sighting used [s before ``t_now``].
+
+    Returns:
+        (N, 2) the centroids at ``t_target`` (unchanged where no earlier sighting serves), and the
+        (N,) mask of the rows moved.
+    """
+    now = np.array(uv_now, dtype=np.float64)
+    hist = np.asarray(uv_history, dtype=np.float64).reshape(-1, *now.shape)
+    times = np.asarray(t_history, dtype=np.float64)
+    moved = np.zeros(len(now), bool)
+    todo = np.isfinite(now).all(axis=1)
+    for i in range(len(hist) - 1, -1, -1):
+        dt = float(t_now) - float(times[i])
+        if not todo.any() or dt > max_horizon_s:
+            break
+        if not dt > 0:
+            continue
+        take = todo & np.isfinite(hist[i]).all(axis=1)
+        if take.any():
+            a = (float(t_target) - float(t_now)) / dt  # 0 at now, -1 at the earlier sighting
+            now[take] += a * (now[take] - hist[i][take])
+            moved |= take
+            todo &= ~take
+    return now, moved
+
+
+class SkewEstimator:
+    """The delay of the right camera behind the left, estimated online from the chosen marker tracks.
+
+    Feed it every frame in order with :meth:`update` (the centroids the stereo
+    assignment chose, NaN where none, and the frame's two time stamps), then
+    call :meth:`compensate` on the centroids to be triangulated.
+
+    Args:
+        rig: the calibrated pair (undistortion and the fundamental matrix).
+        fixed_s: a known delay of the right camera's exposure behind the left one's [s]; then
+            nothing is estimated and every frame pair has this delay (time stamps are not used).
+        history_s: the tracks fitted [s].
+        min_history_s: the first fit waits for this much history [s].
+        update_every: frames between fits.
+        search_frames: the offsets searched span +- this many frame periods.
+        smoothing: weight of a new fit against the current estimate (1 = take each fit).
+        min_motion_px_s: a fit counts only if the markers move at least this fast across the
+            epipolar lines (RMS) [px/s]; a still hand tells nothing.
+        max_uncertainty_s: and only if its standard error is at most this [s].
+        horizon_frames: :meth:`compensate` uses sightings at most this many frame periods old.
+
+    Attributes:
+        offset_s: the estimated clock offset (see the module), None until the first good fit.
+        skew_s: the delay of the last frame pair [s] (None while unknown).
+        last_fit: the last fit, good or not (None before the first).
+        compensated: (N,) the rows the last :meth:`compensate` moved.
+    """
+
+    def __init__(self, rig: StereoRig, fixed_s: float | None = None, *, history_s: float = 2.0,
+                 min_history_s: float = 1.0, update_every: int = 10, search_frames: float = 1.1,
+                 smoothing: float = 0.5, min_motion_px_s: float = 20.0, max_uncertainty_s: float = 0.002,
+                 horizon_frames: float = 2.5) -> None:
+        if fixed_s is not None and not (isinstance(fixed_s, (int, float)) and math.isfinite(fixed_s)
+                                        and abs(fixed_s) < 1.0):
+            raise InputError(f"the fixed camera delay must be a number of seconds within +-1 s, got {fixed_s!r}")
+        for name, value in (("history_s", history_s), ("search_frames", search_frames),
+                            ("max_uncertainty_s", max_uncertainty_s), ("horizon_frames", horizon_frames)):
+            if not (isinstance(value, (int, float)) and value > 0):
+                raise InputError(f"{name} must be a positive number, got {value!r}")
+        if not 0 <= min_history_s <= history_s:
+            raise InputError(f"min_history_s must be in [0, history_s], got {min_history_s!r}")
+        if isinstance(update_every, bool) or not isinstance(update_every, int) or update_every < 1:
+            raise InputError(f"update_every must be a whole number of frames >= 1, got {update_every!r}")
+        if not 0 < smoothing <= 1:
+            raise InputError(f"smoothing must be in (0, 1], got {smoothing!r}")
+        if not min_motion_px_s >= 0:
+            raise InputError(f"min_motion_px_s must be >= 0 px/s, got {min_motion_px_s!r}")
+        self.rig = rig
+        self.fixed_s = None if fixed_s is None else float(fixed_s)
+        self.history_s, self.min_history_s, self.update_every = float(history_s), float(min_history_s), update_every
+        self.search_frames, self.smoothing = float(search_frames), float(smoothing)
+        self.min_motion_px_s, self.max_uncertainty_s = float(min_motion_px_s), float(max_uncertainty_s)
+        self.horizon_frames = float(horizon_frames)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the tracks and the estimate (a fixed delay stays)."""
+        self._frames: deque[tuple[float, float, FloatArray, FloatArray, FloatArray, FloatArray]] = deque()
+        self._count = 0
+        self.offset_s: float | None = None
+        self.last_fit: SkewFit | None = None
+        self.compensated: BoolArray = np.zeros(0, bool)
+
+    # ------------------------------------------------------------ the estimate
+    @property
+    def fixed(self) -> bool:
+        """Whether the delay was given rather than estimated."""
+        return self.fixed_s is not None
+
+    @property
+    def skew_s(self) -> float | None:
+        """The delay of the right camera's exposure behind the left's in the last frame pair [s]."""
+        if self.fixed_s is not None:
+            return self.fixed_s
+        if self.offset_s is None or not self._frames:
+            return None
+        t_left, t_right = self._frames[-1][:2]
+        return t_right - t_left + self.offset_s
+
+    @property
+    def skew_ms(self) -> float | None:
+        """:attr:`skew_s` in milliseconds (None while unknown)."""
+        skew = self.skew_s
+        return None if skew is None else 1e3 * skew
+
+    @property
+    def period_s(self) -> float | None:
+        """The left camera's median frame period over the history [s] (None with under two frames)."""
+        if len(self._frames) < 2:
+            return None
+        return float(np.median(np.diff([f[0] for f in self._frames])))
+
+    def update(self, uv_left: ArrayLike, uv_right: ArrayLike, t_left: float, t_right: float) -> float | None:
+        """Add one frame's chosen centroids ((N, 2) px each, NaN = none) and refit when due.
+
+        Returns:
+            :attr:`skew_s` after this frame.
+        """
+        raw_l = _points(uv_left, "uv_left")
+        raw_r = _points(uv_right, "uv_right")
+        if raw_l.shape != raw_r.shape:
+            raise InputError(f"uv_left and uv_right must have the same shape, got {raw_l.shape} and {raw_r.shape}")
+        tl, tr = float(t_left), float(t_right)
+        if not (math.isfinite(tl) and math.isfinite(tr)):
+            raise InputError(f"the frame's time stamps must be finite seconds, got {t_left!r}, {t_right!r}")
+        if self._frames and (tl <= self._frames[-1][0] or tr <= self._frames[-1][1]
+                             or raw_l.shape != self._frames[-1][2].shape):
+            offset = self.offset_s
+            self.reset()  # the time went back (a video restarted) or the markers changed: new tracks
+            self.offset_s = offset
+        self._frames.append((tl, tr, raw_l, raw_r, self.rig.undistort(raw_l, "left"),
+                             self.rig.undistort(raw_r, "right")))
+        while self._frames[0][0] < tl - self.history_s:
+            self._frames.popleft()
+        self._count += 1
+        if self.fixed_s is None and self._count % self.update_every == 0 \
+                and tl - self._frames[0][0] >= self.min_history_s:
+            self._refit()
+        return self.skew_s
+
+    def _refit(self) -> None:
+        """Fit the history; take the fit into the estimate if the motion was enough to tell."""
+        period = self.period_s
+        if period is None or not period > 0:
+            return
+        frames = list(self._frames)
+        t_left = np.array([f[0] for f in frames])
+        t_right = np.array([f[1] for f in frames])
+        # offsets around the one the time stamps suggest: the delay itself within +- search_frames
+        centre = -float(np.median(t_right - t_left))
+        reach = self.search_frames * period
+        fit = fit_skew(t_left, np.stack([f[4] for f in frames]), t_right, np.stack([f[5] for f in frames]),
+                       self.rig.F, (centre - reach, centre + reach))
+        self.last_fit = fit
+        if fit is None or fit.motion_px_s < self.min_motion_px_s or not fit.uncertainty_s <= self.max_uncertainty_s:
+            return  # a still hand, too few markers: keep the estimate
+        if self.offset_s is None:
+            self.offset_s = fit.offset_s
+        else:
+            self.offset_s += self.smoothing * (fit.offset_s - self.offset_s)
+
+    # ------------------------------------------------------------ compensation
+    def compensate(self, uv_left: ArrayLike, uv_right: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """This frame's centroids, the later camera's brought to the earlier camera's exposure instant.
+
+        Call it after :meth:`update` of the same frame, with the centroids to triangulate (e.g.
+        after the occlusion fill-in). With a positive delay the right camera's centroids move back
+        to the left camera's instant; with a negative one the left camera's move back to the right
+        camera's. Markers the moving camera did not see in its recent frames stay as they are;
+        :attr:`compensated` says which moved. With no estimate yet nothing moves.
+        """
+        left = _points(uv_left, "uv_left").copy()
+        right = _points(uv_right, "uv_right").copy()
+        self.compensated = np.zeros(len(right), bool)
+        skew = self.skew_s
+        if skew is None or skew == 0.0 or not self._frames:
+            return left, right
+        period = self.period_s
+        horizon = math.inf if period is None else self.horizon_frames * period
+        frames = list(self._frames)[:-1]  # the earlier frames; the last is this one
+        if not frames:
+            return left, right
+        t_left, t_right = self._frames[-1][:2]
+        if skew > 0:  # the right camera is later: back to the left camera's instant
+            hist = np.stack([f[3] for f in frames])
+            times = np.array([f[1] for f in frames])
+            right, self.compensated = compensate(right, t_right, hist, times, t_right - skew, horizon)
+        else:  # the left camera is later
+            hist = np.stack([f[2] for f in frames])
+            times = np.array([f[0] for f in frames])
+            left, self.compensated = compensate(left, t_left, hist, times, t_left + skew, horizon)
+        return left, right
+
+
+def _points(uv: ArrayLike, name: str) -> FloatArray:
+    """``uv`` as an (N, 2) float64 array, or :class:`InputError`."""
+    array = np.asarray(uv, dtype=np.float64)
+    if array.ndim != 2 or array.shape[1] != 2:
+        raise InputError(f"{name} must be (N, 2) pixels with a NaN row for a marker not seen, got shape {array.shape}")
+    return array

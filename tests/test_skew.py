@@ -1,0 +1,158 @@
+"""SkewEstimator: the right camera's delay from the marker tracks, and its compensation."""
+
+import numpy as np
+import pytest
+
+from handpin.exceptions import InputError
+from handpin.synthetic import rig_for_hand
+from handpin.synthetic.cameras import interpolate_q
+from handpin.synthetic.motions import natural_sequence
+from handpin.vision.occlusion import OcclusionFilter
+from handpin.vision.skew import SkewEstimator, compensate
+
+FPS = 30.0
+SPEED = 2.0  # twice the demo's speed
+NOISE_PX = 0.3
+
+
+@pytest.fixture(scope="module")
+def setup(hand):
+    rig, cMm = rig_for_hand(hand)
+    return hand, rig, cMm
+
+
+def tracks(setup, delay, seconds=2.5, seed=0, still=False):
+    """Per frame (t, uv_left, uv_right, markers at the left instant [m, left camera]); index-aligned files."""
+    hand, rig, cMm = setup
+    rng = np.random.default_rng(seed)
+    qs = natural_sequence(hand, max(SPEED * seconds + 1.0, 6.0), FPS, rng, neutral_hold=0.0)
+    frames = []
+    for i in range(int(round(seconds * FPS))):
+        t = i / FPS
+        ql = interpolate_q(qs, FPS / SPEED, 0.0 if still else t)
+        qr = interpolate_q(qs, FPS / SPEED, 0.0 if still else t + delay)
+        p_left = hand.marker_positions(ql) @ cMm.rotation.T + cMm.translation
+        p_right = hand.marker_positions(qr) @ cMm.rotation.T + cMm.translation
+        uv_l = rig.project_camera(p_left, "left") + rng.normal(0.0, NOISE_PX, (6, 2))
+        uv_r = rig.project_camera(p_right, "right") + rng.normal(0.0, NOISE_PX, (6, 2))
+        frames.append((t, uv_l, uv_r, p_left))
+    return frames
+
+
+@pytest.mark.parametrize("delay_ms", [0.0, 8.0, 17.0, 33.0])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_delay_is_estimated_within_3_ms_after_2_s_of_motion(setup, delay_ms, seed):
+    estimator = SkewEstimator(setup[1])
+    for t, uv_l, uv_r, _ in tracks(setup, delay_ms / 1e3, seconds=2.0, seed=seed):
+        estimator.update(uv_l, uv_r, t, t)
+    assert estimator.skew_ms is not None
+    assert estimator.skew_ms == pytest.approx(delay_ms, abs=3.0)
+    assert estimator.last_fit is not None and estimator.last_fit.uncertainty_s < 0.002
+
+
+def test_a_still_hand_gives_no_estimate_and_keeps_a_previous_one(setup):
+    estimator = SkewEstimator(setup[1])
+    for t, uv_l, uv_r, _ in tracks(setup, 0.017, seconds=2.0, still=True):
+        assert estimator.update(uv_l, uv_r, t, t) is None
+    assert estimator.skew_ms is None and estimator.last_fit is not None
+    assert estimator.last_fit.motion_px_s < estimator.min_motion_px_s
+    for t, uv_l, uv_r, _ in tracks(setup, 0.017, seconds=2.0):
+        estimator.update(uv_l, uv_r, t, t)
+    known = estimator.skew_ms
+    assert known == pytest.approx(17.0, abs=3.0)
+    for t, uv_l, uv_r, _ in tracks(setup, 0.017, seconds=2.0, still=True):
+        estimator.update(uv_l, uv_r, 10.0 + t, 10.0 + t)
+    assert estimator.skew_ms == known
+
+
+def test_the_time_stamps_carry_the_coarse_delay(setup):
+    """Live cameras: the right frame's time stamp already 25 ms late, the exposure 17 ms: offset -8 ms."""
+    estimator = SkewEstimator(setup[1])
+    for t, uv_l, uv_r, _ in tracks(setup, 0.017, seconds=2.0):
+        estimator.update(uv_l, uv_r, 100.0 + t, 100.025 + t)
+    assert estimator.skew_ms == pytest.approx(17.0, abs=3.0)
+    assert estimator.offset_s == pytest.approx(-0.008, abs=0.003)
+
+
+def test_a_fixed_delay_is_used_as_given(setup):
+    estimator = SkewEstimator(setup[1], fixed_s=0.010)
+    for t, uv_l, uv_r, _ in tracks(setup, 0.017, seconds=1.5):
+        assert estimator.update(uv_l, uv_r, t, t + 0.004) == 0.010
+    assert estimator.fixed and estimator.skew_ms == pytest.approx(10.0) and estimator.last_fit is None
+
+
+@pytest.mark.parametrize("delay_ms", [17.0, 33.0])
+def test_compensation_reduces_the_triangulation_error_of_moving_markers(setup, delay_ms):
+    rig = setup[1]
+    estimator = SkewEstimator(rig, fixed_s=delay_ms / 1e3)
+    raw, fixed = [], []
+    for t, uv_l, uv_r, truth in tracks(setup, delay_ms / 1e3, seconds=2.5, seed=2):
+        estimator.update(uv_l, uv_r, t, t)
+        left, right = estimator.compensate(uv_l, uv_r)
+        np.testing.assert_array_equal(left, uv_l)  # the earlier camera is not moved
+        raw.append(np.linalg.norm(rig.triangulate(uv_l, uv_r) - truth, axis=1))
+        fixed.append(np.linalg.norm(rig.triangulate(left, right) - truth, axis=1))
+    raw_mm, fixed_mm = 1e3 * np.mean(raw[1:]), 1e3 * np.mean(fixed[1:])
+    assert fixed_mm < 0.6 * raw_mm, (raw_mm, fixed_mm)
+    assert estimator.compensated.all()
+
+
+def test_compensation_with_the_estimate_and_a_negative_delay(setup):
+    """The right camera earlier: the left camera's centroids move back to the right one's instant."""
+    estimator = SkewEstimator(setup[1])
+    for t, uv_l, uv_r, _ in tracks(setup, -0.012, seconds=2.0, seed=1):
+        estimator.update(uv_l, uv_r, t, t)
+        left, right = estimator.compensate(uv_l, uv_r)
+        np.testing.assert_array_equal(right, uv_r)
+    assert estimator.skew_ms == pytest.approx(-12.0, abs=3.0)
+    assert estimator.compensated.all() and not np.array_equal(left, uv_l)
+
+
+def test_compensate_interpolates_per_marker_and_leaves_unknown_markers():
+    now = np.array([[10.0, 20.0], [5.0, 5.0], [np.nan, np.nan]])
+    history = np.array([[[0.0, 20.0], [np.nan, np.nan], [1.0, 1.0]]])
+    out, moved = compensate(now, 1.0, history, [0.0], 0.25)
+    np.testing.assert_allclose(out[0], [2.5, 20.0])  # a quarter of the way from the earlier sighting
+    np.testing.assert_array_equal(out[1], [5.0, 5.0])  # no earlier sighting: as it was
+    assert np.isnan(out[2]).all()
+    np.testing.assert_array_equal(moved, [True, False, False])
+    older = np.array([[[0.0, 0.0]], [[np.nan, np.nan]]])  # the marker was missed in the frame before
+    out, moved = compensate([[4.0, 0.0]], 2.0, older, [0.0, 1.0], 1.5)
+    np.testing.assert_allclose(out, [[3.0, 0.0]])
+    out, moved = compensate([[4.0, 0.0]], 2.0, older, [0.0, 1.0], 1.5, max_horizon_s=1.5)
+    np.testing.assert_allclose(out, [[4.0, 0.0]]) and not moved.any()
+
+
+def test_a_restarted_video_starts_new_tracks(setup):
+    estimator = SkewEstimator(setup[1])
+    frames = tracks(setup, 0.017, seconds=2.0)
+    for t, uv_l, uv_r, _ in frames:
+        estimator.update(uv_l, uv_r, t, t)
+    known = estimator.skew_ms
+    estimator.update(frames[0][1], frames[0][2], 0.0, 0.0)
+    assert len(estimator._frames) == 1 and estimator.skew_ms == known
+
+
+def test_arguments_are_checked(setup):
+    rig = setup[1]
+    with pytest.raises(InputError, match="fixed camera delay"):
+        SkewEstimator(rig, fixed_s=2.0)
+    with pytest.raises(InputError, match="update_every"):
+        SkewEstimator(rig, update_every=0)
+    estimator = SkewEstimator(rig)
+    with pytest.raises(InputError, match="uv_left"):
+        estimator.update(np.zeros((6, 3)), np.zeros((6, 2)), 0.0, 0.0)
+    with pytest.raises(InputError, match="time stamps"):
+        estimator.update(np.zeros((6, 2)), np.zeros((6, 2)), np.nan, 0.0)
+
+
+def test_the_occlusion_prediction_uses_real_time_steps():
+    """With time stamps, a frame that came late is predicted further along (backwards compatible without)."""
+    nan = [np.nan, np.nan]
+    timed, counted = OcclusionFilter("predict", max_gap=3), OcclusionFilter("predict", max_gap=3)
+    for points, t in (([[0.0, 0.0]], 0.0), ([[1.0, 0.0]], 0.1), ([nan], 0.3)):
+        out_t = timed.update(np.array(points), t=t)
+        out_c = counted.update(np.array(points))
+    np.testing.assert_allclose(out_t, [[3.0, 0.0]])  # 10 px/s for 0.2 s
+    np.testing.assert_allclose(out_c, [[2.0, 0.0]])  # one unit per frame
+    assert timed.predicted.all() and counted.predicted.all()
