@@ -448,9 +448,9 @@ def _failure(args: argparse.Namespace, run: _Run) -> str | None:
         names = tracker.hand.marker_names
         rare = [f"{name} {100 * n / frames:.0f} %" for name, n in zip(names, run.triangulated, strict=True)
                 if n < 0.5 * frames]
-        problem = ("no steady neutral pose with all six markers was seen: hold the hand still, flat with straight "
-                   "fingers, all six markers in view of both cameras, for the first seconds (or give "
-                   "--registration REG.yaml)")
+        problem = ("no steady neutral pose with at least five of the six markers was seen: hold the hand still, "
+                   "flat with straight fingers, all six markers in view of both cameras, for the first seconds "
+                   "(or give --registration REG.yaml)")
         if rare:
             problem += f"; markers triangulated in few frames: {', '.join(rare)}"
     return f"the hand was never registered, no joint angles were measured: {problem}"
