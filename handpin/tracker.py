@@ -30,6 +30,7 @@ from handpin.vision.lut import ColorLUT
 from handpin.vision.markers import REFRESH_EVERY
 from handpin.vision.occlusion import OcclusionFilter, OcclusionPolicy
 from handpin.vision.partial import PartialMarkers
+from handpin.vision.skew import SkewEstimator
 
 if TYPE_CHECKING:
     from handpin.io.capture import StereoFrame
@@ -66,6 +67,16 @@ SWAPPED_MESSAGE = "the cameras look swapped: give them in the other order, e.g. 
 # fit: a marker in front of a blob of its colour); never more, so a registration rests on at least five.
 SPARE_MARKERS = 1
 OFF_HINT = "a same-coloured object behind it?"  # why a marker is off while the other five fit the neutral pose
+SKEW_MODES = ("estimate", "off")  # TrackerConfig.skew, besides a fixed delay in ms
+# An estimated delay under this [s] is taken as none (neither compensated nor widening the assignment's stereo
+# checks): compensating it would move the centroids by about their noise, and synchronised cameras (whose estimate
+# comes out near 0) then track exactly as without the estimator.
+SKEW_MIN_S = 0.001
+# Once an estimate has stood this many frames (several fits, each moving it half-way), the delay is refitted only
+# every SKEW_SETTLED_EVERY frames: the offset of two clocks does not change (their drift is in the time stamps),
+# and a refit costs far more than a frame's update.
+SKEW_SETTLE_FRAMES = 30
+SKEW_SETTLED_EVERY = 60
 
 
 @dataclass(frozen=True)
@@ -105,6 +116,12 @@ class TrackerConfig:
             detection only).
         ik: the CCD configuration (None = handpin's default, with priors).
         smoothing: One Euro filter on the output q, or None.
+        skew: the delay of the right camera's exposure behind the left one's.
+            ``"estimate"``: estimated from the marker tracks, and the later
+            camera's centroids brought to the earlier one's instant before
+            triangulation (:class:`~handpin.vision.skew.SkewEstimator`); a
+            number: a known delay [ms] (``--skew-ms``), compensated, not
+            estimated; ``"off"``: neither (the paper).
     """
 
     fast_detection: bool = True
@@ -121,8 +138,16 @@ class TrackerConfig:
     background: bool = True
     ik: CCDConfig | None = None
     smoothing: SmoothingConfig | None = None
+    skew: str | float = "estimate"
 
     def __post_init__(self) -> None:
+        if isinstance(self.skew, str):
+            if self.skew not in SKEW_MODES:
+                raise InputError(f"skew must be \"estimate\", \"off\" or a delay in milliseconds, got {self.skew!r}")
+        elif isinstance(self.skew, bool) or not isinstance(self.skew, (int, float)) \
+                or not abs(self.skew) < 1000.0:  # NaN compares False
+            raise InputError(f"skew must be \"estimate\", \"off\" or a delay in milliseconds within +-1000, "
+                             f"got {self.skew!r}")
         if not (self.max_reprojection_px > 0 and self.max_epipolar_px > 0):
             raise InputError("max_reprojection_px and max_epipolar_px must be positive pixels, got "
                              f"{self.max_reprojection_px!r} and {self.max_epipolar_px!r}")
@@ -143,7 +168,7 @@ class TrackerConfig:
     def paper(cls, **overrides: Any) -> TrackerConfig:
         """Fujiki et al. 2004: full-table lookup, previous centroid on occlusion, plain CCD."""
         base = cls(fast_detection=False, partial_markers=False, occlusion=OcclusionPolicy.PREVIOUS.value, max_gap=None,
-                   ik=CCDConfig.paper(), smoothing=None)
+                   ik=CCDConfig.paper(), smoothing=None, skew="off")
         return replace(base, **overrides)
 
 
@@ -254,7 +279,11 @@ class Tracker:
         # a marker the registration left out because it was off: its index and where it was in the hold [m, camera]
         self._off: tuple[int, FloatArray] | None = None
         self._logged: tuple[str | None, int] = (None, 0)  # the last problem logged, and when (frame count)
-        self.skew_ms: float | None = None
+        self._skew = None if cfg.skew == "off" else SkewEstimator(
+            rig, fixed_s=None if cfg.skew == "estimate" else float(cfg.skew) / 1e3)
+        self.skew_ms: float | None = None if self._skew is None else self._skew.skew_ms
+        self._skew_every = 0 if self._skew is None else self._skew.update_every  # until the estimate settles
+        self._skew_since: int | None = None  # frame count when the estimate was first there
         self._reset_motion()
 
     def _reset_motion(self) -> None:
@@ -291,6 +320,10 @@ class Tracker:
             p.reset()
         if self._filter is not None:
             self._filter.reset()
+        if self._skew is not None:
+            self._skew.reset()
+            self._skew.update_every, self._skew_since = self._skew_every, None
+            self.skew_ms = self._skew.skew_ms
         self._q = self.hand.neutral()
         self._off = None
         self._reset_motion()
@@ -359,10 +392,11 @@ class Tracker:
         template = None
         if predicted is None:  # the neutral pose until registered, then the last pose
             template = self._template if self.registration is None else self.hand.marker_positions(self._q)
+        widen = self._skew_allowance()
         result = assign(self.rig, found[0], found[1], predicted=predicted, gate_m=gate, reach=reach,
-                        working_range=cfg.working_range, max_epipolar_px=ASSIGN_SLACK * cfg.max_epipolar_px,
-                        max_reprojection_px=ASSIGN_SLACK * cfg.max_reprojection_px, min_markers=HAND_MIN_MARKERS,
-                        template=template, marker_diameter_m=self._diameter)
+                        working_range=cfg.working_range, max_epipolar_px=ASSIGN_SLACK * cfg.max_epipolar_px + widen,
+                        max_reprojection_px=ASSIGN_SLACK * cfg.max_reprojection_px + widen,
+                        min_markers=HAND_MIN_MARKERS, template=template, marker_diameter_m=self._diameter)
         self.stats.candidates = found
         self.stats.assignment_reasons = result.reasons
         self._assignment = result
@@ -374,6 +408,45 @@ class Tracker:
         self._uv_prev, self._uv_last = self._uv_last, [result.uv_left, result.uv_right]
         detections = [_chosen_blobs(found[0], result.index_left), _chosen_blobs(found[1], result.index_right)]
         return detections, result.uv_left, result.uv_right
+
+    def _pace_skew(self) -> None:
+        """Refit the delay less often once the estimate has settled (``SKEW_SETTLE_FRAMES``)."""
+        skew = self._skew
+        if skew is None or skew.fixed or skew.offset_s is None:
+            return
+        if self._skew_since is None:
+            self._skew_since = self._frames
+        elif self._frames - self._skew_since >= SKEW_SETTLE_FRAMES:
+            skew.update_every = max(self._skew_every, SKEW_SETTLED_EVERY)
+
+    def _skew_delay(self) -> float:
+        """The delay to compensate [s]: 0 with none known, or an estimate under ``SKEW_MIN_S``."""
+        if self._skew is None:
+            return 0.0
+        skew = self._skew.skew_s
+        if skew is None or (not self._skew.fixed and abs(skew) < SKEW_MIN_S):
+            return 0.0
+        return skew
+
+    def _skew_allowance(self) -> float:
+        """How much further off its epipolar line a late camera's true pair may be [px], before compensation.
+
+        The image motion of the fastest marker over the delay, from the chosen
+        centroids of the last two frames; at most ``ASSIGN_SLACK`` times the
+        tracker's own epipolar threshold more (a marker that jumped to another
+        blob must not open the gate for all). The compensated pairs are checked
+        again with the tracker's own thresholds (:meth:`_triangulate`).
+        """
+        delay = self._skew_delay()
+        period = None if delay == 0.0 or self._skew is None else self._skew.period_s
+        if period is None or not period > 0:
+            return 0.0
+        steps = np.concatenate([last - prev for last, prev in zip(self._uv_last, self._uv_prev, strict=True)])
+        speed = np.hypot(steps[:, 0], steps[:, 1])  # [px per frame]
+        speed = speed[np.isfinite(speed)]
+        if not len(speed):
+            return 0.0
+        return min(float(speed.max()) * abs(delay) / period, ASSIGN_SLACK * self.config.max_epipolar_px)
 
     def _predict(self) -> tuple[FloatArray | None, FloatArray, tuple[FloatArray, FloatArray] | None]:
         """Where each marker should be [m, left camera], how far from there it may be [m], and its reach.
@@ -427,9 +500,18 @@ class Tracker:
         """Process one :class:`~handpin.io.capture.StereoFrame`."""
         t0 = time.perf_counter()
         uv_l, uv_r = self.detect(frame.left, frame.right)
+        t_skew = time.perf_counter()
+        if self._skew is not None:  # the tracks of the chosen centroids, before any fill-in
+            self._skew.update(uv_l, uv_r, frame.t_left, frame.t_right)
+            self._pace_skew()
+        t_occlusion = time.perf_counter()
         uv_l = self._occlusion[0].update(uv_l, frame.t_left)  # each camera predicts on its own clock
         uv_r = self._occlusion[1].update(uv_r, frame.t_right)
         t1 = time.perf_counter()
+        if self._skew is not None:
+            if self._skew_delay() != 0.0:  # the later camera's centroids to the earlier one's instant
+                uv_l, uv_r = self._skew.compensate(uv_l, uv_r)
+            self.skew_ms = self._skew.skew_ms
 
         points_cam, valid = self._triangulate(uv_l, uv_r)
         off = self._off is not None and self._still_off(points_cam, valid)
@@ -460,7 +542,9 @@ class Tracker:
         q_out = self._q if self._filter is None or registration is None else self._filter(self._q, frame.t)
         t5 = time.perf_counter()
 
-        ms = {"detect": (t1 - t0) * 1e3, "triangulate": (t2 - t1) * 1e3, "register": (t3 - t2) * 1e3,
+        estimating = t_occlusion - t_skew  # the delay's estimate counts as part of the stereo step
+        ms = {"detect": (t1 - t0 - estimating) * 1e3, "triangulate": (t2 - t1 + estimating) * 1e3,
+              "register": (t3 - t2) * 1e3,
               "ik": (t4 - t3) * 1e3, "filter": (t5 - t4) * 1e3, "total": (t5 - t0) * 1e3}
         ms["latency"] = (time.monotonic() - frame.t_capture) * 1e3  # capture to output
         return FrameRecord(frame=frame.index, t=frame.t, q=q_out, joint_names=self.hand.joint_names,
@@ -472,8 +556,8 @@ class Tracker:
         """(6, 3) points [m, left camera] and (6,) valid: the checked triangulation of this frame's pairs.
 
         A pair the assignment triangulated unchanged (not corrected, not filled
-        in) keeps its point and is only held to the tracker's thresholds; the
-        others are triangulated here.
+        in, not moved to the other camera's instant) keeps its point and is only
+        held to the tracker's thresholds; the others are triangulated here.
         """
         cfg = self.config
         n = len(uv_l)

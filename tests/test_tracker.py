@@ -13,8 +13,10 @@ from handpin.exceptions import InputError
 from handpin.hold import NeutralHold
 from handpin.io.capture import StereoFrame
 from handpin.synthetic import SyntheticScene
+from handpin.synthetic.cameras import CameraEffects
 from handpin.synthetic.evaluation import accuracy, jitter_at_rest
-from handpin.tracker import SmoothingConfig, Tracker, TrackerConfig
+from handpin.synthetic.motions import natural_sequence
+from handpin.tracker import SKEW_MIN_S, SmoothingConfig, Tracker, TrackerConfig
 
 
 @pytest.fixture(scope="module")
@@ -410,7 +412,7 @@ def test_records_carry_the_cameras_times_the_trackers_delay_and_the_latency(hand
     import time
 
     tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration())
-    assert tracker.skew_ms is None  # no estimate until the delay estimator sets one
+    assert tracker.skew_ms is None  # no estimate until the delay estimator has one
     frame, _ = _frame(scene, hand.neutral(), 0)
     record = tracker.step(frame)
     assert record.t_cams == (0.0, 0.0) and record.skew_ms is None  # a frame without camera times: both at t
@@ -421,7 +423,8 @@ def test_records_carry_the_cameras_times_the_trackers_delay_and_the_latency(hand
     grabbed = time.monotonic() - 0.020  # grabbed 20 ms before it reached the tracker
     frame = StereoFrame(1, 1 / 30.0, left, right, t_left=1 / 30.0 - 0.002, t_right=1 / 30.0 + 0.011,
                         t_capture=grabbed)
-    tracker.skew_ms = 13.0
+    tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration(),
+                      config=TrackerConfig(skew=13.0))  # a known delay (--skew-ms 13)
     record = tracker.step(frame)
     assert record.t_cams == pytest.approx((1 / 30.0 - 0.002, 1 / 30.0 + 0.011)) and record.skew_ms == 13.0
     assert 20.0 + record.ms["total"] - 0.5 <= record.ms["latency"] < 20.0 + record.ms["total"] + 200.0
@@ -568,3 +571,74 @@ def test_a_marker_lost_after_dropped_frames_is_predicted_over_the_real_time_step
     stride = np.linalg.norm(truth.markers_camera[k] - truth_10.markers_camera[k])  # two frames of motion
     print(f"\nprediction error {1e3 * error:.2f} mm over a two-frame stride of {1e3 * stride:.2f} mm")
     assert stride > 0.01 and error < 0.25 * stride
+
+
+# ---------------------------------------------------------------- the delay between the cameras, in the tracker
+SPEED = 2.0  # twice the demo's speed
+
+
+def _fast_motion(hand, seconds, seed=0):
+    """Natural motion at twice the demo's speed from the neutral pose (the tracker's start): (F, 27) at 30 fps."""
+    q = natural_sequence(hand, max(SPEED * seconds, 7.0), 30.0, np.random.default_rng(seed), neutral_hold=1.0)
+    return q[::int(SPEED)][:int(round(seconds * 30.0))]
+
+
+def _run(hand, scene, frames, lut, skew):
+    """Track the frames with ``TrackerConfig(skew=skew)``: the records and the (unfiltered) solutions."""
+    tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration(), config=TrackerConfig(skew=skew))
+    records, qs = [], []
+    for frame in frames:
+        records.append(tracker.step(frame))
+        qs.append(tracker.q)
+    return tracker, records, np.stack(qs)
+
+
+@pytest.fixture(scope="module")
+def late_right_camera(hand):
+    """4 s of fast natural motion with the right camera exposing 17 ms after the left one (index-aligned files)."""
+    scene = SyntheticScene(hand, seed=0, effects=CameraEffects(right_delay_s=0.017))
+    frames, truths = [], []
+    for index, t, left, right, truth in scene.frames(_fast_motion(hand, 4.0)):
+        frames.append(StereoFrame(index, t, left, right))
+        truths.append(truth)
+    return scene, frames, truths
+
+
+def test_a_late_right_camera_is_estimated_and_compensated(hand, lut, late_right_camera):
+    scene, frames, truths = late_right_camera
+    q_true, keypoints = np.stack([t.q for t in truths]), np.stack([t.keypoints for t in truths])
+    error = {}
+    for skew in ("off", "estimate", 17.0):
+        tracker, records, qs = _run(hand, scene, frames, lut, skew)
+        skews = [r.skew_ms for r in records]
+        if skew == "off":
+            assert tracker.skew_ms is None and all(s is None for s in skews)
+            assert all(r.to_dict()["skew_ms"] is None for r in records)
+        elif skew == "estimate":
+            assert all(s is not None and s == pytest.approx(17.0, abs=3.0) for s in skews[60:])  # after 2 s
+        else:
+            assert all(s == 17.0 for s in skews)  # a known delay from the first frame on
+        error[skew] = accuracy(hand, qs, q_true, keypoints, np.stack([r.marker_error for r in records]))
+    print("\nkeypoint / tip error [mm]: " + ", ".join(f"{k} {a.keypoint_mm:.1f} / {a.tip_mm:.1f}"
+                                                    for k, a in error.items()))
+    for compensated in ("estimate", 17.0):
+        assert error[compensated].keypoint_mm < 0.8 * error["off"].keypoint_mm
+        assert error[compensated].tip_mm < 0.8 * error["off"].tip_mm
+
+
+def test_synchronised_cameras_track_as_without_the_estimator(hand, scene, lut):
+    """The estimate comes out near 0; under SKEW_MIN_S nothing is compensated: the very same solutions."""
+    frames = [StereoFrame(index, t, left, right) for index, t, left, right, _ in scene.frames(_fast_motion(hand, 3.0))]
+    _, off, q_off = _run(hand, scene, frames, lut, "off")
+    tracker, estimated, q_estimated = _run(hand, scene, frames, lut, "estimate")
+    assert tracker.skew_ms is not None and abs(tracker.skew_ms) < 1e3 * SKEW_MIN_S
+    np.testing.assert_array_equal(q_estimated, q_off)
+    np.testing.assert_array_equal(np.stack([r.markers for r in estimated]), np.stack([r.markers for r in off]))
+
+
+def test_the_skew_setting_is_checked_and_the_paper_leaves_the_delay_alone():
+    assert TrackerConfig().skew == "estimate" and TrackerConfig.paper().skew == "off"
+    assert TrackerConfig.paper(skew=8.0).skew == 8.0
+    for bad in ("auto", float("nan"), 1500.0, True, None):
+        with pytest.raises(InputError, match="skew"):
+            TrackerConfig(skew=bad)

@@ -15,9 +15,11 @@ SUBCOMMANDS = {
     "e2e": ("handpin.bench.e2e", "whole pipeline fps from two images to joint angles"),
     "clutter": ("handpin.bench.clutter", "registration, accuracy and wrong blobs in a cluttered room"),
     "shape": ("handpin.bench.shape", "calibrate_shape and tracking on a population of hands"),
+    "cameras": ("handpin.bench.cameras", "late right camera and drifting exposure / white balance, with and "
+                "without delay compensation"),
 }
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run one benchmark subcommand (ik, vision, e2e, clutter, shape); returns the exit code."""
+    """Run one benchmark subcommand (ik, vision, e2e, clutter, shape, cameras); returns the exit code."""
     return dispatch("benchmark.py", __doc__, SUBCOMMANDS, argv)

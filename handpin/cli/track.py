@@ -116,6 +116,10 @@ def build_parser() -> ArgumentParser:
                    help="nearest and farthest distance of the hand from the cameras [m] (default "
                         f"{WORKING_RANGE[0]:g} {WORKING_RANGE[1]:g}): blobs too large or too small for a marker "
                         "anywhere in it are not markers")
+    p.add_argument("--skew-ms", type=_delay_ms, default=None, metavar="MS",
+                   help="the right camera's exposure is MS milliseconds after the left one's (negative: before): "
+                        "compensated, not estimated; 0 for cameras with a shared shutter (default: estimated "
+                        "from the marker tracks and compensated; the status line and every record show it)")
     p.add_argument("--no-background", action="store_true",
                    help="do not learn static blobs of the marker colours as background")
     p.add_argument("--paper", action="store_true",
@@ -127,6 +131,17 @@ def build_parser() -> ArgumentParser:
                    help="play the demo at its frame rate (default when the viewer is on)")
     p.add_argument("--fast", dest="realtime", action="store_false", help="run the demo as fast as possible")
     return p
+
+
+def _delay_ms(text: str) -> float:
+    """``--skew-ms``: a finite delay within +-1000 ms."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a delay in milliseconds, got {text!r}") from None
+    if not abs(value) < 1000.0:  # NaN compares False
+        raise argparse.ArgumentTypeError(f"expected a delay in milliseconds within +-1000, got {text!r}")
+    return value
 
 
 def _check_args(args: argparse.Namespace) -> None:
@@ -230,12 +245,14 @@ def _tracker_config(args: argparse.Namespace, live: bool) -> TrackerConfig:
     smoothing = SmoothingConfig() if smooth else None
     registration_scale = args.hand_length is None and args.shape is None
     working_range = (float(args.working_range[0]), float(args.working_range[1]))
-    if args.paper:
+    if args.paper:  # the paper leaves the delay alone unless it is given
+        extra = {} if args.skew_ms is None else {"skew": args.skew_ms}
         return TrackerConfig.paper(smoothing=smoothing, registration_scale=registration_scale,
-                                   working_range=working_range)
+                                   working_range=working_range, **extra)
     return TrackerConfig(occlusion=args.occlusion, max_gap=3, smoothing=smoothing,
                          registration_scale=registration_scale, working_range=working_range,
-                         background=not args.no_background)
+                         background=not args.no_background,
+                         skew="estimate" if args.skew_ms is None else args.skew_ms)
 
 
 def _open_outputs(args: argparse.Namespace, stack: contextlib.ExitStack) -> MultiSink | None:

@@ -1,0 +1,369 @@
+"""``benchmark.py cameras``: the tracker with cameras that are not synchronised and adjust themselves.
+
+The synthetic scene (natural motions after the demo's neutral hold, from which
+the tracker registers itself) is rendered as two index-aligned video files
+would deliver it (both images of a pair carry the same time stamp), under
+these conditions (:class:`~handpin.synthetic.cameras.CameraEffects`): the
+right camera exposing 0, 8, 17 and 33 ms after the left one; auto exposure
+and white balance wandering in each camera (gain +-25 %, blue and red balance
++-12 %); and both at once. Each condition is played at the demo's speed and
+at twice it (the natural motion sampled at twice its rate, the neutral hold
+kept as long). Every sequence runs through two trackers on the same frames:
+without delay compensation (``skew="off"``) and with the delay estimated from
+the marker tracks and compensated (``skew="estimate"``).
+
+Per run: frames until registered (from the first frame, where the hold
+starts), mean 3-D markers per frame during the hold, keypoint and tip error
+over the registered frames against the truth at the left image's instant,
+the estimated delay 2 s after the hold and at the end against the true one,
+and the median detection time per stereo pair (``FrameRecord.ms["detect"]``), in the run
+(between renders) and in a loop of its own over frames of the motion kept in memory (the
+fastest of a few rounds: other processes only add time).
+The goals of issue 12 are then checked on the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from handpin.cli import positive_float
+from handpin.exceptions import InputError
+
+if TYPE_CHECKING:
+    from handpin.model import HandModel
+    from handpin.synthetic.evaluation import Accuracy
+    from handpin.tracker import TrackerConfig
+    from handpin.types import FloatArray
+
+FPS = 30.0
+NEUTRAL_HOLD = 1.5  # [s] the demo's neutral hold at the start (registration)
+SPEEDS = (1.0, 2.0)  # the demo's speed and twice it
+DRIFT_GAIN, DRIFT_BALANCE = 0.25, 0.12  # auto exposure +-25 %, blue / red white balance +-12 %
+SKEW_AFTER_S = 2.0  # [s] after the hold: when the delay estimate is checked
+MIN_SECONDS = 4.0  # [s] the hold, the time to the delay check, and at least one motion
+TIMING_FRAMES = 60  # frames of each sequence kept in memory, detection timed on them in a loop of its own
+TIMING_ROUNDS = 3  # rounds over them; the fastest round's median counts
+SKEWS = ("off", "estimate")  # TrackerConfig.skew of the two trackers
+SPEED_GOAL = 2.0  # the delay goals are at twice the demo's speed
+DELAY_GOAL_PCT = 15.0  # delayed: keypoint and tip error within this of the synchronised case [%]
+SKEW_GOAL_MS = 3.0  # the estimated delay within this of the truth after SKEW_AFTER_S [ms]
+DRIFT_GOAL_PCT = 10.0  # drifting: keypoint error within this of steady light [%]
+DETECT_GOAL_MS = 1.5  # detection per stereo pair [ms]
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One camera condition of the table: the right camera's delay and whether exposure and colour drift."""
+
+    name: str
+    delay_ms: float
+    drift: bool = False
+
+
+SYNCHRONISED = Condition("synchronised", 0.0)
+CONDITIONS = (SYNCHRONISED, Condition("right 8 ms late", 8.0), Condition("right 17 ms late", 17.0),
+              Condition("right 33 ms late", 33.0), Condition("drift", 0.0, drift=True),
+              Condition("drift, right 33 ms late", 33.0, drift=True))
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``benchmark.py cameras``."""
+    parser.add_argument("--seconds", type=positive_float, default=10.0,
+                        help=f"length of each sequence [s] at 30 fps, the {NEUTRAL_HOLD:g} s neutral hold included; "
+                             f"at least {MIN_SECONDS:g} (default 10)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the scene, the motions and the drift (default 0)")
+    parser.add_argument("--cluttered", action="store_true",
+                        help="render over the cluttered background instead of a plain grey room")
+
+
+@dataclass
+class Run:
+    """What one tracker did over one sequence (filled frame by frame)."""
+
+    skew: str
+    frames: int = 0
+    registered_at: int | None = None  # first frame index at which the tracker was registered
+    q_est: list[FloatArray] = field(default_factory=list)
+    q_true: list[FloatArray] = field(default_factory=list)
+    keypoints: list[FloatArray] = field(default_factory=list)
+    marker_error: list[FloatArray] = field(default_factory=list)
+    hold_markers: list[int] = field(default_factory=list)  # markers triangulated per frame of the neutral hold
+    detect_ms: list[float] = field(default_factory=list)
+    detect_loop_ms: float = float("nan")  # median detection over TIMING_FRAMES frames alone, fastest round
+    skew_at: float | None = None  # the tracker's skew_ms SKEW_AFTER_S after the hold [ms]
+    skew_final: float | None = None  # and after the last frame
+    message: str = ""
+    accuracy: Accuracy | None = None
+
+
+@dataclass
+class Row:
+    """One condition at one speed: its runs, keyed by ``TrackerConfig.skew``."""
+
+    condition: Condition
+    speed: float
+    runs: dict[str, Run]
+
+
+def motion(hand: HandModel, seconds: float, speed: float, seed: int) -> FloatArray:
+    """(F, 27) natural motions after the neutral hold, played ``speed`` times as fast; F = seconds * 30.
+
+    The natural sequence is sampled at ``30 / speed`` fps (each row is then shown for one
+    30-fps frame) with its neutral hold stretched by ``speed``, so the hold lasts
+    :data:`NEUTRAL_HOLD` s of play at every speed. As many of the five motions as fit.
+    """
+    from handpin.synthetic.motions import MIN_SECONDS as MOTION_SECONDS
+    from handpin.synthetic.motions import MOTIONS, TRANSITION, natural_sequence
+
+    fps = FPS / speed
+    frames = int(round(seconds * FPS))
+    lead = int(round((NEUTRAL_HOLD * speed + TRANSITION) * fps))
+    fits = (frames - lead) // math.ceil(MOTION_SECONDS * fps)
+    if fits < 1:
+        raise InputError(f"--seconds {seconds:g} is too short for the neutral hold and one motion at "
+                         f"{speed:g}x; give at least {MIN_SECONDS:g}")
+    names = None if fits >= len(MOTIONS) else MOTIONS[:fits]
+    return natural_sequence(hand, seconds * speed, fps, np.random.default_rng(seed),
+                            neutral_hold=NEUTRAL_HOLD * speed, names=names)
+
+
+def tracker_config(skew: str) -> TrackerConfig:
+    """The default tracker configuration with delay compensation ``skew`` ("off" or "estimate")."""
+    from handpin.tracker import TrackerConfig
+
+    return TrackerConfig(skew=skew)
+
+
+def run_condition(hand: HandModel, condition: Condition, q: FloatArray, seed: int, cluttered: bool) -> dict[str, Run]:
+    """Render one condition's sequence once; both trackers step on the same frames."""
+    from handpin.io.capture import StereoFrame
+    from handpin.synthetic.cameras import AutoAdjust, CameraEffects
+    from handpin.synthetic.evaluation import accuracy
+    from handpin.synthetic.scene import SyntheticScene
+    from handpin.tracker import Tracker
+    from handpin.vision.lut import ColorLUT
+
+    drift = AutoAdjust(gain=DRIFT_GAIN, balance=DRIFT_BALANCE) if condition.drift else None
+    effects = CameraEffects(right_delay_s=condition.delay_ms * 1e-3, drift=drift)
+    scene = SyntheticScene(hand, seed=seed, clutter=cluttered, effects=effects)
+    lut = ColorLUT.default()
+    runs = {skew: Run(skew) for skew in SKEWS}
+    logs: dict[str, list[str]] = {skew: [] for skew in SKEWS}
+    trackers = {skew: Tracker(hand, scene.rig, lut, None, tracker_config(skew), log=logs[skew].append)
+                for skew in SKEWS}
+    check_at = NEUTRAL_HOLD + SKEW_AFTER_S
+    kept: list[StereoFrame] = []  # the frames detection is timed on: the motion's middle
+    keep_from = max(int(round(NEUTRAL_HOLD * FPS)), len(q) // 2 - TIMING_FRAMES // 2)
+    for index, t, left, right, truth in scene.frames(q, FPS):
+        frame = StereoFrame(index, t, left, right)  # index-aligned, as two video files: one time stamp
+        if keep_from <= index < keep_from + TIMING_FRAMES:
+            kept.append(frame)
+        for skew, tracker in trackers.items():
+            run = runs[skew]
+            record = tracker.step(frame)
+            run.frames += 1
+            run.detect_ms.append(record.ms["detect"])
+            if t < NEUTRAL_HOLD:
+                run.hold_markers.append(int(np.count_nonzero(tracker.stats.triangulated)))
+            if run.skew_at is None and t >= check_at - 1e-9:
+                run.skew_at = tracker.skew_ms
+            if tracker.registered:
+                if run.registered_at is None:
+                    run.registered_at = index
+                run.q_est.append(tracker.q)
+                run.q_true.append(truth.q)
+                run.keypoints.append(truth.keypoints)
+                run.marker_error.append(np.asarray(record.marker_error, float))
+    for skew, run in runs.items():
+        tracker = trackers[skew]
+        run.skew_final = tracker.skew_ms
+        if run.q_est:
+            run.accuracy = accuracy(hand, np.stack(run.q_est), np.stack(run.q_true), np.stack(run.keypoints),
+                                    np.stack(run.marker_error))
+        if run.registered_at is None:
+            problem = tracker.registration_problem
+            lines = [m for m in logs[skew] if "regist" in m]
+            run.message = problem or (lines[-1] if lines else "; ".join(tracker.missing()))
+        run.q_est, run.q_true, run.keypoints, run.marker_error = [], [], [], []  # free the memory
+    # detection timed with nothing else between the frames (the scene's registration: every frame runs it all)
+    # the best of TIMING_ROUNDS rounds: the other processes of a busy machine only ever add time
+    rounds = []
+    for _ in range(TIMING_ROUNDS):
+        timed = Tracker(hand, scene.rig, lut, scene.true_registration(), tracker_config("estimate"))
+        rounds.append(float(np.median([timed.step(frame).ms["detect"] for frame in kept])))
+    runs["estimate"].detect_loop_ms = min(rounds)
+    return runs
+
+
+def _mm(acc: Accuracy | None, name: str) -> float:
+    """A figure [mm] of an accuracy, NaN without one."""
+    return float("nan") if acc is None else float(getattr(acc, name))
+
+
+def _cell(value: float | None, digits: int = 1) -> str:
+    return "—" if value is None or not np.isfinite(value) else f"{value:.{digits}f}"
+
+
+def _registered(run: Run) -> str:
+    return "never" if run.registered_at is None else str(run.registered_at + 1)
+
+
+def format_table(rows: list[Row]) -> str:
+    """A Markdown table, one row per condition and speed."""
+    lines = ["| condition | speed | registered after [frames] | 3-D markers in the hold | keypoint mm, off | "
+             "keypoint mm, comp. | tip mm, off | tip mm, comp. | true delay ms | est. delay ms after 2 s | "
+             "est. delay ms at end | detect ms | detect ms, loop | not registered: why |",
+             "|" + "---|" * 14]
+    for row in rows:
+        off, est = row.runs["off"], row.runs["estimate"]
+        registered = _registered(est) if _registered(off) == _registered(est) else \
+            f"{_registered(est)} (off: {_registered(off)})"
+        hold = "—" if not est.hold_markers else f"{np.mean(est.hold_markers):.1f} / 6"
+        unregistered = [r for r in (off, est) if r.registered_at is None]
+        messages = {r.message for r in unregistered}
+        why = next(iter(messages)) if len(messages) == 1 and len(unregistered) == 2 else \
+            "; ".join(f"{r.skew}: {r.message}" for r in unregistered)
+        lines.append(
+            f"| {row.condition.name} | {row.speed:g}x | {registered} | {hold} | "
+            f"{_cell(_mm(off.accuracy, 'keypoint_mm'))} | {_cell(_mm(est.accuracy, 'keypoint_mm'))} | "
+            f"{_cell(_mm(off.accuracy, 'tip_mm'))} | {_cell(_mm(est.accuracy, 'tip_mm'))} | "
+            f"{row.condition.delay_ms:g} | {_cell(est.skew_at)} | {_cell(est.skew_final)} | "
+            f"{np.median(est.detect_ms):.2f} | {_cell(est.detect_loop_ms, 2)} | {why.replace('|', '/')} |")
+    return "\n".join(lines)
+
+
+def _pct(value: float, reference: float) -> float:
+    """How far ``value`` is above ``reference`` [%]; NaN if either is missing."""
+    return 100.0 * (value / reference - 1.0) if np.isfinite(value) and np.isfinite(reference) else float("nan")
+
+
+def _signed(value: float) -> str:
+    return "—" if not np.isfinite(value) else f"{value:+.1f} %"
+
+
+def _verdict(met: bool) -> str:
+    return "met" if met else "MISSED"
+
+
+def goals(rows: list[Row]) -> list[str]:
+    """One line per goal of issue 12, met or missed, with its figures (compensated runs unless said)."""
+    table = {(r.condition, r.speed): r for r in rows}
+    lines = []
+
+    # delay up to one frame, twice the demo's speed: errors within 15 % of the synchronised, uncompensated run
+    reference = table.get((SYNCHRONISED, SPEED_GOAL))
+    delayed = [c for c in CONDITIONS if not c.drift]
+    if reference is not None:
+        ref = reference.runs["off"].accuracy
+        parts: list[str] = []
+        parts_off: list[str] = []
+        ok = True
+        for c in delayed:
+            row = table.get((c, SPEED_GOAL))
+            if row is None:
+                continue
+            for skew, out in (("estimate", parts), ("off", parts_off)):
+                acc = row.runs[skew].accuracy
+                dk = _pct(_mm(acc, "keypoint_mm"), _mm(ref, "keypoint_mm"))
+                dt = _pct(_mm(acc, "tip_mm"), _mm(ref, "tip_mm"))
+                out.append(f"{c.delay_ms:g} ms {_signed(dk)} / {_signed(dt)}")
+                if skew == "estimate":
+                    ok &= bool(np.isfinite(dk) and np.isfinite(dt) and dk <= DELAY_GOAL_PCT
+                               and dt <= DELAY_GOAL_PCT)
+        lines.append(f"- [{_verdict(ok)}] delay up to one frame at {SPEED_GOAL:g}x: keypoint / tip error within "
+                     f"{DELAY_GOAL_PCT:g} % of the synchronised case "
+                     f"({_cell(_mm(ref, 'keypoint_mm'))} / {_cell(_mm(ref, 'tip_mm'))} mm, no compensation). "
+                     f"Compensated: {', '.join(parts)}; without compensation: {', '.join(parts_off)}")
+
+    # the estimated delay within 3 ms of the truth, 2 s after the hold
+    parts, ok = [], True
+    for speed in SPEEDS:
+        here = []
+        for c in delayed:
+            row = table.get((c, speed))
+            if row is None:
+                continue
+            value = row.runs["estimate"].skew_at
+            good = value is not None and abs(value - c.delay_ms) <= SKEW_GOAL_MS
+            ok &= good
+            here.append(f"{c.delay_ms:g} -> {_cell(value)}")
+        parts.append(f"{speed:g}x: " + ", ".join(here))
+    lines.append(f"- [{_verdict(ok)}] estimated delay within {SKEW_GOAL_MS:g} ms of the truth {SKEW_AFTER_S:g} s "
+                 f"after the hold (true -> estimated ms): " + "; ".join(parts))
+
+    # drift: registered as fast as in steady light, keypoint error within 10 %
+    for c in (c for c in CONDITIONS if c.drift):
+        steady = next(s for s in CONDITIONS if not s.drift and s.delay_ms == c.delay_ms)
+        parts, ok = [], True
+        for speed in SPEEDS:
+            row, base = table.get((c, speed)), table.get((steady, speed))
+            if row is None or base is None:
+                continue
+            run, ref_run = row.runs["estimate"], base.runs["estimate"]
+            fast = run.registered_at is not None and ref_run.registered_at is not None \
+                and run.registered_at <= ref_run.registered_at
+            dk = _pct(_mm(run.accuracy, "keypoint_mm"), _mm(ref_run.accuracy, "keypoint_mm"))
+            ok &= fast and bool(np.isfinite(dk) and dk <= DRIFT_GOAL_PCT)
+            parts.append(f"{speed:g}x: registered after {_registered(run)} frames (steady {_registered(ref_run)}), "
+                         f"keypoints {_signed(dk)}")
+        extra = f"; the delay {SKEW_AFTER_S:g} s after the hold: {c.delay_ms:g} ms -> " + ", ".join(
+            f"{_cell(table[(c, s)].runs['estimate'].skew_at)} ({s:g}x)" for s in SPEEDS if (c, s) in table) + \
+            " ms" if c.delay_ms else ""
+        lines.append(f"- [{_verdict(ok)}] {c.name} vs {steady.name}: registered as fast, keypoint error within "
+                     f"{DRIFT_GOAL_PCT:g} %: " + "; ".join(parts) + extra)
+
+    # detection per stereo pair: in its own loop (the goal), and between renders (as in the run)
+    estimates = [(r, r.runs["estimate"]) for r in rows]
+    if estimates:
+        loop = max(estimates, key=lambda e: e[1].detect_loop_ms)
+        run_worst = max(float(np.median(e[1].detect_ms)) for e in estimates)
+        drift = [e[1].detect_loop_ms for e in estimates if e[0].condition.drift]
+        worst = loop[1].detect_loop_ms
+        lines.append(f"- [{_verdict(bool(worst <= DETECT_GOAL_MS))}] detection <= {DETECT_GOAL_MS:g} ms per stereo "
+                     f"pair: median {worst:.2f} ms in its own loop in the slowest row ({loop[0].condition.name}, "
+                     f"{loop[0].speed:g}x)" + (f", {max(drift):.2f} ms with drift" if drift else "")
+                     + f"; {run_worst:.2f} ms at most between renders")
+    return lines
+
+
+def run(args: argparse.Namespace) -> int:
+    """Render every condition at both speeds, run both trackers on its frames, print the table and the goals."""
+    from handpin.model import load_hand
+
+    if args.seconds < MIN_SECONDS:
+        raise InputError(f"--seconds must be at least {MIN_SECONDS:g} (the {NEUTRAL_HOLD:g} s hold, "
+                         f"{SKEW_AFTER_S:g} s to the delay check and a motion), got {args.seconds:g}")
+    hand = load_hand()
+    start = time.perf_counter()
+    motions = {speed: motion(hand, args.seconds, speed, args.seed) for speed in SPEEDS}
+    rows: list[Row] = []
+    for speed in SPEEDS:
+        for condition in CONDITIONS:
+            print(f"{condition.name}, {speed:g}x: {len(motions[speed])} frames ...", flush=True)
+            rows.append(Row(condition, speed, run_condition(hand, condition, motions[speed], args.seed,
+                                                            args.cluttered)))
+    rows.sort(key=lambda r: (CONDITIONS.index(r.condition), r.speed))
+    room = "the cluttered background" if args.cluttered else "a plain grey room"
+    print(f"cameras: {args.seconds:g} s per sequence at {FPS:g} fps (seed {args.seed}), 640x480 stereo pairs in "
+          f"{room}, index-aligned as two video files; natural motions after a {NEUTRAL_HOLD:g} s neutral hold "
+          f"(the tracker registers itself); drift: gain +-{100 * DRIFT_GAIN:.0f} %, blue / red balance "
+          f"+-{100 * DRIFT_BALANCE:.0f} % per camera; {time.perf_counter() - start:.0f} s in all")
+    print(format_table(rows))
+    print("speed: the demo's natural motion (1x) or sampled at twice its rate (2x). registered after: frames from "
+          "the first (the hold starts there), the compensated tracker's. 3-D markers in the hold: mean markers "
+          "triangulated per frame during the hold. keypoint, tip: mean error over the registered frames against "
+          "the truth at the left image's instant; off = no delay compensation (skew=\"off\"), comp. = delay "
+          f"estimated and compensated (skew=\"estimate\"). est. delay: the tracker's skew_ms {SKEW_AFTER_S:g} s "
+          "after the hold and after the last frame. detect: median ms per stereo pair of the compensated tracker's "
+          "detect stage (record.ms[\"detect\"]) in the run, between renders; loop: the same on "
+          f"{TIMING_FRAMES} frames of the motion kept in memory, with nothing else in the loop (the scene's "
+          f"registration given), the fastest of {TIMING_ROUNDS} rounds.")
+    print("goals:")
+    print("\n".join(goals(rows)))
+    return 0

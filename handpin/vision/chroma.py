@@ -1,0 +1,496 @@
+"""A marker colour classifier that holds while the camera's auto exposure and white balance drift.
+
+:class:`ChromaModel` labels pixels like :class:`~handpin.vision.lut.ColorLUT` (``label``,
+``label_unchecked``, ``color_boxes``; one ``calcBackProject`` over a 64^3 BGR table), but its table is built
+from rules that a gain does not move: the chromatic markers by hue and saturation, the white marker by low
+saturation and brightness *relative to the scene* (:meth:`ChromaModel.observe`, once per frame). Keep one
+model per camera: :meth:`ChromaModel.adapt` follows each marker's colour slowly from pixels of markers the
+caller confirmed, within limits, and :meth:`ChromaModel.drifted` names markers whose colour left its region.
+The reasoning is in ``docs/vision.md``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Mapping, Sequence, Union
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from handpin.exceptions import InputError
+from handpin.model import MARKER_NAMES
+from handpin.vision.blobs import MIN_AREA, Detection, find_markers
+from handpin.vision.lut import DEFAULT_HSV_RANGES, check_bgr_image
+
+if TYPE_CHECKING:
+    from handpin.types import BoolArray, FloatArray, Image, IntArray
+
+__all__ = ["ChromaModel", "ChromaRegion", "WhiteRegion", "DEFAULT_CHROMA_REGIONS", "HUE_LEASH_DEG", "TINT_LEASH"]
+
+CELL = 4  # colour cell edge [8-bit levels], as ColorLUT's tables
+BINS = 256 // CELL  # 64 = 2^6: a flat cell index is (b << 12) | (g << 6) | r
+HUE_LEASH_DEG = 5.0  # an adapted hue window moves at most this far: half the smallest gap between defaults
+TINT_LEASH = 1.2  # the white marker's adapted tint (B/G, R/G) stays within [1 / TINT_LEASH, TINT_LEASH]
+ADAPT_RATE = 0.05  # weight of one confirmed observation in the exponential average of a hue
+WHITE_RATE = 0.25  # the same for the white's tint: the camera's balance, which drifts faster than paint
+WHITE_LEARNT = 10  # observations of the white after which its tint counts as learnt
+MAX_HUE_STEP = 0.5  # [deg] largest move of a hue window per confirmed observation
+MAX_TINT_STEP = 0.02  # largest change of a tint ratio per confirmed observation
+REBUILD_EVERY = 15  # adapt() rebuilds the table at most once per this many calls
+DRIFT_MEMORY = 30  # adapt() calls for which a marker's last observation counts for drifted()
+_CLIPPED = 250  # pixels with a channel at or above this tell nothing about the white's tint
+_INNER = 0.6  # a confirmed box is sampled inside the ellipse of this fraction of its size
+
+Box = tuple[int, int, int, int]
+Confirmed = Sequence[tuple[Union[int, str], Union[Box, "Image", "BoolArray"]]]
+
+
+@dataclass(frozen=True)
+class ChromaRegion:
+    """A chromatic marker's colours: a hue window and floors on saturation, value and chroma.
+
+    Hue [deg] runs from ``hue[0]`` to ``hue[1]`` (through 0 when ``hue[0] > hue[1]``);
+    ``sat_min`` is relative to brightness (a gain does not change it); ``val_min``
+    and ``chroma_min`` (= (max - min) / 255) are noise floors set for the lowest gain.
+    """
+
+    hue: tuple[float, float]
+    sat_min: float
+    val_min: float = 0.2
+    chroma_min: float = 0.15
+
+    @property
+    def center(self) -> float:
+        """Middle of the hue window [deg, 0..360)."""
+        lo, hi = self.hue
+        return (lo + ((hi - lo) % 360.0) / 2.0) % 360.0
+
+    @property
+    def half_width(self) -> float:
+        """Half the hue window's width [deg]."""
+        lo, hi = self.hue
+        return ((hi - lo) % 360.0) / 2.0
+
+
+@dataclass(frozen=True)
+class WhiteRegion:
+    """The white marker: nearly neutral, and bright relative to the scene.
+
+    Attributes:
+        sat_max: highest saturation while the white's tint is unknown (wide enough for any balance
+            within ``TINT_LEASH``).
+        sat_max_learnt: highest saturation after the learnt tint is divided out, once the white has
+            been seen recently (as the default table's white, which pastel surfaces exceed).
+        relative: the mean of B, G, R must reach ``relative`` x the scene's level
+            (the median over the image of each pixel's mean of B, G, R).
+        of_learnt: once the white is learnt, the mean must also reach ``of_learnt`` x the white's
+            own learnt brightness (which a gain moves as it moves the white).
+        floor: lowest brightness threshold, / 255 (a dark scene does not make grey white).
+        ceiling: highest brightness threshold, / 255 (a bright scene does not hide the white).
+    """
+
+    sat_max: float = 0.25
+    sat_max_learnt: float = 0.15
+    relative: float = 1.2
+    of_learnt: float = 0.75
+    floor: float = 0.5
+    ceiling: float = 0.9
+
+
+def _default_regions() -> dict[str, ChromaRegion]:
+    """The hue windows and saturation floors of :data:`~handpin.vision.lut.DEFAULT_HSV_RANGES`."""
+    regions = {}
+    for name in MARKER_NAMES[1:]:
+        r = DEFAULT_HSV_RANGES[name]
+        regions[name] = ChromaRegion(hue=r.hue, sat_min=r.sat[0])
+    return regions
+
+
+# Hue windows and saturation floors of the default table (gaps >= 10 deg between neighbours); the value and
+# chroma floors of the default table, times 0.75 (the lowest gain), are the noise floors.
+DEFAULT_CHROMA_REGIONS: dict[str, ChromaRegion] = _default_regions()
+
+
+@functools.lru_cache(maxsize=1)
+def _cells() -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Read-only (BINS^3,) B, G, R levels, and hue [deg] of the cell centres, in hist[b, g, r] order."""
+    levels = np.arange(BINS, dtype=np.float64) * CELL + (CELL - 1) / 2.0
+    b, g, r = (a.ravel() for a in np.meshgrid(levels, levels, levels, indexing="ij"))
+    bgr01 = (np.stack([b, g, r], axis=1) / 255.0).astype(np.float32).reshape(1, -1, 3)
+    hue = np.asarray(cv2.cvtColor(bgr01, cv2.COLOR_BGR2HSV), np.float64).reshape(-1, 3)[:, 0]
+    for a in (b, g, r, hue):
+        a.flags.writeable = False
+    return b, g, r, hue
+
+
+F32 = npt.NDArray[np.float32]
+
+
+@functools.lru_cache(maxsize=4)
+def _candidate_cells(regions: tuple[ChromaRegion, ...], white_sat_max: float
+                     ) -> tuple[list[tuple[IntArray, F32]], tuple[IntArray, F32, F32, F32]]:
+    """The cells each region may ever label, and those the white may (cached; read-only arrays).
+
+    Per chromatic region: (flat cells, their hue from its centre [deg]) of the cells whose floors are met and
+    whose hue is within the window plus the leash. The white: (flat cells, B, G, R) of the cells some tint
+    within the leash makes neutral enough.
+    """
+    b, g, r, hue = _cells()
+    mx = np.maximum(np.maximum(b, g), r)
+    mn = np.minimum(np.minimum(b, g), r)
+    sat = (mx - mn) / np.maximum(mx, 1e-9)
+    hue_cells = []
+    for region in regions:
+        rel = _wrap(hue - region.center)
+        idx = np.flatnonzero((np.abs(rel) <= region.half_width + HUE_LEASH_DEG) & (sat >= region.sat_min)
+                             & (mx >= 255.0 * region.val_min) & (mx - mn >= 255.0 * region.chroma_min))
+        hue_cells.append((idx, rel[idx].astype(np.float32)))
+    # a tint within the leash changes min / max of a colour by at most TINT_LEASH^2
+    idx = np.flatnonzero(mn >= (1.0 - white_sat_max) / TINT_LEASH**2 * mx)
+    f32 = [c[idx].astype(np.float32) for c in (b, g, r)]
+    for a in (idx, *f32, *(x for pair in hue_cells for x in pair)):
+        a.flags.writeable = False
+    return hue_cells, (idx, f32[0], f32[1], f32[2])
+
+
+def _wrap(deg: FloatArray | float) -> FloatArray:
+    """Angles [deg] wrapped to [-180, 180)."""
+    return np.asarray((np.asarray(deg) + 180.0) % 360.0 - 180.0, np.float64)
+
+
+def _hsv(bgr: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Hue [deg], saturation, value [0, 1] of (N, 3) float BGR levels."""
+    hsv = cv2.cvtColor((bgr / 255.0).astype(np.float32).reshape(1, -1, 3), cv2.COLOR_BGR2HSV)
+    hsv = np.asarray(hsv, np.float64).reshape(-1, 3)
+    return hsv[:, 0], hsv[:, 1], hsv[:, 2]
+
+
+class ChromaModel:
+    """Per-camera marker colour labels that hold under drifting exposure and white balance.
+
+    The labelling interface is :class:`~handpin.vision.lut.ColorLUT`'s: :meth:`label`,
+    :meth:`label_unchecked`, :attr:`color_boxes` (and :attr:`table`, :meth:`detect`).
+    Per frame, call :meth:`observe` with the whole image first (the white marker's
+    threshold follows the scene's level), then label; after the stereo assignment
+    and the IK have confirmed markers, :meth:`adapt`.
+
+    Args:
+        regions: the chromatic markers' regions (names ``MARKER_NAMES[1:]``); default
+            :data:`DEFAULT_CHROMA_REGIONS`.
+        white: the white marker's region.
+        rate: weight of one observation in the exponential average of a marker's colour.
+        rebuild_every: :meth:`adapt` calls between table rebuilds (at most).
+    """
+
+    names = MARKER_NAMES
+
+    def __init__(self, regions: Mapping[str, ChromaRegion] | None = None, *, white: WhiteRegion | None = None,
+                 rate: float = ADAPT_RATE, rebuild_every: int = REBUILD_EVERY) -> None:
+        regions = dict(DEFAULT_CHROMA_REGIONS if regions is None else regions)
+        if set(regions) != set(MARKER_NAMES[1:]):
+            raise InputError(f"regions must name exactly the chromatic markers {', '.join(MARKER_NAMES[1:])}, "
+                             f"got {', '.join(sorted(regions))}")
+        if not 0.0 < rate <= 1.0:
+            raise InputError(f"rate must be in (0, 1], got {rate!r}")
+        if isinstance(rebuild_every, bool) or not isinstance(rebuild_every, int) or rebuild_every < 1:
+            raise InputError(f"rebuild_every must be an int >= 1, got {rebuild_every!r}")
+        self.regions = tuple(regions[name] for name in MARKER_NAMES[1:])
+        self.white = WhiteRegion() if white is None else white
+        self.rate, self.rebuild_every = float(rate), rebuild_every
+        self.white_rate = WHITE_RATE
+        self._white_count = 0  # observations of the white in a row, each within DRIFT_MEMORY calls
+        n = len(MARKER_NAMES)
+        self.hue_offset = np.zeros(n)  # [deg] per chromatic marker (index 0, the white, unused)
+        self.tint = np.ones(2)  # the white marker's B/G and R/G
+        self.white_level = math.nan  # [8-bit] the white marker's learnt brightness (mean of B, G, R)
+        self.level = math.nan  # the scene's level [8-bit] of the last observe(); NaN = none yet
+        self._observed = np.full((n, 3), np.nan)  # last observation: hue offset [deg] / S, or B/G, R/G, S'
+        self._seen = np.full(n, -(10**9))  # adapt() call of each marker's last observation
+        self._calls = 0
+        self._built_at = 0
+        self._dirty = False
+        self._threshold = -1.0
+        self._candidates()
+        self._build()
+
+    @classmethod
+    def default(cls) -> ChromaModel:
+        """A model with the default regions (a fresh object each call: one per camera)."""
+        return cls()
+
+    def reset(self) -> None:
+        """Forget everything learnt: the default regions again."""
+        self.hue_offset[:] = 0.0
+        self.tint[:] = 1.0
+        self.white_level = math.nan
+        self._white_count = 0
+        self._observed[:] = np.nan
+        self._seen[:] = -(10**9)
+        self._build()
+
+    # -- building -------------------------------------------------------------------
+
+    def _candidates(self) -> None:
+        """The cells each region may ever label (its floors met, its hue within the leash), once."""
+        self._hue_cells, self._white_bgr = _candidate_cells(self.regions, self.white.sat_max)
+
+    def _build(self) -> None:
+        """The chromatic labels and the white candidates of the current regions."""
+        labels = np.zeros(BINS**3, np.uint8)
+        best = np.full(BINS**3, np.inf, np.float32)
+        labelled = []
+        for k, (region, (idx, rel)) in enumerate(zip(self.regions, self._hue_cells, strict=True), start=1):
+            d = np.abs(rel - np.float32(self.hue_offset[k])) * np.float32(1.0 / region.half_width)
+            inside = (d <= 1.0) & (d < best[idx])
+            cells = idx[inside]
+            labels[cells] = k + 1
+            best[cells] = d[inside]
+            labelled.append(cells)
+        idx, b, g, r = self._white_bgr
+        bt, rt = b * np.float32(1.0 / self.tint[0]), r * np.float32(1.0 / self.tint[1])
+        mxt = np.maximum(np.maximum(bt, g), rt)
+        mnt = np.minimum(np.minimum(bt, g), rt)
+        white = (labels[idx] == 0) & (mnt >= np.float32(1.0 - self._white_sat_max()) * mxt)
+        self._white_cells = idx[white]
+        self._white_mean = ((bt + g + rt) * np.float32(1.0 / 3.0))[white]
+        self._hist = labels.astype(np.float32).reshape(BINS, BINS, BINS)
+        # a cell labelled in an overlap may have lost it to a nearer marker later: keep only its own
+        own = [cells[labels[cells] == k + 2] for k, cells in enumerate(labelled)]
+        floor = self._white_mean >= 255.0 * self.white.floor - CELL
+        self._boxes = _boxes([self._white_cells[floor], *own])
+        self._built_at, self._dirty = self._calls, False
+        self._built_learnt = self._white_learnt()
+        self._table: Image | None = None
+        self._set_white(self._current_threshold(), force=True)
+
+    def _white_learnt(self) -> bool:
+        """Whether the white's tint is known: seen often, and lately."""
+        return self._white_count >= WHITE_LEARNT and self._calls - self._seen[0] <= DRIFT_MEMORY
+
+    def _white_sat_max(self) -> float:
+        """The white's saturation limit: narrow once its tint is learnt."""
+        return self.white.sat_max_learnt if self._white_learnt() else self.white.sat_max
+
+    def _current_threshold(self) -> float:
+        """The white marker's brightness threshold [8-bit] for the last observed scene level."""
+        w = self.white
+        if math.isnan(self.level):
+            return 255.0 * w.ceiling * 0.9  # no scene seen yet: about the default table's 0.78
+        threshold = w.relative * self.level
+        if self._white_learnt():
+            threshold = max(threshold, w.of_learnt * self.white_level)
+        return min(max(threshold, 255.0 * w.floor), 255.0 * w.ceiling)
+
+    def _set_white(self, threshold: float, force: bool = False) -> None:
+        """Label as white the candidate cells whose tint-corrected mean reaches ``threshold``."""
+        threshold = 2.0 * round(threshold / 2.0)  # coarser than that changes no cell of 4 levels much
+        if threshold == self._threshold and not force:
+            return
+        self._threshold = threshold
+        flat = self._hist.reshape(-1)
+        flat[self._white_cells] = np.where(self._white_mean >= threshold, 1.0, 0.0)
+        self._mat = cv2.Mat(self._hist, wrap_channels=False)  # a 3-D histogram, not an image of N channels
+        self._table = None
+
+    # -- per frame ------------------------------------------------------------------
+
+    def observe(self, image: Image) -> float:
+        """Take the scene's level from a whole (H, W, 3) uint8 BGR frame; returns it [8-bit].
+
+        The level is the median over a grid of pixels of each one's mean of B, G, R;
+        the white marker's threshold is ``white.relative`` times it, within the floor
+        and the ceiling. Call it once per frame, before labelling that frame.
+        """
+        image = check_bgr_image(image)
+        h, w = image.shape[:2]
+        step = max(1, int(math.sqrt(h * w / 4800)))  # about 4800 samples
+        sample = image[step // 2::step, step // 2::step].reshape(-1, 3)
+        self.level = float(np.median(sample.sum(axis=1, dtype=np.int32))) / 3.0
+        self._set_white(self._current_threshold())
+        return self.level
+
+    @property
+    def white_threshold(self) -> float:
+        """The white marker's current brightness threshold [8-bit levels, mean of B, G, R]."""
+        return self._threshold
+
+    def label(self, image: Image) -> Image:
+        """(H, W) uint8 label of every pixel of a (H, W, 3) uint8 BGR image (0 = background, k = marker k)."""
+        return self.label_unchecked(check_bgr_image(image))
+
+    def label_unchecked(self, image: Image) -> Image:
+        """:meth:`label` without checking the image (a (H, W, 3) uint8 BGR array or a window of one)."""
+        # a uint8 image gives uint8 labels; the stub says any numeric Mat
+        return cv2.calcBackProject([image], [0, 1, 2], self._mat, [0, 256, 0, 256, 0, 256], 1)  # type: ignore[return-value]
+
+    @property
+    def color_boxes(self) -> npt.NDArray[np.uint8]:
+        """(6, 2, 3) uint8: per marker the lowest and highest BGR of every colour it may be labelled.
+
+        The white's box holds at every threshold the scene may give, so the boxes
+        change only when :meth:`adapt` rebuilds the table.
+        """
+        return self._boxes
+
+    @property
+    def table(self) -> Image:
+        """The current labels as ColorLUT's full (256, 256, 256) ``table[r, g, b]`` (built on demand)."""
+        if self._table is None:
+            coarse = self._hist.astype(np.uint8).transpose(2, 1, 0)
+            self._table = np.repeat(np.repeat(np.repeat(coarse, CELL, 0), CELL, 1), CELL, 2)
+        return self._table
+
+    def detect_full(self, image: Image, *, min_area: int | None = None) -> Detection:
+        """:class:`~handpin.vision.blobs.Detection` of the six markers in one image (observes it first)."""
+        self.observe(image)
+        return find_markers(self.label_unchecked(image), MIN_AREA if min_area is None else min_area)
+
+    def detect(self, image: Image, *, min_area: int | None = None) -> FloatArray:
+        """(6, 2) float64 centroids (x, y) [px] of the markers' largest blobs; NaN = not seen."""
+        return self.detect_full(image, min_area=min_area).centroids
+
+    # -- adaptation -----------------------------------------------------------------
+
+    def adapt(self, image: Image, confirmed: Confirmed) -> None:
+        """Move each confirmed marker's colour model a little towards the colour it was seen in.
+
+        Args:
+            image: the (H, W, 3) uint8 BGR frame the markers were seen in.
+            confirmed: (marker, where) pairs of markers the caller confirmed by geometry (the stereo
+                assignment and the IK residual, never by colour alone): marker = index 0..5 or name;
+                where = the blob's box (x, y, w, h) [px] (sampled inside its inner ellipse) or an
+                (H, W) mask of its pixels.
+
+        A hue window moves by an exponential average of the observed hue, at most
+        ``MAX_HUE_STEP`` per call and ``HUE_LEASH_DEG`` in all (so it never reaches a
+        neighbour's window); the white's tint likewise within ``TINT_LEASH``. The
+        table is rebuilt at most every ``rebuild_every`` calls.
+        """
+        image = check_bgr_image(image)
+        self._calls += 1
+        for marker, where in confirmed:
+            k = self._marker_index(marker)
+            pixels = _pixels(image, where)
+            if len(pixels) and self._observe_marker(k, pixels):
+                self._seen[k] = self._calls
+        self._dirty = self._dirty or self._white_learnt() != self._built_learnt
+        if self._dirty and self._calls - self._built_at >= self.rebuild_every:
+            self._build()
+        else:
+            self._set_white(self._current_threshold())
+
+    def _observe_marker(self, k: int, pixels: FloatArray) -> bool:
+        """Update marker k from its (N, 3) float BGR pixels; False if they tell nothing."""
+        return self._observe_white(pixels) if k == 0 else self._observe_hue(k, pixels)
+
+    def _observe_white(self, pixels: FloatArray) -> bool:
+        """The white's brightness, and its tint (B/G, R/G) a step towards the median of its unclipped pixels.
+
+        A white whose pixels are all clipped is neutral as far as the camera can tell:
+        its brightness counts, its tint stays.
+        """
+        level = float(np.median(pixels.mean(axis=1)))
+        self.white_level = level if math.isnan(self.white_level) else \
+            self.white_level + self.white_rate * (level - self.white_level)
+        if self._calls - self._seen[0] > DRIFT_MEMORY:
+            self._white_count = 0  # lost for a while: the tint may be stale
+        self._white_count += 1
+        unclipped = pixels[(pixels.max(axis=1) < _CLIPPED) & (pixels[:, 1] > 0)]
+        if len(unclipped) == 0:
+            self._observed[0] = [math.nan, math.nan, 0.0]
+            return True
+        ratios = np.median(unclipped[:, [0, 2]] / unclipped[:, [1]], axis=0)
+        step = np.clip(self.white_rate * (ratios - self.tint), -MAX_TINT_STEP, MAX_TINT_STEP)
+        tint = np.clip(self.tint + step, 1.0 / TINT_LEASH, TINT_LEASH)
+        corrected = np.array([ratios[0] / tint[0], 1.0, ratios[1] / tint[1]])
+        self._observed[0] = [ratios[0], ratios[1], 1.0 - corrected.min() / corrected.max()]
+        self._dirty = self._dirty or bool(np.any(tint != self.tint))
+        self.tint = tint
+        return True
+
+    def _observe_hue(self, k: int, pixels: FloatArray) -> bool:
+        """Chromatic marker k's hue window a step towards the median hue of its pixels."""
+        region = self.regions[k - 1]
+        hue, sat, val = _hsv(pixels)
+        keep = (val >= region.val_min) & (sat * val >= region.chroma_min)
+        if not keep.any():
+            return False
+        offset = float(np.median(_wrap(hue[keep] - region.center)))
+        step = float(np.clip(self.rate * (offset - self.hue_offset[k]), -MAX_HUE_STEP, MAX_HUE_STEP))
+        self._observed[k] = [offset, float(np.median(sat[keep])), math.nan]
+        new = float(np.clip(self.hue_offset[k] + step, -HUE_LEASH_DEG, HUE_LEASH_DEG))
+        self._dirty = self._dirty or new != self.hue_offset[k]
+        self.hue_offset[k] = new
+        return True
+
+    def drifted(self) -> list[str]:
+        """Names of the markers whose last observed colour (within ``DRIFT_MEMORY`` adapt calls) left its region."""
+        out = []
+        for k, name in enumerate(MARKER_NAMES):
+            if self._calls - self._seen[k] > DRIFT_MEMORY:
+                continue
+            obs = self._observed[k]
+            if k == 0:
+                outside = obs[2] > self._white_sat_max()
+            else:
+                region = self.regions[k - 1]
+                outside = (abs(float(_wrap(obs[0] - self.hue_offset[k]))) > region.half_width
+                           or obs[1] < region.sat_min)
+            if outside:
+                out.append(name)
+        return out
+
+    @staticmethod
+    def _marker_index(marker: int | str) -> int:
+        if isinstance(marker, str):
+            if marker not in MARKER_NAMES:
+                raise InputError(f"unknown marker {marker!r}; expected one of {', '.join(MARKER_NAMES)}")
+            return MARKER_NAMES.index(marker)
+        if isinstance(marker, bool) or not isinstance(marker, (int, np.integer)) \
+                or not 0 <= marker < len(MARKER_NAMES):
+            raise InputError(f"marker must be an index 0..{len(MARKER_NAMES) - 1} or a name, got {marker!r}")
+        return int(marker)
+
+    def __repr__(self) -> str:
+        offsets = {n: round(float(o), 2) for n, o in zip(MARKER_NAMES[1:], self.hue_offset[1:], strict=True)}
+        return (f"ChromaModel(hue offsets [deg] {offsets}, white tint {np.round(self.tint, 3).tolist()}, "
+                f"white threshold {self._threshold})")
+
+
+def _pixels(image: Image, where: object) -> FloatArray:
+    """(N, 3) float BGR pixels of a confirmed marker: inside a box's inner ellipse, or under a mask."""
+    h, w = image.shape[:2]
+    if isinstance(where, np.ndarray) and where.ndim == 2:
+        if where.shape != (h, w):
+            raise InputError(f"a confirmed marker's mask must be ({h}, {w}), got {where.shape}")
+        return image[where.astype(bool)].astype(np.float64)
+    try:
+        x, y, bw, bh = (int(v) for v in where)  # type: ignore[attr-defined]  # checked by the except
+    except (TypeError, ValueError):
+        raise InputError(f"a confirmed marker is given by a box (x, y, w, h) or an ({h}, {w}) mask, "
+                         f"got {where!r}") from None
+    x0, y0, x1, y1 = max(x, 0), max(y, 0), min(x + bw, w), min(y + bh, h)
+    if x1 <= x0 or y1 <= y0:
+        return np.zeros((0, 3))
+    ys, xs = np.mgrid[y0:y1, x0:x1]
+    cx, cy = x + (bw - 1) / 2.0, y + (bh - 1) / 2.0
+    rx, ry = max(_INNER * bw / 2.0, 0.5), max(_INNER * bh / 2.0, 0.5)
+    inner = ((xs - cx) / rx) ** 2 + ((ys - cy) / ry) ** 2 <= 1.0
+    return image[y0:y1, x0:x1][inner].astype(np.float64)
+
+
+def _boxes(cells_by_marker: Sequence[IntArray]) -> npt.NDArray[np.uint8]:
+    """(6, 2, 3) uint8 BGR boxes holding every colour of each marker's flat hist[b, g, r] cells."""
+    boxes = np.zeros((len(cells_by_marker), 2, 3), np.uint8)
+    for k, cells in enumerate(cells_by_marker):
+        if len(cells) == 0:
+            boxes[k] = [[255, 255, 255], [0, 0, 0]]
+            continue
+        g, r = (cells >> 6) & (BINS - 1), cells & (BINS - 1)
+        lo = [int(cells.min()) >> 12, int(g.min()), int(r.min())]
+        hi = [int(cells.max()) >> 12, int(g.max()), int(r.max())]
+        boxes[k] = [[c * CELL for c in lo], [c * CELL + CELL - 1 for c in hi]]
+    return boxes

@@ -1,0 +1,212 @@
+"""ChromaModel: marker colours that hold under drifting exposure and white balance, online adaptation."""
+
+import itertools
+
+import cv2
+import numpy as np
+import pytest
+
+from handpin.exceptions import InputError
+from handpin.model import MARKER_NAMES
+from handpin.synthetic.images import MARKER_BGR, SKIN_BGR, add_sensor_noise, hsv_to_bgr
+from handpin.synthetic.scene import SyntheticScene, demo_sequence
+from handpin.vision.chroma import HUE_LEASH_DEG, TINT_LEASH, ChromaModel
+from handpin.vision.lut import ColorLUT
+
+SIZE = (320, 240)
+RADIUS = 14
+CENTERS = [(40 + 48 * k, 120) for k in range(6)]
+# gain 0.75-1.25 and blue / red balance 0.88-1.12 (synthetic.cameras.AutoAdjust's defaults), corners and middle
+SWEEP = list(itertools.product((0.75, 1.0, 1.25), (0.88, 1.0, 1.12), (0.88, 1.0, 1.12)))
+BACKGROUNDS = {"skin": SKIN_BGR, "grey": (128, 128, 128), "light grey": (158, 158, 158)}
+
+
+def discs(background, colors=MARKER_BGR, centers=CENTERS):
+    """An image of flat marker discs on a plain background."""
+    image = np.full((SIZE[1], SIZE[0], 3), background, np.uint8)
+    for center, color in zip(centers, colors, strict=True):
+        cv2.circle(image, center, RADIUS, tuple(int(c) for c in color), -1)
+    return image
+
+
+def drift(image, gain, blue, red):
+    """What a camera with this gain and blue / red balance delivers (as synthetic.cameras.CameraDrift)."""
+    return cv2.transform(image, np.diag([gain * blue, gain, gain * red]))
+
+
+def disc_mask(center, radius):
+    ys, xs = np.mgrid[0:SIZE[1], 0:SIZE[0]]
+    return (xs - center[0]) ** 2 + (ys - center[1]) ** 2 <= radius**2
+
+
+def shares(labels, background_mask):
+    """(share of each disc labelled as its marker, share of the background labelled as any marker)."""
+    inside = [float(np.mean(labels[disc_mask(c, RADIUS - 1)] == k + 1)) for k, c in enumerate(CENTERS)]
+    return inside, float(np.mean(labels[background_mask] > 0))
+
+
+@pytest.mark.parametrize("background", sorted(BACKGROUNDS))
+def test_every_marker_is_labelled_and_the_background_is_not_under_the_drift_sweep(background):
+    rng = np.random.default_rng(12)
+    base = discs(BACKGROUNDS[background])
+    bg_mask = ~np.any([disc_mask(c, RADIUS + 2) for c in CENTERS], axis=0)
+    model, old = ChromaModel.default(), ColorLUT.default()
+    for gain, blue, red in SWEEP:
+        image = add_sensor_noise(drift(base, gain, blue, red), rng, 2.0)
+        model.observe(image)
+        inside, outside = shares(model.label(image), bg_mask)
+        old_inside, old_outside = shares(old.label(image), bg_mask)
+        why = (f"gain {gain}, balance b {blue} r {red}: discs {np.round(inside, 2)}, background {outside:.4f} "
+               f"(ColorLUT.default: {np.round(old_inside, 2)}, {old_outside:.4f})")
+        assert min(inside) >= 0.9, why
+        assert outside < 0.01, why
+
+
+def test_the_rendered_scene_under_the_drift_sweep(hand):
+    scene = SyntheticScene(hand, seed=3, clutter=False)  # the plain grey room
+    q = demo_sequence(hand, seconds=8.0, seed=1)[120]
+    left, _, truth = scene.render(q)
+    visible = truth.visible_left & (truth.coverage_left > 0.99)
+    assert visible.sum() == 6
+    ys, xs = np.mgrid[0:left.shape[0], 0:left.shape[1]]
+    near = [(xs - u) ** 2 + (ys - v) ** 2 for u, v in truth.uv_left]
+    model = ChromaModel.default()
+    for gain, blue, red in SWEEP:
+        image = drift(left, gain, blue, red)
+        model.observe(image)
+        labels = model.label(image)
+        for k, (d2, r) in enumerate(zip(near, truth.radius_left, strict=True)):
+            assert np.mean(labels[d2 <= (0.8 * r) ** 2] == k + 1) >= 0.9, (gain, blue, red, MARKER_NAMES[k])
+        far = np.all([d2 > (r + 2) ** 2 for d2, r in zip(near, truth.radius_left, strict=True)], axis=0)
+        assert np.mean(labels[far] > 0) < 0.01, (gain, blue, red)  # the hand's skin and the room
+
+
+def test_adaptation_follows_a_slow_drift_out_of_the_default_window():
+    rng = np.random.default_rng(5)
+    model, static = ChromaModel.default(), ChromaModel.default()
+    ring = MARKER_NAMES.index("ring")
+    box = (CENTERS[ring][0] - RADIUS, CENTERS[ring][1] - RADIUS, 2 * RADIUS + 1, 2 * RADIUS + 1)
+    frames = 300
+    for i in range(frames + 1):
+        colors = list(MARKER_BGR)
+        colors[ring] = hsv_to_bgr(183.0 + 16.0 * i / frames, 0.8, 0.85)  # cyan slowly towards azure
+        image = add_sensor_noise(discs((128, 128, 128), colors), rng, 2.0)
+        model.observe(image)
+        model.adapt(image, [(ring, box)])
+        assert model.drifted() == [], i
+    static.observe(image)
+    inside = disc_mask(CENTERS[ring], RADIUS - 1)
+    assert np.mean(static.label(image)[inside] == ring + 1) < 0.5  # the hue left the default window
+    assert np.mean(model.label(image)[inside] == ring + 1) >= 0.9
+    assert 0.0 < model.hue_offset[ring] <= HUE_LEASH_DEG
+    np.testing.assert_array_equal(model.hue_offset[np.arange(6) != ring], 0.0)
+
+
+def test_adaptation_cannot_wander_onto_another_colour():
+    model = ChromaModel.default()
+    ring, thumb = MARKER_NAMES.index("ring"), MARKER_NAMES.index("thumb")
+    image = discs((128, 128, 128))
+    box = (CENTERS[thumb][0] - RADIUS, CENTERS[thumb][1] - RADIUS, 2 * RADIUS + 1, 2 * RADIUS + 1)
+    for _ in range(600):  # a wrong confirmation, again and again: the blue disc given as the ring marker
+        model.observe(image)
+        model.adapt(image, [("ring", box)])
+    assert model.hue_offset[ring] == pytest.approx(HUE_LEASH_DEG)
+    labels = model.label(image)
+    assert np.mean(labels[disc_mask(CENTERS[thumb], RADIUS - 1)] == thumb + 1) >= 0.9
+    assert np.mean(labels[disc_mask(CENTERS[ring], RADIUS - 1)] == ring + 1) >= 0.9  # the ring is still cyan
+    assert model.drifted() == ["ring"]
+
+
+def test_white_adapts_its_tint_within_the_leash():
+    model = ChromaModel.default()
+    rng = np.random.default_rng(2)
+    image = add_sensor_noise(drift(discs((128, 128, 128)), 0.8, 0.88, 1.12), rng, 2.0)
+    box = (CENTERS[0][0] - RADIUS, CENTERS[0][1] - RADIUS, 2 * RADIUS + 1, 2 * RADIUS + 1)
+    for _ in range(400):
+        model.observe(image)
+        model.adapt(image, [(0, box)])
+    np.testing.assert_allclose(model.tint, [0.88, 1.12], atol=0.02)
+    assert model.drifted() == []
+    # learnt, the white is told from a pastel surface under the same balance, as the default table does in steady light
+    cream = hsv_to_bgr(55, 0.25, 0.95)
+    scene = discs((128, 128, 128))
+    cv2.rectangle(scene, (0, 0), (SIZE[0] - 1, 60), cream, -1)
+    scene = add_sensor_noise(drift(scene, 0.8, 0.88, 1.12), rng, 2.0)
+    model.observe(scene)
+    labels = model.label(scene)
+    assert np.mean(labels[:61] == 1) < 0.01
+    assert np.mean(labels[disc_mask(CENTERS[0], RADIUS - 1)] == 1) >= 0.9
+    warm = drift(discs((128, 128, 128)), 0.7, 0.6, 1.4)  # beyond any auto white balance (and not clipped)
+    for _ in range(400):
+        model.observe(warm)
+        model.adapt(warm, [(0, box)])
+    assert np.all(model.tint >= 1.0 / TINT_LEASH - 1e-9) and np.all(model.tint <= TINT_LEASH + 1e-9)
+    assert model.drifted() == ["wrist"]
+
+
+def test_drifted_names_only_the_shifted_marker_and_forgets_markers_not_seen():
+    model = ChromaModel.default()
+    image = discs((128, 128, 128))
+    boxes = [(u - RADIUS, v - RADIUS, 2 * RADIUS + 1, 2 * RADIUS + 1) for u, v in CENTERS]
+    model.observe(image)
+    model.adapt(image, list(enumerate(boxes)))
+    assert model.drifted() == []
+    colors = list(MARKER_BGR)
+    colors[MARKER_NAMES.index("little")] = hsv_to_bgr(80.0, 0.8, 0.85)  # yellow gone lime
+    shifted = discs((128, 128, 128), colors)
+    mask = disc_mask(CENTERS[5], RADIUS)
+    model.adapt(shifted, [(k, mask if k == 5 else b) for k, b in enumerate(boxes)])
+    assert model.drifted() == ["little"]
+    for _ in range(40):
+        model.adapt(image, [])
+    assert model.drifted() == []
+
+
+def test_color_boxes_hold_every_labelled_colour_and_table_is_the_labels():
+    c = np.arange(2**24, dtype=np.uint32)
+    every = np.stack([c & 255, (c >> 8) & 255, c >> 16], axis=-1).astype(np.uint8).reshape(4096, 4096, 3)
+    model = ChromaModel.default()
+    boxes = model.color_boxes
+    for level in (0, 128, 255):  # the white's threshold at its floor, in between and at its ceiling
+        model.observe(np.full((48, 64, 3), level, np.uint8))
+        labels = model.label(every)
+        np.testing.assert_array_equal(model.color_boxes, boxes)
+        for k in range(6):
+            px = every[labels == k + 1]
+            assert len(px) > 0
+            assert np.all(px >= boxes[k, 0]) and np.all(px <= boxes[k, 1]), MARKER_NAMES[k]
+    np.testing.assert_array_equal(model.table[every[..., 2], every[..., 1], every[..., 0]], labels)
+
+
+def test_label_unchecked_on_a_window_is_the_window_of_the_labels():
+    model = ChromaModel.default()
+    image = add_sensor_noise(discs(SKIN_BGR), np.random.default_rng(0), 2.0)
+    model.observe(image)
+    labels = model.label(image)
+    assert labels.shape == image.shape[:2] and labels.dtype == np.uint8
+    np.testing.assert_array_equal(model.label_unchecked(image[100:140, 20:200]), labels[100:140, 20:200])
+    centroids = model.detect(image)
+    np.testing.assert_allclose(centroids, CENTERS, atol=0.05)
+
+
+def test_bad_input_is_an_input_error():
+    model = ChromaModel.default()
+    image = discs((128, 128, 128))
+    with pytest.raises(InputError):
+        model.label(image[..., 0])
+    with pytest.raises(InputError):
+        model.observe(image.astype(np.float32))
+    with pytest.raises(InputError):
+        model.adapt(image, [("pinky", (0, 0, 5, 5))])
+    with pytest.raises(InputError):
+        model.adapt(image, [(6, (0, 0, 5, 5))])
+    with pytest.raises(InputError):
+        model.adapt(image, [(1, "here")])
+    with pytest.raises(InputError):
+        model.adapt(image, [(1, np.ones((5, 5), bool))])
+    with pytest.raises(InputError):
+        ChromaModel(regions={})
+    with pytest.raises(InputError):
+        ChromaModel(rate=0.0)
+    with pytest.raises(InputError):
+        ChromaModel(rebuild_every=0)
