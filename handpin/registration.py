@@ -22,6 +22,7 @@ import numpy as np
 
 from handpin.exceptions import CalibrationError, InputError
 from handpin.io.opencv_yaml import YamlReader, write_yaml
+from handpin.minimize import golden_section
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
@@ -549,30 +550,12 @@ def fit_hand_length(samples_cam: ArrayLike, side: str = "right", *,
                                                  neutral, with_scale=False)
         return fits[length].rms_mm
 
-    best = _golden_section(rms, lo, hi, tolerance)
+    best = golden_section(rms, lo, hi, tolerance)
     if min(best - lo, hi - best) < tolerance:
         raise CalibrationError(
             f"the best-fit hand length {best:.3f} m is at the edge of the search range {lo:g}..{hi:g} m; "
             "check that the hand is in the neutral pose and the markers are on the right fingers")
     return fits[best]
-
-
-def _golden_section(f: Callable[[float], float], lo: float, hi: float, tolerance: float) -> float:
-    """The x in [lo, hi] minimising a unimodal f, to within ``tolerance``."""
-    ratio = (math.sqrt(5.0) - 1.0) / 2.0
-    a, b = lo, hi
-    c, d = b - ratio * (b - a), a + ratio * (b - a)
-    fc, fd = f(c), f(d)
-    while b - a > tolerance:
-        if fc <= fd:
-            b, d, fd = d, c, fc
-            c = b - ratio * (b - a)
-            fc = f(c)
-        else:
-            a, c, fc = c, d, fd
-            d = a + ratio * (b - a)
-            fd = f(d)
-    return c if fc <= fd else d
 
 
 def _points3(points: ArrayLike, name: str) -> FloatArray:

@@ -21,7 +21,7 @@ ALLOWED = {
     "viz": {"viz"},
     "synthetic": {"synthetic", "vision", "io", "ik", "tracker", "registration", "filters", "hold"},
 }
-SHARED = {"model", "shape", "exceptions", "checks", "types"}
+SHARED = {"model", "shape", "exceptions", "checks", "types", "minimize"}
 
 
 def _module_name(path: Path) -> str:

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from handpin.exceptions import InputError
+from handpin.minimize import golden_section
 
 if TYPE_CHECKING:
     from handpin.types import ArrayLike, BoolArray, FloatArray
@@ -36,7 +37,6 @@ if TYPE_CHECKING:
 
 __all__ = ["SkewEstimator", "SkewFit", "compensate", "fit_skew"]
 
-_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 _GRID = 9  # grid points over the search range before the golden-section refinement
 _TOLERANCE = 5e-5  # [s] golden-section stopping width of the final pass
 _COARSE = 0.02  # the first pass stops at this fraction of the search range
@@ -208,18 +208,7 @@ def _fit_once(tl: FloatArray, L: FloatArray, tr: FloatArray, R: FloatArray, F: F
         best = int(np.argmin([cost(float(o)) for o in offsets]))
         step = float(offsets[1] - offsets[0])
         x0, x3 = max(lo, float(offsets[best]) - step), min(hi, float(offsets[best]) + step)
-        x1, x2 = x3 - _GOLDEN * (x3 - x0), x0 + _GOLDEN * (x3 - x0)
-        f1, f2 = cost(x1), cost(x2)
-        while x3 - x0 > tolerance:
-            if f1 <= f2:
-                x3, x2, f2 = x2, x1, f1
-                x1 = x3 - _GOLDEN * (x3 - x0)
-                f1 = cost(x1)
-            else:
-                x0, x1, f1 = x1, x2, f2
-                x2 = x0 + _GOLDEN * (x3 - x0)
-                f2 = cost(x2)
-        return SkewFit(offset_s=0.5 * (x0 + x3), uncertainty_s=math.inf, motion_px_s=math.nan,
+        return SkewFit(offset_s=golden_section(cost, x0, x3, tolerance), uncertainty_s=math.inf, motion_px_s=math.nan,
                        residual_px=math.nan, samples=len(kk))
     # near the minimum the cost is a parabola: two parabolic steps, each on a narrower bracket
     offset, h = 0.5 * (lo + hi), 0.25 * (hi - lo)
