@@ -18,10 +18,9 @@ import numpy as np
 
 from handpin.exceptions import InputError
 from handpin.filters import OneEuroFilter
-from handpin.hold import NeutralHold
 from handpin.ik.ccd import CCDConfig, solve_ccd
 from handpin.io.frame import FrameRecord
-from handpin.registration import Registration, RegistrationFit, check_neutral_fit
+from handpin.registering import OFF_REASON, NeutralRegistrar, check_registration_fits
 from handpin.vision import assignment
 from handpin.vision.assignment import Assignment, assign, place_template
 from handpin.vision.blobs import Blob, Detection, find_markers
@@ -30,12 +29,12 @@ from handpin.vision.lut import ColorLUT
 from handpin.vision.markers import REFRESH_EVERY
 from handpin.vision.occlusion import OcclusionFilter, OcclusionPolicy
 from handpin.vision.partial import PartialMarkers
-from handpin.vision.skew import SkewEstimator
+from handpin.vision.skew import SkewEstimator, SkewPacing
 
 if TYPE_CHECKING:
     from handpin.io.capture import StereoFrame
     from handpin.model import HandModel
-    from handpin.registration import NeutralCheck
+    from handpin.registration import Registration, RegistrationFit
     from handpin.types import BoolArray, FloatArray, Image
     from handpin.vision.stereo import StereoRig
 
@@ -59,14 +58,11 @@ HAND_MIN_MARKERS = 3  # a hand-like group (no prediction) needs this many marker
 MOVING_FRAMES = 5  # [frames] over which the hand must have moved ...
 MOVING_M = 0.005  # ... this far (some marker) for the background memory to learn
 SWAP_FRAMES = 3  # consecutive frames that fit only with the images swapped before saying so
-LOG_EVERY = 60  # [frames] a changed registration problem is logged at most this often (the same one once)
 TOO_LITTLE = "too little in view"  # a reason: the partly covered marker was dropped (handpin.vision.partial)
-OFF_REASON = "off in the neutral pose, still there"  # a reason: the marker the registration left out as off
 SWAPPED_MESSAGE = "the cameras look swapped: give them in the other order, e.g. --cams RIGHT LEFT"
 # The neutral-pose hold and its fit may do without this many markers (one hidden, unsteady, or off while the others
 # fit: a marker in front of a blob of its colour); never more, so a registration rests on at least five.
 SPARE_MARKERS = 1
-OFF_HINT = "a same-coloured object behind it?"  # why a marker is off while the other five fit the neutral pose
 SKEW_MODES = ("estimate", "off")  # TrackerConfig.skew, besides a fixed delay in ms
 # An estimated delay under this [s] is taken as none (neither compensated nor widening the assignment's stereo
 # checks): compensating it would move the centroids by about their noise, and synchronised cameras (whose estimate
@@ -205,18 +201,6 @@ class FrameStats:
     converged: bool = False
 
 
-def _check_registration_fits(registration: Registration | None, hand: HandModel) -> None:
-    """A registration fitted to another model (side, hand length) would map the markers wrongly."""
-    if registration is None:
-        return
-    if registration.side is not None and registration.side != hand.side:
-        raise InputError(f"the registration was fitted to a {registration.side} hand, the model is a {hand.side} "
-                         "hand; use the same side or register again")
-    if registration.hand_length is not None and abs(registration.hand_length - hand.hand_length) > 1e-6:
-        raise InputError(f"the registration was fitted to a model with hand_length {registration.hand_length:.3f} m, "
-                         f"the model has {hand.hand_length:.3f} m; use the same hand length or register again")
-
-
 class Tracker:
     """Stereo frames -> :class:`FrameRecord` (joint angles, markers, residuals, timings).
 
@@ -241,7 +225,7 @@ class Tracker:
 
     def __init__(self, hand: HandModel, rig: StereoRig, lut: ColorLUT, registration: Registration | None = None,
                  config: TrackerConfig | None = None, log: Callable[[str], None] | None = None) -> None:
-        _check_registration_fits(registration, hand)
+        check_registration_fits(registration, hand)
         self.hand = hand
         self.rig = rig
         self.lut = lut
@@ -249,7 +233,6 @@ class Tracker:
         self.log: Callable[[str], None] = log or (lambda message: None)
         self.registration = registration
         self.registration_fit: RegistrationFit | None = None
-        self.registration_problem: str | None = None
         self.ever_triangulated = False
         self.stats = FrameStats()
         cfg = self.config
@@ -264,10 +247,11 @@ class Tracker:
                 for k, camera in enumerate(("left", "right"))]
         self._partial = [PartialMarkers(lut) for _ in range(2)] if cfg.partial_markers else None
         self._occlusion = [OcclusionFilter(cfg.occlusion, cfg.max_gap) for _ in range(2)]
-        self._hold = NeutralHold(cfg.hold_frames, cfg.hold_spread, spare=SPARE_MARKERS)
         self._filter = None if cfg.smoothing is None else OneEuroFilter(
             cfg.smoothing.min_cutoff, cfg.smoothing.beta, cfg.smoothing.d_cutoff)
-        self._camera_centers = np.stack([np.zeros(3), -rig.R.T @ rig.T])
+        self._registrar = NeutralRegistrar(hand, np.stack([np.zeros(3), -rig.R.T @ rig.T]), self.log,
+                                           frames=cfg.hold_frames, spread=cfg.hold_spread, spare=SPARE_MARKERS,
+                                           with_scale=cfg.registration_scale, max_rms_mm=cfg.max_registration_rms_mm)
         q0 = np.zeros(hand.model.nq)
         self._template = hand.marker_positions(q0)  # the neutral pose, what the hold looks for
         self._reach_bases = [hand.keypoint_names.index(REACH_BASES.get(name, f"{name}_mp"))
@@ -275,15 +259,10 @@ class Tracker:
         self._reach_m = np.linalg.norm(self._template - hand.keypoint_positions(q0)[self._reach_bases],
                                        axis=1) + REACH_MARGIN_M
         self._q = hand.neutral()
-        self._announced = False
-        # a marker the registration left out because it was off: its index and where it was in the hold [m, camera]
-        self._off: tuple[int, FloatArray] | None = None
-        self._logged: tuple[str | None, int] = (None, 0)  # the last problem logged, and when (frame count)
-        self._skew = None if cfg.skew == "off" else SkewEstimator(
-            rig, fixed_s=None if cfg.skew == "estimate" else float(cfg.skew) / 1e3)
-        self.skew_ms: float | None = None if self._skew is None else self._skew.skew_ms
-        self._skew_every = 0 if self._skew is None else self._skew.update_every  # until the estimate settles
-        self._skew_since: int | None = None  # frame count when the estimate was first there
+        self._skew = None if cfg.skew == "off" else SkewPacing(
+            SkewEstimator(rig, fixed_s=None if cfg.skew == "estimate" else float(cfg.skew) / 1e3),
+            min_s=SKEW_MIN_S, settle_frames=SKEW_SETTLE_FRAMES, settled_every=SKEW_SETTLED_EVERY)
+        self.skew_ms: float | None = None if self._skew is None else self._skew.estimator.skew_ms
         self._reset_motion()
 
     def _reset_motion(self) -> None:
@@ -306,6 +285,11 @@ class Tracker:
         return self.registration is not None
 
     @property
+    def registration_problem(self) -> str | None:
+        """The last reason a registration was refused (or the cameras look swapped); None if none, or registered."""
+        return self._registrar.problem
+
+    @property
     def q(self) -> FloatArray:
         """The last IK solution (unfiltered), the warm start of the next frame."""
         return self._q.copy()
@@ -322,10 +306,9 @@ class Tracker:
             self._filter.reset()
         if self._skew is not None:
             self._skew.reset()
-            self._skew.update_every, self._skew_since = self._skew_every, None
-            self.skew_ms = self._skew.skew_ms
+            self.skew_ms = self._skew.estimator.skew_ms
         self._q = self.hand.neutral()
-        self._off = None
+        self._registrar.off = None
         self._reset_motion()
 
     def missing(self) -> list[str]:
@@ -392,7 +375,8 @@ class Tracker:
         template = None
         if predicted is None:  # the neutral pose until registered, then the last pose
             template = self._template if self.registration is None else self.hand.marker_positions(self._q)
-        widen = self._skew_allowance()
+        widen = 0.0 if self._skew is None else self._skew.allowance(self._uv_last, self._uv_prev,
+                                                                    ASSIGN_SLACK * cfg.max_epipolar_px)
         result = assign(self.rig, found[0], found[1], predicted=predicted, gate_m=gate, reach=reach,
                         working_range=cfg.working_range, max_epipolar_px=ASSIGN_SLACK * cfg.max_epipolar_px + widen,
                         max_reprojection_px=ASSIGN_SLACK * cfg.max_reprojection_px + widen,
@@ -408,45 +392,6 @@ class Tracker:
         self._uv_prev, self._uv_last = self._uv_last, [result.uv_left, result.uv_right]
         detections = [_chosen_blobs(found[0], result.index_left), _chosen_blobs(found[1], result.index_right)]
         return detections, result.uv_left, result.uv_right
-
-    def _pace_skew(self) -> None:
-        """Refit the delay less often once the estimate has settled (``SKEW_SETTLE_FRAMES``)."""
-        skew = self._skew
-        if skew is None or skew.fixed or skew.offset_s is None:
-            return
-        if self._skew_since is None:
-            self._skew_since = self._frames
-        elif self._frames - self._skew_since >= SKEW_SETTLE_FRAMES:
-            skew.update_every = max(self._skew_every, SKEW_SETTLED_EVERY)
-
-    def _skew_delay(self) -> float:
-        """The delay to compensate [s]: 0 with none known, or an estimate under ``SKEW_MIN_S``."""
-        if self._skew is None:
-            return 0.0
-        skew = self._skew.skew_s
-        if skew is None or (not self._skew.fixed and abs(skew) < SKEW_MIN_S):
-            return 0.0
-        return skew
-
-    def _skew_allowance(self) -> float:
-        """How much further off its epipolar line a late camera's true pair may be [px], before compensation.
-
-        The image motion of the fastest marker over the delay, from the chosen
-        centroids of the last two frames; at most ``ASSIGN_SLACK`` times the
-        tracker's own epipolar threshold more (a marker that jumped to another
-        blob must not open the gate for all). The compensated pairs are checked
-        again with the tracker's own thresholds (:meth:`_triangulate`).
-        """
-        delay = self._skew_delay()
-        period = None if delay == 0.0 or self._skew is None else self._skew.period_s
-        if period is None or not period > 0:
-            return 0.0
-        steps = np.concatenate([last - prev for last, prev in zip(self._uv_last, self._uv_prev, strict=True)])
-        speed = np.hypot(steps[:, 0], steps[:, 1])  # [px per frame]
-        speed = speed[np.isfinite(speed)]
-        if not len(speed):
-            return 0.0
-        return min(float(speed.max()) * abs(delay) / period, ASSIGN_SLACK * self.config.max_epipolar_px)
 
     def _predict(self) -> tuple[FloatArray | None, FloatArray, tuple[FloatArray, FloatArray] | None]:
         """Where each marker should be [m, left camera], how far from there it may be [m], and its reach.
@@ -494,7 +439,7 @@ class Tracker:
             fits = False
         self._swap_streak = self._swap_streak + 1 if fits else 0
         if self._swap_streak >= SWAP_FRAMES:
-            self._problem(SWAPPED_MESSAGE)
+            self._registrar.report(SWAPPED_MESSAGE, self._frames)
 
     def step(self, frame: StereoFrame) -> FrameRecord:
         """Process one :class:`~handpin.io.capture.StereoFrame`."""
@@ -502,29 +447,30 @@ class Tracker:
         uv_l, uv_r = self.detect(frame.left, frame.right)
         t_skew = time.perf_counter()
         if self._skew is not None:  # the tracks of the chosen centroids, before any fill-in
-            self._skew.update(uv_l, uv_r, frame.t_left, frame.t_right)
-            self._pace_skew()
+            self._skew.update(uv_l, uv_r, frame.t_left, frame.t_right, self._frames)
         t_occlusion = time.perf_counter()
         uv_l = self._occlusion[0].update(uv_l, frame.t_left)  # each camera predicts on its own clock
         uv_r = self._occlusion[1].update(uv_r, frame.t_right)
         t1 = time.perf_counter()
         if self._skew is not None:
-            if self._skew_delay() != 0.0:  # the later camera's centroids to the earlier one's instant
-                uv_l, uv_r = self._skew.compensate(uv_l, uv_r)
-            self.skew_ms = self._skew.skew_ms
+            if self._skew.delay() != 0.0:  # the later camera's centroids to the earlier one's instant
+                uv_l, uv_r = self._skew.estimator.compensate(uv_l, uv_r)
+            self.skew_ms = self._skew.estimator.skew_ms
 
         points_cam, valid = self._triangulate(uv_l, uv_r)
-        off = self._off is not None and self._still_off(points_cam, valid)
+        off = self._registrar.still_off(points_cam, valid)
         self._remember(points_cam, valid)
-        if off:
-            assert self._off is not None
+        if off is not None:
             reasons = list(self.stats.assignment_reasons)
-            reasons[self._off[0]] = OFF_REASON
+            reasons[off] = OFF_REASON
             self.stats.assignment_reasons = tuple(reasons)
         t2 = time.perf_counter()
 
         if self.registration is None:
-            self._register_from_hold(points_cam)
+            fit = self._registrar.add(points_cam, self._frames, self.stats.assignment_reasons)
+            if fit is not None:
+                self.registration, self.registration_fit = fit.registration, fit
+                self._q = self.hand.neutral()
         self._confirm(valid)
         t3 = time.perf_counter()
         registration = self.registration
@@ -616,86 +562,12 @@ class Tracker:
         """
         if self._candidates is None:
             return
-        holding = not self.registered and self._hold.collected > 0
+        holding = not self.registered and self._registrar.hold.collected > 0
         moved = np.linalg.norm(self._recent[-1] - self._recent[0], axis=1)
         moving = bool(np.any(moved > MOVING_M))  # NaN (not seen at both ends) compares False
         learning = not holding and (moving or not valid.any())
         self._candidates[0].confirm(self._assignment.uv_left, learning)
         self._candidates[1].confirm(self._assignment.uv_right, learning)
-
-    def _register_from_hold(self, points_cam: FloatArray) -> None:
-        """Add the frame to the neutral-pose hold; once it is complete, register from it if the fit is accepted.
-
-        The fit may do without one marker (``SPARE_MARKERS``): one the hold left
-        out (not triangulated, or not still, for another hold length), or one
-        that is off while the other five fit; the log line then names it and why.
-        """
-        if not self._announced:
-            self.log("registering: hold the hand still in the neutral pose (flat, fingers straight, "
-                     "forearm on the table) with all six markers in view")
-            self._announced = True
-        if not self._hold.add(points_cam):
-            return
-        cfg = self.config
-        try:
-            check = check_neutral_fit(self.hand, self._hold.samples(), with_scale=cfg.registration_scale,
-                                      max_rms_mm=cfg.max_registration_rms_mm, camera_centers=self._camera_centers,
-                                      leave_out_one=SPARE_MARKERS > 0)
-        except InputError as exc:
-            self._hold.reset()
-            self._problem(f"neutral pose not accepted: {exc}")
-            return
-        if not check.ok:
-            self._hold.reset()
-            self._problem(check.message)
-            return
-        fit = check.fit
-        self.registration, self.registration_fit = fit.registration, fit
-        self.registration_problem = None
-        implied = self.hand.hand_length / fit.registration.scale
-        without = "" if check.left_out is None else f" without the {self.hand.marker_names[check.left_out]} marker " \
-            f"({self._why_left_out(check)})"
-        of = "" if check.left_out is None else f" of the other {len(self.hand.marker_names) - 1}"
-        self.log(f"registered{without} from {self._hold.collected} frames: residual {fit.rms_mm:.1f} mm RMS{of}, "
-                 f"scale {fit.registration.scale:.3f} (your hand is about {implied:.3f} m long)")
-        if check.left_out is not None and np.isfinite(check.left_out_mm):
-            self._off = (check.left_out, np.median(self._hold.samples()[:, check.left_out], axis=0))
-        self._q = self.hand.neutral()
-
-    def _still_off(self, points_cam: FloatArray, valid: BoolArray) -> bool:
-        """Drop the marker the registration left out as off while it stays where it was in the hold (in place).
-
-        Its centroid there was pulled off (by a blob of its colour behind it, say),
-        so it is not fed to the IK until it has moved away from that place; from
-        then on it is a marker like the others. True if it was dropped.
-        """
-        assert self._off is not None
-        k, where = self._off
-        if not valid[k]:
-            return False
-        if np.linalg.norm(points_cam[k] - where) > self.config.hold_spread:
-            self._off = None
-            return False
-        points_cam[k], valid[k] = np.nan, False
-        return True
-
-    def _why_left_out(self, check: NeutralCheck) -> str:
-        """Why an accepted neutral-pose fit does without its ``left_out`` marker, as a phrase."""
-        if np.isfinite(check.left_out_mm):
-            return f"{check.left_out_mm:.0f} mm off: {OFF_HINT}"
-        why = self._hold.why_left_out() or "not triangulated in the hold"
-        k = check.left_out
-        assert k is not None
-        reason = self.stats.assignment_reasons[k]  # in the last frame of the hold
-        return f"{why}: {reason}" if reason else why
-
-    def _problem(self, message: str) -> None:
-        """Record why the hand is not registered; log it when it changes, at most every ``LOG_EVERY`` frames."""
-        self.registration_problem = message
-        last, when = self._logged
-        if message != last and (last is None or self._frames - when >= LOG_EVERY):
-            self.log(message)
-            self._logged = (message, self._frames)
 
 
 def _chosen_blobs(found: CameraCandidates, index: tuple[int | None, ...]) -> Detection:

@@ -32,10 +32,12 @@ from handpin.exceptions import InputError
 from handpin.minimize import golden_section
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     from handpin.types import ArrayLike, BoolArray, FloatArray
     from handpin.vision.stereo import StereoRig
 
-__all__ = ["SkewEstimator", "SkewFit", "compensate", "fit_skew"]
+__all__ = ["SkewEstimator", "SkewFit", "SkewPacing", "compensate", "fit_skew"]
 
 _GRID = 9  # grid points over the search range before the golden-section refinement
 _TOLERANCE = 5e-5  # [s] golden-section stopping width of the final pass
@@ -453,6 +455,70 @@ class SkewEstimator:
             times = np.array([f[0] for f in frames])
             left, self.compensated = compensate(left, t_left, hist, times, t_left + skew, horizon)
         return left, right
+
+
+class SkewPacing:
+    """How the tracker uses a :class:`SkewEstimator`: its refits paced, small delays ignored, a wider assignment.
+
+    Args:
+        estimator: the estimator (its ``update_every`` is the pace until the estimate settles).
+        min_s: an estimated delay under this [s] is taken as none (neither
+            compensated nor widening the assignment's stereo checks).
+        settle_frames: once an estimate has stood this many frames, the delay is
+            refitted only every ``settled_every`` frames (or ``update_every`` if larger).
+        settled_every: see ``settle_frames``.
+    """
+
+    def __init__(self, estimator: SkewEstimator, *, min_s: float, settle_frames: int, settled_every: int) -> None:
+        self.estimator = estimator
+        self.min_s = min_s
+        self.settle_frames = settle_frames
+        self.settled_every = settled_every
+        self._every = estimator.update_every  # until the estimate settles
+        self._since: int | None = None  # frame count when the estimate was first there
+
+    def reset(self) -> None:
+        """Forget the estimate (a fixed delay stays) and its pace."""
+        self.estimator.reset()
+        self.estimator.update_every, self._since = self._every, None
+
+    def update(self, uv_left: FloatArray, uv_right: FloatArray, t_left: float, t_right: float, frame: int) -> None:
+        """Feed the frame's chosen centroids to the estimator, then refit less often once settled."""
+        skew = self.estimator
+        skew.update(uv_left, uv_right, t_left, t_right)
+        if skew.fixed or skew.offset_s is None:
+            return
+        if self._since is None:
+            self._since = frame
+        elif frame - self._since >= self.settle_frames:
+            skew.update_every = max(self._every, self.settled_every)
+
+    def delay(self) -> float:
+        """The delay to compensate [s]: 0 with none known, or an estimate under ``min_s``."""
+        skew = self.estimator.skew_s
+        if skew is None or (not self.estimator.fixed and abs(skew) < self.min_s):
+            return 0.0
+        return skew
+
+    def allowance(self, last: Sequence[FloatArray], prev: Sequence[FloatArray], max_px: float) -> float:
+        """How much further off its epipolar line a late camera's true pair may be [px], before compensation.
+
+        The image motion of the fastest marker over the delay, from the chosen
+        centroids of the last two frames (``last``, ``prev``: (N, 2) px per
+        camera); at most ``max_px`` (a marker that jumped to another blob must
+        not open the gate for all). The compensated pairs are to be checked
+        again with the tracker's own thresholds.
+        """
+        delay = self.delay()
+        period = None if delay == 0.0 else self.estimator.period_s
+        if period is None or not period > 0:
+            return 0.0
+        steps = np.concatenate([a - b for a, b in zip(last, prev, strict=True)])
+        speed = np.hypot(steps[:, 0], steps[:, 1])  # [px per frame]
+        speed = speed[np.isfinite(speed)]
+        if not len(speed):
+            return 0.0
+        return min(float(speed.max()) * abs(delay) / period, max_px)
 
 
 def _points(uv: ArrayLike, name: str) -> FloatArray:
