@@ -37,7 +37,7 @@ from handpin.exceptions import InputError
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
-    from handpin.synthetic.evaluation import Accuracy
+    from handpin.synthetic.evaluation import Accuracy, TrackedFrames
     from handpin.tracker import TrackerConfig
     from handpin.types import FloatArray
 
@@ -82,17 +82,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="render over the cluttered background instead of a plain grey room")
 
 
+def _tracked_frames() -> TrackedFrames:
+    from handpin.synthetic.evaluation import TrackedFrames  # lazily: --help need not load the model
+
+    return TrackedFrames()
+
+
 @dataclass
 class Run:
     """What one tracker did over one sequence (filled frame by frame)."""
 
     skew: str
     frames: int = 0
-    registered_at: int | None = None  # first frame index at which the tracker was registered
-    q_est: list[FloatArray] = field(default_factory=list)
-    q_true: list[FloatArray] = field(default_factory=list)
-    keypoints: list[FloatArray] = field(default_factory=list)
-    marker_error: list[FloatArray] = field(default_factory=list)
+    tracked: TrackedFrames = field(default_factory=_tracked_frames)  # the registered frames
     hold_markers: list[int] = field(default_factory=list)  # markers triangulated per frame of the neutral hold
     detect_ms: list[float] = field(default_factory=list)
     detect_loop_ms: float = float("nan")  # median detection over TIMING_FRAMES frames alone, fastest round
@@ -100,6 +102,11 @@ class Run:
     skew_final: float | None = None  # and after the last frame
     message: str = ""
     accuracy: Accuracy | None = None
+
+    @property
+    def registered_at(self) -> int | None:
+        """Index of the first frame at which the tracker was registered (None: never)."""
+        return self.tracked.registered_at
 
 
 @dataclass
@@ -144,7 +151,6 @@ def run_condition(hand: HandModel, condition: Condition, q: FloatArray, seed: in
     """Render one condition's sequence once; both trackers step on the same frames."""
     from handpin.io.capture import StereoFrame
     from handpin.synthetic.cameras import AutoAdjust, CameraEffects
-    from handpin.synthetic.evaluation import accuracy
     from handpin.synthetic.scene import SyntheticScene
     from handpin.tracker import Tracker
     from handpin.vision.lut import ColorLUT
@@ -174,23 +180,15 @@ def run_condition(hand: HandModel, condition: Condition, q: FloatArray, seed: in
             if run.skew_at is None and t >= check_at - 1e-9:
                 run.skew_at = tracker.skew_ms
             if tracker.registered:
-                if run.registered_at is None:
-                    run.registered_at = index
-                run.q_est.append(tracker.q)
-                run.q_true.append(truth.q)
-                run.keypoints.append(truth.keypoints)
-                run.marker_error.append(np.asarray(record.marker_error, float))
+                run.tracked.add(index, tracker.q, truth.q, truth.keypoints, record.marker_error)
     for skew, run in runs.items():
         tracker = trackers[skew]
         run.skew_final = tracker.skew_ms
-        if run.q_est:
-            run.accuracy = accuracy(hand, np.stack(run.q_est), np.stack(run.q_true), np.stack(run.keypoints),
-                                    np.stack(run.marker_error))
+        run.accuracy = run.tracked.accuracy(hand)
         if run.registered_at is None:
             problem = tracker.registration_problem
             lines = [m for m in logs[skew] if "regist" in m]
             run.message = problem or (lines[-1] if lines else "; ".join(tracker.missing()))
-        run.q_est, run.q_true, run.keypoints, run.marker_error = [], [], [], []  # free the memory
     # detection timed with nothing else between the frames (the scene's registration: every frame runs it all)
     # the best of TIMING_ROUNDS rounds: the other processes of a busy machine only ever add time
     rounds = []

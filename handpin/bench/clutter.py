@@ -42,7 +42,7 @@ from handpin.cli import positive_float
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
-    from handpin.synthetic.evaluation import Accuracy
+    from handpin.synthetic.evaluation import Accuracy, TrackedFrames
     from handpin.synthetic.scenarios import Scenario
     from handpin.synthetic.scene import FrameTruth
     from handpin.tracker import Tracker, TrackerConfig
@@ -63,6 +63,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the scenes and motions (default 0)")
 
 
+def _tracked_frames() -> TrackedFrames:
+    from handpin.synthetic.evaluation import TrackedFrames  # lazily: --help need not load the model
+
+    return TrackedFrames()
+
+
 @dataclass
 class Run:
     """What one pipeline did over one scenario (filled frame by frame)."""
@@ -70,11 +76,7 @@ class Run:
     scenario: str
     pipeline: str
     frames: int = 0
-    registered_at: int | None = None  # first frame index after which the tracker was registered
-    q_est: list[FloatArray] = field(default_factory=list)
-    q_true: list[FloatArray] = field(default_factory=list)
-    keypoints: list[FloatArray] = field(default_factory=list)
-    marker_error: list[FloatArray] = field(default_factory=list)
+    tracked: TrackedFrames = field(default_factory=_tracked_frames)  # the registered frames
     wrong_frames: int = 0
     wrong_by: dict[str, dict[str, int]] = field(default_factory=dict)  # "thumb L" -> what it was -> frames
     hidden_views: int = 0  # (frame, camera, marker): truly hidden with a marker-sized look-alike in view
@@ -83,6 +85,11 @@ class Run:
     hold_markers: list[int] = field(default_factory=list)  # markers triangulated in each frame of the neutral hold
     message: str = ""
     accuracy: Accuracy | None = None
+
+    @property
+    def registered_at(self) -> int | None:
+        """Index of the first frame at which the tracker was registered (None: never)."""
+        return self.tracked.registered_at
 
 
 def _capture_detections(tracker: Tracker) -> Callable[[], tuple[FloatArray, FloatArray] | None]:
@@ -146,7 +153,6 @@ def _score_frame(run: Run, truth: FrameTruth, used_uv: tuple[FloatArray, FloatAr
 def run_scenario(scenario: Scenario, configs: dict[str, TrackerConfig]) -> list[Run]:
     """Play a scenario once, every pipeline stepping on the same frames; returns one :class:`Run` each."""
     from handpin.io.capture import StereoFrame
-    from handpin.synthetic.evaluation import accuracy
     from handpin.tracker import Tracker
     from handpin.vision.lut import ColorLUT
 
@@ -170,21 +176,13 @@ def run_scenario(scenario: Scenario, configs: dict[str, TrackerConfig]) -> list[
             if not np.any(truth.q):  # the neutral hold
                 run.hold_markers.append(int(np.count_nonzero(tracker.stats.triangulated)))
             if tracker.registered:
-                if run.registered_at is None:
-                    run.registered_at = index
-                run.q_est.append(tracker.q)
-                run.q_true.append(truth.q)
-                run.keypoints.append(truth.keypoints)
-                run.marker_error.append(np.asarray(record.marker_error, float))
+                run.tracked.add(index, tracker.q, truth.q, truth.keypoints, record.marker_error)
     truth_hand = scenario.scene.hand
     for run, tracker, messages in zip(runs, trackers, logs, strict=True):
-        if run.q_est:
-            run.accuracy = accuracy(truth_hand, np.stack(run.q_est), np.stack(run.q_true), np.stack(run.keypoints),
-                                    np.stack(run.marker_error))
+        run.accuracy = run.tracked.accuracy(truth_hand)
         problem = getattr(tracker, "registration_problem", None)
         registration_lines = [m for m in messages if "regist" in m and not m.startswith("registering:")]
         run.message = str(problem) if problem else (registration_lines[-1] if registration_lines else "")
-        run.q_est, run.q_true, run.keypoints, run.marker_error = [], [], [], []  # free the memory
     return runs
 
 

@@ -6,7 +6,7 @@ every figure is computed one way.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -83,3 +83,34 @@ def jitter_at_rest(q_raw: FloatArray, t: FloatArray, rest: BoolArray,
     one_euro = OneEuroFilter(smoothing.min_cutoff, smoothing.beta, smoothing.d_cutoff)
     filtered = np.stack([one_euro(q, ti) for q, ti in zip(q_raw, t, strict=True)])
     return frame_jitter_deg(q_raw[rest]), frame_jitter_deg(filtered[rest])
+
+
+@dataclass
+class TrackedFrames:
+    """The frames a tracker had registered, with the truth, collected for :func:`accuracy`."""
+
+    registered_at: int | None = None  # index of the first registered frame
+    q_est: list[FloatArray] = field(default_factory=list)
+    q_true: list[FloatArray] = field(default_factory=list)
+    keypoints: list[FloatArray] = field(default_factory=list)
+    marker_error: list[FloatArray] = field(default_factory=list)
+
+    def add(self, index: int, q_est: FloatArray, q_true: FloatArray, keypoints_true: FloatArray,
+            marker_error: FloatArray) -> None:
+        """One registered frame: the estimate, the truth and the IK's (6,) marker residuals [m]."""
+        if self.registered_at is None:
+            self.registered_at = index
+        self.q_est.append(q_est)
+        self.q_true.append(q_true)
+        self.keypoints.append(keypoints_true)
+        self.marker_error.append(np.asarray(marker_error, float))
+
+    def accuracy(self, hand: HandModel) -> Accuracy | None:
+        """The errors over the collected frames (None if none was registered); the frames are then dropped."""
+        if not self.q_est:
+            return None
+        result = accuracy(hand, np.stack(self.q_est), np.stack(self.q_true), np.stack(self.keypoints),
+                          np.stack(self.marker_error))
+        self.q_est, self.q_true, self.keypoints, self.marker_error = [], [], [], []  # free the memory
+        return result
+
