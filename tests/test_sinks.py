@@ -99,14 +99,19 @@ def test_jsonl_flushes_every_frame_by_default(tmp_path):
         sink.write(records(1)[0])
 
 
-def test_csv_round_trip(tmp_path):
-    recs = records()
-    path = tmp_path / "poses.csv"
+def write_csv(path, recs):
+    """Write records through a CsvSink and read the file back as dict rows."""
     with CsvSink(path) as sink:
         for r in recs:
             sink.write(r)
     with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
+        return list(csv.DictReader(f))
+
+
+def test_csv_round_trip(tmp_path):
+    recs = records()
+    path = tmp_path / "poses.csv"
+    rows = write_csv(path, recs)
     header = list(rows[0])
     assert header[:30] == ["frame", "t", "registered", *JOINTS]
     assert header[30:33] == ["wrist_x", "wrist_y", "wrist_z"]
@@ -326,11 +331,7 @@ def test_jsonl_round_trip_of_registered_and_unregistered_records(tmp_path):
 def test_csv_round_trip_of_registered_and_unregistered_records(tmp_path):
     recs = mixed_records()
     path = tmp_path / "poses.csv"
-    with CsvSink(path) as sink:
-        for r in recs:
-            sink.write(r)
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
+    rows = write_csv(path, recs)
     assert [row["registered"] for row in rows] == ["false", "false", "true", "true", "true"]
     for row, rec in zip(rows, recs, strict=True):
         if rec.registered:
@@ -391,11 +392,7 @@ def test_jsonl_records_carry_both_cameras_times_the_delay_and_the_latency(tmp_pa
 
 def test_csv_rows_carry_both_cameras_times_the_delay_and_the_latency(tmp_path):
     recs = timed_records()
-    with CsvSink(tmp_path / "p.csv") as sink:
-        for r in recs:
-            sink.write(r)
-    with open(tmp_path / "p.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
+    rows = write_csv(tmp_path / "p.csv", recs)
     assert list(rows[0])[-4:] == ["latency_ms", "t_left", "t_right", "skew_ms"]
     for row, rec in zip(rows, recs, strict=True):
         assert float(row["t_left"]) == pytest.approx(rec.t - 0.001, abs=1e-6)
