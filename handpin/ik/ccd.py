@@ -150,9 +150,7 @@ def solve_ccd(hand: HandModel, targets: ArrayLike, q0: ArrayLike | None = None, 
     Returns:
         :class:`IKResult` with q within the limits and errors by Pinocchio FK.
     """
-    cfg = CCDConfig() if config is None else config
-    if not isinstance(cfg, CCDConfig):
-        raise InputError(f"config must be a CCDConfig, got {type(cfg).__name__}")
+    cfg = CCDConfig.resolve(config)
     if q_prev is None:
         q_prev = q0
     problem = prepare(hand, targets, q0, frames, q_prev, cfg.weights)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 from handpin.checks import is_positive, is_real
 from handpin.exceptions import InputError
@@ -16,6 +17,8 @@ def check_positive(name: str, value: object, integer: bool = False) -> None:
     """Raise an :class:`InputError` unless ``value`` is a finite number > 0 (an ``int`` with ``integer``)."""
     if not is_positive(value) or (integer and not isinstance(value, int)):
         raise InputError(f"{name} must be a positive {'integer' if integer else 'number'}, got {value!r}")
+
+_C = TypeVar("_C", bound="SolverConfig")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -38,6 +41,15 @@ class SolverConfig:
     stall: float = 0.2
     weights: tuple[float, ...] | None = None
     priors: Priors = field(default_factory=Priors)
+
+    @classmethod
+    def resolve(cls: type[_C], config: object) -> _C:
+        """``config`` itself, or this class's defaults for None; an :class:`InputError` for anything else."""
+        if config is None:
+            return cls()
+        if not isinstance(config, cls):
+            raise InputError(f"config must be a {cls.__name__}, got {type(config).__name__}")
+        return config
 
     def __post_init__(self) -> None:
         check_positive("tol", self.tol)

@@ -16,7 +16,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from handpin.exceptions import InputError
 from handpin.ik.config import SolverConfig, check_positive
 from handpin.ik.priors import Priors, PriorTerms, prior_terms
 from handpin.ik.problem import IKProblem, IKResult, finish, prepare
@@ -107,9 +106,7 @@ def solve_dls(hand: HandModel, targets: ArrayLike, q0: ArrayLike | None = None, 
     The arguments and the result are those of :func:`handpin.solve_ccd` (``q_prev``
     defaults to ``q0``), with a :class:`DLSConfig`.
     """
-    cfg = DLSConfig() if config is None else config
-    if not isinstance(cfg, DLSConfig):
-        raise InputError(f"config must be a DLSConfig, got {type(cfg).__name__}")
+    cfg = DLSConfig.resolve(config)
     if q_prev is None:
         q_prev = q0
     problem = prepare(hand, targets, q0, frames, q_prev, cfg.weights)
