@@ -25,7 +25,8 @@ from handpin.vision import assignment
 from handpin.vision.assignment import Assignment, assign, place_template
 from handpin.vision.blobs import Blob, Detection, find_markers
 from handpin.vision.candidates import CameraCandidates, CandidateDetector, MarkerGate
-from handpin.vision.lut import ColorLUT
+from handpin.vision.chroma import ChromaModel
+from handpin.vision.colors import Colors, per_camera
 from handpin.vision.markers import REFRESH_EVERY
 from handpin.vision.occlusion import OcclusionFilter, OcclusionPolicy
 from handpin.vision.partial import PartialMarkers
@@ -73,6 +74,9 @@ SKEW_MIN_S = 0.001
 # and a refit costs far more than a frame's update.
 SKEW_SETTLE_FRAMES = 30
 SKEW_SETTLED_EVERY = 60
+# An adaptive colour model learns from a marker only when the geometry confirms it: its blob was chosen by the
+# stereo assignment in that camera, it was triangulated, and the IK fits it within this [m].
+ADAPT_MAX_ERROR_M = 0.005
 
 
 @dataclass(frozen=True)
@@ -207,7 +211,10 @@ class Tracker:
     Args:
         hand: the :class:`~handpin.model.HandModel` to fit.
         rig: the calibrated :class:`~handpin.vision.stereo.StereoRig`.
-        lut: the marker :class:`~handpin.vision.lut.ColorLUT`.
+        lut: the marker colours: a :class:`~handpin.vision.chroma.ChromaModel` (the
+            CLI's default; copied per camera, each copy follows its camera's exposure
+            and white balance from the markers the geometry confirms) or a fixed
+            :class:`~handpin.vision.lut.ColorLUT`.
         registration: camera -> model transform; None = estimate it from the
             neutral-pose hold at the start.
         config: :class:`TrackerConfig`.
@@ -223,12 +230,13 @@ class Tracker:
             that every record carries; None while there is no estimate.
     """
 
-    def __init__(self, hand: HandModel, rig: StereoRig, lut: ColorLUT, registration: Registration | None = None,
+    def __init__(self, hand: HandModel, rig: StereoRig, lut: Colors, registration: Registration | None = None,
                  config: TrackerConfig | None = None, log: Callable[[str], None] | None = None) -> None:
         check_registration_fits(registration, hand)
         self.hand = hand
         self.rig = rig
         self.lut = lut
+        self.colors = per_camera(lut)  # (left, right)
         self.config = config or TrackerConfig()
         self.log: Callable[[str], None] = log or (lambda message: None)
         self.registration = registration
@@ -242,10 +250,10 @@ class Tracker:
         if cfg.fast_detection:
             # the two cameras refresh their whole-frame search in different frames
             self._candidates = [
-                CandidateDetector(lut, MarkerGate.for_camera(rig, camera, self._diameter, cfg.working_range),
+                CandidateDetector(self.colors[k], MarkerGate.for_camera(rig, camera, self._diameter, cfg.working_range),
                                   background=cfg.background, refresh_offset=k * (REFRESH_EVERY // 2))
                 for k, camera in enumerate(("left", "right"))]
-        self._partial = [PartialMarkers(lut) for _ in range(2)] if cfg.partial_markers else None
+        self._partial = [PartialMarkers(colors) for colors in self.colors] if cfg.partial_markers else None
         self._occlusion = [OcclusionFilter(cfg.occlusion, cfg.max_gap) for _ in range(2)]
         self._filter = None if cfg.smoothing is None else OneEuroFilter(
             cfg.smoothing.min_cutoff, cfg.smoothing.beta, cfg.smoothing.d_cutoff)
@@ -326,6 +334,19 @@ class Tracker:
             out.extend([f"{name} {c}" for c in cameras] or [name])
         return out
 
+    def color_drift(self) -> list[str]:
+        """Markers whose colour has left its region in a camera, e.g. ``["index L"]`` (adaptive colours only).
+
+        The colour a confirmed marker was last seen in lies outside what its model
+        labels: the camera's white balance or exposure moved it further than the
+        model follows. Lock the camera, or recalibrate the colours.
+        """
+        out: list[str] = []
+        for camera, colors in zip(("L", "R"), self.colors, strict=True):
+            if isinstance(colors, ChromaModel):
+                out.extend(f"{name} {camera}" for name in colors.drifted())
+        return sorted(out, key=lambda m: (self.hand.marker_names.index(m.split()[0]), m))
+
     def detect(self, left: Image, right: Image) -> tuple[FloatArray, FloatArray]:
         """(6, 2) centroids [px] of the markers in each image, before occlusion filling.
 
@@ -335,8 +356,12 @@ class Tracker:
         """
         self.rig.check_image_size(left, "left")
         self.rig.check_image_size(right, "right")
+        for colors, image in zip(self.colors, (left, right), strict=True):
+            if isinstance(colors, ChromaModel):  # the white marker's threshold follows the scene's brightness
+                colors.observe(image)
         if self._candidates is None:  # the paper: the full table looked up at every pixel
-            detections = [find_markers(self.lut.label_reference(image)) for image in (left, right)]
+            detections = [find_markers(colors.label_reference(image))
+                          for colors, image in zip(self.colors, (left, right), strict=True)]
             uv_l, uv_r = detections[0].centroids, detections[1].centroids
             self.stats.candidates = None
             self.stats.assignment_reasons = tuple(
@@ -485,18 +510,40 @@ class Tracker:
             targets, errors = np.full((n, 3), np.nan), np.full(n, np.nan)
             self.stats.iterations, self.stats.converged = 0, False
         t4 = time.perf_counter()
+        self._adapt_colors(frame.left, frame.right, errors)
+        t_adapted = time.perf_counter()
         q_out = self._q if self._filter is None or registration is None else self._filter(self._q, frame.t)
         t5 = time.perf_counter()
 
         estimating = t_occlusion - t_skew  # the delay's estimate counts as part of the stereo step
-        ms = {"detect": (t1 - t0 - estimating) * 1e3, "triangulate": (t2 - t1 + estimating) * 1e3,
+        adapting = t_adapted - t4  # the colour models' learning counts as part of detection
+        ms = {"detect": (t1 - t0 - estimating + adapting) * 1e3, "triangulate": (t2 - t1 + estimating) * 1e3,
               "register": (t3 - t2) * 1e3,
-              "ik": (t4 - t3) * 1e3, "filter": (t5 - t4) * 1e3, "total": (t5 - t0) * 1e3}
+              "ik": (t4 - t3) * 1e3, "filter": (t5 - t_adapted) * 1e3, "total": (t5 - t0) * 1e3}
         ms["latency"] = (time.monotonic() - frame.t_capture) * 1e3  # capture to output
         return FrameRecord(frame=frame.index, t=frame.t, q=q_out, joint_names=self.hand.joint_names,
                            markers=targets, marker_error=errors, ms=ms, marker_names=self.hand.marker_names,
                            seen=self.stats.triangulated.copy(), registered=self.registered,
                            t_cams=(frame.t_left, frame.t_right), skew_ms=self.skew_ms)
+
+    def _adapt_colors(self, left: Image, right: Image, errors: FloatArray) -> None:
+        """Let each adaptive colour model learn from the markers this frame's geometry confirmed.
+
+        Confirmed (``ADAPT_MAX_ERROR_M``): the stereo assignment chose the blob in
+        that camera, the pair was triangulated, and the IK fits the marker; a
+        colour alone never confirms anything.
+        """
+        found = self.stats.candidates
+        if found is None or not self.registered:
+            return
+        confirmed = self.stats.triangulated & (errors <= ADAPT_MAX_ERROR_M)  # NaN compares False
+        chosen = (self._assignment.index_left, self._assignment.index_right)
+        for colors, image, candidates, index in zip(self.colors, (left, right), found, chosen, strict=True):
+            if not isinstance(colors, ChromaModel):
+                continue
+            boxes = [(k, candidates.accepted[k][i].box) for k, i in enumerate(index)
+                     if i is not None and confirmed[k]]
+            colors.adapt(image, boxes)
 
     def _triangulate(self, uv_l: FloatArray, uv_r: FloatArray) -> tuple[FloatArray, BoolArray]:
         """(6, 3) points [m, left camera] and (6,) valid: the checked triangulation of this frame's pairs.

@@ -22,7 +22,8 @@ from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES
 from handpin.vision.background import BackgroundMemory, Region
 from handpin.vision.blobs import check_count, label_mask
-from handpin.vision.lut import ColorLUT, check_bgr_image
+from handpin.vision.colors import ColorModel, check_colors
+from handpin.vision.lut import check_bgr_image
 from handpin.vision.markers import REFRESH_EVERY, WINDOW_MARGIN, FrameSearch
 
 if TYPE_CHECKING:
@@ -182,8 +183,8 @@ class CameraCandidates:
 class _ColorModel:
     """Mean and inverse covariance (BGR) of the colours a table gives each marker."""
 
-    def __init__(self, lut: ColorLUT) -> None:
-        cells = lut.table[::4, ::4, ::4]  # exact for cell-constant tables, a fair sample of any other
+    def __init__(self, lut: ColorModel) -> None:
+        cells = lut.cell_labels()
         n = len(MARKER_NAMES)
         self.mean = np.zeros((n, 3))
         self.inv_cov = np.zeros((n, 3, 3))
@@ -221,7 +222,8 @@ class CandidateDetector:
     background memory learns the others that stay put.
 
     Args:
-        lut: the colour table that labels the pixels.
+        lut: the colour model that labels the pixels (:class:`~handpin.vision.lut.ColorLUT` or
+            :class:`~handpin.vision.chroma.ChromaModel`).
         gate: what a marker looks like in this camera.
         max_per_marker: accepted candidates kept per marker, largest first.
         background: learn static clutter as background.
@@ -230,11 +232,10 @@ class CandidateDetector:
         margin: how far [px] a window reaches beyond the predicted blob.
     """
 
-    def __init__(self, lut: ColorLUT, gate: MarkerGate, *, max_per_marker: int = MAX_PER_MARKER,
+    def __init__(self, lut: ColorModel, gate: MarkerGate, *, max_per_marker: int = MAX_PER_MARKER,
                  background: bool = True, refresh_every: int = REFRESH_EVERY, refresh_offset: int = 0,
                  margin: int = WINDOW_MARGIN) -> None:
-        if not isinstance(lut, ColorLUT):
-            raise InputError(f"lut must be a ColorLUT, got {type(lut).__name__}")
+        check_colors(lut)
         if not isinstance(gate, MarkerGate):
             raise InputError(f"gate must be a MarkerGate, got {type(gate).__name__}")
         self.lut, self.gate = lut, gate

@@ -39,10 +39,14 @@ WHITE_RATE = 0.25  # the same for the white's tint: the camera's balance, which 
 WHITE_LEARNT = 10  # observations of the white after which its tint counts as learnt
 MAX_HUE_STEP = 0.5  # [deg] largest move of a hue window per confirmed observation
 MAX_TINT_STEP = 0.02  # largest change of a tint ratio per confirmed observation
-REBUILD_EVERY = 15  # adapt() rebuilds the table at most once per this many calls
+LEVEL_SAMPLES = 1200  # pixels of a frame whose median brightness is the scene's level
+_MEAN_BGR = np.full((1, 3), 1.0 / 3.0, np.float32)  # cv2.transform: each pixel's mean of B, G, R
+REBUILD_EVERY = 30  # adapt() rebuilds the table at most once per this many calls ...
+REBUILD_HUE_DEG = 0.5  # ... and only once a hue window has moved this far [deg] since the last build
+REBUILD_TINT = 0.01  # ... or a tint ratio this far
 DRIFT_MEMORY = 30  # adapt() calls for which a marker's last observation counts for drifted()
 _CLIPPED = 250  # pixels with a channel at or above this tell nothing about the white's tint
-_INNER = 0.6  # a confirmed box is sampled inside the ellipse of this fraction of its size
+_INNER = 0.6  # a confirmed box is sampled inside the ellipse of this fraction of its size (the disc's inner part)
 
 Box = tuple[int, int, int, int]
 Confirmed = Sequence[tuple[Union[int, str], Union[Box, "Image", "BoolArray"]]]
@@ -211,7 +215,7 @@ class ChromaModel:
         self._seen = np.full(n, -(10**9))  # adapt() call of each marker's last observation
         self._calls = 0
         self._built_at = 0
-        self._dirty = False
+        self._built_offset, self._built_tint = self.hue_offset.copy(), self.tint.copy()
         self._threshold = -1.0
         self._candidates()
         self._build()
@@ -220,6 +224,16 @@ class ChromaModel:
     def default(cls) -> ChromaModel:
         """A model with the default regions (a fresh object each call: one per camera)."""
         return cls()
+
+    def __deepcopy__(self, memo: dict[int, object]) -> ChromaModel:
+        """A model with the same regions and what this one has learnt, that learns on its own from now."""
+        other = ChromaModel(dict(zip(MARKER_NAMES[1:], self.regions, strict=True)), white=self.white,
+                            rate=self.rate, rebuild_every=self.rebuild_every)
+        other.hue_offset[:], other.tint[:] = self.hue_offset, self.tint
+        other.white_level, other.level, other._white_count = self.white_level, self.level, self._white_count
+        other._observed[:], other._seen[:], other._calls = self._observed, self._seen, self._calls
+        other._build()
+        return other
 
     def reset(self) -> None:
         """Forget everything learnt: the default regions again."""
@@ -261,7 +275,8 @@ class ChromaModel:
         own = [cells[labels[cells] == k + 2] for k, cells in enumerate(labelled)]
         floor = self._white_mean >= 255.0 * self.white.floor - CELL
         self._boxes = _boxes([self._white_cells[floor], *own])
-        self._built_at, self._dirty = self._calls, False
+        self._built_at = self._calls
+        self._built_offset, self._built_tint = self.hue_offset.copy(), self.tint.copy()
         self._built_learnt = self._white_learnt()
         self._table: Image | None = None
         self._set_white(self._current_threshold(), force=True)
@@ -300,15 +315,15 @@ class ChromaModel:
     def observe(self, image: Image) -> float:
         """Take the scene's level from a whole (H, W, 3) uint8 BGR frame; returns it [8-bit].
 
-        The level is the median over a grid of pixels of each one's mean of B, G, R;
+        The level is the median over a grid of about ``LEVEL_SAMPLES`` pixels of each one's mean of B, G, R;
         the white marker's threshold is ``white.relative`` times it, within the floor
         and the ceiling. Call it once per frame, before labelling that frame.
         """
         image = check_bgr_image(image)
         h, w = image.shape[:2]
-        step = max(1, int(math.sqrt(h * w / 4800)))  # about 4800 samples
-        sample = image[step // 2::step, step // 2::step].reshape(-1, 3)
-        self.level = float(np.median(sample.sum(axis=1, dtype=np.int32))) / 3.0
+        step = max(1, int(math.sqrt(h * w / LEVEL_SAMPLES)))
+        grid = cv2.resize(image, (max(1, w // step), max(1, h // step)), interpolation=cv2.INTER_NEAREST)
+        self.level = float(np.median(cv2.transform(grid, _MEAN_BGR)))
         self._set_white(self._current_threshold())
         return self.level
 
@@ -325,6 +340,15 @@ class ChromaModel:
         """:meth:`label` without checking the image (a (H, W, 3) uint8 BGR array or a window of one)."""
         # a uint8 image gives uint8 labels; the stub says any numeric Mat
         return cv2.calcBackProject([image], [0, 1, 2], self._mat, [0, 256, 0, 256, 0, 256], 1)  # type: ignore[return-value]
+
+    def label_reference(self, image: Image) -> Image:
+        """The labels by a plain lookup of :attr:`table` per pixel (as ``ColorLUT.label_reference``; slower)."""
+        image = check_bgr_image(image)
+        return self.table[image[..., 2], image[..., 1], image[..., 0]]
+
+    def cell_labels(self) -> Image:
+        """(64, 64, 64) uint8 labels of the 4-level colour cells, indexed [r, g, b] (a fresh array)."""
+        return np.ascontiguousarray(self._hist.astype(np.uint8).transpose(2, 1, 0))
 
     @property
     def color_boxes(self) -> npt.NDArray[np.uint8]:
@@ -361,7 +385,7 @@ class ChromaModel:
             image: the (H, W, 3) uint8 BGR frame the markers were seen in.
             confirmed: (marker, where) pairs of markers the caller confirmed by geometry (the stereo
                 assignment and the IK residual, never by colour alone): marker = index 0..5 or name;
-                where = the blob's box (x, y, w, h) [px] (sampled inside its inner ellipse) or an
+                where = the blob's box (x, y, w, h) [px] (sampled in the rectangle inside its inner ellipse) or an
                 (H, W) mask of its pixels.
 
         A hue window moves by an exponential average of the observed hue, at most
@@ -376,11 +400,16 @@ class ChromaModel:
             pixels = _pixels(image, where)
             if len(pixels) and self._observe_marker(k, pixels):
                 self._seen[k] = self._calls
-        self._dirty = self._dirty or self._white_learnt() != self._built_learnt
-        if self._dirty and self._calls - self._built_at >= self.rebuild_every:
+        if self._calls - self._built_at >= self.rebuild_every and self._moved():
             self._build()
         else:
             self._set_white(self._current_threshold())
+
+    def _moved(self) -> bool:
+        """Whether the regions moved far enough since the last build for the table to change."""
+        return (self._white_learnt() != self._built_learnt
+                or bool(np.any(np.abs(self.hue_offset - self._built_offset) >= REBUILD_HUE_DEG))
+                or bool(np.any(np.abs(self.tint - self._built_tint) >= REBUILD_TINT)))
 
     def _observe_marker(self, k: int, pixels: FloatArray) -> bool:
         """Update marker k from its (N, 3) float BGR pixels; False if they tell nothing."""
@@ -392,7 +421,7 @@ class ChromaModel:
         A white whose pixels are all clipped is neutral as far as the camera can tell:
         its brightness counts, its tint stays.
         """
-        level = float(np.median(pixels.mean(axis=1)))
+        level = float(_median(pixels.mean(axis=1)))
         self.white_level = level if math.isnan(self.white_level) else \
             self.white_level + self.white_rate * (level - self.white_level)
         if self._calls - self._seen[0] > DRIFT_MEMORY:
@@ -402,12 +431,11 @@ class ChromaModel:
         if len(unclipped) == 0:
             self._observed[0] = [math.nan, math.nan, 0.0]
             return True
-        ratios = np.median(unclipped[:, [0, 2]] / unclipped[:, [1]], axis=0)
+        ratios = _median(unclipped[:, [0, 2]] / unclipped[:, [1]])
         step = np.clip(self.white_rate * (ratios - self.tint), -MAX_TINT_STEP, MAX_TINT_STEP)
         tint = np.clip(self.tint + step, 1.0 / TINT_LEASH, TINT_LEASH)
         corrected = np.array([ratios[0] / tint[0], 1.0, ratios[1] / tint[1]])
         self._observed[0] = [ratios[0], ratios[1], 1.0 - corrected.min() / corrected.max()]
-        self._dirty = self._dirty or bool(np.any(tint != self.tint))
         self.tint = tint
         return True
 
@@ -418,11 +446,10 @@ class ChromaModel:
         keep = (val >= region.val_min) & (sat * val >= region.chroma_min)
         if not keep.any():
             return False
-        offset = float(np.median(_wrap(hue[keep] - region.center)))
+        offset = float(_median(_wrap(hue[keep] - region.center)))
         step = float(np.clip(self.rate * (offset - self.hue_offset[k]), -MAX_HUE_STEP, MAX_HUE_STEP))
-        self._observed[k] = [offset, float(np.median(sat[keep])), math.nan]
+        self._observed[k] = [offset, float(_median(sat[keep])), math.nan]
         new = float(np.clip(self.hue_offset[k] + step, -HUE_LEASH_DEG, HUE_LEASH_DEG))
-        self._dirty = self._dirty or new != self.hue_offset[k]
         self.hue_offset[k] = new
         return True
 
@@ -460,8 +487,14 @@ class ChromaModel:
                 f"white threshold {self._threshold})")
 
 
+def _median(values: FloatArray) -> FloatArray:
+    """The upper median along the first axis (by partition: numpy's median costs more than it does here)."""
+    middle = len(values) // 2
+    return np.asarray(np.partition(values, middle, axis=0)[middle], np.float64)
+
+
 def _pixels(image: Image, where: object) -> FloatArray:
-    """(N, 3) float BGR pixels of a confirmed marker: inside a box's inner ellipse, or under a mask."""
+    """(N, 3) float BGR pixels of a confirmed marker: in the rectangle inside a box's inner ellipse, or under a mask."""
     h, w = image.shape[:2]
     if isinstance(where, np.ndarray) and where.ndim == 2:
         if where.shape != (h, w):
@@ -472,14 +505,14 @@ def _pixels(image: Image, where: object) -> FloatArray:
     except (TypeError, ValueError):
         raise InputError(f"a confirmed marker is given by a box (x, y, w, h) or an ({h}, {w}) mask, "
                          f"got {where!r}") from None
-    x0, y0, x1, y1 = max(x, 0), max(y, 0), min(x + bw, w), min(y + bh, h)
-    if x1 <= x0 or y1 <= y0:
-        return np.zeros((0, 3))
-    ys, xs = np.mgrid[y0:y1, x0:x1]
+    # the rectangle inscribed in the inner ellipse: half-sizes / sqrt(2), at least the centre pixel
     cx, cy = x + (bw - 1) / 2.0, y + (bh - 1) / 2.0
-    rx, ry = max(_INNER * bw / 2.0, 0.5), max(_INNER * bh / 2.0, 0.5)
-    inner = ((xs - cx) / rx) ** 2 + ((ys - cy) / ry) ** 2 <= 1.0
-    return image[y0:y1, x0:x1][inner].astype(np.float64)
+    ax, ay = _INNER * bw / (2.0 * math.sqrt(2.0)), _INNER * bh / (2.0 * math.sqrt(2.0))
+    x0, x1 = max(math.ceil(cx - ax), 0), min(max(math.floor(cx + ax), math.ceil(cx - ax)) + 1, w)
+    y0, y1 = max(math.ceil(cy - ay), 0), min(max(math.floor(cy + ay), math.ceil(cy - ay)) + 1, h)
+    if x1 <= x0 or y1 <= y0 or bw <= 0 or bh <= 0:
+        return np.zeros((0, 3))
+    return image[y0:y1, x0:x1].reshape(-1, 3).astype(np.float64)
 
 
 def _boxes(cells_by_marker: Sequence[IntArray]) -> npt.NDArray[np.uint8]:

@@ -338,6 +338,14 @@ class ColorLUT:
         image = check_bgr_image(image)
         return self.table[image[..., 2], image[..., 1], image[..., 0]]
 
+    def cell_labels(self) -> Image:
+        """(64, 64, 64) uint8 labels of the 4-level colour cells, indexed [r, g, b].
+
+        Exact for a table constant on such cells; a sample at each cell's corner of a finer one.
+        """
+        cell, coarse = self._cells()
+        return coarse if cell == CELL else self.table[::CELL, ::CELL, ::CELL]
+
     @functools.cached_property
     def color_boxes(self) -> npt.NDArray[np.uint8]:
         """(6, 2, 3) uint8: per marker the lowest and highest BGR of its colours.

@@ -12,7 +12,6 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from handpin.exceptions import InputError
 from handpin.types import BoolArray, FloatArray, Image
 from handpin.vision.blobs import (
     MIN_AREA,
@@ -24,6 +23,7 @@ from handpin.vision.blobs import (
     largest_blob,
     largest_blob_of_label,
 )
+from handpin.vision.colors import ColorModel, check_colors
 from handpin.vision.lut import MARKER_NAMES, ColorLUT, check_bgr_image
 
 # ColorLUT, MARKER_NAMES, MIN_AREA, Detection and find_markers are re-exported: callers import them from here.
@@ -52,7 +52,7 @@ class MarkerDetector:
     frame for.
 
     Args:
-        lut: the colour table that labels the pixels.
+        lut: the colour model that labels the pixels.
         min_area: smallest blob [px] taken as a marker.
         margin: how far [px] a window reaches beyond the predicted blob (at least half the blob's size).
         refresh_every: frames between whole-frame detections; 0 = never.
@@ -65,10 +65,9 @@ class MarkerDetector:
     _normal_area: FloatArray  # (6,) [px] the marker's area when last not suspect
     _suspect: BoolArray  # (6,) last blob far smaller than the marker was
 
-    def __init__(self, lut: ColorLUT, *, min_area: int = MIN_AREA, margin: int = WINDOW_MARGIN,
+    def __init__(self, lut: ColorModel, *, min_area: int = MIN_AREA, margin: int = WINDOW_MARGIN,
                  refresh_every: int = REFRESH_EVERY, refresh_offset: int = 0):
-        if not isinstance(lut, ColorLUT):
-            raise InputError(f"lut must be a ColorLUT, got {type(lut).__name__}")
+        check_colors(lut)
         self.lut = lut
         self.min_area = check_count("min_area", min_area, 1)
         self.margin = check_count("margin", margin, 1)
@@ -158,7 +157,7 @@ class FrameSearch:
     :class:`~handpin.vision.candidates.CandidateDetector` uses :meth:`region` too.
     """
 
-    def __init__(self, lut: ColorLUT, image: Image, min_area: int):
+    def __init__(self, lut: ColorModel, image: Image, min_area: int):
         self.lut, self.image, self.min_area = lut, image, min_area
         self._labels: Image | None = None  # the whole frame's labels, once a search needs most of it
 

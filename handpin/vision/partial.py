@@ -19,7 +19,7 @@ from handpin.vision.blobs import label_mask
 if TYPE_CHECKING:
     from handpin.types import BoolArray, FloatArray, Image
     from handpin.vision.blobs import Detection
-    from handpin.vision.lut import ColorLUT
+    from handpin.vision.colors import ColorModel
 
 FULL_FILL = 0.80  # blob area / area of the circle through its bounding box: above = a complete view
 RADIUS_MATCH = 0.85  # enclosing radius / last complete radius: below = too little in view
@@ -34,11 +34,11 @@ class PartialMarkers:
     masks of the markers it moved or dropped.
 
     Args:
-        lut: the :class:`~handpin.vision.lut.ColorLUT` that labelled the image.
+        lut: the colour model that labelled the image.
         n_markers: number of markers (labels 1..n).
     """
 
-    def __init__(self, lut: ColorLUT, n_markers: int = 6):
+    def __init__(self, lut: ColorModel, n_markers: int = 6):
         self.lut = lut
         self.full_radius: FloatArray = np.full(n_markers, np.nan)  # [px] from the last complete view
         self.corrected: BoolArray = np.zeros(n_markers, bool)

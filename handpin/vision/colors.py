@@ -1,0 +1,74 @@
+"""What the detectors need of a colour model, and the tracker's default one.
+
+Two models label marker colours: :class:`~handpin.vision.lut.ColorLUT`, a fixed
+table (the paper's, or one calibrated from samples), and
+:class:`~handpin.vision.chroma.ChromaModel`, which holds under auto exposure and
+white balance and learns from confirmed markers. Both have the
+:class:`ColorModel` interface the detectors use; only the adaptive one has
+state, so each camera gets its own (:func:`per_camera`).
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import TYPE_CHECKING, Protocol, Union
+
+from handpin.exceptions import InputError
+from handpin.vision.chroma import ChromaModel
+from handpin.vision.lut import ColorLUT
+
+if TYPE_CHECKING:
+    import numpy as np
+    import numpy.typing as npt
+
+    from handpin.types import Image
+
+__all__ = ["ColorModel", "Colors", "check_colors", "default_colors", "per_camera"]
+
+
+class ColorModel(Protocol):
+    """The labelling interface of both colour models."""
+
+    def label(self, image: Image) -> Image:
+        """(H, W) uint8 labels of a (H, W, 3) uint8 BGR image (0 = background, k = marker k)."""
+        ...
+
+    def label_unchecked(self, image: Image) -> Image:
+        """:meth:`label` of an image (or a window of one) the caller checked."""
+        ...
+
+    def label_reference(self, image: Image) -> Image:
+        """The labels by a plain per-pixel table lookup (the paper's method)."""
+        ...
+
+    @property
+    def color_boxes(self) -> npt.NDArray[np.uint8]:
+        """(6, 2, 3) uint8 per marker: the lowest and highest BGR it may be labelled at."""
+        ...
+
+    def cell_labels(self) -> Image:
+        """(64, 64, 64) uint8 labels of the 4-level colour cells, indexed [r, g, b]."""
+        ...
+
+
+Colors = Union[ColorLUT, ChromaModel]
+
+
+def check_colors(colors: object, what: str = "lut") -> Colors:
+    """``colors`` if it is a colour model, else an InputError naming ``what``."""
+    if not isinstance(colors, (ColorLUT, ChromaModel)):
+        raise InputError(f"{what} must be a ColorLUT or a ChromaModel, got {type(colors).__name__}")
+    return colors
+
+
+def default_colors() -> ChromaModel:
+    """The tracker's default colour model: the default colours, drift-proof and adapting."""
+    return ChromaModel.default()
+
+
+def per_camera(colors: Colors) -> tuple[Colors, Colors]:
+    """One model per camera: the fixed table shared, an adaptive model copied (it learns per camera)."""
+    colors = check_colors(colors)
+    if isinstance(colors, ChromaModel):
+        return copy.deepcopy(colors), copy.deepcopy(colors)
+    return colors, colors
