@@ -154,7 +154,8 @@ def test_check_takes_the_focal_length_from_calib(room, tmp_path, capsys):
     report = capsys.readouterr().out
     assert f"focal length 4000 px: the right camera of {tmp_path / 'rig.yaml'}" in report
     assert "assuming" not in report
-    assert all(" rejected: too small" in r for r in _rows(report, "wrist"))
+    wrist = [r for r in _rows(report, "wrist") if re.match(r"^\s+(9\d|10\d)\.\d\s+2[34]\d\.\d\s", r)]
+    assert len(wrist) == 1 and " rejected: too small" in wrist[0], wrist  # the 12 px white ball at (100, 240)
     # ... and the blue book, too large for a marker through a 60 degree lens, is marker-sized through this one
     assert re.search(r"^\s+440\.0\s+90\.0\s+6561 .* accepted \(the largest", "\n".join(_rows(report, "thumb")), re.M)
     assert "markers with a candidate: thumb; none for: wrist, index, middle, ring, little" in report

@@ -148,15 +148,16 @@ def test_a_run_that_never_registers_exits_1_with_the_trackers_reason(recording, 
 
 def test_demo_recording_carries_its_rig_and_registration_and_replays_from_its_folder(hand, tmp_path, capsys):
     rec, first, replay = tmp_path / "rec", tmp_path / "first.jsonl", tmp_path / "replay.jsonl"
+    # fixed colours: adaptive ones learn from frame 0 when the registration is known, so the labels would differ
     assert main(["--demo", "--no-viz", "--fast", "--seconds", "8", "--max-frames", "90", "--record", str(rec),
-                 "--out", str(first)]) == 0
+                 "--out", str(first), "--fixed-colors"]) == 0
     assert (rec / "rig.yaml").is_file() and (rec / "registration.yaml").is_file()
     err = _stderr_lines(capsys)
     assert any(line.startswith("track.py: wrote 90 frames (") and f"the recording {rec} (videos, timestamps, "
                "rig, registration)" in line for line in err), err
 
     # the recorded rig and registration are used: registered from the first frame
-    assert main(["--cams", str(rec), "--no-viz", "--out", str(replay)]) == 0
+    assert main(["--cams", str(rec), "--no-viz", "--out", str(replay), "--fixed-colors"]) == 0
     err = _stderr_lines(capsys)
     assert f"using the recording's stereo calibration {rec / 'rig.yaml'}" in err
     assert f"using the recording's registration {rec / 'registration.yaml'}" in err
@@ -172,7 +173,8 @@ def test_demo_recording_carries_its_rig_and_registration_and_replays_from_its_fo
     assert np.mean(close) > 0.9
 
     # --save-registration estimates it again from the recording's neutral hold, and writes it
-    assert main(["--cams", str(rec), "--no-viz", "--save-registration", str(tmp_path / "again.yaml")]) == 0
+    assert main(["--cams", str(rec), "--no-viz", "--save-registration", str(tmp_path / "again.yaml"),
+                 "--fixed-colors"]) == 0
     err = "\n".join(_stderr_lines(capsys))
     assert "registered from" in err and (tmp_path / "again.yaml").is_file()
     np.testing.assert_allclose(handpin.Registration.load(tmp_path / "again.yaml").matrix,

@@ -49,7 +49,8 @@ SKEW_AFTER_S = 2.0  # [s] after the hold: when the delay estimate is checked
 MIN_SECONDS = 4.0  # [s] the hold, the time to the delay check, and at least one motion
 TIMING_FRAMES = 60  # frames of each sequence kept in memory, detection timed on them in a loop of its own
 TIMING_ROUNDS = 3  # rounds over them; the fastest round's median counts
-SKEWS = ("off", "estimate")  # TrackerConfig.skew of the two trackers
+SKEWS = ("off", "estimate")  # TrackerConfig.skew of the two trackers with the default (adaptive) colours
+FIXED = "fixed"  # a third tracker: the delay estimated, the fixed default colour table
 SPEED_GOAL = 2.0  # the delay goals are at twice the demo's speed
 DELAY_GOAL_PCT = 15.0  # delayed: keypoint and tip error within this of the synchronised case [%]
 SKEW_GOAL_MS = 3.0  # the estimated delay within this of the truth after SKEW_AFTER_S [ms]
@@ -59,17 +60,21 @@ DETECT_GOAL_MS = 1.5  # detection per stereo pair [ms]
 
 @dataclass(frozen=True)
 class Condition:
-    """One camera condition of the table: the right camera's delay and whether exposure and colour drift."""
+    """One camera condition of the table: the right camera's delay and how far exposure and colour drift."""
 
     name: str
     delay_ms: float
     drift: bool = False
+    gain: float = DRIFT_GAIN
+    balance: float = DRIFT_BALANCE
 
 
 SYNCHRONISED = Condition("synchronised", 0.0)
 CONDITIONS = (SYNCHRONISED, Condition("right 8 ms late", 8.0), Condition("right 17 ms late", 17.0),
               Condition("right 33 ms late", 33.0), Condition("drift", 0.0, drift=True),
-              Condition("drift, right 33 ms late", 33.0, drift=True))
+              Condition("drift, right 33 ms late", 33.0, drift=True),
+              Condition("strong drift (gain +-40 %, balance +-20 %)", 0.0, drift=True, gain=0.4, balance=0.2))
+GOAL_DRIFT = tuple(c for c in CONDITIONS if c.drift and c.gain == DRIFT_GAIN and c.balance == DRIFT_BALANCE)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -153,16 +158,18 @@ def run_condition(hand: HandModel, condition: Condition, q: FloatArray, seed: in
     from handpin.synthetic.cameras import AutoAdjust, CameraEffects
     from handpin.synthetic.scene import SyntheticScene
     from handpin.tracker import Tracker
+    from handpin.vision.colors import default_colors
     from handpin.vision.lut import ColorLUT
 
-    drift = AutoAdjust(gain=DRIFT_GAIN, balance=DRIFT_BALANCE) if condition.drift else None
+    drift = AutoAdjust(gain=condition.gain, balance=condition.balance) if condition.drift else None
     effects = CameraEffects(right_delay_s=condition.delay_ms * 1e-3, drift=drift)
     scene = SyntheticScene(hand, seed=seed, clutter=cluttered, effects=effects)
-    lut = ColorLUT.default()
-    runs = {skew: Run(skew) for skew in SKEWS}
-    logs: dict[str, list[str]] = {skew: [] for skew in SKEWS}
-    trackers = {skew: Tracker(hand, scene.rig, lut, None, tracker_config(skew), log=logs[skew].append)
-                for skew in SKEWS}
+    names = (*SKEWS, FIXED)
+    runs = {name: Run(name) for name in names}
+    logs: dict[str, list[str]] = {name: [] for name in names}
+    trackers = {name: Tracker(hand, scene.rig, ColorLUT.default() if name == FIXED else default_colors(), None,
+                              tracker_config("estimate" if name == FIXED else name), log=logs[name].append)
+                for name in names}
     check_at = NEUTRAL_HOLD + SKEW_AFTER_S
     kept: list[StereoFrame] = []  # the frames detection is timed on: the motion's middle
     keep_from = max(int(round(NEUTRAL_HOLD * FPS)), len(q) // 2 - TIMING_FRAMES // 2)
@@ -181,19 +188,19 @@ def run_condition(hand: HandModel, condition: Condition, q: FloatArray, seed: in
                 run.skew_at = tracker.skew_ms
             if tracker.registered:
                 run.tracked.add(index, tracker.q, truth.q, truth.keypoints, record.marker_error)
-    for skew, run in runs.items():
-        tracker = trackers[skew]
+    for name, run in runs.items():
+        tracker = trackers[name]
         run.skew_final = tracker.skew_ms
         run.accuracy = run.tracked.accuracy(hand)
         if run.registered_at is None:
             problem = tracker.registration_problem
-            lines = [m for m in logs[skew] if "regist" in m]
+            lines = [m for m in logs[name] if "regist" in m]
             run.message = problem or (lines[-1] if lines else "; ".join(tracker.missing()))
     # detection timed with nothing else between the frames (the scene's registration: every frame runs it all)
     # the best of TIMING_ROUNDS rounds: the other processes of a busy machine only ever add time
     rounds = []
     for _ in range(TIMING_ROUNDS):
-        timed = Tracker(hand, scene.rig, lut, scene.true_registration(), tracker_config("estimate"))
+        timed = Tracker(hand, scene.rig, default_colors(), scene.true_registration(), tracker_config("estimate"))
         rounds.append(float(np.median([timed.step(frame).ms["detect"] for frame in kept])))
     runs["estimate"].detect_loop_ms = min(rounds)
     return runs
@@ -216,23 +223,25 @@ def format_table(rows: list[Row]) -> str:
     """A Markdown table, one row per condition and speed."""
     lines = ["| condition | speed | registered after [frames] | 3-D markers in the hold | keypoint mm, off | "
              "keypoint mm, comp. | tip mm, off | tip mm, comp. | true delay ms | est. delay ms after 2 s | "
-             "est. delay ms at end | detect ms | detect ms, loop | not registered: why |",
-             "|" + "---|" * 14]
+             "est. delay ms at end | detect ms | detect ms, loop | fixed colours: registered after | "
+             "fixed colours: keypoint mm | not registered: why |",
+             "|" + "---|" * 16]
     for row in rows:
-        off, est = row.runs["off"], row.runs["estimate"]
+        off, est, fixed = row.runs["off"], row.runs["estimate"], row.runs[FIXED]
         registered = _registered(est) if _registered(off) == _registered(est) else \
             f"{_registered(est)} (off: {_registered(off)})"
         hold = "—" if not est.hold_markers else f"{np.mean(est.hold_markers):.1f} / 6"
-        unregistered = [r for r in (off, est) if r.registered_at is None]
+        unregistered = [r for r in (off, est, fixed) if r.registered_at is None]
         messages = {r.message for r in unregistered}
-        why = next(iter(messages)) if len(messages) == 1 and len(unregistered) == 2 else \
+        why = next(iter(messages)) if len(messages) == 1 and len(unregistered) == 3 else \
             "; ".join(f"{r.skew}: {r.message}" for r in unregistered)
         lines.append(
             f"| {row.condition.name} | {row.speed:g}x | {registered} | {hold} | "
             f"{_cell(_mm(off.accuracy, 'keypoint_mm'))} | {_cell(_mm(est.accuracy, 'keypoint_mm'))} | "
             f"{_cell(_mm(off.accuracy, 'tip_mm'))} | {_cell(_mm(est.accuracy, 'tip_mm'))} | "
             f"{row.condition.delay_ms:g} | {_cell(est.skew_at)} | {_cell(est.skew_final)} | "
-            f"{np.median(est.detect_ms):.2f} | {_cell(est.detect_loop_ms, 2)} | {why.replace('|', '/')} |")
+            f"{np.median(est.detect_ms):.2f} | {_cell(est.detect_loop_ms, 2)} | {_registered(fixed)} | "
+            f"{_cell(_mm(fixed.accuracy, 'keypoint_mm'))} | {why.replace('|', '/')} |")
     return "\n".join(lines)
 
 
@@ -295,7 +304,7 @@ def goals(rows: list[Row]) -> list[str]:
     lines.append(f"- [{_verdict(ok)}] estimated delay within {SKEW_GOAL_MS:g} ms of the truth {SKEW_AFTER_S:g} s "
                  f"after the hold (true -> estimated ms): " + "; ".join(parts))
 
-    # drift: registered as fast as in steady light, keypoint error within 10 %
+    # drift: registered as fast as in steady light, keypoint error within 10 % (a stronger drift: the same, shown)
     for c in (c for c in CONDITIONS if c.drift):
         steady = next(s for s in CONDITIONS if not s.drift and s.delay_ms == c.delay_ms)
         parts, ok = [], True
@@ -313,7 +322,8 @@ def goals(rows: list[Row]) -> list[str]:
         extra = f"; the delay {SKEW_AFTER_S:g} s after the hold: {c.delay_ms:g} ms -> " + ", ".join(
             f"{_cell(table[(c, s)].runs['estimate'].skew_at)} ({s:g}x)" for s in SPEEDS if (c, s) in table) + \
             " ms" if c.delay_ms else ""
-        lines.append(f"- [{_verdict(ok)}] {c.name} vs {steady.name}: registered as fast, keypoint error within "
+        verdict = _verdict(ok) if c in GOAL_DRIFT else f"beyond the goal: {'as' if ok else 'NOT as'} for the goal"
+        lines.append(f"- [{verdict}] {c.name} vs {steady.name}: registered as fast, keypoint error within "
                      f"{DRIFT_GOAL_PCT:g} %: " + "; ".join(parts) + extra)
 
     # detection per stereo pair: in its own loop (the goal), and between renders (as in the run)

@@ -5,12 +5,16 @@ Each scenario is a synthetic sequence that starts with the neutral hold
 registration is given). Scenarios: the clean scene; the same frames in a room
 (:class:`~handpin.synthetic.room.RoomClutter`: objects in the six marker
 colours and darker room versions of them, smaller than, like and larger than
-a marker, marker-sized balls near the hand, specks, a ball crossing the view);
+a marker, marker-sized balls near the hand, specks, a ball crossing the view),
+also with both cameras' auto exposure and white balance wandering
+(:class:`~handpin.synthetic.cameras.AutoAdjust`, gain +-25 %, balance +-12 %);
 a mirrored hand (a left hand rendered, the right-hand model tracked) and
 swapped cameras, which must not register; and data the scene was not tuned on
 (another hand length, another seed family, random joint trajectories instead
 of natural motions; clean and in a room). Each runs through handpin's
-pipeline and the 2004 paper's (``TrackerConfig.paper()``), on the same frames.
+pipeline (adaptive colours, the default), handpin's with the fixed default
+colour table, and the 2004 paper's (``TrackerConfig.paper()``), on the same
+frames.
 
 Per run: markers triangulated per frame during the neutral hold; frames until
 registered (from the first frame, where the hold starts); keypoint and tip
@@ -47,8 +51,10 @@ if TYPE_CHECKING:
     from handpin.synthetic.scene import FrameTruth
     from handpin.tracker import Tracker, TrackerConfig
     from handpin.types import BoolArray, FloatArray, Image
+    from handpin.vision.colors import Colors
 
 FPS = 30.0
+DRIFT_SCENARIO = "room, auto exposure + white balance"
 UNSEEN_HAND_LENGTH = 0.17  # [m] a hand the defaults were not chosen on
 UNSEEN_SEED_OFFSET = 1000  # the unseen scenario's seeds: another family than the tuning seeds
 DETECTION_STAGES = ("detect", "assign", "triangulate")  # summed per frame where the tracker reports them
@@ -150,18 +156,27 @@ def _score_frame(run: Run, truth: FrameTruth, used_uv: tuple[FloatArray, FloatAr
     run.wrong_frames += int(wrong_here)
 
 
-def run_scenario(scenario: Scenario, configs: dict[str, TrackerConfig]) -> list[Run]:
+def pipelines() -> dict[str, tuple[TrackerConfig, Callable[[], Colors]]]:
+    """The pipelines of the table: name -> (tracker configuration, a fresh colour model)."""
+    from handpin.tracker import TrackerConfig
+    from handpin.vision.colors import default_colors
+    from handpin.vision.lut import ColorLUT
+
+    return {"handpin": (TrackerConfig(), default_colors),
+            "handpin, fixed colours": (TrackerConfig(), ColorLUT.default),
+            "paper": (TrackerConfig.paper(), ColorLUT.default)}
+
+
+def run_scenario(scenario: Scenario, configs: dict[str, tuple[TrackerConfig, Callable[[], Colors]]]) -> list[Run]:
     """Play a scenario once, every pipeline stepping on the same frames; returns one :class:`Run` each."""
     from handpin.io.capture import StereoFrame
     from handpin.tracker import Tracker
-    from handpin.vision.lut import ColorLUT
 
     hand = scenario.tracked_hand
-    lut = ColorLUT.default()
     runs, trackers, captures, logs = [], [], [], []
-    for name, config in configs.items():
+    for name, (config, colors) in configs.items():
         messages: list[str] = []
-        tracker = Tracker(hand, scenario.scene.rig, lut, None, config, log=messages.append)
+        tracker = Tracker(hand, scenario.scene.rig, colors(), None, config, log=messages.append)
         runs.append(Run(scenario.name, name))
         trackers.append(tracker)
         captures.append(_capture_detections(tracker))
@@ -190,6 +205,7 @@ def build_scenarios(hand: HandModel, seconds: float, seed: int) -> list[Scenario
     """The scenarios of the table, in its order."""
     from handpin.model import load_hand
     from handpin.synthetic import SyntheticScene, demo_sequence
+    from handpin.synthetic.cameras import AutoAdjust, CameraEffects
     from handpin.synthetic.motions import random_sequence
     from handpin.synthetic.room import RoomClutter
     from handpin.synthetic.scenarios import Scenario, mirrored_hand
@@ -202,6 +218,8 @@ def build_scenarios(hand: HandModel, seconds: float, seed: int) -> list[Scenario
     return [
         Scenario("clean", SyntheticScene(hand, seed=seed), q, fps=FPS),
         Scenario("room", SyntheticScene(hand, seed=seed, room=RoomClutter()), q, fps=FPS),
+        Scenario(DRIFT_SCENARIO, SyntheticScene(
+            hand, seed=seed, room=RoomClutter(), effects=CameraEffects(drift=AutoAdjust())), q, fps=FPS),
         Scenario("mirrored hand", SyntheticScene(left, seed=seed), demo_sequence(left, seconds, FPS, seed=seed),
                  hand=hand, fps=FPS),
         Scenario("swapped cameras", SyntheticScene(hand, seed=seed), q, swap=True, fps=FPS),
@@ -267,6 +285,16 @@ def _goals(runs: list[Run]) -> list[str]:
                         f"{100.0 * room.hidden_missing / room.hidden_views:.0f} % (goal 100 %)"))
         lines.append(f"- detection + assignment: {np.median(room.detect_ms):.2f} ms per stereo pair in the room, "
                      f"{np.median(clean.detect_ms):.2f} ms clean (goal <= 1.5 ms)")
+    drift = rows.get((DRIFT_SCENARIO, ours))
+    if drift is not None and room is not None:
+        registered = "never" if drift.registered_at is None else str(drift.registered_at + 1)
+        steady = "never" if room.registered_at is None else str(room.registered_at + 1)
+        line = (f"- {DRIFT_SCENARIO} (issue 12): wrong-blob frames {drift.wrong_frames} (steady light "
+                f"{room.wrong_frames}; goal: none the drift adds), registered after {registered} frames "
+                f"(steady {steady})")
+        if drift.accuracy is not None and room.accuracy is not None:
+            line += f", keypoints {100.0 * (drift.accuracy.keypoint_mm / room.accuracy.keypoint_mm - 1.0):+.0f} %"
+        lines.append(line)
     for name in ("mirrored hand", "swapped cameras"):
         r = rows.get((name, ours))
         if r is not None:
@@ -276,12 +304,11 @@ def _goals(runs: list[Run]) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Render every scenario once, run both pipelines on its frames, print the table."""
+    """Render every scenario once, run every pipeline on its frames, print the table."""
     from handpin.model import load_hand
-    from handpin.tracker import TrackerConfig
 
     hand = load_hand()
-    configs = {"handpin": TrackerConfig(), "paper": TrackerConfig.paper()}
+    configs = pipelines()
     start = time.perf_counter()
     scenarios = build_scenarios(hand, args.seconds, args.seed)
     runs: list[Run] = []

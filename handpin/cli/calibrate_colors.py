@@ -272,19 +272,23 @@ def check_image(args: argparse.Namespace) -> int:
     """``--check IMAGE``: print every candidate per colour and write the annotated image."""
     from handpin.model import load_hand
     from handpin.vision.candidates import CandidateDetector
+    from handpin.vision.chroma import ChromaModel
+    from handpin.vision.colors import load_colors
     from handpin.vision.debug import draw_candidates
 
     image = _read_image(args.check, cv2.IMREAD_COLOR, "image")
     out_image: Path = args.out_image or Path(args.check).with_name(f"{Path(args.check).stem}_candidates.png")
     if not out_image.parent.is_dir():
         raise InputError(f"--out-image {out_image}: folder {out_image.parent} does not exist")
-    lut = ColorLUT.load(args.colors) if args.colors else ColorLUT.default()
+    lut = load_colors(args.colors)
+    if isinstance(lut, ChromaModel):  # the white's threshold follows the image's brightness, as when tracking
+        lut.observe(image)
     diameter = 2.0 * load_hand().marker_offset  # the model's marker, as the tracker gates it
     gate, focal = _gate(args, image, diameter)
     near, far = gate.working_range
     candidates = CandidateDetector(lut, gate, background=False).detect(image)
     height, width = image.shape[:2]
-    print(f"{args.check}: {width}x{height} px, colour table {args.colors or 'default'}")
+    print(f"{args.check}: {width}x{height} px, colour table {args.colors or 'default (adaptive)'}")
     print(focal)
     print(f"a {diameter * 1000:g} mm marker {near:g} to {far:g} m away: blobs of {gate.min_area} to "
           f"{gate.max_area} px may be markers")

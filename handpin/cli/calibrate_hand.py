@@ -425,12 +425,12 @@ def _from_cameras(args: argparse.Namespace, out: Path) -> int:
     from handpin.model import load_hand
     from handpin.shape.calibrate import calibrate_shape
     from handpin.tracker import SWAPPED_MESSAGE, Tracker, TrackerConfig
-    from handpin.vision.lut import ColorLUT
+    from handpin.vision.colors import load_colors
     from handpin.vision.stereo import StereoRig
 
     cams, calib = _cameras(args)
     rig = StereoRig.load(calib)
-    lut = ColorLUT.load(args.colors) if args.colors else ColorLUT.default()
+    lut = load_colors(args.colors)
     hand = load_hand(args.hand_length or DEFAULT_HAND_LENGTH, args.side)
     schedule = protocol_schedule(args.seconds)
     guide = Guide(schedule)

@@ -53,10 +53,12 @@ class StatusLine:
         self._dirty = False
         self._registered = True
         self._missing: tuple[str, ...] = ()
+        self._drifted: tuple[str, ...] = ()
         self._problem: str | None = None
         self._skew_ms: float | None = None
 
-    def update(self, record: FrameRecord, missing: Sequence[str] = (), problem: str | None = None) -> None:
+    def update(self, record: FrameRecord, missing: Sequence[str] = (), problem: str | None = None,
+               drifted: Sequence[str] = ()) -> None:
         """Add one :class:`~handpin.io.frame.FrameRecord`; print if it is time.
 
         Args:
@@ -65,10 +67,13 @@ class StatusLine:
                 with camera ``L`` or ``R`` (``Tracker.missing()``).
             problem: why the last neutral pose was not accepted
                 (``Tracker.registration_problem``); shown while not registered.
+            drifted: markers whose colour left its region, as ``missing``
+                (``Tracker.color_drift()``): ``colour off: index L``.
         """
         now = time.perf_counter()
         self._registered = record.registered
         self._missing = tuple(missing)
+        self._drifted = tuple(drifted)
         self._problem = problem or None
         self.frames += 1
         self._times.append(now)
@@ -101,7 +106,7 @@ class StatusLine:
         and last the problem is cut to what room is left.
         """
         problem = None if self._registered or self._problem is None else short_problem(self._problem)
-        if not self._missing and problem is None:
+        if not self._missing and not self._drifted and problem is None:
             return self._join(True, SHOWN_STAGES, None, None)
         steps: tuple[tuple[bool, tuple[str, ...], int, int | None], ...] = (
             (True, SHOWN_STAGES, 0, None), (True, ("total",), 0, None), (True, (), 0, None),
@@ -141,6 +146,9 @@ class StatusLine:
             parts.append(f"markers {self._seen[-1]}/6")
         if missing:
             parts.append(missing)
+        drifted = format_missing(self._drifted, 1 if len(self._drifted) > 2 else 0, "colour off")
+        if drifted:
+            parts.append(drifted)
         if problem is not None:
             parts.append(f"waiting: {problem}")
         elif not self._registered:
@@ -176,8 +184,10 @@ class StatusLine:
         self.stream.flush()
 
 
-def format_missing(missing: Sequence[str], level: int = 0) -> str | None:
+def format_missing(missing: Sequence[str], level: int = 0, label: str = "missing") -> str | None:
     """``missing: thumb L, index L+R`` from ``["thumb L", "index L", "index R"]``; None if nothing is missing.
+
+    ``label`` starts the text (``colour off: ...`` for the markers whose colour drifted).
 
     A marker missing in both cameras is named once (``L+R``). ``level`` 1
     shortens the names to three letters (``thu L, ind L+R``), 2 only counts
@@ -198,12 +208,12 @@ def format_missing(missing: Sequence[str], level: int = 0) -> str | None:
         counts = {c: sum(c in cams for cams in cameras.values()) for c in CAMERAS}
         counts["other"] = sum(not cams for cams in cameras.values())
         total = sum(len(cams) or 1 for cams in cameras.values())
-        return f"missing {total} (" + ", ".join(f"{c} {n}" for c, n in counts.items() if n) + ")"
+        return f"{label} {total} (" + ", ".join(f"{c} {n}" for c, n in counts.items() if n) + ")"
     names = []
     for name, cams in cameras.items():
         shown = name[:3] if level == 1 and " " not in name else name
         names.append(f"{shown} {'+'.join(c for c in CAMERAS if c in cams)}" if cams else shown)
-    return "missing: " + ", ".join(names)
+    return f"{label}: " + ", ".join(names)
 
 
 def short_problem(message: str) -> str:

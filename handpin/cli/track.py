@@ -79,8 +79,11 @@ def build_parser() -> ArgumentParser:
                            "--exposure chooses it)")
     p.add_argument("--calib", metavar="RIG.yaml", help="stereo calibration (scripts/calibrate.py stereo); "
                    f"default with --cams: ./{DEFAULT_CALIB} if it exists")
-    p.add_argument("--colors", metavar="LUT.npz", help="marker colour table (scripts/calibrate.py colors); "
-                   "default: the default marker colours")
+    p.add_argument("--colors", metavar="LUT.npz", help="marker colour table (scripts/calibrate.py colors), used "
+                   "as it is; default: the default marker colours by chromaticity, the white relative to the scene, "
+                   "each camera's learnt online from confirmed markers (holds under auto exposure and white balance)")
+    p.add_argument("--fixed-colors", action="store_true",
+                   help="the default colours as a fixed table (as --paper), not learnt")
     p.add_argument("--registration", metavar="REG.yaml",
                    help="camera -> model registration; default: hold the neutral pose at the start")
     p.add_argument("--save-registration", metavar="REG.yaml", help="write the registration estimated at the start")
@@ -361,10 +364,10 @@ def track(args: argparse.Namespace) -> int:
     from handpin.model import load_hand
     from handpin.registration import Registration
     from handpin.tracker import Tracker
-    from handpin.vision.lut import ColorLUT
+    from handpin.vision.colors import load_colors
 
     hand = load_hand(args.hand_length, args.side, shape=args.shape)
-    lut = ColorLUT.load(args.colors) if args.colors else ColorLUT.default()
+    lut = load_colors(args.colors, fixed=args.paper or args.fixed_colors)
     registration = Registration.load(args.registration) if args.registration else None
     demo = None
     with contextlib.ExitStack() as stack:
@@ -528,7 +531,8 @@ def _step(run: _Run, frame: StereoFrame) -> None:
             run.cameras_shown = True
     if run.demo is not None:
         run.demo.observe(record, tracker.q)
-    run.status.update(record, missing=tracker.missing(), problem=tracker.registration_problem)
+    run.status.update(record, missing=tracker.missing(), problem=tracker.registration_problem,
+                      drifted=tracker.color_drift())
 
 
 def _show_cameras(viewer: HandViewer, registration: Registration, rig: StereoRig) -> None:

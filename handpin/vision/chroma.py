@@ -96,9 +96,9 @@ class WhiteRegion:
         ceiling: highest brightness threshold, / 255 (a bright scene does not hide the white).
     """
 
-    sat_max: float = 0.25
+    sat_max: float = 0.24
     sat_max_learnt: float = 0.15
-    relative: float = 1.2
+    relative: float = 1.4
     of_learnt: float = 0.75
     floor: float = 0.5
     ceiling: float = 0.9

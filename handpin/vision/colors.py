@@ -23,7 +23,7 @@ if TYPE_CHECKING:
 
     from handpin.types import Image
 
-__all__ = ["ColorModel", "Colors", "check_colors", "default_colors", "per_camera"]
+__all__ = ["ColorModel", "Colors", "check_colors", "default_colors", "load_colors", "per_camera"]
 
 
 class ColorModel(Protocol):
@@ -64,6 +64,17 @@ def check_colors(colors: object, what: str = "lut") -> Colors:
 def default_colors() -> ChromaModel:
     """The tracker's default colour model: the default colours, drift-proof and adapting."""
     return ChromaModel.default()
+
+
+def load_colors(path: str | None = None, *, fixed: bool = False) -> Colors:
+    """The colours a program runs with: the table in ``path`` (``calibrate.py colors``), else the default ones.
+
+    The default colours are adaptive (:func:`default_colors`), or the fixed default table with ``fixed`` (the
+    paper's).
+    """
+    if path:
+        return ColorLUT.load(path)
+    return ColorLUT.default() if fixed else default_colors()
 
 
 def per_camera(colors: Colors) -> tuple[Colors, Colors]:
