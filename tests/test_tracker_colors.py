@@ -79,22 +79,22 @@ def test_colours_are_learnt_only_once_the_geometry_confirms_the_markers(hand, sc
     # unregistered (no IK residual yet): nothing is learnt, however clearly the markers are seen
     tracker, _ = _track_hold(hand, scene, hold[:9], default_colors(), (SWEEP[-1], SWEEP[-1]))
     assert not tracker.registered
-    for model in tracker.colors:
-        assert np.all(model.hue_offset == 0.0) and np.all(model.tint == 1.0)
+    for model in tracker.colors:  # (the tint before the white is learnt is the scene's greys', not learnt)
+        assert np.all(model.hue_offset == 0.0) and np.isnan(model.white_level)
     # registered: both cameras learn from the markers the assignment chose and the IK fits
     tracker = Tracker(hand, scene.rig, default_colors(), scene.true_registration())
     hues = (0.85, 0.94, 1.06)
     for i, (left, right) in enumerate(hold):
         tracker.step(StereoFrame(i, i / 30.0, _adjusted(left, *hues), _adjusted(right, *hues)))
     for model in tracker.colors:
-        assert np.any(model.hue_offset[1:] != 0.0) and np.any(model.tint != 1.0)
+        assert np.any(model.hue_offset[1:] != 0.0) and np.isfinite(model.white_level)
     # a rig whose images disagree confirms nothing: no marker is triangulated, nothing is learnt
     blind = Tracker(hand, scene.rig, default_colors(), scene.true_registration())
     for i, (left, _) in enumerate(hold):
         blind.step(StereoFrame(i, i / 30.0, left, left))
     assert not blind.ever_triangulated
     for model in blind.colors:
-        assert np.all(model.hue_offset == 0.0) and np.all(model.tint == 1.0)
+        assert np.all(model.hue_offset == 0.0) and np.isnan(model.white_level)
 
 
 def test_a_marker_whose_colour_left_its_region_is_named_with_its_camera(hand, scene, hold):

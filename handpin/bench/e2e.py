@@ -61,12 +61,14 @@ def run_pipeline(hand: HandModel, scene: SyntheticScene, pairs: list[tuple[Image
     from handpin.io.capture import StereoFrame
     from handpin.synthetic.evaluation import accuracy
     from handpin.tracker import Tracker
-    from handpin.vision.lut import ColorLUT
+    from handpin.vision.colors import load_colors
 
     walls: list[float] = []
     records = []
     q_est = []
-    tracker = Tracker(hand, scene.rig, ColorLUT.default(), scene.true_registration(), config)
+    # the colours track.py runs with: adaptive by default, the fixed table for the paper's pipeline
+    colors = load_colors(fixed=not config.fast_detection)
+    tracker = Tracker(hand, scene.rig, colors, scene.true_registration(), config)
     frames = [StereoFrame(i, i / 30.0, left, right) for i, (left, right) in enumerate(pairs)]
     start = time.perf_counter()
     for frame in frames:

@@ -3,7 +3,9 @@
 :class:`ChromaModel` labels pixels like :class:`~handpin.vision.lut.ColorLUT` (``label``,
 ``label_unchecked``, ``color_boxes``; one ``calcBackProject`` over a 64^3 BGR table), but its table is built
 from rules that a gain does not move: the chromatic markers by hue and saturation, the white marker by low
-saturation and brightness *relative to the scene* (:meth:`ChromaModel.observe`, once per frame). Keep one
+saturation and brightness *relative to the scene* (:meth:`ChromaModel.observe`, once per frame). The scene's
+near-neutral pixels also give the camera's white balance, which is divided out of the white and shifts each
+hue window as it shifts the marker's colour. Keep one
 model per camera: :meth:`ChromaModel.adapt` follows each marker's colour slowly from pixels of markers the
 caller confirmed, within limits, and :meth:`ChromaModel.drifted` names markers whose colour left its region.
 The reasoning is in ``docs/vision.md``.
@@ -33,6 +35,8 @@ __all__ = ["ChromaModel", "ChromaRegion", "WhiteRegion", "DEFAULT_CHROMA_REGIONS
 CELL = 4  # colour cell edge [8-bit levels], as ColorLUT's tables
 BINS = 256 // CELL  # 64 = 2^6: a flat cell index is (b << 12) | (g << 6) | r
 HUE_LEASH_DEG = 5.0  # an adapted hue window moves at most this far: half the smallest gap between defaults
+BALANCE_SHIFT_DEG = 8.0  # ... besides the shift the camera's balance gives its colour, at most this far
+_REFERENCE_SV = 0.85  # saturation and value of a marker's reference colour (its window's centre hue)
 TINT_LEASH = 1.2  # the white marker's adapted tint (B/G, R/G) stays within [1 / TINT_LEASH, TINT_LEASH]
 ADAPT_RATE = 0.05  # weight of one confirmed observation in the exponential average of a hue
 WHITE_RATE = 0.25  # the same for the white's tint: the camera's balance, which drifts faster than paint
@@ -46,6 +50,9 @@ REBUILD_HUE_DEG = 0.5  # ... and only once a hue window has moved this far [deg]
 REBUILD_TINT = 0.01  # ... or a tint ratio this far
 DRIFT_MEMORY = 30  # adapt() calls for which a marker's last observation counts for drifted()
 _CLIPPED = 250  # pixels with a channel at or above this tell nothing about the white's tint
+_DARK = 24  # pixels with green below this tell nothing about a tint either
+NEUTRAL_WIDE, NEUTRAL_NARROW = 0.22, 0.12  # saturations of the two passes that find the scene's greys
+NEUTRAL_SHARE = 0.05  # fewer of a frame's sampled pixels near-neutral than this: the scene says nothing
 _INNER = 0.6  # a confirmed box is sampled inside the ellipse of this fraction of its size (the disc's inner part)
 
 Box = tuple[int, int, int, int]
@@ -84,8 +91,9 @@ class WhiteRegion:
     """The white marker: nearly neutral, and bright relative to the scene.
 
     Attributes:
-        sat_max: highest saturation while the white's tint is unknown (wide enough for any balance
-            within ``TINT_LEASH``).
+        sat_max: highest saturation while the white's own tint is not learnt, after the balance the
+            scene's greys give is divided out (wide enough for a balance of blue and red +-12 % apart
+            when the scene has no greys to tell it).
         sat_max_learnt: highest saturation after the learnt tint is divided out, once the white has
             been seen recently (as the default table's white, which pastel surfaces exceed).
         relative: the mean of B, G, R must reach ``relative`` x the scene's level
@@ -149,7 +157,8 @@ def _candidate_cells(regions: tuple[ChromaRegion, ...], white_sat_max: float
     hue_cells = []
     for region in regions:
         rel = _wrap(hue - region.center)
-        idx = np.flatnonzero((np.abs(rel) <= region.half_width + HUE_LEASH_DEG) & (sat >= region.sat_min)
+        idx = np.flatnonzero((np.abs(rel) <= region.half_width + HUE_LEASH_DEG + BALANCE_SHIFT_DEG)
+                             & (sat >= region.sat_min)
                              & (mx >= 255.0 * region.val_min) & (mx - mn >= 255.0 * region.chroma_min))
         hue_cells.append((idx, rel[idx].astype(np.float32)))
     # a tint within the leash changes min / max of a colour by at most TINT_LEASH^2
@@ -209,11 +218,15 @@ class ChromaModel:
         n = len(MARKER_NAMES)
         self.hue_offset = np.zeros(n)  # [deg] per chromatic marker (index 0, the white, unused)
         self.tint = np.ones(2)  # the white marker's B/G and R/G
+        self.scene_tint = np.ones(2)  # the B/G and R/G of the scene's near-neutral pixels (the camera's balance)
         self.white_level = math.nan  # [8-bit] the white marker's learnt brightness (mean of B, G, R)
         self.level = math.nan  # the scene's level [8-bit] of the last observe(); NaN = none yet
         self._observed = np.full((n, 3), np.nan)  # last observation: hue offset [deg] / S, or B/G, R/G, S'
         self._seen = np.full(n, -(10**9))  # adapt() call of each marker's last observation
         self._calls = 0
+        self._frames = 0  # observe() calls
+        self._built_frame = 0
+        self._centers = tuple(region.center for region in self.regions)
         self._built_at = 0
         self._built_offset, self._built_tint = self.hue_offset.copy(), self.tint.copy()
         self._threshold = -1.0
@@ -229,7 +242,7 @@ class ChromaModel:
         """A model with the same regions and what this one has learnt, that learns on its own from now."""
         other = ChromaModel(dict(zip(MARKER_NAMES[1:], self.regions, strict=True)), white=self.white,
                             rate=self.rate, rebuild_every=self.rebuild_every)
-        other.hue_offset[:], other.tint[:] = self.hue_offset, self.tint
+        other.hue_offset[:], other.tint[:], other.scene_tint[:] = self.hue_offset, self.tint, self.scene_tint
         other.white_level, other.level, other._white_count = self.white_level, self.level, self._white_count
         other._observed[:], other._seen[:], other._calls = self._observed, self._seen, self._calls
         other._build()
@@ -239,6 +252,7 @@ class ChromaModel:
         """Forget everything learnt: the default regions again."""
         self.hue_offset[:] = 0.0
         self.tint[:] = 1.0
+        self.scene_tint[:] = 1.0
         self.white_level = math.nan
         self._white_count = 0
         self._observed[:] = np.nan
@@ -254,32 +268,50 @@ class ChromaModel:
     def _build(self) -> None:
         """The chromatic labels and the white candidates of the current regions."""
         labels = np.zeros(BINS**3, np.uint8)
+        self._white_cells = np.zeros(0, np.intp)
         best = np.full(BINS**3, np.inf, np.float32)
         labelled = []
+        offsets = self.offsets()
         for k, (region, (idx, rel)) in enumerate(zip(self.regions, self._hue_cells, strict=True), start=1):
-            d = np.abs(rel - np.float32(self.hue_offset[k])) * np.float32(1.0 / region.half_width)
+            d = np.abs(rel - np.float32(offsets[k])) * np.float32(1.0 / region.half_width)
             inside = (d <= 1.0) & (d < best[idx])
             cells = idx[inside]
             labels[cells] = k + 1
             best[cells] = d[inside]
             labelled.append(cells)
+        self._labels = labels
+        self._hist = labels.astype(np.float32).reshape(BINS, BINS, BINS)
+        # a cell labelled in an overlap may have lost it to a nearer marker later: keep only its own
+        own = [cells[labels[cells] == k + 2] for k, cells in enumerate(labelled)]
+        self._boxes = _boxes([np.zeros(0, np.intp), *own])
+        self._built_at, self._built_frame = self._calls, self._frames
+        self._built_offset = offsets
+        self._build_white()
+
+    def _build_white(self) -> None:
+        """The white's candidate cells for the current tint (the chromatic labels kept), and its box."""
         idx, b, g, r = self._white_bgr
         bt, rt = b * np.float32(1.0 / self.tint[0]), r * np.float32(1.0 / self.tint[1])
         mxt = np.maximum(np.maximum(bt, g), rt)
         mnt = np.minimum(np.minimum(bt, g), rt)
-        white = (labels[idx] == 0) & (mnt >= np.float32(1.0 - self._white_sat_max()) * mxt)
+        white = (self._labels[idx] == 0) & (mnt >= np.float32(1.0 - self._white_sat_max()) * mxt)
+        self._hist.reshape(-1)[self._white_cells] = 0.0  # the last build's white cells: none is chromatic
         self._white_cells = idx[white]
         self._white_mean = ((bt + g + rt) * np.float32(1.0 / 3.0))[white]
-        self._hist = labels.astype(np.float32).reshape(BINS, BINS, BINS)
-        # a cell labelled in an overlap may have lost it to a nearer marker later: keep only its own
-        own = [cells[labels[cells] == k + 2] for k, cells in enumerate(labelled)]
         floor = self._white_mean >= 255.0 * self.white.floor - CELL
-        self._boxes = _boxes([self._white_cells[floor], *own])
-        self._built_at = self._calls
-        self._built_offset, self._built_tint = self.hue_offset.copy(), self.tint.copy()
+        self._boxes[0] = _boxes([self._white_cells[floor]])[0]
+        self._built_tint = self.tint.copy()
         self._built_learnt = self._white_learnt()
         self._table: Image | None = None
         self._set_white(self._current_threshold(), force=True)
+
+    def offsets(self) -> FloatArray:
+        """(6,) [deg] how far each chromatic marker's hue window is from its default (index 0 unused).
+
+        The sum of what was learnt (:attr:`hue_offset`) and the shift the camera's
+        balance (:attr:`tint`) gives the marker's reference colour.
+        """
+        return self.hue_offset + _balance_shifts(self._centers, self.tint)
 
     def _white_learnt(self) -> bool:
         """Whether the white's tint is known: seen often, and lately."""
@@ -324,8 +356,23 @@ class ChromaModel:
         step = max(1, int(math.sqrt(h * w / LEVEL_SAMPLES)))
         grid = cv2.resize(image, (max(1, w // step), max(1, h // step)), interpolation=cv2.INTER_NEAREST)
         self.level = float(np.median(cv2.transform(grid, _MEAN_BGR)))
-        self._set_white(self._current_threshold())
+        scene = _neutral_tint(np.asarray(grid, np.uint8).reshape(-1, 3), self.scene_tint)
+        if scene is not None:
+            self.scene_tint = scene
+        self._frames += 1
+        if not self._white_learnt():  # until the white marker itself is learnt: the scene's greys say the balance
+            self.tint = self.scene_tint.copy()
+        if self._frames - self._built_frame >= self.rebuild_every and self._hues_moved():
+            self._build()
+        elif np.any(np.abs(self.tint - self._built_tint) >= REBUILD_TINT):
+            self._build_white()
+        else:
+            self._set_white(self._current_threshold())
         return self.level
+
+    def _hues_moved(self) -> bool:
+        """Whether a hue window moved far enough since the last build for the table to change."""
+        return bool(np.any(np.abs(self.offsets() - self._built_offset) >= REBUILD_HUE_DEG))
 
     @property
     def white_threshold(self) -> float:
@@ -400,16 +447,14 @@ class ChromaModel:
             pixels = _pixels(image, where)
             if len(pixels) and self._observe_marker(k, pixels):
                 self._seen[k] = self._calls
-        if self._calls - self._built_at >= self.rebuild_every and self._moved():
+        due = self._calls - self._built_at >= self.rebuild_every
+        if due and self._hues_moved():
             self._build()
+        elif self._white_learnt() != self._built_learnt or (
+                due and bool(np.any(np.abs(self.tint - self._built_tint) >= REBUILD_TINT))):
+            self._build_white()
         else:
             self._set_white(self._current_threshold())
-
-    def _moved(self) -> bool:
-        """Whether the regions moved far enough since the last build for the table to change."""
-        return (self._white_learnt() != self._built_learnt
-                or bool(np.any(np.abs(self.hue_offset - self._built_offset) >= REBUILD_HUE_DEG))
-                or bool(np.any(np.abs(self.tint - self._built_tint) >= REBUILD_TINT)))
 
     def _observe_marker(self, k: int, pixels: FloatArray) -> bool:
         """Update marker k from its (N, 3) float BGR pixels; False if they tell nothing."""
@@ -447,7 +492,8 @@ class ChromaModel:
         if not keep.any():
             return False
         offset = float(_median(_wrap(hue[keep] - region.center)))
-        step = float(np.clip(self.rate * (offset - self.hue_offset[k]), -MAX_HUE_STEP, MAX_HUE_STEP))
+        learnt = offset - float(_balance_shifts(self._centers, self.tint)[k])  # the part the balance does not say
+        step = float(np.clip(self.rate * (learnt - self.hue_offset[k]), -MAX_HUE_STEP, MAX_HUE_STEP))
         self._observed[k] = [offset, float(_median(sat[keep])), math.nan]
         new = float(np.clip(self.hue_offset[k] + step, -HUE_LEASH_DEG, HUE_LEASH_DEG))
         self.hue_offset[k] = new
@@ -456,6 +502,7 @@ class ChromaModel:
     def drifted(self) -> list[str]:
         """Names of the markers whose last observed colour (within ``DRIFT_MEMORY`` adapt calls) left its region."""
         out = []
+        offsets = self.offsets()
         for k, name in enumerate(MARKER_NAMES):
             if self._calls - self._seen[k] > DRIFT_MEMORY:
                 continue
@@ -464,7 +511,7 @@ class ChromaModel:
                 outside = obs[2] > self._white_sat_max()
             else:
                 region = self.regions[k - 1]
-                outside = (abs(float(_wrap(obs[0] - self.hue_offset[k]))) > region.half_width
+                outside = (abs(float(_wrap(obs[0] - offsets[k]))) > region.half_width
                            or obs[1] < region.sat_min)
             if outside:
                 out.append(name)
@@ -485,6 +532,53 @@ class ChromaModel:
         offsets = {n: round(float(o), 2) for n, o in zip(MARKER_NAMES[1:], self.hue_offset[1:], strict=True)}
         return (f"ChromaModel(hue offsets [deg] {offsets}, white tint {np.round(self.tint, 3).tolist()}, "
                 f"white threshold {self._threshold})")
+
+
+def _balance_shifts(centers: tuple[float, ...], tint: FloatArray) -> FloatArray:
+    """(6,) [deg] the hue shift a balance (B/G, R/G) gives each chromatic marker's reference colour (0: white)."""
+    return _shifts(centers, round(float(tint[0]), 3), round(float(tint[1]), 3))
+
+
+@functools.lru_cache(maxsize=64)
+def _shifts(centers: tuple[float, ...], blue: float, red: float) -> FloatArray:
+    """:func:`_balance_shifts` of a rounded balance (cached: a few values per second of drift)."""
+    hsv = np.array([[[c, _REFERENCE_SV, _REFERENCE_SV] for c in centers]], np.float32)
+    bgr = 255.0 * cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR).astype(np.float64).reshape(-1, 3)
+    before, _, _ = _hsv(bgr)
+    after, _, _ = _hsv(np.clip(bgr * [blue, 1.0, red], 0.0, 255.0))
+    shift = np.clip(_wrap(after - before), -BALANCE_SHIFT_DEG, BALANCE_SHIFT_DEG)
+    out = np.concatenate([[0.0], shift])
+    out.flags.writeable = False
+    return out
+
+
+def _neutral_tint(pixels: Image, previous: FloatArray) -> FloatArray | None:
+    """The camera's balance (B/G, R/G) from a scene's near-neutral pixels; None if too few of them.
+
+    Neutral is judged twice: within ``NEUTRAL_WIDE`` of grey after the ``previous``
+    balance or none (whichever leaves more) is divided out, then within ``NEUTRAL_NARROW`` of the first
+    estimate, so skin and colours do not count. Dark or clipped pixels tell nothing.
+    """
+    px = pixels.astype(np.float32)
+    keep = (px[:, 1] >= _DARK) & (px.max(axis=1) < _CLIPPED)
+    ratios = px[keep][:, [0, 2]] / px[keep][:, [1]]
+    least = NEUTRAL_SHARE * len(pixels)
+
+    def neutral(around: FloatArray, width: float) -> BoolArray:
+        rel = ratios / around.astype(np.float32)
+        hi = np.maximum(np.maximum(rel[:, 0], rel[:, 1]), 1.0)
+        lo = np.minimum(np.minimum(rel[:, 0], rel[:, 1]), 1.0)
+        return np.asarray(lo >= (1.0 - width) * hi)
+
+    # around the last balance or (a camera that jumped) around none: where more of the scene is grey
+    wide = max((neutral(start, NEUTRAL_WIDE) for start in (previous, np.ones(2))), key=np.count_nonzero)
+    if np.count_nonzero(wide) < least:
+        return None
+    first = np.clip(_median(ratios[wide]), 1.0 / TINT_LEASH, TINT_LEASH)
+    narrow = neutral(first, NEUTRAL_NARROW)
+    if np.count_nonzero(narrow) < least:
+        return None
+    return np.clip(_median(ratios[narrow]), 1.0 / TINT_LEASH, TINT_LEASH).astype(np.float64)
 
 
 def _median(values: FloatArray) -> FloatArray:

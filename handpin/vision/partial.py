@@ -59,8 +59,10 @@ class PartialMarkers:
             if detection.areas[k] >= FULL_FILL * math.pi * radius_box ** 2:
                 self.full_radius[k] = radius_box
                 continue
-            fit = self._enclosing_circle(image, k + 1, x, y, w, h)
             full = self.full_radius[k]
+            if np.isfinite(full) and detection.areas[k] >= FULL_FILL * math.pi * full ** 2:
+                continue  # as many pixels as the whole disc had: not covered, only ragged (a neighbour's pixels)
+            fit = self._enclosing_circle(image, k + 1, x, y, w, h)
             if fit is None or not np.isfinite(full) or fit[2] < RADIUS_MATCH * full:
                 out[k] = np.nan
                 self.rejected[k] = True
