@@ -210,3 +210,29 @@ def test_bad_input_is_an_input_error():
         ChromaModel(rate=0.0)
     with pytest.raises(InputError):
         ChromaModel(rebuild_every=0)
+
+
+def test_the_scene_greys_give_the_camera_balance_and_skin_does_not():
+    rng = np.random.default_rng(4)
+    model = ChromaModel.default()
+    for blue, red in ((1.1, 0.9), (0.88, 1.12), (1.0, 1.0)):  # a jump across the range, and back
+        image = add_sensor_noise(drift(discs(BACKGROUNDS["grey"]), 1.0, blue, red), rng, 2.0)
+        model.observe(image)
+        np.testing.assert_allclose(model.scene_tint, [blue, red], atol=0.02)
+    skin = add_sensor_noise(drift(discs(SKIN_BGR), 1.0, 1.1, 0.9), rng, 2.0)
+    model.observe(skin)  # no greys in view: the balance stays where the last greys put it
+    np.testing.assert_allclose(model.scene_tint, [1.0, 1.0], atol=0.02)
+
+
+def test_hue_windows_follow_the_balance_the_scene_gives_and_learning_keeps_only_the_rest():
+    model = ChromaModel.default()
+    grey = discs(BACKGROUNDS["grey"])
+    model.observe(drift(grey, 1.0, 0.88, 1.12))  # red up, blue down: yellow turns orange, cyan green
+    little, ring = MARKER_NAMES.index("little"), MARKER_NAMES.index("ring")
+    shifted = model.offsets()
+    assert shifted[little] < -3.0 and shifted[ring] < -3.0 and np.all(model.hue_offset == 0.0)
+    # a marker seen exactly where the balance says is nothing to learn
+    image = drift(grey, 1.0, 0.88, 1.12)
+    for _ in range(20):
+        model.adapt(image, [(little, disc_mask(CENTERS[little], RADIUS - 3))])
+    assert abs(model.hue_offset[little]) < 1.0
