@@ -30,7 +30,7 @@ from handpin.vision.colors import Colors, per_camera
 from handpin.vision.markers import REFRESH_EVERY
 from handpin.vision.occlusion import OcclusionFilter, OcclusionPolicy
 from handpin.vision.partial import PartialMarkers
-from handpin.vision.skew import SkewEstimator, SkewPacing
+from handpin.vision.skew import SkewEstimator, SkewPacing, compensate_candidates
 
 if TYPE_CHECKING:
     from handpin.io.capture import StereoFrame
@@ -271,6 +271,9 @@ class Tracker:
             SkewEstimator(rig, fixed_s=None if cfg.skew == "estimate" else float(cfg.skew) / 1e3),
             min_s=SKEW_MIN_S, settle_frames=SKEW_SETTLE_FRAMES, settled_every=SKEW_SETTLED_EVERY)
         self.skew_ms: float | None = None if self._skew is None else self._skew.estimator.skew_ms
+        # the farthest a blob may move between two frames of one camera and still be taken for the same blob [px]:
+        # the largest gate of the prediction, at the near end of the working range
+        self._max_step_px = tuple(float(K[0, 0]) * GATE_MAX_M / cfg.working_range[0] for K in (rig.K1, rig.K2))
         self._reset_motion()
 
     def _reset_motion(self) -> None:
@@ -286,6 +289,10 @@ class Tracker:
         self._recent: deque[FloatArray] = deque(maxlen=MOVING_FRAMES + 1)
         self._swap_streak = 0
         self._hint: FloatArray | None = None  # (6, 3) with no prediction: where the hand-like group puts the markers
+        self._found_before: tuple[tuple[CameraCandidates, CameraCandidates], tuple[float, float]] | None = None
+        self._known: FloatArray | None = None  # (6, 2) the later camera's chosen centroids at the earlier's instant
+        self._late_camera = 1  # which camera _known is of (0 left, 1 right)
+        self._chosen_uv = [np.full((n, 2), np.nan) for _ in range(2)]  # this frame's chosen centroids, as detected
 
     @property
     def registered(self) -> bool:
@@ -347,12 +354,15 @@ class Tracker:
                 out.extend(f"{name} {camera}" for name in colors.drifted())
         return sorted(out, key=lambda m: (self.hand.marker_names.index(m.split()[0]), m))
 
-    def detect(self, left: Image, right: Image) -> tuple[FloatArray, FloatArray]:
+    def detect(self, left: Image, right: Image,
+               t_cams: tuple[float, float] | None = None) -> tuple[FloatArray, FloatArray]:
         """(6, 2) centroids [px] of the markers in each image, before occlusion filling.
 
         Fast detection: the candidates of both cameras, assigned to the markers
         (see :mod:`handpin.vision.assignment`). Else the largest blob of each
         colour (the paper). Updates ``stats`` (seen, uv, candidates, reasons).
+        ``t_cams``: the images' time stamps [s]; with a delay to compensate, the
+        later camera's candidates are then assigned at the earlier camera's instant.
         """
         self.rig.check_image_size(left, "left")
         self.rig.check_image_size(right, "right")
@@ -367,17 +377,29 @@ class Tracker:
             self.stats.assignment_reasons = tuple(
                 _seen_reason(bool(sl), bool(sr)) for sl, sr in zip(detections[0].seen, detections[1].seen, strict=True))
         else:
-            detections, uv_l, uv_r = self._detect_candidates(left, right)
+            detections, uv_l, uv_r = self._detect_candidates(left, right, t_cams)
         self.stats.uv_left, self.stats.uv_right = uv_l, uv_r
         if self._partial is not None:
+            raw = (uv_l, uv_r)
             uv_l, uv_r = self._partial[0].apply(left, detections[0]), self._partial[1].apply(right, detections[1])
+            if self._known is not None:  # a corrected centre moves as its blob was moved to the other instant
+                late = self._late_camera
+                corrected = (uv_l, uv_r)[late]
+                self._known = np.where(corrected == raw[late], self._known, self._known + (corrected - raw[late]))
         # numpy's stubs type .all(axis=...) as "bool or array"; np.all(...) would be typed, and slower
         self.stats.seen_left = np.isfinite(uv_l).all(axis=1)  # type: ignore[assignment]
         self.stats.seen_right = np.isfinite(uv_r).all(axis=1)  # type: ignore[assignment]
         return uv_l, uv_r
 
-    def _detect_candidates(self, left: Image, right: Image) -> tuple[list[Detection], FloatArray, FloatArray]:
-        """Candidates of both cameras, their assignment, and the chosen blobs as Detections."""
+    def _detect_candidates(self, left: Image, right: Image,
+                           t_cams: tuple[float, float] | None) -> tuple[list[Detection], FloatArray, FloatArray]:
+        """Candidates of both cameras, their assignment, and the chosen blobs as Detections.
+
+        With a delay to compensate, the later camera's candidates are first brought to the
+        earlier camera's instant, each through its own blob of the frame before
+        (:func:`~handpin.vision.skew.compensate_candidates`): the assignment checks the
+        pairs there, and :attr:`_known` keeps the chosen ones for the triangulation.
+        """
         assert self._candidates is not None
         cfg = self.config
         predicted, gate, reach = self._predict()
@@ -397,12 +419,13 @@ class Tracker:
                     rows = window[need]
                     window[need] = np.where(np.isnan(rows), projected, rows)
         found = (self._candidates[0].detect(left, windows[0]), self._candidates[1].detect(right, windows[1]))
+        paired, moved = self._to_earlier_instant(found, t_cams)
         template = None
         if predicted is None:  # the neutral pose until registered, then the last pose
             template = self._template if self.registration is None else self.hand.marker_positions(self._q)
         widen = 0.0 if self._skew is None else self._skew.allowance(self._uv_last, self._uv_prev,
                                                                     ASSIGN_SLACK * cfg.max_epipolar_px)
-        result = assign(self.rig, found[0], found[1], predicted=predicted, gate_m=gate, reach=reach,
+        result = assign(self.rig, paired[0], paired[1], predicted=predicted, gate_m=gate, reach=reach,
                         working_range=cfg.working_range, max_epipolar_px=ASSIGN_SLACK * cfg.max_epipolar_px + widen,
                         max_reprojection_px=ASSIGN_SLACK * cfg.max_reprojection_px + widen,
                         min_markers=HAND_MIN_MARKERS, template=template, marker_diameter_m=self._diameter)
@@ -414,9 +437,38 @@ class Tracker:
         self._hint = None if template is None else place_template(result.points, template)
         if not self.registered:
             self._check_swapped(found, result)
-        self._uv_prev, self._uv_last = self._uv_last, [result.uv_left, result.uv_right]
         detections = [_chosen_blobs(found[0], result.index_left), _chosen_blobs(found[1], result.index_right)]
-        return detections, result.uv_left, result.uv_right
+        self._chosen_uv = [result.uv_left, result.uv_right]
+        self._known = None
+        if moved is not None:  # the later camera's chosen blobs as detected, and those moved at the earlier instant
+            late = self._late_camera
+            index = (result.index_left, result.index_right)[late]
+            rows = np.array([i is not None and moved[k][i] for k, i in enumerate(index)])
+            self._chosen_uv[late] = np.where(rows[:, None], detections[late].centroids, self._chosen_uv[late])
+            if rows.any():
+                self._known = np.where(rows[:, None], (result.uv_left, result.uv_right)[late], np.nan)
+        self._uv_prev, self._uv_last = self._uv_last, list(self._chosen_uv)
+        return detections, self._chosen_uv[0], self._chosen_uv[1]
+
+    def _to_earlier_instant(self, found: tuple[CameraCandidates, CameraCandidates], t_cams: tuple[float, float] | None
+                            ) -> tuple[tuple[CameraCandidates, CameraCandidates], tuple[tuple[bool, ...], ...] | None]:
+        """The candidates to assign: the later camera's at the earlier camera's instant, and which of them moved.
+
+        Unchanged (and None) with no delay to compensate, no time stamps or no frame before.
+        """
+        before, self._found_before = self._found_before, None if t_cams is None else (found, t_cams)
+        if self._skew is None or t_cams is None or before is None:
+            return found, None
+        later = self._skew.later(*t_cams)
+        if later is None:
+            return found, None
+        late, target = later
+        self._late_camera = late
+        if not 0 < t_cams[late] - before[1][late] <= self._skew.estimator.horizon_s:
+            return found, None
+        moved_found, moved = compensate_candidates(found[late], t_cams[late], before[0][late], before[1][late],
+                                                   target, self._max_step_px[late])
+        return ((moved_found, found[1]) if late == 0 else (found[0], moved_found)), moved
 
     def _predict(self) -> tuple[FloatArray | None, FloatArray, tuple[FloatArray, FloatArray] | None]:
         """Where each marker should be [m, left camera], how far from there it may be [m], and its reach.
@@ -469,7 +521,7 @@ class Tracker:
     def step(self, frame: StereoFrame) -> FrameRecord:
         """Process one :class:`~handpin.io.capture.StereoFrame`."""
         t0 = time.perf_counter()
-        uv_l, uv_r = self.detect(frame.left, frame.right)
+        uv_l, uv_r = self.detect(frame.left, frame.right, (frame.t_left, frame.t_right))
         t_skew = time.perf_counter()
         if self._skew is not None:  # the tracks of the chosen centroids, before any fill-in
             self._skew.update(uv_l, uv_r, frame.t_left, frame.t_right, self._frames)
@@ -479,7 +531,7 @@ class Tracker:
         t1 = time.perf_counter()
         if self._skew is not None:
             if self._skew.delay() != 0.0:  # the later camera's centroids to the earlier one's instant
-                uv_l, uv_r = self._skew.estimator.compensate(uv_l, uv_r)
+                uv_l, uv_r = self._skew.estimator.compensate(uv_l, uv_r, self._known)
             self.skew_ms = self._skew.estimator.skew_ms
 
         points_cam, valid = self._triangulate(uv_l, uv_r)
@@ -613,8 +665,8 @@ class Tracker:
         moved = np.linalg.norm(self._recent[-1] - self._recent[0], axis=1)
         moving = bool(np.any(moved > MOVING_M))  # NaN (not seen at both ends) compares False
         learning = not holding and (moving or not valid.any())
-        self._candidates[0].confirm(self._assignment.uv_left, learning)
-        self._candidates[1].confirm(self._assignment.uv_right, learning)
+        self._candidates[0].confirm(self._chosen_uv[0], learning)
+        self._candidates[1].confirm(self._chosen_uv[1], learning)
 
 
 def _chosen_blobs(found: CameraCandidates, index: tuple[int | None, ...]) -> Detection:

@@ -8,7 +8,7 @@ from handpin.synthetic import rig_for_hand
 from handpin.synthetic.cameras import interpolate_q
 from handpin.synthetic.motions import natural_sequence
 from handpin.vision.occlusion import OcclusionFilter
-from handpin.vision.skew import SkewEstimator, compensate
+from handpin.vision.skew import SkewEstimator, compensate, compensate_candidates
 
 FPS = 30.0
 SPEED = 2.0  # twice the demo's speed
@@ -156,3 +156,43 @@ def test_the_occlusion_prediction_uses_real_time_steps():
     np.testing.assert_allclose(out_t, [[3.0, 0.0]])  # 10 px/s for 0.2 s
     np.testing.assert_allclose(out_c, [[2.0, 0.0]])  # one unit per frame
     assert timed.predicted.all() and counted.predicted.all()
+
+
+def _candidates(*markers):
+    """CameraCandidates with the given centroids per marker (the other markers: none)."""
+    from handpin.vision.candidates import CameraCandidates, Candidate
+
+    rows = [tuple(Candidate(k, (float(u), float(v)), 50, (int(u) - 4, int(v) - 4, 8, 8), 1.0, 1.0, 0.0)
+                  for u, v in uvs) for k, uvs in enumerate(markers)]
+    return CameraCandidates(tuple(rows) + ((),) * (6 - len(rows)), ())
+
+
+def test_candidates_move_to_the_other_instant_through_their_own_blob_before():
+    # marker 0: a fast blob and a static one of its colour; marker 1: a new blob with no blob before it
+    before = _candidates([(100.0, 50.0), (300.0, 50.0)], [])
+    now = _candidates([(130.0, 50.0), (300.0, 50.0)], [(20.0, 20.0)])
+    moved_now, moved = compensate_candidates(now, 1.0, before, 0.0, 0.5, max_step_px=60.0)
+    assert moved_now.accepted[0][0].uv == pytest.approx((115.0, 50.0))  # half-way back to its blob before
+    assert moved_now.accepted[0][1].uv == (300.0, 50.0)  # static: stays put
+    assert moved_now.accepted[1][0].uv == (20.0, 20.0)  # nothing before it: as detected
+    assert moved == ((True, True), (False,)) + ((),) * 4
+    # a full frame back lands on the blob before, whatever the other camera made of it
+    assert compensate_candidates(now, 1.0, before, 0.0, 0.0, 60.0)[0].accepted[0][0].uv == pytest.approx((100.0, 50.0))
+    # a step beyond max_step_px is another blob, not the same one moved
+    far, moved = compensate_candidates(now, 1.0, before, 0.0, 0.5, max_step_px=20.0)
+    assert far.accepted[0][0].uv == (130.0, 50.0) and moved[0] == (False, True)
+
+
+def test_known_centroids_replace_the_history_in_the_compensation(setup):
+    _, rig, _ = setup
+    estimator = SkewEstimator(rig, fixed_s=1.0 / 30.0)
+    estimator.update(np.full((6, 2), np.nan), np.full((6, 2), np.nan), 0.0, 0.0)  # not seen in the frame before
+    uv = np.full((6, 2), 200.0)
+    estimator.update(uv, uv, 1.0 / 30.0, 1.0 / 30.0)
+    known = np.full((6, 2), np.nan)
+    known[2] = [190.0, 200.0]
+    left, right = estimator.compensate(uv, uv, known)
+    np.testing.assert_array_equal(left, uv)
+    np.testing.assert_array_equal(right[2], [190.0, 200.0])
+    np.testing.assert_array_equal(np.delete(right, 2, axis=0), np.delete(uv, 2, axis=0))  # no history: as they were
+    np.testing.assert_array_equal(estimator.compensated, np.arange(6) == 2)

@@ -642,3 +642,23 @@ def test_the_skew_setting_is_checked_and_the_paper_leaves_the_delay_alone():
     for bad in ("auto", float("nan"), 1500.0, True, None):
         with pytest.raises(InputError, match="skew"):
             TrackerConfig(skew=bad)
+
+
+def test_a_full_frame_late_camera_keeps_fast_markers_paired(hand, lut):
+    """One frame late, the right image of the frame before shows the left one's instant: a fast marker is paired
+    there through its own blob of that frame, even where its pair failed then, as often as with synchronised cameras."""
+    motion = _fast_motion(hand, 4.0)
+    counts, tips = {}, {}
+    for delay in (0.0, 1.0 / 30.0):
+        scene = SyntheticScene(hand, seed=0, clutter=False, effects=CameraEffects(right_delay_s=delay))
+        frames, truths = [], []
+        for index, t, left, right, truth in scene.frames(motion):
+            frames.append(StereoFrame(index, t, left, right))
+            truths.append(truth)
+        _, records, qs = _run(hand, scene, frames, lut, 1e3 * delay if delay else "off")
+        counts[delay] = int(np.stack([r.seen for r in records]).sum())
+        tips[delay] = accuracy(hand, qs, np.stack([t.q for t in truths]),
+                               np.stack([t.keypoints for t in truths])).tip_mm
+    print(f"\nmarkers triangulated: {counts}; tip error [mm]: {tips}")
+    assert counts[1.0 / 30.0] >= 0.97 * counts[0.0]
+    assert tips[1.0 / 30.0] < 1.15 * tips[0.0]

@@ -21,6 +21,7 @@ pair (``skew_s``) is ``t_right - t_left + offset_s``; for two video files
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -35,9 +36,10 @@ if TYPE_CHECKING:
     from collections.abc import Sequence
 
     from handpin.types import ArrayLike, BoolArray, FloatArray
+    from handpin.vision.candidates import CameraCandidates, Candidate
     from handpin.vision.stereo import StereoRig
 
-__all__ = ["SkewEstimator", "SkewFit", "SkewPacing", "compensate", "fit_skew"]
+__all__ = ["SkewEstimator", "SkewFit", "SkewPacing", "compensate", "compensate_candidates", "fit_skew"]
 
 _GRID = 9  # grid points over the search range before the golden-section refinement
 _TOLERANCE = 5e-5  # [s] golden-section stopping width of the final pass
@@ -283,6 +285,42 @@ def compensate(uv_now: ArrayLike, t_now: float, uv_history: ArrayLike, t_history
     return now, moved
 
 
+def compensate_candidates(now: CameraCandidates, t_now: float, before: CameraCandidates, t_before: float,
+                          t_target: float, max_step_px: float) -> tuple[CameraCandidates, tuple[tuple[bool, ...], ...]]:
+    """Bring each candidate blob of one camera to ``t_target`` [s] through its own blob of that camera's frame before.
+
+    A candidate's blob before is the candidate of the same colour in ``before`` (at
+    ``t_before``) that is its nearest and whose nearest it is, at most ``max_step_px``
+    away; through it the candidate moves as :func:`compensate` moves a marker.
+    Unlike the chosen centroids of the markers, the blobs do not depend on the other
+    camera: a marker whose stereo pair failed in the frame before (it moved further
+    off its epipolar line than the raw pair's check allows) is still brought to the
+    other camera's instant, and its pair can be checked there. Static blobs stay put.
+
+    Returns:
+        The candidates, moved, and per marker colour and candidate whether it moved.
+    """
+    accepted: list[tuple[Candidate, ...]] = []
+    moved: list[tuple[bool, ...]] = []
+    dt = float(t_now) - float(t_before)
+    for k, cands in enumerate(now.accepted):
+        previous = before.accepted[k] if k < len(before.accepted) else ()
+        if not cands or not previous or not dt > 0:
+            accepted.append(cands)
+            moved.append((False,) * len(cands))
+            continue
+        a = np.array([c.uv for c in cands], dtype=np.float64)
+        b = np.array([c.uv for c in previous], dtype=np.float64)
+        d = np.hypot(a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1])  # (now, before)
+        nearest, back = np.argmin(d, axis=1), np.argmin(d, axis=0)
+        mutual = (back[nearest] == np.arange(len(a))) & (d[np.arange(len(a)), nearest] <= max_step_px)
+        shift = (float(t_target) - float(t_now)) / dt * (a - b[nearest])
+        accepted.append(tuple(dataclasses.replace(c, uv=(c.uv[0] + float(shift[i, 0]), c.uv[1] + float(shift[i, 1])))
+                              if mutual[i] else c for i, c in enumerate(cands)))
+        moved.append(tuple(bool(m) for m in mutual))
+    return dataclasses.replace(now, accepted=tuple(accepted)), tuple(moved)
+
+
 class SkewEstimator:
     """The delay of the right camera behind the left, estimated online from the chosen marker tracks.
 
@@ -425,7 +463,29 @@ class SkewEstimator:
             self.offset_s += self.smoothing * (fit.offset_s - self.offset_s)
 
     # ------------------------------------------------------------ compensation
-    def compensate(self, uv_left: ArrayLike, uv_right: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    def later(self, t_left: float, t_right: float) -> tuple[int, float] | None:
+        """The later camera of a frame pair (0 left, 1 right) and the earlier one's exposure on its time line [s].
+
+        None while the delay is unknown, or zero.
+        """
+        if self.fixed_s is not None:
+            skew = self.fixed_s
+        elif self.offset_s is None:
+            return None
+        else:
+            skew = float(t_right) - float(t_left) + self.offset_s
+        if skew == 0.0:
+            return None
+        return (1, float(t_right) - skew) if skew > 0 else (0, float(t_left) + skew)
+
+    @property
+    def horizon_s(self) -> float:
+        """The oldest sighting compensation uses [s before the frame]."""
+        period = self.period_s
+        return math.inf if period is None else self.horizon_frames * period
+
+    def compensate(self, uv_left: ArrayLike, uv_right: ArrayLike,
+                   known: ArrayLike | None = None) -> tuple[FloatArray, FloatArray]:
         """This frame's centroids, the later camera's brought to the earlier camera's exposure instant.
 
         Call it after :meth:`update` of the same frame, with the centroids to triangulate (e.g.
@@ -433,28 +493,37 @@ class SkewEstimator:
         to the left camera's instant; with a negative one the left camera's move back to the right
         camera's. Markers the moving camera did not see in its recent frames stay as they are;
         :attr:`compensated` says which moved. With no estimate yet nothing moves.
+
+        Args:
+            uv_left: (N, 2) the left camera's centroids [px], NaN = none.
+            uv_right: (N, 2) the right camera's.
+            known: (N, 2) the later camera's centroids already brought to the earlier camera's
+                instant (e.g. through their blobs' own frame before,
+                :func:`compensate_candidates`), NaN rows = from the chosen centroids' history.
         """
         left = _points(uv_left, "uv_left").copy()
         right = _points(uv_right, "uv_right").copy()
         self.compensated = np.zeros(len(right), bool)
-        skew = self.skew_s
-        if skew is None or skew == 0.0 or not self._frames:
-            return left, right
-        period = self.period_s
-        horizon = math.inf if period is None else self.horizon_frames * period
-        frames = list(self._frames)[:-1]  # the earlier frames; the last is this one
-        if not frames:
+        if not self._frames:
             return left, right
         t_left, t_right = self._frames[-1][:2]
-        if skew > 0:  # the right camera is later: back to the left camera's instant
-            hist = np.stack([f[3] for f in frames])
-            times = np.array([f[1] for f in frames])
-            right, self.compensated = compensate(right, t_right, hist, times, t_right - skew, horizon)
-        else:  # the left camera is later
-            hist = np.stack([f[2] for f in frames])
-            times = np.array([f[0] for f in frames])
-            left, self.compensated = compensate(left, t_left, hist, times, t_left + skew, horizon)
-        return left, right
+        later = self.later(t_left, t_right)
+        frames = list(self._frames)[:-1]  # the earlier frames; the last is this one
+        if later is None:
+            return left, right
+        camera, target = later
+        moving = (left, right)[camera]
+        if frames:
+            hist = np.stack([f[2 + camera] for f in frames])
+            times = np.array([f[camera] for f in frames])
+            moving, self.compensated = compensate(moving, (t_left, t_right)[camera], hist, times, target,
+                                                  self.horizon_s)
+        if known is not None:
+            given = _points(known, "known")
+            rows = np.isfinite(given).all(axis=1) & np.isfinite(moving).all(axis=1)
+            moving[rows] = given[rows]
+            self.compensated = self.compensated | rows
+        return (moving, right) if camera == 0 else (left, moving)
 
 
 class SkewPacing:
@@ -499,6 +568,10 @@ class SkewPacing:
         if skew is None or (not self.estimator.fixed and abs(skew) < self.min_s):
             return 0.0
         return skew
+
+    def later(self, t_left: float, t_right: float) -> tuple[int, float] | None:
+        """:meth:`SkewEstimator.later` of a frame pair; None while :meth:`delay` is 0."""
+        return None if self.delay() == 0.0 else self.estimator.later(t_left, t_right)
 
     def allowance(self, last: Sequence[FloatArray], prev: Sequence[FloatArray], max_px: float) -> float:
         """How much further off its epipolar line a late camera's true pair may be [px], before compensation.
