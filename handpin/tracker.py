@@ -9,6 +9,7 @@ steps are described in ``docs/tracking.md``.
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections import deque
 from dataclasses import dataclass, field, replace
@@ -289,7 +290,9 @@ class Tracker:
         self._recent: deque[FloatArray] = deque(maxlen=MOVING_FRAMES + 1)
         self._swap_streak = 0
         self._hint: FloatArray | None = None  # (6, 3) with no prediction: where the hand-like group puts the markers
-        self._found_before: tuple[tuple[CameraCandidates, CameraCandidates], tuple[float, float]] | None = None
+        # the candidates and time stamps of the last two frames, latest first
+        self._found_before: deque[tuple[tuple[CameraCandidates, CameraCandidates], tuple[float, float]]] = deque(
+            maxlen=2)
         self._known: FloatArray | None = None  # (6, 2) the later camera's chosen centroids at the earlier's instant
         self._late_camera = 1  # which camera _known is of (0 left, 1 right)
         self._chosen_uv = [np.full((n, 2), np.nan) for _ in range(2)]  # this frame's chosen centroids, as detected
@@ -456,18 +459,24 @@ class Tracker:
 
         Unchanged (and None) with no delay to compensate, no time stamps or no frame before.
         """
-        before, self._found_before = self._found_before, None if t_cams is None else (found, t_cams)
-        if self._skew is None or t_cams is None or before is None:
+        before = list(self._found_before)
+        if t_cams is None:
+            self._found_before.clear()
+        else:
+            self._found_before.appendleft((found, t_cams))
+        if self._skew is None or t_cams is None or not before:
             return found, None
         later = self._skew.later(*t_cams)
         if later is None:
             return found, None
         late, target = later
         self._late_camera = late
-        if not 0 < t_cams[late] - before[1][late] <= self._skew.estimator.horizon_s:
+        horizon = self._skew.estimator.horizon_s
+        frames = list(itertools.takewhile(lambda f: 0 < t_cams[late] - f[1] <= horizon,
+                                          ((cands[late], t[late]) for cands, t in before)))
+        if not frames:
             return found, None
-        moved_found, moved = compensate_candidates(found[late], t_cams[late], before[0][late], before[1][late],
-                                                   target, self._max_step_px[late])
+        moved_found, moved = compensate_candidates(found[late], t_cams[late], frames, target, self._max_step_px[late])
         return ((moved_found, found[1]) if late == 0 else (found[0], moved_found)), moved
 
     def _predict(self) -> tuple[FloatArray | None, FloatArray, tuple[FloatArray, FloatArray] | None]:

@@ -123,6 +123,44 @@ def test_compensate_interpolates_per_marker_and_leaves_unknown_markers():
     np.testing.assert_allclose(out, [[4.0, 0.0]]) and not moved.any()
 
 
+def _parabola(t):
+    """A marker's centroid [px] on a parabola at time ``t`` [s]."""
+    return np.array([5.0 - 2.0 * t + 3.0 * t * t, 4.0 + 7.0 * t - t * t])
+
+
+@pytest.mark.parametrize("times", [(0.0, 1.0, 2.0), (0.0, 2.0, 3.0)])  # consecutive frames, and a dropped one
+@pytest.mark.parametrize("back", [0.25, 0.5, 0.75])  # how far back [frame intervals]
+def test_compensate_brings_a_marker_on_a_parabola_exactly_to_the_earlier_instant(times, back):
+    target = times[2] - back * (times[2] - times[1])
+    history = np.stack([[_parabola(times[0])], [_parabola(times[1])]])
+    out, moved = compensate([_parabola(times[2])], times[2], history, times[:2], target)
+    np.testing.assert_allclose(out, [_parabola(target)], atol=1e-9)
+    assert moved.all()
+    # at the frame before it is that sighting
+    out, _ = compensate([_parabola(times[2])], times[2], history, times[:2], times[1])
+    np.testing.assert_allclose(out, [_parabola(times[1])], atol=1e-12)
+
+
+def test_compensate_is_linear_when_the_oldest_sighting_is_missing_or_too_old():
+    t = np.array([0.0, 1.0])
+    history = np.stack([[_parabola(0.0), [np.nan, np.nan]], [_parabola(1.0), _parabola(1.0)]])
+    now = np.stack([_parabola(2.0), _parabola(2.0)])
+    line = _parabola(2.0) + 0.5 * (_parabola(1.0) - _parabola(2.0))  # half-way back to the frame before
+    out, moved = compensate(now, 2.0, history, t, 1.5)
+    np.testing.assert_allclose(out[0], _parabola(1.5), atol=1e-9)  # three sightings: on the parabola
+    np.testing.assert_allclose(out[1], line)  # two: on the line
+    out, moved = compensate(now, 2.0, history, t, 1.5, max_horizon_s=1.5)
+    np.testing.assert_allclose(out, [line, line])
+    assert moved.all()
+
+
+def test_compensation_keeps_a_still_marker_still():
+    history = np.array([[[10.0, 20.0]], [[10.0, 20.0]]])
+    for target in (1.2, 1.5, 1.8, 2.0):
+        out, _ = compensate([[10.0, 20.0]], 2.0, history, [0.0, 1.0], target)
+        np.testing.assert_allclose(out, [[10.0, 20.0]], atol=1e-12)
+
+
 def test_a_restarted_video_starts_new_tracks(setup):
     estimator = SkewEstimator(setup[1])
     frames = tracks(setup, 0.017, seconds=2.0)
@@ -171,16 +209,32 @@ def test_candidates_move_to_the_other_instant_through_their_own_blob_before():
     # marker 0: a fast blob and a static one of its colour; marker 1: a new blob with no blob before it
     before = _candidates([(100.0, 50.0), (300.0, 50.0)], [])
     now = _candidates([(130.0, 50.0), (300.0, 50.0)], [(20.0, 20.0)])
-    moved_now, moved = compensate_candidates(now, 1.0, before, 0.0, 0.5, max_step_px=60.0)
+    moved_now, moved = compensate_candidates(now, 1.0, [(before, 0.0)], 0.5, max_step_px=60.0)
     assert moved_now.accepted[0][0].uv == pytest.approx((115.0, 50.0))  # half-way back to its blob before
     assert moved_now.accepted[0][1].uv == (300.0, 50.0)  # static: stays put
     assert moved_now.accepted[1][0].uv == (20.0, 20.0)  # nothing before it: as detected
     assert moved == ((True, True), (False,)) + ((),) * 4
     # a full frame back lands on the blob before, whatever the other camera made of it
-    assert compensate_candidates(now, 1.0, before, 0.0, 0.0, 60.0)[0].accepted[0][0].uv == pytest.approx((100.0, 50.0))
+    back = compensate_candidates(now, 1.0, [(before, 0.0)], 0.0, 60.0)[0]
+    assert back.accepted[0][0].uv == pytest.approx((100.0, 50.0))
     # a step beyond max_step_px is another blob, not the same one moved
-    far, moved = compensate_candidates(now, 1.0, before, 0.0, 0.5, max_step_px=20.0)
+    far, moved = compensate_candidates(now, 1.0, [(before, 0.0)], 0.5, max_step_px=20.0)
     assert far.accepted[0][0].uv == (130.0, 50.0) and moved[0] == (False, True)
+
+
+def test_candidates_on_a_parabola_move_exactly_through_their_two_blobs_before():
+    # marker 0: a blob on a parabola and a still one; marker 1: its blob two frames back is too far (another blob)
+    frames = [_candidates([tuple(_parabola(0.0)), (300.0, 50.0)], [(90.0, 60.0)]),
+              _candidates([tuple(_parabola(1.0)), (300.0, 50.0)], [(60.0, 60.0)])]
+    now = _candidates([tuple(_parabola(2.0)), (300.0, 50.0)], [(61.0, 60.0)])
+    moved_now, moved = compensate_candidates(now, 2.0, [(frames[1], 1.0), (frames[0], 0.0)], 1.5, max_step_px=20.0)
+    assert moved_now.accepted[0][0].uv == pytest.approx(tuple(_parabola(1.5)))
+    assert moved_now.accepted[0][1].uv == pytest.approx((300.0, 50.0))
+    assert moved_now.accepted[1][0].uv == pytest.approx((60.5, 60.0))  # linear through its blob before
+    assert moved == ((True, True), (True,)) + ((),) * 4
+    # a full frame back lands on the blob before
+    back = compensate_candidates(now, 2.0, [(frames[1], 1.0), (frames[0], 0.0)], 1.0, max_step_px=20.0)[0]
+    assert back.accepted[0][0].uv == pytest.approx(tuple(_parabola(1.0)))
 
 
 def test_known_centroids_replace_the_history_in_the_compensation(setup):
