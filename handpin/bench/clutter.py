@@ -55,6 +55,7 @@ if TYPE_CHECKING:
 
 FPS = 30.0
 DRIFT_SCENARIO = "room, auto exposure + white balance"
+NO_OBJECT = "no object"  # a wrong centroid on no room object: the marker's own blob, off its centre (a sliver)
 UNSEEN_HAND_LENGTH = 0.17  # [m] a hand the defaults were not chosen on
 UNSEEN_SEED_OFFSET = 1000  # the unseen scenario's seeds: another family than the tuning seeds
 DETECTION_STAGES = ("detect", "assign", "triangulate")  # summed per frame where the tracker reports them
@@ -84,6 +85,7 @@ class Run:
     frames: int = 0
     tracked: TrackedFrames = field(default_factory=_tracked_frames)  # the registered frames
     wrong_frames: int = 0
+    object_frames: int = 0  # frames in which a wrong blob was a room object (not the marker's own, off-centre)
     wrong_by: dict[str, dict[str, int]] = field(default_factory=dict)  # "thumb L" -> what it was -> frames
     hidden_views: int = 0  # (frame, camera, marker): truly hidden with a marker-sized look-alike in view
     hidden_missing: int = 0  # of those, reported missing
@@ -119,12 +121,12 @@ def _what_was_used(truth: FrameTruth, marker: int, camera: str, uv: FloatArray) 
     """Which room object of the marker's colour a wrong centroid lies on ("wall large", "near marker", ...)."""
     c = truth.clutter
     if c is None:
-        return "no object"
+        return NO_OBJECT
     centers, radii = (c.uv_left, c.radius_left) if camera == "left" else (c.uv_right, c.radius_right)
     near = np.linalg.norm(np.nan_to_num(centers - uv, nan=1e9), axis=1) <= radii + 2.0
     hits = np.flatnonzero(near & (c.markers == marker))
     if not len(hits):
-        return "no object"
+        return NO_OBJECT
     obj = c.objects[int(hits[np.argmin(radii[hits])])]
     return f"{obj.place} {obj.size} {obj.kind}"
 
@@ -134,7 +136,7 @@ def _score_frame(run: Run, truth: FrameTruth, used_uv: tuple[FloatArray, FloatAr
     """Count a frame's wrong blobs and hidden-with-look-alike views."""
     if used_uv is None:
         return
-    wrong_here = False
+    wrong_here = on_object = False
     per_camera = ((truth.uv_left, truth.coverage_left, truth.radius_left, "left"),
                   (truth.uv_right, truth.coverage_right, truth.radius_right, "right"))
     for c, (uv, (true_uv, coverage, radius, camera)) in enumerate(zip(used_uv, per_camera, strict=True)):
@@ -147,6 +149,7 @@ def _score_frame(run: Run, truth: FrameTruth, used_uv: tuple[FloatArray, FloatAr
             counts = run.wrong_by.setdefault(f"{names[k]} {CAMERAS[c]}", {})
             what = _what_was_used(truth, int(k), camera, uv[k])
             counts[what] = counts.get(what, 0) + 1
+            on_object |= what != NO_OBJECT
         wrong_here |= bool(wrong.any())
         if truth.clutter is not None:
             for k in np.flatnonzero(coverage <= 0.0):
@@ -154,6 +157,7 @@ def _score_frame(run: Run, truth: FrameTruth, used_uv: tuple[FloatArray, FloatAr
                     run.hidden_views += 1
                     run.hidden_missing += int(not used[k])
     run.wrong_frames += int(wrong_here)
+    run.object_frames += int(on_object)
 
 
 def pipelines() -> dict[str, tuple[TrackerConfig, Callable[[], Colors]]]:
@@ -289,9 +293,10 @@ def _goals(runs: list[Run]) -> list[str]:
     if drift is not None and room is not None:
         registered = "never" if drift.registered_at is None else str(drift.registered_at + 1)
         steady = "never" if room.registered_at is None else str(room.registered_at + 1)
-        line = (f"- {DRIFT_SCENARIO} (issue 12): wrong-blob frames {drift.wrong_frames} (steady light "
-                f"{room.wrong_frames}; goal: none the drift adds), registered after {registered} frames "
-                f"(steady {steady})")
+        line = (f"- {DRIFT_SCENARIO} (issue 12): frames with a marker taken from another object "
+                f"{drift.object_frames} (steady light {room.object_frames}; goal: none the drift adds), "
+                f"wrong-blob frames in all {drift.wrong_frames} (steady {room.wrong_frames}), registered after "
+                f"{registered} frames (steady {steady})")
         if drift.accuracy is not None and room.accuracy is not None:
             line += f", keypoints {100.0 * (drift.accuracy.keypoint_mm / room.accuracy.keypoint_mm - 1.0):+.0f} %"
         lines.append(line)
