@@ -10,6 +10,7 @@ from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES
 from handpin.synthetic.images import MARKER_BGR, SKIN_BGR, add_sensor_noise, hsv_to_bgr
 from handpin.synthetic.scene import SyntheticScene, demo_sequence
+from handpin.vision import chroma
 from handpin.vision.chroma import HUE_LEASH_DEG, TINT_LEASH, ChromaModel
 from handpin.vision.lut import ColorLUT
 
@@ -100,6 +101,34 @@ def test_adaptation_follows_a_slow_drift_out_of_the_default_window():
     assert np.mean(model.label(image)[inside] == ring + 1) >= 0.9
     assert 0.0 < model.hue_offset[ring] <= HUE_LEASH_DEG
     np.testing.assert_array_equal(model.hue_offset[np.arange(6) != ring], 0.0)
+
+
+def test_the_confirmed_markers_hues_measured_at_once_are_each_ones_own():
+    # adapt() takes the medians of all confirmed markers' pixels in one pass: the same numbers as one marker at a time
+    rng = np.random.default_rng(9)
+    model = ChromaModel.default()
+    image = add_sensor_noise(discs((128, 128, 128)), rng, 6.0)
+    entries = [(k, chroma._pixels(image, (x - RADIUS, y - RADIUS, 2 * RADIUS + 1, 2 * RADIUS + 1)))
+               for k, (x, y) in enumerate(CENTERS) if k]
+    entries.append((2, entries[0][1][: 7]))  # a marker twice, an odd number of pixels
+    entries.append((3, np.full((5, 3), 20.0)))  # too dark: nothing above the floors
+    for k, pixels in entries:
+        assert model._hue_medians([(k, pixels)]) == [one_at_a_time(model, k, pixels)]
+    assert model._hue_medians(entries) == [one_at_a_time(model, k, pixels) for k, pixels in entries]
+    assert model._hue_medians(entries)[-1] is None
+    for n in (1, 2, 1199, 1200):
+        levels = rng.integers(0, 256, (1, n), dtype=np.uint8)
+        assert chroma._median_level(levels) == float(np.median(levels))
+
+
+def one_at_a_time(model, k, pixels):
+    """(median hue offset, median saturation) of one marker's pixels above its floors (upper medians), or None."""
+    region = model.regions[k - 1]
+    hue, sat, val = chroma._hsv(pixels)
+    keep = (val >= region.val_min) & (sat * val >= region.chroma_min)
+    if not keep.any():
+        return None
+    return float(chroma._median(chroma._wrap(hue[keep] - region.center))), float(chroma._median(sat[keep]))
 
 
 def test_adaptation_cannot_wander_onto_another_colour():

@@ -93,6 +93,25 @@ def test_checked_triangulation_keeps_diagnostics_and_nan_for_unseen_points(rig):
     assert np.isnan(result.points[2]).all()
 
 
+def test_checked_triangulation_of_all_seen_pairs_is_the_same_as_among_unseen_ones(rig):
+    # all rows seen takes a shorter path (no copies in and out of the seen rows): the same numbers, bit for bit
+    rng = np.random.default_rng(7)
+    uv_l, uv_r = (uv + rng.normal(0, 0.5, uv.shape) for uv in rig.project(points_in_view(rng, 12)))
+    uv_l[3], uv_r[3] = (250.0, 200.0), (300.0, 200.0)  # disparity of the wrong sign: behind the cameras
+    uv_r[5] += (0.0, 25.0)  # off its epipolar line
+    alone = rig.triangulate_checked(uv_l, uv_r)
+    among = rig.triangulate_checked(np.vstack([uv_l, [np.nan, np.nan]]), np.vstack([uv_r, [1.0, 2.0]]))
+    assert alone.valid.tolist() == among.valid[:-1].tolist() and alone.valid.sum() == 10
+    assert not alone.valid[3] and not alone.valid[5]
+    for field in ("points", "reprojection_px", "epipolar_px"):
+        a, b = getattr(alone, field), getattr(among, field)[:-1]
+        assert np.array_equal(a, b, equal_nan=True), field
+    in_front = points_in_view(rng, 5)
+    for camera in ("left", "right"):
+        assert np.array_equal(rig.project_camera(in_front, camera),
+                              rig.project_camera(np.vstack([in_front, [0.0, 0.0, -1.0]]), camera)[:-1])
+
+
 def test_shapes_are_checked_at_the_door(rig):
     with pytest.raises(InputError, match=r"uv_left must be \(N, 2\) pixels, got \(3, 3\)"):
         rig.triangulate(np.zeros((3, 3)), np.zeros((3, 2)))

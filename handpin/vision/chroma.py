@@ -323,7 +323,7 @@ class ChromaModel:
         h, w = image.shape[:2]
         step = max(1, int(math.sqrt(h * w / LEVEL_SAMPLES)))
         grid = cv2.resize(image, (max(1, w // step), max(1, h // step)), interpolation=cv2.INTER_NEAREST)
-        self.level = float(np.median(cv2.transform(grid, _MEAN_BGR)))
+        self.level = _median_level(cv2.transform(grid, _MEAN_BGR))
         self._set_white(self._current_threshold())
         return self.level
 
@@ -395,10 +395,16 @@ class ChromaModel:
         """
         image = check_bgr_image(image)
         self._calls += 1
-        for marker, where in confirmed:
-            k = self._marker_index(marker)
-            pixels = _pixels(image, where)
-            if len(pixels) and self._observe_marker(k, pixels):
+        observed = [(self._marker_index(marker), _pixels(image, where)) for marker, where in confirmed]
+        # the chromatic markers' hues depend on their pixels only: all measured at once (numpy's per-call cost
+        # would dominate on a few dozen pixels each), then each taken in turn
+        chromatic = [(k, pixels) for k, pixels in observed if k != 0 and len(pixels)]
+        hues = iter(self._hue_medians(chromatic))
+        for k, pixels in observed:
+            if not len(pixels):
+                continue
+            seen = self._observe_white(pixels) if k == 0 else self._step_hue(k, next(hues))
+            if seen:
                 self._seen[k] = self._calls
         if self._calls - self._built_at >= self.rebuild_every and self._moved():
             self._build()
@@ -411,17 +417,13 @@ class ChromaModel:
                 or bool(np.any(np.abs(self.hue_offset - self._built_offset) >= REBUILD_HUE_DEG))
                 or bool(np.any(np.abs(self.tint - self._built_tint) >= REBUILD_TINT)))
 
-    def _observe_marker(self, k: int, pixels: FloatArray) -> bool:
-        """Update marker k from its (N, 3) float BGR pixels; False if they tell nothing."""
-        return self._observe_white(pixels) if k == 0 else self._observe_hue(k, pixels)
-
     def _observe_white(self, pixels: FloatArray) -> bool:
         """The white's brightness, and its tint (B/G, R/G) a step towards the median of its unclipped pixels.
 
         A white whose pixels are all clipped is neutral as far as the camera can tell:
         its brightness counts, its tint stays.
         """
-        level = float(_median(pixels.mean(axis=1)))
+        level = float(_median(pixels.sum(axis=1) / 3))  # each pixel's mean of B, G, R, as pixels.mean(axis=1)
         self.white_level = level if math.isnan(self.white_level) else \
             self.white_level + self.white_rate * (level - self.white_level)
         if self._calls - self._seen[0] > DRIFT_MEMORY:
@@ -431,26 +433,44 @@ class ChromaModel:
         if len(unclipped) == 0:
             self._observed[0] = [math.nan, math.nan, 0.0]
             return True
-        ratios = _median(unclipped[:, [0, 2]] / unclipped[:, [1]])
-        step = np.clip(self.white_rate * (ratios - self.tint), -MAX_TINT_STEP, MAX_TINT_STEP)
-        tint = np.clip(self.tint + step, 1.0 / TINT_LEASH, TINT_LEASH)
-        corrected = np.array([ratios[0] / tint[0], 1.0, ratios[1] / tint[1]])
-        self._observed[0] = [ratios[0], ratios[1], 1.0 - corrected.min() / corrected.max()]
-        self.tint = tint
+        ratios = _median(unclipped[:, [0, 2]] / unclipped[:, [1]]).tolist()
+        tint = []  # per ratio a clipped step towards it, within the leash (two numbers: Python's arithmetic)
+        for ratio, current in zip(ratios, self.tint.tolist(), strict=True):
+            step = min(max(self.white_rate * (ratio - current), -MAX_TINT_STEP), MAX_TINT_STEP)
+            tint.append(min(max(current + step, 1.0 / TINT_LEASH), TINT_LEASH))
+        corrected = (ratios[0] / tint[0], 1.0, ratios[1] / tint[1])
+        self._observed[0] = [ratios[0], ratios[1], 1.0 - min(corrected) / max(corrected)]
+        self.tint = np.array(tint)
         return True
 
-    def _observe_hue(self, k: int, pixels: FloatArray) -> bool:
-        """Chromatic marker k's hue window a step towards the median hue of its pixels."""
-        region = self.regions[k - 1]
-        hue, sat, val = _hsv(pixels)
-        keep = (val >= region.val_min) & (sat * val >= region.chroma_min)
-        if not keep.any():
+    def _hue_medians(self, observed: list[tuple[int, FloatArray]]) -> list[tuple[float, float] | None]:
+        """Per (chromatic marker k, its (N, 3) float BGR pixels): (median hue from the centre [deg], median S).
+
+        Of the pixels above the region's floors; None where none is.
+        """
+        if not observed:
+            return []
+        hue, sat, val = _hsv(np.concatenate([pixels for _, pixels in observed]))
+        which = np.repeat(np.arange(len(observed)), [len(pixels) for _, pixels in observed])  # each pixel's entry
+        floors = np.array([(r.val_min, r.chroma_min, r.center) for r in (self.regions[k - 1] for k, _ in observed)])
+        val_min, chroma_min, center = floors[which].T
+        keep = (val >= val_min) & (sat * val >= chroma_min)
+        offsets, sats = _medians(which[keep], ((hue[keep] - center[keep] + 180.0) % 360.0 - 180.0, sat[keep]),
+                                 len(observed))
+        return [None if math.isnan(o) else (o, s) for o, s in zip(offsets, sats, strict=True)]
+
+    def _step_hue(self, k: int, median: tuple[float, float] | None) -> bool:
+        """Chromatic marker k's hue window a step towards the median hue of its pixels; False if they told nothing.
+
+        ``median``: the marker's entry of :meth:`_hue_medians`.
+        """
+        if median is None:
             return False
-        offset = float(_median(_wrap(hue[keep] - region.center)))
-        step = float(np.clip(self.rate * (offset - self.hue_offset[k]), -MAX_HUE_STEP, MAX_HUE_STEP))
-        self._observed[k] = [offset, float(_median(sat[keep])), math.nan]
-        new = float(np.clip(self.hue_offset[k] + step, -HUE_LEASH_DEG, HUE_LEASH_DEG))
-        self.hue_offset[k] = new
+        offset, sat = median
+        current = float(self.hue_offset[k])
+        step = min(max(self.rate * (offset - current), -MAX_HUE_STEP), MAX_HUE_STEP)
+        self._observed[k] = [offset, sat, math.nan]
+        self.hue_offset[k] = min(max(current + step, -HUE_LEASH_DEG), HUE_LEASH_DEG)
         return True
 
     def drifted(self) -> list[str]:
@@ -491,6 +511,31 @@ def _median(values: FloatArray) -> FloatArray:
     """The upper median along the first axis (by partition: numpy's median costs more than it does here)."""
     middle = len(values) // 2
     return np.asarray(np.partition(values, middle, axis=0)[middle], np.float64)
+
+
+def _median_level(levels: npt.NDArray[np.generic]) -> float:
+    """``np.median`` of a uint8 image, by partition (numpy's median costs more than it does here)."""
+    flat = levels.reshape(-1)
+    middle = len(flat) // 2
+    if len(flat) % 2:
+        return float(np.partition(flat, middle)[middle])
+    low, high = np.partition(flat, (middle - 1, middle))[middle - 1:middle + 1].tolist()
+    return (low + high) / 2
+
+
+def _medians(group: IntArray, columns: Sequence[FloatArray], n: int) -> list[list[float]]:
+    """Per column, the upper median of its values in each of ``n`` groups; NaN for an empty group.
+
+    ``group``: each value's group, 0..n-1. The same values as :func:`_median` of each group's values.
+    """
+    counts = np.bincount(group, minlength=n)
+    middles = (np.cumsum(counts) - counts + counts // 2).tolist()
+    empty = (counts == 0).tolist()
+    out = []
+    for values in columns:
+        ordered = values[np.lexsort((values, group))].tolist()
+        out.append([math.nan if e else ordered[m] for m, e in zip(middles, empty, strict=True)])
+    return out
 
 
 def _pixels(image: Image, where: object) -> FloatArray:

@@ -220,9 +220,13 @@ class StereoRig:
     def _project(self, points: FloatArray, camera: str) -> FloatArray:
         """(N, 2) distorted pixels of (N, 3) left-frame points in one camera; NaN where not in front of it."""
         c = self._cache
-        out = np.full((len(points), 2), np.nan)
         depth = points[:, 2] if camera == "left" else points @ self.R[2] + self.T[2]
         ok = depth > 0  # False for NaN rows too
+        if ok.all():  # the usual case, without the copies in and out of the rows in front
+            uv, _ = cv2.projectPoints(points.reshape(-1, 1, 3), c.rvec[camera], c.tvec[camera], c.K[camera],
+                                      c.D[camera])
+            return uv.reshape(-1, 2)  # type: ignore[return-value]  # float64 points in, float64 out
+        out = np.full((len(points), 2), np.nan)
         if ok.any():
             uv, _ = cv2.projectPoints(points[ok].reshape(-1, 1, 3), c.rvec[camera], c.tvec[camera],
                                       c.K[camera], c.D[camera])
@@ -277,25 +281,37 @@ class StereoRig:
             if not value > 0:
                 raise InputError(f"{name} must be a positive number of pixels, got {value!r}")
         uv_l, uv_r, ok = self._pair(uv_left, uv_right)
+        if ok.all():  # the usual case, without the copies in and out of the seen rows
+            xyz, reprojection, epipolar, valid = self._check_pairs(uv_l, uv_r, max_reprojection_px, max_epipolar_px)
+            return Triangulation(np.where(valid[:, None], xyz, np.nan), reprojection, epipolar, valid)
         n = len(ok)
         points = np.full((n, 3), np.nan)
         reprojection = np.full(n, np.nan)
         epipolar = np.full(n, np.nan)
         valid = np.zeros(n, dtype=bool)
         if ok.any():
-            ideal_l = self._undistort(uv_l[ok], "left")
-            ideal_r = self._undistort(uv_r[ok], "right")
-            xyz = self._dlt(ideal_l, ideal_r)
-            epipolar[ok] = self._epipolar_distance(ideal_l, ideal_r)
-            reproj_l = np.linalg.norm(self._project(xyz, "left") - uv_l[ok], axis=1)
-            reproj_r = np.linalg.norm(self._project(xyz, "right") - uv_r[ok], axis=1)
-            in_front = np.isfinite(reproj_l) & np.isfinite(reproj_r)  # _project gives NaN behind a camera
-            reproj = np.where(in_front, np.fmax(reproj_l, reproj_r), np.inf)
-            reprojection[ok] = reproj
-            good = in_front & (reproj <= max_reprojection_px) & (epipolar[ok] <= max_epipolar_px)
+            xyz, reprojection[ok], epipolar[ok], good = self._check_pairs(uv_l[ok], uv_r[ok], max_reprojection_px,
+                                                                          max_epipolar_px)
             valid[ok] = good
             points[np.flatnonzero(ok)[good]] = xyz[good]
         return Triangulation(points, reprojection, epipolar, valid)
+
+    def _check_pairs(self, uv_l: FloatArray, uv_r: FloatArray, max_reprojection_px: float, max_epipolar_px: float
+                     ) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
+        """(points, reprojection, epipolar, valid) of (N, 2) finite pixel pairs, as :meth:`triangulate_checked`.
+
+        ``points`` are not yet NaN where not valid.
+        """
+        ideal_l = self._undistort(uv_l, "left")
+        ideal_r = self._undistort(uv_r, "right")
+        xyz = self._dlt(ideal_l, ideal_r)
+        epipolar = self._epipolar_distance(ideal_l, ideal_r)
+        reproj_l = np.linalg.norm(self._project(xyz, "left") - uv_l, axis=1)
+        reproj_r = np.linalg.norm(self._project(xyz, "right") - uv_r, axis=1)
+        in_front = np.isfinite(reproj_l) & np.isfinite(reproj_r)  # _project gives NaN behind a camera
+        reprojection = np.where(in_front, np.fmax(reproj_l, reproj_r), np.inf)
+        valid = in_front & (reprojection <= max_reprojection_px) & (epipolar <= max_epipolar_px)
+        return xyz, reprojection, epipolar, valid
 
     def _pair(self, uv_left: ArrayLike, uv_right: ArrayLike) -> tuple[FloatArray, FloatArray, BoolArray]:
         """Both cameras' (N, 2) pixels, checked, and the (N,) mask of rows seen in both."""
@@ -313,8 +329,8 @@ class StereoRig:
 
     def _epipolar_distance(self, ideal_l: FloatArray, ideal_r: FloatArray) -> FloatArray:
         """(N,) the larger of each pair's two point-to-epipolar-line distances (undistorted px)."""
-        hl = np.column_stack([ideal_l, np.ones(len(ideal_l))])
-        hr = np.column_stack([ideal_r, np.ones(len(ideal_r))])
+        hl, hr = np.ones((len(ideal_l), 3)), np.ones((len(ideal_r), 3))  # homogeneous
+        hl[:, :2], hr[:, :2] = ideal_l, ideal_r
         lines_r = hl @ self.F.T  # epipolar lines in the right image, one per row
         lines_l = hr @ self.F  # and in the left image
         algebraic = np.abs(np.sum(hr * lines_r, axis=1))
