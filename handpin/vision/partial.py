@@ -53,10 +53,13 @@ class PartialMarkers:
         out = detection.centroids.copy()
         self.corrected[:] = False
         self.rejected[:] = False
-        for k in np.flatnonzero(detection.areas > 0).tolist():
-            x, y, w, h = (int(v) for v in detection.boxes[k])
+        boxes = detection.boxes.tolist()  # Python numbers: numpy's per-element cost would dominate on six rows
+        for k, area in enumerate(detection.areas.tolist()):
+            if area <= 0:
+                continue
+            x, y, w, h = boxes[k]
             radius_box = max(w, h) / 2.0
-            if detection.areas[k] >= FULL_FILL * math.pi * radius_box ** 2:
+            if area >= FULL_FILL * math.pi * radius_box ** 2:
                 self.full_radius[k] = radius_box
                 continue
             fit = self._enclosing_circle(image, k + 1, x, y, w, h)
