@@ -9,7 +9,6 @@ import pytest
 
 from handpin.exceptions import InputError
 from handpin.synthetic.images import MARKER_BGR, SKIN_BGR
-from handpin.vision import candidates
 from handpin.vision.candidates import (
     BLUR_GROWTH,
     MIN_VISIBLE,
@@ -18,7 +17,6 @@ from handpin.vision.candidates import (
     CandidateDetector,
     MarkerGate,
 )
-from handpin.vision.chroma import ChromaModel
 from handpin.vision.lut import ColorLUT
 from handpin.vision.stereo import StereoRig
 
@@ -285,36 +283,6 @@ def test_a_window_gives_the_candidates_of_the_whole_frame_near_the_prediction(lu
         same(a, b)
     for a, b in zip(near.rejected, [c for c in full.rejected if c.marker == BLUE], strict=True):
         same(a, b)
-
-
-@pytest.mark.parametrize("colors", ["lut", "chroma"])
-def test_overlapping_windows_are_labelled_once_with_each_windows_own_labels(lut, colors):
-    model = lut if colors == "lut" else ChromaModel.default()
-    rng = np.random.default_rng(3)
-    image = cluster_image()
-    image = np.clip(image + rng.normal(0, 30, image.shape), 0, 255).astype(np.uint8)  # every colour somewhere
-    windows = [(250, 190, 311, 251), (280, 200, 341, 261), (290, 210, 320, 240), (0, 0, 61, 61), (600, 440, 640, 480),
-               (100, 100, 100, 161)]  # overlapping, inside another, apart, at the edge, empty
-    merged = candidates._merge_regions(windows)
-    assert len(merged) < 5 and sum((x1 - x0) * (y1 - y0) for x0, y0, x1, y1 in merged) <= sum(
-        (x1 - x0) * (y1 - y0) for x0, y0, x1, y1 in windows)
-    labelled = candidates._WindowLabels(model, image, windows)
-    for x0, y0, x1, y1 in windows[:-1] + [(240, 180, 330, 270), (5, 5, 9, 9)]:  # and two grown: one not inside any
-        assert np.array_equal(labelled.labels(x0, y0, x1, y1), model.label(image[y0:y1, x0:x1]))
-
-
-def test_merged_windows_give_the_candidates_of_windows_labelled_one_by_one(lut, gate, monkeypatch):
-    image = cluster_image()
-    for k, center in enumerate([(40, 40), (330, 250), (470, 300), (520, 400), (250, 200)], start=1):
-        if k != BLUE:
-            disc(image, center, R, k)
-    predicted = np.array([[45.0, 42.0], [303.0, 238.0], [330.0, 250.0], [470.0, 300.0], [520.0, 400.0],
-                          [250.0, 200.0]])
-    merged = CandidateDetector(lut, gate, max_per_marker=8, refresh_every=0).detect(image, predicted)
-    monkeypatch.setattr(candidates, "_merge_regions", lambda windows: [])  # nothing pre-labelled
-    alone = CandidateDetector(lut, gate, max_per_marker=8, refresh_every=0).detect(image, predicted)
-    assert repr(merged) == repr(alone)
-    assert sum(len(a) for a in merged.accepted) >= 6
 
 
 def test_a_prediction_with_nothing_near_it_searches_the_whole_frame(lut, gate):

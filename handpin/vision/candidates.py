@@ -295,14 +295,11 @@ class CandidateDetector:
         unknown = sum(not (math.isfinite(u) and math.isfinite(v)) for u, v in rows)
         # several colours to search for everywhere: labelling the frame once beats a colour box test each
         labels = self.lut.label_unchecked(image) if refresh or unknown >= _LABEL_WHOLE_FROM else None
-        windows = None if refresh or labels is not None else _WindowLabels(self.lut, image, [
-            self._first_window(k, u, v, width, height) for k, (u, v) in enumerate(rows)
-            if math.isfinite(u) and math.isfinite(v)])
         search: FrameSearch | None = None
         for k, (u, v) in enumerate(rows):
             found: tuple[list[Candidate], list[Candidate]] | None = None
             if not refresh and math.isfinite(u) and math.isfinite(v):
-                found = self._window(image, k, u, v, labels, windows)
+                found = self._window(image, k, u, v, labels)
                 if found is not None and not found[0]:
                     found = None  # nothing accepted near the prediction: the marker may be anywhere
             if found is None:
@@ -322,32 +319,23 @@ class CandidateDetector:
         self.last = CameraCandidates(tuple(accepted), tuple(rejected))
         return self.last
 
-    def _first_window(self, k: int, u: float, v: float, width: int, height: int) -> Region:
-        """The window marker k is first looked for in around ``(u, v)`` [px], cut to the image (may be empty)."""
+    def _window(self, image: Image, k: int, u: float, v: float,
+                frame_labels: Image | None) -> tuple[list[Candidate], list[Candidate]] | None:
+        """Candidates of marker k in a window around ``(u, v)`` [px], or None if the window keeps growing.
+
+        ``frame_labels``: the whole frame's labels if this frame has them, else None (the window is labelled).
+        """
+        height, width = image.shape[:2]
         size = self._size[k] or self._near_px
         pad = self.margin + int(math.ceil(size / 2))
         cx, cy = int(round(u)), int(round(v))
-        return max(cx - pad, 0), max(cy - pad, 0), min(cx + pad + 1, width), min(cy + pad + 1, height)
-
-    def _window(self, image: Image, k: int, u: float, v: float, frame_labels: Image | None,
-                windows: _WindowLabels | None) -> tuple[list[Candidate], list[Candidate]] | None:
-        """Candidates of marker k in a window around ``(u, v)`` [px], or None if the window keeps growing.
-
-        ``frame_labels``: the whole frame's labels if this frame has them, else None; then ``windows``
-        has the labels of the first windows (and any window not inside them is labelled).
-        """
-        height, width = image.shape[:2]
-        x0, y0, x1, y1 = self._first_window(k, u, v, width, height)
+        x0, y0, x1, y1 = cx - pad, cy - pad, cx + pad + 1, cy + pad + 1
         for _ in range(_MAX_GROWTH):
             x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, width), min(y1, height)
             if x0 >= x1 or y0 >= y1:
                 return [], []
-            if frame_labels is not None:
-                labels = frame_labels[y0:y1, x0:x1]
-            elif windows is not None:
-                labels = windows.labels(x0, y0, x1, y1)
-            else:
-                labels = self.lut.label_unchecked(image[y0:y1, x0:x1])
+            labels = (self.lut.label_unchecked(image[y0:y1, x0:x1]) if frame_labels is None
+                      else frame_labels[y0:y1, x0:x1])
             ok, bad = self._blobs(image, labels, k, x0, y0)
             clipped = [c.box for c in ok + bad
                        if (c.box[0] == x0 and x0 > 0) or (c.box[1] == y0 and y0 > 0)
@@ -440,47 +428,6 @@ class CandidateDetector:
             if self.background is not None:
                 self.background.update(k, [(c.uv[0], c.uv[1], c.area) for c in observed], chosen,
                                        self._regions[k], bool(learning))
-
-
-class _WindowLabels:
-    """The labels of the windows one frame looks in first, each pixel labelled once where windows overlap.
-
-    Windows are merged while the rectangle around two of them has no more
-    pixels than the two; a window not inside a labelled rectangle (one that
-    grew) is labelled on its own. Labels are per pixel, so a window cut from a
-    larger labelled rectangle has the labels the window itself would get.
-    """
-
-    def __init__(self, lut: ColorModel, image: Image, windows: list[Region]) -> None:
-        self.lut, self.image = lut, image
-        self._labelled = [(r, lut.label_unchecked(image[r[1]:r[3], r[0]:r[2]])) for r in _merge_regions(windows)]
-
-    def labels(self, x0: int, y0: int, x1: int, y1: int) -> Image:
-        """The (y1 - y0, x1 - x0) labels of the window ``(x0, y0, x1, y1)`` [px]."""
-        for (a0, b0, a1, b1), labels in self._labelled:
-            if a0 <= x0 and b0 <= y0 and x1 <= a1 and y1 <= b1:
-                return labels[y0 - b0:y1 - b0, x0 - a0:x1 - a0]
-        return self.lut.label_unchecked(self.image[y0:y1, x0:x1])
-
-
-def _merge_regions(regions: list[Region]) -> list[Region]:
-    """Non-empty regions, pairs merged into their bounding rectangle while that has no more pixels than the two."""
-    def area(r: Region) -> int:
-        return (r[2] - r[0]) * (r[3] - r[1])
-
-    merged = [r for r in regions if r[0] < r[2] and r[1] < r[3]]
-    i = 0
-    while i < len(merged):
-        for j in range(i + 1, len(merged)):
-            a, b = merged[i], merged[j]
-            union = (min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3]))
-            if area(union) <= area(a) + area(b):
-                merged[i] = union
-                del merged[j]
-                i = -1  # the grown one may now merge with an earlier one: start again
-                break
-        i += 1
-    return merged
 
 
 def _with_reason(c: Candidate, reason: str) -> Candidate:
