@@ -1,5 +1,6 @@
 """ChromaModel: marker colours that hold under drifting exposure and white balance, online adaptation."""
 
+import copy
 import itertools
 
 import cv2
@@ -119,6 +120,19 @@ def test_the_confirmed_markers_hues_measured_at_once_are_each_ones_own():
     for n in (1, 2, 1199, 1200):
         levels = rng.integers(0, 256, (1, n), dtype=np.uint8)
         assert chroma._median_level(levels) == float(np.median(levels))
+
+
+def test_a_new_white_threshold_relabels_only_the_cells_between_the_two_as_a_full_relabel_would():
+    model = ChromaModel.default()
+    base = discs(BACKGROUNDS["grey"])
+    thresholds = []
+    for gain in (1.0, 0.8, 1.25, 1.1, 0.75, 1.2, 1.0):  # the scene's level, and so the threshold, up and down
+        model.observe(drift(base, gain, 1.0, 1.0))
+        thresholds.append(model.white_threshold)
+        full = copy.deepcopy(model)  # deepcopy builds the table afresh: every white cell written
+        full._set_white(model.white_threshold, force=True)
+        np.testing.assert_array_equal(model.cell_labels(), full.cell_labels())
+    assert len(set(thresholds)) >= 5
 
 
 def one_at_a_time(model, k, pixels):

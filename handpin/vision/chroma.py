@@ -270,6 +270,8 @@ class ChromaModel:
         white = (labels[idx] == 0) & (mnt >= np.float32(1.0 - self._white_sat_max()) * mxt)
         self._white_cells = idx[white]
         self._white_mean = ((bt + g + rt) * np.float32(1.0 / 3.0))[white]
+        by_mean = np.argsort(self._white_mean, kind="stable")  # for _set_white: the cells a threshold change flips
+        self._white_by_mean = self._white_cells[by_mean], self._white_mean[by_mean]
         self._hist = labels.astype(np.float32).reshape(BINS, BINS, BINS)
         # a cell labelled in an overlap may have lost it to a nearer marker later: keep only its own
         own = [cells[labels[cells] == k + 2] for k, cells in enumerate(labelled)]
@@ -304,9 +306,14 @@ class ChromaModel:
         threshold = 2.0 * round(threshold / 2.0)  # coarser than that changes no cell of 4 levels much
         if threshold == self._threshold and not force:
             return
-        self._threshold = threshold
         flat = self._hist.reshape(-1)
-        flat[self._white_cells] = np.where(self._white_mean >= threshold, 1.0, 0.0)
+        if force:
+            flat[self._white_cells] = np.where(self._white_mean >= threshold, 1.0, 0.0)
+        else:  # only the cells whose mean lies between the old and the new threshold change
+            cells, means = self._white_by_mean
+            lo, hi = np.searchsorted(means, sorted((self._threshold, threshold))).tolist()
+            flat[cells[lo:hi]] = 1.0 if threshold < self._threshold else 0.0
+        self._threshold = threshold
         self._mat = cv2.Mat(self._hist, wrap_channels=False)  # a 3-D histogram, not an image of N channels
         self._table = None
 
