@@ -11,6 +11,7 @@ The reasoning is in ``docs/vision.md``.
 
 from __future__ import annotations
 
+import bisect
 import functools
 import math
 from dataclasses import dataclass
@@ -271,7 +272,7 @@ class ChromaModel:
         self._white_cells = idx[white]
         self._white_mean = ((bt + g + rt) * np.float32(1.0 / 3.0))[white]
         by_mean = np.argsort(self._white_mean, kind="stable")  # for _set_white: the cells a threshold change flips
-        self._white_by_mean = self._white_cells[by_mean], self._white_mean[by_mean]
+        self._white_by_mean = self._white_cells[by_mean], self._white_mean[by_mean].tolist()
         self._hist = labels.astype(np.float32).reshape(BINS, BINS, BINS)
         # a cell labelled in an overlap may have lost it to a nearer marker later: keep only its own
         own = [cells[labels[cells] == k + 2] for k, cells in enumerate(labelled)]
@@ -309,12 +310,13 @@ class ChromaModel:
         flat = self._hist.reshape(-1)
         if force:
             flat[self._white_cells] = np.where(self._white_mean >= threshold, 1.0, 0.0)
-        else:  # only the cells whose mean lies between the old and the new threshold change
+            self._mat = cv2.Mat(self._hist, wrap_channels=False)  # a 3-D histogram, not an image of N channels
+        else:  # only the cells whose mean lies between the old and the new threshold change (in place)
             cells, means = self._white_by_mean
-            lo, hi = np.searchsorted(means, sorted((self._threshold, threshold))).tolist()
-            flat[cells[lo:hi]] = 1.0 if threshold < self._threshold else 0.0
+            lo, hi = sorted((self._threshold, threshold))
+            flat[cells[bisect.bisect_left(means, lo):bisect.bisect_left(means, hi)]] = \
+                1.0 if threshold < self._threshold else 0.0
         self._threshold = threshold
-        self._mat = cv2.Mat(self._hist, wrap_channels=False)  # a 3-D histogram, not an image of N channels
         self._table = None
 
     # -- per frame ------------------------------------------------------------------
@@ -453,18 +455,28 @@ class ChromaModel:
     def _hue_medians(self, observed: list[tuple[int, FloatArray]]) -> list[tuple[float, float] | None]:
         """Per (chromatic marker k, its (N, 3) float BGR pixels): (median hue from the centre [deg], median S).
 
-        Of the pixels above the region's floors; None where none is.
+        Of the pixels above the region's floors (upper medians, as :func:`_median`); None where none is.
         """
         if not observed:
             return []
+        sizes = [len(pixels) for _, pixels in observed]
         hue, sat, val = _hsv(np.concatenate([pixels for _, pixels in observed]))
-        which = np.repeat(np.arange(len(observed)), [len(pixels) for _, pixels in observed])  # each pixel's entry
-        floors = np.array([(r.val_min, r.chroma_min, r.center) for r in (self.regions[k - 1] for k, _ in observed)])
-        val_min, chroma_min, center = floors[which].T
+        val_min, chroma_min, center = np.repeat(np.array([(r.val_min, r.chroma_min, r.center) for r in (
+            self.regions[k - 1] for k, _ in observed)]), sizes, axis=0).T  # each pixel's marker's
         keep = (val >= val_min) & (sat * val >= chroma_min)
-        offsets, sats = _medians(which[keep], ((hue[keep] - center[keep] + 180.0) % 360.0 - 180.0, sat[keep]),
-                                 len(observed))
-        return [None if math.isnan(o) else (o, s) for o, s in zip(offsets, sats, strict=True)]
+        offsets = ((hue - center + 180.0) % 360.0 - 180.0)[keep].tolist()
+        sats = sat[keep].tolist()
+        out: list[tuple[float, float] | None] = []
+        kept, start, end = keep.tolist(), 0, 0
+        for size in sizes:  # a few dozen values per marker: sorted lists cost less than numpy's calls
+            n = sum(kept[start:start + size])
+            start += size
+            if n == 0:
+                out.append(None)
+                continue
+            out.append((sorted(offsets[end:end + n])[n // 2], sorted(sats[end:end + n])[n // 2]))
+            end += n
+        return out
 
     def _step_hue(self, k: int, median: tuple[float, float] | None) -> bool:
         """Chromatic marker k's hue window a step towards the median hue of its pixels; False if they told nothing.
@@ -528,21 +540,6 @@ def _median_level(levels: npt.NDArray[np.generic]) -> float:
         return float(np.partition(flat, middle)[middle])
     low, high = np.partition(flat, (middle - 1, middle))[middle - 1:middle + 1].tolist()
     return (low + high) / 2
-
-
-def _medians(group: IntArray, columns: Sequence[FloatArray], n: int) -> list[list[float]]:
-    """Per column, the upper median of its values in each of ``n`` groups; NaN for an empty group.
-
-    ``group``: each value's group, 0..n-1. The same values as :func:`_median` of each group's values.
-    """
-    counts = np.bincount(group, minlength=n)
-    middles = (np.cumsum(counts) - counts + counts // 2).tolist()
-    empty = (counts == 0).tolist()
-    out = []
-    for values in columns:
-        ordered = values[np.lexsort((values, group))].tolist()
-        out.append([math.nan if e else ordered[m] for m, e in zip(middles, empty, strict=True)])
-    return out
 
 
 def _pixels(image: Image, where: object) -> FloatArray:
