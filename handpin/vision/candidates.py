@@ -356,9 +356,9 @@ class CandidateDetector:
         not measured (NaN measures), and :meth:`detect` marks them "too many".
         """
         mask = label_mask(labels, k + 1)
-        if cv2.countNonZero(mask) < NOISE_AREA:
-            return [], []
         bx, by, bw, bh = cv2.boundingRect(mask)
+        if bw * bh < NOISE_AREA:  # no pixel (an empty box), or too few for a blob that is not noise
+            return [], []
         mask = mask[by:by + bh, bx:bx + bw]
         dx, dy = dx + bx, dy + by
         ltype = cv2.CV_16U if ((bh + 1) // 2) * ((bw + 1) // 2) < 65535 else cv2.CV_32S
