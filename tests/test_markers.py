@@ -5,7 +5,7 @@ import pytest
 
 from handpin.exceptions import InputError
 from handpin.synthetic import images
-from handpin.vision.blobs import MIN_AREA, Detection, find_markers
+from handpin.vision.blobs import MIN_AREA, Blob, Detection, find_markers
 from handpin.vision.lut import MARKER_NAMES, ColorLUT
 from handpin.vision.markers import MarkerDetector
 
@@ -210,3 +210,20 @@ def test_a_table_from_samples_finds_markers_of_the_users_own_colors(lut):
     err = np.linalg.norm(own.detect(image) - centers, axis=1)
     assert np.all(err < 0.3), err
     assert np.isnan(lut.detect(image)[1:]).all()  # the default table sees none of the coloured ones
+
+
+def test_a_detection_from_blobs_holds_each_blob_in_its_row_and_nothing_elsewhere():
+    blobs = [Blob(30, 10.5, 20.25, 5, 15, 10, 11), None, Blob(12, 1.0, 2.0, 0, 1, 3, 4)]
+    det = Detection.from_blobs(blobs)
+    expected = Detection.empty()  # filled one element at a time
+    for k, blob in enumerate(blobs):
+        if blob is not None:
+            expected.centroids[k] = blob.cx, blob.cy
+            expected.areas[k] = blob.area
+            expected.boxes[k] = blob.x, blob.y, blob.w, blob.h
+    for field in ("centroids", "areas", "boxes"):
+        got, want = getattr(det, field), getattr(expected, field)
+        assert got.dtype == want.dtype and np.array_equal(got, want, equal_nan=True), field
+    assert det.seen.tolist() == [True, False, True, False, False, False]
+    with pytest.raises(InputError, match="at most one per marker"):
+        Detection.from_blobs([None] * 7)

@@ -69,14 +69,16 @@ class Detection:
 
     @classmethod
     def from_blobs(cls, blobs: Sequence[Blob | None]) -> Detection:
-        """The detection of one blob (or None = not seen) per marker."""
-        det = cls.empty()
-        for k, blob in enumerate(blobs):
-            if blob is not None:
-                det.centroids[k] = blob.cx, blob.cy
-                det.areas[k] = blob.area
-                det.boxes[k] = blob.x, blob.y, blob.w, blob.h
-        return det
+        """The detection of one blob (or None = not seen) per marker; markers beyond ``blobs`` are not seen."""
+        n = len(MARKER_NAMES)
+        if len(blobs) > n:
+            raise InputError(f"blobs must be at most one per marker ({n}), got {len(blobs)}")
+        rows = [*blobs, *([None] * (n - len(blobs)))]
+        # three arrays built from rows: a numpy call per element would cost more than the rest of the detection
+        nan = float("nan")
+        return cls(np.array([(nan, nan) if b is None else (b.cx, b.cy) for b in rows], np.float64),
+                   np.array([0 if b is None else b.area for b in rows], np.int64),
+                   np.array([(0, 0, 0, 0) if b is None else (b.x, b.y, b.w, b.h) for b in rows], np.int64))
 
 
 def check_count(what: str, value: object, lowest: int) -> int:
