@@ -9,6 +9,7 @@ import pytest
 
 from handpin.exceptions import InputError
 from handpin.synthetic.images import MARKER_BGR, SKIN_BGR
+from handpin.vision import candidates
 from handpin.vision.candidates import (
     BLUR_GROWTH,
     MIN_VISIBLE,
@@ -323,3 +324,10 @@ def test_an_empty_frame_has_no_candidates(lut, gate):
     cands = CandidateDetector(lut, gate).detect(canvas())
     assert cands == CameraCandidates.empty()
     assert len(cands.accepted) == 6
+
+
+def test_a_candidate_given_another_reason_keeps_every_other_field():
+    c = Candidate(3, (1.5, 2.5), 40, (1, 2, 7, 8), 0.8, 1.3, 2.5, None, 0.9, 0.05)
+    assert candidates._with_reason(c, "too many") == dataclasses.replace(c, reason="too many")
+    assert {f.name for f in dataclasses.fields(Candidate)} == {
+        "marker", "uv", "area", "box", "fill", "elongation", "color_distance", "reason", "solidity", "holes"}

@@ -9,7 +9,6 @@ learnt as background (:mod:`handpin.vision.background`). The reasoning is in ``d
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -431,7 +430,9 @@ class CandidateDetector:
 
 
 def _with_reason(c: Candidate, reason: str) -> Candidate:
-    return dataclasses.replace(c, reason=reason)
+    """``c`` with another reason: ``dataclasses.replace(c, reason=reason)`` at a fraction of its cost."""
+    return Candidate(c.marker, c.uv, c.area, c.box, c.fill, c.elongation, c.color_distance, reason, c.solidity,
+                     c.holes)
 
 
 def _chosen_index(observed: list[Candidate], uv: FloatArray) -> int | None:

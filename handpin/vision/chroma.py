@@ -166,8 +166,8 @@ def _wrap(deg: FloatArray | float) -> FloatArray:
     return np.asarray((np.asarray(deg) + 180.0) % 360.0 - 180.0, np.float64)
 
 
-def _hsv(bgr: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Hue [deg], saturation, value [0, 1] of (N, 3) float BGR levels."""
+def _hsv(bgr: Image | FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Hue [deg], saturation, value [0, 1] of (N, 3) BGR levels (uint8 or float)."""
     hsv = cv2.cvtColor((bgr / 255.0).astype(np.float32).reshape(1, -1, 3), cv2.COLOR_BGR2HSV)
     hsv = np.asarray(hsv, np.float64).reshape(-1, 3)
     return hsv[:, 0], hsv[:, 1], hsv[:, 2]
@@ -426,7 +426,7 @@ class ChromaModel:
                 or bool(np.any(np.abs(self.hue_offset - self._built_offset) >= REBUILD_HUE_DEG))
                 or bool(np.any(np.abs(self.tint - self._built_tint) >= REBUILD_TINT)))
 
-    def _observe_white(self, pixels: FloatArray) -> bool:
+    def _observe_white(self, pixels: Image) -> bool:
         """The white's brightness, and its tint (B/G, R/G) a step towards the median of its unclipped pixels.
 
         A white whose pixels are all clipped is neutral as far as the camera can tell:
@@ -452,8 +452,8 @@ class ChromaModel:
         self.tint = np.array(tint)
         return True
 
-    def _hue_medians(self, observed: list[tuple[int, FloatArray]]) -> list[tuple[float, float] | None]:
-        """Per (chromatic marker k, its (N, 3) float BGR pixels): (median hue from the centre [deg], median S).
+    def _hue_medians(self, observed: list[tuple[int, Image]]) -> list[tuple[float, float] | None]:
+        """Per (chromatic marker k, its (N, 3) BGR pixels): (median hue from the centre [deg], median S).
 
         Of the pixels above the region's floors (upper medians, as :func:`_median`); None where none is.
         """
@@ -542,13 +542,16 @@ def _median_level(levels: npt.NDArray[np.generic]) -> float:
     return (low + high) / 2
 
 
-def _pixels(image: Image, where: object) -> FloatArray:
-    """(N, 3) float BGR pixels of a confirmed marker: in the rectangle inside a box's inner ellipse, or under a mask."""
+def _pixels(image: Image, where: object) -> Image:
+    """(N, 3) uint8 BGR pixels of a confirmed marker: in the rectangle inside a box's inner ellipse, or under a mask.
+
+    Kept uint8: each use divides them in floating point, which gives what float pixels would.
+    """
     h, w = image.shape[:2]
     if isinstance(where, np.ndarray) and where.ndim == 2:
         if where.shape != (h, w):
             raise InputError(f"a confirmed marker's mask must be ({h}, {w}), got {where.shape}")
-        return image[where.astype(bool)].astype(np.float64)
+        return image[where.astype(bool)]
     try:
         x, y, bw, bh = (int(v) for v in where)  # type: ignore[attr-defined]  # checked by the except
     except (TypeError, ValueError):
@@ -560,8 +563,8 @@ def _pixels(image: Image, where: object) -> FloatArray:
     x0, x1 = max(math.ceil(cx - ax), 0), min(max(math.floor(cx + ax), math.ceil(cx - ax)) + 1, w)
     y0, y1 = max(math.ceil(cy - ay), 0), min(max(math.floor(cy + ay), math.ceil(cy - ay)) + 1, h)
     if x1 <= x0 or y1 <= y0 or bw <= 0 or bh <= 0:
-        return np.zeros((0, 3))
-    return image[y0:y1, x0:x1].reshape(-1, 3).astype(np.float64)
+        return np.zeros((0, 3), np.uint8)
+    return image[y0:y1, x0:x1].reshape(-1, 3)
 
 
 def _boxes(cells_by_marker: Sequence[IntArray]) -> npt.NDArray[np.uint8]:
