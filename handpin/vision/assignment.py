@@ -160,7 +160,7 @@ def assign(rig: StereoRig, left: CameraCandidates, right: CameraCandidates, *,
     gates = np.full(n, float(gate_m)) if np.ndim(gate_m) == 0 else np.asarray(gate_m, dtype=np.float64)  # type: ignore[arg-type]
     if gates.shape != (n,):
         raise InputError(f"gate_m must be a distance in metres or ({n},) of them, got shape {gates.shape}")
-    if not np.all(gates > 0):
+    if not (gates > 0).all():  # NaN compares False
         raise InputError(f"gate_m must be positive distances in metres, got {gate_m!r}")
     near, far = (float(v) for v in working_range)
     if not 0 < near < far:

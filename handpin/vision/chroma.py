@@ -422,9 +422,11 @@ class ChromaModel:
 
     def _moved(self) -> bool:
         """Whether the regions moved far enough since the last build for the table to change."""
-        return (self._white_learnt() != self._built_learnt
-                or bool(np.any(np.abs(self.hue_offset - self._built_offset) >= REBUILD_HUE_DEG))
-                or bool(np.any(np.abs(self.tint - self._built_tint) >= REBUILD_TINT)))
+        def far(now: FloatArray, built: FloatArray, limit: float) -> bool:  # a few numbers: Python's arithmetic
+            return any(abs(a - b) >= limit for a, b in zip(now.tolist(), built.tolist(), strict=True))
+
+        return (self._white_learnt() != self._built_learnt or far(self.hue_offset, self._built_offset, REBUILD_HUE_DEG)
+                or far(self.tint, self._built_tint, REBUILD_TINT))
 
     def _observe_white(self, pixels: Image) -> bool:
         """The white's brightness, and its tint (B/G, R/G) a step towards the median of its unclipped pixels.
