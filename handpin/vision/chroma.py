@@ -13,7 +13,6 @@ The reasoning is in ``docs/vision.md``.
 
 from __future__ import annotations
 
-import bisect
 import functools
 import math
 from dataclasses import dataclass
@@ -299,8 +298,6 @@ class ChromaModel:
         self._hist.reshape(-1)[self._white_cells] = 0.0  # the last build's white cells: none is chromatic
         self._white_cells = idx[white]
         self._white_mean = ((bt + g + rt) * np.float32(1.0 / 3.0))[white]
-        by_mean = np.argsort(self._white_mean, kind="stable")  # for _set_white: the cells a threshold change flips
-        self._white_by_mean = self._white_cells[by_mean], self._white_mean[by_mean].tolist()
         floor = self._white_mean >= 255.0 * self.white.floor - CELL
         self._boxes[0] = _boxes([self._white_cells[floor]])[0]
         self._built_tint = self.tint.copy()
@@ -344,10 +341,9 @@ class ChromaModel:
             flat[self._white_cells] = np.where(self._white_mean >= threshold, 1.0, 0.0)
             self._mat = cv2.Mat(self._hist, wrap_channels=False)  # a 3-D histogram, not an image of N channels
         else:  # only the cells whose mean lies between the old and the new threshold change (in place)
-            cells, means = self._white_by_mean
             lo, hi = sorted((self._threshold, threshold))
-            flat[cells[bisect.bisect_left(means, lo):bisect.bisect_left(means, hi)]] = \
-                1.0 if threshold < self._threshold else 0.0
+            flips = self._white_cells[(self._white_mean >= lo) & (self._white_mean < hi)]
+            flat[flips] = 1.0 if threshold < self._threshold else 0.0
         self._threshold = threshold
         self._table = None
 
