@@ -9,7 +9,6 @@ learnt as background (:mod:`handpin.vision.background`). The reasoning is in ``d
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -356,9 +355,9 @@ class CandidateDetector:
         not measured (NaN measures), and :meth:`detect` marks them "too many".
         """
         mask = label_mask(labels, k + 1)
-        if cv2.countNonZero(mask) < NOISE_AREA:
-            return [], []
         bx, by, bw, bh = cv2.boundingRect(mask)
+        if bw * bh < NOISE_AREA:  # no pixel (an empty box), or too few for a blob that is not noise
+            return [], []
         mask = mask[by:by + bh, bx:bx + bw]
         dx, dy = dx + bx, dy + by
         ltype = cv2.CV_16U if ((bh + 1) // 2) * ((bw + 1) // 2) < 65535 else cv2.CV_32S
@@ -431,7 +430,9 @@ class CandidateDetector:
 
 
 def _with_reason(c: Candidate, reason: str) -> Candidate:
-    return dataclasses.replace(c, reason=reason)
+    """``c`` with another reason: ``dataclasses.replace(c, reason=reason)`` at a fraction of its cost."""
+    return Candidate(c.marker, c.uv, c.area, c.box, c.fill, c.elongation, c.color_distance, reason, c.solidity,
+                     c.holes)
 
 
 def _chosen_index(observed: list[Candidate], uv: FloatArray) -> int | None:

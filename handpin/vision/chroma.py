@@ -174,8 +174,8 @@ def _wrap(deg: FloatArray | float) -> FloatArray:
     return np.asarray((np.asarray(deg) + 180.0) % 360.0 - 180.0, np.float64)
 
 
-def _hsv(bgr: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Hue [deg], saturation, value [0, 1] of (N, 3) float BGR levels."""
+def _hsv(bgr: Image | FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Hue [deg], saturation, value [0, 1] of (N, 3) BGR levels (uint8 or float)."""
     hsv = cv2.cvtColor((bgr / 255.0).astype(np.float32).reshape(1, -1, 3), cv2.COLOR_BGR2HSV)
     hsv = np.asarray(hsv, np.float64).reshape(-1, 3)
     return hsv[:, 0], hsv[:, 1], hsv[:, 2]
@@ -336,10 +336,15 @@ class ChromaModel:
         threshold = 2.0 * round(threshold / 2.0)  # coarser than that changes no cell of 4 levels much
         if threshold == self._threshold and not force:
             return
-        self._threshold = threshold
         flat = self._hist.reshape(-1)
-        flat[self._white_cells] = np.where(self._white_mean >= threshold, 1.0, 0.0)
-        self._mat = cv2.Mat(self._hist, wrap_channels=False)  # a 3-D histogram, not an image of N channels
+        if force:
+            flat[self._white_cells] = np.where(self._white_mean >= threshold, 1.0, 0.0)
+            self._mat = cv2.Mat(self._hist, wrap_channels=False)  # a 3-D histogram, not an image of N channels
+        else:  # only the cells whose mean lies between the old and the new threshold change (in place)
+            lo, hi = sorted((self._threshold, threshold))
+            flips = self._white_cells[(self._white_mean >= lo) & (self._white_mean < hi)]
+            flat[flips] = 1.0 if threshold < self._threshold else 0.0
+        self._threshold = threshold
         self._table = None
 
     # -- per frame ------------------------------------------------------------------
@@ -355,7 +360,7 @@ class ChromaModel:
         h, w = image.shape[:2]
         step = max(1, int(math.sqrt(h * w / LEVEL_SAMPLES)))
         grid = cv2.resize(image, (max(1, w // step), max(1, h // step)), interpolation=cv2.INTER_NEAREST)
-        self.level = float(np.median(cv2.transform(grid, _MEAN_BGR)))
+        self.level = _median_level(cv2.transform(grid, _MEAN_BGR))
         scene = _neutral_tint(np.asarray(grid, np.uint8).reshape(-1, 3), self.scene_tint)
         if scene is not None:
             self.scene_tint = scene
@@ -442,10 +447,16 @@ class ChromaModel:
         """
         image = check_bgr_image(image)
         self._calls += 1
-        for marker, where in confirmed:
-            k = self._marker_index(marker)
-            pixels = _pixels(image, where)
-            if len(pixels) and self._observe_marker(k, pixels):
+        observed = [(self._marker_index(marker), _pixels(image, where)) for marker, where in confirmed]
+        # the chromatic markers' hues depend on their pixels only: all measured at once (numpy's per-call cost
+        # would dominate on a few dozen pixels each), then each taken in turn
+        chromatic = [(k, pixels) for k, pixels in observed if k != 0 and len(pixels)]
+        hues = iter(self._hue_medians(chromatic))
+        for k, pixels in observed:
+            if not len(pixels):
+                continue
+            seen = self._observe_white(pixels) if k == 0 else self._step_hue(k, next(hues))
+            if seen:
                 self._seen[k] = self._calls
         due = self._calls - self._built_at >= self.rebuild_every
         if due and self._hues_moved():
@@ -456,17 +467,13 @@ class ChromaModel:
         else:
             self._set_white(self._current_threshold())
 
-    def _observe_marker(self, k: int, pixels: FloatArray) -> bool:
-        """Update marker k from its (N, 3) float BGR pixels; False if they tell nothing."""
-        return self._observe_white(pixels) if k == 0 else self._observe_hue(k, pixels)
-
-    def _observe_white(self, pixels: FloatArray) -> bool:
+    def _observe_white(self, pixels: Image) -> bool:
         """The white's brightness, and its tint (B/G, R/G) a step towards the median of its unclipped pixels.
 
         A white whose pixels are all clipped is neutral as far as the camera can tell:
         its brightness counts, its tint stays.
         """
-        level = float(_median(pixels.mean(axis=1)))
+        level = float(_median(pixels.sum(axis=1) / 3))  # each pixel's mean of B, G, R, as pixels.mean(axis=1)
         self.white_level = level if math.isnan(self.white_level) else \
             self.white_level + self.white_rate * (level - self.white_level)
         if self._calls - self._seen[0] > DRIFT_MEMORY:
@@ -476,27 +483,55 @@ class ChromaModel:
         if len(unclipped) == 0:
             self._observed[0] = [math.nan, math.nan, 0.0]
             return True
-        ratios = _median(unclipped[:, [0, 2]] / unclipped[:, [1]])
-        step = np.clip(self.white_rate * (ratios - self.tint), -MAX_TINT_STEP, MAX_TINT_STEP)
-        tint = np.clip(self.tint + step, 1.0 / TINT_LEASH, TINT_LEASH)
-        corrected = np.array([ratios[0] / tint[0], 1.0, ratios[1] / tint[1]])
-        self._observed[0] = [ratios[0], ratios[1], 1.0 - corrected.min() / corrected.max()]
-        self.tint = tint
+        ratios = _median(unclipped[:, [0, 2]] / unclipped[:, [1]]).tolist()
+        tint = []  # per ratio a clipped step towards it, within the leash (two numbers: Python's arithmetic)
+        for ratio, current in zip(ratios, self.tint.tolist(), strict=True):
+            step = min(max(self.white_rate * (ratio - current), -MAX_TINT_STEP), MAX_TINT_STEP)
+            tint.append(min(max(current + step, 1.0 / TINT_LEASH), TINT_LEASH))
+        corrected = (ratios[0] / tint[0], 1.0, ratios[1] / tint[1])
+        self._observed[0] = [ratios[0], ratios[1], 1.0 - min(corrected) / max(corrected)]
+        self.tint = np.array(tint)
         return True
 
-    def _observe_hue(self, k: int, pixels: FloatArray) -> bool:
-        """Chromatic marker k's hue window a step towards the median hue of its pixels."""
-        region = self.regions[k - 1]
-        hue, sat, val = _hsv(pixels)
-        keep = (val >= region.val_min) & (sat * val >= region.chroma_min)
-        if not keep.any():
+    def _hue_medians(self, observed: list[tuple[int, Image]]) -> list[tuple[float, float] | None]:
+        """Per (chromatic marker k, its (N, 3) BGR pixels): (median hue from the centre [deg], median S).
+
+        Of the pixels above the region's floors (upper medians, as :func:`_median`); None where none is.
+        """
+        if not observed:
+            return []
+        sizes = [len(pixels) for _, pixels in observed]
+        hue, sat, val = _hsv(np.concatenate([pixels for _, pixels in observed]))
+        val_min, chroma_min, center = np.repeat(np.array([(r.val_min, r.chroma_min, r.center) for r in (
+            self.regions[k - 1] for k, _ in observed)]), sizes, axis=0).T  # each pixel's marker's
+        keep = (val >= val_min) & (sat * val >= chroma_min)
+        offsets = ((hue - center + 180.0) % 360.0 - 180.0)[keep].tolist()
+        sats = sat[keep].tolist()
+        out: list[tuple[float, float] | None] = []
+        kept, start, end = keep.tolist(), 0, 0
+        for size in sizes:  # a few dozen values per marker: sorted lists cost less than numpy's calls
+            n = sum(kept[start:start + size])
+            start += size
+            if n == 0:
+                out.append(None)
+                continue
+            out.append((sorted(offsets[end:end + n])[n // 2], sorted(sats[end:end + n])[n // 2]))
+            end += n
+        return out
+
+    def _step_hue(self, k: int, median: tuple[float, float] | None) -> bool:
+        """Chromatic marker k's hue window a step towards the median hue of its pixels; False if they told nothing.
+
+        ``median``: the marker's entry of :meth:`_hue_medians`.
+        """
+        if median is None:
             return False
-        offset = float(_median(_wrap(hue[keep] - region.center)))
+        offset, sat = median
         learnt = offset - float(_balance_shifts(self._centers, self.tint)[k])  # the part the balance does not say
-        step = float(np.clip(self.rate * (learnt - self.hue_offset[k]), -MAX_HUE_STEP, MAX_HUE_STEP))
-        self._observed[k] = [offset, float(_median(sat[keep])), math.nan]
-        new = float(np.clip(self.hue_offset[k] + step, -HUE_LEASH_DEG, HUE_LEASH_DEG))
-        self.hue_offset[k] = new
+        current = float(self.hue_offset[k])
+        step = min(max(self.rate * (learnt - current), -MAX_HUE_STEP), MAX_HUE_STEP)
+        self._observed[k] = [offset, sat, math.nan]
+        self.hue_offset[k] = min(max(current + step, -HUE_LEASH_DEG), HUE_LEASH_DEG)
         return True
 
     def drifted(self) -> list[str]:
@@ -587,13 +622,26 @@ def _median(values: FloatArray) -> FloatArray:
     return np.asarray(np.partition(values, middle, axis=0)[middle], np.float64)
 
 
-def _pixels(image: Image, where: object) -> FloatArray:
-    """(N, 3) float BGR pixels of a confirmed marker: in the rectangle inside a box's inner ellipse, or under a mask."""
+def _median_level(levels: npt.NDArray[np.generic]) -> float:
+    """``np.median`` of a uint8 image, by partition (numpy's median costs more than it does here)."""
+    flat = levels.reshape(-1)
+    middle = len(flat) // 2
+    if len(flat) % 2:
+        return float(np.partition(flat, middle)[middle])
+    low, high = np.partition(flat, (middle - 1, middle))[middle - 1:middle + 1].tolist()
+    return (low + high) / 2
+
+
+def _pixels(image: Image, where: object) -> Image:
+    """(N, 3) uint8 BGR pixels of a confirmed marker: in the rectangle inside a box's inner ellipse, or under a mask.
+
+    Kept uint8: each use divides them in floating point, which gives what float pixels would.
+    """
     h, w = image.shape[:2]
     if isinstance(where, np.ndarray) and where.ndim == 2:
         if where.shape != (h, w):
             raise InputError(f"a confirmed marker's mask must be ({h}, {w}), got {where.shape}")
-        return image[where.astype(bool)].astype(np.float64)
+        return image[where.astype(bool)]
     try:
         x, y, bw, bh = (int(v) for v in where)  # type: ignore[attr-defined]  # checked by the except
     except (TypeError, ValueError):
@@ -605,8 +653,8 @@ def _pixels(image: Image, where: object) -> FloatArray:
     x0, x1 = max(math.ceil(cx - ax), 0), min(max(math.floor(cx + ax), math.ceil(cx - ax)) + 1, w)
     y0, y1 = max(math.ceil(cy - ay), 0), min(max(math.floor(cy + ay), math.ceil(cy - ay)) + 1, h)
     if x1 <= x0 or y1 <= y0 or bw <= 0 or bh <= 0:
-        return np.zeros((0, 3))
-    return image[y0:y1, x0:x1].reshape(-1, 3).astype(np.float64)
+        return np.zeros((0, 3), np.uint8)
+    return image[y0:y1, x0:x1].reshape(-1, 3)
 
 
 def _boxes(cells_by_marker: Sequence[IntArray]) -> npt.NDArray[np.uint8]:
