@@ -3,9 +3,8 @@
 :class:`ChromaModel` labels pixels like :class:`~handpin.vision.lut.ColorLUT` (``label``,
 ``label_unchecked``, ``color_boxes``; one ``calcBackProject`` over a 64^3 BGR table), but its table is built
 from rules that a gain does not move: the chromatic markers by hue and saturation, the white marker by low
-saturation and brightness *relative to the scene* (:meth:`ChromaModel.observe`, once per frame). The scene's
-near-neutral pixels also give the camera's white balance, which is divided out of the white and shifts each
-hue window as it shifts the marker's colour. Keep one
+saturation and brightness *relative to the scene* (:meth:`ChromaModel.observe`, once per frame); the scene's
+near-neutral pixels also give the camera's white balance, which is divided out of the white. Keep one
 model per camera: :meth:`ChromaModel.adapt` follows each marker's colour slowly from pixels of markers the
 caller confirmed, within limits, and :meth:`ChromaModel.drifted` names markers whose colour left its region.
 The reasoning is in ``docs/vision.md``.
@@ -35,8 +34,6 @@ __all__ = ["ChromaModel", "ChromaRegion", "WhiteRegion", "DEFAULT_CHROMA_REGIONS
 CELL = 4  # colour cell edge [8-bit levels], as ColorLUT's tables
 BINS = 256 // CELL  # 64 = 2^6: a flat cell index is (b << 12) | (g << 6) | r
 HUE_LEASH_DEG = 5.0  # an adapted hue window moves at most this far: half the smallest gap between defaults
-BALANCE_SHIFT_DEG = 8.0  # ... besides the shift the camera's balance gives its colour, at most this far
-_REFERENCE_SV = 0.85  # saturation and value of a marker's reference colour (its window's centre hue)
 TINT_LEASH = 1.2  # the white marker's adapted tint (B/G, R/G) stays within [1 / TINT_LEASH, TINT_LEASH]
 ADAPT_RATE = 0.05  # weight of one confirmed observation in the exponential average of a hue
 WHITE_RATE = 0.25  # the same for the white's tint: the camera's balance, which drifts faster than paint
@@ -45,9 +42,11 @@ MAX_HUE_STEP = 0.5  # [deg] largest move of a hue window per confirmed observati
 MAX_TINT_STEP = 0.02  # largest change of a tint ratio per confirmed observation
 LEVEL_SAMPLES = 1200  # pixels of a frame whose median brightness is the scene's level
 _MEAN_BGR = np.full((1, 3), 1.0 / 3.0, np.float32)  # cv2.transform: each pixel's mean of B, G, R
-REBUILD_EVERY = 30  # adapt() rebuilds the table at most once per this many calls ...
-REBUILD_HUE_DEG = 0.5  # ... and only once a hue window has moved this far [deg] since the last build
-REBUILD_TINT = 0.01  # ... or a tint ratio this far
+REBUILD_EVERY = 60  # adapt() rebuilds the table at most once per this many calls ...
+REBUILD_HUE_DEG = 1.0  # ... and only once a hue window has moved this far [deg] since the last build
+REBUILD_TINT = 0.02  # ... or a tint ratio this far (the white's cells only) ...
+WHITE_REBUILD_EVERY = 10  # ... at most once per this many frames unless it moved three times as far
+BALANCE_EVERY = 5  # observe() reads the camera's balance from the scene's greys every this many frames
 DRIFT_MEMORY = 30  # adapt() calls for which a marker's last observation counts for drifted()
 _CLIPPED = 250  # pixels with a channel at or above this tell nothing about the white's tint
 _DARK = 24  # pixels with green below this tell nothing about a tint either
@@ -142,13 +141,13 @@ F32 = npt.NDArray[np.float32]
 
 
 @functools.lru_cache(maxsize=4)
-def _candidate_cells(regions: tuple[ChromaRegion, ...], white_sat_max: float
+def _candidate_cells(regions: tuple[ChromaRegion, ...], white_sat_max: float, white_floor: float
                      ) -> tuple[list[tuple[IntArray, F32]], tuple[IntArray, F32, F32, F32]]:
     """The cells each region may ever label, and those the white may (cached; read-only arrays).
 
     Per chromatic region: (flat cells, their hue from its centre [deg]) of the cells whose floors are met and
     whose hue is within the window plus the leash. The white: (flat cells, B, G, R) of the cells some tint
-    within the leash makes neutral enough.
+    within the leash makes neutral enough and bright enough for the lowest threshold (``white_floor`` / 255).
     """
     b, g, r, hue = _cells()
     mx = np.maximum(np.maximum(b, g), r)
@@ -157,12 +156,13 @@ def _candidate_cells(regions: tuple[ChromaRegion, ...], white_sat_max: float
     hue_cells = []
     for region in regions:
         rel = _wrap(hue - region.center)
-        idx = np.flatnonzero((np.abs(rel) <= region.half_width + HUE_LEASH_DEG + BALANCE_SHIFT_DEG)
-                             & (sat >= region.sat_min)
+        idx = np.flatnonzero((np.abs(rel) <= region.half_width + HUE_LEASH_DEG) & (sat >= region.sat_min)
                              & (mx >= 255.0 * region.val_min) & (mx - mn >= 255.0 * region.chroma_min))
         hue_cells.append((idx, rel[idx].astype(np.float32)))
     # a tint within the leash changes min / max of a colour by at most TINT_LEASH^2
-    idx = np.flatnonzero(mn >= (1.0 - white_sat_max) / TINT_LEASH**2 * mx)
+    # ... and the mean of B, G, R by at most TINT_LEASH
+    idx = np.flatnonzero((mn >= (1.0 - white_sat_max) / TINT_LEASH**2 * mx)
+                         & (b + g + r >= 3.0 * (255.0 * white_floor - CELL) / TINT_LEASH))
     f32 = [c[idx].astype(np.float32) for c in (b, g, r)]
     for a in (idx, *f32, *(x for pair in hue_cells for x in pair)):
         a.flags.writeable = False
@@ -226,7 +226,7 @@ class ChromaModel:
         self._calls = 0
         self._frames = 0  # observe() calls
         self._built_frame = 0
-        self._centers = tuple(region.center for region in self.regions)
+        self._white_built_frame = 0
         self._built_at = 0
         self._built_offset, self._built_tint = self.hue_offset.copy(), self.tint.copy()
         self._threshold = -1.0
@@ -263,7 +263,7 @@ class ChromaModel:
 
     def _candidates(self) -> None:
         """The cells each region may ever label (its floors met, its hue within the leash), once."""
-        self._hue_cells, self._white_bgr = _candidate_cells(self.regions, self.white.sat_max)
+        self._hue_cells, self._white_bgr = _candidate_cells(self.regions, self.white.sat_max, self.white.floor)
 
     def _build(self) -> None:
         """The chromatic labels and the white candidates of the current regions."""
@@ -271,15 +271,16 @@ class ChromaModel:
         self._white_cells = np.zeros(0, np.intp)
         best = np.full(BINS**3, np.inf, np.float32)
         labelled = []
-        offsets = self.offsets()
-        for k, (region, (idx, rel)) in enumerate(zip(self.regions, self._hue_cells, strict=True), start=1):
-            d = np.abs(rel - np.float32(offsets[k])) * np.float32(1.0 / region.half_width)
+        offsets, widths = self.offsets(), self.half_widths()
+        for k, (idx, rel) in enumerate(self._hue_cells, start=1):
+            d = np.abs(rel - np.float32(offsets[k])) * np.float32(1.0 / widths[k])
             inside = (d <= 1.0) & (d < best[idx])
             cells = idx[inside]
             labels[cells] = k + 1
             best[cells] = d[inside]
             labelled.append(cells)
         self._labels = labels
+        self._white_free = labels[self._white_bgr[0]] == 0  # the white's candidates no chromatic marker took
         self._hist = labels.astype(np.float32).reshape(BINS, BINS, BINS)
         # a cell labelled in an overlap may have lost it to a nearer marker later: keep only its own
         own = [cells[labels[cells] == k + 2] for k, cells in enumerate(labelled)]
@@ -294,24 +295,25 @@ class ChromaModel:
         bt, rt = b * np.float32(1.0 / self.tint[0]), r * np.float32(1.0 / self.tint[1])
         mxt = np.maximum(np.maximum(bt, g), rt)
         mnt = np.minimum(np.minimum(bt, g), rt)
-        white = (self._labels[idx] == 0) & (mnt >= np.float32(1.0 - self._white_sat_max()) * mxt)
+        white = self._white_free & (mnt >= np.float32(1.0 - self._white_sat_max()) * mxt)
         self._hist.reshape(-1)[self._white_cells] = 0.0  # the last build's white cells: none is chromatic
         self._white_cells = idx[white]
         self._white_mean = ((bt + g + rt) * np.float32(1.0 / 3.0))[white]
         floor = self._white_mean >= 255.0 * self.white.floor - CELL
         self._boxes[0] = _boxes([self._white_cells[floor]])[0]
         self._built_tint = self.tint.copy()
+        self._white_built_frame = self._frames
         self._built_learnt = self._white_learnt()
         self._table: Image | None = None
         self._set_white(self._current_threshold(), force=True)
 
     def offsets(self) -> FloatArray:
-        """(6,) [deg] how far each chromatic marker's hue window is from its default (index 0 unused).
+        """(6,) [deg] how far each chromatic marker's hue window's centre is from its default (index 0 unused)."""
+        return self.hue_offset.copy()
 
-        The sum of what was learnt (:attr:`hue_offset`) and the shift the camera's
-        balance (:attr:`tint`) gives the marker's reference colour.
-        """
-        return self.hue_offset + _balance_shifts(self._centers, self.tint)
+    def half_widths(self) -> FloatArray:
+        """(6,) [deg] each chromatic marker's hue window's half width (index 0 unused)."""
+        return np.array([0.0, *(region.half_width for region in self.regions)])
 
     def _white_learnt(self) -> bool:
         """Whether the white's tint is known: seen often, and lately."""
@@ -361,23 +363,29 @@ class ChromaModel:
         step = max(1, int(math.sqrt(h * w / LEVEL_SAMPLES)))
         grid = cv2.resize(image, (max(1, w // step), max(1, h // step)), interpolation=cv2.INTER_NEAREST)
         self.level = _median_level(cv2.transform(grid, _MEAN_BGR))
-        scene = _neutral_tint(np.asarray(grid, np.uint8).reshape(-1, 3), self.scene_tint)
-        if scene is not None:
-            self.scene_tint = scene
+        if self._frames % BALANCE_EVERY == 0:  # a balance drifts over seconds
+            scene = _neutral_tint(np.asarray(grid, np.uint8).reshape(-1, 3), self.scene_tint)
+            if scene is not None:
+                self.scene_tint = scene
         self._frames += 1
         if not self._white_learnt():  # until the white marker itself is learnt: the scene's greys say the balance
             self.tint = self.scene_tint.copy()
-        if self._frames - self._built_frame >= self.rebuild_every and self._hues_moved():
-            self._build()
-        elif np.any(np.abs(self.tint - self._built_tint) >= REBUILD_TINT):
+        if self._tint_moved():
             self._build_white()
         else:
             self._set_white(self._current_threshold())
         return self.level
 
-    def _hues_moved(self) -> bool:
-        """Whether a hue window moved far enough since the last build for the table to change."""
-        return bool(np.any(np.abs(self.offsets() - self._built_offset) >= REBUILD_HUE_DEG))
+    def _tint_moved(self) -> bool:
+        """Whether the white's cells are due for the current tint: it moved, and not only by the noise of lately."""
+        moved = float(np.max(np.abs(self.tint - self._built_tint)))
+        return moved >= 3.0 * REBUILD_TINT or (
+            moved >= REBUILD_TINT and self._frames - self._white_built_frame >= WHITE_REBUILD_EVERY)
+
+    def _hues_moved(self, due: bool) -> bool:
+        """Whether the hue windows are due for a rebuild: moved since the last, and ``due`` or moved far."""
+        moved = float(np.max(np.abs(self.offsets() - self._built_offset)))
+        return due and moved >= REBUILD_HUE_DEG
 
     @property
     def white_threshold(self) -> float:
@@ -459,10 +467,9 @@ class ChromaModel:
             if seen:
                 self._seen[k] = self._calls
         due = self._calls - self._built_at >= self.rebuild_every
-        if due and self._hues_moved():
+        if self._hues_moved(due):
             self._build()
-        elif self._white_learnt() != self._built_learnt or (
-                due and bool(np.any(np.abs(self.tint - self._built_tint) >= REBUILD_TINT))):
+        elif self._white_learnt() != self._built_learnt or self._tint_moved():
             self._build_white()
         else:
             self._set_white(self._current_threshold())
@@ -527,9 +534,8 @@ class ChromaModel:
         if median is None:
             return False
         offset, sat = median
-        learnt = offset - float(_balance_shifts(self._centers, self.tint)[k])  # the part the balance does not say
         current = float(self.hue_offset[k])
-        step = min(max(self.rate * (learnt - current), -MAX_HUE_STEP), MAX_HUE_STEP)
+        step = min(max(self.rate * (offset - current), -MAX_HUE_STEP), MAX_HUE_STEP)
         self._observed[k] = [offset, sat, math.nan]
         self.hue_offset[k] = min(max(current + step, -HUE_LEASH_DEG), HUE_LEASH_DEG)
         return True
@@ -537,7 +543,7 @@ class ChromaModel:
     def drifted(self) -> list[str]:
         """Names of the markers whose last observed colour (within ``DRIFT_MEMORY`` adapt calls) left its region."""
         out = []
-        offsets = self.offsets()
+        offsets, widths = self.offsets(), self.half_widths()
         for k, name in enumerate(MARKER_NAMES):
             if self._calls - self._seen[k] > DRIFT_MEMORY:
                 continue
@@ -546,7 +552,7 @@ class ChromaModel:
                 outside = obs[2] > self._white_sat_max()
             else:
                 region = self.regions[k - 1]
-                outside = (abs(float(_wrap(obs[0] - offsets[k]))) > region.half_width
+                outside = (abs(float(_wrap(obs[0] - offsets[k]))) > widths[k]
                            or obs[1] < region.sat_min)
             if outside:
                 out.append(name)
@@ -567,24 +573,6 @@ class ChromaModel:
         offsets = {n: round(float(o), 2) for n, o in zip(MARKER_NAMES[1:], self.hue_offset[1:], strict=True)}
         return (f"ChromaModel(hue offsets [deg] {offsets}, white tint {np.round(self.tint, 3).tolist()}, "
                 f"white threshold {self._threshold})")
-
-
-def _balance_shifts(centers: tuple[float, ...], tint: FloatArray) -> FloatArray:
-    """(6,) [deg] the hue shift a balance (B/G, R/G) gives each chromatic marker's reference colour (0: white)."""
-    return _shifts(centers, round(float(tint[0]), 3), round(float(tint[1]), 3))
-
-
-@functools.lru_cache(maxsize=64)
-def _shifts(centers: tuple[float, ...], blue: float, red: float) -> FloatArray:
-    """:func:`_balance_shifts` of a rounded balance (cached: a few values per second of drift)."""
-    hsv = np.array([[[c, _REFERENCE_SV, _REFERENCE_SV] for c in centers]], np.float32)
-    bgr = 255.0 * cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR).astype(np.float64).reshape(-1, 3)
-    before, _, _ = _hsv(bgr)
-    after, _, _ = _hsv(np.clip(bgr * [blue, 1.0, red], 0.0, 255.0))
-    shift = np.clip(_wrap(after - before), -BALANCE_SHIFT_DEG, BALANCE_SHIFT_DEG)
-    out = np.concatenate([[0.0], shift])
-    out.flags.writeable = False
-    return out
 
 
 def _neutral_tint(pixels: Image, previous: FloatArray) -> FloatArray | None:
