@@ -21,6 +21,7 @@ if TYPE_CHECKING:
     from handpin.shape.fit import fit_shape
     from handpin.shape.hand import HandShape
     from handpin.tracker import Tracker
+    from handpin.vision.chroma import ChromaModel
     from handpin.vision.lut import ColorLUT
     from handpin.vision.stereo import StereoRig
 
@@ -39,6 +40,7 @@ _EXPORTS = {
     "DLSConfig": "handpin.ik.dls",
     "StereoRig": "handpin.vision.stereo",
     "ColorLUT": "handpin.vision.lut",
+    "ChromaModel": "handpin.vision.chroma",
     "Registration": "handpin.registration",
     "HandShape": "handpin.shape.hand",
     "fit_shape": "handpin.shape.fit",
@@ -50,9 +52,9 @@ _EXPORTS = {
 }
 
 __all__ = [  # the keys of _EXPORTS
-    "CCDConfig", "ColorLUT", "DLSConfig", "HandModel", "HandShape", "HandpinError", "IKResult", "InputError",
-    "JOINT_LIMITS_DEG", "MARKER_NAMES", "Registration", "ShapeFit", "StereoRig", "Tracker", "calibrate_shape",
-    "fit_shape", "load_hand", "solve_ccd", "solve_dls",
+    "CCDConfig", "ChromaModel", "ColorLUT", "DLSConfig", "HandModel", "HandShape", "HandpinError", "IKResult",
+    "InputError", "JOINT_LIMITS_DEG", "MARKER_NAMES", "Registration", "ShapeFit", "StereoRig", "Tracker",
+    "calibrate_shape", "fit_shape", "load_hand", "solve_ccd", "solve_dls",
 ]
 
 

@@ -273,3 +273,18 @@ def test_the_scene_greys_give_the_camera_balance_and_skin_does_not():
         model.observe(skin)  # no greys in view: the balance stays where the last greys put it
     np.testing.assert_allclose(model.scene_tint, [1.0, 1.0], atol=0.02)
 
+
+
+def test_with_greys_in_view_a_pastel_surface_is_not_white_and_a_clipped_white_is_under_any_balance():
+    base = discs(BACKGROUNDS["grey"])
+    cv2.rectangle(base, (10, 10), (90, 60), tuple(int(c) for c in hsv_to_bgr(35, 0.2, 0.8)), -1)  # beige
+    beige = np.zeros(base.shape[:2], bool)
+    beige[12:59, 12:89] = True
+    for gain, blue, red in ((1.0, 1.0, 1.0), (1.25, 0.88, 1.12), (1.25, 1.12, 0.88)):  # the last two clip the white
+        model = ChromaModel.default()
+        image = drift(base, gain, blue, red)
+        for _ in range(BALANCE_EVERY):
+            model.observe(image)
+        labels = model.label(image)
+        assert np.mean(labels[beige] == 1) < 0.01, (gain, blue, red)
+        assert np.mean(labels[disc_mask(CENTERS[0], RADIUS - 1)] == 1) > 0.9, (gain, blue, red)

@@ -56,8 +56,13 @@ def render_frames(hand: HandModel, seconds: float,
 
 
 def run_pipeline(hand: HandModel, scene: SyntheticScene, pairs: list[tuple[Image, Image]], truths: list[FrameTruth],
-                 config: TrackerConfig, viewer: HandViewer | None = None) -> dict[str, Any]:
-    """Time one pass of a pipeline over the frames; returns fps, per-stage medians and accuracy."""
+                 config: TrackerConfig, viewer: HandViewer | None = None, fixed_colors: bool | None = None
+                 ) -> dict[str, Any]:
+    """Time one pass of a pipeline over the frames; returns fps, per-stage medians and accuracy.
+
+    ``fixed_colors``: the fixed default colour table instead of the adaptive colours; None = as
+    ``track.py`` runs the pipeline (the table for the paper's, adaptive for handpin's).
+    """
     from handpin.io.capture import StereoFrame
     from handpin.synthetic.evaluation import accuracy
     from handpin.tracker import Tracker
@@ -67,7 +72,7 @@ def run_pipeline(hand: HandModel, scene: SyntheticScene, pairs: list[tuple[Image
     records = []
     q_est = []
     # the colours track.py runs with: adaptive by default, the fixed table for the paper's pipeline
-    colors = load_colors(fixed=not config.fast_detection)
+    colors = load_colors(fixed=not config.fast_detection if fixed_colors is None else fixed_colors)
     tracker = Tracker(hand, scene.rig, colors, scene.true_registration(), config)
     frames = [StereoFrame(i, i / 30.0, left, right) for i, (left, right) in enumerate(pairs)]
     start = time.perf_counter()
@@ -116,9 +121,10 @@ def run(args: argparse.Namespace) -> int:
     hand = load_hand()
     print(f"rendering {args.seconds:g} s of the synthetic scene (seed {args.seed}) ...", flush=True)
     scene, pairs, truths = render_frames(hand, args.seconds, args.seed)
-    names = {"ours": "handpin", "paper": "paper (full table, previous centroid, plain CCD)",
-             "viewer": "handpin + meshcat viewer"}
-    configs = {"ours": TrackerConfig(), "paper": TrackerConfig.paper()}
+    names = {"ours": "handpin", "fixed": "handpin, fixed colour table (--fixed-colors)",
+             "paper": "paper (full table, previous centroid, plain CCD)", "viewer": "handpin + meshcat viewer"}
+    configs = {"ours": (TrackerConfig(), None), "fixed": (TrackerConfig(), True),
+               "paper": (TrackerConfig.paper(), None)}
     rounds: dict[str, list[dict[str, Any]]] = {key: [] for key in names}
     viewer = None
     with contextlib.ExitStack() as stack:
@@ -132,17 +138,19 @@ def run(args: argparse.Namespace) -> int:
         # the pipelines take turns, round after round, so a busy spell of the machine
         # hits them alike; each figure is the median round's
         for _ in range(args.repeat):
-            for key, config in configs.items():
-                rounds[key].append(run_pipeline(hand, scene, pairs, truths, config))
+            for key, (config, fixed_table) in configs.items():
+                rounds[key].append(run_pipeline(hand, scene, pairs, truths, config, fixed_colors=fixed_table))
             if viewer is not None:
-                rounds["viewer"].append(run_pipeline(hand, scene, pairs, truths, configs["ours"], viewer=viewer))
+                rounds["viewer"].append(run_pipeline(hand, scene, pairs, truths, configs["ours"][0], viewer=viewer))
     rows = {names[key]: _median_round(r) for key, r in rounds.items() if r}
     print(f"{len(pairs)} stereo frames of 640x480, 2 images each, 6 markers; fps = frames / wall time; "
           f"median of {args.repeat} alternating rounds")
     print(format_table(rows))
-    ours, paper = rows[names["ours"]], rows[names["paper"]]
+    ours, paper, fixed = rows[names["ours"]], rows[names["paper"]], rows[names["fixed"]]
+    extra_ms = ours["stage_ms"]["detect"] - fixed["stage_ms"]["detect"]
     print(f"speed-up over the paper's pipeline: x{ours['fps'] / paper['fps']:.1f} "
-          f"(goal: >= 300 fps; the paper reported 14 fps with display on a Pentium 4)")
+          f"(goal: >= 300 fps; the paper reported 14 fps with display on a Pentium 4); the adaptive colours "
+          f"cost {extra_ms:+.2f} ms of detection, fps x{ours['fps'] / fixed['fps']:.2f} of the fixed table's")
     if viewer is not None:
         v = rows[names["viewer"]]
         print(f"with the viewer: {v['fps']:.0f} fps, {100 * (1 - v['fps'] / ours['fps']):+.1f} % slower "

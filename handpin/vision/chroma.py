@@ -47,6 +47,7 @@ REBUILD_HUE_DEG = 1.0  # ... and only once a hue window has moved this far [deg]
 REBUILD_TINT = 0.02  # ... or a tint ratio this far (the white's cells only) ...
 WHITE_REBUILD_EVERY = 10  # ... at most once per this many frames unless it moved three times as far
 BALANCE_EVERY = 5  # observe() reads the camera's balance from the scene's greys every this many frames
+BALANCE_MEMORY = 3  # readings without greys after which the balance counts as unknown
 DRIFT_MEMORY = 30  # adapt() calls for which a marker's last observation counts for drifted()
 _CLIPPED = 250  # pixels with a channel at or above this tell nothing about the white's tint
 _DARK = 24  # pixels with green below this tell nothing about a tint either
@@ -95,6 +96,8 @@ class WhiteRegion:
             when the scene has no greys to tell it).
         sat_max_learnt: highest saturation after the learnt tint is divided out, once the white has
             been seen recently (as the default table's white, which pastel surfaces exceed).
+        sat_max_balanced: highest saturation, before the white is learnt, while the scene's greys
+            tell the balance (divided out).
         relative: the mean of B, G, R must reach ``relative`` x the scene's level
             (the median over the image of each pixel's mean of B, G, R).
         of_learnt: once the white is learnt, the mean must also reach ``of_learnt`` x the white's
@@ -105,6 +108,7 @@ class WhiteRegion:
 
     sat_max: float = 0.24
     sat_max_learnt: float = 0.15
+    sat_max_balanced: float = 0.18
     relative: float = 1.4
     of_learnt: float = 0.75
     floor: float = 0.5
@@ -227,6 +231,7 @@ class ChromaModel:
         self._frames = 0  # observe() calls
         self._built_frame = 0
         self._white_built_frame = 0
+        self._balance_at = -(10**9)  # observe() call of the last balance the scene's greys gave
         self._built_at = 0
         self._built_offset, self._built_tint = self.hue_offset.copy(), self.tint.copy()
         self._threshold = -1.0
@@ -245,6 +250,7 @@ class ChromaModel:
         other.hue_offset[:], other.tint[:], other.scene_tint[:] = self.hue_offset, self.tint, self.scene_tint
         other.white_level, other.level, other._white_count = self.white_level, self.level, self._white_count
         other._observed[:], other._seen[:], other._calls = self._observed, self._seen, self._calls
+        other._frames, other._balance_at = self._frames, self._balance_at
         other._build()
         return other
 
@@ -295,7 +301,12 @@ class ChromaModel:
         bt, rt = b * np.float32(1.0 / self.tint[0]), r * np.float32(1.0 / self.tint[1])
         mxt = np.maximum(np.maximum(bt, g), rt)
         mnt = np.minimum(np.minimum(bt, g), rt)
-        white = self._white_free & (mnt >= np.float32(1.0 - self._white_sat_max()) * mxt)
+        keep = np.float32(1.0 - self._white_sat_max())
+        neutral = mnt >= keep * mxt
+        # a colour with a clipped channel is as neutral as the camera shows it, whatever the balance
+        mx = np.maximum(np.maximum(b, g), r)
+        neutral |= (mx >= np.float32(_CLIPPED)) & (np.minimum(np.minimum(b, g), r) >= keep * mx)
+        white = self._white_free & neutral
         self._hist.reshape(-1)[self._white_cells] = 0.0  # the last build's white cells: none is chromatic
         self._white_cells = idx[white]
         self._white_mean = ((bt + g + rt) * np.float32(1.0 / 3.0))[white]
@@ -303,7 +314,7 @@ class ChromaModel:
         self._boxes[0] = _boxes([self._white_cells[floor]])[0]
         self._built_tint = self.tint.copy()
         self._white_built_frame = self._frames
-        self._built_learnt = self._white_learnt()
+        self._built_sat = self._white_sat_max()
         self._table: Image | None = None
         self._set_white(self._current_threshold(), force=True)
 
@@ -320,8 +331,11 @@ class ChromaModel:
         return self._white_count >= WHITE_LEARNT and self._calls - self._seen[0] <= DRIFT_MEMORY
 
     def _white_sat_max(self) -> float:
-        """The white's saturation limit: narrow once its tint is learnt."""
-        return self.white.sat_max_learnt if self._white_learnt() else self.white.sat_max
+        """The white's saturation limit: narrow once its tint is learnt, or while the scene tells the balance."""
+        if self._white_learnt():
+            return self.white.sat_max_learnt
+        balanced = self._frames - self._balance_at <= BALANCE_MEMORY * BALANCE_EVERY
+        return self.white.sat_max_balanced if balanced else self.white.sat_max
 
     def _current_threshold(self) -> float:
         """The white marker's brightness threshold [8-bit] for the last observed scene level."""
@@ -366,11 +380,11 @@ class ChromaModel:
         if self._frames % BALANCE_EVERY == 0:  # a balance drifts over seconds
             scene = _neutral_tint(np.asarray(grid, np.uint8).reshape(-1, 3), self.scene_tint)
             if scene is not None:
-                self.scene_tint = scene
+                self.scene_tint, self._balance_at = scene, self._frames
         self._frames += 1
         if not self._white_learnt():  # until the white marker itself is learnt: the scene's greys say the balance
             self.tint = self.scene_tint.copy()
-        if self._tint_moved():
+        if self._white_sat_max() != self._built_sat or self._tint_moved():
             self._build_white()
         else:
             self._set_white(self._current_threshold())
@@ -469,7 +483,7 @@ class ChromaModel:
         due = self._calls - self._built_at >= self.rebuild_every
         if self._hues_moved(due):
             self._build()
-        elif self._white_learnt() != self._built_learnt or self._tint_moved():
+        elif self._white_sat_max() != self._built_sat or self._tint_moved():
             self._build_white()
         else:
             self._set_white(self._current_threshold())
