@@ -592,15 +592,17 @@ class Tracker:
 
         Confirmed (``ADAPT_MAX_ERROR_M``): the stereo assignment chose the blob in
         that camera, the pair was triangulated, and the IK fits the marker; a
-        colour alone never confirms anything.
+        colour alone never confirms anything. The cameras learn in turn, one per frame.
         """
         found = self.stats.candidates
         if found is None or not self.registered:
             return
         confirmed = self.stats.triangulated & (errors <= ADAPT_MAX_ERROR_M)  # NaN compares False
         chosen = (self._assignment.index_left, self._assignment.index_right)
-        for colors, image, candidates, index in zip(self.colors, (left, right), found, chosen, strict=True):
-            if not isinstance(colors, ChromaModel):
+        for camera, (colors, image, candidates, index) in enumerate(
+                zip(self.colors, (left, right), found, chosen, strict=True)):
+            # the cameras take turns, one a frame: colours drift over seconds, and learning costs about what labelling
+            if not isinstance(colors, ChromaModel) or self._frames % 2 != camera:
                 continue
             boxes = [(k, candidates.accepted[k][i].box) for k, i in enumerate(index)
                      if i is not None and confirmed[k]]
