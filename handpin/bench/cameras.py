@@ -198,11 +198,14 @@ def run_condition(hand: HandModel, condition: Condition, q: FloatArray, seed: in
             run.message = problem or (lines[-1] if lines else "; ".join(tracker.missing()))
     # detection timed with nothing else between the frames (the scene's registration: every frame runs it all)
     # the best of TIMING_ROUNDS rounds: the other processes of a busy machine only ever add time
-    rounds = []
+    # (the adaptive colours and the fixed table in turn, so a busy spell hits both)
+    rounds: dict[str, list[float]] = {"estimate": [], FIXED: []}
     for _ in range(TIMING_ROUNDS):
-        timed = Tracker(hand, scene.rig, default_colors(), scene.true_registration(), tracker_config("estimate"))
-        rounds.append(float(np.median([timed.step(frame).ms["detect"] for frame in kept])))
-    runs["estimate"].detect_loop_ms = min(rounds)
+        for name, colors in (("estimate", default_colors), (FIXED, ColorLUT.default)):
+            timed = Tracker(hand, scene.rig, colors(), scene.true_registration(), tracker_config("estimate"))
+            rounds[name].append(float(np.median([timed.step(frame).ms["detect"] for frame in kept])))
+    for name, times in rounds.items():
+        runs[name].detect_loop_ms = min(times)
     return runs
 
 
@@ -224,8 +227,8 @@ def format_table(rows: list[Row]) -> str:
     lines = ["| condition | speed | registered after [frames] | 3-D markers in the hold | keypoint mm, off | "
              "keypoint mm, comp. | tip mm, off | tip mm, comp. | true delay ms | est. delay ms after 2 s | "
              "est. delay ms at end | detect ms | detect ms, loop | fixed colours: registered after | "
-             "fixed colours: keypoint mm | not registered: why |",
-             "|" + "---|" * 16]
+             "fixed colours: keypoint mm | fixed colours: detect ms, loop | not registered: why |",
+             "|" + "---|" * 17]
     for row in rows:
         off, est, fixed = row.runs["off"], row.runs["estimate"], row.runs[FIXED]
         registered = _registered(est) if _registered(off) == _registered(est) else \
@@ -241,7 +244,8 @@ def format_table(rows: list[Row]) -> str:
             f"{_cell(_mm(off.accuracy, 'tip_mm'))} | {_cell(_mm(est.accuracy, 'tip_mm'))} | "
             f"{row.condition.delay_ms:g} | {_cell(est.skew_at)} | {_cell(est.skew_final)} | "
             f"{np.median(est.detect_ms):.2f} | {_cell(est.detect_loop_ms, 2)} | {_registered(fixed)} | "
-            f"{_cell(_mm(fixed.accuracy, 'keypoint_mm'))} | {why.replace('|', '/')} |")
+            f"{_cell(_mm(fixed.accuracy, 'keypoint_mm'))} | {_cell(fixed.detect_loop_ms, 2)} | "
+            f"{why.replace('|', '/')} |")
     return "\n".join(lines)
 
 
@@ -333,10 +337,14 @@ def goals(rows: list[Row]) -> list[str]:
         run_worst = max(float(np.median(e[1].detect_ms)) for e in estimates)
         drift = [e[1].detect_loop_ms for e in estimates if e[0].condition.drift]
         worst = loop[1].detect_loop_ms
+        ratios = [e[1].detect_loop_ms / e[0].runs[FIXED].detect_loop_ms for e in estimates]
         lines.append(f"- [{_verdict(bool(worst <= DETECT_GOAL_MS))}] detection <= {DETECT_GOAL_MS:g} ms per stereo "
                      f"pair: median {worst:.2f} ms in its own loop in the slowest row ({loop[0].condition.name}, "
                      f"{loop[0].speed:g}x)" + (f", {max(drift):.2f} ms with drift" if drift else "")
-                     + f"; {run_worst:.2f} ms at most between renders")
+                     + f"; {run_worst:.2f} ms at most between renders; in the same loops the fixed colour table "
+                     f"takes {np.min([e[0].runs[FIXED].detect_loop_ms for e in estimates]):.2f}-"
+                     f"{np.max([e[0].runs[FIXED].detect_loop_ms for e in estimates]):.2f} ms, the adaptive colours "
+                     f"x{np.median(ratios):.2f} of it (median over the rows)")
     return lines
 
 
@@ -371,7 +379,8 @@ def run(args: argparse.Namespace) -> int:
           "after the hold and after the last frame. detect: median ms per stereo pair of the compensated tracker's "
           "detect stage (record.ms[\"detect\"]) in the run, between renders; loop: the same on "
           f"{TIMING_FRAMES} frames of the motion kept in memory, with nothing else in the loop (the scene's "
-          f"registration given), the fastest of {TIMING_ROUNDS} rounds.")
+          f"registration given), the fastest of {TIMING_ROUNDS} rounds. fixed colours: a third tracker with the "
+          "delay estimated and the fixed default colour table (--fixed-colors) instead of the adaptive colours.")
     print("goals:")
     print("\n".join(goals(rows)))
     return 0
