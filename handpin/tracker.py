@@ -592,7 +592,8 @@ class Tracker:
 
         Confirmed (``ADAPT_MAX_ERROR_M``): the stereo assignment chose the blob in
         that camera, the pair was triangulated, and the IK fits the marker; a
-        colour alone never confirms anything. The cameras learn in turn, one per frame.
+        colour alone never confirms anything. A partly covered marker (its centre
+        corrected) is left out. The cameras learn in turn, one per frame.
         """
         found = self.stats.candidates
         if found is None or not self.registered:
@@ -604,8 +605,10 @@ class Tracker:
             # the cameras take turns, one a frame: colours drift over seconds, and learning costs about what labelling
             if not isinstance(colors, ChromaModel) or self._frames % 2 != camera:
                 continue
+            # a partly covered marker's box holds what covers it too
+            covered = self._partial[camera].corrected if self._partial is not None else np.zeros(len(index), bool)
             boxes = [(k, candidates.accepted[k][i].box) for k, i in enumerate(index)
-                     if i is not None and confirmed[k]]
+                     if i is not None and confirmed[k] and not covered[k]]
             colors.adapt(image, boxes)
 
     def _triangulate(self, uv_l: FloatArray, uv_r: FloatArray) -> tuple[FloatArray, BoolArray]:

@@ -288,3 +288,23 @@ def test_with_greys_in_view_a_pastel_surface_is_not_white_and_a_clipped_white_is
         labels = model.label(image)
         assert np.mean(labels[beige] == 1) < 0.01, (gain, blue, red)
         assert np.mean(labels[disc_mask(CENTERS[0], RADIUS - 1)] == 1) > 0.9, (gain, blue, red)
+
+
+def test_a_clipped_white_teaches_no_tint_and_reset_forgets_the_scene_balance():
+    model = ChromaModel.default()
+    rng = np.random.default_rng(9)
+    white = disc_mask(CENTERS[0], RADIUS - 2)
+    for _ in range(30):  # a white clipped but for a few pixels noise pulled under the clip, red among them
+        image = np.full((SIZE[1], SIZE[0], 3), 255, np.uint8)
+        image[white & (rng.random(white.shape) < 0.05)] = (252, 240, 249)
+        model.adapt(image, [("wrist", white)])
+    np.testing.assert_allclose(model.tint, [1.0, 1.0])
+    assert np.isfinite(model.white_level) and model.drifted() == []
+    assert model._white_sat_max() == model.white.sat_max  # not learnt from clipped pixels
+    # the scene's greys give a balance, and the white's narrower limit while they do; reset() forgets both
+    for _ in range(BALANCE_EVERY):
+        model.observe(drift(discs(BACKGROUNDS["grey"]), 1.0, 1.1, 0.9))
+    assert model._white_sat_max() == model.white.sat_max_balanced
+    model.reset()
+    assert model._white_sat_max() == model.white.sat_max and np.all(model.scene_tint == 1.0)
+    assert np.isnan(model.level)

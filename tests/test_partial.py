@@ -68,3 +68,14 @@ def test_a_sliver_of_a_marker_is_dropped(lut):
 def test_without_a_complete_view_first_a_partial_marker_is_dropped(lut):
     (plain, fixed, _, rejected), = _run(lut, [_image(CENTER[0] + RADIUS / 3)])
     assert np.all(np.isfinite(plain)) and rejected and np.all(np.isnan(fixed))
+
+
+def test_a_whole_marker_with_a_ragged_edge_keeps_its_centroid(lut):
+    ragged = _image()
+    # a few pixels of the marker's colour beside it (a neighbour's edge): the box grows, the fill drops, but the
+    # blob has all the pixels the whole disc had, so nothing covers it
+    x, y = int(CENTER[0] + RADIUS), int(CENTER[1])
+    ragged[y - 1:y + 2, x:x + 6] = MARKER_BGR[RED]
+    (_, _, _, _), (plain, fixed, corrected, rejected) = _run(lut, [_image(), ragged])
+    np.testing.assert_array_equal(plain, fixed)
+    assert not corrected and not rejected

@@ -114,3 +114,26 @@ def test_a_marker_whose_colour_left_its_region_is_named_with_its_camera(hand, sc
                               markers=np.zeros((6, 3)), marker_error=np.full(6, 0.001), ms={"total": 1.0}),
                   drifted=tracker.color_drift())
     assert "colour off: index R" in stream.getvalue()
+
+
+def test_a_status_line_with_every_colour_off_still_fits(hand):
+    from handpin.cli.status import WIDTH
+
+    stream = io.StringIO()
+    status = StatusLine(total_frames=100, stream=stream, interval=0.0)
+    drifted = [f"{m} {c}" for m in hand.marker_names for c in ("L", "R")]
+    status.update(FrameRecord(frame=0, t=0.0, q=np.zeros(27), joint_names=hand.joint_names, registered=False,
+                              markers=np.full((6, 3), np.nan), marker_error=np.full(6, np.nan), ms={"total": 1.0}),
+                  missing=drifted, problem="neutral pose not accepted: " + "a long reason " * 12, drifted=drifted)
+    line = stream.getvalue().strip().splitlines()[-1]
+    assert len(line) <= WIDTH and "colour off" in line, line
+
+
+def test_fixed_colours_and_a_colour_table_together_are_refused(tmp_path, capsys):
+    from handpin.cli.track import main
+
+    handpin.ColorLUT.default().save(tmp_path / "lut.npz")
+    assert main(["--demo", "--no-viz", "--colors", str(tmp_path / "lut.npz"), "--fixed-colors"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == ("track.py: error: --fixed-colors is the fixed default table and --colors your own: "
+                       "give one of them")

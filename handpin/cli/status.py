@@ -103,10 +103,11 @@ class StatusLine:
         :data:`WIDTH`: the stage times but the total, the total, the progress
         bar, the end of the problem's text (cut to :data:`PROBLEM_ROOM`), the
         full marker names (three letters each), the names (a count instead),
-        and last the problem is cut to what room is left.
+        and last the problem is cut to what room is left. The markers whose
+        colour drifted are shortened as the missing ones.
         """
         problem = None if self._registered or self._problem is None else short_problem(self._problem)
-        if not self._missing and not self._drifted and problem is None:
+        if not self._missing and not self._drifted and problem is None:  # (nothing to shorten)
             return self._join(True, SHOWN_STAGES, None, None)
         steps: tuple[tuple[bool, tuple[str, ...], int, int | None], ...] = (
             (True, SHOWN_STAGES, 0, None), (True, ("total",), 0, None), (True, (), 0, None),
@@ -114,16 +115,20 @@ class StatusLine:
             (False, (), 2, PROBLEM_ROOM))
         for bar, stages, level, room in steps:
             shown = problem if problem is None or room is None else _clip(problem, room)
-            text = self._join(bar, stages, format_missing(self._missing, level), shown)
+            text = self._join(bar, stages, format_missing(self._missing, level), shown, level)
             if len(text) <= WIDTH:
                 return text
         if problem is None:
             return text
-        rest = WIDTH - len(self._join(False, (), format_missing(self._missing, 2), ""))
-        return self._join(False, (), format_missing(self._missing, 2), _clip(problem, rest))
+        rest = WIDTH - len(self._join(False, (), format_missing(self._missing, 2), "", 2))
+        return self._join(False, (), format_missing(self._missing, 2), _clip(problem, rest), 2)
 
-    def _join(self, bar: bool, stages: Sequence[str], missing: str | None, problem: str | None) -> str:
-        """The line from its parts: progress (with the bar?), fps, these stages, markers, missing, state."""
+    def _join(self, bar: bool, stages: Sequence[str], missing: str | None, problem: str | None,
+              level: int = 0) -> str:
+        """The line from its parts: progress (with the bar?), fps, these stages, markers, missing, state.
+
+        ``level``: how short the drifted markers are named (as :func:`format_missing`'s).
+        """
         parts = []
         if self.total:
             done = min(self.frames / self.total, 1.0)
@@ -146,7 +151,7 @@ class StatusLine:
             parts.append(f"markers {self._seen[-1]}/6")
         if missing:
             parts.append(missing)
-        drifted = format_missing(self._drifted, 1 if len(self._drifted) > 2 else 0, "colour off")
+        drifted = format_missing(self._drifted, level, "colour off")
         if drifted:
             parts.append(drifted)
         if problem is not None:

@@ -158,6 +158,8 @@ def _check_args(args: argparse.Namespace) -> None:
     args.controls = _camera_controls(args)
     if args.save_registration:
         _check_writable_folder("--save-registration", args.save_registration, Path(args.save_registration).parent)
+    if args.fixed_colors and args.colors:
+        raise InputError("--fixed-colors is the fixed default table and --colors your own: give one of them")
     if args.demo and args.calib:
         raise InputError("--calib is for --cams; the demo scene brings its own calibrated rig")
     if args.registration and args.save_registration:

@@ -51,6 +51,7 @@ BALANCE_MEMORY = 3  # readings without greys after which the balance counts as u
 DRIFT_MEMORY = 30  # adapt() calls for which a marker's last observation counts for drifted()
 _CLIPPED = 250  # pixels with a channel at or above this tell nothing about the white's tint
 _DARK = 24  # pixels with green below this tell nothing about a tint either
+WHITE_MIN_UNCLIPPED = 20  # a white teaches its tint only with this many (and half its) pixels under the clip
 NEUTRAL_WIDE, NEUTRAL_NARROW = 0.22, 0.12  # saturations of the two passes that find the scene's greys
 NEUTRAL_SHARE = 0.05  # fewer of a frame's sampled pixels near-neutral than this: the scene says nothing
 _INNER = 0.6  # a confirmed box is sampled inside the ellipse of this fraction of its size (the disc's inner part)
@@ -259,6 +260,8 @@ class ChromaModel:
         self.hue_offset[:] = 0.0
         self.tint[:] = 1.0
         self.scene_tint[:] = 1.0
+        self._balance_at = -(10**9)
+        self.level = math.nan
         self.white_level = math.nan
         self._white_count = 0
         self._observed[:] = np.nan
@@ -397,7 +400,7 @@ class ChromaModel:
             moved >= REBUILD_TINT and self._frames - self._white_built_frame >= WHITE_REBUILD_EVERY)
 
     def _hues_moved(self, due: bool) -> bool:
-        """Whether the hue windows are due for a rebuild: moved since the last, and ``due`` or moved far."""
+        """Whether the hue windows are due for a rebuild: ``due``, and moved ``REBUILD_HUE_DEG`` since the last."""
         moved = float(np.max(np.abs(self.offsets() - self._built_offset)))
         return due and moved >= REBUILD_HUE_DEG
 
@@ -491,19 +494,20 @@ class ChromaModel:
     def _observe_white(self, pixels: Image) -> bool:
         """The white's brightness, and its tint (B/G, R/G) a step towards the median of its unclipped pixels.
 
-        A white whose pixels are all clipped is neutral as far as the camera can tell:
-        its brightness counts, its tint stays.
+        A white that is mostly clipped is neutral as far as the camera can tell: its
+        brightness counts, its tint stays, and it does not count towards the tint
+        being learnt (the few pixels under the clip are those noise pulled down).
         """
         level = float(_median(pixels.sum(axis=1) / 3))  # each pixel's mean of B, G, R, as pixels.mean(axis=1)
         self.white_level = level if math.isnan(self.white_level) else \
             self.white_level + self.white_rate * (level - self.white_level)
         if self._calls - self._seen[0] > DRIFT_MEMORY:
             self._white_count = 0  # lost for a while: the tint may be stale
-        self._white_count += 1
         unclipped = pixels[(pixels.max(axis=1) < _CLIPPED) & (pixels[:, 1] > 0)]
-        if len(unclipped) == 0:
+        if len(unclipped) < max(WHITE_MIN_UNCLIPPED, len(pixels) // 2):
             self._observed[0] = [math.nan, math.nan, 0.0]
             return True
+        self._white_count += 1
         ratios = _median(unclipped[:, [0, 2]] / unclipped[:, [1]]).tolist()
         tint = []  # per ratio a clipped step towards it, within the leash (two numbers: Python's arithmetic)
         for ratio, current in zip(ratios, self.tint.tolist(), strict=True):
@@ -646,7 +650,7 @@ def _pixels(image: Image, where: object) -> Image:
         return image[where.astype(bool)]
     try:
         x, y, bw, bh = (int(v) for v in where)  # type: ignore[attr-defined]  # checked by the except
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError(f"a confirmed marker is given by a box (x, y, w, h) or an ({h}, {w}) mask, "
                          f"got {where!r}") from None
     # the rectangle inscribed in the inner ellipse: half-sizes / sqrt(2), at least the centre pixel
