@@ -258,6 +258,14 @@ def test_bad_input_is_an_input_error():
         ChromaModel(rate=0.0)
     with pytest.raises(InputError):
         ChromaModel(rebuild_every=0)
+    with pytest.raises(InputError, match="rate must be in"):
+        ChromaModel(rate="fast")
+    with pytest.raises(InputError, match="white must be a WhiteRegion"):
+        ChromaModel(white="white")
+    with pytest.raises(InputError, match="wider than 0"):
+        chroma.ChromaRegion(hue=(10.0, 10.0), sat_min=0.4)
+    with pytest.raises(InputError, match="a confirmed marker is given by a box"):
+        ChromaModel.default().adapt(np.zeros((8, 8, 3), np.uint8), [(1, (0, 0, float("inf"), 2))])
 
 
 def test_the_scene_greys_give_the_camera_balance_and_skin_does_not():
@@ -298,10 +306,10 @@ def test_a_clipped_white_teaches_no_tint_and_reset_forgets_the_scene_balance():
         image = np.full((SIZE[1], SIZE[0], 3), 255, np.uint8)
         image[white & (rng.random(white.shape) < 0.05)] = (252, 240, 249)
         model.adapt(image, [("wrist", white)])
-    np.testing.assert_allclose(model.tint, [1.0, 1.0])
+    np.testing.assert_allclose(model.tint, [1.0, 1.0])  # not moved by the few pixels under the clip
     assert np.isfinite(model.white_level) and model.drifted() == []
-    assert model._white_sat_max() == model.white.sat_max  # not learnt from clipped pixels
     # the scene's greys give a balance, and the white's narrower limit while they do; reset() forgets both
+    model.reset()
     for _ in range(BALANCE_EVERY):
         model.observe(drift(discs(BACKGROUNDS["grey"]), 1.0, 1.1, 0.9))
     assert model._white_sat_max() == model.white.sat_max_balanced

@@ -74,6 +74,15 @@ class ChromaRegion:
     val_min: float = 0.2
     chroma_min: float = 0.15
 
+    def __post_init__(self) -> None:
+        try:
+            lo, hi = (float(h) for h in self.hue)
+        except (TypeError, ValueError):
+            raise InputError(f"ChromaRegion.hue must be (start, end) degrees, got {self.hue!r}") from None
+        if not (np.isfinite(lo) and np.isfinite(hi)) or (hi - lo) % 360.0 == 0.0:
+            raise InputError(f"ChromaRegion.hue must be (start, end) degrees of a window wider than 0 and "
+                             f"narrower than 360, got {self.hue!r}")
+
     @property
     def center(self) -> float:
         """Middle of the hue window [deg, 0..360)."""
@@ -211,8 +220,10 @@ class ChromaModel:
         if set(regions) != set(MARKER_NAMES[1:]):
             raise InputError(f"regions must name exactly the chromatic markers {', '.join(MARKER_NAMES[1:])}, "
                              f"got {', '.join(sorted(regions))}")
-        if not 0.0 < rate <= 1.0:
+        if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0.0 < rate <= 1.0:
             raise InputError(f"rate must be in (0, 1], got {rate!r}")
+        if white is not None and not isinstance(white, WhiteRegion):
+            raise InputError(f"white must be a WhiteRegion, got {type(white).__name__}")
         if isinstance(rebuild_every, bool) or not isinstance(rebuild_every, int) or rebuild_every < 1:
             raise InputError(f"rebuild_every must be an int >= 1, got {rebuild_every!r}")
         self.regions = tuple(regions[name] for name in MARKER_NAMES[1:])
@@ -246,8 +257,9 @@ class ChromaModel:
 
     def __deepcopy__(self, memo: dict[int, object]) -> ChromaModel:
         """A model with the same regions and what this one has learnt, that learns on its own from now."""
-        other = ChromaModel(dict(zip(MARKER_NAMES[1:], self.regions, strict=True)), white=self.white,
-                            rate=self.rate, rebuild_every=self.rebuild_every)
+        other = type(self)(dict(zip(MARKER_NAMES[1:], self.regions, strict=True)), white=self.white,
+                           rate=self.rate, rebuild_every=self.rebuild_every)
+        other.white_rate = self.white_rate
         other.hue_offset[:], other.tint[:], other.scene_tint[:] = self.hue_offset, self.tint, self.scene_tint
         other.white_level, other.level, other._white_count = self.white_level, self.level, self._white_count
         other._observed[:], other._seen[:], other._calls = self._observed, self._seen, self._calls
@@ -272,7 +284,9 @@ class ChromaModel:
 
     def _candidates(self) -> None:
         """The cells each region may ever label (its floors met, its hue within the leash), once."""
-        self._hue_cells, self._white_bgr = _candidate_cells(self.regions, self.white.sat_max, self.white.floor)
+        w = self.white
+        widest = max(w.sat_max, w.sat_max_balanced, w.sat_max_learnt)
+        self._hue_cells, self._white_bgr = _candidate_cells(self.regions, widest, w.floor)
 
     def _build(self) -> None:
         """The chromatic labels and the white candidates of the current regions."""
@@ -431,10 +445,13 @@ class ChromaModel:
     def color_boxes(self) -> npt.NDArray[np.uint8]:
         """(6, 2, 3) uint8: per marker the lowest and highest BGR of every colour it may be labelled.
 
-        The white's box holds at every threshold the scene may give, so the boxes
-        change only when :meth:`adapt` rebuilds the table.
+        The white's box holds at every threshold the scene may give, so a box
+        changes only when the table or the white's cells are rebuilt (a read-only
+        view of the current boxes).
         """
-        return self._boxes
+        boxes = self._boxes.view()
+        boxes.flags.writeable = False
+        return boxes
 
     @property
     def table(self) -> Image:
@@ -495,19 +512,19 @@ class ChromaModel:
         """The white's brightness, and its tint (B/G, R/G) a step towards the median of its unclipped pixels.
 
         A white that is mostly clipped is neutral as far as the camera can tell: its
-        brightness counts, its tint stays, and it does not count towards the tint
-        being learnt (the few pixels under the clip are those noise pulled down).
+        brightness counts and it counts as seen, but its tint stays (the few pixels
+        under the clip are those noise pulled down).
         """
         level = float(_median(pixels.sum(axis=1) / 3))  # each pixel's mean of B, G, R, as pixels.mean(axis=1)
         self.white_level = level if math.isnan(self.white_level) else \
             self.white_level + self.white_rate * (level - self.white_level)
         if self._calls - self._seen[0] > DRIFT_MEMORY:
             self._white_count = 0  # lost for a while: the tint may be stale
+        self._white_count += 1
         unclipped = pixels[(pixels.max(axis=1) < _CLIPPED) & (pixels[:, 1] > 0)]
         if len(unclipped) < max(WHITE_MIN_UNCLIPPED, len(pixels) // 2):
             self._observed[0] = [math.nan, math.nan, 0.0]
             return True
-        self._white_count += 1
         ratios = _median(unclipped[:, [0, 2]] / unclipped[:, [1]]).tolist()
         tint = []  # per ratio a clipped step towards it, within the leash (two numbers: Python's arithmetic)
         for ratio, current in zip(ratios, self.tint.tolist(), strict=True):
