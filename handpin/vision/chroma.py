@@ -241,7 +241,6 @@ class ChromaModel:
         self._seen = np.full(n, -(10**9))  # adapt() call of each marker's last observation
         self._calls = 0
         self._frames = 0  # observe() calls
-        self._built_frame = 0
         self._white_built_frame = 0
         self._balance_at = -(10**9)  # observe() call of the last balance the scene's greys gave
         self._built_at = 0
@@ -294,22 +293,20 @@ class ChromaModel:
         self._white_cells = np.zeros(0, np.intp)
         best = np.full(BINS**3, np.inf, np.float32)
         labelled = []
-        offsets, widths = self.offsets(), self.half_widths()
-        for k, (idx, rel) in enumerate(self._hue_cells, start=1):
-            d = np.abs(rel - np.float32(offsets[k])) * np.float32(1.0 / widths[k])
+        for k, (region, (idx, rel)) in enumerate(zip(self.regions, self._hue_cells, strict=True), start=1):
+            d = np.abs(rel - np.float32(self.hue_offset[k])) * np.float32(1.0 / region.half_width)
             inside = (d <= 1.0) & (d < best[idx])
             cells = idx[inside]
             labels[cells] = k + 1
             best[cells] = d[inside]
             labelled.append(cells)
-        self._labels = labels
         self._white_free = labels[self._white_bgr[0]] == 0  # the white's candidates no chromatic marker took
         self._hist = labels.astype(np.float32).reshape(BINS, BINS, BINS)
         # a cell labelled in an overlap may have lost it to a nearer marker later: keep only its own
         own = [cells[labels[cells] == k + 2] for k, cells in enumerate(labelled)]
         self._boxes = _boxes([np.zeros(0, np.intp), *own])
-        self._built_at, self._built_frame = self._calls, self._frames
-        self._built_offset = offsets
+        self._built_at = self._calls
+        self._built_offset = self.hue_offset.copy()
         self._build_white()
 
     def _build_white(self) -> None:
@@ -334,14 +331,6 @@ class ChromaModel:
         self._built_sat = self._white_sat_max()
         self._table: Image | None = None
         self._set_white(self._current_threshold(), force=True)
-
-    def offsets(self) -> FloatArray:
-        """(6,) [deg] how far each chromatic marker's hue window's centre is from its default (index 0 unused)."""
-        return self.hue_offset.copy()
-
-    def half_widths(self) -> FloatArray:
-        """(6,) [deg] each chromatic marker's hue window's half width (index 0 unused)."""
-        return np.array([0.0, *(region.half_width for region in self.regions)])
 
     def _white_learnt(self) -> bool:
         """Whether the white's tint is known: seen often, and lately."""
@@ -401,22 +390,24 @@ class ChromaModel:
         self._frames += 1
         if not self._white_learnt():  # until the white marker itself is learnt: the scene's greys say the balance
             self.tint = self.scene_tint.copy()
-        if self._white_sat_max() != self._built_sat or self._tint_moved():
+        if self._white_due():
             self._build_white()
         else:
             self._set_white(self._current_threshold())
         return self.level
 
-    def _tint_moved(self) -> bool:
-        """Whether the white's cells are due for the current tint: it moved, and not only by the noise of lately."""
+    def _white_due(self) -> bool:
+        """Whether the white's cells are due: its saturation limit changed, or the tint moved (not only by noise)."""
+        if self._white_sat_max() != self._built_sat:
+            return True
         moved = float(np.max(np.abs(self.tint - self._built_tint)))
         return moved >= 3.0 * REBUILD_TINT or (
             moved >= REBUILD_TINT and self._frames - self._white_built_frame >= WHITE_REBUILD_EVERY)
 
-    def _hues_moved(self, due: bool) -> bool:
-        """Whether the hue windows are due for a rebuild: ``due``, and moved ``REBUILD_HUE_DEG`` since the last."""
-        moved = float(np.max(np.abs(self.offsets() - self._built_offset)))
-        return due and moved >= REBUILD_HUE_DEG
+    def _hues_due(self) -> bool:
+        """Whether the hue windows are due: ``rebuild_every`` calls since the last build, and moved since."""
+        return self._calls - self._built_at >= self.rebuild_every and bool(
+            np.any(np.abs(self.hue_offset - self._built_offset) >= REBUILD_HUE_DEG))
 
     @property
     def white_threshold(self) -> float:
@@ -500,10 +491,9 @@ class ChromaModel:
             seen = self._observe_white(pixels) if k == 0 else self._step_hue(k, next(hues))
             if seen:
                 self._seen[k] = self._calls
-        due = self._calls - self._built_at >= self.rebuild_every
-        if self._hues_moved(due):
+        if self._hues_due():
             self._build()
-        elif self._white_sat_max() != self._built_sat or self._tint_moved():
+        elif self._white_due():
             self._build_white()
         else:
             self._set_white(self._current_threshold())
@@ -578,7 +568,6 @@ class ChromaModel:
     def drifted(self) -> list[str]:
         """Names of the markers whose last observed colour (within ``DRIFT_MEMORY`` adapt calls) left its region."""
         out = []
-        offsets, widths = self.offsets(), self.half_widths()
         for k, name in enumerate(MARKER_NAMES):
             if self._calls - self._seen[k] > DRIFT_MEMORY:
                 continue
@@ -587,7 +576,7 @@ class ChromaModel:
                 outside = obs[2] > self._white_sat_max()
             else:
                 region = self.regions[k - 1]
-                outside = (abs(float(_wrap(obs[0] - offsets[k]))) > widths[k]
+                outside = (abs(float(_wrap(obs[0] - self.hue_offset[k]))) > region.half_width
                            or obs[1] < region.sat_min)
             if outside:
                 out.append(name)
