@@ -158,8 +158,7 @@ def run_condition(hand: HandModel, condition: Condition, q: FloatArray, seed: in
     from handpin.synthetic.cameras import AutoAdjust, CameraEffects
     from handpin.synthetic.scene import SyntheticScene
     from handpin.tracker import Tracker
-    from handpin.vision.colors import default_colors
-    from handpin.vision.lut import ColorLUT
+    from handpin.vision.colors import load_colors
 
     drift = AutoAdjust(gain=condition.gain, balance=condition.balance) if condition.drift else None
     effects = CameraEffects(right_delay_s=condition.delay_ms * 1e-3, drift=drift)
@@ -167,7 +166,7 @@ def run_condition(hand: HandModel, condition: Condition, q: FloatArray, seed: in
     names = (*SKEWS, FIXED)
     runs = {name: Run(name) for name in names}
     logs: dict[str, list[str]] = {name: [] for name in names}
-    trackers = {name: Tracker(hand, scene.rig, ColorLUT.default() if name == FIXED else default_colors(), None,
+    trackers = {name: Tracker(hand, scene.rig, load_colors(fixed=name == FIXED), None,
                               tracker_config("estimate" if name == FIXED else name), log=logs[name].append)
                 for name in names}
     check_at = NEUTRAL_HOLD + SKEW_AFTER_S
@@ -201,8 +200,9 @@ def run_condition(hand: HandModel, condition: Condition, q: FloatArray, seed: in
     # (the adaptive colours and the fixed table in turn, so a busy spell hits both)
     rounds: dict[str, list[float]] = {"estimate": [], FIXED: []}
     for _ in range(TIMING_ROUNDS):
-        for name, colors in (("estimate", default_colors), (FIXED, ColorLUT.default)):
-            timed = Tracker(hand, scene.rig, colors(), scene.true_registration(), tracker_config("estimate"))
+        for name in ("estimate", FIXED):
+            timed = Tracker(hand, scene.rig, load_colors(fixed=name == FIXED), scene.true_registration(),
+                            tracker_config("estimate"))
             rounds[name].append(float(np.median([timed.step(frame).ms["detect"] for frame in kept])))
     for name, times in rounds.items():
         runs[name].detect_loop_ms = min(times)

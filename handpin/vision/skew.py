@@ -445,12 +445,17 @@ class SkewEstimator:
     @property
     def skew_s(self) -> float | None:
         """The delay of the right camera's exposure behind the left's in the last frame pair [s]."""
+        if not self._frames:
+            return self.fixed_s
+        return self._skew_at(*self._frames[-1][:2])
+
+    def _skew_at(self, t_left: float, t_right: float) -> float | None:
+        """The delay [s] in a frame pair with these time stamps: the fixed one, or the stamps' plus the offset."""
         if self.fixed_s is not None:
             return self.fixed_s
-        if self.offset_s is None or not self._frames:
+        if self.offset_s is None:
             return None
-        t_left, t_right = self._frames[-1][:2]
-        return t_right - t_left + self.offset_s
+        return float(t_right) - float(t_left) + self.offset_s
 
     @property
     def skew_ms(self) -> float | None:
@@ -520,13 +525,8 @@ class SkewEstimator:
 
         None while the delay is unknown, or zero.
         """
-        if self.fixed_s is not None:
-            skew = self.fixed_s
-        elif self.offset_s is None:
-            return None
-        else:
-            skew = float(t_right) - float(t_left) + self.offset_s
-        if skew == 0.0:
+        skew = self._skew_at(t_left, t_right)
+        if skew is None or skew == 0.0:
             return None
         return (1, float(t_right) - skew) if skew > 0 else (0, float(t_left) + skew)
 
