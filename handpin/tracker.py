@@ -31,7 +31,7 @@ from handpin.vision.colors import Colors, per_camera
 from handpin.vision.markers import REFRESH_EVERY
 from handpin.vision.occlusion import OcclusionFilter, OcclusionPolicy
 from handpin.vision.partial import PartialMarkers
-from handpin.vision.skew import SkewEstimator, SkewPacing, compensate_candidates
+from handpin.vision.delay import DelayEstimator, DelayPacing, compensate_candidates
 
 if TYPE_CHECKING:
     from handpin.io.capture import StereoFrame
@@ -65,16 +65,16 @@ SWAPPED_MESSAGE = "the cameras look swapped: give them in the other order, e.g. 
 # The neutral-pose hold and its fit may do without this many markers (one hidden, unsteady, or off while the others
 # fit: a marker in front of a blob of its colour); never more, so a registration rests on at least five.
 SPARE_MARKERS = 1
-SKEW_MODES = ("estimate", "off")  # TrackerConfig.skew, besides a fixed delay in ms
+DELAY_MODES = ("estimate", "off")  # TrackerConfig.delay, besides a fixed delay in ms
 # An estimated delay under this [s] is taken as none (neither compensated nor widening the assignment's stereo
 # checks): compensating it would move the centroids by about their noise, and synchronised cameras (whose estimate
 # comes out near 0) then track exactly as without the estimator.
-SKEW_MIN_S = 0.001
+DELAY_MIN_S = 0.001
 # Once an estimate has stood this many frames (several fits, each moving it half-way), the delay is refitted only
-# every SKEW_SETTLED_EVERY frames: the offset of two clocks does not change (their drift is in the time stamps),
+# every DELAY_SETTLED_EVERY frames: the offset of two clocks does not change (their drift is in the time stamps),
 # and a refit costs far more than a frame's update.
-SKEW_SETTLE_FRAMES = 30
-SKEW_SETTLED_EVERY = 60
+DELAY_SETTLE_FRAMES = 30
+DELAY_SETTLED_EVERY = 60
 # An adaptive colour model learns from a marker only when the geometry confirms it: its blob was chosen by the
 # stereo assignment in that camera, it was triangulated, and the IK fits it within this [m].
 ADAPT_MAX_ERROR_M = 0.005
@@ -117,11 +117,11 @@ class TrackerConfig:
             detection only).
         ik: the CCD configuration (None = handpin's default, with priors).
         smoothing: One Euro filter on the output q, or None.
-        skew: the delay of the right camera's exposure behind the left one's.
+        delay: the delay of the right camera's exposure behind the left one's.
             ``"estimate"``: estimated from the marker tracks, and the later
             camera's centroids brought to the earlier one's instant before
-            triangulation (:class:`~handpin.vision.skew.SkewEstimator`); a
-            number: a known delay [ms] (``--skew-ms``), compensated, not
+            triangulation (:class:`~handpin.vision.delay.DelayEstimator`); a
+            number: a known delay [ms] (``--delay-ms``), compensated, not
             estimated; ``"off"``: neither (the paper).
     """
 
@@ -139,16 +139,16 @@ class TrackerConfig:
     background: bool = True
     ik: CCDConfig | None = None
     smoothing: SmoothingConfig | None = None
-    skew: str | float = "estimate"
+    delay: str | float = "estimate"
 
     def __post_init__(self) -> None:
-        if isinstance(self.skew, str):
-            if self.skew not in SKEW_MODES:
-                raise InputError(f"skew must be \"estimate\", \"off\" or a delay in milliseconds, got {self.skew!r}")
-        elif isinstance(self.skew, bool) or not isinstance(self.skew, (int, float)) \
-                or not abs(self.skew) < 1000.0:  # NaN compares False
-            raise InputError(f"skew must be \"estimate\", \"off\" or a delay in milliseconds within +-1000, "
-                             f"got {self.skew!r}")
+        if isinstance(self.delay, str):
+            if self.delay not in DELAY_MODES:
+                raise InputError(f"delay must be \"estimate\", \"off\" or a delay in milliseconds, got {self.delay!r}")
+        elif isinstance(self.delay, bool) or not isinstance(self.delay, (int, float)) \
+                or not abs(self.delay) < 1000.0:  # NaN compares False
+            raise InputError(f"delay must be \"estimate\", \"off\" or a delay in milliseconds within +-1000, "
+                             f"got {self.delay!r}")
         if not (self.max_reprojection_px > 0 and self.max_epipolar_px > 0):
             raise InputError("max_reprojection_px and max_epipolar_px must be positive pixels, got "
                              f"{self.max_reprojection_px!r} and {self.max_epipolar_px!r}")
@@ -169,7 +169,7 @@ class TrackerConfig:
     def paper(cls, **overrides: Any) -> TrackerConfig:
         """Fujiki et al. 2004: full-table lookup, previous centroid on occlusion, plain CCD."""
         base = cls(fast_detection=False, partial_markers=False, occlusion=OcclusionPolicy.PREVIOUS.value, max_gap=None,
-                   ik=CCDConfig.paper(), smoothing=None, skew="off")
+                   ik=CCDConfig.paper(), smoothing=None, delay="off")
         return replace(base, **overrides)
 
 
@@ -227,7 +227,7 @@ class Tracker:
         ever_triangulated: some marker was triangulated in some frame so far.
         registration_problem: the last reason a registration was refused (or
             the cameras look swapped); None if none, or once registered.
-        skew_ms: the estimated delay of the right camera behind the left [ms]
+        delay_ms: the estimated delay of the right camera behind the left [ms]
             that every record carries; None while there is no estimate.
     """
 
@@ -268,10 +268,10 @@ class Tracker:
         self._reach_m = np.linalg.norm(self._template - hand.keypoint_positions(q0)[self._reach_bases],
                                        axis=1) + REACH_MARGIN_M
         self._q = hand.neutral()
-        self._skew = None if cfg.skew == "off" else SkewPacing(
-            SkewEstimator(rig, fixed_s=None if cfg.skew == "estimate" else float(cfg.skew) / 1e3),
-            min_s=SKEW_MIN_S, settle_frames=SKEW_SETTLE_FRAMES, settled_every=SKEW_SETTLED_EVERY)
-        self.skew_ms: float | None = None if self._skew is None else self._skew.estimator.skew_ms
+        self._delay = None if cfg.delay == "off" else DelayPacing(
+            DelayEstimator(rig, fixed_s=None if cfg.delay == "estimate" else float(cfg.delay) / 1e3),
+            min_s=DELAY_MIN_S, settle_frames=DELAY_SETTLE_FRAMES, settled_every=DELAY_SETTLED_EVERY)
+        self.delay_ms: float | None = None if self._delay is None else self._delay.estimator.delay_ms
         # the farthest a blob may move between two frames of one camera and still be taken for the same blob [px]:
         # the largest gate of the prediction, at the near end of the working range
         self._max_step_px = tuple(float(K[0, 0]) * GATE_MAX_M / cfg.working_range[0] for K in (rig.K1, rig.K2))
@@ -322,9 +322,9 @@ class Tracker:
             p.reset()
         if self._filter is not None:
             self._filter.reset()
-        if self._skew is not None:
-            self._skew.reset()
-            self.skew_ms = self._skew.estimator.skew_ms
+        if self._delay is not None:
+            self._delay.reset()
+            self.delay_ms = self._delay.estimator.delay_ms
         self._q = self.hand.neutral()
         self._registrar.off = None
         self._reset_motion()
@@ -400,7 +400,7 @@ class Tracker:
 
         With a delay to compensate, the later camera's candidates are first brought to the
         earlier camera's instant, each through its own blob of the frame before
-        (:func:`~handpin.vision.skew.compensate_candidates`): the assignment checks the
+        (:func:`~handpin.vision.delay.compensate_candidates`): the assignment checks the
         pairs there, and :attr:`_known` keeps the chosen ones for the triangulation.
         """
         assert self._candidates is not None
@@ -426,7 +426,7 @@ class Tracker:
         template = None
         if predicted is None:  # the neutral pose until registered, then the last pose
             template = self._template if self.registration is None else self.hand.marker_positions(self._q)
-        widen = 0.0 if self._skew is None else self._skew.allowance(self._uv_last, self._uv_prev,
+        widen = 0.0 if self._delay is None else self._delay.allowance(self._uv_last, self._uv_prev,
                                                                     ASSIGN_SLACK * cfg.max_epipolar_px)
         result = assign(self.rig, paired[0], paired[1], predicted=predicted, gate_m=gate, reach=reach,
                         working_range=cfg.working_range, max_epipolar_px=ASSIGN_SLACK * cfg.max_epipolar_px + widen,
@@ -464,14 +464,14 @@ class Tracker:
             self._found_before.clear()
         else:
             self._found_before.appendleft((found, t_cams))
-        if self._skew is None or t_cams is None or not before:
+        if self._delay is None or t_cams is None or not before:
             return found, None
-        later = self._skew.later(*t_cams)
+        later = self._delay.later(*t_cams)
         if later is None:
             return found, None
         late, target = later
         self._late_camera = late
-        horizon = self._skew.estimator.horizon_s
+        horizon = self._delay.estimator.horizon_s
         frames = list(itertools.takewhile(lambda f: 0 < t_cams[late] - f[1] <= horizon,
                                           ((cands[late], t[late]) for cands, t in before)))
         if not frames:
@@ -531,17 +531,17 @@ class Tracker:
         """Process one :class:`~handpin.io.capture.StereoFrame`."""
         t0 = time.perf_counter()
         uv_l, uv_r = self.detect(frame.left, frame.right, (frame.t_left, frame.t_right))
-        t_skew = time.perf_counter()
-        if self._skew is not None:  # the tracks of the chosen centroids, before any fill-in
-            self._skew.update(uv_l, uv_r, frame.t_left, frame.t_right, self._frames)
+        t_delay = time.perf_counter()
+        if self._delay is not None:  # the tracks of the chosen centroids, before any fill-in
+            self._delay.update(uv_l, uv_r, frame.t_left, frame.t_right, self._frames)
         t_occlusion = time.perf_counter()
         uv_l = self._occlusion[0].update(uv_l, frame.t_left)  # each camera predicts on its own clock
         uv_r = self._occlusion[1].update(uv_r, frame.t_right)
         t1 = time.perf_counter()
-        if self._skew is not None:
-            if self._skew.delay() != 0.0:  # the later camera's centroids to the earlier one's instant
-                uv_l, uv_r = self._skew.estimator.compensate(uv_l, uv_r, self._known)
-            self.skew_ms = self._skew.estimator.skew_ms
+        if self._delay is not None:
+            if self._delay.delay() != 0.0:  # the later camera's centroids to the earlier one's instant
+                uv_l, uv_r = self._delay.estimator.compensate(uv_l, uv_r, self._known)
+            self.delay_ms = self._delay.estimator.delay_ms
 
         points_cam, valid = self._triangulate(uv_l, uv_r)
         off = self._registrar.still_off(points_cam, valid)
@@ -576,7 +576,7 @@ class Tracker:
         q_out = self._q if self._filter is None or registration is None else self._filter(self._q, frame.t)
         t5 = time.perf_counter()
 
-        estimating = t_occlusion - t_skew  # the delay's estimate counts as part of the stereo step
+        estimating = t_occlusion - t_delay  # the delay's estimate counts as part of the stereo step
         adapting = t_adapted - t4  # the colour models' learning counts as part of detection
         ms = {"detect": (t1 - t0 - estimating + adapting) * 1e3, "triangulate": (t2 - t1 + estimating) * 1e3,
               "register": (t3 - t2) * 1e3,
@@ -585,7 +585,7 @@ class Tracker:
         return FrameRecord(frame=frame.index, t=frame.t, q=q_out, joint_names=self.hand.joint_names,
                            markers=targets, marker_error=errors, ms=ms, marker_names=self.hand.marker_names,
                            seen=self.stats.triangulated.copy(), registered=self.registered,
-                           t_cams=(frame.t_left, frame.t_right), skew_ms=self.skew_ms)
+                           t_cams=(frame.t_left, frame.t_right), skew_ms=self.delay_ms)
 
     def _adapt_colors(self, left: Image, right: Image, errors: FloatArray) -> None:
         """Let each adaptive colour model learn from the markers this frame's geometry confirmed.

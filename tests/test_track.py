@@ -271,8 +271,8 @@ def test_camera_that_does_not_open(recording, tmp_path, capsys):
     (["--demo", "--no-viz", "--debug-every", "5"], "--debug-every is for --debug-images DIR"),
     (["--demo", "--no-viz", "--working-range", "1.5", "0.25"], "working_range must be (near, far)"),
     (["--demo", "--no-viz", "--working-range", "0.3"], "--working-range: expected 2 arguments"),
-    (["--demo", "--no-viz", "--skew-ms", "nan"], "--skew-ms: expected a delay in milliseconds within +-1000"),
-    (["--demo", "--no-viz", "--skew-ms", "fast"], "--skew-ms: expected a delay in milliseconds"),
+    (["--demo", "--no-viz", "--delay-ms", "nan"], "--delay-ms/--skew-ms: expected a delay in milliseconds within +-1000"),
+    (["--demo", "--no-viz", "--skew-ms", "fast"], "--delay-ms/--skew-ms: expected a delay in milliseconds"),
 ])
 def test_bad_arguments(argv, match, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
@@ -469,14 +469,14 @@ def test_records_from_a_recording_carry_camera_times_and_a_plausible_latency(rec
     assert np.median([r["ms"]["latency"] for r in records]) < 10 * np.median([r["ms"]["total"] for r in records]) + 50
 
 
-def test_skew_ms_fixes_the_delay_in_the_config_and_every_record(recording, tmp_path):
+def test_delay_ms_fixes_the_delay_in_the_config_and_every_record(recording, tmp_path):
     from handpin.cli.track import _tracker_config, build_parser
 
     out, argv = _track(recording, tmp_path)
-    assert _tracker_config(build_parser().parse_args(argv + ["--skew-ms", "17"]), False).skew == 17.0
-    assert _tracker_config(build_parser().parse_args(argv + ["--skew-ms", "-8.5", "--paper"]), False).skew == -8.5
-    assert _tracker_config(build_parser().parse_args(argv), False).skew == "estimate"  # the default: estimated
-    assert _tracker_config(build_parser().parse_args(argv + ["--paper"]), False).skew == "off"
+    assert _tracker_config(build_parser().parse_args(argv + ["--delay-ms", "17"]), False).delay == 17.0
+    assert _tracker_config(build_parser().parse_args(argv + ["--skew-ms", "-8.5", "--paper"]), False).delay == -8.5
+    assert _tracker_config(build_parser().parse_args(argv), False).delay == "estimate"  # the default: estimated
+    assert _tracker_config(build_parser().parse_args(argv + ["--paper"]), False).delay == "off"
     assert main(argv + ["--skew-ms", "17", "--max-frames", "20"]) in (0, 1)
     records = read_jsonl(out)
     assert len(records) == 20 and all(r["skew_ms"] == 17.0 for r in records)

@@ -16,7 +16,7 @@ from handpin.synthetic import SyntheticScene
 from handpin.synthetic.cameras import CameraEffects
 from handpin.synthetic.evaluation import accuracy, jitter_at_rest
 from handpin.synthetic.motions import natural_sequence
-from handpin.tracker import SKEW_MIN_S, SmoothingConfig, Tracker, TrackerConfig
+from handpin.tracker import DELAY_MIN_S, SmoothingConfig, Tracker, TrackerConfig
 
 
 @pytest.fixture(scope="module")
@@ -412,7 +412,7 @@ def test_records_carry_the_cameras_times_the_trackers_delay_and_the_latency(hand
     import time
 
     tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration())
-    assert tracker.skew_ms is None  # no estimate until the delay estimator has one
+    assert tracker.delay_ms is None  # no estimate until the delay estimator has one
     frame, _ = _frame(scene, hand.neutral(), 0)
     record = tracker.step(frame)
     assert record.t_cams == (0.0, 0.0) and record.skew_ms is None  # a frame without camera times: both at t
@@ -424,7 +424,7 @@ def test_records_carry_the_cameras_times_the_trackers_delay_and_the_latency(hand
     frame = StereoFrame(1, 1 / 30.0, left, right, t_left=1 / 30.0 - 0.002, t_right=1 / 30.0 + 0.011,
                         t_capture=grabbed)
     tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration(),
-                      config=TrackerConfig(skew=13.0))  # a known delay (--skew-ms 13)
+                      config=TrackerConfig(delay=13.0))  # a known delay (--delay-ms 13)
     record = tracker.step(frame)
     assert record.t_cams == pytest.approx((1 / 30.0 - 0.002, 1 / 30.0 + 0.011)) and record.skew_ms == 13.0
     assert 20.0 + record.ms["total"] - 0.5 <= record.ms["latency"] < 20.0 + record.ms["total"] + 200.0
@@ -459,11 +459,11 @@ def test_status_line_shows_the_latency_and_once_known_the_delay(hand):
                                   markers=np.zeros((6, 3)), marker_error=np.full(6, 0.001),
                                   ms={"detect": 1.0, "total": 2.0, "latency": 3.0 + 0.1 * i},
                                   skew_ms=None if i < 4 else 12.25))
-    assert "| lat 3.2 ms |" in status.line() and "skew 12.2 ms" in status.line()
+    assert "| lat 3.2 ms |" in status.line() and "delay 12.2 ms" in status.line()
     status = StatusLine(total_frames=None, stream=io.StringIO(), interval=1e9)
     status.update(FrameRecord(frame=0, t=0.0, q=np.zeros(27), joint_names=hand.joint_names,
                               markers=np.zeros((6, 3)), marker_error=np.full(6, 0.001), ms={"total": 2.0}))
-    assert "lat" not in status.line() and "skew" not in status.line()  # records of before: nothing invented
+    assert "lat" not in status.line() and "delay" not in status.line()  # records of before: nothing invented
 
 
 # ---------------------------------------------------------------- registration without one marker
@@ -583,9 +583,9 @@ def _fast_motion(hand, seconds, seed=0):
     return q[::int(SPEED)][:int(round(seconds * 30.0))]
 
 
-def _run(hand, scene, frames, lut, skew):
-    """Track the frames with ``TrackerConfig(skew=skew)``: the records and the (unfiltered) solutions."""
-    tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration(), config=TrackerConfig(skew=skew))
+def _run(hand, scene, frames, lut, delay):
+    """Track the frames with ``TrackerConfig(delay=delay)``: the records and the (unfiltered) solutions."""
+    tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration(), config=TrackerConfig(delay=delay))
     records, qs = [], []
     for frame in frames:
         records.append(tracker.step(frame))
@@ -608,17 +608,17 @@ def test_a_late_right_camera_is_estimated_and_compensated(hand, lut, late_right_
     scene, frames, truths = late_right_camera
     q_true, keypoints = np.stack([t.q for t in truths]), np.stack([t.keypoints for t in truths])
     error = {}
-    for skew in ("off", "estimate", 17.0):
-        tracker, records, qs = _run(hand, scene, frames, lut, skew)
-        skews = [r.skew_ms for r in records]
-        if skew == "off":
-            assert tracker.skew_ms is None and all(s is None for s in skews)
+    for delay in ("off", "estimate", 17.0):
+        tracker, records, qs = _run(hand, scene, frames, lut, delay)
+        delays = [r.skew_ms for r in records]
+        if delay == "off":
+            assert tracker.delay_ms is None and all(s is None for s in delays)
             assert all(r.to_dict()["skew_ms"] is None for r in records)
-        elif skew == "estimate":
-            assert all(s is not None and s == pytest.approx(17.0, abs=3.0) for s in skews[60:])  # after 2 s
+        elif delay == "estimate":
+            assert all(s is not None and s == pytest.approx(17.0, abs=3.0) for s in delays[60:])  # after 2 s
         else:
-            assert all(s == 17.0 for s in skews)  # a known delay from the first frame on
-        error[skew] = accuracy(hand, qs, q_true, keypoints, np.stack([r.marker_error for r in records]))
+            assert all(s == 17.0 for s in delays)  # a known delay from the first frame on
+        error[delay] = accuracy(hand, qs, q_true, keypoints, np.stack([r.marker_error for r in records]))
     print("\nkeypoint / tip error [mm]: " + ", ".join(f"{k} {a.keypoint_mm:.1f} / {a.tip_mm:.1f}"
                                                     for k, a in error.items()))
     for compensated in ("estimate", 17.0):
@@ -627,21 +627,21 @@ def test_a_late_right_camera_is_estimated_and_compensated(hand, lut, late_right_
 
 
 def test_synchronised_cameras_track_as_without_the_estimator(hand, scene, lut):
-    """The estimate comes out near 0; under SKEW_MIN_S nothing is compensated: the very same solutions."""
+    """The estimate comes out near 0; under DELAY_MIN_S nothing is compensated: the very same solutions."""
     frames = [StereoFrame(index, t, left, right) for index, t, left, right, _ in scene.frames(_fast_motion(hand, 3.0))]
     _, off, q_off = _run(hand, scene, frames, lut, "off")
     tracker, estimated, q_estimated = _run(hand, scene, frames, lut, "estimate")
-    assert tracker.skew_ms is not None and abs(tracker.skew_ms) < 1e3 * SKEW_MIN_S
+    assert tracker.delay_ms is not None and abs(tracker.delay_ms) < 1e3 * DELAY_MIN_S
     np.testing.assert_array_equal(q_estimated, q_off)
     np.testing.assert_array_equal(np.stack([r.markers for r in estimated]), np.stack([r.markers for r in off]))
 
 
 def test_the_skew_setting_is_checked_and_the_paper_leaves_the_delay_alone():
-    assert TrackerConfig().skew == "estimate" and TrackerConfig.paper().skew == "off"
-    assert TrackerConfig.paper(skew=8.0).skew == 8.0
+    assert TrackerConfig().delay == "estimate" and TrackerConfig.paper().delay == "off"
+    assert TrackerConfig.paper(delay=8.0).delay == 8.0
     for bad in ("auto", float("nan"), 1500.0, True, None):
-        with pytest.raises(InputError, match="skew"):
-            TrackerConfig(skew=bad)
+        with pytest.raises(InputError, match="delay"):
+            TrackerConfig(delay=bad)
 
 
 def test_a_full_frame_late_camera_keeps_fast_markers_paired(hand, lut):

@@ -9,8 +9,8 @@ and white balance wandering in each camera (gain +-25 %, blue and red balance
 +-12 %); and both at once. Each condition is played at the demo's speed and
 at twice it (the natural motion sampled at twice its rate, the neutral hold
 kept as long). Every sequence runs through two trackers on the same frames:
-without delay compensation (``skew="off"``) and with the delay estimated from
-the marker tracks and compensated (``skew="estimate"``).
+without delay compensation (``delay="off"``) and with the delay estimated from
+the marker tracks and compensated (``delay="estimate"``).
 
 Per run: frames until registered (from the first frame, where the hold
 starts), mean 3-D markers per frame during the hold, keypoint and tip error
@@ -45,15 +45,15 @@ FPS = 30.0
 NEUTRAL_HOLD = 1.5  # [s] the demo's neutral hold at the start (registration)
 SPEEDS = (1.0, 2.0)  # the demo's speed and twice it
 DRIFT_GAIN, DRIFT_BALANCE = 0.25, 0.12  # auto exposure +-25 %, blue / red white balance +-12 %
-SKEW_AFTER_S = 2.0  # [s] after the hold: when the delay estimate is checked
+DELAY_AFTER_S = 2.0  # [s] after the hold: when the delay estimate is checked
 MIN_SECONDS = 4.0  # [s] the hold, the time to the delay check, and at least one motion
 TIMING_FRAMES = 60  # frames of each sequence kept in memory, detection timed on them in a loop of its own
 TIMING_ROUNDS = 3  # rounds over them; the fastest round's median counts
-SKEWS = ("off", "estimate")  # TrackerConfig.skew of the two trackers with the default (adaptive) colours
+DELAYS = ("off", "estimate")  # TrackerConfig.delay of the two trackers with the default (adaptive) colours
 FIXED = "fixed"  # a third tracker: the delay estimated, the fixed default colour table
 SPEED_GOAL = 2.0  # the delay goals are at twice the demo's speed
 DELAY_GOAL_PCT = 15.0  # delayed: keypoint and tip error within this of the synchronised case [%]
-SKEW_GOAL_MS = 3.0  # the estimated delay within this of the truth after SKEW_AFTER_S [ms]
+DELAY_GOAL_MS = 3.0  # the estimated delay within this of the truth after DELAY_AFTER_S [ms]
 DRIFT_GOAL_PCT = 10.0  # drifting: keypoint error within this of steady light [%]
 DETECT_GOAL_MS = 1.5  # detection per stereo pair [ms]
 
@@ -97,14 +97,14 @@ def _tracked_frames() -> TrackedFrames:
 class Run:
     """What one tracker did over one sequence (filled frame by frame)."""
 
-    skew: str
+    delay: str
     frames: int = 0
     tracked: TrackedFrames = field(default_factory=_tracked_frames)  # the registered frames
     hold_markers: list[int] = field(default_factory=list)  # markers triangulated per frame of the neutral hold
     detect_ms: list[float] = field(default_factory=list)
     detect_loop_ms: float = float("nan")  # median detection over TIMING_FRAMES frames alone, fastest round
-    skew_at: float | None = None  # the tracker's skew_ms SKEW_AFTER_S after the hold [ms]
-    skew_final: float | None = None  # and after the last frame
+    delay_at: float | None = None  # the tracker's delay_ms DELAY_AFTER_S after the hold [ms]
+    delay_final: float | None = None  # and after the last frame
     message: str = ""
     accuracy: Accuracy | None = None
 
@@ -116,7 +116,7 @@ class Run:
 
 @dataclass
 class Row:
-    """One condition at one speed: its runs, keyed by ``TrackerConfig.skew``."""
+    """One condition at one speed: its runs, keyed by ``TrackerConfig.delay``."""
 
     condition: Condition
     speed: float
@@ -145,11 +145,11 @@ def motion(hand: HandModel, seconds: float, speed: float, seed: int) -> FloatArr
                             neutral_hold=NEUTRAL_HOLD * speed, names=names)
 
 
-def tracker_config(skew: str) -> TrackerConfig:
-    """The default tracker configuration with delay compensation ``skew`` ("off" or "estimate")."""
+def tracker_config(delay: str) -> TrackerConfig:
+    """The default tracker configuration with delay compensation ``delay`` ("off" or "estimate")."""
     from handpin.tracker import TrackerConfig
 
-    return TrackerConfig(skew=skew)
+    return TrackerConfig(delay=delay)
 
 
 def run_condition(hand: HandModel, condition: Condition, q: FloatArray, seed: int, cluttered: bool) -> dict[str, Run]:
@@ -163,33 +163,33 @@ def run_condition(hand: HandModel, condition: Condition, q: FloatArray, seed: in
     drift = AutoAdjust(gain=condition.gain, balance=condition.balance) if condition.drift else None
     effects = CameraEffects(right_delay_s=condition.delay_ms * 1e-3, drift=drift)
     scene = SyntheticScene(hand, seed=seed, clutter=cluttered, effects=effects)
-    names = (*SKEWS, FIXED)
+    names = (*DELAYS, FIXED)
     runs = {name: Run(name) for name in names}
     logs: dict[str, list[str]] = {name: [] for name in names}
     trackers = {name: Tracker(hand, scene.rig, load_colors(fixed=name == FIXED), None,
                               tracker_config("estimate" if name == FIXED else name), log=logs[name].append)
                 for name in names}
-    check_at = NEUTRAL_HOLD + SKEW_AFTER_S
+    check_at = NEUTRAL_HOLD + DELAY_AFTER_S
     kept: list[StereoFrame] = []  # the frames detection is timed on: the motion's middle
     keep_from = max(int(round(NEUTRAL_HOLD * FPS)), len(q) // 2 - TIMING_FRAMES // 2)
     for index, t, left, right, truth in scene.frames(q, FPS):
         frame = StereoFrame(index, t, left, right)  # index-aligned, as two video files: one time stamp
         if keep_from <= index < keep_from + TIMING_FRAMES:
             kept.append(frame)
-        for skew, tracker in trackers.items():
-            run = runs[skew]
+        for delay, tracker in trackers.items():
+            run = runs[delay]
             record = tracker.step(frame)
             run.frames += 1
             run.detect_ms.append(record.ms["detect"])
             if t < NEUTRAL_HOLD:
                 run.hold_markers.append(int(np.count_nonzero(tracker.stats.triangulated)))
-            if run.skew_at is None and t >= check_at - 1e-9:
-                run.skew_at = tracker.skew_ms
+            if run.delay_at is None and t >= check_at - 1e-9:
+                run.delay_at = tracker.delay_ms
             if tracker.registered:
                 run.tracked.add(index, tracker.q, truth.q, truth.keypoints, record.marker_error)
     for name, run in runs.items():
         tracker = trackers[name]
-        run.skew_final = tracker.skew_ms
+        run.delay_final = tracker.delay_ms
         run.accuracy = run.tracked.accuracy(hand)
         if run.registered_at is None:
             problem = tracker.registration_problem
@@ -237,12 +237,12 @@ def format_table(rows: list[Row]) -> str:
         unregistered = [r for r in (off, est, fixed) if r.registered_at is None]
         messages = {r.message for r in unregistered}
         why = next(iter(messages)) if len(messages) == 1 and len(unregistered) == 3 else \
-            "; ".join(f"{r.skew}: {r.message}" for r in unregistered)
+            "; ".join(f"{r.delay}: {r.message}" for r in unregistered)
         lines.append(
             f"| {row.condition.name} | {row.speed:g}x | {registered} | {hold} | "
             f"{_cell(_mm(off.accuracy, 'keypoint_mm'))} | {_cell(_mm(est.accuracy, 'keypoint_mm'))} | "
             f"{_cell(_mm(off.accuracy, 'tip_mm'))} | {_cell(_mm(est.accuracy, 'tip_mm'))} | "
-            f"{row.condition.delay_ms:g} | {_cell(est.skew_at)} | {_cell(est.skew_final)} | "
+            f"{row.condition.delay_ms:g} | {_cell(est.delay_at)} | {_cell(est.delay_final)} | "
             f"{np.median(est.detect_ms):.2f} | {_cell(est.detect_loop_ms, 2)} | {_registered(fixed)} | "
             f"{_cell(_mm(fixed.accuracy, 'keypoint_mm'))} | {_cell(fixed.detect_loop_ms, 2)} | "
             f"{why.replace('|', '/')} |")
@@ -279,12 +279,12 @@ def goals(rows: list[Row]) -> list[str]:
             row = table.get((c, SPEED_GOAL))
             if row is None:
                 continue
-            for skew, out in (("estimate", parts), ("off", parts_off)):
-                acc = row.runs[skew].accuracy
+            for delay, out in (("estimate", parts), ("off", parts_off)):
+                acc = row.runs[delay].accuracy
                 dk = _pct(_mm(acc, "keypoint_mm"), _mm(ref, "keypoint_mm"))
                 dt = _pct(_mm(acc, "tip_mm"), _mm(ref, "tip_mm"))
                 out.append(f"{c.delay_ms:g} ms {_signed(dk)} / {_signed(dt)}")
-                if skew == "estimate":
+                if delay == "estimate":
                     ok &= bool(np.isfinite(dk) and np.isfinite(dt) and dk <= DELAY_GOAL_PCT
                                and dt <= DELAY_GOAL_PCT)
         lines.append(f"- [{_verdict(ok)}] delay up to one frame at {SPEED_GOAL:g}x: keypoint / tip error within "
@@ -300,12 +300,12 @@ def goals(rows: list[Row]) -> list[str]:
             row = table.get((c, speed))
             if row is None:
                 continue
-            value = row.runs["estimate"].skew_at
-            good = value is not None and abs(value - c.delay_ms) <= SKEW_GOAL_MS
+            value = row.runs["estimate"].delay_at
+            good = value is not None and abs(value - c.delay_ms) <= DELAY_GOAL_MS
             ok &= good
             here.append(f"{c.delay_ms:g} -> {_cell(value)}")
         parts.append(f"{speed:g}x: " + ", ".join(here))
-    lines.append(f"- [{_verdict(ok)}] estimated delay within {SKEW_GOAL_MS:g} ms of the truth {SKEW_AFTER_S:g} s "
+    lines.append(f"- [{_verdict(ok)}] estimated delay within {DELAY_GOAL_MS:g} ms of the truth {DELAY_AFTER_S:g} s "
                  f"after the hold (true -> estimated ms): " + "; ".join(parts))
 
     # drift: registered as fast as in steady light, keypoint error within 10 % (a stronger drift: the same, shown)
@@ -323,8 +323,8 @@ def goals(rows: list[Row]) -> list[str]:
             ok &= fast and bool(np.isfinite(dk) and dk <= DRIFT_GOAL_PCT)
             parts.append(f"{speed:g}x: registered after {_registered(run)} frames (steady {_registered(ref_run)}), "
                          f"keypoints {_signed(dk)}")
-        extra = f"; the delay {SKEW_AFTER_S:g} s after the hold: {c.delay_ms:g} ms -> " + ", ".join(
-            f"{_cell(table[(c, s)].runs['estimate'].skew_at)} ({s:g}x)" for s in SPEEDS if (c, s) in table) + \
+        extra = f"; the delay {DELAY_AFTER_S:g} s after the hold: {c.delay_ms:g} ms -> " + ", ".join(
+            f"{_cell(table[(c, s)].runs['estimate'].delay_at)} ({s:g}x)" for s in SPEEDS if (c, s) in table) + \
             " ms" if c.delay_ms else ""
         verdict = _verdict(ok) if c in GOAL_DRIFT else f"beyond the goal: {'as' if ok else 'NOT as'} for the goal"
         lines.append(f"- [{verdict}] {c.name} vs {steady.name}: registered as fast, keypoint error within "
@@ -354,7 +354,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.seconds < MIN_SECONDS:
         raise InputError(f"--seconds must be at least {MIN_SECONDS:g} (the {NEUTRAL_HOLD:g} s hold, "
-                         f"{SKEW_AFTER_S:g} s to the delay check and a motion), got {args.seconds:g}")
+                         f"{DELAY_AFTER_S:g} s to the delay check and a motion), got {args.seconds:g}")
     hand = load_hand()
     start = time.perf_counter()
     motions = {speed: motion(hand, args.seconds, speed, args.seed) for speed in SPEEDS}
@@ -374,8 +374,8 @@ def run(args: argparse.Namespace) -> int:
     print("speed: the demo's natural motion (1x) or sampled at twice its rate (2x). registered after: frames from "
           "the first (the hold starts there), the compensated tracker's. 3-D markers in the hold: mean markers "
           "triangulated per frame during the hold. keypoint, tip: mean error over the registered frames against "
-          "the truth at the left image's instant; off = no delay compensation (skew=\"off\"), comp. = delay "
-          f"estimated and compensated (skew=\"estimate\"). est. delay: the tracker's skew_ms {SKEW_AFTER_S:g} s "
+          "the truth at the left image's instant; off = no delay compensation (delay=\"off\"), comp. = delay "
+          f"estimated and compensated (delay=\"estimate\"). est. delay: the tracker's delay_ms {DELAY_AFTER_S:g} s "
           "after the hold and after the last frame. detect: median ms per stereo pair of the compensated tracker's "
           "detect stage (record.ms[\"detect\"]) in the run, between renders; loop: the same on "
           f"{TIMING_FRAMES} frames of the motion kept in memory, with nothing else in the loop (the scene's "

@@ -55,7 +55,7 @@ class StatusLine:
         self._missing: tuple[str, ...] = ()
         self._drifted: tuple[str, ...] = ()
         self._problem: str | None = None
-        self._skew_ms: float | None = None
+        self._delay_ms: float | None = None
 
     def update(self, record: FrameRecord, missing: Sequence[str] = (), problem: str | None = None,
                drifted: Sequence[str] = ()) -> None:
@@ -78,7 +78,7 @@ class StatusLine:
         self.frames += 1
         self._times.append(now)
         self._ms.append(record.ms)
-        self._skew_ms = record.skew_ms
+        self._delay_ms = record.skew_ms
         seen = record.seen if record.seen is not None else np.isfinite(record.markers).all(axis=1)
         self._seen.append(int(np.count_nonzero(seen)))
         err = record.marker_error[np.isfinite(record.marker_error)]
@@ -140,8 +140,8 @@ class StatusLine:
         latency = [m["latency"] for m in self._ms if "latency" in m]
         if latency:
             parts.append(f"lat {np.median(latency):.1f} ms")
-        if self._skew_ms is not None:
-            parts.append(f"skew {self._skew_ms:.1f} ms")
+        if self._delay_ms is not None:
+            parts.append(f"delay {self._delay_ms:.1f} ms")
         if self._ms and stages:
             shown = [f"{s} {np.median([m.get(s, np.nan) for m in self._ms]):.2f}" for s in stages
                      if s in self._ms[-1]]

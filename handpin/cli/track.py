@@ -119,7 +119,7 @@ def build_parser() -> ArgumentParser:
                    help="nearest and farthest distance of the hand from the cameras [m] (default "
                         f"{WORKING_RANGE[0]:g} {WORKING_RANGE[1]:g}): blobs too large or too small for a marker "
                         "anywhere in it are not markers")
-    p.add_argument("--skew-ms", type=_delay_ms, default=None, metavar="MS",
+    p.add_argument("--delay-ms", "--skew-ms", dest="delay_ms", type=_delay_ms, default=None, metavar="MS",
                    help="the right camera's exposure is MS milliseconds after the left one's (negative: before): "
                         "compensated, not estimated; 0 for cameras with a shared shutter (default: estimated "
                         "from the marker tracks and compensated; the status line and every record show it)")
@@ -137,7 +137,7 @@ def build_parser() -> ArgumentParser:
 
 
 def _delay_ms(text: str) -> float:
-    """``--skew-ms``: a finite delay within +-1000 ms."""
+    """``--delay-ms``: a finite delay within +-1000 ms."""
     try:
         value = float(text)
     except ValueError:
@@ -251,13 +251,13 @@ def _tracker_config(args: argparse.Namespace, live: bool) -> TrackerConfig:
     registration_scale = args.hand_length is None and args.shape is None
     working_range = (float(args.working_range[0]), float(args.working_range[1]))
     if args.paper:  # the paper leaves the delay alone unless it is given
-        extra = {} if args.skew_ms is None else {"skew": args.skew_ms}
+        extra = {} if args.delay_ms is None else {"delay": args.delay_ms}
         return TrackerConfig.paper(smoothing=smoothing, registration_scale=registration_scale,
                                    working_range=working_range, **extra)
     return TrackerConfig(occlusion=args.occlusion, max_gap=3, smoothing=smoothing,
                          registration_scale=registration_scale, working_range=working_range,
                          background=not args.no_background,
-                         skew="estimate" if args.skew_ms is None else args.skew_ms)
+                         delay="estimate" if args.delay_ms is None else args.delay_ms)
 
 
 def _open_outputs(args: argparse.Namespace, stack: contextlib.ExitStack) -> MultiSink | None:

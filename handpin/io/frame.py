@@ -37,7 +37,7 @@ MS_DECIMALS = 3  # ms -> 1 us
 T_DECIMALS = 6  # s -> 1 us
 
 JSON_KEYS = ("frame", "t", "registered", "q", "markers", "marker_error_mm", "ms", "t_cams", "skew_ms")
-SKEW_DECIMALS = 3  # ms -> 1 us
+DELAY_DECIMALS = 3  # ms -> 1 us
 
 
 def _number(value: float, decimals: int) -> float | None:
@@ -147,7 +147,7 @@ class FrameRecord:
                                 for n, v in zip(self.marker_names, self.marker_error.tolist(), strict=True)},
             "ms": {k: _number(v, MS_DECIMALS) for k, v in self.ms.items()},
             "t_cams": [round(v, T_DECIMALS) for v in self.t_cams or (self.t, self.t)],
-            "skew_ms": None if self.skew_ms is None else _number(self.skew_ms, SKEW_DECIMALS),
+            "skew_ms": None if self.skew_ms is None else _number(self.skew_ms, DELAY_DECIMALS),
         }
 
     def to_json(self) -> str:

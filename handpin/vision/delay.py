@@ -6,16 +6,16 @@ delay is the one that makes the tracks agree with the rig's epipolar
 geometry: bring the right camera's centroids to the left camera's instants by
 linear interpolation between neighbouring right frames, and the mean squared
 distance to the epipolar lines of the left centroids is least at the true
-delay. :class:`SkewEstimator` keeps a short history of both tracks, fits the
+delay. :class:`DelayEstimator` keeps a short history of both tracks, fits the
 delay every few frames (a grid over +-1 frame, then a golden-section search),
 smooths the fits and keeps its estimate while the hand is too still to tell;
-:meth:`SkewEstimator.compensate` brings the later camera's centroids to the
+:meth:`DelayEstimator.compensate` brings the later camera's centroids to the
 earlier camera's instant before triangulation. The derivation and its limits
 are in ``docs/vision.md``.
 
 Times: the left camera's exposure of a frame is at its time stamp
 ``t_left``; the right one's at ``t_right + offset_s``. The delay of a frame
-pair (``skew_s``) is ``t_right - t_left + offset_s``; for two video files
+pair (``delay_s``) is ``t_right - t_left + offset_s``; for two video files
 (equal time stamps) it is the offset itself.
 """
 
@@ -39,7 +39,7 @@ if TYPE_CHECKING:
     from handpin.vision.candidates import CameraCandidates, Candidate
     from handpin.vision.stereo import StereoRig
 
-__all__ = ["SkewEstimator", "SkewFit", "SkewPacing", "compensate", "compensate_candidates", "fit_skew"]
+__all__ = ["DelayEstimator", "DelayFit", "DelayPacing", "compensate", "compensate_candidates", "fit_delay"]
 
 _GRID = 9  # grid points over the search range before the golden-section refinement
 _TOLERANCE = 5e-5  # [s] golden-section stopping width of the final pass
@@ -49,7 +49,7 @@ _CORRELATION = 2.0  # neighbouring samples share a right frame's noise: the vari
 
 
 @dataclass(frozen=True)
-class SkewFit:
+class DelayFit:
     """One fit of the clock offset on a history of both tracks.
 
     Attributes:
@@ -68,8 +68,8 @@ class SkewFit:
     samples: int
 
 
-def fit_skew(t_left: ArrayLike, uv_left: ArrayLike, t_right: ArrayLike, uv_right: ArrayLike, F: ArrayLike,
-             search_s: tuple[float, float], *, outlier_px: float = 3.0) -> SkewFit | None:
+def fit_delay(t_left: ArrayLike, uv_left: ArrayLike, t_right: ArrayLike, uv_right: ArrayLike, F: ArrayLike,
+             search_s: tuple[float, float], *, outlier_px: float = 3.0) -> DelayFit | None:
     """Fit the offset of the right track's time stamps that minimises the epipolar error.
 
     Two passes: a fit over the whole range with capped distances, then, without the centroids
@@ -132,8 +132,8 @@ def _line_distance(F: FloatArray, left: FloatArray, right: FloatArray) -> FloatA
 
 
 def _fit_once(tl: FloatArray, L: FloatArray, tr: FloatArray, R: FloatArray, F: FloatArray, lo: float, hi: float,
-              outlier_px: float, coarse: bool, tolerance: float) -> SkewFit | None:
-    """One pass of :func:`fit_skew` over the offsets [lo, hi], to ``tolerance`` [s].
+              outlier_px: float, coarse: bool, tolerance: float) -> DelayFit | None:
+    """One pass of :func:`fit_delay` over the offsets [lo, hi], to ``tolerance`` [s].
 
     ``coarse``: a grid and golden-section search over the whole range, the offset alone; else
     parabolic steps from the middle of the range (which must hold the minimum), with the statistics.
@@ -212,7 +212,7 @@ def _fit_once(tl: FloatArray, L: FloatArray, tr: FloatArray, R: FloatArray, F: F
         best = int(np.argmin([cost(float(o)) for o in offsets]))
         step = float(offsets[1] - offsets[0])
         x0, x3 = max(lo, float(offsets[best]) - step), min(hi, float(offsets[best]) + step)
-        return SkewFit(offset_s=golden_section(cost, x0, x3, tolerance), uncertainty_s=math.inf, motion_px_s=math.nan,
+        return DelayFit(offset_s=golden_section(cost, x0, x3, tolerance), uncertainty_s=math.inf, motion_px_s=math.nan,
                        residual_px=math.nan, samples=len(kk))
     # near the minimum the cost is a parabola: two parabolic steps, each on a narrower bracket
     offset, h = 0.5 * (lo + hi), 0.25 * (hi - lo)
@@ -241,7 +241,7 @@ def _fit_once(tl: FloatArray, L: FloatArray, tr: FloatArray, R: FloatArray, F: F
     velocity = (R[b[kk], mm] - R[a[kk], mm]) / np.maximum(span, 1e-9)[:, None]
     across = velocity[:, 0] * lines[:, 0] + velocity[:, 1] * lines[:, 1]
     motion = float(np.sqrt(np.mean(across[inliers] ** 2))) if n else 0.0
-    return SkewFit(offset_s=offset, uncertainty_s=uncertainty, motion_px_s=motion,
+    return DelayFit(offset_s=offset, uncertainty_s=uncertainty, motion_px_s=motion,
                    residual_px=math.sqrt(sigma2), samples=n)
 
 
@@ -373,7 +373,7 @@ def compensate_candidates(now: CameraCandidates, t_now: float, before: Sequence[
     return dataclasses.replace(now, accepted=tuple(accepted)), tuple(moved)
 
 
-class SkewEstimator:
+class DelayEstimator:
     """The delay of the right camera behind the left, estimated online from the chosen marker tracks.
 
     Feed it every frame in order with :meth:`update` (the centroids the stereo
@@ -396,7 +396,7 @@ class SkewEstimator:
 
     Attributes:
         offset_s: the estimated clock offset (see the module), None until the first good fit.
-        skew_s: the delay of the last frame pair [s] (None while unknown).
+        delay_s: the delay of the last frame pair [s] (None while unknown).
         last_fit: the last fit, good or not (None before the first).
         compensated: (N,) the rows the last :meth:`compensate` moved.
     """
@@ -433,7 +433,7 @@ class SkewEstimator:
         self._frames: deque[tuple[float, float, FloatArray, FloatArray, FloatArray, FloatArray]] = deque()
         self._count = 0
         self.offset_s: float | None = None
-        self.last_fit: SkewFit | None = None
+        self.last_fit: DelayFit | None = None
         self.compensated: BoolArray = np.zeros(0, bool)
 
     # ------------------------------------------------------------ the estimate
@@ -443,13 +443,13 @@ class SkewEstimator:
         return self.fixed_s is not None
 
     @property
-    def skew_s(self) -> float | None:
+    def delay_s(self) -> float | None:
         """The delay of the right camera's exposure behind the left's in the last frame pair [s]."""
         if not self._frames:
             return self.fixed_s
-        return self._skew_at(*self._frames[-1][:2])
+        return self._delay_at(*self._frames[-1][:2])
 
-    def _skew_at(self, t_left: float, t_right: float) -> float | None:
+    def _delay_at(self, t_left: float, t_right: float) -> float | None:
         """The delay [s] in a frame pair with these time stamps: the fixed one, or the stamps' plus the offset."""
         if self.fixed_s is not None:
             return self.fixed_s
@@ -458,10 +458,10 @@ class SkewEstimator:
         return float(t_right) - float(t_left) + self.offset_s
 
     @property
-    def skew_ms(self) -> float | None:
-        """:attr:`skew_s` in milliseconds (None while unknown)."""
-        skew = self.skew_s
-        return None if skew is None else 1e3 * skew
+    def delay_ms(self) -> float | None:
+        """:attr:`delay_s` in milliseconds (None while unknown)."""
+        delay = self.delay_s
+        return None if delay is None else 1e3 * delay
 
     @property
     def period_s(self) -> float | None:
@@ -474,7 +474,7 @@ class SkewEstimator:
         """Add one frame's chosen centroids ((N, 2) px each, NaN = none) and refit when due.
 
         Returns:
-            :attr:`skew_s` after this frame.
+            :attr:`delay_s` after this frame.
         """
         raw_l = _points(uv_left, "uv_left")
         raw_r = _points(uv_right, "uv_right")
@@ -496,7 +496,7 @@ class SkewEstimator:
         if self.fixed_s is None and self._count % self.update_every == 0 \
                 and tl - self._frames[0][0] >= self.min_history_s:
             self._refit()
-        return self.skew_s
+        return self.delay_s
 
     def _refit(self) -> None:
         """Fit the history; take the fit into the estimate if the motion was enough to tell."""
@@ -509,7 +509,7 @@ class SkewEstimator:
         # offsets around the one the time stamps suggest: the delay itself within +- search_frames
         centre = -float(np.median(t_right - t_left))
         reach = self.search_frames * period
-        fit = fit_skew(t_left, np.stack([f[4] for f in frames]), t_right, np.stack([f[5] for f in frames]),
+        fit = fit_delay(t_left, np.stack([f[4] for f in frames]), t_right, np.stack([f[5] for f in frames]),
                        self.rig.F, (centre - reach, centre + reach))
         self.last_fit = fit
         if fit is None or fit.motion_px_s < self.min_motion_px_s or not fit.uncertainty_s <= self.max_uncertainty_s:
@@ -525,10 +525,10 @@ class SkewEstimator:
 
         None while the delay is unknown, or zero.
         """
-        skew = self._skew_at(t_left, t_right)
-        if skew is None or skew == 0.0:
+        delay = self._delay_at(t_left, t_right)
+        if delay is None or delay == 0.0:
             return None
-        return (1, float(t_right) - skew) if skew > 0 else (0, float(t_left) + skew)
+        return (1, float(t_right) - delay) if delay > 0 else (0, float(t_left) + delay)
 
     @property
     def horizon_s(self) -> float:
@@ -578,8 +578,8 @@ class SkewEstimator:
         return (moving, right) if camera == 0 else (left, moving)
 
 
-class SkewPacing:
-    """How the tracker uses a :class:`SkewEstimator`: its refits paced, small delays ignored, a wider assignment.
+class DelayPacing:
+    """How the tracker uses a :class:`DelayEstimator`: its refits paced, small delays ignored, a wider assignment.
 
     Args:
         estimator: the estimator (its ``update_every`` is the pace until the estimate settles).
@@ -590,7 +590,7 @@ class SkewPacing:
         settled_every: see ``settle_frames``.
     """
 
-    def __init__(self, estimator: SkewEstimator, *, min_s: float, settle_frames: int, settled_every: int) -> None:
+    def __init__(self, estimator: DelayEstimator, *, min_s: float, settle_frames: int, settled_every: int) -> None:
         self.estimator = estimator
         self.min_s = min_s
         self.settle_frames = settle_frames
@@ -605,24 +605,24 @@ class SkewPacing:
 
     def update(self, uv_left: FloatArray, uv_right: FloatArray, t_left: float, t_right: float, frame: int) -> None:
         """Feed the frame's chosen centroids to the estimator, then refit less often once settled."""
-        skew = self.estimator
-        skew.update(uv_left, uv_right, t_left, t_right)
-        if skew.fixed or skew.offset_s is None:
+        delay = self.estimator
+        delay.update(uv_left, uv_right, t_left, t_right)
+        if delay.fixed or delay.offset_s is None:
             return
         if self._since is None:
             self._since = frame
         elif frame - self._since >= self.settle_frames:
-            skew.update_every = max(self._every, self.settled_every)
+            delay.update_every = max(self._every, self.settled_every)
 
     def delay(self) -> float:
         """The delay to compensate [s]: 0 with none known, or an estimate under ``min_s``."""
-        skew = self.estimator.skew_s
-        if skew is None or (not self.estimator.fixed and abs(skew) < self.min_s):
+        delay = self.estimator.delay_s
+        if delay is None or (not self.estimator.fixed and abs(delay) < self.min_s):
             return 0.0
-        return skew
+        return delay
 
     def later(self, t_left: float, t_right: float) -> tuple[int, float] | None:
-        """:meth:`SkewEstimator.later` of a frame pair; None while :meth:`delay` is 0."""
+        """:meth:`DelayEstimator.later` of a frame pair; None while :meth:`delay` is 0."""
         return None if self.delay() == 0.0 else self.estimator.later(t_left, t_right)
 
     def allowance(self, last: Sequence[FloatArray], prev: Sequence[FloatArray], max_px: float) -> float:

@@ -1,4 +1,4 @@
-"""SkewEstimator: the right camera's delay from the marker tracks, and its compensation."""
+"""DelayEstimator: the right camera's delay from the marker tracks, and its compensation."""
 
 import numpy as np
 import pytest
@@ -8,7 +8,7 @@ from handpin.synthetic import rig_for_hand
 from handpin.synthetic.cameras import interpolate_q
 from handpin.synthetic.motions import natural_sequence
 from handpin.vision.occlusion import OcclusionFilter
-from handpin.vision.skew import SkewEstimator, compensate, compensate_candidates
+from handpin.vision.delay import DelayEstimator, compensate, compensate_candidates
 
 FPS = 30.0
 SPEED = 2.0  # twice the demo's speed
@@ -42,49 +42,49 @@ def tracks(setup, delay, seconds=2.5, seed=0, still=False):
 @pytest.mark.parametrize("delay_ms", [0.0, 8.0, 17.0, 33.0])
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_delay_is_estimated_within_3_ms_after_2_s_of_motion(setup, delay_ms, seed):
-    estimator = SkewEstimator(setup[1])
+    estimator = DelayEstimator(setup[1])
     for t, uv_l, uv_r, _ in tracks(setup, delay_ms / 1e3, seconds=2.0, seed=seed):
         estimator.update(uv_l, uv_r, t, t)
-    assert estimator.skew_ms is not None
-    assert estimator.skew_ms == pytest.approx(delay_ms, abs=3.0)
+    assert estimator.delay_ms is not None
+    assert estimator.delay_ms == pytest.approx(delay_ms, abs=3.0)
     assert estimator.last_fit is not None and estimator.last_fit.uncertainty_s < 0.002
 
 
 def test_a_still_hand_gives_no_estimate_and_keeps_a_previous_one(setup):
-    estimator = SkewEstimator(setup[1])
+    estimator = DelayEstimator(setup[1])
     for t, uv_l, uv_r, _ in tracks(setup, 0.017, seconds=2.0, still=True):
         assert estimator.update(uv_l, uv_r, t, t) is None
-    assert estimator.skew_ms is None and estimator.last_fit is not None
+    assert estimator.delay_ms is None and estimator.last_fit is not None
     assert estimator.last_fit.motion_px_s < estimator.min_motion_px_s
     for t, uv_l, uv_r, _ in tracks(setup, 0.017, seconds=2.0):
         estimator.update(uv_l, uv_r, t, t)
-    known = estimator.skew_ms
+    known = estimator.delay_ms
     assert known == pytest.approx(17.0, abs=3.0)
     for t, uv_l, uv_r, _ in tracks(setup, 0.017, seconds=2.0, still=True):
         estimator.update(uv_l, uv_r, 10.0 + t, 10.0 + t)
-    assert estimator.skew_ms == known
+    assert estimator.delay_ms == known
 
 
 def test_the_time_stamps_carry_the_coarse_delay(setup):
     """Live cameras: the right frame's time stamp already 25 ms late, the exposure 17 ms: offset -8 ms."""
-    estimator = SkewEstimator(setup[1])
+    estimator = DelayEstimator(setup[1])
     for t, uv_l, uv_r, _ in tracks(setup, 0.017, seconds=2.0):
         estimator.update(uv_l, uv_r, 100.0 + t, 100.025 + t)
-    assert estimator.skew_ms == pytest.approx(17.0, abs=3.0)
+    assert estimator.delay_ms == pytest.approx(17.0, abs=3.0)
     assert estimator.offset_s == pytest.approx(-0.008, abs=0.003)
 
 
 def test_a_fixed_delay_is_used_as_given(setup):
-    estimator = SkewEstimator(setup[1], fixed_s=0.010)
+    estimator = DelayEstimator(setup[1], fixed_s=0.010)
     for t, uv_l, uv_r, _ in tracks(setup, 0.017, seconds=1.5):
         assert estimator.update(uv_l, uv_r, t, t + 0.004) == 0.010
-    assert estimator.fixed and estimator.skew_ms == pytest.approx(10.0) and estimator.last_fit is None
+    assert estimator.fixed and estimator.delay_ms == pytest.approx(10.0) and estimator.last_fit is None
 
 
 @pytest.mark.parametrize("delay_ms", [17.0, 33.0])
 def test_compensation_reduces_the_triangulation_error_of_moving_markers(setup, delay_ms):
     rig = setup[1]
-    estimator = SkewEstimator(rig, fixed_s=delay_ms / 1e3)
+    estimator = DelayEstimator(rig, fixed_s=delay_ms / 1e3)
     raw, fixed = [], []
     for t, uv_l, uv_r, truth in tracks(setup, delay_ms / 1e3, seconds=2.5, seed=2):
         estimator.update(uv_l, uv_r, t, t)
@@ -99,12 +99,12 @@ def test_compensation_reduces_the_triangulation_error_of_moving_markers(setup, d
 
 def test_compensation_with_the_estimate_and_a_negative_delay(setup):
     """The right camera earlier: the left camera's centroids move back to the right one's instant."""
-    estimator = SkewEstimator(setup[1])
+    estimator = DelayEstimator(setup[1])
     for t, uv_l, uv_r, _ in tracks(setup, -0.012, seconds=2.0, seed=1):
         estimator.update(uv_l, uv_r, t, t)
         left, right = estimator.compensate(uv_l, uv_r)
         np.testing.assert_array_equal(right, uv_r)
-    assert estimator.skew_ms == pytest.approx(-12.0, abs=3.0)
+    assert estimator.delay_ms == pytest.approx(-12.0, abs=3.0)
     assert estimator.compensated.all() and not np.array_equal(left, uv_l)
 
 
@@ -162,22 +162,22 @@ def test_compensation_keeps_a_still_marker_still():
 
 
 def test_a_restarted_video_starts_new_tracks(setup):
-    estimator = SkewEstimator(setup[1])
+    estimator = DelayEstimator(setup[1])
     frames = tracks(setup, 0.017, seconds=2.0)
     for t, uv_l, uv_r, _ in frames:
         estimator.update(uv_l, uv_r, t, t)
-    known = estimator.skew_ms
+    known = estimator.delay_ms
     estimator.update(frames[0][1], frames[0][2], 0.0, 0.0)
-    assert len(estimator._frames) == 1 and estimator.skew_ms == known
+    assert len(estimator._frames) == 1 and estimator.delay_ms == known
 
 
 def test_arguments_are_checked(setup):
     rig = setup[1]
     with pytest.raises(InputError, match="fixed camera delay"):
-        SkewEstimator(rig, fixed_s=2.0)
+        DelayEstimator(rig, fixed_s=2.0)
     with pytest.raises(InputError, match="update_every"):
-        SkewEstimator(rig, update_every=0)
-    estimator = SkewEstimator(rig)
+        DelayEstimator(rig, update_every=0)
+    estimator = DelayEstimator(rig)
     with pytest.raises(InputError, match="uv_left"):
         estimator.update(np.zeros((6, 3)), np.zeros((6, 2)), 0.0, 0.0)
     with pytest.raises(InputError, match="time stamps"):
@@ -239,7 +239,7 @@ def test_candidates_on_a_parabola_move_exactly_through_their_two_blobs_before():
 
 def test_known_centroids_replace_the_history_in_the_compensation(setup):
     _, rig, _ = setup
-    estimator = SkewEstimator(rig, fixed_s=1.0 / 30.0)
+    estimator = DelayEstimator(rig, fixed_s=1.0 / 30.0)
     estimator.update(np.full((6, 2), np.nan), np.full((6, 2), np.nan), 0.0, 0.0)  # not seen in the frame before
     uv = np.full((6, 2), 200.0)
     estimator.update(uv, uv, 1.0 / 30.0, 1.0 / 30.0)
