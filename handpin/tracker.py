@@ -28,10 +28,10 @@ from handpin.vision.blobs import Blob, Detection, find_markers
 from handpin.vision.candidates import CameraCandidates, CandidateDetector, MarkerGate
 from handpin.vision.chroma import ChromaModel
 from handpin.vision.colors import Colors, per_camera
+from handpin.vision.delay import DelayEstimator, DelayPacing, compensate_candidates
 from handpin.vision.markers import REFRESH_EVERY
 from handpin.vision.occlusion import OcclusionFilter, OcclusionPolicy
 from handpin.vision.partial import PartialMarkers
-from handpin.vision.delay import DelayEstimator, DelayPacing, compensate_candidates
 
 if TYPE_CHECKING:
     from handpin.io.capture import StereoFrame

@@ -7,8 +7,8 @@ from handpin.exceptions import InputError
 from handpin.synthetic import rig_for_hand
 from handpin.synthetic.cameras import interpolate_q
 from handpin.synthetic.motions import natural_sequence
-from handpin.vision.occlusion import OcclusionFilter
 from handpin.vision.delay import DelayEstimator, compensate, compensate_candidates
+from handpin.vision.occlusion import OcclusionFilter
 
 FPS = 30.0
 SPEED = 2.0  # twice the demo's speed
