@@ -271,7 +271,8 @@ def test_camera_that_does_not_open(recording, tmp_path, capsys):
     (["--demo", "--no-viz", "--debug-every", "5"], "--debug-every is for --debug-images DIR"),
     (["--demo", "--no-viz", "--working-range", "1.5", "0.25"], "working_range must be (near, far)"),
     (["--demo", "--no-viz", "--working-range", "0.3"], "--working-range: expected 2 arguments"),
-    (["--demo", "--no-viz", "--delay-ms", "nan"], "--delay-ms/--skew-ms: expected a delay in milliseconds within +-1000"),
+    (["--demo", "--no-viz", "--delay-ms", "nan"],
+     "--delay-ms/--skew-ms: expected a delay in milliseconds within +-1000"),
     (["--demo", "--no-viz", "--skew-ms", "fast"], "--delay-ms/--skew-ms: expected a delay in milliseconds"),
 ])
 def test_bad_arguments(argv, match, capsys, tmp_path, monkeypatch):
