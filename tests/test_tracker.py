@@ -12,11 +12,12 @@ from handpin.cli.status import StatusLine
 from handpin.exceptions import InputError
 from handpin.hold import NeutralHold
 from handpin.io.capture import StereoFrame
+from handpin.stages.camera_delay import DELAY_MIN_S
 from handpin.synthetic import SyntheticScene
 from handpin.synthetic.cameras import CameraEffects
 from handpin.synthetic.evaluation import accuracy, jitter_at_rest
 from handpin.synthetic.motions import natural_sequence
-from handpin.tracker import DELAY_MIN_S, SmoothingConfig, Tracker, TrackerConfig
+from handpin.tracker import SmoothingConfig, Tracker, TrackerConfig
 
 
 @pytest.fixture(scope="module")

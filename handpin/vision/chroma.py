@@ -214,6 +214,8 @@ class ChromaModel:
 
     names = MARKER_NAMES
 
+    adaptive = True  # it follows the scene and learns (the ColorModel interface)
+
     def __init__(self, regions: Mapping[str, ChromaRegion] | None = None, *, white: WhiteRegion | None = None,
                  rate: float = ADAPT_RATE, rebuild_every: int = REBUILD_EVERY) -> None:
         regions = dict(DEFAULT_CHROMA_REGIONS if regions is None else regions)

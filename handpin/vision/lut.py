@@ -376,6 +376,18 @@ class ColorLUT:
         """(6, 2) float64 centroids (x, y) [px] of the markers' largest blobs; NaN = not seen."""
         return self.detect_full(image, min_area=min_area).centroids
 
+    adaptive = False  # a fixed table: observe, adapt and drifted are no-ops (the ColorModel interface)
+
+    def observe(self, image: Image) -> None:
+        """Nothing: a fixed table does not follow the scene."""
+
+    def adapt(self, image: Image, confirmed: object) -> None:
+        """Nothing: a fixed table does not learn."""
+
+    def drifted(self) -> list[str]:
+        """No marker: a fixed table has no learnt colours to drift from."""
+        return []
+
     def __repr__(self) -> str:
         cell, coarse = self._cells()
         counts = np.bincount(coarse.ravel(), minlength=len(MARKER_NAMES) + 1)[1:] * cell**3

@@ -1,0 +1,252 @@
+"""The markers in both images: colours, candidates, the stereo assignment, partly covered markers.
+
+:class:`StereoMarkerDetector` is the tracker's front end. It owns each
+camera's colour model, candidate detector and partly-covered-marker
+correction, and (fast detection) what the next frame's search windows come
+from: the last two frames' chosen centroids, and with no prediction the
+hand-like group found. The paper's pipeline takes the largest blob of each
+colour instead. See ``docs/tracking.md`` and ``docs/vision.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from handpin.model import MARKER_NAMES
+from handpin.vision import assignment
+from handpin.vision.assignment import assign, place_template
+from handpin.vision.blobs import Blob, Detection, find_markers
+from handpin.vision.candidates import CameraCandidates, CandidateDetector, MarkerGate
+from handpin.vision.markers import REFRESH_EVERY
+from handpin.vision.partial import PartialMarkers
+
+if TYPE_CHECKING:
+    from handpin.stages.camera_delay import DelayCorrection
+    from handpin.stages.config import TrackerConfig
+    from handpin.stages.prediction import Prediction
+    from handpin.types import BoolArray, FloatArray, Image
+    from handpin.vision.assignment import Assignment
+    from handpin.vision.colors import Colors
+    from handpin.vision.stereo import StereoRig
+
+# The assignment's stereo checks are this much looser than the tracker's: it sees the raw centroids, before a
+# partly covered marker's centre is corrected; the corrected pair then meets the tracker's own thresholds.
+ASSIGN_SLACK = 2.0
+HAND_MIN_MARKERS = 3  # a hand-like group (no prediction) needs this many markers, else no hand is in view
+SWAP_FRAMES = 3  # consecutive frames that fit only with the images swapped before saying so
+
+
+@dataclass
+class Sighting:
+    """One frame's markers in both images.
+
+    Attributes:
+        uv_left, uv_right: (6, 2) centroids [px] to triangulate (partly covered
+            markers corrected, or NaN if too little is in view), NaN = not seen.
+        chosen_left, chosen_right: (6, 2) the centroids as chosen, before that correction.
+        reasons: per marker None = paired, else why not (``handpin.vision.assignment``).
+        candidates: both cameras' candidates (fast detection), else None.
+        assignment: the stereo assignment (fast detection), else None.
+        corrected: per camera, (6,) the markers whose centre was corrected.
+        looks_swapped: the markers have fitted only with the images swapped for
+            ``SWAP_FRAMES`` frames (checked while not registered).
+    """
+
+    uv_left: FloatArray
+    uv_right: FloatArray
+    chosen_left: FloatArray
+    chosen_right: FloatArray
+    reasons: tuple[str | None, ...]
+    candidates: tuple[CameraCandidates, CameraCandidates] | None
+    assignment: Assignment | None
+    corrected: tuple[BoolArray, BoolArray]
+    looks_swapped: bool = False
+
+
+class StereoMarkerDetector:
+    """Both images -> each marker's centroid in each, through the camera's colour model.
+
+    Args:
+        rig: the calibrated pair.
+        colors: (left, right) colour models, one per camera.
+        config: the tracker's configuration (detection, thresholds, working range).
+        marker_diameter_m: the marker ball's diameter [m].
+        delay: the delay stage that brings the later camera's candidates to the earlier instant.
+    """
+
+    def __init__(self, rig: StereoRig, colors: tuple[Colors, Colors], config: TrackerConfig,
+                 marker_diameter_m: float, delay: DelayCorrection) -> None:
+        self.rig = rig
+        self.colors = colors
+        self._pairs = CandidatePairs(rig, colors, config, marker_diameter_m, delay) if config.fast_detection else None
+        self._partial = [PartialMarkers(c) for c in colors] if config.partial_markers else None
+        self._delay = delay
+
+    @property
+    def uses_prediction(self) -> bool:
+        """The detection looks near a :class:`~handpin.stages.prediction.Prediction` (fast detection)."""
+        return self._pairs is not None
+
+    def reset(self) -> None:
+        """Forget the candidates, the background memory, the windows and the partly covered markers."""
+        if self._pairs is not None:
+            self._pairs.reset()
+        for p in self._partial or ():
+            p.reset()
+
+    def detect(self, left: Image, right: Image, t_cams: tuple[float, float] | None,
+               prediction: Prediction | None, registered: bool) -> Sighting:
+        """This frame's :class:`Sighting`; ``prediction`` is needed with fast detection."""
+        self.rig.check_image_size(left, "left")
+        self.rig.check_image_size(right, "right")
+        for colors, image in zip(self.colors, (left, right), strict=True):
+            colors.observe(image)  # an adaptive model follows the scene's brightness and balance
+        if self._pairs is None:  # the paper: the full table looked up at every pixel
+            detections = [find_markers(colors.label_reference(image))
+                          for colors, image in zip(self.colors, (left, right), strict=True)]
+            uv_l, uv_r = detections[0].centroids, detections[1].centroids
+            reasons = tuple(_seen_reason(bool(sl), bool(sr))
+                            for sl, sr in zip(detections[0].seen, detections[1].seen, strict=True))
+            sighting = Sighting(uv_l, uv_r, uv_l, uv_r, reasons, None, None, _none_corrected(len(uv_l)))
+        else:
+            assert prediction is not None
+            detections, sighting = self._pairs.find(left, right, t_cams, prediction, registered)
+        if self._partial is not None:
+            raw = (sighting.uv_left, sighting.uv_right)
+            sighting.uv_left = self._partial[0].apply(left, detections[0])
+            sighting.uv_right = self._partial[1].apply(right, detections[1])
+            sighting.corrected = (self._partial[0].corrected, self._partial[1].corrected)
+            self._delay.follow_correction(raw, (sighting.uv_left, sighting.uv_right))
+        return sighting
+
+    def confirm(self, learning: bool) -> None:
+        """Tell the candidate detectors which blobs were used, and whether the background may learn now."""
+        if self._pairs is not None:
+            self._pairs.confirm(learning)
+
+
+class CandidatePairs:
+    """Fast detection: every candidate blob per camera, and the stereo assignment of each marker's pair."""
+
+    def __init__(self, rig: StereoRig, colors: tuple[Colors, Colors], config: TrackerConfig,
+                 marker_diameter_m: float, delay: DelayCorrection) -> None:
+        self.rig = rig
+        self._config = config
+        self._diameter = marker_diameter_m
+        self._delay = delay
+        # the two cameras refresh their whole-frame search in different frames
+        self._detectors = [
+            CandidateDetector(colors[k], MarkerGate.for_camera(rig, camera, marker_diameter_m, config.working_range),
+                              background=config.background, refresh_offset=k * (REFRESH_EVERY // 2))
+            for k, camera in enumerate(("left", "right"))]
+        self._reset_windows()
+
+    def _reset_windows(self) -> None:
+        n = len(MARKER_NAMES)
+        self._uv_last = [np.full((n, 2), np.nan) for _ in range(2)]  # chosen centroids of the previous frame
+        self._uv_prev = [np.full((n, 2), np.nan) for _ in range(2)]
+        self._chosen_uv = [np.full((n, 2), np.nan) for _ in range(2)]  # this frame's chosen centroids, as detected
+        self._hint: FloatArray | None = None  # (6, 3) with no prediction: where the hand-like group puts the markers
+        self._swap_streak = 0
+
+    def reset(self) -> None:
+        """Forget the candidates, the background memory and the windows."""
+        for d in self._detectors:
+            d.reset()
+        self._reset_windows()
+
+    def _windows(self, prediction: Prediction) -> list[FloatArray]:
+        """The detectors' windows: the last chosen centroids, moved as they moved last; else the prediction's image.
+
+        With no prediction, a marker not found is looked for where the hand-like group says it is.
+        """
+        windows = [np.where(np.isfinite(prev), 2 * last - prev, last)
+                   for last, prev in zip(self._uv_last, self._uv_prev, strict=True)]
+        guess = prediction.points if prediction.points is not None else self._hint
+        if guess is not None:
+            need = np.isnan(windows[0][:, 0]) | np.isnan(windows[1][:, 0])
+            if need.any():
+                for window, projected in zip(windows, self.rig.project(guess[need]), strict=True):
+                    rows = window[need]
+                    window[need] = np.where(np.isnan(rows), projected, rows)
+        return windows
+
+    def find(self, left: Image, right: Image, t_cams: tuple[float, float] | None, prediction: Prediction,
+             registered: bool) -> tuple[list[Detection], Sighting]:
+        """Candidates of both cameras, their assignment, and the chosen blobs as Detections.
+
+        With a delay to compensate, the later camera's candidates are first brought to the
+        earlier camera's instant (:class:`~handpin.stages.camera_delay.DelayCorrection`):
+        the assignment checks the pairs there.
+        """
+        cfg = self._config
+        windows = self._windows(prediction)
+        found = (self._detectors[0].detect(left, windows[0]), self._detectors[1].detect(right, windows[1]))
+        paired, moved = self._delay.to_earlier_instant(found, t_cams)
+        template = prediction.template
+        widen = self._delay.allowance(self._uv_last, self._uv_prev, ASSIGN_SLACK * cfg.max_epipolar_px)
+        result = assign(self.rig, paired[0], paired[1], predicted=prediction.points, gate_m=prediction.gate_m,
+                        reach=prediction.reach, working_range=cfg.working_range,
+                        max_epipolar_px=ASSIGN_SLACK * cfg.max_epipolar_px + widen,
+                        max_reprojection_px=ASSIGN_SLACK * cfg.max_reprojection_px + widen,
+                        min_markers=HAND_MIN_MARKERS, template=template, marker_diameter_m=self._diameter)
+        # with no prediction: the template placed on the group found, for the next frame's windows (a marker a
+        # larger look-alike kept out of the candidates is looked for where the hand says it is)
+        self._hint = None if template is None else place_template(result.points, template)
+        swapped = False if registered else self._check_swapped(found, result)
+        detections = [_chosen_blobs(found[0], result.index_left), _chosen_blobs(found[1], result.index_right)]
+        self._chosen_uv = [result.uv_left, result.uv_right]
+        self._delay.keep_chosen(result, moved, detections, self._chosen_uv)
+        self._uv_prev, self._uv_last = self._uv_last, list(self._chosen_uv)
+        uv_l, uv_r = self._chosen_uv
+        return detections, Sighting(uv_l, uv_r, uv_l, uv_r, result.reasons, found, result,
+                                    _none_corrected(len(uv_l)), swapped)
+
+    def _check_swapped(self, found: tuple[CameraCandidates, CameraCandidates], result: Assignment) -> bool:
+        """Whether the markers have fitted the epipolar geometry only with the images swapped, ``SWAP_FRAMES`` on."""
+        both = sum(bool(a) and bool(b) for a, b in zip(found[0].accepted, found[1].accepted, strict=True))
+        assigned = int(result.assigned.sum())
+        if both >= 4 and 2 * assigned < both:
+            cfg = self._config
+            swapped = assign(self.rig, found[1], found[0], working_range=cfg.working_range,
+                             max_epipolar_px=ASSIGN_SLACK * cfg.max_epipolar_px,
+                             max_reprojection_px=ASSIGN_SLACK * cfg.max_reprojection_px,
+                             min_markers=HAND_MIN_MARKERS, marker_diameter_m=self._diameter)
+            fits = int(swapped.assigned.sum()) >= max(both - 1, 2 * assigned + 1)
+        else:
+            fits = False
+        self._swap_streak = self._swap_streak + 1 if fits else 0
+        return self._swap_streak >= SWAP_FRAMES
+
+    def confirm(self, learning: bool) -> None:
+        """Tell the candidate detectors which blobs were used, and whether the background may learn now."""
+        self._detectors[0].confirm(self._chosen_uv[0], learning)
+        self._detectors[1].confirm(self._chosen_uv[1], learning)
+
+
+def _none_corrected(n: int) -> tuple[BoolArray, BoolArray]:
+    return np.zeros(n, bool), np.zeros(n, bool)
+
+
+def _chosen_blobs(found: CameraCandidates, index: tuple[int | None, ...]) -> Detection:
+    """The chosen candidate of each marker (or none) as a :class:`~handpin.vision.blobs.Detection`."""
+    blobs: list[Blob | None] = []
+    for k, i in enumerate(index):
+        if i is None:
+            blobs.append(None)
+        else:
+            c = found.accepted[k][i]
+            blobs.append(Blob(c.area, c.uv[0], c.uv[1], *c.box))
+    return Detection.from_blobs(blobs)
+
+
+def _seen_reason(left: bool, right: bool) -> str | None:
+    """Why a marker has no stereo pair from what the two cameras saw; None if both saw it."""
+    if left and right:
+        return None
+    if left:
+        return assignment.NOT_RIGHT
+    return assignment.NOT_LEFT if right else assignment.NOT_SEEN
