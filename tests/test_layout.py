@@ -1,27 +1,23 @@
 """The rules of docs/architecture.md, checked on the source.
 
-Imports go one way, without cycles, and no module uses a private name of another package.
+The layers are read from the ``layers`` block of docs/architecture.md: a unit
+(a sub-package or a top-level module of ``handpin``) imports only units on
+lower lines, counting lazy imports inside functions and type-only imports; no
+two modules import each other, however indirectly; no module uses a private
+name of another package; every error class lives in ``exceptions.py``.
 """
 
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = ROOT / "handpin"
-
-# what a stage may import (besides the shared top-level modules in SHARED); cli and bench may import anything
-ALLOWED = {
-    "ik": {"ik"},
-    "vision": {"vision", "io"},
-    "io": {"io"},
-    "viz": {"viz"},
-    "synthetic": {"synthetic", "vision", "io", "ik", "tracker", "registration", "filters", "hold"},
-}
-SHARED = {"model", "shape", "exceptions", "checks", "types", "minimize"}
+ARCHITECTURE = ROOT / "docs" / "architecture.md"
 
 
 def _module_name(path: Path) -> str:
@@ -31,69 +27,78 @@ def _module_name(path: Path) -> str:
     return ".".join(parts)
 
 
-def _imports(path: Path, module_level_only: bool) -> list[tuple[str, list[str]]]:
-    """(imported module, imported names) of a file's absolute handpin imports; TYPE_CHECKING blocks left out.
+def _imports(path: Path) -> list[tuple[str, list[str]]]:
+    """(imported module, imported names) of every absolute handpin import in a file: lazy and type-only ones too.
 
-    ``module_level_only``: only what runs on import (not the lazy imports inside functions).
+    ``from handpin.x import y`` where ``y`` is a module counts as an import of ``handpin.x.y``.
     """
     found: list[tuple[str, list[str]]] = []
-
-    def visit(node: ast.AST) -> None:
+    for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             found.extend((alias.name, []) for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            found.append((node.module, [alias.name for alias in node.names]))
-        elif isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
-            for child in node.orelse:
-                visit(child)
-        elif module_level_only and isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
-            return
-        else:
-            for child in ast.iter_child_nodes(node):
-                visit(child)
-
-    visit(ast.parse(path.read_text()))
+            names = [alias.name for alias in node.names]
+            found.append((node.module, names))
+            found.extend((f"{node.module}.{n}", []) for n in names if f"{node.module}.{n}" in MODULES)
     return [(name, names) for name, names in found if name == "handpin" or name.startswith("handpin.")]
 
 
 MODULES = {_module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
+FACE = "handpin"  # the package's own __init__.py: lazy re-exports of the public names, not an edge
 
 
-def _stage(module: str) -> str:
+def _unit(module: str) -> str:
     parts = module.split(".")
     return parts[1] if len(parts) > 1 else ""
 
 
-def test_the_package_has_the_stages_of_the_data_flow() -> None:
-    for stage in ("ik", "vision", "io", "viz", "synthetic", "cli", "bench"):
-        assert (PACKAGE / stage / "__init__.py").is_file(), stage
+def _layers() -> dict[str, int]:
+    """unit -> its line in the ``layers`` block of docs/architecture.md, counted from the bottom (0)."""
+    match = re.search(r"```layers\n(.*?)```", ARCHITECTURE.read_text(), re.S)
+    assert match, "docs/architecture.md has no ```layers block"
+    lines = [line.split("#")[0].split() for line in match.group(1).strip().splitlines()]
+    return {unit: height for height, units in enumerate(reversed(lines)) for unit in units}
+
+
+LAYERS = _layers()
+
+
+def test_every_unit_has_a_layer() -> None:
+    units = {_unit(m) for m in MODULES if m != FACE}
+    assert units - set(LAYERS) == set(), "units missing from the layers block of docs/architecture.md"
+    assert set(LAYERS) - units == set(), "the layers block names units that do not exist"
+
+
+@pytest.mark.parametrize("module", sorted(set(MODULES) - {FACE}))
+def test_imports_go_down_the_layers(module: str) -> None:
+    unit = _unit(module)
+    for target, _ in _imports(MODULES[module]):
+        assert target != FACE, f"{module} imports the package's face {FACE}: import from the defining module"
+        other = _unit(target)
+        if other == unit:
+            continue
+        assert unit in LAYERS and other in LAYERS and LAYERS[other] < LAYERS[unit], (
+            f"{module} ({unit}, layer {LAYERS.get(unit)}) imports {target} ({other}, layer {LAYERS.get(other)}): "
+            "imports go down the layers of docs/architecture.md")
 
 
 @pytest.mark.parametrize("module", sorted(MODULES))
 def test_no_private_names_across_packages(module: str) -> None:
     package = module.rsplit(".", 1)[0] if not MODULES[module].name == "__init__.py" else module
-    for target, names in _imports(MODULES[module], module_level_only=False):
+    for target, names in _imports(MODULES[module]):
         target_package = target.rsplit(".", 1)[0]
         if target.rsplit(".", 1)[-1].startswith("_") and target_package != package:
+            if module == FACE and target == "handpin._version":
+                continue
             pytest.fail(f"{module} imports the private module {target}")
         if target_package != package and target != package:
             private = [n for n in names if n.startswith("_") and n != "__version__"]
             assert not private, f"{module} imports private names {private} from {target}"
 
 
-@pytest.mark.parametrize("module", sorted(MODULES))
-def test_stages_import_only_what_the_data_flow_allows(module: str) -> None:
-    stage = _stage(module)
-    if stage not in ALLOWED or module.endswith(".__main__"):  # `python -m` entry points are command lines
-        return
-    for target, _ in _imports(MODULES[module], module_level_only=False):
-        other = _stage(target)
-        assert other in ALLOWED[stage] | SHARED | {""}, f"{module} ({stage}) imports {target} ({other})"
-
-
-def test_no_import_cycles_at_module_level() -> None:
-    graph = {m: {t for t, _ in _imports(p, module_level_only=True) if t in MODULES and t != m}
-             for m, p in MODULES.items()}
+def test_no_import_cycles_counting_lazy_and_type_only_imports() -> None:
+    graph = {m: {t for t, _ in _imports(p) if t in MODULES and t != m} for m, p in MODULES.items() if m != FACE}
+    graph = {m: targets - {FACE} for m, targets in graph.items()}
     state: dict[str, int] = {}
     stack: list[str] = []
 
@@ -112,6 +117,14 @@ def test_no_import_cycles_at_module_level() -> None:
     for module in sorted(graph):
         if module not in state:
             walk(module)
+
+
+def test_the_benchmarks_use_only_public_names() -> None:
+    for path in sorted((ROOT / "benchmarks").glob("*.py")):
+        for target, names in _imports(path):
+            assert not any(part.startswith("_") for part in target.split(".")), f"{path.name} imports {target}"
+            private = [n for n in names if n.startswith("_")]
+            assert not private, f"{path.name} imports private names {private} from {target}"
 
 
 def test_every_error_class_lives_in_exceptions() -> None:
