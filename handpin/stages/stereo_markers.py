@@ -81,7 +81,7 @@ class StereoMarkerDetector:
                  marker_diameter_m: float, delay: DelayCorrection) -> None:
         self.rig = rig
         self.colors = colors
-        self._pairs = CandidatePairs(rig, colors, config, marker_diameter_m, delay) if config.fast_detection else None
+        self._pairs = AssignedCandidates(rig, colors, config, marker_diameter_m, delay) if config.fast_detection else None
         self._partial = [PartialMarkers(c) for c in colors] if config.partial_markers else None
         self._delay = delay
 
@@ -128,7 +128,7 @@ class StereoMarkerDetector:
             self._pairs.confirm(learning)
 
 
-class CandidatePairs:
+class AssignedCandidates:
     """Fast detection: every candidate blob per camera, and the stereo assignment of each marker's pair."""
 
     def __init__(self, rig: StereoRig, colors: tuple[Colors, Colors], config: TrackerConfig,
