@@ -16,7 +16,7 @@ if TYPE_CHECKING:
     from handpin.ik.dls import DLSConfig, solve_dls
     from handpin.ik.problem import IKResult
     from handpin.model import JOINT_LIMITS_DEG, MARKER_NAMES, HandModel, load_hand
-    from handpin.registration import Registration
+    from handpin.registration.similarity import Registration
     from handpin.shape.calibrate import ShapeFit, calibrate_shape
     from handpin.shape.fit import fit_shape
     from handpin.shape.hand import HandShape
@@ -41,7 +41,7 @@ _EXPORTS = {
     "StereoRig": "handpin.vision.stereo",
     "ColorLUT": "handpin.vision.lut",
     "ChromaModel": "handpin.vision.chroma",
-    "Registration": "handpin.registration",
+    "Registration": "handpin.registration.similarity",
     "HandShape": "handpin.shape.hand",
     "fit_shape": "handpin.shape.fit",
     "calibrate_shape": "handpin.shape.calibrate",

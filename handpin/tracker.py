@@ -21,7 +21,7 @@ from handpin.exceptions import InputError
 from handpin.filters import OneEuroFilter
 from handpin.ik.ccd import CCDConfig, solve_ccd
 from handpin.io.frame import FrameRecord
-from handpin.registering import OFF_REASON, NeutralRegistrar, check_registration_fits
+from handpin.registration.registrar import OFF_REASON, NeutralRegistrar, check_registration_fits
 from handpin.vision import assignment
 from handpin.vision.assignment import Assignment, assign, place_template
 from handpin.vision.blobs import Blob, Detection, find_markers
@@ -36,7 +36,8 @@ from handpin.vision.partial import PartialMarkers
 if TYPE_CHECKING:
     from handpin.io.capture import StereoFrame
     from handpin.model import HandModel
-    from handpin.registration import Registration, RegistrationFit
+    from handpin.registration.neutral_fit import RegistrationFit
+    from handpin.registration.similarity import Registration
     from handpin.types import BoolArray, FloatArray, Image
     from handpin.vision.stereo import StereoRig
 

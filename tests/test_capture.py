@@ -220,7 +220,7 @@ def _rig(size=SIZE):
 
 def test_a_recording_carries_its_rig_and_registration_and_is_found_by_its_folder(tmp_path):
     from handpin.io.recording import find_recording
-    from handpin.registration import Registration
+    from handpin.registration.similarity import Registration
     from handpin.vision.stereo import StereoRig
 
     rig = _rig()
@@ -245,7 +245,7 @@ def test_a_recording_carries_its_rig_and_registration_and_is_found_by_its_folder
 
 def test_overwriting_a_recording_drops_its_old_registration(tmp_path):
     from handpin.io.recording import find_recording
-    from handpin.registration import Registration
+    from handpin.registration.similarity import Registration
 
     with StereoRecorder(tmp_path, 30.0, SIZE, rig=_rig()) as rec:
         rec.write(StereoFrame(0, 0.0, *make_pairs(1)[0]))

@@ -8,13 +8,10 @@ import pytest
 
 import handpin
 from handpin.exceptions import CalibrationError, InputError
-from handpin.registration import (
-    Registration,
-    check_neutral_fit,
-    estimate_registration,
-    fit_hand_length,
-    umeyama,
-)
+from handpin.registration.hand_length import fit_hand_length
+from handpin.registration.neutral_check import check_neutral_fit
+from handpin.registration.neutral_fit import estimate_registration
+from handpin.registration.similarity import Registration, umeyama
 from handpin.synthetic import SyntheticScene
 
 

@@ -7,7 +7,8 @@ import pytest
 from handpin.exceptions import InputError
 from handpin.ik.ccd import solve_ccd
 from handpin.model import FINGERS, load_hand
-from handpin.registration import Registration, estimate_registration
+from handpin.registration.neutral_fit import estimate_registration
+from handpin.registration.similarity import Registration
 from handpin.shape._chain import PARAMETERS, ShapeChain, shape_vector
 from handpin.shape.calibrate import calibrate_shape
 from handpin.shape.fit import PROTOCOL, fit_shape

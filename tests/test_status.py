@@ -13,7 +13,7 @@ import handpin.cli.status as status_module
 from handpin.cli.status import WIDTH, StatusLine, format_missing, short_problem
 from handpin.io.frame import FrameRecord
 from handpin.model import MARKER_NAMES
-from handpin.registration import check_neutral_fit
+from handpin.registration.neutral_check import check_neutral_fit
 from handpin.synthetic import SyntheticScene
 
 JOINTS = tuple(f"joint_{i:02d}" for i in range(27))

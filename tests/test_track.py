@@ -347,7 +347,7 @@ def test_camera_frustums_follow_the_whole_registration(hand):
     from scipy.spatial.transform import Rotation
 
     from handpin.cli.track import _show_cameras
-    from handpin.registration import Registration
+    from handpin.registration.similarity import Registration
 
     rig = SyntheticScene(hand, seed=0).rig
     shown = {}

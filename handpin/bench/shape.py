@@ -24,7 +24,7 @@ from handpin.cli import positive_float
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
-    from handpin.registration import Registration
+    from handpin.registration.similarity import Registration
     from handpin.shape.hand import HandShape
     from handpin.types import FloatArray
 
@@ -91,7 +91,8 @@ def measure_hand(shape: HandShape, rng: np.random.Generator, noise_mm: float, ke
                  seconds: float) -> dict[str, Any]:
     """One hand: calibration, tracking with the three models, fitted-vs-true shape errors."""
     from handpin.model import load_hand
-    from handpin.registration import Registration, estimate_registration
+    from handpin.registration.neutral_fit import estimate_registration
+    from handpin.registration.similarity import Registration
     from handpin.shape.calibrate import calibrate_shape
     from handpin.shape.fit import fit_shape
     from handpin.synthetic.population import natural_motion, range_of_motion

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, TextIO
 
 import numpy as np
 
-from handpin.registration import REFUSED
+from handpin.registration.neutral_check import REFUSED
 
 if TYPE_CHECKING:
     from handpin.io.frame import FrameRecord
@@ -224,7 +224,7 @@ def format_missing(missing: Sequence[str], level: int = 0, label: str = "missing
 def short_problem(message: str) -> str:
     """What a user should know of a registration problem, for the status line.
 
-    A refusal of :func:`handpin.registration.check_neutral_fit` reads
+    A refusal of :func:`handpin.registration.neutral_check.check_neutral_fit` reads
     ``neutral pose not accepted (...); <what is wrong>: <the fix>``; the part
     after the last ``"; "`` is kept, without a leading ``"the "``. Other text is
     kept whole, but for a leading ``"neutral pose not accepted: "``.

@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from handpin.io.recording import StereoRecorder
     from handpin.io.sinks import MultiSink
     from handpin.model import HandModel
-    from handpin.registration import Registration
+    from handpin.registration.similarity import Registration
     from handpin.synthetic.demo import DemoRun
     from handpin.tracker import Tracker, TrackerConfig
     from handpin.types import IntArray, PathLike
@@ -364,7 +364,7 @@ def track(args: argparse.Namespace) -> int:
     _check_args(args)
     from handpin.cli.status import StatusLine
     from handpin.model import load_hand
-    from handpin.registration import Registration
+    from handpin.registration.similarity import Registration
     from handpin.tracker import Tracker
     from handpin.vision.colors import load_colors
 

@@ -24,7 +24,7 @@ from handpin.io.capture import LEFT_NAME, RIGHT_NAME, TIMESTAMP_COLUMNS, TIMESTA
 from handpin.types import PathLike
 
 if TYPE_CHECKING:
-    from handpin.registration import Registration
+    from handpin.registration.similarity import Registration
     from handpin.vision.stereo import StereoRig
 
 RIG_NAME = "rig.yaml"

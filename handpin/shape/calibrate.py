@@ -22,7 +22,7 @@ import numpy as np
 
 from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES, SIDES, load_hand
-from handpin.registration import Registration, umeyama
+from handpin.registration.similarity import Registration, umeyama
 from handpin.shape._chain import PARAMETERS, ShapeChain, shape_vector, vector_shape
 from handpin.shape._solver import GAUGE, N_SHAPE, Problem, levenberg_marquardt, undetermined_parameters
 from handpin.shape.hand import HandShape

@@ -25,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 
 from handpin.exceptions import InputError
-from handpin.registration import Registration
+from handpin.registration.similarity import Registration
 from handpin.synthetic.cameras import CameraDrift, CameraEffects, interpolate_q
 from handpin.synthetic.images import cluttered_background
 from handpin.synthetic.render import Camera, HandRenderer, Light

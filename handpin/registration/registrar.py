@@ -1,8 +1,8 @@
 """The tracker's registration from the neutral-pose hold, and its checks.
 
 :class:`NeutralRegistrar` feeds each unregistered frame's markers to a
-:class:`~handpin.hold.NeutralHold`, fits the camera -> model similarity once
-the hold is complete (:func:`~handpin.registration.check_neutral_fit`), and
+:class:`~handpin.registration.hold.NeutralHold`, fits the camera -> model similarity once
+the hold is complete (:func:`~handpin.registration.neutral_check.check_neutral_fit`), and
 says why it was refused, or which marker it did without. A marker the fit left
 out as off (a blob of its colour behind it, say) is dropped afterwards while it
 stays where it was in the hold.
@@ -15,12 +15,14 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 
 from handpin.exceptions import InputError
-from handpin.hold import NeutralHold
-from handpin.registration import check_neutral_fit
+from handpin.registration.hold import NeutralHold
+from handpin.registration.neutral_check import check_neutral_fit
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
-    from handpin.registration import NeutralCheck, Registration, RegistrationFit
+    from handpin.registration.neutral_check import NeutralCheck
+    from handpin.registration.neutral_fit import RegistrationFit
+    from handpin.registration.similarity import Registration
     from handpin.types import BoolArray, FloatArray
 
 LOG_EVERY = 60  # [frames] a changed registration problem is logged at most this often (the same one once)
@@ -47,7 +49,7 @@ class NeutralRegistrar:
         hand: the model the markers are fitted to.
         camera_centers: (2, 3) the cameras' centres [m, left camera] (the fit checks the hand faces them).
         log: called with a one-line message (waiting, refused, done).
-        frames, spread: the hold (:class:`~handpin.hold.NeutralHold`).
+        frames, spread: the hold (:class:`~handpin.registration.hold.NeutralHold`).
         spare: how many markers the hold and its fit may do without (0 or 1).
         with_scale: estimate the camera -> model scale.
         max_rms_mm: a fit with a larger RMS residual [mm] is refused.
