@@ -10,22 +10,23 @@ from __future__ import annotations
 from importlib import import_module
 from typing import TYPE_CHECKING
 
+from handpin._version import __version__ as __version__
+
 if TYPE_CHECKING:
+    from handpin.calibration.keypoint_fit import fit_shape
+    from handpin.calibration.shape_fit import ShapeFit, calibrate_shape
     from handpin.exceptions import HandpinError, InputError
     from handpin.ik.ccd import CCDConfig, solve_ccd
     from handpin.ik.dls import DLSConfig, solve_dls
     from handpin.ik.problem import IKResult
     from handpin.model import JOINT_LIMITS_DEG, MARKER_NAMES, HandModel, load_hand
     from handpin.registration.similarity import Registration
-    from handpin.shape.calibrate import ShapeFit, calibrate_shape
-    from handpin.shape.fit import fit_shape
     from handpin.shape.hand import HandShape
     from handpin.tracker import Tracker
     from handpin.vision.chroma import ChromaModel
     from handpin.vision.lut import ColorLUT
     from handpin.vision.stereo import StereoRig
 
-__version__ = "0.1.0"
 
 # public name -> the module that defines it (imported on first use)
 _EXPORTS = {
@@ -43,9 +44,9 @@ _EXPORTS = {
     "ChromaModel": "handpin.vision.chroma",
     "Registration": "handpin.registration.similarity",
     "HandShape": "handpin.shape.hand",
-    "fit_shape": "handpin.shape.fit",
-    "calibrate_shape": "handpin.shape.calibrate",
-    "ShapeFit": "handpin.shape.calibrate",
+    "fit_shape": "handpin.calibration.keypoint_fit",
+    "calibrate_shape": "handpin.calibration.shape_fit",
+    "ShapeFit": "handpin.calibration.shape_fit",
     "Tracker": "handpin.tracker",
     "HandpinError": "handpin.exceptions",
     "InputError": "handpin.exceptions",

@@ -6,6 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from handpin.calibration.protocol import PROTOCOL
 from handpin.cli.calibrate import main
 from handpin.cli.calibrate_hand import Guide, collect, protocol_schedule, usable_problem
 from handpin.exceptions import CaptureError
@@ -13,7 +14,6 @@ from handpin.io.capture import StereoFrame
 from handpin.io.recording import StereoRecorder
 from handpin.model import FINGERS, load_hand
 from handpin.shape.hand import HandShape
-from handpin.shape.protocol import PROTOCOL
 from handpin.synthetic.population import natural_motion, range_of_motion
 from handpin.synthetic.population import random_shape as population_shape
 from handpin.synthetic.scene import SyntheticScene, write_sequence

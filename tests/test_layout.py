@@ -19,7 +19,7 @@ ALLOWED = {
     "vision": {"vision", "io"},
     "io": {"io"},
     "viz": {"viz"},
-    "synthetic": {"synthetic", "vision", "io", "ik", "tracker", "registration", "filters", "hold"},
+    "synthetic": {"synthetic", "vision", "io", "ik", "tracker", "registration", "filters", "calibration"},
 }
 SHARED = {"model", "shape", "exceptions", "checks", "types", "minimize"}
 

@@ -4,16 +4,16 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from handpin.calibration._chain import PARAMETERS, ShapeChain, shape_vector
+from handpin.calibration.keypoint_fit import fit_shape
+from handpin.calibration.protocol import PROTOCOL, default_phases
+from handpin.calibration.shape_fit import calibrate_shape
 from handpin.exceptions import InputError
 from handpin.ik.ccd import solve_ccd
 from handpin.model import FINGERS, load_hand
 from handpin.registration.neutral_fit import estimate_registration
 from handpin.registration.similarity import Registration
-from handpin.shape._chain import PARAMETERS, ShapeChain, shape_vector
-from handpin.shape.calibrate import calibrate_shape
-from handpin.shape.fit import PROTOCOL, fit_shape
 from handpin.shape.hand import HandShape
-from handpin.shape.protocol import default_phases
 from handpin.synthetic.population import natural_motion, population, random_shape, range_of_motion
 
 

@@ -90,11 +90,11 @@ def _segment_errors(fitted: HandShape, true: HandShape) -> tuple[float, float, f
 def measure_hand(shape: HandShape, rng: np.random.Generator, noise_mm: float, keypoint_noise_mm: float,
                  seconds: float) -> dict[str, Any]:
     """One hand: calibration, tracking with the three models, fitted-vs-true shape errors."""
+    from handpin.calibration.keypoint_fit import fit_shape
+    from handpin.calibration.shape_fit import calibrate_shape
     from handpin.model import load_hand
     from handpin.registration.neutral_fit import estimate_registration
     from handpin.registration.similarity import Registration
-    from handpin.shape.calibrate import calibrate_shape
-    from handpin.shape.fit import fit_shape
     from handpin.synthetic.population import natural_motion, range_of_motion
 
     true = load_hand(shape=shape)

@@ -6,7 +6,7 @@ With the tracker's cameras (live, two video files, or a recording folder)::
     scripts/calibrate.py hand --cams left.avi right.avi --calib rig.yaml --out my_hand.yaml
     scripts/calibrate.py hand --cams rec --out my_hand.yaml       # a folder made with track.py --record
 
-it guides you through the subject calibration protocol (``handpin.shape.protocol``):
+it guides you through the subject calibration protocol (``handpin.calibration.protocol``):
 one line per phase says what to do, a bar shows how long the phase still lasts.
 Live, the protocol starts once all six markers are in view (hold the neutral pose);
 in video files the phases run by the frames' time from ``--start``. Then the
@@ -37,16 +37,16 @@ from typing import TYPE_CHECKING, Sequence, TextIO
 
 import numpy as np
 
+from handpin.calibration.protocol import PROTOCOL
 from handpin.cli import EXIT_ERROR, EXIT_OK, ArgumentParser, parse, positive_float
 from handpin.cli import run as run_cli
 from handpin.exceptions import CaptureError, InputError
 from handpin.model import DIGITS, FINGERS, KEYPOINT_NAMES, MARKER_NAMES
 from handpin.shape.hand import SEGMENTS, HandShape
-from handpin.shape.protocol import PROTOCOL
 
 if TYPE_CHECKING:
+    from handpin.calibration.shape_fit import ShapeFit
     from handpin.io.capture import StereoSource
-    from handpin.shape.calibrate import ShapeFit
     from handpin.tracker import Tracker
     from handpin.types import FloatArray
 
@@ -200,7 +200,7 @@ def load_keypoints(path: Path) -> FloatArray:
 
 def _from_keypoints(path: Path, side: str, out: Path) -> int:
     """``--from-keypoints``: fit_shape, write, report."""
-    from handpin.shape.fit import fit_shape
+    from handpin.calibration.keypoint_fit import fit_shape
 
     keypoints = load_keypoints(path)
     try:
@@ -421,9 +421,9 @@ def _from_cameras(args: argparse.Namespace, out: Path) -> int:
     """``--cams``: guide the protocol, fit, write, report."""
     import contextlib
 
+    from handpin.calibration.shape_fit import calibrate_shape
     from handpin.io.capture import VideoStereoSource
     from handpin.model import load_hand
-    from handpin.shape.calibrate import calibrate_shape
     from handpin.tracker import SWAPPED_MESSAGE, Tracker, TrackerConfig
     from handpin.vision.colors import load_colors
     from handpin.vision.stereo import StereoRig

@@ -5,7 +5,7 @@ by 10-30 % per segment. :func:`random_shape` draws a hand whose segments and MP 
 positions lie up to ``spread`` (default 15 %) off the defaults, independently per digit,
 and whose fingers have their own DIP/PIP ratio; :func:`population` draws several,
 seeded. :func:`range_of_motion` is a person following
-:data:`handpin.shape.protocol.PROTOCOL` (held joints kept within a few degrees), as
+:data:`handpin.calibration.protocol.PROTOCOL` (held joints kept within a few degrees), as
 joint trajectories; :func:`natural_motion` the natural motions of
 :mod:`handpin.synthetic.motions` with the hand's own DIP/PIP ratios.
 """
@@ -18,10 +18,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from handpin.calibration.protocol import FPS, PROTOCOL
 from handpin.exceptions import InputError
 from handpin.model import DIGIT_JOINTS, ELBOW_JOINTS, FINGERS, WRIST_JOINTS
 from handpin.shape.hand import DIGITS, HandShape
-from handpin.shape.protocol import FPS, PROTOCOL
 from handpin.synthetic.motions import RngLike, as_rng, natural_sequence, opposition_pose, ramp
 
 if TYPE_CHECKING:

@@ -1,7 +1,7 @@
 """Subject calibration: a hand's shape, its registration and every frame's pose from six markers.
 
 :func:`calibrate_shape` fits, over a range of motion that follows
-:data:`~handpin.shape.protocol.PROTOCOL`, the shape parameters (per digit the MP / CM
+:data:`~handpin.calibration.protocol.PROTOCOL`, the shape parameters (per digit the MP / CM
 position and three segment lengths, each finger's DIP/PIP ratio, the forearm
 length), the rigid camera -> model registration and each frame's 27 joint angles
 together: one sparse least-squares problem solved by Levenberg-Marquardt, whose
@@ -20,13 +20,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from handpin.calibration._chain import PARAMETERS, ShapeChain, shape_vector, vector_shape
+from handpin.calibration._solver import GAUGE, N_SHAPE, Problem, levenberg_marquardt, undetermined_parameters
+from handpin.calibration.protocol import HELD, STILL, check_phases, default_phases
 from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES, SIDES, load_hand
 from handpin.registration.similarity import Registration, umeyama
-from handpin.shape._chain import PARAMETERS, ShapeChain, shape_vector, vector_shape
-from handpin.shape._solver import GAUGE, N_SHAPE, Problem, levenberg_marquardt, undetermined_parameters
 from handpin.shape.hand import HandShape
-from handpin.shape.protocol import HELD, STILL, check_phases, default_phases
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
@@ -182,7 +182,7 @@ def calibrate_shape(markers_cam: ArrayLike, side: str = "right", phases: Sequenc
             frame, as triangulated; a NaN row is a marker not seen in that frame.
         side: ``"right"`` or ``"left"``.
         phases: [(phase name, first frame, end frame), ...] of
-            :data:`~handpin.shape.protocol.PROTOCOL`; None = its default timing at 30 fps
+            :data:`~handpin.calibration.protocol.PROTOCOL`; None = its default timing at 30 fps
             from frame 0. Frames outside every phase are fitted without held joints.
         hand_length: [m] the size of the starting (and prior) default proportions; None =
             from the neutral phase.

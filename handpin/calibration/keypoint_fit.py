@@ -1,12 +1,13 @@
-"""A person's hand shape from measurements: 21 keypoints (:func:`fit_shape`) or six markers.
+"""A person's hand shape from 21 3-D keypoints: :func:`fit_shape`.
 
 :func:`fit_shape` reads the shape off 3-D keypoints in any frame (motion capture, a
 markerless tracker, a hand scan): each frame's ``palm`` frame from the wrist and the
 MP joints, the MP / CM positions in it and the segment lengths, robustly averaged
 over the frames; each finger's DIP/PIP ratio from its flexed frames.
-:func:`calibrate_shape` (:mod:`handpin.shape.calibrate`) fits it from a range of
-motion with only the six markers, following :data:`PROTOCOL`. How to measure one's
-own hand either way: ``docs/shape.md``.
+:func:`~handpin.calibration.shape_fit.calibrate_shape` fits it from a range of
+motion with only the six markers, following
+:data:`~handpin.calibration.protocol.PROTOCOL`. How to measure one's own hand
+either way: ``docs/shape.md``.
 """
 
 from __future__ import annotations
@@ -18,14 +19,10 @@ import numpy as np
 
 from handpin.exceptions import InputError
 from handpin.model import DIGITS, FINGERS, KEYPOINT_NAMES, SIDES
-from handpin.shape.calibrate import ShapeFit, calibrate_shape
 from handpin.shape.hand import DigitShape, HandShape
-from handpin.shape.protocol import PROTOCOL
 
 if TYPE_CHECKING:
     from handpin.types import ArrayLike, FloatArray
-
-__all__ = ["PROTOCOL", "ShapeFit", "calibrate_shape", "fit_shape"]
 
 _K = {name: i for i, name in enumerate(KEYPOINT_NAMES)}
 # each digit's chain of keypoints, palm outward: base, then the end of each segment
@@ -103,6 +100,27 @@ def _ratio(kp: FloatArray, finger: str, default: float) -> float:
     return float(np.clip(k, *RATIO_BOUNDS))
 
 
+def _segment_lengths(kp: FloatArray, sigma: float) -> dict[str, tuple[float, ...]]:
+    """Per digit, its three segments' lengths [m]: robust medians of the keypoint distances, the noise's bias out.
+
+    ``sigma``: the keypoints' noise per coordinate [m].
+    """
+    lengths: dict[str, tuple[float, ...]] = {}
+    for d in DIGITS:
+        chain = [_K[n] for n in CHAINS[d]]
+        out = []
+        for a, b in zip(chain[:-1], chain[1:], strict=True):
+            dist = np.linalg.norm(kp[:, b] - kp[:, a], axis=1)
+            dist = dist[np.isfinite(dist)]
+            if len(dist) == 0:
+                raise InputError(f"keypoints: no frame shows both {KEYPOINT_NAMES[a]} and {KEYPOINT_NAMES[b]}")
+            med = float(_robust_center(dist[:, None])[0])
+            # |L e + n| with n ~ N(0, 2 sigma^2 I): the median is about L + 2 sigma^2 ln 2 / L
+            out.append(max(med - 2.0 * sigma ** 2 * math.log(2.0) / med, 0.5 * med))
+        lengths[d] = tuple(out)
+    return lengths
+
+
 def fit_shape(keypoints: ArrayLike, side: str = "right") -> HandShape:
     """A hand's shape from 3-D keypoints of the 21 ``KEYPOINT_NAMES``.
 
@@ -143,19 +161,7 @@ def fit_shape(keypoints: ArrayLike, side: str = "right") -> HandShape:
     with np.errstate(invalid="ignore"):
         sigma = float(np.nanmedian(1.4826 * np.nanmedian(np.abs(local - bases), axis=0)))
     sigma = sigma if math.isfinite(sigma) else 0.0
-    lengths: dict[str, tuple[float, ...]] = {}
-    for d in DIGITS:
-        chain = [_K[n] for n in CHAINS[d]]
-        out = []
-        for a, b in zip(chain[:-1], chain[1:], strict=True):
-            dist = np.linalg.norm(kp[:, b] - kp[:, a], axis=1)
-            dist = dist[np.isfinite(dist)]
-            if len(dist) == 0:
-                raise InputError(f"keypoints: no frame shows both {KEYPOINT_NAMES[a]} and {KEYPOINT_NAMES[b]}")
-            med = float(_robust_center(dist[:, None])[0])
-            # |L e + n| with n ~ N(0, 2 sigma^2 I): the median is about L + 2 sigma^2 ln 2 / L
-            out.append(max(med - 2.0 * sigma ** 2 * math.log(2.0) / med, 0.5 * med))
-        lengths[d] = tuple(out)
+    lengths = _segment_lengths(kp, sigma)
     middle = float(bases[DIGITS.index("middle")][0]) + sum(lengths["middle"])
     hand_length = float(np.clip(middle / MIDDLE_FRACTION, 0.05, 0.40))
     default = HandShape.default(hand_length, side)

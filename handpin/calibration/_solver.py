@@ -15,11 +15,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
+from handpin.calibration._chain import PARAMETERS
 from handpin.model import FINGERS
-from handpin.shape._chain import PARAMETERS
 
 if TYPE_CHECKING:
-    from handpin.shape._chain import ShapeChain
+    from handpin.calibration._chain import ShapeChain
     from handpin.types import FloatArray, IntArray
 
     State = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]  # theta, R, t, centres, q
@@ -82,6 +82,40 @@ class Problem:
 
         Also the squared marker residuals (F, 6) [m^2].
         """
+        n = q.shape[1]
+        r, Jq_rows, Jsh_rows, err2 = self._rows(theta, R, t, q)
+        JqT = Jq_rows.transpose(0, 2, 1)
+        A = JqT @ Jq_rows
+        B = JqT @ Jsh_rows
+        flat = Jsh_rows.reshape(-1, self.n_shared)
+        C = flat.T @ flat
+        gq = (JqT @ r[..., None])[..., 0]
+        gs = flat.T @ r.reshape(-1)
+        # diagonal priors on q: toward 0 (rest, held), back into the limits, toward a still joint's centre
+        over = np.maximum(q - self.upper, 0) + np.minimum(q - self.lower, 0)
+        out = (over != 0) / LIMIT_SIGMA ** 2
+        offset = self._still_offsets(q, centers)
+        w2 = self.still_w2
+        gq += self.prior_w2 * q + out * over + w2 * offset
+        idx = np.arange(n)
+        A[:, idx, idx] += self.prior_w2 + out + w2
+        fs, js = np.nonzero(self.still >= 0)
+        cs = N_SHAPE + 6 + self.still[fs, js]
+        np.add.at(B, (fs, js, cs), -w2[fs, js])
+        np.add.at(C, (cs, cs), w2[fs, js])
+        np.add.at(gs, cs, -w2[fs, js] * offset[fs, js])
+        # the weak shape prior
+        inv = 1.0 / self.sigma0 ** 2
+        C[np.arange(N_SHAPE), np.arange(N_SHAPE)] += inv
+        gs[:N_SHAPE] += inv * (theta - self.theta0)
+        return A, B, C, gq, gs, err2
+
+    def _rows(self, theta: FloatArray, R: FloatArray, t: FloatArray,
+              q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Per frame the scaled residual rows, 18 of the markers then the couplings', and their Jacobians.
+
+        Returns r (F, M), d r / d q (F, M, 27), d r / d shared (F, M, S), and the squared marker residuals (F, 6).
+        """
         chain = self.chain
         chain.set(theta)
         F, n = q.shape
@@ -116,31 +150,7 @@ class Problem:
         r = np.concatenate([r, rc], axis=1)
         Jq_rows = np.concatenate([Jq_rows, Jqc], axis=1)
         Jsh_rows = np.concatenate([Jsh_rows, Jsc], axis=1)
-        JqT = Jq_rows.transpose(0, 2, 1)
-        A = JqT @ Jq_rows
-        B = JqT @ Jsh_rows
-        flat = Jsh_rows.reshape(-1, S)
-        C = flat.T @ flat
-        gq = (JqT @ r[..., None])[..., 0]
-        gs = flat.T @ r.reshape(-1)
-        # diagonal priors on q: toward 0 (rest, held), back into the limits, toward a still joint's centre
-        over = np.maximum(q - self.upper, 0) + np.minimum(q - self.lower, 0)
-        out = (over != 0) / LIMIT_SIGMA ** 2
-        offset = self._still_offsets(q, centers)
-        w2 = self.still_w2
-        gq += self.prior_w2 * q + out * over + w2 * offset
-        idx = np.arange(n)
-        A[:, idx, idx] += self.prior_w2 + out + w2
-        fs, js = np.nonzero(self.still >= 0)
-        cs = N_SHAPE + 6 + self.still[fs, js]
-        np.add.at(B, (fs, js, cs), -w2[fs, js])
-        np.add.at(C, (cs, cs), w2[fs, js])
-        np.add.at(gs, cs, -w2[fs, js] * offset[fs, js])
-        # the weak shape prior
-        inv = 1.0 / self.sigma0 ** 2
-        C[np.arange(N_SHAPE), np.arange(N_SHAPE)] += inv
-        gs[:N_SHAPE] += inv * (theta - self.theta0)
-        return A, B, C, gq, gs, err2
+        return r, Jq_rows, Jsh_rows, err2
 
 
 def damped_step(A: FloatArray, B: FloatArray, C: FloatArray, gq: FloatArray, gs: FloatArray,
