@@ -8,8 +8,6 @@ import pytest
 
 from handpin.calibration.protocol import PROTOCOL
 from handpin.cli.calibrate import main
-from handpin.cli.calibrate_hand import Guide, collect, protocol_schedule, usable_problem
-from handpin.exceptions import CaptureError
 from handpin.io.capture import StereoFrame
 from handpin.io.recording import StereoRecorder
 from handpin.model import FINGERS, load_hand
@@ -17,7 +15,6 @@ from handpin.shape.hand import HandShape
 from handpin.synthetic.population import natural_motion, range_of_motion
 from handpin.synthetic.population import random_shape as population_shape
 from handpin.synthetic.scene import SyntheticScene, write_sequence
-from handpin.tracker import FrameStats
 
 SPEED = 2.0  # the rendered protocol runs at twice the default pace: 10 s of video
 
@@ -131,26 +128,6 @@ def test_a_recording_folder_where_no_marker_is_seen_is_a_failure(tmp_path, capsy
     assert not out.exists()
 
 
-def test_markers_missing_in_most_frames_are_named():
-    markers = np.zeros((100, 6, 3))
-    markers[:70, 1] = np.nan  # the thumb in 30 % of the frames
-    markers[:, 4] = np.nan  # the ring finger never
-    phases = [("neutral", 0, 20), ("spread", 20, 100)]
-    problem = usable_problem(markers, phases)
-    assert problem.startswith("too few usable frames") and "thumb 30 %" in problem and "ring 0 %" in problem
-    assert "index" not in problem
-    assert usable_problem(np.zeros((100, 6, 3)), phases) is None
-    assert usable_problem(np.zeros((10, 6, 3)), phases).startswith("too few usable frames: 10")
-
-
-def test_the_protocol_schedule_scales_every_phase():
-    default = protocol_schedule()
-    assert [p[0] for p in default] == [name for name, _, _ in PROTOCOL]
-    assert default[0][1:3] == (0.0, 2.0) and default[-1][2] == pytest.approx(20.0)
-    half = protocol_schedule(10.0)
-    assert [p[2] for p in half] == pytest.approx([p[2] / 2 for p in default])
-
-
 def _bad_npy(tmp_path, kind):
     path = tmp_path / "kp.npy"
     if kind == "missing":
@@ -202,52 +179,3 @@ def test_bad_options_are_one_line_errors(tmp_path, capsys):
         assert _exit_code(["hand", *argv]) == 2, argv
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("calibrate.py hand: error: ") and match in err[0], (argv, err)
-
-
-class _Live:
-    """A stand-in for two live cameras: frames at 30 fps, then the camera stops."""
-
-    live, fps = True, 30.0
-
-    def __init__(self, n, dt=1 / 30.0):
-        self.n, self.dt = n, dt
-
-    def __iter__(self):
-        for i in range(self.n):
-            yield StereoFrame(i, i * self.dt, None, None)
-        raise CaptureError("camera 1 stopped delivering frames")
-
-
-class _Front:
-    """A stand-in for the tracker's front end: the thumb is missing until frame ``hidden``."""
-
-    def __init__(self, hidden):
-        self.hidden = hidden
-        self.stats = None
-
-    def step(self, frame):
-        points = np.arange(18, dtype=float).reshape(6, 3) + frame.index
-        valid = np.ones(6, bool)
-        valid[1] = frame.index >= self.hidden
-        self.stats = FrameStats(triangulated=valid, points_cam=np.where(valid[:, None], points, np.nan))
-
-    def missing(self):
-        return [] if self.stats.triangulated.all() else ["thumb L"]
-
-
-def test_live_the_protocol_starts_once_all_six_markers_are_seen_and_runs_in_real_time(capsys):
-    schedule = protocol_schedule(2.0)
-    got = collect(_Live(200), _Front(hidden=12), schedule, Guide(schedule))
-    assert got.failure is None and got.note is None
-    assert len(got.markers) == 60 and got.times[0] == 0.0  # 2 s at 30 fps, from frame 12 on
-    assert got.markers[0][0, 0] == 12.0
-    assert got.phases(schedule)[0] == ("neutral", 0, 6) and got.phases(schedule)[-1] == ("wrist", 54, 60)
-    assert "all six markers in 100 %" in capsys.readouterr().err
-
-
-def test_live_a_camera_that_stops_or_markers_never_seen():
-    schedule = protocol_schedule(4.0)
-    got = collect(_Live(90), _Front(hidden=0), schedule, Guide(schedule))
-    assert len(got.markers) == 90 and "camera 1 stopped" in got.note and "3.0 s in" in got.note
-    got = collect(_Live(70, dt=1.0), _Front(hidden=10 ** 6), schedule, Guide(schedule))
-    assert got.markers == [] and "no frame showed all six markers in 60 s" in got.failure and "thumb L" in got.failure

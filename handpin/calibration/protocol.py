@@ -5,12 +5,14 @@ shape observable is what the person holds still in each phase (``docs/shape.md``
 :data:`PROTOCOL` is the table of ``shared/DESIGN.md``: (phase, default seconds,
 instruction); :data:`HELD` the joints each phase holds at 0, which the fit uses as
 priors; :data:`STILL` those it holds still wherever they are (a per-phase constant the fit
-finds).
+finds). Its timing in frames: :func:`default_phases`; in seconds, as ``calibrate.py hand``
+guides it: :func:`protocol_schedule`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -27,6 +29,7 @@ PROTOCOL: tuple[tuple[str, float, str], ...] = (
     ("wrist", 2.0, "wrist circles with the hand flat"),
 )
 PHASES = tuple(name for name, _, _ in PROTOCOL)
+PROTOCOL_SECONDS = sum(seconds for _, seconds, _ in PROTOCOL)  # [s] the whole protocol at the default timing
 FPS = 30.0  # the default timing's frame rate
 
 _MP = tuple(f"{f}_mp_{a}" for f in FINGERS for a in ("yaw", "pitch"))
@@ -83,4 +86,27 @@ def check_phases(phases: Sequence[tuple[str, int, int]], n_frames: int) -> list[
             raise InputError(f"phases[{k}] ({name}): frames must be integers with 0 <= first < end <= "
                              f"{n_frames}, got {first!r}, {end!r}")
         out.append((str(name), int(first), int(end)))
+    return out
+
+
+class TimedPhase(NamedTuple):
+    """A phase of the protocol in time, as :func:`protocol_schedule` gives it."""
+
+    name: str
+    start: float  # [s] from the protocol's start
+    end: float  # [s] from the protocol's start
+    instruction: str
+
+
+def protocol_schedule(seconds: float | None = None) -> list[TimedPhase]:
+    """The protocol's phases as (name, start, end [s from the protocol's start], instruction).
+
+    ``seconds``: the whole protocol's length; every phase scaled alike (None: the default timing).
+    """
+    scale = 1.0 if seconds is None else seconds / PROTOCOL_SECONDS
+    out: list[TimedPhase] = []
+    start = 0.0
+    for name, length, instruction in PROTOCOL:
+        out.append(TimedPhase(name, start, start + length * scale, instruction))
+        start += length * scale
     return out

@@ -31,37 +31,27 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Sequence, TextIO
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from handpin.calibration.protocol import PROTOCOL
+from handpin.calibration.protocol import PROTOCOL, PROTOCOL_SECONDS, protocol_schedule
+from handpin.calibration.session import Guide, collect, usable_problem
 from handpin.cli import EXIT_ERROR, EXIT_OK, ArgumentParser, parse, positive_float
 from handpin.cli import run as run_cli
-from handpin.exceptions import CaptureError, InputError
-from handpin.model import DIGITS, FINGERS, KEYPOINT_NAMES, MARKER_NAMES
+from handpin.exceptions import InputError
+from handpin.model import DIGITS, FINGERS, KEYPOINT_NAMES
 from handpin.shape.hand import SEGMENTS, HandShape
 
 if TYPE_CHECKING:
     from handpin.calibration.shape_fit import ShapeFit
-    from handpin.io.capture import StereoSource
-    from handpin.tracker import Tracker
     from handpin.types import FloatArray
 
 PROG = "calibrate.py hand"
 DEFAULT_CALIB = "rig.yaml"  # as track.py: what the README tells calibrate.py stereo to write
 DEFAULT_HAND_LENGTH = 0.20  # [m] the tracker's model while it finds the markers
-PROTOCOL_SECONDS = sum(seconds for _, seconds, _ in PROTOCOL)
-MIN_SEEN = 0.5  # a marker triangulated in fewer than this share of the protocol's frames: too few usable frames
-MIN_FRAMES = 30  # frames the protocol must yield at least
-MIN_NEUTRAL_MARKERS = 3  # what calibrate_shape needs for the registration
-WAIT_SECONDS = 60.0  # live: how long to wait for all six markers before giving up
 MAX_METRES = 5.0  # a keypoint coordinate beyond this is not metres
-BAR_WIDTH = 24  # [characters]
-REDRAW_SECONDS = 0.1  # the progress bar on a terminal is redrawn at most this often
-TIME_EPS = 1e-6  # [s] a frame this close to a phase's end belongs to the next phase (float timestamps)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -217,206 +207,6 @@ def _from_keypoints(path: Path, side: str, out: Path) -> int:
 # -- from the cameras ----------------------------------------------------------------
 
 
-def protocol_schedule(seconds: float | None = None) -> list[tuple[str, float, float, str]]:
-    """The protocol's phases as (name, start, end [s from the protocol's start], instruction).
-
-    ``seconds``: the whole protocol's length; every phase scaled alike (None: the default timing).
-    """
-    scale = 1.0 if seconds is None else seconds / PROTOCOL_SECONDS
-    out, start = [], 0.0
-    for name, length, instruction in PROTOCOL:
-        out.append((name, start, start + length * scale, instruction))
-        start += length * scale
-    return out
-
-
-@dataclass
-class Collected:
-    """The markers of the protocol's frames, and which phase each belongs to."""
-
-    markers: list[FloatArray] = field(default_factory=list)  # per frame (6, 3) [m, left camera], NaN = missing
-    times: list[float] = field(default_factory=list)  # [s] from the protocol's start
-    phase: list[int] = field(default_factory=list)  # index into the schedule
-    note: str | None = None  # the frames stopped before the protocol's end, or went on after it: said at the end
-    failure: str | None = None  # the protocol never started: nothing measured
-
-    def phases(self, schedule: Sequence[tuple[str, float, float, str]]) -> list[tuple[str, int, int]]:
-        """[(phase name, first frame, end frame), ...] of the frames collected, as calibrate_shape takes them."""
-        out = []
-        index = np.asarray(self.phase)
-        for k, (name, _, _, _) in enumerate(schedule):
-            frames = np.flatnonzero(index == k)
-            if len(frames):
-                out.append((name, int(frames[0]), int(frames[-1]) + 1))
-        return out
-
-
-class Guide:
-    """The prompts and the progress bar on stderr: one line per phase, a bar redrawn in place on a terminal.
-
-    Off a terminal (a file, a pipe) the bar is written once per phase, when it ends.
-    """
-
-    def __init__(self, schedule: Sequence[tuple[str, float, float, str]], stream: TextIO | None = None) -> None:
-        self.schedule = list(schedule)
-        self.stream = stream or sys.stderr
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.phase = -1
-        self._frames = 0
-        self._all_six = 0
-        self._t = 0.0
-        self._drawn = 0.0
-        self._bar_shown = False
-
-    def say(self, text: str) -> None:
-        """A line of its own (below the bar, which is redrawn after it)."""
-        self._clear()
-        print(text, file=self.stream, flush=True)
-
-    def waiting(self, missing: Sequence[str]) -> None:
-        """Live, before the start: which markers are still not seen (redrawn on a terminal)."""
-        if self.tty and time.perf_counter() - self._drawn >= REDRAW_SECONDS:
-            self._drawn = time.perf_counter()
-            text = f"  waiting for all six markers: missing {', '.join(missing)}" if missing else "  starting"
-            self.stream.write("\r\033[K" + text[:100])
-            self.stream.flush()
-            self._bar_shown = True
-
-    def frame(self, k: int, t: float, seen: int) -> None:
-        """One frame of phase ``k`` at ``t`` [s] from the protocol's start with ``seen`` markers triangulated."""
-        while self.phase < k:
-            self._finish()
-            self.phase += 1
-            self._frames = self._all_six = 0
-            name, start, end, instruction = self.schedule[self.phase]
-            self.say(f"[{self.phase + 1}/{len(self.schedule)}] {name} ({end - start:.1f} s): {instruction}")
-        self._frames += 1
-        self._all_six += seen == len(MARKER_NAMES)
-        self._t = t
-        if self.tty and time.perf_counter() - self._drawn >= REDRAW_SECONDS:
-            self._drawn = time.perf_counter()
-            self._draw(f"markers {seen}/{len(MARKER_NAMES)}")
-
-    def close(self) -> None:
-        """End the last phase's bar."""
-        self._finish()
-
-    def _bar(self) -> str:
-        name, start, end, _ = self.schedule[self.phase]
-        u = min(max((self._t - start) / max(end - start, 1e-9), 0.0), 1.0)
-        total = self.schedule[-1][2]
-        filled = int(round(u * BAR_WIDTH))
-        return (f"  [{'#' * filled}{'-' * (BAR_WIDTH - filled)}] {name} {max(end - self._t, 0.0):4.1f} s left, "
-                f"protocol {100 * min(self._t / total, 1.0):3.0f} %")
-
-    def _draw(self, tail: str) -> None:
-        self.stream.write("\r\033[K" + self._bar() + "  " + tail)
-        self.stream.flush()
-        self._bar_shown = True
-
-    def _clear(self) -> None:
-        if self._bar_shown:
-            self.stream.write("\r\033[K")
-            self._bar_shown = False
-
-    def _finish(self) -> None:
-        """The bar of the phase that ends, with what it saw, as a line of its own."""
-        if self.phase < 0 or self._frames == 0:
-            return
-        _, _, end, _ = self.schedule[self.phase]
-        self._t = max(self._t, end)
-        share = 100.0 * self._all_six / self._frames
-        self._clear()
-        bar = self._bar().split("]")[0] + "]"
-        print(f"{bar} {self._frames} frames, all six markers in {share:.0f} %", file=self.stream, flush=True)
-        self._frames = 0
-
-
-def collect(source: StereoSource, tracker: Tracker, schedule: Sequence[tuple[str, float, float, str]], guide: Guide,
-            start: float | None = None) -> Collected:
-    """Step the tracker over the source and keep each protocol frame's triangulated markers.
-
-    Video files: the protocol starts at ``start`` [s] of the videos (default 0) and the
-    phases follow the frames' timestamps. Live cameras: it starts at the first frame with
-    all six markers triangulated (given up after :data:`WAIT_SECONDS`), in real time.
-    """
-    got = Collected()
-    total = schedule[-1][2]
-    ends = [end for _, _, end, _ in schedule]
-    t0 = None if source.live else (start or 0.0)
-    waited_from, last_t = None, None
-    try:
-        for frame in source:
-            last_t = frame.t
-            tracker.step(frame)
-            points = np.array(tracker.stats.points_cam, dtype=np.float64)
-            points[~np.asarray(tracker.stats.triangulated, dtype=bool)] = np.nan
-            seen = int(np.isfinite(points).all(axis=1).sum())
-            if t0 is None:  # live, before the start
-                waited_from = frame.t if waited_from is None else waited_from
-                if seen == len(MARKER_NAMES):
-                    t0 = frame.t
-                elif frame.t - waited_from > WAIT_SECONDS:
-                    got.failure = (f"no frame showed all six markers in {WAIT_SECONDS:g} s, the protocol did not "
-                                   f"start (missing at the end: {', '.join(tracker.missing()) or 'none'}; check the "
-                                   "lighting, --colors and --calib)")
-                    break
-                else:
-                    guide.waiting(tracker.missing())
-                    continue
-            t = frame.t - t0
-            if t < 0:  # a video before --start
-                continue
-            if t >= total - TIME_EPS:
-                if not source.live:
-                    got.note = (f"the protocol ends {t0 + total:g} s into the videos; the frames after it are not "
-                                "used (--seconds for a longer protocol)")
-                break
-            k = next(i for i, end in enumerate(ends) if t < end - TIME_EPS)
-            guide.frame(k, t, seen)
-            got.markers.append(points)
-            got.times.append(t)
-            got.phase.append(k)
-        else:
-            if not source.live and not got.times:
-                got.failure = (f"the videos end at {last_t or 0.0:.2f} s, before the protocol's start (--start "
-                               f"{t0:g} s)")
-            elif not source.live and got.times[-1] < total - 1.5 / (source.fps or 30.0):
-                got.note = f"the videos end {got.times[-1]:.1f} s into the protocol's {total:g} s"
-    except CaptureError as exc:
-        got.note = f"{exc}; the protocol stopped {got.times[-1] if got.times else 0.0:.1f} s in"
-    finally:
-        guide.close()
-    return got
-
-
-def usable_problem(markers: FloatArray, phases: Sequence[tuple[str, int, int]]) -> str | None:
-    """Why the frames cannot be fitted (too few, markers missing in most of them), in one line; None if they can."""
-    n = len(markers)
-    if n == 0:
-        return "no frame of the protocol was seen"
-    seen = np.asarray(np.isfinite(markers).all(axis=2), dtype=bool)  # (F, 6)
-    if not seen.any():
-        return (f"no marker was ever triangulated in both cameras in {n} frames: the calibration likely does not "
-                "belong to these cameras/videos (calibrate.py stereo; --cams in the calibration's left, right "
-                "order), or the markers' colours are not the table's (calibrate.py colors --check IMAGE)")
-    share = seen.mean(axis=0)
-    rare = [f"{name} {100 * s:.0f} %" for name, s in zip(MARKER_NAMES, share, strict=True) if s < MIN_SEEN]
-    if rare:
-        return (f"too few usable frames: of {n} frames, markers triangulated in few: {', '.join(rare)} (keep all six "
-                "markers in view of both cameras; check the lighting and --colors)")
-    if n < MIN_FRAMES:
-        return f"too few usable frames: {n}, at least {MIN_FRAMES} needed (a longer --seconds, or longer videos)"
-    for name, first, end in phases:
-        if name == "neutral":
-            shown = np.asarray(seen[first:end].any(axis=0), dtype=bool)
-            if shown.sum() < MIN_NEUTRAL_MARKERS:
-                missing = [m for m, s in zip(MARKER_NAMES, shown, strict=True) if not s]
-                return (f"the neutral phase did not show the markers {', '.join(missing)}: hold the neutral pose "
-                        "with all six markers in view at the start")
-    return None
-
-
 def _from_cameras(args: argparse.Namespace, out: Path) -> int:
     """``--cams``: guide the protocol, fit, write, report."""
     import contextlib
@@ -459,7 +249,7 @@ def _from_cameras(args: argparse.Namespace, out: Path) -> int:
         got = collect(source, tracker, schedule, guide, args.start)
     if got.note is not None:
         print(f"{PROG}: {got.note}", file=sys.stderr)
-    markers = np.array(got.markers, dtype=float).reshape(-1, len(MARKER_NAMES), 3)
+    markers = got.marker_array()
     phases = got.phases(schedule)
     problem = got.failure or usable_problem(markers, phases)
     if problem is not None:
