@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 
 from handpin.io.frame import FrameRecord
-from handpin.registering import OFF_REASON, NeutralRegistrar, check_registration_fits
+from handpin.registration.registrar import OFF_REASON, NeutralRegistrar, check_registration_fits
 from handpin.stages.camera_delay import DelayCorrection
 from handpin.stages.color_learning import ColorLearner
 from handpin.stages.config import SmoothingConfig, TrackerConfig
@@ -33,7 +33,8 @@ from handpin.vision.occlusion import OcclusionFilter
 if TYPE_CHECKING:
     from handpin.io.capture import StereoFrame
     from handpin.model import HandModel
-    from handpin.registration import Registration, RegistrationFit
+    from handpin.registration.neutral_fit import RegistrationFit
+    from handpin.registration.similarity import Registration
     from handpin.stages.stereo_markers import Sighting
     from handpin.types import BoolArray, FloatArray, Image
     from handpin.vision.candidates import CameraCandidates

@@ -15,7 +15,7 @@ import numpy as np
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
-    from handpin.registration import Registration
+    from handpin.registration.similarity import Registration
     from handpin.types import BoolArray, FloatArray
 
 # How far from its prediction a marker may be (docs/tracking.md): GATE_M when it was triangulated in the

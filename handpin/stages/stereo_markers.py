@@ -81,7 +81,8 @@ class StereoMarkerDetector:
                  marker_diameter_m: float, delay: DelayCorrection) -> None:
         self.rig = rig
         self.colors = colors
-        self._pairs = AssignedCandidates(rig, colors, config, marker_diameter_m, delay) if config.fast_detection else None
+        self._pairs = (AssignedCandidates(rig, colors, config, marker_diameter_m, delay)
+                       if config.fast_detection else None)
         self._partial = [PartialMarkers(c) for c in colors] if config.partial_markers else None
         self._delay = delay
 
