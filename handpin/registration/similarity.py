@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from handpin.exceptions import CalibrationError, InputError
-from handpin.io.opencv_yaml import YamlReader, write_yaml
+from handpin.opencv_yaml import YamlReader, write_yaml
 
 if TYPE_CHECKING:
     from handpin.types import ArrayLike, FloatArray, PathLike

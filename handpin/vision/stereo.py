@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 
 from handpin.exceptions import CalibrationError, InputError
-from handpin.io.opencv_yaml import YamlReader, write_yaml
+from handpin.opencv_yaml import YamlReader, write_yaml
 from handpin.types import ArrayLike, BoolArray, FloatArray, PathLike
 
 DISTORTION_LENGTHS = (4, 5, 8, 12, 14)  # the distortion models OpenCV knows
