@@ -1,12 +1,12 @@
 #!/usr/bin/env python3
-"""Thin wrapper: see handpin/cli/benchmark.py."""
+"""Thin wrapper: see benchmarks/__init__.py (the benchmarks run from a checkout, not from the installed package)."""
 
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from handpin.cli.benchmark import main  # noqa: E402
+from benchmarks import main  # noqa: E402
 
 if __name__ == "__main__":
     sys.exit(main())

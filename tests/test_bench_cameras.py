@@ -2,7 +2,7 @@
 
 import pytest
 
-from handpin.cli.benchmark import main
+from benchmarks import main
 
 
 def test_cameras_is_a_benchmark_subcommand_with_its_options(capsys):

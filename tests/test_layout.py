@@ -13,7 +13,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = ROOT / "handpin"
 
-# what a stage may import (besides the shared top-level modules in SHARED); cli and bench may import anything
+# what a stage may import (besides the shared top-level modules in SHARED); cli may import anything
 ALLOWED = {
     "ik": {"ik"},
     "vision": {"vision", "io"},
@@ -65,7 +65,7 @@ def _stage(module: str) -> str:
 
 
 def test_the_package_has_the_stages_of_the_data_flow() -> None:
-    for stage in ("ik", "vision", "io", "viz", "synthetic", "cli", "bench"):
+    for stage in ("ik", "vision", "io", "viz", "synthetic", "cli"):
         assert (PACKAGE / stage / "__init__.py").is_file(), stage
 
 
@@ -81,10 +81,18 @@ def test_no_private_names_across_packages(module: str) -> None:
             assert not private, f"{module} imports private names {private} from {target}"
 
 
+@pytest.mark.parametrize("path", sorted((ROOT / "benchmarks").glob("*.py")), ids=lambda p: p.name)
+def test_the_benchmarks_use_public_names_only(path: Path) -> None:
+    for target, names in _imports(path, module_level_only=False):
+        private = [part for part in target.split(".") if part.startswith("_")]
+        private += [n for n in names if n.startswith("_")]
+        assert not private, f"benchmarks/{path.name} imports private {private} from {target}"
+
+
 @pytest.mark.parametrize("module", sorted(MODULES))
 def test_stages_import_only_what_the_data_flow_allows(module: str) -> None:
     stage = _stage(module)
-    if stage not in ALLOWED or module.endswith(".__main__"):  # `python -m` entry points are command lines
+    if stage not in ALLOWED:
         return
     for target, _ in _imports(MODULES[module], module_level_only=False):
         other = _stage(target)

@@ -3,12 +3,15 @@
 Each tool is a module with ``main(argv: Sequence[str] | None = None) -> int`` so
 tests call it directly. :func:`run` turns handpin's own errors into a one-line
 message on stderr and an exit code (:data:`EXIT_CODES`), never a traceback.
+:func:`dispatch` runs a command whose subcommands live in their own modules.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from importlib import import_module
+from types import ModuleType
 from typing import Callable, NoReturn, Sequence
 
 from handpin.exceptions import HandpinError, HandpinRuntimeError, InputError
@@ -84,3 +87,26 @@ positive_int = int_at_least(1)  # argparse type: a whole number >= 1
 def parse(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> argparse.Namespace:
     """Parse ``argv`` (default: ``sys.argv[1:]``); usage errors exit 2 via SystemExit."""
     return parser.parse_args(None if argv is None else list(argv))
+
+
+def dispatch(prog: str, description: str, subcommands: dict[str, tuple[str, str]],
+             argv: Sequence[str] | None) -> int:
+    """Parse ``argv`` and run the chosen subcommand; ``subcommands``: name -> (module path, one-line help).
+
+    Each subcommand module has ``add_arguments(parser)`` and ``run(args) -> int``. Only the chosen one is
+    imported, which keeps ``--help`` fast and one subcommand's heavy imports out of another's way.
+    """
+    argv = sys.argv[1:] if argv is None else list(argv)
+    chosen = next((a for a in argv if not a.startswith("-")), None)
+    parser = ArgumentParser(prog=prog, description=description)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
+                                parser_class=ArgumentParser)
+    module: ModuleType | None = None
+    for name, (module_path, help_text) in subcommands.items():
+        sub_parser = sub.add_parser(name, help=help_text, description=help_text)
+        if name == chosen:
+            module = import_module(module_path)
+            module.add_arguments(sub_parser)
+    args = parse(parser, argv)
+    assert module is not None  # parse() accepted a subcommand: the first argument that is not an option
+    return run(f"{prog} {args.command}", lambda: module.run(args))

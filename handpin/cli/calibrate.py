@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from handpin.cli._subcommands import dispatch
+from handpin.cli import dispatch
 
 SUBCOMMANDS = {
     "stereo": ("handpin.cli.calibrate_stereo", "chessboard stereo calibration -> rig.yaml"),

@@ -1,6 +1,6 @@
 """Render the synthetic demo scene and report its cost and what it shows.
 
-    python -m handpin.synthetic --seconds 10 --seed 0 [--out DIR]
+    python scripts/render_scene.py --seconds 10 --seed 0 [--out DIR]
 
 Prints the render time per stereo pair (skin, markers, light and noise; not
 the colour table), how often each marker is in sight of each camera, and how
@@ -21,8 +21,8 @@ from handpin.cli import EXIT_OK, ArgumentParser, parse, positive_float, run
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m handpin.synthetic [options]``; returns the exit code."""
-    parser = ArgumentParser(prog="python -m handpin.synthetic", description=(__doc__ or "").splitlines()[0])
+    """``scripts/render_scene.py [options]``; returns the exit code."""
+    parser = ArgumentParser(prog="render_scene.py", description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--seconds", type=positive_float, default=10.0,
                         help="sequence length [s]; at least 6.8 (neutral hold + 5 motions)")
     parser.add_argument("--fps", type=positive_float, default=30.0, help="frame rate [Hz]")
@@ -70,7 +70,3 @@ def _report(args: argparse.Namespace) -> int:
         path = write_sequence(args.out, scene, qs, args.fps)
         print(f"wrote {path.parent}: left.avi, right.avi, timestamps.csv, {path.name}, rig.yaml")
     return EXIT_OK
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

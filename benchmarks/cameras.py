@@ -123,6 +123,9 @@ class Row:
     runs: dict[str, Run]
 
 
+Table = dict[tuple[Condition, float], Row]  # the rows by (condition, speed)
+
+
 def motion(hand: HandModel, seconds: float, speed: float, seed: int) -> FloatArray:
     """(F, 27) natural motions after the neutral hold, played ``speed`` times as fast; F = seconds * 30.
 
@@ -265,38 +268,42 @@ def _verdict(met: bool) -> str:
 def goals(rows: list[Row]) -> list[str]:
     """One line per goal of issue 12, met or missed, with its figures (compensated runs unless said)."""
     table = {(r.condition, r.speed): r for r in rows}
-    lines = []
+    return _delay_goal(table) + _delay_estimate_goal(table) + _drift_goals(table) + _detection_goal(rows)
 
-    # delay up to one frame, twice the demo's speed: errors within 15 % of the synchronised, uncompensated run
+
+def _delay_goal(table: Table) -> list[str]:
+    """Delay up to one frame, twice the demo's speed: errors within 15 % of the synchronised, uncompensated run."""
     reference = table.get((SYNCHRONISED, SPEED_GOAL))
-    delayed = [c for c in CONDITIONS if not c.drift]
-    if reference is not None:
-        ref = reference.runs["off"].accuracy
-        parts: list[str] = []
-        parts_off: list[str] = []
-        ok = True
-        for c in delayed:
-            row = table.get((c, SPEED_GOAL))
-            if row is None:
-                continue
-            for delay, out in (("estimate", parts), ("off", parts_off)):
-                acc = row.runs[delay].accuracy
-                dk = _pct(_mm(acc, "keypoint_mm"), _mm(ref, "keypoint_mm"))
-                dt = _pct(_mm(acc, "tip_mm"), _mm(ref, "tip_mm"))
-                out.append(f"{c.delay_ms:g} ms {_signed(dk)} / {_signed(dt)}")
-                if delay == "estimate":
-                    ok &= bool(np.isfinite(dk) and np.isfinite(dt) and dk <= DELAY_GOAL_PCT
-                               and dt <= DELAY_GOAL_PCT)
-        lines.append(f"- [{_verdict(ok)}] delay up to one frame at {SPEED_GOAL:g}x: keypoint / tip error within "
-                     f"{DELAY_GOAL_PCT:g} % of the synchronised case "
-                     f"({_cell(_mm(ref, 'keypoint_mm'))} / {_cell(_mm(ref, 'tip_mm'))} mm, no compensation). "
-                     f"Compensated: {', '.join(parts)}; without compensation: {', '.join(parts_off)}")
+    if reference is None:
+        return []
+    ref = reference.runs["off"].accuracy
+    parts: list[str] = []
+    parts_off: list[str] = []
+    ok = True
+    for c in (c for c in CONDITIONS if not c.drift):
+        row = table.get((c, SPEED_GOAL))
+        if row is None:
+            continue
+        for delay, out in (("estimate", parts), ("off", parts_off)):
+            acc = row.runs[delay].accuracy
+            dk = _pct(_mm(acc, "keypoint_mm"), _mm(ref, "keypoint_mm"))
+            dt = _pct(_mm(acc, "tip_mm"), _mm(ref, "tip_mm"))
+            out.append(f"{c.delay_ms:g} ms {_signed(dk)} / {_signed(dt)}")
+            if delay == "estimate":
+                ok &= bool(np.isfinite(dk) and np.isfinite(dt) and dk <= DELAY_GOAL_PCT
+                           and dt <= DELAY_GOAL_PCT)
+    return [f"- [{_verdict(ok)}] delay up to one frame at {SPEED_GOAL:g}x: keypoint / tip error within "
+            f"{DELAY_GOAL_PCT:g} % of the synchronised case "
+            f"({_cell(_mm(ref, 'keypoint_mm'))} / {_cell(_mm(ref, 'tip_mm'))} mm, no compensation). "
+            f"Compensated: {', '.join(parts)}; without compensation: {', '.join(parts_off)}"]
 
-    # the estimated delay within 3 ms of the truth, 2 s after the hold
+
+def _delay_estimate_goal(table: Table) -> list[str]:
+    """The estimated delay within 3 ms of the truth, 2 s after the hold."""
     parts, ok = [], True
     for speed in SPEEDS:
         here = []
-        for c in delayed:
+        for c in (c for c in CONDITIONS if not c.drift):
             row = table.get((c, speed))
             if row is None:
                 continue
@@ -305,10 +312,13 @@ def goals(rows: list[Row]) -> list[str]:
             ok &= good
             here.append(f"{c.delay_ms:g} -> {_cell(value)}")
         parts.append(f"{speed:g}x: " + ", ".join(here))
-    lines.append(f"- [{_verdict(ok)}] estimated delay within {DELAY_GOAL_MS:g} ms of the truth {DELAY_AFTER_S:g} s "
-                 f"after the hold (true -> estimated ms): " + "; ".join(parts))
+    return [f"- [{_verdict(ok)}] estimated delay within {DELAY_GOAL_MS:g} ms of the truth {DELAY_AFTER_S:g} s "
+            f"after the hold (true -> estimated ms): " + "; ".join(parts)]
 
-    # drift: registered as fast as in steady light, keypoint error within 10 % (a stronger drift: the same, shown)
+
+def _drift_goals(table: Table) -> list[str]:
+    """Drift: registered as fast as in steady light, keypoint error within 10 % (a stronger drift: the same, shown)."""
+    lines = []
     for c in (c for c in CONDITIONS if c.drift):
         steady = next(s for s in CONDITIONS if not s.drift and s.delay_ms == c.delay_ms)
         parts, ok = [], True
@@ -329,23 +339,26 @@ def goals(rows: list[Row]) -> list[str]:
         verdict = _verdict(ok) if c in GOAL_DRIFT else f"beyond the goal: {'as' if ok else 'NOT as'} for the goal"
         lines.append(f"- [{verdict}] {c.name} vs {steady.name}: registered as fast, keypoint error within "
                      f"{DRIFT_GOAL_PCT:g} %: " + "; ".join(parts) + extra)
-
-    # detection per stereo pair: in its own loop (the goal), and between renders (as in the run)
-    estimates = [(r, r.runs["estimate"]) for r in rows]
-    if estimates:
-        loop = max(estimates, key=lambda e: e[1].detect_loop_ms)
-        run_worst = max(float(np.median(e[1].detect_ms)) for e in estimates)
-        drift = [e[1].detect_loop_ms for e in estimates if e[0].condition.drift]
-        worst = loop[1].detect_loop_ms
-        ratios = [e[1].detect_loop_ms / e[0].runs[FIXED].detect_loop_ms for e in estimates]
-        lines.append(f"- [{_verdict(bool(worst <= DETECT_GOAL_MS))}] detection <= {DETECT_GOAL_MS:g} ms per stereo "
-                     f"pair: median {worst:.2f} ms in its own loop in the slowest row ({loop[0].condition.name}, "
-                     f"{loop[0].speed:g}x)" + (f", {max(drift):.2f} ms with drift" if drift else "")
-                     + f"; {run_worst:.2f} ms at most between renders; in the same loops the fixed colour table "
-                     f"takes {np.min([e[0].runs[FIXED].detect_loop_ms for e in estimates]):.2f}-"
-                     f"{np.max([e[0].runs[FIXED].detect_loop_ms for e in estimates]):.2f} ms, the adaptive colours "
-                     f"x{np.median(ratios):.2f} of it (median over the rows)")
     return lines
+
+
+def _detection_goal(rows: list[Row]) -> list[str]:
+    """Detection per stereo pair: in its own loop (the goal), and between renders (as in the run)."""
+    estimates = [(r, r.runs["estimate"]) for r in rows]
+    if not estimates:
+        return []
+    loop = max(estimates, key=lambda e: e[1].detect_loop_ms)
+    run_worst = max(float(np.median(e[1].detect_ms)) for e in estimates)
+    drift = [e[1].detect_loop_ms for e in estimates if e[0].condition.drift]
+    worst = loop[1].detect_loop_ms
+    ratios = [e[1].detect_loop_ms / e[0].runs[FIXED].detect_loop_ms for e in estimates]
+    return [f"- [{_verdict(bool(worst <= DETECT_GOAL_MS))}] detection <= {DETECT_GOAL_MS:g} ms per stereo "
+            f"pair: median {worst:.2f} ms in its own loop in the slowest row ({loop[0].condition.name}, "
+            f"{loop[0].speed:g}x)" + (f", {max(drift):.2f} ms with drift" if drift else "")
+            + f"; {run_worst:.2f} ms at most between renders; in the same loops the fixed colour table "
+            f"takes {np.min([e[0].runs[FIXED].detect_loop_ms for e in estimates]):.2f}-"
+            f"{np.max([e[0].runs[FIXED].detect_loop_ms for e in estimates]):.2f} ms, the adaptive colours "
+            f"x{np.median(ratios):.2f} of it (median over the rows)"]
 
 
 def run(args: argparse.Namespace) -> int:

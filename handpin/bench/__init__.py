@@ -1,1 +1,0 @@
-"""The benchmarks behind ``scripts/benchmark.py``: each module is one subcommand (``add_arguments``, ``run``)."""
