@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import handpin.io.capture as capture
+import handpin.io.camera_source as camera_source
 from handpin.exceptions import CaptureError, InputError
-from handpin.io.capture import MemoryStereoSource, StereoFrame, VideoStereoSource
-from handpin.io.recording import StereoRecorder
+from handpin.io.camera_source import VideoStereoSource
+from handpin.io.capture import MemoryStereoSource, StereoFrame
+from handpin.io.recording import StereoRecorder, load_camera_timestamps, load_timestamps
 
 SIZE = (64, 48)  # (width, height) px
 
@@ -140,7 +141,7 @@ class FakeCamera:
         return True
 
     def get(self, prop):
-        return 30.0 if prop == capture.cv2.CAP_PROP_FPS else 0.0
+        return 30.0 if prop == camera_source.cv2.CAP_PROP_FPS else 0.0
 
     def grab(self):
         FakeCamera.log.append(("grab", self.index))
@@ -157,7 +158,7 @@ class FakeCamera:
 
 def test_live_cameras_grab_both_before_decoding_and_report_a_camera_that_stops(monkeypatch):
     frames = {0: 100, 1: 6}  # camera 1 dies after 6 frames (the first pair is read when opening)
-    monkeypatch.setattr(capture.cv2, "VideoCapture", lambda index: FakeCamera(index, frames[index]))
+    monkeypatch.setattr(camera_source.cv2, "VideoCapture", lambda index: FakeCamera(index, frames[index]))
     FakeCamera.log = []
     src = VideoStereoSource("0", "1")
     assert (src.live, src.frame_count, src.fps, src.image_size) == (True, None, 30.0, SIZE)
@@ -302,7 +303,7 @@ def test_a_recording_stores_both_cameras_timestamps_and_replays_them(tmp_path):
     np.testing.assert_allclose([f.t for f in frames], times, atol=1e-6)
     np.testing.assert_allclose([f.t_left for f in frames], t_left, atol=1e-6)
     np.testing.assert_allclose([f.t_right for f in frames], t_right, atol=1e-6)
-    assert capture.load_camera_timestamps(tmp_path / "timestamps.csv").shape == (8, 3)
+    assert load_camera_timestamps(tmp_path / "timestamps.csv").shape == (8, 3)
 
 
 def test_an_old_timestamps_file_with_only_frame_and_t_still_reads(tmp_path):
@@ -312,7 +313,7 @@ def test_an_old_timestamps_file_with_only_frame_and_t_still_reads(tmp_path):
         frames = list(src)
     np.testing.assert_allclose([f.t for f in frames], [1.0, 1.04, 1.07, 1.1])
     assert all(f.t_left == f.t == f.t_right for f in frames)  # one clock for both cameras, as recorded
-    np.testing.assert_allclose(capture.load_timestamps(tmp_path / "timestamps.csv"), [1.0, 1.04, 1.07, 1.1])
+    np.testing.assert_allclose(load_timestamps(tmp_path / "timestamps.csv"), [1.0, 1.04, 1.07, 1.1])
     (tmp_path / "timestamps.csv").write_text("frame,t,t_left\n0,1.0,1.0\n")
     with pytest.raises(InputError, match=r"expected the header 'frame,t,t_left,t_right' \(or 'frame,t'\)"):
         VideoStereoSource(tmp_path / "left.avi", tmp_path / "right.avi")
@@ -341,7 +342,7 @@ def test_lost_frames_are_counted_from_a_gap_in_the_timestamps(tmp_path):
 
 
 class FakeClock:
-    """time.monotonic for the capture module: advanced by the fake cameras' grabs."""
+    """time.monotonic for the camera source module: advanced by the fake cameras' grabs."""
 
     def __init__(self, start=100.0):
         self.now = start
@@ -364,9 +365,9 @@ class TimedCamera(FakeCamera):
 
 def test_live_cameras_carry_each_cameras_grab_time_and_the_capture_time(monkeypatch):
     clock = FakeClock()
-    monkeypatch.setattr(capture, "time", clock)
+    monkeypatch.setattr(camera_source, "time", clock)
     grab_s = {0: 0.030, 1: 0.004}  # the left grab waits for its frame, the right one has it ready
-    monkeypatch.setattr(capture.cv2, "VideoCapture", lambda index: TimedCamera(index, 50, clock, grab_s[index]))
+    monkeypatch.setattr(camera_source.cv2, "VideoCapture", lambda index: TimedCamera(index, 50, clock, grab_s[index]))
     src = VideoStereoSource(0, 1)
     frames = [src.read() for _ in range(4)]
     src.close()
@@ -376,7 +377,7 @@ def test_live_cameras_carry_each_cameras_grab_time_and_the_capture_time(monkeypa
         assert f.t == pytest.approx(0.034 * k) and f.t_capture == pytest.approx(100.030 + 0.034 * k)
     assert src.dropped == 0
     grab_s[0] = 0.1  # a pair every ~3 frame periods: the frames in between were lost
-    monkeypatch.setattr(capture.cv2, "VideoCapture", lambda index: TimedCamera(index, 50, clock, grab_s[index]))
+    monkeypatch.setattr(camera_source.cv2, "VideoCapture", lambda index: TimedCamera(index, 50, clock, grab_s[index]))
     with VideoStereoSource(0, 1) as src:
         assert [src.read().dropped_before for _ in range(3)] == [0, 2, 2] and src.dropped == 4
 
@@ -396,12 +397,12 @@ class SettableCamera(FakeCamera):
 
 
 def test_camera_controls_are_set_on_both_cameras_and_a_refusal_is_a_warning(monkeypatch):
-    cv2 = capture.cv2
+    cv2 = camera_source.cv2
     refuse = {1: {cv2.CAP_PROP_WB_TEMPERATURE, (cv2.CAP_PROP_AUTO_EXPOSURE, 1.0)}}
     monkeypatch.setattr(cv2, "VideoCapture", lambda index: SettableCamera(index, refuse.get(index, ())))
     SettableCamera.calls = []
     logged = []
-    controls = capture.CameraControls(exposure=156.0, white_balance=4500.0)
+    controls = camera_source.CameraControls(exposure=156.0, white_balance=4500.0)
     with VideoStereoSource(0, 1, controls=controls, log=logged.append) as src:
         assert src.read() is not None
     for index in (0, 1):
@@ -415,14 +416,14 @@ def test_camera_controls_are_set_on_both_cameras_and_a_refusal_is_a_warning(monk
         "warning: camera 1 refused CAP_PROP_WB_TEMPERATURE = 4500; it keeps its own setting"]
 
     SettableCamera.calls = []
-    with VideoStereoSource(0, 1, controls=capture.CameraControls(auto_exposure=True)):
+    with VideoStereoSource(0, 1, controls=camera_source.CameraControls(auto_exposure=True)):
         assert SettableCamera.calls == [(0, cv2.CAP_PROP_AUTO_EXPOSURE, 3.0), (1, cv2.CAP_PROP_AUTO_EXPOSURE, 3.0)]
     with pytest.raises(InputError, match="needs auto exposure off"):
-        capture.CameraControls(auto_exposure=True, exposure=100.0)
+        camera_source.CameraControls(auto_exposure=True, exposure=100.0)
 
 
 def test_camera_controls_with_video_files_are_an_input_error(tmp_path):
     record(tmp_path, make_pairs(2), None)
     with pytest.raises(InputError, match="video files keep what they recorded"):
         VideoStereoSource(tmp_path / "left.avi", tmp_path / "right.avi",
-                          controls=capture.CameraControls(white_balance=4000.0))
+                          controls=camera_source.CameraControls(white_balance=4000.0))

@@ -102,7 +102,7 @@ _FakeTracker = SimpleNamespace(
 
 
 def test_debug_images_stop_at_their_limit_and_on_a_file_that_cannot_be_written(tmp_path):
-    from handpin.cli.track import DebugImages
+    from handpin.cli.track_run import DebugImages
     from handpin.io.capture import StereoFrame
 
     said = []

@@ -6,7 +6,7 @@ import pytest
 
 import handpin
 from handpin.exceptions import InputError
-from handpin.io.capture import VideoStereoSource
+from handpin.io.camera_source import VideoStereoSource
 from handpin.synthetic import (
     Lighting,
     SensorNoise,

@@ -311,10 +311,11 @@ class _Unplugged:
     (KeyboardInterrupt(), 130),
 ])
 def test_camera_lost_or_ctrl_c_mid_run_keeps_every_frame(recording, tmp_path, monkeypatch, capsys, error, code):
-    import handpin.io.capture
+    import handpin.io.camera_source
 
-    real = handpin.io.capture.VideoStereoSource
-    monkeypatch.setattr(handpin.io.capture, "VideoStereoSource", lambda *a, **k: _Unplugged(real, recording, 45, error))
+    real = handpin.io.camera_source.VideoStereoSource
+    monkeypatch.setattr(handpin.io.camera_source, "VideoStereoSource",
+                        lambda *a, **k: _Unplugged(real, recording, 45, error))
     out, argv = _track(recording, tmp_path)
     assert main(argv) == code
     assert [r["frame"] for r in read_jsonl(out)] == list(range(45))
@@ -346,7 +347,7 @@ def test_camera_frustums_follow_the_whole_registration(hand):
     """With scale s the right camera sits s * baseline from the left one in the model frame."""
     from scipy.spatial.transform import Rotation
 
-    from handpin.cli.track import _show_cameras
+    from handpin.cli.track_run import show_cameras
     from handpin.registration import Registration
 
     rig = SyntheticScene(hand, seed=0).rig
@@ -359,7 +360,7 @@ def test_camera_frustums_follow_the_whole_registration(hand):
     R = Rotation.from_rotvec([0.1, -0.4, 0.7]).as_matrix()
     for scale in (1.0, 0.8):
         registration = Registration(scale, R, [0.05, -0.02, 0.3])
-        _show_cameras(Viewer(), registration, rig)
+        show_cameras(Viewer(), registration, rig)
         right_centre_left = -rig.R.T @ rig.T  # p_r = R p_l + T is zero at the right camera's centre
         np.testing.assert_allclose(shown["right"][:3, 3], registration.apply(right_centre_left[None])[0])
         np.testing.assert_allclose(np.linalg.norm(shown["right"][:3, 3] - shown["left"][:3, 3]),
@@ -432,12 +433,12 @@ class _SettableCamera:
 
 
 def test_cams_set_exposure_and_white_balance_and_warn_of_a_refused_property(tmp_path, monkeypatch, capsys):
-    import handpin.io.capture as capture
+    import handpin.io.camera_source as camera_source
     from handpin.vision.stereo import StereoRig
 
     K = [[60.0, 0, 32], [0, 60.0, 24], [0, 0, 1]]
     StereoRig((64, 48), K, np.zeros(5), K, np.zeros(5), np.eye(3), [-0.1, 0.0, 0.0]).save(tmp_path / "rig.yaml")
-    monkeypatch.setattr(capture.cv2, "VideoCapture", _SettableCamera)
+    monkeypatch.setattr(camera_source.cv2, "VideoCapture", _SettableCamera)
     _SettableCamera.calls = []
     out = tmp_path / "poses.jsonl"
     code = main(["--cams", "0", "1", "--calib", str(tmp_path / "rig.yaml"), "--no-viz", "--max-frames", "3",

@@ -421,7 +421,7 @@ def _from_cameras(args: argparse.Namespace, out: Path) -> int:
     """``--cams``: guide the protocol, fit, write, report."""
     import contextlib
 
-    from handpin.io.capture import VideoStereoSource
+    from handpin.io.camera_source import VideoStereoSource
     from handpin.model import load_hand
     from handpin.shape.calibrate import calibrate_shape
     from handpin.tracker import SWAPPED_MESSAGE, Tracker, TrackerConfig

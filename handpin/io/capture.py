@@ -1,38 +1,33 @@
-"""Stereo image sources: two cameras, two video files, frames in memory.
+"""Stereo frames and the sources that yield them; frames in memory.
 
 Every source yields :class:`StereoFrame` objects from ``read()`` (``None`` at
 the end of the stream) and works with ``with`` and ``for``. Images are BGR
 ``uint8`` arrays ``(height, width, 3)``; ``image_size`` is ``(width, height)``
-in pixels, OpenCV's order. A recording that :class:`~handpin.io.recording.StereoRecorder`
-made in ``DIR`` replays with ``VideoStereoSource("DIR/left.avi", "DIR/right.avi")``
-(:func:`~handpin.io.recording.find_recording` names its files, rig and registration included).
+in pixels, OpenCV's order. Two cameras or two video files are
+:class:`~handpin.io.camera_source.VideoStereoSource`; a recording that
+:class:`~handpin.io.recording.StereoRecorder` made in ``DIR`` replays with
+``VideoStereoSource("DIR/left.avi", "DIR/right.avi")`` (:func:`~handpin.io.recording.find_recording`
+names its files, rig and registration included).
 """
 
 from __future__ import annotations
 
 import contextlib
-import csv
 import math
 import time
 from collections.abc import Iterable, Iterator, Sized
-from dataclasses import KW_ONLY, dataclass, field, replace
-from pathlib import Path
-from typing import Any, Callable, Literal, TypeVar, Union
+from dataclasses import KW_ONLY, dataclass, field
+from typing import Any, Literal, TypeVar
 
 import cv2
 import numpy as np
 
 from handpin.checks import is_positive
-from handpin.exceptions import CaptureError, InputError
-from handpin.types import FloatArray, Image, PathLike
+from handpin.exceptions import InputError
+from handpin.types import Image
 
-SourceSpec = Union[int, str, Path]
-"""A camera device index (an int, or a string of digits such as ``"0"``) or a video file path."""
 _S = TypeVar("_S", bound="StereoSource")
 
-TIMESTAMPS_NAME = "timestamps.csv"
-LEFT_NAME, RIGHT_NAME = "left.avi", "right.avi"
-TIMESTAMP_COLUMNS = ("frame", "t", "t_left", "t_right")  # timestamps.csv; older files have only frame,t
 DROP_GAP = 1.5  # [nominal frame periods] a longer gap between two frames of a camera means frames were lost
 
 
@@ -77,64 +72,6 @@ class StereoFrame:
             object.__setattr__(self, "t_left", self.t)
         if math.isnan(self.t_right):
             object.__setattr__(self, "t_right", self.t)
-
-
-@dataclass(frozen=True)
-class CameraControls:
-    """What ``--cams`` sets on live cameras when they open (None = leave the camera's own setting).
-
-    Attributes:
-        auto_exposure: turn auto exposure on or off.
-        exposure: a fixed exposure, in the backend's own units (V4L2: steps of
-            100 us; DirectShow / Media Foundation: log2 seconds, e.g. -6); it
-            turns auto exposure off.
-        white_balance: a fixed white balance [K]; it turns auto white balance off.
-    """
-
-    auto_exposure: bool | None = None
-    exposure: float | None = None
-    white_balance: float | None = None
-
-    def __post_init__(self) -> None:
-        if self.exposure is not None and self.auto_exposure:
-            raise InputError("a fixed exposure needs auto exposure off; give --exposure or --auto-exposure on, "
-                             "not both")
-        if self.exposure is not None and not math.isfinite(self.exposure):
-            raise InputError(f"exposure must be a finite number in the camera driver's units, got {self.exposure!r}")
-        if self.white_balance is not None and not (math.isfinite(self.white_balance) and self.white_balance > 0):
-            raise InputError(f"white balance must be a colour temperature in K (e.g. 4500), got {self.white_balance!r}")
-
-    @property
-    def empty(self) -> bool:
-        """Nothing to set."""
-        return self.auto_exposure is None and self.exposure is None and self.white_balance is None
-
-    def settings(self) -> list[tuple[str, int, tuple[float, ...]]]:
-        """(property name, OpenCV property id, values to try in turn) in the order they are set.
-
-        Auto exposure: V4L2's menu values (1 manual, 3 auto) first, then the
-        normalised 0.25 / 0.75 older backends take. Auto modes go off before a
-        fixed value is set.
-        """
-        out: list[tuple[str, int, tuple[float, ...]]] = []
-        auto = False if self.exposure is not None else self.auto_exposure
-        if auto is not None:
-            out.append(("CAP_PROP_AUTO_EXPOSURE", cv2.CAP_PROP_AUTO_EXPOSURE, (3.0, 0.75) if auto else (1.0, 0.25)))
-        if self.exposure is not None:
-            out.append(("CAP_PROP_EXPOSURE", cv2.CAP_PROP_EXPOSURE, (float(self.exposure),)))
-        if self.white_balance is not None:
-            out.append(("CAP_PROP_AUTO_WB", cv2.CAP_PROP_AUTO_WB, (0.0,)))
-            out.append(("CAP_PROP_WB_TEMPERATURE", cv2.CAP_PROP_WB_TEMPERATURE, (float(self.white_balance),)))
-        return out
-
-
-def apply_controls(cap: cv2.VideoCapture, controls: CameraControls, name: str) -> list[str]:
-    """Set ``controls`` on one opened camera; one warning line per property it refuses (none: all taken)."""
-    warnings = []
-    for prop_name, prop, values in controls.settings():
-        if not any(cap.set(prop, value) for value in values):
-            warnings.append(f"warning: {name} refused {prop_name} = {values[0]:g}; it keeps its own setting")
-    return warnings
 
 
 class StereoSource:
@@ -217,293 +154,6 @@ def opencv_quiet() -> Iterator[None]:
         yield
     finally:
         log.setLogLevel(level)
-
-
-def parse_source(spec: SourceSpec) -> int | Path:
-    """A source spec as a camera device index (int, or a string of digits) or a video file Path."""
-    if isinstance(spec, bool):
-        raise InputError(f"a source must be a camera index or a video file path, got {spec!r}")
-    if isinstance(spec, (int, np.integer)):
-        if spec < 0:
-            raise InputError(f"a camera index must be >= 0, got {spec}")
-        return int(spec)
-    if isinstance(spec, str) and spec.strip().isdigit():
-        return int(spec.strip())
-    if isinstance(spec, (str, Path)) and str(spec):
-        return Path(spec)
-    raise InputError(f"a source must be a camera index or a video file path, got {spec!r}")
-
-
-def _describe(spec: int | Path) -> str:
-    """How errors name a source: ``camera 0`` or the file path."""
-    return f"camera {spec}" if isinstance(spec, int) else str(spec)
-
-
-def _open(spec: int | Path) -> cv2.VideoCapture:
-    """An opened VideoCapture for a camera index or a video file, or the error saying why not."""
-    if isinstance(spec, Path) and not spec.is_file():
-        raise InputError(f"video file {spec} does not exist" if not spec.exists()
-                         else f"video source {spec} is not a file")
-    with opencv_quiet():
-        cap = cv2.VideoCapture(spec if isinstance(spec, int) else str(spec))
-    if not cap.isOpened():
-        cap.release()
-        if isinstance(spec, int):
-            raise CaptureError(f"camera {spec} did not open (is it connected? try --cams 0 1)")
-        raise InputError(f"cannot decode video file {spec} (not a video, or a codec this OpenCV build lacks)")
-    return cap
-
-
-def load_timestamps(path: PathLike) -> FloatArray:
-    """The ``t`` column [s] of a timestamps CSV (see :func:`load_camera_timestamps`)."""
-    return load_camera_timestamps(path)[:, 0]
-
-
-def load_camera_timestamps(path: PathLike) -> FloatArray:
-    """(N, 3) ``t, t_left, t_right`` [s] of a timestamps CSV.
-
-    The header is ``frame,t,t_left,t_right`` (frames 0, 1, ...; t increasing;
-    each camera's own timestamps finite), or ``frame,t`` in files written
-    before the cameras had their own: then both cameras' columns are ``t``.
-    """
-    path = Path(path)
-    try:
-        with open(path, newline="", encoding="utf-8") as f:
-            rows = list(csv.reader(f))
-    except OSError as exc:
-        raise InputError(f"cannot read timestamps file {path}: {exc.strerror or exc}") from None
-    header = [c.strip() for c in rows[0]] if rows else []
-    if header not in (list(TIMESTAMP_COLUMNS), list(TIMESTAMP_COLUMNS[:2])):
-        raise InputError(f"timestamps file {path}: expected the header '{','.join(TIMESTAMP_COLUMNS)}' "
-                         f"(or 'frame,t'), got {rows[0] if rows else 'nothing'}")
-    columns = ",".join(header)
-    times: list[tuple[float, float, float]] = []
-    for line, row in enumerate(rows[1:], start=2):
-        try:
-            if len(row) != len(header):
-                raise ValueError
-            frame, t = int(row[0]), float(row[1])
-            t_left, t_right = (float(row[2]), float(row[3])) if len(header) == 4 else (t, t)
-        except ValueError:
-            raise InputError(f"timestamps file {path}:{line}: expected '{columns}' numbers, got {row}") from None
-        if frame != len(times):
-            raise InputError(f"timestamps file {path}:{line}: expected frame {len(times)}, got {frame}")
-        if not math.isfinite(t) or (times and not t > times[-1][0]):
-            raise InputError(f"timestamps file {path}:{line}: t must be finite seconds, increasing; got {t}")
-        if not (math.isfinite(t_left) and math.isfinite(t_right)):
-            raise InputError(f"timestamps file {path}:{line}: t_left and t_right must be finite seconds, "
-                             f"got {t_left} and {t_right}")
-        times.append((t, t_left, t_right))
-    return np.array(times, dtype=np.float64).reshape(-1, 3)
-
-
-class VideoStereoSource(StereoSource):
-    """Two cameras or two video files, read through ``cv2.VideoCapture`` by the same code.
-
-    Each frame grabs both sources first and only then decodes both, so two
-    live cameras are sampled as close in time as they allow.
-
-    Args:
-        left, right: each a camera device index (int or a string of digits,
-            e.g. ``"0"``) or a video file path; both cameras or both files.
-        timestamps: for video files, ``"auto"`` (use ``timestamps.csv`` next to
-            the videos if both are in one directory and it exists), a path to a
-            timestamps CSV, or None (frame index / fps). Must be "auto" for cameras.
-        controls: exposure and white balance set on both cameras when they open
-            (cameras only); a property a camera refuses is a warning, not an error.
-        log: called with each such warning (default: they are only kept in ``warnings``).
-
-    Each frame carries both cameras' own timestamps (``t_left``, ``t_right``)
-    and the frames lost before it (``dropped_before``, in total ``dropped``).
-
-    Raises:
-        CaptureError: a camera does not open or delivers no first frame.
-        InputError: a missing or undecodable file, files of different lengths,
-            images of different sizes, a malformed timestamps file.
-
-    ``read`` returns None at the end of a video file, and raises CaptureError
-    if a camera stops delivering frames (the caller flushes its outputs).
-    """
-
-    def __init__(self, left: SourceSpec, right: SourceSpec, timestamps: PathLike | None = "auto",
-                 controls: CameraControls | None = None, log: Callable[[str], None] | None = None):
-        specs = (parse_source(left), parse_source(right))
-        kinds = {isinstance(s, int) for s in specs}
-        if len(kinds) != 1:
-            raise InputError(f"give two cameras or two video files, got {_describe(specs[0])} and "
-                             f"{_describe(specs[1])}")
-        self.specs = specs
-        self.names = (_describe(specs[0]), _describe(specs[1]))
-        self.live = isinstance(specs[0], int)
-        if self.live and specs[0] == specs[1]:
-            raise InputError(f"left and right are the same camera ({specs[0]}); give two device indices")
-        if controls is not None and not controls.empty and not self.live:
-            raise InputError("exposure and white balance are set on cameras; video files keep what they recorded")
-        self.warnings: list[str] = []
-        self._caps: list[cv2.VideoCapture] = []
-        self._ended = False
-        try:
-            for spec, name in zip(specs, self.names, strict=True):
-                cap = _open(spec)
-                self._caps.append(cap)
-                if controls is not None:
-                    for warning in apply_controls(cap, controls, name):
-                        self.warnings.append(warning)
-                        if log is not None:
-                            log(warning)
-            self._setup(timestamps)
-        except BaseException:
-            self.close()
-            raise
-
-    def _setup(self, timestamps: PathLike | None) -> None:
-        """Frame rate, length and timestamps of the sources; reads the first pair to learn the image size."""
-        rates = [cap.get(cv2.CAP_PROP_FPS) for cap in self._caps]
-        self._rates = [float(r) if math.isfinite(r) and r > 0 else None for r in rates]  # per file (positions)
-        self.fps = self._rates[0]
-        self._use_position = [not self.live, not self.live]  # a file's own position, until it gives a bad one
-        self._position_prev = [-math.inf, -math.inf]
-        self.frame_count = None
-        self._timestamps: FloatArray | None = None
-        self._timestamps_path: Path | None = None
-        if not self.live:
-            counts = [int(c.get(cv2.CAP_PROP_FRAME_COUNT)) for c in self._caps]
-            if counts[0] > 0 and counts[1] > 0 and counts[0] != counts[1]:
-                raise InputError(f"the video files differ in length: {self.names[0]} has {counts[0]} frames, "
-                                 f"{self.names[1]} has {counts[1]}")
-            self.frame_count = counts[0] if counts[0] > 0 and counts[1] > 0 else None
-            self._timestamps_path = self._find_timestamps(timestamps)
-            if self._timestamps_path is not None:
-                self._timestamps = load_camera_timestamps(self._timestamps_path)
-                if self.frame_count is not None and len(self._timestamps) != self.frame_count:
-                    raise InputError(f"timestamps file {self._timestamps_path} has {len(self._timestamps)} rows but "
-                                     f"the videos have {self.frame_count} frames (fix or remove it)")
-            elif self.fps is None:
-                raise InputError(f"{self.names[0]} has no frame rate; give a timestamps file (frame,t)")
-        elif timestamps != "auto":
-            raise InputError("a timestamps file applies to video files only, not to cameras")
-        # The first pair now: it proves both sources deliver and gives the true image size.
-        self._t0: float | None = None
-        first = self._next(first=True)
-        assert first is not None  # _next(first=True) raises rather than return None
-        self._pending: StereoFrame | None = first
-        self.image_size = (first.left.shape[1], first.left.shape[0])
-        if first.right.shape != first.left.shape:
-            (hl, wl), (hr, wr) = first.left.shape[:2], first.right.shape[:2]
-            raise InputError(f"left and right image sizes differ: {self.names[0]} is {wl}x{hl}, "
-                             f"{self.names[1]} is {wr}x{hr}")
-
-    def _find_timestamps(self, timestamps: PathLike | None) -> Path | None:
-        """The timestamps CSV of two video files, or None to use frame index / fps."""
-        if timestamps is None:
-            return None
-        if isinstance(timestamps, str) and timestamps == "auto":
-            left, right = self.specs
-            if not (isinstance(left, Path) and isinstance(right, Path)):
-                return None  # cameras: their clock is read live
-            candidate = left.parent / TIMESTAMPS_NAME
-            return candidate if left.parent.resolve() == right.parent.resolve() and candidate.is_file() else None
-        if isinstance(timestamps, (str, Path)):
-            if not Path(timestamps).is_file():
-                raise InputError(f"timestamps file {timestamps} does not exist")
-            return Path(timestamps)
-        raise InputError(f"timestamps must be 'auto', a CSV path or None, got {timestamps!r}")
-
-    def _stopped(self, failed: list[bool], why: str = "") -> CaptureError:
-        """The error for a source that fails mid-stream (``failed``: per side)."""
-        names = " and ".join(n for n, bad in zip(self.names, failed, strict=True) if bad)
-        kind = "" if self.live else "video file "
-        return CaptureError(f"{kind}{names} stopped delivering frames after {self.frames_read} frames{why}")
-
-    def _next(self, first: bool = False) -> StereoFrame | None:
-        """Grab both sources, then decode both: the next pair, None at the end of the files."""
-        index = self.frames_read
-        grabbed, grab_times = [], []
-        for cap in self._caps:  # both grabs before any decoding, each camera's time right after its grab
-            grabbed.append(cap.grab())
-            grab_times.append(time.monotonic())
-        now = grab_times[-1]
-        if not all(grabbed):
-            if self.live:
-                if first:
-                    raise CaptureError(f"{' and '.join(n for n, g in zip(self.names, grabbed, strict=True) if not g)} "
-                                       "opened but delivered no frame")
-                raise self._stopped([not g for g in grabbed])
-            if any(grabbed):
-                ended, going = (0, 1) if not grabbed[0] else (1, 0)
-                raise InputError(f"the video files differ in length: {self.names[ended]} ended after "
-                                 f"{index} frames, {self.names[going]} has more")
-            if first:
-                raise InputError(f"no frame could be decoded from {self.names[0]}")
-            return None
-        images = [cap.retrieve() for cap in self._caps]
-        if not all(ok for ok, _ in images):
-            raise self._stopped([not ok for ok, _ in images], f" (frame {index} could not be decoded)")
-        if self.live:
-            if self._t0 is None:
-                self._t0 = now
-            t = now - self._t0
-            t_left, t_right = grab_times[0] - self._t0, grab_times[1] - self._t0
-        elif self._timestamps is not None:
-            if index >= len(self._timestamps):
-                raise InputError(f"timestamps file {self._timestamps_path} has {len(self._timestamps)} rows "
-                                 "but the videos have more frames")
-            t, t_left, t_right = (float(v) for v in self._timestamps[index])
-        else:
-            assert self.fps is not None  # _setup refuses video files with neither timestamps nor a frame rate
-            t = index / self.fps
-            t_left, t_right = self._position(0, index), self._position(1, index)
-        # OpenCV's stubs type a decoded frame as any numeric array; 8-bit BGR is checked by read().
-        return StereoFrame(index, t, images[0][1], images[1][1],  # type: ignore[arg-type]
-                           t_left=t_left, t_right=t_right, t_capture=grab_times[0],
-                           dropped_before=self._count_dropped(t_left, t_right))
-
-    def _position(self, side: int, index: int) -> float:
-        """Where the frame just grabbed sits in its file [s]: its presentation time, else index / the file's fps.
-
-        A file that once gives no usable position (none, or not after the
-        previous frame's) is timed by index / fps from then on.
-        """
-        if self._use_position[side]:
-            position = self._caps[side].get(cv2.CAP_PROP_POS_MSEC) / 1e3
-            if math.isfinite(position) and position >= 0 and position > self._position_prev[side]:
-                self._position_prev[side] = position
-                return position
-            self._use_position[side] = False
-        rate = self._rates[side] or self.fps
-        assert rate is not None  # _setup refuses video files with neither timestamps nor a frame rate
-        return index / rate
-
-    def read(self) -> StereoFrame | None:
-        """The next frame; None at the end of the videos; CaptureError if a camera stops delivering."""
-        if self.closed:
-            raise ValueError("read from a closed VideoStereoSource")
-        if self._ended:
-            return None
-        frame: StereoFrame | None
-        if self._pending is not None:
-            frame, self._pending = self._pending, None
-            if not self.live:  # read when the source opened: a file's frame is "captured" when it is asked for
-                frame = replace(frame, t_capture=time.monotonic())
-        else:
-            frame = self._next()
-        if frame is None:
-            self._ended = True
-            return None
-        self._check_pair(frame.index, frame.left, frame.right, self.names)
-        self.frames_read += 1
-        return frame
-
-    def close(self) -> None:
-        """Release both captures (idempotent)."""
-        for cap in self._caps:
-            cap.release()
-        self._caps = []
-        self.closed = True
-
-    def __repr__(self) -> str:
-        return (f"VideoStereoSource({self.names[0]!r}, {self.names[1]!r}, live={self.live}, "
-                f"frame_count={self.frame_count}, fps={self.fps})")
 
 
 class MemoryStereoSource(StereoSource):

@@ -3,13 +3,14 @@
 A recording carries what replaying it needs: ``DIR/rig.yaml``, the stereo
 calibration the videos were taken with, and ``DIR/registration.yaml`` once the
 hand was registered. ``track.py --cams DIR`` replays it (:func:`find_recording`);
-``VideoStereoSource("DIR/left.avi", "DIR/right.avi")`` (:mod:`handpin.io.capture`)
-reads the videos and picks up the timestamps file next to them. The default
-codec, HuffYUV, is lossless, so marker colours replay exactly.
+``VideoStereoSource("DIR/left.avi", "DIR/right.avi")`` (:mod:`handpin.io.camera_source`)
+reads the videos and picks up the timestamps file next to them (:func:`load_camera_timestamps`).
+The default codec, HuffYUV, is lossless, so marker colours replay exactly.
 """
 
 from __future__ import annotations
 
+import csv
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,13 +21,16 @@ import numpy as np
 
 from handpin.checks import is_positive
 from handpin.exceptions import InputError
-from handpin.io.capture import LEFT_NAME, RIGHT_NAME, TIMESTAMP_COLUMNS, TIMESTAMPS_NAME, StereoFrame, opencv_quiet
-from handpin.types import PathLike
+from handpin.io.capture import StereoFrame, opencv_quiet
+from handpin.types import FloatArray, PathLike
 
 if TYPE_CHECKING:
     from handpin.registration import Registration
     from handpin.vision.stereo import StereoRig
 
+LEFT_NAME, RIGHT_NAME = "left.avi", "right.avi"
+TIMESTAMPS_NAME = "timestamps.csv"
+TIMESTAMP_COLUMNS = ("frame", "t", "t_left", "t_right")  # timestamps.csv; older files have only frame,t
 RIG_NAME = "rig.yaml"
 REGISTRATION_NAME = "registration.yaml"
 
@@ -66,6 +70,51 @@ def find_recording(directory: PathLike) -> RecordingFolder:
 
     return RecordingFolder(directory, directory / LEFT_NAME, directory / RIGHT_NAME, optional(RIG_NAME),
                            optional(REGISTRATION_NAME))
+
+
+def load_timestamps(path: PathLike) -> FloatArray:
+    """The ``t`` column [s] of a timestamps CSV (see :func:`load_camera_timestamps`)."""
+    return load_camera_timestamps(path)[:, 0]
+
+
+def load_camera_timestamps(path: PathLike) -> FloatArray:
+    """(N, 3) ``t, t_left, t_right`` [s] of a timestamps CSV.
+
+    The header is ``frame,t,t_left,t_right`` (frames 0, 1, ...; t increasing;
+    each camera's own timestamps finite), or ``frame,t`` in files written
+    before the cameras had their own: then both cameras' columns are ``t``.
+    """
+    path = Path(path)
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = list(csv.reader(f))
+    except OSError as exc:
+        raise InputError(f"cannot read timestamps file {path}: {exc.strerror or exc}") from None
+    header = [c.strip() for c in rows[0]] if rows else []
+    if header not in (list(TIMESTAMP_COLUMNS), list(TIMESTAMP_COLUMNS[:2])):
+        raise InputError(f"timestamps file {path}: expected the header '{','.join(TIMESTAMP_COLUMNS)}' "
+                         f"(or 'frame,t'), got {rows[0] if rows else 'nothing'}")
+    columns = ",".join(header)
+    times: list[tuple[float, float, float]] = []
+    for line, row in enumerate(rows[1:], start=2):
+        try:
+            if len(row) != len(header):
+                raise ValueError
+            frame, t = int(row[0]), float(row[1])
+            t_left, t_right = (float(row[2]), float(row[3])) if len(header) == 4 else (t, t)
+        except ValueError:
+            raise InputError(f"timestamps file {path}:{line}: expected '{columns}' numbers, got {row}") from None
+        if frame != len(times):
+            raise InputError(f"timestamps file {path}:{line}: expected frame {len(times)}, got {frame}")
+        if not math.isfinite(t) or (times and not t > times[-1][0]):
+            raise InputError(f"timestamps file {path}:{line}: t must be finite seconds, increasing; got {t}")
+        if not (math.isfinite(t_left) and math.isfinite(t_right)):
+            raise InputError(f"timestamps file {path}:{line}: t_left and t_right must be finite seconds, "
+                             f"got {t_left} and {t_right}")
+        times.append((t, t_left, t_right))
+    return np.array(times, dtype=np.float64).reshape(-1, 3)
+
+
 
 
 class StereoRecorder:
