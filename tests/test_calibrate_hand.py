@@ -85,6 +85,7 @@ def person(tmp_path_factory):
     return truth, folder, phases
 
 
+@pytest.mark.slow
 def test_videos_of_the_protocol_give_a_shape_closer_to_the_truth_than_the_default(person, tmp_path, capsys):
     truth, folder, phases = person
     out = tmp_path / "my_hand.yaml"

@@ -210,6 +210,7 @@ def test_drifted_names_only_the_shifted_marker_and_forgets_markers_not_seen():
     assert model.drifted() == []
 
 
+@pytest.mark.slow
 def test_color_boxes_hold_every_labelled_colour_and_table_is_the_labels():
     c = np.arange(2**24, dtype=np.uint32)
     every = np.stack([c & 255, (c >> 8) & 255, c >> 16], axis=-1).astype(np.uint8).reshape(4096, 4096, 3)

@@ -69,6 +69,7 @@ def test_stereo_image_has_both_cameras_side_by_side_with_a_title_and_a_line_per_
     assert (both[:header] != 0).any() and (both[header + 200:] != 0).any()  # title and marker lines
 
 
+@pytest.mark.slow
 def test_track_writes_a_bounded_number_of_debug_images(tmp_path, capsys):
     folder = tmp_path / "debug"  # created: its parent exists
     code = main(["--demo", "--no-viz", "--fast", "--seconds", "8", "--max-frames", "70",

@@ -46,6 +46,7 @@ def _coupled(E, G, W, idx, distal, k, axis, p1, p2, lam, b, lo, hi, cap):
 
 # -- the 1-D steps against brute force ------------------------------------------------
 
+@pytest.mark.slow
 def test_single_step_is_the_exact_weighted_minimiser():
     rng = np.random.default_rng(0)
     axis = rng.normal(size=3)
@@ -88,6 +89,7 @@ def test_single_step_respects_cap_limits_and_never_worsens():
     assert E2 == E
 
 
+@pytest.mark.slow
 def test_coupled_step_minimises_along_the_coupled_path():
     rng = np.random.default_rng(1)
     axis = np.array([0.0, -1.0, 0.0])

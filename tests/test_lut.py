@@ -78,6 +78,7 @@ def test_fast_labels_equal_full_table_on_every_color(every_color):
     np.testing.assert_array_equal(lut.label(every_color), lut.label_reference(every_color))
 
 
+@pytest.mark.slow
 def test_a_table_that_is_not_cell_constant_is_still_labelled_exactly(every_color):
     table = ColorLUT.default().table.copy()
     table[200, 10, 10] = 0  # one colour in a red cell
@@ -91,6 +92,7 @@ def test_a_table_that_is_not_cell_constant_is_still_labelled_exactly(every_color
     assert labels.ravel()[(200 << 16) | (10 << 8) | 11] == 3
 
 
+@pytest.mark.slow
 def test_color_boxes_hold_every_labelled_color(every_color):
     lut = ColorLUT.default()
     labels = lut.label_reference(every_color).ravel()

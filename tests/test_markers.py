@@ -106,6 +106,7 @@ def moving_sequence(rng, n_frames=60):
         yield images.add_sensor_noise(image, rng, 2.5)
 
 
+@pytest.mark.slow
 def test_fast_detector_gives_the_full_table_centroids_on_a_moving_sequence(lut):
     rng = np.random.default_rng(7)
     detector = MarkerDetector(lut)

@@ -73,6 +73,7 @@ def test_limits_hold_at_both_ends_of_every_range(hand):
         assert np.all(q >= hand.lower) and np.all(q <= hand.upper)
 
 
+@pytest.mark.slow
 def test_fk_agrees_with_yourdfpy_at_100_random_configurations(hand):
     yourdfpy = pytest.importorskip("yourdfpy")
     robot = yourdfpy.URDF.load(io.StringIO(hand.urdf_xml))

@@ -158,6 +158,7 @@ def test_estimate_registration_needs_three_markers():
         estimate_registration(hand, np.zeros((10, 5, 3)))
 
 
+@pytest.mark.slow
 def test_fit_hand_length_recovers_the_users_hand_length():
     user = handpin.load_hand(hand_length=0.18)
     fit = fit_hand_length(neutral_samples(user, CAMERA_R, CAMERA_T, noise=0.0005, seed=2), side="right")

@@ -182,6 +182,7 @@ def _ray_hits(origin, direction, geom, oMg):
     return min(ts) if ts else np.inf
 
 
+@pytest.mark.slow
 def test_painter_visibility_agrees_with_exact_ray_casting(hand):
     """Natural poses: a marker the renderer shows is not behind skin, and one it hides is."""
     scene = SyntheticScene(hand, seed=4, noise_sigma=0.0, clutter=False)

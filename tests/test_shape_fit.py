@@ -102,6 +102,7 @@ def test_fit_shape_of_a_left_hand():
         assert np.allclose(fitted.digits[d].lengths, digit.lengths, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_calibrate_shape_recovers_a_known_shape_from_range_of_motion_markers(person):
     shape, hand, q, phases = person
     rng = np.random.default_rng(1)

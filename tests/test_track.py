@@ -55,6 +55,7 @@ def _track(recording, tmp_path, *extra):
     return out, argv
 
 
+@pytest.mark.slow
 def test_end_to_end_from_video_files(recording, hand, tmp_path):
     directory, q_true, truths = recording
     out, argv = _track(recording, tmp_path)
@@ -101,6 +102,7 @@ def _stderr_lines(capsys):
     return capsys.readouterr().err.strip().splitlines()
 
 
+@pytest.mark.slow
 def test_a_video_run_ends_with_what_was_written_where_after_the_last_progress_line(recording, tmp_path, capsys):
     out, argv = _track(recording, tmp_path)
     assert main(argv + ["--max-frames", "60", "--udp", "127.0.0.1:9"]) == 0
@@ -146,6 +148,7 @@ def test_a_run_that_never_registers_exits_1_with_the_trackers_reason(recording, 
     assert err[-1].endswith("use --side right")
 
 
+@pytest.mark.slow
 def test_demo_recording_carries_its_rig_and_registration_and_replays_from_its_folder(hand, tmp_path, capsys):
     rec, first, replay = tmp_path / "rec", tmp_path / "first.jsonl", tmp_path / "replay.jsonl"
     # fixed colours: adaptive ones learn from frame 0 when the registration is known, so the labels would differ
@@ -368,6 +371,7 @@ def test_camera_frustums_follow_the_whole_registration(hand):
         np.testing.assert_allclose(shown["right"][:3, :3], R @ rig.R.T, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_demo_stopped_before_its_final_rest_reports_no_jitter_instead_of_nan(capsys):
     assert main(["--demo", "--no-viz", "--fast", "--seconds", "8", "--max-frames", "90"]) == 0
     report = capsys.readouterr().err.split("demo: ")[-1]

@@ -521,6 +521,7 @@ def test_registers_without_a_marker_hidden_for_the_whole_hold(hand, scene, lut):
     np.testing.assert_allclose(tracker.registration.apply(markers), truth_reg.apply(markers), atol=1e-3)
 
 
+@pytest.mark.slow
 def test_two_markers_off_or_a_mirrored_hand_with_one_off_are_refused(hand, scene, lut):
     """Five markers are the fewest a registration rests on, and leaving one out never admits a mirrored hand."""
     q0 = hand.neutral()
@@ -604,6 +605,7 @@ def late_right_camera(hand):
     return scene, frames, truths
 
 
+@pytest.mark.slow
 def test_a_late_right_camera_is_estimated_and_compensated(hand, lut, late_right_camera):
     scene, frames, truths = late_right_camera
     q_true, keypoints = np.stack([t.q for t in truths]), np.stack([t.keypoints for t in truths])
@@ -626,6 +628,7 @@ def test_a_late_right_camera_is_estimated_and_compensated(hand, lut, late_right_
         assert error[compensated].tip_mm < 0.8 * error["off"].tip_mm
 
 
+@pytest.mark.slow
 def test_synchronised_cameras_track_as_without_the_estimator(hand, scene, lut):
     """The estimate comes out near 0; under DELAY_MIN_S nothing is compensated: the very same solutions."""
     frames = [StereoFrame(index, t, left, right) for index, t, left, right, _ in scene.frames(_fast_motion(hand, 3.0))]
@@ -644,6 +647,7 @@ def test_the_skew_setting_is_checked_and_the_paper_leaves_the_delay_alone():
             TrackerConfig(delay=bad)
 
 
+@pytest.mark.slow
 def test_a_full_frame_late_camera_keeps_fast_markers_paired(hand, lut):
     """One frame late, the right image of the frame before shows the left one's instant: a fast marker is paired
     there through its own blob of that frame, even where its pair failed then, as often as with synchronised cameras."""

@@ -527,26 +527,29 @@ def test_missing_chromium_says_how_to_install_it():
         screenshot("about:blank", chromium="/nonexistent/chromium")
 
 
-@pytest.mark.slow  # seconds of measuring, though no server
 def test_overhead_measure_finds_a_known_cost():
-    """A submit that costs a quarter of a frame must show as a ~20 % slowdown (1 / 1.25)."""
+    """A submit that costs a quarter of a frame must show as a 20 % slowdown (1 / 1.25), on a clock the work moves."""
     from handpin.viz.bench import measure_viewer_overhead
 
-    def busy(seconds):  # a fixed amount of CPU work, however the machine shares its cores
-        until = time.thread_time() + seconds
-        while time.thread_time() < until:
-            pass
+    class Clock:  # [s] advanced only by the work below, so the rates do not depend on the machine's load
+        now = 0.0
 
+        def __call__(self):
+            return self.now
+
+    clock = Clock()
     q, targets = np.zeros(27), np.zeros((6, 3))
 
     def step(i):
-        busy(0.002)
+        clock.now += 0.002
         return q, targets
 
-    result = measure_viewer_overhead(step, lambda q, t: busy(0.0005), seconds=2.1, rounds=7, settle=0.0)
+    def submit(q, t):
+        clock.now += 0.0005
+
+    result = measure_viewer_overhead(step, submit, seconds=2.1, rounds=7, settle=0.01, clock=clock)
     assert len(result.fps_with) == len(result.fps_without) == 7
-    # ~0.2 expected; wall-clock rounds on a shared 2-core machine spread it (0.37 seen under load), so the test
-    # asks only that the known cost is found and not wildly overstated
-    assert 0.1 < result.slowdown < 0.5
-    assert result.median_fps_without <= 500  # 2 ms frames, fewer if the machine is busy
-    assert "slowdown +" in str(result)
+    assert result.slowdown == pytest.approx(0.2, abs=1e-3)
+    assert result.median_fps_without == pytest.approx(500, rel=1e-3)  # 2 ms frames
+    assert result.median_fps_with == pytest.approx(400, rel=1e-3)
+    assert "slowdown +20.0 %" in str(result)

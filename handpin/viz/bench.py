@@ -88,7 +88,8 @@ def representative_step(hand: HandModel, numpy_ms: float = 1.0, fk_calls: int = 
 
 
 def measure_viewer_overhead(step: Step, submit: Callable[[np.ndarray, np.ndarray], object],
-                            seconds: float = 10.0, rounds: int = 10, settle: float = 0.5) -> ViewerOverhead:
+                            seconds: float = 10.0, rounds: int = 10, settle: float = 0.5,
+                            clock: Callable[[], float] = time.perf_counter) -> ViewerOverhead:
     """Frames per second of ``step`` alone and followed by ``submit(q, targets)``.
 
     Args:
@@ -98,6 +99,7 @@ def measure_viewer_overhead(step: Step, submit: Callable[[np.ndarray, np.ndarray
         rounds: how many (without, with) pairs; the slowdown is the median of the pairs' ratios.
         settle: [s] run in each round's condition before measuring, so the work
             the viewer (and a browser) still has from the previous round is done.
+        clock: [s] the time the rounds are measured with (a test passes a clock the work advances).
     """
     if not (seconds > 0 and rounds >= 1 and settle >= 0):
         raise InputError(f"seconds must be > 0, rounds >= 1 and settle >= 0, got {seconds!r}, {rounds!r}, {settle!r}")
@@ -107,8 +109,8 @@ def measure_viewer_overhead(step: Step, submit: Callable[[np.ndarray, np.ndarray
 
     def loop(duration: float, with_viewer: bool) -> float:
         nonlocal frame
-        n, started = 0, time.perf_counter()
-        while (elapsed := time.perf_counter() - started) < duration:
+        n, started = 0, clock()
+        while (elapsed := clock() - started) < duration:
             q, targets = step(frame)
             if with_viewer:
                 submit(q, targets)
