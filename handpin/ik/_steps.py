@@ -164,27 +164,7 @@ def coupled_step(ctx: Solve, step: Step, rows: Rows, E: Points, q: list[float]) 
         lo = max(lo, (lower[dj] - qd) / k)
         hi = min(hi, (upper[dj] - qd) / k)
     cap = ctx.cap
-    u = (p2[0] - p1x, p2[1] - p1y, p2[2] - p1z)
-    # coefficients of cos(w d), sin(w d) for w = k, 1, 1 + k
-    ak = bk = a1 = b1 = a2 = b2 = 0.0
-    for i in idx:
-        e, g, w = E[i], G[i], W[i]
-        s_ = (g[0] - p1x, g[1] - p1y, g[2] - p1z)
-        if i in distal:
-            v = (e[0] - p2[0], e[1] - p2[1], e[2] - p2[2])
-            C, S = _cs(ax, ay, az, u, v)
-            ak += w * C
-            bk += w * S
-            C, S = _cs(ax, ay, az, s_, u)
-            a1 -= w * C
-            b1 -= w * S
-            C, S = _cs(ax, ay, az, s_, v)
-            a2 -= w * C
-            b2 -= w * S
-        else:
-            C, S = _cs(ax, ay, az, s_, (e[0] - p1x, e[1] - p1y, e[2] - p1z))
-            a1 -= w * C
-            b1 -= w * S
+    ak, bk, a1, b1, a2, b2 = _coupled_harmonics(E, G, W, idx, distal, (ax, ay, az), (p1x, p1y, p1z), p2)
     k1 = 1.0 + k
     kk, k1k1 = k * k, k1 * k1
     d = 0.0
@@ -214,3 +194,36 @@ def coupled_step(ctx: Solve, step: Step, rows: Rows, E: Points, q: list[float]) 
     q[dj] += k * d
     q[j] = qj + d
     return d, change
+
+
+def _coupled_harmonics(E: Points, G: Points, W: list[float], idx: tuple[int, ...], distal: tuple[int, ...],
+                       axis: tuple[float, float, float], p1: tuple[float, float, float],
+                       p2: tuple[float, float, float]) -> tuple[float, float, float, float, float, float]:
+    """The coupled step's cost as harmonics of d: the coefficients of cos(w d), sin(w d) for w = k, 1, 1 + k.
+
+    ``p1``, ``p2``: points on the PIP's and the DIP's axis (both along ``axis``); targets in ``distal``
+    turn about both, the others about the PIP only.
+    """
+    ax, ay, az = axis
+    p1x, p1y, p1z = p1
+    u = (p2[0] - p1x, p2[1] - p1y, p2[2] - p1z)
+    ak = bk = a1 = b1 = a2 = b2 = 0.0
+    for i in idx:
+        e, g, w = E[i], G[i], W[i]
+        s_ = (g[0] - p1x, g[1] - p1y, g[2] - p1z)
+        if i in distal:
+            v = (e[0] - p2[0], e[1] - p2[1], e[2] - p2[2])
+            C, S = _cs(ax, ay, az, u, v)
+            ak += w * C
+            bk += w * S
+            C, S = _cs(ax, ay, az, s_, u)
+            a1 -= w * C
+            b1 -= w * S
+            C, S = _cs(ax, ay, az, s_, v)
+            a2 -= w * C
+            b2 -= w * S
+        else:
+            C, S = _cs(ax, ay, az, s_, (e[0] - p1x, e[1] - p1y, e[2] - p1z))
+            a1 -= w * C
+            b1 -= w * S
+    return ak, bk, a1, b1, a2, b2

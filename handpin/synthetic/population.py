@@ -131,36 +131,43 @@ def range_of_motion(hand: HandModel, fps: float = FPS, rng: RngLike = None,
     for j in ELBOW_JOINTS + WRIST_JOINTS:
         q[:, qi[j]] = calm * _wobble(t, rng, 4.0 * _D)
     for name, a, b in phases:
-        u = (t[a:b] - t[a]) / max(t[b - 1] - t[a], 1e-9)
-        s = _twice(u)
-        if name == "spread":
-            for f, deg in zip(FINGERS, (18.0, 3.0, -10.0, -20.0), strict=True):
-                q[a:b, qi[f"{f}_mp_yaw"]] += deg * _D * s
-            q[a:b, qi["thumb_cm_yaw"]] += -25.0 * _D * s
-        elif name == "knuckles":
-            for k, f in enumerate(FINGERS):
-                q[a:b, qi[f"{f}_mp_pitch"]] += (-70.0 - 4.0 * k) * _D * s
-            q[a:b, qi["thumb_cm_pitch"]] += 35.0 * _D * s
-        elif name == "hook":
-            for k, f in enumerate(FINGERS):
-                q[a:b, qi[f"{f}_pip"]] += (-85.0 - 3.0 * k) * _D * s
-            q[a:b, qi["thumb_mp_pitch"]] += -40.0 * _D * s
-            q[a:b, qi["thumb_ip"]] += -50.0 * _D * s
-        elif name == "fist":
-            for k, f in enumerate(FINGERS):
-                q[a:b, qi[f"{f}_mp_pitch"]] += (-75.0 - 3.0 * k) * _D * s
-                q[a:b, qi[f"{f}_pip"]] += (-90.0 - 2.0 * k) * _D * s
-            for j, deg in (("thumb_cm_pitch", 35.0), ("thumb_mp_pitch", -40.0), ("thumb_ip", -45.0)):
-                q[a:b, qi[j]] += deg * _D * s
-        elif name == "thumb":
-            _touches(hand, q, t, a, b, rng)
-        elif name == "wrist":
-            envelope = np.sin(np.pi * u) ** 2
-            q[a:b, qi["wrist_pitch"]] += 35.0 * _D * envelope * np.sin(4 * np.pi * u)
-            q[a:b, qi["wrist_yaw"]] += 18.0 * _D * envelope * np.cos(4 * np.pi * u)
+        _add_phase(hand, q, t, name, a, b, rng)
     for f in FINGERS:  # the DIP follows the hand's ratio of the PIP, plus its own small wander
         q[:, qi[f"{f}_dip"]] += hand.shape.digits[f].dip_pip_ratio * q[:, qi[f"{f}_pip"]]
     return hand.clip(q), phases
+
+
+def _add_phase(hand: HandModel, q: FloatArray, t: FloatArray, name: str, a: int, b: int,
+               rng: np.random.Generator) -> None:
+    """One protocol phase's movement, added to q[a:b] in place (the thumb phase draws from ``rng``)."""
+    qi = hand.q_index
+    u = (t[a:b] - t[a]) / max(t[b - 1] - t[a], 1e-9)
+    s = _twice(u)
+    if name == "spread":
+        for f, deg in zip(FINGERS, (18.0, 3.0, -10.0, -20.0), strict=True):
+            q[a:b, qi[f"{f}_mp_yaw"]] += deg * _D * s
+        q[a:b, qi["thumb_cm_yaw"]] += -25.0 * _D * s
+    elif name == "knuckles":
+        for k, f in enumerate(FINGERS):
+            q[a:b, qi[f"{f}_mp_pitch"]] += (-70.0 - 4.0 * k) * _D * s
+        q[a:b, qi["thumb_cm_pitch"]] += 35.0 * _D * s
+    elif name == "hook":
+        for k, f in enumerate(FINGERS):
+            q[a:b, qi[f"{f}_pip"]] += (-85.0 - 3.0 * k) * _D * s
+        q[a:b, qi["thumb_mp_pitch"]] += -40.0 * _D * s
+        q[a:b, qi["thumb_ip"]] += -50.0 * _D * s
+    elif name == "fist":
+        for k, f in enumerate(FINGERS):
+            q[a:b, qi[f"{f}_mp_pitch"]] += (-75.0 - 3.0 * k) * _D * s
+            q[a:b, qi[f"{f}_pip"]] += (-90.0 - 2.0 * k) * _D * s
+        for j, deg in (("thumb_cm_pitch", 35.0), ("thumb_mp_pitch", -40.0), ("thumb_ip", -45.0)):
+            q[a:b, qi[j]] += deg * _D * s
+    elif name == "thumb":
+        _touches(hand, q, t, a, b, rng)
+    elif name == "wrist":
+        envelope = np.sin(np.pi * u) ** 2
+        q[a:b, qi["wrist_pitch"]] += 35.0 * _D * envelope * np.sin(4 * np.pi * u)
+        q[a:b, qi["wrist_yaw"]] += 18.0 * _D * envelope * np.cos(4 * np.pi * u)
 
 
 def _touches(hand: HandModel, q: FloatArray, t: FloatArray, a: int, b: int, rng: np.random.Generator) -> None:

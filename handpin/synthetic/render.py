@@ -219,24 +219,29 @@ class HandRenderer:
                 if m_drawable[k]:
                     drawn[k] = self._draw_marker(image, labels, uv[m_rows[k]], m_radius_px[k], k, light)
             elif self.draw_skin and in_front[i]:
-                kind = self._kinds[i]
-                if kind == SPHERE:
-                    c = tuple(fixed[self._center_rows[i]].tolist())
-                    r = int(round(radius_px[i] * _ONE))
-                    cv2.circle(image, c, r, colors[i], -1, cv2.LINE_AA, _SHIFT)
-                    cv2.circle(labels, c, r, _SKIN_LABEL, -1, cv2.LINE_8, _SHIFT)
-                elif kind == CYLINDER:
-                    hull = cv2.convexHull(fixed[self._rows[i]])
-                    cv2.fillConvexPoly(image, hull, colors[i], cv2.LINE_AA, _SHIFT)
-                    cv2.fillConvexPoly(labels, hull, _SKIN_LABEL, cv2.LINE_8, _SHIFT)
-                elif kind == BOX:
-                    self._draw_box(image, labels, pc, fixed, self._rows[i], light_c, light.ambient)
+                self._draw_primitive(image, labels, i, pc, fixed, float(radius_px[i]), colors[i], light_c, light)
         coverage = self._coverage(labels, uv[m_rows], m_radius_px, drawn)
         ball_view = None if balls is None else BallView(
             b_uv, b_radius_px, self._coverage(labels, b_uv, b_radius_px, b_drawn, _FIRST_BALL_LABEL))
         if light.gain != 1.0:
             image = cv2.convertScaleAbs(image, alpha=light.gain)  # type: ignore[assignment]  # uint8 out; stubs: any
         return View(image, uv[m_rows], coverage, coverage >= VISIBLE_COVERAGE, m_radius_px, labels, ball_view)
+
+    def _draw_primitive(self, image: Image, labels: Image, i: int, pc: FloatArray, fixed: npt.NDArray[np.int32],
+                        radius_px: float, color: Sequence[float], light_c: FloatArray, light: Light) -> None:
+        """Skin primitive ``i`` (a sphere, a cylinder or a box) into ``image``, its skin label into ``labels``."""
+        kind = self._kinds[i]
+        if kind == SPHERE:
+            c = tuple(fixed[self._center_rows[i]].tolist())
+            r = int(round(radius_px * _ONE))
+            cv2.circle(image, c, r, color, -1, cv2.LINE_AA, _SHIFT)
+            cv2.circle(labels, c, r, _SKIN_LABEL, -1, cv2.LINE_8, _SHIFT)
+        elif kind == CYLINDER:
+            hull = cv2.convexHull(fixed[self._rows[i]])
+            cv2.fillConvexPoly(image, hull, color, cv2.LINE_AA, _SHIFT)
+            cv2.fillConvexPoly(labels, hull, _SKIN_LABEL, cv2.LINE_8, _SHIFT)
+        elif kind == BOX:
+            self._draw_box(image, labels, pc, fixed, self._rows[i], light_c, light.ambient)
 
     def _normals(self, pc: FloatArray, dist: FloatArray) -> FloatArray:
         """(P, 3) one shading normal per primitive [camera frame].

@@ -20,16 +20,15 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Sequence
 
-import cv2
 import numpy as np
 
 from handpin.exceptions import InputError
-from handpin.synthetic.images import MARKER_BGR, draw_sphere, hsv_to_bgr
+from handpin.synthetic.images import MARKER_BGR, hsv_to_bgr
 from handpin.synthetic.render import MAX_BALLS, VISIBLE_COVERAGE, Balls
 from handpin.synthetic.rig import project_camera_frame
+from handpin.synthetic.room_objects import BALL, BOX, DISC, RING, RoomObject, WallProjection, paint_object, shaded
 
 if TYPE_CHECKING:
-    import numpy.typing as npt
     import pinocchio as pin
 
     from handpin.model import HandModel
@@ -38,7 +37,6 @@ if TYPE_CHECKING:
     from handpin.types import BoolArray, FloatArray, Image, IntArray
     from handpin.vision.stereo import StereoRig
 
-DISC, BOX, BALL, RING = "disc", "box", "ball", "ring"
 WALL, NEAR, MOVING = "wall", "near", "moving"
 # Apparent radius (of the disc of the same outline area) of an object over a marker's at the hand's
 # distance, per size class; "shaped" objects are rings and bars, about a marker's size but not a full disc.
@@ -56,10 +54,6 @@ ROOM_BGR: tuple[BGR, ...] = tuple(hsv_to_bgr(*hsv) for hsv in ROOM_HSV)
 _SHADE = {0: (0.95, 1.0)}  # per marker: how much darker an object may be lit; default below
 _DEFAULT_SHADE = (0.85, 1.0)
 _MAX_TILT_DEG = 35.0  # a disc or box faces the left camera to within this angle
-_RIM = 36  # points on a disc's projected outline
-_SHIFT = 4  # fixed-point bits for OpenCV drawing
-_ONE = 1 << _SHIFT
-_BALL_AMBIENT = 0.6  # rim brightness of a ball on the wall
 
 
 @dataclass(frozen=True)
@@ -116,39 +110,6 @@ class RoomClutter:
 
 
 @dataclass(frozen=True, eq=False)
-class RoomObject:
-    """One object of the room.
-
-    Attributes:
-        kind: ``"disc"`` (a flat round thing), ``"ring"``, ``"box"`` (a book, a box, a bar) or ``"ball"``.
-        place: ``"wall"`` (static, behind the hand), ``"near"`` (static, at hand depth) or ``"moving"``.
-        marker: the marker whose colour it has (``MARKER_NAMES`` index); the moving ball's first colour.
-        size: ``"speck"``, ``"small"``, ``"marker"``, ``"large"`` or ``"shaped"`` (a ring or a bar): its
-            apparent size over a marker's (:data:`SIZE_RATIOS`).
-        dark: a darker room version of the colour rather than the marker's paint.
-        bgr: its colour (before shading).
-        center: (3,) [m, left-camera frame] the point its image centre is the projection of: a ball's
-            or disc's centre, a box's front face centre; the moving ball's at t = 0.
-        radius: [m] a ball's, disc's or ring's (outer) radius; half the longer side of a box's front face.
-        axes: (3, 3) columns: the object's x, y and its normal toward the cameras [left-camera frame].
-        half_size: a box's half sides along ``axes`` [m] (0 for the others).
-        inner: a ring's inner radius [m] (0 for the others).
-    """
-
-    kind: str
-    place: str
-    marker: int
-    size: str
-    dark: bool
-    bgr: BGR
-    center: FloatArray
-    radius: float
-    axes: FloatArray
-    half_size: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    inner: float = 0.0
-
-
-@dataclass(frozen=True, eq=False)
 class ClutterTruth:
     """Where every room object is in one frame (rows: :attr:`Room.objects` order).
 
@@ -188,15 +149,6 @@ class ClutterTruth:
                             self.visible_right, self.visible_left)
 
 
-@dataclass(frozen=True)
-class _Projection:
-    """One wall object in one camera: what the background painting gives the truth."""
-
-    uv: FloatArray  # (2,) [px]
-    radius_px: float
-    area: float  # [px] the pixels it owns alone (its outline less a ring's hole), inside the image or not
-
-
 class Room:
     """The objects of a :class:`RoomClutter` around a hand in front of a rig.
 
@@ -229,7 +181,7 @@ class Room:
         if moving:
             self._moving_path = self._path(moving[0])
             self._moving_colors = [int(k) for k in self._rng.permutation(6)]
-        self._projections: tuple[list[_Projection], list[_Projection]] = ([], [])
+        self._projections: tuple[list[WallProjection], list[WallProjection]] = ([], [])
         # per camera: the flat index of each pixel a wall object owns, and that object's index
         self._ids: tuple[tuple[IntArray, IntArray], tuple[IntArray, IntArray]] | None = None
         mMc = cMm.inverse()
@@ -314,7 +266,7 @@ class Room:
                 half = (radius, radius * float(rng.uniform(0.4, 0.8)), radius * float(rng.uniform(0.1, 0.3)))
             inner = radius * float(rng.uniform(*_RING_HOLE)) if kind == RING else 0.0
             bgr, shade = self._color(marker, dark)
-            objects.append(RoomObject(kind, WALL, marker, size, dark, _scaled(bgr, shade), center, radius, axes, half,
+            objects.append(RoomObject(kind, WALL, marker, size, dark, shaded(bgr, shade), center, radius, axes, half,
                                       inner))
         return objects
 
@@ -341,7 +293,7 @@ class Room:
                     center = candidate
                     break
             bgr, shade = self._color(marker, dark)
-            objects.append(RoomObject(BALL, NEAR, marker, "marker", dark, _scaled(bgr, shade), center, radius,
+            objects.append(RoomObject(BALL, NEAR, marker, "marker", dark, shaded(bgr, shade), center, radius,
                                       np.eye(3)))
         return objects
 
@@ -456,79 +408,12 @@ class Room:
             K, D = self._K[camera], self._D[camera]
             wall = self.objects[:self.n_wall]
             depth = [float(np.linalg.norm(R @ o.center + T)) for o in wall]
-            projections: list[_Projection | None] = [None] * len(wall)
+            projections: list[WallProjection | None] = [None] * len(wall)
             for j in np.argsort(depth)[::-1].tolist():  # far to near
-                projections[j] = self._paint_one(image, ids, wall[j], j + 1, R, T, K, D)
+                projections[j] = paint_object(image, ids, wall[j], j + 1, R, T, K, D)
             self._projections[camera][:] = [p for p in projections if p is not None]
             painted.append(image)
             flat = np.flatnonzero(ids)
             ids_per_camera.append((flat, ids.reshape(-1)[flat].astype(np.intp) - 1))
         self._ids = (ids_per_camera[0], ids_per_camera[1])
         return painted[0], painted[1]
-
-    def _paint_one(self, image: Image, ids: Image, obj: RoomObject, label: int, R: FloatArray, T: FloatArray,
-                   K: FloatArray, D: FloatArray) -> _Projection:
-        """Paint one wall object into ``image`` (its label into ``ids``); returns its projection."""
-        center_c = R @ obj.center + T
-        uv = project_camera_frame(center_c[None], K, D)[0]
-        if obj.kind == BALL:
-            distance = float(np.linalg.norm(center_c))
-            r_px = float(K[0, 0]) * obj.radius / math.sqrt(max(distance**2 - obj.radius**2, 1e-12))
-            draw_sphere(image, uv, r_px, obj.bgr, ambient=_BALL_AMBIENT)
-            cv2.circle(ids, _point(uv), int(round(r_px * _ONE)), label, -1, cv2.LINE_8, _SHIFT)
-            return _Projection(uv, r_px, math.pi * r_px**2)
-        axes_c = R @ obj.axes
-        if obj.kind in (DISC, RING):
-            angles = np.linspace(0.0, 2 * math.pi, _RIM, endpoint=False)
-            circle = np.cos(angles)[:, None] * axes_c[:, 0] + np.sin(angles)[:, None] * axes_c[:, 1]
-            outline = project_camera_frame(center_c + obj.radius * circle, K, D)
-            contours = [_fixed(outline).reshape(-1, 1, 2)]
-            hole = 0.0
-            if obj.kind == RING:  # the inner circle, the other way round: a hole
-                inner = project_camera_frame(center_c + obj.inner * circle[::-1], K, D)
-                contours.append(_fixed(inner).reshape(-1, 1, 2))
-                hole = float(cv2.contourArea(inner.astype(np.float32)))
-            cv2.fillPoly(image, contours, obj.bgr, cv2.LINE_AA, _SHIFT)
-            cv2.fillPoly(ids, contours, label, cv2.LINE_8, _SHIFT)
-        else:
-            outline, hole = self._paint_box(image, ids, obj, label, center_c, axes_c, K, D), 0.0
-        area = float(cv2.contourArea(cv2.convexHull(outline.astype(np.float32))))
-        return _Projection(uv, math.sqrt(area / math.pi), area - hole)
-
-    @staticmethod
-    def _paint_box(image: Image, ids: Image, obj: RoomObject, label: int, front_c: FloatArray, axes_c: FloatArray,
-                   K: FloatArray, D: FloatArray) -> FloatArray:
-        """The box's faces that face the camera, the front one in full colour, the others darker."""
-        a, b, d = obj.half_size
-        body = front_c - d * axes_c[:, 2]  # the box's centre, behind its front face
-        signs = np.array([[sx, sy, sz] for sz in (-1, 1) for sy in (-1, 1) for sx in (-1, 1)], float)
-        corners = body + (signs * np.array([a, b, d])) @ axes_c.T
-        uv = project_camera_frame(corners, K, D)
-        faces = (((0, 2, 6, 4), 0, -1.0), ((1, 3, 7, 5), 0, 1.0), ((0, 1, 5, 4), 1, -1.0),
-                 ((2, 3, 7, 6), 1, 1.0), ((0, 1, 3, 2), 2, -1.0), ((4, 5, 7, 6), 2, 1.0))
-        for face, axis, sign in faces:
-            normal = sign * axes_c[:, axis]
-            face_center = corners[list(face)].mean(axis=0)
-            if normal @ -face_center <= 0:
-                continue
-            shade = 1.0 if (axis == 2 and sign > 0) else 0.7
-            quad = _fixed(uv[list(face)]).reshape(-1, 1, 2)
-            cv2.fillConvexPoly(image, quad, _scaled(obj.bgr, shade), cv2.LINE_AA, _SHIFT)
-            cv2.fillConvexPoly(ids, quad, label, cv2.LINE_8, _SHIFT)
-        return uv
-
-
-def _scaled(bgr: Sequence[float], shade: float) -> BGR:
-    b, g, r = (int(round(min(max(c * shade, 0.0), 255.0))) for c in bgr)
-    return b, g, r
-
-
-def _fixed(uv: FloatArray) -> npt.NDArray[np.int32]:
-    """(N, 2) sub-pixel positions as OpenCV fixed point (``_SHIFT`` bits); NaN far outside."""
-    return np.round(np.clip(np.nan_to_num(np.asarray(uv, float), nan=-1e5), -1e5, 1e5) * _ONE).astype(np.int32)
-
-
-def _point(uv: FloatArray) -> tuple[int, int]:
-    """One sub-pixel position as an OpenCV fixed-point point."""
-    x, y = _fixed(np.asarray(uv, float).reshape(1, 2))[0].tolist()
-    return int(x), int(y)
