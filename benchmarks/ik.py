@@ -48,7 +48,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _solvers(names: Sequence[str]) -> dict[str, Solver]:
-    from handpin.ik.ccd import CCDConfig, solve_ccd
+    from handpin.ik.ccd import solve_ccd
+    from handpin.ik.config import CCDConfig
     from handpin.ik.dls import DLSConfig, solve_dls
 
     table: dict[str, Solver] = {

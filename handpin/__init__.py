@@ -12,7 +12,8 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from handpin.exceptions import HandpinError, InputError
-    from handpin.ik.ccd import CCDConfig, solve_ccd
+    from handpin.ik.ccd import solve_ccd
+    from handpin.ik.config import CCDConfig
     from handpin.ik.dls import DLSConfig, solve_dls
     from handpin.ik.problem import IKResult
     from handpin.model import JOINT_LIMITS_DEG, MARKER_NAMES, HandModel, load_hand
@@ -34,7 +35,7 @@ _EXPORTS = {
     "MARKER_NAMES": "handpin.model",
     "JOINT_LIMITS_DEG": "handpin.model",
     "solve_ccd": "handpin.ik.ccd",
-    "CCDConfig": "handpin.ik.ccd",
+    "CCDConfig": "handpin.ik.config",
     "IKResult": "handpin.ik.problem",
     "solve_dls": "handpin.ik.dls",
     "DLSConfig": "handpin.ik.dls",

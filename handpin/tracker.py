@@ -19,7 +19,8 @@ import numpy as np
 
 from handpin.exceptions import InputError
 from handpin.filters import OneEuroFilter
-from handpin.ik.ccd import CCDConfig, solve_ccd
+from handpin.ik.ccd import solve_ccd
+from handpin.ik.config import CCDConfig
 from handpin.io.frame import FrameRecord
 from handpin.registering import OFF_REASON, NeutralRegistrar, check_registration_fits
 from handpin.vision import assignment

@@ -8,7 +8,8 @@ import pytest
 from handpin.exceptions import InputError
 from handpin.ik._plan import COUPLED, SINGLE, Step
 from handpin.ik._steps import Solve, coupled_step, single_step
-from handpin.ik.ccd import CCDConfig, solve_ccd
+from handpin.ik.ccd import solve_ccd
+from handpin.ik.config import CCDConfig
 from handpin.ik.dls import DLSConfig, solve_dls
 from handpin.ik.priors import DIP_PIP_RATIO, Priors, prior_terms
 from handpin.model import DIGIT_JOINTS, FINGERS, KEYPOINT_NAMES, TIP_KEYPOINTS

@@ -6,8 +6,8 @@ objective. Modules starting with ``_`` are the CCD's private kernels; the
 method is described in ``docs/ik.md``.
 """
 
-from handpin.ik.ccd import CCDConfig, solve_ccd
-from handpin.ik.config import SolverConfig
+from handpin.ik.ccd import solve_ccd
+from handpin.ik.config import CCDConfig, SolverConfig
 from handpin.ik.dls import DLSConfig, solve_dls
 from handpin.ik.priors import Priors
 from handpin.ik.problem import IKResult

@@ -21,7 +21,7 @@ from handpin.ik._steps import Points, Rows, Solve, coupled_step, single_step
 from handpin.model import DIGIT_JOINTS
 
 if TYPE_CHECKING:
-    from handpin.ik.ccd import CCDConfig
+    from handpin.ik.config import CCDConfig
     from handpin.ik.priors import PriorTerms
     from handpin.ik.problem import IKProblem
     from handpin.model import HandModel
