@@ -8,7 +8,8 @@ import pytest
 from handpin.exceptions import InputError
 from handpin.ik._plan import COUPLED, SINGLE, Step
 from handpin.ik._steps import Solve, coupled_step, single_step
-from handpin.ik.ccd import CCDConfig, solve_ccd
+from handpin.ik.ccd import solve_ccd
+from handpin.ik.config import CCDConfig
 from handpin.ik.dls import DLSConfig, solve_dls
 from handpin.ik.priors import DIP_PIP_RATIO, Priors, prior_terms
 from handpin.model import DIGIT_JOINTS, FINGERS, KEYPOINT_NAMES, TIP_KEYPOINTS
@@ -46,6 +47,7 @@ def _coupled(E, G, W, idx, distal, k, axis, p1, p2, lam, b, lo, hi, cap):
 
 # -- the 1-D steps against brute force ------------------------------------------------
 
+@pytest.mark.slow
 def test_single_step_is_the_exact_weighted_minimiser():
     rng = np.random.default_rng(0)
     axis = rng.normal(size=3)
@@ -88,6 +90,7 @@ def test_single_step_respects_cap_limits_and_never_worsens():
     assert E2 == E
 
 
+@pytest.mark.slow
 def test_coupled_step_minimises_along_the_coupled_path():
     rng = np.random.default_rng(1)
     axis = np.array([0.0, -1.0, 0.0])

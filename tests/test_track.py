@@ -55,6 +55,7 @@ def _track(recording, tmp_path, *extra):
     return out, argv
 
 
+@pytest.mark.slow
 def test_end_to_end_from_video_files(recording, hand, tmp_path):
     directory, q_true, truths = recording
     out, argv = _track(recording, tmp_path)
@@ -101,6 +102,7 @@ def _stderr_lines(capsys):
     return capsys.readouterr().err.strip().splitlines()
 
 
+@pytest.mark.slow
 def test_a_video_run_ends_with_what_was_written_where_after_the_last_progress_line(recording, tmp_path, capsys):
     out, argv = _track(recording, tmp_path)
     assert main(argv + ["--max-frames", "60", "--udp", "127.0.0.1:9"]) == 0
@@ -146,6 +148,7 @@ def test_a_run_that_never_registers_exits_1_with_the_trackers_reason(recording, 
     assert err[-1].endswith("use --side right")
 
 
+@pytest.mark.slow
 def test_demo_recording_carries_its_rig_and_registration_and_replays_from_its_folder(hand, tmp_path, capsys):
     rec, first, replay = tmp_path / "rec", tmp_path / "first.jsonl", tmp_path / "replay.jsonl"
     # fixed colours: adaptive ones learn from frame 0 when the registration is known, so the labels would differ
@@ -311,10 +314,11 @@ class _Unplugged:
     (KeyboardInterrupt(), 130),
 ])
 def test_camera_lost_or_ctrl_c_mid_run_keeps_every_frame(recording, tmp_path, monkeypatch, capsys, error, code):
-    import handpin.io.capture
+    import handpin.io.camera_source
 
-    real = handpin.io.capture.VideoStereoSource
-    monkeypatch.setattr(handpin.io.capture, "VideoStereoSource", lambda *a, **k: _Unplugged(real, recording, 45, error))
+    real = handpin.io.camera_source.VideoStereoSource
+    monkeypatch.setattr(handpin.io.camera_source, "VideoStereoSource",
+                        lambda *a, **k: _Unplugged(real, recording, 45, error))
     out, argv = _track(recording, tmp_path)
     assert main(argv) == code
     assert [r["frame"] for r in read_jsonl(out)] == list(range(45))
@@ -346,7 +350,7 @@ def test_camera_frustums_follow_the_whole_registration(hand):
     """With scale s the right camera sits s * baseline from the left one in the model frame."""
     from scipy.spatial.transform import Rotation
 
-    from handpin.cli.track import _show_cameras
+    from handpin.cli.track_run import show_cameras
     from handpin.registration.similarity import Registration
 
     rig = SyntheticScene(hand, seed=0).rig
@@ -359,7 +363,7 @@ def test_camera_frustums_follow_the_whole_registration(hand):
     R = Rotation.from_rotvec([0.1, -0.4, 0.7]).as_matrix()
     for scale in (1.0, 0.8):
         registration = Registration(scale, R, [0.05, -0.02, 0.3])
-        _show_cameras(Viewer(), registration, rig)
+        show_cameras(Viewer(), registration, rig)
         right_centre_left = -rig.R.T @ rig.T  # p_r = R p_l + T is zero at the right camera's centre
         np.testing.assert_allclose(shown["right"][:3, 3], registration.apply(right_centre_left[None])[0])
         np.testing.assert_allclose(np.linalg.norm(shown["right"][:3, 3] - shown["left"][:3, 3]),
@@ -367,6 +371,7 @@ def test_camera_frustums_follow_the_whole_registration(hand):
         np.testing.assert_allclose(shown["right"][:3, :3], R @ rig.R.T, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_demo_stopped_before_its_final_rest_reports_no_jitter_instead_of_nan(capsys):
     assert main(["--demo", "--no-viz", "--fast", "--seconds", "8", "--max-frames", "90"]) == 0
     report = capsys.readouterr().err.split("demo: ")[-1]
@@ -432,12 +437,12 @@ class _SettableCamera:
 
 
 def test_cams_set_exposure_and_white_balance_and_warn_of_a_refused_property(tmp_path, monkeypatch, capsys):
-    import handpin.io.capture as capture
+    import handpin.io.camera_source as camera_source
     from handpin.vision.stereo import StereoRig
 
     K = [[60.0, 0, 32], [0, 60.0, 24], [0, 0, 1]]
     StereoRig((64, 48), K, np.zeros(5), K, np.zeros(5), np.eye(3), [-0.1, 0.0, 0.0]).save(tmp_path / "rig.yaml")
-    monkeypatch.setattr(capture.cv2, "VideoCapture", _SettableCamera)
+    monkeypatch.setattr(camera_source.cv2, "VideoCapture", _SettableCamera)
     _SettableCamera.calls = []
     out = tmp_path / "poses.jsonl"
     code = main(["--cams", "0", "1", "--calib", str(tmp_path / "rig.yaml"), "--no-viz", "--max-frames", "3",

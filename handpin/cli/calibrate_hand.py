@@ -212,7 +212,7 @@ def _from_cameras(args: argparse.Namespace, out: Path) -> int:
     import contextlib
 
     from handpin.calibration.shape_fit import calibrate_shape
-    from handpin.io.capture import VideoStereoSource
+    from handpin.io.camera_source import VideoStereoSource
     from handpin.model import load_hand
     from handpin.tracker import SWAPPED_MESSAGE, Tracker, TrackerConfig
     from handpin.vision.colors import load_colors

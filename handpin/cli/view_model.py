@@ -216,12 +216,12 @@ def _run(args: argparse.Namespace) -> int:
 
         return _capture_page(args.capture, args.screenshot, args.size, ready_js(args.after_frames))
 
-    import handpin
+    from handpin.model import load_hand
     from handpin.viz.camera import ViewCamera
     from handpin.viz.scene import ready_js
     from handpin.viz.viewer import HandViewer
 
-    hand = handpin.load_hand(hand_length=args.hand_length, side=args.side)
+    hand = load_hand(hand_length=args.hand_length, side=args.side)
     pose = screenshot_pose(hand) if args.screenshot is not None else None
     camera = ViewCamera.for_hand(hand, q=None if pose is None else pose[0])
     with HandViewer(hand, url=args.viz_url, rate_hz=args.rate, camera=camera) as viewer:

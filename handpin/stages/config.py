@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from handpin.exceptions import InputError
-from handpin.ik.ccd import CCDConfig
+from handpin.ik.config import CCDConfig
 from handpin.vision.occlusion import OcclusionFilter, OcclusionPolicy
 
 DELAY_MODES = ("estimate", "off")  # TrackerConfig.delay, besides a fixed delay in ms

@@ -5,7 +5,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from handpin.filters import OneEuroFilter
-from handpin.ik.ccd import CCDConfig, solve_ccd
+from handpin.ik.ccd import solve_ccd
+from handpin.ik.config import CCDConfig
 
 if TYPE_CHECKING:
     from handpin.ik.problem import IKResult
