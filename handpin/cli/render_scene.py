@@ -34,8 +34,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _report(args: argparse.Namespace) -> int:
     from handpin.model import load_hand
-    from handpin.vision.lut import ColorLUT
     from handpin.synthetic import SyntheticScene, demo_sequence, write_sequence
+    from handpin.vision.lut import ColorLUT
 
     hand = load_hand()
     qs = demo_sequence(hand, args.seconds, args.fps, seed=args.seed)
