@@ -25,10 +25,11 @@ from handpin.registering import OFF_REASON, NeutralRegistrar, check_registration
 from handpin.vision import assignment
 from handpin.vision.assignment import Assignment, assign, place_template
 from handpin.vision.blobs import Blob, Detection, find_markers
-from handpin.vision.candidates import CameraCandidates, CandidateDetector, MarkerGate
+from handpin.vision.candidates import CameraCandidates, CandidateDetector
 from handpin.vision.chroma import ChromaModel
 from handpin.vision.colors import Colors, per_camera
 from handpin.vision.delay import DelayEstimator, DelayPacing, compensate_candidates
+from handpin.vision.marker_gate import MarkerGate
 from handpin.vision.markers import REFRESH_EVERY
 from handpin.vision.occlusion import OcclusionFilter, OcclusionPolicy
 from handpin.vision.partial import PartialMarkers

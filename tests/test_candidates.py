@@ -10,15 +10,9 @@ import pytest
 from handpin.exceptions import InputError
 from handpin.synthetic.images import MARKER_BGR, SKIN_BGR
 from handpin.vision import candidates
-from handpin.vision.candidates import (
-    BLUR_GROWTH,
-    MIN_VISIBLE,
-    CameraCandidates,
-    Candidate,
-    CandidateDetector,
-    MarkerGate,
-)
+from handpin.vision.candidates import CameraCandidates, Candidate, CandidateDetector
 from handpin.vision.lut import ColorLUT
+from handpin.vision.marker_gate import BLUR_GROWTH, MIN_VISIBLE, MarkerGate
 from handpin.vision.stereo import StereoRig
 
 F = 1200.0  # [px] focal length of the test camera

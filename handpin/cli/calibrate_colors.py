@@ -39,8 +39,8 @@ import numpy as np
 from handpin.cli import EXIT_OK, positive_float
 from handpin.exceptions import InputError
 from handpin.vision.blobs import find_markers
-from handpin.vision.candidates import WORKING_RANGE, MarkerGate
 from handpin.vision.lut import BACKGROUND, DEFAULT_THRESHOLD, MARKER_NAMES, ColorLUT
+from handpin.vision.marker_gate import WORKING_RANGE, MarkerGate
 from handpin.vision.stereo import CAMERAS
 
 if TYPE_CHECKING:

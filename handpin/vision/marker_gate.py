@@ -1,0 +1,128 @@
+"""The marker gate: which blobs can be the physical marker at some working distance, and the shape measures it judges.
+
+A :class:`MarkerGate` rejects what cannot be the physical marker at any working distance: too large, too small,
+elongated or hollow; partly covered and motion-blurred markers pass. :func:`blob_shape` measures a blob's fill,
+elongation, solidity and holes. The reasoning is in ``docs/vision.md``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+
+from handpin.exceptions import InputError
+
+if TYPE_CHECKING:
+    from handpin.types import Image
+    from handpin.vision.stereo import StereoRig
+
+__all__ = ["WORKING_RANGE", "MarkerGate", "blob_shape"]
+
+WORKING_RANGE = (0.25, 1.5)  # [m] nearest and farthest distance of a marker from a camera
+# The gate (docs/vision.md derives each bound):
+MIN_VISIBLE = 0.25  # x the far disc's area: a third of it in view, of which the table may label three quarters
+BLUR_GROWTH = 4.0  # x the near disc's area: a disc smeared to aspect 3 covers 3.5 times its area
+MIN_AREA_FLOOR = 6  # [px] fewer pixels have no measurable shape
+MAX_ELONGATION = 4.0  # smeared to aspect 3 a disc has 2.5, a third of a disc 2.4
+MIN_FILL = 0.2  # the same two fill 0.39 and 0.36 of their enclosing circle; an ellipse of aspect 5 0.2
+MIN_SOLIDITY = 0.5  # area / convex hull area: a disc with a third left behind a finger as wide has 0.56
+MAX_HOLES = 0.25  # unlabelled part of the outline's inside: a ring of inner radius R / 2 has 0.25, a disc 0
+
+
+@dataclass(frozen=True)
+class MarkerGate:
+    """Which blobs can be a marker of diameter ``diameter_m`` seen by a camera of focal length ``focal_px``.
+
+    A ball of diameter ``d`` at distance ``Z`` appears ``f d / Z`` pixels
+    across. Anywhere in ``working_range`` [m] a marker is neither larger than
+    the near disc smeared by motion blur (``BLUR_GROWTH``), nor smaller than a
+    third of the far disc (``MIN_VISIBLE``); motion-blurred markers (ellipses
+    along the motion, up to about 3 long) and partly covered ones pass the
+    shape tests (``MAX_ELONGATION``, ``MIN_FILL``, ``MIN_SOLIDITY``).
+    """
+
+    diameter_m: float
+    focal_px: float
+    working_range: tuple[float, float] = WORKING_RANGE
+
+    def __post_init__(self) -> None:
+        for what, value in (("diameter_m", self.diameter_m), ("focal_px", self.focal_px)):
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) \
+                    or not math.isfinite(value) or value <= 0:
+                raise InputError(f"{what} must be a positive number, got {value!r}")
+        try:
+            near, far = (float(v) for v in self.working_range)
+        except (TypeError, ValueError):
+            raise InputError(f"working_range must be (near, far) in metres, got {self.working_range!r}") from None
+        if not (0 < near < far and math.isfinite(far)):
+            raise InputError(f"working_range must be (near, far) metres with 0 < near < far, "
+                             f"got {self.working_range!r}")
+        object.__setattr__(self, "working_range", (near, far))
+        object.__setattr__(self, "diameter_m", float(self.diameter_m))
+        object.__setattr__(self, "focal_px", float(self.focal_px))
+
+    @classmethod
+    def for_camera(cls, rig: StereoRig, camera: str, diameter_m: float,
+                   working_range: tuple[float, float] = WORKING_RANGE) -> MarkerGate:
+        """The gate of one camera (``"left"`` or ``"right"``) of a rig: its focal length sqrt(fx fy)."""
+        if camera not in ("left", "right"):
+            raise InputError(f"camera must be 'left' or 'right', got {camera!r}")
+        K = rig.K1 if camera == "left" else rig.K2
+        return cls(diameter_m, math.sqrt(float(K[0, 0]) * float(K[1, 1])), working_range)
+
+    def diameter_px(self, distance_m: float) -> float:
+        """Apparent diameter [px] of the marker at ``distance_m``."""
+        return self.focal_px * self.diameter_m / distance_m
+
+    @functools.cached_property
+    def min_area(self) -> int:
+        """Smallest blob [px] that may be a marker."""
+        far = math.pi / 4 * self.diameter_px(self.working_range[1]) ** 2
+        return max(MIN_AREA_FLOOR, math.ceil(MIN_VISIBLE * far))
+
+    @functools.cached_property
+    def max_area(self) -> int:
+        """Largest blob [px] that may be a marker."""
+        near = math.pi / 4 * self.diameter_px(self.working_range[0]) ** 2
+        return max(self.min_area, math.floor(BLUR_GROWTH * near))
+
+    def reason(self, area: int, fill: float, elongation: float, solidity: float = 1.0,
+               holes: float = 0.0) -> str | None:
+        """None if a blob of these measures may be a marker, else why not (NaN measures pass)."""
+        if area < self.min_area:
+            return "too small"
+        if area > self.max_area:
+            return "too large"
+        if elongation > MAX_ELONGATION or fill < MIN_FILL:
+            return "elongated"
+        if holes > MAX_HOLES or solidity < MIN_SOLIDITY:
+            return "hollow"
+        return None
+
+
+def blob_shape(blob: Image, area: int) -> tuple[float, float, float, float]:
+    """(fill, elongation, solidity, holes) of one blob's 0/255 mask (cut to its box).
+
+    Contours run through pixel centres, so the enclosing circle is widened by half
+    a pixel, and the areas inside the hull and the outline by half a pixel all
+    round, as the pixels themselves are.
+    """
+    m = cv2.moments(blob, binaryImage=True)
+    m00 = m["m00"]
+    a, c, b = m["mu20"] / m00 + 1 / 12, m["mu02"] / m00 + 1 / 12, m["mu11"] / m00  # a pixel is a unit square
+    half_sum, half_diff = (a + c) / 2, math.hypot((a - c) / 2, b)
+    elongation = math.sqrt((half_sum + half_diff) / max(half_sum - half_diff, 1e-12))
+    contours, _ = cv2.findContours(blob, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    outline = contours[0] if len(contours) == 1 else max(contours, key=len)  # 8-connected: one outline
+    _, radius = cv2.minEnclosingCircle(outline)
+    fill = min(1.0, area / (math.pi * (radius + 0.5) ** 2))
+    hull = cv2.convexHull(outline)
+    solidity = min(1.0, area / (cv2.contourArea(hull) + 0.5 * cv2.arcLength(hull, True) + math.pi / 4))
+    inside = cv2.contourArea(outline) + 0.5 * cv2.arcLength(outline, True) + math.pi / 4
+    holes = max(0.0, 1.0 - area / inside)
+    return fill, elongation, solidity, holes
