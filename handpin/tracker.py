@@ -28,7 +28,8 @@ from handpin.vision.blobs import Blob, Detection, find_markers
 from handpin.vision.candidates import CameraCandidates, CandidateDetector
 from handpin.vision.chroma import ChromaModel
 from handpin.vision.colors import Colors, per_camera
-from handpin.vision.delay import DelayEstimator, DelayPacing, compensate_candidates
+from handpin.vision.delay import DelayEstimator, DelayPacing
+from handpin.vision.delay_compensation import compensate_candidates
 from handpin.vision.marker_gate import MarkerGate
 from handpin.vision.markers import REFRESH_EVERY
 from handpin.vision.occlusion import OcclusionFilter, OcclusionPolicy
@@ -401,7 +402,7 @@ class Tracker:
 
         With a delay to compensate, the later camera's candidates are first brought to the
         earlier camera's instant, each through its own blob of the frame before
-        (:func:`~handpin.vision.delay.compensate_candidates`): the assignment checks the
+        (:func:`~handpin.vision.delay_compensation.compensate_candidates`): the assignment checks the
         pairs there, and :attr:`_known` keeps the chosen ones for the triangulation.
         """
         assert self._candidates is not None

@@ -7,7 +7,8 @@ from handpin.exceptions import InputError
 from handpin.synthetic import rig_for_hand
 from handpin.synthetic.cameras import interpolate_q
 from handpin.synthetic.motions import natural_sequence
-from handpin.vision.delay import DelayEstimator, compensate, compensate_candidates
+from handpin.vision.delay import DelayEstimator
+from handpin.vision.delay_compensation import compensate, compensate_candidates
 from handpin.vision.occlusion import OcclusionFilter
 
 FPS = 30.0

@@ -7,11 +7,13 @@ geometry: bring the right camera's centroids to the left camera's instants by
 linear interpolation between neighbouring right frames, and the mean squared
 distance to the epipolar lines of the left centroids is least at the true
 delay. :class:`DelayEstimator` keeps a short history of both tracks, fits the
-delay every few frames (a grid over +-1 frame, then a golden-section search),
-smooths the fits and keeps its estimate while the hand is too still to tell;
+delay every few frames (:func:`~handpin.vision.delay_fit.fit_delay`), smooths
+the fits and keeps its estimate while the hand is too still to tell;
 :meth:`DelayEstimator.compensate` brings the later camera's centroids to the
-earlier camera's instant before triangulation. The derivation and its limits
-are in ``docs/vision.md``.
+earlier camera's instant before triangulation
+(:mod:`~handpin.vision.delay_compensation`). :class:`DelayPacing` is how the
+tracker uses the estimator. The derivation and its limits are in
+``docs/vision.md``.
 
 Times: the left camera's exposure of a frame is at its time stamp
 ``t_left``; the right one's at ``t_right + offset_s``. The delay of a frame
@@ -21,356 +23,23 @@ pair (``delay_s``) is ``t_right - t_left + offset_s``; for two video files
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections import deque
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from handpin.exceptions import InputError
-from handpin.minimize import golden_section
+from handpin.vision.delay_compensation import compensate
+from handpin.vision.delay_fit import DelayFit, fit_delay
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-    from handpin.types import ArrayLike, BoolArray, FloatArray, IntArray
-    from handpin.vision.candidates import CameraCandidates, Candidate
+    from handpin.types import ArrayLike, BoolArray, FloatArray
     from handpin.vision.stereo import StereoRig
 
-__all__ = ["DelayEstimator", "DelayFit", "DelayPacing", "compensate", "compensate_candidates", "fit_delay"]
-
-_GRID = 9  # grid points over the search range before the golden-section refinement
-_TOLERANCE = 5e-5  # [s] golden-section stopping width of the final pass
-_COARSE = 0.02  # the first pass stops at this fraction of the search range
-_MAX_GAP_FRAMES = 2.5  # right frames further apart than this (dropped frames) are not interpolated between
-_CORRELATION = 2.0  # neighbouring samples share a right frame's noise: the variance is inflated by this
-
-
-@dataclass(frozen=True)
-class DelayFit:
-    """One fit of the clock offset on a history of both tracks.
-
-    Attributes:
-        offset_s: the right camera exposes at ``t_right + offset_s`` on the left camera's time line [s].
-        uncertainty_s: its standard error [s] (inf when the tracks cannot tell).
-        motion_px_s: RMS speed of the markers across the epipolar lines [px/s]: only this motion
-            tells the delay (motion along the lines is a change of depth).
-        residual_px: RMS epipolar distance at the fit [px, undistorted].
-        samples: (left frame, marker) pairs used.
-    """
-
-    offset_s: float
-    uncertainty_s: float
-    motion_px_s: float
-    residual_px: float
-    samples: int
-
-
-def fit_delay(t_left: ArrayLike, uv_left: ArrayLike, t_right: ArrayLike, uv_right: ArrayLike, F: ArrayLike,
-             search_s: tuple[float, float], *, outlier_px: float = 3.0) -> DelayFit | None:
-    """Fit the offset of the right track's time stamps that minimises the epipolar error.
-
-    Two passes: a fit over the whole range with capped distances, then, without the centroids
-    that disagree with the other camera's track by more than ``outlier_px`` at that fit (wrong
-    pairs, which interpolation would spread over the neighbouring frames), a fit near it.
-
-    Args:
-        t_left: (H,) the left camera's time stamps [s], increasing.
-        uv_left: (H, N, 2) its undistorted centroids [px], NaN = not seen.
-        t_right: (H,) the right camera's time stamps [s], increasing.
-        uv_right: (H, N, 2) its undistorted centroids [px], NaN = not seen.
-        F: (3, 3) fundamental matrix, ``u_r^T F u_l = 0``.
-        search_s: (lowest, highest) offset searched [s].
-        outlier_px: squared distances are capped at this many pixels (wrong pairs do not pull).
-
-    Returns:
-        The fit, or None when no left sample has right frames around it over the whole range.
-    """
-    tl = np.asarray(t_left, dtype=np.float64)
-    tr = np.asarray(t_right, dtype=np.float64)
-    L = np.asarray(uv_left, dtype=np.float64)
-    R = np.asarray(uv_right, dtype=np.float64)
-    F = np.asarray(F, dtype=np.float64)
-    lo, hi = float(search_s[0]), float(search_s[1])
-    if len(tr) < 4 or len(tl) < 4 or not lo < hi:
-        return None
-    first = _fit_once(tl, L, tr, R, F, lo, hi, outlier_px, True, _COARSE * (hi - lo))
-    if first is None:
-        return None
-    offset = first.offset_s
-    # drop right centroids off the epipolar lines of the left track brought to their instants, and left
-    # centroids whose lines the right track brought to their instants misses
-    R_clean, L_clean = R.copy(), L.copy()
-    R_clean[_line_distance(F, _interpolate(tl, L, tr + offset), R) > outlier_px] = np.nan
-    L_clean[_line_distance(F, L, _interpolate(tr, R, tl - offset)) > outlier_px] = np.nan
-    reach = 0.5 * (hi - lo) / (_GRID - 1)
-    second = _fit_once(tl, L_clean, tr, R_clean, F, max(lo, offset - reach), min(hi, offset + reach), outlier_px,
-                       False, _TOLERANCE)
-    return first if second is None else second
-
-
-def _interpolate(times: FloatArray, track: FloatArray, query: FloatArray) -> FloatArray:
-    """(Q, N, 2) the (H, N, 2) ``track`` at the ``query`` times, Catmull-Rom; NaN where it cannot tell."""
-    j = np.searchsorted(times, query, side="right") - 1
-    ok = (j >= 1) & (j <= len(times) - 3)
-    j = np.clip(j, 1, len(times) - 3)
-    a = ((query - times[j]) / (times[j + 1] - times[j]))[:, None, None]
-    a2, a3 = a * a, a * a * a
-    out = (0.5 * (2 * a2 - a - a3) * track[j - 1] + 0.5 * (2 - 5 * a2 + 3 * a3) * track[j]
-           + 0.5 * (a + 4 * a2 - 3 * a3) * track[j + 1] + 0.5 * (a3 - a2) * track[j + 2])
-    out[~ok] = np.nan
-    return out
-
-
-def _line_distance(F: FloatArray, left: FloatArray, right: FloatArray) -> FloatArray:
-    """(..., N) distance of each right point to the epipolar line of its left partner [px]; NaN if either is."""
-    lines = left[..., 0, None] * F[:, 0] + left[..., 1, None] * F[:, 1] + F[:, 2]
-    return np.abs(lines[..., 0] * right[..., 0] + lines[..., 1] * right[..., 1] + lines[..., 2]) \
-        / np.hypot(lines[..., 0], lines[..., 1])
-
-
-def _fit_once(tl: FloatArray, L: FloatArray, tr: FloatArray, R: FloatArray, F: FloatArray, lo: float, hi: float,
-              outlier_px: float, coarse: bool, tolerance: float) -> DelayFit | None:
-    """One pass of :func:`fit_delay` over the offsets [lo, hi], to ``tolerance`` [s].
-
-    ``coarse``: a grid and golden-section search over the whole range, the offset alone; else
-    parabolic steps from the middle of the range (which must hold the minimum), with the statistics.
-    """
-    if not lo < hi:
-        return None
-    period = float(np.median(np.diff(tr)))
-    if not period > 0:
-        return None
-    # the right frames that bracket each left instant, for every offset of the range
-    first = np.searchsorted(tr, tl - hi, side="right") - 1
-    last = np.searchsorted(tr, tl - lo, side="left")
-    # cubic (Catmull-Rom) interpolation needs one more right frame on each side of the bracket
-    first, last = first - 1, last + 1
-    usable = (first >= 0) & (last <= len(tr) - 1)
-    # markers seen in every right frame of the bracket (cumulative count of misses)
-    missing = np.concatenate([np.zeros((1, R.shape[1]), np.intp),
-                              np.cumsum(~np.isfinite(R).all(axis=2), axis=0)])
-    k = np.flatnonzero(usable)
-    if not len(k):
-        return None
-    a, b = first[k], last[k]
-    seen = ((missing[b + 1] - missing[a]) == 0) & np.isfinite(L[k]).all(axis=2)  # (K, N)
-    gaps = np.diff(tr) <= _MAX_GAP_FRAMES * period
-    gap_ok = np.array([gaps[i:j].all() for i, j in zip(a.tolist(), b.tolist(), strict=True)], bool)
-    seen &= gap_ok[:, None]
-    kk, mm = np.nonzero(seen)
-    if len(kk) < 2:
-        return None
-    rows = k[kk]
-    hom = np.column_stack([L[rows, mm], np.ones(len(rows))])
-    lines = hom @ F.T  # epipolar lines in the right image
-    lines /= np.hypot(lines[:, 0], lines[:, 1])[:, None]
-    s0 = tl[rows]
-    cap = float(outlier_px) ** 2
-
-    # the cubic of each sample's distance to its line, for each right interval its bracket may use:
-    # e(alpha) = c0 + c1 alpha + c2 alpha^2 + c3 alpha^3 (Catmull-Rom through right frames j - 1 .. j + 2,
-    # exact for cubic motion, so a fingertip's acceleration between frames does not bias the delay)
-    j_first = a[kk] + 1  # the first interval that may hold a sample's instant
-    n_cand = int((b[kk] - a[kk] - 2).max())
-    j_cand = np.minimum(j_first[:, None] + np.arange(n_cand), len(tr) - 3)  # (S, C)
-    frames = j_cand[..., None] + np.arange(-1, 3)  # (S, C, 4)
-    points = R[frames, mm[:, None, None]]  # (S, C, 4, 2)
-    d = lines[:, None, None, 0] * points[..., 0] + lines[:, None, None, 1] * points[..., 1]  # (S, C, 4)
-    coefs = 0.5 * np.stack([2 * d[..., 1], d[..., 2] - d[..., 0], 2 * d[..., 0] - 5 * d[..., 1] + 4 * d[..., 2]
-                            - d[..., 3], -d[..., 0] + 3 * d[..., 1] - 3 * d[..., 2] + d[..., 3]], axis=-1)
-    coefs[..., 0] += lines[:, None, 2]
-    coefs = coefs.reshape(-1, 4)
-    c0, c1, c2, c3 = coefs[:, 0].copy(), coefs[:, 1].copy(), coefs[:, 2].copy(), coefs[:, 3].copy()
-    base = np.arange(len(kk)) * n_cand - j_first
-    top = len(tr) - 3
-
-    def residuals(offset: float) -> FloatArray:
-        """Each sample's squared epipolar distance at ``offset``, over its noise variance [px^2]."""
-        s = s0 - offset
-        j = np.minimum(np.searchsorted(tr, s, side="right") - 1, top)
-        alpha = (s - tr[j]) / (tr[j + 1] - tr[j])
-        at = base + j
-        e = ((c3[at] * alpha + c2[at]) * alpha + c1[at]) * alpha + c0[at]
-        # the interpolated point's noise variance, relative to one centroid's, plus the left one's:
-        # dividing by it removes the pull toward mid-frame (where interpolation averages the noise)
-        a2 = alpha * alpha
-        a3 = a2 * alpha
-        w0, w3 = 2 * a2 - alpha - a3, a3 - a2
-        w1, w2 = 2 - 5 * a2 + 3 * a3, alpha + 4 * a2 - 3 * a3
-        var = 0.25 * (w0 * w0 + w1 * w1 + w2 * w2 + w3 * w3) + 1.0
-        return e * e / var
-
-    def cost(offset: float) -> float:
-        r2 = residuals(offset)
-        return float(np.minimum(r2, cap).sum()) / len(r2)
-
-    if coarse:  # a grid, then golden-section search around its best point, to ``tolerance``
-        offsets = np.linspace(lo, hi, _GRID)
-        best = int(np.argmin([cost(float(o)) for o in offsets]))
-        step = float(offsets[1] - offsets[0])
-        x0, x3 = max(lo, float(offsets[best]) - step), min(hi, float(offsets[best]) + step)
-        return DelayFit(offset_s=golden_section(cost, x0, x3, tolerance), uncertainty_s=math.inf, motion_px_s=math.nan,
-                       residual_px=math.nan, samples=len(kk))
-    # near the minimum the cost is a parabola: two parabolic steps, each on a narrower bracket
-    offset, h = 0.5 * (lo + hi), 0.25 * (hi - lo)
-    while h > tolerance:
-        f_minus, f_0, f_plus = cost(offset - h), cost(offset), cost(offset + h)
-        bend = f_minus - 2.0 * f_0 + f_plus
-        if bend > 0:
-            offset += float(np.clip(0.5 * h * (f_minus - f_plus) / bend, -h, h))
-        elif f_minus < f_0 or f_plus < f_0:
-            offset += -h if f_minus < f_plus else h
-        offset = min(max(offset, lo), hi)
-        h *= 0.2
-    r2 = residuals(offset)
-    inliers = r2 < cap
-    n = int(inliers.sum())
-    j_min = cost(offset)
-    # curvature of the cost at the fit -> standard error of the offset (Gauss-Newton)
-    h = 0.05 * period
-    curvature = (cost(offset + h) - 2.0 * j_min + cost(offset - h)) / (h * h)
-    sigma2 = float(np.mean(r2[inliers])) if n else cap
-    uncertainty = (math.sqrt(_CORRELATION * 2.0 * sigma2 / (n * curvature))
-                   if n and curvature > 0 else math.inf)
-    # speed across the epipolar lines, from the right frames that bracket each sample's range (not
-    # from neighbouring frames, whose centroid noise alone looks like motion)
-    span = tr[b[kk]] - tr[a[kk]]
-    velocity = (R[b[kk], mm] - R[a[kk], mm]) / np.maximum(span, 1e-9)[:, None]
-    across = velocity[:, 0] * lines[:, 0] + velocity[:, 1] * lines[:, 1]
-    motion = float(np.sqrt(np.mean(across[inliers] ** 2))) if n else 0.0
-    return DelayFit(offset_s=offset, uncertainty_s=uncertainty, motion_px_s=motion,
-                   residual_px=math.sqrt(sigma2), samples=n)
-
-
-def _lagrange(t_target: float, t0: float, t1: FloatArray, t2: FloatArray) -> tuple[FloatArray, ...]:
-    """Weights at ``t_target`` of the quadratic through samples at ``t0``, ``t1`` and ``t2`` [s] (per row)."""
-    return ((t_target - t1) * (t_target - t2) / ((t0 - t1) * (t0 - t2)),
-            (t_target - t0) * (t_target - t2) / ((t1 - t0) * (t1 - t2)),
-            (t_target - t0) * (t_target - t1) / ((t2 - t0) * (t2 - t1)))
-
-
-def _bring(now: FloatArray, t_now: float, first: FloatArray, t_first: FloatArray, second: FloatArray,
-           t_second: FloatArray, t_target: float) -> FloatArray:
-    """(N, 2) points at ``t_target``: quadratic through three sightings, linear where the oldest is NaN.
-
-    Args:
-        now: (N, 2) this frame's points.
-        t_now: their time [s].
-        first: (N, 2) each one's latest earlier sighting.
-        t_first: (N,) its time [s], before ``t_now``.
-        second: (N, 2) the one before that; NaN rows = none.
-        t_second: (N,) its time [s], before ``t_first`` (any where ``second`` is NaN).
-        t_target: the instant wanted [s].
-    """
-    out = now + ((t_target - t_now) / (t_now - t_first))[:, None] * (now - first)
-    three = np.isfinite(second).all(axis=1)
-    if three.any():
-        w0, w1, w2 = _lagrange(t_target, t_now, t_first[three], t_second[three])
-        out[three] = w0[:, None] * now[three] + w1[:, None] * first[three] + w2[:, None] * second[three]
-    return out
-
-
-def compensate(uv_now: ArrayLike, t_now: float, uv_history: ArrayLike, t_history: ArrayLike,
-               t_target: float, max_horizon_s: float = math.inf) -> tuple[FloatArray, BoolArray]:
-    """Bring one camera's centroids from its instant ``t_now`` to ``t_target`` [s], marker by marker.
-
-    Quadratic through each marker's two latest earlier sightings in ``uv_history``
-    (a marker on a parabola lands on it); linear through the latest where only
-    one serves. A sighting serves if it is at most ``max_horizon_s`` before
-    ``t_now``. For a target between this frame and the one before it is an
-    interpolation, and at the frame before it is that sighting.
-
-    Args:
-        uv_now: (N, 2) this frame's centroids [px], NaN = not seen.
-        t_now: this frame's time [s], on the same time line as ``t_history`` and ``t_target``.
-        uv_history: (K, N, 2) earlier frames' centroids, oldest first.
-        t_history: (K,) their times [s], each before ``t_now``.
-        t_target: the instant wanted [s].
-        max_horizon_s: the oldest sighting used [s before ``t_now``].
-
-    Returns:
-        (N, 2) the centroids at ``t_target`` (unchanged where no earlier sighting serves), and the
-        (N,) mask of the rows moved.
-    """
-    now = np.array(uv_now, dtype=np.float64)
-    hist = np.asarray(uv_history, dtype=np.float64).reshape(-1, *now.shape)
-    times = np.asarray(t_history, dtype=np.float64)
-    n = len(now)
-    sightings = [np.full((n, 2), np.nan), np.full((n, 2), np.nan)]  # each marker's latest two earlier ones
-    t_seen = [np.full(n, np.nan), np.full(n, np.nan)]
-    count = np.zeros(n, np.int64)
-    count[~np.isfinite(now).all(axis=1)] = 2  # nothing to move
-    for i in range(len(hist) - 1, -1, -1):
-        dt = float(t_now) - float(times[i])
-        if (count == 2).all() or dt > max_horizon_s:
-            break
-        if not dt > 0:
-            continue
-        seen = np.isfinite(hist[i]).all(axis=1)
-        for j, take in enumerate((seen & (count == 0), seen & (count == 1))):
-            sightings[j][take], t_seen[j][take] = hist[i][take], times[i]
-        count[seen & (count < 2)] += 1
-    moved = np.isfinite(sightings[0]).all(axis=1)
-    if moved.any():
-        now[moved] = _bring(now[moved], float(t_now), sightings[0][moved], t_seen[0][moved], sightings[1][moved],
-                            t_seen[1][moved], float(t_target))
-    return now, moved
-
-
-def _mutual_nearest(a: FloatArray, b: FloatArray, max_step_px: float) -> tuple[IntArray, BoolArray]:
-    """For each point of ``a`` (M, 2) its nearest in ``b`` (K, 2), and whether each is the other's, within the step."""
-    d = np.hypot(a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1])  # (a, b)
-    nearest, back = np.argmin(d, axis=1), np.argmin(d, axis=0)
-    rows = np.arange(len(a))
-    return nearest, (back[nearest] == rows) & (d[rows, nearest] <= max_step_px)
-
-
-def compensate_candidates(now: CameraCandidates, t_now: float, before: Sequence[tuple[CameraCandidates, float]],
-                          t_target: float, max_step_px: float) -> tuple[CameraCandidates, tuple[tuple[bool, ...], ...]]:
-    """Bring each candidate blob of one camera to ``t_target`` [s] through its own blobs of that camera's frames before.
-
-    ``before``: the camera's candidates of the frame before and its time [s], then those of
-    the frame before that (optional). A candidate's blob before is the candidate of the
-    same colour in the frame before that is its nearest and whose nearest it is, at most
-    ``max_step_px`` away, and so on back; through its blobs the candidate moves as
-    :func:`compensate` moves a marker (quadratic through two blobs before, linear through one).
-    Unlike the chosen centroids of the markers, the blobs do not depend on the other
-    camera: a marker whose stereo pair failed in the frame before (it moved further
-    off its epipolar line than the raw pair's check allows) is still brought to the
-    other camera's instant, and its pair can be checked there. Static blobs stay put.
-
-    Returns:
-        The candidates, moved, and per marker colour and candidate whether it moved.
-    """
-    accepted: list[tuple[Candidate, ...]] = []
-    moved: list[tuple[bool, ...]] = []
-    (first, t_first), *older = before
-    t_second = older[0][1] if older else math.nan
-    for k, cands in enumerate(now.accepted):
-        previous = first.accepted[k] if k < len(first.accepted) else ()
-        if not cands or not previous or not float(t_now) > float(t_first):
-            accepted.append(cands)
-            moved.append((False,) * len(cands))
-            continue
-        a = np.array([c.uv for c in cands], dtype=np.float64)
-        b = np.array([c.uv for c in previous], dtype=np.float64)
-        nearest, mutual = _mutual_nearest(a, b, max_step_px)
-        second = np.full_like(a, np.nan)
-        oldest = older[0][0].accepted[k] if older and k < len(older[0][0].accepted) else ()
-        if oldest and float(t_first) > t_second:
-            c_uv = np.array([c.uv for c in oldest], dtype=np.float64)
-            back, linked = _mutual_nearest(b, c_uv, max_step_px)
-            second = np.where(linked[nearest][:, None], c_uv[back[nearest]], np.nan)
-        m = len(a)
-        uv = _bring(a, float(t_now), b[nearest], np.full(m, float(t_first)), second, np.full(m, t_second),
-                    float(t_target))
-        accepted.append(tuple(dataclasses.replace(c, uv=(float(uv[i, 0]), float(uv[i, 1]))) if mutual[i] else c
-                              for i, c in enumerate(cands)))
-        moved.append(tuple(bool(x) for x in mutual))
-    return dataclasses.replace(now, accepted=tuple(accepted)), tuple(moved)
+__all__ = ["DelayEstimator", "DelayPacing"]
 
 
 class DelayEstimator:
