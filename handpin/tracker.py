@@ -23,13 +23,14 @@ from handpin.ik.ccd import CCDConfig, solve_ccd
 from handpin.io.frame import FrameRecord
 from handpin.registering import OFF_REASON, NeutralRegistrar, check_registration_fits
 from handpin.vision import assignment
-from handpin.vision.assignment import Assignment, assign, place_template
+from handpin.vision.assignment import Assignment, AssignmentLimits, assign
 from handpin.vision.blobs import Blob, Detection, find_markers
 from handpin.vision.candidates import CameraCandidates, CandidateDetector
 from handpin.vision.chroma import ChromaModel
 from handpin.vision.colors import Colors, per_camera
 from handpin.vision.delay import DelayEstimator, DelayPacing
 from handpin.vision.delay_compensation import compensate_candidates
+from handpin.vision.hand_group import place_template
 from handpin.vision.marker_gate import MarkerGate
 from handpin.vision.markers import REFRESH_EVERY
 from handpin.vision.occlusion import OcclusionFilter, OcclusionPolicy
@@ -430,10 +431,11 @@ class Tracker:
             template = self._template if self.registration is None else self.hand.marker_positions(self._q)
         widen = 0.0 if self._delay is None else self._delay.allowance(self._uv_last, self._uv_prev,
                                                                     ASSIGN_SLACK * cfg.max_epipolar_px)
-        result = assign(self.rig, paired[0], paired[1], predicted=predicted, gate_m=gate, reach=reach,
-                        working_range=cfg.working_range, max_epipolar_px=ASSIGN_SLACK * cfg.max_epipolar_px + widen,
-                        max_reprojection_px=ASSIGN_SLACK * cfg.max_reprojection_px + widen,
-                        min_markers=HAND_MIN_MARKERS, template=template, marker_diameter_m=self._diameter)
+        limits = AssignmentLimits(cfg.working_range, ASSIGN_SLACK * cfg.max_epipolar_px + widen,
+                                  ASSIGN_SLACK * cfg.max_reprojection_px + widen, min_markers=HAND_MIN_MARKERS,
+                                  marker_diameter_m=self._diameter)
+        result = assign(self.rig, paired[0], paired[1], limits, predicted=predicted, gate_m=gate, reach=reach,
+                        template=template)
         self.stats.candidates = found
         self.stats.assignment_reasons = result.reasons
         self._assignment = result
@@ -518,10 +520,9 @@ class Tracker:
         assigned = int(result.assigned.sum())
         if both >= 4 and 2 * assigned < both:
             cfg = self.config
-            swapped = assign(self.rig, found[1], found[0], working_range=cfg.working_range,
-                             max_epipolar_px=ASSIGN_SLACK * cfg.max_epipolar_px,
-                             max_reprojection_px=ASSIGN_SLACK * cfg.max_reprojection_px,
-                             min_markers=HAND_MIN_MARKERS, marker_diameter_m=self._diameter)
+            swapped = assign(self.rig, found[1], found[0], AssignmentLimits(
+                cfg.working_range, ASSIGN_SLACK * cfg.max_epipolar_px, ASSIGN_SLACK * cfg.max_reprojection_px,
+                min_markers=HAND_MIN_MARKERS, marker_diameter_m=self._diameter))
             fits = int(swapped.assigned.sum()) >= max(both - 1, 2 * assigned + 1)
         else:
             fits = False

@@ -14,12 +14,14 @@ from handpin.vision.assignment import (
     OVERSIZE,
     TAKEN,
     UNLIKE_HAND,
+    AssignmentLimits,
     assign,
-    place_template,
 )
 from handpin.vision.candidates import CameraCandidates, Candidate
+from handpin.vision.hand_group import place_template
 
 N = 6
+SIZED = AssignmentLimits(marker_diameter_m=0.01)  # with the size test of a 10 mm ball
 
 
 @pytest.fixture(scope="module")
@@ -92,7 +94,7 @@ def test_pairs_outside_the_working_volume_are_refused(setup):
     assert np.isnan(result.points[2:4]).all() and np.isnan(result.uv_left[2:4]).all()
     assert np.isfinite(np.delete(result.points, [2, 3], axis=0)).all()
     # a narrower working range drops the hand itself
-    assert set(assign(rig, *cams, working_range=(1.0, 2.0)).reasons) == {OUTSIDE}
+    assert set(assign(rig, *cams, AssignmentLimits(working_range=(1.0, 2.0))).reasons) == {OUTSIDE}
 
 
 def test_a_blob_is_never_two_markers(setup):
@@ -165,7 +167,7 @@ def test_before_registration_the_hand_like_group_wins(setup):
     np.testing.assert_allclose(np.delete(result.points, 4, axis=0), np.delete(markers, 4, axis=0), atol=1e-6)
     # fewer markers than a hand needs: nothing
     lone = _cameras([[ll[0]]] + [[] for _ in range(N - 1)], [[lr[0]]] + [[] for _ in range(N - 1)])
-    assert np.isnan(assign(rig, *lone, min_markers=3).points).all()
+    assert np.isnan(assign(rig, *lone, AssignmentLimits(min_markers=3)).points).all()
     assert np.isfinite(assign(rig, *lone).points[0]).all()
 
 
@@ -198,11 +200,15 @@ def test_bad_arguments_are_input_errors(setup):
     with pytest.raises(InputError, match="gate_m"):
         assign(rig, empty, empty, gate_m=0.0)
     with pytest.raises(InputError, match="working_range"):
-        assign(rig, empty, empty, working_range=(1.0, 0.5))
+        AssignmentLimits(working_range=(1.0, 0.5))
     with pytest.raises(InputError, match="template"):
         assign(rig, empty, empty, template=np.zeros((6, 2)))
     with pytest.raises(InputError, match="hand_span_m"):
-        assign(rig, empty, empty, hand_span_m=-1.0)
+        AssignmentLimits(hand_span_m=-1.0)
+    with pytest.raises(InputError, match="marker_diameter_m"):
+        AssignmentLimits(marker_diameter_m=0.0)
+    with pytest.raises(InputError, match="limits must be an AssignmentLimits"):
+        assign(rig, empty, empty, (0.25, 1.5))
 
 
 def test_the_template_is_placed_on_the_markers_found(setup):
@@ -229,14 +235,14 @@ def test_a_blob_too_large_for_its_distance_is_not_the_marker(setup):
 
     areas = disc.copy()
     areas[2] *= 4.0  # the index blob in the left image: four times the disc
-    result = assign(rig, *cameras(areas), marker_diameter_m=0.01)
+    result = assign(rig, *cameras(areas), SIZED)
     assert result.reasons[2] == OVERSIZE and np.isnan(result.points[2]).all()
     assert np.isfinite(np.delete(result.points, 2, axis=0)).all()
     assert assign(rig, *cameras(areas)).reasons[2] is None  # without the diameter no size test
     # a smeared marker (elongated, so larger) is still one
     smeared = CameraCandidates(tuple((Candidate(k, tuple(uv_l[k]), int(2.5 * disc[k]), (0, 0, 10, 10), 0.5, 2.5, 0.9),)
                                      for k in range(N)), ())
-    assert assign(rig, smeared, cameras(disc)[1], marker_diameter_m=0.01).reasons == (None,) * N
+    assert assign(rig, smeared, cameras(disc)[1], SIZED).reasons == (None,) * N
 
 
 def test_an_elongated_blob_beside_a_round_one_is_not_a_smeared_marker(setup):
@@ -255,11 +261,11 @@ def test_an_elongated_blob_beside_a_round_one_is_not_a_smeared_marker(setup):
     long_[2] = 2.7  # the index blob: a marker merged with an elongated blob of its colour behind it
     merged = disc_l.copy()
     merged[2] *= 4.0
-    result = assign(rig, camera(uv_l, merged, long_), camera(uv_r, disc_r, round_), marker_diameter_m=0.01)
+    result = assign(rig, camera(uv_l, merged, long_), camera(uv_r, disc_r, round_), SIZED)
     assert result.reasons[2] == OVERSIZE and np.isnan(result.points[2]).all()
     assert np.isfinite(np.delete(result.points, 2, axis=0)).all()
     # the same blob smeared alike in both images is a fast marker
     smeared_r = disc_r.copy()
     smeared_r[2] *= 3.5
-    both = assign(rig, camera(uv_l, merged, long_), camera(uv_r, smeared_r, long_), marker_diameter_m=0.01)
+    both = assign(rig, camera(uv_l, merged, long_), camera(uv_r, smeared_r, long_), SIZED)
     assert both.reasons == (None,) * N
