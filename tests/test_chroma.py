@@ -11,8 +11,9 @@ from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES
 from handpin.synthetic.images import MARKER_BGR, SKIN_BGR, add_sensor_noise, hsv_to_bgr
 from handpin.synthetic.scene import SyntheticScene, demo_sequence
-from handpin.vision import chroma
-from handpin.vision.chroma import BALANCE_EVERY, HUE_LEASH_DEG, TINT_LEASH, ChromaModel
+from handpin.vision import chroma_readings
+from handpin.vision.chroma import BALANCE_EVERY, ChromaModel
+from handpin.vision.chroma_regions import HUE_LEASH_DEG, TINT_LEASH, ChromaRegion, hsv, wrap_deg
 from handpin.vision.lut import ColorLUT
 
 SIZE = (320, 240)
@@ -112,17 +113,18 @@ def test_the_confirmed_markers_hues_measured_at_once_are_each_ones_own():
     rng = np.random.default_rng(9)
     model = ChromaModel.default()
     image = add_sensor_noise(discs((128, 128, 128)), rng, 6.0)
-    entries = [(k, chroma._pixels(image, (x - RADIUS, y - RADIUS, 2 * RADIUS + 1, 2 * RADIUS + 1)))
+    entries = [(k, chroma_readings.confirmed_pixels(image, (x - RADIUS, y - RADIUS, 2 * RADIUS + 1, 2 * RADIUS + 1)))
                for k, (x, y) in enumerate(CENTERS) if k]
     entries.append((2, entries[0][1][: 7]))  # a marker twice, an odd number of pixels
     entries.append((3, np.full((5, 3), 20.0)))  # too dark: nothing above the floors
     for k, pixels in entries:
-        assert model._hue_medians([(k, pixels)]) == [one_at_a_time(model, k, pixels)]
-    assert model._hue_medians(entries) == [one_at_a_time(model, k, pixels) for k, pixels in entries]
-    assert model._hue_medians(entries)[-1] is None
+        assert chroma_readings.hue_medians(model.regions, [(k, pixels)]) == [one_at_a_time(model, k, pixels)]
+    medians = chroma_readings.hue_medians(model.regions, entries)
+    assert medians == [one_at_a_time(model, k, pixels) for k, pixels in entries]
+    assert medians[-1] is None
     for n in (1, 2, 1199, 1200):
         levels = rng.integers(0, 256, (1, n), dtype=np.uint8)
-        assert chroma._median_level(levels) == float(np.median(levels))
+        assert chroma_readings.median_level(levels) == float(np.median(levels))
 
 
 def test_a_new_white_threshold_relabels_only_the_cells_between_the_two_as_a_full_relabel_would():
@@ -133,7 +135,7 @@ def test_a_new_white_threshold_relabels_only_the_cells_between_the_two_as_a_full
         model.observe(drift(base, gain, 1.0, 1.0))
         thresholds.append(model.white_threshold)
         full = copy.deepcopy(model)  # deepcopy builds the table afresh: every white cell written
-        full._set_white(model.white_threshold, force=True)
+        full._labels.set_white(model.white_threshold, force=True)
         np.testing.assert_array_equal(model.cell_labels(), full.cell_labels())
     assert len(set(thresholds)) >= 5
 
@@ -141,11 +143,11 @@ def test_a_new_white_threshold_relabels_only_the_cells_between_the_two_as_a_full
 def one_at_a_time(model, k, pixels):
     """(median hue offset, median saturation) of one marker's pixels above its floors (upper medians), or None."""
     region = model.regions[k - 1]
-    hue, sat, val = chroma._hsv(pixels)
+    hue, sat, val = hsv(pixels)
     keep = (val >= region.val_min) & (sat * val >= region.chroma_min)
     if not keep.any():
         return None
-    return float(chroma._median(chroma._wrap(hue[keep] - region.center))), float(chroma._median(sat[keep]))
+    return float(chroma_readings.median(wrap_deg(hue[keep] - region.center))), float(chroma_readings.median(sat[keep]))
 
 
 def test_adaptation_cannot_wander_onto_another_colour():
@@ -263,7 +265,7 @@ def test_bad_input_is_an_input_error():
     with pytest.raises(InputError, match="white must be a WhiteRegion"):
         ChromaModel(white="white")
     with pytest.raises(InputError, match="wider than 0"):
-        chroma.ChromaRegion(hue=(10.0, 10.0), sat_min=0.4)
+        ChromaRegion(hue=(10.0, 10.0), sat_min=0.4)
     with pytest.raises(InputError, match="a confirmed marker is given by a box"):
         ChromaModel.default().adapt(np.zeros((8, 8, 3), np.uint8), [(1, (0, 0, float("inf"), 2))])
 

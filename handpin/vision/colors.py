@@ -4,8 +4,11 @@ Two models label marker colours: :class:`~handpin.vision.lut.ColorLUT`, a fixed
 table (the paper's, or one calibrated from samples), and
 :class:`~handpin.vision.chroma.ChromaModel`, which holds under auto exposure and
 white balance and learns from confirmed markers. Both have the
-:class:`ColorModel` interface the detectors use; only the adaptive one has
-state, so each camera gets its own (:func:`per_camera`).
+:class:`ColorModel` interface the detectors and the tracker use, so a caller
+treats them alike: ``observe`` every frame, ``adapt`` with confirmed markers
+where the model is ``adaptive``, ``drifted`` for the markers whose colour left
+its region. Only the adaptive one has state, so each camera gets its own
+(:func:`per_camera`).
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ import copy
 from typing import TYPE_CHECKING, Protocol, Union
 
 from handpin.exceptions import InputError
-from handpin.vision.chroma import ChromaModel
+from handpin.vision.chroma import ChromaModel, Confirmed
 from handpin.vision.lut import ColorLUT
 
 if TYPE_CHECKING:
@@ -27,7 +30,10 @@ __all__ = ["ColorModel", "Colors", "check_colors", "default_colors", "load_color
 
 
 class ColorModel(Protocol):
-    """The labelling interface of both colour models."""
+    """The interface of both colour models: labelling, and what a tracker does with a model per frame."""
+
+    adaptive: bool
+    """Whether the model learns (``adapt`` changes it, and each camera needs its own)."""
 
     def label(self, image: Image) -> Image:
         """(H, W) uint8 labels of a (H, W, 3) uint8 BGR image (0 = background, k = marker k)."""
@@ -48,6 +54,18 @@ class ColorModel(Protocol):
 
     def cell_labels(self) -> Image:
         """(64, 64, 64) uint8 labels of the 4-level colour cells, indexed [r, g, b]."""
+        ...
+
+    def observe(self, image: Image) -> float | None:
+        """Take in a whole (H, W, 3) uint8 BGR frame before labelling it: the scene's level [8-bit], or None."""
+        ...
+
+    def adapt(self, image: Image, confirmed: Confirmed) -> None:
+        """Learn from the pixels of markers the caller confirmed in ``image`` (an adaptive model only)."""
+        ...
+
+    def drifted(self) -> list[str]:
+        """Names of the markers whose last observed colour left its region."""
         ...
 
 
@@ -80,6 +98,6 @@ def load_colors(path: str | None = None, *, fixed: bool = False) -> Colors:
 def per_camera(colors: Colors) -> tuple[Colors, Colors]:
     """One model per camera: the fixed table shared, an adaptive model copied (it learns per camera)."""
     colors = check_colors(colors)
-    if isinstance(colors, ChromaModel):
+    if colors.adaptive:
         return copy.deepcopy(colors), copy.deepcopy(colors)
     return colors, colors

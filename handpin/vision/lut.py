@@ -181,6 +181,7 @@ class ColorLUT:
     """
 
     names = MARKER_NAMES
+    adaptive = False  # it learns nothing: one table serves both cameras
 
     def __init__(self, table: Image, meta: Mapping[str, Any] | None = None):
         """``table``: (256, 256, 256) uint8 indexed [r, g, b], values 0..6; ``meta``: JSON-able notes."""
@@ -365,6 +366,18 @@ class ColorLUT:
             hi = [int(i.max()) * cell + cell - 1 for i in idx]
             boxes[k - 1] = [lo[::-1], hi[::-1]]  # r, g, b -> b, g, r
         return boxes
+
+    # -- the colour model's per-frame interface (a fixed table: nothing to learn) ----
+
+    def observe(self, image: Image) -> None:
+        """Nothing: a fixed table does not follow the scene (as ``ChromaModel.observe``)."""
+
+    def adapt(self, image: Image, confirmed: object) -> None:
+        """Nothing: a fixed table does not learn from confirmed markers (as ``ChromaModel.adapt``)."""
+
+    def drifted(self) -> list[str]:
+        """No marker: a fixed table has no observed colours to leave their regions (as ``ChromaModel.drifted``)."""
+        return []
 
     # -- detection (stateless, whole frame) -----------------------------------------
 
