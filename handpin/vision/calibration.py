@@ -143,31 +143,7 @@ def calibrate_stereo(pairs: Iterable[tuple[Image, Image]], board: Chessboard, *,
             than ``min_pairs`` pairs, or a fit that fails.
     """
     report = CalibrationReport()
-    corners_l: list[npt.NDArray[np.float32]] = []
-    corners_r: list[npt.NDArray[np.float32]] = []
-    size: tuple[int, int] | None = None
-    for index, (left, right) in enumerate(pairs):
-        if labels is not None and index >= len(labels):
-            raise InputError(f"got more image pairs than labels ({len(labels)})")
-        label = labels[index] if labels is not None else f"pair {index}"
-        for which, image in (("left", left), ("right", right)):
-            h, w = image.shape[:2]
-            if size is None:
-                size = (w, h)
-            elif (w, h) != size:
-                raise CalibrationError(f"{label}: {which} image is {w}x{h} but earlier images are "
-                                       f"{size[0]}x{size[1]}; all images must have the same size")
-        found_l, found_r = find_corners(left, board), find_corners(right, board)
-        if found_l is None or found_r is None:
-            where = "either image" if found_l is None and found_r is None else \
-                "the left image" if found_l is None else "the right image"
-            report.rejected.append((label, f"no {board.cols}x{board.rows} board found in {where}"))
-            continue
-        report.used.append(label)
-        corners_l.append(found_l)
-        corners_r.append(found_r)
-    if size is None:
-        raise CalibrationError("no image pairs to calibrate from")
+    corners_l, corners_r, size = _collect_corners(pairs, board, labels, report)
     report.image_size = size
     _require_pairs(report, board, min_pairs)
 
@@ -199,6 +175,38 @@ def calibrate_stereo(pairs: Iterable[tuple[Image, Image]], board: Chessboard, *,
     rig = StereoRig(size, K1, D1, K2, D2, np.asarray(R, np.float64), np.asarray(T, np.float64))
     report.baseline = rig.baseline
     return rig, report
+
+
+def _collect_corners(pairs: Iterable[tuple[Image, Image]], board: Chessboard, labels: Sequence[str] | None,
+                     report: CalibrationReport) -> tuple[list[npt.NDArray[np.float32]], list[npt.NDArray[np.float32]],
+                                                         tuple[int, int]]:
+    """The board's corners in both images of each pair it is found in, and the image size (the report filled in)."""
+    corners_l: list[npt.NDArray[np.float32]] = []
+    corners_r: list[npt.NDArray[np.float32]] = []
+    size: tuple[int, int] | None = None
+    for index, (left, right) in enumerate(pairs):
+        if labels is not None and index >= len(labels):
+            raise InputError(f"got more image pairs than labels ({len(labels)})")
+        label = labels[index] if labels is not None else f"pair {index}"
+        for which, image in (("left", left), ("right", right)):
+            h, w = image.shape[:2]
+            if size is None:
+                size = (w, h)
+            elif (w, h) != size:
+                raise CalibrationError(f"{label}: {which} image is {w}x{h} but earlier images are "
+                                       f"{size[0]}x{size[1]}; all images must have the same size")
+        found_l, found_r = find_corners(left, board), find_corners(right, board)
+        if found_l is None or found_r is None:
+            where = "either image" if found_l is None and found_r is None else \
+                "the left image" if found_l is None else "the right image"
+            report.rejected.append((label, f"no {board.cols}x{board.rows} board found in {where}"))
+            continue
+        report.used.append(label)
+        corners_l.append(found_l)
+        corners_r.append(found_r)
+    if size is None:
+        raise CalibrationError("no image pairs to calibrate from")
+    return corners_l, corners_r, size
 
 
 def _calibrate_camera(objects: Sequence[npt.NDArray[np.float32]], corners: Sequence[npt.NDArray[np.float32]],
