@@ -7,9 +7,9 @@ saturation and brightness *relative to the scene* (:meth:`ChromaModel.observe`, 
 near-neutral pixels also give the camera's white balance, which is divided out of the white. Keep one
 model per camera: :meth:`ChromaModel.adapt` follows each marker's colour slowly from pixels of markers the
 caller confirmed, within limits, and :meth:`ChromaModel.drifted` names markers whose colour left its region.
-What it has learnt is one :class:`ChromaState`. The regions are :mod:`~handpin.vision.chroma_regions`', the
-table :mod:`~handpin.vision.chroma_table`'s, and what it reads from images
-:mod:`~handpin.vision.chroma_readings`'. The reasoning is in ``docs/vision.md``.
+What it has learnt is one :class:`ChromaState`; its regions are in :mod:`~handpin.vision.chroma_regions`,
+its table in :mod:`~handpin.vision.chroma_table`, and what it reads from images in
+:mod:`~handpin.vision.chroma_readings`. The reasoning is in ``docs/vision.md``.
 """
 
 from __future__ import annotations

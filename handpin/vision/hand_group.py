@@ -22,18 +22,17 @@ TEMPLATE_OPTIONS = 4  # pairs per marker (nearest the hand's centre) tried again
 TEMPLATE_MAX_M = 0.06  # a marker this far from where the template, fitted to the others, puts it is dropped
 
 
-def hand_center(points: FloatArray, markers: IntArray, span: float) -> FloatArray:
-    """The centre of the hand that pairs' (P, 3) points [m] of these (P,) markers form.
+def hand_center(pts: FloatArray, mk: IntArray, span: float) -> FloatArray:
+    """The centre of the hand that pairs form: their (P, 3) points ``pts`` [m], of the (P,) markers ``mk``.
 
     Every pair is tried as a seed: per marker the pair nearest it within
     ``span``; the seed gathering most markers (then the tightest group)
     wins; then twice the centre becomes the median of the group and the group
     is taken again around it.
     """
-    pts, mk = points, markers
     d = np.linalg.norm(pts[:, None] - pts[None], axis=2)  # (S, P) seed -> pair
-    marker_list = np.unique(mk).tolist()
-    nearest = np.stack([np.where(mk == k, d, np.inf).min(axis=1) for k in marker_list])  # (M, S)
+    markers = np.unique(mk).tolist()
+    nearest = np.stack([np.where(mk == k, d, np.inf).min(axis=1) for k in markers])  # (M, S)
     within = nearest <= span
     count = within.sum(axis=0)
     spread = np.where(within, nearest, 0.0).sum(axis=0)
@@ -41,7 +40,7 @@ def hand_center(points: FloatArray, markers: IntArray, span: float) -> FloatArra
     for _ in range(2):
         dc = np.linalg.norm(pts - center, axis=1)
         group = []
-        for k in marker_list:
+        for k in markers:
             mine = np.flatnonzero(mk == k)
             j = mine[np.argmin(dc[mine])]
             if dc[j] <= span:
