@@ -16,7 +16,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from handpin.stages.prediction import GATE_MAX_M
-from handpin.vision.delay import DelayEstimator, DelayPacing, compensate_candidates
+from handpin.vision.delay import DelayEstimator, DelayPacing
+from handpin.vision.delay_compensation import compensate_candidates
 
 if TYPE_CHECKING:
     from collections.abc import Sequence

@@ -17,9 +17,11 @@ import numpy as np
 
 from handpin.model import MARKER_NAMES
 from handpin.vision import assignment
-from handpin.vision.assignment import assign, place_template
+from handpin.vision.assignment import AssignmentLimits, assign
 from handpin.vision.blobs import Blob, Detection, find_markers
-from handpin.vision.candidates import CameraCandidates, CandidateDetector, MarkerGate
+from handpin.vision.candidates import CameraCandidates, CandidateDetector
+from handpin.vision.hand_group import place_template
+from handpin.vision.marker_gate import MarkerGate
 from handpin.vision.markers import REFRESH_EVERY
 from handpin.vision.partial import PartialMarkers
 
@@ -183,17 +185,13 @@ class AssignedCandidates:
         earlier camera's instant (:class:`~handpin.stages.camera_delay.DelayCorrection`):
         the assignment checks the pairs there.
         """
-        cfg = self._config
         windows = self._windows(prediction)
         found = (self._detectors[0].detect(left, windows[0]), self._detectors[1].detect(right, windows[1]))
         paired, moved = self._delay.to_earlier_instant(found, t_cams)
         template = prediction.template
-        widen = self._delay.allowance(self._uv_last, self._uv_prev, ASSIGN_SLACK * cfg.max_epipolar_px)
-        result = assign(self.rig, paired[0], paired[1], predicted=prediction.points, gate_m=prediction.gate_m,
-                        reach=prediction.reach, working_range=cfg.working_range,
-                        max_epipolar_px=ASSIGN_SLACK * cfg.max_epipolar_px + widen,
-                        max_reprojection_px=ASSIGN_SLACK * cfg.max_reprojection_px + widen,
-                        min_markers=HAND_MIN_MARKERS, template=template, marker_diameter_m=self._diameter)
+        widen = self._delay.allowance(self._uv_last, self._uv_prev, ASSIGN_SLACK * self._config.max_epipolar_px)
+        result = assign(self.rig, paired[0], paired[1], self._limits(widen), predicted=prediction.points,
+                        gate_m=prediction.gate_m, reach=prediction.reach, template=template)
         # with no prediction: the template placed on the group found, for the next frame's windows (a marker a
         # larger look-alike kept out of the candidates is looked for where the hand says it is)
         self._hint = None if template is None else place_template(result.points, template)
@@ -206,16 +204,19 @@ class AssignedCandidates:
         return detections, Sighting(uv_l, uv_r, uv_l, uv_r, result.reasons, found, result,
                                     _none_corrected(len(uv_l)), swapped)
 
+    def _limits(self, widen_px: float) -> AssignmentLimits:
+        """The assignment's limits: ``ASSIGN_SLACK`` x the tracker's stereo thresholds, plus ``widen_px`` [px]."""
+        cfg = self._config
+        return AssignmentLimits(cfg.working_range, ASSIGN_SLACK * cfg.max_epipolar_px + widen_px,
+                                ASSIGN_SLACK * cfg.max_reprojection_px + widen_px, min_markers=HAND_MIN_MARKERS,
+                                marker_diameter_m=self._diameter)
+
     def _check_swapped(self, found: tuple[CameraCandidates, CameraCandidates], result: Assignment) -> bool:
         """Whether the markers have fitted the epipolar geometry only with the images swapped, ``SWAP_FRAMES`` on."""
         both = sum(bool(a) and bool(b) for a, b in zip(found[0].accepted, found[1].accepted, strict=True))
         assigned = int(result.assigned.sum())
         if both >= 4 and 2 * assigned < both:
-            cfg = self._config
-            swapped = assign(self.rig, found[1], found[0], working_range=cfg.working_range,
-                             max_epipolar_px=ASSIGN_SLACK * cfg.max_epipolar_px,
-                             max_reprojection_px=ASSIGN_SLACK * cfg.max_reprojection_px,
-                             min_markers=HAND_MIN_MARKERS, marker_diameter_m=self._diameter)
+            swapped = assign(self.rig, found[1], found[0], self._limits(0.0))
             fits = int(swapped.assigned.sum()) >= max(both - 1, 2 * assigned + 1)
         else:
             fits = False

@@ -181,6 +181,7 @@ class ColorLUT:
     """
 
     names = MARKER_NAMES
+    adaptive = False  # it learns nothing: one table serves both cameras
 
     def __init__(self, table: Image, meta: Mapping[str, Any] | None = None):
         """``table``: (256, 256, 256) uint8 indexed [r, g, b], values 0..6; ``meta``: JSON-able notes."""
@@ -366,6 +367,18 @@ class ColorLUT:
             boxes[k - 1] = [lo[::-1], hi[::-1]]  # r, g, b -> b, g, r
         return boxes
 
+    # -- the colour model's per-frame interface (a fixed table: nothing to learn) ----
+
+    def observe(self, image: Image) -> None:
+        """Nothing: a fixed table does not follow the scene (as ``ChromaModel.observe``)."""
+
+    def adapt(self, image: Image, confirmed: object) -> None:
+        """Nothing: a fixed table does not learn from confirmed markers (as ``ChromaModel.adapt``)."""
+
+    def drifted(self) -> list[str]:
+        """No marker: a fixed table has no observed colours to leave their regions (as ``ChromaModel.drifted``)."""
+        return []
+
     # -- detection (stateless, whole frame) -----------------------------------------
 
     def detect_full(self, image: Image, *, min_area: int | None = None) -> Detection:
@@ -375,18 +388,6 @@ class ColorLUT:
     def detect(self, image: Image, *, min_area: int | None = None) -> FloatArray:
         """(6, 2) float64 centroids (x, y) [px] of the markers' largest blobs; NaN = not seen."""
         return self.detect_full(image, min_area=min_area).centroids
-
-    adaptive = False  # a fixed table: observe, adapt and drifted are no-ops (the ColorModel interface)
-
-    def observe(self, image: Image) -> None:
-        """Nothing: a fixed table does not follow the scene."""
-
-    def adapt(self, image: Image, confirmed: object) -> None:
-        """Nothing: a fixed table does not learn."""
-
-    def drifted(self) -> list[str]:
-        """No marker: a fixed table has no learnt colours to drift from."""
-        return []
 
     def __repr__(self) -> str:
         cell, coarse = self._cells()
