@@ -3,7 +3,7 @@
 The synthetic scene (natural motions after the demo's neutral hold, from which
 the tracker registers itself) is rendered as two index-aligned video files
 would deliver it (both images of a pair carry the same time stamp), under
-these conditions (:class:`~handpin.synthetic.cameras.CameraEffects`): the
+these conditions (:class:`~handpin.synthetic.camera_effects.CameraEffects`): the
 right camera exposing 0, 8, 17 and 33 ms after the left one; auto exposure
 and white balance wandering in each camera (gain +-25 %, blue and red balance
 +-12 %); and both at once. Each condition is played at the demo's speed and
@@ -158,7 +158,7 @@ def tracker_config(delay: str) -> TrackerConfig:
 def run_condition(hand: HandModel, condition: Condition, q: FloatArray, seed: int, cluttered: bool) -> dict[str, Run]:
     """Render one condition's sequence once; both trackers step on the same frames."""
     from handpin.io.capture import StereoFrame
-    from handpin.synthetic.cameras import AutoAdjust, CameraEffects
+    from handpin.synthetic.camera_effects import AutoAdjust, CameraEffects
     from handpin.synthetic.scene import SyntheticScene
     from handpin.tracker import Tracker
     from handpin.vision.colors import load_colors

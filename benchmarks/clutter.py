@@ -7,7 +7,7 @@ registration is given). Scenarios: the clean scene; the same frames in a room
 colours and darker room versions of them, smaller than, like and larger than
 a marker, marker-sized balls near the hand, specks, a ball crossing the view),
 also with both cameras' auto exposure and white balance wandering
-(:class:`~handpin.synthetic.cameras.AutoAdjust`, gain +-25 %, balance +-12 %);
+(:class:`~handpin.synthetic.camera_effects.AutoAdjust`, gain +-25 %, balance +-12 %);
 a mirrored hand (a left hand rendered, the right-hand model tracked) and
 swapped cameras, which must not register; and data the scene was not tuned on
 (another hand length, another seed family, random joint trajectories instead
@@ -209,7 +209,7 @@ def build_scenarios(hand: HandModel, seconds: float, seed: int) -> list[Scenario
     """The scenarios of the table, in its order."""
     from handpin.model import load_hand
     from handpin.synthetic import SyntheticScene, demo_sequence
-    from handpin.synthetic.cameras import AutoAdjust, CameraEffects
+    from handpin.synthetic.camera_effects import AutoAdjust, CameraEffects
     from handpin.synthetic.motions import random_sequence
     from handpin.synthetic.room import RoomClutter
     from handpin.synthetic.scenarios import Scenario, mirrored_hand

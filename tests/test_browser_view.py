@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from handpin.viz.browser import INSTALL_HINT, BrowserError, Page, find_chromium, screenshot
-from handpin.viz.scene import HIDE_PANEL_JS, ready_js
+from handpin.viz.drawing import HIDE_PANEL_JS, ready_js
 from handpin.viz.server import server_pids
 from handpin.viz.viewer import HandViewer
 
@@ -68,7 +68,7 @@ def skin_mask(img: np.ndarray) -> np.ndarray:
 
 
 def colour_mask(img: np.ndarray, name: str) -> np.ndarray:
-    """Pixels of a marker's display colour (handpin.viz.scene.MARKER_RGB), under shading."""
+    """Pixels of a marker's display colour (handpin.viz.drawing.MARKER_RGB), under shading."""
     r, g, b = (img[..., i].astype(int) for i in range(3))
     return {
         "wrist": (r > 200) & (g > 200) & (b > 200) & (np.abs(r - b) < 25),

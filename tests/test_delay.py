@@ -5,7 +5,7 @@ import pytest
 
 from handpin.exceptions import InputError
 from handpin.synthetic import rig_for_hand
-from handpin.synthetic.cameras import interpolate_q
+from handpin.synthetic.camera_effects import interpolate_q
 from handpin.synthetic.motions import natural_sequence
 from handpin.vision.delay import DelayEstimator
 from handpin.vision.delay_compensation import compensate, compensate_candidates

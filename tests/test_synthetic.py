@@ -16,7 +16,7 @@ from handpin.synthetic import (
     virtual_rig,
     write_sequence,
 )
-from handpin.synthetic.cameras import AutoAdjust, CameraDrift, CameraEffects, interpolate_q
+from handpin.synthetic.camera_effects import AutoAdjust, CameraDrift, CameraEffects, interpolate_q
 from handpin.synthetic.rig import DEFAULT_TARGET, look_at
 from handpin.vision.stereo import StereoRig
 
@@ -199,7 +199,7 @@ def test_scene_arguments_are_checked(hand, scene):
         SyntheticScene(hand, noise_sigma=-1.0)
 
 
-# -- cameras that are not synchronised and adjust themselves (handpin.synthetic.cameras) ----------
+# -- cameras that are not synchronised and adjust themselves (handpin.synthetic.camera_effects) ----------
 
 def test_inactive_camera_effects_render_as_the_default_scene(hand, scene):
     q = hand.random_q(np.random.default_rng(4), scale=0.5)

@@ -13,7 +13,7 @@ from handpin.exceptions import InputError
 from handpin.io.capture import StereoFrame
 from handpin.stages.camera_delay import DELAY_MIN_S
 from handpin.synthetic import SyntheticScene
-from handpin.synthetic.cameras import CameraEffects
+from handpin.synthetic.camera_effects import CameraEffects
 from handpin.synthetic.evaluation import accuracy, jitter_at_rest
 from handpin.synthetic.motions import natural_sequence
 from handpin.tracker import SmoothingConfig, Tracker, TrackerConfig

@@ -27,7 +27,7 @@ import pytest
 import handpin
 from handpin.exceptions import BrowserError, HandpinRuntimeError, InputError, ViewerError
 from handpin.viz.camera import ViewCamera
-from handpin.viz.scene import MARKER_RGB, STAMP_PATH, HandScene, frustum_segments, ready_js, rgb_int, segment_matrix
+from handpin.viz.drawing import MARKER_RGB, STAMP_PATH, HandScene, frustum_segments, ready_js, rgb_int, segment_matrix
 from handpin.viz.server import MeshcatServer, connect, probe, server_pids
 from handpin.viz.viewer import HandViewer
 from handpin.viz.wire import TransformWire

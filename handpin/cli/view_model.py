@@ -109,7 +109,7 @@ def screenshot_pose(hand: HandModel) -> tuple[FloatArray, FloatArray]:
 
 def _capture_page(url: str, path: Path, size: tuple[int, int], ready: str) -> int:
     from handpin.viz.browser import save_png, screenshot
-    from handpin.viz.scene import HIDE_PANEL_JS
+    from handpin.viz.drawing import HIDE_PANEL_JS
 
     image = screenshot(url, size, ready_js=ready, prepare_js=HIDE_PANEL_JS, timeout=60.0)
     print(f"wrote {save_png(path, image)} ({image.shape[1]}x{image.shape[0]})")
@@ -123,7 +123,7 @@ def _capture_demo(path: Path, size: tuple[int, int], frames: int) -> int:
     import subprocess
     import threading
 
-    from handpin.viz.scene import ready_js
+    from handpin.viz.drawing import ready_js
 
     script = Path(__file__).resolve().parents[2] / "scripts" / "track.py"
     demo = subprocess.Popen([sys.executable, str(script), "--demo", "--seconds", f"{frames / 30 + 30:.0f}"],
@@ -177,7 +177,7 @@ def _animate(viewer: HandViewer, hand: HandModel, seconds: float | None) -> None
 
 def _benchmark(viewer: HandViewer, hand: HandModel, seconds: float, rounds: int, with_browser: bool) -> None:
     from handpin.viz.bench import measure_viewer_overhead, representative_step
-    from handpin.viz.scene import ready_js
+    from handpin.viz.drawing import ready_js
 
     step = representative_step(hand)
     page = None
@@ -212,13 +212,13 @@ def _run(args: argparse.Namespace) -> int:
     if args.demo:
         return _capture_demo(args.screenshot, args.size, args.after_frames)
     if args.capture:
-        from handpin.viz.scene import ready_js
+        from handpin.viz.drawing import ready_js
 
         return _capture_page(args.capture, args.screenshot, args.size, ready_js(args.after_frames))
 
     from handpin.model import load_hand
     from handpin.viz.camera import ViewCamera
-    from handpin.viz.scene import ready_js
+    from handpin.viz.drawing import ready_js
     from handpin.viz.viewer import HandViewer
 
     hand = load_hand(hand_length=args.hand_length, side=args.side)

@@ -26,7 +26,7 @@ import pinocchio as pin
 
 from handpin.exceptions import InputError
 from handpin.registration.similarity import Registration
-from handpin.synthetic.cameras import CameraDrift, CameraEffects, interpolate_q
+from handpin.synthetic.camera_effects import CameraDrift, CameraEffects, interpolate_q
 from handpin.synthetic.images import cluttered_background
 from handpin.synthetic.render import Camera, HandRenderer, Light
 from handpin.synthetic.rig import rig_for_hand
@@ -177,7 +177,7 @@ class SyntheticScene:
             or None (the default) for none. The room has its own random stream: a scene with a room
             has the same background, light and noise as the one without.
         effects: how the cameras differ from an ideal synchronised pair
-            (:class:`~handpin.synthetic.cameras.CameraEffects`: right camera delay, auto exposure and
+            (:class:`~handpin.synthetic.camera_effects.CameraEffects`: right camera delay, auto exposure and
             white balance drift), or None (the default) for none. The drift has its own random stream.
     """
 
@@ -274,7 +274,7 @@ class SyntheticScene:
         """Yield ``(index, t, left, right, truth)`` for each row of ``q_sequence`` (F, 27); t = index / fps.
 
         With a right-camera delay the right image shows the joint angles interpolated at
-        ``t + right_delay_s`` (:func:`~handpin.synthetic.cameras.interpolate_q`).
+        ``t + right_delay_s`` (:func:`~handpin.synthetic.camera_effects.interpolate_q`).
         """
         if not fps > 0:
             raise InputError(f"fps must be a positive number of frames per second, got {fps!r}")

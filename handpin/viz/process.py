@@ -21,7 +21,7 @@ import numpy as np
 
 if TYPE_CHECKING:
     from handpin.types import FloatArray
-    from handpin.viz.scene import HandScene
+    from handpin.viz.drawing import HandScene
 
 # Header fields (float64): newest stamp written, last stamp drawn, number of draws,
 # total drawing time [s], failed flag. Then q (nq) and targets (n_markers x 3).
@@ -98,7 +98,7 @@ def main(argv: list[str]) -> int:
     slot = None
     try:
         from handpin.model import HandModel
-        from handpin.viz.scene import HandScene
+        from handpin.viz.drawing import HandScene
         from handpin.viz.server import connect
 
         slot = PoseSlot(spec["slot_path"], spec["nq"], spec["n_markers"], create=False)

@@ -37,8 +37,8 @@ import numpy as np
 from handpin.exceptions import InputError, ViewerError
 from handpin.model import MARKER_NAMES
 from handpin.viz.camera import ViewCamera
+from handpin.viz.drawing import check_camera, ready_js  # noqa: F401 - ready_js: the API for HandViewer.show
 from handpin.viz.process import DRAW_S, DRAWN, DRAWS, FAILED, PoseSlot
-from handpin.viz.scene import check_camera, ready_js  # noqa: F401 - ready_js: the API for HandViewer.show
 from handpin.viz.server import REPLY_TIMEOUT_S, MeshcatServer, import_meshcat, probe
 
 if TYPE_CHECKING:
@@ -297,7 +297,7 @@ class HandViewer:
 
     def show_camera(self, name: str, mMc: ArrayLike, K: ArrayLike, image_size: tuple[int, int],
                     depth: float = 0.12) -> None:
-        """Draw a camera frustum; arguments as in :func:`handpin.viz.scene.check_camera` (checked here)."""
+        """Draw a camera frustum; arguments as in :func:`handpin.viz.drawing.check_camera` (checked here)."""
         conn = self._conn
         if conn is None or not self.running:
             raise ViewerError(f"the viewer is not running: {self.error or 'call start() first'}")
