@@ -17,8 +17,10 @@ SUBCOMMANDS = {
     "e2e": ("benchmarks.e2e", "whole pipeline fps from two images to joint angles"),
     "clutter": ("benchmarks.clutter", "registration, accuracy and wrong blobs in a cluttered room"),
     "shape": ("benchmarks.shape", "calibrate_shape and tracking on a population of hands"),
-    "cameras": ("benchmarks.cameras", "late right camera and drifting exposure / white balance, with and "
-                "without delay compensation"),
+    "cameras": (
+        "benchmarks.cameras",
+        "late right camera and drifting exposure / white balance, with and without delay compensation",
+    ),
 }
 
 

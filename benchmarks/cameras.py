@@ -70,21 +70,31 @@ class Condition:
 
 
 SYNCHRONISED = Condition("synchronised", 0.0)
-CONDITIONS = (SYNCHRONISED, Condition("right 8 ms late", 8.0), Condition("right 17 ms late", 17.0),
-              Condition("right 33 ms late", 33.0), Condition("drift", 0.0, drift=True),
-              Condition("drift, right 33 ms late", 33.0, drift=True),
-              Condition("strong drift (gain +-40 %, balance +-20 %)", 0.0, drift=True, gain=0.4, balance=0.2))
+CONDITIONS = (
+    SYNCHRONISED,
+    Condition("right 8 ms late", 8.0),
+    Condition("right 17 ms late", 17.0),
+    Condition("right 33 ms late", 33.0),
+    Condition("drift", 0.0, drift=True),
+    Condition("drift, right 33 ms late", 33.0, drift=True),
+    Condition("strong drift (gain +-40 %, balance +-20 %)", 0.0, drift=True, gain=0.4, balance=0.2),
+)
 GOAL_DRIFT = tuple(c for c in CONDITIONS if c.drift and c.gain == DRIFT_GAIN and c.balance == DRIFT_BALANCE)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``benchmark.py cameras``."""
-    parser.add_argument("--seconds", type=positive_float, default=10.0,
-                        help=f"length of each sequence [s] at 30 fps, the {NEUTRAL_HOLD:g} s neutral hold included; "
-                             f"at least {MIN_SECONDS:g} (default 10)")
+    parser.add_argument(
+        "--seconds",
+        type=positive_float,
+        default=10.0,
+        help=f"length of each sequence [s] at 30 fps, the {NEUTRAL_HOLD:g} s neutral hold included; "
+        f"at least {MIN_SECONDS:g} (default 10)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the scene, the motions and the drift (default 0)")
-    parser.add_argument("--cluttered", action="store_true",
-                        help="render over the cluttered background instead of a plain grey room")
+    parser.add_argument(
+        "--cluttered", action="store_true", help="render over the cluttered background instead of a plain grey room"
+    )
 
 
 def _tracked_frames() -> TrackedFrames:
@@ -141,11 +151,14 @@ def motion(hand: HandModel, seconds: float, speed: float, seed: int) -> FloatArr
     lead = int(round((NEUTRAL_HOLD * speed + TRANSITION) * fps))
     fits = (frames - lead) // math.ceil(MOTION_SECONDS * fps)
     if fits < 1:
-        raise InputError(f"--seconds {seconds:g} is too short for the neutral hold and one motion at "
-                         f"{speed:g}x; give at least {MIN_SECONDS:g}")
+        raise InputError(
+            f"--seconds {seconds:g} is too short for the neutral hold and one motion at "
+            f"{speed:g}x; give at least {MIN_SECONDS:g}"
+        )
     names = None if fits >= len(MOTIONS) else MOTIONS[:fits]
-    return natural_sequence(hand, seconds * speed, fps, np.random.default_rng(seed),
-                            neutral_hold=NEUTRAL_HOLD * speed, names=names)
+    return natural_sequence(
+        hand, seconds * speed, fps, np.random.default_rng(seed), neutral_hold=NEUTRAL_HOLD * speed, names=names
+    )
 
 
 def tracker_config(delay: str) -> TrackerConfig:
@@ -169,9 +182,17 @@ def run_condition(hand: HandModel, condition: Condition, q: FloatArray, seed: in
     names = (*DELAYS, FIXED)
     runs = {name: Run(name) for name in names}
     logs: dict[str, list[str]] = {name: [] for name in names}
-    trackers = {name: Tracker(hand, scene.rig, load_colors(fixed=name == FIXED), None,
-                              tracker_config("estimate" if name == FIXED else name), log=logs[name].append)
-                for name in names}
+    trackers = {
+        name: Tracker(
+            hand,
+            scene.rig,
+            load_colors(fixed=name == FIXED),
+            None,
+            tracker_config("estimate" if name == FIXED else name),
+            log=logs[name].append,
+        )
+        for name in names
+    }
     check_at = NEUTRAL_HOLD + DELAY_AFTER_S
     kept: list[StereoFrame] = []  # the frames detection is timed on: the motion's middle
     keep_from = max(int(round(NEUTRAL_HOLD * FPS)), len(q) // 2 - TIMING_FRAMES // 2)
@@ -204,8 +225,9 @@ def run_condition(hand: HandModel, condition: Condition, q: FloatArray, seed: in
     rounds: dict[str, list[float]] = {"estimate": [], FIXED: []}
     for _ in range(TIMING_ROUNDS):
         for name in ("estimate", FIXED):
-            timed = Tracker(hand, scene.rig, load_colors(fixed=name == FIXED), scene.true_registration(),
-                            tracker_config("estimate"))
+            timed = Tracker(
+                hand, scene.rig, load_colors(fixed=name == FIXED), scene.true_registration(), tracker_config("estimate")
+            )
             rounds[name].append(float(np.median([timed.step(frame).ms["detect"] for frame in kept])))
     for name, times in rounds.items():
         runs[name].detect_loop_ms = min(times)
@@ -227,20 +249,28 @@ def _registered(run: Run) -> str:
 
 def format_table(rows: list[Row]) -> str:
     """A Markdown table, one row per condition and speed."""
-    lines = ["| condition | speed | registered after [frames] | 3-D markers in the hold | keypoint mm, off | "
-             "keypoint mm, comp. | tip mm, off | tip mm, comp. | true delay ms | est. delay ms after 2 s | "
-             "est. delay ms at end | detect ms | detect ms, loop | fixed colours: registered after | "
-             "fixed colours: keypoint mm | fixed colours: detect ms, loop | not registered: why |",
-             "|" + "---|" * 17]
+    lines = [
+        "| condition | speed | registered after [frames] | 3-D markers in the hold | keypoint mm, off | "
+        "keypoint mm, comp. | tip mm, off | tip mm, comp. | true delay ms | est. delay ms after 2 s | "
+        "est. delay ms at end | detect ms | detect ms, loop | fixed colours: registered after | "
+        "fixed colours: keypoint mm | fixed colours: detect ms, loop | not registered: why |",
+        "|" + "---|" * 17,
+    ]
     for row in rows:
         off, est, fixed = row.runs["off"], row.runs["estimate"], row.runs[FIXED]
-        registered = _registered(est) if _registered(off) == _registered(est) else \
-            f"{_registered(est)} (off: {_registered(off)})"
+        registered = (
+            _registered(est)
+            if _registered(off) == _registered(est)
+            else f"{_registered(est)} (off: {_registered(off)})"
+        )
         hold = "—" if not est.hold_markers else f"{np.mean(est.hold_markers):.1f} / 6"
         unregistered = [r for r in (off, est, fixed) if r.registered_at is None]
         messages = {r.message for r in unregistered}
-        why = next(iter(messages)) if len(messages) == 1 and len(unregistered) == 3 else \
-            "; ".join(f"{r.delay}: {r.message}" for r in unregistered)
+        why = (
+            next(iter(messages))
+            if len(messages) == 1 and len(unregistered) == 3
+            else "; ".join(f"{r.delay}: {r.message}" for r in unregistered)
+        )
         lines.append(
             f"| {row.condition.name} | {row.speed:g}x | {registered} | {hold} | "
             f"{_cell(_mm(off.accuracy, 'keypoint_mm'))} | {_cell(_mm(est.accuracy, 'keypoint_mm'))} | "
@@ -248,7 +278,8 @@ def format_table(rows: list[Row]) -> str:
             f"{row.condition.delay_ms:g} | {_cell(est.delay_at)} | {_cell(est.delay_final)} | "
             f"{np.median(est.detect_ms):.2f} | {_cell(est.detect_loop_ms, 2)} | {_registered(fixed)} | "
             f"{_cell(_mm(fixed.accuracy, 'keypoint_mm'))} | {_cell(fixed.detect_loop_ms, 2)} | "
-            f"{why.replace('|', '/')} |")
+            f"{why.replace('|', '/')} |"
+        )
     return "\n".join(lines)
 
 
@@ -290,12 +321,13 @@ def _delay_goal(table: Table) -> list[str]:
             dt = _pct(_mm(acc, "tip_mm"), _mm(ref, "tip_mm"))
             out.append(f"{c.delay_ms:g} ms {_signed(dk)} / {_signed(dt)}")
             if delay == "estimate":
-                ok &= bool(np.isfinite(dk) and np.isfinite(dt) and dk <= DELAY_GOAL_PCT
-                           and dt <= DELAY_GOAL_PCT)
-    return [f"- [{_verdict(ok)}] delay up to one frame at {SPEED_GOAL:g}x: keypoint / tip error within "
-            f"{DELAY_GOAL_PCT:g} % of the synchronised case "
-            f"({_cell(_mm(ref, 'keypoint_mm'))} / {_cell(_mm(ref, 'tip_mm'))} mm, no compensation). "
-            f"Compensated: {', '.join(parts)}; without compensation: {', '.join(parts_off)}"]
+                ok &= bool(np.isfinite(dk) and np.isfinite(dt) and dk <= DELAY_GOAL_PCT and dt <= DELAY_GOAL_PCT)
+    return [
+        f"- [{_verdict(ok)}] delay up to one frame at {SPEED_GOAL:g}x: keypoint / tip error within "
+        f"{DELAY_GOAL_PCT:g} % of the synchronised case "
+        f"({_cell(_mm(ref, 'keypoint_mm'))} / {_cell(_mm(ref, 'tip_mm'))} mm, no compensation). "
+        f"Compensated: {', '.join(parts)}; without compensation: {', '.join(parts_off)}"
+    ]
 
 
 def _delay_estimate_goal(table: Table) -> list[str]:
@@ -312,8 +344,10 @@ def _delay_estimate_goal(table: Table) -> list[str]:
             ok &= good
             here.append(f"{c.delay_ms:g} -> {_cell(value)}")
         parts.append(f"{speed:g}x: " + ", ".join(here))
-    return [f"- [{_verdict(ok)}] estimated delay within {DELAY_GOAL_MS:g} ms of the truth {DELAY_AFTER_S:g} s "
-            f"after the hold (true -> estimated ms): " + "; ".join(parts)]
+    return [
+        f"- [{_verdict(ok)}] estimated delay within {DELAY_GOAL_MS:g} ms of the truth {DELAY_AFTER_S:g} s "
+        f"after the hold (true -> estimated ms): " + "; ".join(parts)
+    ]
 
 
 def _drift_goals(table: Table) -> list[str]:
@@ -327,18 +361,29 @@ def _drift_goals(table: Table) -> list[str]:
             if row is None or base is None:
                 continue
             run, ref_run = row.runs["estimate"], base.runs["estimate"]
-            fast = run.registered_at is not None and ref_run.registered_at is not None \
+            fast = (
+                run.registered_at is not None
+                and ref_run.registered_at is not None
                 and run.registered_at <= ref_run.registered_at
+            )
             dk = _pct(_mm(run.accuracy, "keypoint_mm"), _mm(ref_run.accuracy, "keypoint_mm"))
             ok &= fast and bool(np.isfinite(dk) and dk <= DRIFT_GOAL_PCT)
-            parts.append(f"{speed:g}x: registered after {_registered(run)} frames (steady {_registered(ref_run)}), "
-                         f"keypoints {_signed(dk)}")
-        extra = f"; the delay {DELAY_AFTER_S:g} s after the hold: {c.delay_ms:g} ms -> " + ", ".join(
-            f"{_cell(table[(c, s)].runs['estimate'].delay_at)} ({s:g}x)" for s in SPEEDS if (c, s) in table) + \
-            " ms" if c.delay_ms else ""
+            parts.append(
+                f"{speed:g}x: registered after {_registered(run)} frames (steady {_registered(ref_run)}), "
+                f"keypoints {_signed(dk)}"
+            )
+        extra = (
+            f"; the delay {DELAY_AFTER_S:g} s after the hold: {c.delay_ms:g} ms -> "
+            + ", ".join(f"{_cell(table[(c, s)].runs['estimate'].delay_at)} ({s:g}x)" for s in SPEEDS if (c, s) in table)
+            + " ms"
+            if c.delay_ms
+            else ""
+        )
         verdict = _verdict(ok) if c in GOAL_DRIFT else f"beyond the goal: {'as' if ok else 'NOT as'} for the goal"
-        lines.append(f"- [{verdict}] {c.name} vs {steady.name}: registered as fast, keypoint error within "
-                     f"{DRIFT_GOAL_PCT:g} %: " + "; ".join(parts) + extra)
+        lines.append(
+            f"- [{verdict}] {c.name} vs {steady.name}: registered as fast, keypoint error within "
+            f"{DRIFT_GOAL_PCT:g} %: " + "; ".join(parts) + extra
+        )
     return lines
 
 
@@ -352,13 +397,16 @@ def _detection_goal(rows: list[Row]) -> list[str]:
     drift = [e[1].detect_loop_ms for e in estimates if e[0].condition.drift]
     worst = loop[1].detect_loop_ms
     ratios = [e[1].detect_loop_ms / e[0].runs[FIXED].detect_loop_ms for e in estimates]
-    return [f"- [{_verdict(bool(worst <= DETECT_GOAL_MS))}] detection <= {DETECT_GOAL_MS:g} ms per stereo "
-            f"pair: median {worst:.2f} ms in its own loop in the slowest row ({loop[0].condition.name}, "
-            f"{loop[0].speed:g}x)" + (f", {max(drift):.2f} ms with drift" if drift else "")
-            + f"; {run_worst:.2f} ms at most between renders; in the same loops the fixed colour table "
-            f"takes {np.min([e[0].runs[FIXED].detect_loop_ms for e in estimates]):.2f}-"
-            f"{np.max([e[0].runs[FIXED].detect_loop_ms for e in estimates]):.2f} ms, the adaptive colours "
-            f"x{np.median(ratios):.2f} of it (median over the rows)"]
+    return [
+        f"- [{_verdict(bool(worst <= DETECT_GOAL_MS))}] detection <= {DETECT_GOAL_MS:g} ms per stereo "
+        f"pair: median {worst:.2f} ms in its own loop in the slowest row ({loop[0].condition.name}, "
+        f"{loop[0].speed:g}x)"
+        + (f", {max(drift):.2f} ms with drift" if drift else "")
+        + f"; {run_worst:.2f} ms at most between renders; in the same loops the fixed colour table "
+        f"takes {np.min([e[0].runs[FIXED].detect_loop_ms for e in estimates]):.2f}-"
+        f"{np.max([e[0].runs[FIXED].detect_loop_ms for e in estimates]):.2f} ms, the adaptive colours "
+        f"x{np.median(ratios):.2f} of it (median over the rows)"
+    ]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -366,8 +414,10 @@ def run(args: argparse.Namespace) -> int:
     from handpin.model import load_hand
 
     if args.seconds < MIN_SECONDS:
-        raise InputError(f"--seconds must be at least {MIN_SECONDS:g} (the {NEUTRAL_HOLD:g} s hold, "
-                         f"{DELAY_AFTER_S:g} s to the delay check and a motion), got {args.seconds:g}")
+        raise InputError(
+            f"--seconds must be at least {MIN_SECONDS:g} (the {NEUTRAL_HOLD:g} s hold, "
+            f"{DELAY_AFTER_S:g} s to the delay check and a motion), got {args.seconds:g}"
+        )
     hand = load_hand()
     start = time.perf_counter()
     motions = {speed: motion(hand, args.seconds, speed, args.seed) for speed in SPEEDS}
@@ -375,25 +425,30 @@ def run(args: argparse.Namespace) -> int:
     for speed in SPEEDS:
         for condition in CONDITIONS:
             print(f"{condition.name}, {speed:g}x: {len(motions[speed])} frames ...", flush=True)
-            rows.append(Row(condition, speed, run_condition(hand, condition, motions[speed], args.seed,
-                                                            args.cluttered)))
+            rows.append(
+                Row(condition, speed, run_condition(hand, condition, motions[speed], args.seed, args.cluttered))
+            )
     rows.sort(key=lambda r: (CONDITIONS.index(r.condition), r.speed))
     room = "the cluttered background" if args.cluttered else "a plain grey room"
-    print(f"cameras: {args.seconds:g} s per sequence at {FPS:g} fps (seed {args.seed}), 640x480 stereo pairs in "
-          f"{room}, index-aligned as two video files; natural motions after a {NEUTRAL_HOLD:g} s neutral hold "
-          f"(the tracker registers itself); drift: gain +-{100 * DRIFT_GAIN:.0f} %, blue / red balance "
-          f"+-{100 * DRIFT_BALANCE:.0f} % per camera; {time.perf_counter() - start:.0f} s in all")
+    print(
+        f"cameras: {args.seconds:g} s per sequence at {FPS:g} fps (seed {args.seed}), 640x480 stereo pairs in "
+        f"{room}, index-aligned as two video files; natural motions after a {NEUTRAL_HOLD:g} s neutral hold "
+        f"(the tracker registers itself); drift: gain +-{100 * DRIFT_GAIN:.0f} %, blue / red balance "
+        f"+-{100 * DRIFT_BALANCE:.0f} % per camera; {time.perf_counter() - start:.0f} s in all"
+    )
     print(format_table(rows))
-    print("speed: the demo's natural motion (1x) or sampled at twice its rate (2x). registered after: frames from "
-          "the first (the hold starts there), the compensated tracker's. 3-D markers in the hold: mean markers "
-          "triangulated per frame during the hold. keypoint, tip: mean error over the registered frames against "
-          "the truth at the left image's instant; off = no delay compensation (delay=\"off\"), comp. = delay "
-          f"estimated and compensated (delay=\"estimate\"). est. delay: the tracker's delay_ms {DELAY_AFTER_S:g} s "
-          "after the hold and after the last frame. detect: median ms per stereo pair of the compensated tracker's "
-          "detect stage (record.ms[\"detect\"]) in the run, between renders; loop: the same on "
-          f"{TIMING_FRAMES} frames of the motion kept in memory, with nothing else in the loop (the scene's "
-          f"registration given), the fastest of {TIMING_ROUNDS} rounds. fixed colours: a third tracker with the "
-          "delay estimated and the fixed default colour table (--fixed-colors) instead of the adaptive colours.")
+    print(
+        "speed: the demo's natural motion (1x) or sampled at twice its rate (2x). registered after: frames from "
+        "the first (the hold starts there), the compensated tracker's. 3-D markers in the hold: mean markers "
+        "triangulated per frame during the hold. keypoint, tip: mean error over the registered frames against "
+        'the truth at the left image\'s instant; off = no delay compensation (delay="off"), comp. = delay '
+        f'estimated and compensated (delay="estimate"). est. delay: the tracker\'s delay_ms {DELAY_AFTER_S:g} s '
+        "after the hold and after the last frame. detect: median ms per stereo pair of the compensated tracker's "
+        'detect stage (record.ms["detect"]) in the run, between renders; loop: the same on '
+        f"{TIMING_FRAMES} frames of the motion kept in memory, with nothing else in the loop (the scene's "
+        f"registration given), the fastest of {TIMING_ROUNDS} rounds. fixed colours: a third tracker with the "
+        "delay estimated and the fixed default colour table (--fixed-colors) instead of the adaptive colours."
+    )
     print("goals:")
     print("\n".join(goals(rows)))
     return 0

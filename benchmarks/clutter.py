@@ -64,9 +64,12 @@ CAMERAS = ("L", "R")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``benchmark.py clutter``."""
-    parser.add_argument("--seconds", type=positive_float, default=12.0,
-                        help="length of each sequence [s] at 30 fps, neutral hold included; at least 6.8 "
-                             "(default 12)")
+    parser.add_argument(
+        "--seconds",
+        type=positive_float,
+        default=12.0,
+        help="length of each sequence [s] at 30 fps, neutral hold included; at least 6.8 (default 12)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the scenes and motions (default 0)")
 
 
@@ -103,8 +106,10 @@ class Run:
 def _capture_detections(tracker: Tracker) -> Callable[[], tuple[FloatArray, FloatArray] | None]:
     """The centroids a tracker used per camera in its last frame: its stats, else the detector's output."""
     if hasattr(tracker.stats, "uv_left") and hasattr(tracker.stats, "uv_right"):
-        return lambda: (np.asarray(getattr(tracker.stats, "uv_left", None), float),
-                        np.asarray(getattr(tracker.stats, "uv_right", None), float))
+        return lambda: (
+            np.asarray(getattr(tracker.stats, "uv_left", None), float),
+            np.asarray(getattr(tracker.stats, "uv_right", None), float),
+        )
     captured: dict[str, tuple[FloatArray, FloatArray]] = {}
     detect = tracker.detect
 
@@ -131,14 +136,21 @@ def _what_was_used(truth: FrameTruth, marker: int, camera: str, uv: FloatArray) 
     return f"{obj.place} {obj.size} {obj.kind}"
 
 
-def _score_frame(run: Run, truth: FrameTruth, used_uv: tuple[FloatArray, FloatArray] | None,
-                 triangulated: BoolArray, names: tuple[str, ...]) -> None:
+def _score_frame(
+    run: Run,
+    truth: FrameTruth,
+    used_uv: tuple[FloatArray, FloatArray] | None,
+    triangulated: BoolArray,
+    names: tuple[str, ...],
+) -> None:
     """Count a frame's wrong blobs and hidden-with-look-alike views."""
     if used_uv is None:
         return
     wrong_here = on_object = False
-    per_camera = ((truth.uv_left, truth.coverage_left, truth.radius_left, "left"),
-                  (truth.uv_right, truth.coverage_right, truth.radius_right, "right"))
+    per_camera = (
+        (truth.uv_left, truth.coverage_left, truth.radius_left, "left"),
+        (truth.uv_right, truth.coverage_right, truth.radius_right, "right"),
+    )
     for c, (uv, (true_uv, coverage, radius, camera)) in enumerate(zip(used_uv, per_camera, strict=True)):
         used = np.isfinite(uv).all(axis=1) & np.asarray(triangulated, bool)
         r = np.full(len(uv), 5.0) if radius is None else np.asarray(radius, float)
@@ -166,9 +178,11 @@ def pipelines() -> dict[str, tuple[TrackerConfig, Callable[[], Colors]]]:
     from handpin.vision.colors import default_colors
     from handpin.vision.lut import ColorLUT
 
-    return {"handpin": (TrackerConfig(), default_colors),
-            "handpin, fixed colours": (TrackerConfig(), ColorLUT.default),
-            "paper": (TrackerConfig.paper(), ColorLUT.default)}
+    return {
+        "handpin": (TrackerConfig(), default_colors),
+        "handpin, fixed colours": (TrackerConfig(), ColorLUT.default),
+        "paper": (TrackerConfig.paper(), ColorLUT.default),
+    }
 
 
 def run_scenario(scenario: Scenario, configs: dict[str, tuple[TrackerConfig, Callable[[], Colors]]]) -> list[Run]:
@@ -222,14 +236,24 @@ def build_scenarios(hand: HandModel, seconds: float, seed: int) -> list[Scenario
     return [
         Scenario("clean", SyntheticScene(hand, seed=seed), q, fps=FPS),
         Scenario("room", SyntheticScene(hand, seed=seed, room=RoomClutter()), q, fps=FPS),
-        Scenario(DRIFT_SCENARIO, SyntheticScene(
-            hand, seed=seed, room=RoomClutter(), effects=CameraEffects(drift=AutoAdjust())), q, fps=FPS),
-        Scenario("mirrored hand", SyntheticScene(left, seed=seed), demo_sequence(left, seconds, FPS, seed=seed),
-                 hand=hand, fps=FPS),
+        Scenario(
+            DRIFT_SCENARIO,
+            SyntheticScene(hand, seed=seed, room=RoomClutter(), effects=CameraEffects(drift=AutoAdjust())),
+            q,
+            fps=FPS,
+        ),
+        Scenario(
+            "mirrored hand",
+            SyntheticScene(left, seed=seed),
+            demo_sequence(left, seconds, FPS, seed=seed),
+            hand=hand,
+            fps=FPS,
+        ),
         Scenario("swapped cameras", SyntheticScene(hand, seed=seed), q, swap=True, fps=FPS),
         Scenario("unseen, clean", SyntheticScene(other, seed=unseen_seed), q_other, hand=hand, fps=FPS),
-        Scenario("unseen, room", SyntheticScene(other, seed=unseen_seed, room=RoomClutter()), q_other, hand=hand,
-                 fps=FPS),
+        Scenario(
+            "unseen, room", SyntheticScene(other, seed=unseen_seed, room=RoomClutter()), q_other, hand=hand, fps=FPS
+        ),
     ]
 
 
@@ -239,20 +263,28 @@ def _cell(value: float, digits: int = 1) -> str:
 
 def format_table(runs: list[Run]) -> str:
     """A Markdown table, one row per scenario and pipeline."""
-    lines = ["| scene | pipeline | 3-D markers in the hold | registered after | keypoint mm | tip mm | "
-             "wrong-blob frames | hidden with look-alike: missing | detect+assign ms | registration |",
-             "|" + "---|" * 10]
+    lines = [
+        "| scene | pipeline | 3-D markers in the hold | registered after | keypoint mm | tip mm | "
+        "wrong-blob frames | hidden with look-alike: missing | detect+assign ms | registration |",
+        "|" + "---|" * 10,
+    ]
     for r in runs:
-        registered = "never" if r.registered_at is None else \
-            f"{r.registered_at + 1} frames ({(r.registered_at + 1) / FPS:.2f} s)"
+        registered = (
+            "never"
+            if r.registered_at is None
+            else f"{r.registered_at + 1} frames ({(r.registered_at + 1) / FPS:.2f} s)"
+        )
         acc = r.accuracy
         keypoint, tip = (float("nan"), float("nan")) if acc is None else (acc.keypoint_mm, acc.tip_mm)
-        hidden = "—" if r.hidden_views == 0 else \
-            f"{100.0 * r.hidden_missing / r.hidden_views:.0f} % of {r.hidden_views}"
+        hidden = (
+            "—" if r.hidden_views == 0 else f"{100.0 * r.hidden_missing / r.hidden_views:.0f} % of {r.hidden_views}"
+        )
         message = r.message.replace("|", "/")
         hold = "—" if not r.hold_markers else f"{np.mean(r.hold_markers):.1f} / 6"
-        lines.append(f"| {r.scenario} | {r.pipeline} | {hold} | {registered} | {_cell(keypoint)} | {_cell(tip)} | "
-                     f"{r.wrong_frames} / {r.frames} | {hidden} | {np.median(r.detect_ms):.2f} | {message} |")
+        lines.append(
+            f"| {r.scenario} | {r.pipeline} | {hold} | {registered} | {_cell(keypoint)} | {_cell(tip)} | "
+            f"{r.wrong_frames} / {r.frames} | {hidden} | {np.median(r.detect_ms):.2f} | {message} |"
+        )
     return "\n".join(lines)
 
 
@@ -283,20 +315,29 @@ def _goals(runs: list[Run]) -> list[str]:
             dk = 100.0 * (room.accuracy.keypoint_mm / clean.accuracy.keypoint_mm - 1.0)
             dt = 100.0 * (room.accuracy.tip_mm / clean.accuracy.tip_mm - 1.0)
             lines.append(f"- room vs clean error: keypoints {dk:+.0f} %, tips {dt:+.0f} % (goal: within 10 %)")
-        lines.append(f"- room, wrong-blob frames: {room.wrong_frames} (goal 0); hidden markers with a look-alike "
-                     f"in view reported missing: "
-                     + ("no such views" if room.hidden_views == 0 else
-                        f"{100.0 * room.hidden_missing / room.hidden_views:.0f} % (goal 100 %)"))
-        lines.append(f"- detection + assignment: {np.median(room.detect_ms):.2f} ms per stereo pair in the room, "
-                     f"{np.median(clean.detect_ms):.2f} ms clean (goal <= 1.5 ms)")
+        lines.append(
+            f"- room, wrong-blob frames: {room.wrong_frames} (goal 0); hidden markers with a look-alike "
+            f"in view reported missing: "
+            + (
+                "no such views"
+                if room.hidden_views == 0
+                else f"{100.0 * room.hidden_missing / room.hidden_views:.0f} % (goal 100 %)"
+            )
+        )
+        lines.append(
+            f"- detection + assignment: {np.median(room.detect_ms):.2f} ms per stereo pair in the room, "
+            f"{np.median(clean.detect_ms):.2f} ms clean (goal <= 1.5 ms)"
+        )
     drift = rows.get((DRIFT_SCENARIO, ours))
     if drift is not None and room is not None:
         registered = "never" if drift.registered_at is None else str(drift.registered_at + 1)
         steady = "never" if room.registered_at is None else str(room.registered_at + 1)
-        line = (f"- {DRIFT_SCENARIO} (issue 12): frames with a marker taken from another object "
-                f"{drift.object_frames} (steady light {room.object_frames}; goal: none the drift adds), "
-                f"wrong-blob frames in all {drift.wrong_frames} (steady {room.wrong_frames}), registered after "
-                f"{registered} frames (steady {steady})")
+        line = (
+            f"- {DRIFT_SCENARIO} (issue 12): frames with a marker taken from another object "
+            f"{drift.object_frames} (steady light {room.object_frames}; goal: none the drift adds), "
+            f"wrong-blob frames in all {drift.wrong_frames} (steady {room.wrong_frames}), registered after "
+            f"{registered} frames (steady {steady})"
+        )
         if drift.accuracy is not None and room.accuracy is not None:
             line += f", keypoints {100.0 * (drift.accuracy.keypoint_mm / room.accuracy.keypoint_mm - 1.0):+.0f} %"
         lines.append(line)
@@ -320,19 +361,25 @@ def run(args: argparse.Namespace) -> int:
     for scenario in scenarios:
         print(f"{scenario.name}: {len(scenario.q)} frames ...", flush=True)
         runs.extend(run_scenario(scenario, configs))
-    print(f"clutter: {args.seconds:g} s per scenario at {FPS:g} fps (seed {args.seed}), 640x480 stereo pairs; "
-          f"the tracker registers itself from the neutral hold at the start; "
-          f"{time.perf_counter() - start:.0f} s in all")
-    print(f"unseen: a {UNSEEN_HAND_LENGTH:.2f} m hand (the tracker has the default {hand.hand_length:.2f} m model), "
-          f"seed {args.seed + UNSEEN_SEED_OFFSET}, random joint trajectories (motions.random_sequence) instead "
-          f"of the natural motions")
+    print(
+        f"clutter: {args.seconds:g} s per scenario at {FPS:g} fps (seed {args.seed}), 640x480 stereo pairs; "
+        f"the tracker registers itself from the neutral hold at the start; "
+        f"{time.perf_counter() - start:.0f} s in all"
+    )
+    print(
+        f"unseen: a {UNSEEN_HAND_LENGTH:.2f} m hand (the tracker has the default {hand.hand_length:.2f} m model), "
+        f"seed {args.seed + UNSEEN_SEED_OFFSET}, random joint trajectories (motions.random_sequence) instead "
+        f"of the natural motions"
+    )
     print(format_table(runs))
-    print("3-D markers in the hold: mean markers triangulated per frame while the hand holds the neutral pose. "
-          "registered after: frames from the first (the hold starts there). keypoint, tip: mean error over the "
-          "registered frames. wrong-blob frames: frames where a blob that is not the marker (ground truth) went "
-          "into a triangulated marker. hidden with look-alike: views of a truly hidden marker while a "
-          "marker-sized object of its colour is in sight, and the share of them reported missing. "
-          "detect+assign: median ms per stereo pair of detection, assignment and triangulation.")
+    print(
+        "3-D markers in the hold: mean markers triangulated per frame while the hand holds the neutral pose. "
+        "registered after: frames from the first (the hold starts there). keypoint, tip: mean error over the "
+        "registered frames. wrong-blob frames: frames where a blob that is not the marker (ground truth) went "
+        "into a triangulated marker. hidden with look-alike: views of a truly hidden marker while a "
+        "marker-sized object of its colour is in sight, and the share of them reported missing. "
+        "detect+assign: median ms per stereo pair of detection, assignment and triangulation."
+    )
     details = _wrong_details(runs)
     if details:
         print("wrong blobs per marker and camera (frames):")

@@ -31,17 +31,26 @@ STAGES = ("detect", "triangulate", "ik", "total")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``benchmark.py e2e``."""
-    parser.add_argument("--seconds", type=positive_float, default=9.0,
-                        help="length of the rendered sequence [s] at 30 fps (default 9)")
+    parser.add_argument(
+        "--seconds", type=positive_float, default=9.0, help="length of the rendered sequence [s] at 30 fps (default 9)"
+    )
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--repeat", type=int_at_least(1, "whole number of rounds"), default=3,
-                        help="alternating rounds of every pipeline over the frames (default 3)")
-    parser.add_argument("--viewer", action="store_true",
-                        help="also run handpin with the meshcat viewer attached (starts a meshcat server)")
+    parser.add_argument(
+        "--repeat",
+        type=int_at_least(1, "whole number of rounds"),
+        default=3,
+        help="alternating rounds of every pipeline over the frames (default 3)",
+    )
+    parser.add_argument(
+        "--viewer",
+        action="store_true",
+        help="also run handpin with the meshcat viewer attached (starts a meshcat server)",
+    )
 
 
-def render_frames(hand: HandModel, seconds: float,
-                  seed: int) -> tuple[SyntheticScene, list[tuple[Image, Image]], list[FrameTruth]]:
+def render_frames(
+    hand: HandModel, seconds: float, seed: int
+) -> tuple[SyntheticScene, list[tuple[Image, Image]], list[FrameTruth]]:
     """Rendered (left, right) pairs and their ground truth, in memory."""
     from handpin.synthetic import SyntheticScene, demo_sequence
 
@@ -55,9 +64,15 @@ def render_frames(hand: HandModel, seconds: float,
     return scene, pairs, truths
 
 
-def run_pipeline(hand: HandModel, scene: SyntheticScene, pairs: list[tuple[Image, Image]], truths: list[FrameTruth],
-                 config: TrackerConfig, viewer: HandViewer | None = None, fixed_colors: bool | None = None
-                 ) -> dict[str, Any]:
+def run_pipeline(
+    hand: HandModel,
+    scene: SyntheticScene,
+    pairs: list[tuple[Image, Image]],
+    truths: list[FrameTruth],
+    config: TrackerConfig,
+    viewer: HandViewer | None = None,
+    fixed_colors: bool | None = None,
+) -> dict[str, Any]:
     """Time one pass of a pipeline over the frames; returns fps, per-stage medians and accuracy.
 
     ``fixed_colors``: the fixed default colour table instead of the adaptive colours; None = as
@@ -86,25 +101,34 @@ def run_pipeline(hand: HandModel, scene: SyntheticScene, pairs: list[tuple[Image
         q_est.append(tracker.q)
     elapsed = time.perf_counter() - start
     errors = np.stack([r.marker_error for r in records])
-    acc = accuracy(hand, np.stack(q_est), np.stack([t.q for t in truths]), np.stack([t.keypoints for t in truths]),
-                   errors)
+    acc = accuracy(
+        hand, np.stack(q_est), np.stack([t.q for t in truths]), np.stack([t.keypoints for t in truths]), errors
+    )
     ms = {s: float(np.median([r.ms[s] for r in records])) for s in STAGES}
     walls_ms = np.array(walls) * 1e3
-    return {"fps": len(pairs) / elapsed,
-            "median_ms": float(np.median(walls_ms)), "p95_ms": float(np.percentile(walls_ms, 95)),
-            "stage_ms": ms, "accuracy": acc}
+    return {
+        "fps": len(pairs) / elapsed,
+        "median_ms": float(np.median(walls_ms)),
+        "p95_ms": float(np.percentile(walls_ms, 95)),
+        "stage_ms": ms,
+        "accuracy": acc,
+    }
 
 
 def format_table(rows: dict[str, dict[str, Any]]) -> str:
     """A Markdown table, one row per pipeline."""
-    header = ("| pipeline | fps | median ms | p95 ms | detect ms | triangulate ms | ik ms | keypoint mm | "
-              "tip mm | joint deg |")
+    header = (
+        "| pipeline | fps | median ms | p95 ms | detect ms | triangulate ms | ik ms | keypoint mm | "
+        "tip mm | joint deg |"
+    )
     lines = [header, "|" + "---|" * 10]
     for name, r in rows.items():
         s, a = r["stage_ms"], r["accuracy"]
-        lines.append(f"| {name} | {r['fps']:.0f} | {r['median_ms']:.2f} | {r['p95_ms']:.2f} | {s['detect']:.2f} | "
-                     f"{s['triangulate']:.2f} | {s['ik']:.2f} | {a.keypoint_mm:.1f} | {a.tip_mm:.1f} | "
-                     f"{a.joint_deg:.1f} |")
+        lines.append(
+            f"| {name} | {r['fps']:.0f} | {r['median_ms']:.2f} | {r['p95_ms']:.2f} | {s['detect']:.2f} | "
+            f"{s['triangulate']:.2f} | {s['ik']:.2f} | {a.keypoint_mm:.1f} | {a.tip_mm:.1f} | "
+            f"{a.joint_deg:.1f} |"
+        )
     return "\n".join(lines)
 
 
@@ -121,10 +145,17 @@ def run(args: argparse.Namespace) -> int:
     hand = load_hand()
     print(f"rendering {args.seconds:g} s of the synthetic scene (seed {args.seed}) ...", flush=True)
     scene, pairs, truths = render_frames(hand, args.seconds, args.seed)
-    names = {"ours": "handpin", "fixed": "handpin, fixed colour table (--fixed-colors)",
-             "paper": "paper (full table, previous centroid, plain CCD)", "viewer": "handpin + meshcat viewer"}
-    configs = {"ours": (TrackerConfig(), None), "fixed": (TrackerConfig(), True),
-               "paper": (TrackerConfig.paper(), None)}
+    names = {
+        "ours": "handpin",
+        "fixed": "handpin, fixed colour table (--fixed-colors)",
+        "paper": "paper (full table, previous centroid, plain CCD)",
+        "viewer": "handpin + meshcat viewer",
+    }
+    configs = {
+        "ours": (TrackerConfig(), None),
+        "fixed": (TrackerConfig(), True),
+        "paper": (TrackerConfig.paper(), None),
+    }
     rounds: dict[str, list[dict[str, Any]]] = {key: [] for key in names}
     viewer = None
     with contextlib.ExitStack() as stack:
@@ -143,16 +174,19 @@ def run(args: argparse.Namespace) -> int:
             if viewer is not None:
                 rounds["viewer"].append(run_pipeline(hand, scene, pairs, truths, configs["ours"][0], viewer=viewer))
     rows = {names[key]: _median_round(r) for key, r in rounds.items() if r}
-    print(f"{len(pairs)} stereo frames of 640x480, 2 images each, 6 markers; fps = frames / wall time; "
-          f"median of {args.repeat} alternating rounds")
+    print(
+        f"{len(pairs)} stereo frames of 640x480, 2 images each, 6 markers; fps = frames / wall time; "
+        f"median of {args.repeat} alternating rounds"
+    )
     print(format_table(rows))
     ours, paper, fixed = rows[names["ours"]], rows[names["paper"]], rows[names["fixed"]]
     extra_ms = ours["stage_ms"]["detect"] - fixed["stage_ms"]["detect"]
-    print(f"speed-up over the paper's pipeline: x{ours['fps'] / paper['fps']:.1f} "
-          f"(goal: >= 300 fps; the paper reported 14 fps with display on a Pentium 4); the adaptive colours "
-          f"cost {extra_ms:+.2f} ms of detection, fps x{ours['fps'] / fixed['fps']:.2f} of the fixed table's")
+    print(
+        f"speed-up over the paper's pipeline: x{ours['fps'] / paper['fps']:.1f} "
+        f"(goal: >= 300 fps; the paper reported 14 fps with display on a Pentium 4); the adaptive colours "
+        f"cost {extra_ms:+.2f} ms of detection, fps x{ours['fps'] / fixed['fps']:.2f} of the fixed table's"
+    )
     if viewer is not None:
         v = rows[names["viewer"]]
-        print(f"with the viewer: {v['fps']:.0f} fps, {100 * (1 - v['fps'] / ours['fps']):+.1f} % slower "
-              f"(goal: < 10 %)")
+        print(f"with the viewer: {v['fps']:.0f} fps, {100 * (1 - v['fps'] / ours['fps']):+.1f} % slower (goal: < 10 %)")
     return 0

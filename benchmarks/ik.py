@@ -35,15 +35,28 @@ HOLD = 0.5  # [s] at q = 0 before each motion; run but not scored
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``benchmark.py ik``."""
-    parser.add_argument("--seconds", type=positive_float, default=4.0,
-                        help="length of each motion after the hold [s] (default 4)")
+    parser.add_argument(
+        "--seconds", type=positive_float, default=4.0, help="length of each motion after the hold [s] (default 4)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the motions and the noise (default 0)")
-    parser.add_argument("--noise", type=float, nargs="+", default=list(NOISE_MM), metavar="MM",
-                        help="marker noise levels, standard deviation per coordinate [mm] (default 0 1 2)")
-    parser.add_argument("--solvers", nargs="+", choices=SOLVERS, default=list(SOLVERS),
-                        help="solvers to compare (default all)")
-    parser.add_argument("--motions", nargs="+", default=None, metavar="NAME",
-                        help="motions to run (default all of handpin.synthetic.motions.MOTIONS)")
+    parser.add_argument(
+        "--noise",
+        type=float,
+        nargs="+",
+        default=list(NOISE_MM),
+        metavar="MM",
+        help="marker noise levels, standard deviation per coordinate [mm] (default 0 1 2)",
+    )
+    parser.add_argument(
+        "--solvers", nargs="+", choices=SOLVERS, default=list(SOLVERS), help="solvers to compare (default all)"
+    )
+    parser.add_argument(
+        "--motions",
+        nargs="+",
+        default=None,
+        metavar="NAME",
+        help="motions to run (default all of handpin.synthetic.motions.MOTIONS)",
+    )
     parser.add_argument("--hand-length", type=positive_float, default=0.20, help="hand length [m] (default 0.20)")
 
 
@@ -63,25 +76,29 @@ def _solvers(names: Sequence[str]) -> dict[str, Solver]:
     return {name: table[name] for name in names}
 
 
-def _sequences(hand: HandModel, names: Sequence[str] | None, seconds: float,
-               seed: int) -> list[tuple[str, FloatArray]]:
+def _sequences(hand: HandModel, names: Sequence[str] | None, seconds: float, seed: int) -> list[tuple[str, FloatArray]]:
     from handpin.synthetic.motions import MOTIONS, natural_sequence
 
     chosen = list(MOTIONS) if names is None else names
     rng = np.random.default_rng(seed)
-    return [(name, natural_sequence(hand, HOLD + 0.8 + seconds, 30.0, rng, neutral_hold=HOLD, names=[name]))
-            for name in chosen]
+    return [
+        (name, natural_sequence(hand, HOLD + 0.8 + seconds, 30.0, rng, neutral_hold=HOLD, names=[name]))
+        for name in chosen
+    ]
 
 
-def measure(hand: HandModel, solvers: dict[str, Solver], sequences: list[tuple[str, FloatArray]], noise_mm: float,
-            seed: int) -> dict[str, dict[str, FloatArray]]:
+def measure(
+    hand: HandModel, solvers: dict[str, Solver], sequences: list[tuple[str, FloatArray]], noise_mm: float, seed: int
+) -> dict[str, dict[str, FloatArray]]:
     """Per solver: dict of arrays over the scored frames (times [s], errors [m], angles [rad])."""
     rng = np.random.default_rng(seed + 1)
     kp_ids = hand.keypoint_frame_ids
-    tips = np.array([hand.keypoint_names.index(n) for n in ("thumb_tip", "index_tip", "middle_tip",
-                                                            "ring_tip", "little_tip")])
+    tips = np.array(
+        [hand.keypoint_names.index(n) for n in ("thumb_tip", "index_tip", "middle_tip", "ring_tip", "little_tip")]
+    )
     out: dict[str, dict[str, list[Any]]] = {
-        name: {"ms": [], "marker": [], "kp": [], "tip": [], "joint": [], "iters": []} for name in solvers}
+        name: {"ms": [], "marker": [], "kp": [], "tip": [], "joint": [], "iters": []} for name in solvers
+    }
     n_hold = int(round(HOLD * 30.0))
     for _, truth in sequences:
         markers = np.array([hand.marker_positions(q) for q in truth])
@@ -111,9 +128,19 @@ def table_rows(results: dict[str, dict[str, FloatArray]], noise_mm: float) -> li
     """One row per solver: timings, errors and iterations over the scored frames."""
     rows: list[Row] = []
     for name, r in results.items():
-        rows.append((name, noise_mm, float(np.median(r["ms"])), float(np.percentile(r["ms"], 95)),
-                     float(np.median(r["marker"]) * 1e3), float(r["kp"].mean() * 1e3), float(r["tip"].mean() * 1e3),
-                     float(np.degrees(r["joint"].mean())), float(r["iters"].mean())))
+        rows.append(
+            (
+                name,
+                noise_mm,
+                float(np.median(r["ms"])),
+                float(np.percentile(r["ms"], 95)),
+                float(np.median(r["marker"]) * 1e3),
+                float(r["kp"].mean() * 1e3),
+                float(r["tip"].mean() * 1e3),
+                float(np.degrees(r["joint"].mean())),
+                float(r["iters"].mean()),
+            )
+        )
     return rows
 
 
@@ -124,8 +151,10 @@ def format_table(rows: list[Row]) -> str:
     """A Markdown table of :func:`table_rows`."""
     lines = ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
     for name, noise, med, p95, marker, kp, tip, joint, iters in rows:
-        lines.append(f"| {name} | {noise:g} | {med:.3f} | {p95:.3f} | {marker:.3f} | {kp:.2f} | {tip:.2f} "
-                     f"| {joint:.2f} | {iters:.1f} |")
+        lines.append(
+            f"| {name} | {noise:g} | {med:.3f} | {p95:.3f} | {marker:.3f} | {kp:.2f} | {tip:.2f} "
+            f"| {joint:.2f} | {iters:.1f} |"
+        )
     return "\n".join(lines)
 
 
@@ -145,9 +174,11 @@ def run(args: argparse.Namespace) -> int:
     solvers = _solvers(args.solvers)
     sequences = _sequences(hand, args.motions, args.seconds, args.seed)
     n_frames = sum(len(s) for _, s in sequences)
-    print(f"IK benchmark: {len(sequences)} motions ({', '.join(n for n, _ in sequences)}), {n_frames} frames "
-          f"at 30 fps per noise level, seed {args.seed}, hand_length {args.hand_length} m; warm-started; "
-          f"the first {HOLD} s of each motion (q = 0) not scored")
+    print(
+        f"IK benchmark: {len(sequences)} motions ({', '.join(n for n, _ in sequences)}), {n_frames} frames "
+        f"at 30 fps per noise level, seed {args.seed}, hand_length {args.hand_length} m; warm-started; "
+        f"the first {HOLD} s of each motion (q = 0) not scored"
+    )
     rows = []
     for noise in args.noise:
         rows += table_rows(measure(hand, solvers, sequences, noise, args.seed), noise)

@@ -35,15 +35,23 @@ MODELS = ("default", "calibrated", "true")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``benchmark.py shape``."""
     parser.add_argument("--hands", type=int, default=5, help="hands in the population (default 5)")
-    parser.add_argument("--spread", type=float, default=0.15,
-                        help="segments drawn up to this fraction off the defaults (default 0.15)")
+    parser.add_argument(
+        "--spread", type=float, default=0.15, help="segments drawn up to this fraction off the defaults (default 0.15)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the hands, motions and noise (default 0)")
-    parser.add_argument("--noise", type=float, default=1.0, metavar="MM",
-                        help="marker noise, standard deviation per coordinate [mm] (default 1)")
-    parser.add_argument("--keypoint-noise", type=float, default=2.0, metavar="MM",
-                        help="keypoint noise for fit_shape [mm] (default 2)")
-    parser.add_argument("--seconds", type=positive_float, default=10.0,
-                        help="length of the tracked natural motion [s] (default 10)")
+    parser.add_argument(
+        "--noise",
+        type=float,
+        default=1.0,
+        metavar="MM",
+        help="marker noise, standard deviation per coordinate [mm] (default 1)",
+    )
+    parser.add_argument(
+        "--keypoint-noise", type=float, default=2.0, metavar="MM", help="keypoint noise for fit_shape [mm] (default 2)"
+    )
+    parser.add_argument(
+        "--seconds", type=positive_float, default=10.0, help="length of the tracked natural motion [s] (default 10)"
+    )
 
 
 def _camera(rng: np.random.Generator) -> tuple[FloatArray, FloatArray]:
@@ -59,8 +67,9 @@ def _to_camera(points: FloatArray, R: FloatArray, t: FloatArray) -> FloatArray:
     return (points - t) @ R
 
 
-def _track(hand: HandModel, registration: Registration, markers_cam: FloatArray,
-           n_hold: int) -> tuple[FloatArray, list[float]]:
+def _track(
+    hand: HandModel, registration: Registration, markers_cam: FloatArray, n_hold: int
+) -> tuple[FloatArray, list[float]]:
     """Keypoints (F, 21, 3) in the camera frame of the CCD's warm-started solutions, and the ms per solve."""
     from handpin.ik.ccd import solve_ccd
 
@@ -82,13 +91,15 @@ def _segment_errors(fitted: HandShape, true: HandShape) -> tuple[float, float, f
     """(mean, max |segment error|, max MP / CM position error) [mm]."""
     a, b = fitted.segment_lengths(), true.segment_lengths()
     seg = np.array([abs(a[k] - b[k]) for k in b]) * 1e3
-    base = max(float(np.linalg.norm(np.subtract(fitted.digits[d].base, true.digits[d].base)))
-               for d in true.digits) * 1e3
+    base = (
+        max(float(np.linalg.norm(np.subtract(fitted.digits[d].base, true.digits[d].base))) for d in true.digits) * 1e3
+    )
     return float(seg.mean()), float(seg.max()), base
 
 
-def measure_hand(shape: HandShape, rng: np.random.Generator, noise_mm: float, keypoint_noise_mm: float,
-                 seconds: float) -> dict[str, Any]:
+def measure_hand(
+    shape: HandShape, rng: np.random.Generator, noise_mm: float, keypoint_noise_mm: float, seconds: float
+) -> dict[str, Any]:
     """One hand: calibration, tracking with the three models, fitted-vs-true shape errors."""
     from handpin.calibration.keypoint_fit import fit_shape
     from handpin.calibration.shape_fit import calibrate_shape
@@ -112,8 +123,11 @@ def measure_hand(shape: HandShape, rng: np.random.Generator, noise_mm: float, ke
     kp_true = _to_camera(np.array([true.keypoint_positions(q) for q in q_nat]), R, t)
     default = load_hand(hand_length=fit.shape.hand_length, side=shape.side)
     reg_default = estimate_registration(default, nat_cam[:n_hold], with_scale=False).registration
-    models = {"default": (default, reg_default), "calibrated": (load_hand(shape=fit.shape), fit.registration),
-              "true": (true, Registration(1.0, R, t, shape.hand_length, shape.side))}
+    models = {
+        "default": (default, reg_default),
+        "calibrated": (load_hand(shape=fit.shape), fit.registration),
+        "true": (true, Registration(1.0, R, t, shape.hand_length, shape.side)),
+    }
     tips = [true.keypoint_names.index(f"{d}_tip") for d in shape.digits]
     out: dict[str, Any] = {"calib_s": calib_s, "residual_mm": fit.residual_mm, "undetermined": fit.undetermined}
     for name, (hand, registration) in models.items():
@@ -128,22 +142,48 @@ def measure_hand(shape: HandShape, rng: np.random.Generator, noise_mm: float, ke
     return out
 
 
-HEADER = ("hand", "kp default mm", "kp calibrated mm", "kp true mm", "gap closed", "tip default mm",
-          "tip calibrated mm", "tip true mm", "IK ms default / calibrated", "segments default mean/max mm",
-          "segments calibrated mean/max mm", "MP/CM calibrated max mm", "fit_shape segments max mm",
-          "fit_shape MP/CM max mm", "calibrate s", "residual mm")
+HEADER = (
+    "hand",
+    "kp default mm",
+    "kp calibrated mm",
+    "kp true mm",
+    "gap closed",
+    "tip default mm",
+    "tip calibrated mm",
+    "tip true mm",
+    "IK ms default / calibrated",
+    "segments default mean/max mm",
+    "segments calibrated mean/max mm",
+    "MP/CM calibrated max mm",
+    "fit_shape segments max mm",
+    "fit_shape MP/CM max mm",
+    "calibrate s",
+    "residual mm",
+)
 
 
 def _row(label: str, r: dict[str, Any]) -> str:
     """One Markdown table row of a hand's (or the mean's) results."""
     kd, kc, kt = r["default"][0], r["calibrated"][0], r["true"][0]
     closed = (kd - kc) / (kd - kt) if kd - kt > 1e-9 else float("nan")
-    cells = [label, f"{kd:.2f}", f"{kc:.2f}", f"{kt:.2f}", f"{closed:.0%}", f"{r['default'][1]:.2f}",
-             f"{r['calibrated'][1]:.2f}", f"{r['true'][1]:.2f}", f"{r['default'][2]:.3f} / {r['calibrated'][2]:.3f}",
-             f"{r['seg_default'][0]:.2f} / {r['seg_default'][1]:.2f}",
-             f"{r['seg_calibrated'][0]:.2f} / {r['seg_calibrated'][1]:.2f}", f"{r['seg_calibrated'][2]:.2f}",
-             f"{r['seg_keypoints'][1]:.2f}", f"{r['seg_keypoints'][2]:.2f}", f"{r['calib_s']:.1f}",
-             f"{r['residual_mm']:.2f}"]
+    cells = [
+        label,
+        f"{kd:.2f}",
+        f"{kc:.2f}",
+        f"{kt:.2f}",
+        f"{closed:.0%}",
+        f"{r['default'][1]:.2f}",
+        f"{r['calibrated'][1]:.2f}",
+        f"{r['true'][1]:.2f}",
+        f"{r['default'][2]:.3f} / {r['calibrated'][2]:.3f}",
+        f"{r['seg_default'][0]:.2f} / {r['seg_default'][1]:.2f}",
+        f"{r['seg_calibrated'][0]:.2f} / {r['seg_calibrated'][1]:.2f}",
+        f"{r['seg_calibrated'][2]:.2f}",
+        f"{r['seg_keypoints'][1]:.2f}",
+        f"{r['seg_keypoints'][2]:.2f}",
+        f"{r['calib_s']:.1f}",
+        f"{r['residual_mm']:.2f}",
+    ]
     return "| " + " | ".join(cells) + " |"
 
 
@@ -177,10 +217,12 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--noise and --keypoint-noise take standard deviations in mm in [0, 100)")
     shapes = population(args.hands, args.seed, spread=args.spread)
     rng = np.random.default_rng(args.seed + 1)
-    print(f"Shape benchmark: {args.hands} hands up to +-{args.spread:.0%} off the default proportions "
-          f"(seed {args.seed}); calibrate_shape on the protocol's range of motion, then CCD tracking of a "
-          f"{args.seconds:g} s natural motion at 30 fps with {args.noise:g} mm marker noise; keypoint and tip "
-          f"errors in the camera frame; fit_shape from all true keypoints with {args.keypoint_noise:g} mm noise")
+    print(
+        f"Shape benchmark: {args.hands} hands up to +-{args.spread:.0%} off the default proportions "
+        f"(seed {args.seed}); calibrate_shape on the protocol's range of motion, then CCD tracking of a "
+        f"{args.seconds:g} s natural motion at 30 fps with {args.noise:g} mm marker noise; keypoint and tip "
+        f"errors in the camera frame; fit_shape from all true keypoints with {args.keypoint_noise:g} mm noise"
+    )
     results = [measure_hand(s, rng, args.noise, args.keypoint_noise, args.seconds) for s in shapes]
     print(format_table(results))
     undetermined = sorted({name for r in results for name in r["undetermined"]})

@@ -37,13 +37,20 @@ _RADII = np.array([9.0, 7.0, 7.0, 7.0, 7.0, 6.5])  # marker radius [px at scale 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``benchmark.py vision``."""
-    parser.add_argument("--frames", type=int_at_least(2, "whole number of frames"), default=300,
-                        help="stereo pairs to time (default 300)")
+    parser.add_argument(
+        "--frames",
+        type=int_at_least(2, "whole number of frames"),
+        default=300,
+        help="stereo pairs to time (default 300)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
     parser.add_argument("--noise", type=positive_float, default=2.5, help="sensor noise sigma [levels] (default 2.5)")
-    parser.add_argument("--occlusion", type=positive_float, default=0.02,
-                        help="per frame, camera and marker: chance that an occlusion of 1-8 frames starts "
-                             "(default 0.02)")
+    parser.add_argument(
+        "--occlusion",
+        type=positive_float,
+        default=0.02,
+        help="per frame, camera and marker: chance that an occlusion of 1-8 frames starts (default 0.02)",
+    )
 
 
 class _Occluder:
@@ -76,8 +83,9 @@ def _hand_pose(t: int, camera: int) -> tuple[FloatArray, float]:
     return np.vstack([center, center + tips]), scale
 
 
-def scene(n_frames: int, seed: int, noise: float,
-          occlusion: float = 0.02) -> Iterator[tuple[Image, Image, FloatArray, IntArray]]:
+def scene(
+    n_frames: int, seed: int, noise: float, occlusion: float = 0.02
+) -> Iterator[tuple[Image, Image, FloatArray, IntArray]]:
     """Yield ``(left, right, centres (2, 6, 2) [px], state (2, 6))`` for ``n_frames`` stereo pairs.
 
     state: 0 = marker in full view, 1 = hidden, 2 = half covered by skin.
@@ -117,13 +125,22 @@ def _methods(lut: ColorLUT) -> dict[str, tuple[Detect, Detect]]:
     return {
         PAPER: (paper, paper),
         "ColorLUT.detect (calcBackProject 64^3)": (lut.detect_full, lut.detect_full),
-        "MarkerDetector (windows + search)": (MarkerDetector(lut).detect_full,
-                                              MarkerDetector(lut, refresh_offset=REFRESH_EVERY // 2).detect_full),
+        "MarkerDetector (windows + search)": (
+            MarkerDetector(lut).detect_full,
+            MarkerDetector(lut, refresh_offset=REFRESH_EVERY // 2).detect_full,
+        ),
     }
 
 
-def _row(name: str, times: FloatArray, centroids: FloatArray, reference: FloatArray, truth: FloatArray,
-         states: IntArray, base_ms: float) -> str:
+def _row(
+    name: str,
+    times: FloatArray,
+    centroids: FloatArray,
+    reference: FloatArray,
+    truth: FloatArray,
+    states: IntArray,
+    base_ms: float,
+) -> str:
     """One table row; arrays are (frames, 2 cameras, 6 markers, ...)."""
     seen, ref_seen = np.isfinite(centroids[..., 0]), np.isfinite(reference[..., 0])
     both = seen & ref_seen
@@ -132,9 +149,11 @@ def _row(name: str, times: FloatArray, centroids: FloatArray, reference: FloatAr
     max_gap = float(gap[both].max()) if both.any() else float("nan")
     err = np.linalg.norm(centroids - truth, axis=-1)[seen & (states == 0)]
     median = float(np.median(times))
-    return (f"{name:40s} {median:9.2f} {np.percentile(times, 95):7.2f} {base_ms / median:7.1f}x "
-            f"{100 * agree.mean():5.1f}% {max_gap:10.1e} {100 * seen[states != 1].mean():7.1f}% "
-            f"{int((seen & (states == 1)).sum()):5d} {np.median(err):6.3f}")
+    return (
+        f"{name:40s} {median:9.2f} {np.percentile(times, 95):7.2f} {base_ms / median:7.1f}x "
+        f"{100 * agree.mean():5.1f}% {max_gap:10.1e} {100 * seen[states != 1].mean():7.1f}% "
+        f"{int((seen & (states == 1)).sum()):5d} {np.median(err):6.3f}"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -154,16 +173,22 @@ def run(args: argparse.Namespace) -> int:
             found[name].append(np.stack([d.centroids for d in pair]))
     truth, states = np.array(truth_rows), np.array(state_rows)  # (frames, 2, 6, 2), (frames, 2, 6)
     reference = np.array(found[PAPER])
-    print(f"vision: {args.frames} stereo pairs of {SIZE[0]}x{SIZE[1]} (seed {args.seed}, noise sigma {args.noise:g}),"
-          f" six markers each; marker views hidden {100 * (states == 1).mean():.1f} %, "
-          f"half covered {100 * (states == 2).mean():.1f} %")
-    print(f"{'method':40s} {'median ms':>9s} {'p95 ms':>7s} {'speed-up':>8s} {'agree':>6s} {'max |d| px':>10s} "
-          f"{'detected':>8s} {'false':>5s} {'err px':>6s}")
+    print(
+        f"vision: {args.frames} stereo pairs of {SIZE[0]}x{SIZE[1]} (seed {args.seed}, noise sigma {args.noise:g}),"
+        f" six markers each; marker views hidden {100 * (states == 1).mean():.1f} %, "
+        f"half covered {100 * (states == 2).mean():.1f} %"
+    )
+    print(
+        f"{'method':40s} {'median ms':>9s} {'p95 ms':>7s} {'speed-up':>8s} {'agree':>6s} {'max |d| px':>10s} "
+        f"{'detected':>8s} {'false':>5s} {'err px':>6s}"
+    )
     base_ms = float(np.median(ms[PAPER]))
     for name in methods:
         print(_row(name, np.array(ms[name]), np.array(found[name]), reference, truth, states, base_ms))
-    print("ms: wall time per stereo pair (both images). agree: marker views where the result is the paper "
-          "method's (same centroid to 1e-6 px, or both not seen). max |d|: largest centroid difference to it "
-          "where both see the marker. detected: share of the marker views in sight (half-covered ones "
-          "included). false: found while hidden. err: median distance to the drawn centre, markers in full view.")
+    print(
+        "ms: wall time per stereo pair (both images). agree: marker views where the result is the paper "
+        "method's (same centroid to 1e-6 px, or both not seen). max |d|: largest centroid difference to it "
+        "where both see the marker. detected: share of the marker views in sight (half-covered ones "
+        "included). false: found while hidden. err: median distance to the drawn centre, markers in full view."
+    )
     return 0

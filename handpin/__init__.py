@@ -54,9 +54,26 @@ _EXPORTS = {
 }
 
 __all__ = [  # the keys of _EXPORTS
-    "CCDConfig", "ChromaModel", "ColorLUT", "DLSConfig", "HandModel", "HandShape", "HandpinError", "IKResult",
-    "InputError", "JOINT_LIMITS_DEG", "MARKER_NAMES", "Registration", "ShapeFit", "StereoRig", "Tracker",
-    "calibrate_shape", "fit_shape", "load_hand", "solve_ccd", "solve_dls",
+    "CCDConfig",
+    "ChromaModel",
+    "ColorLUT",
+    "DLSConfig",
+    "HandModel",
+    "HandShape",
+    "HandpinError",
+    "IKResult",
+    "InputError",
+    "JOINT_LIMITS_DEG",
+    "MARKER_NAMES",
+    "Registration",
+    "ShapeFit",
+    "StereoRig",
+    "Tracker",
+    "calibrate_shape",
+    "fit_shape",
+    "load_hand",
+    "solve_ccd",
+    "solve_dls",
 ]
 
 

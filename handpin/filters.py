@@ -44,8 +44,11 @@ class OneEuroFilter:
     """
 
     def __init__(self, min_cutoff: float = 1.0, beta: float = 0.0, d_cutoff: float = 1.0) -> None:
-        for name, value, lowest in (("min_cutoff", min_cutoff, "> 0 Hz"), ("beta", beta, ">= 0"),
-                                    ("d_cutoff", d_cutoff, "> 0 Hz")):
+        for name, value, lowest in (
+            ("min_cutoff", min_cutoff, "> 0 Hz"),
+            ("beta", beta, ">= 0"),
+            ("d_cutoff", d_cutoff, "> 0 Hz"),
+        ):
             if not is_real(value) or (value < 0 if name == "beta" else value <= 0):
                 raise InputError(f"OneEuroFilter {name} must be a finite number {lowest}, got {value!r}")
         self.min_cutoff = float(min_cutoff)

@@ -72,12 +72,20 @@ KEYPOINT_FRAMES = {
     "thumb_mp": "thumb_mp_yaw",
     "thumb_ip": "thumb_ip",
     "thumb_tip": "thumb_tip",
-    **{k: v for f in FINGERS for k, v in (
-        (f"{f}_mp", f"{f}_mp_yaw"), (f"{f}_pip", f"{f}_pip"),
-        (f"{f}_dip", f"{f}_dip"), (f"{f}_tip", f"{f}_tip"))},
+    **{
+        k: v
+        for f in FINGERS
+        for k, v in (
+            (f"{f}_mp", f"{f}_mp_yaw"),
+            (f"{f}_pip", f"{f}_pip"),
+            (f"{f}_dip", f"{f}_dip"),
+            (f"{f}_tip", f"{f}_tip"),
+        )
+    },
 }
 KEYPOINT_NAMES = tuple(KEYPOINT_FRAMES)
 TIP_KEYPOINTS = tuple(f"{d}_tip" for d in DIGITS)
+
 
 @functools.lru_cache(maxsize=32)
 def render_urdf(shape: HandShape) -> str:
@@ -111,9 +119,16 @@ class HandModel:
     :meth:`memo`, so they live exactly as long as the hand.
     """
 
-    def __init__(self, urdf_xml: str, hand_length: float, side: str,
-                 forearm_length: float | None = None, marker_offset: float = 0.005, *,
-                 shape: HandShape | None = None) -> None:
+    def __init__(
+        self,
+        urdf_xml: str,
+        hand_length: float,
+        side: str,
+        forearm_length: float | None = None,
+        marker_offset: float = 0.005,
+        *,
+        shape: HandShape | None = None,
+    ) -> None:
         """``shape``: the shape ``urdf_xml`` was rendered from (None: the default proportions of the arguments)."""
         self.urdf_xml = urdf_xml
         self.model = pin.buildModelFromXML(urdf_xml)
@@ -128,8 +143,9 @@ class HandModel:
         self.upper = np.array(self.model.upperPositionLimit, dtype=float)
         self.forearm_length = float(self.model.jointPlacements[self.model.getJointId("wrist_pitch")].translation[0])
         if shape is None:
-            shape = HandShape.default(hand_length, side, forearm_length=self.forearm_length,
-                                      marker_offset=marker_offset)
+            shape = HandShape.default(
+                hand_length, side, forearm_length=self.forearm_length, marker_offset=marker_offset
+            )
         self.shape = shape
         self.hand_length = shape.hand_length
         self.side = shape.side
@@ -142,8 +158,10 @@ class HandModel:
 
     def __repr__(self) -> str:
         own = "" if self.shape.is_default() else ", own shape"
-        return (f"HandModel(hand_length={self.hand_length}, side={self.side!r}, "
-                f"forearm_length={self.forearm_length:.3f}, nq={self.nq}{own})")
+        return (
+            f"HandModel(hand_length={self.hand_length}, side={self.side!r}, "
+            f"forearm_length={self.forearm_length:.3f}, nq={self.nq}{own})"
+        )
 
     def memo(self, key: Hashable, build: Callable[[], T]) -> T:
         """The object stored under ``key``, made by ``build()`` on the first call and kept with this hand.
@@ -171,8 +189,9 @@ class HandModel:
         frame = KEYPOINT_FRAMES.get(name, name)
         if not isinstance(frame, str) or not self.model.existFrame(frame):
             valid = ", ".join(KEYPOINT_NAMES)
-            raise ModelError(f"{name!r} is neither a keypoint ({valid}) nor a frame of the hand model "
-                             f"(see HandModel.frame_names)")
+            raise ModelError(
+                f"{name!r} is neither a keypoint ({valid}) nor a frame of the hand model (see HandModel.frame_names)"
+            )
         return self.model.getFrameId(frame)
 
     def frame_ids(self, names: Iterable[str]) -> IntArray:
@@ -253,8 +272,14 @@ class HandModel:
         return pin.buildGeomFromUrdfString(self.model, self.urdf_xml, pin.GeometryType.COLLISION)
 
 
-def load_hand(hand_length: float | None = None, side: str | None = None, shape: HandShape | PathLike | None = None,
-              *, forearm_length: float | None = None, marker_offset: float | None = None) -> HandModel:
+def load_hand(
+    hand_length: float | None = None,
+    side: str | None = None,
+    shape: HandShape | PathLike | None = None,
+    *,
+    forearm_length: float | None = None,
+    marker_offset: float | None = None,
+) -> HandModel:
     """Build the hand model.
 
     Args:
@@ -270,24 +295,39 @@ def load_hand(hand_length: float | None = None, side: str | None = None, shape: 
     again is fast; the :class:`HandModel` itself is new each call and not kept.
     """
     if shape is None:
-        resolved = HandShape.default(0.20 if hand_length is None else hand_length, "right" if side is None else side,
-                                     forearm_length=forearm_length,
-                                     marker_offset=0.005 if marker_offset is None else marker_offset)
+        resolved = HandShape.default(
+            0.20 if hand_length is None else hand_length,
+            "right" if side is None else side,
+            forearm_length=forearm_length,
+            marker_offset=0.005 if marker_offset is None else marker_offset,
+        )
     else:
         resolved = as_shape(shape)
         where = f" of {shape}" if not isinstance(shape, HandShape) else ""
         if side is not None and side not in SIDES:
             raise ModelError(f"side must be one of {SIDES}, got {side!r}")
         if side is not None and side != resolved.side:
-            raise ModelError(f"side {side!r} disagrees with the {resolved.side} hand's shape{where} "
-                             f"(leave side out, or use the shape's mirrored())")
-        if hand_length is not None and not (isinstance(hand_length, numbers.Real)
-                                            and abs(float(hand_length) - resolved.hand_length) <= 1e-9):
-            raise ModelError(f"hand_length {hand_length!r} disagrees with the shape{where}, "
-                             f"whose hand_length is {resolved.hand_length:g} m (leave hand_length out)")
-        changes = {k: v for k, v in (("forearm_length", forearm_length), ("marker_offset", marker_offset))
-                   if v is not None}
+            raise ModelError(
+                f"side {side!r} disagrees with the {resolved.side} hand's shape{where} "
+                f"(leave side out, or use the shape's mirrored())"
+            )
+        if hand_length is not None and not (
+            isinstance(hand_length, numbers.Real) and abs(float(hand_length) - resolved.hand_length) <= 1e-9
+        ):
+            raise ModelError(
+                f"hand_length {hand_length!r} disagrees with the shape{where}, "
+                f"whose hand_length is {resolved.hand_length:g} m (leave hand_length out)"
+            )
+        changes = {
+            k: v for k, v in (("forearm_length", forearm_length), ("marker_offset", marker_offset)) if v is not None
+        }
         if changes:
             resolved = resolved.replace(**changes)
-    return HandModel(render_urdf(resolved), resolved.hand_length, resolved.side, resolved.forearm_length,
-                     resolved.marker_offset, shape=resolved)
+    return HandModel(
+        render_urdf(resolved),
+        resolved.hand_length,
+        resolved.side,
+        resolved.forearm_length,
+        resolved.marker_offset,
+        shape=resolved,
+    )

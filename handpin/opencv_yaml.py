@@ -36,10 +36,10 @@ class YamlReader:
             is_map = self._fs.isOpened() and self._fs.root().isMap()
         except _ERRORS as exc:
             raise CalibrationError(
-                f"{self.path}: not a readable OpenCV YAML {what} file ({_first_line(exc)})") from None
+                f"{self.path}: not a readable OpenCV YAML {what} file ({_first_line(exc)})"
+            ) from None
         if not is_map:
-            raise CalibrationError(
-                f"{self.path}: not an OpenCV YAML {what} file (expected a map of named nodes)")
+            raise CalibrationError(f"{self.path}: not an OpenCV YAML {what} file (expected a map of named nodes)")
 
     def __enter__(self) -> YamlReader:
         return self

@@ -104,8 +104,15 @@ class Tracker:
         ever_triangulated: some marker was triangulated in some frame so far.
     """
 
-    def __init__(self, hand: HandModel, rig: StereoRig, colors: Colors, registration: Registration | None = None,
-                 config: TrackerConfig | None = None, log: Callable[[str], None] | None = None) -> None:
+    def __init__(
+        self,
+        hand: HandModel,
+        rig: StereoRig,
+        colors: Colors,
+        registration: Registration | None = None,
+        config: TrackerConfig | None = None,
+        log: Callable[[str], None] | None = None,
+    ) -> None:
         check_registration_fits(registration, hand)
         self.hand = hand
         self.rig = rig
@@ -121,9 +128,16 @@ class Tracker:
         self._markers = StereoMarkerDetector(rig, self.colors, cfg, 2.0 * hand.marker_offset, self._delay)
         self._occlusion = [OcclusionFilter(cfg.occlusion, cfg.max_gap) for _ in range(2)]
         self._predictor = MarkerPredictor(hand)
-        self._registrar = NeutralRegistrar(hand, np.stack([np.zeros(3), -rig.R.T @ rig.T]), self.log,
-                                           frames=cfg.hold_frames, spread=cfg.hold_spread, spare=SPARE_MARKERS,
-                                           with_scale=cfg.registration_scale, max_rms_mm=cfg.max_registration_rms_mm)
+        self._registrar = NeutralRegistrar(
+            hand,
+            np.stack([np.zeros(3), -rig.R.T @ rig.T]),
+            self.log,
+            frames=cfg.hold_frames,
+            spread=cfg.hold_spread,
+            spare=SPARE_MARKERS,
+            with_scale=cfg.registration_scale,
+            max_rms_mm=cfg.max_registration_rms_mm,
+        )
         self._pose = PoseSolver(hand, cfg.ik, cfg.smoothing)
         self._learner = ColorLearner(self.colors)
 
@@ -179,12 +193,16 @@ class Tracker:
         labels: the camera's white balance or exposure moved it further than the
         model follows. Lock the camera, or recalibrate the colours.
         """
-        out = [f"{name} {camera}" for camera, colors in zip(("L", "R"), self.colors, strict=True)
-               for name in colors.drifted()]
+        out = [
+            f"{name} {camera}"
+            for camera, colors in zip(("L", "R"), self.colors, strict=True)
+            for name in colors.drifted()
+        ]
         return sorted(out, key=lambda m: (self.hand.marker_names.index(m.split()[0]), m))
 
-    def detect(self, left: Image, right: Image,
-               t_cams: tuple[float, float] | None = None) -> tuple[FloatArray, FloatArray]:
+    def detect(
+        self, left: Image, right: Image, t_cams: tuple[float, float] | None = None
+    ) -> tuple[FloatArray, FloatArray]:
         """(6, 2) centroids [px] of the markers in each image, before occlusion filling.
 
         Fast detection: the candidates of both cameras, assigned to the markers
@@ -198,8 +216,7 @@ class Tracker:
 
     def _sight(self, left: Image, right: Image, t_cams: tuple[float, float] | None) -> Sighting:
         """:meth:`detect`, returning the whole :class:`~handpin.stages.stereo_markers.Sighting`."""
-        prediction = (self._predictor.predict(self.registration, self._pose.q)
-                      if self._markers.uses_prediction else None)
+        prediction = self._predictor.predict(self.registration, self._pose.q) if self._markers.uses_prediction else None
         sighting = self._markers.detect(left, right, t_cams, prediction, self.registered)
         if sighting.looks_swapped:
             self._registrar.report(SWAPPED_MESSAGE, self._predictor.frames)
@@ -225,8 +242,9 @@ class Tracker:
         uv_r = self._occlusion[1].update(uv_r, frame.t_right)
         t1 = time.perf_counter()
         uv_l, uv_r = self._delay.compensate(uv_l, uv_r)  # the later camera's centroids to the earlier one's instant
-        points_cam, valid = triangulate_pairs(self.rig, uv_l, uv_r, sighting.assignment,
-                                              cfg.max_reprojection_px, cfg.max_epipolar_px)
+        points_cam, valid = triangulate_pairs(
+            self.rig, uv_l, uv_r, sighting.assignment, cfg.max_reprojection_px, cfg.max_epipolar_px
+        )
         off = self._registrar.still_off(points_cam, valid)
         self._remember(sighting, points_cam, valid)
         if off is not None:
@@ -240,22 +258,38 @@ class Tracker:
         targets, errors = self._solve(points_cam)
         t4 = time.perf_counter()
         if self.registered:
-            self._learner.learn(self._predictor.frames, (frame.left, frame.right), sighting,
-                                self.stats.triangulated, errors)
+            self._learner.learn(
+                self._predictor.frames, (frame.left, frame.right), sighting, self.stats.triangulated, errors
+            )
         t_adapted = time.perf_counter()
         q_out = self._pose.q if self.registration is None else self._pose.output(frame.t)
         t5 = time.perf_counter()
 
         estimating = t_occlusion - t_delay  # the delay's estimate counts as part of the stereo step
         adapting = t_adapted - t4  # the colour models' learning counts as part of detection
-        ms = {"detect": (t1 - t0 - estimating + adapting) * 1e3, "triangulate": (t2 - t1 + estimating) * 1e3,
-              "register": (t3 - t2) * 1e3,
-              "ik": (t4 - t3) * 1e3, "filter": (t5 - t_adapted) * 1e3, "total": (t5 - t0) * 1e3}
+        ms = {
+            "detect": (t1 - t0 - estimating + adapting) * 1e3,
+            "triangulate": (t2 - t1 + estimating) * 1e3,
+            "register": (t3 - t2) * 1e3,
+            "ik": (t4 - t3) * 1e3,
+            "filter": (t5 - t_adapted) * 1e3,
+            "total": (t5 - t0) * 1e3,
+        }
         ms["latency"] = (time.monotonic() - frame.t_capture) * 1e3  # capture to output
-        return FrameRecord(frame=frame.index, t=frame.t, q=q_out, joint_names=self.hand.joint_names,
-                           markers=targets, marker_error=errors, ms=ms, marker_names=self.hand.marker_names,
-                           seen=self.stats.triangulated.copy(), registered=self.registered,
-                           t_cams=(frame.t_left, frame.t_right), skew_ms=self.delay_ms)
+        return FrameRecord(
+            frame=frame.index,
+            t=frame.t,
+            q=q_out,
+            joint_names=self.hand.joint_names,
+            markers=targets,
+            marker_error=errors,
+            ms=ms,
+            marker_names=self.hand.marker_names,
+            seen=self.stats.triangulated.copy(),
+            registered=self.registered,
+            t_cams=(frame.t_left, frame.t_right),
+            skew_ms=self.delay_ms,
+        )
 
     def _remember(self, sighting: Sighting, points_cam: FloatArray, valid: BoolArray) -> None:
         """This frame's markers into the stats and the predictor's history."""

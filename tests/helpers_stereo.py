@@ -44,8 +44,15 @@ def board_texture(board: Chessboard, pixels_per_square: int):
     return texture, plane_to_texture
 
 
-def render_board(board: Chessboard, K: np.ndarray, rvec: np.ndarray, tvec: np.ndarray,
-                 image_size=IMAGE_SIZE, background: int = 150, supersample: int = 3) -> np.ndarray:
+def render_board(
+    board: Chessboard,
+    K: np.ndarray,
+    rvec: np.ndarray,
+    tvec: np.ndarray,
+    image_size=IMAGE_SIZE,
+    background: int = 150,
+    supersample: int = 3,
+) -> np.ndarray:
     """A grey image of ``board`` at pose (rvec, tvec) seen by a distortion-free camera ``K``."""
     texture, plane_to_texture = board_texture(board, pixels_per_square=48)
     s = supersample
@@ -57,8 +64,9 @@ def render_board(board: Chessboard, K: np.ndarray, rvec: np.ndarray, tvec: np.nd
     plane_to_image = K_s @ np.column_stack([R[:, 0], R[:, 1], np.ravel(tvec)])
     H = plane_to_image @ np.linalg.inv(plane_to_texture)
     w, h = image_size
-    big = cv2.warpPerspective(texture, H, (w * s, h * s), flags=cv2.INTER_LINEAR,
-                              borderMode=cv2.BORDER_CONSTANT, borderValue=background)
+    big = cv2.warpPerspective(
+        texture, H, (w * s, h * s), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=background
+    )
     return cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA)
 
 
@@ -82,8 +90,14 @@ def random_board_poses(rig: StereoRig, board: Chessboard, count: int, seed: int 
         corners_left = outline @ R.T + t
         uv_l, uv_r = rig.project(corners_left)
         w, h = rig.image_size
-        inside = all(np.all(np.isfinite(uv)) and uv[:, 0].min() > margin and uv[:, 1].min() > margin
-                     and uv[:, 0].max() < w - margin and uv[:, 1].max() < h - margin for uv in (uv_l, uv_r))
+        inside = all(
+            np.all(np.isfinite(uv))
+            and uv[:, 0].min() > margin
+            and uv[:, 1].min() > margin
+            and uv[:, 0].max() < w - margin
+            and uv[:, 1].max() < h - margin
+            for uv in (uv_l, uv_r)
+        )
         if inside:
             poses.append((cv2.Rodrigues(R)[0].ravel(), t))
     return poses

@@ -35,14 +35,23 @@ def setup(hand):
 
 def _candidate(k, uv, area=80):
     x, y = (int(v) for v in uv)
-    return Candidate(marker=k, uv=(float(uv[0]), float(uv[1])), area=area, box=(x - 5, y - 5, 10, 10), fill=0.9,
-                     elongation=1.1, color_distance=0.3)
+    return Candidate(
+        marker=k,
+        uv=(float(uv[0]), float(uv[1])),
+        area=area,
+        box=(x - 5, y - 5, 10, 10),
+        fill=0.9,
+        elongation=1.1,
+        color_distance=0.3,
+    )
 
 
 def _cameras(per_marker_left, per_marker_right):
     """CameraCandidates of both images from per-marker lists of centroids [px], in the order given."""
+
     def build(lists):
         return CameraCandidates(tuple(tuple(_candidate(k, uv) for uv in lists[k]) for k in range(N)), ())
+
     return build(per_marker_left), build(per_marker_right)
 
 
@@ -149,8 +158,9 @@ def test_before_registration_the_hand_like_group_wins(setup):
     rng = np.random.default_rng(2)
     # one look-alike of every colour, each a consistent stereo pair in the working volume but far from the hand
     # and from one another; listed first (larger than the markers)
-    looks = np.array([[-0.35, -0.25, 1.2], [0.4, -0.2, 1.3], [-0.4, 0.2, 0.9],
-                      [0.35, 0.25, 1.0], [0.0, -0.3, 1.4], [0.1, 0.3, 1.35]])
+    looks = np.array(
+        [[-0.35, -0.25, 1.2], [0.4, -0.2, 1.3], [-0.4, 0.2, 0.9], [0.35, 0.25, 1.0], [0.0, -0.3, 1.4], [0.1, 0.3, 1.35]]
+    )
     looks += rng.normal(0, 0.01, looks.shape)
     ml, mr = _views(rig, markers)
     ll, lr = _views(rig, looks)
@@ -160,8 +170,10 @@ def test_before_registration_the_hand_like_group_wins(setup):
     assert result.reasons == (None,) * N
     np.testing.assert_allclose(result.points, markers, atol=1e-6)
     # the marker of one colour hidden: its look-alike is not taken instead
-    cams = _cameras([[ll[k], ml[k]] if k != 4 else [ll[k]] for k in range(N)],
-                    [[lr[k], mr[k]] if k != 4 else [lr[k]] for k in range(N)])
+    cams = _cameras(
+        [[ll[k], ml[k]] if k != 4 else [ll[k]] for k in range(N)],
+        [[lr[k], mr[k]] if k != 4 else [lr[k]] for k in range(N)],
+    )
     result = assign(rig, *cams)
     assert result.reasons[4] == FAR_HAND and np.isnan(result.points[4]).all()
     np.testing.assert_allclose(np.delete(result.points, 4, axis=0), np.delete(markers, 4, axis=0), atol=1e-6)
@@ -229,8 +241,11 @@ def test_a_blob_too_large_for_its_distance_is_not_the_marker(setup):
 
     def cameras(area_left):
         def build(uvs, areas):
-            return CameraCandidates(tuple((Candidate(k, tuple(uvs[k]), int(areas[k]), (0, 0, 10, 10), 0.9, 1.1, 0.3),)
-                                          for k in range(N)), ())
+            return CameraCandidates(
+                tuple((Candidate(k, tuple(uvs[k]), int(areas[k]), (0, 0, 10, 10), 0.9, 1.1, 0.3),) for k in range(N)),
+                (),
+            )
+
         return build(uv_l, area_left), build(uv_r, disc)
 
     areas = disc.copy()
@@ -240,8 +255,9 @@ def test_a_blob_too_large_for_its_distance_is_not_the_marker(setup):
     assert np.isfinite(np.delete(result.points, 2, axis=0)).all()
     assert assign(rig, *cameras(areas)).reasons[2] is None  # without the diameter no size test
     # a smeared marker (elongated, so larger) is still one
-    smeared = CameraCandidates(tuple((Candidate(k, tuple(uv_l[k]), int(2.5 * disc[k]), (0, 0, 10, 10), 0.5, 2.5, 0.9),)
-                                     for k in range(N)), ())
+    smeared = CameraCandidates(
+        tuple((Candidate(k, tuple(uv_l[k]), int(2.5 * disc[k]), (0, 0, 10, 10), 0.5, 2.5, 0.9),) for k in range(N)), ()
+    )
     assert assign(rig, smeared, cameras(disc)[1], SIZED).reasons == (None,) * N
 
 
@@ -253,8 +269,13 @@ def test_an_elongated_blob_beside_a_round_one_is_not_a_smeared_marker(setup):
     disc_r = np.pi / 4 * (rig.K2[0, 0] * 0.01 / markers[:, 2]) ** 2
 
     def camera(uvs, areas, elongation):
-        return CameraCandidates(tuple((Candidate(k, tuple(uvs[k]), int(areas[k]), (0, 0, 10, 10), 0.4, e, 0.3),)
-                                      for k, e in enumerate(elongation)), ())
+        return CameraCandidates(
+            tuple(
+                (Candidate(k, tuple(uvs[k]), int(areas[k]), (0, 0, 10, 10), 0.4, e, 0.3),)
+                for k, e in enumerate(elongation)
+            ),
+            (),
+        )
 
     round_ = [1.05] * N
     long_ = list(round_)

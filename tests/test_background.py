@@ -158,8 +158,16 @@ def test_memory_matches_within_its_tolerances_only():
     assert not memory.is_background(1, 100.0, 100.0, 50)  # another colour
 
 
-@pytest.mark.parametrize("kwargs", [dict(learn_frames=0), dict(tolerance_px=0.0), dict(area_tolerance=-1.0),
-                                    dict(forget_after=-1), dict(tolerance_px="1")])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(learn_frames=0),
+        dict(tolerance_px=0.0),
+        dict(area_tolerance=-1.0),
+        dict(forget_after=-1),
+        dict(tolerance_px="1"),
+    ],
+)
 def test_memory_rejects_bad_arguments(kwargs):
     with pytest.raises(InputError):
         BackgroundMemory(**kwargs)

@@ -81,8 +81,8 @@ def colour_mask(img: np.ndarray, name: str) -> np.ndarray:
 
 
 def disk(shape, centre, radius) -> np.ndarray:
-    yy, xx = np.mgrid[:shape[0], :shape[1]]
-    return (xx - centre[0]) ** 2 + (yy - centre[1]) ** 2 <= radius ** 2
+    yy, xx = np.mgrid[: shape[0], : shape[1]]
+    return (xx - centre[0]) ** 2 + (yy - centre[1]) ** 2 <= radius**2
 
 
 def marker_radius_px(viewer, point) -> float:
@@ -108,7 +108,7 @@ def test_hand_is_visible_in_skin_colour_where_the_model_is(hand, viewer):
     uv = viewer.camera.project(points, SIZE)
     inside = np.all((uv > 5) & (uv < np.array(SIZE) - 5), axis=1)
     assert inside.sum() >= 18  # the whole hand is in view
-    hits = [skin[max(int(v) - 3, 0):int(v) + 4, max(int(u) - 3, 0):int(u) + 4].any() for u, v in uv[inside]]
+    hits = [skin[max(int(v) - 3, 0) : int(v) + 4, max(int(u) - 3, 0) : int(u) + 4].any() for u, v in uv[inside]]
     assert np.mean(hits) > 0.9, np.asarray(hand.keypoint_names)[inside][~np.asarray(hits)]
     # ... and the background, not skin, in the top corners, which the camera leaves empty.
     assert not skin[:60, :60].any() and not skin[:60, -60:].any()
@@ -135,7 +135,7 @@ def test_markers_are_visible_in_their_colours_and_the_residuals_too(hand, viewer
             continue
         radius = marker_radius_px(viewer, targets[i])
         inside = mask[disk(mask.shape, uv[i], radius)].sum()
-        area = np.pi * radius ** 2
+        area = np.pi * radius**2
         assert inside > 0.5 * area, f"{name}: {inside} of ~{area:.0f} px in its colour at {uv[i].round()}"
         # That colour appears nowhere else (its residual aside): each marker has its own colour.
         elsewhere = mask & ~disk(mask.shape, uv[i], 2.5 * radius) & ~near_model
@@ -163,15 +163,16 @@ def test_another_q_moves_the_fingers_and_nothing_else(hand, viewer):
         latency = time.monotonic() - started
     changed = np.abs(before.astype(int) - after.astype(int)).max(axis=2) > 40
     assert 0.02 < changed.mean() < 0.5
-    tips = viewer.camera.project([hand.keypoints(open_q)[f"{f}_tip"] for f in ("index", "middle", "ring", "little")],
-                                 SIZE)
+    tips = viewer.camera.project(
+        [hand.keypoints(open_q)[f"{f}_tip"] for f in ("index", "middle", "ring", "little")], SIZE
+    )
     for u, v in tips:  # where the open fingertips were, the image changed: skin there before, not after
         window = (slice(int(v) - 4, int(v) + 5), slice(int(u) - 4, int(u) + 5))
         assert skin_mask(before)[window].any() and changed[window].mean() > 0.5
     # The forearm and the thumb did not move: their pixels are the same.
     for point in (hand.keypoints(open_q)["wrist"] - (0.08, 0, 0), hand.keypoints(open_q)["thumb_ip"]):
         u, v = viewer.camera.project([point], SIZE)[0]
-        assert not changed[int(v) - 5:int(v) + 6, int(u) - 5:int(u) + 6].any()
+        assert not changed[int(v) - 5 : int(v) + 6, int(u) - 5 : int(u) + 6].any()
     assert latency < 5.0
 
 
@@ -194,4 +195,3 @@ def test_a_page_that_never_gets_ready_is_a_clear_error(viewer):
     with pytest.raises(BrowserError, match="timed out waiting for false"):
         screenshot(viewer.url, (320, 240), ready_js="false", timeout=2.0)
     assert time.monotonic() - started < 15.0
-

@@ -11,9 +11,17 @@ from handpin.synthetic import images
 from handpin.vision.lut import MARKER_NAMES, ColorLUT
 
 # The user's own paints, none of them a default colour (HSV: hue [deg], saturation, value).
-PAINTS = [images.hsv_to_bgr(h, s, v) for h, s, v in
-          ((40, 0.08, 0.90), (275, 0.65, 0.75), (22, 0.90, 0.95), (80, 0.80, 0.70), (330, 0.70, 0.85),
-           (150, 0.75, 0.55))]
+PAINTS = [
+    images.hsv_to_bgr(h, s, v)
+    for h, s, v in (
+        (40, 0.08, 0.90),
+        (275, 0.65, 0.75),
+        (22, 0.90, 0.95),
+        (80, 0.80, 0.70),
+        (330, 0.70, 0.85),
+        (150, 0.75, 0.55),
+    )
+]
 CENTERS = np.array([(100.5, 80.0), (200.0, 80.25), (300.0, 80.0), (100.0, 180.0), (200.25, 180.5), (300.0, 180.0)])
 
 
@@ -36,16 +44,34 @@ def shots(tmp_path):
 
 
 def points(names, shift=(0.0, 0.0)):
-    return ";".join(f"{n}={CENTERS[MARKER_NAMES.index(n), 0] + shift[0]:g},"
-                    f"{CENTERS[MARKER_NAMES.index(n), 1] + shift[1]:g}" for n in names)
+    return ";".join(
+        f"{n}={CENTERS[MARKER_NAMES.index(n), 0] + shift[0]:g},{CENTERS[MARKER_NAMES.index(n), 1] + shift[1]:g}"
+        for n in names
+    )
 
 
 def test_points_and_masks_over_two_images_make_a_table_that_finds_the_markers(shots, tmp_path, capsys):
     (shot0, shot1), ring_mask = shots
     out = tmp_path / "out" / "lut.npz"
-    code = main(["colors", "--image", shot0, "--points", points(MARKER_NAMES[:3]) + ";background=20,20",
-                 "--image", shot1, "--points", points(("middle", "little"), (20, 10)),
-                 "--mask", f"ring={ring_mask}", "--radius", "3", "--out", str(out)])
+    code = main(
+        [
+            "colors",
+            "--image",
+            shot0,
+            "--points",
+            points(MARKER_NAMES[:3]) + ";background=20,20",
+            "--image",
+            shot1,
+            "--points",
+            points(("middle", "little"), (20, 10)),
+            "--mask",
+            f"ring={ring_mask}",
+            "--radius",
+            "3",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 0
     report = capsys.readouterr().out
     lut = ColorLUT.load(out)
@@ -76,12 +102,16 @@ def test_user_mistakes_are_one_line_errors_with_exit_2(shots, tmp_path, capsys):
     cases = [
         (["--image", str(tmp_path / "nope.png"), "--points", everything], "image .*nope.png does not exist"),
         (["--image", shot0, "--points", everything + ";pinky=10,10"], "unknown marker name 'pinky'"),
-        (["--image", shot0, "--points", everything + ";thumb=400,10"],
-         r"thumb=400,10 is outside image .*shot0.png \(400 x 260 px\)"),
+        (
+            ["--image", shot0, "--points", everything + ";thumb=400,10"],
+            r"thumb=400,10 is outside image .*shot0.png \(400 x 260 px\)",
+        ),
         (["--image", shot0, "--points", "wrist=12"], r"expected NAME=X,Y"),
         (["--image", shot0, "--points", points(MARKER_NAMES[:5])], "no samples for marker.*little"),
-        (["--image", shot0, "--points", everything, "--mask", f"ring={tmp_path / 'gone.png'}"],
-         "mask .*gone.png does not exist"),
+        (
+            ["--image", shot0, "--points", everything, "--mask", f"ring={tmp_path / 'gone.png'}"],
+            "mask .*gone.png does not exist",
+        ),
         (["--points", everything, "--image", shot0], "--points must follow the --image"),
         (["--points", everything], "--points must follow the --image"),
     ]
@@ -92,8 +122,9 @@ def test_user_mistakes_are_one_line_errors_with_exit_2(shots, tmp_path, capsys):
         assert re.search(message, err), (message, err)
     small = tmp_path / "small_mask.png"
     cv2.imwrite(str(small), np.full((10, 10), 255, np.uint8))
-    code, err = error_of(["colors", "--image", shot0, "--points", everything, "--mask", f"ring={small}",
-                          "--out", out], capsys)
+    code, err = error_of(
+        ["colors", "--image", shot0, "--points", everything, "--mask", f"ring={small}", "--out", out], capsys
+    )
     assert code == 2 and "small_mask.png is 10 x 10 px, expected the size of image" in err
     assert not (tmp_path / "lut.npz").exists()
 
@@ -149,8 +180,22 @@ def test_check_takes_the_focal_length_from_calib(room, tmp_path, capsys):
     K = [[4000.0, 0, 320], [0, 4000.0, 240], [0, 0, 1]]  # a long lens: a 12 px blob is too small for a marker
     StereoRig((640, 480), K, np.zeros(5), K, np.zeros(5), np.eye(3), [-0.1, 0, 0]).save(tmp_path / "rig.yaml")
     out = tmp_path / "seen.png"
-    assert main(["colors", "--check", str(room), "--calib", str(tmp_path / "rig.yaml"), "--camera", "right",
-                 "--out-image", str(out)]) == 0
+    assert (
+        main(
+            [
+                "colors",
+                "--check",
+                str(room),
+                "--calib",
+                str(tmp_path / "rig.yaml"),
+                "--camera",
+                "right",
+                "--out-image",
+                str(out),
+            ]
+        )
+        == 0
+    )
     report = capsys.readouterr().out
     assert f"focal length 4000 px: the right camera of {tmp_path / 'rig.yaml'}" in report
     assert "assuming" not in report
@@ -171,11 +216,15 @@ def test_check_mistakes_are_one_line_errors_with_exit_2(room, shots, tmp_path, c
     cases = [
         (["--check", str(room), "--image", shot0], "--check looks at one image .* --image is for building"),
         (["--check", str(room), "--out", str(tmp_path / "lut.npz")], "--out is for building a new table"),
-        (["--image", shot0, "--points", points(MARKER_NAMES), "--colors", "lut.npz", "--out", "x.npz"],
-         "--colors is for --check IMAGE"),
+        (
+            ["--image", shot0, "--points", points(MARKER_NAMES), "--colors", "lut.npz", "--out", "x.npz"],
+            "--colors is for --check IMAGE",
+        ),
         (["--check", str(tmp_path / "nope.png")], "image .*nope.png does not exist"),
-        (["--check", str(room), "--calib", str(tmp_path / "small.yaml")],
-         r"room.png is 640x480 px but .*small.yaml was calibrated at 320x240"),
+        (
+            ["--check", str(room), "--calib", str(tmp_path / "small.yaml")],
+            r"room.png is 640x480 px but .*small.yaml was calibrated at 320x240",
+        ),
         (["--check", str(room), "--working-range", "1.5", "0.25"], "working_range must be"),
         (["--check", str(room), "--out-image", str(tmp_path / "no" / "x.png")], "folder .* does not exist"),
         ([], "give --image PATH .* or --check IMAGE"),

@@ -66,8 +66,17 @@ def test_from_keypoints_recovers_a_known_shape(tmp_path, capsys):
     for d, digit in truth.digits.items():
         assert np.linalg.norm(np.subtract(fitted.digits[d].base, digit.base)) < 2e-3, d
     printed = capsys.readouterr().out
-    for text in ("index_proximal", "default mm", "fitted mm", "change %", "thumb_cm", "DIP/PIP ratio",
-                 f"wrote {out}", f"track.py --cams 0 1 --shape {out}", f"export_urdf.py --shape {out}"):
+    for text in (
+        "index_proximal",
+        "default mm",
+        "fitted mm",
+        "change %",
+        "thumb_cm",
+        "DIP/PIP ratio",
+        f"wrote {out}",
+        f"track.py --cams 0 1 --shape {out}",
+        f"export_urdf.py --shape {out}",
+    ):
         assert text in printed, text
 
 
@@ -87,8 +96,20 @@ def test_videos_of_the_protocol_give_a_shape_closer_to_the_truth_than_the_defaul
     truth, folder, phases = person
     out = tmp_path / "my_hand.yaml"
     seconds = sum(s for _, s, _ in PROTOCOL) / SPEED
-    code = main(["hand", "--cams", str(folder / "left.avi"), str(folder / "right.avi"), "--calib",
-                 str(folder / "rig.yaml"), "--out", str(out), "--seconds", f"{seconds:g}"])
+    code = main(
+        [
+            "hand",
+            "--cams",
+            str(folder / "left.avi"),
+            str(folder / "right.avi"),
+            "--calib",
+            str(folder / "rig.yaml"),
+            "--out",
+            str(out),
+            "--seconds",
+            f"{seconds:g}",
+        ]
+    )
     captured = capsys.readouterr()
     assert code == 0, captured.err
     # the prompts: one line per phase with its instruction, in order, and each phase's bar
@@ -147,11 +168,17 @@ def _bad_npy(tmp_path, kind):
     return path
 
 
-@pytest.mark.parametrize("kind, match", [
-    ("missing", "no such file"), ("not npy", "not a .npy file"), ("not numpy", "not a readable .npy file"),
-    ("wrong shape", r"shape \(10, 6, 3\); expected \(F, 21, 3\)"), ("millimetres", "expected metres"),
-    ("all nan", "no finite value"),
-])
+@pytest.mark.parametrize(
+    "kind, match",
+    [
+        ("missing", "no such file"),
+        ("not npy", "not a .npy file"),
+        ("not numpy", "not a readable .npy file"),
+        ("wrong shape", r"shape \(10, 6, 3\); expected \(F, 21, 3\)"),
+        ("millimetres", "expected metres"),
+        ("all nan", "no finite value"),
+    ],
+)
 def test_a_bad_keypoints_file_is_a_one_line_error(tmp_path, capsys, kind, match):
     path = _bad_npy(tmp_path, kind)
     assert main(["hand", "--from-keypoints", str(path), "--out", str(tmp_path / "h.yaml")]) == 2
@@ -173,8 +200,18 @@ def test_bad_options_are_one_line_errors(tmp_path, capsys):
         (["--from-keypoints", str(kp), "--out", out, "--calib", "rig.yaml"], "--calib is for --cams"),
         (["--cams", "0", "--out", out], "give two camera indices"),
         (["--cams", str(tmp_path / "nowhere"), "--out", out], "does not exist"),
-        (["--cams", "l.avi", "r.avi", "--calib", str(tmp_path / "rig.yaml"), "--out",
-          str(tmp_path / "no" / "h.yaml")], "cannot write --out"),
+        (
+            [
+                "--cams",
+                "l.avi",
+                "r.avi",
+                "--calib",
+                str(tmp_path / "rig.yaml"),
+                "--out",
+                str(tmp_path / "no" / "h.yaml"),
+            ],
+            "cannot write --out",
+        ),
     ]
     for argv, match in cases:
         assert _exit_code(["hand", *argv]) == 2, argv

@@ -110,8 +110,20 @@ def board_files(pairs, tmp_path_factory):
 
 def test_cli_calibrates_image_files_and_writes_a_loadable_rig(board_files, truth, tmp_path, capsys):
     out = tmp_path / "rig.yaml"
-    code = main(["--left", str(board_files / "l" / "*.png"), "--right", str(board_files / "r" / "*.png"),
-                 "--board", "9x6", "--square", "0.025", "--out", str(out)])
+    code = main(
+        [
+            "--left",
+            str(board_files / "l" / "*.png"),
+            "--right",
+            str(board_files / "r" / "*.png"),
+            "--board",
+            "9x6",
+            "--square",
+            "0.025",
+            "--out",
+            str(out),
+        ]
+    )
     printed = capsys.readouterr().out
     assert code == 0
     assert "pairs used: 6, rejected: 0" in printed and "RMS reprojection error" in printed
@@ -120,8 +132,23 @@ def test_cli_calibrates_image_files_and_writes_a_loadable_rig(board_files, truth
 
 def test_cli_prints_focal_lengths_and_baseline_and_no_warning_for_a_plausible_rig(board_files, tmp_path, capsys):
     out = tmp_path / "rig.yaml"
-    assert main(["--left", str(board_files / "l" / "*.png"), "--right", str(board_files / "r" / "*.png"),
-                 "--board", "9x6", "--square", "0.025", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "--left",
+                str(board_files / "l" / "*.png"),
+                "--right",
+                str(board_files / "r" / "*.png"),
+                "--board",
+                "9x6",
+                "--square",
+                "0.025",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     captured = capsys.readouterr()
     focal = re.search(r"focal length: left ([\d.]+) x ([\d.]+) px, right ([\d.]+) x ([\d.]+) px", captured.out)
     assert focal, captured.out
@@ -132,8 +159,23 @@ def test_cli_prints_focal_lengths_and_baseline_and_no_warning_for_a_plausible_ri
 
 def test_cli_warns_that_square_is_in_metres_when_given_millimetres(board_files, tmp_path, capsys):
     out = tmp_path / "rig.yaml"
-    assert main(["--left", str(board_files / "l" / "*.png"), "--right", str(board_files / "r" / "*.png"),
-                 "--board", "9x6", "--square", "25", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "--left",
+                str(board_files / "l" / "*.png"),
+                "--right",
+                str(board_files / "r" / "*.png"),
+                "--board",
+                "9x6",
+                "--square",
+                "25",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     captured = capsys.readouterr()
     assert re.search(r"baseline: 1[12]\d{4}\.\d mm", captured.out)  # 1000 x too long: what the user saw
     warnings = captured.err.strip().splitlines()
@@ -152,12 +194,30 @@ def test_swapped_image_sets_put_the_right_camera_at_negative_x(pairs, truth):
 
 def test_cli_reports_swapped_image_sets_with_the_fix(board_files, tmp_path, capsys):
     out = tmp_path / "rig.yaml"
-    assert main(["--left", str(board_files / "r" / "*.png"), "--right", str(board_files / "l" / "*.png"),
-                 "--board", "9x6", "--square", "0.025", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "--left",
+                str(board_files / "r" / "*.png"),
+                "--right",
+                str(board_files / "l" / "*.png"),
+                "--board",
+                "9x6",
+                "--square",
+                "0.025",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     warnings = capsys.readouterr().err.strip().splitlines()
     assert len(warnings) == 1, warnings
-    assert re.search(r"right camera sits 1[12]\d mm to the left of the left camera .*look swapped; "
-                     r"swap --left and --right and calibrate again", warnings[0])
+    assert re.search(
+        r"right camera sits 1[12]\d mm to the left of the left camera .*look swapped; "
+        r"swap --left and --right and calibrate again",
+        warnings[0],
+    )
     assert out.is_file()  # still written: it works with the cameras in this order
 
 
@@ -179,23 +239,40 @@ def test_cli_captures_live_pairs_from_video_sources(pairs, tmp_path, capsys):
         writer.release()
         videos.append(str(path))
     out = tmp_path / "rig.yaml"
-    code = main(["--cams", *videos, "--pairs", "4", "--interval", "0.001", "--board", "9x6",
-                 "--square", "0.025", "--out", str(out)])
+    code = main(
+        [
+            "--cams",
+            *videos,
+            "--pairs",
+            "4",
+            "--interval",
+            "0.001",
+            "--board",
+            "9x6",
+            "--square",
+            "0.025",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 0, capsys.readouterr().err
     assert "captured pair 4/4" in capsys.readouterr().out
     assert StereoRig.load(out).image_size == (640, 480)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--left", "{d}/nothing/*.png", "--right", "{r}"], "--left '.*nothing/\\*.png' matches no files"),
-    (["--left", "{l}", "--right", "{d}/r/00.png"], "--left matches 6 files but --right matches 1"),
-    (["--left", "{l}", "--right", "{r}", "--board", "9by6"], "argument --board: board must be COLSxROWS"),
-    (["--left", "{l}", "--right", "{r}", "--square", "-0.025"], "argument --square: expected a positive number"),
-    (["--left", "{l}", "--right", "{r}", "--square", "0"], "argument --square: expected a positive number"),
-    (["--left", "{l}", "--right", "{r}", "--board", "8x6"], "8x6 chessboard was usable in 0 of 6 image pairs"),
-    (["--left", "{l}"], "give --left and --right image globs, or --cams"),
-    (["--left", "{l}", "--right", "{r}", "--out", "{d}/no/such/dir/rig.yaml"], "folder .* does not exist"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--left", "{d}/nothing/*.png", "--right", "{r}"], "--left '.*nothing/\\*.png' matches no files"),
+        (["--left", "{l}", "--right", "{d}/r/00.png"], "--left matches 6 files but --right matches 1"),
+        (["--left", "{l}", "--right", "{r}", "--board", "9by6"], "argument --board: board must be COLSxROWS"),
+        (["--left", "{l}", "--right", "{r}", "--square", "-0.025"], "argument --square: expected a positive number"),
+        (["--left", "{l}", "--right", "{r}", "--square", "0"], "argument --square: expected a positive number"),
+        (["--left", "{l}", "--right", "{r}", "--board", "8x6"], "8x6 chessboard was usable in 0 of 6 image pairs"),
+        (["--left", "{l}"], "give --left and --right image globs, or --cams"),
+        (["--left", "{l}", "--right", "{r}", "--out", "{d}/no/such/dir/rig.yaml"], "folder .* does not exist"),
+    ],
+)
 def test_cli_usage_errors_exit_2_with_one_line(board_files, capsys, args, message):
     fill = {"d": str(board_files), "l": str(board_files / "l" / "*.png"), "r": str(board_files / "r" / "*.png")}
     argv = [a.format(**fill) for a in args]
@@ -214,8 +291,19 @@ def test_cli_usage_errors_exit_2_with_one_line(board_files, capsys, args, messag
 
 
 def test_cli_reports_a_camera_that_does_not_open(tmp_path, capsys):
-    code = main(["--cams", str(tmp_path / "no_left.avi"), str(tmp_path / "no_right.avi"),
-                 "--board", "9x6", "--square", "0.025", "--out", str(tmp_path / "rig.yaml")])
+    code = main(
+        [
+            "--cams",
+            str(tmp_path / "no_left.avi"),
+            str(tmp_path / "no_right.avi"),
+            "--board",
+            "9x6",
+            "--square",
+            "0.025",
+            "--out",
+            str(tmp_path / "rig.yaml"),
+        ]
+    )
     assert code == 1
     assert capsys.readouterr().err.strip().endswith("no_left.avi could not be opened")
 
@@ -223,8 +311,24 @@ def test_cli_reports_a_camera_that_does_not_open(tmp_path, capsys):
 def test_the_calibrate_script_dispatches_to_stereo(board_files, tmp_path):
     pytest.importorskip("handpin.cli.calibrate_colors", reason="the colors subcommand is not written yet")
     from handpin.cli.calibrate import main as calibrate_main
+
     out = tmp_path / "rig.yaml"
-    assert calibrate_main(["stereo", "--left", str(board_files / "l" / "*.png"),
-                           "--right", str(board_files / "r" / "*.png"),
-                           "--board", "9x6", "--square", "0.025", "--out", str(out)]) == 0
+    assert (
+        calibrate_main(
+            [
+                "stereo",
+                "--left",
+                str(board_files / "l" / "*.png"),
+                "--right",
+                str(board_files / "r" / "*.png"),
+                "--board",
+                "9x6",
+                "--square",
+                "0.025",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert out.is_file()

@@ -130,9 +130,11 @@ def test_calibrate_shape_recovers_a_known_shape_from_range_of_motion_markers(per
     kp_true = (np.array([hand.keypoint_positions(x) for x in q_new]) - t) @ R  # camera frame
     plain = load_hand(hand_length=fit.shape.hand_length)
     errors = []
-    for model, reg in ((load_hand(shape=fit.shape), fit.registration),
-                       (plain, estimate_registration(plain, new_cam[:30], with_scale=False).registration),
-                       (hand, Registration(1.0, R, t))):
+    for model, reg in (
+        (load_hand(shape=fit.shape), fit.registration),
+        (plain, estimate_registration(plain, new_cam[:30], with_scale=False).registration),
+        (hand, Registration(1.0, R, t)),
+    ):
         qf, err = model.neutral(), []
         for frame, truth in zip(new_cam[30:], kp_true[30:], strict=True):
             qf = solve_ccd(model, reg.apply(frame), q0=qf).q
@@ -148,12 +150,15 @@ def test_protocol_and_default_phases():
     assert default_phases(100)[-1] == ("spread", 60, 100)
 
 
-@pytest.mark.parametrize("keypoints, match", [
-    (np.zeros((5, 20, 3)), "shape"),
-    (np.zeros((0, 21, 3)), "shape"),
-    ("not numbers", "array"),
-    (np.full((4, 21, 3), np.nan), "palm frame"),
-])
+@pytest.mark.parametrize(
+    "keypoints, match",
+    [
+        (np.zeros((5, 20, 3)), "shape"),
+        (np.zeros((0, 21, 3)), "shape"),
+        ("not numbers", "array"),
+        (np.full((4, 21, 3), np.nan), "palm frame"),
+    ],
+)
 def test_fit_shape_bad_input(keypoints, match):
     with pytest.raises(InputError, match=match):
         fit_shape(keypoints)
@@ -168,15 +173,18 @@ def test_fit_shape_wrong_side_and_millimetres():
         fit_shape(kp * 1000.0)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"markers_cam": np.zeros((10, 5, 3))}, "shape"),
-    ({"markers_cam": np.full((10, 6, 3), np.nan)}, "no finite marker"),
-    ({"markers_cam": np.zeros((10, 6, 3)), "side": "middle"}, "side"),
-    ({"markers_cam": np.zeros((10, 6, 3)), "phases": [("jump", 0, 5)]}, "unknown phase"),
-    ({"markers_cam": np.zeros((10, 6, 3)), "phases": [("neutral", 0, 50)]}, "frames"),
-    ({"markers_cam": np.zeros((10, 6, 3)), "phases": "neutral"}, "phases"),
-    ({"markers_cam": np.zeros((10, 6, 3)), "hand_length": 190}, "hand_length"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"markers_cam": np.zeros((10, 5, 3))}, "shape"),
+        ({"markers_cam": np.full((10, 6, 3), np.nan)}, "no finite marker"),
+        ({"markers_cam": np.zeros((10, 6, 3)), "side": "middle"}, "side"),
+        ({"markers_cam": np.zeros((10, 6, 3)), "phases": [("jump", 0, 5)]}, "unknown phase"),
+        ({"markers_cam": np.zeros((10, 6, 3)), "phases": [("neutral", 0, 50)]}, "frames"),
+        ({"markers_cam": np.zeros((10, 6, 3)), "phases": "neutral"}, "phases"),
+        ({"markers_cam": np.zeros((10, 6, 3)), "hand_length": 190}, "hand_length"),
+    ],
+)
 def test_calibrate_shape_bad_input(kwargs, match):
     with pytest.raises(InputError, match=match):
         calibrate_shape(**kwargs)

@@ -143,7 +143,7 @@ def test_live_a_camera_that_stops_or_markers_never_seen():
     schedule = protocol_schedule(4.0)
     got = collect(_Live(90), _Front(hidden=0), schedule, Guide(schedule))
     assert len(got.markers) == 90 and "camera 1 stopped" in got.note and "3.0 s in" in got.note
-    got = collect(_Live(70, dt=1.0), _Front(hidden=10 ** 6), schedule, Guide(schedule))
+    got = collect(_Live(70, dt=1.0), _Front(hidden=10**6), schedule, Guide(schedule))
     assert got.markers == [] and "no frame showed all six markers in 60 s" in got.failure and "thumb L" in got.failure
 
 
@@ -176,8 +176,10 @@ def test_video_frames_follow_the_schedule_from_the_start(hand, still_pair):
     # the frames before the start are skipped; each phase has the frames of its time
     assert len(got.markers) == 60 and got.times[0] == 0.0
     ends = np.cumsum([6, 9, 9, 9, 9, 12, 6])
-    assert got.phases(schedule) == [(name, int(end - n), int(end)) for (name, _, _), n, end
-                                    in zip(PROTOCOL, [6, 9, 9, 9, 9, 12, 6], ends, strict=True)]
+    assert got.phases(schedule) == [
+        (name, int(end - n), int(end))
+        for (name, _, _), n, end in zip(PROTOCOL, [6, 9, 9, 9, 9, 12, 6], ends, strict=True)
+    ]
     markers = got.marker_array()
     assert markers.shape == (60, 6, 3) and np.isfinite(markers).all()
     assert usable_problem(markers, got.phases(schedule)) is None

@@ -63,8 +63,8 @@ def test_gate_areas_follow_the_focal_length_and_the_working_range():
     gate = MarkerGate(D, F, (0.25, 1.5))
     far, near = F * D / 1.5, F * D / 0.25  # [px] apparent diameters at the ends of the range
     assert gate.diameter_px(Z) == pytest.approx(2 * R)
-    assert gate.min_area == math.ceil(MIN_VISIBLE * math.pi / 4 * far ** 2)
-    assert gate.max_area == math.floor(BLUR_GROWTH * math.pi / 4 * near ** 2)
+    assert gate.min_area == math.ceil(MIN_VISIBLE * math.pi / 4 * far**2)
+    assert gate.max_area == math.floor(BLUR_GROWTH * math.pi / 4 * near**2)
     narrow = MarkerGate(D, F, (0.4, 0.8))
     assert narrow.min_area > gate.min_area and narrow.max_area < gate.max_area
     assert MarkerGate(2 * D, F).max_area > gate.max_area  # a bigger ball may look bigger
@@ -81,10 +81,16 @@ def test_gate_for_camera_uses_that_cameras_focal_length():
         MarkerGate.for_camera(rig, "middle", D)
 
 
-@pytest.mark.parametrize("kwargs", [dict(diameter_m=0.0, focal_px=F), dict(diameter_m=D, focal_px=-1.0),
-                                    dict(diameter_m=D, focal_px=F, working_range=(1.0, 0.5)),
-                                    dict(diameter_m=D, focal_px=F, working_range=(0.0, 1.0)),
-                                    dict(diameter_m=D, focal_px=F, working_range="near")])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(diameter_m=0.0, focal_px=F),
+        dict(diameter_m=D, focal_px=-1.0),
+        dict(diameter_m=D, focal_px=F, working_range=(1.0, 0.5)),
+        dict(diameter_m=D, focal_px=F, working_range=(0.0, 1.0)),
+        dict(diameter_m=D, focal_px=F, working_range="near"),
+    ],
+)
 def test_gate_rejects_bad_arguments(kwargs):
     with pytest.raises(InputError):
         MarkerGate(**kwargs)
@@ -132,8 +138,10 @@ def draw_ring(image):
     return image
 
 
-@pytest.mark.parametrize("draw, reason", [(draw_too_large, "too large"), (draw_too_small, "too small"),
-                                          (draw_bar, "elongated"), (draw_ring, "hollow")])
+@pytest.mark.parametrize(
+    "draw, reason",
+    [(draw_too_large, "too large"), (draw_too_small, "too small"), (draw_bar, "elongated"), (draw_ring, "hollow")],
+)
 def test_what_cannot_be_a_marker_is_rejected_with_the_reason(lut, gate, draw, reason):
     cands = whole(lut, gate).detect(draw(canvas()))
     assert cands.accepted[BLUE] == ()
@@ -174,9 +182,17 @@ def draw_marker_at_the_near_end(image):
     return disc(image, (320, 240), F * D / 0.25 / 2)
 
 
-@pytest.mark.parametrize("draw", [draw_smeared_ellipse, draw_motion_blur, draw_half_covered,
-                                  draw_third_behind_fingertip, draw_marker_at_the_far_end,
-                                  draw_marker_at_the_near_end])
+@pytest.mark.parametrize(
+    "draw",
+    [
+        draw_smeared_ellipse,
+        draw_motion_blur,
+        draw_half_covered,
+        draw_third_behind_fingertip,
+        draw_marker_at_the_far_end,
+        draw_marker_at_the_near_end,
+    ],
+)
 def test_blurred_partly_covered_near_and_far_markers_pass(lut, gate, draw):
     image = draw(canvas())
     cands = whole(lut, gate).detect(image)
@@ -324,4 +340,14 @@ def test_a_candidate_given_another_reason_keeps_every_other_field():
     c = Candidate(3, (1.5, 2.5), 40, (1, 2, 7, 8), 0.8, 1.3, 2.5, None, 0.9, 0.05)
     assert candidates._with_reason(c, "too many") == dataclasses.replace(c, reason="too many")
     assert {f.name for f in dataclasses.fields(Candidate)} == {
-        "marker", "uv", "area", "box", "fill", "elongation", "color_distance", "reason", "solidity", "holes"}
+        "marker",
+        "uv",
+        "area",
+        "box",
+        "fill",
+        "elongation",
+        "color_distance",
+        "reason",
+        "solidity",
+        "holes",
+    }

@@ -24,8 +24,8 @@ def make_pairs(n: int, seed: int = 0, size=SIZE):
         for side in range(2):
             img = rng.integers(0, 256, (height, width, 3), dtype=np.uint8)
             x = (4 * i + 10 * side) % (width - 8)
-            img[10:18, x:x + 8] = (255, 0, 0)  # blue (thumb)
-            img[25:33, x:x + 8] = (0, 0, 255)  # red (index)
+            img[10:18, x : x + 8] = (255, 0, 0)  # blue (thumb)
+            img[25:33, x : x + 8] = (0, 0, 255)  # red (index)
             pair.append(img)
         pairs.append(tuple(pair))
     return pairs
@@ -251,8 +251,9 @@ def test_overwriting_a_recording_drops_its_old_registration(tmp_path):
     with StereoRecorder(tmp_path, 30.0, SIZE, rig=_rig()) as rec:
         rec.write(StereoFrame(0, 0.0, *make_pairs(1)[0]))
         rec.save_registration(Registration.identity())
-    with pytest.raises(InputError, match="already holds left.avi, right.avi, timestamps.csv, rig.yaml, "
-                                         "registration.yaml"):
+    with pytest.raises(
+        InputError, match="already holds left.avi, right.avi, timestamps.csv, rig.yaml, registration.yaml"
+    ):
         StereoRecorder(tmp_path, 30.0, SIZE)
     with StereoRecorder(tmp_path, 30.0, SIZE, overwrite=True) as rec:  # no rig given this time
         rec.write(StereoFrame(0, 0.0, *make_pairs(1)[0]))
@@ -407,13 +408,18 @@ def test_camera_controls_are_set_on_both_cameras_and_a_refusal_is_a_warning(monk
         assert src.read() is not None
     for index in (0, 1):
         calls = [(prop, value) for i, prop, value in SettableCamera.calls if i == index]
-        expected = [(cv2.CAP_PROP_AUTO_EXPOSURE, 1.0), (cv2.CAP_PROP_EXPOSURE, 156.0),
-                    (cv2.CAP_PROP_AUTO_WB, 0.0), (cv2.CAP_PROP_WB_TEMPERATURE, 4500.0)]
+        expected = [
+            (cv2.CAP_PROP_AUTO_EXPOSURE, 1.0),
+            (cv2.CAP_PROP_EXPOSURE, 156.0),
+            (cv2.CAP_PROP_AUTO_WB, 0.0),
+            (cv2.CAP_PROP_WB_TEMPERATURE, 4500.0),
+        ]
         if index == 1:  # V4L2's "manual" refused: the older normalised value is tried
             expected.insert(1, (cv2.CAP_PROP_AUTO_EXPOSURE, 0.25))
         assert calls == expected
-    assert logged == src.warnings == [
-        "warning: camera 1 refused CAP_PROP_WB_TEMPERATURE = 4500; it keeps its own setting"]
+    assert (
+        logged == src.warnings == ["warning: camera 1 refused CAP_PROP_WB_TEMPERATURE = 4500; it keeps its own setting"]
+    )
 
     SettableCamera.calls = []
     with VideoStereoSource(0, 1, controls=camera_source.CameraControls(auto_exposure=True)):
@@ -425,5 +431,6 @@ def test_camera_controls_are_set_on_both_cameras_and_a_refusal_is_a_warning(monk
 def test_camera_controls_with_video_files_are_an_input_error(tmp_path):
     record(tmp_path, make_pairs(2), None)
     with pytest.raises(InputError, match="video files keep what they recorded"):
-        VideoStereoSource(tmp_path / "left.avi", tmp_path / "right.avi",
-                          controls=camera_source.CameraControls(white_balance=4000.0))
+        VideoStereoSource(
+            tmp_path / "left.avi", tmp_path / "right.avi", controls=camera_source.CameraControls(white_balance=4000.0)
+        )

@@ -38,7 +38,7 @@ def drift(image, gain, blue, red):
 
 
 def disc_mask(center, radius):
-    ys, xs = np.mgrid[0:SIZE[1], 0:SIZE[0]]
+    ys, xs = np.mgrid[0 : SIZE[1], 0 : SIZE[0]]
     return (xs - center[0]) ** 2 + (ys - center[1]) ** 2 <= radius**2
 
 
@@ -60,8 +60,10 @@ def test_every_marker_is_labelled_and_the_background_is_not_under_the_drift_swee
             model.observe(image)
         inside, outside = shares(model.label(image), bg_mask)
         old_inside, old_outside = shares(old.label(image), bg_mask)
-        why = (f"gain {gain}, balance b {blue} r {red}: discs {np.round(inside, 2)}, background {outside:.4f} "
-               f"(ColorLUT.default: {np.round(old_inside, 2)}, {old_outside:.4f})")
+        why = (
+            f"gain {gain}, balance b {blue} r {red}: discs {np.round(inside, 2)}, background {outside:.4f} "
+            f"(ColorLUT.default: {np.round(old_inside, 2)}, {old_outside:.4f})"
+        )
         assert min(inside) >= 0.9, why
         assert outside < 0.01, why
 
@@ -72,7 +74,7 @@ def test_the_rendered_scene_under_the_drift_sweep(hand):
     left, _, truth = scene.render(q)
     visible = truth.visible_left & (truth.coverage_left > 0.99)
     assert visible.sum() == 6
-    ys, xs = np.mgrid[0:left.shape[0], 0:left.shape[1]]
+    ys, xs = np.mgrid[0 : left.shape[0], 0 : left.shape[1]]
     near = [(xs - u) ** 2 + (ys - v) ** 2 for u, v in truth.uv_left]
     model = ChromaModel.default()
     for gain, blue, red in SWEEP:
@@ -113,9 +115,12 @@ def test_the_confirmed_markers_hues_measured_at_once_are_each_ones_own():
     rng = np.random.default_rng(9)
     model = ChromaModel.default()
     image = add_sensor_noise(discs((128, 128, 128)), rng, 6.0)
-    entries = [(k, chroma_readings.confirmed_pixels(image, (x - RADIUS, y - RADIUS, 2 * RADIUS + 1, 2 * RADIUS + 1)))
-               for k, (x, y) in enumerate(CENTERS) if k]
-    entries.append((2, entries[0][1][: 7]))  # a marker twice, an odd number of pixels
+    entries = [
+        (k, chroma_readings.confirmed_pixels(image, (x - RADIUS, y - RADIUS, 2 * RADIUS + 1, 2 * RADIUS + 1)))
+        for k, (x, y) in enumerate(CENTERS)
+        if k
+    ]
+    entries.append((2, entries[0][1][:7]))  # a marker twice, an odd number of pixels
     entries.append((3, np.full((5, 3), 20.0)))  # too dark: nothing above the floors
     for k, pixels in entries:
         assert chroma_readings.hue_medians(model.regions, [(k, pixels)]) == [one_at_a_time(model, k, pixels)]
@@ -283,7 +288,6 @@ def test_the_scene_greys_give_the_camera_balance_and_skin_does_not():
     for _ in range(BALANCE_EVERY):
         model.observe(skin)  # no greys in view: the balance stays where the last greys put it
     np.testing.assert_allclose(model.scene_tint, [1.0, 1.0], atol=0.02)
-
 
 
 def test_with_greys_in_view_a_pastel_surface_is_not_white_and_a_clipped_white_is_under_any_balance():

@@ -42,16 +42,19 @@ def test_every_entry_point_is_a_main_whose_help_exits_0(capsys):
         assert f"from {module_name} import main" in wrapper.read_text(), name
 
 
-@pytest.mark.parametrize("error, code", [
-    (CaptureError("camera 1 stopped delivering frames"), EXIT_ERROR),
-    (ViewerError("the viewer could not start"), EXIT_ERROR),
-    (BrowserError("no Chromium found"), EXIT_ERROR),
-    (InputError("--side must be right or left"), EXIT_USAGE),
-    (ModelError("hand_length must be positive"), EXIT_USAGE),
-    (CalibrationError("rig.yaml has no node K1"), EXIT_USAGE),
-    (HandpinError("something else"), EXIT_USAGE),
-    (KeyboardInterrupt(), EXIT_INTERRUPTED),
-])
+@pytest.mark.parametrize(
+    "error, code",
+    [
+        (CaptureError("camera 1 stopped delivering frames"), EXIT_ERROR),
+        (ViewerError("the viewer could not start"), EXIT_ERROR),
+        (BrowserError("no Chromium found"), EXIT_ERROR),
+        (InputError("--side must be right or left"), EXIT_USAGE),
+        (ModelError("hand_length must be positive"), EXIT_USAGE),
+        (CalibrationError("rig.yaml has no node K1"), EXIT_USAGE),
+        (HandpinError("something else"), EXIT_USAGE),
+        (KeyboardInterrupt(), EXIT_INTERRUPTED),
+    ],
+)
 def test_run_maps_each_error_class_to_its_exit_code_and_one_line(error, code, capsys):
     def body() -> int:
         raise error
@@ -70,10 +73,7 @@ def _viewer_that_cannot_start(monkeypatch):
     monkeypatch.setattr(HandViewer, "start", start)
 
 
-@pytest.mark.parametrize("name, argv", [
-    ("track", ["--demo", "--max-frames", "1"]),
-    ("view_model", ["--seconds", "1"]),
-])
+@pytest.mark.parametrize("name, argv", [("track", ["--demo", "--max-frames", "1"]), ("view_model", ["--seconds", "1"])])
 def test_a_viewer_that_cannot_start_exits_1(name, argv, monkeypatch, capsys):
     _viewer_that_cannot_start(monkeypatch)
     main = importlib.import_module(f"handpin.cli.{name}").main

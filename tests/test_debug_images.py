@@ -25,7 +25,7 @@ def _candidates():
 
 def _near(image, x, y, bgr, tolerance=40, radius=1):
     """Whether a pixel within ``radius`` of (x, y) has about the colour ``bgr``."""
-    patch = image[y - radius:y + radius + 1, x - radius:x + radius + 1].astype(int)
+    patch = image[y - radius : y + radius + 1, x - radius : x + radius + 1].astype(int)
     return bool((np.abs(patch - np.array(bgr)).max(axis=2) <= tolerance).any())
 
 
@@ -61,19 +61,31 @@ def test_stereo_image_has_both_cameras_side_by_side_with_a_title_and_a_line_per_
     uv = np.full((6, 2), np.nan)
     uv[THUMB] = (50.0, 60.0)
     reasons = (None, None, "no epipolar pair", None, None, None)
-    both = draw_stereo(left, right, (_candidates(), CameraCandidates.empty()), uv, uv, reasons=reasons,
-                       title="frame 7")
+    both = draw_stereo(left, right, (_candidates(), CameraCandidates.empty()), uv, uv, reasons=reasons, title="frame 7")
     assert both.shape[1] == 640 and both.shape[0] > 200 + 6 * 16
     header = both.shape[0] - 200 - (6 * 16 + 6)
     assert (both[header + 150, 330:600] == 60).all() and (both[header + 190, 100:300] == 90).all()
-    assert (both[:header] != 0).any() and (both[header + 200:] != 0).any()  # title and marker lines
+    assert (both[:header] != 0).any() and (both[header + 200 :] != 0).any()  # title and marker lines
 
 
 @pytest.mark.slow
 def test_track_writes_a_bounded_number_of_debug_images(tmp_path, capsys):
     folder = tmp_path / "debug"  # created: its parent exists
-    code = main(["--demo", "--no-viz", "--fast", "--seconds", "8", "--max-frames", "70",
-                 "--debug-images", str(folder), "--debug-every", "5"])
+    code = main(
+        [
+            "--demo",
+            "--no-viz",
+            "--fast",
+            "--seconds",
+            "8",
+            "--max-frames",
+            "70",
+            "--debug-images",
+            str(folder),
+            "--debug-every",
+            "5",
+        ]
+    )
     assert code == 0
     files = sorted(p.name for p in folder.iterdir())
     # every frame of the first 2 s (60 frames at 30 fps), then one in 5
@@ -97,9 +109,14 @@ def test_the_debug_folder_is_checked_before_the_run(tmp_path, capsys):
 # what DebugImages reads of a tracker
 _FakeTracker = SimpleNamespace(
     hand=SimpleNamespace(marker_names=("wrist", "thumb", "index", "middle", "ring", "little")),
-    stats=SimpleNamespace(candidates=None, uv_left=np.full((6, 2), np.nan), uv_right=np.full((6, 2), np.nan),
-                          assignment_reasons=(None,) * 6),
-    registered=False)
+    stats=SimpleNamespace(
+        candidates=None,
+        uv_left=np.full((6, 2), np.nan),
+        uv_right=np.full((6, 2), np.nan),
+        assignment_reasons=(None,) * 6,
+    ),
+    registered=False,
+)
 
 
 def test_debug_images_stop_at_their_limit_and_on_a_file_that_cannot_be_written(tmp_path):

@@ -201,8 +201,10 @@ def _candidates(*markers):
     """CameraCandidates with the given centroids per marker (the other markers: none)."""
     from handpin.vision.candidates import CameraCandidates, Candidate
 
-    rows = [tuple(Candidate(k, (float(u), float(v)), 50, (int(u) - 4, int(v) - 4, 8, 8), 1.0, 1.0, 0.0)
-                  for u, v in uvs) for k, uvs in enumerate(markers)]
+    rows = [
+        tuple(Candidate(k, (float(u), float(v)), 50, (int(u) - 4, int(v) - 4, 8, 8), 1.0, 1.0, 0.0) for u, v in uvs)
+        for k, uvs in enumerate(markers)
+    ]
     return CameraCandidates(tuple(rows) + ((),) * (6 - len(rows)), ())
 
 
@@ -225,8 +227,10 @@ def test_candidates_move_to_the_other_instant_through_their_own_blob_before():
 
 def test_candidates_on_a_parabola_move_exactly_through_their_two_blobs_before():
     # marker 0: a blob on a parabola and a still one; marker 1: its blob two frames back is too far (another blob)
-    frames = [_candidates([tuple(_parabola(0.0)), (300.0, 50.0)], [(90.0, 60.0)]),
-              _candidates([tuple(_parabola(1.0)), (300.0, 50.0)], [(60.0, 60.0)])]
+    frames = [
+        _candidates([tuple(_parabola(0.0)), (300.0, 50.0)], [(90.0, 60.0)]),
+        _candidates([tuple(_parabola(1.0)), (300.0, 50.0)], [(60.0, 60.0)]),
+    ]
     now = _candidates([tuple(_parabola(2.0)), (300.0, 50.0)], [(61.0, 60.0)])
     moved_now, moved = compensate_candidates(now, 2.0, [(frames[1], 1.0), (frames[0], 0.0)], 1.5, max_step_px=20.0)
     assert moved_now.accepted[0][0].uv == pytest.approx(tuple(_parabola(1.5)))

@@ -27,8 +27,13 @@ def test_round_trips_warm_and_cold(hand):
 
 def test_all_keypoints_as_targets(hand):
     truth = hand.random_q(np.random.default_rng(1), 0.5)
-    res = solve_dls(hand, hand.keypoint_positions(truth), q0=hand.clip(truth + 0.05),
-                    frames=KEYPOINT_NAMES, config=DLSConfig.plain())
+    res = solve_dls(
+        hand,
+        hand.keypoint_positions(truth),
+        q0=hand.clip(truth + 0.05),
+        frames=KEYPOINT_NAMES,
+        config=DLSConfig.plain(),
+    )
     assert res.max_error < 1e-3
     np.testing.assert_allclose(res.q, truth, atol=2 * DEG)  # 21 keypoints pin the pose down
 
@@ -96,10 +101,16 @@ def test_wrong_input_says_what_is_expected(hand):
         solve_dls(hand, np.zeros((6, 3)), config=object())
 
 
-@pytest.mark.parametrize("kwargs, word", [
-    ({"damping": 0}, "damping"), ({"max_iters": 0}, "max_iters"), ({"tol": float("nan")}, "tol"),
-    ({"stall": -0.1}, "stall"), ({"weights": ("a",)}, "weights"),
-])
+@pytest.mark.parametrize(
+    "kwargs, word",
+    [
+        ({"damping": 0}, "damping"),
+        ({"max_iters": 0}, "max_iters"),
+        ({"tol": float("nan")}, "tol"),
+        ({"stall": -0.1}, "stall"),
+        ({"weights": ("a",)}, "weights"),
+    ],
+)
 def test_config_is_checked(kwargs, word):
     with pytest.raises(InputError, match=word):
         DLSConfig(**kwargs)

@@ -36,13 +36,16 @@ def test_stdout_by_default(capsys):
     assert capsys.readouterr().out.lstrip().startswith("<?xml")
 
 
-@pytest.mark.parametrize("argv, match", [
-    (["--hand-length", "-0.2"], "--hand-length: expected a positive number"),
-    (["--hand-length", "abc"], "--hand-length: expected a positive number"),
-    (["--hand-length", "190"], "millimetres"),
-    (["--side", "up"], "--side: invalid choice"),
-    (["--marker-offset", "0.5"], "marker_offset"),
-])
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["--hand-length", "-0.2"], "--hand-length: expected a positive number"),
+        (["--hand-length", "abc"], "--hand-length: expected a positive number"),
+        (["--hand-length", "190"], "millimetres"),
+        (["--side", "up"], "--side: invalid choice"),
+        (["--marker-offset", "0.5"], "marker_offset"),
+    ],
+)
 def test_bad_arguments_exit_2_with_one_line(argv, match, capsys):
     with pytest.raises(SystemExit) as exc:
         code = main(argv)
@@ -61,11 +64,11 @@ def test_unwritable_path_exits_2(tmp_path, capsys):
 
 
 def test_as_a_subprocess(tmp_path):
-    ok = subprocess.run([sys.executable, str(SCRIPT), "-o", str(tmp_path / "h.urdf")],
-                        capture_output=True, text=True, timeout=120)
+    ok = subprocess.run(
+        [sys.executable, str(SCRIPT), "-o", str(tmp_path / "h.urdf")], capture_output=True, text=True, timeout=120
+    )
     assert ok.returncode == 0 and (tmp_path / "h.urdf").stat().st_size > 10_000
-    bad = subprocess.run([sys.executable, str(SCRIPT), "--side", "middle"], capture_output=True, text=True,
-                         timeout=120)
+    bad = subprocess.run([sys.executable, str(SCRIPT), "--side", "middle"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
 
 
@@ -79,15 +82,21 @@ def test_shape_file_gives_the_persons_urdf(tmp_path, capsys):
     ours = handpin.load_hand(shape=shape).model
     for a, b in zip(model.jointPlacements, ours.jointPlacements, strict=True):
         assert np.allclose(a.translation, b.translation, atol=1e-12)
-    assert np.allclose(model.jointPlacements[model.getJointId("index_pip")].translation,
-                       [shape.digits["index"].lengths[0], 0, 0], atol=1e-12)
+    assert np.allclose(
+        model.jointPlacements[model.getJointId("index_pip")].translation,
+        [shape.digits["index"].lengths[0], 0, 0],
+        atol=1e-12,
+    )
 
 
-@pytest.mark.parametrize("text, extra, match", [
-    ("side: right\n", [], "my_hand.yaml: hand_length is missing"),
-    (None, ["--side", "left"], "side 'left' disagrees with the right hand's shape"),
-    ("not: [valid\n", [], "my_hand.yaml: not a valid YAML file"),
-])
+@pytest.mark.parametrize(
+    "text, extra, match",
+    [
+        ("side: right\n", [], "my_hand.yaml: hand_length is missing"),
+        (None, ["--side", "left"], "side 'left' disagrees with the right hand's shape"),
+        ("not: [valid\n", [], "my_hand.yaml: not a valid YAML file"),
+    ],
+)
 def test_bad_shape_file_exits_2_with_one_line(tmp_path, capsys, text, extra, match):
     path = tmp_path / "my_hand.yaml"
     if text is None:

@@ -47,6 +47,7 @@ def _coupled(E, G, W, idx, distal, k, axis, p1, p2, lam, b, lo, hi, cap):
 
 # -- the 1-D steps against brute force ------------------------------------------------
 
+
 @pytest.mark.slow
 def test_single_step_is_the_exact_weighted_minimiser():
     rng = np.random.default_rng(0)
@@ -57,8 +58,10 @@ def test_single_step_is_the_exact_weighted_minimiser():
     goals = rng.normal(size=(3, 3)) * 0.1
     weights = [1.0, 0.3, 2.0]
     grid = np.linspace(-math.pi, math.pi, 20001)
-    cost = [sum(w * np.sum((_rot(axis, t, p, e) - g) ** 2)
-                for w, e, g in zip(weights, effectors, goals, strict=True)) for t in grid]
+    cost = [
+        sum(w * np.sum((_rot(axis, t, p, e) - g) ** 2) for w, e, g in zip(weights, effectors, goals, strict=True))
+        for t in grid
+    ]
     best = grid[int(np.argmin(cost))]
     E = effectors.tolist()
     th, change = _single(E, goals.tolist(), weights, (0, 1, 2), axis, p, 0.0, 0.0, -10, 10, 10)
@@ -74,7 +77,7 @@ def test_single_step_with_a_prior_minimises_the_sum():
     lam, b = 0.01, 0.0  # [m^2/rad^2] a pull back to 0 as stiff as the data
     th, _ = _single(E, G, [1.0], (0,), axis, p, lam, b, -10, 10, 10)
     grid = np.linspace(-1, 2.5, 35001)
-    f = -(0.01 * np.sin(grid)) + 0.5 * lam * grid ** 2  # -(A cos + B sin) with A = 0, B = 0.01
+    f = -(0.01 * np.sin(grid)) + 0.5 * lam * grid**2  # -(A cos + B sin) with A = 0, B = 0.01
     assert th == pytest.approx(grid[np.argmin(f)], abs=1e-4)
     assert 0 < th < math.pi / 2
 
@@ -111,6 +114,7 @@ def test_coupled_step_minimises_along_the_coupled_path():
 
 
 # -- round trips ------------------------------------------------------------------------
+
 
 def test_round_trip_from_a_warm_start_near_the_answer(hand):
     rng = np.random.default_rng(2)
@@ -236,6 +240,7 @@ def test_other_frames_tips_or_all_keypoints(hand, frames):
 
 # -- limits, wild targets, missing targets -----------------------------------------------
 
+
 @pytest.mark.parametrize("cfg", [CCDConfig(), CCDConfig.paper()], ids=["priors", "paper"])
 def test_q_stays_within_limits_for_wild_targets(hand, cfg):
     rng = np.random.default_rng(9)
@@ -277,6 +282,7 @@ def test_q0_outside_the_limits_is_clipped(hand):
 
 # -- wrong input -------------------------------------------------------------------------
 
+
 def test_wrong_shapes_and_names_say_what_is_expected(hand):
     with pytest.raises(InputError, match=r"\(6, 3\)"):
         solve_ccd(hand, np.zeros((5, 3)))
@@ -294,22 +300,37 @@ def test_wrong_shapes_and_names_say_what_is_expected(hand):
         solve_ccd(hand, np.zeros((6, 3)), config={"tol": 1e-3})
 
 
-@pytest.mark.parametrize("kwargs, word", [
-    ({"tol": 0}, "tol"), ({"max_sweeps": 2.5}, "max_sweeps"), ({"max_step": -1}, "max_step"),
-    ({"stall": 1.0}, "stall"), ({"weights": (1, -1)}, "weights"), ({"arm_tip_weight": 2.0}, "arm_tip_weight"),
-    ({"priors": "none"}, "priors"), ({"palm_passes": 0}, "palm_passes"), ({"settled": -1e-3}, "settled"),
-    ({"hard_coupling": "yes"}, "hard_coupling"), ({"palm_steps": 1}, "palm_steps"),
-    ({"digit_blocks": None}, "digit_blocks"), ({"every_sweep": "no"}, "every_sweep"),
-])
+@pytest.mark.parametrize(
+    "kwargs, word",
+    [
+        ({"tol": 0}, "tol"),
+        ({"max_sweeps": 2.5}, "max_sweeps"),
+        ({"max_step": -1}, "max_step"),
+        ({"stall": 1.0}, "stall"),
+        ({"weights": (1, -1)}, "weights"),
+        ({"arm_tip_weight": 2.0}, "arm_tip_weight"),
+        ({"priors": "none"}, "priors"),
+        ({"palm_passes": 0}, "palm_passes"),
+        ({"settled": -1e-3}, "settled"),
+        ({"hard_coupling": "yes"}, "hard_coupling"),
+        ({"palm_steps": 1}, "palm_steps"),
+        ({"digit_blocks": None}, "digit_blocks"),
+        ({"every_sweep": "no"}, "every_sweep"),
+    ],
+)
 def test_config_is_checked(kwargs, word):
     with pytest.raises(InputError, match=word):
         CCDConfig(**kwargs)
 
 
-@pytest.mark.parametrize("kwargs, word", [
-    ({"rest_weight": -1}, "rest_weight"), ({"dip_pip_ratio": 3.0}, "dip_pip_ratio"),
-    ({"rest_pose_deg": {"index_knuckle": 3.0}}, "index_knuckle"),
-])
+@pytest.mark.parametrize(
+    "kwargs, word",
+    [
+        ({"rest_weight": -1}, "rest_weight"),
+        ({"dip_pip_ratio": 3.0}, "dip_pip_ratio"),
+        ({"rest_pose_deg": {"index_knuckle": 3.0}}, "index_knuckle"),
+    ],
+)
 def test_priors_are_checked(kwargs, word):
     with pytest.raises(InputError, match=word):
         Priors(**kwargs)

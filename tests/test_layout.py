@@ -79,7 +79,8 @@ def test_imports_go_down_the_layers(module: str) -> None:
             continue
         assert unit in LAYERS and other in LAYERS and LAYERS[other] < LAYERS[unit], (
             f"{module} ({unit}, layer {LAYERS.get(unit)}) imports {target} ({other}, layer {LAYERS.get(other)}): "
-            "imports go down the layers of docs/architecture.md")
+            "imports go down the layers of docs/architecture.md"
+        )
 
 
 @pytest.mark.parametrize("module", sorted(MODULES))
@@ -107,7 +108,7 @@ def test_no_import_cycles_counting_lazy_and_type_only_imports() -> None:
         stack.append(node)
         for nxt in sorted(graph[node]):
             if state.get(nxt) == 1:
-                cycle = stack[stack.index(nxt):] + [nxt]
+                cycle = stack[stack.index(nxt) :] + [nxt]
                 pytest.fail("import cycle: " + " -> ".join(cycle))
             if nxt not in state:
                 walk(nxt)

@@ -111,8 +111,17 @@ def _shaded_samples(rng, bgr, n=400):
 
 def test_from_samples_labels_the_sampled_colors_and_separates_them(every_color):
     rng = np.random.default_rng(3)
-    paints = [images.hsv_to_bgr(h, s, v) for h, s, v in
-              ((40, 0.05, 0.95), (280, 0.7, 0.7), (20, 0.9, 0.9), (100, 0.8, 0.6), (200, 0.8, 0.8), (60, 0.9, 0.9))]
+    paints = [
+        images.hsv_to_bgr(h, s, v)
+        for h, s, v in (
+            (40, 0.05, 0.95),
+            (280, 0.7, 0.7),
+            (20, 0.9, 0.9),
+            (100, 0.8, 0.6),
+            (200, 0.8, 0.8),
+            (60, 0.9, 0.9),
+        )
+    ]
     samples = {name: _shaded_samples(rng, bgr) for name, bgr in zip(MARKER_NAMES, paints, strict=True)}
     lut = ColorLUT.from_samples(samples)
     for k, name in enumerate(MARKER_NAMES, start=1):
@@ -158,8 +167,11 @@ def test_save_load_round_trip(tmp_path):
 def test_load_rejects_wrong_files(tmp_path):
     wrong_shape = tmp_path / "small.npz"
     np.savez(wrong_shape, table=np.zeros((64, 64, 64), np.uint8))
-    with pytest.raises(CalibrationError, match=r"small.npz: 'table' must be a \(256, 256, 256\) uint8 array, "
-                                               r"got shape \(64, 64, 64\) uint8"):
+    with pytest.raises(
+        CalibrationError,
+        match=r"small.npz: 'table' must be a \(256, 256, 256\) uint8 array, "
+        r"got shape \(64, 64, 64\) uint8",
+    ):
         ColorLUT.load(wrong_shape)
     wrong_dtype = tmp_path / "float.npz"
     np.savez(wrong_dtype, table=np.zeros((256, 256, 256), np.float32))

@@ -156,8 +156,12 @@ def test_fast_detector_follows_a_marker_out_of_the_image_and_back(lut):
     background = np.full((240, 320, 3), 80, np.uint8)
     xs = [300, 312, 318, 330, 400, 316, 290, 40]
     for x in xs:
-        image = draw(background, np.tile([[x, 100.0]], (6, 1)) + np.arange(6)[:, None] * [0, 25], np.full(6, 9.0),
-                     present=[False, False, True, False, False, False])
+        image = draw(
+            background,
+            np.tile([[x, 100.0]], (6, 1)) + np.arange(6)[:, None] * [0, 25],
+            np.full(6, 9.0),
+            present=[False, False, True, False, False, False],
+        )
         np.testing.assert_allclose(detector.detect(image), lut.detect(image), atol=1e-9, rtol=0)
     assert detector.detect(image)[2] == pytest.approx([40.0, 150.0], abs=0.01)
 
@@ -190,22 +194,27 @@ def test_detectors_reject_grayscale_and_wrong_dtype(lut):
 
 def test_a_table_from_samples_finds_markers_of_the_users_own_colors(lut):
     rng = np.random.default_rng(21)
-    paints = [images.hsv_to_bgr(h, s, v) for h, s, v in          # none of them a default colour:
-              ((40, 0.08, 0.90),                                  # cream white
-               (275, 0.65, 0.75),                                 # violet thumb
-               (22, 0.90, 0.95),                                  # orange index
-               (80, 0.80, 0.70),                                  # lime middle
-               (330, 0.70, 0.85),                                 # pink ring
-               (150, 0.75, 0.55))]                                # teal little
+    paints = [
+        images.hsv_to_bgr(h, s, v)
+        for h, s, v in (  # none of them a default colour:
+            (40, 0.08, 0.90),  # cream white
+            (275, 0.65, 0.75),  # violet thumb
+            (22, 0.90, 0.95),  # orange index
+            (80, 0.80, 0.70),  # lime middle
+            (330, 0.70, 0.85),  # pink ring
+            (150, 0.75, 0.55),
+        )
+    ]  # teal little
     centers, radii = grid_centers(rng), rng.uniform(8, 12, 6)
     background = images.gradient_background(rng, SIZE)
     image = background.copy()
     for k in range(6):
         images.draw_sphere(image, centers[k], radii[k], paints[k])
     image = images.add_sensor_noise(image, rng, 2.5)
-    ys, xs = np.mgrid[0:SIZE[1], 0:SIZE[0]]
-    samples = {name: image[np.hypot(xs - cx, ys - cy) <= 4]
-               for name, (cx, cy) in zip(MARKER_NAMES, centers, strict=True)}
+    ys, xs = np.mgrid[0 : SIZE[1], 0 : SIZE[0]]
+    samples = {
+        name: image[np.hypot(xs - cx, ys - cy) <= 4] for name, (cx, cy) in zip(MARKER_NAMES, centers, strict=True)
+    }
     samples["background"] = images.add_sensor_noise(background, rng, 2.5)[::7, ::7].reshape(-1, 3)
     own = ColorLUT.from_samples(samples)
     err = np.linalg.norm(own.detect(image) - centers, axis=1)

@@ -17,14 +17,22 @@ from handpin.synthetic.population import random_shape
 
 # DESIGN.md's table, written out independently of handpin.model.
 TABLE_1 = {
-    "elbow_roll": (-60, 10), "elbow_pitch": (-50, 5), "elbow_yaw": (-100, 60),
-    "wrist_pitch": (-90, 50), "wrist_yaw": (-30, 30),
-    "thumb_cm_roll": (-60, 60), "thumb_cm_pitch": (-3, 55), "thumb_cm_yaw": (-32, 5),
-    "thumb_mp_pitch": (-60, 5), "thumb_mp_yaw": (-60, 20), "thumb_ip": (-80, 0),
+    "elbow_roll": (-60, 10),
+    "elbow_pitch": (-50, 5),
+    "elbow_yaw": (-100, 60),
+    "wrist_pitch": (-90, 50),
+    "wrist_yaw": (-30, 30),
+    "thumb_cm_roll": (-60, 60),
+    "thumb_cm_pitch": (-3, 55),
+    "thumb_cm_yaw": (-32, 5),
+    "thumb_mp_pitch": (-60, 5),
+    "thumb_mp_yaw": (-60, 20),
+    "thumb_ip": (-80, 0),
 }
 for _f in ("index", "middle", "ring", "little"):
-    TABLE_1.update({f"{_f}_mp_pitch": (-90, 45), f"{_f}_mp_yaw": (-25, 25),
-                    f"{_f}_pip": (-100, 0), f"{_f}_dip": (-80, 0)})
+    TABLE_1.update(
+        {f"{_f}_mp_pitch": (-90, 45), f"{_f}_mp_yaw": (-25, 25), f"{_f}_pip": (-100, 0), f"{_f}_dip": (-80, 0)}
+    )
 
 FINGER_PITCH_JOINTS = [j for j in TABLE_1 if j.endswith(("_mp_pitch", "_pip", "_dip", "_ip"))]
 
@@ -223,8 +231,11 @@ def test_left_hand_mirrors_every_keypoint_across_the_palm_xz_plane(hand, left):
         r = _in_palm(hand, q, hand.keypoint_positions(q))
         l_ = _in_palm(left, q, left.keypoint_positions(q))
         np.testing.assert_allclose(l_, r @ mirror, atol=1e-12, err_msg=str(names))
-        np.testing.assert_allclose(_in_palm(left, q, left.marker_positions(q)),
-                                   _in_palm(hand, q, hand.marker_positions(q)) @ mirror, atol=1e-12)
+        np.testing.assert_allclose(
+            _in_palm(left, q, left.marker_positions(q)),
+            _in_palm(hand, q, hand.marker_positions(q)) @ mirror,
+            atol=1e-12,
+        )
         # in the model frame too: the whole arm is mirrored across the base's x-z plane
         np.testing.assert_allclose(left.keypoint_positions(q), hand.keypoint_positions(q) @ mirror, atol=1e-12)
 
@@ -232,8 +243,9 @@ def test_left_hand_mirrors_every_keypoint_across_the_palm_xz_plane(hand, left):
 def test_doubling_hand_length_doubles_every_segment():
     small, big = handpin.load_hand(0.15, marker_offset=0.0), handpin.load_hand(0.30, marker_offset=0.0)
     for i in range(1, small.model.njoints):
-        np.testing.assert_allclose(big.model.jointPlacements[i].translation,
-                                   2 * small.model.jointPlacements[i].translation, atol=1e-12)
+        np.testing.assert_allclose(
+            big.model.jointPlacements[i].translation, 2 * small.model.jointPlacements[i].translation, atol=1e-12
+        )
     for f_small, f_big in zip(small.model.frames, big.model.frames, strict=True):
         np.testing.assert_allclose(f_big.placement.translation, 2 * f_small.placement.translation, atol=1e-12)
     kp_s, kp_b = small.keypoint_positions(small.neutral()), big.keypoint_positions(big.neutral())
@@ -267,14 +279,17 @@ def test_keypoints_and_frames(hand):
         hand.marker_positions(np.full(27, np.nan))
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"hand_length": -0.2}, "hand_length"),
-    ({"hand_length": 190}, "millimetres"),
-    ({"hand_length": float("nan")}, "hand_length"),
-    ({"side": "up"}, "side"),
-    ({"forearm_length": 0.0}, "forearm_length"),
-    ({"marker_offset": -0.001}, "marker_offset"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"hand_length": -0.2}, "hand_length"),
+        ({"hand_length": 190}, "millimetres"),
+        ({"hand_length": float("nan")}, "hand_length"),
+        ({"side": "up"}, "side"),
+        ({"forearm_length": 0.0}, "forearm_length"),
+        ({"marker_offset": -0.001}, "marker_offset"),
+    ],
+)
 def test_bad_arguments_are_clear_errors(kwargs, match):
     with pytest.raises(ModelError, match=match):
         handpin.load_hand(**kwargs)
@@ -337,15 +352,21 @@ def test_plain_xacro_command_renders_the_same_model(tmp_path):
 
     exe = Path(sys.executable).parent / "xacro"
     exe = str(exe) if exe.exists() else shutil.which("xacro")
-    out = subprocess.run([exe, str(XACRO_PATH), "hand_length:=0.19", "side:=left"],
-                         capture_output=True, text=True, timeout=60, check=True).stdout
+    out = subprocess.run(
+        [exe, str(XACRO_PATH), "hand_length:=0.19", "side:=left"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    ).stdout
     model = pin.buildModelFromXML(out)
     ours = handpin.load_hand(0.19, "left")
     assert model.nq == 27 and tuple(model.names)[1:] == ours.joint_names
     q = ours.random_q(np.random.default_rng(3))
     data = model.createData()
     pin.framesForwardKinematics(model, data, q)
-    np.testing.assert_allclose(data.oMf[model.getFrameId("thumb_tip")].translation,
-                               ours.keypoints(q)["thumb_tip"], atol=1e-12)
+    np.testing.assert_allclose(
+        data.oMf[model.getFrameId("thumb_tip")].translation, ours.keypoints(q)["thumb_tip"], atol=1e-12
+    )
     bad = subprocess.run([exe, str(XACRO_PATH), "side:=up"], capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and "side must be" in bad.stderr

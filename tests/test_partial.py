@@ -23,7 +23,7 @@ def _image(cover_from_x=None):
     image = np.full((480, 640, 3), 90, np.uint8)
     draw_sphere(image, CENTER, RADIUS, MARKER_BGR[RED], light_dir=(0, 0, 1), antialias=True)
     if cover_from_x is not None:
-        image[:, int(cover_from_x):] = SKIN_BGR
+        image[:, int(cover_from_x) :] = SKIN_BGR
     return image
 
 
@@ -32,13 +32,19 @@ def _run(lut, images):
     out = []
     for image in images:
         det = detector.detect_full(image)
-        out.append((det.centroids[RED].copy(), partial.apply(image, det)[RED].copy(),
-                    partial.corrected[RED], partial.rejected[RED]))
+        out.append(
+            (
+                det.centroids[RED].copy(),
+                partial.apply(image, det)[RED].copy(),
+                partial.corrected[RED],
+                partial.rejected[RED],
+            )
+        )
     return out
 
 
 def test_a_complete_marker_keeps_its_centroid(lut):
-    (plain, fixed, corrected, rejected), = _run(lut, [_image()])
+    ((plain, fixed, corrected, rejected),) = _run(lut, [_image()])
     np.testing.assert_array_equal(plain, fixed)
     assert not corrected and not rejected
     assert np.linalg.norm(fixed - CENTER) < 0.3
@@ -66,7 +72,7 @@ def test_a_sliver_of_a_marker_is_dropped(lut):
 
 
 def test_without_a_complete_view_first_a_partial_marker_is_dropped(lut):
-    (plain, fixed, _, rejected), = _run(lut, [_image(CENTER[0] + RADIUS / 3)])
+    ((plain, fixed, _, rejected),) = _run(lut, [_image(CENTER[0] + RADIUS / 3)])
     assert np.all(np.isfinite(plain)) and rejected and np.all(np.isnan(fixed))
 
 
@@ -75,7 +81,7 @@ def test_a_whole_marker_with_a_ragged_edge_keeps_its_centroid(lut):
     # a few pixels of the marker's colour beside it (a neighbour's edge): the box grows, the fill drops, but the
     # blob has all the pixels the whole disc had, so nothing covers it
     x, y = int(CENTER[0] + RADIUS), int(CENTER[1])
-    ragged[y - 1:y + 2, x:x + 6] = MARKER_BGR[RED]
+    ragged[y - 1 : y + 2, x : x + 6] = MARKER_BGR[RED]
     (_, _, _, _), (plain, fixed, corrected, rejected) = _run(lut, [_image(), ragged])
     np.testing.assert_array_equal(plain, fixed)
     assert not corrected and not rejected

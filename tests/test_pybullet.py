@@ -85,5 +85,6 @@ def test_link_frames_equal_pinocchios_frames(loaded, client):
             link = info[12].decode()
             # [4:6] is the URDF link frame; [0:2] would be the centre of mass
             state = p.getLinkState(body, i, computeForwardKinematics=True, physicsClientId=client)
-            np.testing.assert_allclose(state[4], data.oMf[hand.model.getFrameId(link)].translation, atol=1e-6,
-                                       err_msg=link)
+            np.testing.assert_allclose(
+                state[4], data.oMf[hand.model.getFrameId(link)].translation, atol=1e-6, err_msg=link
+            )

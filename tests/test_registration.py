@@ -199,8 +199,9 @@ def test_neutral_check_accepts_the_right_side(neutral, side, with_cameras):
     assert check.faces_cameras is (True if with_cameras else None)
     assert check.mirror_rms_mm > 3.0  # the mirror image does not fit the true side
     # the same registration as estimate_registration gives
-    np.testing.assert_allclose(check.fit.registration.matrix,
-                               estimate_registration(HANDS[side], samples).registration.matrix)
+    np.testing.assert_allclose(
+        check.fit.registration.matrix, estimate_registration(HANDS[side], samples).registration.matrix
+    )
 
 
 @pytest.mark.parametrize(("true_side", "model_side"), [("left", "right"), ("right", "left")])
@@ -316,12 +317,15 @@ def test_neutral_check_registers_without_one_displaced_marker(neutral, marker, s
     np.testing.assert_allclose(check.fit.registration.apply(points), clean.apply(points), atol=1e-3)
 
 
-@pytest.mark.parametrize(("markers", "seed"), [(("thumb", "ring"), 5), (("index", "little"), 6),
-                                               (("wrist", "middle"), 7), (("thumb", "index"), 8)])
+@pytest.mark.parametrize(
+    ("markers", "seed"),
+    [(("thumb", "ring"), 5), (("index", "little"), 6), (("wrist", "middle"), 7), (("thumb", "index"), 8)],
+)
 def test_neutral_check_refuses_two_displaced_markers(neutral, markers, seed):
     samples, centers = neutral["right"]
-    check = check_neutral_fit(HANDS["right"], _displace(samples, markers, seed), camera_centers=centers,
-                              leave_out_one=True)
+    check = check_neutral_fit(
+        HANDS["right"], _displace(samples, markers, seed), camera_centers=centers, leave_out_one=True
+    )
     assert not check.ok and check.left_out is None
     assert check.message.startswith("neutral pose not accepted (residual ") and "limit 3.0 mm" in check.message
     match = re.search(r"the (\w+) marker is (\d+) mm off", check.message)
@@ -335,8 +339,9 @@ def test_neutral_check_refuses_a_mirrored_hand_with_one_marker_off(neutral, true
     nearly match their mirror image; where the back faces still tells)."""
     samples, centers = neutral[true_side]
     for seed in range(3):
-        check = check_neutral_fit(HANDS[model_side], _displace(samples, [marker], seed), camera_centers=centers,
-                                  leave_out_one=True)
+        check = check_neutral_fit(
+            HANDS[model_side], _displace(samples, [marker], seed), camera_centers=centers, leave_out_one=True
+        )
         assert not check.ok and check.left_out is None
         assert check.message.startswith("neutral pose not accepted")
         assert check.message.endswith(f"the markers look like a {true_side} hand: use --side {true_side}")
@@ -353,8 +358,10 @@ def test_neutral_check_with_one_marker_never_seen(neutral):
     four[:, handpin.MARKER_NAMES.index("thumb")] = np.nan
     check = check_neutral_fit(HANDS["right"], four, camera_centers=centers, leave_out_one=True)
     assert not check.ok  # never from fewer than five
-    assert check.message == ("neutral pose not accepted (the thumb and ring markers not seen: at least 5 of the 6 "
-                             "are needed); keep all the markers in view of both cameras")
+    assert check.message == (
+        "neutral pose not accepted (the thumb and ring markers not seen: at least 5 of the 6 "
+        "are needed); keep all the markers in view of both cameras"
+    )
     # a mirrored hand seen with five markers is still refused with the fix
     mirrored = neutral["left"][0].copy()
     mirrored[:, k] = np.nan

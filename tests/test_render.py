@@ -99,8 +99,8 @@ def test_drawn_markers_are_centred_on_their_projection(hand, cameras):
                 if np.min(np.linalg.norm(np.delete(view.uv, k, 0) - view.uv[k], axis=1)) < 25:
                     continue  # another marker in the window
                 x0, y0 = int(x) - 12, int(y) - 12
-                weight = view.image[y0:y0 + 25, x0:x0 + 25].astype(float).sum(axis=2)
-                ys, xs = np.mgrid[y0:y0 + 25, x0:x0 + 25]
+                weight = view.image[y0 : y0 + 25, x0 : x0 + 25].astype(float).sum(axis=2)
+                ys, xs = np.mgrid[y0 : y0 + 25, x0 : x0 + 25]
                 centroid = np.array([(weight * xs).sum(), (weight * ys).sum()]) / weight.sum()
                 assert np.linalg.norm(centroid - view.uv[k]) < 0.05
                 checked += 1
@@ -114,7 +114,7 @@ def test_markers_have_their_default_colours_and_the_marker_radius(hand, cameras)
         centre = view.image[int(round(y)), int(round(x))].astype(float)
         bgr = np.array(MARKER_BGR[k], float)
         assert np.allclose(centre / np.linalg.norm(centre), bgr / np.linalg.norm(bgr), atol=0.02)
-        lit = np.count_nonzero(view.image[int(y) - 15:int(y) + 16, int(x) - 15:int(x) + 16].sum(axis=2))
+        lit = np.count_nonzero(view.image[int(y) - 15 : int(y) + 16, int(x) - 15 : int(x) + 16].sum(axis=2))
         r_px = cameras[0].K[0, 0] * hand.marker_offset / p_c[k, 2]
         assert lit == pytest.approx(np.pi * r_px**2, rel=0.25)
 
@@ -165,13 +165,15 @@ def _ray_hits(origin, direction, geom, oMg):
             ts.append(-b - np.sqrt(b * b - c))
     elif kind == "Cylinder":
         r, h = shape.radius, shape.halfLength
-        a, b, c = d[0]**2 + d[1]**2, o[0] * d[0] + o[1] * d[1], o[0]**2 + o[1]**2 - r * r
+        a, b, c = d[0] ** 2 + d[1] ** 2, o[0] * d[0] + o[1] * d[1], o[0] ** 2 + o[1] ** 2 - r * r
         if a > 0 and b * b >= a * c:
-            ts += [t for t in ((-b - np.sqrt(b * b - a * c)) / a, (-b + np.sqrt(b * b - a * c)) / a)
-                   if abs(o[2] + t * d[2]) <= h]
+            ts += [
+                t
+                for t in ((-b - np.sqrt(b * b - a * c)) / a, (-b + np.sqrt(b * b - a * c)) / a)
+                if abs(o[2] + t * d[2]) <= h
+            ]
         if d[2] != 0:
-            ts += [t for t in ((-h - o[2]) / d[2], (h - o[2]) / d[2])
-                   if np.hypot(*(o + t * d)[:2]) <= r]
+            ts += [t for t in ((-h - o[2]) / d[2], (h - o[2]) / d[2]) if np.hypot(*(o + t * d)[:2]) <= r]
     else:
         lo = (-np.asarray(shape.halfSide) - o) / d
         hi = (np.asarray(shape.halfSide) - o) / d
@@ -201,8 +203,10 @@ def test_painter_visibility_agrees_with_exact_ray_casting(hand):
                     continue  # partly hidden: the centre ray may go either way
                 ray = (p - eye) / np.linalg.norm(p - eye)
                 front = np.linalg.norm(p - eye) - hand.marker_offset
-                blocked = any(_ray_hits(eye, ray, g, gdata.oMg[i]) < front
-                              for i, g in enumerate(hand.visual_model.geometryObjects))
+                blocked = any(
+                    _ray_hits(eye, ray, g, gdata.oMg[i]) < front
+                    for i, g in enumerate(hand.visual_model.geometryObjects)
+                )
                 decided += 1
                 disagree += blocked != (coverage[k] <= 0.1)
     assert decided > 400
@@ -252,8 +256,7 @@ def test_a_view_carries_its_label_image_and_marker_radii(hand, cameras, renderer
         view = renderer.render(q, camera)
         assert view.labels.shape == (480, 640) and view.balls is None
         p_c = hand.marker_positions(q) @ camera.cMm.rotation.T + camera.cMm.translation
-        assert np.allclose(view.radius_px, camera.K[0, 0] * hand.marker_offset / np.linalg.norm(p_c, axis=1),
-                           rtol=1e-3)
+        assert np.allclose(view.radius_px, camera.K[0, 0] * hand.marker_offset / np.linalg.norm(p_c, axis=1), rtol=1e-3)
         for k in range(6):  # what the labels show of each marker is its coverage of the full disc
             own = np.count_nonzero(view.labels == k + 1)
             assert own == pytest.approx(view.coverage[k] * np.pi * view.radius_px[k] ** 2, rel=0.3, abs=3)

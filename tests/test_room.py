@@ -67,8 +67,10 @@ def test_clutter_is_drawn_in_marker_colours_where_the_truth_says(room_scene, roo
     checked = 0
     for _, _, left, right, truth in room_frames[:4]:
         c = truth.clutter
-        for image, uv, radius, visible in ((left, c.uv_left, c.radius_left, c.coverage_left),
-                                           (right, c.uv_right, c.radius_right, c.coverage_right)):
+        for image, uv, radius, visible in (
+            (left, c.uv_left, c.radius_left, c.coverage_left),
+            (right, c.uv_right, c.radius_right, c.coverage_right),
+        ):
             labels = lut.label(image)
             for j, obj in enumerate(c.objects):
                 if obj.kind == "box" or obj.size == "speck" or visible[j] < 0.99 or radius[j] < 2.5:
@@ -109,8 +111,10 @@ def test_clutter_sizes_relative_to_the_marker(room_scene, room_frames):
         lo, hi = SIZE_RATIOS[obj.size]
         ratio = truth.radius_left[j] / room.marker_radius_px
         assert 0.8 * lo <= ratio <= 1.25 * hi, (obj.kind, obj.size, ratio)
-    sizes = {s: [truth.radius_left[j] for j, o in enumerate(truth.objects) if o.place == WALL and o.size == s]
-             for s in SIZE_RATIOS}
+    sizes = {
+        s: [truth.radius_left[j] for j, o in enumerate(truth.objects) if o.place == WALL and o.size == s]
+        for s in SIZE_RATIOS
+    }
     assert max(sizes["speck"]) < min(sizes["marker"]) < max(sizes["marker"]) < min(sizes["large"])
 
 

@@ -54,10 +54,14 @@ def test_default_shape_gives_the_model_of_the_xacro_without_a_shape(hand_length,
     assert [f.name for f in plain.frames] == frames
     rng = np.random.default_rng(0)
     for q in [hand.neutral()] + [hand.random_q(rng) for _ in range(20)]:
-        np.testing.assert_allclose(hand.keypoint_positions(q), _frame_positions(plain, q, [
-            hand.model.frames[int(i)].name for i in hand.keypoint_frame_ids]), atol=1e-12)
-        np.testing.assert_allclose(_frame_positions(hand.model, q, frames), _frame_positions(plain, q, frames),
-                                   atol=1e-12)
+        np.testing.assert_allclose(
+            hand.keypoint_positions(q),
+            _frame_positions(plain, q, [hand.model.frames[int(i)].name for i in hand.keypoint_frame_ids]),
+            atol=1e-12,
+        )
+        np.testing.assert_allclose(
+            _frame_positions(hand.model, q, frames), _frame_positions(plain, q, frames), atol=1e-12
+        )
     for a, b in zip(hand.model.inertias, plain.inertias, strict=True):
         assert a.mass == pytest.approx(b.mass, rel=1e-12, abs=1e-15)
 
@@ -117,30 +121,44 @@ INDEX_BASE = _line(CUSTOM, "index", "base")
 THUMB_BASE = _line(CUSTOM, "thumb", "base")
 
 
-@pytest.mark.parametrize("edit, match", [
-    ((LENGTHS, LENGTHS.replace("[", "[-0.02, ").rsplit(",", 1)[0] + "]"),
-     r"digits\.index\.lengths\[0\] must be a positive number of metres, got -0\.02"),
-    ((LENGTHS, "    lengths: [0.05, 0.0, 0.02]"), r"digits\.index\.lengths\[1\] must be a positive number"),
-    ((LENGTHS, "    lengths: [0.05, abc, 0.02]"), r"digits\.index\.lengths\[1\] must be a number of metres, got 'abc'"),
-    ((LENGTHS, "    lengths: [0.05, 2e-2, 0.02]"), r"digits\.index\.lengths\[1\] .*write 1\.0e-3"),
-    ((LENGTHS, "    lengths: [0.05, 0.02]"), r"digits\.index\.lengths must be a list of 3 numbers"),
-    ((LENGTHS, "    lengths: [0.05, 0.2, 0.02]"), r"digits\.index\.lengths\[1\] \(index middle\) must be between"),
-    ((INDEX_BASE, "    base: [0.2, 0.02, 0.0]"), r"digits\.index\.base\[0\] must lie within the palm"),
-    ((THUMB_BASE, "    base: [0.015, -0.018, 0.0]"), r"digits\.thumb\.base\[1\] .*a left hand's value\? side is right"),
-    (("side: right", "side: up"), r"side must be one of \('right', 'left'\), got 'up'"),
-    (("hand_length: ", "hand_length: 190 #"), r"hand_length must be .* got 190 \(did you give millimetres\?\)"),
-    (("marker_offset: ", "marker_offset: true #"), r"marker_offset must be a number of metres .* got True"),
-    (("forearm_length: ", "forearm_length: -1 #"), r"forearm_length must be a number of metres in \(0, 1"),
-    ((None, "colour: red\n"), r"colour is not a field of a hand shape \(expected side, hand_length"),
-    (("  ring:", "  pinky:"), r"digits\.pinky is not a field of a hand shape \(expected thumb, index"),
-    (("    dip_pip_ratio", "    dip_pip_rate"), r"digits\.thumb\.dip_pip_rate is not a field"),
-    (("    dip_pip_ratio: 0", "    dip_pip_ratio: 3.0 #"), r"digits\.thumb\.dip_pip_ratio must be a number between 0"),
-    (("forearm_length: ", "#"), r"forearm_length is missing"),
-    ((INDEX_BASE, ""), r"digits\.index\.base is missing"),
-    (("side: right", "side: [right"), r"not a valid YAML file \(line \d+\)"),
-    # xacro's unit tags are refused whether or not xacro has registered them with PyYAML yet
-    (("marker_offset: ", "marker_offset: !millimeters 5 #"), r"not a valid YAML file .*'!millimeters'"),
-])
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        (
+            (LENGTHS, LENGTHS.replace("[", "[-0.02, ").rsplit(",", 1)[0] + "]"),
+            r"digits\.index\.lengths\[0\] must be a positive number of metres, got -0\.02",
+        ),
+        ((LENGTHS, "    lengths: [0.05, 0.0, 0.02]"), r"digits\.index\.lengths\[1\] must be a positive number"),
+        (
+            (LENGTHS, "    lengths: [0.05, abc, 0.02]"),
+            r"digits\.index\.lengths\[1\] must be a number of metres, got 'abc'",
+        ),
+        ((LENGTHS, "    lengths: [0.05, 2e-2, 0.02]"), r"digits\.index\.lengths\[1\] .*write 1\.0e-3"),
+        ((LENGTHS, "    lengths: [0.05, 0.02]"), r"digits\.index\.lengths must be a list of 3 numbers"),
+        ((LENGTHS, "    lengths: [0.05, 0.2, 0.02]"), r"digits\.index\.lengths\[1\] \(index middle\) must be between"),
+        ((INDEX_BASE, "    base: [0.2, 0.02, 0.0]"), r"digits\.index\.base\[0\] must lie within the palm"),
+        (
+            (THUMB_BASE, "    base: [0.015, -0.018, 0.0]"),
+            r"digits\.thumb\.base\[1\] .*a left hand's value\? side is right",
+        ),
+        (("side: right", "side: up"), r"side must be one of \('right', 'left'\), got 'up'"),
+        (("hand_length: ", "hand_length: 190 #"), r"hand_length must be .* got 190 \(did you give millimetres\?\)"),
+        (("marker_offset: ", "marker_offset: true #"), r"marker_offset must be a number of metres .* got True"),
+        (("forearm_length: ", "forearm_length: -1 #"), r"forearm_length must be a number of metres in \(0, 1"),
+        ((None, "colour: red\n"), r"colour is not a field of a hand shape \(expected side, hand_length"),
+        (("  ring:", "  pinky:"), r"digits\.pinky is not a field of a hand shape \(expected thumb, index"),
+        (("    dip_pip_ratio", "    dip_pip_rate"), r"digits\.thumb\.dip_pip_rate is not a field"),
+        (
+            ("    dip_pip_ratio: 0", "    dip_pip_ratio: 3.0 #"),
+            r"digits\.thumb\.dip_pip_ratio must be a number between 0",
+        ),
+        (("forearm_length: ", "#"), r"forearm_length is missing"),
+        ((INDEX_BASE, ""), r"digits\.index\.base is missing"),
+        (("side: right", "side: [right"), r"not a valid YAML file \(line \d+\)"),
+        # xacro's unit tags are refused whether or not xacro has registered them with PyYAML yet
+        (("marker_offset: ", "marker_offset: !millimeters 5 #"), r"not a valid YAML file .*'!millimeters'"),
+    ],
+)
 def test_bad_values_are_one_line_errors_naming_file_and_field(tmp_path, edit, match):
     path = _write(tmp_path, edit)
     with pytest.raises(InputError, match=match) as exc:
@@ -178,19 +196,23 @@ def _in_palm(hand, q, points):
     return (points - oMp.translation) @ oMp.rotation
 
 
-RAISED = (CUSTOM.with_digit("thumb", base=(*CUSTOM.digits["thumb"].base[:2], -0.006))
-          .with_digit("ring", base=(*CUSTOM.digits["ring"].base[:2], 0.003)))  # bases off the palm plane
+RAISED = CUSTOM.with_digit("thumb", base=(*CUSTOM.digits["thumb"].base[:2], -0.006)).with_digit(
+    "ring", base=(*CUSTOM.digits["ring"].base[:2], 0.003)
+)  # bases off the palm plane
 
 
-@pytest.mark.parametrize("shape", [CUSTOM, CUSTOM.mirrored(), random_shape(np.random.default_rng(4), 0.16, "left"),
-                                   RAISED])
+@pytest.mark.parametrize(
+    "shape", [CUSTOM, CUSTOM.mirrored(), random_shape(np.random.default_rng(4), 0.16, "left"), RAISED]
+)
 def test_the_model_has_the_shapes_joint_positions_and_segment_lengths(shape):
     hand = handpin.load_hand(shape=shape)
     assert hand.shape == shape and hand.side == shape.side and hand.hand_length == shape.hand_length
     q = hand.neutral()
     kp = dict(zip(KEYPOINT_NAMES, _in_palm(hand, q, hand.keypoint_positions(q)), strict=True))
-    chains = {"thumb": ("thumb_cm", "thumb_mp", "thumb_ip", "thumb_tip"),
-              **{f: (f"{f}_mp", f"{f}_pip", f"{f}_dip", f"{f}_tip") for f in FINGERS}}
+    chains = {
+        "thumb": ("thumb_cm", "thumb_mp", "thumb_ip", "thumb_tip"),
+        **{f: (f"{f}_mp", f"{f}_pip", f"{f}_dip", f"{f}_tip") for f in FINGERS},
+    }
     for digit, names in chains.items():
         np.testing.assert_allclose(kp[names[0]], shape.digits[digit].base, atol=1e-12)
         bones = [np.linalg.norm(kp[b] - kp[a]) for a, b in zip(names, names[1:], strict=False)]
@@ -252,15 +274,27 @@ def test_xacro_command_renders_the_shape_file(tmp_path):
     CUSTOM.save(tmp_path / "my_hand.yaml")
     # a relative path, as a user types it in the folder of the file
     env = dict(os.environ, PWD=str(tmp_path))
-    out = subprocess.run([exe, str(XACRO_PATH), "shape:=my_hand.yaml"], capture_output=True, text=True,
-                         timeout=60, cwd=tmp_path, env=env, check=True).stdout
+    out = subprocess.run(
+        [exe, str(XACRO_PATH), "shape:=my_hand.yaml"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=tmp_path,
+        env=env,
+        check=True,
+    ).stdout
     model = pin.buildModelFromXML(out)
     ours = handpin.load_hand(shape=CUSTOM)
     frames = [f.name for f in ours.model.frames]
     rng = np.random.default_rng(5)
     for q in (ours.neutral(), ours.random_q(rng), ours.random_q(rng)):
-        np.testing.assert_allclose(_frame_positions(model, q, frames), _frame_positions(ours.model, q, frames),
-                                   atol=1e-12)
-    bad = subprocess.run([exe, str(XACRO_PATH), f"shape:={tmp_path / 'my_hand.yaml'}", "side:=left"],
-                         capture_output=True, text=True, timeout=60)
+        np.testing.assert_allclose(
+            _frame_positions(model, q, frames), _frame_positions(ours.model, q, frames), atol=1e-12
+        )
+    bad = subprocess.run(
+        [exe, str(XACRO_PATH), f"shape:={tmp_path / 'my_hand.yaml'}", "side:=left"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert bad.returncode != 0 and "disagrees with the shape file's side" in bad.stderr

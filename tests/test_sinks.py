@@ -29,10 +29,16 @@ def make_record(frame: int, rng: np.random.Generator, lost=("thumb",), registere
         i = MARKER_NAMES.index(name)
         markers[i] = np.nan
         error[i] = np.nan
-    return FrameRecord(frame=frame, t=frame / 30.0, q=rng.uniform(-1.5, 1.0, 27), joint_names=JOINTS,
-                       markers=markers, marker_error=error,
-                       ms={s: float(v) for s, v in zip(STAGES, rng.uniform(0.1, 9, 3), strict=True)},
-                       registered=registered)
+    return FrameRecord(
+        frame=frame,
+        t=frame / 30.0,
+        q=rng.uniform(-1.5, 1.0, 27),
+        joint_names=JOINTS,
+        markers=markers,
+        marker_error=error,
+        ms={s: float(v) for s, v in zip(STAGES, rng.uniform(0.1, 9, 3), strict=True)},
+        registered=registered,
+    )
 
 
 def records(n=5, seed=0):
@@ -270,14 +276,17 @@ def test_multisink_writes_to_all_and_closes_all(tmp_path):
 def test_frame_record_checks_shapes_and_names_the_field():
     rec = records(1)[0]
     with pytest.raises(InputError, match=r"FrameRecord.q must have shape \(27,\)"):
-        FrameRecord(frame=0, t=0.0, q=np.zeros(26), joint_names=JOINTS, markers=rec.markers,
-                    marker_error=rec.marker_error)
+        FrameRecord(
+            frame=0, t=0.0, q=np.zeros(26), joint_names=JOINTS, markers=rec.markers, marker_error=rec.marker_error
+        )
     with pytest.raises(InputError, match=r"FrameRecord.markers must have shape \(6, 3\)"):
-        FrameRecord(frame=0, t=0.0, q=rec.q, joint_names=JOINTS, markers=np.zeros((6, 2)),
-                    marker_error=rec.marker_error)
+        FrameRecord(
+            frame=0, t=0.0, q=rec.q, joint_names=JOINTS, markers=np.zeros((6, 2)), marker_error=rec.marker_error
+        )
     with pytest.raises(InputError, match="FrameRecord.t must be finite"):
-        FrameRecord(frame=0, t=math.nan, q=rec.q, joint_names=JOINTS, markers=rec.markers,
-                    marker_error=rec.marker_error)
+        FrameRecord(
+            frame=0, t=math.nan, q=rec.q, joint_names=JOINTS, markers=rec.markers, marker_error=rec.marker_error
+        )
 
 
 def test_read_jsonl_names_the_bad_line(tmp_path):
@@ -300,8 +309,15 @@ def test_csv_header_with_the_hand_models_joint_names(tmp_path):
     import handpin
 
     hand = handpin.load_hand()
-    rec = FrameRecord(frame=0, t=0.0, q=hand.neutral(), joint_names=hand.joint_names,
-                      markers=hand.marker_positions(hand.neutral()), marker_error=np.zeros(6), ms={"ik": 1.0})
+    rec = FrameRecord(
+        frame=0,
+        t=0.0,
+        q=hand.neutral(),
+        joint_names=hand.joint_names,
+        markers=hand.marker_positions(hand.neutral()),
+        marker_error=np.zeros(6),
+        ms={"ik": 1.0},
+    )
     with CsvSink(tmp_path / "p.csv") as sink:
         sink.write(rec)
     header = (tmp_path / "p.csv").read_text().splitlines()[0].split(",")
@@ -356,10 +372,21 @@ def test_read_jsonl_reads_records_written_before_the_registered_field(tmp_path):
 def test_frame_record_registered_must_be_a_bool():
     rec = records(1)[0]
     with pytest.raises(InputError, match="FrameRecord.registered must be True or False, got 'no'"):
-        FrameRecord(frame=0, t=0.0, q=rec.q, joint_names=JOINTS, markers=rec.markers,
-                    marker_error=rec.marker_error, registered="no")
-    assert FrameRecord(frame=0, t=0.0, q=rec.q, joint_names=JOINTS, markers=rec.markers,
-                       marker_error=rec.marker_error).registered is True  # callers that do not say
+        FrameRecord(
+            frame=0,
+            t=0.0,
+            q=rec.q,
+            joint_names=JOINTS,
+            markers=rec.markers,
+            marker_error=rec.marker_error,
+            registered="no",
+        )
+    assert (
+        FrameRecord(
+            frame=0, t=0.0, q=rec.q, joint_names=JOINTS, markers=rec.markers, marker_error=rec.marker_error
+        ).registered
+        is True
+    )  # callers that do not say
 
 
 # ---------------------------------------------------------------- issue 12: each camera's time, delay, latency
@@ -409,14 +436,29 @@ def test_a_record_without_camera_times_has_both_at_t_and_bad_ones_are_named():
     assert rec.t_cams == (rec.t, rec.t) and rec.skew_ms is None
     assert json.loads(rec.to_json())["t_cams"] == [rec.t, rec.t]
     with pytest.raises(InputError, match="FrameRecord.t_cams must be finite seconds"):
-        FrameRecord(frame=0, t=0.0, q=rec.q, joint_names=JOINTS, markers=rec.markers,
-                    marker_error=rec.marker_error, t_cams=(0.0, math.nan))
+        FrameRecord(
+            frame=0,
+            t=0.0,
+            q=rec.q,
+            joint_names=JOINTS,
+            markers=rec.markers,
+            marker_error=rec.marker_error,
+            t_cams=(0.0, math.nan),
+        )
     with pytest.raises(InputError, match=r"FrameRecord.t_cams must be \(left, right\) seconds"):
-        FrameRecord(frame=0, t=0.0, q=rec.q, joint_names=JOINTS, markers=rec.markers,
-                    marker_error=rec.marker_error, t_cams=0.0)
+        FrameRecord(
+            frame=0, t=0.0, q=rec.q, joint_names=JOINTS, markers=rec.markers, marker_error=rec.marker_error, t_cams=0.0
+        )
     with pytest.raises(InputError, match="FrameRecord.skew_ms must be milliseconds or None"):
-        FrameRecord(frame=0, t=0.0, q=rec.q, joint_names=JOINTS, markers=rec.markers,
-                    marker_error=rec.marker_error, skew_ms="12")
+        FrameRecord(
+            frame=0,
+            t=0.0,
+            q=rec.q,
+            joint_names=JOINTS,
+            markers=rec.markers,
+            marker_error=rec.marker_error,
+            skew_ms="12",
+        )
 
 
 def test_read_jsonl_reads_records_written_before_the_cameras_had_their_own_times(tmp_path):

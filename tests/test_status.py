@@ -29,9 +29,17 @@ def steady_clock(monkeypatch):
 
 def record(frame: int, registered: bool = True, seen: int = 6) -> FrameRecord:
     error = np.full(6, 0.0012 if registered else np.nan)
-    return FrameRecord(frame=frame, t=frame / 30, q=np.zeros(27), joint_names=JOINTS, markers=np.zeros((6, 3)),
-                       marker_error=error, ms={"detect": 1.2, "triangulate": 0.1, "ik": 3.4, "total": 5.0},
-                       seen=np.arange(6) < seen, registered=registered)
+    return FrameRecord(
+        frame=frame,
+        t=frame / 30,
+        q=np.zeros(27),
+        joint_names=JOINTS,
+        markers=np.zeros((6, 3)),
+        marker_error=error,
+        ms={"detect": 1.2, "triangulate": 0.1, "ik": 3.4, "total": 5.0},
+        seen=np.arange(6) < seen,
+        registered=registered,
+    )
 
 
 def line_after(frames: int, total: int | None = 300, **update) -> str:
@@ -132,8 +140,10 @@ def test_short_problem_keeps_what_is_wrong_and_the_fix(refusals):
     assert short_problem(refusals["mirrored"]) == "markers look like a left hand: use --side left"
     assert short_problem(refusals["marker off"]).startswith("index marker is 15 mm off: hold the hand flat")
     assert short_problem("no marker was ever triangulated") == "no marker was ever triangulated"
-    assert short_problem("neutral pose not accepted: cannot register the neutral pose: only 2 markers") \
+    assert (
+        short_problem("neutral pose not accepted: cannot register the neutral pose: only 2 markers")
         == "cannot register the neutral pose: only 2 markers"
+    )
 
 
 def test_the_status_is_written_as_lines_into_a_file():

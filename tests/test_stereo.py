@@ -108,8 +108,10 @@ def test_checked_triangulation_of_all_seen_pairs_is_the_same_as_among_unseen_one
         assert np.array_equal(a, b, equal_nan=True), field
     in_front = points_in_view(rng, 5)
     for camera in ("left", "right"):
-        assert np.array_equal(rig.project_camera(in_front, camera),
-                              rig.project_camera(np.vstack([in_front, [0.0, 0.0, -1.0]]), camera)[:-1])
+        assert np.array_equal(
+            rig.project_camera(in_front, camera),
+            rig.project_camera(np.vstack([in_front, [0.0, 0.0, -1.0]]), camera)[:-1],
+        )
 
 
 def test_shapes_are_checked_at_the_door(rig):
@@ -171,8 +173,9 @@ def test_a_missing_node_is_named(rig, tmp_path):
 
 
 def test_a_matrix_of_the_wrong_shape_is_named(rig, tmp_path):
-    path = _edit_rig_file(rig, tmp_path, "R: !!opencv-matrix\n   rows: 3\n   cols: 3",
-                          "R: !!opencv-matrix\n   rows: 1\n   cols: 9")
+    path = _edit_rig_file(
+        rig, tmp_path, "R: !!opencv-matrix\n   rows: 3\n   cols: 3", "R: !!opencv-matrix\n   rows: 1\n   cols: 9"
+    )
     with pytest.raises(CalibrationError, match=r"rig\.yaml: node 'R' is 1x9 \(expected a 3x3 rotation matrix\)"):
         StereoRig.load(path)
 

@@ -69,8 +69,10 @@ def _in_view(hand, rig, cMm, seeds=range(3)) -> bool:
         for q in demo_sequence(hand, 12.0, fps=10.0, seed=seed):
             points.append(np.vstack([hand.marker_positions(q), hand.keypoint_positions(q)]))
     p_c = np.concatenate(points) @ cMm.rotation.T + cMm.translation
-    return all(np.all(np.isfinite(uv)) and np.all(uv >= 10) and np.all(uv <= np.array(rig.image_size) - 10)
-               for uv in rig.project(p_c))
+    return all(
+        np.all(np.isfinite(uv)) and np.all(uv >= 10) and np.all(uv <= np.array(rig.image_size) - 10)
+        for uv in rig.project(p_c)
+    )
 
 
 def test_the_motions_stay_in_view_of_both_cameras(hand):
@@ -109,8 +111,10 @@ def test_frames_carry_the_ground_truth(hand, scene):
         assert np.allclose(truth.markers, hand.marker_positions(q))
         assert np.allclose(truth.keypoints, hand.keypoint_positions(q)) and truth.keypoints.shape == (21, 3)
         assert np.allclose(truth.markers_camera, [scene.cMm.act(p) for p in truth.markers])
-        for uv, cover, seen in ((truth.uv_left, truth.coverage_left, truth.visible_left),
-                                (truth.uv_right, truth.coverage_right, truth.visible_right)):
+        for uv, cover, seen in (
+            (truth.uv_left, truth.coverage_left, truth.visible_left),
+            (truth.uv_right, truth.coverage_right, truth.visible_right),
+        ):
             assert uv.shape == (6, 2) and cover.shape == (6,) and np.array_equal(seen, cover >= 0.5)
 
 
@@ -200,6 +204,7 @@ def test_scene_arguments_are_checked(hand, scene):
 
 
 # -- cameras that are not synchronised and adjust themselves (handpin.synthetic.camera_effects) ----------
+
 
 def test_inactive_camera_effects_render_as_the_default_scene(hand, scene):
     q = hand.random_q(np.random.default_rng(4), scale=0.5)

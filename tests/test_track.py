@@ -38,9 +38,9 @@ def recording(hand, tmp_path_factory):
                 # a patch of background over the marker: it is simply not there
                 x, y = np.round(truth.uv_left[INDEX]).astype(int)
                 r = 14
-                patch = scene.backgrounds[0][max(y - r, 0):y + r, max(x - r, 0):x + r]
+                patch = scene.backgrounds[0][max(y - r, 0) : y + r, max(x - r, 0) : x + r]
                 left = left.copy()
-                left[max(y - r, 0):y + r, max(x - r, 0):x + r] = patch
+                left[max(y - r, 0) : y + r, max(x - r, 0) : x + r] = patch
             recorder.write(StereoFrame(index, t, left, right))
             truths.append(truth)
     scene.rig.save(directory / "rig.yaml")
@@ -50,8 +50,17 @@ def recording(hand, tmp_path_factory):
 def _track(recording, tmp_path, *extra):
     directory, _, _ = recording
     out = tmp_path / "poses.jsonl"
-    argv = ["--cams", str(directory / "left.avi"), str(directory / "right.avi"),
-            "--calib", str(directory / "rig.yaml"), "--no-viz", "--out", str(out), *extra]
+    argv = [
+        "--cams",
+        str(directory / "left.avi"),
+        str(directory / "right.avi"),
+        "--calib",
+        str(directory / "rig.yaml"),
+        "--no-viz",
+        "--out",
+        str(out),
+        *extra,
+    ]
     return out, argv
 
 
@@ -72,8 +81,12 @@ def test_end_to_end_from_video_files(recording, hand, tmp_path):
     assert len(tracked) > 0.8 * len(records)
     frames = [r["frame"] for r in tracked]
     q_est = np.array([[r["q"][n] for n in hand.joint_names] for r in tracked])
-    errors = np.array([[np.nan if r["marker_error_mm"][m] is None else r["marker_error_mm"][m] / 1e3
-                        for m in hand.marker_names] for r in tracked])
+    errors = np.array(
+        [
+            [np.nan if r["marker_error_mm"][m] is None else r["marker_error_mm"][m] / 1e3 for m in hand.marker_names]
+            for r in tracked
+        ]
+    )
     acc = accuracy(hand, q_est, q_true[frames], np.stack([truths[i].keypoints for i in frames]), errors)
     print(f"\nend to end: {acc}")
     assert acc.keypoint_mm <= 8.0
@@ -152,12 +165,32 @@ def test_a_run_that_never_registers_exits_1_with_the_trackers_reason(recording, 
 def test_demo_recording_carries_its_rig_and_registration_and_replays_from_its_folder(hand, tmp_path, capsys):
     rec, first, replay = tmp_path / "rec", tmp_path / "first.jsonl", tmp_path / "replay.jsonl"
     # fixed colours: adaptive ones learn from frame 0 when the registration is known, so the labels would differ
-    assert main(["--demo", "--no-viz", "--fast", "--seconds", "8", "--max-frames", "90", "--record", str(rec),
-                 "--out", str(first), "--fixed-colors"]) == 0
+    assert (
+        main(
+            [
+                "--demo",
+                "--no-viz",
+                "--fast",
+                "--seconds",
+                "8",
+                "--max-frames",
+                "90",
+                "--record",
+                str(rec),
+                "--out",
+                str(first),
+                "--fixed-colors",
+            ]
+        )
+        == 0
+    )
     assert (rec / "rig.yaml").is_file() and (rec / "registration.yaml").is_file()
     err = _stderr_lines(capsys)
-    assert any(line.startswith("track.py: wrote 90 frames (") and f"the recording {rec} (videos, timestamps, "
-               "rig, registration)" in line for line in err), err
+    assert any(
+        line.startswith("track.py: wrote 90 frames (")
+        and f"the recording {rec} (videos, timestamps, rig, registration)" in line
+        for line in err
+    ), err
 
     # the recorded rig and registration are used: registered from the first frame
     assert main(["--cams", str(rec), "--no-viz", "--out", str(replay), "--fixed-colors"]) == 0
@@ -169,19 +202,28 @@ def test_demo_recording_carries_its_rig_and_registration_and_replays_from_its_fo
     assert [r["frame"] for r in replayed] == list(range(90)) and all(r["registered"] for r in replayed)
     assert [r["t"] for r in replayed] == [r["t"] for r in original]  # the recording's timestamps
     # lossless videos, the same rig and registration: the same markers in the model frame
-    both = [(a["markers"][m], b["markers"][m]) for a, b in zip(original, replayed, strict=True)
-            for m in hand.marker_names if a["markers"][m] is not None and b["markers"][m] is not None]
+    both = [
+        (a["markers"][m], b["markers"][m])
+        for a, b in zip(original, replayed, strict=True)
+        for m in hand.marker_names
+        if a["markers"][m] is not None and b["markers"][m] is not None
+    ]
     assert len(both) > 0.4 * 90 * 6
     close = [np.allclose(a, b, atol=1e-5) for a, b in both]
     assert np.mean(close) > 0.9
 
     # --save-registration estimates it again from the recording's neutral hold, and writes it
-    assert main(["--cams", str(rec), "--no-viz", "--save-registration", str(tmp_path / "again.yaml"),
-                 "--fixed-colors"]) == 0
+    assert (
+        main(["--cams", str(rec), "--no-viz", "--save-registration", str(tmp_path / "again.yaml"), "--fixed-colors"])
+        == 0
+    )
     err = "\n".join(_stderr_lines(capsys))
     assert "registered from" in err and (tmp_path / "again.yaml").is_file()
-    np.testing.assert_allclose(handpin.Registration.load(tmp_path / "again.yaml").matrix,
-                               handpin.Registration.load(rec / "registration.yaml").matrix, atol=1e-6)
+    np.testing.assert_allclose(
+        handpin.Registration.load(tmp_path / "again.yaml").matrix,
+        handpin.Registration.load(rec / "registration.yaml").matrix,
+        atol=1e-6,
+    )
 
 
 def test_a_recording_without_its_rig_needs_calib(recording, tmp_path, capsys):
@@ -240,8 +282,14 @@ def test_video_files_of_different_lengths(recording, tmp_path, capsys):
             ok, image = cap.read()
             rec.write(StereoFrame(i, i / FPS, image, image))
     cap.release()
-    argv = ["--cams", str(directory / "left.avi"), str(tmp_path / "short" / "right.avi"),
-            "--calib", str(directory / "rig.yaml"), "--no-viz"]
+    argv = [
+        "--cams",
+        str(directory / "left.avi"),
+        str(tmp_path / "short" / "right.avi"),
+        "--calib",
+        str(directory / "rig.yaml"),
+        "--no-viz",
+    ]
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert "right.avi" in err and len(err.splitlines()) == 1
@@ -254,30 +302,35 @@ def test_camera_that_does_not_open(recording, tmp_path, capsys):
     assert "camera 97" in err and len(err.splitlines()) == 1
 
 
-@pytest.mark.parametrize("argv, match", [
-    (["--cams", "0", "1", "--no-viz"], "--cams needs a stereo calibration"),
-    (["--no-viz"], "one of the arguments --cams --demo is required"),
-    (["--demo", "--max-frames", "0"], "--max-frames"),
-    (["--demo", "--out", "poses.txt", "--no-viz"], "valid extensions"),
-    (["--demo", "--udp", "nowhere", "--no-viz"], "HOST:PORT"),
-    (["--cams", "l.avi", "r.avi", "--seconds", "5", "--no-viz"], "are for --demo"),
-    (["--cams", "l.avi", "r.avi", "--fast", "--no-viz"], "are for --demo"),
-    (["--demo", "--no-viz", "--save-registration", "no_such_folder/reg.yaml"], "not a writable folder"),
-    (["--demo", "--calib", "rig.yaml", "--no-viz"], "--calib is for --cams"),
-    (["--demo", "--registration", "a.yaml", "--save-registration", "b.yaml", "--no-viz"], "give one of them"),
-    (["--cams", "no_such_recording", "--no-viz"], "recording folder no_such_recording does not exist"),
-    (["--cams", ".", "--no-viz"], "is not a recording folder: it has no left.avi and no right.avi"),
-    (["--cams", "0", "--no-viz"], "give two camera indices"),
-    (["--cams", "0", "1", "2", "--no-viz"], "got 3 sources"),
-    (["--demo", "--no-viz", "--debug-images", "no/such/folder"], "cannot write --debug-images no/such/folder"),
-    (["--demo", "--no-viz", "--debug-every", "0"], "--debug-every"),
-    (["--demo", "--no-viz", "--debug-every", "5"], "--debug-every is for --debug-images DIR"),
-    (["--demo", "--no-viz", "--working-range", "1.5", "0.25"], "working_range must be (near, far)"),
-    (["--demo", "--no-viz", "--working-range", "0.3"], "--working-range: expected 2 arguments"),
-    (["--demo", "--no-viz", "--delay-ms", "nan"],
-     "--delay-ms/--skew-ms: expected a delay in milliseconds within +-1000"),
-    (["--demo", "--no-viz", "--skew-ms", "fast"], "--delay-ms/--skew-ms: expected a delay in milliseconds"),
-])
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["--cams", "0", "1", "--no-viz"], "--cams needs a stereo calibration"),
+        (["--no-viz"], "one of the arguments --cams --demo is required"),
+        (["--demo", "--max-frames", "0"], "--max-frames"),
+        (["--demo", "--out", "poses.txt", "--no-viz"], "valid extensions"),
+        (["--demo", "--udp", "nowhere", "--no-viz"], "HOST:PORT"),
+        (["--cams", "l.avi", "r.avi", "--seconds", "5", "--no-viz"], "are for --demo"),
+        (["--cams", "l.avi", "r.avi", "--fast", "--no-viz"], "are for --demo"),
+        (["--demo", "--no-viz", "--save-registration", "no_such_folder/reg.yaml"], "not a writable folder"),
+        (["--demo", "--calib", "rig.yaml", "--no-viz"], "--calib is for --cams"),
+        (["--demo", "--registration", "a.yaml", "--save-registration", "b.yaml", "--no-viz"], "give one of them"),
+        (["--cams", "no_such_recording", "--no-viz"], "recording folder no_such_recording does not exist"),
+        (["--cams", ".", "--no-viz"], "is not a recording folder: it has no left.avi and no right.avi"),
+        (["--cams", "0", "--no-viz"], "give two camera indices"),
+        (["--cams", "0", "1", "2", "--no-viz"], "got 3 sources"),
+        (["--demo", "--no-viz", "--debug-images", "no/such/folder"], "cannot write --debug-images no/such/folder"),
+        (["--demo", "--no-viz", "--debug-every", "0"], "--debug-every"),
+        (["--demo", "--no-viz", "--debug-every", "5"], "--debug-every is for --debug-images DIR"),
+        (["--demo", "--no-viz", "--working-range", "1.5", "0.25"], "working_range must be (near, far)"),
+        (["--demo", "--no-viz", "--working-range", "0.3"], "--working-range: expected 2 arguments"),
+        (
+            ["--demo", "--no-viz", "--delay-ms", "nan"],
+            "--delay-ms/--skew-ms: expected a delay in milliseconds within +-1000",
+        ),
+        (["--demo", "--no-viz", "--skew-ms", "fast"], "--delay-ms/--skew-ms: expected a delay in milliseconds"),
+    ],
+)
 def test_bad_arguments(argv, match, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     with pytest.raises(SystemExit) as exc:
@@ -309,16 +362,20 @@ class _Unplugged:
             yield frame
 
 
-@pytest.mark.parametrize("error, code", [
-    (handpin.exceptions.CaptureError("camera 1 stopped delivering frames after 45 frames"), 1),
-    (KeyboardInterrupt(), 130),
-])
+@pytest.mark.parametrize(
+    "error, code",
+    [
+        (handpin.exceptions.CaptureError("camera 1 stopped delivering frames after 45 frames"), 1),
+        (KeyboardInterrupt(), 130),
+    ],
+)
 def test_camera_lost_or_ctrl_c_mid_run_keeps_every_frame(recording, tmp_path, monkeypatch, capsys, error, code):
     import handpin.io.camera_source
 
     real = handpin.io.camera_source.VideoStereoSource
-    monkeypatch.setattr(handpin.io.camera_source, "VideoStereoSource",
-                        lambda *a, **k: _Unplugged(real, recording, 45, error))
+    monkeypatch.setattr(
+        handpin.io.camera_source, "VideoStereoSource", lambda *a, **k: _Unplugged(real, recording, 45, error)
+    )
     out, argv = _track(recording, tmp_path)
     assert main(argv) == code
     assert [r["frame"] for r in read_jsonl(out)] == list(range(45))
@@ -328,8 +385,11 @@ def test_camera_lost_or_ctrl_c_mid_run_keeps_every_frame(recording, tmp_path, mo
 
 def test_sigterm_flushes_outputs_and_exits_143(tmp_path):
     out = tmp_path / "poses.jsonl"
-    proc = subprocess.Popen([sys.executable, str(SCRIPT), "--demo", "--no-viz", "--realtime", "--seconds", "30",
-                             "--out", str(out)], stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, str(SCRIPT), "--demo", "--no-viz", "--realtime", "--seconds", "30", "--out", str(out)],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and (not out.exists() or out.read_text().count("\n") < 10):
@@ -366,8 +426,9 @@ def test_camera_frustums_follow_the_whole_registration(hand):
         show_cameras(Viewer(), registration, rig)
         right_centre_left = -rig.R.T @ rig.T  # p_r = R p_l + T is zero at the right camera's centre
         np.testing.assert_allclose(shown["right"][:3, 3], registration.apply(right_centre_left[None])[0])
-        np.testing.assert_allclose(np.linalg.norm(shown["right"][:3, 3] - shown["left"][:3, 3]),
-                                   scale * rig.baseline, rtol=1e-9)
+        np.testing.assert_allclose(
+            np.linalg.norm(shown["right"][:3, 3] - shown["left"][:3, 3]), scale * rig.baseline, rtol=1e-9
+        )
         np.testing.assert_allclose(shown["right"][:3, :3], R @ rig.R.T, atol=1e-12)
 
 
@@ -387,11 +448,16 @@ def test_the_working_range_default_is_the_trackers():
 
 
 # ---------------------------------------------------------------- issue 12: camera settings, camera times, latency
-@pytest.mark.parametrize("extra, match", [
-    (["--exposure", "100"], "--exposure sets live cameras (--cams 0 1); video files cannot change"),
-    (["--white-balance", "4500", "--auto-exposure", "off"],
-     "--white-balance, --auto-exposure set live cameras (--cams 0 1)"),
-])
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        (["--exposure", "100"], "--exposure sets live cameras (--cams 0 1); video files cannot change"),
+        (
+            ["--white-balance", "4500", "--auto-exposure", "off"],
+            "--white-balance, --auto-exposure set live cameras (--cams 0 1)",
+        ),
+    ],
+)
 def test_camera_settings_with_video_files_are_a_one_line_error(recording, tmp_path, capsys, extra, match):
     _, argv = _track(recording, tmp_path)
     assert main(argv + extra) == 2
@@ -402,8 +468,9 @@ def test_camera_settings_with_video_files_are_a_one_line_error(recording, tmp_pa
 def test_camera_settings_with_the_demo_or_contradicting_each_other_are_one_line_errors(capsys):
     assert main(["--demo", "--no-viz", "--auto-exposure", "off"]) == 2
     assert "--demo cannot change its exposure" in capsys.readouterr().err
-    assert main(["--cams", "0", "1", "--no-viz", "--calib", "rig.yaml", "--exposure", "50",
-                 "--auto-exposure", "on"]) == 2
+    assert (
+        main(["--cams", "0", "1", "--no-viz", "--calib", "rig.yaml", "--exposure", "50", "--auto-exposure", "on"]) == 2
+    )
     err = capsys.readouterr().err.strip()
     assert "needs auto exposure off" in err and len(err.splitlines()) == 1
 
@@ -445,16 +512,37 @@ def test_cams_set_exposure_and_white_balance_and_warn_of_a_refused_property(tmp_
     monkeypatch.setattr(camera_source.cv2, "VideoCapture", _SettableCamera)
     _SettableCamera.calls = []
     out = tmp_path / "poses.jsonl"
-    code = main(["--cams", "0", "1", "--calib", str(tmp_path / "rig.yaml"), "--no-viz", "--max-frames", "3",
-                 "--exposure", "156", "--white-balance", "4500", "--out", str(out)])
+    code = main(
+        [
+            "--cams",
+            "0",
+            "1",
+            "--calib",
+            str(tmp_path / "rig.yaml"),
+            "--no-viz",
+            "--max-frames",
+            "3",
+            "--exposure",
+            "156",
+            "--white-balance",
+            "4500",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 1  # grey images: nothing measured, which the run says after the warning
-    expected = [(cv2.CAP_PROP_AUTO_EXPOSURE, 1.0), (cv2.CAP_PROP_EXPOSURE, 156.0), (cv2.CAP_PROP_AUTO_WB, 0.0),
-                (cv2.CAP_PROP_WB_TEMPERATURE, 4500.0)]
+    expected = [
+        (cv2.CAP_PROP_AUTO_EXPOSURE, 1.0),
+        (cv2.CAP_PROP_EXPOSURE, 156.0),
+        (cv2.CAP_PROP_AUTO_WB, 0.0),
+        (cv2.CAP_PROP_WB_TEMPERATURE, 4500.0),
+    ]
     for index in (0, 1):
         assert [(p, v) for i, p, v in _SettableCamera.calls if i == index] == expected
     err = capsys.readouterr().err.splitlines()
     assert [line for line in err if "warning" in line] == [
-        "track.py: warning: camera 1 refused CAP_PROP_WB_TEMPERATURE = 4500; it keeps its own setting"]
+        "track.py: warning: camera 1 refused CAP_PROP_WB_TEMPERATURE = 4500; it keeps its own setting"
+    ]
     records = read_jsonl(out)
     assert len(records) == 3
     for r in records:  # each camera's grab time: the left one first, both on the clock of t

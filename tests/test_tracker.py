@@ -69,7 +69,7 @@ def test_lost_and_one_camera_markers_are_missing_not_errors(hand, scene, lut):
         frame, truth = _frame(scene, q, i)
         right = frame.right.copy()
         x, y = np.round(truth.uv_right[k]).astype(int)
-        right[y - 14:y + 14, x - 14:x + 14] = scene.backgrounds[1][y - 14:y + 14, x - 14:x + 14]
+        right[y - 14 : y + 14, x - 14 : x + 14] = scene.backgrounds[1][y - 14 : y + 14, x - 14 : x + 14]
         record = tracker.step(StereoFrame(i, frame.t, frame.left, right))
         assert not tracker.stats.seen_right[k] and tracker.stats.seen_left[k]
         if i > 3:  # after the short prediction, missing
@@ -96,9 +96,9 @@ def test_a_mismatched_stereo_pair_is_rejected(hand, scene, lut):
     k = hand.marker_names.index("thumb")
     right = frame.right.copy()
     x, y = np.round(truth.uv_right[k]).astype(int)
-    marker = right[y - 9:y + 9, x - 9:x + 9].copy()
-    right[y - 9:y + 9, x - 9:x + 9] = scene.backgrounds[1][y - 9:y + 9, x - 9:x + 9]
-    right[y - 49:y - 31, x - 9:x + 9] = marker
+    marker = right[y - 9 : y + 9, x - 9 : x + 9].copy()
+    right[y - 9 : y + 9, x - 9 : x + 9] = scene.backgrounds[1][y - 9 : y + 9, x - 9 : x + 9]
+    right[y - 49 : y - 31, x - 9 : x + 9] = marker
     record = tracker.step(StereoFrame(1, 1 / 30.0, frame.left, right))
     assert tracker.stats.rejected[k] and np.isnan(record.markers[k]).all()
     assert np.isfinite(np.delete(record.markers, k, axis=0)).all()
@@ -125,8 +125,7 @@ def test_a_registration_of_another_hand_model_is_refused(hand, scene, lut):
     from dataclasses import replace
 
     registration = scene.true_registration()
-    Tracker(hand, scene.rig, lut, registration=replace(registration, side=hand.side,
-                                                        hand_length=hand.hand_length))
+    Tracker(hand, scene.rig, lut, registration=replace(registration, side=hand.side, hand_length=hand.hand_length))
     with pytest.raises(InputError, match="left hand.*right hand"):
         Tracker(hand, scene.rig, lut, registration=replace(registration, side="left"))
     with pytest.raises(InputError, match="hand_length 0.190 m.*0.200 m"):
@@ -152,8 +151,9 @@ def test_smoothing_filters_the_output_not_the_warm_start(hand, scene, lut):
     frames = [_frame(scene, hand.neutral(), 0)[0], _frame(scene, q_moved, 1)[0]]
     outputs = {}
     for smoothing in (SmoothingConfig(), None):
-        tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration(),
-                          config=TrackerConfig(smoothing=smoothing))
+        tracker = Tracker(
+            hand, scene.rig, lut, registration=scene.true_registration(), config=TrackerConfig(smoothing=smoothing)
+        )
         outputs[smoothing is not None] = [(tracker.step(frame).q, tracker.q) for frame in frames]
     (first, raw_first), (second, raw_second) = outputs[True]
     np.testing.assert_array_equal(first, raw_first)  # the first sample passes through the filter
@@ -177,10 +177,18 @@ def test_status_line_reports_fps_stages_markers_and_residual(hand):
     for i in range(10):
         err = np.full(6, 0.0012)
         err[3] = np.nan
-        status.update(FrameRecord(frame=i, t=i / 30, q=np.zeros(27), joint_names=hand.joint_names,
-                                  markers=np.zeros((6, 3)), marker_error=err,
-                                  ms={"detect": 1.0, "triangulate": 0.1, "ik": 0.4, "total": 1.6},
-                                  seen=np.arange(6) != 3))
+        status.update(
+            FrameRecord(
+                frame=i,
+                t=i / 30,
+                q=np.zeros(27),
+                joint_names=hand.joint_names,
+                markers=np.zeros((6, 3)),
+                marker_error=err,
+                ms={"detect": 1.0, "triangulate": 0.1, "ik": 0.4, "total": 1.6},
+                seen=np.arange(6) != 3,
+            )
+        )
     status.close()
     last = stream.getvalue().strip().splitlines()[-1]
     assert "10/10" in last and "fps" in last and "detect 1.00" in last and "markers 5/6" in last
@@ -197,13 +205,13 @@ def _disc(image, uv, color, radius=6):
 def _marker_color(image, uv):
     """The mean BGR of the 3x3 pixels at a marker's centre (the renderer's shading of its colour)."""
     x, y = (int(round(v)) for v in uv)
-    return tuple(int(c) for c in image[y - 1:y + 2, x - 1:x + 2].reshape(-1, 3).mean(axis=0))
+    return tuple(int(c) for c in image[y - 1 : y + 2, x - 1 : x + 2].reshape(-1, 3).mean(axis=0))
 
 
 def _hide(image, background, uv, r=14):
     out = image.copy()
     x, y = (int(round(v)) for v in uv)
-    out[y - r:y + r, x - r:x + r] = background[y - r:y + r, x - r:x + r]
+    out[y - r : y + r, x - r : x + r] = background[y - r : y + r, x - r : x + r]
     return out
 
 
@@ -229,8 +237,9 @@ def test_registers_beside_a_look_alike_and_keeps_a_hidden_marker_missing(hand, s
 
     def is_candidate():
         cands = tracker.stats.candidates
-        return (any(np.hypot(*(np.array(c.uv) - uv_l[0])) < 1.5 for c in cands[0].accepted[k])
-                and any(np.hypot(*(np.array(c.uv) - uv_r[0])) < 1.5 for c in cands[1].accepted[k]))
+        return any(np.hypot(*(np.array(c.uv) - uv_l[0])) < 1.5 for c in cands[0].accepted[k]) and any(
+            np.hypot(*(np.array(c.uv) - uv_r[0])) < 1.5 for c in cands[1].accepted[k]
+        )
 
     records = [step(0)]
     assert is_candidate()  # the look-alike passes the marker gate in both images
@@ -320,8 +329,9 @@ def test_swapped_cameras_are_named(hand, scene, lut):
 
 
 def test_missing_names_the_marker_and_camera(hand, scene, lut):
-    tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration(),
-                      config=TrackerConfig(occlusion="none"))
+    tracker = Tracker(
+        hand, scene.rig, lut, registration=scene.true_registration(), config=TrackerConfig(occlusion="none")
+    )
     q = hand.neutral()
     left, right, truth = scene.render(q, 0, 0.0)
     tracker.step(StereoFrame(0, 0.0, left, right))
@@ -370,10 +380,10 @@ def test_records_carry_the_cameras_times_the_trackers_delay_and_the_latency(hand
 
     left, right, _ = scene.render(hand.neutral(), 1, 1 / 30.0)
     grabbed = time.monotonic() - 0.020  # grabbed 20 ms before it reached the tracker
-    frame = StereoFrame(1, 1 / 30.0, left, right, t_left=1 / 30.0 - 0.002, t_right=1 / 30.0 + 0.011,
-                        t_capture=grabbed)
-    tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration(),
-                      config=TrackerConfig(delay=13.0))  # a known delay (--delay-ms 13)
+    frame = StereoFrame(1, 1 / 30.0, left, right, t_left=1 / 30.0 - 0.002, t_right=1 / 30.0 + 0.011, t_capture=grabbed)
+    tracker = Tracker(
+        hand, scene.rig, lut, registration=scene.true_registration(), config=TrackerConfig(delay=13.0)
+    )  # a known delay (--delay-ms 13)
     record = tracker.step(frame)
     assert record.t_cams == pytest.approx((1 / 30.0 - 0.002, 1 / 30.0 + 0.011)) and record.skew_ms == 13.0
     assert 20.0 + record.ms["total"] - 0.5 <= record.ms["latency"] < 20.0 + record.ms["total"] + 200.0
@@ -390,8 +400,13 @@ def test_the_output_filter_uses_the_real_time_step_after_lost_frames(hand, scene
     moved = _frame(scene, q_moved, 1)[0]
     lag = {}
     for lost in (0, 3):
-        tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration(),
-                          config=TrackerConfig(smoothing=SmoothingConfig()))
+        tracker = Tracker(
+            hand,
+            scene.rig,
+            lut,
+            registration=scene.true_registration(),
+            config=TrackerConfig(smoothing=SmoothingConfig()),
+        )
         tracker.step(first)
         t = (1 + lost) / 30.0
         out = tracker.step(StereoFrame(1 + lost, t, moved.left, moved.right, dropped_before=lost)).q
@@ -404,14 +419,31 @@ def test_status_line_shows_the_latency_and_once_known_the_delay(hand):
 
     status = StatusLine(total_frames=None, stream=io.StringIO(), interval=1e9)
     for i in range(5):
-        status.update(FrameRecord(frame=i, t=i / 30, q=np.zeros(27), joint_names=hand.joint_names,
-                                  markers=np.zeros((6, 3)), marker_error=np.full(6, 0.001),
-                                  ms={"detect": 1.0, "total": 2.0, "latency": 3.0 + 0.1 * i},
-                                  skew_ms=None if i < 4 else 12.25))
+        status.update(
+            FrameRecord(
+                frame=i,
+                t=i / 30,
+                q=np.zeros(27),
+                joint_names=hand.joint_names,
+                markers=np.zeros((6, 3)),
+                marker_error=np.full(6, 0.001),
+                ms={"detect": 1.0, "total": 2.0, "latency": 3.0 + 0.1 * i},
+                skew_ms=None if i < 4 else 12.25,
+            )
+        )
     assert "| lat 3.2 ms |" in status.line() and "delay 12.2 ms" in status.line()
     status = StatusLine(total_frames=None, stream=io.StringIO(), interval=1e9)
-    status.update(FrameRecord(frame=0, t=0.0, q=np.zeros(27), joint_names=hand.joint_names,
-                              markers=np.zeros((6, 3)), marker_error=np.full(6, 0.001), ms={"total": 2.0}))
+    status.update(
+        FrameRecord(
+            frame=0,
+            t=0.0,
+            q=np.zeros(27),
+            joint_names=hand.joint_names,
+            markers=np.zeros((6, 3)),
+            marker_error=np.full(6, 0.001),
+            ms={"total": 2.0},
+        )
+    )
     assert "lat" not in status.line() and "delay" not in status.line()  # records of before: nothing invented
 
 
@@ -436,15 +468,20 @@ def test_registers_without_a_marker_that_merges_with_a_same_colour_object(hand, 
         record = tracker.step(StereoFrame(i, i / 30.0, left, right))
     assert tracker.registered and tracker.registration_problem is None, messages
     line = next(m for m in messages if m.startswith("registered"))
-    match = re.match(r"registered without the thumb marker \((\d+) mm off: a same-coloured object behind it\?\) "
-                     r"from 10 frames: residual \d\.\d mm RMS of the other 5, scale ", line)
+    match = re.match(
+        r"registered without the thumb marker \((\d+) mm off: a same-coloured object behind it\?\) "
+        r"from 10 frames: residual \d\.\d mm RMS of the other 5, scale ",
+        line,
+    )
     assert match and 8 <= int(match[1]) <= 25, line
     truth_reg = scene.true_registration()
     markers = hand.marker_positions(q0) @ scene.cMm.rotation.T + scene.cMm.translation
     np.testing.assert_allclose(tracker.registration.apply(markers), truth_reg.apply(markers), atol=1e-3)
     # while it stays where it was off it is not fed to the IK; once the object is gone it is a marker again
-    assert np.isnan(record.markers[k]).all() and tracker.stats.assignment_reasons[k] == "off in the neutral pose, " \
-        "still there"
+    assert (
+        np.isnan(record.markers[k]).all()
+        and tracker.stats.assignment_reasons[k] == "off in the neutral pose, still there"
+    )
     assert np.isfinite(np.delete(record.markers, k, axis=0)).all()
     for i in range(12, 15):
         record = tracker.step(_frame(scene, q0, i)[0])
@@ -463,8 +500,10 @@ def test_registers_without_a_marker_hidden_for_the_whole_hold(hand, scene, lut):
         right = _hide(right, scene.backgrounds[1], truth.uv_right[k])
         registered.append(tracker.step(StereoFrame(i, i / 30.0, left, right)).registered)
     assert registered.index(True) == 19  # 10 frames still, then 10 more waiting for the sixth marker
-    assert messages[1].startswith("registered without the thumb marker (not triangulated in 10 of the 10 frames "
-                                  "of the hold: not in the right image) from 10 frames: residual "), messages
+    assert messages[1].startswith(
+        "registered without the thumb marker (not triangulated in 10 of the 10 frames "
+        "of the hold: not in the right image) from 10 frames: residual "
+    ), messages
     truth_reg = scene.true_registration()
     markers = hand.marker_positions(q0) @ scene.cMm.rotation.T + scene.cMm.translation
     np.testing.assert_allclose(tracker.registration.apply(markers), truth_reg.apply(markers), atol=1e-3)
@@ -483,8 +522,9 @@ def test_two_markers_off_or_a_mirrored_hand_with_one_off_are_refused(hand, scene
         for k in (thumb, little):
             right = _behind(right, truth.uv_right[k], colors[k], truth.radius_right[k])
         assert not tracker.step(StereoFrame(i, i / 30.0, left, right)).registered
-    assert re.search(r"\(residual \d+\.\d mm RMS, limit 3\.0 mm\); the \w+ marker is \d+ mm off",
-                     tracker.registration_problem)
+    assert re.search(
+        r"\(residual \d+\.\d mm RMS, limit 3\.0 mm\); the \w+ marker is \d+ mm off", tracker.registration_problem
+    )
     # the markers of a left hand, one of them off
     left_hand = handpin.load_hand(side="left")
     mirrored = SyntheticScene(left_hand, seed=5)
@@ -530,7 +570,7 @@ SPEED = 2.0  # twice the demo's speed
 def _fast_motion(hand, seconds, seed=0):
     """Natural motion at twice the demo's speed from the neutral pose (the tracker's start): (F, 27) at 30 fps."""
     q = natural_sequence(hand, max(SPEED * seconds, 7.0), 30.0, np.random.default_rng(seed), neutral_hold=1.0)
-    return q[::int(SPEED)][:int(round(seconds * 30.0))]
+    return q[:: int(SPEED)][: int(round(seconds * 30.0))]
 
 
 def _run(hand, scene, frames, lut, delay):
@@ -570,8 +610,10 @@ def test_a_late_right_camera_is_estimated_and_compensated(hand, lut, late_right_
         else:
             assert all(s == 17.0 for s in delays)  # a known delay from the first frame on
         error[delay] = accuracy(hand, qs, q_true, keypoints, np.stack([r.marker_error for r in records]))
-    print("\nkeypoint / tip error [mm]: " + ", ".join(f"{k} {a.keypoint_mm:.1f} / {a.tip_mm:.1f}"
-                                                    for k, a in error.items()))
+    print(
+        "\nkeypoint / tip error [mm]: "
+        + ", ".join(f"{k} {a.keypoint_mm:.1f} / {a.tip_mm:.1f}" for k, a in error.items())
+    )
     for compensated in ("estimate", 17.0):
         assert error[compensated].keypoint_mm < 0.8 * error["off"].keypoint_mm
         assert error[compensated].tip_mm < 0.8 * error["off"].tip_mm
@@ -610,8 +652,9 @@ def test_a_full_frame_late_camera_keeps_fast_markers_paired(hand, lut):
             truths.append(truth)
         _, records, qs = _run(hand, scene, frames, lut, 1e3 * delay if delay else "off")
         counts[delay] = int(np.stack([r.seen for r in records]).sum())
-        tips[delay] = accuracy(hand, qs, np.stack([t.q for t in truths]),
-                               np.stack([t.keypoints for t in truths])).tip_mm
+        tips[delay] = accuracy(
+            hand, qs, np.stack([t.q for t in truths]), np.stack([t.keypoints for t in truths])
+        ).tip_mm
     print(f"\nmarkers triangulated: {counts}; tip error [mm]: {tips}")
     assert counts[1.0 / 30.0] >= 0.97 * counts[0.0]
     assert tips[1.0 / 30.0] < 1.15 * tips[0.0]

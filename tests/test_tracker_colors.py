@@ -17,8 +17,16 @@ from handpin.vision.colors import default_colors, load_colors, per_camera
 # (gain, blue balance, red balance) of a camera's auto exposure and white balance, within the issue's +-25 % and
 # +-12 %: the gain's ends, both balances together, and half-way corners (blue and red apart by the whole range
 # give the white marker's shaded edge a tint that drops it before it is learnt: see the README)
-SWEEP = [(0.75, 1.0, 1.0), (1.25, 1.0, 1.0), (1.0, 0.88, 0.88), (1.0, 1.12, 1.12), (0.85, 0.94, 1.06),
-         (1.15, 1.06, 0.94), (0.75, 1.12, 0.88), (1.0, 1.0, 1.0)]
+SWEEP = [
+    (0.75, 1.0, 1.0),
+    (1.25, 1.0, 1.0),
+    (1.0, 0.88, 0.88),
+    (1.0, 1.12, 1.12),
+    (0.85, 0.94, 1.06),
+    (1.15, 1.06, 0.94),
+    (0.75, 1.12, 0.88),
+    (1.0, 1.0, 1.0),
+]
 
 
 @pytest.fixture(scope="module")
@@ -110,9 +118,18 @@ def test_a_marker_whose_colour_left_its_region_is_named_with_its_camera(hand, sc
 
     stream = io.StringIO()
     status = StatusLine(total_frames=None, stream=stream, interval=0.0)
-    status.update(FrameRecord(frame=0, t=0.0, q=np.zeros(27), joint_names=hand.joint_names,
-                              markers=np.zeros((6, 3)), marker_error=np.full(6, 0.001), ms={"total": 1.0}),
-                  drifted=tracker.color_drift())
+    status.update(
+        FrameRecord(
+            frame=0,
+            t=0.0,
+            q=np.zeros(27),
+            joint_names=hand.joint_names,
+            markers=np.zeros((6, 3)),
+            marker_error=np.full(6, 0.001),
+            ms={"total": 1.0},
+        ),
+        drifted=tracker.color_drift(),
+    )
     assert "colour off: index R" in stream.getvalue()
 
 
@@ -122,9 +139,21 @@ def test_a_status_line_with_every_colour_off_still_fits(hand):
     stream = io.StringIO()
     status = StatusLine(total_frames=100, stream=stream, interval=0.0)
     drifted = [f"{m} {c}" for m in hand.marker_names for c in ("L", "R")]
-    status.update(FrameRecord(frame=0, t=0.0, q=np.zeros(27), joint_names=hand.joint_names, registered=False,
-                              markers=np.full((6, 3), np.nan), marker_error=np.full(6, np.nan), ms={"total": 1.0}),
-                  missing=drifted, problem="neutral pose not accepted: " + "a long reason " * 12, drifted=drifted)
+    status.update(
+        FrameRecord(
+            frame=0,
+            t=0.0,
+            q=np.zeros(27),
+            joint_names=hand.joint_names,
+            registered=False,
+            markers=np.full((6, 3), np.nan),
+            marker_error=np.full(6, np.nan),
+            ms={"total": 1.0},
+        ),
+        missing=drifted,
+        problem="neutral pose not accepted: " + "a long reason " * 12,
+        drifted=drifted,
+    )
     line = stream.getvalue().strip().splitlines()[-1]
     assert len(line) <= WIDTH and "colour off" in line, line
 
@@ -135,5 +164,6 @@ def test_fixed_colours_and_a_colour_table_together_are_refused(tmp_path, capsys)
     handpin.ColorLUT.default().save(tmp_path / "lut.npz")
     assert main(["--demo", "--no-viz", "--colors", str(tmp_path / "lut.npz"), "--fixed-colors"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err[-1] == ("track.py: error: --fixed-colors is the fixed default table and --colors your own: "
-                       "give one of them")
+    assert err[-1] == (
+        "track.py: error: --fixed-colors is the fixed default table and --colors your own: give one of them"
+    )

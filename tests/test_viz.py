@@ -78,8 +78,9 @@ def node_matrix(scene, path) -> np.ndarray:
 
 
 def test_camera_projects_its_target_to_the_image_centre_and_up_to_up():
-    cam = ViewCamera(target=(0.3, 0.1, 0.05), azimuth=math.radians(-150), elevation=math.radians(40),
-                     distance=0.5, fov_deg=40.0)
+    cam = ViewCamera(
+        target=(0.3, 0.1, 0.05), azimuth=math.radians(-150), elevation=math.radians(40), distance=0.5, fov_deg=40.0
+    )
     size = (800, 600)
     uv = cam.project([cam.target, np.add(cam.target, (0, 0, 0.05)), np.add(cam.target, cam.eye_offset() * 2)], size)
     np.testing.assert_allclose(uv[0], (400, 300), atol=1e-9)
@@ -184,8 +185,9 @@ def test_scene_puts_every_joint_node_where_pinocchio_says(hand):
     pin.forwardKinematics(hand.model, data, q)
     for name in ("index_dip", "thumb_ip", "wrist_yaw", "elbow_yaw"):
         joint = hand.model.getJointId(name)
-        np.testing.assert_allclose(node_matrix(stored, f"/meshcat/handpin/hand/visuals/{name}"),
-                                   data.oMi[joint].homogeneous, atol=1e-12)
+        np.testing.assert_allclose(
+            node_matrix(stored, f"/meshcat/handpin/hand/visuals/{name}"), data.oMi[joint].homogeneous, atol=1e-12
+        )
     # Seen markers: a sphere at the target and a cylinder from the model marker to it; unseen: hidden.
     model_markers = hand.marker_positions(q)
     for i, name in enumerate(hand.marker_names):
@@ -271,9 +273,11 @@ def test_no_server_at_url_is_a_one_line_error():
 @pytest.mark.slow
 def test_server_exits_when_its_parent_is_killed():
     """SIGKILL leaves no chance to clean up; the server notices its parent is gone and exits."""
-    code = ("import sys, time; sys.path.insert(0, sys.argv[1]);"
-            "from handpin.viz.server import MeshcatServer; s = MeshcatServer(); print(s.pid, flush=True);"
-            "time.sleep(60)")
+    code = (
+        "import sys, time; sys.path.insert(0, sys.argv[1]);"
+        "from handpin.viz.server import MeshcatServer; s = MeshcatServer(); print(s.pid, flush=True);"
+        "time.sleep(60)"
+    )
     parent = subprocess.Popen([sys.executable, "-c", code, str(REPO)], stdout=subprocess.PIPE, text=True)
     try:
         server_pid = int(parent.stdout.readline())
@@ -300,9 +304,11 @@ def _alive(pid: int) -> bool:
 
 @pytest.mark.slow
 def test_viewer_processes_exit_when_the_tracker_is_killed():
-    code = ("import sys, time; sys.path.insert(0, sys.argv[1]); import handpin;"
-            "from handpin.viz.viewer import HandViewer; v = HandViewer(handpin.load_hand()).start();"
-            "print(v.server.pid, v._process.pid, flush=True); time.sleep(60)")
+    code = (
+        "import sys, time; sys.path.insert(0, sys.argv[1]); import handpin;"
+        "from handpin.viz.viewer import HandViewer; v = HandViewer(handpin.load_hand()).start();"
+        "print(v.server.pid, v._process.pid, flush=True); time.sleep(60)"
+    )
     tracker = subprocess.Popen([sys.executable, "-c", code, str(REPO)], stdout=subprocess.PIPE, text=True)
     try:
         server, drawer = (int(v) for v in tracker.stdout.readline().split())
@@ -344,8 +350,9 @@ def test_viewer_draws_the_newest_pose_and_drops_stale_ones(hand):
     data = hand.model.createData()
     pin.forwardKinematics(hand.model, data, poses[-1])
     joint = hand.model.getJointId("middle_pip")
-    np.testing.assert_allclose(node_matrix(stored, "/meshcat/handpin/hand/visuals/middle_pip"),
-                               data.oMi[joint].homogeneous, atol=1e-12)
+    np.testing.assert_allclose(
+        node_matrix(stored, "/meshcat/handpin/hand/visuals/middle_pip"), data.oMi[joint].homogeneous, atol=1e-12
+    )
     np.testing.assert_allclose(node_matrix(stored, "/meshcat/handpin/targets/little")[:3, 3], targets[-1][5])
 
 
@@ -446,8 +453,9 @@ def test_viewer_at_a_url_without_a_server_does_not_start(hand):
 
 
 def _start_cli(*args):
-    proc = subprocess.Popen([sys.executable, str(SCRIPT), *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, str(SCRIPT), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     line = proc.stdout.readline()
     assert line.startswith("viewer: http://127.0.0.1:"), (line, proc.stderr.read() if proc.poll() else "")
     deadline = time.monotonic() + 10.0

@@ -43,15 +43,23 @@ class Problem:
     ``R <- exp(omega) R``) and translation (3), and one centre per (phase, joint held still).
     """
 
-    def __init__(self, chain: ShapeChain, markers: FloatArray, held: FloatArray, still: IntArray,
-                 n_centers: int, theta0: FloatArray, sigma0: FloatArray) -> None:
+    def __init__(
+        self,
+        chain: ShapeChain,
+        markers: FloatArray,
+        held: FloatArray,
+        still: IntArray,
+        n_centers: int,
+        theta0: FloatArray,
+        sigma0: FloatArray,
+    ) -> None:
         hand = chain.hand
         self.chain = chain
         self.cam = np.nan_to_num(markers)  # (F, 6, 3)
         self.w = np.isfinite(markers).all(axis=2).astype(float) / MARKER_SIGMA  # (F, 6)
-        self.prior_w2 = np.where(held, 1.0 / HOLD_SIGMA ** 2, 1.0 / REST_SIGMA ** 2)  # (F, 27), toward 0
+        self.prior_w2 = np.where(held, 1.0 / HOLD_SIGMA**2, 1.0 / REST_SIGMA**2)  # (F, 27), toward 0
         self.still = still  # (F, 27): index of the centre the joint is held still at, or -1
-        self.still_w2 = np.where(still >= 0, 1.0 / STILL_SIGMA ** 2, 0.0)
+        self.still_w2 = np.where(still >= 0, 1.0 / STILL_SIGMA**2, 0.0)
         self.n_shared = N_SHAPE + 6 + n_centers
         self.theta0, self.sigma0 = theta0, sigma0
         self.lower, self.upper = hand.lower, hand.upper
@@ -68,16 +76,17 @@ class Problem:
         g = self.cam @ R.T + t
         P = np.array([chain.markers(qf) for qf in q])
         c = float(np.sum(self.w[..., None] ** 2 * (P - g) ** 2))
-        c += float(np.sum(self.prior_w2 * q ** 2))
+        c += float(np.sum(self.prior_w2 * q**2))
         c += float(np.sum(self.still_w2 * self._still_offsets(q, centers) ** 2))
-        c += float(np.sum((np.maximum(q - self.upper, 0) + np.minimum(q - self.lower, 0)) ** 2)) / LIMIT_SIGMA ** 2
+        c += float(np.sum((np.maximum(q - self.upper, 0) + np.minimum(q - self.lower, 0)) ** 2)) / LIMIT_SIGMA**2
         for pip, dip, k in self.pairs:
-            c += float(np.sum((q[:, dip] - theta[k] * q[:, pip]) ** 2)) / COUPLING_SIGMA ** 2
+            c += float(np.sum((q[:, dip] - theta[k] * q[:, pip]) ** 2)) / COUPLING_SIGMA**2
         c += float(np.sum(((theta - self.theta0) / self.sigma0) ** 2))
         return 0.5 * c
 
-    def normal(self, theta: FloatArray, R: FloatArray, t: FloatArray, centers: FloatArray,
-               q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    def normal(
+        self, theta: FloatArray, R: FloatArray, t: FloatArray, centers: FloatArray, q: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
         """Blocks of the Gauss-Newton normal equations: A (F,27,27), B (F,27,S), C (S,S), g_q (F,27), g_s (S,).
 
         Also the squared marker residuals (F, 6) [m^2].
@@ -93,7 +102,7 @@ class Problem:
         gs = flat.T @ r.reshape(-1)
         # diagonal priors on q: toward 0 (rest, held), back into the limits, toward a still joint's centre
         over = np.maximum(q - self.upper, 0) + np.minimum(q - self.lower, 0)
-        out = (over != 0) / LIMIT_SIGMA ** 2
+        out = (over != 0) / LIMIT_SIGMA**2
         offset = self._still_offsets(q, centers)
         w2 = self.still_w2
         gq += self.prior_w2 * q + out * over + w2 * offset
@@ -105,13 +114,14 @@ class Problem:
         np.add.at(C, (cs, cs), w2[fs, js])
         np.add.at(gs, cs, -w2[fs, js] * offset[fs, js])
         # the weak shape prior
-        inv = 1.0 / self.sigma0 ** 2
+        inv = 1.0 / self.sigma0**2
         C[np.arange(N_SHAPE), np.arange(N_SHAPE)] += inv
         gs[:N_SHAPE] += inv * (theta - self.theta0)
         return A, B, C, gq, gs, err2
 
-    def _rows(self, theta: FloatArray, R: FloatArray, t: FloatArray,
-              q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    def _rows(
+        self, theta: FloatArray, R: FloatArray, t: FloatArray, q: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """Per frame the scaled residual rows, 18 of the markers then the couplings', and their Jacobians.
 
         Returns r (F, M), d r / d q (F, M, 27), d r / d shared (F, M, S), and the squared marker residuals (F, 6).
@@ -129,11 +139,12 @@ class Problem:
         # d(p - (R c + t)) / d omega = [R c]_x (R <- exp(omega) R), / d t = -I
         x, y, z = Rc[..., 0], Rc[..., 1], Rc[..., 2]
         zero = np.zeros_like(x)
-        Jsh[..., N_SHAPE:N_SHAPE + 3] = np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1),
-                                                  np.stack([-y, x, zero], -1)], -2)
-        Jsh[..., N_SHAPE + 3:N_SHAPE + 6] = -np.eye(3)
+        Jsh[..., N_SHAPE : N_SHAPE + 3] = np.stack(
+            [np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)], -2
+        )
+        Jsh[..., N_SHAPE + 3 : N_SHAPE + 6] = -np.eye(3)
         res = P - (Rc + t)
-        err2 = np.sum(res ** 2, axis=2)
+        err2 = np.sum(res**2, axis=2)
         w = self.w[..., None]
         r = (w * res).reshape(F, 18)
         Jq_rows = (w[..., None] * Jq).reshape(F, 18, n)
@@ -153,8 +164,9 @@ class Problem:
         return r, Jq_rows, Jsh_rows, err2
 
 
-def damped_step(A: FloatArray, B: FloatArray, C: FloatArray, gq: FloatArray, gs: FloatArray,
-          mu: float) -> tuple[FloatArray, FloatArray]:
+def damped_step(
+    A: FloatArray, B: FloatArray, C: FloatArray, gq: FloatArray, gs: FloatArray, mu: float
+) -> tuple[FloatArray, FloatArray]:
     """The damped Gauss-Newton step (dq (F, 27), ds (S,)) by the Schur complement on the shared block."""
     n = A.shape[1]
     idx = np.arange(n)
@@ -181,12 +193,14 @@ def undetermined_parameters(A: FloatArray, B: FloatArray, C: FloatArray, sigma0:
     except np.linalg.LinAlgError:
         return PARAMETERS
     post = np.sqrt(np.maximum(np.diag(cov)[:N_SHAPE], 0.0))
-    return tuple(name for name, p, s in zip(PARAMETERS, post, sigma0, strict=True)
-                 if p > UNDETERMINED * s and name not in GAUGE)
+    return tuple(
+        name for name, p, s in zip(PARAMETERS, post, sigma0, strict=True) if p > UNDETERMINED * s and name not in GAUGE
+    )
 
 
-def levenberg_marquardt(problem: Problem, state: State, lo: FloatArray, hi: FloatArray,
-                         iterations: int) -> tuple[State, tuple[FloatArray, FloatArray, FloatArray, FloatArray]]:
+def levenberg_marquardt(
+    problem: Problem, state: State, lo: FloatArray, hi: FloatArray, iterations: int
+) -> tuple[State, tuple[FloatArray, FloatArray, FloatArray, FloatArray]]:
     """Damped Gauss-Newton steps from ``state`` (theta, R, t, centres, q); each kept only if the cost went down.
 
     Returns the final state and (A, B, C, squared marker residuals) there.
@@ -197,8 +211,13 @@ def levenberg_marquardt(problem: Problem, state: State, lo: FloatArray, hi: Floa
     for _ in range(iterations):
         theta, R, t, centers, q = state
         dq, ds = damped_step(A, B, C, gq, gs, mu)
-        trial = (np.clip(theta + ds[:N_SHAPE], lo, hi), pin.exp3(ds[N_SHAPE:N_SHAPE + 3]) @ R,
-                 t + ds[N_SHAPE + 3:N_SHAPE + 6], centers + ds[N_SHAPE + 6:], q + dq)
+        trial = (
+            np.clip(theta + ds[:N_SHAPE], lo, hi),
+            pin.exp3(ds[N_SHAPE : N_SHAPE + 3]) @ R,
+            t + ds[N_SHAPE + 3 : N_SHAPE + 6],
+            centers + ds[N_SHAPE + 6 :],
+            q + dq,
+        )
         cost_try = problem.cost(*trial)
         if cost_try < cost:
             gain = cost - cost_try

@@ -26,8 +26,10 @@ if TYPE_CHECKING:
 
 _K = {name: i for i, name in enumerate(KEYPOINT_NAMES)}
 # each digit's chain of keypoints, palm outward: base, then the end of each segment
-CHAINS = {"thumb": ("thumb_cm", "thumb_mp", "thumb_ip", "thumb_tip"),
-          **{f: (f"{f}_mp", f"{f}_pip", f"{f}_dip", f"{f}_tip") for f in FINGERS}}
+CHAINS = {
+    "thumb": ("thumb_cm", "thumb_mp", "thumb_ip", "thumb_tip"),
+    **{f: (f"{f}_mp", f"{f}_pip", f"{f}_dip", f"{f}_tip") for f in FINGERS},
+}
 MIDDLE_FRACTION = 0.446 + 0.266 + 0.170 + 0.108  # wrist to middle tip / hand length, default proportions
 PALM_RANGE = (0.02, 0.20)  # [m] plausible wrist to middle-MP distances
 MIN_FLEXED = 10  # frames with the PIP flexed needed to fit a finger's DIP/PIP ratio
@@ -44,8 +46,9 @@ def _keypoints(keypoints: ArrayLike) -> FloatArray:
     if arr.ndim == 2 and arr.shape == (len(KEYPOINT_NAMES), 3):
         arr = arr[None]
     if arr.ndim != 3 or arr.shape[1:] != (len(KEYPOINT_NAMES), 3) or len(arr) == 0:
-        raise InputError(f"keypoints must have shape (F, {len(KEYPOINT_NAMES)}, 3) in KEYPOINT_NAMES order, "
-                         f"got {arr.shape}")
+        raise InputError(
+            f"keypoints must have shape (F, {len(KEYPOINT_NAMES)}, 3) in KEYPOINT_NAMES order, got {arr.shape}"
+        )
     return np.where(np.isfinite(arr).all(axis=2, keepdims=True), arr, np.nan)
 
 
@@ -116,7 +119,7 @@ def _segment_lengths(kp: FloatArray, sigma: float) -> dict[str, tuple[float, ...
                 raise InputError(f"keypoints: no frame shows both {KEYPOINT_NAMES[a]} and {KEYPOINT_NAMES[b]}")
             med = float(_robust_center(dist[:, None])[0])
             # |L e + n| with n ~ N(0, 2 sigma^2 I): the median is about L + 2 sigma^2 ln 2 / L
-            out.append(max(med - 2.0 * sigma ** 2 * math.log(2.0) / med, 0.5 * med))
+            out.append(max(med - 2.0 * sigma**2 * math.log(2.0) / med, 0.5 * med))
         lengths[d] = tuple(out)
     return lengths
 
@@ -147,8 +150,9 @@ def fit_shape(keypoints: ArrayLike, side: str = "right") -> HandShape:
     R, origin = palm_frames(kp, side)
     framed = np.isfinite(R).all(axis=(1, 2))
     if not framed.any():
-        raise InputError("keypoints: no frame shows the wrist and the index, middle and little MP joints "
-                         "(needed for the palm frame)")
+        raise InputError(
+            "keypoints: no frame shows the wrist and the index, middle and little MP joints (needed for the palm frame)"
+        )
     palm = float(np.nanmedian(np.linalg.norm(kp[framed, _K["middle_mp"]] - origin[framed], axis=1)))
     lo, hi = PALM_RANGE
     if not lo <= palm <= hi:

@@ -81,10 +81,14 @@ def check_phases(phases: Sequence[tuple[str, int, int]], n_frames: int) -> list[
         name, first, end = entry
         if name not in HELD:
             raise InputError(f"phases[{k}]: unknown phase {name!r}; phases are {', '.join(PHASES)}")
-        if not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in (first, end)) \
-                or not 0 <= first < end <= n_frames:
-            raise InputError(f"phases[{k}] ({name}): frames must be integers with 0 <= first < end <= "
-                             f"{n_frames}, got {first!r}, {end!r}")
+        if (
+            not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in (first, end))
+            or not 0 <= first < end <= n_frames
+        ):
+            raise InputError(
+                f"phases[{k}] ({name}): frames must be integers with 0 <= first < end <= "
+                f"{n_frames}, got {first!r}, {end!r}"
+            )
         out.append((str(name), int(first), int(end)))
     return out
 

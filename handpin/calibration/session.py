@@ -117,8 +117,10 @@ class Guide:
         u = min(max((self._t - start) / max(end - start, 1e-9), 0.0), 1.0)
         total = self.schedule[-1][2]
         filled = int(round(u * BAR_WIDTH))
-        return (f"  [{'#' * filled}{'-' * (BAR_WIDTH - filled)}] {name} {max(end - self._t, 0.0):4.1f} s left, "
-                f"protocol {100 * min(self._t / total, 1.0):3.0f} %")
+        return (
+            f"  [{'#' * filled}{'-' * (BAR_WIDTH - filled)}] {name} {max(end - self._t, 0.0):4.1f} s left, "
+            f"protocol {100 * min(self._t / total, 1.0):3.0f} %"
+        )
 
     def _draw(self, tail: str) -> None:
         self.stream.write("\r\033[K" + self._bar() + "  " + tail)
@@ -143,8 +145,9 @@ class Guide:
         self._frames = 0
 
 
-def collect(source: StereoSource, tracker: Tracker, schedule: Sequence[TimedPhase], guide: Guide,
-            start: float | None = None) -> Collected:
+def collect(
+    source: StereoSource, tracker: Tracker, schedule: Sequence[TimedPhase], guide: Guide, start: float | None = None
+) -> Collected:
     """Step the tracker over the source and keep each protocol frame's triangulated markers.
 
     Video files: the protocol starts at ``start`` [s] of the videos (default 0) and the
@@ -168,9 +171,11 @@ def collect(source: StereoSource, tracker: Tracker, schedule: Sequence[TimedPhas
                 if seen == len(MARKER_NAMES):
                     t0 = frame.t
                 elif frame.t - waited_from > WAIT_SECONDS:
-                    got.failure = (f"no frame showed all six markers in {WAIT_SECONDS:g} s, the protocol did not "
-                                   f"start (missing at the end: {', '.join(tracker.missing()) or 'none'}; check the "
-                                   "lighting, --colors and --calib)")
+                    got.failure = (
+                        f"no frame showed all six markers in {WAIT_SECONDS:g} s, the protocol did not "
+                        f"start (missing at the end: {', '.join(tracker.missing()) or 'none'}; check the "
+                        "lighting, --colors and --calib)"
+                    )
                     break
                 else:
                     guide.waiting(tracker.missing())
@@ -180,8 +185,10 @@ def collect(source: StereoSource, tracker: Tracker, schedule: Sequence[TimedPhas
                 continue
             if t >= total - TIME_EPS:
                 if not source.live:
-                    got.note = (f"the protocol ends {t0 + total:g} s into the videos; the frames after it are not "
-                                "used (--seconds for a longer protocol)")
+                    got.note = (
+                        f"the protocol ends {t0 + total:g} s into the videos; the frames after it are not "
+                        "used (--seconds for a longer protocol)"
+                    )
                 break
             k = next(i for i, end in enumerate(ends) if t < end - TIME_EPS)
             guide.frame(k, t, seen)
@@ -190,8 +197,7 @@ def collect(source: StereoSource, tracker: Tracker, schedule: Sequence[TimedPhas
             got.phase.append(k)
         else:
             if not source.live and not got.times:
-                got.failure = (f"the videos end at {last_t or 0.0:.2f} s, before the protocol's start (--start "
-                               f"{t0:g} s)")
+                got.failure = f"the videos end at {last_t or 0.0:.2f} s, before the protocol's start (--start {t0:g} s)"
             elif not source.live and got.times[-1] < total - 1.5 / (source.fps or 30.0):
                 got.note = f"the videos end {got.times[-1]:.1f} s into the protocol's {total:g} s"
     except CaptureError as exc:
@@ -208,14 +214,18 @@ def usable_problem(markers: FloatArray, phases: Sequence[tuple[str, int, int]]) 
         return "no frame of the protocol was seen"
     seen = np.asarray(np.isfinite(markers).all(axis=2), dtype=bool)  # (F, 6)
     if not seen.any():
-        return (f"no marker was ever triangulated in both cameras in {n} frames: the calibration likely does not "
-                "belong to these cameras/videos (calibrate.py stereo; --cams in the calibration's left, right "
-                "order), or the markers' colours are not the table's (calibrate.py colors --check IMAGE)")
+        return (
+            f"no marker was ever triangulated in both cameras in {n} frames: the calibration likely does not "
+            "belong to these cameras/videos (calibrate.py stereo; --cams in the calibration's left, right "
+            "order), or the markers' colours are not the table's (calibrate.py colors --check IMAGE)"
+        )
     share = seen.mean(axis=0)
     rare = [f"{name} {100 * s:.0f} %" for name, s in zip(MARKER_NAMES, share, strict=True) if s < MIN_SEEN]
     if rare:
-        return (f"too few usable frames: of {n} frames, markers triangulated in few: {', '.join(rare)} (keep all six "
-                "markers in view of both cameras; check the lighting and --colors)")
+        return (
+            f"too few usable frames: of {n} frames, markers triangulated in few: {', '.join(rare)} (keep all six "
+            "markers in view of both cameras; check the lighting and --colors)"
+        )
     if n < MIN_FRAMES:
         return f"too few usable frames: {n}, at least {MIN_FRAMES} needed (a longer --seconds, or longer videos)"
     for name, first, end in phases:
@@ -223,6 +233,8 @@ def usable_problem(markers: FloatArray, phases: Sequence[tuple[str, int, int]]) 
             shown = np.asarray(seen[first:end].any(axis=0), dtype=bool)
             if shown.sum() < MIN_NEUTRAL_MARKERS:
                 missing = [m for m, s in zip(MARKER_NAMES, shown, strict=True) if not s]
-                return (f"the neutral phase did not show the markers {', '.join(missing)}: hold the neutral pose "
-                        "with all six markers in view at the start")
+                return (
+                    f"the neutral phase did not show the markers {', '.join(missing)}: hold the neutral pose "
+                    "with all six markers in view at the start"
+                )
     return None

@@ -45,7 +45,6 @@ MAX_FRAMES = 300  # frames fitted at most (evenly subsampled beyond)
 MAX_ITERATIONS = 60
 
 
-
 @dataclass(frozen=True)
 class ShapeFit:
     """The result of :func:`calibrate_shape`.
@@ -72,8 +71,9 @@ def _markers(markers_cam: ArrayLike) -> FloatArray:
     except (TypeError, ValueError):
         raise InputError("markers_cam must be an (F, 6, 3) array of marker positions in metres") from None
     if arr.ndim != 3 or arr.shape[1:] != (len(MARKER_NAMES), 3) or len(arr) == 0:
-        raise InputError(f"markers_cam must have shape (F, 6, 3) (frames, {', '.join(MARKER_NAMES)}, xyz), "
-                         f"got {arr.shape}")
+        raise InputError(
+            f"markers_cam must have shape (F, 6, 3) (frames, {', '.join(MARKER_NAMES)}, xyz), got {arr.shape}"
+        )
     arr = np.where(np.isfinite(arr).all(axis=2, keepdims=True), arr, np.nan)
     if not np.isfinite(arr).any():
         raise InputError("markers_cam has no finite marker: nothing to calibrate from")
@@ -126,8 +126,9 @@ def _neutral(markers: FloatArray, phases: list[tuple[str, int, int]]) -> FloatAr
     return neutral
 
 
-def _start(markers: FloatArray, side: str, hand_length: float | None,
-           phases: list[tuple[str, int, int]]) -> tuple[HandModel, FloatArray, FloatArray]:
+def _start(
+    markers: FloatArray, side: str, hand_length: float | None, phases: list[tuple[str, int, int]]
+) -> tuple[HandModel, FloatArray, FloatArray]:
     """The starting model (default proportions), and the rigid registration (R, t) of the neutral pose."""
     neutral = _neutral(markers, phases)
     if hand_length is None:  # the size of the default hand whose neutral markers fit best
@@ -173,8 +174,14 @@ def _centers(still: IntArray, n: int, q: FloatArray) -> FloatArray:
     return centers
 
 
-def calibrate_shape(markers_cam: ArrayLike, side: str = "right", phases: Sequence[tuple[str, int, int]] | None = None,
-                    *, hand_length: float | None = None, max_frames: int = MAX_FRAMES) -> ShapeFit:
+def calibrate_shape(
+    markers_cam: ArrayLike,
+    side: str = "right",
+    phases: Sequence[tuple[str, int, int]] | None = None,
+    *,
+    hand_length: float | None = None,
+    max_frames: int = MAX_FRAMES,
+) -> ShapeFit:
     """Fit a hand's shape, its registration and each frame's q to a range of motion of the six markers.
 
     Args:
@@ -231,8 +238,9 @@ def calibrate_shape(markers_cam: ArrayLike, side: str = "right", phases: Sequenc
     return ShapeFit(shape, registration, residual_mm, q_out, undetermined)
 
 
-def _final_q(shape: HandShape, markers: FloatArray, R: FloatArray, t: FloatArray, frames: IntArray,
-             q_fit: FloatArray) -> FloatArray:
+def _final_q(
+    shape: HandShape, markers: FloatArray, R: FloatArray, t: FloatArray, frames: IntArray, q_fit: FloatArray
+) -> FloatArray:
     """(F, 27): the fitted frames' q, and the CCD's in the fitted model for the others; within the limits."""
     fitted = load_hand(shape=shape)
     q = np.zeros((len(markers), fitted.nq))

@@ -89,8 +89,7 @@ def parse(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> argpar
     return parser.parse_args(None if argv is None else list(argv))
 
 
-def dispatch(prog: str, description: str, subcommands: dict[str, tuple[str, str]],
-             argv: Sequence[str] | None) -> int:
+def dispatch(prog: str, description: str, subcommands: dict[str, tuple[str, str]], argv: Sequence[str] | None) -> int:
     """Parse ``argv`` and run the chosen subcommand; ``subcommands``: name -> (module path, one-line help).
 
     Each subcommand module has ``add_arguments(parser)`` and ``run(args) -> int``. Only the chosen one is
@@ -99,8 +98,7 @@ def dispatch(prog: str, description: str, subcommands: dict[str, tuple[str, str]
     argv = sys.argv[1:] if argv is None else list(argv)
     chosen = next((a for a in argv if not a.startswith("-")), None)
     parser = ArgumentParser(prog=prog, description=description)
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
-                                parser_class=ArgumentParser)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, parser_class=ArgumentParser)
     module: ModuleType | None = None
     for name, (module_path, help_text) in subcommands.items():
         sub_parser = sub.add_parser(name, help=help_text, description=help_text)

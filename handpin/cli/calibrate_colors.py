@@ -62,8 +62,13 @@ class _Group(TypedDict):
 class _NewImage(argparse.Action):
     """``--image PATH``: start a group that the following --points/--mask belong to."""
 
-    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
-                 value: str | Sequence[Any] | None, option_string: str | None = None) -> None:
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        value: str | Sequence[Any] | None,
+        option_string: str | None = None,
+    ) -> None:
         groups: list[_Group] = getattr(namespace, "groups", None) or []
         groups.append({"image": str(value), "points": [], "masks": []})
         namespace.groups = groups
@@ -72,8 +77,13 @@ class _NewImage(argparse.Action):
 class _ToLastImage(argparse.Action):
     """``--points`` / ``--mask``: add to the most recent ``--image``."""
 
-    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
-                 value: str | Sequence[Any] | None, option_string: str | None = None) -> None:
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        value: str | Sequence[Any] | None,
+        option_string: str | None = None,
+    ) -> None:
         groups: list[_Group] | None = getattr(namespace, "groups", None)
         if not groups:
             parser.error(f"{option_string} must follow the --image it refers to")
@@ -87,31 +97,69 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.description = doc.split("\n\n")[0]
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = "\n\n".join(doc.split("\n\n")[1:])
-    parser.add_argument("--image", action=_NewImage, dest="groups", metavar="PATH",
-                        help="an image of the markers (repeatable)")
-    parser.add_argument("--points", action=_ToLastImage, dest="points", metavar="NAME=X,Y;...",
-                        help="sample points in the last --image, e.g. 'wrist=320,240;thumb=300,200'")
-    parser.add_argument("--mask", action=_ToLastImage, dest="masks", metavar="NAME=PATH",
-                        help="a mask of the last --image whose non-zero pixels are NAME's samples")
-    parser.add_argument("--radius", type=positive_float, default=4.0,
-                        help="radius of the sampled disc around each point [px] (default 4)")
-    parser.add_argument("--threshold", type=positive_float, default=DEFAULT_THRESHOLD,
-                        help=f"size of each colour region [standard deviations] (default {DEFAULT_THRESHOLD:g})")
+    parser.add_argument(
+        "--image", action=_NewImage, dest="groups", metavar="PATH", help="an image of the markers (repeatable)"
+    )
+    parser.add_argument(
+        "--points",
+        action=_ToLastImage,
+        dest="points",
+        metavar="NAME=X,Y;...",
+        help="sample points in the last --image, e.g. 'wrist=320,240;thumb=300,200'",
+    )
+    parser.add_argument(
+        "--mask",
+        action=_ToLastImage,
+        dest="masks",
+        metavar="NAME=PATH",
+        help="a mask of the last --image whose non-zero pixels are NAME's samples",
+    )
+    parser.add_argument(
+        "--radius",
+        type=positive_float,
+        default=4.0,
+        help="radius of the sampled disc around each point [px] (default 4)",
+    )
+    parser.add_argument(
+        "--threshold",
+        type=positive_float,
+        default=DEFAULT_THRESHOLD,
+        help=f"size of each colour region [standard deviations] (default {DEFAULT_THRESHOLD:g})",
+    )
     parser.add_argument("--out", type=Path, metavar="LUT.npz", help="the colour table to write")
     check = parser.add_argument_group("checking a table on one image (--check)")
-    check.add_argument("--check", metavar="IMAGE", help="print and draw the marker candidates the tracker's "
-                       "detector finds in IMAGE, instead of building a table")
-    check.add_argument("--colors", metavar="LUT.npz", help="the colour table to check (default: the default "
-                       "marker colours)")
-    check.add_argument("--calib", metavar="RIG.yaml", help="the stereo calibration: its focal length says how "
-                       f"large a marker looks (default: a {ASSUMED_FOV_DEG:g} degree horizontal field of view)")
-    check.add_argument("--camera", choices=CAMERAS, default="left",
-                       help="which camera of --calib took IMAGE (default left)")
-    check.add_argument("--working-range", type=positive_float, nargs=2, metavar=("NEAR", "FAR"),
-                       default=WORKING_RANGE, help="nearest and farthest marker distance from the camera [m] "
-                       f"(default {WORKING_RANGE[0]:g} {WORKING_RANGE[1]:g})")
-    check.add_argument("--out-image", type=Path, metavar="PNG", help="the annotated image to write "
-                       "(default: IMAGE_candidates.png next to IMAGE)")
+    check.add_argument(
+        "--check",
+        metavar="IMAGE",
+        help="print and draw the marker candidates the tracker's detector finds in IMAGE, instead of building a table",
+    )
+    check.add_argument(
+        "--colors", metavar="LUT.npz", help="the colour table to check (default: the default marker colours)"
+    )
+    check.add_argument(
+        "--calib",
+        metavar="RIG.yaml",
+        help="the stereo calibration: its focal length says how "
+        f"large a marker looks (default: a {ASSUMED_FOV_DEG:g} degree horizontal field of view)",
+    )
+    check.add_argument(
+        "--camera", choices=CAMERAS, default="left", help="which camera of --calib took IMAGE (default left)"
+    )
+    check.add_argument(
+        "--working-range",
+        type=positive_float,
+        nargs=2,
+        metavar=("NEAR", "FAR"),
+        default=WORKING_RANGE,
+        help="nearest and farthest marker distance from the camera [m] "
+        f"(default {WORKING_RANGE[0]:g} {WORKING_RANGE[1]:g})",
+    )
+    check.add_argument(
+        "--out-image",
+        type=Path,
+        metavar="PNG",
+        help="the annotated image to write (default: IMAGE_candidates.png next to IMAGE)",
+    )
 
 
 def _read_image(path: str, flags: int, what: str) -> Image:
@@ -166,8 +214,7 @@ def collect_samples(groups: list[_Group], radius: float) -> tuple[dict[str, Imag
         for spec in group["points"]:
             for name, x, y in parse_points(spec):
                 if not (-0.5 <= x < width - 0.5 and -0.5 <= y < height - 0.5):
-                    raise InputError(f"--points: {name}={x:g},{y:g} is outside image {path} "
-                                     f"({width} x {height} px)")
+                    raise InputError(f"--points: {name}={x:g},{y:g} is outside image {path} ({width} x {height} px)")
                 samples.setdefault(name, []).append(_disc(image, x, y, radius))
         for spec in group["masks"]:
             name, _, mask_path = spec.partition("=")
@@ -176,8 +223,10 @@ def collect_samples(groups: list[_Group], radius: float) -> tuple[dict[str, Imag
             name = _name(name.strip(), "--mask")
             mask = _read_image(mask_path, cv2.IMREAD_GRAYSCALE, "mask")
             if mask.shape != (height, width):
-                raise InputError(f"mask {mask_path} is {mask.shape[1]} x {mask.shape[0]} px, "
-                                 f"expected the size of image {path} ({width} x {height} px)")
+                raise InputError(
+                    f"mask {mask_path} is {mask.shape[1]} x {mask.shape[0]} px, "
+                    f"expected the size of image {path} ({width} x {height} px)"
+                )
             if not mask.any():
                 raise InputError(f"mask {mask_path} has no non-zero pixels")
             samples.setdefault(name, []).append(image[mask > 0])
@@ -199,26 +248,36 @@ def _report(lut: ColorLUT, samples: dict[str, Image], loaded: list[tuple[str, Im
         det = find_markers(labels)
         print(f"\n{path}: pixels labelled, largest blob [px] at centroid (x, y) [px]")
         for k, name in enumerate(MARKER_NAMES):
-            where = (f"{det.areas[k]:7d} at ({det.centroids[k, 0]:.1f}, {det.centroids[k, 1]:.1f})"
-                     if det.seen[k] else "      - not found")
+            where = (
+                f"{det.areas[k]:7d} at ({det.centroids[k, 0]:.1f}, {det.centroids[k, 1]:.1f})"
+                if det.seen[k]
+                else "      - not found"
+            )
             print(f"  {name:8s} {counts[k + 1]:8d}  {where}")
 
 
 def run(args: argparse.Namespace) -> int:
     """Build the table from the samples, report how it labels them, and write it (or ``--check`` an image)."""
     building = [option for option, given in (("--image", args.groups), ("--out", args.out)) if given]
-    checking = [option for option, given in (("--colors", args.colors), ("--calib", args.calib),
-                                             ("--out-image", args.out_image)) if given]
+    checking = [
+        option
+        for option, given in (("--colors", args.colors), ("--calib", args.calib), ("--out-image", args.out_image))
+        if given
+    ]
     if args.check is not None:
         if building:
-            raise InputError(f"--check looks at one image with an existing table (--colors); {building[0]} is "
-                             "for building a new table: give one or the other")
+            raise InputError(
+                f"--check looks at one image with an existing table (--colors); {building[0]} is "
+                "for building a new table: give one or the other"
+            )
         return check_image(args)
     if checking:
         raise InputError(f"{checking[0]} is for --check IMAGE")
     if not args.groups:
-        raise InputError("give --image PATH with --points/--mask samples and --out LUT.npz to build a table, "
-                         "or --check IMAGE to see what a table finds")
+        raise InputError(
+            "give --image PATH with --points/--mask samples and --out LUT.npz to build a table, "
+            "or --check IMAGE to see what a table finds"
+        )
     if args.out is None:
         raise InputError("--out LUT.npz is needed: the colour table to write")
     if args.out.suffix != ".npz":
@@ -248,11 +307,14 @@ def _gate(args: argparse.Namespace, image: Image, diameter: float) -> tuple[Mark
         focal = _assumed_focal(width)
         return MarkerGate(diameter, focal, working_range), (
             f"no --calib: assuming a focal length of {focal:.0f} px (a {ASSUMED_FOV_DEG:g} degree horizontal field "
-            f"of view at {width} px wide); give --calib RIG.yaml for your camera's own")
+            f"of view at {width} px wide); give --calib RIG.yaml for your camera's own"
+        )
     rig = StereoRig.load(args.calib)
     if tuple(rig.image_size) != (width, height):
-        raise InputError(f"image {args.check} is {width}x{height} px but {args.calib} was calibrated at "
-                         f"{rig.image_size[0]}x{rig.image_size[1]}")
+        raise InputError(
+            f"image {args.check} is {width}x{height} px but {args.calib} was calibrated at "
+            f"{rig.image_size[0]}x{rig.image_size[1]}"
+        )
     gate = MarkerGate.for_camera(rig, args.camera, diameter, working_range)
     return gate, f"focal length {gate.focal_px:.0f} px: the {args.camera} camera of {args.calib}"
 
@@ -264,8 +326,10 @@ def _measure(value: float, spec: str) -> str:
 def _candidate_line(candidate: Candidate, verdict: str) -> str:
     """One row of the --check table."""
     x, y = candidate.uv
-    return (f"  {x:7.1f} {y:7.1f} {candidate.area:7d} {_measure(candidate.fill, '5.2f'):>5s} "
-            f"{_measure(candidate.elongation, '6.2f'):>6s} {_measure(candidate.color_distance, '7.1f'):>7s}  {verdict}")
+    return (
+        f"  {x:7.1f} {y:7.1f} {candidate.area:7d} {_measure(candidate.fill, '5.2f'):>5s} "
+        f"{_measure(candidate.elongation, '6.2f'):>6s} {_measure(candidate.color_distance, '7.1f'):>7s}  {verdict}"
+    )
 
 
 def check_image(args: argparse.Namespace) -> int:
@@ -290,8 +354,10 @@ def check_image(args: argparse.Namespace) -> int:
     height, width = image.shape[:2]
     print(f"{args.check}: {width}x{height} px, colour table {args.colors or 'default (adaptive)'}")
     print(focal)
-    print(f"a {diameter * 1000:g} mm marker {near:g} to {far:g} m away: blobs of {gate.min_area} to "
-          f"{gate.max_area} px may be markers")
+    print(
+        f"a {diameter * 1000:g} mm marker {near:g} to {far:g} m away: blobs of {gate.min_area} to "
+        f"{gate.max_area} px may be markers"
+    )
     chosen = np.full((len(MARKER_NAMES), 2), np.nan)
     for k, name in enumerate(MARKER_NAMES):
         accepted = candidates.accepted[k]
@@ -308,8 +374,10 @@ def check_image(args: argparse.Namespace) -> int:
             chosen[k] = accepted[0].uv
     found = [name for name, accepted in zip(MARKER_NAMES, candidates.accepted, strict=True) if accepted]
     missing = [name for name in MARKER_NAMES if name not in found]
-    print(f"\nmarkers with a candidate: {', '.join(found) or 'none'}"
-          + (f"; none for: {', '.join(missing)}" if missing else ""))
+    print(
+        f"\nmarkers with a candidate: {', '.join(found) or 'none'}"
+        + (f"; none for: {', '.join(missing)}" if missing else "")
+    )
     if not cv2.imwrite(str(out_image), draw_candidates(image, candidates, chosen)):
         raise InputError(f"--out-image {out_image}: cannot write the image (is the extension one OpenCV knows?)")
     print(f"wrote {out_image}")

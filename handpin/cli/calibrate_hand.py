@@ -59,28 +59,56 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = "\n\n".join((__doc__ or "").split("\n\n")[1:])
     source = parser.add_mutually_exclusive_group(required=True)
-    source.add_argument("--cams", nargs="+", metavar="SOURCE",
-                        help="two camera device indices (0 1), two video files (left.avi right.avi), or one "
-                             "recording folder (track.py --record DIR; its rig.yaml is used unless --calib is given)")
-    source.add_argument("--from-keypoints", metavar="KEYPOINTS.npy",
-                        help="fit from 3-D keypoints instead: an (F, 21, 3) .npy array in metres, KEYPOINT_NAMES "
-                             "order, any frame, NaN = not seen (no cameras)")
+    source.add_argument(
+        "--cams",
+        nargs="+",
+        metavar="SOURCE",
+        help="two camera device indices (0 1), two video files (left.avi right.avi), or one "
+        "recording folder (track.py --record DIR; its rig.yaml is used unless --calib is given)",
+    )
+    source.add_argument(
+        "--from-keypoints",
+        metavar="KEYPOINTS.npy",
+        help="fit from 3-D keypoints instead: an (F, 21, 3) .npy array in metres, KEYPOINT_NAMES "
+        "order, any frame, NaN = not seen (no cameras)",
+    )
     parser.add_argument("--out", required=True, metavar="HAND.yaml", help="the hand shape file to write")
     parser.add_argument("--side", choices=("right", "left"), default="right", help="the hand (default right)")
     cams = parser.add_argument_group("with --cams")
-    cams.add_argument("--calib", metavar="RIG.yaml", help="stereo calibration (calibrate.py stereo); default: "
-                      f"the recording's rig.yaml, else ./{DEFAULT_CALIB}")
-    cams.add_argument("--colors", metavar="LUT.npz", help="marker colour table (calibrate.py colors); default: "
-                      "the default marker colours")
-    cams.add_argument("--hand-length", type=positive_float, default=None, metavar="M",
-                      help="your wrist-crease-to-middle-fingertip length [m]: the size the fit starts from and "
-                           f"its prior (default: what the neutral pose shows; the tracker finds the markers with a "
-                           f"{DEFAULT_HAND_LENGTH:g} m hand)")
-    cams.add_argument("--seconds", type=positive_float, default=None, metavar="S",
-                      help=f"length of the whole protocol [s] (default {PROTOCOL_SECONDS:g}: "
-                           f"{', '.join(f'{name} {s:g}' for name, s, _ in PROTOCOL)}); every phase is scaled alike")
-    cams.add_argument("--start", type=float, default=None, metavar="S",
-                      help="video files: the time in the videos where the protocol starts [s] (default 0)")
+    cams.add_argument(
+        "--calib",
+        metavar="RIG.yaml",
+        help=f"stereo calibration (calibrate.py stereo); default: the recording's rig.yaml, else ./{DEFAULT_CALIB}",
+    )
+    cams.add_argument(
+        "--colors",
+        metavar="LUT.npz",
+        help="marker colour table (calibrate.py colors); default: the default marker colours",
+    )
+    cams.add_argument(
+        "--hand-length",
+        type=positive_float,
+        default=None,
+        metavar="M",
+        help="your wrist-crease-to-middle-fingertip length [m]: the size the fit starts from and "
+        f"its prior (default: what the neutral pose shows; the tracker finds the markers with a "
+        f"{DEFAULT_HAND_LENGTH:g} m hand)",
+    )
+    cams.add_argument(
+        "--seconds",
+        type=positive_float,
+        default=None,
+        metavar="S",
+        help=f"length of the whole protocol [s] (default {PROTOCOL_SECONDS:g}: "
+        f"{', '.join(f'{name} {s:g}' for name, s, _ in PROTOCOL)}); every phase is scaled alike",
+    )
+    cams.add_argument(
+        "--start",
+        type=float,
+        default=None,
+        metavar="S",
+        help="video files: the time in the videos where the protocol starts [s] (default 0)",
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -95,12 +123,21 @@ def run(args: argparse.Namespace) -> int:
     """Measure the hand the options say, write the shape, print the report; the caller maps handpin errors."""
     out = _check_out(args.out)
     if args.from_keypoints is not None:
-        given = [name for name, value in (("--calib", args.calib), ("--colors", args.colors),
-                                          ("--hand-length", args.hand_length), ("--seconds", args.seconds),
-                                          ("--start", args.start)) if value is not None]
+        given = [
+            name
+            for name, value in (
+                ("--calib", args.calib),
+                ("--colors", args.colors),
+                ("--hand-length", args.hand_length),
+                ("--seconds", args.seconds),
+                ("--start", args.start),
+            )
+            if value is not None
+        ]
         if given:
-            raise InputError(f"{', '.join(given)} {'is' if len(given) == 1 else 'are'} for --cams; "
-                             "--from-keypoints needs no cameras")
+            raise InputError(
+                f"{', '.join(given)} {'is' if len(given) == 1 else 'are'} for --cams; --from-keypoints needs no cameras"
+            )
         return _from_keypoints(Path(args.from_keypoints), args.side, out)
     return _from_cameras(args, out)
 
@@ -129,29 +166,38 @@ def _cameras(args: argparse.Namespace) -> tuple[list[str], str]:
     if len(cams) == 1:
         (source,) = cams
         if source.strip().isdigit():
-            raise InputError(f"--cams {source}: give two camera indices (--cams 0 1), two video files, or one "
-                             "recording folder")
+            raise InputError(
+                f"--cams {source}: give two camera indices (--cams 0 1), two video files, or one recording folder"
+            )
         recording = find_recording(source)
         cams = [str(recording.left), str(recording.right)]
         if calib is None:
             if recording.rig is None:
-                raise InputError(f"the recording {recording.directory} has no rig.yaml; give the stereo calibration "
-                                 "it was recorded with: --calib RIG.yaml")
+                raise InputError(
+                    f"the recording {recording.directory} has no rig.yaml; give the stereo calibration "
+                    "it was recorded with: --calib RIG.yaml"
+                )
             calib = str(recording.rig)
             print(f"using the recording's stereo calibration {calib}", file=sys.stderr)
     elif len(cams) != 2:
-        raise InputError(f"--cams takes two cameras (0 1), two video files or one recording folder, "
-                         f"got {len(cams)} sources")
+        raise InputError(
+            f"--cams takes two cameras (0 1), two video files or one recording folder, got {len(cams)} sources"
+        )
     if calib is None:
         if not Path(DEFAULT_CALIB).is_file():
-            raise InputError(f"--cams needs a stereo calibration: no --calib given and no ./{DEFAULT_CALIB} "
-                             f"(make one with calibrate.py stereo --out {DEFAULT_CALIB})")
+            raise InputError(
+                f"--cams needs a stereo calibration: no --calib given and no ./{DEFAULT_CALIB} "
+                f"(make one with calibrate.py stereo --out {DEFAULT_CALIB})"
+            )
         calib = DEFAULT_CALIB
         print(f"using the stereo calibration ./{DEFAULT_CALIB}", file=sys.stderr)
     videos = not all(c.strip().isdigit() for c in cams)
     if args.start is not None and (not videos or not math.isfinite(args.start) or args.start < 0):
-        raise InputError("--start is a time in video files, >= 0 seconds" if videos else
-                         "--start is for video files; live, the protocol starts once all six markers are in view")
+        raise InputError(
+            "--start is a time in video files, >= 0 seconds"
+            if videos
+            else "--start is for video files; live, the protocol starts once all six markers are in view"
+        )
     return cams, calib
 
 
@@ -176,15 +222,16 @@ def load_keypoints(path: Path) -> FloatArray:
     if not isinstance(arr, np.ndarray) or arr.dtype.kind not in "fiu":
         raise InputError(f"{what}: holds {getattr(arr, 'dtype', type(arr).__name__)}, not numbers; expected {expected}")
     if arr.ndim != 3 or arr.shape[1:] != (len(KEYPOINT_NAMES), 3) or len(arr) == 0:
-        raise InputError(f"{what}: shape {arr.shape}; expected (F, {len(KEYPOINT_NAMES)}, 3): frames, the keypoints "
-                         "in KEYPOINT_NAMES order, x y z")
+        raise InputError(
+            f"{what}: shape {arr.shape}; expected (F, {len(KEYPOINT_NAMES)}, 3): frames, the keypoints "
+            "in KEYPOINT_NAMES order, x y z"
+        )
     values = np.asarray(arr, dtype=float)
     finite = np.abs(values[np.isfinite(values)])
     if finite.size == 0:
         raise InputError(f"{what}: no finite value (all NaN)")
     if finite.max() > MAX_METRES:
-        raise InputError(f"{what}: coordinates up to {finite.max():.4g}, expected metres (millimetres? divide by "
-                         "1000)")
+        raise InputError(f"{what}: coordinates up to {finite.max():.4g}, expected metres (millimetres? divide by 1000)")
     return values
 
 
@@ -232,20 +279,32 @@ def _from_cameras(args: argparse.Namespace, out: Path) -> int:
     with contextlib.ExitStack() as stack:
         source = stack.enter_context(VideoStereoSource(cams[0], cams[1]))
         if tuple(source.image_size) != tuple(rig.image_size):
-            raise InputError(f"the cameras give {source.image_size[0]}x{source.image_size[1]} images but {calib} "
-                             f"was calibrated at {rig.image_size[0]}x{rig.image_size[1]}")
-        if not source.live and args.start and source.frame_count and source.fps \
-                and args.start >= source.frame_count / source.fps:
-            raise InputError(f"--start {args.start:g} is past the end of the videos "
-                             f"({source.frame_count / source.fps:.2f} s)")
+            raise InputError(
+                f"the cameras give {source.image_size[0]}x{source.image_size[1]} images but {calib} "
+                f"was calibrated at {rig.image_size[0]}x{rig.image_size[1]}"
+            )
+        if (
+            not source.live
+            and args.start
+            and source.frame_count
+            and source.fps
+            and args.start >= source.frame_count / source.fps
+        ):
+            raise InputError(
+                f"--start {args.start:g} is past the end of the videos ({source.frame_count / source.fps:.2f} s)"
+            )
         tracker = Tracker(hand, rig, lut, None, TrackerConfig(), log=log)
         total = schedule[-1][2]
         if source.live:
-            guide.say(f"{PROG}: {len(schedule)} phases, {total:g} s. Put the hand in view of both cameras in the "
-                      "neutral pose, all six markers showing; the protocol starts when they are seen.")
+            guide.say(
+                f"{PROG}: {len(schedule)} phases, {total:g} s. Put the hand in view of both cameras in the "
+                "neutral pose, all six markers showing; the protocol starts when they are seen."
+            )
         else:
-            guide.say(f"{PROG}: the protocol's {len(schedule)} phases ({total:g} s) by the videos' time from "
-                      f"{args.start or 0.0:g} s")
+            guide.say(
+                f"{PROG}: the protocol's {len(schedule)} phases ({total:g} s) by the videos' time from "
+                f"{args.start or 0.0:g} s"
+            )
         got = collect(source, tracker, schedule, guide, args.start)
     if got.note is not None:
         print(f"{PROG}: {got.note}", file=sys.stderr)
@@ -259,8 +318,10 @@ def _from_cameras(args: argparse.Namespace, out: Path) -> int:
     started = time.perf_counter()
     fit = calibrate_shape(markers, args.side, phases, hand_length=args.hand_length)
     fit.shape.save(out)
-    print(f"{PROG}: the shape of a {args.side} hand from {len(markers)} frames of {', '.join(cams)} "
-          f"(fitted in {time.perf_counter() - started:.1f} s)")
+    print(
+        f"{PROG}: the shape of a {args.side} hand from {len(markers)} frames of {', '.join(cams)} "
+        f"(fitted in {time.perf_counter() - started:.1f} s)"
+    )
     print(shape_report(fit.shape, fit))
     _closing(out)
     return EXIT_OK
@@ -281,26 +342,35 @@ def shape_report(shape: HandShape, fit: ShapeFit | None = None) -> str:
     def mark(*names: str) -> str:
         return " *" if undetermined.intersection(names) else ""
 
-    lines = [f"hand length {1000 * shape.hand_length:.1f} mm (the default proportions compared with are of it)",
-             "", f"{'segment':<18} {'default mm':>10} {'fitted mm':>10} {'change %':>9}"]
+    lines = [
+        f"hand length {1000 * shape.hand_length:.1f} mm (the default proportions compared with are of it)",
+        "",
+        f"{'segment':<18} {'default mm':>10} {'fitted mm':>10} {'change %':>9}",
+    ]
     for d in DIGITS:
         for segment, ref, value in zip(SEGMENTS[d], default.digits[d].lengths, shape.digits[d].lengths, strict=True):
             name = f"{d}_{segment}"
-            lines.append(f"{name:<18} {1000 * ref:>10.1f} {1000 * value:>10.1f} {100 * (value / ref - 1):>+9.1f}"
-                         + mark(name))
+            lines.append(
+                f"{name:<18} {1000 * ref:>10.1f} {1000 * value:>10.1f} {100 * (value / ref - 1):>+9.1f}" + mark(name)
+            )
     lines += ["", f"{'joint (palm frame)':<18} {'default x, y, z mm':>22} {'fitted x, y, z mm':>22} {'moved mm':>9}"]
     for d in DIGITS:
         base_ref, base = np.array(default.digits[d].base), np.array(shape.digits[d].base)
         name = f"{d}_{'cm' if d == 'thumb' else 'mp'}"
         moved = 1000 * np.linalg.norm(base - base_ref)
-        lines.append(f"{name:<18} {_xyz(base_ref):>22} {_xyz(base):>22} {moved:>9.1f}"
-                     + mark(*(f"{d}_base_{c}" for c in "xyz")))
-    lines += ["", "DIP/PIP ratio: " + ", ".join(
-        f"{f} {shape.digits[f].dip_pip_ratio:.2f}{mark(f'{f}_dip_pip_ratio')}" for f in FINGERS)
-        + f" (default {default.digits['index'].dip_pip_ratio:.2f})"]
+        lines.append(
+            f"{name:<18} {_xyz(base_ref):>22} {_xyz(base):>22} {moved:>9.1f}" + mark(*(f"{d}_base_{c}" for c in "xyz"))
+        )
+    lines += [
+        "",
+        "DIP/PIP ratio: "
+        + ", ".join(f"{f} {shape.digits[f].dip_pip_ratio:.2f}{mark(f'{f}_dip_pip_ratio')}" for f in FINGERS)
+        + f" (default {default.digits['index'].dip_pip_ratio:.2f})",
+    ]
     if fit is not None:
-        lines.append(f"residual: {fit.residual_mm:.2f} mm RMS (the markers from the fitted hand, over the fitted "
-                     "frames)")
+        lines.append(
+            f"residual: {fit.residual_mm:.2f} mm RMS (the markers from the fitted hand, over the fitted frames)"
+        )
         if undetermined:
             lines.append(f"* not determined by the motion (kept near the default): {', '.join(fit.undetermined)}")
         else:
@@ -316,5 +386,7 @@ def _xyz(v: FloatArray) -> str:
 def _closing(out: Path) -> None:
     """Where the shape went and how to use it."""
     print(f"\nwrote {out}")
-    print(f"use it:  python scripts/track.py --cams 0 1 --shape {out}\n"
-          f"         python scripts/export_urdf.py --shape {out} -o {out.with_suffix('.urdf').name}")
+    print(
+        f"use it:  python scripts/track.py --cams 0 1 --shape {out}\n"
+        f"         python scripts/export_urdf.py --shape {out} -o {out.with_suffix('.urdf').name}"
+    )

@@ -55,26 +55,49 @@ def board_spec(text: str) -> tuple[int, int]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``calibrate.py stereo``."""
     source = parser.add_argument_group("source (image files, or two live cameras)")
-    source.add_argument("--left", nargs="+", metavar="GLOB",
-                        help="left images: files or glob patterns, e.g. 'l/*.png'")
-    source.add_argument("--right", nargs="+", metavar="GLOB",
-                        help="right images, paired with the left ones in sorted order")
-    source.add_argument("--cams", nargs=2, metavar=("LEFT", "RIGHT"),
-                        help="capture live from these two cameras (device indices or video files)")
-    parser.add_argument("--board", type=board_spec, required=True, metavar="COLSxROWS",
-                        help="inner corners of the chessboard, e.g. 9x6 for a board of 10x7 squares")
-    parser.add_argument("--square", type=positive_float, required=True, metavar="M",
-                        help="side of one square in metres, e.g. 0.025")
+    source.add_argument("--left", nargs="+", metavar="GLOB", help="left images: files or glob patterns, e.g. 'l/*.png'")
+    source.add_argument(
+        "--right", nargs="+", metavar="GLOB", help="right images, paired with the left ones in sorted order"
+    )
+    source.add_argument(
+        "--cams",
+        nargs=2,
+        metavar=("LEFT", "RIGHT"),
+        help="capture live from these two cameras (device indices or video files)",
+    )
+    parser.add_argument(
+        "--board",
+        type=board_spec,
+        required=True,
+        metavar="COLSxROWS",
+        help="inner corners of the chessboard, e.g. 9x6 for a board of 10x7 squares",
+    )
+    parser.add_argument(
+        "--square", type=positive_float, required=True, metavar="M", help="side of one square in metres, e.g. 0.025"
+    )
     parser.add_argument("--out", type=Path, required=True, metavar="RIG.yaml", help="rig file to write")
-    parser.add_argument("--min-pairs", type=positive_int, default=MIN_PAIRS, metavar="N",
-                        help=f"fewest usable pairs (default {MIN_PAIRS})")
+    parser.add_argument(
+        "--min-pairs",
+        type=positive_int,
+        default=MIN_PAIRS,
+        metavar="N",
+        help=f"fewest usable pairs (default {MIN_PAIRS})",
+    )
     live = parser.add_argument_group("live capture (--cams)")
-    live.add_argument("--pairs", type=positive_int, default=15, metavar="N",
-                      help="pairs to capture (default 15)")
-    live.add_argument("--interval", type=positive_float, default=1.5, metavar="S",
-                      help="least time between two captures in seconds (default 1.5)")
-    live.add_argument("--save-dir", type=Path, metavar="DIR",
-                      help="also save the captured pairs as DIR/left_NN.png and DIR/right_NN.png")
+    live.add_argument("--pairs", type=positive_int, default=15, metavar="N", help="pairs to capture (default 15)")
+    live.add_argument(
+        "--interval",
+        type=positive_float,
+        default=1.5,
+        metavar="S",
+        help="least time between two captures in seconds (default 1.5)",
+    )
+    live.add_argument(
+        "--save-dir",
+        type=Path,
+        metavar="DIR",
+        help="also save the captured pairs as DIR/left_NN.png and DIR/right_NN.png",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -116,8 +139,9 @@ def _warn(text: str) -> None:
 
 def focal_lengths(rig: StereoRig) -> str:
     """One line: both cameras' focal lengths (fx, fy) [px]."""
-    return "focal length: " + ", ".join(f"{name} {K[0, 0]:.1f} x {K[1, 1]:.1f} px"
-                                         for name, K in (("left", rig.K1), ("right", rig.K2)))
+    return "focal length: " + ", ".join(
+        f"{name} {K[0, 0]:.1f} x {K[1, 1]:.1f} px" for name, K in (("left", rig.K1), ("right", rig.K2))
+    )
 
 
 def square_warning(square: float) -> str | None:
@@ -130,8 +154,10 @@ def square_warning(square: float) -> str | None:
         if low <= square / divisor <= high:
             hint = f"for {square:g} {unit} squares give --square {square / divisor:g}"
             break
-    return (f"--square {square:g} means squares of {square * 1000:g} mm, but --square is in metres "
-            f"(a printed board has {low * 1000:g} to {high * 1000:g} mm squares): {hint}")
+    return (
+        f"--square {square:g} means squares of {square * 1000:g} mm, but --square is in metres "
+        f"(a printed board has {low * 1000:g} to {high * 1000:g} mm squares): {hint}"
+    )
 
 
 def rig_warnings(rig: StereoRig, square: float, sets: str) -> list[str]:
@@ -143,16 +169,23 @@ def rig_warnings(rig: StereoRig, square: float, sets: str) -> list[str]:
     warnings = []
     baseline = rig.baseline
     if not BASELINE_RANGE[0] <= baseline <= BASELINE_RANGE[1]:
-        cause = f"--square is in metres (got {square:g})" if square_warning(square) is not None else \
-            "check --square (in metres) and that both cameras saw the same board at the same moment"
-        warnings.append(f"the baseline is {baseline * 1000:.0f} mm, implausible for a stereo rig (expected "
-                        f"{BASELINE_RANGE[0] * 1000:.0f} mm to {BASELINE_RANGE[1]:g} m): {cause}")
+        cause = (
+            f"--square is in metres (got {square:g})"
+            if square_warning(square) is not None
+            else "check --square (in metres) and that both cameras saw the same board at the same moment"
+        )
+        warnings.append(
+            f"the baseline is {baseline * 1000:.0f} mm, implausible for a stereo rig (expected "
+            f"{BASELINE_RANGE[0] * 1000:.0f} mm to {BASELINE_RANGE[1]:g} m): {cause}"
+        )
     # p_right = R p_left + T: the right camera's centre in the left camera's frame is -R^T T
     right_x = float((-rig.R.T @ rig.T)[0])
     if right_x < 0:
-        warnings.append(f"the right camera sits {-right_x * 1000:.0f} mm to the left of the left camera "
-                        f"(x = {right_x * 1000:.0f} mm in the left camera's frame): the two cameras look swapped; "
-                        f"swap {sets} and calibrate again (this rig works only with the cameras in this order)")
+        warnings.append(
+            f"the right camera sits {-right_x * 1000:.0f} mm to the left of the left camera "
+            f"(x = {right_x * 1000:.0f} mm in the left camera's frame): the two cameras look swapped; "
+            f"swap {sets} and calibrate again (this rig works only with the cameras in this order)"
+        )
     return warnings
 
 
@@ -168,8 +201,10 @@ def _globbed_pairs(left_patterns: Sequence[str], right_patterns: Sequence[str]) 
     left = _expand("--left", left_patterns)
     right = _expand("--right", right_patterns)
     if len(left) != len(right):
-        raise InputError(f"--left matches {len(left)} files but --right matches {len(right)}; "
-                         "each left image needs its right partner")
+        raise InputError(
+            f"--left matches {len(left)} files but --right matches {len(right)}; "
+            "each left image needs its right partner"
+        )
     return left, right
 
 
@@ -199,8 +234,9 @@ def _read_image(path: Path) -> Image:
     return np.asarray(image, dtype=np.uint8)  # no copy: IMREAD_GRAYSCALE reads 8 bits
 
 
-def capture_pairs(cams: Sequence[str], board: Chessboard, count: int, interval: float,
-                  save_dir: Path | None = None) -> list[ImagePair]:
+def capture_pairs(
+    cams: Sequence[str], board: Chessboard, count: int, interval: float, save_dir: Path | None = None
+) -> list[ImagePair]:
     """Grab up to ``count`` image pairs in which the board is seen by both cameras.
 
     ``cams`` are device indices ("0") or video files. Ctrl-C, or the end of

@@ -19,16 +19,32 @@ if TYPE_CHECKING:
 def build_parser() -> ArgumentParser:
     """The options of ``export_urdf.py``."""
     p = ArgumentParser(prog="export_urdf.py", description=__doc__)
-    p.add_argument("--shape", default=None, metavar="FILE",
-                   help="the person's hand shape YAML (calibrate.py hand, handpin.HandShape.save); "
-                        "default: the standard proportions scaled to --hand-length")
-    p.add_argument("--hand-length", type=positive_float, default=None,
-                   help="wrist crease to middle fingertip [m] (default 0.20, or the shape's)")
+    p.add_argument(
+        "--shape",
+        default=None,
+        metavar="FILE",
+        help="the person's hand shape YAML (calibrate.py hand, handpin.HandShape.save); "
+        "default: the standard proportions scaled to --hand-length",
+    )
+    p.add_argument(
+        "--hand-length",
+        type=positive_float,
+        default=None,
+        help="wrist crease to middle fingertip [m] (default 0.20, or the shape's)",
+    )
     p.add_argument("--side", choices=("right", "left"), default=None, help="default right, or the shape's")
-    p.add_argument("--forearm-length", type=positive_float, default=None,
-                   help="elbow to wrist centre [m] (default 1.3 x hand length, or the shape's)")
-    p.add_argument("--marker-offset", type=float, default=None,
-                   help="skin surface to marker centre [m] (default 0.005, or the shape's)")
+    p.add_argument(
+        "--forearm-length",
+        type=positive_float,
+        default=None,
+        help="elbow to wrist centre [m] (default 1.3 x hand length, or the shape's)",
+    )
+    p.add_argument(
+        "--marker-offset",
+        type=float,
+        default=None,
+        help="skin surface to marker centre [m] (default 0.005, or the shape's)",
+    )
     p.add_argument("-o", "--output", default="-", help="output file, or - for stdout (default)")
     p.add_argument("--summary", action="store_true", help="print a summary of the model to stderr")
     return p
@@ -37,12 +53,14 @@ def build_parser() -> ArgumentParser:
 def summary(hand: HandModel) -> str:
     """A few lines describing the model: joints, limits, key dimensions."""
     kp = hand.keypoints(hand.neutral())
-    lines = [f"{hand!r}",
-             f"  {hand.nq} joints, {len(hand.frame_names)} frames, {hand.visual_model.ngeoms} skin primitives",
-             f"  wrist -> middle tip at q = 0: {np.linalg.norm(kp['middle_tip'] - kp['wrist']) * 1000:.1f} mm",
-             f"  mass of the moving links: {sum(i.mass for i in hand.model.inertias):.3f} kg",
-             "  shape: " + ("the default proportions" if hand.shape.is_default() else "own") + " (mm: base x y z; "
-             "segments palm outward)"]
+    lines = [
+        f"{hand!r}",
+        f"  {hand.nq} joints, {len(hand.frame_names)} frames, {hand.visual_model.ngeoms} skin primitives",
+        f"  wrist -> middle tip at q = 0: {np.linalg.norm(kp['middle_tip'] - kp['wrist']) * 1000:.1f} mm",
+        f"  mass of the moving links: {sum(i.mass for i in hand.model.inertias):.3f} kg",
+        "  shape: " + ("the default proportions" if hand.shape.is_default() else "own") + " (mm: base x y z; "
+        "segments palm outward)",
+    ]
     for name, digit in hand.shape.digits.items():
         base = " ".join(f"{1000 * v:6.1f}" for v in digit.base)
         lengths = " ".join(f"{1000 * v:5.1f}" for v in digit.lengths)
@@ -57,8 +75,9 @@ def export(args: argparse.Namespace) -> int:
     """Build the model the options describe and write its URDF (and the summary)."""
     from handpin.model import load_hand
 
-    hand = load_hand(args.hand_length, args.side, args.shape, forearm_length=args.forearm_length,
-                     marker_offset=args.marker_offset)
+    hand = load_hand(
+        args.hand_length, args.side, args.shape, forearm_length=args.forearm_length, marker_offset=args.marker_offset
+    )
     if args.output == "-":
         sys.stdout.write(hand.urdf_xml)
     else:

@@ -23,8 +23,12 @@ from handpin.cli import EXIT_OK, ArgumentParser, parse, positive_float, run
 def main(argv: Sequence[str] | None = None) -> int:
     """``scripts/render_scene.py [options]``; returns the exit code."""
     parser = ArgumentParser(prog="render_scene.py", description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("--seconds", type=positive_float, default=10.0,
-                        help="sequence length [s]; at least 6.8 (neutral hold + 5 motions)")
+    parser.add_argument(
+        "--seconds",
+        type=positive_float,
+        default=10.0,
+        help="sequence length [s]; at least 6.8 (neutral hold + 5 motions)",
+    )
     parser.add_argument("--fps", type=positive_float, default=30.0, help="frame rate [Hz]")
     parser.add_argument("--seed", type=int, default=0, help="seed of the motions, background, light and noise")
     parser.add_argument("--out", help="also write left.avi, right.avi, timestamps.csv, truth.npz, rig.yaml here")
@@ -52,8 +56,10 @@ def _report(args: argparse.Namespace) -> int:
         if item is None:
             break
         _, _, left, right, truth = item
-        for image, uv, cover in ((left, truth.uv_left, truth.coverage_left),
-                                 (right, truth.uv_right, truth.coverage_right)):
+        for image, uv, cover in (
+            (left, truth.uv_left, truth.coverage_left),
+            (right, truth.uv_right, truth.coverage_right),
+        ):
             visible.append(cover >= 0.5)
             error = np.linalg.norm(lut.detect(image) - uv, axis=1)
             errors.extend(error[(cover > 0.99) & np.isfinite(error)])
@@ -61,12 +67,16 @@ def _report(args: argparse.Namespace) -> int:
     seen = np.mean(visible, axis=0)
     print(f"{n} frames ({args.seconds:g} s at {args.fps:g} Hz), seed {args.seed}")
     print(f"render: {1e3 * render_s / n:.2f} ms per stereo pair (640x480, skin, markers, light, noise)")
-    print("in sight of a camera: " + ", ".join(f"{m} {100 * s:.0f}%"
-                                               for m, s in zip(hand.marker_names, seen, strict=True)))
+    print(
+        "in sight of a camera: "
+        + ", ".join(f"{m} {100 * s:.0f}%" for m, s in zip(hand.marker_names, seen, strict=True))
+    )
     if errors:
         px = np.array(errors)
-        print(f"default colour table on fully visible markers: median {np.median(px):.3f} px, "
-              f"95% {np.percentile(px, 95):.3f} px, max {px.max():.3f} px")
+        print(
+            f"default colour table on fully visible markers: median {np.median(px):.3f} px, "
+            f"95% {np.percentile(px, 95):.3f} px, max {px.max():.3f} px"
+        )
     if args.out:
         path = write_sequence(args.out, scene, qs, args.fps)
         print(f"wrote {path.parent}: left.avi, right.avi, timestamps.csv, {path.name}, rig.yaml")

@@ -38,8 +38,9 @@ class StatusLine:
         interval: seconds between updates (default 0.25 on a terminal, 2 otherwise).
     """
 
-    def __init__(self, total_frames: int | None = None, stream: TextIO | None = None,
-                 interval: float | None = None) -> None:
+    def __init__(
+        self, total_frames: int | None = None, stream: TextIO | None = None, interval: float | None = None
+    ) -> None:
         self.stream = stream or sys.stderr
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self.interval = interval if interval is not None else (0.25 if self.tty else 2.0)
@@ -57,8 +58,9 @@ class StatusLine:
         self._problem: str | None = None
         self._delay_ms: float | None = None
 
-    def update(self, record: FrameRecord, missing: Sequence[str] = (), problem: str | None = None,
-               drifted: Sequence[str] = ()) -> None:
+    def update(
+        self, record: FrameRecord, missing: Sequence[str] = (), problem: str | None = None, drifted: Sequence[str] = ()
+    ) -> None:
         """Add one :class:`~handpin.io.frame.FrameRecord`; print if it is time.
 
         Args:
@@ -110,9 +112,14 @@ class StatusLine:
         if not self._missing and not self._drifted and problem is None:  # (nothing to shorten)
             return self._join(True, SHOWN_STAGES, None, None)
         steps: tuple[tuple[bool, tuple[str, ...], int, int | None], ...] = (
-            (True, SHOWN_STAGES, 0, None), (True, ("total",), 0, None), (True, (), 0, None),
-            (False, (), 0, None), (False, (), 0, PROBLEM_ROOM), (False, (), 1, PROBLEM_ROOM),
-            (False, (), 2, PROBLEM_ROOM))
+            (True, SHOWN_STAGES, 0, None),
+            (True, ("total",), 0, None),
+            (True, (), 0, None),
+            (False, (), 0, None),
+            (False, (), 0, PROBLEM_ROOM),
+            (False, (), 1, PROBLEM_ROOM),
+            (False, (), 2, PROBLEM_ROOM),
+        )
         for bar, stages, level, room in steps:
             shown = problem if problem is None or room is None else _clip(problem, room)
             text = self._join(bar, stages, format_missing(self._missing, level), shown, level)
@@ -123,8 +130,7 @@ class StatusLine:
         rest = WIDTH - len(self._join(False, (), format_missing(self._missing, 2), "", 2))
         return self._join(False, (), format_missing(self._missing, 2), _clip(problem, rest), 2)
 
-    def _join(self, bar: bool, stages: Sequence[str], missing: str | None, problem: str | None,
-              level: int = 0) -> str:
+    def _join(self, bar: bool, stages: Sequence[str], missing: str | None, problem: str | None, level: int = 0) -> str:
         """The line from its parts: progress (with the bar?), fps, these stages, markers, missing, state.
 
         ``level``: how short the drifted markers are named (as :func:`format_missing`'s).
@@ -143,8 +149,7 @@ class StatusLine:
         if self._delay_ms is not None:
             parts.append(f"delay {self._delay_ms:.1f} ms")
         if self._ms and stages:
-            shown = [f"{s} {np.median([m.get(s, np.nan) for m in self._ms]):.2f}" for s in stages
-                     if s in self._ms[-1]]
+            shown = [f"{s} {np.median([m.get(s, np.nan) for m in self._ms]):.2f}" for s in stages if s in self._ms[-1]]
             if shown:
                 parts.append("ms " + " ".join(shown))
         if self._seen:
@@ -241,7 +246,7 @@ def _clip(text: str, room: int) -> str:
     room = max(room, 24)
     if len(text) <= room:
         return text
-    cut = text[:room - 3]
+    cut = text[: room - 3]
     if " " in cut:
-        cut = cut[:cut.rindex(" ")]
+        cut = cut[: cut.rindex(" ")]
     return cut.rstrip(" ,;:") + "..."

@@ -54,9 +54,12 @@ WORKING_RANGE = (0.25, 1.5)  # [m] TrackerConfig's default
 
 def build_parser() -> ArgumentParser:
     """The options of ``track.py``."""
-    p = ArgumentParser(prog="track.py", description=__doc__.split("\n\n")[0],
-                       formatter_class=argparse.RawDescriptionHelpFormatter,
-                       epilog="\n\n".join(__doc__.split("\n\n")[1:]))
+    p = ArgumentParser(
+        prog="track.py",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="\n\n".join(__doc__.split("\n\n")[1:]),
+    )
     _add_source_options(p)
     _add_model_options(p)
     _add_output_options(p)
@@ -68,92 +71,186 @@ def build_parser() -> ArgumentParser:
 def _add_source_options(p: ArgumentParser) -> None:
     """``--cams`` or ``--demo``, and the live cameras' settings."""
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--cams", nargs="+", metavar="SOURCE",
-                     help="two camera device indices (0 1), two video files (left.avi right.avi), or one "
-                          "recording folder (made with --record; its rig and registration are used unless "
-                          "--calib / --registration are given)")
+    src.add_argument(
+        "--cams",
+        nargs="+",
+        metavar="SOURCE",
+        help="two camera device indices (0 1), two video files (left.avi right.avi), or one "
+        "recording folder (made with --record; its rig and registration are used unless "
+        "--calib / --registration are given)",
+    )
     src.add_argument("--demo", action="store_true", help="the built-in synthetic stereo scene instead of cameras")
-    cams = p.add_argument_group("camera settings (--cams with device indices; set when the cameras open, lock "
-                                "them so the marker colours stay put)")
-    cams.add_argument("--exposure", type=float, default=None, metavar="E",
-                      help="a fixed exposure in the camera driver's units (Linux V4L2: steps of 100 us, e.g. 100; "
-                           "Windows: log2 seconds, e.g. -6); turns auto exposure off")
-    cams.add_argument("--white-balance", type=positive_float, default=None, metavar="K",
-                      help="a fixed white balance [K], e.g. 4500; turns auto white balance off")
-    cams.add_argument("--auto-exposure", choices=("on", "off"), default=None,
-                      help="the camera's auto exposure on or off (off: the driver's manual exposure; "
-                           "--exposure chooses it)")
+    cams = p.add_argument_group(
+        "camera settings (--cams with device indices; set when the cameras open, lock "
+        "them so the marker colours stay put)"
+    )
+    cams.add_argument(
+        "--exposure",
+        type=float,
+        default=None,
+        metavar="E",
+        help="a fixed exposure in the camera driver's units (Linux V4L2: steps of 100 us, e.g. 100; "
+        "Windows: log2 seconds, e.g. -6); turns auto exposure off",
+    )
+    cams.add_argument(
+        "--white-balance",
+        type=positive_float,
+        default=None,
+        metavar="K",
+        help="a fixed white balance [K], e.g. 4500; turns auto white balance off",
+    )
+    cams.add_argument(
+        "--auto-exposure",
+        choices=("on", "off"),
+        default=None,
+        help="the camera's auto exposure on or off (off: the driver's manual exposure; --exposure chooses it)",
+    )
 
 
 def _add_model_options(p: ArgumentParser) -> None:
     """The rig, the colours, the registration and the hand."""
-    p.add_argument("--calib", metavar="RIG.yaml", help="stereo calibration (scripts/calibrate.py stereo); "
-                   f"default with --cams: ./{DEFAULT_CALIB} if it exists")
-    p.add_argument("--colors", metavar="LUT.npz", help="marker colour table (scripts/calibrate.py colors), used "
-                   "as it is; default: the default marker colours by chromaticity, the white relative to the scene, "
-                   "each camera's learnt online from confirmed markers (holds under auto exposure and white balance)")
-    p.add_argument("--fixed-colors", action="store_true",
-                   help="the default colours as a fixed table (as --paper), not learnt")
-    p.add_argument("--registration", metavar="REG.yaml",
-                   help="camera -> model registration; default: hold the neutral pose at the start")
+    p.add_argument(
+        "--calib",
+        metavar="RIG.yaml",
+        help=f"stereo calibration (scripts/calibrate.py stereo); default with --cams: ./{DEFAULT_CALIB} if it exists",
+    )
+    p.add_argument(
+        "--colors",
+        metavar="LUT.npz",
+        help="marker colour table (scripts/calibrate.py colors), used "
+        "as it is; default: the default marker colours by chromaticity, the white relative to the scene, "
+        "each camera's learnt online from confirmed markers (holds under auto exposure and white balance)",
+    )
+    p.add_argument(
+        "--fixed-colors", action="store_true", help="the default colours as a fixed table (as --paper), not learnt"
+    )
+    p.add_argument(
+        "--registration",
+        metavar="REG.yaml",
+        help="camera -> model registration; default: hold the neutral pose at the start",
+    )
     p.add_argument("--save-registration", metavar="REG.yaml", help="write the registration estimated at the start")
-    p.add_argument("--hand-length", type=positive_float, default=None,
-                   help="your wrist-crease-to-middle-fingertip length [m] (default 0.20; when given, "
-                        "the registration keeps scale 1)")
-    p.add_argument("--side", choices=("right", "left"), default=None, help="the hand you track (default: right, "
-                   "or the side of --shape)")
-    p.add_argument("--shape", metavar="HAND.yaml", help="your own hand's shape (scripts/calibrate.py hand); "
-                   "the registration then keeps scale 1")
+    p.add_argument(
+        "--hand-length",
+        type=positive_float,
+        default=None,
+        help="your wrist-crease-to-middle-fingertip length [m] (default 0.20; when given, "
+        "the registration keeps scale 1)",
+    )
+    p.add_argument(
+        "--side",
+        choices=("right", "left"),
+        default=None,
+        help="the hand you track (default: right, or the side of --shape)",
+    )
+    p.add_argument(
+        "--shape",
+        metavar="HAND.yaml",
+        help="your own hand's shape (scripts/calibrate.py hand); the registration then keeps scale 1",
+    )
 
 
 def _add_output_options(p: ArgumentParser) -> None:
     """Where the records, the recording, the debug images and the view go; when to stop."""
     p.add_argument("--out", metavar="POSES.jsonl|.csv", help="write one record per frame")
     p.add_argument("--udp", metavar="HOST:PORT", help="send one JSON datagram per frame")
-    p.add_argument("--record", metavar="DIR", help="record both camera streams, their timestamps, the rig and "
-                   "(once registered) the registration in DIR; replay with --cams DIR")
-    p.add_argument("--debug-images", metavar="DIR", help="write annotated frames to DIR: every marker-colour "
-                   "candidate of both cameras, rejected ones with the reason, the pairs chosen")
-    p.add_argument("--debug-every", type=positive_int, default=None, metavar="N",
-                   help=f"with --debug-images: every frame for the first {DEBUG_FIRST_SECONDS:g} s, then one in N "
-                        f"(default {DEBUG_EVERY}); at most {DEBUG_MAX_IMAGES} images")
+    p.add_argument(
+        "--record",
+        metavar="DIR",
+        help="record both camera streams, their timestamps, the rig and "
+        "(once registered) the registration in DIR; replay with --cams DIR",
+    )
+    p.add_argument(
+        "--debug-images",
+        metavar="DIR",
+        help="write annotated frames to DIR: every marker-colour "
+        "candidate of both cameras, rejected ones with the reason, the pairs chosen",
+    )
+    p.add_argument(
+        "--debug-every",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help=f"with --debug-images: every frame for the first {DEBUG_FIRST_SECONDS:g} s, then one in N "
+        f"(default {DEBUG_EVERY}); at most {DEBUG_MAX_IMAGES} images",
+    )
     p.add_argument("--no-viz", action="store_true", help="no meshcat viewer")
-    p.add_argument("--viz-url", metavar="URL", help="attach to a running meshcat server (its zmq URL) "
-                   "instead of starting one")
+    p.add_argument(
+        "--viz-url", metavar="URL", help="attach to a running meshcat server (its zmq URL) instead of starting one"
+    )
     p.add_argument("--max-frames", type=positive_int, default=None, help="stop after N frames")
 
 
 def _add_pipeline_options(p: ArgumentParser) -> None:
     """The tracker's choices: smoothing, occlusion, working range, the right camera's delay, the paper's pipeline."""
     smooth = p.add_mutually_exclusive_group()
-    smooth.add_argument("--smooth", dest="smooth", action="store_true", default=None,
-                        help="One Euro filter on the joint angles (default for live cameras)")
-    smooth.add_argument("--no-smooth", dest="smooth", action="store_false",
-                        help="raw joint angles (default for video files and the demo)")
-    p.add_argument("--occlusion", choices=("predict", "previous", "none"), default="predict",
-                   help="a marker lost by a camera: predicted for a few frames (default), the previous "
-                        "centroid (the paper), or missing")
-    p.add_argument("--working-range", type=positive_float, nargs=2, default=WORKING_RANGE, metavar=("NEAR", "FAR"),
-                   help="nearest and farthest distance of the hand from the cameras [m] (default "
-                        f"{WORKING_RANGE[0]:g} {WORKING_RANGE[1]:g}): blobs too large or too small for a marker "
-                        "anywhere in it are not markers")
-    p.add_argument("--delay-ms", "--skew-ms", dest="delay_ms", type=_delay_ms, default=None, metavar="MS",
-                   help="the right camera's exposure is MS milliseconds after the left one's (negative: before): "
-                        "compensated, not estimated; 0 for cameras with a shared shutter (default: estimated "
-                        "from the marker tracks and compensated; the status line and every record show it)")
-    p.add_argument("--no-background", action="store_true",
-                   help="do not learn static blobs of the marker colours as background")
-    p.add_argument("--paper", action="store_true",
-                   help="the 2004 paper's pipeline: full-table lookup, previous centroid, plain CCD")
+    smooth.add_argument(
+        "--smooth",
+        dest="smooth",
+        action="store_true",
+        default=None,
+        help="One Euro filter on the joint angles (default for live cameras)",
+    )
+    smooth.add_argument(
+        "--no-smooth",
+        dest="smooth",
+        action="store_false",
+        help="raw joint angles (default for video files and the demo)",
+    )
+    p.add_argument(
+        "--occlusion",
+        choices=("predict", "previous", "none"),
+        default="predict",
+        help="a marker lost by a camera: predicted for a few frames (default), the previous "
+        "centroid (the paper), or missing",
+    )
+    p.add_argument(
+        "--working-range",
+        type=positive_float,
+        nargs=2,
+        default=WORKING_RANGE,
+        metavar=("NEAR", "FAR"),
+        help="nearest and farthest distance of the hand from the cameras [m] (default "
+        f"{WORKING_RANGE[0]:g} {WORKING_RANGE[1]:g}): blobs too large or too small for a marker "
+        "anywhere in it are not markers",
+    )
+    p.add_argument(
+        "--delay-ms",
+        "--skew-ms",
+        dest="delay_ms",
+        type=_delay_ms,
+        default=None,
+        metavar="MS",
+        help="the right camera's exposure is MS milliseconds after the left one's (negative: before): "
+        "compensated, not estimated; 0 for cameras with a shared shutter (default: estimated "
+        "from the marker tracks and compensated; the status line and every record show it)",
+    )
+    p.add_argument(
+        "--no-background", action="store_true", help="do not learn static blobs of the marker colours as background"
+    )
+    p.add_argument(
+        "--paper",
+        action="store_true",
+        help="the 2004 paper's pipeline: full-table lookup, previous centroid, plain CCD",
+    )
 
 
 def _add_demo_options(p: ArgumentParser) -> None:
     """The demo scene's length, seed and pace."""
-    p.add_argument("--seconds", type=positive_float, default=None,
-                   help=f"length of the demo sequence [s] (default {DEMO_SECONDS:g})")
+    p.add_argument(
+        "--seconds",
+        type=positive_float,
+        default=None,
+        help=f"length of the demo sequence [s] (default {DEMO_SECONDS:g})",
+    )
     p.add_argument("--seed", type=int, default=None, help="random seed of the demo scene (default 0)")
-    p.add_argument("--realtime", dest="realtime", action="store_true", default=None,
-                   help="play the demo at its frame rate (default when the viewer is on)")
+    p.add_argument(
+        "--realtime",
+        dest="realtime",
+        action="store_true",
+        default=None,
+        help="play the demo at its frame rate (default when the viewer is on)",
+    )
     p.add_argument("--fast", dest="realtime", action="store_false", help="run the demo as fast as possible")
 
 
@@ -172,8 +269,9 @@ def _check_args(args: argparse.Namespace) -> None:
     """Refuse contradictory options; fill the defaults that depend on the source (each one said aloud)."""
     args.recording = None
     if args.cams and (args.seconds is not None or args.seed is not None or args.realtime is not None):
-        raise InputError("--seconds, --seed, --realtime and --fast are for --demo; cameras and video files "
-                         "run at their own pace")
+        raise InputError(
+            "--seconds, --seed, --realtime and --fast are for --demo; cameras and video files run at their own pace"
+        )
     if args.cams:
         _check_cams(args)
     args.controls = _camera_controls(args)
@@ -184,8 +282,10 @@ def _check_args(args: argparse.Namespace) -> None:
     if args.demo and args.calib:
         raise InputError("--calib is for --cams; the demo scene brings its own calibrated rig")
     if args.registration and args.save_registration:
-        raise InputError("--save-registration writes the registration estimated at the start; with --registration "
-                         "none is estimated, give one of them")
+        raise InputError(
+            "--save-registration writes the registration estimated at the start; with --registration "
+            "none is estimated, give one of them"
+        )
     if args.viz_url and args.no_viz:
         raise InputError("--viz-url and --no-viz contradict each other; give one")
     if args.cams and not args.calib:
@@ -197,8 +297,10 @@ def _check_args(args: argparse.Namespace) -> None:
     recording = args.recording
     if recording is not None and recording.registration is not None and not args.registration:
         if args.save_registration:
-            print(f"--save-registration: the registration is estimated again ({recording.registration} is "
-                  "not used)", file=sys.stderr)
+            print(
+                f"--save-registration: the registration is estimated again ({recording.registration} is not used)",
+                file=sys.stderr,
+            )
         else:
             args.registration = str(recording.registration)
             print(f"using the recording's registration {recording.registration}", file=sys.stderr)
@@ -211,25 +313,36 @@ def _check_cams(args: argparse.Namespace) -> None:
     if len(args.cams) == 1:
         (source,) = args.cams
         if source.strip().isdigit():
-            raise InputError(f"--cams {source}: give two camera indices (--cams 0 1), two video files, or one "
-                             "recording folder")
+            raise InputError(
+                f"--cams {source}: give two camera indices (--cams 0 1), two video files, or one recording folder"
+            )
         args.recording = find_recording(source)
         args.cams = [str(args.recording.left), str(args.recording.right)]
     elif len(args.cams) != 2:
-        raise InputError(f"--cams takes two cameras (0 1), two video files or one recording folder, "
-                         f"got {len(args.cams)} sources")
+        raise InputError(
+            f"--cams takes two cameras (0 1), two video files or one recording folder, got {len(args.cams)} sources"
+        )
 
 
 def _camera_controls(args: argparse.Namespace) -> CameraControls | None:
     """``--exposure``, ``--white-balance``, ``--auto-exposure`` for two cameras; an InputError for any other source."""
-    given = [option for option, value in (("--exposure", args.exposure), ("--white-balance", args.white_balance),
-                                          ("--auto-exposure", args.auto_exposure)) if value is not None]
+    given = [
+        option
+        for option, value in (
+            ("--exposure", args.exposure),
+            ("--white-balance", args.white_balance),
+            ("--auto-exposure", args.auto_exposure),
+        )
+        if value is not None
+    ]
     if not given:
         return None
     if not args.cams or not all(str(c).strip().isdigit() for c in args.cams):
         source = "--demo" if args.demo else "video files"
-        raise InputError(f"{', '.join(given)} set{'s' if len(given) == 1 else ''} live cameras (--cams 0 1); "
-                         f"{source} cannot change {'their' if not args.demo else 'its'} exposure or white balance")
+        raise InputError(
+            f"{', '.join(given)} set{'s' if len(given) == 1 else ''} live cameras (--cams 0 1); "
+            f"{source} cannot change {'their' if not args.demo else 'its'} exposure or white balance"
+        )
     from handpin.io.camera_source import CameraControls
 
     auto = None if args.auto_exposure is None else args.auto_exposure == "on"
@@ -241,16 +354,23 @@ def _default_calib(args: argparse.Namespace) -> str:
     recording = args.recording
     if recording is not None:
         if recording.rig is None:
-            raise InputError(f"the recording {recording.directory} has no rig.yaml; give the stereo calibration "
-                             "it was recorded with: --calib RIG.yaml")
+            raise InputError(
+                f"the recording {recording.directory} has no rig.yaml; give the stereo calibration "
+                "it was recorded with: --calib RIG.yaml"
+            )
         print(f"using the recording's stereo calibration {recording.rig}", file=sys.stderr)
         return str(recording.rig)
     if not Path(DEFAULT_CALIB).is_file():
         folder = Path(args.cams[0]).parent
-        hint = f"; {folder} holds a recording's rig.yaml: replay it with --cams {folder}" \
-            if (folder / "rig.yaml").is_file() and Path(args.cams[1]).parent == folder else ""
-        raise InputError(f"--cams needs a stereo calibration: no --calib given and no ./{DEFAULT_CALIB} "
-                         f"(make one with scripts/calibrate.py stereo --out {DEFAULT_CALIB}){hint}")
+        hint = (
+            f"; {folder} holds a recording's rig.yaml: replay it with --cams {folder}"
+            if (folder / "rig.yaml").is_file() and Path(args.cams[1]).parent == folder
+            else ""
+        )
+        raise InputError(
+            f"--cams needs a stereo calibration: no --calib given and no ./{DEFAULT_CALIB} "
+            f"(make one with scripts/calibrate.py stereo --out {DEFAULT_CALIB}){hint}"
+        )
     print(f"using the stereo calibration ./{DEFAULT_CALIB}", file=sys.stderr)
     return DEFAULT_CALIB
 
@@ -273,12 +393,18 @@ def _tracker_config(args: argparse.Namespace, live: bool) -> TrackerConfig:
     working_range = (float(args.working_range[0]), float(args.working_range[1]))
     if args.paper:  # the paper leaves the delay alone unless it is given
         extra = {} if args.delay_ms is None else {"delay": args.delay_ms}
-        return TrackerConfig.paper(smoothing=smoothing, registration_scale=registration_scale,
-                                   working_range=working_range, **extra)
-    return TrackerConfig(occlusion=args.occlusion, max_gap=3, smoothing=smoothing,
-                         registration_scale=registration_scale, working_range=working_range,
-                         background=not args.no_background,
-                         delay="estimate" if args.delay_ms is None else args.delay_ms)
+        return TrackerConfig.paper(
+            smoothing=smoothing, registration_scale=registration_scale, working_range=working_range, **extra
+        )
+    return TrackerConfig(
+        occlusion=args.occlusion,
+        max_gap=3,
+        smoothing=smoothing,
+        registration_scale=registration_scale,
+        working_range=working_range,
+        background=not args.no_background,
+        delay="estimate" if args.delay_ms is None else args.delay_ms,
+    )
 
 
 def _open_outputs(args: argparse.Namespace, stack: contextlib.ExitStack) -> MultiSink | None:
@@ -324,8 +450,11 @@ def track(args: argparse.Namespace) -> int:
             raise InputError(f"{args.registration}: {exc}" if registration is not None else str(exc)) from None
         outputs = _open_outputs(args, stack)
         recorder = _open_recorder(args, source, rig, stack)
-        debug = DebugImages(args.debug_images, args.debug_every or DEBUG_EVERY, source.fps, status.message) \
-            if args.debug_images else None
+        debug = (
+            DebugImages(args.debug_images, args.debug_every or DEBUG_EVERY, source.fps, status.message)
+            if args.debug_images
+            else None
+        )
         viewer = _open_viewer(args, hand, stack)
         realtime = args.demo and (args.realtime if args.realtime is not None else viewer is not None)
         run = TrackRun(source, tracker, status, outputs, recorder, viewer, demo, debug, realtime, args.max_frames)
@@ -347,8 +476,9 @@ def track(args: argparse.Namespace) -> int:
     return code
 
 
-def _open_source(args: argparse.Namespace, hand: HandModel,
-                 stack: contextlib.ExitStack) -> tuple[DemoRun | None, StereoRig, StereoSource]:
+def _open_source(
+    args: argparse.Namespace, hand: HandModel, stack: contextlib.ExitStack
+) -> tuple[DemoRun | None, StereoRig, StereoSource]:
     """The demo scene (its run, rig and source) or the cameras / video files with the rig file; sizes checked."""
     demo = None
     source: StereoSource
@@ -362,17 +492,25 @@ def _open_source(args: argparse.Namespace, hand: HandModel,
         from handpin.vision.stereo import StereoRig
 
         rig = StereoRig.load(args.calib)
-        source = stack.enter_context(VideoStereoSource(
-            args.cams[0], args.cams[1], controls=args.controls,
-            log=lambda warning: print(f"track.py: {warning}", file=sys.stderr)))
+        source = stack.enter_context(
+            VideoStereoSource(
+                args.cams[0],
+                args.cams[1],
+                controls=args.controls,
+                log=lambda warning: print(f"track.py: {warning}", file=sys.stderr),
+            )
+        )
     if tuple(source.image_size) != tuple(rig.image_size):
-        raise InputError(f"the cameras give {source.image_size[0]}x{source.image_size[1]} images but "
-                         f"{args.calib or 'the rig'} was calibrated at {rig.image_size[0]}x{rig.image_size[1]}")
+        raise InputError(
+            f"the cameras give {source.image_size[0]}x{source.image_size[1]} images but "
+            f"{args.calib or 'the rig'} was calibrated at {rig.image_size[0]}x{rig.image_size[1]}"
+        )
     return demo, rig, source
 
 
-def _open_recorder(args: argparse.Namespace, source: StereoSource, rig: StereoRig,
-                   stack: contextlib.ExitStack) -> StereoRecorder | None:
+def _open_recorder(
+    args: argparse.Namespace, source: StereoSource, rig: StereoRig, stack: contextlib.ExitStack
+) -> StereoRecorder | None:
     if not args.record:
         return None
     from handpin.io.recording import StereoRecorder

@@ -78,8 +78,9 @@ class DebugImages:
         limit: the most images written in one run.
     """
 
-    def __init__(self, folder: PathLike, every: int, fps: float | None, log: Callable[[str], None],
-                 limit: int = DEBUG_MAX_IMAGES) -> None:
+    def __init__(
+        self, folder: PathLike, every: int, fps: float | None, log: Callable[[str], None], limit: int = DEBUG_MAX_IMAGES
+    ) -> None:
         self.folder = Path(folder)
         self.every = every
         self.first = int(round(DEBUG_FIRST_SECONDS * (fps or 30.0)))
@@ -100,10 +101,16 @@ class DebugImages:
         from handpin.vision.debug import draw_stereo
 
         stats = tracker.stats
-        image = draw_stereo(frame.left, frame.right, stats.candidates, stats.uv_left, stats.uv_right,
-                            reasons=stats.assignment_reasons, names=tracker.hand.marker_names,
-                            title=f"frame {frame.index}  t {frame.t:.3f} s  "
-                                  f"{'registered' if tracker.registered else 'not registered'}")
+        image = draw_stereo(
+            frame.left,
+            frame.right,
+            stats.candidates,
+            stats.uv_left,
+            stats.uv_right,
+            reasons=stats.assignment_reasons,
+            names=tracker.hand.marker_names,
+            title=f"frame {frame.index}  t {frame.t:.3f} s  {'registered' if tracker.registered else 'not registered'}",
+        )
         path = self.folder / f"frame_{frame.index:06d}.png"
         with opencv_quiet():
             written = cv2.imwrite(str(path), image)
@@ -128,8 +135,11 @@ def closing_line(args: argparse.Namespace, run: TrackRun) -> str:
     if run.recorder is not None:
         files = "videos, timestamps, rig" + (", registration" if run.tracker.registration is not None else "")
         where.append(f"the recording {run.recorder.directory} ({files})")
-    line = f"track.py: wrote {frames} to {' and '.join(where)}" if where else \
-        f"track.py: tracked {frames}; nothing written (no --out, --udp or --record)"
+    line = (
+        f"track.py: wrote {frames} to {' and '.join(where)}"
+        if where
+        else f"track.py: tracked {frames}; nothing written (no --out, --udp or --record)"
+    )
     if run.debug is not None:
         line += f"; {run.debug.written} debug images to {run.debug.folder}"
     return line
@@ -142,25 +152,40 @@ def run_failure(args: argparse.Namespace, run: TrackRun) -> str | None:
         rig = args.calib or "the demo's rig"
         blind = [camera for camera, found in zip(("left", "right"), run.found, strict=True) if not found]
         cameras = f"the {' and '.join(blind)} camera{'s' if len(blind) > 1 else ''}"
-        also = (f" (and {cameras} found no marker-like blob in any frame: check the lighting and --colors with "
-                "calibrate.py colors --check IMAGE)") if blind else ""
-        return (f"no marker was ever triangulated in both cameras in {run.status.frames} frames: the calibration "
-                f"{rig} likely does not belong to these cameras/videos (calibrate them with calibrate.py stereo, "
-                f"and give --cams in the calibration's left, right order){also}")
+        also = (
+            (
+                f" (and {cameras} found no marker-like blob in any frame: check the lighting and --colors with "
+                "calibrate.py colors --check IMAGE)"
+            )
+            if blind
+            else ""
+        )
+        return (
+            f"no marker was ever triangulated in both cameras in {run.status.frames} frames: the calibration "
+            f"{rig} likely does not belong to these cameras/videos (calibrate them with calibrate.py stereo, "
+            f"and give --cams in the calibration's left, right order){also}"
+        )
     if tracker.registered:
         return None
     problem = tracker.registration_problem
     hold = tracker.config.hold_frames
     if problem is None and run.status.frames < hold:
-        problem = (f"the run ended after {run.status.frames} frames, before a neutral-pose hold of {hold} frames "
-                   "could complete (give --registration REG.yaml for short runs)")
+        problem = (
+            f"the run ended after {run.status.frames} frames, before a neutral-pose hold of {hold} frames "
+            "could complete (give --registration REG.yaml for short runs)"
+        )
     if problem is None:
         names = tracker.hand.marker_names
-        rare = [f"{name} {100 * n / frames:.0f} %" for name, n in zip(names, run.triangulated, strict=True)
-                if n < 0.5 * frames]
-        problem = ("no steady neutral pose with at least five of the six markers was seen: hold the hand still, "
-                   "flat with straight fingers, all six markers in view of both cameras, for the first seconds "
-                   "(or give --registration REG.yaml)")
+        rare = [
+            f"{name} {100 * n / frames:.0f} %"
+            for name, n in zip(names, run.triangulated, strict=True)
+            if n < 0.5 * frames
+        ]
+        problem = (
+            "no steady neutral pose with at least five of the six markers was seen: hold the hand still, "
+            "flat with straight fingers, all six markers in view of both cameras, for the first seconds "
+            "(or give --registration REG.yaml)"
+        )
         if rare:
             problem += f"; markers triangulated in few frames: {', '.join(rare)}"
     return f"the hand was never registered, no joint angles were measured: {problem}"
@@ -221,8 +246,9 @@ def _step(run: TrackRun, frame: StereoFrame) -> None:
             run.cameras_shown = True
     if run.demo is not None:
         run.demo.observe(record, tracker.q)
-    run.status.update(record, missing=tracker.missing(), problem=tracker.registration_problem,
-                      drifted=tracker.color_drift())
+    run.status.update(
+        record, missing=tracker.missing(), problem=tracker.registration_problem, drifted=tracker.color_drift()
+    )
 
 
 def show_cameras(viewer: HandViewer, registration: Registration, rig: StereoRig) -> None:

@@ -50,32 +50,61 @@ def image_size(text: str) -> tuple[int, int]:
 
 def build_parser() -> ArgumentParser:
     """The options of ``view_model.py``."""
-    p = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
-                       formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n\n", 1)[1])
-    p.add_argument("--hand-length", type=positive_float, default=0.20,
-                   help="wrist crease to middle fingertip [m] (default 0.20)")
+    p = ArgumentParser(
+        prog=PROG,
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=__doc__.split("\n\n", 1)[1],
+    )
+    p.add_argument(
+        "--hand-length", type=positive_float, default=0.20, help="wrist crease to middle fingertip [m] (default 0.20)"
+    )
     p.add_argument("--side", choices=("right", "left"), default="right")
-    p.add_argument("--viz-url", metavar="URL", help="draw into the meshcat server at this ZMQ URL "
-                   "(e.g. tcp://127.0.0.1:6000) instead of starting one")
+    p.add_argument(
+        "--viz-url",
+        metavar="URL",
+        help="draw into the meshcat server at this ZMQ URL (e.g. tcp://127.0.0.1:6000) instead of starting one",
+    )
     p.add_argument("--rate", type=positive_float, default=30.0, help="viewer draws per second (default 30)")
-    p.add_argument("--animate", action="store_true",
-                   help="play natural hand motions with simulated measured markers")
+    p.add_argument("--animate", action="store_true", help="play natural hand motions with simulated measured markers")
     p.add_argument("--seconds", type=positive_float, help="stop after this long (default: until Ctrl-C)")
-    p.add_argument("--screenshot", metavar="PNG", type=Path,
-                   help="write a screenshot of the viewer to this file and exit")
+    p.add_argument(
+        "--screenshot", metavar="PNG", type=Path, help="write a screenshot of the viewer to this file and exit"
+    )
     p.add_argument("--size", type=image_size, default=(1200, 800), help="screenshot size (default 1200x800)")
-    p.add_argument("--capture", metavar="WEB_URL",
-                   help="with --screenshot: capture this already running viewer page (e.g. the demo's) instead")
-    p.add_argument("--demo", action="store_true",
-                   help="with --screenshot: run `track.py --demo` and capture its viewer mid-run")
-    p.add_argument("--after-frames", type=positive_int, default=1, metavar="N",
-                   help="with --capture or --demo: wait until the viewer has shown N poses (default 1)")
-    p.add_argument("--benchmark", metavar="SECONDS", type=positive_float,
-                   help="measure a stand-in tracking loop's fps with and without the viewer, then exit")
-    p.add_argument("--rounds", type=positive_int, default=10, metavar="N",
-                   help="with --benchmark: alternating (without, with) rounds to take the median over (default 10)")
-    p.add_argument("--with-browser", action="store_true",
-                   help="with --benchmark: keep a headless Chromium on the viewer page while measuring")
+    p.add_argument(
+        "--capture",
+        metavar="WEB_URL",
+        help="with --screenshot: capture this already running viewer page (e.g. the demo's) instead",
+    )
+    p.add_argument(
+        "--demo", action="store_true", help="with --screenshot: run `track.py --demo` and capture its viewer mid-run"
+    )
+    p.add_argument(
+        "--after-frames",
+        type=positive_int,
+        default=1,
+        metavar="N",
+        help="with --capture or --demo: wait until the viewer has shown N poses (default 1)",
+    )
+    p.add_argument(
+        "--benchmark",
+        metavar="SECONDS",
+        type=positive_float,
+        help="measure a stand-in tracking loop's fps with and without the viewer, then exit",
+    )
+    p.add_argument(
+        "--rounds",
+        type=positive_int,
+        default=10,
+        metavar="N",
+        help="with --benchmark: alternating (without, with) rounds to take the median over (default 10)",
+    )
+    p.add_argument(
+        "--with-browser",
+        action="store_true",
+        help="with --benchmark: keep a headless Chromium on the viewer page while measuring",
+    )
     return p
 
 
@@ -126,8 +155,12 @@ def _capture_demo(path: Path, size: tuple[int, int], frames: int) -> int:
     from handpin.viz.drawing import ready_js
 
     script = Path(__file__).resolve().parents[2] / "scripts" / "track.py"
-    demo = subprocess.Popen([sys.executable, str(script), "--demo", "--seconds", f"{frames / 30 + 30:.0f}"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    demo = subprocess.Popen(
+        [sys.executable, str(script), "--demo", "--seconds", f"{frames / 30 + 30:.0f}"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     assert demo.stderr is not None  # stderr=PIPE
     stderr = demo.stderr
     lines: list[str] = []
@@ -138,8 +171,10 @@ def _capture_demo(path: Path, size: tuple[int, int], frames: int) -> int:
             if found:
                 break
         else:
-            raise InputError(f"{script.name} --demo exited with code {demo.wait()} before printing its viewer URL: "
-                             f"{' | '.join(lines[-3:]) or 'no output'}")
+            raise InputError(
+                f"{script.name} --demo exited with code {demo.wait()} before printing its viewer URL: "
+                f"{' | '.join(lines[-3:]) or 'no output'}"
+            )
         # Keep reading its status lines, or a full pipe would stall the demo.
         threading.Thread(target=lambda: [None for _ in stderr], daemon=True).start()
         return _capture_page(found.group(1), path, size, ready_js(frames))
@@ -194,17 +229,22 @@ def _benchmark(viewer: HandViewer, hand: HandModel, seconds: float, rounds: int,
         step_ms = 1e3 * (time.perf_counter() - t0) / 50
         load = os.getloadavg()[0]
         # A software-rendered browser works through its backlog for a while after the draws stop.
-        result = measure_viewer_overhead(step, viewer.submit, seconds=seconds, rounds=rounds,
-                                         settle=1.5 if with_browser else 0.5)
+        result = measure_viewer_overhead(
+            step, viewer.submit, seconds=seconds, rounds=rounds, settle=1.5 if with_browser else 0.5
+        )
     finally:
         if page is not None:
             page.close()
     stats = viewer.stats()
-    print(f"stand-in frame: 3 marker FK calls + numpy, {step_ms:.2f} ms; load average before: {load:.2f} "
-          f"on {os.cpu_count()} CPUs; browser attached: {'yes (headless Chromium)' if with_browser else 'no'}")
+    print(
+        f"stand-in frame: 3 marker FK calls + numpy, {step_ms:.2f} ms; load average before: {load:.2f} "
+        f"on {os.cpu_count()} CPUs; browser attached: {'yes (headless Chromium)' if with_browser else 'no'}"
+    )
     print(result)
-    print(f"viewer: {stats.drawn} of {stats.submitted} poses drawn at <= {viewer.rate_hz:g} Hz, "
-          f"{stats.mean_draw_ms:.1f} ms per draw")
+    print(
+        f"viewer: {stats.drawn} of {stats.submitted} poses drawn at <= {viewer.rate_hz:g} Hz, "
+        f"{stats.mean_draw_ms:.1f} ms per draw"
+    )
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -26,8 +26,9 @@ if TYPE_CHECKING:
     Col = tuple[int, int, int, float, float, float, float]
     # a following digit: S^-1 (6 of the symmetric 3 x 3), s0, coordinates, arm positions moving it,
     # the arm columns at its marker, its target row, 1 / weight
-    Follower = tuple[tuple[float, float, float, float, float, float], Vec3, list[Col], tuple[int, ...],
-                     list[Vec3], int, float]
+    Follower = tuple[
+        tuple[float, float, float, float, float, float], Vec3, list[Col], tuple[int, ...], list[Vec3], int, float
+    ]
 
 
 def _digit_groups(plan: Plan) -> dict[str, Digit] | None:
@@ -170,8 +171,9 @@ class _Reduced:
         return th
 
 
-def _move_digits(ctx: Solve, followers: list[Follower], th: list[float], q: list[float],
-                 blocks: bool) -> dict[int, Vec3]:
+def _move_digits(
+    ctx: Solve, followers: list[Follower], th: list[float], q: list[float], blocks: bool
+) -> dict[int, Vec3]:
     """Move each digit after the arm turns ``th``, clamped into the limits.
 
     Returns, with ``blocks``, target row -> where the linearised model puts that digit's
@@ -217,8 +219,9 @@ class Palm:
     ``passes``: Gauss-Seidel passes over the arm joints on the reduced model.
     """
 
-    def __init__(self, plan: Plan, digits: dict[str, Digit], weights: list[float], blocks: bool = True,
-                 passes: int = 16) -> None:
+    def __init__(
+        self, plan: Plan, digits: dict[str, Digit], weights: list[float], blocks: bool = True, passes: int = 16
+    ) -> None:
         self.blocks, self.passes = blocks, passes
         self.digits = [g for g in digits.values() if weights[g[0]] > 0]
         followers = {t for t, _ in self.digits}
@@ -237,8 +240,10 @@ class Palm:
         marker (else empty).
         """
         reduced = _Reduced([rows[j] for j in self.arm], E)
-        followers = [reduced.add_digit(ctx, rows, q, digit, moved)
-                     for digit, moved in zip(self.digits, self.digit_arm, strict=True)]
+        followers = [
+            reduced.add_digit(ctx, rows, q, digit, moved)
+            for digit, moved in zip(self.digits, self.digit_arm, strict=True)
+        ]
         G, W = ctx.G, ctx.W
         for t, moved in self.free:
             reduced.add_target(E[t], G[t], W[t], moved)

@@ -63,8 +63,9 @@ def _beyond(hand: HandModel, frame_ids: tuple[int, ...]) -> list[set[int]]:
     return out
 
 
-def build_plan(hand: HandModel, frame_ids: tuple[int, ...], seen: tuple[bool, ...], coupled: bool,
-               hard: bool = False) -> Plan:
+def build_plan(
+    hand: HandModel, frame_ids: tuple[int, ...], seen: tuple[bool, ...], coupled: bool, hard: bool = False
+) -> Plan:
     """The schedule for these target frames (only the seen ones are driven), kept by the hand.
 
     ``hard``: the coupling is a constraint (DIP = ratio x PIP): a coupled finger has no DIP step.
@@ -74,8 +75,14 @@ def build_plan(hand: HandModel, frame_ids: tuple[int, ...], seen: tuple[bool, ..
     return hand.memo(key, lambda: _build(hand, frame_ids, seen, coupled, hard, key))
 
 
-def _build(hand: HandModel, frame_ids: tuple[int, ...], seen: tuple[bool, ...], coupled: bool, hard: bool,
-           key: tuple[object, ...]) -> Plan:
+def _build(
+    hand: HandModel,
+    frame_ids: tuple[int, ...],
+    seen: tuple[bool, ...],
+    coupled: bool,
+    hard: bool,
+    key: tuple[object, ...],
+) -> Plan:
     """The :class:`Plan` of :func:`build_plan`, built."""
     moved_by = _beyond(hand, frame_ids)
     qi = hand.q_index

@@ -52,8 +52,9 @@ class Solve:
         return Solve(self.G, W, self.lam, self.center, self.lower, self.upper, self.k, self.lam_c, self.cap)
 
 
-def _rotate(E: Points, idx: Iterable[int], axis: tuple[float, float, float], p: tuple[float, float, float],
-            c: float, s: float) -> None:
+def _rotate(
+    E: Points, idx: Iterable[int], axis: tuple[float, float, float], p: tuple[float, float, float], c: float, s: float
+) -> None:
     """Turn the points E[i], i in idx, about the axis through p by the angle with cos c, sin s (Rodrigues)."""
     ax, ay, az = axis
     px, py, pz = p
@@ -129,8 +130,9 @@ def single_step(ctx: Solve, step: Step, rows: Rows, E: Points, q: list[float]) -
     return th, change
 
 
-def _cs(ax: float, ay: float, az: float, x: tuple[float, float, float],
-        y: tuple[float, float, float]) -> tuple[float, float]:
+def _cs(
+    ax: float, ay: float, az: float, x: tuple[float, float, float], y: tuple[float, float, float]
+) -> tuple[float, float]:
     """C(x, y) = x.y - (a.x)(a.y) and S(x, y) = a.(y x x) for 3-tuples x, y."""
     x0, x1, x2 = x
     y0, y1, y2 = y
@@ -183,8 +185,15 @@ def coupled_step(ctx: Solve, step: Step, rows: Rows, E: Points, q: list[float]) 
     if d == 0.0:
         return 0.0, 0.0
     # f(d) - f(0), f(d) = sum of the three harmonics + lt / 2 (d - b)^2; the trig is at the last d
-    change = (ak * (ck - 1.0) + bk * sk + a1 * (c1 - 1.0) + b1 * s1 + a2 * (c2 - 1.0) + b2 * s2
-              + 0.5 * lt * (d * d - 2.0 * d * b))
+    change = (
+        ak * (ck - 1.0)
+        + bk * sk
+        + a1 * (c1 - 1.0)
+        + b1 * s1
+        + a2 * (c2 - 1.0)
+        + b2 * s2
+        + 0.5 * lt * (d * d - 2.0 * d * b)
+    )
     if change >= 0.0:
         return 0.0, 0.0
     # move: beyond the DIP by k d about p2 first, then everything by d about p1
@@ -196,9 +205,16 @@ def coupled_step(ctx: Solve, step: Step, rows: Rows, E: Points, q: list[float]) 
     return d, change
 
 
-def _coupled_harmonics(E: Points, G: Points, W: list[float], idx: tuple[int, ...], distal: tuple[int, ...],
-                       axis: tuple[float, float, float], p1: tuple[float, float, float],
-                       p2: tuple[float, float, float]) -> tuple[float, float, float, float, float, float]:
+def _coupled_harmonics(
+    E: Points,
+    G: Points,
+    W: list[float],
+    idx: tuple[int, ...],
+    distal: tuple[int, ...],
+    axis: tuple[float, float, float],
+    p1: tuple[float, float, float],
+    p2: tuple[float, float, float],
+) -> tuple[float, float, float, float, float, float]:
     """The coupled step's cost as harmonics of d: the coefficients of cos(w d), sin(w d) for w = k, 1, 1 + k.
 
     ``p1``, ``p2``: points on the PIP's and the DIP's axis (both along ``axis``); targets in ``distal``

@@ -53,12 +53,20 @@ class Sweep:
         self.ids = problem.frame_ids
         self.seen = [i for i, s in enumerate(problem.seen) if s]
         W = problem.weights.tolist()
-        self.ctx = ctx = Solve(problem.targets.tolist(), W, terms.lam.tolist(), terms.center.tolist(),
-                               hand.lower.tolist(), hand.upper.tolist(), terms.ratio, terms.lam_coupling,
-                               cfg.max_step)
+        self.ctx = ctx = Solve(
+            problem.targets.tolist(),
+            W,
+            terms.lam.tolist(),
+            terms.center.tolist(),
+            hand.lower.tolist(),
+            hand.upper.tolist(),
+            terms.ratio,
+            terms.lam_coupling,
+            cfg.max_step,
+        )
         self.pairs = terms.pairs
-        self.tol2 = cfg.tol ** 2
-        self.settled2 = cfg.settled ** 2
+        self.tol2 = cfg.tol**2
+        self.settled2 = cfg.settled**2
         self.every_sweep, self.stall = cfg.every_sweep, cfg.stall
         self._geo: tuple[Rows, Points] | None = None
         digits = hand.memo("ik.digit_joints", lambda: _digit_indices(hand))
@@ -209,8 +217,9 @@ class Sweep:
         return gain + g, err2, worst
 
     @staticmethod
-    def _stage(stage: tuple[Step, ...] | list[Step], ctx: Solve, rows: Rows, E: Points,
-               q: list[float]) -> tuple[float, bool]:
+    def _stage(
+        stage: tuple[Step, ...] | list[Step], ctx: Solve, rows: Rows, E: Points, q: list[float]
+    ) -> tuple[float, bool]:
         """The steps of one stage; returns (objective decrease / 2, whether any joint turned)."""
         gain = 0.0
         moved = False

@@ -60,8 +60,14 @@ def _run(sweep: Sweep, q: list[float], cfg: CCDConfig) -> int:
     return sweeps
 
 
-def solve_ccd(hand: HandModel, targets: ArrayLike, q0: ArrayLike | None = None, config: CCDConfig | None = None,
-              frames: Sequence[str] | None = None, q_prev: ArrayLike | None = None) -> IKResult:
+def solve_ccd(
+    hand: HandModel,
+    targets: ArrayLike,
+    q0: ArrayLike | None = None,
+    config: CCDConfig | None = None,
+    frames: Sequence[str] | None = None,
+    q_prev: ArrayLike | None = None,
+) -> IKResult:
     """Fit the hand to target points by CCD.
 
     Args:

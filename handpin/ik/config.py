@@ -21,6 +21,7 @@ def check_positive(name: str, value: object, integer: bool = False) -> None:
     if not is_positive(value) or (integer and not isinstance(value, int)):
         raise InputError(f"{name} must be a positive {'integer' if integer else 'number'}, got {value!r}")
 
+
 _C = TypeVar("_C", bound="SolverConfig")
 
 
@@ -130,11 +131,19 @@ class CCDConfig(SolverConfig):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"{name} must be True or False, got {getattr(self, name)!r}")
         if self.arm_tip_weight is not None and (
-                not isinstance(self.arm_tip_weight, (int, float)) or not 0 < self.arm_tip_weight <= 1):
+            not isinstance(self.arm_tip_weight, (int, float)) or not 0 < self.arm_tip_weight <= 1
+        ):
             raise InputError(f"arm_tip_weight must be None or in (0, 1], got {self.arm_tip_weight!r}")
 
     @classmethod
     def paper(cls, **overrides: Any) -> CCDConfig:
         """Plain CCD as in Fujiki et al. 2004: limits, damping and the warm start, no priors."""
-        return cls(priors=Priors.none(), arm_tip_weight=1.0, hard_coupling=False, palm_steps=False,
-                   digit_blocks=False, settled=0.0, **overrides)
+        return cls(
+            priors=Priors.none(),
+            arm_tip_weight=1.0,
+            hard_coupling=False,
+            palm_steps=False,
+            digit_blocks=False,
+            settled=0.0,
+            **overrides,
+        )

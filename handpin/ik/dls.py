@@ -99,8 +99,14 @@ class _Objective:
         return J.T @ WJ + self.hess_prior, grad
 
 
-def solve_dls(hand: HandModel, targets: ArrayLike, q0: ArrayLike | None = None, config: DLSConfig | None = None,
-              frames: Sequence[str] | None = None, q_prev: ArrayLike | None = None) -> IKResult:
+def solve_dls(
+    hand: HandModel,
+    targets: ArrayLike,
+    q0: ArrayLike | None = None,
+    config: DLSConfig | None = None,
+    frames: Sequence[str] | None = None,
+    q_prev: ArrayLike | None = None,
+) -> IKResult:
     """Fit the hand to target points by damped least squares.
 
     The arguments and the result are those of :func:`handpin.solve_ccd` (``q_prev``
@@ -119,7 +125,7 @@ def solve_dls(hand: HandModel, targets: ArrayLike, q0: ArrayLike | None = None, 
         mu = cfg.damping
         H, grad = obj.normal_equations(q, res)
         n = hand.nq
-        while iters < cfg.max_iters and worst >= cfg.tol ** 2:
+        while iters < cfg.max_iters and worst >= cfg.tol**2:
             iters += 1
             # hold joints at a limit whose descent direction points out of the range
             held = ((q <= lower) & (grad > 0)) | ((q >= upper) & (grad < 0))

@@ -40,7 +40,10 @@ REST_POSE_DEG = {
     **{f"{f}_mp_pitch": -20.0 for f in FINGERS},
     **{f"{f}_pip": -25.0 for f in FINGERS},
     **{f"{f}_dip": -25.0 * DIP_PIP_RATIO for f in FINGERS},
-    "thumb_cm_yaw": -5.0, "thumb_cm_pitch": 15.0, "thumb_mp_pitch": -10.0, "thumb_ip": -10.0,
+    "thumb_cm_yaw": -5.0,
+    "thumb_cm_pitch": 15.0,
+    "thumb_mp_pitch": -10.0,
+    "thumb_ip": -10.0,
 }
 REST_FREE_JOINTS = ELBOW_JOINTS  # no rest pull on the arm
 
@@ -78,8 +81,11 @@ class Priors:
 
     def __post_init__(self) -> None:
         ratio = self.dip_pip_ratio
-        if ratio is not None and ratio != FROM_SHAPE and (
-                not isinstance(ratio, (int, float)) or isinstance(ratio, bool) or not 0 <= ratio <= 1.5):
+        if (
+            ratio is not None
+            and ratio != FROM_SHAPE
+            and (not isinstance(ratio, (int, float)) or isinstance(ratio, bool) or not 0 <= ratio <= 1.5)
+        ):
             raise InputError(f"dip_pip_ratio must be None, {FROM_SHAPE!r} or a ratio in [0, 1.5], got {ratio!r}")
         for name in ("coupling_weight", "rest_weight", "smooth_weight"):
             _weight(name, getattr(self, name))
@@ -87,8 +93,9 @@ class Priors:
             pose = dict(self.rest_pose_deg) if not isinstance(self.rest_pose_deg, dict) else self.rest_pose_deg
             unknown = sorted(set(pose) - set(JOINT_LIMITS_DEG))
             if unknown:
-                raise InputError(f"rest_pose_deg names unknown joints {unknown}; "
-                                 f"joints are {', '.join(JOINT_LIMITS_DEG)}")
+                raise InputError(
+                    f"rest_pose_deg names unknown joints {unknown}; joints are {', '.join(JOINT_LIMITS_DEG)}"
+                )
             object.__setattr__(self, "rest_pose_deg", tuple(sorted((k, float(v)) for k, v in pose.items())))
 
     @classmethod
@@ -149,7 +156,7 @@ def finger_ratios(hand: HandModel, priors: Priors) -> dict[str, float]:
 
 def _static(hand: HandModel, priors: Priors) -> _Static:
     """Lam_rest (27,), lam_rest * rest (27,), the coupled (pip, dip) pairs and the per-joint ratio."""
-    lam_rest = np.full(hand.nq, priors.rest_weight ** 2)
+    lam_rest = np.full(hand.nq, priors.rest_weight**2)
     lam_rest[hand.joint_indices(REST_FREE_JOINTS)] = 0.0
     pairs: tuple[tuple[int, int], ...] = ()
     ratio = [0.0] * hand.nq
@@ -166,8 +173,8 @@ def prior_terms(hand: HandModel, priors: Priors, q_prev: ArrayLike | None = None
     if q_prev is None or priors.smooth_weight == 0:
         lam, weighted = lam_rest, lam_rest_rest
     else:
-        lam_smooth = priors.smooth_weight ** 2
+        lam_smooth = priors.smooth_weight**2
         lam = lam_rest + lam_smooth
         weighted = lam_rest_rest + lam_smooth * np.asarray(q_prev, dtype=float)
     center = np.divide(weighted, lam, out=np.zeros(hand.nq), where=lam > 0)
-    return PriorTerms(lam, center, pairs, ratio, priors.coupling_weight ** 2 if pairs else 0.0)
+    return PriorTerms(lam, center, pairs, ratio, priors.coupling_weight**2 if pairs else 0.0)

@@ -95,8 +95,14 @@ def _q(hand: HandModel, q: ArrayLike, what: str) -> FloatArray:
         raise InputError(f"{what}: {exc}") from None
 
 
-def prepare(hand: HandModel, targets: ArrayLike, q0: ArrayLike | None = None, frames: Sequence[str] | None = None,
-            q_prev: ArrayLike | None = None, weights: ArrayLike | None = None) -> IKProblem:
+def prepare(
+    hand: HandModel,
+    targets: ArrayLike,
+    q0: ArrayLike | None = None,
+    frames: Sequence[str] | None = None,
+    q_prev: ArrayLike | None = None,
+    weights: ArrayLike | None = None,
+) -> IKProblem:
     """Check and normalise one solve's inputs.
 
     ``targets`` (K, 3) [m] in the model frame; a row with a NaN (or inf) is a
@@ -109,8 +115,9 @@ def prepare(hand: HandModel, targets: ArrayLike, q0: ArrayLike | None = None, fr
     k = len(ids)
     arr = np.asarray(targets, dtype=float) if not isinstance(targets, np.ndarray) else targets.astype(float, copy=True)
     if arr.shape != (k, 3):
-        raise InputError(f"targets must have shape (K, 3) = ({k}, 3), one row [m] per frame "
-                         f"({', '.join(names)}), got {arr.shape}")
+        raise InputError(
+            f"targets must have shape (K, 3) = ({k}, 3), one row [m] per frame ({', '.join(names)}), got {arr.shape}"
+        )
     seen = np.all(np.isfinite(arr), axis=1)
     arr[~seen] = np.nan
     q0_in = q0

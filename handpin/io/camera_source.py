@@ -20,7 +20,7 @@ import numpy as np
 from handpin.exceptions import CaptureError, InputError
 from handpin.io.capture import StereoFrame, StereoSource, opencv_quiet
 from handpin.io.recording import TIMESTAMPS_NAME, load_camera_timestamps
-from handpin.types import FloatArray, PathLike
+from handpin.types import FloatArray, Image, PathLike
 
 SourceSpec = Union[int, str, Path]
 """A camera device index (an int, or a string of digits such as ``"0"``) or a video file path."""
@@ -44,8 +44,9 @@ class CameraControls:
 
     def __post_init__(self) -> None:
         if self.exposure is not None and self.auto_exposure:
-            raise InputError("a fixed exposure needs auto exposure off; give --exposure or --auto-exposure on, "
-                             "not both")
+            raise InputError(
+                "a fixed exposure needs auto exposure off; give --exposure or --auto-exposure on, not both"
+            )
         if self.exposure is not None and not math.isfinite(self.exposure):
             raise InputError(f"exposure must be a finite number in the camera driver's units, got {self.exposure!r}")
         if self.white_balance is not None and not (math.isfinite(self.white_balance) and self.white_balance > 0):
@@ -107,8 +108,9 @@ def _describe(spec: int | Path) -> str:
 def _open(spec: int | Path) -> cv2.VideoCapture:
     """An opened VideoCapture for a camera index or a video file, or the error saying why not."""
     if isinstance(spec, Path) and not spec.is_file():
-        raise InputError(f"video file {spec} does not exist" if not spec.exists()
-                         else f"video source {spec} is not a file")
+        raise InputError(
+            f"video file {spec} does not exist" if not spec.exists() else f"video source {spec} is not a file"
+        )
     with opencv_quiet():
         cap = cv2.VideoCapture(spec if isinstance(spec, int) else str(spec))
     if not cap.isOpened():
@@ -147,13 +149,20 @@ class VideoStereoSource(StereoSource):
     if a camera stops delivering frames (the caller flushes its outputs).
     """
 
-    def __init__(self, left: SourceSpec, right: SourceSpec, timestamps: PathLike | None = "auto",
-                 controls: CameraControls | None = None, log: Callable[[str], None] | None = None):
+    def __init__(
+        self,
+        left: SourceSpec,
+        right: SourceSpec,
+        timestamps: PathLike | None = "auto",
+        controls: CameraControls | None = None,
+        log: Callable[[str], None] | None = None,
+    ):
         specs = (parse_source(left), parse_source(right))
         kinds = {isinstance(s, int) for s in specs}
         if len(kinds) != 1:
-            raise InputError(f"give two cameras or two video files, got {_describe(specs[0])} and "
-                             f"{_describe(specs[1])}")
+            raise InputError(
+                f"give two cameras or two video files, got {_describe(specs[0])} and {_describe(specs[1])}"
+            )
         self.specs = specs
         self.names = (_describe(specs[0]), _describe(specs[1]))
         self.live = isinstance(specs[0], int)
@@ -191,15 +200,19 @@ class VideoStereoSource(StereoSource):
         if not self.live:
             counts = [int(c.get(cv2.CAP_PROP_FRAME_COUNT)) for c in self._caps]
             if counts[0] > 0 and counts[1] > 0 and counts[0] != counts[1]:
-                raise InputError(f"the video files differ in length: {self.names[0]} has {counts[0]} frames, "
-                                 f"{self.names[1]} has {counts[1]}")
+                raise InputError(
+                    f"the video files differ in length: {self.names[0]} has {counts[0]} frames, "
+                    f"{self.names[1]} has {counts[1]}"
+                )
             self.frame_count = counts[0] if counts[0] > 0 and counts[1] > 0 else None
             self._timestamps_path = self._find_timestamps(timestamps)
             if self._timestamps_path is not None:
                 self._timestamps = load_camera_timestamps(self._timestamps_path)
                 if self.frame_count is not None and len(self._timestamps) != self.frame_count:
-                    raise InputError(f"timestamps file {self._timestamps_path} has {len(self._timestamps)} rows but "
-                                     f"the videos have {self.frame_count} frames (fix or remove it)")
+                    raise InputError(
+                        f"timestamps file {self._timestamps_path} has {len(self._timestamps)} rows but "
+                        f"the videos have {self.frame_count} frames (fix or remove it)"
+                    )
             elif self.fps is None:
                 raise InputError(f"{self.names[0]} has no frame rate; give a timestamps file (frame,t)")
         elif timestamps != "auto":
@@ -212,8 +225,9 @@ class VideoStereoSource(StereoSource):
         self.image_size = (first.left.shape[1], first.left.shape[0])
         if first.right.shape != first.left.shape:
             (hl, wl), (hr, wr) = first.left.shape[:2], first.right.shape[:2]
-            raise InputError(f"left and right image sizes differ: {self.names[0]} is {wl}x{hl}, "
-                             f"{self.names[1]} is {wr}x{hr}")
+            raise InputError(
+                f"left and right image sizes differ: {self.names[0]} is {wl}x{hl}, {self.names[1]} is {wr}x{hr}"
+            )
 
     def _find_timestamps(self, timestamps: PathLike | None) -> Path | None:
         """The timestamps CSV of two video files, or None to use frame index / fps."""
@@ -248,13 +262,17 @@ class VideoStereoSource(StereoSource):
         if not all(grabbed):
             if self.live:
                 if first:
-                    raise CaptureError(f"{' and '.join(n for n, g in zip(self.names, grabbed, strict=True) if not g)} "
-                                       "opened but delivered no frame")
+                    raise CaptureError(
+                        f"{' and '.join(n for n, g in zip(self.names, grabbed, strict=True) if not g)} "
+                        "opened but delivered no frame"
+                    )
                 raise self._stopped([not g for g in grabbed])
             if any(grabbed):
                 ended, going = (0, 1) if not grabbed[0] else (1, 0)
-                raise InputError(f"the video files differ in length: {self.names[ended]} ended after "
-                                 f"{index} frames, {self.names[going]} has more")
+                raise InputError(
+                    f"the video files differ in length: {self.names[ended]} ended after "
+                    f"{index} frames, {self.names[going]} has more"
+                )
             if first:
                 raise InputError(f"no frame could be decoded from {self.names[0]}")
             return None
@@ -268,17 +286,28 @@ class VideoStereoSource(StereoSource):
             t_left, t_right = grab_times[0] - self._t0, grab_times[1] - self._t0
         elif self._timestamps is not None:
             if index >= len(self._timestamps):
-                raise InputError(f"timestamps file {self._timestamps_path} has {len(self._timestamps)} rows "
-                                 "but the videos have more frames")
+                raise InputError(
+                    f"timestamps file {self._timestamps_path} has {len(self._timestamps)} rows "
+                    "but the videos have more frames"
+                )
             t, t_left, t_right = (float(v) for v in self._timestamps[index])
         else:
             assert self.fps is not None  # _setup refuses video files with neither timestamps nor a frame rate
             t = index / self.fps
             t_left, t_right = self._position(0, index), self._position(1, index)
         # OpenCV's stubs type a decoded frame as any numeric array; 8-bit BGR is checked by read().
-        return StereoFrame(index, t, images[0][1], images[1][1],  # type: ignore[arg-type]
-                           t_left=t_left, t_right=t_right, t_capture=grab_times[0],
-                           dropped_before=self._count_dropped(t_left, t_right))
+        left: Image = images[0][1]  # type: ignore[assignment]
+        right: Image = images[1][1]  # type: ignore[assignment]
+        return StereoFrame(
+            index,
+            t,
+            left,
+            right,
+            t_left=t_left,
+            t_right=t_right,
+            t_capture=grab_times[0],
+            dropped_before=self._count_dropped(t_left, t_right),
+        )
 
     def _position(self, side: int, index: int) -> float:
         """Where the frame just grabbed sits in its file [s]: its presentation time, else index / the file's fps.
@@ -324,5 +353,7 @@ class VideoStereoSource(StereoSource):
         self.closed = True
 
     def __repr__(self) -> str:
-        return (f"VideoStereoSource({self.names[0]!r}, {self.names[1]!r}, live={self.live}, "
-                f"frame_count={self.frame_count}, fps={self.fps})")
+        return (
+            f"VideoStereoSource({self.names[0]!r}, {self.names[1]!r}, live={self.live}, "
+            f"frame_count={self.frame_count}, fps={self.fps})"
+        )

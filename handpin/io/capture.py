@@ -140,8 +140,9 @@ class StereoSource:
         for name, image in zip(names, (left, right), strict=True):
             if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.shape != (height, width, 3):
                 got = f"{image.dtype} {image.shape}" if isinstance(image, np.ndarray) else type(image).__name__
-                raise InputError(f"frame {index} of {name}: expected a BGR uint8 image of shape "
-                                 f"({height}, {width}, 3), got {got}")
+                raise InputError(
+                    f"frame {index} of {name}: expected a BGR uint8 image of shape ({height}, {width}, 3), got {got}"
+                )
 
 
 @contextlib.contextmanager
@@ -165,14 +166,19 @@ class MemoryStereoSource(StereoSource):
         timestamps: optional t [s] per frame, increasing (a sequence or iterable).
     """
 
-    def __init__(self, frames: Iterable[tuple[Image, Image]], fps: float = 30.0,
-                 timestamps: Iterable[float] | None = None):
+    def __init__(
+        self, frames: Iterable[tuple[Image, Image]], fps: float = 30.0, timestamps: Iterable[float] | None = None
+    ):
         if not is_positive(fps):
             raise InputError(f"fps must be a positive number of frames per second, got {fps!r}")
         self.fps = self._fps = float(fps)
         self.frame_count = len(frames) if isinstance(frames, Sized) else None
-        if timestamps is not None and isinstance(timestamps, Sized) and self.frame_count is not None \
-                and len(timestamps) != self.frame_count:
+        if (
+            timestamps is not None
+            and isinstance(timestamps, Sized)
+            and self.frame_count is not None
+            and len(timestamps) != self.frame_count
+        ):
             raise InputError(f"got {len(timestamps)} timestamps for {self.frame_count} frames")
         self._frames = iter(frames)
         self._times = None if timestamps is None else iter(timestamps)
@@ -182,8 +188,10 @@ class MemoryStereoSource(StereoSource):
             raise InputError("MemoryStereoSource needs at least one (left, right) image pair")
         left = self._pair(0, self._pending)[0]
         if not isinstance(left, np.ndarray) or left.ndim != 3:
-            raise InputError(f"frame 0 of left: expected a BGR uint8 image (height, width, 3), got "
-                             f"{getattr(left, 'shape', type(left).__name__)}")
+            raise InputError(
+                f"frame 0 of left: expected a BGR uint8 image (height, width, 3), got "
+                f"{getattr(left, 'shape', type(left).__name__)}"
+            )
         self.image_size = (left.shape[1], left.shape[0])
 
     @staticmethod
@@ -211,8 +219,10 @@ class MemoryStereoSource(StereoSource):
         else:
             given = next(self._times, None)
             if given is None or not math.isfinite(given) or not given > self._t_prev:
-                raise InputError(f"frame {index}: timestamps must be finite seconds, increasing, one per frame; "
-                                 f"got {given!r} after {self._t_prev!r}")
+                raise InputError(
+                    f"frame {index}: timestamps must be finite seconds, increasing, one per frame; "
+                    f"got {given!r} after {self._t_prev!r}"
+                )
             t = float(given)
         self._t_prev = t
         self.frames_read += 1

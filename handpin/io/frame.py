@@ -119,14 +119,14 @@ class FrameRecord:
         self.markers = _array("markers", self.markers, (n_markers, 3), "m in the model frame, NaN rows for missing")
         self.marker_error = _array("marker_error", self.marker_error, (n_markers,), "m, NaN for missing")
         if not isinstance(self.ms, dict) or not all(
-                isinstance(k, str) and isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-                for k, v in self.ms.items()):
+            isinstance(k, str) and isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+            for k, v in self.ms.items()
+        ):
             raise InputError(f"FrameRecord.ms must be a dict stage name -> milliseconds, got {self.ms!r}")
         if self.seen is not None:
             seen = np.asarray(self.seen)
             if seen.shape != (n_markers,) or seen.dtype != bool:
-                raise InputError(f"FrameRecord.seen must be a ({n_markers},) bool array, "
-                                 f"got {seen.dtype} {seen.shape}")
+                raise InputError(f"FrameRecord.seen must be a ({n_markers},) bool array, got {seen.dtype} {seen.shape}")
             self.seen = seen
 
     def to_dict(self) -> dict[str, Any]:
@@ -135,16 +135,21 @@ class FrameRecord:
         for name, row in zip(self.marker_names, self.markers.tolist(), strict=True):
             finite = all(math.isfinite(v) for v in row)
             markers[name] = [round(v, POSITION_DECIMALS) for v in row] if finite else None
-        q = ({n: _number(v, Q_DECIMALS) for n, v in zip(self.joint_names, self.q.tolist(), strict=True)}
-             if self.registered else None)
+        q = (
+            {n: _number(v, Q_DECIMALS) for n, v in zip(self.joint_names, self.q.tolist(), strict=True)}
+            if self.registered
+            else None
+        )
         return {
             "frame": self.frame,
             "t": round(self.t, T_DECIMALS),
             "registered": self.registered,
             "q": q,
             "markers": markers,
-            "marker_error_mm": {n: _number(1e3 * v, ERROR_MM_DECIMALS)
-                                for n, v in zip(self.marker_names, self.marker_error.tolist(), strict=True)},
+            "marker_error_mm": {
+                n: _number(1e3 * v, ERROR_MM_DECIMALS)
+                for n, v in zip(self.marker_names, self.marker_error.tolist(), strict=True)
+            },
             "ms": {k: _number(v, MS_DECIMALS) for k, v in self.ms.items()},
             "t_cams": [round(v, T_DECIMALS) for v in self.t_cams or (self.t, self.t)],
             "skew_ms": None if self.skew_ms is None else _number(self.skew_ms, DELAY_DECIMALS),

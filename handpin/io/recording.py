@@ -57,19 +57,25 @@ def find_recording(directory: PathLike) -> RecordingFolder:
     """The files of the recording in ``directory``, or an InputError naming what is missing."""
     directory = Path(directory)
     if not directory.is_dir():
-        raise InputError(f"recording folder {directory} does not exist" if not directory.exists()
-                         else f"{directory} is not a recording folder")
+        raise InputError(
+            f"recording folder {directory} does not exist"
+            if not directory.exists()
+            else f"{directory} is not a recording folder"
+        )
     missing = [name for name in (LEFT_NAME, RIGHT_NAME) if not (directory / name).is_file()]
     if missing:
-        raise InputError(f"{directory} is not a recording folder: it has no {' and no '.join(missing)} "
-                         "(track.py --record DIR writes left.avi, right.avi, timestamps.csv and rig.yaml)")
+        raise InputError(
+            f"{directory} is not a recording folder: it has no {' and no '.join(missing)} "
+            "(track.py --record DIR writes left.avi, right.avi, timestamps.csv and rig.yaml)"
+        )
 
     def optional(name: str) -> Path | None:
         path = directory / name
         return path if path.is_file() else None
 
-    return RecordingFolder(directory, directory / LEFT_NAME, directory / RIGHT_NAME, optional(RIG_NAME),
-                           optional(REGISTRATION_NAME))
+    return RecordingFolder(
+        directory, directory / LEFT_NAME, directory / RIGHT_NAME, optional(RIG_NAME), optional(REGISTRATION_NAME)
+    )
 
 
 def load_timestamps(path: PathLike) -> FloatArray:
@@ -92,8 +98,10 @@ def load_camera_timestamps(path: PathLike) -> FloatArray:
         raise InputError(f"cannot read timestamps file {path}: {exc.strerror or exc}") from None
     header = [c.strip() for c in rows[0]] if rows else []
     if header not in (list(TIMESTAMP_COLUMNS), list(TIMESTAMP_COLUMNS[:2])):
-        raise InputError(f"timestamps file {path}: expected the header '{','.join(TIMESTAMP_COLUMNS)}' "
-                         f"(or 'frame,t'), got {rows[0] if rows else 'nothing'}")
+        raise InputError(
+            f"timestamps file {path}: expected the header '{','.join(TIMESTAMP_COLUMNS)}' "
+            f"(or 'frame,t'), got {rows[0] if rows else 'nothing'}"
+        )
     columns = ",".join(header)
     times: list[tuple[float, float, float]] = []
     for line, row in enumerate(rows[1:], start=2):
@@ -109,12 +117,11 @@ def load_camera_timestamps(path: PathLike) -> FloatArray:
         if not math.isfinite(t) or (times and not t > times[-1][0]):
             raise InputError(f"timestamps file {path}:{line}: t must be finite seconds, increasing; got {t}")
         if not (math.isfinite(t_left) and math.isfinite(t_right)):
-            raise InputError(f"timestamps file {path}:{line}: t_left and t_right must be finite seconds, "
-                             f"got {t_left} and {t_right}")
+            raise InputError(
+                f"timestamps file {path}:{line}: t_left and t_right must be finite seconds, got {t_left} and {t_right}"
+            )
         times.append((t, t_left, t_right))
     return np.array(times, dtype=np.float64).reshape(-1, 3)
-
-
 
 
 class StereoRecorder:
@@ -137,8 +144,15 @@ class StereoRecorder:
         rig: the stereo calibration of the cameras recorded, or None.
     """
 
-    def __init__(self, directory: PathLike, fps: float, image_size: tuple[int, int], codec: str = "HFYU",
-                 overwrite: bool = False, rig: StereoRig | None = None):
+    def __init__(
+        self,
+        directory: PathLike,
+        fps: float,
+        image_size: tuple[int, int],
+        codec: str = "HFYU",
+        overwrite: bool = False,
+        rig: StereoRig | None = None,
+    ):
         if not is_positive(fps):
             raise InputError(f"recording fps must be a positive number of frames per second, got {fps!r}")
         try:
@@ -166,8 +180,9 @@ class StereoRecorder:
         self.registration_path = self.directory / REGISTRATION_NAME
         existing = [p.name for p in (*self.paths, self.rig_path, self.registration_path) if p.exists()]
         if existing and not overwrite:
-            raise InputError(f"recording directory {self.directory} already holds {', '.join(existing)}; "
-                             "choose another directory")
+            raise InputError(
+                f"recording directory {self.directory} already holds {', '.join(existing)}; choose another directory"
+            )
         try:  # a registration left by an earlier recording would not belong to this one
             self.registration_path.unlink(missing_ok=True)
             if rig is not None:
@@ -204,15 +219,21 @@ class StereoRecorder:
         for name, image in (("left", frame.left), ("right", frame.right)):
             if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.shape != (height, width, 3):
                 got = f"{image.dtype} {image.shape}" if isinstance(image, np.ndarray) else type(image).__name__
-                raise InputError(f"recording {self.directory}: frame {frame.index} {name} image must be "
-                                 f"BGR uint8 ({height}, {width}, 3), got {got}")
+                raise InputError(
+                    f"recording {self.directory}: frame {frame.index} {name} image must be "
+                    f"BGR uint8 ({height}, {width}, 3), got {got}"
+                )
         stamp = f"{frame.t:.6f}"
         if not math.isfinite(frame.t) or (self._last_stamp is not None and not float(stamp) > float(self._last_stamp)):
-            raise InputError(f"recording {self.directory}: frame {frame.index} has t={frame.t!r} s, which does not "
-                             f"follow the previous frame's {self._last_stamp} s (timestamps must increase by >= 1 us)")
+            raise InputError(
+                f"recording {self.directory}: frame {frame.index} has t={frame.t!r} s, which does not "
+                f"follow the previous frame's {self._last_stamp} s (timestamps must increase by >= 1 us)"
+            )
         if not (math.isfinite(frame.t_left) and math.isfinite(frame.t_right)):
-            raise InputError(f"recording {self.directory}: frame {frame.index} has camera timestamps "
-                             f"{frame.t_left!r} and {frame.t_right!r} s; they must be finite")
+            raise InputError(
+                f"recording {self.directory}: frame {frame.index} has camera timestamps "
+                f"{frame.t_left!r} and {frame.t_right!r} s; they must be finite"
+            )
         cameras = f"{frame.t_left:.6f},{frame.t_right:.6f}"
         for writer, image in zip(self._writers, (frame.left, frame.right), strict=True):
             writer.write(image)

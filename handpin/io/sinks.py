@@ -158,11 +158,13 @@ class CsvSink(_FileSink):
     @staticmethod
     def header(joint_names: Iterable[str], marker_names: Iterable[str], stages: Iterable[str]) -> list[str]:
         """The column names for these joints, markers and stages."""
-        return (["frame", "t", "registered", *joint_names]
-                + [f"{m}_{axis}" for m in marker_names for axis in "xyz"]
-                + [f"{m}_error_mm" for m in marker_names]
-                + [f"{s}_ms" for s in stages]
-                + ["t_left", "t_right", "skew_ms"])
+        return (
+            ["frame", "t", "registered", *joint_names]
+            + [f"{m}_{axis}" for m in marker_names for axis in "xyz"]
+            + [f"{m}_error_mm" for m in marker_names]
+            + [f"{s}_ms" for s in stages]
+            + ["t_left", "t_right", "skew_ms"]
+        )
 
     def write(self, record: FrameRecord) -> None:
         """Append the frame as one row (the first record also writes the header)."""
@@ -172,16 +174,24 @@ class CsvSink(_FileSink):
             self._writer.writerow(self.header(*self._layout))
         joints, markers, stages = self._layout
         if record.joint_names != joints or record.marker_names != markers:
-            raise InputError(f"{self.path}: frame {record.frame} has other joint or marker names than "
-                             "the CSV header; the columns cannot change mid-file")
+            raise InputError(
+                f"{self.path}: frame {record.frame} has other joint or marker names than "
+                "the CSV header; the columns cannot change mid-file"
+            )
         extra = [s for s in record.ms if s not in stages]
         if extra:
-            raise InputError(f"{self.path}: frame {record.frame} has stage(s) {extra} that the CSV header "
-                             f"lacks; the header's stages are {list(stages)}")
+            raise InputError(
+                f"{self.path}: frame {record.frame} has stage(s) {extra} that the CSV header "
+                f"lacks; the header's stages are {list(stages)}"
+            )
         d = record.to_dict()
         q = d["q"]
-        row = [d["frame"], d["t"], "true" if d["registered"] else "false",
-               *(("",) * len(joints) if q is None else (_cell(q[n]) for n in joints))]
+        row = [
+            d["frame"],
+            d["t"],
+            "true" if d["registered"] else "false",
+            *(("",) * len(joints) if q is None else (_cell(q[n]) for n in joints)),
+        ]
         for m in markers:
             xyz = d["markers"][m]
             row.extend(("", "", "") if xyz is None else xyz)

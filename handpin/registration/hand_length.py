@@ -18,9 +18,15 @@ if TYPE_CHECKING:
 HAND_LENGTH_BOUNDS = (0.14, 0.26)  # [m] search range of fit_hand_length, adult hands with margin
 
 
-def fit_hand_length(samples_cam: ArrayLike, side: str = "right", *,
-                    bounds: tuple[float, float] = HAND_LENGTH_BOUNDS, tolerance: float = 2.5e-4,
-                    load: Callable[..., HandModel] | None = None, **model_options: Any) -> RegistrationFit:
+def fit_hand_length(
+    samples_cam: ArrayLike,
+    side: str = "right",
+    *,
+    bounds: tuple[float, float] = HAND_LENGTH_BOUNDS,
+    tolerance: float = 2.5e-4,
+    load: Callable[..., HandModel] | None = None,
+    **model_options: Any,
+) -> RegistrationFit:
     """The model hand length, and its rigid registration, that best fit the user's markers.
 
     A golden-section search over ``hand_length`` in ``bounds`` (m) of the
@@ -49,13 +55,15 @@ def fit_hand_length(samples_cam: ArrayLike, side: str = "right", *,
     def rms(length: float) -> float:
         if length not in fits:
             assert load is not None
-            fits[length] = estimate_registration(load(hand_length=length, side=side, **model_options),
-                                                 neutral, with_scale=False)
+            fits[length] = estimate_registration(
+                load(hand_length=length, side=side, **model_options), neutral, with_scale=False
+            )
         return fits[length].rms_mm
 
     best = golden_section(rms, lo, hi, tolerance)
     if min(best - lo, hi - best) < tolerance:
         raise CalibrationError(
             f"the best-fit hand length {best:.3f} m is at the edge of the search range {lo:g}..{hi:g} m; "
-            "check that the hand is in the neutral pose and the markers are on the right fingers")
+            "check that the hand is in the neutral pose and the markers are on the right fingers"
+        )
     return fits[best]

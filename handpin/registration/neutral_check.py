@@ -68,9 +68,15 @@ class NeutralCheck:
     left_out_mm: float = math.nan
 
 
-def check_neutral_fit(hand: HandModel, samples_cam: ArrayLike, *, with_scale: bool = True,
-                      max_rms_mm: float = MAX_NEUTRAL_RMS_MM, camera_centers: ArrayLike | None = None,
-                      leave_out_one: bool = False) -> NeutralCheck:
+def check_neutral_fit(
+    hand: HandModel,
+    samples_cam: ArrayLike,
+    *,
+    with_scale: bool = True,
+    max_rms_mm: float = MAX_NEUTRAL_RMS_MM,
+    camera_centers: ArrayLike | None = None,
+    leave_out_one: bool = False,
+) -> NeutralCheck:
     """Fit the neutral pose as :func:`estimate_registration` does, and say whether to accept it.
 
     Refused, in this order: a mirrored hand -- the other side's model (same
@@ -112,9 +118,14 @@ def check_neutral_fit(hand: HandModel, samples_cam: ArrayLike, *, with_scale: bo
         return check
     if len(unseen) > 1:
         names = " and ".join(hand.marker_names[k] for k in unseen)
-        return replace(check, ok=False, message=(
-            f"{REFUSED} (the {names} markers not seen: at least {len(seen) - 1} of the {len(seen)} are needed); "
-            "keep all the markers in view of both cameras"))
+        return replace(
+            check,
+            ok=False,
+            message=(
+                f"{REFUSED} (the {names} markers not seen: at least {len(seen) - 1} of the {len(seen)} are needed); "
+                "keep all the markers in view of both cameras"
+            ),
+        )
     if len(unseen) == 1:
         return replace(check, left_out=int(unseen[0])) if check.ok else check
     if kind != _RESIDUAL:
@@ -130,13 +141,20 @@ def _checked_arguments(max_rms_mm: float, camera_centers: ArrayLike | None) -> F
         return None
     centers = np.asarray(camera_centers, dtype=np.float64)
     if centers.shape != (2, 3) or not np.all(np.isfinite(centers)):
-        raise InputError(f"camera_centers must be (2, 3) finite metres (left, right camera centre), "
-                         f"got shape {centers.shape}")
+        raise InputError(
+            f"camera_centers must be (2, 3) finite metres (left, right camera centre), got shape {centers.shape}"
+        )
     return centers
 
 
-def _without_the_odd_one(hand: HandModel, measured: FloatArray, check: NeutralCheck, with_scale: bool,
-                         max_rms_mm: float, centers: FloatArray | None) -> NeutralCheck:
+def _without_the_odd_one(
+    hand: HandModel,
+    measured: FloatArray,
+    check: NeutralCheck,
+    with_scale: bool,
+    max_rms_mm: float,
+    centers: FloatArray | None,
+) -> NeutralCheck:
     """All markers seen, ``check`` refused for its residual alone: the fit of the others, if they pass.
 
     Else ``check`` stands, or the others' refusal if it names a mirrored hand or
@@ -163,10 +181,17 @@ def _without_the_odd_one(hand: HandModel, measured: FloatArray, check: NeutralCh
     per_marker[k] = off_mm
     fit5 = check5.fit
     worst = int(np.nanargmax(fit5.marker_residual_mm))
-    return replace(check5, per_marker_mm=per_marker, left_out=k, left_out_mm=off_mm, message=(
-        f"neutral pose accepted without the {hand.marker_names[k]} marker ({off_mm:.0f} mm off): residual "
-        f"{fit5.rms_mm:.1f} mm RMS of the other {len(measured) - 1} (limit {max_rms_mm:.1f} mm), largest "
-        f"{hand.marker_names[worst]} {fit5.marker_residual_mm[worst]:.1f} mm"))
+    return replace(
+        check5,
+        per_marker_mm=per_marker,
+        left_out=k,
+        left_out_mm=off_mm,
+        message=(
+            f"neutral pose accepted without the {hand.marker_names[k]} marker ({off_mm:.0f} mm off): residual "
+            f"{fit5.rms_mm:.1f} mm RMS of the other {len(measured) - 1} (limit {max_rms_mm:.1f} mm), largest "
+            f"{hand.marker_names[worst]} {fit5.marker_residual_mm[worst]:.1f} mm"
+        ),
+    )
 
 
 # what decided a check (_judge): accepted, a mirrored hand, a geometry facing away, the residual, the hand size
@@ -187,8 +212,14 @@ def _side_decided(check: NeutralCheck) -> bool:
     return _much_better(check.fit.rms_mm, check.mirror_rms_mm) or check.faces_cameras is True
 
 
-def _judge(hand: HandModel, measured: FloatArray, other_measured: FloatArray, with_scale: bool,
-           max_rms_mm: float, centers: FloatArray | None) -> tuple[NeutralCheck, str]:
+def _judge(
+    hand: HandModel,
+    measured: FloatArray,
+    other_measured: FloatArray,
+    with_scale: bool,
+    max_rms_mm: float,
+    centers: FloatArray | None,
+) -> tuple[NeutralCheck, str]:
     """The tests of :func:`check_neutral_fit` on one set of markers, and which one decided.
 
     ``measured`` is fitted to ``hand``, ``other_measured`` (the same markers,
@@ -207,33 +238,52 @@ def _judge(hand: HandModel, measured: FloatArray, other_measured: FloatArray, wi
     refused = REFUSED
     fix_side = f"the markers look like a {other.side} hand: use --side {other.side}"
     if _much_better(other_rms, rms):
-        return result(_MIRRORED, f"{refused} (residual {rms:.1f} mm RMS as a {hand.side} hand, "
-                                 f"{other_rms:.1f} mm as a {other.side} hand); {fix_side}")
+        return result(
+            _MIRRORED,
+            f"{refused} (residual {rms:.1f} mm RMS as a {hand.side} hand, "
+            f"{other_rms:.1f} mm as a {other.side} hand); {fix_side}",
+        )
     if facing is False and other_facing is True:
-        return result(_MIRRORED, f"{refused} (as a {hand.side} hand its back, where the markers sit, "
-                                 f"would face away from the cameras); {fix_side}")
+        return result(
+            _MIRRORED,
+            f"{refused} (as a {hand.side} hand its back, where the markers sit, "
+            f"would face away from the cameras); {fix_side}",
+        )
     if rms > max_rms_mm:
         residual = f"{refused} (residual {rms:.1f} mm RMS, limit {max_rms_mm:.1f} mm)"
         if not with_scale:  # a rigid fit: the hand may just be another size than the model
             scaled = estimate_registration(hand, measured, with_scale=True)
             if scaled.rms_mm <= max_rms_mm and scaled.rms_mm < _MIRROR_RATIO * rms:
                 length = hand.hand_length / scaled.registration.scale
-                return result(_LENGTH, f"{residual}; the hand looks {length:.3f} m long, the model is "
-                                        f"{hand.hand_length:.3f} m: use --hand-length {length:.3f}")
+                return result(
+                    _LENGTH,
+                    f"{residual}; the hand looks {length:.3f} m long, the model is "
+                    f"{hand.hand_length:.3f} m: use --hand-length {length:.3f}",
+                )
         name, off_mm = _worst_marker(hand, measured, with_scale)
-        return result(_RESIDUAL, f"{residual}; the {name} marker is {off_mm:.0f} mm off: hold the hand flat "
-                                 "with the fingers straight, and check where that marker sits")
+        return result(
+            _RESIDUAL,
+            f"{residual}; the {name} marker is {off_mm:.0f} mm off: hold the hand flat "
+            "with the fingers straight, and check where that marker sits",
+        )
     if facing is False:
-        return result(_INVERTED, f"{refused} (the fitted hand's back, where the markers sit, faces away from "
-                                 "both cameras); the geometry is inverted: check --calib, and that --cams names "
-                                 "the left camera first")
+        return result(
+            _INVERTED,
+            f"{refused} (the fitted hand's back, where the markers sit, faces away from "
+            "both cameras); the geometry is inverted: check --calib, and that --cams names "
+            "the left camera first",
+        )
     worst = int(np.nanargmax(fit.marker_residual_mm))
-    return result(_OK, f"neutral pose accepted: residual {rms:.1f} mm RMS (limit {max_rms_mm:.1f} mm), "
-                       f"largest {hand.marker_names[worst]} {fit.marker_residual_mm[worst]:.1f} mm")
+    return result(
+        _OK,
+        f"neutral pose accepted: residual {rms:.1f} mm RMS (limit {max_rms_mm:.1f} mm), "
+        f"largest {hand.marker_names[worst]} {fit.marker_residual_mm[worst]:.1f} mm",
+    )
 
 
 def _other_side(hand: HandModel) -> HandModel:
     """The mirror-image model of ``hand``: the other side, same size and options (kept with the hand)."""
+
     def build() -> HandModel:
         from handpin.model import load_hand
 
@@ -250,11 +300,15 @@ def _dorsal_direction(hand: HandModel) -> FloatArray:
     those bones is the dorsal direction, right for either side without knowing
     how the model mirrors.
     """
+
     def build() -> FloatArray:
         q0 = np.zeros(hand.model.nq)
         keypoints = hand.keypoints(q0)
-        bones = {"wrist": (np.zeros(3), keypoints["wrist"]), "thumb": (keypoints["thumb_ip"], keypoints["thumb_tip"]),
-                 **{f: (keypoints[f"{f}_dip"], keypoints[f"{f}_tip"]) for f in hand.marker_names[2:]}}
+        bones = {
+            "wrist": (np.zeros(3), keypoints["wrist"]),
+            "thumb": (keypoints["thumb_ip"], keypoints["thumb_tip"]),
+            **{f: (keypoints[f"{f}_dip"], keypoints[f"{f}_tip"]) for f in hand.marker_names[2:]},
+        }
         total = np.zeros(3)
         for name, marker in zip(hand.marker_names, hand.marker_positions(q0), strict=True):
             start, end = bones[name]
@@ -269,8 +323,9 @@ def _dorsal_direction(hand: HandModel) -> FloatArray:
     return hand.memo(("registration.dorsal",), build)
 
 
-def _faces_cameras(hand: HandModel, registration: Registration, measured: FloatArray,
-                   centers: FloatArray | None) -> bool | None:
+def _faces_cameras(
+    hand: HandModel, registration: Registration, measured: FloatArray, centers: FloatArray | None
+) -> bool | None:
     """Whether the registered hand's back faces the cameras (True), away (False), or None (undecided)."""
     if centers is None:
         return None
@@ -306,7 +361,7 @@ def _odd_one(hand: HandModel, measured: FloatArray, with_scale: bool) -> tuple[f
             placed = s * measured @ R.T + t
             distance = np.linalg.norm(placed - targets, axis=1)
             others = distance[seen[seen != k]]
-            rms = float(np.sqrt(np.mean(others ** 2)))
+            rms = float(np.sqrt(np.mean(others**2)))
             if best is None or rms < best[0]:
                 best = (rms, int(k), float(distance[k]))
     return best

@@ -48,8 +48,9 @@ def neutral_markers(samples_cam: ArrayLike, n_markers: int = 6) -> FloatArray:
     if samples.ndim == 2:
         samples = samples[np.newaxis]
     if samples.ndim != 3 or samples.shape[1:] != (n_markers, 3) or len(samples) == 0:
-        raise InputError(f"samples_cam must be (F, {n_markers}, 3) metres (frames, markers, xyz), "
-                         f"got {np.shape(samples_cam)}")
+        raise InputError(
+            f"samples_cam must be (F, {n_markers}, 3) metres (frames, markers, xyz), got {np.shape(samples_cam)}"
+        )
     seen = np.all(np.isfinite(samples), axis=2)
     out = np.full((n_markers, 3), np.nan)
     for k in range(n_markers):
@@ -81,5 +82,5 @@ def estimate_registration(hand: HandModel, samples_cam: ArrayLike, with_scale: b
         raise InputError(f"cannot register the neutral pose: {exc}") from None
     registration = Registration(s, R, t, hand.hand_length, hand.side)
     residual_mm = np.linalg.norm(registration.apply(measured) - targets, axis=1) * 1000.0
-    rms_mm = float(np.sqrt(np.nanmean(residual_mm ** 2)))
+    rms_mm = float(np.sqrt(np.nanmean(residual_mm**2)))
     return RegistrationFit(registration, residual_mm, rms_mm, hand.hand_length)

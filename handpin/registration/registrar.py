@@ -35,11 +35,15 @@ def check_registration_fits(registration: Registration | None, hand: HandModel) 
     if registration is None:
         return
     if registration.side is not None and registration.side != hand.side:
-        raise InputError(f"the registration was fitted to a {registration.side} hand, the model is a {hand.side} "
-                         "hand; use the same side or register again")
+        raise InputError(
+            f"the registration was fitted to a {registration.side} hand, the model is a {hand.side} "
+            "hand; use the same side or register again"
+        )
     if registration.hand_length is not None and abs(registration.hand_length - hand.hand_length) > 1e-6:
-        raise InputError(f"the registration was fitted to a model with hand_length {registration.hand_length:.3f} m, "
-                         f"the model has {hand.hand_length:.3f} m; use the same hand length or register again")
+        raise InputError(
+            f"the registration was fitted to a model with hand_length {registration.hand_length:.3f} m, "
+            f"the model has {hand.hand_length:.3f} m; use the same hand length or register again"
+        )
 
 
 class NeutralRegistrar:
@@ -60,8 +64,18 @@ class NeutralRegistrar:
         off: the marker left out as off, and where it was in the hold [m, camera]; None if none.
     """
 
-    def __init__(self, hand: HandModel, camera_centers: FloatArray, log: Callable[[str], None], *, frames: int,
-                 spread: float, spare: int, with_scale: bool, max_rms_mm: float) -> None:
+    def __init__(
+        self,
+        hand: HandModel,
+        camera_centers: FloatArray,
+        log: Callable[[str], None],
+        *,
+        frames: int,
+        spread: float,
+        spare: int,
+        with_scale: bool,
+        max_rms_mm: float,
+    ) -> None:
         self.hand = hand
         self.log = log
         self.hold = NeutralHold(frames, spread, spare=spare)
@@ -88,15 +102,22 @@ class NeutralRegistrar:
             reasons: per marker why it was not triangulated in this frame (None = it was).
         """
         if not self._announced:
-            self.log("registering: hold the hand still in the neutral pose (flat, fingers straight, "
-                     "forearm on the table) with all six markers in view")
+            self.log(
+                "registering: hold the hand still in the neutral pose (flat, fingers straight, "
+                "forearm on the table) with all six markers in view"
+            )
             self._announced = True
         if not self.hold.add(points_cam):
             return None
         try:
-            check = check_neutral_fit(self.hand, self.hold.samples(), with_scale=self._with_scale,
-                                      max_rms_mm=self._max_rms_mm, camera_centers=self._camera_centers,
-                                      leave_out_one=self._spare > 0)
+            check = check_neutral_fit(
+                self.hand,
+                self.hold.samples(),
+                with_scale=self._with_scale,
+                max_rms_mm=self._max_rms_mm,
+                camera_centers=self._camera_centers,
+                leave_out_one=self._spare > 0,
+            )
         except InputError as exc:
             self.hold.reset()
             self.report(f"neutral pose not accepted: {exc}", frame)
@@ -108,11 +129,16 @@ class NeutralRegistrar:
         fit = check.fit
         self.problem = None
         implied = self.hand.hand_length / fit.registration.scale
-        without = "" if check.left_out is None else f" without the {self.hand.marker_names[check.left_out]} marker " \
-            f"({self._why_left_out(check, reasons)})"
+        without = (
+            ""
+            if check.left_out is None
+            else f" without the {self.hand.marker_names[check.left_out]} marker ({self._why_left_out(check, reasons)})"
+        )
         of = "" if check.left_out is None else f" of the other {len(self.hand.marker_names) - 1}"
-        self.log(f"registered{without} from {self.hold.collected} frames: residual {fit.rms_mm:.1f} mm RMS{of}, "
-                 f"scale {fit.registration.scale:.3f} (your hand is about {implied:.3f} m long)")
+        self.log(
+            f"registered{without} from {self.hold.collected} frames: residual {fit.rms_mm:.1f} mm RMS{of}, "
+            f"scale {fit.registration.scale:.3f} (your hand is about {implied:.3f} m long)"
+        )
         if check.left_out is not None and np.isfinite(check.left_out_mm):
             self.off = (check.left_out, np.median(self.hold.samples()[:, check.left_out], axis=0))
         return fit

@@ -91,8 +91,12 @@ class Registration:
         if not (math.isfinite(scale) and scale > 0):
             raise InputError(f"scale must be a positive number, got {self.scale!r}")
         R = np.array(self.rotation, dtype=np.float64)
-        if R.shape != (3, 3) or not np.all(np.isfinite(R)) \
-                or np.abs(R @ R.T - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+        if (
+            R.shape != (3, 3)
+            or not np.all(np.isfinite(R))
+            or np.abs(R @ R.T - np.eye(3)).max() > 1e-6
+            or np.linalg.det(R) < 0
+        ):
             raise InputError("rotation must be a 3x3 rotation matrix (orthonormal, det +1)")
         t = np.array(self.translation, dtype=np.float64).reshape(-1)
         if t.shape != (3,) or not np.all(np.isfinite(t)):

@@ -32,8 +32,7 @@ SIDES = ("right", "left")
 HAND_LENGTH_RANGE = (0.05, 0.40)  # [m] plausible adult and child hands, with margin
 
 # The three segments of each digit, palm outward; the model's link names are f"{digit}_{segment}".
-SEGMENTS = {"thumb": ("metacarpal", "proximal", "distal"),
-            **{f: ("proximal", "middle", "distal") for f in FINGERS}}
+SEGMENTS = {"thumb": ("metacarpal", "proximal", "distal"), **{f: ("proximal", "middle", "distal") for f in FINGERS}}
 
 # Buchholz, Armstrong & Goldstein, "Anthropometric data for describing the kinematics of the
 # human hand", Ergonomics 35(3), 1992, as reproduced in models/hand.urdf.xacro (which keeps
@@ -211,12 +210,14 @@ class HandShape:
         length = _number(self.hand_length, "hand_length", f"a number of metres between {lo} and {hi}")
         if not lo <= length <= hi:
             hint = " (did you give millimetres?)" if length > hi else ""
-            raise ModelError(f"hand_length must be a number of metres between {lo} and {hi}, "
-                             f"got {self.hand_length!r}{hint}")
+            raise ModelError(
+                f"hand_length must be a number of metres between {lo} and {hi}, got {self.hand_length!r}{hint}"
+            )
         forearm = _number(self.forearm_length, "forearm_length", "a positive number of metres")
         if not FOREARM_RANGE[0] < forearm <= FOREARM_RANGE[1]:
-            raise ModelError(f"forearm_length must be a number of metres in (0, {FOREARM_RANGE[1]}], "
-                             f"got {self.forearm_length!r}")
+            raise ModelError(
+                f"forearm_length must be a number of metres in (0, {FOREARM_RANGE[1]}], got {self.forearm_length!r}"
+            )
         lo, hi = MARKER_OFFSET_RANGE
         offset = _number(self.marker_offset, "marker_offset", f"a number of metres in [{lo}, {hi}]")
         if not lo <= offset <= hi:
@@ -247,7 +248,8 @@ class HandShape:
                 if not lo * nominal <= length <= hi * nominal:
                     raise ModelError(
                         f"digits.{name}.lengths[{i}] ({name} {SEGMENTS[name][i]}) must be between {lo:g} and {hi:g} "
-                        f"times its default {nominal:.4f} m for hand_length {self.hand_length:g} m, got {length!r}")
+                        f"times its default {nominal:.4f} m for hand_length {self.hand_length:g} m, got {length!r}"
+                    )
             tolerance = BASE_TOLERANCE * self.hand_length
             for i, (value, nominal) in enumerate(zip(digit.base, ref.base, strict=True)):
                 if abs(value - nominal) > tolerance:
@@ -256,7 +258,8 @@ class HandShape:
                         hint = f" (a {SIDES[1 - SIDES.index(self.side)]} hand's value? side is {self.side})"
                     raise ModelError(
                         f"digits.{name}.base[{i}] must lie within the palm, at most {tolerance:.4f} m "
-                        f"({BASE_TOLERANCE:g} hand lengths) from its default {nominal:.4f} m, got {value!r}{hint}")
+                        f"({BASE_TOLERANCE:g} hand lengths) from its default {nominal:.4f} m, got {value!r}{hint}"
+                    )
 
     # -- construction ----------------------------------------------------------------
 
@@ -274,8 +277,14 @@ class HandShape:
         return digits
 
     @classmethod
-    def default(cls, hand_length: float = 0.20, side: str = "right", *, forearm_length: float | None = None,
-                marker_offset: float = MARKER_OFFSET) -> HandShape:
+    def default(
+        cls,
+        hand_length: float = 0.20,
+        side: str = "right",
+        *,
+        forearm_length: float | None = None,
+        marker_offset: float = MARKER_OFFSET,
+    ) -> HandShape:
         """The published proportions scaled to ``hand_length`` [m]: the model of a hand given only its length.
 
         Args:
@@ -312,20 +321,29 @@ class HandShape:
     def mirrored(self) -> HandShape:
         """The same hand on the other side (the mirror image across the palm's x-z plane)."""
         other = SIDES[1 - SIDES.index(self.side)]
-        return HandShape(other, {d: s.mirrored() for d, s in self.digits.items()}, self.forearm_length,
-                         self.marker_offset, self.hand_length)
+        return HandShape(
+            other,
+            {d: s.mirrored() for d, s in self.digits.items()},
+            self.forearm_length,
+            self.marker_offset,
+            self.hand_length,
+        )
 
     def is_default(self) -> bool:
         """Whether this is :meth:`default` of its hand length, side, forearm and marker offset."""
-        return self == HandShape.default(self.hand_length, self.side, forearm_length=self.forearm_length,
-                                         marker_offset=self.marker_offset)
+        return self == HandShape.default(
+            self.hand_length, self.side, forearm_length=self.forearm_length, marker_offset=self.marker_offset
+        )
 
     # -- reading out -----------------------------------------------------------------
 
     def segment_lengths(self) -> dict[str, float]:
         """Segment name -> length [m], e.g. ``"index_proximal"``, ``"thumb_metacarpal"`` (the model's link names)."""
-        return {f"{d}_{seg}": length for d in DIGITS
-                for seg, length in zip(SEGMENTS[d], self.digits[d].lengths, strict=True)}
+        return {
+            f"{d}_{seg}": length
+            for d in DIGITS
+            for seg, length in zip(SEGMENTS[d], self.digits[d].lengths, strict=True)
+        }
 
     def dip_pip_ratios(self) -> dict[str, float]:
         """Finger -> its DIP / PIP coupling ratio (the four fingers; the thumb's IP / MP is not a DIP)."""
@@ -351,10 +369,12 @@ class HandShape:
         ]
         for name in DIGITS:
             digit = self.digits[name]
-            lines += [f"  {name}:",
-                      f"    base: [{', '.join(map(_format, digit.base))}]",
-                      f"    lengths: [{', '.join(map(_format, digit.lengths))}]",
-                      f"    dip_pip_ratio: {_format(digit.dip_pip_ratio)}"]
+            lines += [
+                f"  {name}:",
+                f"    base: [{', '.join(map(_format, digit.base))}]",
+                f"    lengths: [{', '.join(map(_format, digit.lengths))}]",
+                f"    dip_pip_ratio: {_format(digit.dip_pip_ratio)}",
+            ]
         return "\n".join(lines) + "\n"
 
     def save(self, path: PathLike) -> None:
@@ -382,8 +402,7 @@ class HandShape:
                 raise ModelError(f"digits.{name} must be a mapping of base, lengths (and dip_pip_ratio), got {entry!r}")
             _check_keys(entry, _DIGIT_KEYS, f"digits.{name}.", required=("base", "lengths"))
             try:
-                digits[name] = DigitShape(entry["base"], entry["lengths"],
-                                          entry.get("dip_pip_ratio", DIP_PIP_RATIO))
+                digits[name] = DigitShape(entry["base"], entry["lengths"], entry.get("dip_pip_ratio", DIP_PIP_RATIO))
             except ModelError as exc:
                 raise _prefixed(f"digits.{name}.", exc) from None
         return cls(raw["side"], digits, raw["forearm_length"], raw["marker_offset"], raw["hand_length"])

@@ -52,9 +52,16 @@ class DelayCorrection:
     """
 
     def __init__(self, rig: StereoRig, delay: str | float, near_m: float) -> None:
-        self._pacing = None if delay == "off" else DelayPacing(
-            DelayEstimator(rig, fixed_s=None if delay == "estimate" else float(delay) / 1e3),
-            min_s=DELAY_MIN_S, settle_frames=DELAY_SETTLE_FRAMES, settled_every=DELAY_SETTLED_EVERY)
+        self._pacing = (
+            None
+            if delay == "off"
+            else DelayPacing(
+                DelayEstimator(rig, fixed_s=None if delay == "estimate" else float(delay) / 1e3),
+                min_s=DELAY_MIN_S,
+                settle_frames=DELAY_SETTLE_FRAMES,
+                settled_every=DELAY_SETTLED_EVERY,
+            )
+        )
         # the farthest a blob may move between two frames of one camera and still be taken for the same blob [px]:
         # the largest gate of the prediction, at the near end of the working range
         self._max_step_px = tuple(float(K[0, 0]) * GATE_MAX_M / near_m for K in (rig.K1, rig.K2))
@@ -78,8 +85,9 @@ class DelayCorrection:
         """The delay in use [ms]; None while there is no estimate (or with ``"off"``)."""
         return None if self._pacing is None else self._pacing.estimator.delay_ms
 
-    def to_earlier_instant(self, found: StereoCandidates, t_cams: tuple[float, float] | None
-                           ) -> tuple[StereoCandidates, tuple[tuple[bool, ...], ...] | None]:
+    def to_earlier_instant(
+        self, found: StereoCandidates, t_cams: tuple[float, float] | None
+    ) -> tuple[StereoCandidates, tuple[tuple[bool, ...], ...] | None]:
         """The candidates to assign: the later camera's at the earlier camera's instant, and which of them moved.
 
         Unchanged (and None) with no delay to compensate, no time stamps or no frame before.
@@ -98,20 +106,27 @@ class DelayCorrection:
         late, target = later
         self._late_camera = late
         horizon = self._pacing.estimator.horizon_s
-        frames = list(itertools.takewhile(lambda f: 0 < t_cams[late] - f[1] <= horizon,
-                                          ((cands[late], t[late]) for cands, t in before)))
+        frames = list(
+            itertools.takewhile(
+                lambda f: 0 < t_cams[late] - f[1] <= horizon, ((cands[late], t[late]) for cands, t in before)
+            )
+        )
         if not frames:
             return found, None
-        moved_found, moved = compensate_candidates(found[late], t_cams[late], frames, target,
-                                                   self._max_step_px[late])
+        moved_found, moved = compensate_candidates(found[late], t_cams[late], frames, target, self._max_step_px[late])
         return ((moved_found, found[1]) if late == 0 else (found[0], moved_found)), moved
 
     def allowance(self, last: Sequence[FloatArray], prev: Sequence[FloatArray], max_px: float) -> float:
         """How much wider [px] the assignment's stereo checks are for the delay (0 without one)."""
         return 0.0 if self._pacing is None else self._pacing.allowance(last, prev, max_px)
 
-    def keep_chosen(self, result: Assignment, moved: tuple[tuple[bool, ...], ...] | None, detections: list[Detection],
-                    chosen_uv: list[FloatArray]) -> None:
+    def keep_chosen(
+        self,
+        result: Assignment,
+        moved: tuple[tuple[bool, ...], ...] | None,
+        detections: list[Detection],
+        chosen_uv: list[FloatArray],
+    ) -> None:
         """Keep the later camera's chosen centroids moved to the earlier instant; ``chosen_uv`` as detected.
 
         ``chosen_uv`` (left, right) is updated in place: the later camera's moved rows
@@ -130,8 +145,9 @@ class DelayCorrection:
         """A partly covered marker's corrected centre moves the kept centroid as its blob was moved."""
         if self._known is not None:
             late = self._late_camera
-            self._known = np.where(corrected[late] == raw[late], self._known,
-                                   self._known + (corrected[late] - raw[late]))
+            self._known = np.where(
+                corrected[late] == raw[late], self._known, self._known + (corrected[late] - raw[late])
+            )
 
     def update(self, uv_left: FloatArray, uv_right: FloatArray, t_left: float, t_right: float, frame: int) -> None:
         """Feed the estimate this frame's chosen centroids (before any fill-in)."""

@@ -24,8 +24,9 @@ class ColorLearner:
     def __init__(self, colors: tuple[Colors, Colors]) -> None:
         self.colors = colors
 
-    def learn(self, frame: int, images: tuple[Image, Image], sighting: Sighting, triangulated: BoolArray,
-              errors: FloatArray) -> None:
+    def learn(
+        self, frame: int, images: tuple[Image, Image], sighting: Sighting, triangulated: BoolArray, errors: FloatArray
+    ) -> None:
         """Let the camera whose turn ``frame`` is learn from this frame's confirmed markers.
 
         Confirmed (``ADAPT_MAX_ERROR_M``): the stereo assignment chose the blob in
@@ -43,6 +44,9 @@ class ColorLearner:
             if not colors.adaptive or frame % 2 != camera:
                 continue
             covered, candidates = sighting.corrected[camera], found[camera]
-            boxes = [(k, candidates.accepted[k][i].box) for k, i in enumerate(index[camera])
-                     if i is not None and confirmed[k] and not covered[k]]
+            boxes = [
+                (k, candidates.accepted[k][i].box)
+                for k, i in enumerate(index[camera])
+                if i is not None and confirmed[k] and not covered[k]
+            ]
             colors.adapt(images[camera], boxes)

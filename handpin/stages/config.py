@@ -78,26 +78,38 @@ class TrackerConfig:
     def __post_init__(self) -> None:
         _check_delay(self.delay)
         if not (self.max_reprojection_px > 0 and self.max_epipolar_px > 0):
-            raise InputError("max_reprojection_px and max_epipolar_px must be positive pixels, got "
-                             f"{self.max_reprojection_px!r} and {self.max_epipolar_px!r}")
+            raise InputError(
+                "max_reprojection_px and max_epipolar_px must be positive pixels, got "
+                f"{self.max_reprojection_px!r} and {self.max_epipolar_px!r}"
+            )
         if not self.max_registration_rms_mm > 0:
-            raise InputError(f"max_registration_rms_mm must be a positive number of millimetres, "
-                             f"got {self.max_registration_rms_mm!r}")
+            raise InputError(
+                f"max_registration_rms_mm must be a positive number of millimetres, "
+                f"got {self.max_registration_rms_mm!r}"
+            )
         try:
             near, far = (float(v) for v in self.working_range)
             ok = 0 < near < far < np.inf
         except (TypeError, ValueError):
             ok = False
         if not ok:
-            raise InputError(f"working_range must be (near, far) metres with 0 < near < far, "
-                             f"got {self.working_range!r}")
+            raise InputError(
+                f"working_range must be (near, far) metres with 0 < near < far, got {self.working_range!r}"
+            )
         OcclusionFilter(self.occlusion, self.max_gap)  # validates both
 
     @classmethod
     def paper(cls, **overrides: Any) -> TrackerConfig:
         """Fujiki et al. 2004: full-table lookup, previous centroid on occlusion, plain CCD."""
-        base = cls(fast_detection=False, partial_markers=False, occlusion=OcclusionPolicy.PREVIOUS.value, max_gap=None,
-                   ik=CCDConfig.paper(), smoothing=None, delay="off")
+        base = cls(
+            fast_detection=False,
+            partial_markers=False,
+            occlusion=OcclusionPolicy.PREVIOUS.value,
+            max_gap=None,
+            ik=CCDConfig.paper(),
+            smoothing=None,
+            delay="off",
+        )
         return replace(base, **overrides)
 
 
@@ -105,8 +117,8 @@ def _check_delay(delay: object) -> None:
     """An InputError unless ``delay`` is one of :data:`DELAY_MODES` or a delay in ms within +-1000."""
     if isinstance(delay, str):
         if delay not in DELAY_MODES:
-            raise InputError(f"delay must be \"estimate\", \"off\" or a delay in milliseconds, got {delay!r}")
-    elif isinstance(delay, bool) or not isinstance(delay, (int, float)) \
-            or not abs(delay) < 1000.0:  # NaN compares False
-        raise InputError(f"delay must be \"estimate\", \"off\" or a delay in milliseconds within +-1000, "
-                         f"got {delay!r}")
+            raise InputError(f'delay must be "estimate", "off" or a delay in milliseconds, got {delay!r}')
+    elif (
+        isinstance(delay, bool) or not isinstance(delay, (int, float)) or not abs(delay) < 1000.0
+    ):  # NaN compares False
+        raise InputError(f'delay must be "estimate", "off" or a delay in milliseconds within +-1000, got {delay!r}')

@@ -27,8 +27,9 @@ class PoseSolver:
     def __init__(self, hand: HandModel, ik: CCDConfig | None, smoothing: SmoothingConfig | None) -> None:
         self.hand = hand
         self._config = ik or CCDConfig()
-        self._filter = None if smoothing is None else OneEuroFilter(
-            smoothing.min_cutoff, smoothing.beta, smoothing.d_cutoff)
+        self._filter = (
+            None if smoothing is None else OneEuroFilter(smoothing.min_cutoff, smoothing.beta, smoothing.d_cutoff)
+        )
         self.q: FloatArray = hand.neutral()  # the last solution, the next frame's warm start
 
     def restart(self) -> None:

@@ -64,10 +64,12 @@ class MarkerPredictor:
         self.hand = hand
         q0 = np.zeros(hand.model.nq)
         self.template = hand.marker_positions(q0)  # the neutral pose, what the hold looks for
-        self._reach_bases = [hand.keypoint_names.index(REACH_BASES.get(name, f"{name}_mp"))
-                             for name in hand.marker_names]
-        self._reach_m = np.linalg.norm(self.template - hand.keypoint_positions(q0)[self._reach_bases],
-                                       axis=1) + REACH_MARGIN_M
+        self._reach_bases = [
+            hand.keypoint_names.index(REACH_BASES.get(name, f"{name}_mp")) for name in hand.marker_names
+        ]
+        self._reach_m = (
+            np.linalg.norm(self.template - hand.keypoint_positions(q0)[self._reach_bases], axis=1) + REACH_MARGIN_M
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -76,8 +78,8 @@ class MarkerPredictor:
         self.frames = 0  # frames remembered since the last reset: the index of the frame being processed
         self._last_cam = np.full((n, 3), np.nan)  # triangulated in the previous frame [m, left camera]
         self._prev_cam = np.full((n, 3), np.nan)  # and in the one before
-        self._last_seen = np.full(n, -(10 ** 9))  # frame count when each marker was last triangulated
-        self._last_any = -(10 ** 9)  # when any marker was
+        self._last_seen = np.full(n, -(10**9))  # frame count when each marker was last triangulated
+        self._last_any = -(10**9)  # when any marker was
         self._recent: deque[FloatArray] = deque(maxlen=MOVING_FRAMES + 1)
 
     def predict(self, registration: Registration | None, q: FloatArray) -> Prediction:

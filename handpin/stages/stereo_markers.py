@@ -79,12 +79,19 @@ class StereoMarkerDetector:
         delay: the delay stage that brings the later camera's candidates to the earlier instant.
     """
 
-    def __init__(self, rig: StereoRig, colors: tuple[Colors, Colors], config: TrackerConfig,
-                 marker_diameter_m: float, delay: DelayCorrection) -> None:
+    def __init__(
+        self,
+        rig: StereoRig,
+        colors: tuple[Colors, Colors],
+        config: TrackerConfig,
+        marker_diameter_m: float,
+        delay: DelayCorrection,
+    ) -> None:
         self.rig = rig
         self.colors = colors
-        self._pairs = (AssignedCandidates(rig, colors, config, marker_diameter_m, delay)
-                       if config.fast_detection else None)
+        self._pairs = (
+            AssignedCandidates(rig, colors, config, marker_diameter_m, delay) if config.fast_detection else None
+        )
         self._partial = [PartialMarkers(c) for c in colors] if config.partial_markers else None
         self._delay = delay
 
@@ -100,19 +107,28 @@ class StereoMarkerDetector:
         for p in self._partial or ():
             p.reset()
 
-    def detect(self, left: Image, right: Image, t_cams: tuple[float, float] | None,
-               prediction: Prediction | None, registered: bool) -> Sighting:
+    def detect(
+        self,
+        left: Image,
+        right: Image,
+        t_cams: tuple[float, float] | None,
+        prediction: Prediction | None,
+        registered: bool,
+    ) -> Sighting:
         """This frame's :class:`Sighting`; ``prediction`` is needed with fast detection."""
         self.rig.check_image_size(left, "left")
         self.rig.check_image_size(right, "right")
         for colors, image in zip(self.colors, (left, right), strict=True):
             colors.observe(image)  # an adaptive model follows the scene's brightness and balance
         if self._pairs is None:  # the paper: the full table looked up at every pixel
-            detections = [find_markers(colors.label_reference(image))
-                          for colors, image in zip(self.colors, (left, right), strict=True)]
+            detections = [
+                find_markers(colors.label_reference(image))
+                for colors, image in zip(self.colors, (left, right), strict=True)
+            ]
             uv_l, uv_r = detections[0].centroids, detections[1].centroids
-            reasons = tuple(_seen_reason(bool(sl), bool(sr))
-                            for sl, sr in zip(detections[0].seen, detections[1].seen, strict=True))
+            reasons = tuple(
+                _seen_reason(bool(sl), bool(sr)) for sl, sr in zip(detections[0].seen, detections[1].seen, strict=True)
+            )
             sighting = Sighting(uv_l, uv_r, uv_l, uv_r, reasons, None, None, _none_corrected(len(uv_l)))
         else:
             assert prediction is not None
@@ -134,17 +150,28 @@ class StereoMarkerDetector:
 class AssignedCandidates:
     """Fast detection: every candidate blob per camera, and the stereo assignment of each marker's pair."""
 
-    def __init__(self, rig: StereoRig, colors: tuple[Colors, Colors], config: TrackerConfig,
-                 marker_diameter_m: float, delay: DelayCorrection) -> None:
+    def __init__(
+        self,
+        rig: StereoRig,
+        colors: tuple[Colors, Colors],
+        config: TrackerConfig,
+        marker_diameter_m: float,
+        delay: DelayCorrection,
+    ) -> None:
         self.rig = rig
         self._config = config
         self._diameter = marker_diameter_m
         self._delay = delay
         # the two cameras refresh their whole-frame search in different frames
         self._detectors = [
-            CandidateDetector(colors[k], MarkerGate.for_camera(rig, camera, marker_diameter_m, config.working_range),
-                              background=config.background, refresh_offset=k * (REFRESH_EVERY // 2))
-            for k, camera in enumerate(("left", "right"))]
+            CandidateDetector(
+                colors[k],
+                MarkerGate.for_camera(rig, camera, marker_diameter_m, config.working_range),
+                background=config.background,
+                refresh_offset=k * (REFRESH_EVERY // 2),
+            )
+            for k, camera in enumerate(("left", "right"))
+        ]
         self._reset_windows()
 
     def _reset_windows(self) -> None:
@@ -166,8 +193,10 @@ class AssignedCandidates:
 
         With no prediction, a marker not found is looked for where the hand-like group says it is.
         """
-        windows = [np.where(np.isfinite(prev), 2 * last - prev, last)
-                   for last, prev in zip(self._uv_last, self._uv_prev, strict=True)]
+        windows = [
+            np.where(np.isfinite(prev), 2 * last - prev, last)
+            for last, prev in zip(self._uv_last, self._uv_prev, strict=True)
+        ]
         guess = prediction.points if prediction.points is not None else self._hint
         if guess is not None:
             need = np.isnan(windows[0][:, 0]) | np.isnan(windows[1][:, 0])
@@ -177,8 +206,9 @@ class AssignedCandidates:
                     window[need] = np.where(np.isnan(rows), projected, rows)
         return windows
 
-    def find(self, left: Image, right: Image, t_cams: tuple[float, float] | None, prediction: Prediction,
-             registered: bool) -> tuple[list[Detection], Sighting]:
+    def find(
+        self, left: Image, right: Image, t_cams: tuple[float, float] | None, prediction: Prediction, registered: bool
+    ) -> tuple[list[Detection], Sighting]:
         """Candidates of both cameras, their assignment, and the chosen blobs as Detections.
 
         With a delay to compensate, the later camera's candidates are first brought to the
@@ -190,8 +220,16 @@ class AssignedCandidates:
         paired, moved = self._delay.to_earlier_instant(found, t_cams)
         template = prediction.template
         widen = self._delay.allowance(self._uv_last, self._uv_prev, ASSIGN_SLACK * self._config.max_epipolar_px)
-        result = assign(self.rig, paired[0], paired[1], self._limits(widen), predicted=prediction.points,
-                        gate_m=prediction.gate_m, reach=prediction.reach, template=template)
+        result = assign(
+            self.rig,
+            paired[0],
+            paired[1],
+            self._limits(widen),
+            predicted=prediction.points,
+            gate_m=prediction.gate_m,
+            reach=prediction.reach,
+            template=template,
+        )
         # with no prediction: the template placed on the group found, for the next frame's windows (a marker a
         # larger look-alike kept out of the candidates is looked for where the hand says it is)
         self._hint = None if template is None else place_template(result.points, template)
@@ -201,15 +239,20 @@ class AssignedCandidates:
         self._delay.keep_chosen(result, moved, detections, self._chosen_uv)
         self._uv_prev, self._uv_last = self._uv_last, list(self._chosen_uv)
         uv_l, uv_r = self._chosen_uv
-        return detections, Sighting(uv_l, uv_r, uv_l, uv_r, result.reasons, found, result,
-                                    _none_corrected(len(uv_l)), swapped)
+        return detections, Sighting(
+            uv_l, uv_r, uv_l, uv_r, result.reasons, found, result, _none_corrected(len(uv_l)), swapped
+        )
 
     def _limits(self, widen_px: float) -> AssignmentLimits:
         """The assignment's limits: ``ASSIGN_SLACK`` x the tracker's stereo thresholds, plus ``widen_px`` [px]."""
         cfg = self._config
-        return AssignmentLimits(cfg.working_range, ASSIGN_SLACK * cfg.max_epipolar_px + widen_px,
-                                ASSIGN_SLACK * cfg.max_reprojection_px + widen_px, min_markers=HAND_MIN_MARKERS,
-                                marker_diameter_m=self._diameter)
+        return AssignmentLimits(
+            cfg.working_range,
+            ASSIGN_SLACK * cfg.max_epipolar_px + widen_px,
+            ASSIGN_SLACK * cfg.max_reprojection_px + widen_px,
+            min_markers=HAND_MIN_MARKERS,
+            marker_diameter_m=self._diameter,
+        )
 
     def _check_swapped(self, found: tuple[CameraCandidates, CameraCandidates], result: Assignment) -> bool:
         """Whether the markers have fitted the epipolar geometry only with the images swapped, ``SWAP_FRAMES`` on."""

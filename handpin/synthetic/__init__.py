@@ -16,6 +16,23 @@ from handpin.synthetic.rig import Camera, rig_for_hand, virtual_rig
 from handpin.synthetic.room import ClutterTruth, RoomClutter
 from handpin.synthetic.scene import FrameTruth, Lighting, SensorNoise, SyntheticScene, demo_sequence, write_sequence
 
-__all__ = ["VISIBLE_COVERAGE", "Balls", "Camera", "ClutterTruth", "FrameTruth", "HandRenderer", "Light", "Lighting",
-           "RoomClutter", "SensorNoise", "SyntheticScene", "View", "demo_sequence", "render_stereo", "render_view",
-           "rig_for_hand", "virtual_rig", "write_sequence"]
+__all__ = [
+    "VISIBLE_COVERAGE",
+    "Balls",
+    "Camera",
+    "ClutterTruth",
+    "FrameTruth",
+    "HandRenderer",
+    "Light",
+    "Lighting",
+    "RoomClutter",
+    "SensorNoise",
+    "SyntheticScene",
+    "View",
+    "demo_sequence",
+    "render_stereo",
+    "render_view",
+    "rig_for_hand",
+    "virtual_rig",
+    "write_sequence",
+]

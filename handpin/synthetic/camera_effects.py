@@ -54,8 +54,10 @@ class AutoAdjust:
                 raise InputError(f"AutoAdjust.{name} must be in [0, 1), got {getattr(self, name)!r}")
         lo, hi = self.periods
         if not 0.0 < lo <= hi:
-            raise InputError(f"AutoAdjust.periods must be (shortest, longest) seconds with 0 < shortest <= longest, "
-                             f"got {self.periods!r}")
+            raise InputError(
+                f"AutoAdjust.periods must be (shortest, longest) seconds with 0 < shortest <= longest, "
+                f"got {self.periods!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -71,10 +73,14 @@ class CameraEffects:
     drift: AutoAdjust | None = None
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.right_delay_s, (int, float)) and math.isfinite(self.right_delay_s)
-                and abs(self.right_delay_s) <= 1.0):
-            raise InputError(f"CameraEffects.right_delay_s must be a delay in seconds within +-1 s, "
-                             f"got {self.right_delay_s!r}")
+        if not (
+            isinstance(self.right_delay_s, (int, float))
+            and math.isfinite(self.right_delay_s)
+            and abs(self.right_delay_s) <= 1.0
+        ):
+            raise InputError(
+                f"CameraEffects.right_delay_s must be a delay in seconds within +-1 s, got {self.right_delay_s!r}"
+            )
         if self.drift is not None and not isinstance(self.drift, AutoAdjust):
             raise InputError(f"CameraEffects.drift must be an AutoAdjust or None, got {type(self.drift).__name__}")
 

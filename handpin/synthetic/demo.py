@@ -56,8 +56,12 @@ class DemoRun:
 
     def observe(self, record: FrameRecord, q_raw: FloatArray) -> None:
         """Keep what the tracker reported for a frame (``q_raw``: before any output filter)."""
-        self._observed[record.frame] = (record.t, q_raw.copy(), record.marker_error.copy(),
-                                        bool(np.isfinite(record.markers).any()))
+        self._observed[record.frame] = (
+            record.t,
+            q_raw.copy(),
+            record.marker_error.copy(),
+            bool(np.isfinite(record.markers).any()),
+        )
 
     def report(self, smoothing: SmoothingConfig | None = None) -> str:
         """A few lines: accuracy against the truth over the tracked frames, and jitter at rest."""
@@ -74,14 +78,19 @@ class DemoRun:
         acc = accuracy(self.hand, q_raw, q_true, np.stack([tr.keypoints for tr in truth]), errors)
         rest = np.array(frames) >= self.rest_start
         raw, filtered = jitter_at_rest(q_raw, t, rest, smoothing or SmoothingConfig())
-        jitter = (f"  jitter at rest {raw:.2f} deg RMS raw, {filtered:.2f} deg RMS with the One Euro filter"
-                  if np.isfinite(raw) else "  jitter at rest not measured (the run stopped before the final rest)")
-        return "\n".join([
-            f"demo: {acc.frames} of {len(self._observed)} frames tracked against ground truth:",
-            f"  keypoint error {acc.keypoint_mm:.1f} mm mean (fingertips {acc.tip_mm:.1f} mm), "
-            f"joint angles {acc.joint_deg:.1f} deg mean, marker residual {acc.marker_mm:.1f} mm median",
-            jitter,
-        ])
+        jitter = (
+            f"  jitter at rest {raw:.2f} deg RMS raw, {filtered:.2f} deg RMS with the One Euro filter"
+            if np.isfinite(raw)
+            else "  jitter at rest not measured (the run stopped before the final rest)"
+        )
+        return "\n".join(
+            [
+                f"demo: {acc.frames} of {len(self._observed)} frames tracked against ground truth:",
+                f"  keypoint error {acc.keypoint_mm:.1f} mm mean (fingertips {acc.tip_mm:.1f} mm), "
+                f"joint angles {acc.joint_deg:.1f} deg mean, marker residual {acc.marker_mm:.1f} mm median",
+                jitter,
+            ]
+        )
 
 
 class _RenderedPairs:

@@ -45,18 +45,31 @@ def keypoint_errors(hand: HandModel, q_estimates: FloatArray, keypoints_true: Fl
     return np.linalg.norm(est - keypoints_true, axis=2)
 
 
-def accuracy(hand: HandModel, q_est: FloatArray, q_true: FloatArray, keypoints_true: FloatArray,
-             marker_error: FloatArray | None = None) -> Accuracy:
+def accuracy(
+    hand: HandModel,
+    q_est: FloatArray,
+    q_true: FloatArray,
+    keypoints_true: FloatArray,
+    marker_error: FloatArray | None = None,
+) -> Accuracy:
     """Compare (F, 27) estimates with (F, 27) true angles and (F, 21, 3) true keypoints [model frame]."""
     if len(q_est) == 0:
         nan = float("nan")
         return Accuracy(0, nan, nan, nan, nan)
     err = keypoint_errors(hand, q_est, keypoints_true)
     tips = [KEYPOINT_NAMES.index(k) for k in TIP_KEYPOINTS]
-    marker = np.nan if marker_error is None or not np.isfinite(marker_error).any() else \
-        float(np.nanmedian(marker_error) * 1e3)
-    return Accuracy(frames=len(q_est), keypoint_mm=float(err.mean() * 1e3), tip_mm=float(err[:, tips].mean() * 1e3),
-                    marker_mm=marker, joint_deg=float(np.degrees(np.abs(q_est - q_true).mean())))
+    marker = (
+        np.nan
+        if marker_error is None or not np.isfinite(marker_error).any()
+        else float(np.nanmedian(marker_error) * 1e3)
+    )
+    return Accuracy(
+        frames=len(q_est),
+        keypoint_mm=float(err.mean() * 1e3),
+        tip_mm=float(err[:, tips].mean() * 1e3),
+        marker_mm=marker,
+        joint_deg=float(np.degrees(np.abs(q_est - q_true).mean())),
+    )
 
 
 def frame_jitter_deg(q_series: ArrayLike) -> float:
@@ -67,11 +80,12 @@ def frame_jitter_deg(q_series: ArrayLike) -> float:
     about the mean (:func:`~handpin.filters.jitter_rms_deg`).
     """
     steps = np.diff(np.asarray(q_series, dtype=float), axis=0)
-    return float(np.degrees(np.sqrt(np.nanmean(steps ** 2) / 2.0)))
+    return float(np.degrees(np.sqrt(np.nanmean(steps**2) / 2.0)))
 
 
-def jitter_at_rest(q_raw: FloatArray, t: FloatArray, rest: BoolArray,
-                   smoothing: SmoothingConfig) -> tuple[float, float]:
+def jitter_at_rest(
+    q_raw: FloatArray, t: FloatArray, rest: BoolArray, smoothing: SmoothingConfig
+) -> tuple[float, float]:
     """Jitter [deg RMS, :func:`frame_jitter_deg`] over the rest frames of a raw q stream, without and with smoothing.
 
     ``smoothing`` has ``min_cutoff``, ``beta``, ``d_cutoff`` (a
@@ -95,8 +109,9 @@ class TrackedFrames:
     keypoints: list[FloatArray] = field(default_factory=list)
     marker_error: list[FloatArray] = field(default_factory=list)
 
-    def add(self, index: int, q_est: FloatArray, q_true: FloatArray, keypoints_true: FloatArray,
-            marker_error: FloatArray) -> None:
+    def add(
+        self, index: int, q_est: FloatArray, q_true: FloatArray, keypoints_true: FloatArray, marker_error: FloatArray
+    ) -> None:
         """One registered frame: the estimate, the truth and the IK's (6,) marker residuals [m]."""
         if self.registered_at is None:
             self.registered_at = index
@@ -109,8 +124,8 @@ class TrackedFrames:
         """The errors over the collected frames (None if none was registered); the frames are then dropped."""
         if not self.q_est:
             return None
-        result = accuracy(hand, np.stack(self.q_est), np.stack(self.q_true), np.stack(self.keypoints),
-                          np.stack(self.marker_error))
+        result = accuracy(
+            hand, np.stack(self.q_est), np.stack(self.q_true), np.stack(self.keypoints), np.stack(self.marker_error)
+        )
         self.q_est, self.q_true, self.keypoints, self.marker_error = [], [], [], []  # free the memory
         return result
-

@@ -27,8 +27,18 @@ BGR = Tuple[int, int, int]
 """An 8-bit colour, OpenCV's order (blue, green, red)."""
 Pixel = Union[Sequence[float], "FloatArray"]
 """A point (x, y) in an image [px], sub-pixel."""
-__all__ = ["MARKER_BGR", "DECOY_BGR", "SKIN_BGR", "hsv_to_bgr", "gradient_background",
-           "cluttered_background", "draw_sphere", "draw_capsule", "draw_hand", "add_sensor_noise"]
+__all__ = [
+    "MARKER_BGR",
+    "DECOY_BGR",
+    "SKIN_BGR",
+    "hsv_to_bgr",
+    "gradient_background",
+    "cluttered_background",
+    "draw_sphere",
+    "draw_capsule",
+    "draw_hand",
+    "add_sensor_noise",
+]
 
 
 def hsv_to_bgr(hue_deg: float, sat: float, val: float) -> BGR:
@@ -47,20 +57,23 @@ MARKER_BGR = (
     hsv_to_bgr(183, 0.80, 0.85),
     hsv_to_bgr(55, 0.85, 0.90),
 )
-DECOY_BGR = tuple(hsv_to_bgr(h, s, v) for h, s, v in (
-    (28, 0.80, 0.90),   # orange, between red and yellow
-    (77, 0.75, 0.80),   # lime, between yellow and green
-    (159, 0.70, 0.60),  # teal, between green and cyan
-    (204, 0.70, 0.85),  # azure, between cyan and blue
-    (290, 0.60, 0.60),  # purple, between blue and red
-    (230, 0.25, 0.90),  # pastel blue
-    (350, 0.30, 0.95),  # pink
-    (120, 0.25, 0.80),  # pale green
-    (55, 0.25, 0.95),   # cream
-    (0, 0.05, 0.62),    # light grey (not bright enough for white)
-    (35, 0.25, 0.90),   # beige
-    (0, 0.80, 0.17),    # dark red (too dark for red)
-))
+DECOY_BGR = tuple(
+    hsv_to_bgr(h, s, v)
+    for h, s, v in (
+        (28, 0.80, 0.90),  # orange, between red and yellow
+        (77, 0.75, 0.80),  # lime, between yellow and green
+        (159, 0.70, 0.60),  # teal, between green and cyan
+        (204, 0.70, 0.85),  # azure, between cyan and blue
+        (290, 0.60, 0.60),  # purple, between blue and red
+        (230, 0.25, 0.90),  # pastel blue
+        (350, 0.30, 0.95),  # pink
+        (120, 0.25, 0.80),  # pale green
+        (55, 0.25, 0.95),  # cream
+        (0, 0.05, 0.62),  # light grey (not bright enough for white)
+        (35, 0.25, 0.90),  # beige
+        (0, 0.80, 0.17),  # dark red (too dark for red)
+    )
+)
 SKIN_BGR = hsv_to_bgr(22, 0.42, 0.85)
 
 
@@ -77,8 +90,10 @@ def gradient_background(rng: np.random.Generator, size: Sequence[int] = (640, 48
     Saturation <= 0.25 and value 0.2-0.65, so the default colour table leaves it unlabelled.
     """
     width, height = _check_size(size)
-    c0, c1 = (np.array(hsv_to_bgr(rng.uniform(0, 360), rng.uniform(0.0, 0.25), rng.uniform(0.2, 0.65)),
-                       np.float32) for _ in range(2))
+    c0, c1 = (
+        np.array(hsv_to_bgr(rng.uniform(0, 360), rng.uniform(0.0, 0.25), rng.uniform(0.2, 0.65)), np.float32)
+        for _ in range(2)
+    )
     angle = rng.uniform(0, np.pi)
     ys, xs = np.mgrid[0:height, 0:width].astype(np.float32)
     t = (xs * np.cos(angle) + ys * np.sin(angle)).astype(np.float32)
@@ -117,8 +132,16 @@ def cluttered_background(rng: np.random.Generator, size: Sequence[int] = (640, 4
     return np.clip(image * falloff[..., None], 0, 255).astype(np.uint8)
 
 
-def draw_sphere(image: Image, center_px: Pixel, radius_px: float, bgr: Sequence[float], *,
-                light_dir: Sequence[float] = (0.0, 0.0, 1.0), ambient: float = 0.45, antialias: bool = True) -> Image:
+def draw_sphere(
+    image: Image,
+    center_px: Pixel,
+    radius_px: float,
+    bgr: Sequence[float],
+    *,
+    light_dir: Sequence[float] = (0.0, 0.0, 1.0),
+    ambient: float = 0.45,
+    antialias: bool = True,
+) -> Image:
     """Draw a Lambert-shaded sphere (a round marker) into ``image``, in place; returns it.
 
     center_px: (x, y) [px], sub-pixel; radius_px [px]; bgr: paint colour (0..255).
@@ -161,8 +184,14 @@ def draw_capsule(image: Image, p0: Pixel, p1: Pixel, radius_px: float, bgr: Sequ
     return image
 
 
-def draw_hand(image: Image, wrist_px: ArrayLike, tips_px: ArrayLike, *, finger_radius_px: float = 7.0,
-              bgr: Sequence[float] = SKIN_BGR) -> Image:
+def draw_hand(
+    image: Image,
+    wrist_px: ArrayLike,
+    tips_px: ArrayLike,
+    *,
+    finger_radius_px: float = 7.0,
+    bgr: Sequence[float] = SKIN_BGR,
+) -> Image:
     """A flat skin-coloured 2-D hand, in place: a palm and a capsule from it to each tip.
 
     wrist_px: (2,) [px]; tips_px: (5, 2) [px], thumb first. The palm is the ellipse
@@ -175,9 +204,17 @@ def draw_hand(image: Image, wrist_px: ArrayLike, tips_px: ArrayLike, *, finger_r
     length = max(float(np.linalg.norm(bases.mean(axis=0) - wrist)), 1.0)
     width = max(float(np.linalg.norm(bases[1] - bases[4])), length * 0.6)
     angle = float(np.degrees(np.arctan2(*(bases.mean(axis=0) - wrist)[::-1])))
-    cv2.ellipse(image, (int(round(center[0])), int(round(center[1]))),
-                (int(round(0.6 * length)), int(round(0.55 * width))), angle, 0, 360,
-                tuple(int(c) for c in bgr), -1, cv2.LINE_AA)
+    cv2.ellipse(
+        image,
+        (int(round(center[0])), int(round(center[1]))),
+        (int(round(0.6 * length)), int(round(0.55 * width))),
+        angle,
+        0,
+        360,
+        tuple(int(c) for c in bgr),
+        -1,
+        cv2.LINE_AA,
+    )
     for base, tip in zip(bases, tips, strict=True):
         draw_capsule(image, base, tip, finger_radius_px, bgr)
     return image

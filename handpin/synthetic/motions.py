@@ -39,8 +39,12 @@ _BASE_DEG = {
     **{f"{f}_mp_pitch": v for f, v in zip(FINGERS, (-12.0, -16.0, -20.0, -24.0), strict=True)},
     **{f"{f}_pip": v for f, v in zip(FINGERS, (-18.0, -22.0, -26.0, -30.0), strict=True)},
     **{f"{f}_mp_yaw": v for f, v in zip(FINGERS, (6.0, 1.0, -4.0, -9.0), strict=True)},
-    "thumb_cm_yaw": -5.0, "thumb_cm_pitch": 12.0, "thumb_mp_pitch": -8.0, "thumb_ip": -10.0,
-    "wrist_pitch": 8.0, "elbow_roll": -10.0,
+    "thumb_cm_yaw": -5.0,
+    "thumb_cm_pitch": 12.0,
+    "thumb_mp_pitch": -8.0,
+    "thumb_ip": -10.0,
+    "wrist_pitch": 8.0,
+    "elbow_roll": -10.0,
 }
 
 
@@ -105,6 +109,7 @@ def base_pose(hand: HandModel, rng: RngLike = None) -> FloatArray:
 
 # -- the motions (deltas from the base; each returns to zero at both ends) ------
 
+
 def _grasp(track: _Track, rng: np.random.Generator, seconds: float) -> None:
     t = track.t
     n = max(1, int(round(seconds / rng.uniform(1.6, 2.4))))
@@ -121,8 +126,14 @@ def _grasp(track: _Track, rng: np.random.Generator, seconds: float) -> None:
             track.add(f"{f}_pip", g * (-size * rng.uniform(75, 95) * _D - pip0))
             track.add(f"{f}_mp_pitch", g_mp * (-size * rng.uniform(50, 75) * _D - mp0))
         g = pulse(t, start + rng.uniform(0.0, 0.1) * period, 0.3 * period, 0.1 * period, 0.3 * period)
-        for joint, deg in (("thumb_cm_pitch", 30), ("thumb_cm_yaw", -12), ("thumb_cm_roll", 15),
-                           ("thumb_mp_pitch", -25), ("thumb_mp_yaw", -10), ("thumb_ip", -35)):
+        for joint, deg in (
+            ("thumb_cm_pitch", 30),
+            ("thumb_cm_yaw", -12),
+            ("thumb_cm_roll", 15),
+            ("thumb_mp_pitch", -25),
+            ("thumb_mp_yaw", -10),
+            ("thumb_ip", -35),
+        ):
             track.add(joint, g * size * deg * rng.uniform(0.8, 1.2) * _D)
 
 
@@ -183,16 +194,30 @@ def _forearm(track: _Track, rng: np.random.Generator, seconds: float) -> None:
     t = track.t
     w = ramp(t / 0.6) * ramp((seconds - t) / 0.6)
     f = rng.uniform(0.25, 0.45)
-    track.add("elbow_roll", w * (rng.uniform(-20, -12) + rng.uniform(20, 30)
-                                 * np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi))) * _D)
-    track.add("elbow_yaw", w * (rng.uniform(-15, 0) + rng.uniform(10, 25)
-                                * np.sin(2 * np.pi * rng.uniform(0.15, 0.3) * t + rng.uniform(0, 2 * np.pi))) * _D)
+    track.add(
+        "elbow_roll",
+        w * (rng.uniform(-20, -12) + rng.uniform(20, 30) * np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi))) * _D,
+    )
+    track.add(
+        "elbow_yaw",
+        w
+        * (
+            rng.uniform(-15, 0)
+            + rng.uniform(10, 25) * np.sin(2 * np.pi * rng.uniform(0.15, 0.3) * t + rng.uniform(0, 2 * np.pi))
+        )
+        * _D,
+    )
     lift = pulse(t, 0.2 * seconds, 0.3 * seconds, 0.1 * seconds, 0.3 * seconds)
     track.add("elbow_pitch", -lift * rng.uniform(5, 20) * _D)
 
 
 _MOTION_FNS: dict[str, Callable[[_Track, np.random.Generator, float], None]] = {
-    "grasp": _grasp, "tapping": _tapping, "opposition": _opposition, "wrist": _wrist, "forearm": _forearm}
+    "grasp": _grasp,
+    "tapping": _tapping,
+    "opposition": _opposition,
+    "wrist": _wrist,
+    "forearm": _forearm,
+}
 
 
 def _anatomy(hand: HandModel, q: FloatArray, t: FloatArray, rng: np.random.Generator) -> FloatArray:
@@ -216,8 +241,7 @@ def _drift(hand: HandModel, t: FloatArray, rng: np.random.Generator) -> FloatArr
     return d
 
 
-def _raw_motion(hand: HandModel, name: str, t: FloatArray, base: FloatArray,
-                rng: np.random.Generator) -> FloatArray:
+def _raw_motion(hand: HandModel, name: str, t: FloatArray, base: FloatArray, rng: np.random.Generator) -> FloatArray:
     if name not in _MOTION_FNS:
         raise InputError(f"unknown motion {name!r}; motions are {', '.join(MOTIONS)}")
     track = _Track(hand, t, base)
@@ -240,8 +264,14 @@ def motion(hand: HandModel, name: str, seconds: float = 4.0, fps: float = 30.0, 
     return _anatomy(hand, q, t, rng)
 
 
-def natural_sequence(hand: HandModel, seconds: float = 20.0, fps: float = 30.0, rng: RngLike = None,
-                     neutral_hold: float = 1.0, names: Sequence[str] | None = None) -> FloatArray:
+def natural_sequence(
+    hand: HandModel,
+    seconds: float = 20.0,
+    fps: float = 30.0,
+    rng: RngLike = None,
+    neutral_hold: float = 1.0,
+    names: Sequence[str] | None = None,
+) -> FloatArray:
     """Several motions back to back, (F, 27) [rad], F = round(seconds * fps).
 
     Holds q = 0 (the registration pose) for ``neutral_hold`` s, moves smoothly to
@@ -260,9 +290,11 @@ def natural_sequence(hand: HandModel, seconds: float = 20.0, fps: float = 30.0, 
     n_lead = int(round(lead * fps))
     share = (len(t) - n_lead) // len(order)
     if share < MIN_SECONDS * fps:
-        raise InputError(f"seconds={seconds} leaves under {MIN_SECONDS} s per motion for {len(order)} "
-                         f"motions after the {lead:.1f} s neutral hold; give at least "
-                         f"{lead + MIN_SECONDS * len(order):.1f} s")
+        raise InputError(
+            f"seconds={seconds} leaves under {MIN_SECONDS} s per motion for {len(order)} "
+            f"motions after the {lead:.1f} s neutral hold; give at least "
+            f"{lead + MIN_SECONDS * len(order):.1f} s"
+        )
     base = base_pose(hand, rng)
     q = np.tile(base, (len(t), 1))
     if n_lead:
@@ -274,9 +306,16 @@ def natural_sequence(hand: HandModel, seconds: float = 20.0, fps: float = 30.0, 
     return _anatomy(hand, q, t, rng)
 
 
-def random_sequence(hand: HandModel, seconds: float = 20.0, fps: float = 30.0, rng: RngLike = None,
-                    neutral_hold: float = 1.0, reach: float = 0.6, arm_reach: float = 0.25,
-                    segment: tuple[float, float] = (0.5, 1.3)) -> FloatArray:
+def random_sequence(
+    hand: HandModel,
+    seconds: float = 20.0,
+    fps: float = 30.0,
+    rng: RngLike = None,
+    neutral_hold: float = 1.0,
+    reach: float = 0.6,
+    arm_reach: float = 0.25,
+    segment: tuple[float, float] = (0.5, 1.3),
+) -> FloatArray:
     """Random smooth joint trajectories within the limits, (F, 27) [rad]: motion not made like the others.
 
     None of the anatomy of :func:`natural_sequence` (no DIP/PIP coupling, no converging
@@ -291,8 +330,9 @@ def random_sequence(hand: HandModel, seconds: float = 20.0, fps: float = 30.0, r
     if not 0.0 < reach <= 1.0 or not 0.0 <= arm_reach <= 1.0:
         raise InputError(f"reach must be in (0, 1] and arm_reach in [0, 1], got {reach!r}, {arm_reach!r}")
     if not 0.05 <= segment[0] <= segment[1]:
-        raise InputError(f"segment must be (shortest, longest) seconds with 0.05 <= shortest <= longest, "
-                         f"got {segment!r}")
+        raise InputError(
+            f"segment must be (shortest, longest) seconds with 0.05 <= shortest <= longest, got {segment!r}"
+        )
     if not isinstance(neutral_hold, (int, float)) or neutral_hold < 0:
         raise InputError(f"neutral_hold must be a duration >= 0 s, got {neutral_hold!r}")
     arm = np.zeros(hand.nq, bool)
@@ -311,8 +351,9 @@ def random_sequence(hand: HandModel, seconds: float = 20.0, fps: float = 30.0, r
     return hand.clip(q)
 
 
-def opposition_pose(hand: HandModel, finger: str, base: FloatArray | None = None, rng: RngLike = None,
-                    iterations: int = 60) -> FloatArray:
+def opposition_pose(
+    hand: HandModel, finger: str, base: FloatArray | None = None, rng: RngLike = None, iterations: int = 60
+) -> FloatArray:
     """A pose (27,) [rad] with the thumb pad on the pad of ``finger``'s tip.
 
     The finger flexes to a seeded template (more for the ulnar fingers); the
@@ -327,10 +368,17 @@ def opposition_pose(hand: HandModel, finger: str, base: FloatArray | None = None
     model, data, qi = hand.model, hand.data, hand.q_index
     q = np.zeros(hand.nq) if base is None else hand.check_q(base).copy()
     i = FINGERS.index(finger)
-    template = {f"{finger}_mp_yaw": 3.0 * i, f"{finger}_mp_pitch": -30.0 - 7.0 * i,
-                f"{finger}_pip": -35.0 - 6.0 * i,
-                "thumb_cm_yaw": -20.0, "thumb_cm_pitch": 40.0, "thumb_cm_roll": 25.0,
-                "thumb_mp_yaw": -20.0, "thumb_mp_pitch": -20.0, "thumb_ip": -20.0}
+    template = {
+        f"{finger}_mp_yaw": 3.0 * i,
+        f"{finger}_mp_pitch": -30.0 - 7.0 * i,
+        f"{finger}_pip": -35.0 - 6.0 * i,
+        "thumb_cm_yaw": -20.0,
+        "thumb_cm_pitch": 40.0,
+        "thumb_cm_roll": 25.0,
+        "thumb_mp_yaw": -20.0,
+        "thumb_mp_pitch": -20.0,
+        "thumb_ip": -20.0,
+    }
     for joint, deg in template.items():
         q[qi[joint]] = (deg + rng.uniform(-4.0, 4.0)) * _D
     q[qi[f"{finger}_dip"]] = 2.0 / 3.0 * q[qi[f"{finger}_pip"]]
@@ -343,8 +391,10 @@ def opposition_pose(hand: HandModel, finger: str, base: FloatArray | None = None
         pin.framesForwardKinematics(model, data, q)
         palmar = -data.oMf[tip].rotation[:, 2]
         err = data.oMf[thumb].translation - data.oMf[tip].translation - PAD_GAP * palmar
-        jac = (pin.computeFrameJacobian(model, data, q, thumb, pin.LOCAL_WORLD_ALIGNED)[:3]
-               - pin.computeFrameJacobian(model, data, q, tip, pin.LOCAL_WORLD_ALIGNED)[:3])[:, free]
+        jac = (
+            pin.computeFrameJacobian(model, data, q, thumb, pin.LOCAL_WORLD_ALIGNED)[:3]
+            - pin.computeFrameJacobian(model, data, q, tip, pin.LOCAL_WORLD_ALIGNED)[:3]
+        )[:, free]
         step = np.linalg.solve(jac.T @ jac + lam * np.eye(len(free)), jac.T @ err + lam * (q[free] - ref))
         q[free] -= step
         q = hand.clip(q)

@@ -33,8 +33,9 @@ MOTION_RATIO = 2.0 / 3.0  # the DIP/PIP ratio handpin.synthetic.motions builds i
 RATIO_RANGE = (0.55, 0.80)  # the fingers' DIP/PIP ratios drawn (people: roughly 0.5-0.8)
 
 
-def random_shape(rng: RngLike = None, hand_length: float = 0.20, side: str = "right",
-                 spread: float = 0.15) -> HandShape:
+def random_shape(
+    rng: RngLike = None, hand_length: float = 0.20, side: str = "right", spread: float = 0.15
+) -> HandShape:
     """A hand up to ``spread`` off the default proportions of ``hand_length``, per digit independently.
 
     Every segment is its default times a factor uniform in [1 - spread, 1 + spread]; each
@@ -63,8 +64,9 @@ def random_shape(rng: RngLike = None, hand_length: float = 0.20, side: str = "ri
     return default.replace(digits=digits)
 
 
-def population(n: int = 5, seed: int = 0, hand_length: float = 0.20, side: str = "right",
-               spread: float = 0.15) -> list[HandShape]:
+def population(
+    n: int = 5, seed: int = 0, hand_length: float = 0.20, side: str = "right", spread: float = 0.15
+) -> list[HandShape]:
     """``n`` seeded hands of :func:`random_shape`."""
     if not isinstance(n, int) or n < 1:
         raise InputError(f"n must be a number of hands >= 1, got {n!r}")
@@ -81,8 +83,14 @@ def with_ratios(hand: HandModel, q: FloatArray, base_ratio: float = MOTION_RATIO
     return hand.clip(q)
 
 
-def natural_motion(hand: HandModel, seconds: float = 20.0, fps: float = 30.0, rng: RngLike = None,
-                   neutral_hold: float = 1.0, names: Sequence[str] | None = None) -> FloatArray:
+def natural_motion(
+    hand: HandModel,
+    seconds: float = 20.0,
+    fps: float = 30.0,
+    rng: RngLike = None,
+    neutral_hold: float = 1.0,
+    names: Sequence[str] | None = None,
+) -> FloatArray:
     """:func:`~handpin.synthetic.motions.natural_sequence` with the hand's own DIP/PIP ratios."""
     return with_ratios(hand, natural_sequence(hand, seconds, fps, rng, neutral_hold, names))
 
@@ -99,8 +107,9 @@ def _twice(u: FloatArray) -> FloatArray:
     return 0.5 - 0.5 * np.cos(4 * np.pi * np.clip(u, 0.0, 1.0))
 
 
-def range_of_motion(hand: HandModel, fps: float = FPS, rng: RngLike = None,
-                    speed: float = 1.0) -> tuple[FloatArray, list[tuple[str, int, int]]]:
+def range_of_motion(
+    hand: HandModel, fps: float = FPS, rng: RngLike = None, speed: float = 1.0
+) -> tuple[FloatArray, list[tuple[str, int, int]]]:
     """A person following the calibration protocol with this hand: (q (F, 27) [rad], phases).
 
     Phases take the protocol's default seconds divided by ``speed``; ``phases`` is the
@@ -137,8 +146,9 @@ def range_of_motion(hand: HandModel, fps: float = FPS, rng: RngLike = None,
     return hand.clip(q), phases
 
 
-def _add_phase(hand: HandModel, q: FloatArray, t: FloatArray, name: str, a: int, b: int,
-               rng: np.random.Generator) -> None:
+def _add_phase(
+    hand: HandModel, q: FloatArray, t: FloatArray, name: str, a: int, b: int, rng: np.random.Generator
+) -> None:
     """One protocol phase's movement, added to q[a:b] in place (the thumb phase draws from ``rng``)."""
     qi = hand.q_index
     u = (t[a:b] - t[a]) / max(t[b - 1] - t[a], 1e-9)

@@ -85,8 +85,10 @@ class Balls:
         centers = np.asarray(self.centers, dtype=float).reshape(-1, 3)
         radii = np.asarray(self.radii, dtype=float).ravel()
         if len(radii) != len(centers) or len(self.colors) != len(centers) or not np.all(radii > 0):
-            raise InputError(f"Balls needs as many positive radii [m] and colours as centres, got {len(centers)} "
-                             f"centres, {len(radii)} radii, {len(self.colors)} colours")
+            raise InputError(
+                f"Balls needs as many positive radii [m] and colours as centres, got {len(centers)} "
+                f"centres, {len(radii)} radii, {len(self.colors)} colours"
+            )
         if len(centers) > MAX_BALLS:
             raise InputError(f"at most {MAX_BALLS} extra balls per render, got {len(centers)}")
         object.__setattr__(self, "centers", centers)
@@ -161,14 +163,25 @@ class HandRenderer:
         self._marker_colors = [tuple(float(c) for c in bgr) for bgr in MARKER_BGR]
         self._skin = np.array(SKIN_BGR, dtype=float)
 
-    def render(self, q: ArrayLike, camera: Camera, background: Image | None = None, light: Light = Light(),
-               balls: Balls | None = None) -> View:
+    def render(
+        self,
+        q: ArrayLike,
+        camera: Camera,
+        background: Image | None = None,
+        light: Light = Light(),
+        balls: Balls | None = None,
+    ) -> View:
         """The hand at ``q`` seen by ``camera`` over ``background`` (default: mid grey), with any extra ``balls``."""
         return self._draw(self.skin.points(q), camera, background, light, balls)
 
-    def render_stereo(self, q: ArrayLike, cameras: Sequence[Camera],
-                      backgrounds: Sequence[Image | None] = (None, None), light: Light = Light(),
-                      balls: Balls | None = None) -> tuple[View, View]:
+    def render_stereo(
+        self,
+        q: ArrayLike,
+        cameras: Sequence[Camera],
+        backgrounds: Sequence[Image | None] = (None, None),
+        light: Light = Light(),
+        balls: Balls | None = None,
+    ) -> tuple[View, View]:
         """The hand at ``q`` in both cameras of a pair (forward kinematics once)."""
         points = self.skin.points(q)
         (left, right), (bg_left, bg_right) = cameras, backgrounds
@@ -176,8 +189,9 @@ class HandRenderer:
 
     # -- drawing -----------------------------------------------------------------
 
-    def _draw(self, points_m: FloatArray, camera: Camera, background: Image | None, light: Light,
-              balls: Balls | None = None) -> View:
+    def _draw(
+        self, points_m: FloatArray, camera: Camera, background: Image | None, light: Light, balls: Balls | None = None
+    ) -> View:
         w, h = camera.image_size
         image = self._canvas(background, (w, h))
         labels = np.zeros((h, w), np.uint8)  # who owns each pixel: 0 nobody, k + 1 marker k, 7 + j ball j, 255 skin
@@ -191,8 +205,10 @@ class HandRenderer:
         dist = np.linalg.norm(pc[self._center_rows], axis=1)
         colors = self._shade(self._normals(pc, dist) @ light_c, light.ambient).tolist()
         radius_px = _radius_px(f, self._radii, dist)
-        in_front = [bool(pc[rows, 2].min() > NEAR) if len(rows) else bool(pc[c, 2] > NEAR)
-                    for rows, c in zip(self._rows, self._center_rows, strict=True)]
+        in_front = [
+            bool(pc[rows, 2].min() > NEAR) if len(rows) else bool(pc[c, 2] > NEAR)
+            for rows, c in zip(self._rows, self._center_rows, strict=True)
+        ]
         m_rows = self.skin.marker_rows
         m_dist = np.linalg.norm(pc[m_rows], axis=1)
         m_radius_px = _radius_px(f, self.hand.marker_offset, m_dist)
@@ -212,8 +228,15 @@ class HandRenderer:
             if i >= n_hand:
                 j = i - n_hand
                 if balls is not None and b_pc[j, 2] > NEAR:
-                    b_drawn[j] = self._draw_ball(image, labels, b_uv[j], b_radius_px[j], balls.colors[j],
-                                                 _FIRST_BALL_LABEL + j, light.marker_ambient)
+                    b_drawn[j] = self._draw_ball(
+                        image,
+                        labels,
+                        b_uv[j],
+                        b_radius_px[j],
+                        balls.colors[j],
+                        _FIRST_BALL_LABEL + j,
+                        light.marker_ambient,
+                    )
             elif i >= n_prims:
                 k = i - n_prims
                 if m_drawable[k]:
@@ -221,14 +244,27 @@ class HandRenderer:
             elif self.draw_skin and in_front[i]:
                 self._draw_primitive(image, labels, i, pc, fixed, float(radius_px[i]), colors[i], light_c, light)
         coverage = self._coverage(labels, uv[m_rows], m_radius_px, drawn)
-        ball_view = None if balls is None else BallView(
-            b_uv, b_radius_px, self._coverage(labels, b_uv, b_radius_px, b_drawn, _FIRST_BALL_LABEL))
+        ball_view = (
+            None
+            if balls is None
+            else BallView(b_uv, b_radius_px, self._coverage(labels, b_uv, b_radius_px, b_drawn, _FIRST_BALL_LABEL))
+        )
         if light.gain != 1.0:
             image = cv2.convertScaleAbs(image, alpha=light.gain)  # type: ignore[assignment]  # uint8 out; stubs: any
         return View(image, uv[m_rows], coverage, coverage >= VISIBLE_COVERAGE, m_radius_px, labels, ball_view)
 
-    def _draw_primitive(self, image: Image, labels: Image, i: int, pc: FloatArray, fixed: npt.NDArray[np.int32],
-                        radius_px: float, color: Sequence[float], light_c: FloatArray, light: Light) -> None:
+    def _draw_primitive(
+        self,
+        image: Image,
+        labels: Image,
+        i: int,
+        pc: FloatArray,
+        fixed: npt.NDArray[np.int32],
+        radius_px: float,
+        color: Sequence[float],
+        light_c: FloatArray,
+        light: Light,
+    ) -> None:
         """Skin primitive ``i`` (a sphere, a cylinder or a box) into ``image``, its skin label into ``labels``."""
         kind = self._kinds[i]
         if kind == SPHERE:
@@ -273,8 +309,16 @@ class HandRenderer:
         lam = ambient + (1.0 - ambient) * np.clip(cos_light, 0.0, 1.0)
         return lam[:, None] * self._skin[None]
 
-    def _draw_box(self, image: Image, labels: Image, pc: FloatArray, fixed: npt.NDArray[np.int32],
-                  corner_rows: IntArray, light_c: FloatArray, ambient: float) -> None:
+    def _draw_box(
+        self,
+        image: Image,
+        labels: Image,
+        pc: FloatArray,
+        fixed: npt.NDArray[np.int32],
+        corner_rows: IntArray,
+        light_c: FloatArray,
+        ambient: float,
+    ) -> None:
         """The faces of a box that face the camera, each with its own shade."""
         corners = pc[corner_rows]
         center = corners.mean(axis=0)
@@ -294,8 +338,15 @@ class HandRenderer:
         return self._draw_ball(image, labels, uv, radius_px, self._marker_colors[k], k + 1, light.marker_ambient)
 
     @staticmethod
-    def _draw_ball(image: Image, labels: Image, uv: FloatArray, radius_px: float, color: Sequence[float],
-                   label: int, ambient: float) -> int:
+    def _draw_ball(
+        image: Image,
+        labels: Image,
+        uv: FloatArray,
+        radius_px: float,
+        color: Sequence[float],
+        label: int,
+        ambient: float,
+    ) -> int:
         """Draw a shaded ball labelled ``label``; returns the pixel count of its full disc (inside the image or not)."""
         draw_sphere(image, uv, radius_px, color, ambient=ambient)
         c = (int(round(uv[0] * _ONE)), int(round(uv[1] * _ONE)))
@@ -309,8 +360,9 @@ class HandRenderer:
         return int(np.count_nonzero(scratch))
 
     @staticmethod
-    def _coverage(labels: Image, uv: FloatArray, radius_px: FloatArray, drawn: FloatArray,
-                  first_label: int = 1) -> FloatArray:
+    def _coverage(
+        labels: Image, uv: FloatArray, radius_px: FloatArray, drawn: FloatArray, first_label: int = 1
+    ) -> FloatArray:
         """(n,) the fraction of each disc (marker k labelled ``first_label + k``) still labelled as it."""
         h, w = labels.shape
         coverage = np.zeros(len(uv))
@@ -329,8 +381,15 @@ def renderer_for(hand: HandModel) -> HandRenderer:
     return hand.memo("synthetic.renderer", lambda: HandRenderer(hand))
 
 
-def render_view(hand: HandModel, q: ArrayLike, camera: Camera, background: Image | None = None,
-                light: Light = Light(), noise_sigma: float = 0.0, rng: np.random.Generator | None = None) -> Image:
+def render_view(
+    hand: HandModel,
+    q: ArrayLike,
+    camera: Camera,
+    background: Image | None = None,
+    light: Light = Light(),
+    noise_sigma: float = 0.0,
+    rng: np.random.Generator | None = None,
+) -> Image:
     """(H, W, 3) uint8 BGR image of the hand at ``q`` seen by ``camera``.
 
     ``noise_sigma`` [8-bit levels] > 0 adds Gaussian sensor noise drawn from
@@ -341,9 +400,16 @@ def render_view(hand: HandModel, q: ArrayLike, camera: Camera, background: Image
     return _noisy(image, noise_sigma, rng)
 
 
-def render_stereo(hand: HandModel, q: ArrayLike, rig: StereoRig, cMm: pin.SE3,
-                  backgrounds: Sequence[Image | None] = (None, None), light: Light = Light(),
-                  noise_sigma: float = 0.0, rng: np.random.Generator | None = None) -> tuple[Image, Image]:
+def render_stereo(
+    hand: HandModel,
+    q: ArrayLike,
+    rig: StereoRig,
+    cMm: pin.SE3,
+    backgrounds: Sequence[Image | None] = (None, None),
+    light: Light = Light(),
+    noise_sigma: float = 0.0,
+    rng: np.random.Generator | None = None,
+) -> tuple[Image, Image]:
     """(left, right) images of the hand at ``q`` through a stereo rig whose left camera sees the model at ``cMm``."""
     left, right = renderer_for(hand).render_stereo(q, Camera.stereo_pair(rig, cMm), backgrounds, light)
     return _noisy(left.image, noise_sigma, rng), _noisy(right.image, noise_sigma, rng)
@@ -353,6 +419,8 @@ def _noisy(image: Image, sigma: float, rng: np.random.Generator | None) -> Image
     if sigma == 0:
         return image
     if not isinstance(rng, np.random.Generator) or not sigma > 0:
-        raise InputError(f"sensor noise needs noise_sigma > 0 [8-bit levels] and a numpy Generator rng, "
-                         f"got noise_sigma={sigma!r}, rng={type(rng).__name__}")
+        raise InputError(
+            f"sensor noise needs noise_sigma > 0 [8-bit levels] and a numpy Generator rng, "
+            f"got noise_sigma={sigma!r}, rng={type(rng).__name__}"
+        )
     return add_sensor_noise(image, rng, sigma)

@@ -74,8 +74,7 @@ class Camera:
     def stereo_pair(cls, rig: StereoRig, cMm: pin.SE3) -> tuple[Camera, Camera]:
         """The (left, right) cameras of a stereo rig whose left camera sees the model at ``cMm``."""
         rMl = pin.SE3(np.array(rig.R), np.array(rig.T))
-        return (cls(rig.K1, rig.D1, cMm, rig.image_size),
-                cls(rig.K2, rig.D2, rMl * cMm, rig.image_size))
+        return (cls(rig.K1, rig.D1, cMm, rig.image_size), cls(rig.K2, rig.D2, rMl * cMm, rig.image_size))
 
     def project(self, points_m: ArrayLike) -> FloatArray:
         """(N, 3) model-frame points [m] -> (N, 2) distorted pixels; NaN rows behind the camera."""
@@ -113,8 +112,9 @@ def look_at(eye: ArrayLike, target: ArrayLike) -> pin.SE3:
     return pin.SE3(np.column_stack([x, y, z]), eye_m)
 
 
-def intrinsics(image_size: Sequence[int], fov_deg: float, principal_offset: Sequence[float] = (0.0, 0.0),
-               focal_scale: float = 1.0) -> FloatArray:
+def intrinsics(
+    image_size: Sequence[int], fov_deg: float, principal_offset: Sequence[float] = (0.0, 0.0), focal_scale: float = 1.0
+) -> FloatArray:
     """A (3, 3) pinhole matrix for a horizontal field of view ``fov_deg`` [deg] (square pixels).
 
     The principal point is the image centre ((w - 1) / 2, (h - 1) / 2) px plus
@@ -124,15 +124,21 @@ def intrinsics(image_size: Sequence[int], fov_deg: float, principal_offset: Sequ
     if not 1.0 < fov_deg < 170.0:
         raise InputError(f"fov_deg must be a horizontal field of view in degrees in (1, 170), got {fov_deg!r}")
     f = focal_scale * (w / 2.0) / math.tan(math.radians(fov_deg) / 2.0)
-    return np.array([[f, 0.0, (w - 1) / 2.0 + principal_offset[0]],
-                     [0.0, f, (h - 1) / 2.0 + principal_offset[1]],
-                     [0.0, 0.0, 1.0]])
+    return np.array(
+        [[f, 0.0, (w - 1) / 2.0 + principal_offset[0]], [0.0, f, (h - 1) / 2.0 + principal_offset[1]], [0.0, 0.0, 1.0]]
+    )
 
 
-def virtual_rig(baseline: float = 0.12, distance: float = 0.5, image_size: Sequence[int] = (640, 480),
-                fov_deg: float = 60.0, distortion: ArrayLike = MILD_DISTORTION,
-                elevation_deg: float = DEFAULT_ELEVATION_DEG, azimuth_deg: float = DEFAULT_AZIMUTH_DEG,
-                target: ArrayLike = DEFAULT_TARGET) -> tuple[StereoRig, pin.SE3]:
+def virtual_rig(
+    baseline: float = 0.12,
+    distance: float = 0.5,
+    image_size: Sequence[int] = (640, 480),
+    fov_deg: float = 60.0,
+    distortion: ArrayLike = MILD_DISTORTION,
+    elevation_deg: float = DEFAULT_ELEVATION_DEG,
+    azimuth_deg: float = DEFAULT_AZIMUTH_DEG,
+    target: ArrayLike = DEFAULT_TARGET,
+) -> tuple[StereoRig, pin.SE3]:
     """Two cameras over the hand; returns ``(rig, cMm)``.
 
     Args:
@@ -178,13 +184,13 @@ def virtual_rig(baseline: float = 0.12, distance: float = 0.5, image_size: Seque
     K1 = intrinsics(image_size, fov_deg)
     K2 = intrinsics(image_size, fov_deg, principal_offset=(3.0, -2.0), focal_scale=1.01)
     width, height = image_size
-    rig = StereoRig(image_size=(width, height), K1=K1, D1=d1, K2=K2, D2=d2,
-                    R=rMl.rotation, T=rMl.translation)
+    rig = StereoRig(image_size=(width, height), K1=K1, D1=d1, K2=K2, D2=d2, R=rMl.rotation, T=rMl.translation)
     return rig, mMl.inverse()
 
 
-def rig_for_hand(hand: HandModel, distance: float = 0.5, baseline: float = 0.12,
-                 **kwargs: Any) -> tuple[StereoRig, pin.SE3]:
+def rig_for_hand(
+    hand: HandModel, distance: float = 0.5, baseline: float = 0.12, **kwargs: Any
+) -> tuple[StereoRig, pin.SE3]:
     """:func:`virtual_rig` aimed at this hand's working volume; returns ``(rig, cMm)``.
 
     The default target and ``distance`` [m] are scaled by the hand's reach

@@ -40,16 +40,27 @@ if TYPE_CHECKING:
 WALL, NEAR, MOVING = "wall", "near", "moving"
 # Apparent radius (of the disc of the same outline area) of an object over a marker's at the hand's
 # distance, per size class; "shaped" objects are rings and bars, about a marker's size but not a full disc.
-SIZE_RATIOS = {"speck": (0.15, 0.3), "small": (0.35, 0.6), "marker": (0.75, 1.3), "large": (2.5, 8.0),
-               "shaped": (1.2, 3.0)}
+SIZE_RATIOS = {
+    "speck": (0.15, 0.3),
+    "small": (0.35, 0.6),
+    "marker": (0.75, 1.3),
+    "large": (2.5, 8.0),
+    "shaped": (1.2, 3.0),
+}
 _BAR_WIDTH = (0.7, 1.0)  # a bar's half width over a marker's radius (apparent)
 _BAR_LENGTH = (3.0, 5.0)  # a bar's length over its width
 _RING_HOLE = (0.55, 0.7)  # a ring's inner radius over its outer
 # Darker, room versions of the marker colours (hue [deg], saturation, value), MARKER_NAMES order:
 # off-white paper, dark blue, maroon, dark green, teal, olive. The default colour table labels each
 # as its marker, as it labels such objects in a real room.
-ROOM_HSV = ((40.0, 0.04, 0.98), (228.0, 0.85, 0.45), (354.0, 0.85, 0.47), (128.0, 0.80, 0.42),
-            (184.0, 0.85, 0.52), (57.0, 0.85, 0.58))
+ROOM_HSV = (
+    (40.0, 0.04, 0.98),
+    (228.0, 0.85, 0.45),
+    (354.0, 0.85, 0.47),
+    (128.0, 0.80, 0.42),
+    (184.0, 0.85, 0.52),
+    (57.0, 0.85, 0.58),
+)
 ROOM_BGR: tuple[BGR, ...] = tuple(hsv_to_bgr(*hsv) for hsv in ROOM_HSV)
 _SHADE = {0: (0.95, 1.0)}  # per marker: how much darker an object may be lit; default below
 _DEFAULT_SHADE = (0.85, 1.0)
@@ -99,14 +110,15 @@ class RoomClutter:
         for name in ("near_range", "wall_range", "moving_depth"):
             lo, hi = getattr(self, name)
             if not 0.0 < lo <= hi <= 10.0:
-                raise InputError(f"RoomClutter.{name} must be (low, high) metres with 0 < low <= high <= 10, "
-                                 f"got {getattr(self, name)!r}")
+                raise InputError(
+                    f"RoomClutter.{name} must be (low, high) metres with 0 < low <= high <= 10, "
+                    f"got {getattr(self, name)!r}"
+                )
         if not self.crossing_s > 0:
             raise InputError(f"RoomClutter.crossing_s must be a positive number of seconds, got {self.crossing_s!r}")
         per_color = self.small + self.like + self.large + self.hollow + self.elongated
         if self.near + int(self.moving) > MAX_BALLS or 6 * per_color + self.specks > 250:
-            raise InputError("RoomClutter asks for too many objects (at most 250 on the wall and "
-                             f"{MAX_BALLS} balls)")
+            raise InputError(f"RoomClutter asks for too many objects (at most 250 on the wall and {MAX_BALLS} balls)")
 
 
 @dataclass(frozen=True, eq=False)
@@ -144,9 +156,19 @@ class ClutterTruth:
 
     def swapped(self) -> ClutterTruth:
         """The same truth with the two images exchanged (for frames whose left and right are swapped)."""
-        return ClutterTruth(self.objects, self.centers, self.markers, self.uv_right, self.uv_left,
-                            self.radius_right, self.radius_left, self.coverage_right, self.coverage_left,
-                            self.visible_right, self.visible_left)
+        return ClutterTruth(
+            self.objects,
+            self.centers,
+            self.markers,
+            self.uv_right,
+            self.uv_left,
+            self.radius_right,
+            self.radius_left,
+            self.coverage_right,
+            self.coverage_left,
+            self.visible_right,
+            self.visible_left,
+        )
 
 
 class Room:
@@ -266,15 +288,18 @@ class Room:
                 half = (radius, radius * float(rng.uniform(0.4, 0.8)), radius * float(rng.uniform(0.1, 0.3)))
             inner = radius * float(rng.uniform(*_RING_HOLE)) if kind == RING else 0.0
             bgr, shade = self._color(marker, dark)
-            objects.append(RoomObject(kind, WALL, marker, size, dark, shaded(bgr, shade), center, radius, axes, half,
-                                      inner))
+            objects.append(
+                RoomObject(kind, WALL, marker, size, dark, shaded(bgr, shade), center, radius, axes, half, inner)
+            )
         return objects
 
     def _near_balls(self, marker_radius_m: float) -> list[RoomObject]:
         cfg, rng = self.config, self._rng
         lo, hi = cfg.near_range
-        hand_uv = [project_camera_frame(self.hand_markers @ R.T + T, K, D)
-                   for (R, T), K, D in zip(self._poses, self._K, self._D, strict=True)]
+        hand_uv = [
+            project_camera_frame(self.hand_markers @ R.T + T, K, D)
+            for (R, T), K, D in zip(self._poses, self._K, self._D, strict=True)
+        ]
         objects = []
         for j in range(cfg.near):
             marker, dark = j % 6, (j // 6) % 2 == 1
@@ -286,15 +311,18 @@ class Room:
                 gap = np.linalg.norm(self.hand_markers - candidate, axis=1).min()
                 if not (lo <= gap <= hi and candidate[2] > 0.25 and self._inside(candidate, margin=12.0)):
                     continue
-                clear = all(np.linalg.norm(uv - project_camera_frame((R @ candidate + T)[None], K, D), axis=1).min()
-                            > 4.0 * self.marker_radius_px + 6.0
-                            for uv, (R, T), K, D in zip(hand_uv, self._poses, self._K, self._D, strict=True))
+                clear = all(
+                    np.linalg.norm(uv - project_camera_frame((R @ candidate + T)[None], K, D), axis=1).min()
+                    > 4.0 * self.marker_radius_px + 6.0
+                    for uv, (R, T), K, D in zip(hand_uv, self._poses, self._K, self._D, strict=True)
+                )
                 if clear:
                     center = candidate
                     break
             bgr, shade = self._color(marker, dark)
-            objects.append(RoomObject(BALL, NEAR, marker, "marker", dark, shaded(bgr, shade), center, radius,
-                                      np.eye(3)))
+            objects.append(
+                RoomObject(BALL, NEAR, marker, "marker", dark, shaded(bgr, shade), center, radius, np.eye(3))
+            )
         return objects
 
     def _moving_ball(self) -> list[RoomObject]:
@@ -350,8 +378,11 @@ class Room:
         colors = [o.bgr for o in self._ball_objects]
         if self._ball_objects[-1].place == MOVING:
             colors[-1] = MARKER_BGR[int(markers[-1])]
-        return Balls(centers[self.n_wall:] @ R.T + T, np.array([o.radius for o in self._ball_objects]),
-                     tuple((float(b), float(g), float(r)) for b, g, r in colors))
+        return Balls(
+            centers[self.n_wall :] @ R.T + T,
+            np.array([o.radius for o in self._ball_objects]),
+            tuple((float(b), float(g), float(r)) for b, g, r in colors),
+        )
 
     def truth(self, t: float, views: Sequence[View]) -> ClutterTruth:
         """Where every object is in the two rendered ``views`` (left, right) of time ``t`` [s]."""
@@ -379,8 +410,19 @@ class Room:
                 coverage[n_wall:] = view.balls.coverage
             per_camera.append((uv, radius, coverage))
         (uv_l, r_l, c_l), (uv_r, r_r, c_r) = per_camera
-        return ClutterTruth(self.objects, centers, markers, uv_l, uv_r, r_l, r_r, c_l, c_r,
-                            c_l >= VISIBLE_COVERAGE, c_r >= VISIBLE_COVERAGE)
+        return ClutterTruth(
+            self.objects,
+            centers,
+            markers,
+            uv_l,
+            uv_r,
+            r_l,
+            r_r,
+            c_l,
+            c_r,
+            c_l >= VISIBLE_COVERAGE,
+            c_r >= VISIBLE_COVERAGE,
+        )
 
     def owner(self, camera: int) -> Image:
         """(H, W) uint8: which wall object each pixel of camera ``camera``'s (0 left, 1 right) background shows.
@@ -406,7 +448,7 @@ class Room:
             ids = np.zeros(image.shape[:2], np.uint8)
             R, T = self._poses[camera]
             K, D = self._K[camera], self._D[camera]
-            wall = self.objects[:self.n_wall]
+            wall = self.objects[: self.n_wall]
             depth = [float(np.linalg.norm(R @ o.center + T)) for o in wall]
             projections: list[WallProjection | None] = [None] * len(wall)
             for j in np.argsort(depth)[::-1].tolist():  # far to near

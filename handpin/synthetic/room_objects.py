@@ -72,8 +72,9 @@ class WallProjection:
     area: float  # [px] the pixels it owns alone (its outline less a ring's hole), inside the image or not
 
 
-def paint_object(image: Image, ids: Image, obj: RoomObject, label: int, R: FloatArray, T: FloatArray,
-                 K: FloatArray, D: FloatArray) -> WallProjection:
+def paint_object(
+    image: Image, ids: Image, obj: RoomObject, label: int, R: FloatArray, T: FloatArray, K: FloatArray, D: FloatArray
+) -> WallProjection:
     """Paint one wall object into ``image`` (its label into ``ids``); returns its projection."""
     center_c = R @ obj.center + T
     uv = project_camera_frame(center_c[None], K, D)[0]
@@ -102,16 +103,30 @@ def paint_object(image: Image, ids: Image, obj: RoomObject, label: int, R: Float
     return WallProjection(uv, math.sqrt(area / math.pi), area - hole)
 
 
-def _paint_box(image: Image, ids: Image, obj: RoomObject, label: int, front_c: FloatArray, axes_c: FloatArray,
-               K: FloatArray, D: FloatArray) -> FloatArray:
+def _paint_box(
+    image: Image,
+    ids: Image,
+    obj: RoomObject,
+    label: int,
+    front_c: FloatArray,
+    axes_c: FloatArray,
+    K: FloatArray,
+    D: FloatArray,
+) -> FloatArray:
     """The box's faces that face the camera, the front one in full colour, the others darker."""
     a, b, d = obj.half_size
     body = front_c - d * axes_c[:, 2]  # the box's centre, behind its front face
     signs = np.array([[sx, sy, sz] for sz in (-1, 1) for sy in (-1, 1) for sx in (-1, 1)], float)
     corners = body + (signs * np.array([a, b, d])) @ axes_c.T
     uv = project_camera_frame(corners, K, D)
-    faces = (((0, 2, 6, 4), 0, -1.0), ((1, 3, 7, 5), 0, 1.0), ((0, 1, 5, 4), 1, -1.0),
-             ((2, 3, 7, 6), 1, 1.0), ((0, 1, 3, 2), 2, -1.0), ((4, 5, 7, 6), 2, 1.0))
+    faces = (
+        ((0, 2, 6, 4), 0, -1.0),
+        ((1, 3, 7, 5), 0, 1.0),
+        ((0, 1, 5, 4), 1, -1.0),
+        ((2, 3, 7, 6), 1, 1.0),
+        ((0, 1, 3, 2), 2, -1.0),
+        ((4, 5, 7, 6), 2, 1.0),
+    )
     for face, axis, sign in faces:
         normal = sign * axes_c[:, axis]
         face_center = corners[list(face)].mean(axis=0)

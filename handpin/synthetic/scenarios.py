@@ -27,8 +27,9 @@ if TYPE_CHECKING:
 def mirrored_hand(hand: HandModel) -> HandModel:
     """The other side's hand of the same size (a left hand for a right one, and back)."""
     side = "left" if hand.side == "right" else "right"
-    return load_hand(hand_length=hand.hand_length, side=side, forearm_length=hand.forearm_length,
-                     marker_offset=hand.marker_offset)
+    return load_hand(
+        hand_length=hand.hand_length, side=side, forearm_length=hand.forearm_length, marker_offset=hand.marker_offset
+    )
 
 
 def swap_cameras(left: Image, right: Image, truth: FrameTruth) -> tuple[Image, Image, FrameTruth]:

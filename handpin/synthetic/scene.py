@@ -108,7 +108,7 @@ class SensorNoise:
             return image
         w, h = self.image_size
         dx, dy = (int(v) for v in rng.integers(0, _NOISE_MARGIN + 1, 2))
-        return cv2.add(image, self._field[dy:dy + h, dx:dx + w], dtype=cv2.CV_8U)  # type: ignore[return-value]  # CV_8U
+        return cv2.add(image, self._field[dy : dy + h, dx : dx + w], dtype=cv2.CV_8U)  # type: ignore[return-value]  # CV_8U
 
 
 @dataclass(frozen=True, eq=False)
@@ -154,11 +154,18 @@ class FrameTruth:
         Only what describes an image moves (``uv_*``, ``coverage_*``, ``visible_*``, ``radius_*``, the
         clutter's); ``markers_camera`` stays in the real left camera's frame.
         """
-        return replace(self, uv_left=self.uv_right, uv_right=self.uv_left,
-                       coverage_left=self.coverage_right, coverage_right=self.coverage_left,
-                       visible_left=self.visible_right, visible_right=self.visible_left,
-                       radius_left=self.radius_right, radius_right=self.radius_left,
-                       clutter=None if self.clutter is None else self.clutter.swapped())
+        return replace(
+            self,
+            uv_left=self.uv_right,
+            uv_right=self.uv_left,
+            coverage_left=self.coverage_right,
+            coverage_right=self.coverage_left,
+            visible_left=self.visible_right,
+            visible_right=self.visible_left,
+            radius_left=self.radius_right,
+            radius_right=self.radius_left,
+            clutter=None if self.clutter is None else self.clutter.swapped(),
+        )
 
 
 class SyntheticScene:
@@ -181,9 +188,18 @@ class SyntheticScene:
             white balance drift), or None (the default) for none. The drift has its own random stream.
     """
 
-    def __init__(self, hand: HandModel, rig: StereoRig | None = None, cMm: pin.SE3 | None = None, seed: int = 0,
-                 noise_sigma: float = 2.0, lighting: Lighting = Lighting(), clutter: bool = True,
-                 room: RoomClutter | None = None, effects: CameraEffects | None = None) -> None:
+    def __init__(
+        self,
+        hand: HandModel,
+        rig: StereoRig | None = None,
+        cMm: pin.SE3 | None = None,
+        seed: int = 0,
+        noise_sigma: float = 2.0,
+        lighting: Lighting = Lighting(),
+        clutter: bool = True,
+        room: RoomClutter | None = None,
+        effects: CameraEffects | None = None,
+    ) -> None:
         if (rig is None) != (cMm is None):
             raise InputError("give both rig and cMm (the model's placement in its left camera), or neither")
         if rig is None or cMm is None:
@@ -194,8 +210,10 @@ class SyntheticScene:
         self.renderer = HandRenderer(hand)
         rng = np.random.default_rng(self.seed)
         w, h = rig.image_size
-        self.backgrounds = tuple(cluttered_background(rng, rig.image_size) if clutter
-                                 else np.full((h, w, 3), 128, np.uint8) for _ in range(2))
+        self.backgrounds = tuple(
+            cluttered_background(rng, rig.image_size) if clutter else np.full((h, w, 3), 128, np.uint8)
+            for _ in range(2)
+        )
         self._phases = tuple(rng.uniform(0.0, 2 * math.pi, 2))
         self._noise = tuple(SensorNoise(rng, noise_sigma, rig.image_size) for _ in range(2))
         self.room: Room | None = None
@@ -224,8 +242,9 @@ class SyntheticScene:
         R = self.cMm.rotation.T
         return Registration(1.0, R, -R @ self.cMm.translation)
 
-    def render(self, q: ArrayLike, index: int = 0, t: float = 0.0,
-               q_right: ArrayLike | None = None) -> tuple[Image, Image, FrameTruth]:
+    def render(
+        self, q: ArrayLike, index: int = 0, t: float = 0.0, q_right: ArrayLike | None = None
+    ) -> tuple[Image, Image, FrameTruth]:
         """``(left, right, truth)`` of the hand at ``q`` as frame ``index`` at time ``t`` [s].
 
         ``q_right``: the joint angles when the right camera exposes, ``t + right_delay_s``
@@ -240,24 +259,35 @@ class SyntheticScene:
         else:
             q_r = q_checked if q_right is None else self.hand.check_q(q_right)
             balls_r = None if self.room is None else self.room.balls(t_right)
-            views = (self.renderer.render(q_checked, self.cameras[0], self.backgrounds[0], light, balls),
-                     self.renderer.render(q_r, self.cameras[1], self.backgrounds[1],
-                                          self.lighting.at(t_right, self._phases), balls_r))
+            views = (
+                self.renderer.render(q_checked, self.cameras[0], self.backgrounds[0], light, balls),
+                self.renderer.render(
+                    q_r, self.cameras[1], self.backgrounds[1], self.lighting.at(t_right, self._phases), balls_r
+                ),
+            )
         rng = np.random.default_rng((self.seed, int(index)))
         left, right = (noise.apply(view.image, rng) for noise, view in zip(self._noise, views, strict=True))
         if self.drift is not None:
             left, right = self.drift[0].apply(left, float(t)), self.drift[1].apply(right, t_right)
         markers = self.hand.marker_positions(q_checked)
         truth = FrameTruth(
-            index=int(index), t=float(t), q=q_checked.copy(), markers=markers,
+            index=int(index),
+            t=float(t),
+            q=q_checked.copy(),
+            markers=markers,
             keypoints=self.hand.keypoint_positions(q_checked),
             markers_camera=markers @ self.cMm.rotation.T + self.cMm.translation,
-            uv_left=views[0].uv, uv_right=views[1].uv,
-            coverage_left=views[0].coverage, coverage_right=views[1].coverage,
-            visible_left=views[0].visible, visible_right=views[1].visible,
-            radius_left=views[0].radius_px, radius_right=views[1].radius_px,
+            uv_left=views[0].uv,
+            uv_right=views[1].uv,
+            coverage_left=views[0].coverage,
+            coverage_right=views[1].coverage,
+            visible_left=views[0].visible,
+            visible_right=views[1].visible,
+            radius_left=views[0].radius_px,
+            radius_right=views[1].radius_px,
             clutter=None if self.room is None else self._clutter_truth(float(t), t_right, views),
-            t_right=t_right)
+            t_right=t_right,
+        )
         return left, right, truth
 
     def _clutter_truth(self, t: float, t_right: float, views: Sequence[View]) -> ClutterTruth:
@@ -267,8 +297,13 @@ class SyntheticScene:
         if t_right == t:
             return truth
         right = self.room.truth(t_right, views)
-        return replace(truth, uv_right=right.uv_right, radius_right=right.radius_right,
-                       coverage_right=right.coverage_right, visible_right=right.visible_right)
+        return replace(
+            truth,
+            uv_right=right.uv_right,
+            radius_right=right.radius_right,
+            coverage_right=right.coverage_right,
+            visible_right=right.visible_right,
+        )
 
     def frames(self, q_sequence: ArrayLike, fps: float = 30.0) -> Iterator[tuple[int, float, Image, Image, FrameTruth]]:
         """Yield ``(index, t, left, right, truth)`` for each row of ``q_sequence`` (F, 27); t = index / fps.
@@ -289,16 +324,23 @@ class SyntheticScene:
             yield index, t, left, right, truth
 
 
-def demo_sequence(hand: HandModel, seconds: float = 20.0, fps: float = 30.0, seed: int = 0,
-                  neutral_hold: float = 1.0) -> FloatArray:
+def demo_sequence(
+    hand: HandModel, seconds: float = 20.0, fps: float = 30.0, seed: int = 0, neutral_hold: float = 1.0
+) -> FloatArray:
     """Natural motions (grasp, tapping, opposition, wrist, forearm) after a neutral hold: (F, 27) [rad]."""
     from handpin.synthetic.motions import natural_sequence
 
     return natural_sequence(hand, seconds, fps, np.random.default_rng(seed), neutral_hold=neutral_hold)
 
 
-def write_sequence(directory: PathLike, scene: SyntheticScene, q_sequence: ArrayLike, fps: float = 30.0,
-                   codec: str = "HFYU", overwrite: bool = False) -> Path:
+def write_sequence(
+    directory: PathLike,
+    scene: SyntheticScene,
+    q_sequence: ArrayLike,
+    fps: float = 30.0,
+    codec: str = "HFYU",
+    overwrite: bool = False,
+) -> Path:
     """Record a sequence to ``directory``: the two videos, ``rig.yaml`` and ``truth.npz``.
 
     left.avi, right.avi and timestamps.csv are written by
@@ -319,8 +361,16 @@ def write_sequence(directory: PathLike, scene: SyntheticScene, q_sequence: Array
     from handpin.io.recording import StereoRecorder
 
     fields = [f for f in FrameTruth.__dataclass_fields__ if f not in ("index", "clutter")]
-    clutter_fields = ("centers", "markers", "uv_left", "uv_right", "radius_left", "radius_right",
-                      "coverage_left", "coverage_right")
+    clutter_fields = (
+        "centers",
+        "markers",
+        "uv_left",
+        "uv_right",
+        "radius_left",
+        "radius_right",
+        "coverage_left",
+        "coverage_right",
+    )
     rows: dict[str, list[Any]] = {f: [] for f in fields}
     if scene.room is not None:
         rows.update({f"clutter_{f}": [] for f in clutter_fields})
@@ -339,7 +389,12 @@ def write_sequence(directory: PathLike, scene: SyntheticScene, q_sequence: Array
     if scene.room is not None:
         arrays["clutter_kinds"] = np.array([o.kind for o in scene.room.objects])
         arrays["clutter_sizes"] = np.array([o.size for o in scene.room.objects])
-    np.savez_compressed(path, **arrays, cMm=scene.cMm.homogeneous,
-                        joint_names=np.array(scene.hand.joint_names), marker_names=np.array(scene.hand.marker_names),
-                        keypoint_names=np.array(scene.hand.keypoint_names))
+    np.savez_compressed(
+        path,
+        **arrays,
+        cMm=scene.cMm.homogeneous,
+        joint_names=np.array(scene.hand.joint_names),
+        marker_names=np.array(scene.hand.marker_names),
+        keypoint_names=np.array(scene.hand.keypoint_names),
+    )
     return path

@@ -28,9 +28,12 @@ SPHERE, CYLINDER, BOX = "sphere", "cylinder", "box"
 # A box's faces: (corner indices in cyclic order, outward normal axis, sign); corners
 # are indexed by bits (x, y, z) -> x + 2 y + 4 z, bit set = +half side.
 BOX_FACES = (
-    ((0, 2, 6, 4), 0, -1.0), ((1, 3, 7, 5), 0, 1.0),
-    ((0, 1, 5, 4), 1, -1.0), ((2, 3, 7, 6), 1, 1.0),
-    ((0, 1, 3, 2), 2, -1.0), ((4, 5, 7, 6), 2, 1.0),
+    ((0, 2, 6, 4), 0, -1.0),
+    ((1, 3, 7, 5), 0, 1.0),
+    ((0, 1, 5, 4), 1, -1.0),
+    ((2, 3, 7, 6), 1, 1.0),
+    ((0, 1, 3, 2), 2, -1.0),
+    ((4, 5, 7, 6), 2, 1.0),
 )
 
 
@@ -78,8 +81,9 @@ class SkinGeometry:
             kind = self._kind(geom)
             for piece, local in enumerate(self._primitive_points(geom, kind)):
                 name = geom.name if piece == 0 else f"{geom.name}.{piece}"
-                primitives.append(Primitive(name, kind, len(points), len(local),
-                                            float(getattr(geom.geometry, "radius", 0.0))))
+                primitives.append(
+                    Primitive(name, kind, len(points), len(local), float(getattr(geom.geometry, "radius", 0.0)))
+                )
                 points.extend(geom.placement.act(p) for p in local)
                 parents.extend([geom.parentJoint] * len(local))
         self.marker_rows = np.arange(len(points), len(points) + len(hand.marker_frame_ids))
@@ -95,8 +99,10 @@ class SkinGeometry:
     def _kind(geom: pin.GeometryObject) -> str:
         kind = type(geom.geometry).__name__.lower()
         if kind not in (SPHERE, CYLINDER, BOX):
-            raise ModelError(f"visual {geom.name!r} is a {type(geom.geometry).__name__}; the synthetic "
-                             f"renderer draws spheres, cylinders and boxes only")
+            raise ModelError(
+                f"visual {geom.name!r} is a {type(geom.geometry).__name__}; the synthetic "
+                f"renderer draws spheres, cylinders and boxes only"
+            )
         return kind
 
     def _primitive_points(self, geom: pin.GeometryObject, kind: str) -> list[list[FloatArray]]:
@@ -121,8 +127,7 @@ class SkinGeometry:
                 pieces.append(ends + rings)
             return pieces
         half = np.asarray(shape.halfSide, dtype=float)
-        corners = [half * np.array([1 if i & 1 else -1, 1 if i & 2 else -1, 1 if i & 4 else -1])
-                   for i in range(8)]
+        corners = [half * np.array([1 if i & 1 else -1, 1 if i & 2 else -1, 1 if i & 4 else -1]) for i in range(8)]
         return [[np.zeros(3)] + corners]
 
     def points(self, q: ArrayLike) -> FloatArray:

@@ -79,8 +79,9 @@ class AssignmentLimits:
     def __post_init__(self) -> None:
         near, far = (float(v) for v in self.working_range)
         if not 0 < near < far:
-            raise InputError(f"working_range must be (near, far) metres with 0 < near < far, "
-                             f"got {self.working_range!r}")
+            raise InputError(
+                f"working_range must be (near, far) metres with 0 < near < far, got {self.working_range!r}"
+            )
         if not self.hand_span_m > 0:
             raise InputError(f"hand_span_m must be a positive distance in metres, got {self.hand_span_m!r}")
         if self.marker_diameter_m is not None and not self.marker_diameter_m > 0:
@@ -123,10 +124,17 @@ class Assignment:
         return np.isfinite(self.points[:, 0])
 
 
-def assign(rig: StereoRig, left: CameraCandidates, right: CameraCandidates,
-           limits: AssignmentLimits = AssignmentLimits(), *, predicted: ArrayLike | None = None,
-           gate_m: float | ArrayLike = 0.05, reach: tuple[ArrayLike, ArrayLike] | None = None,
-           template: ArrayLike | None = None) -> Assignment:
+def assign(
+    rig: StereoRig,
+    left: CameraCandidates,
+    right: CameraCandidates,
+    limits: AssignmentLimits = AssignmentLimits(),
+    *,
+    predicted: ArrayLike | None = None,
+    gate_m: float | ArrayLike = 0.05,
+    reach: tuple[ArrayLike, ArrayLike] | None = None,
+    template: ArrayLike | None = None,
+) -> Assignment:
     """Choose each marker's left/right candidate pair (see the module docstring).
 
     Args:
@@ -157,8 +165,15 @@ def assign(rig: StereoRig, left: CameraCandidates, right: CameraCandidates,
     gates = _gates(gate_m, n)
     shape = _template(template, n)
     near, far = limits.working_range
-    pairs = all_pairs(rig, left, right, (near * (1 - DEPTH_MARGIN), far * (1 + DEPTH_MARGIN)),
-                      limits.max_epipolar_px, limits.max_reprojection_px, limits.marker_diameter_m)
+    pairs = all_pairs(
+        rig,
+        left,
+        right,
+        (near * (1 - DEPTH_MARGIN), far * (1 + DEPTH_MARGIN)),
+        limits.max_epipolar_px,
+        limits.max_reprojection_px,
+        limits.marker_diameter_m,
+    )
     # numpy's stubs type .all(axis=...) as "bool or array"
     has_pred: BoolArray = np.isfinite(pred).all(axis=1)  # type: ignore[assignment]
     level, cost, free = _by_prediction(pairs, pred, has_pred, gates, reach)
@@ -174,8 +189,7 @@ def assign(rig: StereoRig, left: CameraCandidates, right: CameraCandidates,
     if predicted is None and 0 < sum(c is not None for c in chosen) < limits.min_markers:
         chosen = [None] * n
         reasons = [r or FEW for r in reasons]
-    out_l, out_r, points, index_l, index_r, epipolar, reprojection = _chosen_rows(pairs, chosen, left, right,
-                                                                                  reasons)
+    out_l, out_r, points, index_l, index_r, epipolar, reprojection = _chosen_rows(pairs, chosen, left, right, reasons)
     if bool(has_pred.any()) and any(c is None and predicted_k[k] for k, c in enumerate(chosen)):
         _one_camera(rig, pred, gates, left, right, points, out_l, out_r, index_l, index_r)
     return Assignment(out_l, out_r, points, tuple(index_l), tuple(index_r), tuple(reasons), epipolar, reprojection)
@@ -199,8 +213,9 @@ def _template(template: ArrayLike | None, n: int) -> FloatArray | None:
     return shape
 
 
-def _by_prediction(pairs: Pairs, pred: FloatArray, has_pred: BoolArray, gates: FloatArray,
-                   reach: tuple[ArrayLike, ArrayLike] | None) -> tuple[list[int], list[float], list[int]]:
+def _by_prediction(
+    pairs: Pairs, pred: FloatArray, has_pred: BoolArray, gates: FloatArray, reach: tuple[ArrayLike, ArrayLike] | None
+) -> tuple[list[int], list[float], list[int]]:
     """How far each marker's best pair got, the costs of the predicted markers' pairs, and the free pairs.
 
     Per marker its level: 0 no pair, 1 epipolar, 2 consistent, 3 in the volume, 4 of the
@@ -228,8 +243,9 @@ def _by_prediction(pairs: Pairs, pred: FloatArray, has_pred: BoolArray, gates: F
     level = [0] * n
     cost = [math.inf] * len(pairs.marker)
     free: list[int] = []
-    for p, (k, epi, ok, inside, sized) in enumerate(zip(marker_p, pairs.epipolar_ok, pairs.stereo_ok, pairs.inside,
-                                                        pairs.sized, strict=True)):
+    for p, (k, epi, ok, inside, sized) in enumerate(
+        zip(marker_p, pairs.epipolar_ok, pairs.stereo_ok, pairs.inside, pairs.sized, strict=True)
+    ):
         level[k] = max(level[k], 0 if not epi else 1 if not ok else 2 if not inside else 3 if not sized else 4)
         if not (ok and inside and sized):
             continue
@@ -242,8 +258,9 @@ def _by_prediction(pairs: Pairs, pred: FloatArray, has_pred: BoolArray, gates: F
     return level, cost, free
 
 
-def _reasons(left: CameraCandidates, right: CameraCandidates, level: list[int],
-             predicted_k: list[bool]) -> list[str | None]:
+def _reasons(
+    left: CameraCandidates, right: CameraCandidates, level: list[int], predicted_k: list[bool]
+) -> list[str | None]:
     """Per marker why its best pair is not usable (None = it is), from its level (:func:`_by_prediction`)."""
     reasons: list[str | None] = []
     for k, best in enumerate(level):
@@ -252,14 +269,15 @@ def _reasons(left: CameraCandidates, right: CameraCandidates, level: list[int],
             reasons.append(NOT_SEEN if n_left == n_right else NOT_LEFT if n_left == 0 else NOT_RIGHT)
         else:
             # epipolar but not consistent = behind a camera (or a bad reprojection): not in the volume either
-            reasons.append((NO_EPIPOLAR, OUTSIDE, OUTSIDE, OVERSIZE, FAR_PREDICTION if predicted_k[k] else None,
-                            None)[best])
+            reasons.append(
+                (NO_EPIPOLAR, OUTSIDE, OUTSIDE, OVERSIZE, FAR_PREDICTION if predicted_k[k] else None, None)[best]
+            )
     return reasons
 
 
-def _chosen_rows(pairs: Pairs, chosen: list[int | None], left: CameraCandidates, right: CameraCandidates,
-                 reasons: list[str | None]) -> tuple[FloatArray, FloatArray, FloatArray, list[int | None],
-                                                     list[int | None], FloatArray, FloatArray]:
+def _chosen_rows(
+    pairs: Pairs, chosen: list[int | None], left: CameraCandidates, right: CameraCandidates, reasons: list[str | None]
+) -> tuple[FloatArray, FloatArray, FloatArray, list[int | None], list[int | None], FloatArray, FloatArray]:
     """The chosen pairs' centroids, points, candidate indices and stereo measures (reasons cleared in place)."""
     # the outputs built as lists of rows: a handful of numpy calls instead of a fancy-indexed one per field
     n = len(chosen)
@@ -277,9 +295,15 @@ def _chosen_rows(pairs: Pairs, chosen: list[int | None], left: CameraCandidates,
             rows_p[k], epi_k[k] = pairs.point_rows[pair], pairs.epipolar_rows[pair]
             rep_k[k] = pairs.reprojection_rows[pair]
             index_l[k], index_r[k], reasons[k] = i, j, None
-    return (np.array(rows_l, dtype=np.float64), np.array(rows_r, dtype=np.float64),
-            np.array(rows_p, dtype=np.float64), index_l, index_r, np.array(epi_k, dtype=np.float64),
-            np.array(rep_k, dtype=np.float64))
+    return (
+        np.array(rows_l, dtype=np.float64),
+        np.array(rows_r, dtype=np.float64),
+        np.array(rows_p, dtype=np.float64),
+        index_l,
+        index_r,
+        np.array(epi_k, dtype=np.float64),
+        np.array(rep_k, dtype=np.float64),
+    )
 
 
 def _prediction(predicted: ArrayLike | None, n: int) -> FloatArray:
@@ -288,8 +312,9 @@ def _prediction(predicted: ArrayLike | None, n: int) -> FloatArray:
         return np.full((n, 3), np.nan)
     pred = np.asarray(predicted, dtype=np.float64)
     if pred.shape != (n, 3):
-        raise InputError(f"predicted must be ({n}, 3) metres in the left-camera frame, NaN rows = unknown, "
-                         f"got shape {pred.shape}")
+        raise InputError(
+            f"predicted must be ({n}, 3) metres in the left-camera frame, NaN rows = unknown, got shape {pred.shape}"
+        )
     return pred
 
 
@@ -298,13 +323,22 @@ def _reach(reach: tuple[ArrayLike, ArrayLike], n: int) -> tuple[FloatArray, Floa
     centers = np.asarray(reach[0], dtype=np.float64)
     radii = np.asarray(reach[1], dtype=np.float64)
     if centers.shape != (n, 3) or radii.shape != (n,):
-        raise InputError(f"reach must be ({n}, 3) centres and ({n},) radii in metres, got shapes "
-                         f"{centers.shape} and {radii.shape}")
+        raise InputError(
+            f"reach must be ({n}, 3) centres and ({n},) radii in metres, got shapes {centers.shape} and {radii.shape}"
+        )
     return centers, radii
 
 
-def _choose_free(pairs: Pairs, free: IntArray, pred: FloatArray, has_pred: BoolArray, reasons: list[str | None],
-                 cost: list[float], span: float, template: FloatArray | None) -> None:
+def _choose_free(
+    pairs: Pairs,
+    free: IntArray,
+    pred: FloatArray,
+    has_pred: BoolArray,
+    reasons: list[str | None],
+    cost: list[float],
+    span: float,
+    template: FloatArray | None,
+) -> None:
     """Costs (in place) of the usable pairs of markers without a prediction: the hand-like rule.
 
     The cost is the distance from the hand's centre: the median of the markers
@@ -336,8 +370,9 @@ def _choose_free(pairs: Pairs, free: IntArray, pred: FloatArray, has_pred: BoolA
         cost[p] = dp
 
 
-def _choose(pairs: Pairs, cost: list[float], left: CameraCandidates, right: CameraCandidates,
-            n: int) -> list[int | None]:
+def _choose(
+    pairs: Pairs, cost: list[float], left: CameraCandidates, right: CameraCandidates, n: int
+) -> list[int | None]:
     """Greedy by cost: per marker its cheapest pair whose blobs no other marker uses; pair index or None."""
     chosen: list[int | None] = [None] * n
     used_l: set[tuple[float, float]] = set()
@@ -359,9 +394,18 @@ def _choose(pairs: Pairs, cost: list[float], left: CameraCandidates, right: Came
     return chosen
 
 
-def _one_camera(rig: StereoRig, pred: FloatArray, gates: FloatArray, left: CameraCandidates,
-                right: CameraCandidates, points: FloatArray, out_l: FloatArray, out_r: FloatArray,
-                index_l: list[int | None], index_r: list[int | None]) -> None:
+def _one_camera(
+    rig: StereoRig,
+    pred: FloatArray,
+    gates: FloatArray,
+    left: CameraCandidates,
+    right: CameraCandidates,
+    points: FloatArray,
+    out_l: FloatArray,
+    out_r: FloatArray,
+    index_l: list[int | None],
+    index_r: list[int | None],
+) -> None:
     """For a predicted marker with no pair: the one candidate near its prediction in exactly one camera.
 
     Near = within the gate's size in pixels at the prediction's depth around

@@ -56,8 +56,15 @@ class BackgroundMemory:
         forget_after: searched frames without a match before a learnt entry is forgotten.
     """
 
-    def __init__(self, n_markers: int = 6, *, learn_frames: int = LEARN_FRAMES, tolerance_px: float = TOLERANCE_PX,
-                 area_tolerance: float = AREA_TOLERANCE, forget_after: int = FORGET_AFTER) -> None:
+    def __init__(
+        self,
+        n_markers: int = 6,
+        *,
+        learn_frames: int = LEARN_FRAMES,
+        tolerance_px: float = TOLERANCE_PX,
+        area_tolerance: float = AREA_TOLERANCE,
+        forget_after: int = FORGET_AFTER,
+    ) -> None:
         self.n_markers = check_count("n_markers", n_markers, 1)
         self.learn_frames = check_count("learn_frames", learn_frames, 1)
         self.forget_after = check_count("forget_after", forget_after, 0)
@@ -88,8 +95,14 @@ class BackgroundMemory:
         entry.seen = True
         return True
 
-    def update(self, marker: int, observed: Sequence[tuple[float, float, int]], chosen: int | None,
-               searched: Sequence[Region], learning: bool) -> None:
+    def update(
+        self,
+        marker: int,
+        observed: Sequence[tuple[float, float, int]],
+        chosen: int | None,
+        searched: Sequence[Region],
+        learning: bool,
+    ) -> None:
         """End of a frame for one marker colour.
 
         Args:
@@ -129,7 +142,7 @@ class BackgroundMemory:
 
     def _match(self, marker: int, x: float, y: float, area: float, *, learnt: bool) -> _Entry | None:
         """The nearest entry of that kind within the tolerances, or None."""
-        best, best_d2 = None, self.tolerance_px ** 2
+        best, best_d2 = None, self.tolerance_px**2
         for entry in self._entries[marker]:
             if entry.learnt != learnt or abs(area - entry.area) > self.area_tolerance * entry.area:
                 continue

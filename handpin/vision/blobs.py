@@ -19,8 +19,16 @@ from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES
 from handpin.types import BoolArray, FloatArray, Image
 
-__all__ = ["MIN_AREA", "Blob", "Detection", "check_count", "find_markers", "label_mask", "largest_blob",
-           "largest_blob_of_label"]
+__all__ = [
+    "MIN_AREA",
+    "Blob",
+    "Detection",
+    "check_count",
+    "find_markers",
+    "label_mask",
+    "largest_blob",
+    "largest_blob_of_label",
+]
 
 MIN_AREA = 12  # [px] smallest blob taken as a marker: a disc about 4 px across
 
@@ -76,9 +84,11 @@ class Detection:
         rows = [*blobs, *([None] * (n - len(blobs)))]
         # three arrays built from rows: a numpy call per element would cost more than the rest of the detection
         nan = float("nan")
-        return cls(np.array([(nan, nan) if b is None else (b.cx, b.cy) for b in rows], np.float64),
-                   np.array([0 if b is None else b.area for b in rows], np.int64),
-                   np.array([(0, 0, 0, 0) if b is None else (b.x, b.y, b.w, b.h) for b in rows], np.int64))
+        return cls(
+            np.array([(nan, nan) if b is None else (b.cx, b.cy) for b in rows], np.float64),
+            np.array([0 if b is None else b.area for b in rows], np.int64),
+            np.array([(0, 0, 0, 0) if b is None else (b.x, b.y, b.w, b.h) for b in rows], np.int64),
+        )
 
 
 def check_count(what: str, value: object, lowest: int) -> int:
@@ -117,7 +127,7 @@ def largest_blob_of_label(labels: Image, label: int, min_area: int) -> Blob | No
     if cv2.countNonZero(mask) < min_area:
         return None
     x, y, w, h = cv2.boundingRect(mask)  # every pixel of the label lies in here
-    return largest_blob(mask[y:y + h, x:x + w], min_area, x, y)
+    return largest_blob(mask[y : y + h, x : x + w], min_area, x, y)
 
 
 def find_markers(labels: Image, min_area: int = MIN_AREA) -> Detection:
@@ -126,5 +136,4 @@ def find_markers(labels: Image, min_area: int = MIN_AREA) -> Detection:
         got = f"shape {labels.shape} {labels.dtype}" if isinstance(labels, np.ndarray) else type(labels).__name__
         raise InputError(f"labels must be an (H, W) uint8 label image, got {got}")
     min_area = check_count("min_area", min_area, 1)
-    return Detection.from_blobs([largest_blob_of_label(labels, k, min_area)
-                                 for k in range(1, len(MARKER_NAMES) + 1)])
+    return Detection.from_blobs([largest_blob_of_label(labels, k, min_area) for k in range(1, len(MARKER_NAMES) + 1)])

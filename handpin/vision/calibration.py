@@ -67,7 +67,7 @@ class Chessboard:
 
     def object_points(self) -> npt.NDArray[np.float32]:
         """(cols*rows, 1, 3) float32 corner positions (m) in the board frame, OpenCV's order (row by row)."""
-        j, i = np.mgrid[0:self.rows, 0:self.cols]
+        j, i = np.mgrid[0 : self.rows, 0 : self.cols]
         xyz = np.column_stack([i.ravel(), j.ravel(), np.zeros(i.size)]) * self.square
         return xyz.astype(np.float32).reshape(-1, 1, 3)
 
@@ -80,8 +80,9 @@ def find_corners(image: Image, board: Chessboard) -> npt.NDArray[np.float32] | N
         return None
     # Search window: under half the smallest corner spacing, so it never reaches a neighbour.
     grid = corners.reshape(board.rows, board.cols, 2)
-    spacing = min(np.linalg.norm(np.diff(grid, axis=0), axis=2).min(),
-                  np.linalg.norm(np.diff(grid, axis=1), axis=2).min())
+    spacing = min(
+        np.linalg.norm(np.diff(grid, axis=0), axis=2).min(), np.linalg.norm(np.diff(grid, axis=1), axis=2).min()
+    )
     half = int(np.clip(spacing * 0.4, 2, 11))
     return np.asarray(cv2.cornerSubPix(grey, corners, (half, half), (-1, -1), _SUBPIX_CRITERIA), np.float32)
 
@@ -122,9 +123,14 @@ class CalibrationReport:
         return "\n".join(lines)
 
 
-def calibrate_stereo(pairs: Iterable[tuple[Image, Image]], board: Chessboard, *,
-                     labels: Sequence[str] | None = None, min_pairs: int = MIN_PAIRS,
-                     fix_k3: bool = True) -> tuple[StereoRig, CalibrationReport]:
+def calibrate_stereo(
+    pairs: Iterable[tuple[Image, Image]],
+    board: Chessboard,
+    *,
+    labels: Sequence[str] | None = None,
+    min_pairs: int = MIN_PAIRS,
+    fix_k3: bool = True,
+) -> tuple[StereoRig, CalibrationReport]:
     """Calibrate a stereo rig from chessboard image pairs.
 
     Args:
@@ -153,10 +159,16 @@ def calibrate_stereo(pairs: Iterable[tuple[Image, Image]], board: Chessboard, *,
     report.rms_right, K2, D2, rvecs_r = _calibrate_camera(objects, corners_r, size, flags, "right")
 
     keep = _consistent_pairs(rvecs_l, rvecs_r)
-    report.rejected += [(label, f"camera pose disagrees with the other pairs by more than "
-                                f"{MAX_POSE_DISAGREEMENT_DEG:g} degrees (corner order flipped, "
-                                "or the board moved between the two shots?)")
-                        for label, ok in zip(report.used, keep, strict=True) if not ok]
+    report.rejected += [
+        (
+            label,
+            f"camera pose disagrees with the other pairs by more than "
+            f"{MAX_POSE_DISAGREEMENT_DEG:g} degrees (corner order flipped, "
+            "or the board moved between the two shots?)",
+        )
+        for label, ok in zip(report.used, keep, strict=True)
+        if not ok
+    ]
     kept = np.flatnonzero(keep).tolist()
     report.used = [report.used[i] for i in kept]
     corners_l, corners_r, objects = ([items[i] for i in kept] for items in (corners_l, corners_r, objects))
@@ -165,8 +177,20 @@ def calibrate_stereo(pairs: Iterable[tuple[Image, Image]], board: Chessboard, *,
     try:
         # CALIB_FIX_INTRINSIC: the intrinsics come back as they went in; R, T are fitted
         rms, K1_out, D1_out, K2_out, D2_out, R, T, _, _, per_view = cv2.stereoCalibrate(
-            objects, corners_l, corners_r, K1, D1, K2, D2, size, np.eye(3), np.zeros((3, 1)),
-            perViewErrors=None, flags=cv2.CALIB_FIX_INTRINSIC, criteria=_STEREO_CRITERIA)
+            objects,
+            corners_l,
+            corners_r,
+            K1,
+            D1,
+            K2,
+            D2,
+            size,
+            np.eye(3),
+            np.zeros((3, 1)),
+            perViewErrors=None,
+            flags=cv2.CALIB_FIX_INTRINSIC,
+            criteria=_STEREO_CRITERIA,
+        )
     except cv2.error as exc:
         raise CalibrationError(f"stereo calibration failed: {' '.join(str(exc).split())}") from None
     report.rms_stereo = float(rms)
@@ -177,8 +201,9 @@ def calibrate_stereo(pairs: Iterable[tuple[Image, Image]], board: Chessboard, *,
     return rig, report
 
 
-def _collect_corners(pairs: Iterable[tuple[Image, Image]], board: Chessboard, labels: Sequence[str] | None,
-                     report: CalibrationReport) -> tuple[Corners, Corners, tuple[int, int]]:
+def _collect_corners(
+    pairs: Iterable[tuple[Image, Image]], board: Chessboard, labels: Sequence[str] | None, report: CalibrationReport
+) -> tuple[Corners, Corners, tuple[int, int]]:
     """The board's corners in both images of every pair that shows it, and the image size.
 
     Fills ``report``'s ``used``, ``rejected`` (a pair without the board in both images) and ``image_size``.
@@ -195,12 +220,19 @@ def _collect_corners(pairs: Iterable[tuple[Image, Image]], board: Chessboard, la
             if size is None:
                 size = (w, h)
             elif (w, h) != size:
-                raise CalibrationError(f"{label}: {which} image is {w}x{h} but earlier images are "
-                                       f"{size[0]}x{size[1]}; all images must have the same size")
+                raise CalibrationError(
+                    f"{label}: {which} image is {w}x{h} but earlier images are "
+                    f"{size[0]}x{size[1]}; all images must have the same size"
+                )
         found_l, found_r = find_corners(left, board), find_corners(right, board)
         if found_l is None or found_r is None:
-            where = "either image" if found_l is None and found_r is None else \
-                "the left image" if found_l is None else "the right image"
+            where = (
+                "either image"
+                if found_l is None and found_r is None
+                else "the left image"
+                if found_l is None
+                else "the right image"
+            )
             report.rejected.append((label, f"no {board.cols}x{board.rows} board found in {where}"))
             continue
         report.used.append(label)
@@ -212,9 +244,13 @@ def _collect_corners(pairs: Iterable[tuple[Image, Image]], board: Chessboard, la
     return corners_l, corners_r, size
 
 
-def _calibrate_camera(objects: Sequence[npt.NDArray[np.float32]], corners: Sequence[npt.NDArray[np.float32]],
-                      size: tuple[int, int], flags: int,
-                      which: str) -> tuple[float, FloatArray, FloatArray, Sequence[MatLike]]:
+def _calibrate_camera(
+    objects: Sequence[npt.NDArray[np.float32]],
+    corners: Sequence[npt.NDArray[np.float32]],
+    size: tuple[int, int],
+    flags: int,
+    which: str,
+) -> tuple[float, FloatArray, FloatArray, Sequence[MatLike]]:
     """(RMS reprojection error [px], K, D as a vector, rotation vector of the board per view) of one camera."""
     try:
         rms, K, D, rvecs, _ = cv2.calibrateCamera(objects, corners, size, None, None, flags=flags)
@@ -229,7 +265,8 @@ def _require_pairs(report: CalibrationReport, board: Chessboard, min_pairs: int)
         total = len(report.used) + len(report.rejected)
         raise CalibrationError(
             f"the {board.cols}x{board.rows} chessboard was usable in {len(report.used)} of {total} image pairs; "
-            f"at least {min_pairs} are needed (is --board the number of inner corners, COLSxROWS?)")
+            f"at least {min_pairs} are needed (is --board the number of inner corners, COLSxROWS?)"
+        )
 
 
 def _consistent_pairs(rvecs_l: Sequence[MatLike], rvecs_r: Sequence[MatLike]) -> BoolArray:
@@ -238,8 +275,9 @@ def _consistent_pairs(rvecs_l: Sequence[MatLike], rvecs_r: Sequence[MatLike]) ->
     The consensus is the pair's rotation closest, in total angle, to all the
     others (a medoid: robust without averaging rotations).
     """
-    relative = [cv2.Rodrigues(right)[0] @ cv2.Rodrigues(left)[0].T
-                for left, right in zip(rvecs_l, rvecs_r, strict=True)]
+    relative = [
+        cv2.Rodrigues(right)[0] @ cv2.Rodrigues(left)[0].T for left, right in zip(rvecs_l, rvecs_r, strict=True)
+    ]
     n = len(relative)
     angle = np.zeros((n, n))
     for a in range(n):

@@ -54,8 +54,15 @@ class Pairs:
     reprojection_rows: list[float]
 
 
-def all_pairs(rig: StereoRig, left: CameraCandidates, right: CameraCandidates, depth: tuple[float, float],
-               max_epipolar_px: float, max_reprojection_px: float, diameter: float | None) -> Pairs:
+def all_pairs(
+    rig: StereoRig,
+    left: CameraCandidates,
+    right: CameraCandidates,
+    depth: tuple[float, float],
+    max_epipolar_px: float,
+    max_reprojection_px: float,
+    diameter: float | None,
+) -> Pairs:
     """Every marker's left x right pairs, triangulated and checked in one call."""
     marker, il, ir, uv_l, uv_r = [], [], [], [], []
     area: list[float] = []  # [px] of the left blobs; and their elongations, and the right blobs' both
@@ -76,11 +83,28 @@ def all_pairs(rig: StereoRig, left: CameraCandidates, right: CameraCandidates, d
                 right_elongation.append(cr.elongation)
     if not marker:
         empty = np.zeros(0, np.intp)
-        return Pairs(empty, empty, empty, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 3)), np.zeros(0),
-                     np.zeros(0), [], [], [], [], [], [], [], [])
+        return Pairs(
+            empty,
+            empty,
+            empty,
+            np.zeros((0, 2)),
+            np.zeros((0, 2)),
+            np.zeros((0, 3)),
+            np.zeros(0),
+            np.zeros(0),
+            [],
+            [],
+            [],
+            [],
+            [],
+            [],
+            [],
+            [],
+        )
     uvs_l, uvs_r = np.array(uv_l, dtype=np.float64), np.array(uv_r, dtype=np.float64)
-    tri = rig.triangulate_checked(uvs_l, uvs_r, max_reprojection_px=max_reprojection_px,
-                                  max_epipolar_px=max_epipolar_px)
+    tri = rig.triangulate_checked(
+        uvs_l, uvs_r, max_reprojection_px=max_reprojection_px, max_epipolar_px=max_epipolar_px
+    )
     # per pair in plain Python: a frame has a few pairs, and numpy's per-call cost would dominate
     near, far = depth
     valid = tri.valid.tolist()
@@ -96,13 +120,29 @@ def all_pairs(rig: StereoRig, left: CameraCandidates, right: CameraCandidates, d
             continue
         z_right = r0 * x + r1 * y + r2 * z + tz
         smear_l, smear_r = _smear(elongation[p]), _smear(right_elongation[p])
-        sized.append(area[p] <= _largest_area(f_left * diameter / z, min(smear_l, smear_r + SMEAR_SLACK))
-                     and right_area[p] <= _largest_area(f_right * diameter / z_right,
-                                                        min(smear_r, smear_l + SMEAR_SLACK)))
+        sized.append(
+            area[p] <= _largest_area(f_left * diameter / z, min(smear_l, smear_r + SMEAR_SLACK))
+            and right_area[p] <= _largest_area(f_right * diameter / z_right, min(smear_r, smear_l + SMEAR_SLACK))
+        )
     epipolar = tri.epipolar_px.tolist()
-    return Pairs(np.array(marker), np.array(il), np.array(ir), uvs_l, uvs_r, tri.points, tri.epipolar_px,
-                 tri.reprojection_px, [e <= max_epipolar_px for e in epipolar], valid, inside, sized,
-                 list(zip(il, ir, strict=True)), point_rows, epipolar, tri.reprojection_px.tolist())
+    return Pairs(
+        np.array(marker),
+        np.array(il),
+        np.array(ir),
+        uvs_l,
+        uvs_r,
+        tri.points,
+        tri.epipolar_px,
+        tri.reprojection_px,
+        [e <= max_epipolar_px for e in epipolar],
+        valid,
+        inside,
+        sized,
+        list(zip(il, ir, strict=True)),
+        point_rows,
+        epipolar,
+        tri.reprojection_px.tolist(),
+    )
 
 
 def _smear(elongation: float) -> float:
@@ -121,4 +161,4 @@ def _largest_area(diameter_px: float, smear: float) -> float:
     A disc of diameter d smeared over a length L covers ``pi d^2 / 4 + d L``:
     the smear multiplies the disc's area by ``1 + (4 / pi) L / d``.
     """
-    return MAX_AREA_RATIO * (math.pi / 4.0) * diameter_px ** 2 * (1.0 + (4.0 / math.pi) * smear)
+    return MAX_AREA_RATIO * (math.pi / 4.0) * diameter_px**2 * (1.0 + (4.0 / math.pi) * smear)

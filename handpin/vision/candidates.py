@@ -114,8 +114,10 @@ class _ColorModel:
             self.mean[k] = bgr.mean(axis=0)
             cov = np.cov(bgr.T, bias=True) if len(bgr) > 1 else np.zeros((3, 3))
             self.inv_cov[k] = np.linalg.inv(cov + np.eye(3))
-        self._params = [(tuple(m), tuple(tuple(row) for row in c))
-                        for m, c in zip(self.mean.tolist(), self.inv_cov.tolist(), strict=True)]
+        self._params = [
+            (tuple(m), tuple(tuple(row) for row in c))
+            for m, c in zip(self.mean.tolist(), self.inv_cov.tolist(), strict=True)
+        ]
 
     def distance(self, marker: int, b: float, g: float, r: float) -> float:
         """Mahalanobis distance of one colour (B, G, R) to the marker's colours."""
@@ -150,9 +152,17 @@ class CandidateDetector:
         margin: how far [px] a window reaches beyond the predicted blob.
     """
 
-    def __init__(self, lut: ColorModel, gate: MarkerGate, *, max_per_marker: int = MAX_PER_MARKER,
-                 background: bool = True, refresh_every: int = REFRESH_EVERY, refresh_offset: int = 0,
-                 margin: int = WINDOW_MARGIN) -> None:
+    def __init__(
+        self,
+        lut: ColorModel,
+        gate: MarkerGate,
+        *,
+        max_per_marker: int = MAX_PER_MARKER,
+        background: bool = True,
+        refresh_every: int = REFRESH_EVERY,
+        refresh_offset: int = 0,
+        margin: int = WINDOW_MARGIN,
+    ) -> None:
         check_colors(lut)
         if not isinstance(gate, MarkerGate):
             raise InputError(f"gate must be a MarkerGate, got {type(gate).__name__}")
@@ -231,14 +241,15 @@ class CandidateDetector:
                     found = ([], []) if region is None else self._blobs(image, region[0], k, region[1], region[2])
             ok, bad = found
             self._observed[k] = ok
-            accepted.append(tuple(ok[:self.max_per_marker]))
+            accepted.append(tuple(ok[: self.max_per_marker]))
             rejected.extend(bad)
-            rejected.extend(_with_reason(c, "too many") for c in ok[self.max_per_marker:])
+            rejected.extend(_with_reason(c, "too many") for c in ok[self.max_per_marker :])
         self.last = CameraCandidates(tuple(accepted), tuple(rejected))
         return self.last
 
-    def _window(self, image: Image, k: int, u: float, v: float,
-                frame_labels: Image | None) -> tuple[list[Candidate], list[Candidate]] | None:
+    def _window(
+        self, image: Image, k: int, u: float, v: float, frame_labels: Image | None
+    ) -> tuple[list[Candidate], list[Candidate]] | None:
         """Candidates of marker k in a window around ``(u, v)`` [px], or None if the window keeps growing.
 
         ``frame_labels``: the whole frame's labels if this frame has them, else None (the window is labelled).
@@ -252,12 +263,18 @@ class CandidateDetector:
             x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, width), min(y1, height)
             if x0 >= x1 or y0 >= y1:
                 return [], []
-            labels = (self.lut.label_unchecked(image[y0:y1, x0:x1]) if frame_labels is None
-                      else frame_labels[y0:y1, x0:x1])
+            labels = (
+                self.lut.label_unchecked(image[y0:y1, x0:x1]) if frame_labels is None else frame_labels[y0:y1, x0:x1]
+            )
             ok, bad = self._blobs(image, labels, k, x0, y0)
-            clipped = [c.box for c in ok + bad
-                       if (c.box[0] == x0 and x0 > 0) or (c.box[1] == y0 and y0 > 0)
-                       or (c.box[0] + c.box[2] == x1 and x1 < width) or (c.box[1] + c.box[3] == y1 and y1 < height)]
+            clipped = [
+                c.box
+                for c in ok + bad
+                if (c.box[0] == x0 and x0 > 0)
+                or (c.box[1] == y0 and y0 > 0)
+                or (c.box[0] + c.box[2] == x1 and x1 < width)
+                or (c.box[1] + c.box[3] == y1 and y1 < height)
+            ]
             if not clipped:
                 self._regions[k] = [(x0, y0, x1, y1)]
                 return ok, bad
@@ -277,7 +294,7 @@ class CandidateDetector:
         bx, by, bw, bh = cv2.boundingRect(mask)
         if bw * bh < NOISE_AREA:  # no pixel (an empty box), or too few for a blob that is not noise
             return [], []
-        mask = mask[by:by + bh, bx:bx + bw]
+        mask = mask[by : by + bh, bx : bx + bw]
         dx, dy = dx + bx, dy + by
         ltype = cv2.CV_16U if ((bh + 1) // 2) * ((bw + 1) // 2) < 65535 else cv2.CV_32S
         count, components, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=ltype)
@@ -311,9 +328,9 @@ class CandidateDetector:
             if len(ok) >= limit:  # surplus: not measured, but the background memory sees it
                 ok.append(Candidate(k, uv, area, box, nan, nan, nan))
                 continue
-            blob: Image = mask if count == 2 else _component_mask(components[y:y + h, x:x + w], i)
+            blob: Image = mask if count == 2 else _component_mask(components[y : y + h, x : x + w], i)
             fill, elongation, solidity, holes = blob_shape(blob, area)
-            bgr = cv2.mean(image[box[1]:box[1] + h, box[0]:box[0] + w], mask=blob)
+            bgr = cv2.mean(image[box[1] : box[1] + h, box[0] : box[0] + w], mask=blob)
             distance = colors.distance(k, bgr[0], bgr[1], bgr[2])
             why = gate_reason(area, fill, elongation, solidity, holes)
             cand = Candidate(k, uv, area, box, fill, elongation, distance, why, solidity, holes)
@@ -344,14 +361,14 @@ class CandidateDetector:
                 _, _, w, h = observed[chosen].box
                 self._size[k] = max(w, h)
             if self.background is not None:
-                self.background.update(k, [(c.uv[0], c.uv[1], c.area) for c in observed], chosen,
-                                       self._regions[k], bool(learning))
+                self.background.update(
+                    k, [(c.uv[0], c.uv[1], c.area) for c in observed], chosen, self._regions[k], bool(learning)
+                )
 
 
 def _with_reason(c: Candidate, reason: str) -> Candidate:
     """``c`` with another reason: ``dataclasses.replace(c, reason=reason)`` at a fraction of its cost."""
-    return Candidate(c.marker, c.uv, c.area, c.box, c.fill, c.elongation, c.color_distance, reason, c.solidity,
-                     c.holes)
+    return Candidate(c.marker, c.uv, c.area, c.box, c.fill, c.elongation, c.color_distance, reason, c.solidity, c.holes)
 
 
 def _chosen_index(observed: list[Candidate], uv: FloatArray) -> int | None:

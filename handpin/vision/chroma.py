@@ -94,8 +94,9 @@ class ChromaState:
         A white whose pixels gave no ratios (mostly clipped) is neutral as far as the camera can
         tell: its brightness counts and it counts as seen, but its tint stays.
         """
-        self.white_level = level if math.isnan(self.white_level) else \
-            self.white_level + rate * (level - self.white_level)
+        self.white_level = (
+            level if math.isnan(self.white_level) else self.white_level + rate * (level - self.white_level)
+        )
         if call - self.seen[0] > DRIFT_MEMORY:
             self.white_count = 0  # lost for a while: the tint may be stale
         self.white_count += 1
@@ -145,12 +146,20 @@ class ChromaModel:
     names = MARKER_NAMES
     adaptive = True  # it learns: one model per camera, adapted with confirmed markers
 
-    def __init__(self, regions: Mapping[str, ChromaRegion] | None = None, *, white: WhiteRegion | None = None,
-                 rate: float = ADAPT_RATE, rebuild_every: int = REBUILD_EVERY) -> None:
+    def __init__(
+        self,
+        regions: Mapping[str, ChromaRegion] | None = None,
+        *,
+        white: WhiteRegion | None = None,
+        rate: float = ADAPT_RATE,
+        rebuild_every: int = REBUILD_EVERY,
+    ) -> None:
         regions = dict(DEFAULT_CHROMA_REGIONS if regions is None else regions)
         if set(regions) != set(MARKER_NAMES[1:]):
-            raise InputError(f"regions must name exactly the chromatic markers {', '.join(MARKER_NAMES[1:])}, "
-                             f"got {', '.join(sorted(regions))}")
+            raise InputError(
+                f"regions must name exactly the chromatic markers {', '.join(MARKER_NAMES[1:])}, "
+                f"got {', '.join(sorted(regions))}"
+            )
         if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0.0 < rate <= 1.0:
             raise InputError(f"rate must be in (0, 1], got {rate!r}")
         if white is not None and not isinstance(white, WhiteRegion):
@@ -174,8 +183,12 @@ class ChromaModel:
 
     def __deepcopy__(self, memo: dict[int, object]) -> ChromaModel:
         """A model with the same regions and what this one has learnt, that learns on its own from now."""
-        other = type(self)(dict(zip(MARKER_NAMES[1:], self.regions, strict=True)), white=self.white,
-                           rate=self.rate, rebuild_every=self.rebuild_every)
+        other = type(self)(
+            dict(zip(MARKER_NAMES[1:], self.regions, strict=True)),
+            white=self.white,
+            rate=self.rate,
+            rebuild_every=self.rebuild_every,
+        )
         other.white_rate = self.white_rate
         other._learnt = copy.deepcopy(self._learnt, memo)
         other._calls, other._frames = self._calls, self._frames
@@ -262,12 +275,14 @@ class ChromaModel:
             return True
         moved = float(np.max(np.abs(self._learnt.tint - self._built_tint)))
         return moved >= 3.0 * REBUILD_TINT or (
-            moved >= REBUILD_TINT and self._frames - self._white_built_frame >= WHITE_REBUILD_EVERY)
+            moved >= REBUILD_TINT and self._frames - self._white_built_frame >= WHITE_REBUILD_EVERY
+        )
 
     def _hues_due(self) -> bool:
         """Whether the hue windows are due: ``rebuild_every`` calls since the last build, and moved since."""
         return self._calls - self._built_at >= self.rebuild_every and bool(
-            np.any(np.abs(self._learnt.hue_offset - self._built_offset) >= REBUILD_HUE_DEG))
+            np.any(np.abs(self._learnt.hue_offset - self._built_offset) >= REBUILD_HUE_DEG)
+        )
 
     # -- per frame ------------------------------------------------------------------
 
@@ -387,16 +402,19 @@ class ChromaModel:
                 outside = obs[2] > self._white_sat_max()
             else:
                 region = self.regions[k - 1]
-                outside = (abs(float(wrap_deg(obs[0] - learnt.hue_offset[k]))) > region.half_width
-                           or obs[1] < region.sat_min)
+                outside = (
+                    abs(float(wrap_deg(obs[0] - learnt.hue_offset[k]))) > region.half_width or obs[1] < region.sat_min
+                )
             if outside:
                 out.append(name)
         return out
 
     def __repr__(self) -> str:
         offsets = {n: round(float(o), 2) for n, o in zip(MARKER_NAMES[1:], self.hue_offset[1:], strict=True)}
-        return (f"ChromaModel(hue offsets [deg] {offsets}, white tint {np.round(self.tint, 3).tolist()}, "
-                f"white threshold {self.white_threshold})")
+        return (
+            f"ChromaModel(hue offsets [deg] {offsets}, white tint {np.round(self.tint, 3).tolist()}, "
+            f"white threshold {self.white_threshold})"
+        )
 
 
 def _marker_index(marker: int | str) -> int:
@@ -405,7 +423,6 @@ def _marker_index(marker: int | str) -> int:
         if marker not in MARKER_NAMES:
             raise InputError(f"unknown marker {marker!r}; expected one of {', '.join(MARKER_NAMES)}")
         return MARKER_NAMES.index(marker)
-    if isinstance(marker, bool) or not isinstance(marker, (int, np.integer)) \
-            or not 0 <= marker < len(MARKER_NAMES):
+    if isinstance(marker, bool) or not isinstance(marker, (int, np.integer)) or not 0 <= marker < len(MARKER_NAMES):
         raise InputError(f"marker must be an index 0..{len(MARKER_NAMES) - 1} or a name, got {marker!r}")
     return int(marker)

@@ -21,8 +21,7 @@ from handpin.vision.chroma_regions import CLIPPED, TINT_LEASH, ChromaRegion, hsv
 if TYPE_CHECKING:
     from handpin.types import BoolArray, FloatArray, Image
 
-__all__ = ["confirmed_pixels", "hue_medians", "median", "median_level", "neutral_tint", "scene_level",
-           "white_reading"]
+__all__ = ["confirmed_pixels", "hue_medians", "median", "median_level", "neutral_tint", "scene_level", "white_reading"]
 
 LEVEL_SAMPLES = 1200  # pixels of a frame whose median brightness is the scene's level
 _MEAN_BGR = np.full((1, 3), 1.0 / 3.0, np.float32)  # cv2.transform: each pixel's mean of B, G, R
@@ -85,7 +84,7 @@ def median_level(levels: npt.NDArray[np.generic]) -> float:
     middle = len(flat) // 2
     if len(flat) % 2:
         return float(np.partition(flat, middle)[middle])
-    low, high = np.partition(flat, (middle - 1, middle))[middle - 1:middle + 1].tolist()
+    low, high = np.partition(flat, (middle - 1, middle))[middle - 1 : middle + 1].tolist()
     return (low + high) / 2
 
 
@@ -102,8 +101,9 @@ def confirmed_pixels(image: Image, where: object) -> Image:
     try:
         x, y, bw, bh = (int(v) for v in where)  # type: ignore[attr-defined]  # checked by the except
     except (TypeError, ValueError, OverflowError):
-        raise InputError(f"a confirmed marker is given by a box (x, y, w, h) or an ({h}, {w}) mask, "
-                         f"got {where!r}") from None
+        raise InputError(
+            f"a confirmed marker is given by a box (x, y, w, h) or an ({h}, {w}) mask, got {where!r}"
+        ) from None
     # the rectangle inscribed in the inner ellipse: half-sizes / sqrt(2), at least the centre pixel
     cx, cy = x + (bw - 1) / 2.0, y + (bh - 1) / 2.0
     ax, ay = _INNER * bw / (2.0 * math.sqrt(2.0)), _INNER * bh / (2.0 * math.sqrt(2.0))
@@ -114,8 +114,9 @@ def confirmed_pixels(image: Image, where: object) -> Image:
     return image[y0:y1, x0:x1].reshape(-1, 3)
 
 
-def hue_medians(regions: tuple[ChromaRegion, ...], observed: list[tuple[int, Image]]
-                ) -> list[tuple[float, float] | None]:
+def hue_medians(
+    regions: tuple[ChromaRegion, ...], observed: list[tuple[int, Image]]
+) -> list[tuple[float, float] | None]:
     """Per (chromatic marker k, its (N, 3) BGR pixels): (median hue from its region's centre [deg], median S).
 
     Of the pixels above the region's floors (``regions[k - 1]``; upper medians, as :func:`median`); None where
@@ -125,20 +126,21 @@ def hue_medians(regions: tuple[ChromaRegion, ...], observed: list[tuple[int, Ima
         return []
     sizes = [len(pixels) for _, pixels in observed]
     hue, sat, val = hsv(np.concatenate([pixels for _, pixels in observed]))
-    val_min, chroma_min, center = np.repeat(np.array([(r.val_min, r.chroma_min, r.center) for r in (
-        regions[k - 1] for k, _ in observed)]), sizes, axis=0).T  # each pixel's marker's
+    val_min, chroma_min, center = np.repeat(
+        np.array([(r.val_min, r.chroma_min, r.center) for r in (regions[k - 1] for k, _ in observed)]), sizes, axis=0
+    ).T  # each pixel's marker's
     keep = (val >= val_min) & (sat * val >= chroma_min)
     offsets = ((hue - center + 180.0) % 360.0 - 180.0)[keep].tolist()
     sats = sat[keep].tolist()
     out: list[tuple[float, float] | None] = []
     kept, start, end = keep.tolist(), 0, 0
     for size in sizes:  # a few dozen values per marker: sorted lists cost less than numpy's calls
-        n = sum(kept[start:start + size])
+        n = sum(kept[start : start + size])
         start += size
         if n == 0:
             out.append(None)
             continue
-        out.append((sorted(offsets[end:end + n])[n // 2], sorted(sats[end:end + n])[n // 2]))
+        out.append((sorted(offsets[end : end + n])[n // 2], sorted(sats[end : end + n])[n // 2]))
         end += n
     return out
 

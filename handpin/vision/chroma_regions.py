@@ -24,8 +24,21 @@ from handpin.vision.lut import DEFAULT_HSV_RANGES
 if TYPE_CHECKING:
     from handpin.types import FloatArray, Image, IntArray
 
-__all__ = ["BINS", "CELL", "CLIPPED", "DEFAULT_CHROMA_REGIONS", "HUE_LEASH_DEG", "TINT_LEASH", "ChromaRegion",
-           "WhiteRegion", "candidate_cells", "cell_boxes", "cell_levels", "hsv", "wrap_deg"]
+__all__ = [
+    "BINS",
+    "CELL",
+    "CLIPPED",
+    "DEFAULT_CHROMA_REGIONS",
+    "HUE_LEASH_DEG",
+    "TINT_LEASH",
+    "ChromaRegion",
+    "WhiteRegion",
+    "candidate_cells",
+    "cell_boxes",
+    "cell_levels",
+    "hsv",
+    "wrap_deg",
+]
 
 CELL = 4  # colour cell edge [8-bit levels], as ColorLUT's tables
 BINS = 256 // CELL  # 64 = 2^6: a flat cell index is (b << 12) | (g << 6) | r
@@ -56,8 +69,10 @@ class ChromaRegion:
         except (TypeError, ValueError):
             raise InputError(f"ChromaRegion.hue must be (start, end) degrees, got {self.hue!r}") from None
         if not (np.isfinite(lo) and np.isfinite(hi)) or (hi - lo) % 360.0 == 0.0:
-            raise InputError(f"ChromaRegion.hue must be (start, end) degrees of a window wider than 0 and "
-                             f"narrower than 360, got {self.hue!r}")
+            raise InputError(
+                f"ChromaRegion.hue must be (start, end) degrees of a window wider than 0 and "
+                f"narrower than 360, got {self.hue!r}"
+            )
 
     @property
     def center(self) -> float:
@@ -128,8 +143,9 @@ def cell_levels() -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
 
 
 @functools.lru_cache(maxsize=4)
-def candidate_cells(regions: tuple[ChromaRegion, ...], white_sat_max: float, white_floor: float
-                    ) -> tuple[list[tuple[IntArray, F32]], tuple[IntArray, F32, F32, F32]]:
+def candidate_cells(
+    regions: tuple[ChromaRegion, ...], white_sat_max: float, white_floor: float
+) -> tuple[list[tuple[IntArray, F32]], tuple[IntArray, F32, F32, F32]]:
     """The cells each region may ever label, and those the white may (cached; read-only arrays).
 
     Per chromatic region: (flat cells, their hue from its centre [deg]) of the cells whose floors are met and
@@ -143,13 +159,19 @@ def candidate_cells(regions: tuple[ChromaRegion, ...], white_sat_max: float, whi
     hue_cells = []
     for region in regions:
         rel = wrap_deg(hue - region.center)
-        idx = np.flatnonzero((np.abs(rel) <= region.half_width + HUE_LEASH_DEG) & (sat >= region.sat_min)
-                             & (mx >= 255.0 * region.val_min) & (mx - mn >= 255.0 * region.chroma_min))
+        idx = np.flatnonzero(
+            (np.abs(rel) <= region.half_width + HUE_LEASH_DEG)
+            & (sat >= region.sat_min)
+            & (mx >= 255.0 * region.val_min)
+            & (mx - mn >= 255.0 * region.chroma_min)
+        )
         hue_cells.append((idx, rel[idx].astype(np.float32)))
     # a tint within the leash changes min / max of a colour by at most TINT_LEASH^2
     # ... and the mean of B, G, R by at most TINT_LEASH
-    idx = np.flatnonzero((mn >= (1.0 - white_sat_max) / TINT_LEASH**2 * mx)
-                         & (b + g + r >= 3.0 * (255.0 * white_floor - CELL) / TINT_LEASH))
+    idx = np.flatnonzero(
+        (mn >= (1.0 - white_sat_max) / TINT_LEASH**2 * mx)
+        & (b + g + r >= 3.0 * (255.0 * white_floor - CELL) / TINT_LEASH)
+    )
     f32 = [c[idx].astype(np.float32) for c in (b, g, r)]
     for a in (idx, *f32, *(x for pair in hue_cells for x in pair)):
         a.flags.writeable = False

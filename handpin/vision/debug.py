@@ -39,15 +39,15 @@ CHOSEN_RADIUS = 9  # [px] ring around a chosen centroid with no candidate under 
 PANEL_LINE = 16  # [px] height of one text line in the header and footer panels
 
 
-def _text(image: Image, text: str, org: tuple[int, int], color: tuple[int, int, int], scale: float = SMALL,
-          thickness: int = 1) -> None:
+def _text(
+    image: Image, text: str, org: tuple[int, int], color: tuple[int, int, int], scale: float = SMALL, thickness: int = 1
+) -> None:
     """``text`` at ``org`` (bottom-left) [px], outlined in :data:`INK`."""
     cv2.putText(image, text, org, FONT, scale, INK, thickness + 1 if scale < LARGE else thickness + 2, cv2.LINE_AA)
     cv2.putText(image, text, org, FONT, scale, color, thickness, cv2.LINE_AA)
 
 
-def _circle(image: Image, center: tuple[int, int], radius: int, color: tuple[int, int, int],
-            thickness: int) -> None:
+def _circle(image: Image, center: tuple[int, int], radius: int, color: tuple[int, int, int], thickness: int) -> None:
     """An outlined circle."""
     cv2.circle(image, center, radius, INK, thickness + 2, cv2.LINE_AA)
     cv2.circle(image, center, radius, color, thickness, cv2.LINE_AA)
@@ -62,8 +62,13 @@ def _radius(candidate: Candidate) -> int:
     return max(3, int(round(math.sqrt(candidate.area / math.pi))))
 
 
-def draw_candidates(image: Image, candidates: CameraCandidates | None, chosen_uv: FloatArray | None, *,
-                    names: Sequence[str] = MARKER_NAMES) -> Image:
+def draw_candidates(
+    image: Image,
+    candidates: CameraCandidates | None,
+    chosen_uv: FloatArray | None,
+    *,
+    names: Sequence[str] = MARKER_NAMES,
+) -> Image:
     """A copy of ``image`` (BGR) with every candidate drawn and each marker's chosen centroid ringed.
 
     Args:
@@ -88,8 +93,7 @@ def draw_candidates(image: Image, candidates: CameraCandidates | None, chosen_uv
                     ring[k] = radius + 4
                     continue
                 _circle(out, _point(candidate.uv), radius, MARKER_BGR[k], 1)
-                _text(out, f"{names[k]}?", (int(candidate.uv[0]) + radius + 2, int(candidate.uv[1]) + 4),
-                      MARKER_BGR[k])
+                _text(out, f"{names[k]}?", (int(candidate.uv[0]) + radius + 2, int(candidate.uv[1]) + 4), MARKER_BGR[k])
     for k, uv in enumerate(chosen):
         if not np.all(np.isfinite(uv)):
             continue
@@ -108,11 +112,17 @@ def _panel(width: int, lines: Sequence[tuple[str, tuple[int, int, int]]]) -> Ima
     return panel
 
 
-def draw_stereo(left: Image, right: Image,
-                candidates: tuple[CameraCandidates, CameraCandidates] | None,
-                uv_left: FloatArray | None, uv_right: FloatArray | None, *,
-                reasons: Sequence[str | None] | None = None, names: Sequence[str] = MARKER_NAMES,
-                title: str = "") -> Image:
+def draw_stereo(
+    left: Image,
+    right: Image,
+    candidates: tuple[CameraCandidates, CameraCandidates] | None,
+    uv_left: FloatArray | None,
+    uv_right: FloatArray | None,
+    *,
+    reasons: Sequence[str | None] | None = None,
+    names: Sequence[str] = MARKER_NAMES,
+    title: str = "",
+) -> Image:
     """Both cameras' :func:`draw_candidates` side by side, a title above and per marker what happened below.
 
     Args:
@@ -126,22 +136,33 @@ def draw_stereo(left: Image, right: Image,
         title: the header line (frame number, time ...).
     """
     pair = (None, None) if candidates is None else candidates
-    images = [draw_candidates(image, cands, uv, names=names)
-              for image, cands, uv in ((left, pair[0], uv_left), (right, pair[1], uv_right))]
+    images = [
+        draw_candidates(image, cands, uv, names=names)
+        for image, cands, uv in ((left, pair[0], uv_left), (right, pair[1], uv_right))
+    ]
     for image, label in zip(images, ("left", "right"), strict=True):
         _text(image, label, (8, image.shape[0] - 10), (255, 255, 255), LARGE)
     both = np.hstack(images)
     status: list[tuple[str, tuple[int, int, int]]] = []
     for k, name in enumerate(names):
-        found = [side for side, uv in (("L", uv_left), ("R", uv_right))
-                 if uv is not None and np.all(np.isfinite(uv[k]))]
+        found = [
+            side for side, uv in (("L", uv_left), ("R", uv_right)) if uv is not None and np.all(np.isfinite(uv[k]))
+        ]
         reason = None if reasons is None else reasons[k]
-        text = f"{name}: " + (reason if reason is not None else
-                              "assigned" if len(found) == 2 else
-                              f"seen {found[0]} only" if found else "missing")
+        text = f"{name}: " + (
+            reason
+            if reason is not None
+            else "assigned"
+            if len(found) == 2
+            else f"seen {found[0]} only"
+            if found
+            else "missing"
+        )
         if candidates is not None:
-            counts = [f"{side} {len(c.accepted[k])} (+{sum(r.marker == k for r in c.rejected)} rejected)"
-                      for side, c in zip(("L", "R"), candidates, strict=True)]
+            counts = [
+                f"{side} {len(c.accepted[k])} (+{sum(r.marker == k for r in c.rejected)} rejected)"
+                for side, c in zip(("L", "R"), candidates, strict=True)
+            ]
             text = f"{text:<40s} candidates {', '.join(counts)}"
         status.append((text, MARKER_BGR[k]))
     footer = _panel(both.shape[1], status)

@@ -70,15 +70,30 @@ class DelayEstimator:
         compensated: (N,) the rows the last :meth:`compensate` moved.
     """
 
-    def __init__(self, rig: StereoRig, fixed_s: float | None = None, *, history_s: float = 2.0,
-                 min_history_s: float = 1.0, update_every: int = 10, search_frames: float = 1.1,
-                 smoothing: float = 0.5, min_motion_px_s: float = 20.0, max_uncertainty_s: float = 0.002,
-                 horizon_frames: float = 2.5) -> None:
-        if fixed_s is not None and not (isinstance(fixed_s, (int, float)) and math.isfinite(fixed_s)
-                                        and abs(fixed_s) < 1.0):
+    def __init__(
+        self,
+        rig: StereoRig,
+        fixed_s: float | None = None,
+        *,
+        history_s: float = 2.0,
+        min_history_s: float = 1.0,
+        update_every: int = 10,
+        search_frames: float = 1.1,
+        smoothing: float = 0.5,
+        min_motion_px_s: float = 20.0,
+        max_uncertainty_s: float = 0.002,
+        horizon_frames: float = 2.5,
+    ) -> None:
+        if fixed_s is not None and not (
+            isinstance(fixed_s, (int, float)) and math.isfinite(fixed_s) and abs(fixed_s) < 1.0
+        ):
             raise InputError(f"the fixed camera delay must be a number of seconds within +-1 s, got {fixed_s!r}")
-        for name, value in (("history_s", history_s), ("search_frames", search_frames),
-                            ("max_uncertainty_s", max_uncertainty_s), ("horizon_frames", horizon_frames)):
+        for name, value in (
+            ("history_s", history_s),
+            ("search_frames", search_frames),
+            ("max_uncertainty_s", max_uncertainty_s),
+            ("horizon_frames", horizon_frames),
+        ):
             if not (isinstance(value, (int, float)) and value > 0):
                 raise InputError(f"{name} must be a positive number, got {value!r}")
         if not 0 <= min_history_s <= history_s:
@@ -152,18 +167,23 @@ class DelayEstimator:
         tl, tr = float(t_left), float(t_right)
         if not (math.isfinite(tl) and math.isfinite(tr)):
             raise InputError(f"the frame's time stamps must be finite seconds, got {t_left!r}, {t_right!r}")
-        if self._frames and (tl <= self._frames[-1][0] or tr <= self._frames[-1][1]
-                             or raw_l.shape != self._frames[-1][2].shape):
+        if self._frames and (
+            tl <= self._frames[-1][0] or tr <= self._frames[-1][1] or raw_l.shape != self._frames[-1][2].shape
+        ):
             offset = self.offset_s
             self.reset()  # the time went back (a video restarted) or the markers changed: new tracks
             self.offset_s = offset
-        self._frames.append((tl, tr, raw_l, raw_r, self.rig.undistort(raw_l, "left"),
-                             self.rig.undistort(raw_r, "right")))
+        self._frames.append(
+            (tl, tr, raw_l, raw_r, self.rig.undistort(raw_l, "left"), self.rig.undistort(raw_r, "right"))
+        )
         while self._frames[0][0] < tl - self.history_s:
             self._frames.popleft()
         self._count += 1
-        if self.fixed_s is None and self._count % self.update_every == 0 \
-                and tl - self._frames[0][0] >= self.min_history_s:
+        if (
+            self.fixed_s is None
+            and self._count % self.update_every == 0
+            and tl - self._frames[0][0] >= self.min_history_s
+        ):
             self._refit()
         return self.delay_s
 
@@ -178,8 +198,14 @@ class DelayEstimator:
         # offsets around the one the time stamps suggest: the delay itself within +- search_frames
         centre = -float(np.median(t_right - t_left))
         reach = self.search_frames * period
-        fit = fit_delay(t_left, np.stack([f[4] for f in frames]), t_right, np.stack([f[5] for f in frames]),
-                       self.rig.F, (centre - reach, centre + reach))
+        fit = fit_delay(
+            t_left,
+            np.stack([f[4] for f in frames]),
+            t_right,
+            np.stack([f[5] for f in frames]),
+            self.rig.F,
+            (centre - reach, centre + reach),
+        )
         self.last_fit = fit
         if fit is None or fit.motion_px_s < self.min_motion_px_s or not fit.uncertainty_s <= self.max_uncertainty_s:
             return  # a still hand, too few markers: keep the estimate
@@ -205,8 +231,9 @@ class DelayEstimator:
         period = self.period_s
         return math.inf if period is None else self.horizon_frames * period
 
-    def compensate(self, uv_left: ArrayLike, uv_right: ArrayLike,
-                   known: ArrayLike | None = None) -> tuple[FloatArray, FloatArray]:
+    def compensate(
+        self, uv_left: ArrayLike, uv_right: ArrayLike, known: ArrayLike | None = None
+    ) -> tuple[FloatArray, FloatArray]:
         """This frame's centroids, the later camera's brought to the earlier camera's exposure instant.
 
         Call it after :meth:`update` of the same frame, with the centroids to triangulate (e.g.
@@ -237,8 +264,9 @@ class DelayEstimator:
         if frames:
             hist = np.stack([f[2 + camera] for f in frames])
             times = np.array([f[camera] for f in frames])
-            moving, self.compensated = compensate(moving, (t_left, t_right)[camera], hist, times, target,
-                                                  self.horizon_s)
+            moving, self.compensated = compensate(
+                moving, (t_left, t_right)[camera], hist, times, target, self.horizon_s
+            )
         if known is not None:
             given = _points(known, "known")
             rows = np.isfinite(given).all(axis=1) & np.isfinite(moving).all(axis=1)

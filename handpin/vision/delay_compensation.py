@@ -25,13 +25,22 @@ __all__ = ["compensate", "compensate_candidates"]
 
 def _lagrange(t_target: float, t0: float, t1: FloatArray, t2: FloatArray) -> tuple[FloatArray, ...]:
     """Weights at ``t_target`` of the quadratic through samples at ``t0``, ``t1`` and ``t2`` [s] (per row)."""
-    return ((t_target - t1) * (t_target - t2) / ((t0 - t1) * (t0 - t2)),
-            (t_target - t0) * (t_target - t2) / ((t1 - t0) * (t1 - t2)),
-            (t_target - t0) * (t_target - t1) / ((t2 - t0) * (t2 - t1)))
+    return (
+        (t_target - t1) * (t_target - t2) / ((t0 - t1) * (t0 - t2)),
+        (t_target - t0) * (t_target - t2) / ((t1 - t0) * (t1 - t2)),
+        (t_target - t0) * (t_target - t1) / ((t2 - t0) * (t2 - t1)),
+    )
 
 
-def _bring(now: FloatArray, t_now: float, first: FloatArray, t_first: FloatArray, second: FloatArray,
-           t_second: FloatArray, t_target: float) -> FloatArray:
+def _bring(
+    now: FloatArray,
+    t_now: float,
+    first: FloatArray,
+    t_first: FloatArray,
+    second: FloatArray,
+    t_second: FloatArray,
+    t_target: float,
+) -> FloatArray:
     """(N, 2) points at ``t_target``: quadratic through three sightings, linear where the oldest is NaN.
 
     Args:
@@ -51,8 +60,14 @@ def _bring(now: FloatArray, t_now: float, first: FloatArray, t_first: FloatArray
     return out
 
 
-def compensate(uv_now: ArrayLike, t_now: float, uv_history: ArrayLike, t_history: ArrayLike,
-               t_target: float, max_horizon_s: float = math.inf) -> tuple[FloatArray, BoolArray]:
+def compensate(
+    uv_now: ArrayLike,
+    t_now: float,
+    uv_history: ArrayLike,
+    t_history: ArrayLike,
+    t_target: float,
+    max_horizon_s: float = math.inf,
+) -> tuple[FloatArray, BoolArray]:
     """Bring one camera's centroids from its instant ``t_now`` to ``t_target`` [s], marker by marker.
 
     Quadratic through each marker's two latest earlier sightings in ``uv_history``
@@ -93,8 +108,15 @@ def compensate(uv_now: ArrayLike, t_now: float, uv_history: ArrayLike, t_history
         count[seen & (count < 2)] += 1
     moved = np.isfinite(sightings[0]).all(axis=1)
     if moved.any():
-        now[moved] = _bring(now[moved], float(t_now), sightings[0][moved], t_seen[0][moved], sightings[1][moved],
-                            t_seen[1][moved], float(t_target))
+        now[moved] = _bring(
+            now[moved],
+            float(t_now),
+            sightings[0][moved],
+            t_seen[0][moved],
+            sightings[1][moved],
+            t_seen[1][moved],
+            float(t_target),
+        )
     return now, moved
 
 
@@ -106,8 +128,13 @@ def _mutual_nearest(a: FloatArray, b: FloatArray, max_step_px: float) -> tuple[I
     return nearest, (back[nearest] == rows) & (d[rows, nearest] <= max_step_px)
 
 
-def compensate_candidates(now: CameraCandidates, t_now: float, before: Sequence[tuple[CameraCandidates, float]],
-                          t_target: float, max_step_px: float) -> tuple[CameraCandidates, tuple[tuple[bool, ...], ...]]:
+def compensate_candidates(
+    now: CameraCandidates,
+    t_now: float,
+    before: Sequence[tuple[CameraCandidates, float]],
+    t_target: float,
+    max_step_px: float,
+) -> tuple[CameraCandidates, tuple[tuple[bool, ...], ...]]:
     """Bring each candidate blob of one camera to ``t_target`` [s] through its own blobs of that camera's frames before.
 
     ``before``: the camera's candidates of the frame before and its time [s], then those of
@@ -143,9 +170,14 @@ def compensate_candidates(now: CameraCandidates, t_now: float, before: Sequence[
             back, linked = _mutual_nearest(b, c_uv, max_step_px)
             second = np.where(linked[nearest][:, None], c_uv[back[nearest]], np.nan)
         m = len(a)
-        uv = _bring(a, float(t_now), b[nearest], np.full(m, float(t_first)), second, np.full(m, t_second),
-                    float(t_target))
-        accepted.append(tuple(dataclasses.replace(c, uv=(float(uv[i, 0]), float(uv[i, 1]))) if mutual[i] else c
-                              for i, c in enumerate(cands)))
+        uv = _bring(
+            a, float(t_now), b[nearest], np.full(m, float(t_first)), second, np.full(m, t_second), float(t_target)
+        )
+        accepted.append(
+            tuple(
+                dataclasses.replace(c, uv=(float(uv[i, 0]), float(uv[i, 1]))) if mutual[i] else c
+                for i, c in enumerate(cands)
+            )
+        )
         moved.append(tuple(bool(x) for x in mutual))
     return dataclasses.replace(now, accepted=tuple(accepted)), tuple(moved)

@@ -48,8 +48,16 @@ class DelayFit:
     samples: int
 
 
-def fit_delay(t_left: ArrayLike, uv_left: ArrayLike, t_right: ArrayLike, uv_right: ArrayLike, F: ArrayLike,
-             search_s: tuple[float, float], *, outlier_px: float = 3.0) -> DelayFit | None:
+def fit_delay(
+    t_left: ArrayLike,
+    uv_left: ArrayLike,
+    t_right: ArrayLike,
+    uv_right: ArrayLike,
+    F: ArrayLike,
+    search_s: tuple[float, float],
+    *,
+    outlier_px: float = 3.0,
+) -> DelayFit | None:
     """Fit the offset of the right track's time stamps that minimises the epipolar error.
 
     Two passes: a fit over the whole range with capped distances, then, without the centroids
@@ -86,8 +94,9 @@ def fit_delay(t_left: ArrayLike, uv_left: ArrayLike, t_right: ArrayLike, uv_righ
     R_clean[_line_distance(F, _interpolate(tl, L, tr + offset), R) > outlier_px] = np.nan
     L_clean[_line_distance(F, L, _interpolate(tr, R, tl - offset)) > outlier_px] = np.nan
     reach = 0.5 * (hi - lo) / (_GRID - 1)
-    second = _fit_fine(tl, L_clean, tr, R_clean, F, max(lo, offset - reach), min(hi, offset + reach), outlier_px,
-                       _TOLERANCE)
+    second = _fit_fine(
+        tl, L_clean, tr, R_clean, F, max(lo, offset - reach), min(hi, offset + reach), outlier_px, _TOLERANCE
+    )
     return first if second is None else second
 
 
@@ -98,8 +107,12 @@ def _interpolate(times: FloatArray, track: FloatArray, query: FloatArray) -> Flo
     j = np.clip(j, 1, len(times) - 3)
     a = ((query - times[j]) / (times[j + 1] - times[j]))[:, None, None]
     a2, a3 = a * a, a * a * a
-    out = (0.5 * (2 * a2 - a - a3) * track[j - 1] + 0.5 * (2 - 5 * a2 + 3 * a3) * track[j]
-           + 0.5 * (a + 4 * a2 - 3 * a3) * track[j + 1] + 0.5 * (a3 - a2) * track[j + 2])
+    out = (
+        0.5 * (2 * a2 - a - a3) * track[j - 1]
+        + 0.5 * (2 - 5 * a2 + 3 * a3) * track[j]
+        + 0.5 * (a + 4 * a2 - 3 * a3) * track[j + 1]
+        + 0.5 * (a3 - a2) * track[j + 2]
+    )
     out[~ok] = np.nan
     return out
 
@@ -107,8 +120,10 @@ def _interpolate(times: FloatArray, track: FloatArray, query: FloatArray) -> Flo
 def _line_distance(F: FloatArray, left: FloatArray, right: FloatArray) -> FloatArray:
     """(..., N) distance of each right point to the epipolar line of its left partner [px]; NaN if either is."""
     lines = left[..., 0, None] * F[:, 0] + left[..., 1, None] * F[:, 1] + F[:, 2]
-    return np.abs(lines[..., 0] * right[..., 0] + lines[..., 1] * right[..., 1] + lines[..., 2]) \
-        / np.hypot(lines[..., 0], lines[..., 1])
+    return np.abs(lines[..., 0] * right[..., 0] + lines[..., 1] * right[..., 1] + lines[..., 2]) / np.hypot(
+        lines[..., 0], lines[..., 1]
+    )
+
 
 @dataclass(frozen=True)
 class _Samples:
@@ -159,8 +174,9 @@ class _Samples:
         return float(np.minimum(r2, self.cap).sum()) / len(r2)
 
 
-def _samples(tl: FloatArray, L: FloatArray, tr: FloatArray, R: FloatArray, F: FloatArray, lo: float, hi: float,
-             outlier_px: float) -> _Samples | None:
+def _samples(
+    tl: FloatArray, L: FloatArray, tr: FloatArray, R: FloatArray, F: FloatArray, lo: float, hi: float, outlier_px: float
+) -> _Samples | None:
     """The samples a pass over the offsets [lo, hi] can use: right frames around them at every offset; or None."""
     if not lo < hi:
         return None
@@ -174,8 +190,7 @@ def _samples(tl: FloatArray, L: FloatArray, tr: FloatArray, R: FloatArray, F: Fl
     first, last = first - 1, last + 1
     usable = (first >= 0) & (last <= len(tr) - 1)
     # markers seen in every right frame of the bracket (cumulative count of misses)
-    missing = np.concatenate([np.zeros((1, R.shape[1]), np.intp),
-                              np.cumsum(~np.isfinite(R).all(axis=2), axis=0)])
+    missing = np.concatenate([np.zeros((1, R.shape[1]), np.intp), np.cumsum(~np.isfinite(R).all(axis=2), axis=0)])
     k = np.flatnonzero(usable)
     if not len(k):
         return None
@@ -197,17 +212,46 @@ def _samples(tl: FloatArray, L: FloatArray, tr: FloatArray, R: FloatArray, F: Fl
     frames = j_cand[..., None] + np.arange(-1, 3)  # (S, C, 4)
     points = R[frames, mm[:, None, None]]  # (S, C, 4, 2)
     d = lines[:, None, None, 0] * points[..., 0] + lines[:, None, None, 1] * points[..., 1]  # (S, C, 4)
-    coefs = 0.5 * np.stack([2 * d[..., 1], d[..., 2] - d[..., 0], 2 * d[..., 0] - 5 * d[..., 1] + 4 * d[..., 2]
-                            - d[..., 3], -d[..., 0] + 3 * d[..., 1] - 3 * d[..., 2] + d[..., 3]], axis=-1)
+    coefs = 0.5 * np.stack(
+        [
+            2 * d[..., 1],
+            d[..., 2] - d[..., 0],
+            2 * d[..., 0] - 5 * d[..., 1] + 4 * d[..., 2] - d[..., 3],
+            -d[..., 0] + 3 * d[..., 1] - 3 * d[..., 2] + d[..., 3],
+        ],
+        axis=-1,
+    )
     coefs[..., 0] += lines[:, None, 2]
     coefs = coefs.reshape(-1, 4)
-    return _Samples(tr, tl[rows], np.arange(len(kk)) * n_cand - j_first, len(tr) - 3, coefs[:, 0].copy(),
-                    coefs[:, 1].copy(), coefs[:, 2].copy(), coefs[:, 3].copy(), float(outlier_px) ** 2, period,
-                    lines, a[kk], b[kk], mm)
+    return _Samples(
+        tr,
+        tl[rows],
+        np.arange(len(kk)) * n_cand - j_first,
+        len(tr) - 3,
+        coefs[:, 0].copy(),
+        coefs[:, 1].copy(),
+        coefs[:, 2].copy(),
+        coefs[:, 3].copy(),
+        float(outlier_px) ** 2,
+        period,
+        lines,
+        a[kk],
+        b[kk],
+        mm,
+    )
 
 
-def _fit_coarse(tl: FloatArray, L: FloatArray, tr: FloatArray, R: FloatArray, F: FloatArray, lo: float, hi: float,
-                outlier_px: float, tolerance: float) -> DelayFit | None:
+def _fit_coarse(
+    tl: FloatArray,
+    L: FloatArray,
+    tr: FloatArray,
+    R: FloatArray,
+    F: FloatArray,
+    lo: float,
+    hi: float,
+    outlier_px: float,
+    tolerance: float,
+) -> DelayFit | None:
     """The first pass of :func:`fit_delay`: a grid over [lo, hi], then golden-section search, the offset alone."""
     samples = _samples(tl, L, tr, R, F, lo, hi, outlier_px)
     if samples is None:
@@ -217,12 +261,26 @@ def _fit_coarse(tl: FloatArray, L: FloatArray, tr: FloatArray, R: FloatArray, F:
     best = int(np.argmin([cost(float(o)) for o in offsets]))
     step = float(offsets[1] - offsets[0])
     x0, x3 = max(lo, float(offsets[best]) - step), min(hi, float(offsets[best]) + step)
-    return DelayFit(offset_s=golden_section(cost, x0, x3, tolerance), uncertainty_s=math.inf, motion_px_s=math.nan,
-                    residual_px=math.nan, samples=len(samples.s0))
+    return DelayFit(
+        offset_s=golden_section(cost, x0, x3, tolerance),
+        uncertainty_s=math.inf,
+        motion_px_s=math.nan,
+        residual_px=math.nan,
+        samples=len(samples.s0),
+    )
 
 
-def _fit_fine(tl: FloatArray, L: FloatArray, tr: FloatArray, R: FloatArray, F: FloatArray, lo: float, hi: float,
-              outlier_px: float, tolerance: float) -> DelayFit | None:
+def _fit_fine(
+    tl: FloatArray,
+    L: FloatArray,
+    tr: FloatArray,
+    R: FloatArray,
+    F: FloatArray,
+    lo: float,
+    hi: float,
+    outlier_px: float,
+    tolerance: float,
+) -> DelayFit | None:
     """The second pass of :func:`fit_delay`: parabolic steps to ``tolerance`` [s], with the fit's statistics.
 
     The steps start from the middle of [lo, hi], which must hold the minimum.
@@ -250,8 +308,7 @@ def _fit_fine(tl: FloatArray, L: FloatArray, tr: FloatArray, R: FloatArray, F: F
     h = 0.05 * samples.period
     curvature = (cost(offset + h) - 2.0 * j_min + cost(offset - h)) / (h * h)
     sigma2 = float(np.mean(r2[inliers])) if n else cap
-    uncertainty = (math.sqrt(_CORRELATION * 2.0 * sigma2 / (n * curvature))
-                   if n and curvature > 0 else math.inf)
+    uncertainty = math.sqrt(_CORRELATION * 2.0 * sigma2 / (n * curvature)) if n and curvature > 0 else math.inf
     # speed across the epipolar lines, from the right frames that bracket each sample's range (not
     # from neighbouring frames, whose centroid noise alone looks like motion)
     a, b, mm, lines = samples.first, samples.last, samples.marker, samples.lines
@@ -259,5 +316,6 @@ def _fit_fine(tl: FloatArray, L: FloatArray, tr: FloatArray, R: FloatArray, F: F
     velocity = (R[b, mm] - R[a, mm]) / np.maximum(span, 1e-9)[:, None]
     across = velocity[:, 0] * lines[:, 0] + velocity[:, 1] * lines[:, 1]
     motion = float(np.sqrt(np.mean(across[inliers] ** 2))) if n else 0.0
-    return DelayFit(offset_s=offset, uncertainty_s=uncertainty, motion_px_s=motion,
-                    residual_px=math.sqrt(sigma2), samples=n)
+    return DelayFit(
+        offset_s=offset, uncertainty_s=uncertainty, motion_px_s=motion, residual_px=math.sqrt(sigma2), samples=n
+    )

@@ -49,8 +49,9 @@ def hand_center(pts: FloatArray, mk: IntArray, span: float) -> FloatArray:
     return center
 
 
-def fit_template(points: FloatArray, markers: IntArray, rows: IntArray, d: FloatArray, template: FloatArray
-                 ) -> tuple[dict[int, int], list[int]]:
+def fit_template(
+    points: FloatArray, markers: IntArray, rows: IntArray, d: FloatArray, template: FloatArray
+) -> tuple[dict[int, int], list[int]]:
     """Per marker the pair near the hand that best fits ``template``, and the markers dropped as unlike the hand.
 
     ``points``, ``markers``: (P, 3) [m] and (P,) of every pair; ``rows`` are the usable
@@ -137,8 +138,9 @@ def _similarity(src: FloatArray, dst: FloatArray) -> tuple[float, FloatArray, Fl
     return scale, R, mean_src, mean_dst
 
 
-def _residuals(src: FloatArray, dst: FloatArray, extra_src: FloatArray | None = None,
-               extra_dst: FloatArray | None = None) -> FloatArray:
+def _residuals(
+    src: FloatArray, dst: FloatArray, extra_src: FloatArray | None = None, extra_dst: FloatArray | None = None
+) -> FloatArray:
     """(m,) distances [m, src units] of ``src`` from ``dst`` after the least-squares similarity onto it.
 
     With ``extra_src``/``extra_dst`` one more point, not fitted, is appended:

@@ -29,8 +29,15 @@ from handpin.vision.blobs import MIN_AREA, Detection, find_markers
 if TYPE_CHECKING:
     from cv2.typing import MatLike
 
-__all__ = ["MARKER_NAMES", "BACKGROUND", "DEFAULT_HSV_RANGES", "DEFAULT_THRESHOLD", "HSVRange", "ColorLUT",
-           "check_bgr_image"]
+__all__ = [
+    "MARKER_NAMES",
+    "BACKGROUND",
+    "DEFAULT_HSV_RANGES",
+    "DEFAULT_THRESHOLD",
+    "HSVRange",
+    "ColorLUT",
+    "check_bgr_image",
+]
 
 BACKGROUND = "background"  # the sample name for pixels that must stay unlabelled
 FORMAT = "handpin-color-lut/1"
@@ -53,13 +60,18 @@ class HSVRange:
     val: tuple[float, float]
     chroma: float = 0.0
 
-    def contains(self, h: npt.NDArray[np.float32], s: npt.NDArray[np.float32],
-                 v: npt.NDArray[np.float32]) -> BoolArray:
+    def contains(self, h: npt.NDArray[np.float32], s: npt.NDArray[np.float32], v: npt.NDArray[np.float32]) -> BoolArray:
         """(N,) mask of the colours (hue [deg], saturation, value; (N,) each) inside the box."""
         lo, hi = self.hue
         in_hue = (h >= lo) & (h <= hi) if lo <= hi else (h >= lo) | (h <= hi)
-        return (in_hue & (s >= self.sat[0]) & (s <= self.sat[1]) & (v >= self.val[0]) & (v <= self.val[1])
-                & (s * v >= self.chroma))
+        return (
+            in_hue
+            & (s >= self.sat[0])
+            & (s <= self.sat[1])
+            & (v >= self.val[0])
+            & (v <= self.val[1])
+            & (s * v >= self.chroma)
+        )
 
 
 # Default marker colours (paper Fig. 4). Gaps of >= 10 deg of hue are left between
@@ -137,8 +149,10 @@ def _default_coarse() -> Image:
 def _check_samples(name: str, pixels: ArrayLike) -> Image:
     pixels = np.asarray(pixels)
     if pixels.ndim != 2 or pixels.shape[1] != 3 or len(pixels) == 0 or pixels.dtype != np.uint8:
-        raise CalibrationError(f"samples for {name!r} must be an (N, 3) uint8 BGR array with N >= 1, "
-                               f"got shape {pixels.shape} {pixels.dtype}")
+        raise CalibrationError(
+            f"samples for {name!r} must be an (N, 3) uint8 BGR array with N >= 1, "
+            f"got shape {pixels.shape} {pixels.dtype}"
+        )
     return pixels
 
 
@@ -204,8 +218,9 @@ class ColorLUT:
         return lut
 
     @classmethod
-    def from_samples(cls, pixels_by_marker: Mapping[str, ArrayLike], *,
-                     threshold: float = DEFAULT_THRESHOLD) -> ColorLUT:
+    def from_samples(
+        cls, pixels_by_marker: Mapping[str, ArrayLike], *, threshold: float = DEFAULT_THRESHOLD
+    ) -> ColorLUT:
         """A table from sample pixels of the user's own markers under their own light.
 
         ``pixels_by_marker``: marker name -> (N, 3) uint8 BGR pixels, for all six
@@ -219,12 +234,15 @@ class ColorLUT:
         """
         unknown = sorted(set(pixels_by_marker) - set(MARKER_NAMES) - {BACKGROUND})
         if unknown:
-            raise CalibrationError(f"unknown marker name(s) {', '.join(unknown)}; expected names from "
-                                   f"{', '.join(MARKER_NAMES)} or {BACKGROUND!r}")
+            raise CalibrationError(
+                f"unknown marker name(s) {', '.join(unknown)}; expected names from "
+                f"{', '.join(MARKER_NAMES)} or {BACKGROUND!r}"
+            )
         missing = [m for m in MARKER_NAMES if m not in pixels_by_marker]
         if missing:
-            raise CalibrationError(f"no samples for marker(s) {', '.join(missing)}; all six "
-                                   f"({', '.join(MARKER_NAMES)}) are needed")
+            raise CalibrationError(
+                f"no samples for marker(s) {', '.join(missing)}; all six ({', '.join(MARKER_NAMES)}) are needed"
+            )
         if not is_positive(threshold):
             raise CalibrationError(f"threshold must be a positive number of standard deviations, got {threshold}")
         samples = {name: _check_samples(name, pixels) for name, pixels in pixels_by_marker.items()}
@@ -242,8 +260,12 @@ class ColorLUT:
                 own[cells[labels[cells] == k]] = True
             labels[bg_cells & ~own] = 0
         coarse = labels.reshape(BINS, BINS, BINS)
-        meta = {"source": "samples", "colour_space": "CIE Lab", "threshold": float(threshold),
-                "samples": {name: int(len(p)) for name, p in samples.items()}}
+        meta = {
+            "source": "samples",
+            "colour_space": "CIE Lab",
+            "threshold": float(threshold),
+            "samples": {name: int(len(p)) for name, p in samples.items()},
+        }
         lut = cls(_expand(coarse), meta=meta)
         lut._coarse = (CELL, coarse)
         return lut
@@ -256,8 +278,13 @@ class ColorLUT:
         if path.suffix != ".npz":
             raise CalibrationError(f"{path}: a colour table is saved as .npz, got suffix {path.suffix!r}")
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(path, table=self.table, names=np.array(MARKER_NAMES),
-                            meta=np.array(json.dumps(self.meta)), format=np.array(FORMAT))
+        np.savez_compressed(
+            path,
+            table=self.table,
+            names=np.array(MARKER_NAMES),
+            meta=np.array(json.dumps(self.meta)),
+            format=np.array(FORMAT),
+        )
         return path
 
     @classmethod
@@ -267,8 +294,9 @@ class ColorLUT:
         if not path.is_file():
             raise CalibrationError(f"colour table {path} does not exist")
         if not zipfile.is_zipfile(path):  # np.load would try it as a pickle and suggest allow_pickle
-            raise CalibrationError(f"{path} is not a colour table .npz (not a zip archive; write one with "
-                                   "scripts/calibrate.py colors)")
+            raise CalibrationError(
+                f"{path} is not a colour table .npz (not a zip archive; write one with scripts/calibrate.py colors)"
+            )
         try:
             loaded = np.load(path, allow_pickle=False)
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
@@ -282,8 +310,9 @@ class ColorLUT:
             raise CalibrationError(f"{path}: expected an .npz with a 'table' array, got keys {sorted(arrays)}")
         table = arrays["table"]
         if table.shape != TABLE_SHAPE or table.dtype != np.uint8:
-            raise CalibrationError(f"{path}: 'table' must be a (256, 256, 256) uint8 array, "
-                                   f"got shape {table.shape} {table.dtype}")
+            raise CalibrationError(
+                f"{path}: 'table' must be a (256, 256, 256) uint8 array, got shape {table.shape} {table.dtype}"
+            )
         names = tuple(str(n) for n in arrays.get("names", np.array(MARKER_NAMES)).ravel())
         if names != MARKER_NAMES:
             raise CalibrationError(f"{path}: 'names' must be {', '.join(MARKER_NAMES)}, got {', '.join(names)}")

@@ -52,23 +52,29 @@ class MarkerGate:
 
     def __post_init__(self) -> None:
         for what, value in (("diameter_m", self.diameter_m), ("focal_px", self.focal_px)):
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) \
-                    or not math.isfinite(value) or value <= 0:
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float, np.floating))
+                or not math.isfinite(value)
+                or value <= 0
+            ):
                 raise InputError(f"{what} must be a positive number, got {value!r}")
         try:
             near, far = (float(v) for v in self.working_range)
         except (TypeError, ValueError):
             raise InputError(f"working_range must be (near, far) in metres, got {self.working_range!r}") from None
         if not (0 < near < far and math.isfinite(far)):
-            raise InputError(f"working_range must be (near, far) metres with 0 < near < far, "
-                             f"got {self.working_range!r}")
+            raise InputError(
+                f"working_range must be (near, far) metres with 0 < near < far, got {self.working_range!r}"
+            )
         object.__setattr__(self, "working_range", (near, far))
         object.__setattr__(self, "diameter_m", float(self.diameter_m))
         object.__setattr__(self, "focal_px", float(self.focal_px))
 
     @classmethod
-    def for_camera(cls, rig: StereoRig, camera: str, diameter_m: float,
-                   working_range: tuple[float, float] = WORKING_RANGE) -> MarkerGate:
+    def for_camera(
+        cls, rig: StereoRig, camera: str, diameter_m: float, working_range: tuple[float, float] = WORKING_RANGE
+    ) -> MarkerGate:
         """The gate of one camera (``"left"`` or ``"right"``) of a rig: its focal length sqrt(fx fy)."""
         if camera not in ("left", "right"):
             raise InputError(f"camera must be 'left' or 'right', got {camera!r}")
@@ -91,8 +97,9 @@ class MarkerGate:
         near = math.pi / 4 * self.diameter_px(self.working_range[0]) ** 2
         return max(self.min_area, math.floor(BLUR_GROWTH * near))
 
-    def reason(self, area: int, fill: float, elongation: float, solidity: float = 1.0,
-               holes: float = 0.0) -> str | None:
+    def reason(
+        self, area: int, fill: float, elongation: float, solidity: float = 1.0, holes: float = 0.0
+    ) -> str | None:
         """None if a blob of these measures may be a marker, else why not (NaN measures pass)."""
         if area < self.min_area:
             return "too small"

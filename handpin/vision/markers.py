@@ -27,8 +27,17 @@ from handpin.vision.colors import ColorModel, check_colors
 from handpin.vision.lut import MARKER_NAMES, ColorLUT, check_bgr_image
 
 # ColorLUT, MARKER_NAMES, MIN_AREA, Detection and find_markers are re-exported: callers import them from here.
-__all__ = ["MARKER_NAMES", "MIN_AREA", "REFRESH_EVERY", "WINDOW_MARGIN", "ColorLUT", "Detection", "FrameSearch",
-           "MarkerDetector", "find_markers"]
+__all__ = [
+    "MARKER_NAMES",
+    "MIN_AREA",
+    "REFRESH_EVERY",
+    "WINDOW_MARGIN",
+    "ColorLUT",
+    "Detection",
+    "FrameSearch",
+    "MarkerDetector",
+    "find_markers",
+]
 
 WINDOW_MARGIN = 24  # [px] a window reaches this far (or half the blob size) beyond the predicted blob
 REFRESH_EVERY = 30  # [frames] between whole-frame detections (a second of 30 Hz video)
@@ -65,8 +74,15 @@ class MarkerDetector:
     _normal_area: FloatArray  # (6,) [px] the marker's area when last not suspect
     _suspect: BoolArray  # (6,) last blob far smaller than the marker was
 
-    def __init__(self, lut: ColorModel, *, min_area: int = MIN_AREA, margin: int = WINDOW_MARGIN,
-                 refresh_every: int = REFRESH_EVERY, refresh_offset: int = 0):
+    def __init__(
+        self,
+        lut: ColorModel,
+        *,
+        min_area: int = MIN_AREA,
+        margin: int = WINDOW_MARGIN,
+        refresh_every: int = REFRESH_EVERY,
+        refresh_offset: int = 0,
+    ):
         check_colors(lut)
         self.lut = lut
         self.min_area = check_count("min_area", min_area, 1)
@@ -140,8 +156,12 @@ class MarkerDetector:
             blob = largest_blob(label_mask(labels, k + 1), self.min_area, x0, y0)  # in frame coordinates
             if blob is None:
                 return None
-            clipped = ((blob.x == x0 and x0 > 0) or (blob.y == y0 and y0 > 0)
-                       or (blob.x + blob.w == x1 and x1 < width) or (blob.y + blob.h == y1 and y1 < height))
+            clipped = (
+                (blob.x == x0 and x0 > 0)
+                or (blob.y == y0 and y0 > 0)
+                or (blob.x + blob.w == x1 and x1 < width)
+                or (blob.y + blob.h == y1 and y1 < height)
+            )
             if not clipped:
                 return blob
             pad = max(self.margin, max(blob.w, blob.h) // 2)
@@ -177,7 +197,7 @@ class FrameSearch:
         if 2 * w * h > width * height:
             self._labels = self.lut.label_unchecked(self.image)
             return self._labels, 0, 0
-        return self.lut.label_unchecked(self.image[y:y + h, x:x + w]), x, y
+        return self.lut.label_unchecked(self.image[y : y + h, x : x + w]), x, y
 
     def find(self, label: int) -> Blob | None:
         """The largest blob of ``label`` in the whole image, or None."""

@@ -52,12 +52,14 @@ class OcclusionFilter:
         try:
             self.policy = OcclusionPolicy(policy)
         except ValueError:
-            raise InputError(f"occlusion policy must be one of {', '.join(p.value for p in OcclusionPolicy)}, "
-                             f"got {policy!r}") from None
+            raise InputError(
+                f"occlusion policy must be one of {', '.join(p.value for p in OcclusionPolicy)}, got {policy!r}"
+            ) from None
         if max_gap is None:
             if self.policy is OcclusionPolicy.PREDICT:
-                raise InputError("max_gap must be a number of frames for policy 'predict' "
-                                 "(an unbounded extrapolation runs away)")
+                raise InputError(
+                    "max_gap must be a number of frames for policy 'predict' (an unbounded extrapolation runs away)"
+                )
         elif isinstance(max_gap, bool) or not isinstance(max_gap, (int, np.integer)) or max_gap < 1:
             raise InputError(f"max_gap must be an integer number of frames >= 1 or None, got {max_gap!r}")
         self.max_gap = None if max_gap is None else int(max_gap)
@@ -112,14 +114,14 @@ class OcclusionFilter:
         """``points`` as (N, D) float64; the first frame fixes N and D (and allocates the history)."""
         array = np.asarray(points, dtype=np.float64)
         if array.ndim != 2 or array.shape[0] < 1:
-            raise InputError(f"points must be an (N, D) array with a NaN row for a missing point, "
-                             f"got shape {array.shape}")
+            raise InputError(
+                f"points must be an (N, D) array with a NaN row for a missing point, got shape {array.shape}"
+            )
         if self._shape is None:
             n, d = self._shape = array.shape
             self._last, self._prev = np.full((n, d), np.nan), np.full((n, d), np.nan)
             self._last_frame, self._prev_frame = np.full(n, -1, np.intp), np.full(n, -1, np.intp)
             self._last_t, self._prev_t = np.full(n, np.nan), np.full(n, np.nan)
         elif array.shape != self._shape:
-            raise InputError(f"points must keep the shape {self._shape} of the first frame, "
-                             f"got {array.shape}")
+            raise InputError(f"points must keep the shape {self._shape} of the first frame, got {array.shape}")
         return array

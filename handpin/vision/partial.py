@@ -59,11 +59,11 @@ class PartialMarkers:
                 continue
             x, y, w, h = boxes[k]
             radius_box = max(w, h) / 2.0
-            if area >= FULL_FILL * math.pi * radius_box ** 2:
+            if area >= FULL_FILL * math.pi * radius_box**2:
                 self.full_radius[k] = radius_box
                 continue
             full = self.full_radius[k]
-            if np.isfinite(full) and detection.areas[k] >= FULL_FILL * math.pi * full ** 2:
+            if np.isfinite(full) and detection.areas[k] >= FULL_FILL * math.pi * full**2:
                 continue  # as many pixels as the whole disc had: not covered, only ragged (a neighbour's pixels)
             fit = self._enclosing_circle(image, k + 1, x, y, w, h)
             if fit is None or not np.isfinite(full) or fit[2] < RADIUS_MATCH * full:
@@ -74,10 +74,11 @@ class PartialMarkers:
                 self.corrected[k] = True
         return out
 
-    def _enclosing_circle(self, image: Image, label: int, x: int, y: int, w: int,
-                          h: int) -> tuple[float, float, float] | None:
+    def _enclosing_circle(
+        self, image: Image, label: int, x: int, y: int, w: int, h: int
+    ) -> tuple[float, float, float] | None:
         """(cx, cy, r) [px] of the smallest circle around the largest blob of ``label`` in the box."""
-        crop = image[y:y + h, x:x + w]
+        crop = image[y : y + h, x : x + w]
         mask = label_mask(self.lut.label(crop), label)
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         if not contours:

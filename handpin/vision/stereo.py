@@ -120,7 +120,10 @@ class StereoRig:
         F = np.linalg.inv(self.K2).T @ E @ np.linalg.inv(self.K1)
         rvec_right, _ = cv2.Rodrigues(self.R)
         return _Derived(
-            P1=_frozen(P1), P2=_frozen(P2), E=_frozen(E), F=_frozen(F / np.linalg.norm(F)),
+            P1=_frozen(P1),
+            P2=_frozen(P2),
+            E=_frozen(E),
+            F=_frozen(F / np.linalg.norm(F)),
             rvec={"left": np.zeros(3), "right": np.asarray(rvec_right, np.float64).ravel()},
             tvec={"left": np.zeros(3), "right": self.T.copy()},
             K={"left": self.K1, "right": self.K2},
@@ -178,16 +181,20 @@ class StereoRig:
 
     def save(self, path: PathLike) -> None:
         """Write the rig as OpenCV FileStorage YAML (exact float64 round trip)."""
-        write_yaml(Path(path), {
-            "image_width": self.image_size[0],
-            "image_height": self.image_size[1],
-            "K1": self.K1,
-            "D1": self.D1.reshape(1, -1),
-            "K2": self.K2,
-            "D2": self.D2.reshape(1, -1),
-            "R": self.R,
-            "T": self.T.reshape(3, 1),
-        }, "stereo rig")
+        write_yaml(
+            Path(path),
+            {
+                "image_width": self.image_size[0],
+                "image_height": self.image_size[1],
+                "K1": self.K1,
+                "D1": self.D1.reshape(1, -1),
+                "K2": self.K2,
+                "D2": self.D2.reshape(1, -1),
+                "R": self.R,
+                "T": self.T.reshape(3, 1),
+            },
+            "stereo rig",
+        )
 
     # ------------------------------------------------------------ images
     def check_image_size(self, image: object, which: str) -> None:
@@ -195,8 +202,10 @@ class StereoRig:
         _check_camera(which)
         shape = getattr(image, "shape", None)
         if shape is None or len(shape) not in (2, 3):
-            raise InputError(f"{which} image must be an H x W or H x W x C array, got {type(image).__name__}"
-                             f"{'' if shape is None else f' of shape {shape}'}")
+            raise InputError(
+                f"{which} image must be an H x W or H x W x C array, got {type(image).__name__}"
+                f"{'' if shape is None else f' of shape {shape}'}"
+            )
         height, width = shape[:2]
         if (width, height) != self.image_size:
             w, h = self.image_size
@@ -223,13 +232,15 @@ class StereoRig:
         depth = points[:, 2] if camera == "left" else points @ self.R[2] + self.T[2]
         ok = depth > 0  # False for NaN rows too
         if ok.all():  # the usual case, without the copies in and out of the rows in front
-            uv, _ = cv2.projectPoints(points.reshape(-1, 1, 3), c.rvec[camera], c.tvec[camera], c.K[camera],
-                                      c.D[camera])
+            uv, _ = cv2.projectPoints(
+                points.reshape(-1, 1, 3), c.rvec[camera], c.tvec[camera], c.K[camera], c.D[camera]
+            )
             return uv.reshape(-1, 2)  # type: ignore[return-value]  # float64 points in, float64 out
         out = np.full((len(points), 2), np.nan)
         if ok.any():
-            uv, _ = cv2.projectPoints(points[ok].reshape(-1, 1, 3), c.rvec[camera], c.tvec[camera],
-                                      c.K[camera], c.D[camera])
+            uv, _ = cv2.projectPoints(
+                points[ok].reshape(-1, 1, 3), c.rvec[camera], c.tvec[camera], c.K[camera], c.D[camera]
+            )
             out[ok] = uv.reshape(-1, 2)
         return out
 
@@ -246,8 +257,7 @@ class StereoRig:
     def _undistort(self, uv: FloatArray, camera: str) -> FloatArray:
         """Undistort (N, 2) finite observed pixels of one camera (no checks)."""
         K = self._cache.K[camera]
-        ideal = cv2.undistortPoints(uv.reshape(-1, 1, 2), K, self._cache.D[camera], None, None, K,
-                                    _UNDISTORT_CRITERIA)
+        ideal = cv2.undistortPoints(uv.reshape(-1, 1, 2), K, self._cache.D[camera], None, None, K, _UNDISTORT_CRITERIA)
         return ideal.reshape(-1, 2)  # type: ignore[return-value]  # float64 points in, float64 out
 
     def triangulate(self, uv_left: ArrayLike, uv_right: ArrayLike) -> FloatArray:
@@ -266,9 +276,9 @@ class StereoRig:
             out[ok] = self._dlt(ideal_l, ideal_r)
         return out
 
-    def triangulate_checked(self, uv_left: ArrayLike, uv_right: ArrayLike, *,
-                            max_reprojection_px: float = 3.0,
-                            max_epipolar_px: float = 4.0) -> Triangulation:
+    def triangulate_checked(
+        self, uv_left: ArrayLike, uv_right: ArrayLike, *, max_reprojection_px: float = 3.0, max_epipolar_px: float = 4.0
+    ) -> Triangulation:
         """Triangulate like :meth:`triangulate` and reject inconsistent pairs.
 
         A point is valid if it is seen in both cameras, lies in front of both,
@@ -290,14 +300,16 @@ class StereoRig:
         epipolar = np.full(n, np.nan)
         valid = np.zeros(n, dtype=bool)
         if ok.any():
-            xyz, reprojection[ok], epipolar[ok], good = self._check_pairs(uv_l[ok], uv_r[ok], max_reprojection_px,
-                                                                          max_epipolar_px)
+            xyz, reprojection[ok], epipolar[ok], good = self._check_pairs(
+                uv_l[ok], uv_r[ok], max_reprojection_px, max_epipolar_px
+            )
             valid[ok] = good
             points[np.flatnonzero(ok)[good]] = xyz[good]
         return Triangulation(points, reprojection, epipolar, valid)
 
-    def _check_pairs(self, uv_l: FloatArray, uv_r: FloatArray, max_reprojection_px: float, max_epipolar_px: float
-                     ) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
+    def _check_pairs(
+        self, uv_l: FloatArray, uv_r: FloatArray, max_reprojection_px: float, max_epipolar_px: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
         """(points, reprojection, epipolar, valid) of (N, 2) finite pixel pairs, as :meth:`triangulate_checked`.
 
         ``points`` are not yet NaN where not valid.
@@ -382,8 +394,10 @@ def _distortion(D: ArrayLike, name: str) -> FloatArray:
     if D.ndim == 2 and 1 in D.shape:
         D = D.ravel()
     if D.ndim != 1 or len(D) not in DISTORTION_LENGTHS or not np.all(np.isfinite(D)):
-        raise InputError(f"{name} must be k finite distortion coefficients, k in "
-                         f"{', '.join(map(str, DISTORTION_LENGTHS))}, got shape {_shape(D)}")
+        raise InputError(
+            f"{name} must be k finite distortion coefficients, k in "
+            f"{', '.join(map(str, DISTORTION_LENGTHS))}, got shape {_shape(D)}"
+        )
     return _frozen(D)
 
 

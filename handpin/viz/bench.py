@@ -49,9 +49,11 @@ class ViewerOverhead:
         return float(np.median(self.fps_with))
 
     def __str__(self) -> str:
-        return (f"{self.median_fps_without:.0f} fps without viewer, {self.median_fps_with:.0f} fps with viewer: "
-                f"slowdown {100 * self.slowdown:+.1f} % (median of {len(self.fps_with)} paired rounds "
-                f"of {self.seconds_per_round:.2f} s, each after {self.settle:.2f} s to settle)")
+        return (
+            f"{self.median_fps_without:.0f} fps without viewer, {self.median_fps_with:.0f} fps with viewer: "
+            f"slowdown {100 * self.slowdown:+.1f} % (median of {len(self.fps_with)} paired rounds "
+            f"of {self.seconds_per_round:.2f} s, each after {self.settle:.2f} s to settle)"
+        )
 
 
 def representative_step(hand: HandModel, numpy_ms: float = 1.0, fk_calls: int = 3, seed: int = 0) -> Step:
@@ -87,9 +89,14 @@ def representative_step(hand: HandModel, numpy_ms: float = 1.0, fk_calls: int = 
     return step
 
 
-def measure_viewer_overhead(step: Step, submit: Callable[[np.ndarray, np.ndarray], object],
-                            seconds: float = 10.0, rounds: int = 10, settle: float = 0.5,
-                            clock: Callable[[], float] = time.perf_counter) -> ViewerOverhead:
+def measure_viewer_overhead(
+    step: Step,
+    submit: Callable[[np.ndarray, np.ndarray], object],
+    seconds: float = 10.0,
+    rounds: int = 10,
+    settle: float = 0.5,
+    clock: Callable[[], float] = time.perf_counter,
+) -> ViewerOverhead:
     """Frames per second of ``step`` alone and followed by ``submit(q, targets)``.
 
     Args:
@@ -119,7 +126,7 @@ def measure_viewer_overhead(step: Step, submit: Callable[[np.ndarray, np.ndarray
         return n / elapsed
 
     for r in range(rounds):
-        for with_viewer in ((False, True) if r % 2 == 0 else (True, False)):
+        for with_viewer in (False, True) if r % 2 == 0 else (True, False):
             loop(settle, with_viewer)
             rates[with_viewer].append(loop(per_round, with_viewer))
     return ViewerOverhead(tuple(rates[False]), tuple(rates[True]), per_round, settle)

@@ -31,8 +31,10 @@ T = TypeVar("T")
 
 CHROMIUM_ENV = "HANDPIN_CHROMIUM"
 CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
-INSTALL_HINT = ("install it with `sudo apt-get install -y chromium` (Debian/Ubuntu), "
-                f"or set {CHROMIUM_ENV} to the path of a Chromium or Chrome binary")
+INSTALL_HINT = (
+    "install it with `sudo apt-get install -y chromium` (Debian/Ubuntu), "
+    f"or set {CHROMIUM_ENV} to the path of a Chromium or Chrome binary"
+)
 
 # After the condition holds, wait for this many animation frames so the page has painted.
 _FRAMES_AFTER_READY = 3
@@ -62,13 +64,24 @@ def chromium_args(user_data_dir: PathLike, size: tuple[int, int]) -> list[str]:
     """
     width, height = size
     return [
-        "--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--disable-dev-shm-usage",
-        "--disable-background-networking", "--disable-component-update", "--no-first-run",
-        "--no-default-browser-check", "--disable-sync", "--disable-quic", "--disable-extensions",
-        "--mute-audio", "--hide-scrollbars",
+        "--headless",
+        "--no-sandbox",
+        "--enable-unsafe-swiftshader",
+        "--disable-dev-shm-usage",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--no-first-run",
+        "--no-default-browser-check",
+        "--disable-sync",
+        "--disable-quic",
+        "--disable-extensions",
+        "--mute-audio",
+        "--hide-scrollbars",
         "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1",
-        f"--user-data-dir={os.fspath(user_data_dir)}", f"--window-size={width},{height}",
-        "--remote-debugging-pipe", "about:blank",
+        f"--user-data-dir={os.fspath(user_data_dir)}",
+        f"--window-size={width},{height}",
+        "--remote-debugging-pipe",
+        "about:blank",
     ]
 
 
@@ -81,8 +94,13 @@ class _DevToolsPipe:
         self._next_id = 0
         self.exceptions: list[str] = []  # uncaught JavaScript exceptions seen on the page
 
-    def call(self, method: str, params: dict[str, Any] | None = None, session: str | None = None,
-             deadline: float | None = None) -> dict[str, Any]:
+    def call(
+        self,
+        method: str,
+        params: dict[str, Any] | None = None,
+        session: str | None = None,
+        deadline: float | None = None,
+    ) -> dict[str, Any]:
         """Send one command and return its ``result``; a protocol error raises BrowserError."""
         self._next_id += 1
         message: dict[str, Any] = {"id": self._next_id, "method": method, "params": params or {}}
@@ -90,7 +108,7 @@ class _DevToolsPipe:
             message["sessionId"] = session
         data = json.dumps(message).encode() + b"\0"
         while data:
-            data = data[os.write(self._write_fd, data):]
+            data = data[os.write(self._write_fd, data) :]
         while True:
             reply = self._receive(deadline)
             if reply.get("id") == self._next_id:
@@ -137,10 +155,19 @@ class _Chromium:
         try:
             # posix_spawn puts the pipe ends at fds 3 and 4 of the child without a preexec_fn
             # (which is unsafe in a process with threads, like one running a viewer).
-            self.pid = os.posix_spawn(binary, argv, os.environ, setsid=True, file_actions=[
-                (os.POSIX_SPAWN_DUP2, devnull, 0), (os.POSIX_SPAWN_DUP2, log_fd, 1),
-                (os.POSIX_SPAWN_DUP2, log_fd, 2), (os.POSIX_SPAWN_DUP2, to_browser_r, 3),
-                (os.POSIX_SPAWN_DUP2, from_browser_w, 4)])
+            self.pid = os.posix_spawn(
+                binary,
+                argv,
+                os.environ,
+                setsid=True,
+                file_actions=[
+                    (os.POSIX_SPAWN_DUP2, devnull, 0),
+                    (os.POSIX_SPAWN_DUP2, log_fd, 1),
+                    (os.POSIX_SPAWN_DUP2, log_fd, 2),
+                    (os.POSIX_SPAWN_DUP2, to_browser_r, 3),
+                    (os.POSIX_SPAWN_DUP2, from_browser_w, 4),
+                ],
+            )
         except OSError as exc:
             for fd in (to_browser_r, to_browser_w, from_browser_r, from_browser_w):
                 os.close(fd)
@@ -197,8 +224,9 @@ class Page:
         chromium: the browser binary (default: :func:`find_chromium`).
     """
 
-    def __init__(self, url: str, size: tuple[int, int] = (1024, 768), timeout: float = 30.0,
-                 chromium: str | None = None):
+    def __init__(
+        self, url: str, size: tuple[int, int] = (1024, 768), timeout: float = 30.0, chromium: str | None = None
+    ):
         width, height = (int(v) for v in size)
         if width <= 0 or height <= 0:
             raise InputError(f"size must be positive (width, height) in pixels, got {size!r}")
@@ -219,17 +247,20 @@ class Page:
 
     def _open(self, deadline: float) -> None:
         target = self._cdp.call("Target.createTarget", {"url": "about:blank"}, deadline=deadline)["targetId"]
-        self._session = self._cdp.call("Target.attachToTarget", {"targetId": target, "flatten": True},
-                                       deadline=deadline)["sessionId"]
+        self._session = self._cdp.call(
+            "Target.attachToTarget", {"targetId": target, "flatten": True}, deadline=deadline
+        )["sessionId"]
         self._call("Runtime.enable", deadline=deadline)
-        self._call("Emulation.setDeviceMetricsOverride", {"width": self.size[0], "height": self.size[1],
-                                                          "deviceScaleFactor": 1, "mobile": False}, deadline=deadline)
+        self._call(
+            "Emulation.setDeviceMetricsOverride",
+            {"width": self.size[0], "height": self.size[1], "deviceScaleFactor": 1, "mobile": False},
+            deadline=deadline,
+        )
         nav = self._call("Page.navigate", {"url": self.url}, deadline=deadline)
         if nav.get("errorText"):
             raise BrowserError(f"cannot load {self.url}: {nav['errorText']}")
 
-    def _call(self, method: str, params: dict[str, Any] | None = None,
-              deadline: float | None = None) -> dict[str, Any]:
+    def _call(self, method: str, params: dict[str, Any] | None = None, deadline: float | None = None) -> dict[str, Any]:
         return self._cdp.call(method, params, session=self._session, deadline=deadline)
 
     def _guard(self, action: Callable[..., T], deadline: float, what: str = "", *args: Any) -> T:
@@ -238,23 +269,31 @@ class Page:
             return action(deadline, *args)
         except TimeoutError:
             errors = "; ".join(self._cdp.exceptions[-3:]) or "none"
-            raise BrowserError(f"{self.url} timed out{what}; page errors: {errors}; "
-                               f"chromium: {self._browser.log_tail() or 'no output'}") from None
+            raise BrowserError(
+                f"{self.url} timed out{what}; page errors: {errors}; "
+                f"chromium: {self._browser.log_tail() or 'no output'}"
+            ) from None
         except BrowserError as exc:
             raise BrowserError(f"{exc}; chromium: {self._browser.log_tail() or 'no output'}") from None
 
     def evaluate(self, expression: str, timeout: float = 10.0, await_promise: bool = False) -> Any:
         """The value of a JavaScript expression on the page (JSON-like values only)."""
-        return self._guard(self._evaluate, time.monotonic() + timeout, f" evaluating {expression!r}",
-                           expression, await_promise)
+        return self._guard(
+            self._evaluate, time.monotonic() + timeout, f" evaluating {expression!r}", expression, await_promise
+        )
 
     def _evaluate(self, deadline: float, expression: str, await_promise: bool = False) -> Any:
-        result = self._call("Runtime.evaluate", {"expression": expression, "returnByValue": True,
-                                                 "awaitPromise": await_promise}, deadline=deadline)
+        result = self._call(
+            "Runtime.evaluate",
+            {"expression": expression, "returnByValue": True, "awaitPromise": await_promise},
+            deadline=deadline,
+        )
         if "exceptionDetails" in result:
             details = result["exceptionDetails"]
-            raise BrowserError(f"JavaScript error in {expression!r}: "
-                               f"{details.get('exception', {}).get('description', details.get('text'))}")
+            raise BrowserError(
+                f"JavaScript error in {expression!r}: "
+                f"{details.get('exception', {}).get('description', details.get('text'))}"
+            )
         return result["result"].get("value")
 
     def wait_for(self, condition_js: str, timeout: float = 30.0) -> None:
@@ -271,8 +310,10 @@ class Page:
 
     def capture(self, timeout: float = 10.0) -> Image:
         """The viewport as an (height, width, 3) uint8 RGB image."""
-        png = self._guard(lambda deadline: self._call("Page.captureScreenshot", {"format": "png"},
-                                                      deadline=deadline)["data"], time.monotonic() + timeout)
+        png = self._guard(
+            lambda deadline: self._call("Page.captureScreenshot", {"format": "png"}, deadline=deadline)["data"],
+            time.monotonic() + timeout,
+        )
         return decode_png(base64.b64decode(png))
 
     def close(self) -> None:
@@ -288,8 +329,14 @@ class Page:
         self.close()
 
 
-def screenshot(url: str, size: tuple[int, int] = (1024, 768), ready_js: str = "document.readyState === 'complete'",
-               prepare_js: str | None = None, timeout: float = 30.0, chromium: str | None = None) -> Image:
+def screenshot(
+    url: str,
+    size: tuple[int, int] = (1024, 768),
+    ready_js: str = "document.readyState === 'complete'",
+    prepare_js: str | None = None,
+    timeout: float = 30.0,
+    chromium: str | None = None,
+) -> Image:
     """Load ``url`` in a fresh headless Chromium, wait for ``ready_js``, and return the rendered page.
 
     Args:

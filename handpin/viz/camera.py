@@ -47,12 +47,19 @@ class ViewCamera:
         if not 1.0 <= self.fov_deg <= 170.0:
             raise InputError(f"fov_deg must be in [1, 170] degrees, got {self.fov_deg!r}")
         if not abs(self.elevation) < math.pi / 2:
-            raise InputError(f"elevation must be in (-pi/2, pi/2) rad (not straight up or down), "
-                             f"got {self.elevation!r}")
+            raise InputError(
+                f"elevation must be in (-pi/2, pi/2) rad (not straight up or down), got {self.elevation!r}"
+            )
 
     @classmethod
-    def for_hand(cls, hand: HandModel, q: ArrayLike | None = None, elevation: float = math.radians(50.0),
-                 fov_deg: float = 40.0, distance: float | None = None) -> ViewCamera:
+    def for_hand(
+        cls,
+        hand: HandModel,
+        q: ArrayLike | None = None,
+        elevation: float = math.radians(50.0),
+        fov_deg: float = 40.0,
+        distance: float | None = None,
+    ) -> ViewCamera:
         """The default view of a hand: from above, behind the wrist, slightly from the little-finger side.
 
         Centred just past the palm of the pose ``q`` (default q = 0, the open
@@ -62,14 +69,16 @@ class ViewCamera:
         kp = hand.keypoints(hand.neutral() if q is None else q)
         target = 0.47 * kp["wrist"] + 0.53 * kp["middle_tip"] + (kp["thumb_tip"] - kp["wrist"]) * np.array([0, 0.06, 0])
         azimuth = math.radians(-150.0 if hand.side == "right" else 150.0)  # a left hand is the mirror image
-        return cls(tuple(target), azimuth, elevation, 1.85 * hand.hand_length if distance is None else distance,
-                   fov_deg)
+        return cls(
+            tuple(target), azimuth, elevation, 1.85 * hand.hand_length if distance is None else distance, fov_deg
+        )
 
     def eye_offset(self) -> FloatArray:
         """(3,) eye minus target [m, model frame axes]."""
         ce = math.cos(self.elevation)
-        return self.distance * np.array([ce * math.cos(self.azimuth), ce * math.sin(self.azimuth),
-                                         math.sin(self.elevation)])
+        return self.distance * np.array(
+            [ce * math.cos(self.azimuth), ce * math.sin(self.azimuth), math.sin(self.elevation)]
+        )
 
     def project(self, points: ArrayLike, size: tuple[int, int]) -> FloatArray:
         """(N, 2) pixel coordinates (x right, y down) of model-frame points in a (width, height) view.

@@ -59,10 +59,11 @@ def ready_js(stamp: int) -> str:
     """A JavaScript condition, true on the meshcat page once draw number ``stamp`` (>= 1) has arrived."""
     if int(stamp) < 1:
         raise InputError(f"draw stamps start at 1, got {stamp!r}")
-    return ("typeof viewer !== 'undefined' && viewer.connection !== undefined "
-            "&& viewer.connection.readyState === 1 "
-            f"&& viewer.scene_tree.find({STAMP_PATH.strip('/').split('/')!r}).object.position.x >= {int(stamp)}"
-            ).replace("'", '"')
+    return (
+        "typeof viewer !== 'undefined' && viewer.connection !== undefined "
+        "&& viewer.connection.readyState === 1 "
+        f"&& viewer.scene_tree.find({STAMP_PATH.strip('/').split('/')!r}).object.position.x >= {int(stamp)}"
+    ).replace("'", '"')
 
 
 HIDE_PANEL_JS = "document.querySelectorAll('.dg.main').forEach(e => e.style.display = 'none')"
@@ -105,16 +106,21 @@ def frustum_segments(K: ArrayLike, image_size: tuple[int, int], depth: float) ->
     width, height = image_size
     if not (width > 0 and height > 0 and depth > 0):
         raise InputError(f"image_size must be positive pixels and depth positive metres, got {image_size!r}, {depth!r}")
-    corners = np.array([[(u - K[0, 2]) / K[0, 0] * depth, (v - K[1, 2]) / K[1, 1] * depth, depth]
-                        for u, v in ((0, 0), (width, 0), (width, height), (0, height))])
+    corners = np.array(
+        [
+            [(u - K[0, 2]) / K[0, 0] * depth, (v - K[1, 2]) / K[1, 1] * depth, depth]
+            for u, v in ((0, 0), (width, 0), (width, height), (0, height))
+        ]
+    )
     apex = np.zeros(3)
     segments = [p for c in corners for p in (apex, c)]
     segments += [p for i in range(4) for p in (corners[i], corners[(i + 1) % 4])]
     return np.array(segments)
 
 
-def check_camera(name: str, mMc: ArrayLike, K: ArrayLike, image_size: tuple[int, int],
-                 depth: float) -> tuple[FloatArray, FloatArray]:
+def check_camera(
+    name: str, mMc: ArrayLike, K: ArrayLike, image_size: tuple[int, int], depth: float
+) -> tuple[FloatArray, FloatArray]:
     """Check a camera to draw; returns (mMc as 4x4, the frustum's (16, 3) segment ends in the camera frame).
 
     Args:
@@ -158,8 +164,10 @@ class _SkinVisualizer:
         for geom in hand.visual_model.geometryObjects:  # the fixed offset of each geometry from its joint
             local = applyScalingOnHomegeneousTransform(geom.placement.homogeneous, geom.meshScale)
             root[self.pin.getViewerNodeName(geom, None)].set_transform(local)
-        self.joint_ids = sorted({int(g.parentJoint) for g in hand.visual_model.geometryObjects}
-                                | {int(model.frames[int(f)].parentJoint) for f in hand.marker_frame_ids})
+        self.joint_ids = sorted(
+            {int(g.parentJoint) for g in hand.visual_model.geometryObjects}
+            | {int(model.frames[int(f)].parentJoint) for f in hand.marker_frame_ids}
+        )
 
     def joint_node(self, joint_id: int) -> str:
         """The node (relative to the scene root) that carries everything attached to a joint."""
@@ -182,9 +190,17 @@ class HandScene:
             :meth:`draw` raises ViewerError (the server is taken for dead).
     """
 
-    def __init__(self, hand: HandModel, vis: meshcat.Visualizer, camera: ViewCamera | None = None,
-                 marker_radius: float = 0.0065, residual_radius: float = 0.0012, frame_axis_length: float = 0.02,
-                 resend_tolerance: float = 2e-5, reply_timeout: float = REPLY_TIMEOUT_S):
+    def __init__(
+        self,
+        hand: HandModel,
+        vis: meshcat.Visualizer,
+        camera: ViewCamera | None = None,
+        marker_radius: float = 0.0065,
+        residual_radius: float = 0.0012,
+        frame_axis_length: float = 0.02,
+        resend_tolerance: float = 2e-5,
+        reply_timeout: float = REPLY_TIMEOUT_S,
+    ):
         import_meshcat()
         import meshcat.geometry as mg
 
@@ -249,23 +265,29 @@ class HandScene:
         camera_object.set_property("fov", float(camera.fov_deg))
         self.vis[CAMERA_PATH].set_transform(np.eye(4))
 
-    def show_camera(self, name: str, mMc: ArrayLike, K: ArrayLike, image_size: tuple[int, int],
-                    depth: float = 0.12) -> None:
+    def show_camera(
+        self, name: str, mMc: ArrayLike, K: ArrayLike, image_size: tuple[int, int], depth: float = 0.12
+    ) -> None:
         """Draw a camera's viewing pyramid (arguments as in :func:`check_camera`)."""
         import meshcat.geometry as mg
 
         mMc, points = check_camera(name, mMc, K, image_size, depth)
         node = self._root[f"cameras/{name}"]
-        node.set_object(mg.LineSegments(mg.PointsGeometry(points.T.astype(np.float32)),
-                                        mg.LineBasicMaterial(color=rgb_int(FRUSTUM_RGB))))
+        node.set_object(
+            mg.LineSegments(
+                mg.PointsGeometry(points.T.astype(np.float32)), mg.LineBasicMaterial(color=rgb_int(FRUSTUM_RGB))
+            )
+        )
         node.set_transform(mMc)
 
     def check_targets(self, targets: ArrayLike) -> FloatArray:
         """``targets`` as a (6, 3) float array in MARKER_NAMES order [m, model frame]; NaN rows = not seen."""
         arr = np.asarray(targets, dtype=float)
         if arr.shape != (len(MARKER_NAMES), 3):
-            raise InputError(f"targets must be ({len(MARKER_NAMES)}, 3) metres in the order {MARKER_NAMES} "
-                             f"(NaN rows for unseen markers), got shape {arr.shape}")
+            raise InputError(
+                f"targets must be ({len(MARKER_NAMES)}, 3) metres in the order {MARKER_NAMES} "
+                f"(NaN rows for unseen markers), got shape {arr.shape}"
+            )
         return arr
 
     def draw(self, q: ArrayLike, targets: ArrayLike | None = None, stamp: int | None = None) -> int:
@@ -299,8 +321,10 @@ class HandScene:
 
 def _triad(mg: ModuleType, length: float) -> meshcat.geometry.LineSegments:
     """x, y, z axes in red, green, blue, ``length`` [m] long, as meshcat line segments."""
-    points = np.array([[0, 0, 0], [length, 0, 0], [0, 0, 0], [0, length, 0], [0, 0, 0], [0, 0, length]],
-                      dtype=np.float32).T
-    colors = np.array([[1, 0, 0], [1, 0.3, 0.3], [0, 0.8, 0], [0.3, 1, 0.3], [0, 0.3, 1], [0.3, 0.5, 1]],
-                      dtype=np.float32).T
+    points = np.array(
+        [[0, 0, 0], [length, 0, 0], [0, 0, 0], [0, length, 0], [0, 0, 0], [0, 0, length]], dtype=np.float32
+    ).T
+    colors = np.array(
+        [[1, 0, 0], [1, 0.3, 0.3], [0, 0.8, 0], [0.3, 1, 0.3], [0, 0.3, 1], [0.3, 0.5, 1]], dtype=np.float32
+    ).T
     return mg.LineSegments(mg.PointsGeometry(points, color=colors), mg.LineBasicMaterial(vertexColors=True))

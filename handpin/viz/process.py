@@ -51,10 +51,10 @@ class PoseSlot:
         self.data = np.frombuffer(self._map, dtype=float)
         if create:
             self.data[:] = 0.0
-            self.data[HEADER + nq:] = np.nan
+            self.data[HEADER + nq :] = np.nan
         self.header = self.data[:HEADER]
-        self._q = self.data[HEADER:HEADER + nq]
-        self._targets = self.data[HEADER + nq:]
+        self._q = self.data[HEADER : HEADER + nq]
+        self._targets = self.data[HEADER + nq :]
 
     def write(self, stamp: int, q: FloatArray, targets: FloatArray | None) -> bool:
         """Store a pose under ``stamp``; False (nothing stored) if the reader holds the lock right now."""
@@ -102,8 +102,13 @@ def main(argv: list[str]) -> int:
         from handpin.viz.server import connect
 
         slot = PoseSlot(spec["slot_path"], spec["nq"], spec["n_markers"], create=False)
-        hand = HandModel(spec["urdf_xml"], spec["hand_length"], spec["side"], marker_offset=spec["marker_offset"],
-                         shape=spec["shape"])
+        hand = HandModel(
+            spec["urdf_xml"],
+            spec["hand_length"],
+            spec["side"],
+            marker_offset=spec["marker_offset"],
+            shape=spec["shape"],
+        )
         vis = connect(spec["zmq_url"], timeout=spec["reply_timeout"])[spec["path"]]
         scene = HandScene(hand, vis, spec["camera"], reply_timeout=spec["reply_timeout"])
         started = time.perf_counter()

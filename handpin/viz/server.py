@@ -41,8 +41,10 @@ def import_meshcat() -> ModuleType:
         import meshcat
         import meshcat.geometry  # noqa: F401 - used by the scene
     except ImportError as exc:
-        raise ViewerError(f"the viewer needs the meshcat package ({exc}); install it with "
-                          "`pip install 'meshcat>=0.3.2'`, or run without the viewer (--no-viz)") from None
+        raise ViewerError(
+            f"the viewer needs the meshcat package ({exc}); install it with "
+            "`pip install 'meshcat>=0.3.2'`, or run without the viewer (--no-viz)"
+        ) from None
     return meshcat
 
 
@@ -64,9 +66,13 @@ class MeshcatServer:
         root = str(Path(__file__).resolve().parents[2])
         env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
         self._proc = subprocess.Popen(
-            [sys.executable, "-m", "handpin.viz.server"], stdin=subprocess.PIPE,
-            stdout=self._log, stderr=subprocess.STDOUT, env=env,
-            start_new_session=True)  # Ctrl-C in a terminal goes to us, and we stop it cleanly
+            [sys.executable, "-m", "handpin.viz.server"],
+            stdin=subprocess.PIPE,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            env=env,
+            start_new_session=True,
+        )  # Ctrl-C in a terminal goes to us, and we stop it cleanly
         self.pid = self._proc.pid
         try:
             self.zmq_url, self.web_url = self._wait_for_urls(timeout)
@@ -83,11 +89,13 @@ class MeshcatServer:
                 return zmq_url.group(1), web_url.group(1)
             if self._proc.poll() is not None:
                 tail = " | ".join(text.strip().splitlines()[-3:]) or "no output"
-                raise ViewerError(f"the meshcat server exited with code {self._proc.returncode} "
-                                  f"before reporting its URL: {tail}")
+                raise ViewerError(
+                    f"the meshcat server exited with code {self._proc.returncode} before reporting its URL: {tail}"
+                )
             if time.monotonic() > deadline:
-                raise ViewerError(f"the meshcat server did not report its URL within {timeout:.0f} s "
-                                  f"(log: {self.log_path})")
+                raise ViewerError(
+                    f"the meshcat server did not report its URL within {timeout:.0f} s (log: {self.log_path})"
+                )
             time.sleep(0.02)
 
     @property
@@ -137,8 +145,10 @@ def probe(zmq_url: str, timeout: float = PROBE_TIMEOUT_S) -> str:
         socket.connect(zmq_url)
         socket.send(b"url")
         if not socket.poll(int(timeout * 1000)):
-            raise ViewerError(f"no meshcat server answers at {zmq_url} within {timeout:.0f} s; start one with "
-                              "`meshcat-server` and pass the zmq_url it prints, or leave the URL out to start one")
+            raise ViewerError(
+                f"no meshcat server answers at {zmq_url} within {timeout:.0f} s; start one with "
+                "`meshcat-server` and pass the zmq_url it prints, or leave the URL out to start one"
+            )
         return socket.recv().decode()
     finally:
         socket.close()

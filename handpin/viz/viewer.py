@@ -82,12 +82,20 @@ class HandViewer:
             the drawing process gives up (see :attr:`error`); tracking goes on.
     """
 
-    def __init__(self, hand: HandModel, url: str | None = None, viewer: meshcat.Visualizer | None = None,
-                 rate_hz: float = DEFAULT_RATE_HZ, camera: ViewCamera | None = None, handle_sigterm: bool = True,
-                 reply_timeout: float = REPLY_TIMEOUT_S):
+    def __init__(
+        self,
+        hand: HandModel,
+        url: str | None = None,
+        viewer: meshcat.Visualizer | None = None,
+        rate_hz: float = DEFAULT_RATE_HZ,
+        camera: ViewCamera | None = None,
+        handle_sigterm: bool = True,
+        reply_timeout: float = REPLY_TIMEOUT_S,
+    ):
         if url is not None and viewer is not None:
-            raise InputError("give either url (a meshcat server's tcp://... address) or viewer "
-                             "(a meshcat.Visualizer), not both")
+            raise InputError(
+                "give either url (a meshcat server's tcp://... address) or viewer (a meshcat.Visualizer), not both"
+            )
         if not (isinstance(rate_hz, (int, float)) and 0 < rate_hz <= MAX_RATE_HZ):
             raise InputError(f"rate_hz must be in (0, {MAX_RATE_HZ:g}] draws per second, got {rate_hz!r}")
         self.hand = hand
@@ -156,16 +164,32 @@ class HandViewer:
         fd = theirs.fileno()
         try:
             self._process = process = subprocess.Popen(
-                [sys.executable, "-m", "handpin.viz.process", str(fd)], pass_fds=(fd,), stdin=subprocess.DEVNULL,
-                env=env, start_new_session=True)  # Ctrl-C goes to us; we stop it
+                [sys.executable, "-m", "handpin.viz.process", str(fd)],
+                pass_fds=(fd,),
+                stdin=subprocess.DEVNULL,
+                env=env,
+                start_new_session=True,
+            )  # Ctrl-C goes to us; we stop it
         finally:
             theirs.close()
         try:
-            conn.send({"urdf_xml": hand.urdf_xml, "hand_length": hand.hand_length, "side": hand.side,
-                       "marker_offset": hand.marker_offset, "shape": hand.shape, "nq": hand.nq,
-                       "n_markers": len(MARKER_NAMES),
-                       "zmq_url": self.zmq_url, "path": path, "camera": self.camera,
-                       "rate_hz": self.rate_hz, "reply_timeout": self.reply_timeout, "slot_path": slot_path})
+            conn.send(
+                {
+                    "urdf_xml": hand.urdf_xml,
+                    "hand_length": hand.hand_length,
+                    "side": hand.side,
+                    "marker_offset": hand.marker_offset,
+                    "shape": hand.shape,
+                    "nq": hand.nq,
+                    "n_markers": len(MARKER_NAMES),
+                    "zmq_url": self.zmq_url,
+                    "path": path,
+                    "camera": self.camera,
+                    "rate_hz": self.rate_hz,
+                    "reply_timeout": self.reply_timeout,
+                    "slot_path": slot_path,
+                }
+            )
             deadline = time.monotonic() + timeout
             while not conn.poll(0.05):
                 if process.poll() is not None:
@@ -184,8 +208,13 @@ class HandViewer:
     def running(self) -> bool:
         """True while the drawing process is alive and has not failed."""
         process, slot = self._process, self._slot
-        return (process is not None and slot is not None and not self._closed and slot.header[FAILED] == 0
-                and process.poll() is None)
+        return (
+            process is not None
+            and slot is not None
+            and not self._closed
+            and slot.header[FAILED] == 0
+            and process.poll() is None
+        )
 
     @property
     def error(self) -> str | None:
@@ -260,8 +289,10 @@ class HandViewer:
         if targets is not None:
             markers = np.asarray(targets, dtype=float)
             if markers.shape != (len(MARKER_NAMES), 3):
-                raise InputError(f"targets must be ({len(MARKER_NAMES)}, 3) metres in the order {MARKER_NAMES}, "
-                                 f"got shape {markers.shape}")
+                raise InputError(
+                    f"targets must be ({len(MARKER_NAMES)}, 3) metres in the order {MARKER_NAMES}, "
+                    f"got shape {markers.shape}"
+                )
         slot = self._slot
         if self._process is None or slot is None or self._closed:
             return 0
@@ -295,8 +326,9 @@ class HandViewer:
                 raise ViewerError(f"pose {stamp} was not drawn within {timeout:.0f} s")
             time.sleep(0.005)
 
-    def show_camera(self, name: str, mMc: ArrayLike, K: ArrayLike, image_size: tuple[int, int],
-                    depth: float = 0.12) -> None:
+    def show_camera(
+        self, name: str, mMc: ArrayLike, K: ArrayLike, image_size: tuple[int, int], depth: float = 0.12
+    ) -> None:
         """Draw a camera frustum; arguments as in :func:`handpin.viz.drawing.check_camera` (checked here)."""
         conn = self._conn
         if conn is None or not self.running:
@@ -313,15 +345,15 @@ class HandViewer:
             return ViewerStats(0, 0, 0, float("nan"))
         draws, draw_s = int(slot.header[DRAWS]), float(slot.header[DRAW_S])
         drawn = max(draws - 1, 0)  # the first draw is q = 0 at start, not a submitted pose
-        return ViewerStats(self._submitted, drawn, max(self._submitted - drawn, 0),
-                           1e3 * draw_s / draws if draws else float("nan"))
+        return ViewerStats(
+            self._submitted, drawn, max(self._submitted - drawn, 0), 1e3 * draw_s / draws if draws else float("nan")
+        )
 
     def _warn_failed(self) -> None:
         """Warn once that drawing stopped (the tracker goes on)."""
         if not self._warned:
             self._warned = True
-            warnings.warn(f"the viewer stopped drawing: {self.error}; tracking goes on", RuntimeWarning,
-                          stacklevel=3)
+            warnings.warn(f"the viewer stopped drawing: {self.error}; tracking goes on", RuntimeWarning, stacklevel=3)
 
 
 # -- process-wide cleanup ------------------------------------------------------------------

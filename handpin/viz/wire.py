@@ -37,8 +37,16 @@ class TransformWire:
         """The msgpack body of a set_transform of ``matrix`` (4x4) at the absolute ``path``."""
         if path not in self._prefix:
             pack = self._umsgpack.packb
-            self._prefix[path] = (path.encode(), b"\x83" + pack("type") + pack("set_transform") + pack("path")
-                                  + pack(path) + pack("matrix") + b"\xdc\x00\x10")
+            self._prefix[path] = (
+                path.encode(),
+                b"\x83"
+                + pack("type")
+                + pack("set_transform")
+                + pack("path")
+                + pack(path)
+                + pack("matrix")
+                + b"\xdc\x00\x10",
+            )
         self._floats["value"] = np.asarray(matrix, dtype=float).T.ravel()  # column-major, as meshcat sends it
         return self._prefix[path][1] + self._floats.tobytes()
 
@@ -52,8 +60,10 @@ class TransformWire:
         """Wait for the replies to every queued command; a ViewerError if the server stops answering."""
         while self._pending:
             if not self._socket.poll(self._timeout_ms):
-                raise ViewerError(f"the meshcat server at {self._url} stopped answering "
-                                  f"({self._pending} commands unacknowledged after {self._timeout_ms / 1000:.0f} s)")
+                raise ViewerError(
+                    f"the meshcat server at {self._url} stopped answering "
+                    f"({self._pending} commands unacknowledged after {self._timeout_ms / 1000:.0f} s)"
+                )
             reply = self._socket.recv_multipart()
             self._pending -= 1
             if reply[-1] != b"ok":
