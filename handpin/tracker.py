@@ -230,7 +230,6 @@ class Tracker:
 
     def step(self, frame: StereoFrame) -> FrameRecord:
         """Process one :class:`~handpin.io.capture.StereoFrame`."""
-        cfg = self.config
         t0 = time.perf_counter()
         sighting = self._sight(frame.left, frame.right, (frame.t_left, frame.t_right))
         uv_l, uv_r = sighting.uv_left, sighting.uv_right
@@ -242,15 +241,7 @@ class Tracker:
         uv_r = self._occlusion[1].update(uv_r, frame.t_right)
         t1 = time.perf_counter()
         uv_l, uv_r = self._delay.compensate(uv_l, uv_r)  # the later camera's centroids to the earlier one's instant
-        points_cam, valid = triangulate_pairs(
-            self.rig, uv_l, uv_r, sighting.assignment, cfg.max_reprojection_px, cfg.max_epipolar_px
-        )
-        off = self._registrar.still_off(points_cam, valid)
-        self._remember(sighting, points_cam, valid)
-        if off is not None:
-            reasons = list(self.stats.assignment_reasons)
-            reasons[off] = OFF_REASON
-            self.stats.assignment_reasons = tuple(reasons)
+        points_cam, valid = self._triangulate(sighting, uv_l, uv_r)
         t2 = time.perf_counter()
         self._register(points_cam)
         self._confirm(valid)
@@ -276,10 +267,30 @@ class Tracker:
             "total": (t5 - t0) * 1e3,
         }
         ms["latency"] = (time.monotonic() - frame.t_capture) * 1e3  # capture to output
+        return self._record(frame, q_out, targets, errors, ms)
+
+    def _triangulate(self, sighting: Sighting, uv_l: FloatArray, uv_r: FloatArray) -> tuple[FloatArray, BoolArray]:
+        """This frame's checked 3-D points [m, left camera] and which are valid; into the stats and the history."""
+        cfg = self.config
+        points_cam, valid = triangulate_pairs(
+            self.rig, uv_l, uv_r, sighting.assignment, cfg.max_reprojection_px, cfg.max_epipolar_px
+        )
+        off = self._registrar.still_off(points_cam, valid)
+        self._remember(sighting, points_cam, valid)
+        if off is not None:
+            reasons = list(self.stats.assignment_reasons)
+            reasons[off] = OFF_REASON
+            self.stats.assignment_reasons = tuple(reasons)
+        return points_cam, valid
+
+    def _record(
+        self, frame: StereoFrame, q: FloatArray, targets: FloatArray, errors: FloatArray, ms: dict[str, float]
+    ) -> FrameRecord:
+        """The frame's :class:`FrameRecord`."""
         return FrameRecord(
             frame=frame.index,
             t=frame.t,
-            q=q_out,
+            q=q,
             joint_names=self.hand.joint_names,
             markers=targets,
             marker_error=errors,
