@@ -184,7 +184,7 @@ def test_detectors_reject_grayscale_and_wrong_dtype(lut):
         detector.detect(gray)
     with pytest.raises(InputError, match="got dtype float64"):
         detector.detect(np.zeros((480, 640, 3)))
-    with pytest.raises(InputError, match="lut must be a ColorLUT"):
+    with pytest.raises(InputError, match="colors must be a ColorLUT"):
         MarkerDetector("lut.npz")
     with pytest.raises(InputError, match="min_area must be an integer >= 1, got 0"):
         MarkerDetector(lut, min_area=0)

@@ -79,7 +79,7 @@ def test_each_camera_has_its_own_adaptive_model_and_a_table_is_shared(hand, scen
     lut = handpin.ColorLUT.default()
     assert per_camera(lut) == (lut, lut)
     assert isinstance(load_colors(), ChromaModel) and isinstance(load_colors(fixed=True), handpin.ColorLUT)
-    with pytest.raises(handpin.InputError, match="lut must be a ColorLUT or a ChromaModel, got str"):
+    with pytest.raises(handpin.InputError, match="colors must be a ColorLUT or a ChromaModel, got str"):
         Tracker(hand, scene.rig, "lut.npz")
 
 

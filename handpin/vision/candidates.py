@@ -101,8 +101,8 @@ class CameraCandidates:
 class _ColorModel:
     """Mean and inverse covariance (BGR) of the colours a table gives each marker."""
 
-    def __init__(self, lut: ColorModel) -> None:
-        cells = lut.cell_labels()
+    def __init__(self, colors: ColorModel) -> None:
+        cells = colors.cell_labels()
         n = len(MARKER_NAMES)
         self.mean = np.zeros((n, 3))
         self.inv_cov = np.zeros((n, 3, 3))
@@ -142,7 +142,7 @@ class CandidateDetector:
     background memory learns the others that stay put.
 
     Args:
-        lut: the colour model that labels the pixels (:class:`~handpin.vision.lut.ColorLUT` or
+        colors: the colour model that labels the pixels (:class:`~handpin.vision.lut.ColorLUT` or
             :class:`~handpin.vision.chroma.ChromaModel`).
         gate: what a marker looks like in this camera.
         max_per_marker: accepted candidates kept per marker, largest first.
@@ -154,7 +154,7 @@ class CandidateDetector:
 
     def __init__(
         self,
-        lut: ColorModel,
+        colors: ColorModel,
         gate: MarkerGate,
         *,
         max_per_marker: int = MAX_PER_MARKER,
@@ -163,10 +163,10 @@ class CandidateDetector:
         refresh_offset: int = 0,
         margin: int = WINDOW_MARGIN,
     ) -> None:
-        check_colors(lut)
+        check_colors(colors)
         if not isinstance(gate, MarkerGate):
             raise InputError(f"gate must be a MarkerGate, got {type(gate).__name__}")
-        self.lut, self.gate = lut, gate
+        self.colors, self.gate = colors, gate
         self._min_area, self._max_area = gate.min_area, gate.max_area
         self._near_px = gate.diameter_px(gate.working_range[0])  # window size of a marker of unknown size
         self.max_per_marker = check_count("max_per_marker", max_per_marker, 1)
@@ -222,7 +222,7 @@ class CandidateDetector:
         rows = predicted.tolist()
         unknown = sum(not (math.isfinite(u) and math.isfinite(v)) for u, v in rows)
         # several colours to search for everywhere: labelling the frame once beats a colour box test each
-        labels = self.lut.label_unchecked(image) if refresh or unknown >= _LABEL_WHOLE_FROM else None
+        labels = self.colors.label_unchecked(image) if refresh or unknown >= _LABEL_WHOLE_FROM else None
         search: FrameSearch | None = None
         for k, (u, v) in enumerate(rows):
             found: tuple[list[Candidate], list[Candidate]] | None = None
@@ -236,7 +236,7 @@ class CandidateDetector:
                 if labels is not None:
                     found = self._blobs(image, labels, k, 0, 0)
                 else:
-                    search = search or FrameSearch(self.lut, image, NOISE_AREA)
+                    search = search or FrameSearch(self.colors, image, NOISE_AREA)
                     region = search.region(k + 1)
                     found = ([], []) if region is None else self._blobs(image, region[0], k, region[1], region[2])
             ok, bad = found
@@ -264,7 +264,7 @@ class CandidateDetector:
             if x0 >= x1 or y0 >= y1:
                 return [], []
             labels = (
-                self.lut.label_unchecked(image[y0:y1, x0:x1]) if frame_labels is None else frame_labels[y0:y1, x0:x1]
+                self.colors.label_unchecked(image[y0:y1, x0:x1]) if frame_labels is None else frame_labels[y0:y1, x0:x1]
             )
             ok, bad = self._blobs(image, labels, k, x0, y0)
             clipped = [
@@ -339,7 +339,7 @@ class CandidateDetector:
 
     def _color_model(self) -> _ColorModel:
         if self._colors is None:
-            self._colors = _ColorModel(self.lut)
+            self._colors = _ColorModel(self.colors)
         return self._colors
 
     # -- feedback -----------------------------------------------------------------------

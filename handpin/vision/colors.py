@@ -72,7 +72,7 @@ class ColorModel(Protocol):
 Colors = Union[ColorLUT, ChromaModel]
 
 
-def check_colors(colors: object, what: str = "lut") -> Colors:
+def check_colors(colors: object, what: str = "colors") -> Colors:
     """``colors`` if it is a colour model, else an InputError naming ``what``."""
     if not isinstance(colors, (ColorLUT, ChromaModel)):
         raise InputError(f"{what} must be a ColorLUT or a ChromaModel, got {type(colors).__name__}")

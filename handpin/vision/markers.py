@@ -61,7 +61,7 @@ class MarkerDetector:
     frame for.
 
     Args:
-        lut: the colour model that labels the pixels.
+        colors: the colour model that labels the pixels.
         min_area: smallest blob [px] taken as a marker.
         margin: how far [px] a window reaches beyond the predicted blob (at least half the blob's size).
         refresh_every: frames between whole-frame detections; 0 = never.
@@ -76,15 +76,15 @@ class MarkerDetector:
 
     def __init__(
         self,
-        lut: ColorModel,
+        colors: ColorModel,
         *,
         min_area: int = MIN_AREA,
         margin: int = WINDOW_MARGIN,
         refresh_every: int = REFRESH_EVERY,
         refresh_offset: int = 0,
     ):
-        check_colors(lut)
-        self.lut = lut
+        check_colors(colors)
+        self.colors = colors
         self.min_area = check_count("min_area", min_area, 1)
         self.margin = check_count("margin", margin, 1)
         self.refresh_every = check_count("refresh_every", refresh_every, 0)
@@ -115,7 +115,7 @@ class MarkerDetector:
             self.reset()
         self._frame += 1
         if self.refresh_every and (self._frame + self.refresh_offset) % self.refresh_every == 0:
-            det = find_markers(self.lut.label_unchecked(image), self.min_area)
+            det = find_markers(self.colors.label_unchecked(image), self.min_area)
             self.searched = np.ones(len(MARKER_NAMES), bool)
         else:
             det = self._detect_tracked(image)
@@ -136,7 +136,7 @@ class MarkerDetector:
         blobs = [self._track(image, k) if track[k] else None for k in range(len(MARKER_NAMES))]
         self.searched = np.array([b is None for b in blobs])
         if self.searched.any():
-            search = FrameSearch(self.lut, image, self.min_area)
+            search = FrameSearch(self.colors, image, self.min_area)
             for k in np.flatnonzero(self.searched).tolist():
                 blobs[k] = search.find(k + 1)
         return Detection.from_blobs(blobs)
@@ -152,7 +152,7 @@ class MarkerDetector:
             x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, width), min(y1, height)
             if x0 >= x1 or y0 >= y1:
                 return None
-            labels = self.lut.label_unchecked(image[y0:y1, x0:x1])
+            labels = self.colors.label_unchecked(image[y0:y1, x0:x1])
             blob = largest_blob(label_mask(labels, k + 1), self.min_area, x0, y0)  # in frame coordinates
             if blob is None:
                 return None
@@ -177,8 +177,8 @@ class FrameSearch:
     :class:`~handpin.vision.candidates.CandidateDetector` uses :meth:`region` too.
     """
 
-    def __init__(self, lut: ColorModel, image: Image, min_area: int):
-        self.lut, self.image, self.min_area = lut, image, min_area
+    def __init__(self, colors: ColorModel, image: Image, min_area: int):
+        self.colors, self.image, self.min_area = colors, image, min_area
         self._labels: Image | None = None  # the whole frame's labels, once a search needs most of it
 
     def region(self, label: int) -> tuple[Image, int, int] | None:
@@ -188,16 +188,16 @@ class FrameSearch:
         """
         if self._labels is not None:
             return self._labels, 0, 0
-        lo, hi = self.lut.color_boxes[label - 1]
+        lo, hi = self.colors.color_boxes[label - 1]
         candidates = cv2.inRange(self.image, lo, hi)
         if cv2.countNonZero(candidates) < self.min_area:
             return None
         x, y, w, h = cv2.boundingRect(candidates)
         height, width = self.image.shape[:2]
         if 2 * w * h > width * height:
-            self._labels = self.lut.label_unchecked(self.image)
+            self._labels = self.colors.label_unchecked(self.image)
             return self._labels, 0, 0
-        return self.lut.label_unchecked(self.image[y : y + h, x : x + w]), x, y
+        return self.colors.label_unchecked(self.image[y : y + h, x : x + w]), x, y
 
     def find(self, label: int) -> Blob | None:
         """The largest blob of ``label`` in the whole image, or None."""

@@ -34,12 +34,12 @@ class PartialMarkers:
     masks of the markers it moved or dropped.
 
     Args:
-        lut: the colour model that labelled the image.
+        colors: the colour model that labelled the image.
         n_markers: number of markers (labels 1..n).
     """
 
-    def __init__(self, lut: ColorModel, n_markers: int = 6):
-        self.lut = lut
+    def __init__(self, colors: ColorModel, n_markers: int = 6):
+        self.colors = colors
         self.full_radius: FloatArray = np.full(n_markers, np.nan)  # [px] from the last complete view
         self.corrected: BoolArray = np.zeros(n_markers, bool)
         self.rejected: BoolArray = np.zeros(n_markers, bool)
@@ -79,7 +79,7 @@ class PartialMarkers:
     ) -> tuple[float, float, float] | None:
         """(cx, cy, r) [px] of the smallest circle around the largest blob of ``label`` in the box."""
         crop = image[y : y + h, x : x + w]
-        mask = label_mask(self.lut.label(crop), label)
+        mask = label_mask(self.colors.label(crop), label)
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         if not contours:
             return None
