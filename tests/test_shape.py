@@ -111,9 +111,9 @@ def _write(tmp_path, edit):
 def _line(shape, name, key):
     """The YAML line of a digit's key as CUSTOM.to_yaml writes it."""
     values = getattr(shape.digits[name], key)
-    from handpin.shape.hand import _format
+    from handpin.shape._fields import yaml_float
 
-    return f"    {key}: [{', '.join(map(_format, values))}]"
+    return f"    {key}: [{', '.join(map(yaml_float, values))}]"
 
 
 LENGTHS = _line(CUSTOM, "index", "lengths")

@@ -12,16 +12,13 @@ checks: ``docs/shape.md``.
 from __future__ import annotations
 
 import dataclasses
-import math
-import numbers
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from handpin.exceptions import ModelError
+from handpin.shape._fields import check_keys, checked_number, checked_triple, prefixed, yaml_float
 
 if TYPE_CHECKING:
     from handpin.types import PathLike
@@ -72,33 +69,6 @@ _TOP_KEYS = ("side", "hand_length", "forearm_length", "marker_offset", "digits")
 _DIGIT_KEYS = ("base", "lengths", "dip_pip_ratio")
 
 
-def _number(value: object, field: str, what: str) -> float:
-    """``value`` as a finite float, or a ModelError ``"<field> must be <what>, got <value>"``."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-        hint = ""
-        if isinstance(value, str):
-            try:
-                float(value)
-                hint = " (YAML reads a number without a decimal point before the exponent as text: write 1.0e-3)"
-            except ValueError:
-                pass
-        raise ModelError(f"{field} must be {what}, got {value!r}{hint}")
-    return float(value)
-
-
-def _triple(value: object, field: str, what: str) -> tuple[float, float, float]:
-    """``value`` as three finite floats, or a ModelError naming ``field``."""
-    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)) or len(value) != 3:
-        raise ModelError(f"{field} must be a list of 3 numbers ({what}), got {value!r}")
-    x, y, z = (_number(v, f"{field}[{i}]", "a number of metres") for i, v in enumerate(value))
-    return x, y, z
-
-
-def _prefixed(prefix: str, exc: ModelError) -> ModelError:
-    """The same error with ``prefix`` in front of its message (a field path or a file name)."""
-    return ModelError(f"{prefix}{exc}")
-
-
 @dataclass(frozen=True)
 class DigitShape:
     """One digit: where it starts on the palm and its three segment lengths.
@@ -119,13 +89,13 @@ class DigitShape:
     dip_pip_ratio: float = DIP_PIP_RATIO
 
     def __post_init__(self) -> None:
-        base = _triple(self.base, "base", "x, y, z in metres")
-        lengths = _triple(self.lengths, "lengths", "metres")
+        base = checked_triple(self.base, "base", "x, y, z in metres")
+        lengths = checked_triple(self.lengths, "lengths", "metres")
         for i, length in enumerate(lengths):
             if not length > 0:
                 raise ModelError(f"lengths[{i}] must be a positive number of metres, got {self.lengths[i]!r}")
         lo, hi = RATIO_RANGE
-        ratio = _number(self.dip_pip_ratio, "dip_pip_ratio", f"a number between {lo} and {hi}")
+        ratio = checked_number(self.dip_pip_ratio, "dip_pip_ratio", f"a number between {lo} and {hi}")
         if not lo <= ratio <= hi:
             raise ModelError(f"dip_pip_ratio must be a number between {lo} and {hi}, got {self.dip_pip_ratio!r}")
         object.__setattr__(self, "base", base)
@@ -171,15 +141,6 @@ class _Digits(Mapping[str, DigitShape]):
         self._items = state
 
 
-def _format(value: float) -> str:
-    """A float as YAML that reads back as the same float (PyYAML wants a '.' before an exponent)."""
-    text = repr(float(value))
-    mantissa, e, exponent = text.partition("e")
-    if e and "." not in mantissa:
-        text = f"{mantissa}.0e{exponent}"
-    return text
-
-
 @dataclass(frozen=True)
 class HandShape:
     """The geometry of one hand, everything the model needs besides the joints.
@@ -207,19 +168,19 @@ class HandShape:
         if self.side not in SIDES:
             raise ModelError(f"side must be one of {SIDES}, got {self.side!r}")
         lo, hi = HAND_LENGTH_RANGE
-        length = _number(self.hand_length, "hand_length", f"a number of metres between {lo} and {hi}")
+        length = checked_number(self.hand_length, "hand_length", f"a number of metres between {lo} and {hi}")
         if not lo <= length <= hi:
             hint = " (did you give millimetres?)" if length > hi else ""
             raise ModelError(
                 f"hand_length must be a number of metres between {lo} and {hi}, got {self.hand_length!r}{hint}"
             )
-        forearm = _number(self.forearm_length, "forearm_length", "a positive number of metres")
+        forearm = checked_number(self.forearm_length, "forearm_length", "a positive number of metres")
         if not FOREARM_RANGE[0] < forearm <= FOREARM_RANGE[1]:
             raise ModelError(
                 f"forearm_length must be a number of metres in (0, {FOREARM_RANGE[1]}], got {self.forearm_length!r}"
             )
         lo, hi = MARKER_OFFSET_RANGE
-        offset = _number(self.marker_offset, "marker_offset", f"a number of metres in [{lo}, {hi}]")
+        offset = checked_number(self.marker_offset, "marker_offset", f"a number of metres in [{lo}, {hi}]")
         if not lo <= offset <= hi:
             raise ModelError(f"marker_offset must be a number of metres in [{lo}, {hi}], got {self.marker_offset!r}")
         if not isinstance(self.digits, Mapping):
@@ -296,7 +257,7 @@ class HandShape:
         if side not in SIDES:
             raise ModelError(f"side must be one of {SIDES}, got {side!r}")
         lo, hi = HAND_LENGTH_RANGE
-        length = _number(hand_length, "hand_length", f"a number of metres between {lo} and {hi}")
+        length = checked_number(hand_length, "hand_length", f"a number of metres between {lo} and {hi}")
         if not lo <= length <= hi:
             hint = " (did you give millimetres?)" if length > hi else ""
             raise ModelError(f"hand_length must be a number of metres between {lo} and {hi}, got {hand_length!r}{hint}")
@@ -315,7 +276,7 @@ class HandShape:
         try:
             digits[name] = dataclasses.replace(digits[name], **changes)
         except ModelError as exc:
-            raise _prefixed(f"digits.{name}.", exc) from None
+            raise prefixed(f"digits.{name}.", exc) from None
         return self.replace(digits=digits)
 
     def mirrored(self) -> HandShape:
@@ -362,18 +323,18 @@ class HandShape:
             "# dip_pip_ratio: fingers DIP / PIP (the IK's coupling prior); thumb IP / MP.",
             "# Read by handpin.HandShape.load and by: xacro hand.urdf.xacro shape:=<this file>",
             f"side: {self.side}",
-            f"hand_length: {_format(self.hand_length)}",
-            f"forearm_length: {_format(self.forearm_length)}",
-            f"marker_offset: {_format(self.marker_offset)}",
+            f"hand_length: {yaml_float(self.hand_length)}",
+            f"forearm_length: {yaml_float(self.forearm_length)}",
+            f"marker_offset: {yaml_float(self.marker_offset)}",
             "digits:",
         ]
         for name in DIGITS:
             digit = self.digits[name]
             lines += [
                 f"  {name}:",
-                f"    base: [{', '.join(map(_format, digit.base))}]",
-                f"    lengths: [{', '.join(map(_format, digit.lengths))}]",
-                f"    dip_pip_ratio: {_format(digit.dip_pip_ratio)}",
+                f"    base: [{', '.join(map(yaml_float, digit.base))}]",
+                f"    lengths: [{', '.join(map(yaml_float, digit.lengths))}]",
+                f"    dip_pip_ratio: {yaml_float(digit.dip_pip_ratio)}",
             ]
         return "\n".join(lines) + "\n"
 
@@ -390,21 +351,21 @@ class HandShape:
         """A shape from the mapping a YAML file holds (as :meth:`load` reads it); errors name the field."""
         if not isinstance(raw, Mapping):
             raise ModelError(f"expected a mapping of {', '.join(_TOP_KEYS)}, got {raw!r}")
-        _check_keys(raw, _TOP_KEYS, "", required=_TOP_KEYS)
+        check_keys(raw, _TOP_KEYS, "", required=_TOP_KEYS)
         digits_raw = raw["digits"]
         if not isinstance(digits_raw, Mapping):
             raise ModelError(f"digits must be a mapping of {', '.join(DIGITS)}, got {digits_raw!r}")
-        _check_keys(digits_raw, DIGITS, "digits.", required=DIGITS)
+        check_keys(digits_raw, DIGITS, "digits.", required=DIGITS)
         digits = {}
         for name in DIGITS:
             entry = digits_raw[name]
             if not isinstance(entry, Mapping):
                 raise ModelError(f"digits.{name} must be a mapping of base, lengths (and dip_pip_ratio), got {entry!r}")
-            _check_keys(entry, _DIGIT_KEYS, f"digits.{name}.", required=("base", "lengths"))
+            check_keys(entry, _DIGIT_KEYS, f"digits.{name}.", required=("base", "lengths"))
             try:
                 digits[name] = DigitShape(entry["base"], entry["lengths"], entry.get("dip_pip_ratio", DIP_PIP_RATIO))
             except ModelError as exc:
-                raise _prefixed(f"digits.{name}.", exc) from None
+                raise prefixed(f"digits.{name}.", exc) from None
         return cls(raw["side"], digits, raw["forearm_length"], raw["marker_offset"], raw["hand_length"])
 
     @classmethod
@@ -434,17 +395,7 @@ class HandShape:
         try:
             return cls.from_dict(raw)
         except ModelError as exc:
-            raise _prefixed(f"{source}: ", exc) from None
-
-
-def _check_keys(raw: Mapping[Any, Any], known: tuple[str, ...], prefix: str, required: tuple[str, ...]) -> None:
-    """A ModelError for the first unknown or missing key of ``raw``."""
-    for key in raw:
-        if key not in known:
-            raise ModelError(f"{prefix}{key} is not a field of a hand shape (expected {', '.join(known)})")
-    for key in required:
-        if key not in raw:
-            raise ModelError(f"{prefix}{key} is missing")
+            raise prefixed(f"{source}: ", exc) from None
 
 
 def as_shape(shape: HandShape | PathLike) -> HandShape:
