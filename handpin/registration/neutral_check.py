@@ -21,7 +21,7 @@ from handpin.registration.similarity import umeyama
 if TYPE_CHECKING:
     from handpin.model import HandModel
     from handpin.registration.similarity import Registration
-    from handpin.types import ArrayLike, FloatArray
+    from handpin.types import ArrayLike, FloatArray, IntArray
 
 MAX_NEUTRAL_RMS_MM = 3.0  # [mm] default limit of check_neutral_fit's RMS residual
 REFUSED = "neutral pose not accepted"  # how every refusal of check_neutral_fit begins
@@ -117,20 +117,25 @@ def check_neutral_fit(
     if not leave_out_one or kind == _MIRRORED:
         return check
     if len(unseen) > 1:
-        names = " and ".join(hand.marker_names[k] for k in unseen)
-        return replace(
-            check,
-            ok=False,
-            message=(
-                f"{REFUSED} (the {names} markers not seen: at least {len(seen) - 1} of the {len(seen)} are needed); "
-                "keep all the markers in view of both cameras"
-            ),
-        )
+        return _too_few_seen(hand, check, unseen, len(seen))
     if len(unseen) == 1:
         return replace(check, left_out=int(unseen[0])) if check.ok else check
     if kind != _RESIDUAL:
         return check
     return _without_the_odd_one(hand, measured, check, with_scale, max_rms_mm, centers)
+
+
+def _too_few_seen(hand: HandModel, check: NeutralCheck, unseen: IntArray, n: int) -> NeutralCheck:
+    """``check`` refused: the markers ``unseen`` (more than one of the ``n``) leave too few to do without one."""
+    names = " and ".join(hand.marker_names[k] for k in unseen)
+    return replace(
+        check,
+        ok=False,
+        message=(
+            f"{REFUSED} (the {names} markers not seen: at least {n - 1} of the {n} are needed); "
+            "keep all the markers in view of both cameras"
+        ),
+    )
 
 
 def _checked_arguments(max_rms_mm: float, camera_centers: ArrayLike | None) -> FloatArray | None:
@@ -250,22 +255,7 @@ def _judge(
             f"would face away from the cameras); {fix_side}",
         )
     if rms > max_rms_mm:
-        residual = f"{refused} (residual {rms:.1f} mm RMS, limit {max_rms_mm:.1f} mm)"
-        if not with_scale:  # a rigid fit: the hand may just be another size than the model
-            scaled = estimate_registration(hand, measured, with_scale=True)
-            if scaled.rms_mm <= max_rms_mm and scaled.rms_mm < _MIRROR_RATIO * rms:
-                length = hand.hand_length / scaled.registration.scale
-                return result(
-                    _LENGTH,
-                    f"{residual}; the hand looks {length:.3f} m long, the model is "
-                    f"{hand.hand_length:.3f} m: use --hand-length {length:.3f}",
-                )
-        name, off_mm = _worst_marker(hand, measured, with_scale)
-        return result(
-            _RESIDUAL,
-            f"{residual}; the {name} marker is {off_mm:.0f} mm off: hold the hand flat "
-            "with the fingers straight, and check where that marker sits",
-        )
+        return result(*_residual_refusal(hand, measured, with_scale, max_rms_mm, rms))
     if facing is False:
         return result(
             _INVERTED,
@@ -278,6 +268,32 @@ def _judge(
         _OK,
         f"neutral pose accepted: residual {rms:.1f} mm RMS (limit {max_rms_mm:.1f} mm), "
         f"largest {hand.marker_names[worst]} {fit.marker_residual_mm[worst]:.1f} mm",
+    )
+
+
+def _residual_refusal(
+    hand: HandModel, measured: FloatArray, with_scale: bool, max_rms_mm: float, rms: float
+) -> tuple[str, str]:
+    """What decided and the message of :func:`_judge`'s refusal of an RMS residual ``rms`` above ``max_rms_mm``.
+
+    A rigid fit's (``with_scale`` False) may be the hand's size (it names the
+    length that fits), else it names the marker that is furthest off.
+    """
+    residual = f"{REFUSED} (residual {rms:.1f} mm RMS, limit {max_rms_mm:.1f} mm)"
+    if not with_scale:  # a rigid fit: the hand may just be another size than the model
+        scaled = estimate_registration(hand, measured, with_scale=True)
+        if scaled.rms_mm <= max_rms_mm and scaled.rms_mm < _MIRROR_RATIO * rms:
+            length = hand.hand_length / scaled.registration.scale
+            return (
+                _LENGTH,
+                f"{residual}; the hand looks {length:.3f} m long, the model is "
+                f"{hand.hand_length:.3f} m: use --hand-length {length:.3f}",
+            )
+    name, off_mm = _worst_marker(hand, measured, with_scale)
+    return (
+        _RESIDUAL,
+        f"{residual}; the {name} marker is {off_mm:.0f} mm off: hold the hand flat "
+        "with the fingers straight, and check where that marker sits",
     )
 
 
