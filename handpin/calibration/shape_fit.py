@@ -174,6 +174,23 @@ def _centers(still: IntArray, n: int, q: FloatArray) -> FloatArray:
     return centers
 
 
+def _check_options(hand_length: float | None, max_frames: int) -> None:
+    """An InputError for a ``hand_length`` or ``max_frames`` of :func:`calibrate_shape` out of its range."""
+    if hand_length is not None and (not isinstance(hand_length, (int, float)) or not 0.05 <= hand_length <= 0.4):
+        raise InputError(f"hand_length must be None or in metres between 0.05 and 0.4, got {hand_length!r}")
+    if not isinstance(max_frames, int) or max_frames < 10:
+        raise InputError(f"max_frames must be an integer >= 10, got {max_frames!r}")
+
+
+def _fitted_frames(markers: FloatArray, max_frames: int) -> IntArray:
+    """The indices of the frames fitted: those showing a marker, at most ``max_frames`` of them evenly spread."""
+    seen = np.any(np.isfinite(markers).all(axis=2), axis=1)
+    frames = np.flatnonzero(seen)
+    if len(frames) > max_frames:
+        frames = frames[np.unique(np.linspace(0, len(frames) - 1, max_frames).round().astype(int))]
+    return frames
+
+
 def calibrate_shape(
     markers_cam: ArrayLike,
     side: str = "right",
@@ -208,17 +225,11 @@ def calibrate_shape(
     markers = _markers(markers_cam)
     n_frames = len(markers)
     phase_list = default_phases(n_frames) if phases is None else check_phases(phases, n_frames)
-    if hand_length is not None and (not isinstance(hand_length, (int, float)) or not 0.05 <= hand_length <= 0.4):
-        raise InputError(f"hand_length must be None or in metres between 0.05 and 0.4, got {hand_length!r}")
-    if not isinstance(max_frames, int) or max_frames < 10:
-        raise InputError(f"max_frames must be an integer >= 10, got {max_frames!r}")
+    _check_options(hand_length, max_frames)
     hand, R, t = _start(markers, side, hand_length, phase_list)
     held_all, still_all, n_centers = _held(phase_list, n_frames, hand)
     q_all = _initial_q(hand, markers, R, t)
-    seen = np.any(np.isfinite(markers).all(axis=2), axis=1)
-    frames = np.flatnonzero(seen)
-    if len(frames) > max_frames:
-        frames = frames[np.unique(np.linspace(0, len(frames) - 1, max_frames).round().astype(int))]
+    frames = _fitted_frames(markers, max_frames)
     chain = ShapeChain(hand)
     theta0 = shape_vector(hand.shape)
     sigma0 = _prior_sigma(hand.shape)
