@@ -185,15 +185,8 @@ def coupled_step(ctx: Solve, step: Step, rows: Rows, E: Points, q: list[float]) 
     if d == 0.0:
         return 0.0, 0.0
     # f(d) - f(0), f(d) = sum of the three harmonics + lt / 2 (d - b)^2; the trig is at the last d
-    change = (
-        ak * (ck - 1.0)
-        + bk * sk
-        + a1 * (c1 - 1.0)
-        + b1 * s1
-        + a2 * (c2 - 1.0)
-        + b2 * s2
-        + 0.5 * lt * (d * d - 2.0 * d * b)
-    )
+    harmonics = ak * (ck - 1.0) + bk * sk + a1 * (c1 - 1.0) + b1 * s1 + a2 * (c2 - 1.0) + b2 * s2
+    change = harmonics + 0.5 * lt * (d * d - 2.0 * d * b)
     if change >= 0.0:
         return 0.0, 0.0
     # move: beyond the DIP by k d about p2 first, then everything by d about p1
