@@ -16,7 +16,7 @@ import numpy as np
 
 if TYPE_CHECKING:
     from handpin.types import FloatArray
-    from handpin.vision.candidates import CameraCandidates
+    from handpin.vision.candidates import CameraCandidates, Candidate
     from handpin.vision.stereo import StereoRig
 
 __all__ = ["MAX_AREA_RATIO", "SMEAR_SLACK", "Pairs", "all_pairs"]
@@ -53,37 +53,11 @@ class Pairs:
     epipolar_rows: list[float]
     reprojection_rows: list[float]
 
-
-def all_pairs(
-    rig: StereoRig,
-    left: CameraCandidates,
-    right: CameraCandidates,
-    depth: tuple[float, float],
-    max_epipolar_px: float,
-    max_reprojection_px: float,
-    diameter: float | None,
-) -> Pairs:
-    """Every marker's left x right pairs, triangulated and checked in one call."""
-    marker, il, ir, uv_l, uv_r = [], [], [], [], []
-    area: list[float] = []  # [px] of the left blobs; and their elongations, and the right blobs' both
-    elongation: list[float] = []
-    right_area: list[float] = []
-    right_elongation: list[float] = []
-    for k, (a, b) in enumerate(zip(left.accepted, right.accepted, strict=True)):
-        for i, cl in enumerate(a):
-            for j, cr in enumerate(b):
-                marker.append(k)
-                il.append(i)
-                ir.append(j)
-                uv_l.append(cl.uv)
-                uv_r.append(cr.uv)
-                area.append(cl.area)
-                elongation.append(cl.elongation)
-                right_area.append(cr.area)
-                right_elongation.append(cr.elongation)
-    if not marker:
+    @classmethod
+    def empty(cls) -> Pairs:
+        """No pairs (no marker has a candidate in both cameras)."""
         empty = np.zeros(0, np.intp)
-        return Pairs(
+        return cls(
             empty,
             empty,
             empty,
@@ -101,6 +75,31 @@ def all_pairs(
             [],
             [],
         )
+
+
+def all_pairs(
+    rig: StereoRig,
+    left: CameraCandidates,
+    right: CameraCandidates,
+    depth: tuple[float, float],
+    max_epipolar_px: float,
+    max_reprojection_px: float,
+    diameter: float | None,
+) -> Pairs:
+    """Every marker's left x right pairs, triangulated and checked in one call."""
+    marker, il, ir, uv_l, uv_r = [], [], [], [], []
+    blobs: list[tuple[Candidate, Candidate]] = []  # the left and the right blob
+    for k, (a, b) in enumerate(zip(left.accepted, right.accepted, strict=True)):
+        for i, cl in enumerate(a):
+            for j, cr in enumerate(b):
+                marker.append(k)
+                il.append(i)
+                ir.append(j)
+                uv_l.append(cl.uv)
+                uv_r.append(cr.uv)
+                blobs.append((cl, cr))
+    if not marker:
+        return Pairs.empty()
     uvs_l, uvs_r = np.array(uv_l, dtype=np.float64), np.array(uv_r, dtype=np.float64)
     tri = rig.triangulate_checked(
         uvs_l, uvs_r, max_reprojection_px=max_reprojection_px, max_epipolar_px=max_epipolar_px
@@ -108,22 +107,9 @@ def all_pairs(
     # per pair in plain Python: a frame has a few pairs, and numpy's per-call cost would dominate
     near, far = depth
     valid = tri.valid.tolist()
-    inside, sized = [], []
-    r0, r1, r2 = rig.R[2].tolist()
-    tz = float(rig.T[2])
-    f_left, f_right = float(rig.K1[0, 0]), float(rig.K2[0, 0])
     point_rows = tri.points.tolist()
-    for p, (x, y, z) in enumerate(point_rows):
-        inside.append(near <= z <= far)  # False for NaN (failed) rows
-        if diameter is None or not valid[p]:
-            sized.append(True)
-            continue
-        z_right = r0 * x + r1 * y + r2 * z + tz
-        smear_l, smear_r = _smear(elongation[p]), _smear(right_elongation[p])
-        sized.append(
-            area[p] <= _largest_area(f_left * diameter / z, min(smear_l, smear_r + SMEAR_SLACK))
-            and right_area[p] <= _largest_area(f_right * diameter / z_right, min(smear_r, smear_l + SMEAR_SLACK))
-        )
+    inside = [near <= z <= far for _, _, z in point_rows]  # False for NaN (failed) rows
+    sized = [True] * len(valid) if diameter is None else _sized(rig, point_rows, valid, blobs, diameter)
     epipolar = tri.epipolar_px.tolist()
     return Pairs(
         np.array(marker),
@@ -143,6 +129,34 @@ def all_pairs(
         epipolar,
         tri.reprojection_px.tolist(),
     )
+
+
+def _sized(
+    rig: StereoRig,
+    point_rows: list[list[float]],
+    valid: list[bool],
+    blobs: list[tuple[Candidate, Candidate]],
+    diameter: float,
+) -> list[bool]:
+    """Per pair: both blobs' areas fit a marker of ``diameter`` [m] at the pair's distance, allowing for the smear.
+
+    A pair that failed the stereo checks (no distance) is True here.
+    """
+    sized = []
+    r0, r1, r2 = rig.R[2].tolist()
+    tz = float(rig.T[2])
+    f_left, f_right = float(rig.K1[0, 0]), float(rig.K2[0, 0])
+    for (x, y, z), ok, (cl, cr) in zip(point_rows, valid, blobs, strict=True):
+        if not ok:
+            sized.append(True)
+            continue
+        z_right = r0 * x + r1 * y + r2 * z + tz
+        smear_l, smear_r = _smear(cl.elongation), _smear(cr.elongation)
+        sized.append(
+            cl.area <= _largest_area(f_left * diameter / z, min(smear_l, smear_r + SMEAR_SLACK))
+            and cr.area <= _largest_area(f_right * diameter / z_right, min(smear_r, smear_l + SMEAR_SLACK))
+        )
+    return sized
 
 
 def _smear(elongation: float) -> float:
