@@ -164,16 +164,7 @@ def assign(
     pred = _prediction(predicted, n)
     gates = _gates(gate_m, n)
     shape = _template(template, n)
-    near, far = limits.working_range
-    pairs = all_pairs(
-        rig,
-        left,
-        right,
-        (near * (1 - DEPTH_MARGIN), far * (1 + DEPTH_MARGIN)),
-        limits.max_epipolar_px,
-        limits.max_reprojection_px,
-        limits.marker_diameter_m,
-    )
+    pairs = _pairs(rig, left, right, limits)
     # numpy's stubs type .all(axis=...) as "bool or array"
     has_pred: BoolArray = np.isfinite(pred).all(axis=1)  # type: ignore[assignment]
     level, cost, free = _by_prediction(pairs, pred, has_pred, gates, reach)
@@ -193,6 +184,15 @@ def assign(
     if bool(has_pred.any()) and any(c is None and predicted_k[k] for k, c in enumerate(chosen)):
         _one_camera(rig, pred, gates, left, right, points, out_l, out_r, index_l, index_r)
     return Assignment(out_l, out_r, points, tuple(index_l), tuple(index_r), tuple(reasons), epipolar, reprojection)
+
+
+def _pairs(rig: StereoRig, left: CameraCandidates, right: CameraCandidates, limits: AssignmentLimits) -> Pairs:
+    """All pairs checked against ``limits``, the working range widened by ``DEPTH_MARGIN`` at either end."""
+    near, far = limits.working_range
+    depth = (near * (1 - DEPTH_MARGIN), far * (1 + DEPTH_MARGIN))
+    return all_pairs(
+        rig, left, right, depth, limits.max_epipolar_px, limits.max_reprojection_px, limits.marker_diameter_m
+    )
 
 
 def _gates(gate_m: float | ArrayLike, n: int) -> FloatArray:
