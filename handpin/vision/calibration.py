@@ -174,29 +174,7 @@ def calibrate_stereo(
     corners_l, corners_r, objects = ([items[i] for i in kept] for items in (corners_l, corners_r, objects))
     _require_pairs(report, board, min_pairs)
 
-    try:
-        # CALIB_FIX_INTRINSIC: the intrinsics come back as they went in; R, T are fitted
-        rms, K1_out, D1_out, K2_out, D2_out, R, T, _, _, per_view = cv2.stereoCalibrate(
-            objects,
-            corners_l,
-            corners_r,
-            K1,
-            D1,
-            K2,
-            D2,
-            size,
-            np.eye(3),
-            np.zeros((3, 1)),
-            perViewErrors=None,
-            flags=cv2.CALIB_FIX_INTRINSIC,
-            criteria=_STEREO_CRITERIA,
-        )
-    except cv2.error as exc:
-        raise CalibrationError(f"stereo calibration failed: {' '.join(str(exc).split())}") from None
-    report.rms_stereo = float(rms)
-    report.pair_rms = [float(np.sqrt(np.mean(np.square(e)))) for e in np.asarray(per_view).reshape(len(objects), -1)]
-    K1, D1, K2, D2 = (np.asarray(m, np.float64) for m in (K1_out, D1_out, K2_out, D2_out))
-    rig = StereoRig(size, K1, D1, K2, D2, np.asarray(R, np.float64), np.asarray(T, np.float64))
+    rig = _fit_pose(objects, corners_l, corners_r, (K1, D1, K2, D2), size, report)
     report.baseline = rig.baseline
     return rig, report
 
@@ -257,6 +235,44 @@ def _calibrate_camera(
     except cv2.error as exc:
         raise CalibrationError(f"{which} camera calibration failed: {' '.join(str(exc).split())}") from None
     return float(rms), np.asarray(K, np.float64), np.asarray(D, np.float64).ravel(), rvecs
+
+
+def _fit_pose(
+    objects: Sequence[npt.NDArray[np.float32]],
+    corners_l: Corners,
+    corners_r: Corners,
+    intrinsics: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+    size: tuple[int, int],
+    report: CalibrationReport,
+) -> StereoRig:
+    """The rig of the cameras' relative pose fitted to the pairs, the intrinsics ``(K1, D1, K2, D2)`` held fixed.
+
+    Fills ``report``'s ``rms_stereo`` and ``pair_rms``.
+    """
+    K1, D1, K2, D2 = intrinsics
+    try:
+        # CALIB_FIX_INTRINSIC: the intrinsics come back as they went in; R, T are fitted
+        rms, K1_out, D1_out, K2_out, D2_out, R, T, _, _, per_view = cv2.stereoCalibrate(
+            objects,
+            corners_l,
+            corners_r,
+            K1,
+            D1,
+            K2,
+            D2,
+            size,
+            np.eye(3),
+            np.zeros((3, 1)),
+            perViewErrors=None,
+            flags=cv2.CALIB_FIX_INTRINSIC,
+            criteria=_STEREO_CRITERIA,
+        )
+    except cv2.error as exc:
+        raise CalibrationError(f"stereo calibration failed: {' '.join(str(exc).split())}") from None
+    report.rms_stereo = float(rms)
+    report.pair_rms = [float(np.sqrt(np.mean(np.square(e)))) for e in np.asarray(per_view).reshape(len(objects), -1)]
+    K1, D1, K2, D2 = (np.asarray(m, np.float64) for m in (K1_out, D1_out, K2_out, D2_out))
+    return StereoRig(size, K1, D1, K2, D2, np.asarray(R, np.float64), np.asarray(T, np.float64))
 
 
 def _require_pairs(report: CalibrationReport, board: Chessboard, min_pairs: int) -> None:
