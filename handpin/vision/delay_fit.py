@@ -208,7 +208,35 @@ def _samples(
     lines /= np.hypot(lines[:, 0], lines[:, 1])[:, None]
     j_first = a[kk] + 1  # the first interval that may hold a sample's instant
     n_cand = int((b[kk] - a[kk] - 2).max())
-    j_cand = np.minimum(j_first[:, None] + np.arange(n_cand), len(tr) - 3)  # (S, C)
+    top = len(tr) - 3
+    coefs = _distance_cubics(R, mm, lines, j_first, n_cand, top)
+    return _Samples(
+        tr,
+        tl[rows],
+        np.arange(len(kk)) * n_cand - j_first,
+        top,
+        coefs[:, 0].copy(),
+        coefs[:, 1].copy(),
+        coefs[:, 2].copy(),
+        coefs[:, 3].copy(),
+        float(outlier_px) ** 2,
+        period,
+        lines,
+        a[kk],
+        b[kk],
+        mm,
+    )
+
+
+def _distance_cubics(
+    R: FloatArray, mm: IntArray, lines: FloatArray, j_first: IntArray, n_cand: int, top: int
+) -> FloatArray:
+    """(S * C, 4) the cubics ``c0 .. c3`` of each sample's distance to its line, per sample and interval.
+
+    Sample s (marker ``mm[s]``, normalised line ``lines[s]``) has the C = ``n_cand`` right intervals
+    from ``j_first[s]`` on, none past ``top``; interval j is Catmull-Rom through right frames j - 1 .. j + 2.
+    """
+    j_cand = np.minimum(j_first[:, None] + np.arange(n_cand), top)  # (S, C)
     frames = j_cand[..., None] + np.arange(-1, 3)  # (S, C, 4)
     points = R[frames, mm[:, None, None]]  # (S, C, 4, 2)
     d = lines[:, None, None, 0] * points[..., 0] + lines[:, None, None, 1] * points[..., 1]  # (S, C, 4)
@@ -222,23 +250,8 @@ def _samples(
         axis=-1,
     )
     coefs[..., 0] += lines[:, None, 2]
-    coefs = coefs.reshape(-1, 4)
-    return _Samples(
-        tr,
-        tl[rows],
-        np.arange(len(kk)) * n_cand - j_first,
-        len(tr) - 3,
-        coefs[:, 0].copy(),
-        coefs[:, 1].copy(),
-        coefs[:, 2].copy(),
-        coefs[:, 3].copy(),
-        float(outlier_px) ** 2,
-        period,
-        lines,
-        a[kk],
-        b[kk],
-        mm,
-    )
+    result: FloatArray = coefs.reshape(-1, 4)
+    return result
 
 
 def _fit_coarse(
