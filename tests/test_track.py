@@ -441,10 +441,10 @@ def test_demo_stopped_before_its_final_rest_reports_no_jitter_instead_of_nan(cap
 
 
 def test_the_working_range_default_is_the_trackers():
-    from handpin.cli import track
+    from handpin.cli import track_options
     from handpin.tracker import TrackerConfig
 
-    assert track.WORKING_RANGE == TrackerConfig().working_range
+    assert track_options.WORKING_RANGE == TrackerConfig().working_range
 
 
 # ---------------------------------------------------------------- issue 12: camera settings, camera times, latency

@@ -127,6 +127,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"size of each colour region [standard deviations] (default {DEFAULT_THRESHOLD:g})",
     )
     parser.add_argument("--out", type=Path, metavar="LUT.npz", help="the colour table to write")
+    _add_check_arguments(parser)
+
+
+def _add_check_arguments(parser: argparse.ArgumentParser) -> None:
+    """The ``--check`` group: what the tracker's detector sees in one image, with a table."""
     check = parser.add_argument_group("checking a table on one image (--check)")
     check.add_argument(
         "--check",

@@ -45,8 +45,11 @@ from handpin.model import DIGITS, FINGERS, KEYPOINT_NAMES
 from handpin.shape.hand import SEGMENTS, HandShape
 
 if TYPE_CHECKING:
+    from handpin.calibration.protocol import TimedPhase
     from handpin.calibration.shape_fit import ShapeFit
+    from handpin.io.camera_source import StereoSource
     from handpin.types import FloatArray
+    from handpin.vision.stereo import StereoRig
 
 PROG = "calibrate.py hand"
 DEFAULT_CALIB = "rig.yaml"  # as track.py: what the README tells calibrate.py stereo to write
@@ -278,33 +281,9 @@ def _from_cameras(args: argparse.Namespace, out: Path) -> int:
 
     with contextlib.ExitStack() as stack:
         source = stack.enter_context(VideoStereoSource(cams[0], cams[1]))
-        if tuple(source.image_size) != tuple(rig.image_size):
-            raise InputError(
-                f"the cameras give {source.image_size[0]}x{source.image_size[1]} images but {calib} "
-                f"was calibrated at {rig.image_size[0]}x{rig.image_size[1]}"
-            )
-        if (
-            not source.live
-            and args.start
-            and source.frame_count
-            and source.fps
-            and args.start >= source.frame_count / source.fps
-        ):
-            raise InputError(
-                f"--start {args.start:g} is past the end of the videos ({source.frame_count / source.fps:.2f} s)"
-            )
+        _check_source(source, rig, calib, args.start)
         tracker = Tracker(hand, rig, lut, None, TrackerConfig(), log=log)
-        total = schedule[-1][2]
-        if source.live:
-            guide.say(
-                f"{PROG}: {len(schedule)} phases, {total:g} s. Put the hand in view of both cameras in the "
-                "neutral pose, all six markers showing; the protocol starts when they are seen."
-            )
-        else:
-            guide.say(
-                f"{PROG}: the protocol's {len(schedule)} phases ({total:g} s) by the videos' time from "
-                f"{args.start or 0.0:g} s"
-            )
+        _announce(guide, source, schedule, args.start)
         got = collect(source, tracker, schedule, guide, args.start)
     if got.note is not None:
         print(f"{PROG}: {got.note}", file=sys.stderr)
@@ -325,6 +304,31 @@ def _from_cameras(args: argparse.Namespace, out: Path) -> int:
     print(shape_report(fit.shape, fit))
     _closing(out)
     return EXIT_OK
+
+
+def _check_source(source: StereoSource, rig: StereoRig, calib: str, start: float | None) -> None:
+    """Raise :class:`InputError` if the cameras do not match the calibration or ``--start`` is past the videos."""
+    if tuple(source.image_size) != tuple(rig.image_size):
+        raise InputError(
+            f"the cameras give {source.image_size[0]}x{source.image_size[1]} images but {calib} "
+            f"was calibrated at {rig.image_size[0]}x{rig.image_size[1]}"
+        )
+    if not source.live and start and source.frame_count and source.fps and start >= source.frame_count / source.fps:
+        raise InputError(f"--start {start:g} is past the end of the videos ({source.frame_count / source.fps:.2f} s)")
+
+
+def _announce(guide: Guide, source: StereoSource, schedule: Sequence[TimedPhase], start: float | None) -> None:
+    """Say how the protocol runs: live, once the markers are seen; in videos, by their time from ``start``."""
+    total = schedule[-1][2]
+    if source.live:
+        guide.say(
+            f"{PROG}: {len(schedule)} phases, {total:g} s. Put the hand in view of both cameras in the "
+            "neutral pose, all six markers showing; the protocol starts when they are seen."
+        )
+    else:
+        guide.say(
+            f"{PROG}: the protocol's {len(schedule)} phases ({total:g} s) by the videos' time from {start or 0.0:g} s"
+        )
 
 
 # -- the report ----------------------------------------------------------------------
