@@ -124,6 +124,22 @@ def load_camera_timestamps(path: PathLike) -> FloatArray:
     return np.array(times, dtype=np.float64).reshape(-1, 3)
 
 
+def _checked_settings(fps: float, image_size: tuple[int, int], codec: str) -> tuple[int, int]:
+    """``StereoRecorder``'s (width, height) [px]; an InputError for a bad fps, image size or codec."""
+    if not is_positive(fps):
+        raise InputError(f"recording fps must be a positive number of frames per second, got {fps!r}")
+    try:
+        width, height = (int(v) for v in image_size)
+        ok = width > 0 and height > 0 and tuple(image_size) == (width, height)
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise InputError(f"recording image_size must be (width, height) positive pixels, got {image_size!r}")
+    if codec not in CODECS:
+        raise InputError(f"recording codec must be one of {', '.join(CODECS)}, got {codec!r}")
+    return width, height
+
+
 class StereoRecorder:
     """Writes stereo frames to ``DIR/left.avi``, ``DIR/right.avi`` and ``DIR/timestamps.csv``.
 
@@ -153,17 +169,7 @@ class StereoRecorder:
         overwrite: bool = False,
         rig: StereoRig | None = None,
     ):
-        if not is_positive(fps):
-            raise InputError(f"recording fps must be a positive number of frames per second, got {fps!r}")
-        try:
-            width, height = (int(v) for v in image_size)
-            ok = width > 0 and height > 0 and tuple(image_size) == (width, height)
-        except (TypeError, ValueError):
-            ok = False
-        if not ok:
-            raise InputError(f"recording image_size must be (width, height) positive pixels, got {image_size!r}")
-        if codec not in CODECS:
-            raise InputError(f"recording codec must be one of {', '.join(CODECS)}, got {codec!r}")
+        width, height = _checked_settings(fps, image_size, codec)
         self.directory = Path(directory)
         self.fps = float(fps)
         self.image_size = (width, height)
@@ -172,12 +178,19 @@ class StereoRecorder:
         self.closed = False
         self._last_stamp: str | None = None
         self.paths = (self.directory / LEFT_NAME, self.directory / RIGHT_NAME, self.directory / TIMESTAMPS_NAME)
+        self.rig_path = self.directory / RIG_NAME
+        self.registration_path = self.directory / REGISTRATION_NAME
+        self._writers: list[cv2.VideoWriter] = []
+        self._csv: IO[str] | None = None
+        self._prepare_directory(overwrite, rig)
+        self._open_files()
+
+    def _prepare_directory(self, overwrite: bool, rig: StereoRig | None) -> None:
+        """Create the directory, refuse (or, with ``overwrite``, replace) a recording in it, write the rig."""
         try:
             self.directory.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise InputError(f"cannot create recording directory {self.directory}: {exc.strerror or exc}") from None
-        self.rig_path = self.directory / RIG_NAME
-        self.registration_path = self.directory / REGISTRATION_NAME
         existing = [p.name for p in (*self.paths, self.rig_path, self.registration_path) if p.exists()]
         if existing and not overwrite:
             raise InputError(
@@ -191,15 +204,16 @@ class StereoRecorder:
                 self.rig_path.unlink(missing_ok=True)
         except OSError as exc:
             raise InputError(f"cannot write {self.rig_path}: {exc.strerror or exc}") from None
-        self._writers: list[cv2.VideoWriter] = []
-        self._csv: IO[str] | None = None
+
+    def _open_files(self) -> None:
+        """Open both video writers and the timestamps file (its header written); all closed again on failure."""
         try:
-            fourcc = cv2.VideoWriter_fourcc(*codec)  # type: ignore[attr-defined]  # missing from OpenCV's stubs
+            fourcc = cv2.VideoWriter_fourcc(*self.codec)  # type: ignore[attr-defined]  # missing from OpenCV's stubs
             for path in self.paths[:2]:
                 with opencv_quiet():
                     writer = cv2.VideoWriter(str(path), fourcc, self.fps, self.image_size, True)
                 if not writer.isOpened():
-                    raise InputError(f"cannot write video file {path} with codec {codec}")
+                    raise InputError(f"cannot write video file {path} with codec {self.codec}")
                 self._writers.append(writer)
             self._csv = csv_file = open(self.paths[2], "w", encoding="utf-8", newline="")
             csv_file.write(",".join(TIMESTAMP_COLUMNS) + "\n")

@@ -13,7 +13,8 @@
 
 from handpin.synthetic.render import VISIBLE_COVERAGE, Balls, HandRenderer, Light, View, render_stereo, render_view
 from handpin.synthetic.rig import Camera, rig_for_hand, virtual_rig
-from handpin.synthetic.room import ClutterTruth, RoomClutter
+from handpin.synthetic.room import RoomClutter
+from handpin.synthetic.room_objects import ClutterTruth
 from handpin.synthetic.scene import FrameTruth, Lighting, SensorNoise, SyntheticScene, demo_sequence, write_sequence
 
 __all__ = [

@@ -140,6 +140,22 @@ def _radius_px(focal_px: float, radius_m: float | FloatArray, distance_m: FloatA
     return focal_px * radius_m / np.sqrt(np.maximum(distance_m**2 - np.square(radius_m), 1e-12))
 
 
+def _project_balls(
+    balls: Balls | None, camera: Camera, focal_px: float
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The extra balls seen by ``camera``; all four empty without balls.
+
+    Returns:
+        (B, 3) centres [m, camera frame], (B, 2) projections [px], (B,) distances [m], (B,) apparent radii [px].
+    """
+    if balls is None:
+        return np.zeros((0, 3)), np.zeros((0, 2)), np.zeros(0), np.zeros(0)
+    b_pc = balls.centers @ camera.cMm.rotation.T + camera.cMm.translation
+    b_uv = project_camera_frame(b_pc, camera.K, camera.D)
+    b_dist = np.linalg.norm(b_pc, axis=1)
+    return b_pc, b_uv, b_dist, _radius_px(focal_px, balls.radii, b_dist)
+
+
 class HandRenderer:
     """Draws a hand (its skin and six markers) into camera images.
 
@@ -213,13 +229,7 @@ class HandRenderer:
         m_dist = np.linalg.norm(pc[m_rows], axis=1)
         m_radius_px = _radius_px(f, self.hand.marker_offset, m_dist)
         m_drawable = pc[m_rows, 2] > NEAR
-        if balls is not None:
-            b_pc = balls.centers @ R.T + camera.cMm.translation
-            b_uv = project_camera_frame(b_pc, camera.K, camera.D)
-            b_dist = np.linalg.norm(b_pc, axis=1)
-            b_radius_px = _radius_px(f, balls.radii, b_dist)
-        else:
-            b_pc, b_uv, b_dist, b_radius_px = (np.zeros((0, 3)), np.zeros((0, 2)), np.zeros(0), np.zeros(0))
+        b_pc, b_uv, b_dist, b_radius_px = _project_balls(balls, camera, f)
         b_drawn = np.zeros(len(b_dist))
 
         n_prims, n_hand = len(dist), len(dist) + len(m_rows)

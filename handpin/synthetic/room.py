@@ -9,8 +9,8 @@ epipolar-consistent as real objects' are. Objects on the wall (1.2-2 m away,
 always behind the hand) are painted into each camera's background once;
 balls at hand depth and the moving ball are drawn with the hand in one depth
 order (:class:`~handpin.synthetic.render.Balls`), so each covers or is
-covered by the hand as it should. :class:`ClutterTruth` says per frame where
-every object is in each image and how much of it is in sight. Sizes,
+covered by the hand as it should. :class:`~handpin.synthetic.room_objects.ClutterTruth`
+says per frame where every object is in each image and how much of it is in sight. Sizes,
 colours and placement rules are in ``docs/synthetic.md``.
 """
 
@@ -26,7 +26,17 @@ from handpin.exceptions import InputError
 from handpin.synthetic.images import MARKER_BGR, hsv_to_bgr
 from handpin.synthetic.render import MAX_BALLS, VISIBLE_COVERAGE, Balls
 from handpin.synthetic.rig import project_camera_frame
-from handpin.synthetic.room_objects import BALL, BOX, DISC, RING, RoomObject, WallProjection, paint_object, shaded
+from handpin.synthetic.room_objects import (
+    BALL,
+    BOX,
+    DISC,
+    RING,
+    ClutterTruth,
+    RoomObject,
+    WallProjection,
+    paint_object,
+    shaded,
+)
 
 if TYPE_CHECKING:
     import pinocchio as pin
@@ -34,7 +44,7 @@ if TYPE_CHECKING:
     from handpin.model import HandModel
     from handpin.synthetic.images import BGR
     from handpin.synthetic.render import View
-    from handpin.types import BoolArray, FloatArray, Image, IntArray
+    from handpin.types import FloatArray, Image, IntArray
     from handpin.vision.stereo import StereoRig
 
 WALL, NEAR, MOVING = "wall", "near", "moving"
@@ -119,56 +129,6 @@ class RoomClutter:
         per_color = self.small + self.like + self.large + self.hollow + self.elongated
         if self.near + int(self.moving) > MAX_BALLS or 6 * per_color + self.specks > 250:
             raise InputError(f"RoomClutter asks for too many objects (at most 250 on the wall and {MAX_BALLS} balls)")
-
-
-@dataclass(frozen=True, eq=False)
-class ClutterTruth:
-    """Where every room object is in one frame (rows: :attr:`Room.objects` order).
-
-    Attributes:
-        objects: the room's objects.
-        centers: (n, 3) [m, left-camera frame].
-        markers: (n,) the marker colour of each object in this frame.
-        uv_left, uv_right: (n, 2) projected centres [px, distorted]; NaN behind the camera.
-        radius_left, radius_right: (n,) apparent radius (of the disc of its outline's area) [px].
-        coverage_left, coverage_right: (n,) fraction of each object's outline in the image and not
-            hidden by the hand or by nearer objects, 0..1.
-        visible_left, visible_right: (n,) ``coverage >= VISIBLE_COVERAGE``.
-    """
-
-    objects: tuple[RoomObject, ...]
-    centers: FloatArray
-    markers: IntArray
-    uv_left: FloatArray
-    uv_right: FloatArray
-    radius_left: FloatArray
-    radius_right: FloatArray
-    coverage_left: FloatArray
-    coverage_right: FloatArray
-    visible_left: BoolArray
-    visible_right: BoolArray
-
-    def lookalikes(self, marker: int, camera: str) -> IntArray:
-        """Indices of the marker-sized objects of ``marker``'s colour in sight of ``camera`` ("left"/"right")."""
-        visible = self.visible_left if camera == "left" else self.visible_right
-        sized = np.array([o.size == "marker" for o in self.objects], bool)
-        return np.flatnonzero(visible & sized & (self.markers == marker))
-
-    def swapped(self) -> ClutterTruth:
-        """The same truth with the two images exchanged (for frames whose left and right are swapped)."""
-        return ClutterTruth(
-            self.objects,
-            self.centers,
-            self.markers,
-            self.uv_right,
-            self.uv_left,
-            self.radius_right,
-            self.radius_left,
-            self.coverage_right,
-            self.coverage_left,
-            self.visible_right,
-            self.visible_left,
-        )
 
 
 class Room:

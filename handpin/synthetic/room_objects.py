@@ -1,8 +1,9 @@
-"""One object of the room, and how it is painted into one camera's image.
+"""One object of the room, how it is painted into one camera's image, and where all of them are in a frame.
 
 :class:`RoomObject` is what :class:`~handpin.synthetic.room.Room` places; :func:`paint_object`
 draws a wall object (a disc, a ring, a box or a ball) through one camera, anti-aliased at
-sub-pixel positions, with its label in an id image, and says where it landed.
+sub-pixel positions, with its label in an id image, and says where it landed;
+:class:`ClutterTruth` is one frame's truth of every object in both images.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ if TYPE_CHECKING:
     import numpy.typing as npt
 
     from handpin.synthetic.images import BGR
-    from handpin.types import FloatArray, Image
+    from handpin.types import BoolArray, FloatArray, Image, IntArray
 
 DISC, BOX, BALL, RING = "disc", "box", "ball", "ring"
 _RIM = 36  # points on a disc's projected outline
@@ -70,6 +71,56 @@ class WallProjection:
     uv: FloatArray  # (2,) [px]
     radius_px: float
     area: float  # [px] the pixels it owns alone (its outline less a ring's hole), inside the image or not
+
+
+@dataclass(frozen=True, eq=False)
+class ClutterTruth:
+    """Where every room object is in one frame (rows: :attr:`~handpin.synthetic.room.Room.objects` order).
+
+    Attributes:
+        objects: the room's objects.
+        centers: (n, 3) [m, left-camera frame].
+        markers: (n,) the marker colour of each object in this frame.
+        uv_left, uv_right: (n, 2) projected centres [px, distorted]; NaN behind the camera.
+        radius_left, radius_right: (n,) apparent radius (of the disc of its outline's area) [px].
+        coverage_left, coverage_right: (n,) fraction of each object's outline in the image and not
+            hidden by the hand or by nearer objects, 0..1.
+        visible_left, visible_right: (n,) ``coverage >= VISIBLE_COVERAGE``.
+    """
+
+    objects: tuple[RoomObject, ...]
+    centers: FloatArray
+    markers: IntArray
+    uv_left: FloatArray
+    uv_right: FloatArray
+    radius_left: FloatArray
+    radius_right: FloatArray
+    coverage_left: FloatArray
+    coverage_right: FloatArray
+    visible_left: BoolArray
+    visible_right: BoolArray
+
+    def lookalikes(self, marker: int, camera: str) -> IntArray:
+        """Indices of the marker-sized objects of ``marker``'s colour in sight of ``camera`` ("left"/"right")."""
+        visible = self.visible_left if camera == "left" else self.visible_right
+        sized = np.array([o.size == "marker" for o in self.objects], bool)
+        return np.flatnonzero(visible & sized & (self.markers == marker))
+
+    def swapped(self) -> ClutterTruth:
+        """The same truth with the two images exchanged (for frames whose left and right are swapped)."""
+        return ClutterTruth(
+            self.objects,
+            self.centers,
+            self.markers,
+            self.uv_right,
+            self.uv_left,
+            self.radius_right,
+            self.radius_left,
+            self.coverage_right,
+            self.coverage_left,
+            self.visible_right,
+            self.visible_left,
+        )
 
 
 def paint_object(

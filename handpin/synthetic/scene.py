@@ -34,11 +34,23 @@ from handpin.synthetic.rig import rig_for_hand
 if TYPE_CHECKING:
     from handpin.model import HandModel
     from handpin.synthetic.render import View
-    from handpin.synthetic.room import ClutterTruth, Room, RoomClutter
+    from handpin.synthetic.room import Room, RoomClutter
+    from handpin.synthetic.room_objects import ClutterTruth
     from handpin.types import ArrayLike, BoolArray, FloatArray, Image, PathLike
     from handpin.vision.stereo import StereoRig
 
 TRUTH_NAME, RIG_NAME = "truth.npz", "rig.yaml"
+# the fields of ClutterTruth that truth.npz holds per frame (as clutter_<field>)
+_CLUTTER_FIELDS = (
+    "centers",
+    "markers",
+    "uv_left",
+    "uv_right",
+    "radius_left",
+    "radius_right",
+    "coverage_left",
+    "coverage_right",
+)
 _NOISE_MARGIN = 32  # [px] a noise field is this much larger than the image; frames take shifted crops
 
 
@@ -361,30 +373,26 @@ def write_sequence(
     from handpin.io.recording import StereoRecorder
 
     fields = [f for f in FrameTruth.__dataclass_fields__ if f not in ("index", "clutter")]
-    clutter_fields = (
-        "centers",
-        "markers",
-        "uv_left",
-        "uv_right",
-        "radius_left",
-        "radius_right",
-        "coverage_left",
-        "coverage_right",
-    )
     rows: dict[str, list[Any]] = {f: [] for f in fields}
     if scene.room is not None:
-        rows.update({f"clutter_{f}": [] for f in clutter_fields})
+        rows.update({f"clutter_{f}": [] for f in _CLUTTER_FIELDS})
     with StereoRecorder(directory, fps, scene.rig.image_size, codec=codec, overwrite=overwrite) as recorder:
         for index, t, left, right, truth in scene.frames(q_sequence, fps):
             recorder.write(StereoFrame(index, t, left, right))
             for f in fields:
                 rows[f].append(getattr(truth, f))
             if truth.clutter is not None:
-                for f in clutter_fields:
+                for f in _CLUTTER_FIELDS:
                     rows[f"clutter_{f}"].append(getattr(truth.clutter, f))
     folder = Path(directory)
     scene.rig.save(folder / RIG_NAME)
     path = folder / TRUTH_NAME
+    _save_truth(path, rows, scene)
+    return path
+
+
+def _save_truth(path: Path, rows: dict[str, list[Any]], scene: SyntheticScene) -> None:
+    """Write ``truth.npz`` (see :func:`write_sequence`): the per-frame ``rows`` and what holds for every frame."""
     arrays: dict[str, Any] = {f: np.array(v) for f, v in rows.items()}
     if scene.room is not None:
         arrays["clutter_kinds"] = np.array([o.kind for o in scene.room.objects])
@@ -397,4 +405,3 @@ def write_sequence(
         marker_names=np.array(scene.hand.marker_names),
         keypoint_names=np.array(scene.hand.keypoint_names),
     )
-    return path
