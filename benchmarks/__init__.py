@@ -9,8 +9,8 @@ from typing import Sequence
 
 from handpin.cli import dispatch
 
-# Each module here is one subcommand (``add_arguments``, ``run``); they run from a checkout, not from the
-# installed package, and use handpin's public names only.
+# Each subcommand is one module here (``add_arguments``, ``run``; ``camera_conditions`` holds the runs of
+# ``cameras``); they run from a checkout, not from the installed package, and use handpin's public names only.
 SUBCOMMANDS = {
     "ik": ("benchmarks.ik", "CCD vs damped least squares on seeded natural motions"),
     "vision": ("benchmarks.vision", "marker detection per stereo pair: full-table lookup vs ours"),
