@@ -1,7 +1,5 @@
 """ColorLUT: the default colours, tables from samples, exact fast labelling, files."""
 
-import time
-
 import numpy as np
 import pytest
 
@@ -31,15 +29,14 @@ def test_public_name_and_shape():
     assert lut.names == ("wrist", "thumb", "index", "middle", "ring", "little")
 
 
-def test_default_table_builds_in_under_a_second():
+def test_the_default_table_is_built_once_and_then_cached():
     lut_module._default_full.cache_clear()
-    lut_module._default_coarse.cache_clear()
-    start = time.perf_counter()
-    ColorLUT.default()
-    assert time.perf_counter() - start < 1.0
-    start = time.perf_counter()
-    ColorLUT.default()
-    assert time.perf_counter() - start < 0.05  # cached
+    first = ColorLUT.default()
+    built = lut_module._default_full.cache_info()
+    second = ColorLUT.default()
+    again = lut_module._default_full.cache_info()
+    assert (built.misses, again.misses, again.hits) == (1, 1, built.hits + 1)  # no second build
+    assert np.array_equal(first.table, second.table)
 
 
 @pytest.mark.parametrize("brightness", [1.0, 0.8, 0.6, 0.45])

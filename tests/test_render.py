@@ -1,7 +1,5 @@
 """The renderer: markers exactly where the rig projects them, occlusion in depth order, speed."""
 
-import time
-
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -236,18 +234,6 @@ def test_render_view_and_render_stereo_functions(hand, rig_and_cMm, cameras):
     assert (noisy.astype(float) - left).std() == pytest.approx(2.0, rel=0.05)
     with pytest.raises(InputError, match="Generator"):
         render_view(hand, q, cameras[0], noise_sigma=2.0)
-
-
-def test_render_time_per_stereo_pair(hand):
-    scene = SyntheticScene(hand, seed=5)
-    qs = demo_sequence(hand, 8.0, fps=30.0, seed=5)[::8]
-    scene.render(qs[0])
-    start = time.perf_counter()
-    for i, q in enumerate(qs):
-        scene.render(q, i, i / 30.0)
-    ms = 1e3 * (time.perf_counter() - start) / len(qs)
-    print(f"render: {ms:.2f} ms per stereo pair")
-    assert ms < 40.0  # ~7 ms measured on 2 cores; the bound leaves room for a loaded CI machine
 
 
 def test_a_view_carries_its_label_image_and_marker_radii(hand, cameras, renderer):

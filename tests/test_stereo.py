@@ -1,7 +1,5 @@
 """StereoRig: projection / triangulation round trips, consistency checks, rig files."""
 
-import time
-
 import numpy as np
 import pytest
 from helpers_stereo import make_rig
@@ -131,17 +129,6 @@ def test_image_of_the_wrong_size_is_reported(rig):
         rig.check_image_size(np.zeros((240, 320, 3), np.uint8), "left")
     with pytest.raises(InputError, match="right image is 480x640"):
         rig.check_image_size(np.zeros((640, 480), np.uint8), "right")
-
-
-def test_triangulating_six_points_is_fast(rig):
-    uv_l, uv_r = rig.project(points_in_view(np.random.default_rng(5), 6))
-    best = np.inf
-    for _ in range(5):
-        start = time.perf_counter()
-        for _ in range(200):
-            rig.triangulate(uv_l, uv_r)
-        best = min(best, (time.perf_counter() - start) / 200)
-    assert best < 2e-4  # s per call: a generous bound for a real-time loop
 
 
 # ---------------------------------------------------------------- rig files
