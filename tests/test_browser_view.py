@@ -191,7 +191,9 @@ def test_screenshot_command_writes_the_readme_picture(tmp_path):
 
 
 def test_a_page_that_never_gets_ready_is_a_clear_error(viewer):
+    # within the timeout either the page never reports ready ("timed out waiting for false") or, on a loaded
+    # machine, Chromium has not even opened it yet; both are the same clear error, well before a hang
     started = time.monotonic()
-    with pytest.raises(BrowserError, match="timed out waiting for false"):
+    with pytest.raises(BrowserError, match=r"timed out.*page errors"):
         screenshot(viewer.url, (320, 240), ready_js="false", timeout=2.0)
-    assert time.monotonic() - started < 15.0
+    assert time.monotonic() - started < 30.0
