@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from handpin.ik.config import CCDConfig
     from handpin.ik.dls import DLSConfig, solve_dls
     from handpin.ik.problem import IKResult
-    from handpin.model import JOINT_LIMITS_DEG, MARKER_NAMES, HandModel, load_hand
+    from handpin.model import JOINT_LIMITS_DEG, KEYPOINT_NAMES, MARKER_NAMES, HandModel, load_hand
     from handpin.registration.similarity import Registration
     from handpin.shape.hand import HandShape
     from handpin.tracker import Tracker
@@ -34,6 +34,7 @@ _EXPORTS = {
     "load_hand": "handpin.model",
     "HandModel": "handpin.model",
     "MARKER_NAMES": "handpin.model",
+    "KEYPOINT_NAMES": "handpin.model",
     "JOINT_LIMITS_DEG": "handpin.model",
     "solve_ccd": "handpin.ik.ccd",
     "CCDConfig": "handpin.ik.config",
@@ -64,6 +65,7 @@ __all__ = [  # the keys of _EXPORTS
     "IKResult",
     "InputError",
     "JOINT_LIMITS_DEG",
+    "KEYPOINT_NAMES",
     "MARKER_NAMES",
     "Registration",
     "ShapeFit",

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from handpin.io.frame import FrameRecord
+from handpin.io.frame import PREDICTED, SEEN, FrameRecord
 from handpin.registration.registrar import OFF_REASON, NeutralRegistrar, check_registration_fits
 from handpin.stages.camera_delay import DelayCorrection
 from handpin.stages.color_learning import ColorLearner
@@ -59,6 +59,8 @@ class FrameStats:
         triangulated: (6,) the marker has a 3-D point (seen in both images, or
             filled in for a short occlusion, and the pair is consistent).
         rejected: (6,) the marker had blobs in both images but no consistent pair.
+        filled: (6,) triangulated from a centroid that a camera's occlusion filter
+            filled in (the record's ``predicted``), not from both images.
         points_cam: (6, 3) the triangulated markers [m, left-camera frame], NaN
             where not triangulated.
         uv_left, uv_right: (6, 2) centroids of the blobs taken as the markers [px],
@@ -73,6 +75,7 @@ class FrameStats:
     seen_right: BoolArray = field(default_factory=lambda: np.zeros(6, bool))
     triangulated: BoolArray = field(default_factory=lambda: np.zeros(6, bool))
     rejected: BoolArray = field(default_factory=lambda: np.zeros(6, bool))
+    filled: BoolArray = field(default_factory=lambda: np.zeros(6, bool))
     points_cam: FloatArray = field(default_factory=lambda: np.full((6, 3), np.nan))
     uv_left: FloatArray = field(default_factory=lambda: np.full((6, 2), np.nan))
     uv_right: FloatArray = field(default_factory=lambda: np.full((6, 2), np.nan))
@@ -286,7 +289,15 @@ class Tracker:
     def _record(
         self, frame: StereoFrame, q: FloatArray, targets: FloatArray, errors: FloatArray, ms: dict[str, float]
     ) -> FrameRecord:
-        """The frame's :class:`FrameRecord`."""
+        """The frame's :class:`FrameRecord`; its keypoints from the hand and registration of now, at ``q``."""
+        keypoints = None
+        if self.registration is not None:
+            keypoints = self.registration.inverse_apply(self.hand.keypoint_positions(q))
+        measured: list[bool] = np.all(np.isfinite(targets), axis=1).tolist()
+        states = tuple(
+            (PREDICTED if filled else SEEN) if m else None
+            for m, filled in zip(measured, self.stats.filled.tolist(), strict=True)
+        )
         return FrameRecord(
             frame=frame.index,
             t=frame.t,
@@ -300,12 +311,15 @@ class Tracker:
             registered=self.registered,
             t_cams=(frame.t_left, frame.t_right),
             skew_ms=self.delay_ms,
+            keypoints=keypoints,
+            marker_state=states,
         )
 
     def _remember(self, sighting: Sighting, points_cam: FloatArray, valid: BoolArray) -> None:
         """This frame's markers into the stats and the predictor's history."""
         s = self.stats
         s.triangulated = valid  # seen in both images (or filled in) and consistent
+        s.filled = valid & (self._occlusion[0].predicted | self._occlusion[1].predicted)
         s.points_cam = points_cam
         s.rejected, s.assignment_reasons = rejected_and_reasons(sighting, s.seen_left, s.seen_right, valid)
         self._predictor.remember(points_cam, valid)

@@ -13,22 +13,25 @@ import numpy as np
 import pytest
 
 from handpin.exceptions import InputError
-from handpin.io.frame import FrameRecord
+from handpin.io.frame import JSON_KEYS, FrameRecord
 from handpin.io.sinks import CsvSink, JsonlSink, MultiSink, UdpSink, read_jsonl, sink_for_path
-from handpin.model import MARKER_NAMES
+from handpin.model import KEYPOINT_NAMES, MARKER_NAMES
 
 # Stand-in joint names: the sinks take names from the record, so the model is not needed here.
 JOINTS = tuple(f"joint_{i:02d}" for i in range(27))
 STAGES = ("detect", "triangulate", "ik")
 
 
-def make_record(frame: int, rng: np.random.Generator, lost=("thumb",), registered: bool = True) -> FrameRecord:
+def make_record(
+    frame: int, rng: np.random.Generator, lost=("thumb",), registered: bool = True, predicted=("ring",)
+) -> FrameRecord:
     markers = rng.uniform(-0.3, 0.3, (6, 3))
     error = rng.uniform(0, 0.004, 6)
     for name in lost:
         i = MARKER_NAMES.index(name)
         markers[i] = np.nan
         error[i] = np.nan
+    state = tuple(None if n in lost else "predicted" if n in predicted else "seen" for n in MARKER_NAMES)
     return FrameRecord(
         frame=frame,
         t=frame / 30.0,
@@ -38,6 +41,8 @@ def make_record(frame: int, rng: np.random.Generator, lost=("thumb",), registere
         marker_error=error,
         ms={s: float(v) for s, v in zip(STAGES, rng.uniform(0.1, 9, 3), strict=True)},
         registered=registered,
+        keypoints=rng.uniform(-0.3, 0.6, (21, 3)),
+        marker_state=state,
     )
 
 
@@ -48,7 +53,7 @@ def records(n=5, seed=0):
 
 def check_object(obj: dict, rec: FrameRecord):
     """A parsed JSON object holds the record's values (to the documented rounding)."""
-    assert list(obj) == ["frame", "t", "registered", "q", "markers", "marker_error_mm", "ms", "t_cams", "skew_ms"]
+    assert tuple(obj) == JSON_KEYS
     assert obj["frame"] == rec.frame and obj["t"] == pytest.approx(rec.t, abs=1e-6)
     assert obj["registered"] is rec.registered
     if not rec.registered:
@@ -65,6 +70,15 @@ def check_object(obj: dict, rec: FrameRecord):
     assert obj["ms"] == pytest.approx(rec.ms, abs=1e-3)
     assert obj["t_cams"] == pytest.approx(list(rec.t_cams), abs=1e-6)
     assert obj["skew_ms"] == (None if rec.skew_ms is None else pytest.approx(rec.skew_ms, abs=1e-3))
+    if not rec.registered or rec.keypoints is None:
+        assert obj["keypoints"] is None  # no joint positions before registration either
+    else:
+        assert len(obj["keypoints"]) == len(KEYPOINT_NAMES)
+        np.testing.assert_allclose(obj["keypoints"], rec.keypoints, atol=1e-6)
+    if rec.marker_state is None:
+        assert obj["marker_state"] is None
+    else:
+        assert obj["marker_state"] == dict(zip(MARKER_NAMES, rec.marker_state, strict=True))
 
 
 def test_jsonl_round_trip_with_nan_as_null(tmp_path):
@@ -121,9 +135,20 @@ def test_csv_round_trip(tmp_path):
     header = list(rows[0])
     assert header[:30] == ["frame", "t", "registered", *JOINTS]
     assert header[30:33] == ["wrist_x", "wrist_y", "wrist_z"]
-    assert header[-6:-3] == ["detect_ms", "triangulate_ms", "ik_ms"]
-    assert header[-3:] == ["t_left", "t_right", "skew_ms"]
-    assert "little_error_mm" in header and len(header) == 3 + 27 + 18 + 6 + 3 + 3
+    tail = 63 + 6  # the keypoints' and the marker states' columns come last
+    assert header[-6 - tail : -3 - tail] == ["detect_ms", "triangulate_ms", "ik_ms"]
+    assert header[-3 - tail : -tail] == ["t_left", "t_right", "skew_ms"]
+    assert header[-69:-63] == [
+        "kp_wrist_x",
+        "kp_wrist_y",
+        "kp_wrist_z",
+        "kp_thumb_cm_x",
+        "kp_thumb_cm_y",
+        "kp_thumb_cm_z",
+    ]
+    assert header[-6:] == [f"state_{m}" for m in MARKER_NAMES]
+    assert "little_error_mm" in header and "kp_little_tip_z" in header
+    assert len(header) == 3 + 27 + 18 + 6 + 3 + 3 + 63 + 6
     assert len(rows) == len(recs)
     for row, rec in zip(rows, recs, strict=True):
         assert int(row["frame"]) == rec.frame and row["registered"] == "true"
@@ -131,6 +156,9 @@ def test_csv_round_trip(tmp_path):
         assert row["thumb_x"] == row["thumb_y"] == row["thumb_z"] == row["thumb_error_mm"] == ""
         assert float(row["index_y"]) == pytest.approx(rec.markers[2, 1], abs=1e-6)
         assert float(row["ik_ms"]) == pytest.approx(rec.ms["ik"], abs=1e-3)
+        k = KEYPOINT_NAMES.index("index_pip")
+        assert [float(row[f"kp_index_pip_{a}"]) for a in "xyz"] == pytest.approx(rec.keypoints[k], abs=1e-6)
+        assert (row["state_wrist"], row["state_thumb"], row["state_ring"]) == ("seen", "", "predicted")
 
 
 def test_csv_flush_and_fixed_columns(tmp_path):
@@ -321,7 +349,12 @@ def test_csv_header_with_the_hand_models_joint_names(tmp_path):
     with CsvSink(tmp_path / "p.csv") as sink:
         sink.write(rec)
     header = (tmp_path / "p.csv").read_text().splitlines()[0].split(",")
-    assert header[3:30] == list(hand.joint_names) and "middle_z" in header and header[-4] == "ik_ms"
+    assert header[3:30] == list(hand.joint_names) and "middle_z" in header and header[-4 - 69] == "ik_ms"
+    assert header[-69:] == [f"kp_{k}_{a}" for k in hand.keypoint_names for a in "xyz"] + [
+        f"state_{m}" for m in hand.marker_names
+    ]
+    row = (tmp_path / "p.csv").read_text().splitlines()[1].split(",")
+    assert row[-69:] == [""] * 69  # no keypoints or marker states given: empty cells
 
 
 # ---------------------------------------------------------------- registered or not
@@ -354,17 +387,18 @@ def test_csv_round_trip_of_registered_and_unregistered_records(tmp_path):
             np.testing.assert_allclose([float(row[j]) for j in JOINTS], rec.q, atol=1e-6)
         else:
             assert all(row[j] == "" for j in JOINTS)  # empty cells, not the neutral pose
+            assert all(row[f"kp_{k}_{a}"] == "" for k in KEYPOINT_NAMES for a in "xyz")
         assert float(row["index_x"]) == pytest.approx(rec.markers[2, 0], abs=1e-6)
         assert float(row["detect_ms"]) == pytest.approx(rec.ms["detect"], abs=1e-3)
 
 
 def test_read_jsonl_reads_records_written_before_the_registered_field(tmp_path):
     old = records(2)[0].to_dict()
-    del old["registered"]
+    del old["registered"], old["keypoints"], old["marker_state"]
     path = tmp_path / "old.jsonl"
     path.write_text(json.dumps(old) + "\n" + json.dumps({**old, "frame": 1, "q": None}) + "\n")
     first, second = read_jsonl(path)
-    assert list(first) == ["frame", "t", "registered", "q", "markers", "marker_error_mm", "ms", "t_cams", "skew_ms"]
+    assert tuple(first) == JSON_KEYS
     assert first["registered"] is True and second["registered"] is False
     assert first["q"] == old["q"]
 
@@ -420,7 +454,7 @@ def test_jsonl_records_carry_both_cameras_times_the_delay_and_the_latency(tmp_pa
 def test_csv_rows_carry_both_cameras_times_the_delay_and_the_latency(tmp_path):
     recs = timed_records()
     rows = write_csv(tmp_path / "p.csv", recs)
-    assert list(rows[0])[-4:] == ["latency_ms", "t_left", "t_right", "skew_ms"]
+    assert list(rows[0])[-4 - 69 : -69] == ["latency_ms", "t_left", "t_right", "skew_ms"]
     for row, rec in zip(rows, recs, strict=True):
         assert float(row["t_left"]) == pytest.approx(rec.t - 0.001, abs=1e-6)
         assert float(row["t_right"]) == pytest.approx(rec.t + 0.0125, abs=1e-6)
@@ -463,9 +497,53 @@ def test_a_record_without_camera_times_has_both_at_t_and_bad_ones_are_named():
 
 def test_read_jsonl_reads_records_written_before_the_cameras_had_their_own_times(tmp_path):
     old = records(1)[0].to_dict()
-    del old["t_cams"], old["skew_ms"]
+    del old["t_cams"], old["skew_ms"], old["keypoints"], old["marker_state"]
     path = tmp_path / "old.jsonl"
     path.write_text(json.dumps(old) + "\n")
     (obj,) = read_jsonl(path)
-    assert list(obj) == ["frame", "t", "registered", "q", "markers", "marker_error_mm", "ms", "t_cams", "skew_ms"]
+    assert tuple(obj) == JSON_KEYS
     assert obj["t_cams"] == [old["t"], old["t"]] and obj["skew_ms"] is None and "latency" not in obj["ms"]
+
+
+# ---------------------------------------------------------------- issues 17 / 18: keypoints, marker_state
+def test_read_jsonl_reads_records_written_before_keypoints_and_marker_state_as_unknown(tmp_path):
+    old = records(1)[0].to_dict()
+    assert old["keypoints"] is not None and old["marker_state"]["ring"] == "predicted"
+    del old["keypoints"], old["marker_state"]
+    path = tmp_path / "old.jsonl"
+    other = {"type": "registration", "t": 1.5, "scale": 1.0}
+    path.write_text(json.dumps(old) + "\n" + json.dumps(other) + "\n")
+    obj, registration = read_jsonl(path)
+    assert tuple(obj) == JSON_KEYS and obj["keypoints"] is None and obj["marker_state"] is None
+    assert registration == other  # a line with a type is not a frame: left alone
+
+
+def test_keypoints_are_null_while_not_registered_and_marker_state_null_when_not_given():
+    rng = np.random.default_rng(7)
+    rec = make_record(0, rng, registered=False)
+    obj = rec.to_dict()
+    assert obj["q"] is None and obj["keypoints"] is None  # kept in the record, not written
+    assert rec.keypoints is not None and rec.keypoints.shape == (21, 3)
+    rec.marker_state = None
+    assert rec.to_dict()["marker_state"] is None
+
+
+def test_frame_record_checks_keypoints_and_marker_state():
+    rec = records(1)[0]
+    kw = {"frame": 0, "t": 0.0, "q": rec.q, "joint_names": JOINTS, "markers": rec.markers}
+    kw["marker_error"] = rec.marker_error
+    with pytest.raises(InputError, match=r"FrameRecord.keypoints must have shape \(21, 3\)"):
+        FrameRecord(**kw, keypoints=np.zeros((6, 3)))
+    with pytest.raises(InputError, match="FrameRecord.marker_state must be one of seen / one / predicted or None"):
+        FrameRecord(**kw, marker_state=("seen", None, "seen", "lost", "seen", "seen"))
+    with pytest.raises(InputError, match="for each of the 6 markers"):
+        FrameRecord(**kw, marker_state=("seen",) * 5)
+    with pytest.raises(InputError, match="must be one state"):
+        FrameRecord(**kw, marker_state=3)
+    # thumb is NaN in the record: a state for it, or none for a measured marker, contradicts ``markers``
+    with pytest.raises(InputError, match="None exactly where markers is NaN"):
+        FrameRecord(**kw, marker_state=("seen",) * 6)
+    with pytest.raises(InputError, match="None exactly where markers is NaN"):
+        FrameRecord(**kw, marker_state=("seen", None, None, "seen", "seen", "seen"))
+    ok = FrameRecord(**kw, marker_state=["one", None, "seen", "seen", "predicted", "seen"])
+    assert ok.marker_state == ("one", None, "seen", "seen", "predicted", "seen")

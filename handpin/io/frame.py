@@ -9,7 +9,14 @@ A :class:`FrameRecord` is what every output (files, UDP, viewer) consumes. Its
      "marker_error_mm": {"wrist": 1.2, "thumb": null, ...}, # mm
      "ms": {"detect": 1.3, "ik": 4.1, ..., "latency": 9.8},  # stage -> milliseconds; latency: capture to output
      "t_cams": [0.4, 0.412],                          # s, each camera's own timestamp [left, right]
-     "skew_ms": 12.0}                                 # ms, estimated delay of the right camera; null if unknown
+     "skew_ms": 12.0,                                 # ms, estimated delay of the right camera; null if unknown
+     "keypoints": [[x, y, z], ...],                   # m, left camera, KEYPOINT_NAMES order; null unregistered
+     "marker_state": {"wrist": "seen", "thumb": null, ...}}  # how each of "markers" was measured
+
+``marker_state`` per marker: ``seen`` (triangulated from both images), ``one``
+(from one image, through the model), ``predicted`` (a camera's centroid filled
+in while it lost the marker), or null exactly where ``markers`` is null; the
+whole field is null when the producer did not say (files written before it).
 
 NaN becomes ``null`` (a marker row with any NaN is ``null`` as a whole), so
 the text is always valid JSON. Values are rounded far below what the system
@@ -20,13 +27,14 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from handpin.exceptions import InputError
-from handpin.model import MARKER_NAMES
+from handpin.model import KEYPOINT_NAMES, MARKER_NAMES
 from handpin.types import BoolArray, FloatArray
 
 # Decimal places of each kind of value in the JSON form.
@@ -36,8 +44,26 @@ ERROR_MM_DECIMALS = 3  # mm -> 1 um
 MS_DECIMALS = 3  # ms -> 1 us
 T_DECIMALS = 6  # s -> 1 us
 
-JSON_KEYS = ("frame", "t", "registered", "q", "markers", "marker_error_mm", "ms", "t_cams", "skew_ms")
+JSON_KEYS = (
+    "frame",
+    "t",
+    "registered",
+    "q",
+    "markers",
+    "marker_error_mm",
+    "ms",
+    "t_cams",
+    "skew_ms",
+    "keypoints",
+    "marker_state",
+)
 DELAY_DECIMALS = 3  # ms -> 1 us
+
+# How a marker's position was measured (``marker_state``).
+SEEN = "seen"  # triangulated from both images
+ONE = "one"  # from one image, through the model
+PREDICTED = "predicted"  # a camera's centroid filled in while that camera lost the marker
+MARKER_STATES = (SEEN, ONE, PREDICTED)
 
 
 def _number(value: float, decimals: int) -> float | None:
@@ -70,6 +96,11 @@ class FrameRecord:
             (``StereoFrame.t_left``, ``t_right``); None = both ``t``.
         skew_ms: the estimated delay of the right camera behind the left [ms],
             or None while there is no estimate.
+        keypoints: (21, 3) the model's joint positions at ``q`` in ``KEYPOINT_NAMES``
+            order [m, left camera frame], or None (not registered, or not given);
+            written as null while not registered.
+        marker_state: per marker one of ``MARKER_STATES`` or None, None exactly
+            where ``markers`` has a NaN row; or None as a whole = not given.
     """
 
     frame: int
@@ -84,6 +115,8 @@ class FrameRecord:
     registered: bool = True
     t_cams: tuple[float, float] | None = None
     skew_ms: float | None = None
+    keypoints: FloatArray | None = None
+    marker_state: tuple[str | None, ...] | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.frame, bool) or not isinstance(self.frame, (int, np.integer)) or self.frame < 0:
@@ -128,13 +161,19 @@ class FrameRecord:
             if seen.shape != (n_markers,) or seen.dtype != bool:
                 raise InputError(f"FrameRecord.seen must be a ({n_markers},) bool array, got {seen.dtype} {seen.shape}")
             self.seen = seen
+        if self.keypoints is not None:
+            self.keypoints = _array(
+                "keypoints",
+                self.keypoints,
+                (len(KEYPOINT_NAMES), 3),
+                "m in the left camera frame, KEYPOINT_NAMES order",
+            )
+        if self.marker_state is not None:
+            self.marker_state = _marker_state(self.marker_state, self.markers)
 
     def to_dict(self) -> dict[str, Any]:
         """The Poses JSONL object of this frame (plain Python; NaN -> None; ``q`` None while not registered)."""
-        markers: dict[str, list[float] | None] = {}
-        for name, row in zip(self.marker_names, self.markers.tolist(), strict=True):
-            finite = all(math.isfinite(v) for v in row)
-            markers[name] = [round(v, POSITION_DECIMALS) for v in row] if finite else None
+        markers = dict(zip(self.marker_names, _positions(self.markers), strict=True))
         q = (
             {n: _number(v, Q_DECIMALS) for n, v in zip(self.joint_names, self.q.tolist(), strict=True)}
             if self.registered
@@ -153,6 +192,10 @@ class FrameRecord:
             "ms": {k: _number(v, MS_DECIMALS) for k, v in self.ms.items()},
             "t_cams": [round(v, T_DECIMALS) for v in self.t_cams or (self.t, self.t)],
             "skew_ms": None if self.skew_ms is None else _number(self.skew_ms, DELAY_DECIMALS),
+            "keypoints": _positions(self.keypoints) if self.registered and self.keypoints is not None else None,
+            "marker_state": None
+            if self.marker_state is None
+            else dict(zip(self.marker_names, self.marker_state, strict=True)),
         }
 
     def to_json(self) -> str:
@@ -169,3 +212,32 @@ def _array(name: str, value: object, shape: tuple[int, ...], expected: str) -> F
     if arr.shape != shape:
         raise InputError(f"FrameRecord.{name} must have shape {shape} ({expected}), got {arr.shape}")
     return arr
+
+
+def _positions(points: FloatArray) -> list[list[float] | None]:
+    """(N, 3) positions [m] as rounded [x, y, z] lists; a row with any NaN is None."""
+    return [
+        [round(v, POSITION_DECIMALS) for v in row] if all(math.isfinite(v) for v in row) else None
+        for row in points.tolist()
+    ]
+
+
+def _marker_state(value: Iterable[str | None], markers: FloatArray) -> tuple[str | None, ...]:
+    """``value`` as a per-marker state tuple, None exactly where ``markers`` is missing; else an InputError."""
+    valid = " / ".join(MARKER_STATES)
+    try:
+        states = tuple(value)
+    except TypeError:
+        raise InputError(f"FrameRecord.marker_state must be one state ({valid}) or None per marker") from None
+    if len(states) != len(markers) or any(s is not None and s not in MARKER_STATES for s in states):
+        raise InputError(
+            f"FrameRecord.marker_state must be one of {valid} or None for each of the {len(markers)} markers, "
+            f"got {states!r}"
+        )
+    measured: list[bool] = np.all(np.isfinite(markers), axis=1).tolist()
+    if any((s is not None) != m for s, m in zip(states, measured, strict=True)):
+        raise InputError(
+            f"FrameRecord.marker_state must be None exactly where markers is NaN, got {states!r} for "
+            f"measured {measured}"
+        )
+    return states

@@ -9,7 +9,8 @@ small interface: ``write(record)``, ``flush()``, ``close()``, and ``with``.
   (``true``/``false``), the joint names (rad, empty while not registered),
   ``<marker>_x/_y/_z`` (m, model frame), ``<marker>_error_mm``,
   ``<stage>_ms`` (``latency_ms``: capture to output), ``t_left``, ``t_right``
-  (s, each camera's own timestamp) and ``skew_ms``; an empty cell is a missing value.
+  (s, each camera's own timestamp), ``skew_ms``, ``kp_<keypoint>_x/_y/_z`` (m,
+  left camera frame) and ``state_<marker>``; an empty cell is a missing value.
 - :class:`UdpSink` sends the JSONL object of each frame as one UDP datagram.
 
 The file sinks flush to the operating system after every ``flush_every``
@@ -30,6 +31,7 @@ from typing import Any, Literal, TypeVar
 
 from handpin.exceptions import InputError
 from handpin.io.frame import FrameRecord
+from handpin.model import KEYPOINT_NAMES
 from handpin.types import PathLike
 
 _S = TypeVar("_S", bound="Sink")
@@ -141,7 +143,10 @@ class CsvSink(_FileSink):
     [mm], ``<stage>_ms`` [ms] for the stages of the first record (with the
     tracker's ``latency``: ``latency_ms``, capture to output), ``t_left``,
     ``t_right`` [s, each camera's own timestamp], ``skew_ms`` [ms, the right
-    camera's estimated delay; empty while unknown]. A missing
+    camera's estimated delay; empty while unknown], ``kp_<keypoint>_x``,
+    ``_y``, ``_z`` for the 21 ``KEYPOINT_NAMES`` [m, left camera frame; empty
+    while not registered], ``state_<marker>`` (``seen``, ``one``,
+    ``predicted``; empty where not measured or not said). A missing
     value (marker not measured, NaN) is an empty cell; a stage absent from a
     later record is an empty cell too. A later record with other joint or
     marker names, or a stage the header lacks, is an InputError (the columns
@@ -164,6 +169,8 @@ class CsvSink(_FileSink):
             + [f"{m}_error_mm" for m in marker_names]
             + [f"{s}_ms" for s in stages]
             + ["t_left", "t_right", "skew_ms"]
+            + [f"kp_{k}_{axis}" for k in KEYPOINT_NAMES for axis in "xyz"]
+            + [f"state_{m}" for m in marker_names]
         )
 
     def write(self, record: FrameRecord) -> None:
@@ -198,6 +205,10 @@ class CsvSink(_FileSink):
         row.extend(_cell(d["marker_error_mm"][m]) for m in markers)
         row.extend(_cell(d["ms"].get(s)) for s in stages)
         row.extend((*d["t_cams"], _cell(d["skew_ms"])))
+        for xyz in d["keypoints"] or ((None,) * len(KEYPOINT_NAMES)):
+            row.extend(("", "", "") if xyz is None else xyz)
+        states = d["marker_state"] or {}
+        row.extend(_cell(states.get(m)) for m in markers)
         self._writer.writerow(row)
         text = self._buffer.getvalue()
         self._buffer.seek(0)
@@ -332,7 +343,9 @@ def read_jsonl(path: PathLike) -> list[dict[str, Any]]:
     the key is added after ``t``, true where ``q`` is not null. Files written
     before the cameras had their own timestamps get ``t_cams`` = ``[t, t]`` and
     ``skew_ms`` = null (at the end, as new records have them); their ``ms``
-    has no ``latency``.
+    has no ``latency``. Files written before ``keypoints`` and ``marker_state``
+    get both as null (unknown: a reader falls back to ``q`` and ``markers``).
+    Lines with a ``type`` (header, registration) are returned as they are.
     """
     path = Path(path)
     try:
@@ -351,9 +364,11 @@ def read_jsonl(path: PathLike) -> list[dict[str, Any]]:
             raise InputError(f"{path}:{number}: expected a JSON object, got {type(obj).__name__}")
         if "registered" not in obj and "q" in obj:
             obj = _with_registered(obj)
-        if "t" in obj:
+        if "t" in obj and "type" not in obj:  # a frame line (header and registration lines have a type)
             obj.setdefault("t_cams", [obj["t"], obj["t"]])
             obj.setdefault("skew_ms", None)
+            obj.setdefault("keypoints", None)
+            obj.setdefault("marker_state", None)
         records.append(obj)
     return records
 
