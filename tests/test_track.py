@@ -13,6 +13,7 @@ import pytest
 import handpin
 from handpin.cli.track import main
 from handpin.io.capture import StereoFrame
+from handpin.io.frame import JSON_KEYS
 from handpin.io.recording import StereoRecorder
 from handpin.io.sinks import read_jsonl
 from handpin.synthetic import SyntheticScene
@@ -74,7 +75,7 @@ def test_end_to_end_from_video_files(recording, hand, tmp_path):
     records = read_jsonl(out)
     assert [r["frame"] for r in records] == list(range(len(q_true)))  # every frame present
     rec0 = records[-1]
-    assert set(rec0) == {"frame", "t", "registered", "q", "markers", "marker_error_mm", "ms", "t_cams", "skew_ms"}
+    assert tuple(rec0) == JSON_KEYS
     assert list(rec0["q"]) == list(hand.joint_names)
 
     tracked = [r for r in records if any(v is not None for v in r["markers"].values())]
