@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -434,3 +436,75 @@ def test_camera_controls_with_video_files_are_an_input_error(tmp_path):
         VideoStereoSource(
             tmp_path / "left.avi", tmp_path / "right.avi", controls=camera_source.CameraControls(white_balance=4000.0)
         )
+
+
+# ---------------------------------------------------------------- issue 18: the capture size and rate
+class ModeCamera(FakeCamera):
+    """A camera with a few (width, height, fps) modes: it takes the nearest to what is set, as V4L2 drivers do."""
+
+    MODES = ((640, 480, 30.0), (1280, 720, 30.0), (1280, 720, 60.0), (1920, 1080, 30.0))
+    calls: list = []
+
+    def __init__(self, index, modes=MODES):
+        super().__init__(index, 100)
+        self.modes = modes
+        self.mode = modes[0]
+        self.asked = {}
+
+    def set(self, prop, value):
+        ModeCamera.calls.append((self.index, prop, value))
+        self.asked[prop] = value
+        cv2 = camera_source.cv2
+        w = self.asked.get(cv2.CAP_PROP_FRAME_WIDTH, self.mode[0])
+        h = self.asked.get(cv2.CAP_PROP_FRAME_HEIGHT, self.mode[1])
+        f = self.asked.get(cv2.CAP_PROP_FPS, self.mode[2])
+        self.mode = min(self.modes, key=lambda m: (abs(m[0] - w) + abs(m[1] - h), abs(m[2] - f)))
+        return True  # drivers say yes and take their nearest mode
+
+    def get(self, prop):
+        return self.mode[2] if prop == camera_source.cv2.CAP_PROP_FPS else 0.0
+
+    def retrieve(self):
+        return True, np.full((self.mode[1], self.mode[0], 3), self.index, np.uint8)
+
+
+def test_the_capture_size_and_rate_are_set_first_and_what_each_camera_gives_is_reported(monkeypatch):
+    cv2 = camera_source.cv2
+    monkeypatch.setattr(cv2, "VideoCapture", lambda index: ModeCamera(index))
+    ModeCamera.calls, logged = [], []
+    controls = camera_source.CameraControls(size=(1280, 720), fps=60.0, exposure=100.0)
+    with VideoStereoSource(0, 1, controls=controls, log=logged.append) as src:
+        assert src.image_size == (1280, 720) and src.fps == 60.0 and src.read().left.shape == (720, 1280, 3)
+        assert src.modes == [(1280, 720, 60.0), (1280, 720, 60.0)] and src.warnings == []
+    assert [p for i, p, _ in ModeCamera.calls if i == 0][:3] == [
+        cv2.CAP_PROP_FRAME_WIDTH,
+        cv2.CAP_PROP_FRAME_HEIGHT,
+        cv2.CAP_PROP_FPS,
+    ]  # before the exposure: a new mode may reset it
+    assert logged == ["camera 0 gives 1280x720 at 60 fps", "camera 1 gives 1280x720 at 60 fps"]
+
+
+def test_a_camera_without_the_mode_asked_for_gives_its_nearest_with_a_warning(monkeypatch):
+    modes = {0: (*ModeCamera.MODES, (640, 480, 60.0)), 1: ((640, 480, 30.0), (1280, 720, 30.0))}  # 1: never 60
+    monkeypatch.setattr(camera_source.cv2, "VideoCapture", lambda index: ModeCamera(index, modes[index]))
+    with VideoStereoSource(0, 1, controls=camera_source.CameraControls(fps=60.0)) as src:
+        assert src.image_size == (640, 480)  # only the rate asked: the size stays
+    assert src.warnings == ["warning: camera 1 gives 640x480 at 30 fps, not the 60 fps asked for (its nearest mode)"]
+    with pytest.raises(
+        InputError, match="left and right image sizes differ: camera 0 is 1920x1080, camera 1 is 1280x720"
+    ):
+        VideoStereoSource(0, 1, controls=camera_source.CameraControls(size=(1920, 1080), fps=60.0))
+    report = camera_source.CameraControls(size=(1280, 720), fps=60.0).mode_report("camera 2", (1280, 720), 59.94)
+    assert report == "camera 2 gives 1280x720 at 59.94 fps"  # the NTSC rate is the rate asked for
+    report = camera_source.CameraControls(size=(1280, 720)).mode_report("camera 2", (1280, 720), None)
+    assert report == "camera 2 gives 1280x720 at an unreported rate"
+
+
+def test_capture_size_and_rate_are_checked_and_not_for_video_files(tmp_path):
+    with pytest.raises(InputError, match="capture size must be WIDTHxHEIGHT in pixels"):
+        camera_source.CameraControls(size=(1280, 0))
+    with pytest.raises(InputError, match="capture rate must be frames per second > 0"):
+        camera_source.CameraControls(fps=math.nan)
+    record(tmp_path, make_pairs(2), None)
+    with pytest.raises(InputError, match="capture size and rate, exposure and white balance are set on cameras"):
+        VideoStereoSource(tmp_path / "left.avi", tmp_path / "right.avi", controls=camera_source.CameraControls(fps=60))

@@ -2,6 +2,7 @@
 
 import time
 
+import cv2
 import numpy as np
 import pytest
 from helpers_stereo import make_rig
@@ -205,3 +206,40 @@ def test_garbage_files_are_rejected_naming_the_file(tmp_path, text):
 def test_a_missing_file_is_named(tmp_path):
     with pytest.raises(CalibrationError, match=r"nope\.yaml: no such stereo rig file"):
         StereoRig.load(tmp_path / "nope.yaml")
+
+
+# ---------------------------------------------------------------- issue 18: a rig for another capture size
+@pytest.mark.parametrize("size", [(1280, 960), (320, 240), (800, 600)])
+def test_a_scaled_rig_sees_each_point_where_the_resized_image_shows_it(rig, size):
+    X = points_in_view(np.random.default_rng(7), 50)
+    scaled = rig.scaled(size)
+    assert scaled.image_size == size
+    s = np.array(size) / np.array(rig.image_size)
+    for before, after in zip(rig.project(X), scaled.project(X), strict=True):
+        np.testing.assert_allclose(after, (before + 0.5) * s - 0.5, atol=1e-9)  # pixel centres at integers
+    np.testing.assert_allclose(scaled.triangulate(*scaled.project(X)), X, atol=1e-6)
+    for name in ("D1", "D2", "R", "T"):
+        assert np.array_equal(getattr(scaled, name), getattr(rig, name)), name  # the distortion stays
+
+
+def test_the_scaled_pixels_are_opencvs_resize_of_the_image():
+    """A blob at a known sub-pixel centre, resized as a camera mode scales its sensor, lands where scaled() says."""
+    u, v = 200.3, 150.7
+    yy, xx = np.mgrid[0:480, 0:640]
+    image = np.exp(-((xx - u) ** 2 + (yy - v) ** 2) / (2 * 4.0**2))
+    for size, interpolation in (((1280, 960), cv2.INTER_LINEAR), ((320, 240), cv2.INTER_AREA)):
+        resized = cv2.resize(image, size, interpolation=interpolation)
+        ys, xs = np.mgrid[0 : size[1], 0 : size[0]]
+        centre = np.array([(xs * resized).sum(), (ys * resized).sum()]) / resized.sum()
+        s = size[0] / 640
+        np.testing.assert_allclose(centre, (np.array([u, v]) + 0.5) * s - 0.5, atol=0.02)
+
+
+def test_a_rig_of_another_aspect_ratio_is_not_scaled(rig):
+    with pytest.raises(
+        InputError, match=r"calibrated at 640x480 cannot be scaled to 1280x720 \(another aspect ratio\)"
+    ):
+        rig.scaled((1280, 720))
+    hd = StereoRig((1280, 720), rig.K1, rig.D1, rig.K2, rig.D2, rig.R, rig.T)
+    assert hd.scaled((1920, 1080)).image_size == (1920, 1080)
+    assert hd.scaled((1366, 768)).image_size == (1366, 768)  # within a pixel of 16:9: scaled per axis

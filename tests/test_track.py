@@ -266,13 +266,32 @@ def test_images_of_the_wrong_size_for_the_calibration(recording, tmp_path, capsy
     rig = handpin.StereoRig.load(directory / "rig.yaml")
     from dataclasses import replace
 
-    small = replace(rig, image_size=(320, 240))
-    small.save(tmp_path / "small.yaml")
+    square = replace(rig, image_size=(320, 320))  # another aspect ratio: refused
+    square.save(tmp_path / "square.yaml")
     _, argv = _track(recording, tmp_path)
-    argv[argv.index("--calib") + 1] = str(tmp_path / "small.yaml")
+    argv[argv.index("--calib") + 1] = str(tmp_path / "square.yaml")
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
-    assert "640x480" in err and "320x240" in err and len(err.splitlines()) == 1
+    assert "640x480" in err and "320x320" in err and "another aspect ratio" in err and len(err.splitlines()) == 1
+
+
+def test_a_rig_calibrated_at_another_size_of_the_same_aspect_is_scaled_and_tracks_alike(recording, tmp_path, capsys):
+    directory, _, _ = recording
+    handpin.StereoRig.load(directory / "rig.yaml").scaled((320, 240)).save(tmp_path / "small.yaml")
+    runs = []
+    for calib in (directory / "rig.yaml", tmp_path / "small.yaml"):
+        out, argv = _track(recording, tmp_path)
+        argv[argv.index("--calib") + 1] = str(calib)
+        assert main([*argv, "--max-frames", "40"]) == 0
+        runs.append(read_jsonl(out))
+    err = capsys.readouterr().err
+    assert "small.yaml was calibrated at 320x240; the videos are 640x480 images, the same aspect ratio" in err
+    native, scaled = runs
+    assert sum(r["registered"] for r in native) > 0
+    assert [r["registered"] for r in native] == [r["registered"] for r in scaled]
+    for a, b in zip(native, scaled, strict=True):
+        if a["registered"]:
+            assert np.allclose(a["keypoints"], b["keypoints"], atol=1e-5)
 
 
 def test_video_files_of_different_lengths(recording, tmp_path, capsys):

@@ -40,6 +40,7 @@ from handpin.calibration.protocol import PROTOCOL, PROTOCOL_SECONDS, protocol_sc
 from handpin.calibration.session import Guide, collect, usable_problem
 from handpin.cli import EXIT_ERROR, EXIT_OK, ArgumentParser, parse, positive_float
 from handpin.cli import run as run_cli
+from handpin.cli.camera_options import add_camera_options, camera_controls, fit_rig
 from handpin.exceptions import InputError
 from handpin.model import DIGITS, FINGERS, KEYPOINT_NAMES
 from handpin.shape.hand import SEGMENTS, HandShape
@@ -109,6 +110,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="video files: the time in the videos where the protocol starts [s] (default 0)",
     )
+    add_camera_options(parser)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -131,6 +133,11 @@ def run(args: argparse.Namespace) -> int:
                 ("--hand-length", args.hand_length),
                 ("--seconds", args.seconds),
                 ("--start", args.start),
+                ("--capture-size", args.capture_size),
+                ("--capture-fps", args.capture_fps),
+                ("--exposure", args.exposure),
+                ("--white-balance", args.white_balance),
+                ("--auto-exposure", args.auto_exposure),
             )
             if value is not None
         ]
@@ -266,6 +273,7 @@ def _from_cameras(args: argparse.Namespace, out: Path) -> int:
     from handpin.vision.stereo import StereoRig
 
     cams, calib = _cameras(args)
+    controls = camera_controls(args, cams)
     rig = StereoRig.load(calib)
     lut = load_colors(args.colors)
     hand = load_hand(args.hand_length or DEFAULT_HAND_LENGTH, args.side)
@@ -277,12 +285,8 @@ def _from_cameras(args: argparse.Namespace, out: Path) -> int:
             guide.say(f"{PROG}: warning: {message}")
 
     with contextlib.ExitStack() as stack:
-        source = stack.enter_context(VideoStereoSource(cams[0], cams[1]))
-        if tuple(source.image_size) != tuple(rig.image_size):
-            raise InputError(
-                f"the cameras give {source.image_size[0]}x{source.image_size[1]} images but {calib} "
-                f"was calibrated at {rig.image_size[0]}x{rig.image_size[1]}"
-            )
+        source = stack.enter_context(VideoStereoSource(cams[0], cams[1], controls=controls, log=_say))
+        rig = fit_rig(rig, source.image_size, calib, PROG, source.live)
         if (
             not source.live
             and args.start
@@ -325,6 +329,11 @@ def _from_cameras(args: argparse.Namespace, out: Path) -> int:
     print(shape_report(fit.shape, fit))
     _closing(out)
     return EXIT_OK
+
+
+def _say(line: str) -> None:
+    """A camera's warning or report, on stderr."""
+    print(f"{PROG}: {line}", file=sys.stderr)
 
 
 # -- the report ----------------------------------------------------------------------

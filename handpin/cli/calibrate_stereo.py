@@ -31,10 +31,12 @@ import numpy as np
 
 from handpin.cli import ArgumentParser, parse, positive_float, positive_int
 from handpin.cli import run as run_cli
+from handpin.cli.camera_options import add_camera_options, camera_controls
 from handpin.exceptions import CalibrationError, CaptureError, InputError
 from handpin.vision.calibration import MIN_PAIRS, Chessboard, calibrate_stereo, find_corners
 
 if TYPE_CHECKING:
+    from handpin.io.camera_source import CameraControls
     from handpin.types import Image
     from handpin.vision.stereo import StereoRig
 
@@ -98,6 +100,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="DIR",
         help="also save the captured pairs as DIR/left_NN.png and DIR/right_NN.png",
     )
+    add_camera_options(parser, exposure=False)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -109,12 +112,15 @@ def run(args: argparse.Namespace) -> int:
     square = square_warning(args.square)
     if square is not None:  # now, before a capture that may take minutes
         _warn(square)
+    controls = camera_controls(args, args.cams) if args.cams is not None else None
+    if args.cams is None and (args.capture_size is not None or args.capture_fps is not None):
+        raise InputError("--capture-size and --capture-fps set live cameras (--cams 0 1), not image files")
     if args.cams is not None:
         if args.left is not None or args.right is not None:
             raise InputError("give either --left/--right image globs or --cams, not both")
         if args.save_dir is not None and not args.save_dir.is_dir():
             raise InputError(f"--save-dir {args.save_dir}: no such folder")
-        captured = capture_pairs(args.cams, board, args.pairs, args.interval, args.save_dir)
+        captured = capture_pairs(args.cams, board, args.pairs, args.interval, args.save_dir, controls)
         labels = [f"capture {i}" for i in range(len(captured))]
         pairs: Iterable[ImagePair] = captured
     else:
@@ -235,19 +241,25 @@ def _read_image(path: Path) -> Image:
 
 
 def capture_pairs(
-    cams: Sequence[str], board: Chessboard, count: int, interval: float, save_dir: Path | None = None
+    cams: Sequence[str],
+    board: Chessboard,
+    count: int,
+    interval: float,
+    save_dir: Path | None = None,
+    controls: CameraControls | None = None,
 ) -> list[ImagePair]:
     """Grab up to ``count`` image pairs in which the board is seen by both cameras.
 
     ``cams`` are device indices ("0") or video files. Ctrl-C, or the end of
-    a video, stops early with the pairs captured so far.
+    a video, stops early with the pairs captured so far. ``controls``: the
+    capture size and rate to ask live cameras for (what each gives is printed).
     """
     captures: list[cv2.VideoCapture] = []
     pairs: list[ImagePair] = []
     last = -float("inf")
     try:
         for source in cams:
-            captures.append(_open_camera(source))
+            captures.append(_open_camera(source, controls))
         print(f"show the {board.cols}x{board.rows} board to both cameras; move it between captures (Ctrl-C stops)")
         while len(pairs) < count:
             frames = [cap.read() for cap in captures]
@@ -273,7 +285,8 @@ def capture_pairs(
     return pairs
 
 
-def _open_camera(source: str) -> cv2.VideoCapture:
+def _open_camera(source: str, controls: CameraControls | None = None) -> cv2.VideoCapture:
+    """The opened camera or video file; with ``controls``, its capture size and rate set and reported."""
     level = cv2.utils.logging.getLogLevel()
     cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)  # our message replaces its warnings
     try:
@@ -284,4 +297,18 @@ def _open_camera(source: str) -> cv2.VideoCapture:
         cap.release()
         kind = "camera" if source.isdigit() else "video file"
         raise CaptureError(f"{kind} {source} could not be opened")
+    if controls is not None:
+        for prop, value in controls.mode_settings():
+            cap.set(prop, value)
+        ok, image = cap.read()  # the size a camera gives shows in its images
+        if not ok or image is None:
+            cap.release()
+            raise CaptureError(f"camera {source} opened but delivered no frame")
+        rate = cap.get(cv2.CAP_PROP_FPS)
+        fps = float(rate) if np.isfinite(rate) and rate > 0 else None
+        line = controls.mode_report(f"camera {source}", (image.shape[1], image.shape[0]), fps)
+        if line.startswith("warning: "):
+            _warn(line.removeprefix("warning: "))
+        else:
+            print(line)
     return cap

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
 from handpin.cli import EXIT_ERROR, EXIT_OK, ArgumentParser, parse, positive_float, positive_int, run
+from handpin.cli.camera_options import add_camera_options, camera_controls, fit_rig
 from handpin.cli.track_run import (
     DEBUG_EVERY,
     DEBUG_FIRST_SECONDS,
@@ -37,7 +38,6 @@ from handpin.cli.track_run import (
 from handpin.exceptions import InputError
 
 if TYPE_CHECKING:
-    from handpin.io.camera_source import CameraControls
     from handpin.io.capture import StereoSource
     from handpin.io.recording import StereoRecorder
     from handpin.io.sinks import MultiSink
@@ -80,31 +80,7 @@ def _add_source_options(p: ArgumentParser) -> None:
         "--calib / --registration are given)",
     )
     src.add_argument("--demo", action="store_true", help="the built-in synthetic stereo scene instead of cameras")
-    cams = p.add_argument_group(
-        "camera settings (--cams with device indices; set when the cameras open, lock "
-        "them so the marker colours stay put)"
-    )
-    cams.add_argument(
-        "--exposure",
-        type=float,
-        default=None,
-        metavar="E",
-        help="a fixed exposure in the camera driver's units (Linux V4L2: steps of 100 us, e.g. 100; "
-        "Windows: log2 seconds, e.g. -6); turns auto exposure off",
-    )
-    cams.add_argument(
-        "--white-balance",
-        type=positive_float,
-        default=None,
-        metavar="K",
-        help="a fixed white balance [K], e.g. 4500; turns auto white balance off",
-    )
-    cams.add_argument(
-        "--auto-exposure",
-        choices=("on", "off"),
-        default=None,
-        help="the camera's auto exposure on or off (off: the driver's manual exposure; --exposure chooses it)",
-    )
+    add_camera_options(p)
 
 
 def _add_model_options(p: ArgumentParser) -> None:
@@ -274,7 +250,7 @@ def _check_args(args: argparse.Namespace) -> None:
         )
     if args.cams:
         _check_cams(args)
-    args.controls = _camera_controls(args)
+    args.controls = camera_controls(args, args.cams, args.demo)
     if args.save_registration:
         _check_writable_folder("--save-registration", args.save_registration, Path(args.save_registration).parent)
     if args.fixed_colors and args.colors:
@@ -322,31 +298,6 @@ def _check_cams(args: argparse.Namespace) -> None:
         raise InputError(
             f"--cams takes two cameras (0 1), two video files or one recording folder, got {len(args.cams)} sources"
         )
-
-
-def _camera_controls(args: argparse.Namespace) -> CameraControls | None:
-    """``--exposure``, ``--white-balance``, ``--auto-exposure`` for two cameras; an InputError for any other source."""
-    given = [
-        option
-        for option, value in (
-            ("--exposure", args.exposure),
-            ("--white-balance", args.white_balance),
-            ("--auto-exposure", args.auto_exposure),
-        )
-        if value is not None
-    ]
-    if not given:
-        return None
-    if not args.cams or not all(str(c).strip().isdigit() for c in args.cams):
-        source = "--demo" if args.demo else "video files"
-        raise InputError(
-            f"{', '.join(given)} set{'s' if len(given) == 1 else ''} live cameras (--cams 0 1); "
-            f"{source} cannot change {'their' if not args.demo else 'its'} exposure or white balance"
-        )
-    from handpin.io.camera_source import CameraControls
-
-    auto = None if args.auto_exposure is None else args.auto_exposure == "on"
-    return CameraControls(auto_exposure=auto, exposure=args.exposure, white_balance=args.white_balance)
 
 
 def _default_calib(args: argparse.Namespace) -> str:
@@ -497,14 +448,10 @@ def _open_source(
                 args.cams[0],
                 args.cams[1],
                 controls=args.controls,
-                log=lambda warning: print(f"track.py: {warning}", file=sys.stderr),
+                log=lambda line: print(f"track.py: {line}", file=sys.stderr),
             )
         )
-    if tuple(source.image_size) != tuple(rig.image_size):
-        raise InputError(
-            f"the cameras give {source.image_size[0]}x{source.image_size[1]} images but "
-            f"{args.calib or 'the rig'} was calibrated at {rig.image_size[0]}x{rig.image_size[1]}"
-        )
+    rig = fit_rig(rig, source.image_size, args.calib or "the rig", "track.py", source.live)
     return demo, rig, source
 
 

@@ -1,8 +1,8 @@
 """Two cameras or two video files as a stereo source, read through OpenCV by the same code.
 
 :class:`VideoStereoSource` grabs both, then decodes both, and carries each camera's own
-timestamp; :class:`CameraControls` is what ``--cams`` sets on live cameras (exposure, white
-balance). Video files pick up the timestamps file of a recording next to them
+timestamp; :class:`CameraControls` is what ``--cams`` sets on live cameras (capture size and
+rate, exposure, white balance). Video files pick up the timestamps file of a recording next to them
 (:mod:`handpin.io.recording`).
 """
 
@@ -22,6 +22,7 @@ from handpin.io.capture import StereoFrame, StereoSource, opencv_quiet
 from handpin.io.recording import TIMESTAMPS_NAME, load_camera_timestamps
 from handpin.types import FloatArray, Image, PathLike
 
+FPS_TOLERANCE = 0.02  # a camera's reported rate this close to the one asked for is that rate (59.94 for 60)
 SourceSpec = Union[int, str, Path]
 """A camera device index (an int, or a string of digits such as ``"0"``) or a video file path."""
 
@@ -31,6 +32,8 @@ class CameraControls:
     """What ``--cams`` sets on live cameras when they open (None = leave the camera's own setting).
 
     Attributes:
+        size: the capture size (width, height) [px]; the camera takes its nearest mode.
+        fps: the capture rate [frames/s]; likewise.
         auto_exposure: turn auto exposure on or off.
         exposure: a fixed exposure, in the backend's own units (V4L2: steps of
             100 us; DirectShow / Media Foundation: log2 seconds, e.g. -6); it
@@ -41,8 +44,17 @@ class CameraControls:
     auto_exposure: bool | None = None
     exposure: float | None = None
     white_balance: float | None = None
+    size: tuple[int, int] | None = None
+    fps: float | None = None
 
     def __post_init__(self) -> None:
+        if self.size is not None:
+            size = tuple(self.size)
+            if len(size) != 2 or not all(isinstance(v, (int, np.integer)) and v > 0 for v in size):
+                raise InputError(f"capture size must be WIDTHxHEIGHT in pixels, e.g. 1280x720, got {self.size!r}")
+            object.__setattr__(self, "size", (int(size[0]), int(size[1])))
+        if self.fps is not None and not (math.isfinite(self.fps) and self.fps > 0):
+            raise InputError(f"capture rate must be frames per second > 0, e.g. 60, got {self.fps!r}")
         if self.exposure is not None and self.auto_exposure:
             raise InputError(
                 "a fixed exposure needs auto exposure off; give --exposure or --auto-exposure on, not both"
@@ -55,7 +67,37 @@ class CameraControls:
     @property
     def empty(self) -> bool:
         """Nothing to set."""
-        return self.auto_exposure is None and self.exposure is None and self.white_balance is None
+        return self.auto_exposure is None and self.exposure is None and self.white_balance is None and not self.mode
+
+    @property
+    def mode(self) -> bool:
+        """A capture size or rate is asked for."""
+        return self.size is not None or self.fps is not None
+
+    def asked(self) -> str:
+        """The capture mode asked for, as text: ``1280x720 at 60 fps``, ``1280x720`` or ``60 fps``."""
+        size = None if self.size is None else f"{self.size[0]}x{self.size[1]}"
+        fps = None if self.fps is None else f"{self.fps:g} fps"
+        return " at ".join(v for v in (size, fps) if v is not None)
+
+    def mode_settings(self) -> list[tuple[int, float]]:
+        """(OpenCV property id, value) of the capture size and rate, set before the other controls."""
+        out: list[tuple[int, float]] = []
+        if self.size is not None:
+            out += [(cv2.CAP_PROP_FRAME_WIDTH, float(self.size[0])), (cv2.CAP_PROP_FRAME_HEIGHT, float(self.size[1]))]
+        if self.fps is not None:
+            out.append((cv2.CAP_PROP_FPS, float(self.fps)))
+        return out
+
+    def mode_report(self, name: str, size: tuple[int, int], fps: float | None) -> str:
+        """One line: what camera ``name`` gives (``size`` [px], ``fps`` or None unknown), and if not what was asked."""
+        rate = "an unreported rate" if fps is None else f"{fps:g} fps"
+        got = f"{size[0]}x{size[1]} at {rate}"
+        size_ok = self.size is None or tuple(size) == self.size
+        fps_ok = self.fps is None or (fps is not None and abs(fps - self.fps) <= FPS_TOLERANCE * self.fps)
+        if size_ok and fps_ok:
+            return f"{name} gives {got}"
+        return f"warning: {name} gives {got}, not the {self.asked()} asked for (its nearest mode)"
 
     def settings(self) -> list[tuple[str, int, tuple[float, ...]]]:
         """(property name, OpenCV property id, values to try in turn) in the order they are set.
@@ -77,7 +119,13 @@ class CameraControls:
 
 
 def apply_controls(cap: cv2.VideoCapture, controls: CameraControls, name: str) -> list[str]:
-    """Set ``controls`` on one opened camera; one warning line per property it refuses (none: all taken)."""
+    """Set ``controls`` on one opened camera; one warning line per property it refuses (none: all taken).
+
+    The capture size and rate go first (a new mode may reset the others); what the camera
+    makes of them is read back once it delivers (:meth:`CameraControls.mode_report`).
+    """
+    for prop, value in controls.mode_settings():
+        cap.set(prop, value)
     warnings = []
     for prop_name, prop, values in controls.settings():
         if not any(cap.set(prop, value) for value in values):
@@ -133,9 +181,12 @@ class VideoStereoSource(StereoSource):
         timestamps: for video files, ``"auto"`` (use ``timestamps.csv`` next to
             the videos if both are in one directory and it exists), a path to a
             timestamps CSV, or None (frame index / fps). Must be "auto" for cameras.
-        controls: exposure and white balance set on both cameras when they open
-            (cameras only); a property a camera refuses is a warning, not an error.
-        log: called with each such warning (default: they are only kept in ``warnings``).
+        controls: capture size and rate, exposure and white balance set on both cameras
+            when they open (cameras only); a property a camera refuses is a warning, not
+            an error. With a size or rate, what each camera gives is reported once it
+            delivers (``modes``), a warning where that is not what was asked.
+        log: called with each such warning and report (default: warnings are only kept in
+            ``warnings``).
 
     Each frame carries both cameras' own timestamps (``t_left``, ``t_right``)
     and the frames lost before it (``dropped_before``, in total ``dropped``).
@@ -169,8 +220,12 @@ class VideoStereoSource(StereoSource):
         if self.live and specs[0] == specs[1]:
             raise InputError(f"left and right are the same camera ({specs[0]}); give two device indices")
         if controls is not None and not controls.empty and not self.live:
-            raise InputError("exposure and white balance are set on cameras; video files keep what they recorded")
+            raise InputError(
+                "capture size and rate, exposure and white balance are set on cameras; "
+                "video files keep what they recorded"
+            )
         self.warnings: list[str] = []
+        self.modes: list[tuple[int, int, float | None]] = []  # what each camera gives, with a size or rate asked
         self._caps: list[cv2.VideoCapture] = []
         self._ended = False
         try:
@@ -179,13 +234,28 @@ class VideoStereoSource(StereoSource):
                 self._caps.append(cap)
                 if controls is not None:
                     for warning in apply_controls(cap, controls, name):
-                        self.warnings.append(warning)
-                        if log is not None:
-                            log(warning)
+                        self._say(warning, log)
             self._setup(timestamps)
+            if controls is not None and controls.mode:
+                self._report_modes(controls, log)
         except BaseException:
             self.close()
             raise
+
+    def _say(self, line: str, log: Callable[[str], None] | None) -> None:
+        """A warning or report line: to ``log``, and kept in ``warnings`` if it is a warning."""
+        if line.startswith("warning:"):
+            self.warnings.append(line)
+        if log is not None:
+            log(line)
+
+    def _report_modes(self, controls: CameraControls, log: Callable[[str], None] | None) -> None:
+        """Each camera's size (of its first image) and rate (as it reports it) against what was asked."""
+        for cap, name in zip(self._caps, self.names, strict=True):
+            rate = cap.get(cv2.CAP_PROP_FPS)
+            fps = float(rate) if math.isfinite(rate) and rate > 0 else None
+            self.modes.append((*self.image_size, fps))
+            self._say(controls.mode_report(name, self.image_size, fps), log)
 
     def _setup(self, timestamps: PathLike | None) -> None:
         """Frame rate, length and timestamps of the sources; reads the first pair to learn the image size."""

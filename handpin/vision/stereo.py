@@ -211,6 +211,20 @@ class StereoRig:
             w, h = self.image_size
             raise InputError(f"{which} image is {width}x{height} but the rig was calibrated at {w}x{h}")
 
+    def scaled(self, image_size: tuple[int, int]) -> StereoRig:
+        """This rig for images of ``(width, height)`` of the same aspect ratio: the sensor scaled, not cropped.
+
+        K (focal lengths, principal point, pixel centres at integers as OpenCV's resize has
+        them) scales with the image; D, R and T stay. InputError for another aspect ratio
+        (the widths the two scales predict differ by more than a pixel).
+        """
+        (w0, h0), (w, h) = self.image_size, (int(image_size[0]), int(image_size[1]))
+        if w <= 0 or h <= 0 or abs(w0 * h - w * h0) > h0:
+            raise InputError(f"a rig calibrated at {w0}x{h0} cannot be scaled to {w}x{h} (another aspect ratio)")
+        sx, sy = w / w0, h / h0
+        A = np.array([[sx, 0.0, 0.5 * (sx - 1.0)], [0.0, sy, 0.5 * (sy - 1.0)], [0.0, 0.0, 1.0]])
+        return StereoRig((w, h), A @ self.K1, self.D1, A @ self.K2, self.D2, self.R, self.T)
+
     # ------------------------------------------------------------ geometry
     def project(self, points: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Project (N, 3) left-frame points (m) into both images, with distortion.
