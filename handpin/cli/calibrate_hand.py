@@ -40,6 +40,7 @@ from handpin.calibration.protocol import PROTOCOL, PROTOCOL_SECONDS, protocol_sc
 from handpin.calibration.session import Guide, collect, usable_problem
 from handpin.cli import EXIT_ERROR, EXIT_OK, ArgumentParser, parse, positive_float
 from handpin.cli import run as run_cli
+from handpin.cli.camera_options import add_camera_options, camera_controls, fit_rig
 from handpin.exceptions import InputError
 from handpin.model import DIGITS, FINGERS, KEYPOINT_NAMES
 from handpin.shape.hand import SEGMENTS, HandShape
@@ -49,7 +50,6 @@ if TYPE_CHECKING:
     from handpin.calibration.shape_fit import ShapeFit
     from handpin.io.camera_source import StereoSource
     from handpin.types import FloatArray
-    from handpin.vision.stereo import StereoRig
 
 PROG = "calibrate.py hand"
 DEFAULT_CALIB = "rig.yaml"  # as track.py: what the README tells calibrate.py stereo to write
@@ -112,6 +112,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="video files: the time in the videos where the protocol starts [s] (default 0)",
     )
+    add_camera_options(parser)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -134,6 +135,11 @@ def run(args: argparse.Namespace) -> int:
                 ("--hand-length", args.hand_length),
                 ("--seconds", args.seconds),
                 ("--start", args.start),
+                ("--capture-size", args.capture_size),
+                ("--capture-fps", args.capture_fps),
+                ("--exposure", args.exposure),
+                ("--white-balance", args.white_balance),
+                ("--auto-exposure", args.auto_exposure),
             )
             if value is not None
         ]
@@ -269,6 +275,7 @@ def _from_cameras(args: argparse.Namespace, out: Path) -> int:
     from handpin.vision.stereo import StereoRig
 
     cams, calib = _cameras(args)
+    controls = camera_controls(args, cams)
     rig = StereoRig.load(calib)
     lut = load_colors(args.colors)
     hand = load_hand(args.hand_length or DEFAULT_HAND_LENGTH, args.side)
@@ -280,8 +287,9 @@ def _from_cameras(args: argparse.Namespace, out: Path) -> int:
             guide.say(f"{PROG}: warning: {message}")
 
     with contextlib.ExitStack() as stack:
-        source = stack.enter_context(VideoStereoSource(cams[0], cams[1]))
-        _check_source(source, rig, calib, args.start)
+        source = stack.enter_context(VideoStereoSource(cams[0], cams[1], controls=controls, log=_say))
+        rig = fit_rig(rig, source.image_size, calib, PROG, source.live)
+        _check_start(source, args.start)
         tracker = Tracker(hand, rig, lut, None, TrackerConfig(), log=log)
         _announce(guide, source, schedule, args.start)
         got = collect(source, tracker, schedule, guide, args.start)
@@ -306,13 +314,8 @@ def _from_cameras(args: argparse.Namespace, out: Path) -> int:
     return EXIT_OK
 
 
-def _check_source(source: StereoSource, rig: StereoRig, calib: str, start: float | None) -> None:
-    """Raise :class:`InputError` if the cameras do not match the calibration or ``--start`` is past the videos."""
-    if tuple(source.image_size) != tuple(rig.image_size):
-        raise InputError(
-            f"the cameras give {source.image_size[0]}x{source.image_size[1]} images but {calib} "
-            f"was calibrated at {rig.image_size[0]}x{rig.image_size[1]}"
-        )
+def _check_start(source: StereoSource, start: float | None) -> None:
+    """Raise :class:`InputError` if ``--start`` is past the end of the videos."""
     if not source.live and start and source.frame_count and source.fps and start >= source.frame_count / source.fps:
         raise InputError(f"--start {start:g} is past the end of the videos ({source.frame_count / source.fps:.2f} s)")
 
@@ -329,6 +332,11 @@ def _announce(guide: Guide, source: StereoSource, schedule: Sequence[TimedPhase]
         guide.say(
             f"{PROG}: the protocol's {len(schedule)} phases ({total:g} s) by the videos' time from {start or 0.0:g} s"
         )
+
+
+def _say(line: str) -> None:
+    """A camera's warning or report, on stderr."""
+    print(f"{PROG}: {line}", file=sys.stderr)
 
 
 # -- the report ----------------------------------------------------------------------

@@ -24,12 +24,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
 from handpin.cli import EXIT_ERROR, EXIT_OK, ArgumentParser, parse, run
+from handpin.cli.camera_options import camera_controls, fit_rig
 from handpin.cli.track_options import DEFAULT_CALIB, DEMO_SECONDS, add_options
 from handpin.cli.track_run import DEBUG_EVERY, DebugImages, TrackRun, closing_line, run_failure, track_loop
 from handpin.exceptions import InputError
 
 if TYPE_CHECKING:
-    from handpin.io.camera_source import CameraControls
     from handpin.io.capture import StereoSource
     from handpin.io.recording import StereoRecorder
     from handpin.io.sinks import MultiSink
@@ -61,7 +61,7 @@ def _check_args(args: argparse.Namespace) -> None:
         )
     if args.cams:
         _check_cams(args)
-    args.controls = _camera_controls(args)
+    args.controls = camera_controls(args, args.cams, args.demo)
     if args.save_registration:
         _check_writable_folder("--save-registration", args.save_registration, Path(args.save_registration).parent)
     if args.fixed_colors and args.colors:
@@ -109,31 +109,6 @@ def _check_cams(args: argparse.Namespace) -> None:
         raise InputError(
             f"--cams takes two cameras (0 1), two video files or one recording folder, got {len(args.cams)} sources"
         )
-
-
-def _camera_controls(args: argparse.Namespace) -> CameraControls | None:
-    """``--exposure``, ``--white-balance``, ``--auto-exposure`` for two cameras; an InputError for any other source."""
-    given = [
-        option
-        for option, value in (
-            ("--exposure", args.exposure),
-            ("--white-balance", args.white_balance),
-            ("--auto-exposure", args.auto_exposure),
-        )
-        if value is not None
-    ]
-    if not given:
-        return None
-    if not args.cams or not all(str(c).strip().isdigit() for c in args.cams):
-        source = "--demo" if args.demo else "video files"
-        raise InputError(
-            f"{', '.join(given)} set{'s' if len(given) == 1 else ''} live cameras (--cams 0 1); "
-            f"{source} cannot change {'their' if not args.demo else 'its'} exposure or white balance"
-        )
-    from handpin.io.camera_source import CameraControls
-
-    auto = None if args.auto_exposure is None else args.auto_exposure == "on"
-    return CameraControls(auto_exposure=auto, exposure=args.exposure, white_balance=args.white_balance)
 
 
 def _default_calib(args: argparse.Namespace) -> str:
@@ -284,14 +259,10 @@ def _open_source(
                 args.cams[0],
                 args.cams[1],
                 controls=args.controls,
-                log=lambda warning: print(f"track.py: {warning}", file=sys.stderr),
+                log=lambda line: print(f"track.py: {line}", file=sys.stderr),
             )
         )
-    if tuple(source.image_size) != tuple(rig.image_size):
-        raise InputError(
-            f"the cameras give {source.image_size[0]}x{source.image_size[1]} images but "
-            f"{args.calib or 'the rig'} was calibrated at {rig.image_size[0]}x{rig.image_size[1]}"
-        )
+    rig = fit_rig(rig, source.image_size, args.calib or "the rig", "track.py", source.live)
     return demo, rig, source
 
 

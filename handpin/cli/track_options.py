@@ -10,6 +10,7 @@ import argparse
 from typing import TYPE_CHECKING
 
 from handpin.cli import positive_float, positive_int
+from handpin.cli.camera_options import add_camera_options
 from handpin.cli.track_run import DEBUG_EVERY, DEBUG_FIRST_SECONDS, DEBUG_MAX_IMAGES
 
 if TYPE_CHECKING:
@@ -41,31 +42,7 @@ def _add_source_options(p: ArgumentParser) -> None:
         "--calib / --registration are given)",
     )
     src.add_argument("--demo", action="store_true", help="the built-in synthetic stereo scene instead of cameras")
-    cams = p.add_argument_group(
-        "camera settings (--cams with device indices; set when the cameras open, lock "
-        "them so the marker colours stay put)"
-    )
-    cams.add_argument(
-        "--exposure",
-        type=float,
-        default=None,
-        metavar="E",
-        help="a fixed exposure in the camera driver's units (Linux V4L2: steps of 100 us, e.g. 100; "
-        "Windows: log2 seconds, e.g. -6); turns auto exposure off",
-    )
-    cams.add_argument(
-        "--white-balance",
-        type=positive_float,
-        default=None,
-        metavar="K",
-        help="a fixed white balance [K], e.g. 4500; turns auto white balance off",
-    )
-    cams.add_argument(
-        "--auto-exposure",
-        choices=("on", "off"),
-        default=None,
-        help="the camera's auto exposure on or off (off: the driver's manual exposure; --exposure chooses it)",
-    )
+    add_camera_options(p)
 
 
 def _add_model_options(p: ArgumentParser) -> None:
