@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 
 from handpin.io.frame import FrameRecord
+from handpin.registration.proportions import registration_shape
 from handpin.registration.registrar import OFF_REASON, NeutralRegistrar, check_registration_fits
 from handpin.stages.camera_delay import DelayCorrection
 from handpin.stages.color_learning import ColorLearner
@@ -25,7 +26,7 @@ from handpin.stages.config import SmoothingConfig, TrackerConfig
 from handpin.stages.pose import PoseSolver
 from handpin.stages.prediction import MarkerPredictor
 from handpin.stages.stereo_markers import StereoMarkerDetector
-from handpin.stages.triangulation import rejected_and_reasons, triangulate_pairs
+from handpin.stages.triangulation import rejected_and_reasons, swapped_points, triangulate_pairs
 from handpin.vision import assignment
 from handpin.vision.colors import Colors, per_camera
 from handpin.vision.occlusion import OcclusionFilter
@@ -137,6 +138,7 @@ class Tracker:
             spare=SPARE_MARKERS,
             with_scale=cfg.registration_scale,
             max_rms_mm=cfg.max_registration_rms_mm,
+            swap=lambda points: swapped_points(rig, points),
         )
         self._pose = PoseSolver(hand, cfg.ik, cfg.smoothing)
         self._learner = ColorLearner(self.colors)
@@ -318,6 +320,13 @@ class Tracker:
         fit = self._registrar.add(points_cam, self._predictor.frames, self.stats.assignment_reasons)
         if fit is not None:
             self.registration, self.registration_fit = fit.registration, fit
+            shape = registration_shape(fit.registration)
+            if shape is not None and shape != self.hand.shape:  # track with the hand's coarse proportions
+                from handpin.model import load_hand
+
+                self.hand = load_hand(shape=shape)
+                self._predictor.use_hand(self.hand)
+                self._pose = PoseSolver(self.hand, self.config.ik, self.config.smoothing)
             self._pose.restart()
 
     def _confirm(self, valid: BoolArray) -> None:

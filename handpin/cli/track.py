@@ -134,8 +134,8 @@ def _add_model_options(p: ArgumentParser) -> None:
         "--hand-length",
         type=positive_float,
         default=None,
-        help="your wrist-crease-to-middle-fingertip length [m] (default 0.20; when given, "
-        "the registration keeps scale 1)",
+        help="your wrist-crease-to-middle-fingertip length [m] (default 0.20; when given, the prior of the "
+        "hand's size: the neutral fit still fits size and proportions, and the registration keeps scale 1)",
     )
     p.add_argument(
         "--side",
@@ -146,7 +146,8 @@ def _add_model_options(p: ArgumentParser) -> None:
     p.add_argument(
         "--shape",
         metavar="HAND.yaml",
-        help="your own hand's shape (scripts/calibrate.py hand); the registration then keeps scale 1",
+        help="your own hand's shape (scripts/calibrate.py hand); the registration then keeps scale 1 "
+        "and only checks the shape",
     )
 
 
@@ -295,8 +296,15 @@ def _check_args(args: argparse.Namespace) -> None:
     if args.debug_images:  # last: it creates the folder
         _check_writable_folder("--debug-images", args.debug_images, Path(args.debug_images), create=True)
     recording = args.recording
+    model = [o for o, v in (("--shape", args.shape), ("--hand-length", args.hand_length), ("--side", args.side)) if v]
     if recording is not None and recording.registration is not None and not args.registration:
-        if args.save_registration:
+        if model:
+            print(
+                f"{' and '.join(model)} given: registering again from the recording's neutral hold "
+                f"({recording.registration} is for the model it was recorded with)",
+                file=sys.stderr,
+            )
+        elif args.save_registration:
             print(
                 f"--save-registration: the registration is estimated again ({recording.registration} is not used)",
                 file=sys.stderr,
@@ -434,13 +442,18 @@ def track(args: argparse.Namespace) -> int:
     _check_args(args)
     from handpin.cli.status import StatusLine
     from handpin.model import load_hand
+    from handpin.registration.proportions import registration_shape
     from handpin.registration.similarity import Registration
     from handpin.tracker import Tracker
     from handpin.vision.colors import load_colors
 
-    hand = load_hand(args.hand_length, args.side, shape=args.shape)
-    lut = load_colors(args.colors, fixed=args.paper or args.fixed_colors)
     registration = Registration.load(args.registration) if args.registration else None
+    own = None if registration is None or args.shape or args.hand_length else registration_shape(registration)
+    if own is not None and args.side is None:  # the registration's coarse proportions are the model
+        hand = load_hand(shape=own)
+    else:
+        hand = load_hand(args.hand_length, args.side, shape=args.shape)
+    lut = load_colors(args.colors, fixed=args.paper or args.fixed_colors)
     with contextlib.ExitStack() as stack:
         demo, rig, source = _open_source(args, hand, stack)
         status = StatusLine(None if source.live else source.frame_count)

@@ -15,20 +15,34 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from handpin.exceptions import InputError
-from handpin.registration.neutral_fit import RegistrationFit, estimate_registration, neutral_markers
-from handpin.registration.similarity import umeyama
+from handpin.registration.neutral_fit import RegistrationFit, neutral_markers
+from handpin.registration.proportions import (
+    GIVEN_SIZE_SIGMA,
+    SIZE_SIGMA,
+    coarse_registration,
+    fit_proportions,
+    neutral_design,
+)
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
     from handpin.registration.similarity import Registration
     from handpin.types import ArrayLike, FloatArray
 
-MAX_NEUTRAL_RMS_MM = 3.0  # [mm] default limit of check_neutral_fit's RMS residual
+# [mm] default limit of check_neutral_fit's RMS residual after the coarse fit: what no hand within
+# +-20 % per segment leaves with marker noise (docs/tracking.md, "Registration accepts real hands")
+MAX_NEUTRAL_RMS_MM = 5.0
 REFUSED = "neutral pose not accepted"  # how every refusal of check_neutral_fit begins
-# The other side's model "fits much better" when its RMS residual is below this fraction of
-# ours and at least _MIRROR_MARGIN_MM smaller (so sub-millimetre noise never decides).
-_MIRROR_RATIO = 0.5
-_MIRROR_MARGIN_MM = 1.0
+# Another hypothesis (the other side, the cameras swapped) "fits much better" when its cost
+# (residuals over the marker noise squared, plus the priors) is lower by this much: the
+# log-likelihood ratio of about 3 sigma, so marker noise never decides.
+COST_MARGIN = 9.0
+# Leaving one marker out "fits much better" (a second marker off) when the RMS falls below this
+# fraction of the five's and by at least _ODD_MARGIN_MM.
+_ODD_RATIO = 0.5
+_ODD_MARGIN_MM = 1.0
+CALIBRATE_HINT = "for an unusual hand, calibrate its shape (calibrate.py hand) and give --shape"
+SWAPPED_HINT = "the cameras look swapped: give them in the other order, e.g. --cams RIGHT LEFT"
 # The back of the hand faces the cameras when the cosine between the back's normal and the
 # direction to a camera exceeds this for at least one camera, and faces away when it is below
 # minus this for both; in between (a hand seen edge-on) the test does not decide.
@@ -49,6 +63,7 @@ class NeutralCheck:
             seen; for a marker left out because it is off, its distance from where
             the fit places it).
         mirror_rms_mm: RMS residual of the same markers against the other side's model (mm).
+        mirror_cost: the cost of that fit (see ``fit.cost``).
         faces_cameras: the fitted hand's back faces the cameras (True), away
             from them (False), or undecided / no cameras given (None).
         left_out: index of the one marker an accepted fit does without (never
@@ -63,9 +78,20 @@ class NeutralCheck:
     message: str
     per_marker_mm: FloatArray
     mirror_rms_mm: float = math.nan
+    mirror_cost: float = math.nan
     faces_cameras: bool | None = None
     left_out: int | None = None
     left_out_mm: float = math.nan
+
+
+@dataclass(frozen=True)
+class _Options:
+    """How :func:`check_neutral_fit` fits: the scale, the proportions, the limit, the cameras."""
+
+    with_scale: bool
+    free: bool
+    max_rms_mm: float
+    centers: FloatArray | None
 
 
 def check_neutral_fit(
@@ -76,16 +102,20 @@ def check_neutral_fit(
     max_rms_mm: float = MAX_NEUTRAL_RMS_MM,
     camera_centers: ArrayLike | None = None,
     leave_out_one: bool = False,
+    proportions: bool | None = None,
+    swapped_cam: ArrayLike | None = None,
 ) -> NeutralCheck:
-    """Fit the neutral pose as :func:`estimate_registration` does, and say whether to accept it.
+    """Fit the neutral pose with the hand's coarse proportions, and say whether to accept it.
 
-    Refused, in this order: a mirrored hand -- the other side's model (same
-    size) fits much better, or the fitted hand's back, where the markers sit,
-    faces away from both cameras while the other side's faces them (a flat
-    hand's mirror image is the hand turned over, so its residual alone can be
-    small); a back that faces away for either side (the geometry is wrong:
-    calibration or camera order); an RMS residual above ``max_rms_mm``, naming
-    the marker that is furthest from where the other markers place it.
+    Each hypothesis -- the requested side or its mirror image, the cameras as given
+    or swapped -- gets its own fit (similarity and proportions,
+    :func:`~handpin.registration.proportions.coarse_registration`); a fit whose back,
+    where the markers sit, faces away from both cameras is no hand. Refused, in this
+    order: the cameras swapped or the other side fit much better (by
+    :data:`COST_MARGIN`: a left hand, say, names ``--side left``); an RMS residual
+    above ``max_rms_mm`` (no hand within +-20 % of the model's proportions leaves
+    that), naming the marker off its place when the others fit, else the calibration;
+    a back that faces away for either side (calibration or camera order).
 
     With ``leave_out_one`` a fit may do without one marker (a marker in front
     of a blob of its colour has its centroid pulled off, for as long as the
@@ -99,22 +129,31 @@ def check_neutral_fit(
     Args:
         hand: the model to register against (its ``side`` is the one requested).
         samples_cam: (F, 6, 3) neutral-pose markers in the left-camera frame (m), NaN = unseen.
-        with_scale: fit the scale too (see :func:`estimate_registration`).
+        with_scale: keep the fitted scale; else the size is a prior and the fit's
+            registration is rigid, with the model's hand length fitted (see
+            :func:`~handpin.registration.proportions.coarse_registration`).
         max_rms_mm: the largest RMS residual accepted (mm).
         camera_centers: (2, 3) the two camera centres in the left-camera frame
             (m): ``(0, 0, 0)`` and ``-R.T @ T`` of the rig; None skips the facing test.
         leave_out_one: accept a fit of all markers but one (see above); the
             result's ``left_out`` names it.
+        proportions: fit the coarse proportions (None: when the model has the
+            default shape; a person's own shape is only checked).
+        swapped_cam: (F, 6, 3) the same markers triangulated with the images swapped
+            (the camera-order hypothesis); None skips it.
 
     Raises:
         InputError: fewer than 3 markers seen, collinear markers, or bad arguments.
     """
     centers = _checked_arguments(max_rms_mm, camera_centers)
+    free = hand.shape.is_default() if proportions is None else bool(proportions)
+    opt = _Options(with_scale, free, float(max_rms_mm), centers)
     measured = neutral_markers(samples_cam, len(hand.marker_names))
+    swapped = None if swapped_cam is None else neutral_markers(swapped_cam, len(hand.marker_names))
     seen = np.all(np.isfinite(measured), axis=1)
-    check, kind = _judge(hand, measured, measured, with_scale, max_rms_mm, centers)
+    check, kind = _judge(hand, measured, measured, opt, swapped)
     unseen = np.flatnonzero(~seen)
-    if not leave_out_one or kind == _MIRRORED:
+    if not leave_out_one or kind in (_MIRRORED, _SWAPPED):
         return check
     if len(unseen) > 1:
         names = " and ".join(hand.marker_names[k] for k in unseen)
@@ -130,7 +169,7 @@ def check_neutral_fit(
         return replace(check, left_out=int(unseen[0])) if check.ok else check
     if kind != _RESIDUAL:
         return check
-    return _without_the_odd_one(hand, measured, check, with_scale, max_rms_mm, centers)
+    return _without_the_odd_one(hand, measured, check, opt)
 
 
 def _checked_arguments(max_rms_mm: float, camera_centers: ArrayLike | None) -> FloatArray | None:
@@ -147,34 +186,27 @@ def _checked_arguments(max_rms_mm: float, camera_centers: ArrayLike | None) -> F
     return centers
 
 
-def _without_the_odd_one(
-    hand: HandModel,
-    measured: FloatArray,
-    check: NeutralCheck,
-    with_scale: bool,
-    max_rms_mm: float,
-    centers: FloatArray | None,
-) -> NeutralCheck:
+def _without_the_odd_one(hand: HandModel, measured: FloatArray, check: NeutralCheck, opt: _Options) -> NeutralCheck:
     """All markers seen, ``check`` refused for its residual alone: the fit of the others, if they pass.
 
     Else ``check`` stands, or the others' refusal if it names a mirrored hand or
     inverted geometry (see :func:`check_neutral_fit`).
     """
-    odd, other_odd = _odd_one(hand, measured, with_scale), _odd_one(_other_side(hand), measured, with_scale)
+    odd, other_odd = _odd_one(hand, measured, opt), _odd_one(_other_side(hand), measured, opt)
     if odd is None or other_odd is None:
         return check
     k, off_mm = odd[1], 1000.0 * odd[2]
     five, other_five = measured.copy(), measured.copy()
     five[k], other_five[other_odd[1]] = np.nan, np.nan
     try:
-        check5, kind5 = _judge(hand, five, other_five, with_scale, max_rms_mm, centers)
+        check5, kind5 = _judge(hand, five, other_five, opt, None)
     except InputError:  # the five are collinear: no better than the six
         return check
     if kind5 in (_MIRRORED, _INVERTED):
         return check5
     if not check5.ok or not _side_decided(check5):
         return check
-    second = _odd_one(hand, five, with_scale)  # the five must not hold a second marker that is off
+    second = _odd_one(hand, five, opt)  # the five must not hold a second marker that is off
     if second is not None and _much_better(1000.0 * second[0], check5.fit.rms_mm):
         return check
     per_marker = check5.per_marker_mm.copy()
@@ -188,56 +220,83 @@ def _without_the_odd_one(
         left_out_mm=off_mm,
         message=(
             f"neutral pose accepted without the {hand.marker_names[k]} marker ({off_mm:.0f} mm off): residual "
-            f"{fit5.rms_mm:.1f} mm RMS of the other {len(measured) - 1} (limit {max_rms_mm:.1f} mm), largest "
+            f"{fit5.rms_mm:.1f} mm RMS of the other {len(measured) - 1} (limit {opt.max_rms_mm:.1f} mm), largest "
             f"{hand.marker_names[worst]} {fit5.marker_residual_mm[worst]:.1f} mm"
         ),
     )
 
 
-# what decided a check (_judge): accepted, a mirrored hand, a geometry facing away, the residual, the hand size
-_OK, _MIRRORED, _INVERTED, _RESIDUAL, _LENGTH = "ok", "mirrored", "inverted", "residual", "hand length"
+# what decided a check (_judge): accepted, a mirrored hand, the cameras swapped, a geometry facing away, the residual
+_OK, _MIRRORED, _SWAPPED, _INVERTED, _RESIDUAL = "ok", "mirrored", "swapped", "inverted", "residual"
 
 
 def _much_better(rms_mm: float, than_mm: float) -> bool:
-    """A fit of RMS ``rms_mm`` is much better than one of ``than_mm`` (the mirror test's margins)."""
-    return rms_mm < _MIRROR_RATIO * than_mm and than_mm - rms_mm > _MIRROR_MARGIN_MM
+    """Leaving a marker out, an RMS of ``rms_mm`` is much better than ``than_mm`` (a second marker off)."""
+    return rms_mm < _ODD_RATIO * than_mm and than_mm - rms_mm > _ODD_MARGIN_MM
 
 
 def _side_decided(check: NeutralCheck) -> bool:
-    """The markers tell the requested side from its mirror image: by the residual, or by where the back faces.
+    """The markers tell the requested side from its mirror image: by the cost, or by where the back faces.
 
     Five markers without the wrist are nearly symmetric under the mirror: both
     sides' models may then fit them alike, and only the facing test can tell.
     """
-    return _much_better(check.fit.rms_mm, check.mirror_rms_mm) or check.faces_cameras is True
+    return check.fit.cost + COST_MARGIN < check.mirror_cost or check.faces_cameras is True
+
+
+def _fit(hand: HandModel, measured: FloatArray, opt: _Options) -> RegistrationFit:
+    """One hypothesis's coarse fit."""
+    return coarse_registration(hand, measured, with_scale=opt.with_scale, free=opt.free)
+
+
+def _best_swapped(hand: HandModel, swapped: FloatArray, opt: _Options) -> float:
+    """The lower cost of either side's fit to the markers triangulated with the cameras swapped (inf: none)."""
+    if np.count_nonzero(np.all(np.isfinite(swapped), axis=1)) < 3:
+        return math.inf
+    best = math.inf
+    for model in (hand, _other_side(hand)):
+        try:
+            fit = _fit(model, swapped, opt)
+        except InputError:
+            continue
+        if fit.rms_mm <= opt.max_rms_mm and _faces_cameras(model, fit.registration, swapped, opt.centers) is not False:
+            best = min(best, fit.cost)
+    return best
 
 
 def _judge(
     hand: HandModel,
     measured: FloatArray,
     other_measured: FloatArray,
-    with_scale: bool,
-    max_rms_mm: float,
-    centers: FloatArray | None,
+    opt: _Options,
+    swapped: FloatArray | None,
 ) -> tuple[NeutralCheck, str]:
     """The tests of :func:`check_neutral_fit` on one set of markers, and which one decided.
 
     ``measured`` is fitted to ``hand``, ``other_measured`` (the same markers,
-    or the other side's best subset of them) to the mirror-image model.
+    or the other side's best subset of them) to the mirror-image model,
+    ``swapped`` (the markers with the cameras swapped, or None) to both.
     """
-    fit = estimate_registration(hand, measured, with_scale=with_scale)
+    fit = _fit(hand, measured, opt)
     other = _other_side(hand)
-    other_fit = estimate_registration(other, other_measured, with_scale=with_scale)
-    facing = _faces_cameras(hand, fit.registration, measured, centers)
-    other_facing = _faces_cameras(other, other_fit.registration, other_measured, centers)
+    other_fit = _fit(other, other_measured, opt)
+    facing = _faces_cameras(hand, fit.registration, measured, opt.centers)
+    other_facing = _faces_cameras(other, other_fit.registration, other_measured, opt.centers)
     rms, other_rms = fit.rms_mm, other_fit.rms_mm
+    cost = math.inf if facing is False else fit.cost
 
     def result(kind: str, message: str) -> tuple[NeutralCheck, str]:
-        return NeutralCheck(fit, kind == _OK, message, fit.marker_residual_mm, other_rms, facing), kind
+        check = NeutralCheck(fit, kind == _OK, message, fit.marker_residual_mm, other_rms, other_fit.cost, facing)
+        return check, kind
 
     refused = REFUSED
     fix_side = f"the markers look like a {other.side} hand: use --side {other.side}"
-    if _much_better(other_rms, rms):
+    other_fits = other_facing is not False and other_rms <= opt.max_rms_mm
+    if swapped is not None and _best_swapped(hand, swapped, opt) + COST_MARGIN < min(
+        cost, other_fit.cost if other_fits else math.inf
+    ):
+        return result(_SWAPPED, f"{refused} (the markers fit a hand only with the images swapped); {SWAPPED_HINT}")
+    if other_fits and facing is not False and other_fit.cost + COST_MARGIN < fit.cost:
         return result(
             _MIRRORED,
             f"{refused} (residual {rms:.1f} mm RMS as a {hand.side} hand, "
@@ -249,23 +308,8 @@ def _judge(
             f"{refused} (as a {hand.side} hand its back, where the markers sit, "
             f"would face away from the cameras); {fix_side}",
         )
-    if rms > max_rms_mm:
-        residual = f"{refused} (residual {rms:.1f} mm RMS, limit {max_rms_mm:.1f} mm)"
-        if not with_scale:  # a rigid fit: the hand may just be another size than the model
-            scaled = estimate_registration(hand, measured, with_scale=True)
-            if scaled.rms_mm <= max_rms_mm and scaled.rms_mm < _MIRROR_RATIO * rms:
-                length = hand.hand_length / scaled.registration.scale
-                return result(
-                    _LENGTH,
-                    f"{residual}; the hand looks {length:.3f} m long, the model is "
-                    f"{hand.hand_length:.3f} m: use --hand-length {length:.3f}",
-                )
-        name, off_mm = _worst_marker(hand, measured, with_scale)
-        return result(
-            _RESIDUAL,
-            f"{residual}; the {name} marker is {off_mm:.0f} mm off: hold the hand flat "
-            "with the fingers straight, and check where that marker sits",
-        )
+    if rms > opt.max_rms_mm:
+        return result(_RESIDUAL, _residual_message(hand, measured, opt, rms))
     if facing is False:
         return result(
             _INVERTED,
@@ -276,8 +320,25 @@ def _judge(
     worst = int(np.nanargmax(fit.marker_residual_mm))
     return result(
         _OK,
-        f"neutral pose accepted: residual {rms:.1f} mm RMS (limit {max_rms_mm:.1f} mm), "
+        f"neutral pose accepted: residual {rms:.1f} mm RMS (limit {opt.max_rms_mm:.1f} mm), "
         f"largest {hand.marker_names[worst]} {fit.marker_residual_mm[worst]:.1f} mm",
+    )
+
+
+def _residual_message(hand: HandModel, measured: FloatArray, opt: _Options, rms: float) -> str:
+    """Why no fit is accepted: the marker off its place when the others fit a hand, else the shape."""
+    residual = f"{REFUSED} (residual {rms:.1f} mm RMS, limit {opt.max_rms_mm:.1f} mm)"
+    odd = _odd_one(hand, measured, opt)
+    if odd is not None and 1000.0 * odd[0] <= opt.max_rms_mm and _much_better(1000.0 * odd[0], rms):
+        name = hand.marker_names[odd[1]]
+        return (
+            f"{residual}; the {name} marker is {1000.0 * odd[2]:.0f} mm off its place while the others fit "
+            f"a hand: check where that marker sits (hand flat, fingers straight)"
+        )
+    shape = "hand of your shape" if not opt.free else "hand within +-20 % of the model's proportions"
+    return (
+        f"{residual}; the markers fit no {shape}: hold the hand flat with the fingers straight and "
+        f"together; {CALIBRATE_HINT}"
     )
 
 
@@ -340,14 +401,15 @@ def _faces_cameras(
     return None
 
 
-def _odd_one(hand: HandModel, measured: FloatArray, with_scale: bool) -> tuple[float, int, float] | None:
+def _odd_one(hand: HandModel, measured: FloatArray, opt: _Options) -> tuple[float, int, float] | None:
     """The marker without which the others fit best: (RMS of the others, its index, its distance [m]).
 
     Each seen marker is left out in turn, and its distance is from where the
     fit of the others places it (a least-squares fit of all six spreads one bad
     marker's error over the others). None with too few markers to leave one out.
     """
-    targets = hand.marker_positions(np.zeros(hand.model.nq))
+    m0, J = neutral_design(hand)
+    size_sigma = SIZE_SIGMA if opt.with_scale else (GIVEN_SIZE_SIGMA if opt.free else 0.0)
     seen = np.flatnonzero(np.all(np.isfinite(measured), axis=1))
     best: tuple[float, int, float] | None = None
     if len(seen) > 3:
@@ -355,26 +417,13 @@ def _odd_one(hand: HandModel, measured: FloatArray, with_scale: bool) -> tuple[f
             rest = measured.copy()
             rest[k] = np.nan
             try:
-                s, R, t = umeyama(rest, targets, with_scale=with_scale)
+                fit = fit_proportions(hand, rest, free=opt.free, size_sigma=size_sigma)
             except InputError:
                 continue
-            placed = s * measured @ R.T + t
-            distance = np.linalg.norm(placed - targets, axis=1)
+            placed = fit.scale * measured @ fit.rotation.T + fit.translation
+            distance = np.linalg.norm(placed - (m0 + J @ (fit.factors - 1.0)), axis=1)
             others = distance[seen[seen != k]]
             rms = float(np.sqrt(np.mean(others**2)))
             if best is None or rms < best[0]:
                 best = (rms, int(k), float(distance[k]))
     return best
-
-
-def _worst_marker(hand: HandModel, measured: FloatArray, with_scale: bool) -> tuple[str, float]:
-    """The marker furthest from where the others place it: name and distance (mm, model frame)."""
-    best = _odd_one(hand, measured, with_scale)
-    if best is None:  # too few markers to leave one out: the largest residual of the full fit
-        targets = hand.marker_positions(np.zeros(hand.model.nq))
-        seen = np.flatnonzero(np.all(np.isfinite(measured), axis=1))
-        s, R, t = umeyama(measured, targets, with_scale=with_scale)
-        distance = np.linalg.norm(s * measured @ R.T + t - targets, axis=1)
-        worst = int(seen[np.argmax(distance[seen])])
-        return hand.marker_names[worst], 1000.0 * float(distance[worst])
-    return hand.marker_names[best[1]], 1000.0 * best[2]

@@ -31,12 +31,15 @@ class RegistrationFit:
             marker was never seen.
         rms_mm: RMS of the finite residuals (mm).
         hand_length: the model's hand length (m).
+        cost: the coarse fit's cost (residuals and priors,
+            :func:`~handpin.registration.proportions.fit_proportions`); NaN for a plain similarity.
     """
 
     registration: Registration
     marker_residual_mm: FloatArray
     rms_mm: float
     hand_length: float
+    cost: float = float("nan")
 
 
 def neutral_markers(samples_cam: ArrayLike, n_markers: int = 6) -> FloatArray:

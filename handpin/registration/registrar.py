@@ -17,6 +17,8 @@ import numpy as np
 from handpin.exceptions import InputError
 from handpin.registration.hold import NeutralHold
 from handpin.registration.neutral_check import check_neutral_fit
+from handpin.registration.proportions import registration_shape
+from handpin.shape.hand import DIGITS
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
@@ -31,7 +33,7 @@ OFF_HINT = "a same-coloured object behind it?"  # why a marker is off while the 
 
 
 def check_registration_fits(registration: Registration | None, hand: HandModel) -> None:
-    """A registration fitted to another model (side, hand length) would map the markers wrongly."""
+    """A registration fitted to another model (side, hand length, proportions) would map the markers wrongly."""
     if registration is None:
         return
     if registration.side is not None and registration.side != hand.side:
@@ -39,6 +41,17 @@ def check_registration_fits(registration: Registration | None, hand: HandModel) 
             f"the registration was fitted to a {registration.side} hand, the model is a {hand.side} "
             "hand; use the same side or register again"
         )
+    shape = registration_shape(registration)
+    if shape is not None:
+        ours = np.array([v for d in hand.shape.digits.values() for v in (*d.base, *d.lengths)])
+        theirs = np.array([v for d in shape.digits.values() for v in (*d.base, *d.lengths)])
+        if np.abs(ours - theirs).max() > 1e-6:
+            raise InputError(
+                "the registration was fitted with its own hand proportions (hand length "
+                f"{registration.hand_length:.3f} m); track with the model it describes (no --shape or "
+                "--hand-length), or register again"
+            )
+        return
     if registration.hand_length is not None and abs(registration.hand_length - hand.hand_length) > 1e-6:
         raise InputError(
             f"the registration was fitted to a model with hand_length {registration.hand_length:.3f} m, "
@@ -57,6 +70,8 @@ class NeutralRegistrar:
         spare: how many markers the hold and its fit may do without (0 or 1).
         with_scale: estimate the camera -> model scale.
         max_rms_mm: a fit with a larger RMS residual [mm] is refused.
+        swap: the hold's (F, 6, 3) markers triangulated with the images exchanged (the
+            camera-order hypothesis); None skips it.
 
     Attributes:
         problem: the last reason a registration was refused (or another problem
@@ -75,6 +90,7 @@ class NeutralRegistrar:
         spare: int,
         with_scale: bool,
         max_rms_mm: float,
+        swap: Callable[[FloatArray], FloatArray] | None = None,
     ) -> None:
         self.hand = hand
         self.log = log
@@ -86,6 +102,7 @@ class NeutralRegistrar:
         self._spare = spare
         self._with_scale = with_scale
         self._max_rms_mm = max_rms_mm
+        self._swap = swap
         self._announced = False
         self._logged: tuple[str | None, int] = (None, 0)  # the last problem logged, and when (frame count)
 
@@ -109,14 +126,16 @@ class NeutralRegistrar:
             self._announced = True
         if not self.hold.add(points_cam):
             return None
+        samples = self.hold.samples()
         try:
             check = check_neutral_fit(
                 self.hand,
-                self.hold.samples(),
+                samples,
                 with_scale=self._with_scale,
                 max_rms_mm=self._max_rms_mm,
                 camera_centers=self._camera_centers,
                 leave_out_one=self._spare > 0,
+                swapped_cam=None if self._swap is None else self._swap(samples),
             )
         except InputError as exc:
             self.hold.reset()
@@ -128,16 +147,24 @@ class NeutralRegistrar:
             return None
         fit = check.fit
         self.problem = None
-        implied = self.hand.hand_length / fit.registration.scale
+        implied = (fit.registration.hand_length or self.hand.hand_length) / fit.registration.scale
         without = (
             ""
             if check.left_out is None
             else f" without the {self.hand.marker_names[check.left_out]} marker ({self._why_left_out(check, reasons)})"
         )
         of = "" if check.left_out is None else f" of the other {len(self.hand.marker_names) - 1}"
+        factors = fit.registration.proportions
+        reach = (
+            ""
+            if factors is None
+            else "; reach "
+            + " ".join(f"{d} {f:.2f}" for d, f in zip(DIGITS, factors, strict=False))
+            + f", spacing {factors[-1]:.2f}"
+        )
         self.log(
             f"registered{without} from {self.hold.collected} frames: residual {fit.rms_mm:.1f} mm RMS{of}, "
-            f"scale {fit.registration.scale:.3f} (your hand is about {implied:.3f} m long)"
+            f"scale {fit.registration.scale:.3f} (your hand is about {implied:.3f} m long{reach})"
         )
         if check.left_out is not None and np.isfinite(check.left_out_mm):
             self.off = (check.left_out, np.median(self.hold.samples()[:, check.left_out], axis=0))

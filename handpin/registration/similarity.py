@@ -74,6 +74,9 @@ class Registration:
         translation: (3,) model-frame position of the camera's origin, m.
         hand_length: the model's hand length it was fitted against (m), or None.
         side: the model's side ("right" / "left"), or None.
+        proportions: the coarse proportions the neutral fit found (six factors of
+            :data:`~handpin.registration.proportions.PROPORTION_NAMES` applied to the default
+            shape of ``hand_length`` and ``side``: the model to track with), or None.
     """
 
     scale: float
@@ -81,6 +84,7 @@ class Registration:
     translation: FloatArray
     hand_length: float | None = None
     side: str | None = None
+    proportions: tuple[float, ...] | None = None
     _sR: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -105,6 +109,11 @@ class Registration:
             raise InputError(f"hand_length must be None or a positive length in metres, got {self.hand_length!r}")
         if self.side not in (None, "right", "left"):
             raise InputError(f"side must be None, 'right' or 'left', got {self.side!r}")
+        if self.proportions is not None:
+            factors = tuple(float(f) for f in np.asarray(self.proportions, dtype=np.float64).reshape(-1))
+            if len(factors) != 6 or not all(math.isfinite(f) and 0.5 < f < 2.0 for f in factors):
+                raise InputError(f"proportions must be 6 factors between 0.5 and 2, got {self.proportions!r}")
+            object.__setattr__(self, "proportions", factors)
         for array in (R, t):
             array.setflags(write=False)
         object.__setattr__(self, "scale", scale)
@@ -136,12 +145,14 @@ class Registration:
 
     # ------------------------------------------------------------ files
     def save(self, path: PathLike) -> None:
-        """Write as OpenCV FileStorage YAML: ``scale``, ``R`` (3x3), ``t`` (3x1, m)[, ``hand_length``, ``side``]."""
+        """Write as OpenCV FileStorage YAML: ``scale``, ``R``, ``t`` (3x1, m), the optional fields if set."""
         nodes: dict[str, object] = {"scale": self.scale, "R": self.rotation, "t": self.translation.reshape(3, 1)}
         if self.hand_length is not None:
             nodes["hand_length"] = self.hand_length
         if self.side is not None:
             nodes["side"] = self.side
+        if self.proportions is not None:
+            nodes["proportions"] = np.array(self.proportions)
         write_yaml(Path(path), nodes, "registration")
 
     @classmethod
@@ -153,8 +164,13 @@ class Registration:
             t = y.matrix("t", ((3, 1), (1, 3)), "a 3x1 matrix in metres")
             hand_length = y.real("hand_length", "a length in metres") if y.has("hand_length") else None
             side = y.string("side", "'right' or 'left'") if y.has("side") else None
+            proportions = (
+                tuple(y.matrix("proportions", ((6, 1), (1, 6)), "6 factors").reshape(-1))
+                if y.has("proportions")
+                else None
+            )
         try:
-            return cls(scale, R, t, hand_length, side)
+            return cls(scale, R, t, hand_length, side, proportions)
         except InputError as exc:
             raise CalibrationError(f"{Path(path)}: {exc}") from None
 

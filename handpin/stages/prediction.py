@@ -61,6 +61,11 @@ class MarkerPredictor:
     """
 
     def __init__(self, hand: HandModel) -> None:
+        self.use_hand(hand)
+        self.reset()
+
+    def use_hand(self, hand: HandModel) -> None:
+        """Predict with this model from now on (the hand's proportions, once registered); the history stays."""
         self.hand = hand
         q0 = np.zeros(hand.model.nq)
         self.template = hand.marker_positions(q0)  # the neutral pose, what the hold looks for
@@ -70,7 +75,6 @@ class MarkerPredictor:
         self._reach_m = (
             np.linalg.norm(self.template - hand.keypoint_positions(q0)[self._reach_bases], axis=1) + REACH_MARGIN_M
         )
-        self.reset()
 
     def reset(self) -> None:
         """Forget where the markers were."""

@@ -77,3 +77,17 @@ def rejected_and_reasons(
         for v, r, p in zip(valid.tolist(), sighting.reasons, partly.tolist(), strict=True)
     )
     return both & ~valid, reasons
+
+
+def swapped_points(rig: StereoRig, points_cam: FloatArray) -> FloatArray:
+    """(..., 3) points [m, left camera] triangulated again with the two images exchanged (NaN: behind a camera).
+
+    The camera-order hypothesis of the registration: the same blobs, had the cameras
+    been given the other way round.
+    """
+    flat = np.asarray(points_cam, dtype=np.float64).reshape(-1, 3)
+    uv_l, uv_r = rig.project(flat)
+    out = rig.triangulate(uv_r, uv_l)
+    in_front = (out[:, 2] > 0) & (out @ rig.R[2] + rig.T[2] > 0)
+    out[~in_front] = np.nan
+    return out.reshape(np.shape(points_cam))

@@ -64,6 +64,33 @@ def random_shape(
     return default.replace(digits=digits)
 
 
+def joint_shape(rng: RngLike = None, hand_length: float = 0.20, side: str = "right", spread: float = 0.20) -> HandShape:
+    """A hand whose joint placements and segment lengths are each perturbed on their own, and whose size varies.
+
+    Unlike :func:`random_shape` (one draw per base coordinate, scaled from the default):
+    the hand's size is uniform in ``hand_length`` x [0.85, 1.15]; every segment
+    length its default times a factor uniform in [1 - spread, 1 + spread]; every
+    MP / CM joint moved by up to ``spread`` x 0.1 hand lengths along x, ``spread`` x 0.1
+    along y (the middle finger's too) and ``spread`` x 0.05 along z; the forearm
+    within +-10 %; the DIP/PIP ratios in :data:`RATIO_RANGE`. The second population
+    the registration's thresholds are shown on (they are chosen on :func:`random_shape`).
+    """
+    if not isinstance(spread, (int, float)) or not 0 <= spread <= 0.3:
+        raise InputError(f"spread must be a fraction in [0, 0.3], got {spread!r}")
+    rng = as_rng(rng)
+    length = hand_length * rng.uniform(0.85, 1.15)
+    default = HandShape.default(length, side)
+    digits = {}
+    for d in DIGITS:
+        old = default.digits[d]
+        lengths = tuple(v * rng.uniform(1 - spread, 1 + spread) for v in old.lengths)
+        shift = rng.uniform(-1, 1, 3) * spread * length * np.array([0.1, 0.1, 0.05])
+        base = tuple(float(v) for v in np.asarray(old.base) + shift)
+        ratio = rng.uniform(*RATIO_RANGE) if d in FINGERS else old.dip_pip_ratio
+        digits[d] = type(old)(base, lengths, ratio)  # type: ignore[arg-type]  # three values each
+    return default.replace(digits=digits, forearm_length=default.forearm_length * rng.uniform(0.9, 1.1))
+
+
 def population(
     n: int = 5, seed: int = 0, hand_length: float = 0.20, side: str = "right", spread: float = 0.15
 ) -> list[HandShape]:
