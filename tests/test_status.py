@@ -14,6 +14,7 @@ from handpin.cli.status import WIDTH, StatusLine, format_missing, short_problem
 from handpin.io.frame import FrameRecord
 from handpin.model import MARKER_NAMES
 from handpin.registration.neutral_check import check_neutral_fit
+from handpin.registration.neutral_fit import estimate_registration
 from handpin.synthetic import SyntheticScene
 
 JOINTS = tuple(f"joint_{i:02d}" for i in range(27))
@@ -61,7 +62,8 @@ def refusals():
     samples = truth.markers_camera + np.random.default_rng(0).normal(scale=0.0005, size=(20, 6, 3))
     mirrored = check_neutral_fit(right, samples).message
     displaced = samples.copy()
-    displaced[:, MARKER_NAMES.index("index")] += [0.0, 0.015, 0.0]
+    back = estimate_registration(left, samples).registration.rotation.T @ [0.0, 0.0, 1.0]
+    displaced[:, MARKER_NAMES.index("index")] += 0.015 * back  # off the hand: no proportion explains it
     off = check_neutral_fit(left, displaced).message
     return {"mirrored": mirrored, "marker off": off}
 
@@ -125,10 +127,10 @@ def test_a_mirrored_hand_shows_the_fix_while_waiting(refusals):
 
 def test_a_displaced_marker_is_named_while_waiting(refusals):
     line = line_after(60, registered=False, problem=refusals["marker off"], seen=5, missing=["ring R"])
-    assert "missing: ring R" in line and "| waiting: index marker is 15 mm off" in line
+    assert "missing: ring R" in line and "| waiting: index marker is 15 mm off its place" in line
     assert len(line) <= WIDTH and line.endswith("...")  # the rest of the advice is cut, and marked so
     line = line_after(60, registered=False, problem=refusals["marker off"], seen=0, missing=EVERYTHING_MISSING)
-    assert "waiting: index marker is 15 mm off" in line and len(line) <= WIDTH
+    assert "waiting: index marker is 15 mm off its place" in line and len(line) <= WIDTH
 
 
 def test_the_problem_is_not_shown_once_registered(refusals):
@@ -138,7 +140,9 @@ def test_the_problem_is_not_shown_once_registered(refusals):
 
 def test_short_problem_keeps_what_is_wrong_and_the_fix(refusals):
     assert short_problem(refusals["mirrored"]) == "markers look like a left hand: use --side left"
-    assert short_problem(refusals["marker off"]).startswith("index marker is 15 mm off: hold the hand flat")
+    assert short_problem(refusals["marker off"]).startswith(
+        "index marker is 15 mm off its place while the others fit a hand: check where"
+    )
     assert short_problem("no marker was ever triangulated") == "no marker was ever triangulated"
     assert (
         short_problem("neutral pose not accepted: cannot register the neutral pose: only 2 markers")

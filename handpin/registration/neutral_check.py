@@ -31,7 +31,7 @@ if TYPE_CHECKING:
 
 # [mm] default limit of check_neutral_fit's RMS residual after the coarse fit: what no hand within
 # +-20 % per segment leaves with marker noise (docs/tracking.md, "Registration accepts real hands")
-MAX_NEUTRAL_RMS_MM = 5.0
+MAX_NEUTRAL_RMS_MM = 4.0
 REFUSED = "neutral pose not accepted"  # how every refusal of check_neutral_fit begins
 # Another hypothesis (the other side, the cameras swapped) "fits much better" when its cost
 # (residuals over the marker noise squared, plus the priors) is lower by this much: the
@@ -41,6 +41,9 @@ COST_MARGIN = 9.0
 # fraction of the five's and by at least _ODD_MARGIN_MM.
 _ODD_RATIO = 0.5
 _ODD_MARGIN_MM = 1.0
+# [mm] a marker this far from where the other five place it, while they fit much better without it, is off
+# (twice the RMS limit: further than any marker of a real hand's coarse fit, docs/tracking.md)
+OFF_MM = 2.0 * MAX_NEUTRAL_RMS_MM
 CALIBRATE_HINT = "for an unusual hand, calibrate its shape (calibrate.py hand) and give --shape"
 SWAPPED_HINT = "the cameras look swapped: give them in the other order, e.g. --cams RIGHT LEFT"
 # The back of the hand faces the cameras when the cosine between the back's normal and the
@@ -150,11 +153,18 @@ def check_neutral_fit(
     opt = _Options(with_scale, free, float(max_rms_mm), centers)
     measured = neutral_markers(samples_cam, len(hand.marker_names))
     swapped = None if swapped_cam is None else neutral_markers(swapped_cam, len(hand.marker_names))
-    seen = np.all(np.isfinite(measured), axis=1)
     check, kind = _judge(hand, measured, measured, opt, swapped)
-    unseen = np.flatnonzero(~seen)
     if not leave_out_one or kind in (_MIRRORED, _SWAPPED):
         return check
+    return _leave_out_one(hand, measured, check, kind, opt)
+
+
+def _leave_out_one(
+    hand: HandModel, measured: FloatArray, check: NeutralCheck, kind: str, opt: _Options
+) -> NeutralCheck:
+    """``leave_out_one`` of :func:`check_neutral_fit`: the check of six, or of five without one marker."""
+    seen = np.all(np.isfinite(measured), axis=1)
+    unseen = np.flatnonzero(~seen)
     if len(unseen) > 1:
         names = " and ".join(hand.marker_names[k] for k in unseen)
         return replace(
@@ -167,6 +177,12 @@ def check_neutral_fit(
         )
     if len(unseen) == 1:
         return replace(check, left_out=int(unseen[0])) if check.ok else check
+    if kind == _OK:  # six that pass may still hold one marker off that the proportions partly absorbed
+        odd = _odd_one(hand, measured, opt)
+        if odd is None or not (_much_better(1000.0 * odd[0], check.fit.rms_mm) and 1000.0 * odd[2] > OFF_MM):
+            return check
+        five = _without_the_odd_one(hand, measured, replace(check, ok=False), opt)
+        return five if five.ok else check
     if kind != _RESIDUAL:
         return check
     return _without_the_odd_one(hand, measured, check, opt)
@@ -246,7 +262,10 @@ def _side_decided(check: NeutralCheck) -> bool:
 
 def _fit(hand: HandModel, measured: FloatArray, opt: _Options) -> RegistrationFit:
     """One hypothesis's coarse fit."""
-    return coarse_registration(hand, measured, with_scale=opt.with_scale, free=opt.free)
+    try:
+        return coarse_registration(hand, measured, with_scale=opt.with_scale, free=opt.free)
+    except InputError as exc:
+        raise InputError(f"cannot register the neutral pose: {exc}") from None
 
 
 def _best_swapped(hand: HandModel, swapped: FloatArray, opt: _Options) -> float:

@@ -147,6 +147,14 @@ class NeutralRegistrar:
             return None
         fit = check.fit
         self.problem = None
+        self.log(self._registered_line(check, reasons))
+        if check.left_out is not None and np.isfinite(check.left_out_mm):
+            self.off = (check.left_out, np.median(self.hold.samples()[:, check.left_out], axis=0))
+        return fit
+
+    def _registered_line(self, check: NeutralCheck, reasons: tuple[str | None, ...]) -> str:
+        """The log line of an accepted fit: the marker done without, residual, scale, size, proportions."""
+        fit = check.fit
         implied = (fit.registration.hand_length or self.hand.hand_length) / fit.registration.scale
         without = (
             ""
@@ -162,13 +170,10 @@ class NeutralRegistrar:
             + " ".join(f"{d} {f:.2f}" for d, f in zip(DIGITS, factors, strict=False))
             + f", spacing {factors[-1]:.2f}"
         )
-        self.log(
+        return (
             f"registered{without} from {self.hold.collected} frames: residual {fit.rms_mm:.1f} mm RMS{of}, "
             f"scale {fit.registration.scale:.3f} (your hand is about {implied:.3f} m long{reach})"
         )
-        if check.left_out is not None and np.isfinite(check.left_out_mm):
-            self.off = (check.left_out, np.median(self.hold.samples()[:, check.left_out], axis=0))
-        return fit
 
     def still_off(self, points_cam: FloatArray, valid: BoolArray) -> int | None:
         """Drop the marker the registration left out as off while it stays where it was in the hold (in place).

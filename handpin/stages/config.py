@@ -9,6 +9,7 @@ import numpy as np
 
 from handpin.exceptions import InputError
 from handpin.ik.config import CCDConfig
+from handpin.registration.neutral_check import MAX_NEUTRAL_RMS_MM
 from handpin.vision.occlusion import OcclusionFilter, OcclusionPolicy
 
 DELAY_MODES = ("estimate", "off")  # TrackerConfig.delay, besides a fixed delay in ms
@@ -44,7 +45,8 @@ class TrackerConfig:
         registration_scale: estimate the camera -> model scale (the paper) or keep
             it 1 (metric cameras and a model of the user's own hand length).
         max_registration_rms_mm: a neutral-pose registration with a larger RMS
-            residual [mm] is refused (and the hold starts again).
+            residual [mm] after the coarse fit of the hand's proportions is refused
+            (and the hold starts again).
         working_range: (near, far) distance [m] of the hand from the cameras: it
             sizes the marker gate and bounds the working volume of the assignment.
         background: learn static blobs of the marker colours as background (fast
@@ -68,7 +70,7 @@ class TrackerConfig:
     hold_frames: int = 20
     hold_spread: float = 0.004
     registration_scale: bool = True
-    max_registration_rms_mm: float = 3.0
+    max_registration_rms_mm: float = MAX_NEUTRAL_RMS_MM
     working_range: tuple[float, float] = (0.25, 1.5)
     background: bool = True
     ik: CCDConfig | None = None
