@@ -225,6 +225,20 @@ def test_demo_recording_carries_its_rig_and_registration_and_replays_from_its_fo
         atol=1e-6,
     )
 
+    # another model for the recording: registered again from its neutral hold, said in one line
+    assert main(["--cams", str(rec), "--no-viz", "--hand-length", "0.21", "--fixed-colors"]) == 0
+    err = _stderr_lines(capsys)
+    assert any(
+        line.startswith("--hand-length given: registering again from the recording's neutral hold") for line in err
+    )
+    assert any(line.startswith("registered from") for line in err), err
+    # only a --registration given explicitly for another model is an error
+    code = main(
+        ["--cams", str(rec), "--no-viz", "--registration", str(rec / "registration.yaml"), "--hand-length", "0.21"]
+    )
+    assert code == 2
+    assert "own hand proportions" in _stderr_lines(capsys)[-1]
+
 
 def test_a_recording_without_its_rig_needs_calib(recording, tmp_path, capsys):
     directory, _, _ = recording
