@@ -72,8 +72,8 @@ def _add_model_options(p: ArgumentParser) -> None:
         "--hand-length",
         type=positive_float,
         default=None,
-        help="your wrist-crease-to-middle-fingertip length [m] (default 0.20; when given, "
-        "the registration keeps scale 1)",
+        help="your wrist-crease-to-middle-fingertip length [m] (default 0.20; when given, the prior of the "
+        "hand's size: the neutral fit still fits size and proportions, and the registration keeps scale 1)",
     )
     p.add_argument(
         "--side",
@@ -84,7 +84,8 @@ def _add_model_options(p: ArgumentParser) -> None:
     p.add_argument(
         "--shape",
         metavar="HAND.yaml",
-        help="your own hand's shape (scripts/calibrate.py hand); the registration then keeps scale 1",
+        help="your own hand's shape (scripts/calibrate.py hand); the registration then keeps scale 1 "
+        "and only checks the shape",
     )
 
 
