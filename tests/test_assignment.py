@@ -290,3 +290,30 @@ def test_an_elongated_blob_beside_a_round_one_is_not_a_smeared_marker(setup):
     smeared_r[2] *= 3.5
     both = assign(rig, camera(uv_l, merged, long_), camera(uv_r, smeared_r, long_), SIZED)
     assert both.reasons == (None,) * N
+
+
+def test_markers_larger_than_the_nominal_size_pass_and_a_merged_one_still_fails(setup):
+    """Beads of 14 mm for a nominal 10 mm: the frame's own markers give the size the check holds them to."""
+    rig, markers, template = setup
+    uv_l, uv_r = _views(rig, markers)
+    disc_l = np.pi / 4 * (rig.K1[0, 0] * 0.014 / markers[:, 2]) ** 2  # [px] a 14 mm ball's area at each depth
+    disc_r = np.pi / 4 * (rig.K2[0, 0] * 0.014 / markers[:, 2]) ** 2
+
+    def camera(uvs, areas):
+        return CameraCandidates(
+            tuple((Candidate(k, tuple(uvs[k]), int(areas[k]), (0, 0, 10, 10), 0.9, 1.05, 0.3),) for k in range(N)), ()
+        )
+
+    assert assign(rig, camera(uv_l, disc_l), camera(uv_r, disc_r), SIZED).reasons == (None,) * N
+    merged = disc_l.copy()
+    merged[[0, 3]] *= 2.5  # two markers merged with blobs of their colour behind them
+    result = assign(rig, camera(uv_l, merged), camera(uv_r, disc_r), SIZED)
+    assert result.reasons[0] == OVERSIZE and result.reasons[3] == OVERSIZE
+    assert np.isfinite(np.delete(result.points, [0, 3], axis=0)).all()
+    # alone, a blob tells nothing of the markers' size: it is held to the nominal one
+    alone = [CameraCandidates(tuple(c.accepted[k] if k == 2 else () for k in range(N)), ()) for c in
+             (camera(uv_l, disc_l), camera(uv_r, disc_r))]  # fmt: skip
+    assert assign(rig, *alone, SIZED).reasons[2] == OVERSIZE
+    # far larger than the largest bead the nominal size allows: not a marker, however many there are
+    huge = assign(rig, camera(uv_l, 4 * disc_l), camera(uv_r, 4 * disc_r), SIZED)
+    assert all(r == OVERSIZE for r in huge.reasons)

@@ -96,10 +96,12 @@ def test_colours_are_learnt_only_once_the_geometry_confirms_the_markers(hand, sc
         tracker.step(StereoFrame(i, i / 30.0, _adjusted(left, *hues), _adjusted(right, *hues)))
     for model in tracker.colors:
         assert np.any(model.hue_offset[1:] != 0.0) and np.isfinite(model.white_level)
-    # a rig whose images disagree confirms nothing: no marker is triangulated, nothing is learnt
+    # a rig whose images disagree confirms nothing: no marker is triangulated, nothing is learnt (the left
+    # image upside down as the right one: the same image twice would meet the epipolar geometry of a verged
+    # pair at its convergence depth, where only the markers' size could tell)
     blind = Tracker(hand, scene.rig, default_colors(), scene.true_registration())
     for i, (left, _) in enumerate(hold):
-        blind.step(StereoFrame(i, i / 30.0, left, left))
+        blind.step(StereoFrame(i, i / 30.0, left, np.ascontiguousarray(left[::-1])))
     assert not blind.ever_triangulated
     for model in blind.colors:
         assert np.all(model.hue_offset == 0.0) and np.isnan(model.white_level)

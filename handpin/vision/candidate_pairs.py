@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from handpin.vision.candidates import CameraCandidates
     from handpin.vision.stereo import StereoRig
 
-__all__ = ["MAX_AREA_RATIO", "SMEAR_SLACK", "Pairs", "all_pairs"]
+__all__ = ["DIAMETER_RANGE", "MAX_AREA_RATIO", "SMEAR_SLACK", "Pairs", "all_pairs"]
 
 # With the marker's diameter given, a blob may be at most this many times the area of the marker's disc at the
 # pair's distance, times what a linear motion smear of the blob's elongation adds (docs/tracking.md): larger is a
@@ -29,6 +29,12 @@ MAX_AREA_RATIO = 1.4
 # smear plus this many marker diameters (the two views of one motion differ by the angle between the cameras'
 # rays, a small fraction of the smear; docs/vision.md). An elongated blob beside a round one is a merged blob.
 SMEAR_SLACK = 1.0
+# The markers' real diameter may differ from the nominal one (beads of 10-16 mm for a nominal 10): the size check
+# uses the frame's own markers' size, measured on the pairs that fit the stereo geometry (the upper median of
+# the markers' best pairs, so one or two merged markers do not move it), within this range of the nominal
+# diameter; with fewer than SIZE_MARKERS markers measured, the nominal one (docs/tracking.md).
+DIAMETER_RANGE = (1.0, 1.6)
+SIZE_MARKERS = 3
 
 
 @dataclass
@@ -64,43 +70,18 @@ def all_pairs(
     diameter: float | None,
 ) -> Pairs:
     """Every marker's left x right pairs, triangulated and checked in one call."""
-    marker, il, ir, uv_l, uv_r = [], [], [], [], []
-    area: list[float] = []  # [px] of the left blobs; and their elongations, and the right blobs' both
-    elongation: list[float] = []
-    right_area: list[float] = []
-    right_elongation: list[float] = []
-    for k, (a, b) in enumerate(zip(left.accepted, right.accepted, strict=True)):
-        for i, cl in enumerate(a):
-            for j, cr in enumerate(b):
-                marker.append(k)
-                il.append(i)
-                ir.append(j)
-                uv_l.append(cl.uv)
-                uv_r.append(cr.uv)
-                area.append(cl.area)
-                elongation.append(cl.elongation)
-                right_area.append(cr.area)
-                right_elongation.append(cr.elongation)
-    if not marker:
-        empty = np.zeros(0, np.intp)
-        return Pairs(
-            empty,
-            empty,
-            empty,
-            np.zeros((0, 2)),
-            np.zeros((0, 2)),
-            np.zeros((0, 3)),
-            np.zeros(0),
-            np.zeros(0),
-            [],
-            [],
-            [],
-            [],
-            [],
-            [],
-            [],
-            [],
-        )
+    found = [
+        (k, i, j, cl, cr)
+        for k, (a, b) in enumerate(zip(left.accepted, right.accepted, strict=True))
+        for i, cl in enumerate(a)
+        for j, cr in enumerate(b)
+    ]
+    if not found:
+        return _no_pairs()
+    marker, il, ir = [f[0] for f in found], [f[1] for f in found], [f[2] for f in found]
+    uv_l, uv_r = [f[3].uv for f in found], [f[4].uv for f in found]
+    area, right_area = [float(f[3].area) for f in found], [float(f[4].area) for f in found]  # [px]
+    elongation, right_elongation = [f[3].elongation for f in found], [f[4].elongation for f in found]
     uvs_l, uvs_r = np.array(uv_l, dtype=np.float64), np.array(uv_r, dtype=np.float64)
     tri = rig.triangulate_checked(
         uvs_l, uvs_r, max_reprojection_px=max_reprojection_px, max_epipolar_px=max_epipolar_px
@@ -108,22 +89,18 @@ def all_pairs(
     # per pair in plain Python: a frame has a few pairs, and numpy's per-call cost would dominate
     near, far = depth
     valid = tri.valid.tolist()
-    inside, sized = [], []
+    point_rows = tri.points.tolist()
+    inside = [near <= z <= far for _, _, z in point_rows]  # False for NaN (failed) rows
     r0, r1, r2 = rig.R[2].tolist()
     tz = float(rig.T[2])
     f_left, f_right = float(rig.K1[0, 0]), float(rig.K2[0, 0])
-    point_rows = tri.points.tolist()
-    for p, (x, y, z) in enumerate(point_rows):
-        inside.append(near <= z <= far)  # False for NaN (failed) rows
-        if diameter is None or not valid[p]:
-            sized.append(True)
-            continue
-        z_right = r0 * x + r1 * y + r2 * z + tz
-        smear_l, smear_r = _smear(elongation[p]), _smear(right_elongation[p])
-        sized.append(
-            area[p] <= _largest_area(f_left * diameter / z, min(smear_l, smear_r + SMEAR_SLACK))
-            and right_area[p] <= _largest_area(f_right * diameter / z_right, min(smear_r, smear_l + SMEAR_SLACK))
-        )
+    z_right_rows = [r0 * x + r1 * y + r2 * z + tz for x, y, z in point_rows]
+    smears = [_smears(e_l, e_r) for e_l, e_r in zip(elongation, right_elongation, strict=True)]
+    sized = (
+        [True] * len(point_rows)
+        if diameter is None
+        else _sized(valid, point_rows, z_right_rows, marker, (area, right_area), smears, (f_left, f_right), diameter)
+    )
     epipolar = tri.epipolar_px.tolist()
     return Pairs(
         np.array(marker),
@@ -143,6 +120,79 @@ def all_pairs(
         epipolar,
         tri.reprojection_px.tolist(),
     )
+
+
+def _no_pairs() -> Pairs:
+    """No pair at all."""
+    empty = np.zeros(0, np.intp)
+    no: list[bool] = []
+    return Pairs(
+        empty, empty, empty, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 3)), np.zeros(0), np.zeros(0),
+        no, [], [], [], [], [], [], [],
+    )  # fmt: skip
+
+
+def _smears(elongation_left: float, elongation_right: float) -> tuple[float, float]:
+    """The smears (L / d) the two blobs' size checks allow: each at most the other's plus ``SMEAR_SLACK``."""
+    smear_l, smear_r = _smear(elongation_left), _smear(elongation_right)
+    return min(smear_l, smear_r + SMEAR_SLACK), min(smear_r, smear_l + SMEAR_SLACK)
+
+
+def _sized(
+    valid: list[bool],
+    points: list[list[float]],
+    z_right: list[float],
+    marker: list[int],
+    areas: tuple[list[float], list[float]],
+    smears: list[tuple[float, float]],
+    focal: tuple[float, float],
+    nominal: float,
+) -> list[bool]:
+    """Per pair: whether both blobs' areas fit the frame's marker diameter at its distance (invalid pairs pass)."""
+    (area_l, area_r), (f_left, f_right) = areas, focal
+    # per valid pair: the diameter [m] its blobs' areas imply, the larger of the two cameras'
+    implied = [
+        max(
+            _implied_diameter(area_l[p], smears[p][0], f_left, row[2]),
+            _implied_diameter(area_r[p], smears[p][1], f_right, z_right[p]),
+        )
+        if valid[p]
+        else math.nan
+        for p, row in enumerate(points)
+    ]
+    d = _frame_diameter(marker, implied, nominal)
+    return [
+        not valid[p]
+        or (
+            area_l[p] <= _largest_area(f_left * d / row[2], smears[p][0])
+            and area_r[p] <= _largest_area(f_right * d / z_right[p], smears[p][1])
+        )
+        for p, row in enumerate(points)
+    ]
+
+
+def _implied_diameter(area: float, smear: float, focal_px: float, z: float) -> float:
+    """The diameter [m] of a marker at depth ``z`` whose disc, smeared over ``smear`` diameters, covers ``area`` px."""
+    if not z > 0:
+        return math.nan
+    return math.sqrt(area / ((math.pi / 4.0) * (1.0 + (4.0 / math.pi) * smear))) * z / focal_px
+
+
+def _frame_diameter(marker: list[int], implied: list[float], nominal: float) -> float:
+    """The markers' diameter [m] this frame's pairs imply, within ``DIAMETER_RANGE`` x ``nominal``.
+
+    Per marker the smallest diameter its valid pairs imply (its best pair); of the markers, the upper median.
+    With fewer than ``SIZE_MARKERS`` markers measured, the nominal diameter (a lone blob tells nothing).
+    """
+    best: dict[int, float] = {}
+    for k, d in zip(marker, implied, strict=True):
+        if d == d and d < best.get(k, math.inf):  # d == d: not NaN
+            best[k] = d
+    lo, hi = DIAMETER_RANGE[0] * nominal, DIAMETER_RANGE[1] * nominal
+    if len(best) < SIZE_MARKERS:
+        return nominal
+    sizes = sorted(best.values())
+    return min(max(sizes[len(sizes) // 2], lo), hi)
 
 
 def _smear(elongation: float) -> float:

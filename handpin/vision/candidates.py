@@ -1,8 +1,8 @@
 """Marker candidates: every blob of each marker colour in one camera, measured and gated by the marker's size.
 
 Where :class:`~handpin.vision.markers.MarkerDetector` keeps the largest blob of a colour, a
-:class:`CandidateDetector` keeps several (:class:`Candidate`, largest first) and leaves the choice to the
-stereo assignment. A :class:`~handpin.vision.marker_gate.MarkerGate` rejects what cannot be the physical marker
+:class:`CandidateDetector` keeps several (:class:`Candidate`, the most marker-like first) and leaves the choice
+to the stereo assignment. A :class:`~handpin.vision.marker_gate.MarkerGate` rejects what cannot be the physical marker
 at any working distance (:mod:`handpin.vision.marker_gate`). Static clutter is learnt as background
 (:mod:`handpin.vision.background`). The reasoning is in ``docs/vision.md``.
 """
@@ -24,6 +24,7 @@ from handpin.vision.colors import ColorModel, check_colors
 from handpin.vision.lut import check_bgr_image
 from handpin.vision.marker_gate import MarkerGate, blob_shape
 from handpin.vision.markers import REFRESH_EVERY, WINDOW_MARGIN, FrameSearch
+from handpin.vision.white import brighter_than_surroundings
 
 if TYPE_CHECKING:
     from cv2.typing import MatLike
@@ -37,6 +38,11 @@ NOISE_AREA = 4  # [px] smaller blobs are noise: not even reported as rejected
 MAX_TOO_SMALL = 8  # "too small" blobs reported per colour (the largest), for diagnostics
 _MAX_GROWTH = 6  # window enlargements before the colour is searched for in the whole frame
 _LABEL_WHOLE_FROM = 2  # markers without a prediction from which the whole frame is labelled at once
+# The white's surroundings are judged over a square as wide as the markers' blobs (max of w, h) plus this [px]:
+# the opening by it erases a disc up to 1.41 times as wide (one whose inscribed square it exceeds); while no
+# marker's size is known, the largest bead the nominal size allows at the near end of the working range.
+WHITE_KERNEL_PX, LARGEST_BEAD = 2.0, 1.6
+_DISC = math.pi / 4.0  # a disc's share of its bounding box
 
 
 @dataclass(frozen=True)
@@ -81,7 +87,7 @@ class CameraCandidates:
     """The candidates of one image.
 
     Attributes:
-        accepted: 6 tuples, one per marker, best (largest) first, at most ``max_per_marker`` each.
+        accepted: 6 tuples, one per marker, the most marker-like first, at most ``max_per_marker`` each.
         rejected: every other blob of at least ``NOISE_AREA`` pixels, with ``reason`` set.
     """
 
@@ -145,7 +151,7 @@ class CandidateDetector:
         colors: the colour model that labels the pixels (:class:`~handpin.vision.lut.ColorLUT` or
             :class:`~handpin.vision.chroma.ChromaModel`).
         gate: what a marker looks like in this camera.
-        max_per_marker: accepted candidates kept per marker, largest first.
+        max_per_marker: accepted candidates kept per marker, nearest the markers' known size first (else largest).
         background: learn static clutter as background.
         refresh_every: frames between whole-frame detections; 0 = never.
         refresh_offset: frames by which this camera's refreshes are shifted.
@@ -183,10 +189,12 @@ class CandidateDetector:
         self._observed: list[list[Candidate]] = [[] for _ in range(n)]  # not background: accepted + too many
         self._regions: list[list[Region]] = [[] for _ in range(n)]  # searched rectangles per marker
         self._size = [0] * n  # [px] the chosen blob's size (max of w, h), 0 = unknown
+        self._area = [0] * n  # [px] the chosen blob's area, 0 = unknown
 
     def reset(self) -> None:
         """Forget the markers' sizes and the background: the next frame starts afresh."""
         self._size = [0] * len(MARKER_NAMES)
+        self._area = [0] * len(MARKER_NAMES)
         self.last = CameraCandidates.empty()
         self._observed = [[] for _ in MARKER_NAMES]
         if self.background is not None:
@@ -287,8 +295,8 @@ class CandidateDetector:
     def _blobs(self, image: Image, labels: Image, k: int, dx: int, dy: int) -> tuple[list[Candidate], list[Candidate]]:
         """(accepted, rejected) blobs of marker k in a label image cut at ``(dx, dy)`` [px] from ``image``.
 
-        Accepted ones are sorted largest first; beyond ``max_per_marker`` they are
-        not measured (NaN measures), and :meth:`detect` marks them "too many".
+        Accepted ones are sorted the most marker-like first (:meth:`_order`); beyond ``max_per_marker`` they
+        are not measured (NaN measures), and :meth:`detect` marks them "too many".
         """
         mask = label_mask(labels, k + 1)
         bx, by, bw, bh = cv2.boundingRect(mask)
@@ -296,11 +304,18 @@ class CandidateDetector:
             return [], []
         mask = mask[by : by + bh, bx : bx + bw]
         dx, dy = dx + bx, dy + by
+        if k == 0:  # the white: brighter than its own surroundings (vision/white.py); cut to what is left
+            mask = brighter_than_surroundings(image, mask, dx, dy, self._white_kernel())
+            bx, by, bw, bh = cv2.boundingRect(mask)
+            if bw * bh < NOISE_AREA:
+                return [], []
+            mask = mask[by : by + bh, bx : bx + bw]
+            dx, dy = dx + bx, dy + by
         ltype = cv2.CV_16U if ((bh + 1) // 2) * ((bw + 1) // 2) < 65535 else cv2.CV_32S
         count, components, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=ltype)
         rows = stats.tolist()
         centers = centroids.tolist()
-        order = sorted(range(1, count), key=lambda i: -rows[i][4]) if count > 2 else range(1, count)
+        order = self._order(k, rows, count)
         min_area, max_area, memory, limit = self._min_area, self._max_area, self.background, self.max_per_marker
         colors = self._color_model()
         gate_reason = self.gate.reason
@@ -311,7 +326,7 @@ class CandidateDetector:
         for i in order:
             x, y, w, h, area = rows[i]
             if area < NOISE_AREA:
-                break  # sorted: the rest are smaller
+                continue
             uv = (centers[i][0] + dx, centers[i][1] + dy)
             box = (x + dx, y + dy, w, h)
             if area < min_area:
@@ -337,6 +352,37 @@ class CandidateDetector:
             (ok if why is None else bad).append(cand)
         return ok, bad
 
+    def _order(self, k: int, rows: list[list[int]], count: int) -> list[int] | range:
+        """The components 1..count-1 best first: most like the markers seen lately, else largest first.
+
+        All beads are one size: a blob far larger or smaller in area than the markers' median lately, or
+        whose box is not a disc's (aspect 1, a quarter of it empty), is less likely one (a photo may hold
+        dozens of blobs of the colour). Measured on the components' stats, at no cost.
+        """
+        if count <= 2:
+            return range(1, count)
+        known = sorted(area for area in self._area if area)
+        if not known:
+            return sorted(range(1, count), key=lambda i: -rows[i][4])
+        expected = float(known[len(known) // 2])
+
+        def unlike(i: int) -> float:
+            _, _, w, h, area = rows[i]
+            return abs(math.log(max(area, 1) / expected)) + abs(math.log(w / h)) + abs(math.log(area / (_DISC * w * h)))
+
+        return sorted(range(1, count), key=unlike)
+
+    def _known_size(self, k: int) -> float:
+        """[px] marker k's last chosen blob's size (max of w, h), else the median of the other markers'; 0 = none."""
+        if self._size[k]:
+            return float(self._size[k])
+        known = sorted(size for size in self._size if size)
+        return float(known[len(known) // 2]) if known else 0.0
+
+    def _white_kernel(self) -> float:
+        """[px] the side of a square wider than the white marker can look: from the markers' known sizes."""
+        return (self._known_size(0) or LARGEST_BEAD * self._near_px) + WHITE_KERNEL_PX
+
     def _color_model(self) -> _ColorModel:
         if self._colors is None:
             self._colors = _ColorModel(self.colors)
@@ -359,7 +405,7 @@ class CandidateDetector:
             chosen = _chosen_index(observed, chosen_uv[k])
             if chosen is not None:
                 _, _, w, h = observed[chosen].box
-                self._size[k] = max(w, h)
+                self._size[k], self._area[k] = max(w, h), observed[chosen].area
             if self.background is not None:
                 self.background.update(
                     k, [(c.uv[0], c.uv[1], c.area) for c in observed], chosen, self._regions[k], bool(learning)

@@ -1,0 +1,61 @@
+"""The white marker's own rule: brighter than its own surroundings by a margin.
+
+Neutral and bright is not enough for the white marker: a light grey object, paper, a bright wall and the rim
+of lit skin are as well. The marker is a compact ball, no wider than a square of side ``kernel_px``; the level
+of its surroundings at a pixel is the image's grey opening by that square (the brightest level that
+structures larger than the marker reach there), and a white pixel must be ``WHITE_CONTRAST`` (or
+``WHITE_RELATIVE`` of it) brighter than it.
+A grey object behind the marker is then its surroundings, not part of its blob; a straight edge (a rim) opens
+to itself and is never brighter than its surroundings. The opening runs on the region shrunk by about an eighth
+of the kernel, so it costs little even on a whole frame;
+the coarse level is the brightest of each pixel's neighbours, so an edge's bright side is not taken for brighter
+than its surroundings. The reasoning is in ``docs/vision.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import cv2
+
+if TYPE_CHECKING:
+    from handpin.types import Image
+
+__all__ = ["WHITE_CONTRAST", "WHITE_RELATIVE", "brighter_than_surroundings"]
+
+WHITE_CONTRAST = 16  # [8-bit levels] a white pixel is at least this much brighter than its surroundings (noise) ...
+WHITE_RELATIVE = 0.1  # ... and this fraction of their level (a textured bright floor's grain)
+_COARSE = 8  # the opening runs on pixels this many times smaller than the kernel (at least 1 px)
+
+
+def brighter_than_surroundings(image: Image, mask: Image, x: int, y: int, kernel_px: float) -> Image:
+    """The pixels of a 0/255 white ``mask`` cut at ``(x, y)`` from ``image`` that are brighter than their surroundings.
+
+    Args:
+        image: the whole (H, W, 3) uint8 BGR image.
+        mask: (h, w) 0/255 uint8 candidate white pixels of the region at ``(x, y)`` [px].
+        x: [px] the region's left edge in ``image``.
+        y: [px] its top edge.
+        kernel_px: [px] the side of a square wider than the marker can look.
+
+    Returns the mask with the pixels that are not ``WHITE_CONTRAST`` above their surroundings cleared (a new array).
+    """
+    height, width = image.shape[:2]
+    h, w = mask.shape
+    pad = int(math.ceil(kernel_px))
+    x0, y0, x1, y1 = max(x - pad, 0), max(y - pad, 0), min(x + w + pad, width), min(y + h + pad, height)
+    gray = cv2.cvtColor(image[y0:y1, x0:x1], cv2.COLOR_BGR2GRAY)
+    q = max(1, int(kernel_px // _COARSE))
+    small = cv2.resize(gray, (max(1, -(-(x1 - x0) // q)), max(1, -(-(y1 - y0) // q))), interpolation=cv2.INTER_AREA)
+    side = int(math.ceil(kernel_px / q)) + 1  # the kernel, and the coarse pixel a structure may start in
+    surroundings = cv2.morphologyEx(small, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_RECT, (side, side)))
+    # the brightest of each coarse pixel's neighbours: the bright side of an edge keeps its level when scaled up
+    surroundings = cv2.dilate(surroundings, cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3)))
+    level = cv2.resize(surroundings, (x1 - x0, y1 - y0), interpolation=cv2.INTER_LINEAR)
+    ry, rx = y - y0, x - x0
+    around = level[ry : ry + h, rx : rx + w]
+    # the margin: WHITE_CONTRAST up to 160, WHITE_RELATIVE of the level above (uint8 arithmetic saturates at 255)
+    need = cv2.max(cv2.add(around, WHITE_CONTRAST), cv2.addWeighted(around, 1.0 + WHITE_RELATIVE, around, 0.0, 0.0))
+    brighter = cv2.compare(gray[ry : ry + h, rx : rx + w], need, cv2.CMP_GE)
+    return cv2.bitwise_and(mask, brighter)  # type: ignore[return-value]  # uint8 in, uint8 out
