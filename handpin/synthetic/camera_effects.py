@@ -29,7 +29,7 @@ from handpin.exceptions import InputError
 if TYPE_CHECKING:
     from handpin.types import ArrayLike, FloatArray, Image
 
-__all__ = ["AutoAdjust", "CameraDrift", "CameraEffects", "interpolate_q"]
+__all__ = ["AutoAdjust", "CameraDrift", "CameraEffects", "interpolate_q", "jpeg_roundtrip", "vignette"]
 
 _PHASE_WANDER = 1.0  # [rad] amplitude of the phase modulation of each wandering factor
 
@@ -67,10 +67,14 @@ class CameraEffects:
     Attributes:
         right_delay_s: the right camera's exposure comes this long after the left one's [s].
         drift: auto exposure and white balance wandering per camera, or None for steady cameras.
+        vignetting: the share of brightness the corners lose (0 = none; cos^4 falloff of a wide lens: ~0.3).
+        jpeg_quality: MJPG compression quality 1-100 of each image, or None for none.
     """
 
     right_delay_s: float = 0.0
     drift: AutoAdjust | None = None
+    vignetting: float = 0.0
+    jpeg_quality: int | None = None
 
     def __post_init__(self) -> None:
         if not (
@@ -83,11 +87,46 @@ class CameraEffects:
             )
         if self.drift is not None and not isinstance(self.drift, AutoAdjust):
             raise InputError(f"CameraEffects.drift must be an AutoAdjust or None, got {type(self.drift).__name__}")
+        if not (isinstance(self.vignetting, (int, float)) and 0.0 <= self.vignetting < 1.0):
+            raise InputError(f"CameraEffects.vignetting must be in [0, 1), got {self.vignetting!r}")
+        quality = self.jpeg_quality
+        if quality is not None and (
+            isinstance(quality, bool) or not isinstance(quality, int) or not 1 <= quality <= 100
+        ):
+            raise InputError(f"CameraEffects.jpeg_quality must be an int in 1..100 or None, got {quality!r}")
 
     @property
     def active(self) -> bool:
         """Whether these effects change anything."""
-        return self.right_delay_s != 0.0 or self.drift is not None
+        return (
+            self.right_delay_s != 0.0
+            or self.drift is not None
+            or self.vignetting > 0.0
+            or self.jpeg_quality is not None
+        )
+
+    def deliver(self, image: Image) -> Image:
+        """``image`` as the camera delivers it: vignetted, then JPEG-compressed (the drift is applied before)."""
+        if self.vignetting > 0.0:
+            image = vignette(image, self.vignetting)
+        return image if self.jpeg_quality is None else jpeg_roundtrip(image, self.jpeg_quality)
+
+
+def vignette(image: Image, strength: float) -> Image:
+    """``image`` darkened towards its corners: by ``strength`` there, quadratically in the distance from the centre."""
+    h, w = image.shape[:2]
+    ys, xs = np.ogrid[0:h, 0:w]
+    r2 = ((xs - (w - 1) / 2.0) ** 2 + (ys - (h - 1) / 2.0) ** 2) / (((w - 1) / 2.0) ** 2 + ((h - 1) / 2.0) ** 2)
+    falloff = (1.0 - strength * r2).astype(np.float32)
+    return np.clip(image * falloff[..., None] + 0.5, 0, 255).astype(np.uint8)
+
+
+def jpeg_roundtrip(image: Image, quality: int) -> Image:
+    """``image`` JPEG-encoded at ``quality`` (OpenCV's default 4:2:0 chroma subsampling) and decoded."""
+    ok, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise InputError("JPEG encoding failed")
+    return cv2.imdecode(data, cv2.IMREAD_COLOR)  # type: ignore[return-value]  # uint8 BGR
 
 
 class CameraDrift:

@@ -13,6 +13,7 @@ unlabelled, for realistic clutter.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Sequence, Tuple, Union
 
 import cv2
@@ -28,6 +29,7 @@ BGR = Tuple[int, int, int]
 Pixel = Union[Sequence[float], "FloatArray"]
 """A point (x, y) in an image [px], sub-pixel."""
 __all__ = [
+    "photo_background",
     "MARKER_BGR",
     "DECOY_BGR",
     "SKIN_BGR",
@@ -130,6 +132,27 @@ def cluttered_background(rng: np.random.Generator, size: Sequence[int] = (640, 4
     lx, ly = rng.uniform(0, width), rng.uniform(0, height)
     falloff = 1.0 - 0.25 * np.hypot(xs - lx, ys - ly) / np.hypot(width, height)
     return np.clip(image * falloff[..., None], 0, 255).astype(np.uint8)
+
+
+def photo_background(photo: Image, size: Sequence[int] = (640, 480), shift_px: int = 0) -> Image:
+    """A (H, W, 3) BGR backdrop from a photograph: scaled to cover ``size`` (W, H), cut at its middle.
+
+    ``shift_px`` moves the cut sideways (the second camera of a pair sees the backdrop shifted by its
+    disparity). ``photo``: (h, w, 3) uint8 BGR, any size.
+    """
+    width, height = _check_size(size)
+    if not (isinstance(photo, np.ndarray) and photo.ndim == 3 and photo.shape[2] == 3 and photo.dtype == np.uint8):
+        raise InputError(
+            f"a backdrop photo must be an (h, w, 3) uint8 BGR image, got {getattr(photo, 'shape', photo)!r}"
+        )
+    margin = abs(int(shift_px))
+    scale = max((width + 2 * margin) / photo.shape[1], height / photo.shape[0])
+    big = cv2.resize(
+        photo, (math.ceil(photo.shape[1] * scale), math.ceil(photo.shape[0] * scale)), interpolation=cv2.INTER_AREA
+    )
+    x0 = (big.shape[1] - width) // 2 + int(shift_px)
+    y0 = (big.shape[0] - height) // 2
+    return np.ascontiguousarray(big[y0 : y0 + height, x0 : x0 + width])
 
 
 def draw_sphere(

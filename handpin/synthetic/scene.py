@@ -27,7 +27,7 @@ import pinocchio as pin
 from handpin.exceptions import InputError
 from handpin.registration.similarity import Registration
 from handpin.synthetic.camera_effects import CameraDrift, CameraEffects, interpolate_q
-from handpin.synthetic.images import cluttered_background
+from handpin.synthetic.images import cluttered_background, photo_background
 from handpin.synthetic.render import Camera, HandRenderer, Light
 from handpin.synthetic.rig import rig_for_hand
 
@@ -40,6 +40,7 @@ if TYPE_CHECKING:
 
 TRUTH_NAME, RIG_NAME = "truth.npz", "rig.yaml"
 _NOISE_MARGIN = 32  # [px] a noise field is this much larger than the image; frames take shifted crops
+BACKDROP_SHIFT_PX = -12  # [px] the right camera sees a backdrop behind the hand shifted by about its disparity
 
 
 @dataclass(frozen=True)
@@ -185,7 +186,10 @@ class SyntheticScene:
             has the same background, light and noise as the one without.
         effects: how the cameras differ from an ideal synchronised pair
             (:class:`~handpin.synthetic.camera_effects.CameraEffects`: right camera delay, auto exposure and
-            white balance drift), or None (the default) for none. The drift has its own random stream.
+            white balance drift, vignetting, MJPG), or None (the default) for none. The drift has its own
+            random stream.
+        backdrop: a (h, w, 3) uint8 BGR photograph behind the hand instead of the clutter (scaled to cover
+            the image; the right camera's cut shifted by ``BACKDROP_SHIFT_PX``), or None.
     """
 
     def __init__(
@@ -199,6 +203,7 @@ class SyntheticScene:
         clutter: bool = True,
         room: RoomClutter | None = None,
         effects: CameraEffects | None = None,
+        backdrop: Image | None = None,
     ) -> None:
         if (rig is None) != (cMm is None):
             raise InputError("give both rig and cMm (the model's placement in its left camera), or neither")
@@ -214,6 +219,8 @@ class SyntheticScene:
             cluttered_background(rng, rig.image_size) if clutter else np.full((h, w, 3), 128, np.uint8)
             for _ in range(2)
         )
+        if backdrop is not None:  # the same random draws as without: only the backgrounds change
+            self.backgrounds = tuple(photo_background(backdrop, rig.image_size, s) for s in (0, BACKDROP_SHIFT_PX))
         self._phases = tuple(rng.uniform(0.0, 2 * math.pi, 2))
         self._noise = tuple(SensorNoise(rng, noise_sigma, rig.image_size) for _ in range(2))
         self.room: Room | None = None
@@ -269,6 +276,8 @@ class SyntheticScene:
         left, right = (noise.apply(view.image, rng) for noise, view in zip(self._noise, views, strict=True))
         if self.drift is not None:
             left, right = self.drift[0].apply(left, float(t)), self.drift[1].apply(right, t_right)
+        if self.effects is not None:
+            left, right = self.effects.deliver(left), self.effects.deliver(right)
         markers = self.hand.marker_positions(q_checked)
         truth = FrameTruth(
             index=int(index),

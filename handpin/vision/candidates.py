@@ -22,7 +22,7 @@ from handpin.vision.background import BackgroundMemory, Region
 from handpin.vision.blobs import check_count, label_mask
 from handpin.vision.colors import ColorModel, check_colors
 from handpin.vision.lut import check_bgr_image
-from handpin.vision.marker_gate import MarkerGate, blob_shape
+from handpin.vision.marker_gate import MarkerGate, blob_shape, muted
 from handpin.vision.markers import REFRESH_EVERY, WINDOW_MARGIN, FrameSearch
 from handpin.vision.white import brighter_than_surroundings
 
@@ -59,7 +59,8 @@ class Candidate:
         color_distance: Mahalanobis distance of the blob's mean colour to the colours the table gives the
             marker (0 = their mean); NaN = not measured.
         reason: None = accepted; else why rejected: "too large", "too small", "elongated", "hollow",
-            "background", "too many" (beyond ``max_per_marker``).
+            "background", "too many" (beyond ``max_per_marker``), "muted" (a coloured marker's blob whose mean
+            colour, the camera's balance divided out, is less saturated than its colour's floor).
         solidity: area / convex hull area (1 = convex); NaN = not measured.
         holes: fraction of the area inside the blob's outline that is not the blob (0 = no hole); NaN = not
             measured.
@@ -298,19 +299,13 @@ class CandidateDetector:
         Accepted ones are sorted the most marker-like first (:meth:`_order`); beyond ``max_per_marker`` they
         are not measured (NaN measures), and :meth:`detect` marks them "too many".
         """
-        mask = label_mask(labels, k + 1)
-        bx, by, bw, bh = cv2.boundingRect(mask)
-        if bw * bh < NOISE_AREA:  # no pixel (an empty box), or too few for a blob that is not noise
+        cut = _cut(label_mask(labels, k + 1), dx, dy)
+        if cut is not None and k == 0:  # the white: brighter than its own surroundings (vision/white.py)
+            cut = _cut(brighter_than_surroundings(image, *cut, self._white_kernel()), cut[1], cut[2])
+        if cut is None:
             return [], []
-        mask = mask[by : by + bh, bx : bx + bw]
-        dx, dy = dx + bx, dy + by
-        if k == 0:  # the white: brighter than its own surroundings (vision/white.py); cut to what is left
-            mask = brighter_than_surroundings(image, mask, dx, dy, self._white_kernel())
-            bx, by, bw, bh = cv2.boundingRect(mask)
-            if bw * bh < NOISE_AREA:
-                return [], []
-            mask = mask[by : by + bh, bx : bx + bw]
-            dx, dy = dx + bx, dy + by
+        mask, dx, dy = cut
+        bh, bw = mask.shape
         ltype = cv2.CV_16U if ((bh + 1) // 2) * ((bw + 1) // 2) < 65535 else cv2.CV_32S
         count, components, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=ltype)
         rows = stats.tolist()
@@ -347,7 +342,9 @@ class CandidateDetector:
             fill, elongation, solidity, holes = blob_shape(blob, area)
             bgr = cv2.mean(image[box[1] : box[1] + h, box[0] : box[0] + w], mask=blob)
             distance = colors.distance(k, bgr[0], bgr[1], bgr[2])
-            why = gate_reason(area, fill, elongation, solidity, holes)
+            why = gate_reason(area, fill, elongation, solidity, holes) or muted(
+                k, bgr, getattr(self.colors, "scene_tint", None)
+            )
             cand = Candidate(k, uv, area, box, fill, elongation, distance, why, solidity, holes)
             (ok if why is None else bad).append(cand)
         return ok, bad
@@ -410,6 +407,14 @@ class CandidateDetector:
                 self.background.update(
                     k, [(c.uv[0], c.uv[1], c.area) for c in observed], chosen, self._regions[k], bool(learning)
                 )
+
+
+def _cut(mask: Image, dx: int, dy: int) -> tuple[Image, int, int] | None:
+    """A 0/255 mask cut at ``(dx, dy)`` cut to its pixels' box, and where that is; None if too few pixels."""
+    bx, by, bw, bh = cv2.boundingRect(mask)
+    if bw * bh < NOISE_AREA:  # no pixel (an empty box), or too few for a blob that is not noise
+        return None
+    return mask[by : by + bh, bx : bx + bw], dx + bx, dy + by
 
 
 def _with_reason(c: Candidate, reason: str) -> Candidate:

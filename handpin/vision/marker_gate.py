@@ -10,18 +10,20 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Sequence
 
 import cv2
 import numpy as np
 
 from handpin.exceptions import InputError
+from handpin.model import MARKER_NAMES
+from handpin.vision.lut import DEFAULT_HSV_RANGES
 
 if TYPE_CHECKING:
     from handpin.types import Image
     from handpin.vision.stereo import StereoRig
 
-__all__ = ["WORKING_RANGE", "MarkerGate", "blob_shape"]
+__all__ = ["WORKING_RANGE", "MarkerGate", "blob_shape", "muted"]
 
 WORKING_RANGE = (0.25, 1.5)  # [m] nearest and farthest distance of a marker from a camera
 # The gate (docs/vision.md derives each bound):
@@ -31,6 +33,9 @@ MIN_AREA_FLOOR = 6  # [px] fewer pixels have no measurable shape
 MAX_ELONGATION = 4.0  # smeared to aspect 3 a disc has 2.5, a third of a disc 2.4
 MIN_FILL = 0.2  # the same two fill 0.39 and 0.36 of their enclosing circle; an ellipse of aspect 5 0.2
 MIN_SOLIDITY = 0.5  # area / convex hull area: a disc with a third left behind a finger as wide has 0.56
+# A coloured marker's blob, its mean colour with the camera's balance divided out, is at least as saturated as
+# the default table lets its pixels be (paint is saturated; pastel, beige, skin and grey are not)
+SAT_FLOOR = (0.0, *(DEFAULT_HSV_RANGES[name].sat[0] for name in MARKER_NAMES[1:]))
 MAX_HOLES = 0.25  # unlabelled part of the outline's inside: a ring of inner radius R / 2 has 0.25, a disc 0
 
 
@@ -110,6 +115,21 @@ class MarkerGate:
         if holes > MAX_HOLES or solidity < MIN_SOLIDITY:
             return "hollow"
         return None
+
+
+def muted(marker: int, bgr: Sequence[float], tint: Sequence[float] | None) -> str | None:
+    """Reason "muted" if a coloured marker's blob of mean colour ``bgr`` is less saturated than ``SAT_FLOOR``.
+
+    ``tint``: the camera's balance (B/G, R/G; an adaptive model's scene tint), divided out first, so a balance
+    that pulls a pastel or beige surface's blue and red apart does not make it a marker's colour; None = neutral.
+    The white (marker 0) has its own rule (:mod:`~handpin.vision.white`).
+    """
+    if marker == 0:
+        return None
+    tb, tr = (1.0, 1.0) if tint is None else (float(tint[0]), float(tint[1]))
+    b, g, r = bgr[0] / tb, bgr[1], bgr[2] / tr
+    top = max(b, g, r)
+    return "muted" if top <= 0 or (top - min(b, g, r)) / top < SAT_FLOOR[marker] else None
 
 
 def blob_shape(blob: Image, area: int) -> tuple[float, float, float, float]:
