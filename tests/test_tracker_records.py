@@ -50,8 +50,9 @@ def test_keypoints_are_null_until_registered_then_the_models_joints_in_the_left_
         truths.append(truth)
     assert [r.to_dict()["keypoints"] is None for r in records[:9]] == [True] * 9 and records[9].registered
     for record in records[9:]:
-        # exactly the output q's joints, through the registration, into the left camera's frame
-        expected = tracker.registration.inverse_apply(hand.keypoint_positions(record.q))
+        # exactly the output q's joints of the model tracked with (the coarse proportions fitted at registration),
+        # through the registration, into the left camera's frame
+        expected = tracker.registration.inverse_apply(tracker.hand.keypoint_positions(record.q))
         np.testing.assert_allclose(record.keypoints, expected, atol=1e-12)
     # and so, against the truth in the camera frame: within the tracker's accuracy
     cMm = scene.cMm
