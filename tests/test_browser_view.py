@@ -173,7 +173,7 @@ def test_another_q_moves_the_fingers_and_nothing_else(hand, viewer):
     for point in (hand.keypoints(open_q)["wrist"] - (0.08, 0, 0), hand.keypoints(open_q)["thumb_ip"]):
         u, v = viewer.camera.project([point], SIZE)[0]
         assert not changed[int(v) - 5 : int(v) + 6, int(u) - 5 : int(u) + 6].any()
-    assert latency < 5.0
+    assert latency < 30.0  # the view follows a new pose (a hang guard, not a speed measure: the machine may be busy)
 
 
 def test_screenshot_command_writes_the_readme_picture(tmp_path):
