@@ -34,6 +34,7 @@ if TYPE_CHECKING:
     from handpin.io.recording import StereoRecorder
     from handpin.io.sinks import MultiSink
     from handpin.model import HandModel
+    from handpin.registration.similarity import Registration
     from handpin.synthetic.demo import DemoRun
     from handpin.tracker import TrackerConfig
     from handpin.vision.stereo import StereoRig
@@ -62,6 +63,7 @@ def _check_args(args: argparse.Namespace) -> None:
     if args.cams:
         _check_cams(args)
     args.controls = camera_controls(args, args.cams, args.demo)
+    _check_outputs(args)
     if args.save_registration:
         _check_writable_folder("--save-registration", args.save_registration, Path(args.save_registration).parent)
     if args.fixed_colors and args.colors:
@@ -98,6 +100,24 @@ def _check_args(args: argparse.Namespace) -> None:
         else:
             args.registration = str(recording.registration)
             print(f"using the recording's registration {recording.registration}", file=sys.stderr)
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """No existing output file or non-empty output folder is replaced without ``--force``; formats known."""
+    from handpin.io.output_paths import check_distinct, check_output_file, check_output_folder
+    from handpin.io.sinks import check_sink_path
+
+    args.out = args.out or []
+    for out in args.out:
+        check_sink_path(out)
+        check_output_file(out, "--out", args.force)
+    if args.save_registration:
+        check_output_file(args.save_registration, "--save-registration", args.force)
+    check_distinct([("--out", out) for out in args.out] + [("--save-registration", args.save_registration)])
+    if args.record:
+        check_output_folder(args.record, "--record", args.force)
+    if args.debug_images:
+        check_output_folder(args.debug_images, "--debug-images", args.force)
 
 
 def _check_cams(args: argparse.Namespace) -> None:
@@ -179,12 +199,28 @@ def _tracker_config(args: argparse.Namespace, live: bool) -> TrackerConfig:
 def _open_outputs(args: argparse.Namespace, stack: contextlib.ExitStack) -> MultiSink | None:
     from handpin.io.sinks import MultiSink, UdpSink, sink_for_path
 
-    sinks = []
-    if args.out:
-        sinks.append(stack.enter_context(sink_for_path(args.out)))
+    sinks = [stack.enter_context(sink_for_path(out)) for out in args.out]
     if args.udp:
         sinks.append(stack.enter_context(UdpSink(args.udp)))
     return MultiSink(sinks) if sinks else None
+
+
+def _start_outputs(
+    args: argparse.Namespace,
+    outputs: MultiSink | None,
+    hand: HandModel,
+    source: StereoSource,
+    registration: Registration | None,
+) -> None:
+    """The header record (and a given registration's record) to every output, before any frame."""
+    if outputs is None:
+        return
+    from handpin.io.metadata import header_record, registration_record
+
+    where = "demo" if args.demo else " ".join(args.cams)
+    outputs.start(header_record(hand, shape_file=args.shape, rig_file=args.calib, fps=source.fps, source=where))
+    if registration is not None:
+        outputs.registered(registration_record(registration, given=args.registration))
 
 
 def _open_viewer(args: argparse.Namespace, hand: HandModel, stack: contextlib.ExitStack) -> HandViewer | None:
@@ -223,6 +259,7 @@ def track(args: argparse.Namespace) -> int:
         except InputError as exc:  # a registration of another side or hand length: name its file
             raise InputError(f"{args.registration}: {exc}" if registration is not None else str(exc)) from None
         outputs = _open_outputs(args, stack)
+        _start_outputs(args, outputs, hand, source, registration)
         recorder = _open_recorder(args, source, rig, stack)
         debug = (
             DebugImages(args.debug_images, args.debug_every or DEBUG_EVERY, source.fps, status.message)
@@ -232,6 +269,7 @@ def track(args: argparse.Namespace) -> int:
         viewer = _open_viewer(args, hand, stack)
         realtime = args.demo and (args.realtime if args.realtime is not None else viewer is not None)
         run = TrackRun(source, tracker, status, outputs, recorder, viewer, demo, debug, realtime, args.max_frames)
+        run.written_registration = registration
         try:
             code = track_loop(run)
         finally:
@@ -285,7 +323,9 @@ def _open_recorder(
         return None
     from handpin.io.recording import StereoRecorder
 
-    return stack.enter_context(StereoRecorder(args.record, source.fps or 30.0, source.image_size, rig=rig))
+    return stack.enter_context(
+        StereoRecorder(args.record, source.fps or 30.0, source.image_size, rig=rig, overwrite=args.force)
+    )
 
 
 def _save_registration(args: argparse.Namespace, run: TrackRun, given: bool) -> None:

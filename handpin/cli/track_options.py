@@ -91,7 +91,19 @@ def _add_model_options(p: ArgumentParser) -> None:
 
 def _add_output_options(p: ArgumentParser) -> None:
     """Where the records, the recording, the debug images and the view go; when to stop."""
-    p.add_argument("--out", metavar="POSES.jsonl|.csv", help="write one record per frame")
+    p.add_argument(
+        "--out",
+        action="append",
+        metavar="POSES.jsonl|.csv|.bvh",
+        help="write one record per frame; the extension picks the format (JSONL, CSV, BVH); "
+        "may be given several times; - is JSONL on standard output",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="overwrite existing output files (--out, --save-registration) and write into "
+        "non-empty --record / --debug-images folders",
+    )
     p.add_argument("--udp", metavar="HOST:PORT", help="send one JSON datagram per frame")
     p.add_argument(
         "--record",

@@ -59,6 +59,7 @@ class TrackRun:
     found: list[int] = field(default_factory=lambda: [0, 0])  # frames in which each camera found a marker-like blob
     triangulated: IntArray = field(default_factory=lambda: _counts((6,)))  # frames each marker was triangulated in
     ending: str | None = None  # how the run stopped early (Ctrl-C, SIGTERM, a camera lost), said at the end
+    written_registration: Registration | None = None  # the last registration the outputs were given
 
 
 def _counts(shape: tuple[int, ...]) -> IntArray:
@@ -127,9 +128,8 @@ class DebugImages:
 def closing_line(args: argparse.Namespace, run: TrackRun) -> str:
     """One line: how many frames went where."""
     frames = f"{run.status.frames} frames ({run.registered_frames} registered)"
-    where = []
-    if args.out:
-        where.append(str(args.out))
+    where: list[str] = []
+    where.extend(str(out) for out in args.out or ())
     if args.udp:
         where.append(f"UDP {args.udp}")
     if run.recorder is not None:
@@ -227,6 +227,8 @@ def _step(run: TrackRun, frame: StereoFrame) -> None:
         run.recorder.write(frame)
     record = tracker.step(frame)
     if run.outputs is not None:
+        if tracker.registration is not None and tracker.registration is not run.written_registration:
+            _write_registration(run, record.frame, record.t)
         run.outputs.write(record)
     stats = tracker.stats
     if stats.candidates is not None:
@@ -248,6 +250,21 @@ def _step(run: TrackRun, frame: StereoFrame) -> None:
         run.demo.observe(record, tracker.q)
     run.status.update(
         record, missing=tracker.missing(), problem=tracker.registration_problem, drifted=tracker.color_drift()
+    )
+
+
+def _write_registration(run: TrackRun, frame: int, t: float) -> None:
+    """The tracker's new registration (and the fit it came from) to the outputs, before the frame it applies to."""
+    from handpin.io.metadata import registration_record
+
+    tracker = run.tracker
+    assert run.outputs is not None and tracker.registration is not None
+    run.written_registration = tracker.registration
+    fit = tracker.registration_fit
+    if fit is not None and fit.registration is not tracker.registration:
+        fit = None
+    run.outputs.registered(
+        registration_record(tracker.registration, fit, frame=frame, t=t, marker_names=tracker.hand.marker_names)
     )
 
 

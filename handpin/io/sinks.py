@@ -12,6 +12,11 @@ small interface: ``write(record)``, ``flush()``, ``close()``, and ``with``.
   (s, each camera's own timestamp), ``skew_ms``, ``kp_<keypoint>_x/_y/_z`` (m,
   left camera frame) and ``state_<marker>``; an empty cell is a missing value.
 - :class:`UdpSink` sends the JSONL object of each frame as one UDP datagram.
+- ``.bvh``: :class:`handpin.io.bvh.BvhSink`, the hand model's skeleton and one frame per record.
+
+Before the frames, :meth:`Sink.start` gives each sink the run's header record, and
+:meth:`Sink.registered` each registration record when it is made (:mod:`handpin.io.metadata`):
+JSONL writes them as lines of their own, CSV as ``#`` comment lines.
 
 The file sinks flush to the operating system after every ``flush_every``
 frames (default 1: every frame, one ``write`` call) and on close, so a run
@@ -25,6 +30,7 @@ import csv
 import io
 import json
 import socket
+import sys
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any, Literal, TypeVar
@@ -36,7 +42,8 @@ from handpin.types import PathLike
 
 _S = TypeVar("_S", bound="Sink")
 
-SINK_EXTENSIONS = {".jsonl": "JsonlSink", ".csv": "CsvSink"}
+SINK_EXTENSIONS = {".jsonl": "JsonlSink", ".csv": "CsvSink", ".bvh": "BvhSink"}
+STDOUT = "-"
 
 
 class Sink:
@@ -51,6 +58,12 @@ class Sink:
     def write(self, record: FrameRecord) -> None:
         """Output one frame."""
         raise NotImplementedError
+
+    def start(self, header: dict[str, Any]) -> None:
+        """The run's header record, before any frame (:func:`~handpin.io.metadata.header_record`); no-op here."""
+
+    def registered(self, record: dict[str, Any]) -> None:
+        """A registration record, before the first frame it applies to; no-op here."""
 
     def flush(self) -> None:
         """Push everything written so far out of the process (no-op by default)."""
@@ -83,10 +96,24 @@ class _FileSink(Sink):
         self.path = Path(path)
         self.flush_every = flush_every
         self.frames_written = 0
+        self._stdout = str(path) == STDOUT
+        if self._stdout:
+            self._file = sys.stdout
+            return
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             # newline="" so the csv module's \r\n and JSONL's \n are written as given.
             self._file = open(self.path, "w", encoding="utf-8", newline="")
+        except OSError as exc:
+            raise InputError(f"cannot write output file {self.path}: {exc.strerror or exc}") from None
+
+    def _write_meta(self, text: str) -> None:
+        """Write a header or registration line (not a frame) and flush it."""
+        if self.closed:
+            raise ValueError(f"write to a closed {type(self).__name__}")
+        try:
+            self._file.write(text)
+            self._file.flush()
         except OSError as exc:
             raise InputError(f"cannot write output file {self.path}: {exc.strerror or exc}") from None
 
@@ -112,7 +139,7 @@ class _FileSink(Sink):
             return
         self.closed = True
         try:
-            self._file.close()  # flushes
+            self._file.flush() if self._stdout else self._file.close()  # close flushes
         except OSError as exc:
             raise InputError(f"cannot write output file {self.path}: {exc.strerror or exc}") from None
 
@@ -127,6 +154,14 @@ class JsonlSink(_FileSink):
         path: the file to (over)write; missing parent directories are created.
         flush_every: flush to the OS every this many frames (and on close).
     """
+
+    def start(self, header: dict[str, Any]) -> None:
+        """The header as the first line."""
+        self._write_meta(json.dumps(header) + "\n")
+
+    def registered(self, record: dict[str, Any]) -> None:
+        """The registration as a line of its own."""
+        self._write_meta(json.dumps(record) + "\n")
 
     def write(self, record: FrameRecord) -> None:
         """Append the frame as one JSON line."""
@@ -172,6 +207,14 @@ class CsvSink(_FileSink):
             + [f"kp_{k}_{axis}" for k in KEYPOINT_NAMES for axis in "xyz"]
             + [f"state_{m}" for m in marker_names]
         )
+
+    def start(self, header: dict[str, Any]) -> None:
+        """The header as a ``#`` comment line (JSON) before the column names."""
+        self._write_meta("# " + json.dumps(header) + "\n")
+
+    def registered(self, record: dict[str, Any]) -> None:
+        """The registration as a ``#`` comment line (JSON) between the rows."""
+        self._write_meta("# " + json.dumps(record) + "\n")
 
     def write(self, record: FrameRecord) -> None:
         """Append the frame as one row (the first record also writes the header)."""
@@ -301,6 +344,16 @@ class MultiSink(Sink):
         for s in self.sinks:
             s.write(record)
 
+    def start(self, header: dict[str, Any]) -> None:
+        """The header to every sink."""
+        for s in self.sinks:
+            s.start(header)
+
+    def registered(self, record: dict[str, Any]) -> None:
+        """The registration record to every sink."""
+        for s in self.sinks:
+            s.registered(record)
+
     def flush(self) -> None:
         """Flush every sink."""
         for s in self.sinks:
@@ -324,16 +377,33 @@ class MultiSink(Sink):
         return f"MultiSink({self.sinks!r})"
 
 
-def sink_for_path(path: PathLike, flush_every: int = 1) -> Sink:
-    """A file sink chosen by the extension of ``path``: ``.jsonl`` or ``.csv``."""
-    path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix == ".jsonl":
-        return JsonlSink(path, flush_every)
-    if suffix == ".csv":
-        return CsvSink(path, flush_every)
+def check_sink_path(path: PathLike) -> str:
+    """The format (an extension of :data:`SINK_EXTENSIONS`) of an output path, or an InputError.
+
+    ``-`` (standard output) and a non-regular file without a known extension (``/dev/null``, a FIFO)
+    are JSONL.
+    """
+    from handpin.io.output_paths import is_regular_target
+
+    suffix = Path(str(path)).suffix.lower()
+    if suffix in SINK_EXTENSIONS:
+        return suffix
+    if not is_regular_target(path):
+        return ".jsonl"
     valid = ", ".join(SINK_EXTENSIONS)
     raise InputError(f"output file {path} has extension {suffix or '(none)'!r}; valid extensions are {valid}")
+
+
+def sink_for_path(path: PathLike, flush_every: int = 1) -> Sink:
+    """A file sink chosen by the extension of ``path`` (:func:`check_sink_path`): JSONL, CSV or BVH."""
+    suffix = check_sink_path(path)
+    if suffix == ".csv":
+        return CsvSink(path, flush_every)
+    if suffix == ".bvh":
+        from handpin.io.bvh import BvhSink
+
+        return BvhSink(path)
+    return JsonlSink(path, flush_every)
 
 
 def read_jsonl(path: PathLike) -> list[dict[str, Any]]:
