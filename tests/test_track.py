@@ -14,8 +14,8 @@ import handpin
 from handpin.cli.track import main
 from handpin.io.capture import StereoFrame
 from handpin.io.frame import JSON_KEYS
+from handpin.io.poses_file import read_poses
 from handpin.io.recording import StereoRecorder
-from handpin.io.sinks import read_jsonl
 from handpin.synthetic import SyntheticScene
 from handpin.synthetic.evaluation import accuracy
 from handpin.synthetic.motions import natural_sequence
@@ -24,6 +24,11 @@ SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "track.py"
 FPS = 30.0
 HIDDEN = (70, 95)  # frames in which the index marker is covered in the left image
 INDEX = handpin.MARKER_NAMES.index("index")
+
+
+def read_frames(path):
+    """The frame records of a poses file (its header and registration records left out)."""
+    return read_poses(path).frames
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +77,7 @@ def test_end_to_end_from_video_files(recording, hand, tmp_path):
     proc = subprocess.run([sys.executable, str(SCRIPT), *argv], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "registered from" in proc.stderr and "Traceback" not in proc.stderr
-    records = read_jsonl(out)
+    records = read_frames(out)
     assert [r["frame"] for r in records] == list(range(len(q_true)))  # every frame present
     rec0 = records[-1]
     assert tuple(rec0) == JSON_KEYS
@@ -106,7 +111,7 @@ def test_csv_output_and_max_frames(recording, tmp_path, capsys):
     # 12 frames are too few for the neutral-pose hold: nothing was measured, so the run failed (after writing)
     assert main(argv + ["--max-frames", "12"]) == 1
     lines = csv_path.read_text().splitlines()
-    assert len(lines) == 13 and lines[0].startswith("frame,t,")
+    assert len(lines) == 14 and lines[0].startswith('# {"type": "header"') and lines[1].startswith("frame,t,")
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-2] == f"track.py: wrote 12 frames (0 registered) to {csv_path}"
     assert err[-1].startswith("track.py: error: the hand was never registered") and "12 frames" in err[-1]
@@ -126,7 +131,7 @@ def test_a_video_run_ends_with_what_was_written_where_after_the_last_progress_li
     registered = [line for line in err if line.startswith("registered from")]
     assert len(registered) == 1
     closing = err[-1]
-    n_registered = sum(r["registered"] for r in read_jsonl(out))
+    n_registered = sum(r["registered"] for r in read_frames(out))
     assert closing.startswith(f"track.py: wrote 60 frames ({n_registered} registered) to {out} and UDP 127.0.0.1:9")
     assert progress[-1] == len(err) - 2  # nothing between the last progress line and the closing line
     assert 0 < n_registered < 60
@@ -143,7 +148,7 @@ def test_a_rig_that_does_not_belong_to_the_videos_is_named_and_exits_1(recording
     out, argv = _track(recording, tmp_path)
     argv[argv.index("--calib") + 1] = str(tmp_path / "other.yaml")
     assert main(argv + ["--max-frames", "40"]) == 1
-    assert len(read_jsonl(out)) == 40  # written and flushed all the same
+    assert len(read_frames(out)) == 40  # written and flushed all the same
     err = _stderr_lines(capsys)
     assert err[-1].startswith("track.py: error: no marker was ever triangulated in both cameras in 40 frames")
     assert f"the calibration {tmp_path / 'other.yaml'} likely does not belong to these cameras/videos" in err[-1]
@@ -154,7 +159,7 @@ def test_a_run_that_never_registers_exits_1_with_the_trackers_reason(recording, 
     """A right hand tracked as a left one: refused, and the last line names the fix."""
     out, argv = _track(recording, tmp_path)
     assert main(argv + ["--side", "left", "--max-frames", "60"]) == 1
-    records = read_jsonl(out)
+    records = read_frames(out)
     assert len(records) == 60 and not any(r["registered"] for r in records)
     err = _stderr_lines(capsys)
     assert err[-2] == f"track.py: wrote 60 frames (0 registered) to {out}"
@@ -199,7 +204,7 @@ def test_demo_recording_carries_its_rig_and_registration_and_replays_from_its_fo
     assert f"using the recording's stereo calibration {rec / 'rig.yaml'}" in err
     assert f"using the recording's registration {rec / 'registration.yaml'}" in err
     assert err[-1] == f"track.py: wrote 90 frames (90 registered) to {replay}"
-    original, replayed = read_jsonl(first), read_jsonl(replay)
+    original, replayed = read_frames(first), read_frames(replay)
     assert [r["frame"] for r in replayed] == list(range(90)) and all(r["registered"] for r in replayed)
     assert [r["t"] for r in replayed] == [r["t"] for r in original]  # the recording's timestamps
     # lossless videos, the same rig and registration: the same markers in the model frame
@@ -296,8 +301,8 @@ def test_a_rig_calibrated_at_another_size_of_the_same_aspect_is_scaled_and_track
     for calib in (directory / "rig.yaml", tmp_path / "small.yaml"):
         out, argv = _track(recording, tmp_path)
         argv[argv.index("--calib") + 1] = str(calib)
-        assert main([*argv, "--max-frames", "40"]) == 0
-        runs.append(read_jsonl(out))
+        assert main([*argv, "--max-frames", "40", "--force"]) == 0
+        runs.append(read_frames(out))
     err = capsys.readouterr().err
     assert "small.yaml was calibrated at 320x240; the videos are 640x480 images, the same aspect ratio" in err
     native, scaled = runs
@@ -412,7 +417,7 @@ def test_camera_lost_or_ctrl_c_mid_run_keeps_every_frame(recording, tmp_path, mo
     )
     out, argv = _track(recording, tmp_path)
     assert main(argv) == code
-    assert [r["frame"] for r in read_jsonl(out)] == list(range(45))
+    assert [r["frame"] for r in read_frames(out)] == list(range(45))
     err = capsys.readouterr().err
     assert "Traceback" not in err and "45 frames" in err
 
@@ -436,7 +441,7 @@ def test_sigterm_flushes_outputs_and_exits_143(tmp_path):
             proc.kill()
     assert proc.returncode == 143, err
     assert "terminated" in err and "Traceback" not in err
-    records = read_jsonl(out)  # complete lines only; every frame processed is there
+    records = read_frames(out)  # complete lines only; every frame processed is there
     assert len(records) >= 10 and [r["frame"] for r in records] == list(range(len(records)))
 
 
@@ -577,7 +582,7 @@ def test_cams_set_exposure_and_white_balance_and_warn_of_a_refused_property(tmp_
     assert [line for line in err if "warning" in line] == [
         "track.py: warning: camera 1 refused CAP_PROP_WB_TEMPERATURE = 4500; it keeps its own setting"
     ]
-    records = read_jsonl(out)
+    records = read_frames(out)
     assert len(records) == 3
     for r in records:  # each camera's grab time: the left one first, both on the clock of t
         t_left, t_right = r["t_cams"]
@@ -587,7 +592,7 @@ def test_cams_set_exposure_and_white_balance_and_warn_of_a_refused_property(tmp_
 def test_records_from_a_recording_carry_camera_times_and_a_plausible_latency(recording, tmp_path):
     out, argv = _track(recording, tmp_path)
     assert main(argv + ["--max-frames", "40"]) in (0, 1)
-    records = read_jsonl(out)
+    records = read_frames(out)
     assert len(records) == 40
     for r in records:
         assert r["t_cams"] == pytest.approx([r["t"], r["t"]], abs=1e-6)  # recorded from one synthetic clock
@@ -606,5 +611,5 @@ def test_delay_ms_fixes_the_delay_in_the_config_and_every_record(recording, tmp_
     assert _tracker_config(build_parser().parse_args(argv), False).delay == "estimate"  # the default: estimated
     assert _tracker_config(build_parser().parse_args(argv + ["--paper"]), False).delay == "off"
     assert main(argv + ["--skew-ms", "17", "--max-frames", "20"]) in (0, 1)
-    records = read_jsonl(out)
+    records = read_frames(out)
     assert len(records) == 20 and all(r["skew_ms"] == 17.0 for r in records)

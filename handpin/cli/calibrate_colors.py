@@ -38,6 +38,7 @@ import numpy as np
 
 from handpin.cli import EXIT_OK, positive_float
 from handpin.exceptions import InputError
+from handpin.io.output_paths import check_output_file
 from handpin.vision.blobs import find_markers
 from handpin.vision.lut import BACKGROUND, DEFAULT_THRESHOLD, MARKER_NAMES, ColorLUT
 from handpin.vision.marker_gate import WORKING_RANGE, MarkerGate
@@ -127,6 +128,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"size of each colour region [standard deviations] (default {DEFAULT_THRESHOLD:g})",
     )
     parser.add_argument("--out", type=Path, metavar="LUT.npz", help="the colour table to write")
+    parser.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     _add_check_arguments(parser)
 
 
@@ -287,6 +289,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--out LUT.npz is needed: the colour table to write")
     if args.out.suffix != ".npz":
         raise InputError(f"--out {args.out}: a colour table is written as .npz")
+    check_output_file(args.out, "--out", args.force)
     samples, loaded = collect_samples(args.groups, args.radius)
     lut = ColorLUT.from_samples(samples, threshold=args.threshold)
     lut.meta["images"] = [path for path, _ in loaded]

@@ -42,6 +42,7 @@ from handpin.cli import EXIT_ERROR, EXIT_OK, ArgumentParser, parse, positive_flo
 from handpin.cli import run as run_cli
 from handpin.cli.camera_options import add_camera_options, camera_controls, fit_rig
 from handpin.exceptions import InputError
+from handpin.io.output_paths import check_output_file
 from handpin.model import DIGITS, FINGERS, KEYPOINT_NAMES
 from handpin.shape.hand import SEGMENTS, HandShape
 
@@ -76,6 +77,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "order, any frame, NaN = not seen (no cameras)",
     )
     parser.add_argument("--out", required=True, metavar="HAND.yaml", help="the hand shape file to write")
+    parser.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     parser.add_argument("--side", choices=("right", "left"), default="right", help="the hand (default right)")
     cams = parser.add_argument_group("with --cams")
     cams.add_argument(
@@ -126,6 +128,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def run(args: argparse.Namespace) -> int:
     """Measure the hand the options say, write the shape, print the report; the caller maps handpin errors."""
     out = _check_out(args.out)
+    check_output_file(out, "--out", args.force)
     if args.from_keypoints is not None:
         given = [
             name

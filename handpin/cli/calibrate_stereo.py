@@ -33,6 +33,7 @@ from handpin.cli import ArgumentParser, parse, positive_float, positive_int
 from handpin.cli import run as run_cli
 from handpin.cli.camera_options import add_camera_options, camera_controls
 from handpin.exceptions import CalibrationError, CaptureError, InputError
+from handpin.io.output_paths import check_output_file
 from handpin.vision.calibration import MIN_PAIRS, Chessboard, calibrate_stereo, find_corners
 
 if TYPE_CHECKING:
@@ -78,6 +79,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--square", type=positive_float, required=True, metavar="M", help="side of one square in metres, e.g. 0.025"
     )
     parser.add_argument("--out", type=Path, required=True, metavar="RIG.yaml", help="rig file to write")
+    parser.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     parser.add_argument(
         "--min-pairs",
         type=positive_int,
@@ -109,6 +111,7 @@ def run(args: argparse.Namespace) -> int:
     board = Chessboard(cols, rows, square=args.square)
     if not args.out.parent.is_dir():
         raise InputError(f"--out {args.out}: folder {args.out.parent} does not exist")
+    check_output_file(args.out, "--out", args.force)
     square = square_warning(args.square)
     if square is not None:  # now, before a capture that may take minutes
         _warn(square)

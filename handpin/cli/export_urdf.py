@@ -46,6 +46,7 @@ def build_parser() -> ArgumentParser:
         help="skin surface to marker centre [m] (default 0.005, or the shape's)",
     )
     p.add_argument("-o", "--output", default="-", help="output file, or - for stdout (default)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing -o file")
     p.add_argument("--summary", action="store_true", help="print a summary of the model to stderr")
     return p
 
@@ -73,8 +74,10 @@ def summary(hand: HandModel) -> str:
 
 def export(args: argparse.Namespace) -> int:
     """Build the model the options describe and write its URDF (and the summary)."""
+    from handpin.io.output_paths import check_output_file
     from handpin.model import load_hand
 
+    check_output_file(args.output, "-o", args.force)
     hand = load_hand(
         args.hand_length, args.side, args.shape, forearm_length=args.forearm_length, marker_offset=args.marker_offset
     )

@@ -13,7 +13,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from handpin.exceptions import InputError
+from handpin.io.frame import FrameRecord
 from handpin.io.metadata import HEADER, REGISTRATION
 from handpin.io.sinks import read_jsonl
 from handpin.model import KEYPOINT_NAMES, MARKER_NAMES
@@ -135,3 +138,44 @@ def _row_object(cells: dict[str, str]) -> dict[str, Any]:
 def _xyz(cells: dict[str, str], prefix: str) -> list[float] | None:
     values = [cells[f"{prefix}_{a}"] for a in "xyz"]
     return None if "" in values else [float(v) for v in values]
+
+
+def frame_record(obj: dict[str, Any], joint_names: tuple[str, ...]) -> FrameRecord:
+    """A Poses JSONL frame object as a :class:`FrameRecord` (for writing it to another format).
+
+    ``q`` null (not registered) becomes zeros with ``registered`` False; a joint missing from
+    ``q`` is an InputError naming it.
+    """
+    q_obj = obj.get("q")
+    q = np.zeros(len(joint_names))
+    if q_obj is not None:
+        missing = [n for n in joint_names if n not in q_obj]
+        if missing:
+            raise InputError(f"frame {obj.get('frame')}: no angle of joint {missing[0]} in q")
+        q = np.array([np.nan if q_obj[n] is None else q_obj[n] for n in joint_names], dtype=float)
+    markers_obj = obj.get("markers") or {}
+    names = tuple(markers_obj) or MARKER_NAMES
+    markers = np.array([markers_obj.get(m) or (np.nan,) * 3 for m in names], dtype=float)
+    errors_obj = obj.get("marker_error_mm") or {}
+    errors = np.array([np.nan if errors_obj.get(m) is None else errors_obj[m] / 1000.0 for m in names])
+    keypoints = obj.get("keypoints")
+    kp = None
+    if keypoints is not None:
+        kp = np.array([(np.nan,) * 3 if p is None else p for p in keypoints], dtype=float)
+    states = obj.get("marker_state")
+    t_cams = obj.get("t_cams")
+    return FrameRecord(
+        frame=int(obj["frame"]),
+        t=float(obj["t"]),
+        q=q,
+        joint_names=joint_names,
+        markers=markers,
+        marker_error=errors,
+        ms={k: float(v) for k, v in (obj.get("ms") or {}).items() if v is not None},
+        marker_names=names,
+        registered=bool(obj.get("registered", q_obj is not None)) and q_obj is not None,
+        t_cams=None if t_cams is None else (float(t_cams[0]), float(t_cams[1])),
+        skew_ms=obj.get("skew_ms"),
+        keypoints=kp,
+        marker_state=None if states is None else tuple(states.get(m) for m in names),
+    )

@@ -1,0 +1,121 @@
+"""scripts/convert.py: a recorded poses file in another format, chosen by the output's extension.
+
+    python scripts/convert.py poses.jsonl poses.bvh      # the hand's skeleton and its motion
+    python scripts/convert.py poses.jsonl poses.csv
+    python scripts/convert.py poses.csv poses.jsonl
+
+The input is a JSONL or CSV poses file (track.py --out); its header and registration records
+give the model (the person's shape, or the registration's coarse proportions) and the nominal
+frame rate; a file written before them is read with the default model and the rate of its
+timestamps. An existing output file is replaced only with --force.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import signal
+import sys
+from pathlib import Path
+from types import FrameType
+from typing import TYPE_CHECKING, NoReturn, Sequence
+
+from handpin.cli import EXIT_INTERRUPTED, EXIT_OK, ArgumentParser, parse, positive_float, run
+from handpin.exceptions import InputError
+
+if TYPE_CHECKING:
+    from handpin.io.poses_file import Poses
+    from handpin.io.sinks import Sink
+
+EXIT_TERMINATED = 143
+
+
+class _Terminated(BaseException):
+    """SIGTERM arrived: unwinds so that the output is closed (and so complete)."""
+
+
+def build_parser() -> ArgumentParser:
+    """The options of ``convert.py``."""
+    p = ArgumentParser(
+        prog="convert.py",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="\n\n".join(__doc__.split("\n\n")[1:]),
+    )
+    p.add_argument("input", metavar="POSES.jsonl|.csv", help="the poses file to read")
+    p.add_argument("output", metavar="OUT.bvh|.jsonl|.csv", help="the file to write (- : standard output)")
+    p.add_argument("--fps", type=positive_float, default=None, help="the frame rate (default: the file's)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    return p
+
+
+def _open_sink(output: str, poses: Poses, fps: float | None) -> Sink:
+    from handpin.io.sinks import check_sink_path, sink_for_path
+
+    if check_sink_path(output) == ".bvh":
+        from handpin.io.bvh import BvhSink
+
+        return BvhSink(output, fps=fps or poses.fps)
+    return sink_for_path(output)
+
+
+def _joint_names(poses: Poses) -> tuple[str, ...]:
+    if poses.header is not None and poses.header.get("joint_names"):
+        return tuple(poses.header["joint_names"])
+    for frame in poses.frames:
+        if frame.get("q"):
+            return tuple(frame["q"])
+    from handpin.model import load_hand
+
+    return load_hand().joint_names
+
+
+def convert(args: argparse.Namespace) -> int:
+    """Read the input, write every record of it to the output's format."""
+    from handpin.io.output_paths import check_output_file
+    from handpin.io.poses_file import frame_record, read_poses
+    from handpin.io.sinks import check_sink_path
+
+    check_sink_path(args.output)
+    if args.output != "-" and os.path.abspath(args.output) == os.path.abspath(args.input):
+        raise InputError(f"{args.output} is the input file; give the output another name")
+    if not Path(args.input).is_file():
+        raise InputError(f"{args.input}: no such file")
+    check_output_file(args.output, "output", args.force)
+    poses = read_poses(args.input)
+    names = _joint_names(poses)
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    code, written = EXIT_OK, 0
+    try:
+        with contextlib.ExitStack() as stack:
+            sink = stack.enter_context(_open_sink(args.output, poses, args.fps))
+            try:
+                for record in poses.events:
+                    kind = record.get("type")
+                    if kind == "header":
+                        sink.start(record)
+                    elif kind == "registration":
+                        sink.registered(record)
+                    elif kind is None:
+                        sink.write(frame_record(record, names))
+                        written += 1
+            except KeyboardInterrupt:
+                code = EXIT_INTERRUPTED
+            except _Terminated:
+                code = EXIT_TERMINATED
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    stopped = "" if code == EXIT_OK else " (stopped early)"
+    print(f"convert.py: wrote {written} frames of {args.input} to {args.output}{stopped}", file=sys.stderr)
+    return code
+
+
+def _raise_terminated(signum: int, frame: FrameType | None) -> NoReturn:
+    raise _Terminated()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``convert.py IN OUT``; returns the exit code (0 done, 2 user mistake, 130, 143)."""
+    args = parse(build_parser(), argv)
+    return run("convert.py", lambda: convert(args))
