@@ -51,13 +51,9 @@ def build_parser() -> ArgumentParser:
 
 
 def _open_sink(output: str, poses: Poses, fps: float | None) -> Sink:
-    from handpin.io.sinks import check_sink_path, sink_for_path
+    from handpin.io.outputs import open_output
 
-    if check_sink_path(output) == ".bvh":
-        from handpin.io.bvh import BvhSink
-
-        return BvhSink(output, fps=fps or poses.fps)
-    return sink_for_path(output)
+    return open_output(output, fps=fps or poses.fps)
 
 
 def _joint_names(poses: Poses) -> tuple[str, ...]:
@@ -74,10 +70,10 @@ def _joint_names(poses: Poses) -> tuple[str, ...]:
 def convert(args: argparse.Namespace) -> int:
     """Read the input, write every record of it to the output's format."""
     from handpin.io.output_paths import check_output_file
+    from handpin.io.outputs import output_format
     from handpin.io.poses_file import frame_record, read_poses
-    from handpin.io.sinks import check_sink_path
 
-    check_sink_path(args.output)
+    output_format(args.output)
     if args.output != "-" and os.path.abspath(args.output) == os.path.abspath(args.input):
         raise InputError(f"{args.output} is the input file; give the output another name")
     if not Path(args.input).is_file():

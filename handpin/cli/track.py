@@ -105,11 +105,11 @@ def _check_args(args: argparse.Namespace) -> None:
 def _check_outputs(args: argparse.Namespace) -> None:
     """No existing output file or non-empty output folder is replaced without ``--force``; formats known."""
     from handpin.io.output_paths import check_distinct, check_output_file, check_output_folder
-    from handpin.io.sinks import check_sink_path
+    from handpin.io.outputs import output_format
 
     args.out = args.out or []
     for out in args.out:
-        check_sink_path(out)
+        output_format(out)
         check_output_file(out, "--out", args.force)
     if args.save_registration:
         check_output_file(args.save_registration, "--save-registration", args.force)
@@ -197,9 +197,10 @@ def _tracker_config(args: argparse.Namespace, live: bool) -> TrackerConfig:
 
 
 def _open_outputs(args: argparse.Namespace, stack: contextlib.ExitStack) -> MultiSink | None:
-    from handpin.io.sinks import MultiSink, UdpSink, sink_for_path
+    from handpin.io.outputs import open_output
+    from handpin.io.sinks import MultiSink, UdpSink
 
-    sinks = [stack.enter_context(sink_for_path(out)) for out in args.out]
+    sinks = [stack.enter_context(open_output(out)) for out in args.out]
     if args.udp:
         sinks.append(stack.enter_context(UdpSink(args.udp)))
     return MultiSink(sinks) if sinks else None

@@ -40,12 +40,12 @@ class Poses:
 
     @property
     def fps(self) -> float | None:
-        """The source's nominal rate from the header, else from the frames' median time step; None if unknown."""
+        """The source's nominal rate from the header, else from the frames' median time step [Hz]; None if unknown."""
         if self.header is not None and self.header.get("fps"):
             return float(self.header["fps"])
         times = [f["t"] for f in self.frames if f.get("t") is not None]
         steps = sorted(b - a for a, b in zip(times, times[1:], strict=False) if b > a)
-        return 1.0 / steps[len(steps) // 2] if steps else None
+        return round(1.0 / steps[len(steps) // 2], 2) if steps else None  # times are kept to 1 us
 
 
 def read_poses(path: PathLike) -> Poses:

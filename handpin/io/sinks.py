@@ -12,7 +12,7 @@ small interface: ``write(record)``, ``flush()``, ``close()``, and ``with``.
   (s, each camera's own timestamp), ``skew_ms``, ``kp_<keypoint>_x/_y/_z`` (m,
   left camera frame) and ``state_<marker>``; an empty cell is a missing value.
 - :class:`UdpSink` sends the JSONL object of each frame as one UDP datagram.
-- ``.bvh``: :class:`handpin.io.bvh.BvhSink`, the hand model's skeleton and one frame per record.
+- BVH: :class:`handpin.io.bvh.BvhSink`; :func:`handpin.io.outputs.open_output` picks any format.
 
 Before the frames, :meth:`Sink.start` gives each sink the run's header record, and
 :meth:`Sink.registered` each registration record when it is made (:mod:`handpin.io.metadata`):
@@ -42,7 +42,7 @@ from handpin.types import PathLike
 
 _S = TypeVar("_S", bound="Sink")
 
-SINK_EXTENSIONS = {".jsonl": "JsonlSink", ".csv": "CsvSink", ".bvh": "BvhSink"}
+SINK_EXTENSIONS = {".jsonl": "JsonlSink", ".csv": "CsvSink"}
 STDOUT = "-"
 
 
@@ -377,33 +377,21 @@ class MultiSink(Sink):
         return f"MultiSink({self.sinks!r})"
 
 
-def check_sink_path(path: PathLike) -> str:
-    """The format (an extension of :data:`SINK_EXTENSIONS`) of an output path, or an InputError.
+def sink_for_path(path: PathLike, flush_every: int = 1) -> Sink:
+    """A file sink chosen by the extension of ``path``: ``.jsonl`` or ``.csv``.
 
-    ``-`` (standard output) and a non-regular file without a known extension (``/dev/null``, a FIFO)
-    are JSONL.
+    ``-`` (standard output) and a non-regular file without either extension (``/dev/null``, a
+    FIFO) are JSONL. Every format, BVH included: :func:`handpin.io.outputs.open_output`.
     """
     from handpin.io.output_paths import is_regular_target
 
     suffix = Path(str(path)).suffix.lower()
-    if suffix in SINK_EXTENSIONS:
-        return suffix
-    if not is_regular_target(path):
-        return ".jsonl"
-    valid = ", ".join(SINK_EXTENSIONS)
-    raise InputError(f"output file {path} has extension {suffix or '(none)'!r}; valid extensions are {valid}")
-
-
-def sink_for_path(path: PathLike, flush_every: int = 1) -> Sink:
-    """A file sink chosen by the extension of ``path`` (:func:`check_sink_path`): JSONL, CSV or BVH."""
-    suffix = check_sink_path(path)
     if suffix == ".csv":
         return CsvSink(path, flush_every)
-    if suffix == ".bvh":
-        from handpin.io.bvh import BvhSink
-
-        return BvhSink(path)
-    return JsonlSink(path, flush_every)
+    if suffix == ".jsonl" or not is_regular_target(path):
+        return JsonlSink(path, flush_every)
+    valid = ", ".join(SINK_EXTENSIONS)
+    raise InputError(f"output file {path} has extension {suffix or '(none)'!r}; valid extensions are {valid}")
 
 
 def read_jsonl(path: PathLike) -> list[dict[str, Any]]:
