@@ -1,5 +1,6 @@
 """scripts/track.py end to end on recorded synthetic video, and its failure behaviour."""
 
+import json
 import signal
 import subprocess
 import sys
@@ -425,7 +426,8 @@ def test_camera_lost_or_ctrl_c_mid_run_keeps_every_frame(recording, tmp_path, mo
 def test_sigterm_flushes_outputs_and_exits_143(tmp_path):
     out = tmp_path / "poses.jsonl"
     proc = subprocess.Popen(
-        [sys.executable, str(SCRIPT), "--demo", "--no-viz", "--realtime", "--seconds", "30", "--out", str(out)],
+        [sys.executable, str(SCRIPT), "--demo", "--no-viz", "--realtime", "--seconds", "30", "--out", str(out)]
+        + ["--out", str(tmp_path / "poses.bvh")],
         stderr=subprocess.PIPE,
         text=True,
     )
@@ -443,6 +445,8 @@ def test_sigterm_flushes_outputs_and_exits_143(tmp_path):
     assert "terminated" in err and "Traceback" not in err
     records = read_frames(out)  # complete lines only; every frame processed is there
     assert len(records) >= 10 and [r["frame"] for r in records] == list(range(len(records)))
+    bvh = (tmp_path / "poses.bvh").read_text()  # written whole on the way out, a line per frame
+    assert f"\nFrames: {len(records)}\n" in bvh and len(bvh.split("MOTION\n")[1].splitlines()) == len(records) + 2
 
 
 def test_camera_frustums_follow_the_whole_registration(hand):
@@ -613,3 +617,76 @@ def test_delay_ms_fixes_the_delay_in_the_config_and_every_record(recording, tmp_
     assert main(argv + ["--skew-ms", "17", "--max-frames", "20"]) in (0, 1)
     records = read_frames(out)
     assert len(records) == 20 and all(r["skew_ms"] == 17.0 for r in records)
+
+
+def test_records_begin_with_a_header_and_each_registration_precedes_the_first_frame_it_applies_to(
+    recording, hand, tmp_path, capsys
+):
+    out, argv = _track(recording, tmp_path)
+    csv_path = tmp_path / "poses.csv"
+    assert main([*argv, "--out", str(csv_path), "--max-frames", "60"]) == 0
+    lines = out.read_text().splitlines()
+    header = json.loads(lines[0])
+    assert header["type"] == "header" and header["handpin"] == handpin.__version__
+    assert header["joint_names"] == list(hand.joint_names) and header["keypoint_names"] == list(handpin.KEYPOINT_NAMES)
+    assert header["rig"] == str(recording[0] / "rig.yaml") and header["fps"] == pytest.approx(FPS)
+    assert header["hand"]["hand_length"] == 0.2 and header["hand"]["side"] == "right"
+    assert header["units"]["q"] == "rad" and header["units"]["keypoints"] == "m, left camera frame"
+    objects = [json.loads(line) for line in lines[1:]]
+    kinds = [o.get("type") for o in objects]
+    assert kinds.count("registration") == 1 and kinds.count("header") == 0
+    at = kinds.index("registration")
+    registration = objects[at]
+    assert not any(o["registered"] for o in objects[:at]) and objects[at + 1]["registered"]
+    assert registration["frame"] == objects[at + 1]["frame"] and len(registration["proportions"]) == 6
+    assert registration["rms_mm"] > 0 and set(registration["marker_residual_mm"]) == set(hand.marker_names)
+    assert all(set(o) == set(JSON_KEYS) for o in objects if "type" not in o)  # frame lines as they were
+    # the CSV carries the same records as # comment lines, and reads back to the same frames
+    jsonl, csv_poses = read_poses(out), read_poses(csv_path)
+    assert csv_poses.header == jsonl.header and csv_poses.registrations == jsonl.registrations
+    assert csv_poses.frames == jsonl.frames
+
+
+def test_an_existing_output_is_refused_unless_forced_and_left_as_it_was(recording, tmp_path, capsys):
+    out, argv = _track(recording, tmp_path)
+    out.write_text("660 lines of an earlier run\n")
+    assert main([*argv, "--max-frames", "5"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"track.py: error: --out {out} exists; give --force to overwrite it, or another name"
+    assert out.read_text() == "660 lines of an earlier run\n"
+    registration = tmp_path / "reg.yaml"
+    registration.write_text("kept\n")
+    other = ["--out", str(tmp_path / "new.jsonl"), "--max-frames", "5"]
+    assert main([*argv[:-2], *other, "--save-registration", str(registration)]) == 2
+    assert "--save-registration" in capsys.readouterr().err and registration.read_text() == "kept\n"
+    assert main([*argv[:-2], "--out", str(out), "--out", str(out), "--force", "--max-frames", "5"]) == 2
+    assert "also given" in capsys.readouterr().err
+    for folder_option in ("--record", "--debug-images"):
+        folder = tmp_path / folder_option.strip("-")
+        folder.mkdir()
+        (folder / "left.avi").write_text("an earlier recording")
+        assert main([*argv[:-2], *other, folder_option, str(folder)]) == 2
+        assert "is not empty; give --force" in capsys.readouterr().err
+    assert not (tmp_path / "new.jsonl").exists()
+    # --force: written as asked (the short run fails to register, exit 1, but the file is the new run's)
+    assert main([*argv, "--max-frames", "5", "--force"]) == 1
+    assert len(read_frames(out)) == 5
+
+
+def test_dev_null_and_stdout_are_written_as_asked(recording, tmp_path, capsys):
+    _, argv = _track(recording, tmp_path)
+    argv[argv.index("--out") + 1] = "/dev/null"
+    assert main([*argv, "--max-frames", "3", "--registration", str(_identity_registration(tmp_path))]) == 0
+    capsys.readouterr()
+    argv[argv.index("--out") + 1] = "-"
+    assert main([*argv, "--max-frames", "3", "--registration", str(_identity_registration(tmp_path))]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [json.loads(line).get("type") for line in lines] == ["header", "registration", None, None, None]
+    assert json.loads(lines[1])["given"] == str(tmp_path / "reg.yaml")
+
+
+def _identity_registration(tmp_path):
+    path = tmp_path / "reg.yaml"
+    if not path.exists():
+        handpin.Registration.identity().save(path)
+    return path
