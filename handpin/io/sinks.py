@@ -185,7 +185,8 @@ class CsvSink(_FileSink):
     value (marker not measured, NaN) is an empty cell; a stage absent from a
     later record is an empty cell too. A later record with other joint or
     marker names, or a stage the header lacks, is an InputError (the columns
-    cannot change mid-file). A run with no frames leaves an empty file.
+    cannot change mid-file). The header and registration records (:meth:`start`,
+    :meth:`registered`) are ``# `` comment lines of JSON; a run with no frames has no column names.
     """
 
     def __init__(self, path: PathLike, flush_every: int = 1):
