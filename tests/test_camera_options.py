@@ -166,7 +166,7 @@ def test_calibrate_stereo_captures_at_the_size_asked_and_calibrates_at_it(tmp_pa
 def test_calibrate_capture_options_for_other_sources_are_one_line_errors(argv, match, tmp_path, capsys):
     argv = [a.replace("RIG", _rig((64, 48), tmp_path / "rig.yaml")) for a in argv]
     board = ["--board", "9x6", "--square", "0.025"] if argv[0] == "stereo" else []
-    out = str(tmp_path / ("rig.yaml" if argv[0] == "stereo" else "h.yaml"))
+    out = str(tmp_path / ("new_rig.yaml" if argv[0] == "stereo" else "h.yaml"))
     assert calibrate.main([*argv, *board, "--out", out, "--capture-fps", "60"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and match in err[0], err

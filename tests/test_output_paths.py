@@ -42,6 +42,8 @@ def test_two_options_naming_one_file_are_refused(tmp_path):
     with pytest.raises(InputError, match="also given"):
         check_distinct([("--out", tmp_path / "a.jsonl"), ("--out", tmp_path / "." / "a.jsonl")])
     check_distinct([("--out", "/dev/null"), ("--out", "/dev/null"), ("--out", "-")])
+    with pytest.raises(InputError, match="standard output takes one"):
+        check_distinct([("--out", "-"), ("--out", "-")])
 
 
 def test_export_urdf_refuses_an_existing_file_unless_forced(tmp_path, capsys):

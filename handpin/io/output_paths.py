@@ -57,15 +57,19 @@ def check_output_folder(path: PathLike, option: str, force: bool = False) -> Non
     if not target.exists():
         return
     if not target.is_dir():
-        raise InputError(f"{option} {path} exists and is not a folder")
+        raise InputError(f"cannot write {option} {path}: it exists and is not a folder")
     if not force and any(target.iterdir()):
         raise InputError(f"{option} {path} is not empty; give --force to write into it, or a new folder")
 
 
 def check_distinct(paths: list[tuple[str, PathLike]]) -> None:
-    """InputError if two options name the same regular file (the second would replace the first)."""
+    """InputError if two options name the same regular file (the second would replace the first), or ``-`` twice."""
     seen: dict[str, str] = {}
     for option, path in paths:
+        if path is not None and str(path) == STDOUT:
+            if STDOUT in seen:
+                raise InputError(f"{option} - is also given as {seen[STDOUT]}; standard output takes one output")
+            seen[STDOUT] = f"{option} -"
         if path is None or str(path) == STDOUT or not is_regular_target(path):
             continue
         key = os.path.abspath(str(path))
