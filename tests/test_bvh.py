@@ -239,6 +239,10 @@ def test_convert_jsonl_to_bvh_at_the_files_rate_and_old_files_without_a_header(h
     text = (tmp_path / "p.bvh").read_text()
     assert parse_bvh(text)[2] == pytest.approx(1 / 25.0)
     assert_fk_equal(text, hand, qs)
+    # through CSV (its # comment lines carry the header): the same BVH
+    assert convert_main([str(tmp_path / "p.jsonl"), str(tmp_path / "p.csv")]) == 0
+    assert convert_main([str(tmp_path / "p.csv"), str(tmp_path / "via_csv.bvh")]) == 0
+    assert (tmp_path / "via_csv.bvh").read_text() == text
     # a file written before headers: the default model, the rate of its timestamps (60 Hz here)
     lines = (tmp_path / "p.jsonl").read_text().splitlines()[1:]
     (tmp_path / "old.jsonl").write_text("\n".join(lines) + "\n")
