@@ -1,5 +1,6 @@
 """scripts/track.py end to end on recorded synthetic video, and its failure behaviour."""
 
+import json
 import signal
 import subprocess
 import sys
@@ -14,8 +15,8 @@ import handpin
 from handpin.cli.track import main
 from handpin.io.capture import StereoFrame
 from handpin.io.frame import JSON_KEYS
+from handpin.io.poses_file import read_poses
 from handpin.io.recording import StereoRecorder
-from handpin.io.sinks import read_jsonl
 from handpin.synthetic import SyntheticScene
 from handpin.synthetic.evaluation import accuracy
 from handpin.synthetic.motions import natural_sequence
@@ -24,6 +25,11 @@ SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "track.py"
 FPS = 30.0
 HIDDEN = (70, 95)  # frames in which the index marker is covered in the left image
 INDEX = handpin.MARKER_NAMES.index("index")
+
+
+def read_frames(path):
+    """The frame records of a poses file (its header and registration records left out)."""
+    return read_poses(path).frames
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +78,7 @@ def test_end_to_end_from_video_files(recording, hand, tmp_path):
     proc = subprocess.run([sys.executable, str(SCRIPT), *argv], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "registered from" in proc.stderr and "Traceback" not in proc.stderr
-    records = read_jsonl(out)
+    records = read_frames(out)
     assert [r["frame"] for r in records] == list(range(len(q_true)))  # every frame present
     rec0 = records[-1]
     assert tuple(rec0) == JSON_KEYS
@@ -106,7 +112,7 @@ def test_csv_output_and_max_frames(recording, tmp_path, capsys):
     # 12 frames are too few for the neutral-pose hold: nothing was measured, so the run failed (after writing)
     assert main(argv + ["--max-frames", "12"]) == 1
     lines = csv_path.read_text().splitlines()
-    assert len(lines) == 13 and lines[0].startswith("frame,t,")
+    assert len(lines) == 14 and lines[0].startswith('# {"type": "header"') and lines[1].startswith("frame,t,")
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-2] == f"track.py: wrote 12 frames (0 registered) to {csv_path}"
     assert err[-1].startswith("track.py: error: the hand was never registered") and "12 frames" in err[-1]
@@ -126,7 +132,7 @@ def test_a_video_run_ends_with_what_was_written_where_after_the_last_progress_li
     registered = [line for line in err if line.startswith("registered from")]
     assert len(registered) == 1
     closing = err[-1]
-    n_registered = sum(r["registered"] for r in read_jsonl(out))
+    n_registered = sum(r["registered"] for r in read_frames(out))
     assert closing.startswith(f"track.py: wrote 60 frames ({n_registered} registered) to {out} and UDP 127.0.0.1:9")
     assert progress[-1] == len(err) - 2  # nothing between the last progress line and the closing line
     assert 0 < n_registered < 60
@@ -143,7 +149,7 @@ def test_a_rig_that_does_not_belong_to_the_videos_is_named_and_exits_1(recording
     out, argv = _track(recording, tmp_path)
     argv[argv.index("--calib") + 1] = str(tmp_path / "other.yaml")
     assert main(argv + ["--max-frames", "40"]) == 1
-    assert len(read_jsonl(out)) == 40  # written and flushed all the same
+    assert len(read_frames(out)) == 40  # written and flushed all the same
     err = _stderr_lines(capsys)
     assert err[-1].startswith("track.py: error: no marker was ever triangulated in both cameras in 40 frames")
     assert f"the calibration {tmp_path / 'other.yaml'} likely does not belong to these cameras/videos" in err[-1]
@@ -154,7 +160,7 @@ def test_a_run_that_never_registers_exits_1_with_the_trackers_reason(recording, 
     """A right hand tracked as a left one: refused, and the last line names the fix."""
     out, argv = _track(recording, tmp_path)
     assert main(argv + ["--side", "left", "--max-frames", "60"]) == 1
-    records = read_jsonl(out)
+    records = read_frames(out)
     assert len(records) == 60 and not any(r["registered"] for r in records)
     err = _stderr_lines(capsys)
     assert err[-2] == f"track.py: wrote 60 frames (0 registered) to {out}"
@@ -199,7 +205,7 @@ def test_demo_recording_carries_its_rig_and_registration_and_replays_from_its_fo
     assert f"using the recording's stereo calibration {rec / 'rig.yaml'}" in err
     assert f"using the recording's registration {rec / 'registration.yaml'}" in err
     assert err[-1] == f"track.py: wrote 90 frames (90 registered) to {replay}"
-    original, replayed = read_jsonl(first), read_jsonl(replay)
+    original, replayed = read_frames(first), read_frames(replay)
     assert [r["frame"] for r in replayed] == list(range(90)) and all(r["registered"] for r in replayed)
     assert [r["t"] for r in replayed] == [r["t"] for r in original]  # the recording's timestamps
     # lossless videos, the same rig and registration: the same markers in the model frame
@@ -296,8 +302,8 @@ def test_a_rig_calibrated_at_another_size_of_the_same_aspect_is_scaled_and_track
     for calib in (directory / "rig.yaml", tmp_path / "small.yaml"):
         out, argv = _track(recording, tmp_path)
         argv[argv.index("--calib") + 1] = str(calib)
-        assert main([*argv, "--max-frames", "40"]) == 0
-        runs.append(read_jsonl(out))
+        assert main([*argv, "--max-frames", "40", "--force"]) == 0
+        runs.append(read_frames(out))
     err = capsys.readouterr().err
     assert "small.yaml was calibrated at 320x240; the videos are 640x480 images, the same aspect ratio" in err
     native, scaled = runs
@@ -412,7 +418,7 @@ def test_camera_lost_or_ctrl_c_mid_run_keeps_every_frame(recording, tmp_path, mo
     )
     out, argv = _track(recording, tmp_path)
     assert main(argv) == code
-    assert [r["frame"] for r in read_jsonl(out)] == list(range(45))
+    assert [r["frame"] for r in read_frames(out)] == list(range(45))
     err = capsys.readouterr().err
     assert "Traceback" not in err and "45 frames" in err
 
@@ -420,7 +426,8 @@ def test_camera_lost_or_ctrl_c_mid_run_keeps_every_frame(recording, tmp_path, mo
 def test_sigterm_flushes_outputs_and_exits_143(tmp_path):
     out = tmp_path / "poses.jsonl"
     proc = subprocess.Popen(
-        [sys.executable, str(SCRIPT), "--demo", "--no-viz", "--realtime", "--seconds", "30", "--out", str(out)],
+        [sys.executable, str(SCRIPT), "--demo", "--no-viz", "--realtime", "--seconds", "30", "--out", str(out)]
+        + ["--out", str(tmp_path / "poses.bvh")],
         stderr=subprocess.PIPE,
         text=True,
     )
@@ -436,8 +443,10 @@ def test_sigterm_flushes_outputs_and_exits_143(tmp_path):
             proc.kill()
     assert proc.returncode == 143, err
     assert "terminated" in err and "Traceback" not in err
-    records = read_jsonl(out)  # complete lines only; every frame processed is there
+    records = read_frames(out)  # complete lines only; every frame processed is there
     assert len(records) >= 10 and [r["frame"] for r in records] == list(range(len(records)))
+    bvh = (tmp_path / "poses.bvh").read_text()  # written whole on the way out, a line per frame
+    assert f"\nFrames: {len(records)}\n" in bvh and len(bvh.split("MOTION\n")[1].splitlines()) == len(records) + 2
 
 
 def test_camera_frustums_follow_the_whole_registration(hand):
@@ -577,7 +586,7 @@ def test_cams_set_exposure_and_white_balance_and_warn_of_a_refused_property(tmp_
     assert [line for line in err if "warning" in line] == [
         "track.py: warning: camera 1 refused CAP_PROP_WB_TEMPERATURE = 4500; it keeps its own setting"
     ]
-    records = read_jsonl(out)
+    records = read_frames(out)
     assert len(records) == 3
     for r in records:  # each camera's grab time: the left one first, both on the clock of t
         t_left, t_right = r["t_cams"]
@@ -587,7 +596,7 @@ def test_cams_set_exposure_and_white_balance_and_warn_of_a_refused_property(tmp_
 def test_records_from_a_recording_carry_camera_times_and_a_plausible_latency(recording, tmp_path):
     out, argv = _track(recording, tmp_path)
     assert main(argv + ["--max-frames", "40"]) in (0, 1)
-    records = read_jsonl(out)
+    records = read_frames(out)
     assert len(records) == 40
     for r in records:
         assert r["t_cams"] == pytest.approx([r["t"], r["t"]], abs=1e-6)  # recorded from one synthetic clock
@@ -606,5 +615,78 @@ def test_delay_ms_fixes_the_delay_in_the_config_and_every_record(recording, tmp_
     assert _tracker_config(build_parser().parse_args(argv), False).delay == "estimate"  # the default: estimated
     assert _tracker_config(build_parser().parse_args(argv + ["--paper"]), False).delay == "off"
     assert main(argv + ["--skew-ms", "17", "--max-frames", "20"]) in (0, 1)
-    records = read_jsonl(out)
+    records = read_frames(out)
     assert len(records) == 20 and all(r["skew_ms"] == 17.0 for r in records)
+
+
+def test_records_begin_with_a_header_and_each_registration_precedes_the_first_frame_it_applies_to(
+    recording, hand, tmp_path, capsys
+):
+    out, argv = _track(recording, tmp_path)
+    csv_path = tmp_path / "poses.csv"
+    assert main([*argv, "--out", str(csv_path), "--max-frames", "60"]) == 0
+    lines = out.read_text().splitlines()
+    header = json.loads(lines[0])
+    assert header["type"] == "header" and header["handpin"] == handpin.__version__
+    assert header["joint_names"] == list(hand.joint_names) and header["keypoint_names"] == list(handpin.KEYPOINT_NAMES)
+    assert header["rig"] == str(recording[0] / "rig.yaml") and header["fps"] == pytest.approx(FPS)
+    assert header["hand"]["hand_length"] == 0.2 and header["hand"]["side"] == "right"
+    assert header["units"]["q"] == "rad" and header["units"]["keypoints"] == "m, left camera frame"
+    objects = [json.loads(line) for line in lines[1:]]
+    kinds = [o.get("type") for o in objects]
+    assert kinds.count("registration") == 1 and kinds.count("header") == 0
+    at = kinds.index("registration")
+    registration = objects[at]
+    assert not any(o["registered"] for o in objects[:at]) and objects[at + 1]["registered"]
+    assert registration["frame"] == objects[at + 1]["frame"] and len(registration["proportions"]) == 6
+    assert registration["rms_mm"] > 0 and set(registration["marker_residual_mm"]) == set(hand.marker_names)
+    assert all(set(o) == set(JSON_KEYS) for o in objects if "type" not in o)  # frame lines as they were
+    # the CSV carries the same records as # comment lines, and reads back to the same frames
+    jsonl, csv_poses = read_poses(out), read_poses(csv_path)
+    assert csv_poses.header == jsonl.header and csv_poses.registrations == jsonl.registrations
+    assert csv_poses.frames == jsonl.frames
+
+
+def test_an_existing_output_is_refused_unless_forced_and_left_as_it_was(recording, tmp_path, capsys):
+    out, argv = _track(recording, tmp_path)
+    out.write_text("660 lines of an earlier run\n")
+    assert main([*argv, "--max-frames", "5"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"track.py: error: --out {out} exists; give --force to overwrite it, or another name"
+    assert out.read_text() == "660 lines of an earlier run\n"
+    registration = tmp_path / "reg.yaml"
+    registration.write_text("kept\n")
+    other = ["--out", str(tmp_path / "new.jsonl"), "--max-frames", "5"]
+    assert main([*argv[:-2], *other, "--save-registration", str(registration)]) == 2
+    assert "--save-registration" in capsys.readouterr().err and registration.read_text() == "kept\n"
+    assert main([*argv[:-2], "--out", str(out), "--out", str(out), "--force", "--max-frames", "5"]) == 2
+    assert "also given" in capsys.readouterr().err
+    for folder_option in ("--record", "--debug-images"):
+        folder = tmp_path / folder_option.strip("-")
+        folder.mkdir()
+        (folder / "left.avi").write_text("an earlier recording")
+        assert main([*argv[:-2], *other, folder_option, str(folder)]) == 2
+        assert "is not empty; give --force" in capsys.readouterr().err
+    assert not (tmp_path / "new.jsonl").exists()
+    # --force: written as asked (the short run fails to register, exit 1, but the file is the new run's)
+    assert main([*argv, "--max-frames", "5", "--force"]) == 1
+    assert len(read_frames(out)) == 5
+
+
+def test_dev_null_and_stdout_are_written_as_asked(recording, tmp_path, capsys):
+    _, argv = _track(recording, tmp_path)
+    argv[argv.index("--out") + 1] = "/dev/null"
+    assert main([*argv, "--max-frames", "3", "--registration", str(_identity_registration(tmp_path))]) == 0
+    capsys.readouterr()
+    argv[argv.index("--out") + 1] = "-"
+    assert main([*argv, "--max-frames", "3", "--registration", str(_identity_registration(tmp_path))]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [json.loads(line).get("type") for line in lines] == ["header", "registration", None, None, None]
+    assert json.loads(lines[1])["given"] == str(tmp_path / "reg.yaml")
+
+
+def _identity_registration(tmp_path):
+    path = tmp_path / "reg.yaml"
+    if not path.exists():
+        handpin.Registration.identity().save(path)
+    return path
