@@ -48,7 +48,7 @@ from benchmarks.camera_conditions import (
     motion,
     run_condition,
 )
-from handpin.cli import positive_float
+from handpin.cli import positive_float, seed_int
 from handpin.exceptions import InputError
 
 if TYPE_CHECKING:
@@ -73,7 +73,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"length of each sequence [s] at 30 fps, the {NEUTRAL_HOLD:g} s neutral hold included; "
         f"at least {MIN_SECONDS:g} (default 10)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the scene, the motions and the drift (default 0)")
+    parser.add_argument(
+        "--seed", type=seed_int, default=0, help="seed of the scene, the motions and the drift (default 0)"
+    )
     parser.add_argument(
         "--cluttered", action="store_true", help="render over the cluttered background instead of a plain grey room"
     )

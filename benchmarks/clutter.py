@@ -42,7 +42,7 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from handpin.cli import positive_float
+from handpin.cli import positive_float, seed_int
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
@@ -70,7 +70,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=12.0,
         help="length of each sequence [s] at 30 fps, neutral hold included; at least 6.8 (default 12)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the scenes and motions (default 0)")
+    parser.add_argument("--seed", type=seed_int, default=0, help="seed of the scenes and motions (default 0)")
 
 
 def _tracked_frames() -> TrackedFrames:

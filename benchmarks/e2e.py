@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from handpin.cli import int_at_least, positive_float
+from handpin.cli import int_at_least, positive_float, seed_int
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
@@ -34,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--seconds", type=positive_float, default=9.0, help="length of the rendered sequence [s] at 30 fps (default 9)"
     )
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=seed_int, default=0)
     parser.add_argument(
         "--repeat",
         type=int_at_least(1, "whole number of rounds"),

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
 
-from handpin.cli import positive_float
+from handpin.cli import positive_float, seed_int
 
 if TYPE_CHECKING:
     from handpin.ik.problem import IKResult
@@ -38,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--seconds", type=positive_float, default=4.0, help="length of each motion after the hold [s] (default 4)"
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the motions and the noise (default 0)")
+    parser.add_argument("--seed", type=seed_int, default=0, help="seed of the motions and the noise (default 0)")
     parser.add_argument(
         "--noise",
         type=float,

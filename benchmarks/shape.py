@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from handpin.cli import positive_float
+from handpin.cli import positive_float, seed_int
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
@@ -38,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--spread", type=float, default=0.15, help="segments drawn up to this fraction off the defaults (default 0.15)"
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the hands, motions and noise (default 0)")
+    parser.add_argument("--seed", type=seed_int, default=0, help="seed of the hands, motions and noise (default 0)")
     parser.add_argument(
         "--noise",
         type=float,

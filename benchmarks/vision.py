@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Callable, Iterator
 
 import numpy as np
 
-from handpin.cli import int_at_least, positive_float
+from handpin.cli import int_at_least, positive_float, seed_int
 from handpin.synthetic import images
 from handpin.vision.blobs import find_markers
 from handpin.vision.lut import ColorLUT
@@ -43,7 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=300,
         help="stereo pairs to time (default 300)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
+    parser.add_argument("--seed", type=seed_int, default=0, help="scene seed (default 0)")
     parser.add_argument("--noise", type=positive_float, default=2.5, help="sensor noise sigma [levels] (default 2.5)")
     parser.add_argument(
         "--occlusion",

@@ -157,31 +157,16 @@ def test_cli_prints_focal_lengths_and_baseline_and_no_warning_for_a_plausible_ri
     assert "warning" not in captured.err
 
 
-def test_cli_warns_that_square_is_in_metres_when_given_millimetres(board_files, tmp_path, capsys):
+@pytest.mark.parametrize(("square", "hint"), [("25", "give --square 0.025"), ("2.5", "give --square 0.025")])
+def test_cli_refuses_a_square_in_millimetres_or_centimetres(board_files, tmp_path, capsys, square, hint):
+    """A 1000 x too large square would write a rig with a 120 m baseline: refused before any work, one line."""
     out = tmp_path / "rig.yaml"
-    assert (
-        main(
-            [
-                "--left",
-                str(board_files / "l" / "*.png"),
-                "--right",
-                str(board_files / "r" / "*.png"),
-                "--board",
-                "9x6",
-                "--square",
-                "25",
-                "--out",
-                str(out),
-            ]
-        )
-        == 0
-    )
-    captured = capsys.readouterr()
-    assert re.search(r"baseline: 1[12]\d{4}\.\d mm", captured.out)  # 1000 x too long: what the user saw
-    warnings = captured.err.strip().splitlines()
-    assert len(warnings) == 2 and all(w.startswith("calibrate.py stereo: warning: ") for w in warnings)
-    assert "--square is in metres" in warnings[0] and "give --square 0.025" in warnings[0]
-    assert re.search(r"the baseline is 1[12]\d{4} mm, implausible .*--square is in metres", warnings[1])
+    argv = ["--left", str(board_files / "l" / "*.png"), "--right", str(board_files / "r" / "*.png")]
+    assert main([*argv, "--board", "9x6", "--square", square, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("calibrate.py stereo: error: --square ")
+    assert "--square is in metres" in err[0] and hint in err[0]
+    assert not out.exists()
 
 
 def test_swapped_image_sets_put_the_right_camera_at_negative_x(pairs, truth):
@@ -290,7 +275,7 @@ def test_cli_usage_errors_exit_2_with_one_line(board_files, capsys, args, messag
     assert re.search(message, lines[0]), lines[0]
 
 
-def test_cli_reports_a_camera_that_does_not_open(tmp_path, capsys):
+def test_cli_reports_a_video_file_that_does_not_open(tmp_path, capsys):
     code = main(
         [
             "--cams",
@@ -304,8 +289,9 @@ def test_cli_reports_a_camera_that_does_not_open(tmp_path, capsys):
             str(tmp_path / "rig.yaml"),
         ]
     )
-    assert code == 1
-    assert capsys.readouterr().err.strip().endswith("no_left.avi could not be opened")
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith("no_left.avi (missing, not a video, or a codec this OpenCV build lacks)")
 
 
 def test_the_calibrate_script_dispatches_to_stereo(board_files, tmp_path):

@@ -117,8 +117,8 @@ def test_images_of_different_sizes_are_refused(tmp_path):
         VideoStereoSource(tmp_path / "big" / "left.avi", tmp_path / "small" / "right.avi")
 
 
-def test_a_camera_that_does_not_open_is_a_capture_error():
-    with pytest.raises(CaptureError, match=r"^camera 99 did not open \(is it connected\? try --cams 0 1\)$"):
+def test_a_camera_that_does_not_open_is_bad_input():
+    with pytest.raises(InputError, match=r"^camera 99 did not open: no such camera, or another program is using it"):
         VideoStereoSource(99, "98")
 
 

@@ -82,6 +82,7 @@ def int_at_least(minimum: int, what: str = "whole number") -> Callable[[str], in
 
 
 positive_int = int_at_least(1)  # argparse type: a whole number >= 1
+seed_int = int_at_least(0, "seed (a whole number)")  # argparse type: a random seed, as numpy takes it
 
 
 def parse(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> argparse.Namespace:

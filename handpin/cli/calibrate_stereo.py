@@ -11,10 +11,9 @@ both (move the board between captures; Ctrl-C stops early)::
     scripts/calibrate.py stereo --cams 0 1 --pairs 15 --board 9x6 --square 0.025 --out rig.yaml
 
 Besides the reprojection errors it prints each camera's focal length and the
-baseline, and warns about what usually means a wrong argument: a square size
-that looks like millimetres (``--square`` is in metres), a baseline no desk rig
-has, and image sets given the wrong way round (the ``--right`` camera to the
-left of the ``--left`` one).
+baseline. A square size that looks like millimetres is refused (``--square``
+is in metres); a baseline no desk rig has and image sets given the wrong way
+round (the ``--right`` camera to the left of the ``--left`` one) are warnings.
 """
 
 from __future__ import annotations
@@ -33,6 +32,7 @@ from handpin.cli import ArgumentParser, parse, positive_float, positive_int
 from handpin.cli import run as run_cli
 from handpin.cli.camera_options import add_camera_options, camera_controls
 from handpin.exceptions import CalibrationError, CaptureError, InputError
+from handpin.io.camera_source import camera_not_open
 from handpin.vision.calibration import MIN_PAIRS, Chessboard, calibrate_stereo, find_corners
 
 if TYPE_CHECKING:
@@ -109,9 +109,9 @@ def run(args: argparse.Namespace) -> int:
     board = Chessboard(cols, rows, square=args.square)
     if not args.out.parent.is_dir():
         raise InputError(f"--out {args.out}: folder {args.out.parent} does not exist")
-    square = square_warning(args.square)
+    square = square_problem(args.square)
     if square is not None:  # now, before a capture that may take minutes
-        _warn(square)
+        raise InputError(square)
     controls = camera_controls(args, args.cams) if args.cams is not None else None
     if args.cams is None and (args.capture_size is not None or args.capture_fps is not None):
         raise InputError("--capture-size and --capture-fps set live cameras (--cams 0 1), not image files")
@@ -150,8 +150,8 @@ def focal_lengths(rig: StereoRig) -> str:
     )
 
 
-def square_warning(square: float) -> str | None:
-    """Why a ``--square`` of ``square`` metres is implausible for a printed board, or None."""
+def square_problem(square: float) -> str | None:
+    """Why a ``--square`` of ``square`` metres cannot be a printed board's square (it is refused), or None."""
     low, high = SQUARE_RANGE
     if low <= square <= high:
         return None
@@ -177,7 +177,7 @@ def rig_warnings(rig: StereoRig, square: float, sets: str) -> list[str]:
     if not BASELINE_RANGE[0] <= baseline <= BASELINE_RANGE[1]:
         cause = (
             f"--square is in metres (got {square:g})"
-            if square_warning(square) is not None
+            if square_problem(square) is not None
             else "check --square (in metres) and that both cameras saw the same board at the same moment"
         )
         warnings.append(
@@ -295,8 +295,9 @@ def _open_camera(source: str, controls: CameraControls | None = None) -> cv2.Vid
         cv2.utils.logging.setLogLevel(level)
     if not cap.isOpened():
         cap.release()
-        kind = "camera" if source.isdigit() else "video file"
-        raise CaptureError(f"{kind} {source} could not be opened")
+        if source.isdigit():
+            raise InputError(camera_not_open(source))
+        raise InputError(f"cannot open video file {source} (missing, not a video, or a codec this OpenCV build lacks)")
     if controls is not None:
         for prop, value in controls.mode_settings():
             cap.set(prop, value)

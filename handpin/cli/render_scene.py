@@ -17,7 +17,7 @@ from typing import Sequence
 
 import numpy as np
 
-from handpin.cli import EXIT_OK, ArgumentParser, parse, positive_float, run
+from handpin.cli import EXIT_OK, ArgumentParser, parse, positive_float, run, seed_int
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -30,7 +30,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="sequence length [s]; at least 6.8 (neutral hold + 5 motions)",
     )
     parser.add_argument("--fps", type=positive_float, default=30.0, help="frame rate [Hz]")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the motions, background, light and noise")
+    parser.add_argument("--seed", type=seed_int, default=0, help="seed of the motions, background, light and noise")
     parser.add_argument("--out", help="also write left.avi, right.avi, timestamps.csv, truth.npz, rig.yaml here")
     args = parse(parser, argv)
     return run(parser.prog, lambda: _report(args))

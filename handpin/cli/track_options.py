@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
-from handpin.cli import positive_float, positive_int
+from handpin.cli import positive_float, positive_int, seed_int
 from handpin.cli.camera_options import add_camera_options
 from handpin.cli.track_run import DEBUG_EVERY, DEBUG_FIRST_SECONDS, DEBUG_MAX_IMAGES
 
@@ -182,7 +182,7 @@ def _add_demo_options(p: ArgumentParser) -> None:
         default=None,
         help=f"length of the demo sequence [s] (default {DEMO_SECONDS:g})",
     )
-    p.add_argument("--seed", type=int, default=None, help="random seed of the demo scene (default 0)")
+    p.add_argument("--seed", type=seed_int, default=None, help="random seed of the demo scene (default 0)")
     p.add_argument(
         "--realtime",
         dest="realtime",

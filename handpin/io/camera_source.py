@@ -148,6 +148,13 @@ def parse_source(spec: SourceSpec) -> int | Path:
     raise InputError(f"a source must be a camera index or a video file path, got {spec!r}")
 
 
+def camera_not_open(index: int | str) -> str:
+    """What every command says when camera ``index`` does not open (bad input: exit 2)."""
+    return (
+        f"camera {index} did not open: no such camera, or another program is using it (check --cams, e.g. --cams 0 1)"
+    )
+
+
 def _describe(spec: int | Path) -> str:
     """How errors name a source: ``camera 0`` or the file path."""
     return f"camera {spec}" if isinstance(spec, int) else str(spec)
@@ -164,7 +171,7 @@ def _open(spec: int | Path) -> cv2.VideoCapture:
     if not cap.isOpened():
         cap.release()
         if isinstance(spec, int):
-            raise CaptureError(f"camera {spec} did not open (is it connected? try --cams 0 1)")
+            raise InputError(camera_not_open(spec))
         raise InputError(f"cannot decode video file {spec} (not a video, or a codec this OpenCV build lacks)")
     return cap
 
@@ -192,9 +199,10 @@ class VideoStereoSource(StereoSource):
     and the frames lost before it (``dropped_before``, in total ``dropped``).
 
     Raises:
-        CaptureError: a camera does not open or delivers no first frame.
-        InputError: a missing or undecodable file, files of different lengths,
-            images of different sizes, a malformed timestamps file.
+        CaptureError: a camera delivers no first frame.
+        InputError: a camera that does not open (:func:`camera_not_open`), a missing or
+            undecodable file, files of different lengths, images of different sizes, a
+            malformed timestamps file.
 
     ``read`` returns None at the end of a video file, and raises CaptureError
     if a camera stops delivering frames (the caller flushes its outputs).
