@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import os
 from types import SimpleNamespace
 
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 
 import handpin
 import handpin.cli.status as status_module
-from handpin.cli.status import WIDTH, StatusLine, format_missing, short_problem
+from handpin.cli.status import LOG_INTERVAL, WIDTH, StatusLine, format_missing, short_problem
 from handpin.io.frame import FrameRecord
 from handpin.model import MARKER_NAMES
 from handpin.registration.neutral_check import check_neutral_fit
@@ -71,13 +72,13 @@ def refusals():
 def test_nothing_missing_keeps_the_full_line():
     line = line_after(40)
     assert "40/300" in line and "30.0 fps" in line and "detect 1.20" in line and "ik 3.40" in line
-    assert "markers 6/6" in line and line.endswith("residual 1.2 mm") and "missing" not in line
+    assert "3-D markers 6/6" in line and line.endswith("residual 1.2 mm") and "missing" not in line
 
 
 @pytest.mark.parametrize("total", [300, None])
 def test_missing_markers_are_named_per_camera(total):
     line = line_after(40, total, seen=4, missing=["thumb L", "index R"])
-    assert "markers 4/6 | missing: thumb L, index R | residual 1.2 mm" in line
+    assert "3-D markers 4/6 | missing: thumb L, index R | residual 1.2 mm" in line
     assert len(line) <= WIDTH
 
 
@@ -96,16 +97,18 @@ def test_only_the_latest_frames_missing_markers_are_shown():
 @pytest.mark.parametrize("total", [99_999, None])
 def test_many_missing_markers_are_shortened_to_stay_within_the_width(total):
     line = line_after(40, total, seen=0, missing=EVERYTHING_MISSING)
-    assert len(line) <= WIDTH and "markers 0/6" in line
-    assert "missing: wri L+R, thu L+R, ind L+R, mid L+R, rin L+R, lit L+R" in line or "missing 12 (L 6, R 6)" in line
+    assert len(line) <= WIDTH and "3-D markers 0/6" in line
+    assert (
+        "missing: wri L+R, thu L+R, ind L+R, mid L+R, rin L+R, lit L+R" in line or "missing 12 views (L 6, R 6)" in line
+    )
 
 
 def test_format_missing_levels():
     missing = ["thumb L", "index L", "index R", "little R"]
     assert format_missing(missing) == "missing: thumb L, index L+R, little R"
     assert format_missing(missing, 1) == "missing: thu L, ind L+R, lit R"
-    assert format_missing(missing, 2) == "missing 4 (L 2, R 2)"
-    assert format_missing(["wrist R", "ring R"], 2) == "missing 2 (R 2)"
+    assert format_missing(missing, 2) == "missing 4 views (L 2, R 2)"
+    assert format_missing(["wrist R", "ring R"], 2) == "missing 2 views (R 2)"
     assert format_missing(["both cameras lost"], 0) == "missing: both cameras lost"  # shown as given
     assert format_missing([]) is None
 
@@ -158,3 +161,60 @@ def test_the_status_is_written_as_lines_into_a_file():
     status.close()
     lines = stream.getvalue().splitlines()
     assert len(lines) == 4 and all("missing: thumb L" in ln and ln.endswith("registering") for ln in lines)
+
+
+class _Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+@pytest.mark.parametrize("columns", [100, 64])
+def test_on_a_terminal_the_line_fits_its_width(monkeypatch, refusals, columns):
+    size = os.terminal_size((columns, 24))
+    monkeypatch.setattr(status_module.shutil, "get_terminal_size", lambda fallback=None: size)
+    status = StatusLine(300, stream=_Terminal(), interval=1e9)
+    assert status.width == columns - 1
+    for i in range(40):
+        status.update(record(i, registered=False, seen=0), missing=EVERYTHING_MISSING, problem=refusals["mirrored"])
+    line = status.line()
+    assert len(line) <= status.width and line.startswith(" 40/300 |   30.0 fps | 3-D markers 0/6 | missing 1")
+    if columns == 100:  # room for the start of the problem; a narrower terminal cuts the line's end, marked "..."
+        assert "| missing 12 views (L 6, R 6) | waiting: markers look" in line
+    status.update(record(40))  # nothing missing: the full line is too long, the stage times go first
+    assert len(status.line()) <= status.width and status.line().endswith("residual 1.2 mm")
+
+
+def test_a_very_narrow_terminal_still_gets_the_narrowest_line():
+    narrow = StatusLine(None, stream=_Terminal(), interval=1e9, width=10)
+    narrow.update(record(0))
+    assert narrow.width == status_module.MIN_WIDTH and len(narrow.line()) <= status_module.MIN_WIDTH
+
+
+@pytest.mark.parametrize("total", [300, None])
+def test_the_fields_keep_their_places_from_frame_to_frame(total):
+    status = StatusLine(total, stream=io.StringIO(), interval=1e9)
+    layouts = set()
+    for i in range(150):
+        status.update(record(i))
+        if i >= 2:  # from the second frame on the fps is measured
+            line = status.line()
+            layouts.add(tuple(k for k, c in enumerate(line) if c == "|"))
+    assert len(layouts) == 1  # frame 9 -> 10 -> 100 moves nothing
+
+
+def test_into_a_file_one_plain_line_per_second():
+    stream = io.StringIO()
+    status = StatusLine(300, stream=stream)  # 30 frames per second (steady_clock), 10 s
+    assert status.interval == LOG_INTERVAL == 1.0
+    for i in range(300):
+        status.update(record(i))
+    lines = stream.getvalue().splitlines()
+    assert len(lines) in (9, 10) and not any("\r" in line or "\x1b" in line for line in lines)
+
+
+def test_the_progress_bar_ends_at_max_frames(capsys):
+    from handpin.cli.track import main
+
+    assert main(["--demo", "--no-viz", "--fast", "--seconds", "8", "--max-frames", "4"]) == 1  # too short to register
+    progress = [line for line in capsys.readouterr().err.splitlines() if line.startswith("[")]
+    assert progress and progress[-1].startswith("[####################] 4/4 ")

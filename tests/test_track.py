@@ -122,7 +122,7 @@ def test_a_video_run_ends_with_what_was_written_where_after_the_last_progress_li
     assert main(argv + ["--max-frames", "60", "--udp", "127.0.0.1:9"]) == 0
     err = _stderr_lines(capsys)
     progress = [i for i, line in enumerate(err) if line.startswith("[")]
-    assert progress and err[progress[-1]].startswith("[") and "60/210" in err[progress[-1]]
+    assert progress and err[progress[-1]].startswith("[") and "60/60" in err[progress[-1]]  # --max-frames is the end
     registered = [line for line in err if line.startswith("registered from")]
     assert len(registered) == 1
     closing = err[-1]
@@ -331,7 +331,7 @@ def test_video_files_of_different_lengths(recording, tmp_path, capsys):
 
 def test_camera_that_does_not_open(recording, tmp_path, capsys):
     directory, _, _ = recording
-    assert main(["--cams", "97", "98", "--calib", str(directory / "rig.yaml"), "--no-viz"]) == 1
+    assert main(["--cams", "97", "98", "--calib", str(directory / "rig.yaml"), "--no-viz"]) == 2
     err = capsys.readouterr().err.strip()
     assert "camera 97" in err and len(err.splitlines()) == 1
 

@@ -191,7 +191,7 @@ def test_status_line_reports_fps_stages_markers_and_residual(hand):
         )
     status.close()
     last = stream.getvalue().strip().splitlines()[-1]
-    assert "10/10" in last and "fps" in last and "detect 1.00" in last and "markers 5/6" in last
+    assert "10/10" in last and "fps" in last and "detect 1.00" in last and "3-D markers 5/6" in last
     assert "residual 1.2 mm" in last
 
 
@@ -431,7 +431,7 @@ def test_status_line_shows_the_latency_and_once_known_the_delay(hand):
                 skew_ms=None if i < 4 else 12.25,
             )
         )
-    assert "| lat 3.2 ms |" in status.line() and "delay 12.2 ms" in status.line()
+    assert "| lat  3.2 ms |" in status.line() and "delay 12.2 ms" in status.line()  # fixed widths
     status = StatusLine(total_frames=None, stream=io.StringIO(), interval=1e9)
     status.update(
         FrameRecord(

@@ -1,15 +1,20 @@
 """The tracker's status line: fps, capture-to-output latency, per-stage milliseconds, markers seen, residual.
 
-On a terminal the line is redrawn in place a few times a second; into a file or
-pipe a full line is written every few seconds instead, so logs stay readable.
-It also names the markers each camera is missing (``missing: thumb L, index R``)
-and, until the hand is registered, why a neutral pose was not accepted; to make
-room for these it gives up detail (the stage times, the progress bar) so the
-line stays within :data:`WIDTH` characters.
+On a terminal the line is redrawn in place a few times a second, within the
+terminal's width (``shutil.get_terminal_size``); every figure has a fixed width
+so the fields stay put from frame to frame. Into a file or pipe one plain line
+is written per second instead, so logs stay readable.
+
+``3-D markers 4/6`` counts markers triangulated from both images; what is missing
+is counted in camera views, one per marker and camera (``missing: thumb L,
+index L+R``, shortened to ``missing 3 views (L 2, R 1)``). Until the hand is
+registered it also says why a neutral pose was not accepted; to make room it
+gives up detail (the stage times, the progress bar).
 """
 
 from __future__ import annotations
 
+import shutil
 import sys
 import time
 from collections import deque
@@ -24,7 +29,10 @@ if TYPE_CHECKING:
     from handpin.io.frame import FrameRecord
 
 SHOWN_STAGES = ("detect", "triangulate", "ik", "total")
-WIDTH = 120  # [characters] the longest line the missing markers and a registration problem may make
+WIDTH = 132  # [characters] the longest line into a file or pipe (on a terminal: its width)
+MIN_WIDTH = 40  # [characters] the narrowest line made, however narrow the terminal
+TTY_INTERVAL = 0.25  # [s] between redraws on a terminal
+LOG_INTERVAL = 1.0  # [s] between lines into a file or pipe
 PROBLEM_ROOM = 48  # [characters] a registration problem is cut to this before the missing names are counted
 CAMERAS = ("L", "R")  # how the tracker names the cameras in its missing list ("thumb L")
 
@@ -33,17 +41,28 @@ class StatusLine:
     """Accumulates per-frame figures and prints them now and then.
 
     Args:
-        total_frames: frames in the source (a progress bar), or None for live input.
+        total_frames: frames the run will track (a progress bar: the source's length or
+            ``--max-frames``, the smaller), or None for live input without an end.
         stream: where to write (default stderr).
-        interval: seconds between updates (default 0.25 on a terminal, 2 otherwise).
+        interval: seconds between updates (default :data:`TTY_INTERVAL` on a terminal,
+            :data:`LOG_INTERVAL` otherwise).
+        width: the longest line (default: the terminal's width less one on a terminal,
+            else :data:`WIDTH`; at least :data:`MIN_WIDTH`).
     """
 
     def __init__(
-        self, total_frames: int | None = None, stream: TextIO | None = None, interval: float | None = None
+        self,
+        total_frames: int | None = None,
+        stream: TextIO | None = None,
+        interval: float | None = None,
+        width: int | None = None,
     ) -> None:
         self.stream = stream or sys.stderr
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.interval = interval if interval is not None else (0.25 if self.tty else 2.0)
+        self.interval = interval if interval is not None else (TTY_INTERVAL if self.tty else LOG_INTERVAL)
+        if width is None:
+            width = shutil.get_terminal_size((WIDTH + 1, 24)).columns - 1 if self.tty else WIDTH
+        self.width = max(width, MIN_WIDTH)
         self.total = total_frames
         self.frames = 0
         self._times: deque[float] = deque(maxlen=120)
@@ -98,19 +117,16 @@ class StatusLine:
         return (len(self._times) - 1) / max(self._times[-1] - self._times[0], 1e-9)
 
     def line(self) -> str:
-        """The current status as one line of text.
+        """The current status as one line of text, at most :attr:`width` characters.
 
-        With nothing missing and no registration problem it is the full line.
-        Otherwise detail goes, step by step, until the line fits in
-        :data:`WIDTH`: the stage times but the total, the total, the progress
-        bar, the end of the problem's text (cut to :data:`PROBLEM_ROOM`), the
-        full marker names (three letters each), the names (a count instead),
-        and last the problem is cut to what room is left. The markers whose
-        colour drifted are shortened as the missing ones.
+        Detail goes, step by step, until the line fits: the stage times but the
+        total, the total, the progress bar, the end of the problem's text (cut to
+        :data:`PROBLEM_ROOM`), the full marker names (three letters each), the
+        names (a count of views instead), the latency and delay with the problem
+        cut to what room is left, and last the line's end. The markers whose colour drifted are shortened as
+        the missing ones.
         """
         problem = None if self._registered or self._problem is None else short_problem(self._problem)
-        if not self._missing and not self._drifted and problem is None:  # (nothing to shorten)
-            return self._join(True, SHOWN_STAGES, None, None)
         steps: tuple[tuple[bool, tuple[str, ...], int, int | None], ...] = (
             (True, SHOWN_STAGES, 0, None),
             (True, ("total",), 0, None),
@@ -123,37 +139,49 @@ class StatusLine:
         for bar, stages, level, room in steps:
             shown = problem if problem is None or room is None else _clip(problem, room)
             text = self._join(bar, stages, format_missing(self._missing, level), shown, level)
-            if len(text) <= WIDTH:
+            if len(text) <= self.width:
                 return text
-        if problem is None:
-            return text
-        rest = WIDTH - len(self._join(False, (), format_missing(self._missing, 2), "", 2))
-        return self._join(False, (), format_missing(self._missing, 2), _clip(problem, rest), 2)
+        missing = format_missing(self._missing, 2)
+        if problem is not None:
+            rest = self.width - len(self._join(False, (), missing, "", 2, timing=False))
+            problem = _clip(problem, rest, least=8)
+        text = self._join(False, (), missing, problem, 2, timing=False)
+        return text if len(text) <= self.width else text[: self.width - 3] + "..."
 
-    def _join(self, bar: bool, stages: Sequence[str], missing: str | None, problem: str | None, level: int = 0) -> str:
-        """The line from its parts: progress (with the bar?), fps, these stages, markers, missing, state.
+    def _join(
+        self,
+        bar: bool,
+        stages: Sequence[str],
+        missing: str | None,
+        problem: str | None,
+        level: int = 0,
+        timing: bool = True,
+    ) -> str:
+        """The line from its parts: progress (with the bar?), fps, latency and delay (``timing``), stages, markers ...
 
+        Every figure has a fixed width, so a field keeps its place from frame to frame.
         ``level``: how short the drifted markers are named (as :func:`format_missing`'s).
         """
         parts = []
         if self.total:
             done = min(self.frames / self.total, 1.0)
             bars = "#" * int(done * 20)
-            parts.append(f"[{bars:<20}] {self.frames}/{self.total}" if bar else f"{self.frames}/{self.total}")
+            count = f"{self.frames:>{len(str(self.total))}}/{self.total}"
+            parts.append(f"[{bars:<20}] {count}" if bar else count)
         else:
-            parts.append(f"frame {self.frames}")
+            parts.append(f"frame {self.frames:>6}")
         parts.append(f"{self.fps:6.1f} fps")
         latency = [m["latency"] for m in self._ms if "latency" in m]
-        if latency:
-            parts.append(f"lat {np.median(latency):.1f} ms")
-        if self._delay_ms is not None:
-            parts.append(f"delay {self._delay_ms:.1f} ms")
+        if latency and timing:
+            parts.append(f"lat {np.median(latency):4.1f} ms")
+        if self._delay_ms is not None and timing:
+            parts.append(f"delay {self._delay_ms:4.1f} ms")
         if self._ms and stages:
-            shown = [f"{s} {np.median([m.get(s, np.nan) for m in self._ms]):.2f}" for s in stages if s in self._ms[-1]]
+            shown = [f"{s} {np.median([m.get(s, np.nan) for m in self._ms]):4.2f}" for s in stages if s in self._ms[-1]]
             if shown:
                 parts.append("ms " + " ".join(shown))
         if self._seen:
-            parts.append(f"markers {self._seen[-1]}/6")
+            parts.append(f"3-D markers {self._seen[-1]}/6")
         if missing:
             parts.append(missing)
         drifted = format_missing(self._drifted, level, "colour off")
@@ -164,7 +192,7 @@ class StatusLine:
         elif not self._registered:
             parts.append("registering")
         else:
-            parts.append(f"residual {np.median(self._residual):.1f} mm" if self._residual else "residual -")
+            parts.append(f"residual {np.median(self._residual):3.1f} mm" if self._residual else "residual   - mm")
         return " | ".join(parts)
 
     def print(self, text: str) -> None:
@@ -200,8 +228,8 @@ def format_missing(missing: Sequence[str], level: int = 0, label: str = "missing
     ``label`` starts the text (``colour off: ...`` for the markers whose colour drifted).
 
     A marker missing in both cameras is named once (``L+R``). ``level`` 1
-    shortens the names to three letters (``thu L, ind L+R``), 2 only counts
-    (``missing 3 (L 2, R 1)``; a camera with none is left out). An entry that
+    shortens the names to three letters (``thu L, ind L+R``), 2 only counts the
+    camera views (``missing 3 views (L 2, R 1)``; a camera with none is left out). An entry that
     is not ``"<name> L"`` or ``"<name> R"`` is shown as given.
     """
     if not missing:
@@ -218,7 +246,11 @@ def format_missing(missing: Sequence[str], level: int = 0, label: str = "missing
         counts = {c: sum(c in cams for cams in cameras.values()) for c in CAMERAS}
         counts["other"] = sum(not cams for cams in cameras.values())
         total = sum(len(cams) or 1 for cams in cameras.values())
-        return f"{label} {total} (" + ", ".join(f"{c} {n}" for c, n in counts.items() if n) + ")"
+        return (
+            f"{label} {total} view{'s' if total != 1 else ''} ("
+            + ", ".join(f"{c} {n}" for c, n in counts.items() if n)
+            + ")"
+        )
     names = []
     for name, cams in cameras.items():
         shown = name[:3] if level == 1 and " " not in name else name
@@ -241,9 +273,9 @@ def short_problem(message: str) -> str:
     return text[4:] if text.startswith("the ") else text
 
 
-def _clip(text: str, room: int) -> str:
-    """``text`` cut to at most ``room`` characters (at least a few words) at a word, marked with ``...``."""
-    room = max(room, 24)
+def _clip(text: str, room: int, least: int = 24) -> str:
+    """``text`` cut to at most ``room`` characters (at least ``least``) at a word, marked with ``...``."""
+    room = max(room, least)
     if len(text) <= room:
         return text
     cut = text[: room - 3]

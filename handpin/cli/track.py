@@ -217,7 +217,8 @@ def track(args: argparse.Namespace) -> int:
     lut = load_colors(args.colors, fixed=args.paper or args.fixed_colors)
     with contextlib.ExitStack() as stack:
         demo, rig, source = _open_source(args, hand, stack)
-        status = StatusLine(None if source.live else source.frame_count)
+        ends = [n for n in (None if source.live else source.frame_count, args.max_frames) if n]
+        status = StatusLine(min(ends) if ends else None)  # the progress bar ends where the run will
         try:
             tracker = Tracker(hand, rig, lut, registration, _tracker_config(args, source.live), log=status.message)
         except InputError as exc:  # a registration of another side or hand length: name its file
