@@ -26,7 +26,15 @@ from typing import TYPE_CHECKING, Sequence
 from handpin.cli import EXIT_ERROR, EXIT_OK, ArgumentParser, parse, run
 from handpin.cli.camera_options import camera_controls, fit_rig
 from handpin.cli.track_options import DEFAULT_CALIB, DEMO_SECONDS, add_options
-from handpin.cli.track_run import DEBUG_EVERY, DebugImages, TrackRun, closing_line, run_failure, track_loop
+from handpin.cli.track_run import (
+    DEBUG_EVERY,
+    DebugImages,
+    TrackRun,
+    closing_line,
+    keep_viewer_open,
+    run_failure,
+    track_loop,
+)
 from handpin.exceptions import InputError
 
 if TYPE_CHECKING:
@@ -75,6 +83,8 @@ def _check_args(args: argparse.Namespace) -> None:
         )
     if args.viz_url and args.no_viz:
         raise InputError("--viz-url and --no-viz contradict each other; give one")
+    if args.keep_viewer and args.no_viz:
+        raise InputError("--keep-viewer keeps the viewer open after the run; with --no-viz there is none")
     if args.cams and not args.calib:
         args.calib = _default_calib(args)
     if args.debug_every is not None and not args.debug_images:
@@ -215,40 +225,42 @@ def track(args: argparse.Namespace) -> int:
     else:
         hand = load_hand(args.hand_length, args.side, shape=args.shape)
     lut = load_colors(args.colors, fixed=args.paper or args.fixed_colors)
-    with contextlib.ExitStack() as stack:
-        demo, rig, source = _open_source(args, hand, stack)
-        ends = [n for n in (None if source.live else source.frame_count, args.max_frames) if n]
-        status = StatusLine(min(ends) if ends else None)  # the progress bar ends where the run will
-        try:
-            tracker = Tracker(hand, rig, lut, registration, _tracker_config(args, source.live), log=status.message)
-        except InputError as exc:  # a registration of another side or hand length: name its file
-            raise InputError(f"{args.registration}: {exc}" if registration is not None else str(exc)) from None
-        outputs = _open_outputs(args, stack)
-        recorder = _open_recorder(args, source, rig, stack)
-        debug = (
-            DebugImages(args.debug_images, args.debug_every or DEBUG_EVERY, source.fps, status.message)
-            if args.debug_images
-            else None
-        )
-        viewer = _open_viewer(args, hand, stack)
-        realtime = args.demo and (args.realtime if args.realtime is not None else viewer is not None)
-        run = TrackRun(source, tracker, status, outputs, recorder, viewer, demo, debug, realtime, args.max_frames)
-        try:
-            code = track_loop(run)
-        finally:
-            status.close()  # the last progress line, before anything said about the run as a whole
-        if run.ending is not None:
-            print(run.ending, file=sys.stderr)
-        _save_registration(args, run, given=registration is not None)
-    # every output is flushed and closed here
-    print(closing_line(args, run), file=sys.stderr)
-    if demo is not None and code == EXIT_OK:
-        print(demo.report(), file=sys.stderr)
-    failure = run_failure(args, run) if code == EXIT_OK else None
-    if failure is not None:
-        print(f"track.py: error: {failure}", file=sys.stderr)
-        return EXIT_ERROR
-    return code
+    with contextlib.ExitStack() as kept:  # the viewer: closed after the outputs, so --keep-viewer can hold it
+        with contextlib.ExitStack() as stack:
+            demo, rig, source = _open_source(args, hand, stack)
+            ends = [n for n in (None if source.live else source.frame_count, args.max_frames) if n]
+            status = StatusLine(min(ends) if ends else None)  # the progress bar ends where the run will
+            try:
+                tracker = Tracker(hand, rig, lut, registration, _tracker_config(args, source.live), log=status.message)
+            except InputError as exc:  # a registration of another side or hand length: name its file
+                raise InputError(f"{args.registration}: {exc}" if registration is not None else str(exc)) from None
+            outputs = _open_outputs(args, stack)
+            recorder = _open_recorder(args, source, rig, stack)
+            debug = (
+                DebugImages(args.debug_images, args.debug_every or DEBUG_EVERY, source.fps, status.message)
+                if args.debug_images
+                else None
+            )
+            viewer = _open_viewer(args, hand, kept)
+            realtime = args.demo and (args.realtime if args.realtime is not None else viewer is not None)
+            run = TrackRun(source, tracker, status, outputs, recorder, viewer, demo, debug, realtime, args.max_frames)
+            try:
+                code = track_loop(run)
+            finally:
+                status.close()  # the last progress line, before anything said about the run as a whole
+            if run.ending is not None:
+                print(run.ending, file=sys.stderr)
+            _save_registration(args, run, given=registration is not None)
+        # every output is flushed and closed here
+        print(closing_line(args, run), file=sys.stderr)
+        if demo is not None and code == EXIT_OK:
+            print(demo.report(), file=sys.stderr)
+        failure = run_failure(args, run) if code == EXIT_OK else None
+        if failure is not None:
+            print(f"track.py: error: {failure}", file=sys.stderr)
+        if args.keep_viewer and viewer is not None and code == EXIT_OK:
+            keep_viewer_open(viewer, lambda line: print(line, file=sys.stderr, flush=True))
+    return EXIT_ERROR if failure is not None else code
 
 
 def _open_source(

@@ -115,6 +115,11 @@ def _add_output_options(p: ArgumentParser) -> None:
     )
     p.add_argument("--no-viz", action="store_true", help="no meshcat viewer")
     p.add_argument(
+        "--keep-viewer",
+        action="store_true",
+        help="keep the viewer open after the run ends, until Ctrl-C (then exit 0: the run was complete)",
+    )
+    p.add_argument(
         "--viz-url", metavar="URL", help="attach to a running meshcat server (its zmq URL) instead of starting one"
     )
     p.add_argument("--max-frames", type=positive_int, default=None, help="stop after N frames")

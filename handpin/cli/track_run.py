@@ -266,5 +266,23 @@ def show_cameras(viewer: HandViewer, registration: Registration, rig: StereoRig)
     viewer.show_camera("right", mMr, rig.K2, rig.image_size)
 
 
+def keep_viewer_open(
+    viewer: HandViewer, say: Callable[[str], None], sleep: Callable[[float], None] = time.sleep
+) -> None:
+    """``--keep-viewer``: the run is complete; hold the viewer open until Ctrl-C or SIGTERM (then return)."""
+    say(
+        f"track.py: the run is complete and its outputs are written; the viewer stays open at {viewer.url} "
+        "(--keep-viewer): press Ctrl-C to close it"
+    )
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        while True:
+            sleep(1.0)
+    except (KeyboardInterrupt, Terminated):
+        say("track.py: viewer closed; the run was complete, so this is not an interruption (exit 0)")
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def _raise_terminated(signum: int, frame: FrameType | None) -> NoReturn:
     raise Terminated()
