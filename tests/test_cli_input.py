@@ -61,3 +61,41 @@ def test_a_negative_seed_is_a_one_line_error(module, argv, capsys):
     assert exc.value.code == EXIT_USAGE
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "argument --seed: expected a seed (a whole number) >= 0" in err[0], err
+
+
+HELPS = [
+    ("handpin.cli.track", [], "handpin-track"),
+    ("handpin.cli.calibrate", [], "handpin-calibrate"),
+    ("handpin.cli.calibrate", ["stereo"], "handpin-calibrate"),
+    ("handpin.cli.calibrate", ["hand"], "handpin-calibrate"),
+    ("handpin.cli.calibrate", ["colors"], "handpin-calibrate"),
+    ("handpin.cli.export_urdf", [], "handpin-export-urdf"),
+    ("handpin.cli.view_model", [], "handpin-view-model"),
+    ("handpin.cli.render_scene", [], "handpin-render-scene"),
+]
+
+
+@pytest.mark.parametrize("module, argv, entry_point", HELPS)
+def test_help_is_plain_text_and_names_the_command_as_typed(module, argv, entry_point, monkeypatch, capsys):
+    main = importlib.import_module(module).main
+    monkeypatch.setattr("sys.argv", [f"/usr/local/bin/{entry_point}"])
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    assert text.startswith(f"usage: {' '.join([entry_point, *argv])} ")
+    for markup in ("``", ":class:", ":func:", ":data:", ":meth:", ":mod:", ":attr:", "::\n"):
+        assert markup not in text, markup
+    monkeypatch.setattr("sys.argv", ["scripts/x.py"])  # from a checkout: the script's own name
+    with pytest.raises(SystemExit):
+        main([*argv, "--help"])
+    assert ".py" in capsys.readouterr().out.splitlines()[0]
+
+
+def test_an_error_through_the_entry_point_names_it(monkeypatch, capsys):
+    from handpin.cli.track import main
+
+    monkeypatch.setattr("sys.argv", ["/usr/local/bin/handpin-track"])
+    with pytest.raises(SystemExit):
+        main(["--demo", "--seed", "-1"])
+    assert capsys.readouterr().err.startswith("handpin-track: error: argument --seed")

@@ -9,10 +9,12 @@ message on stderr and an exit code (:data:`EXIT_CODES`), never a traceback.
 from __future__ import annotations
 
 import argparse
+import os
+import re
 import sys
 from importlib import import_module
 from types import ModuleType
-from typing import Callable, NoReturn, Sequence
+from typing import Any, Callable, NoReturn, Sequence
 
 from handpin.exceptions import HandpinError, HandpinRuntimeError, InputError
 
@@ -29,8 +31,47 @@ EXIT_CODES: tuple[tuple[type[HandpinError], int], ...] = (
 )
 
 
+def command_name(prog: str) -> str:
+    """``prog`` as the user typed it: ``handpin-track`` for ``track.py`` when run through the entry point.
+
+    ``scripts/track.py`` and the installed ``handpin-track`` are one program; the name the help
+    and the errors use is the one in ``sys.argv[0]`` when it is an entry point (``handpin-*``).
+    """
+    invoked = os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else ""
+    if not invoked.startswith("handpin-"):
+        return prog
+    _, sep, rest = prog.partition(" ")
+    return invoked + sep + rest
+
+
+def plain(text: str) -> str:
+    """Docstring text without its reST markup, for ``--help``: ``x`` and :func:`~a.b.x` become x, ``::`` ``:``."""
+    text = re.sub(
+        r":[a-z]+:`~?([^`]*?)`", lambda m: m.group(1).rsplit(".", 1)[-1] if "~" in m.group(0) else m.group(1), text
+    )
+    text = re.sub(r"``([^`]+)``", r"\1", text)
+    return re.sub(r"::$", ":", text, flags=re.M)
+
+
 class ArgumentParser(argparse.ArgumentParser):
-    """argparse whose errors are one line (``prog: error: ...``) and exit 2."""
+    """argparse whose errors are one line (``prog: error: ...``) and exit 2, and whose help is plain text.
+
+    ``prog`` is shown as the user typed the command (:func:`command_name`); the description, epilog and
+    option help lose their reST markup (:func:`plain`).
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        if isinstance(kwargs.get("prog"), str):
+            kwargs["prog"] = command_name(kwargs["prog"])
+        super().__init__(*args, **kwargs)
+
+    def format_help(self) -> str:
+        """The help text, plain."""
+        return plain(super().format_help())
+
+    def format_usage(self) -> str:
+        """The usage line, plain."""
+        return plain(super().format_usage())
 
     def error(self, message: str) -> NoReturn:
         """Print ``prog: error: message`` on one line and exit 2."""
@@ -44,6 +85,7 @@ def exit_code(error: HandpinError) -> int:
 
 def run(prog: str, body: Callable[[], int]) -> int:
     """Call ``body`` and map handpin errors to a one-line message and an exit code (:data:`EXIT_CODES`)."""
+    prog = command_name(prog)
     try:
         return body()
     except HandpinError as exc:
