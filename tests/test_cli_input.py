@@ -99,3 +99,59 @@ def test_an_error_through_the_entry_point_names_it(monkeypatch, capsys):
     with pytest.raises(SystemExit):
         main(["--demo", "--seed", "-1"])
     assert capsys.readouterr().err.startswith("handpin-track: error: argument --seed")
+
+
+class _FakeViewer:
+    """Stands in for HandViewer: no server, no drawing process."""
+
+    url = "http://127.0.0.1:7000/static/"
+    running = False
+
+    def __init__(self, hand, url=None):
+        self.closed = False
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.closed = True
+
+    def start(self):
+        return self
+
+    def submit(self, q, targets=None):
+        return 0
+
+
+def test_keep_viewer_holds_the_viewer_after_a_complete_run_until_ctrl_c_then_exits_0(monkeypatch, capsys, tmp_path):
+    import handpin.cli.track_run as track_run
+    import handpin.viz.viewer
+    from handpin.cli.track import main
+
+    monkeypatch.setattr(handpin.viz.viewer, "HandViewer", _FakeViewer)
+    waited = []
+
+    def sleep(seconds):
+        waited.append(seconds)
+        if len(waited) == 3:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(track_run.time, "sleep", sleep)
+    out = tmp_path / "poses.jsonl"
+    argv = ["--demo", "--fast", "--seconds", "8", "--max-frames", "40", "--out", str(out)]
+    assert main([*argv, "--keep-viewer"]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert len(waited) == 3  # held open until Ctrl-C
+    assert len(out.read_text().splitlines()) == 40  # written and closed before the wait
+    held = next(i for i, line in enumerate(err) if "the viewer stays open at http://127.0.0.1:7000/static/" in line)
+    assert "Ctrl-C" in err[held] and "run is complete" in err[held]
+    assert err[held + 1].endswith("the run was complete, so this is not an interruption (exit 0)")
+    waited.clear()
+    assert main([*argv[:-1], str(tmp_path / "again.jsonl")]) == 0 and not waited  # without it the run just ends
+
+
+def test_keep_viewer_without_a_viewer_is_a_one_line_error(capsys):
+    from handpin.cli.track import main
+
+    assert main(["--demo", "--no-viz", "--keep-viewer"]) == EXIT_USAGE
+    assert "--keep-viewer" in capsys.readouterr().err

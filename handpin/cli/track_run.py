@@ -277,7 +277,7 @@ def keep_viewer_open(
     previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         while True:
-            sleep(1.0)
+            time.sleep(1.0)
     except (KeyboardInterrupt, Terminated):
         say("track.py: viewer closed; the run was complete, so this is not an interruption (exit 0)")
     finally:
