@@ -30,8 +30,8 @@ from handpin.cli import EXIT_OK, ArgumentParser, parse, positive_float, run, see
 from handpin.exceptions import InputError
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``scripts/render_scene.py [options]``; returns the exit code."""
+def build_parser() -> ArgumentParser:
+    """The options of ``render_scene.py``."""
     parser = ArgumentParser(prog="render_scene.py", description=(__doc__ or "").splitlines()[0])
     parser.add_argument(
         "--seconds",
@@ -45,9 +45,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--sample",
         metavar="DIR",
-        help=f"write a recording folder to try track.py and calibrate.py hand on ({SAMPLE_SECONDS:g} s; "
+        help=f"write a recording folder to try track.py and calibrate.py hand on ({SAMPLE_HOLD + SAMPLE_SECONDS:g} s; "
         "--seed chooses the hand)",
     )
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``scripts/render_scene.py [options]``; returns the exit code."""
+    parser = build_parser()
     args = parse(parser, argv)
     if args.sample is not None:
         return run(parser.prog, lambda: _sample(args.sample, args.seed))

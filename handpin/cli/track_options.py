@@ -185,7 +185,8 @@ def _add_demo_options(p: ArgumentParser) -> None:
         "--seconds",
         type=positive_float,
         default=None,
-        help=f"length of the demo sequence [s] (default {DEMO_SECONDS:g})",
+        help=f"length of the demo's sequence [s], its neutral hold included (default {DEMO_SECONDS:g}); "
+        "then 2 s at rest",
     )
     p.add_argument("--seed", type=seed_int, default=None, help="random seed of the demo scene (default 0)")
     p.add_argument(

@@ -3,7 +3,7 @@
     python scripts/view_model.py                          # q = 0 until Ctrl-C; prints the URL
     python scripts/view_model.py --animate --seconds 20   # natural motions with simulated markers
     python scripts/view_model.py --screenshot docs/hand_viewer.png    # the README picture
-    python scripts/view_model.py --demo --after-frames 240 --screenshot docs/demo_midrun.png
+    python scripts/view_model.py --demo --after-frames 330 --screenshot docs/demo_midrun.png
     python scripts/view_model.py --capture http://127.0.0.1:7000/static/ --screenshot shot.png
     python scripts/view_model.py --benchmark 10 --with-browser        # tracker fps with/without viewer
 
