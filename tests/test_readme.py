@@ -27,3 +27,28 @@ def test_every_option_the_readme_quotes_is_an_option_of_a_command():
     quoted = set(re.findall(r"(?<![\w-])--[a-z][a-z0-9-]*", (ROOT / "README.md").read_text()))
     assert quoted - known == set()
     assert {"--cams", "--keep-viewer", "--sample", "--square", "--after-frames"} <= quoted  # the test reads them
+
+
+def _make_dry_run(target, tmp_path):
+    import shutil
+    import subprocess
+
+    import pytest
+
+    if shutil.which("make") is None:
+        pytest.skip("no make")
+    done = subprocess.run(
+        ["make", "-n", "-B", target, f"VENV={tmp_path / 'venv'}"], cwd=ROOT, capture_output=True, text=True, check=True
+    )
+    return done.stdout.splitlines()
+
+
+def test_make_demo_installs_only_what_the_demo_needs_and_keeps_the_viewer(tmp_path):
+    demo = _make_dry_run("demo", tmp_path)
+    installs = [line for line in demo if "pip install" in line and "--upgrade pip" not in line]
+    assert installs and all(line.endswith("-e .") for line in installs)  # no test or lint extras
+    assert demo[-1].endswith("scripts/track.py --demo --keep-viewer")
+    for target, extra in (("test", "'.[test]'"), ("test-fast", "'.[test]'"), ("lint", "'.[lint]'")):
+        lines = _make_dry_run(target, tmp_path)
+        extras = {line.rsplit(" ", 1)[1] for line in lines if "pip install" in line and "--upgrade pip" not in line}
+        assert extras == {".", extra}, target
