@@ -218,3 +218,15 @@ def test_the_progress_bar_ends_at_max_frames(capsys):
     assert main(["--demo", "--no-viz", "--fast", "--seconds", "8", "--max-frames", "4"]) == 1  # too short to register
     progress = [line for line in capsys.readouterr().err.splitlines() if line.startswith("[")]
     assert progress and progress[-1].startswith("[####################] 4/4 ")
+
+
+def test_a_flickering_marker_does_not_reflow_the_line():
+    status = StatusLine(300, stream=io.StringIO(), interval=1e9)
+    status.update(record(0), missing=EVERYTHING_MISSING)  # too long with every name: the bar and stages go
+    short = status.line()
+    assert not short.startswith("[")
+    status.update(record(1))  # found again at once: the layout stays for a while ...
+    assert not status.line().startswith("[")
+    for i in range(2, 2 + int(30 * status_module.STICKY_SECONDS) + 1):
+        status.update(record(i))
+    assert status.line().startswith("[") and "detect 1.20" in status.line()  # ... then the detail comes back

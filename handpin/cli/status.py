@@ -32,6 +32,7 @@ SHOWN_STAGES = ("detect", "triangulate", "ik", "total")
 WIDTH = 132  # [characters] the longest line into a file or pipe (on a terminal: its width)
 MIN_WIDTH = 40  # [characters] the narrowest line made, however narrow the terminal
 TTY_INTERVAL = 0.25  # [s] between redraws on a terminal
+STICKY_SECONDS = 2.0  # [s] detail given up stays away this long, so a flickering marker does not reflow the line
 LOG_INTERVAL = 1.0  # [s] between lines into a file or pipe
 PROBLEM_ROOM = 48  # [characters] a registration problem is cut to this before the missing names are counted
 CAMERAS = ("L", "R")  # how the tracker names the cameras in its missing list ("thumb L")
@@ -76,6 +77,8 @@ class StatusLine:
         self._drifted: tuple[str, ...] = ()
         self._problem: str | None = None
         self._delay_ms: float | None = None
+        self._step = 0  # how much detail the line gave up (an index of line()'s steps) ...
+        self._step_since = -float("inf")  # ... and when (perf_counter of the update) it last needed that much
 
     def update(
         self, record: FrameRecord, missing: Sequence[str] = (), problem: str | None = None, drifted: Sequence[str] = ()
@@ -123,7 +126,9 @@ class StatusLine:
         total, the total, the progress bar, the end of the problem's text (cut to
         :data:`PROBLEM_ROOM`), the full marker names (three letters each), the
         names (a count of views instead), the latency and delay with the problem
-        cut to what room is left, and last the line's end. The markers whose colour drifted are shortened as
+        cut to what room is left, and last the line's end. Detail given up stays
+        away for :data:`STICKY_SECONDS`, so the layout does not jump back and
+        forth while a marker flickers. The markers whose colour drifted are shortened as
         the missing ones.
         """
         problem = None if self._registered or self._problem is None else short_problem(self._problem)
@@ -136,11 +141,16 @@ class StatusLine:
             (False, (), 1, PROBLEM_ROOM),
             (False, (), 2, PROBLEM_ROOM),
         )
-        for bar, stages, level, room in steps:
+        now = self._times[-1] if self._times else 0.0
+        first = self._step if now - self._step_since < STICKY_SECONDS else 0
+        for step, (bar, stages, level, room) in enumerate(steps[first:], first):
             shown = problem if problem is None or room is None else _clip(problem, room)
             text = self._join(bar, stages, format_missing(self._missing, level), shown, level)
             if len(text) <= self.width:
+                if step > 0:
+                    self._step, self._step_since = step, now
                 return text
+        self._step, self._step_since = len(steps) - 1, now
         missing = format_missing(self._missing, 2)
         if problem is not None:
             rest = self.width - len(self._join(False, (), missing, "", 2, timing=False))
