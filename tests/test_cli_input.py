@@ -99,6 +99,9 @@ def test_an_error_through_the_entry_point_names_it(monkeypatch, capsys):
     with pytest.raises(SystemExit):
         main(["--demo", "--seed", "-1"])
     assert capsys.readouterr().err.startswith("handpin-track: error: argument --seed")
+    assert main(["--demo", "--no-viz", "--fast", "--seconds", "8", "--max-frames", "3"]) == 1  # too short
+    said = [line for line in capsys.readouterr().err.splitlines() if not line.startswith(("[", "registering", "demo"))]
+    assert said and all(line.startswith("handpin-track: ") for line in said), said
 
 
 class _FakeViewer:

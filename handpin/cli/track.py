@@ -34,6 +34,7 @@ from handpin.cli.track_run import (
     keep_viewer_open,
     run_failure,
     track_loop,
+    track_prog,
 )
 from handpin.exceptions import InputError
 
@@ -257,7 +258,7 @@ def track(args: argparse.Namespace) -> int:
             print(demo.report(), file=sys.stderr)
         failure = run_failure(args, run) if code == EXIT_OK else None
         if failure is not None:
-            print(f"track.py: error: {failure}", file=sys.stderr)
+            print(f"{track_prog()}: error: {failure}", file=sys.stderr)
         if args.keep_viewer and viewer is not None and code == EXIT_OK:
             keep_viewer_open(viewer, lambda line: print(line, file=sys.stderr, flush=True))
     return EXIT_ERROR if failure is not None else code
@@ -284,7 +285,7 @@ def _open_source(
                 args.cams[0],
                 args.cams[1],
                 controls=args.controls,
-                log=lambda line: print(f"track.py: {line}", file=sys.stderr),
+                log=lambda line: print(f"{track_prog()}: {line}", file=sys.stderr),
             )
         )
     rig = fit_rig(rig, source.image_size, args.calib or "the rig", "track.py", source.live)

@@ -15,7 +15,7 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Callable, NoReturn
 
-from handpin.cli import EXIT_ERROR, EXIT_INTERRUPTED, EXIT_OK
+from handpin.cli import EXIT_ERROR, EXIT_INTERRUPTED, EXIT_OK, command_name
 from handpin.exceptions import CaptureError
 
 if TYPE_CHECKING:
@@ -34,6 +34,11 @@ EXIT_TERMINATED = 143  # SIGTERM, after outputs were flushed
 DEBUG_FIRST_SECONDS = 2.0  # --debug-images: every frame this long (registration happens here), then 1 in N
 DEBUG_EVERY = 10
 DEBUG_MAX_IMAGES = 500  # bounds the folder's size on a long run
+
+
+def track_prog() -> str:
+    """How ``track.py``'s messages name it: ``track.py``, or ``handpin-track`` through the entry point."""
+    return command_name("track.py")
 
 
 class Terminated(BaseException):
@@ -116,7 +121,7 @@ class DebugImages:
             written = cv2.imwrite(str(path), image)
         if not written:  # a full disk: tracking goes on without them
             self.stopped = True
-            self.log(f"track.py: warning: cannot write the debug image {path}; no more debug images")
+            self.log(f"{track_prog()}: warning: cannot write the debug image {path}; no more debug images")
             return
         self.written += 1
         if self.written >= self.limit:
@@ -136,9 +141,9 @@ def closing_line(args: argparse.Namespace, run: TrackRun) -> str:
         files = "videos, timestamps, rig" + (", registration" if run.tracker.registration is not None else "")
         where.append(f"the recording {run.recorder.directory} ({files})")
     line = (
-        f"track.py: wrote {frames} to {' and '.join(where)}"
+        f"{track_prog()}: wrote {frames} to {' and '.join(where)}"
         if where
-        else f"track.py: tracked {frames}; nothing written (no --out, --udp or --record)"
+        else f"{track_prog()}: tracked {frames}; nothing written (no --out, --udp or --record)"
     )
     if run.debug is not None:
         line += f"; {run.debug.written} debug images to {run.debug.folder}"
@@ -207,13 +212,13 @@ def track_loop(run: TrackRun) -> int:
                 if delay > 0:
                     time.sleep(delay)
     except CaptureError as exc:
-        run.ending = f"track.py: error: {exc} (the {status.frames} frames tracked so far are saved)"
+        run.ending = f"{track_prog()}: error: {exc} (the {status.frames} frames tracked so far are saved)"
         code = EXIT_ERROR
     except KeyboardInterrupt:
-        run.ending = f"track.py: interrupted after {status.frames} frames; outputs saved"
+        run.ending = f"{track_prog()}: interrupted after {status.frames} frames; outputs saved"
         code = EXIT_INTERRUPTED
     except Terminated:
-        run.ending = f"track.py: terminated after {status.frames} frames; outputs saved"
+        run.ending = f"{track_prog()}: terminated after {status.frames} frames; outputs saved"
         code = EXIT_TERMINATED
     finally:
         signal.signal(signal.SIGTERM, previous)
@@ -271,7 +276,7 @@ def keep_viewer_open(
 ) -> None:
     """``--keep-viewer``: the run is complete; hold the viewer open until Ctrl-C or SIGTERM (then return)."""
     say(
-        f"track.py: the run is complete and its outputs are written; the viewer stays open at {viewer.url} "
+        f"{track_prog()}: the run is complete and its outputs are written; the viewer stays open at {viewer.url} "
         "(--keep-viewer): press Ctrl-C to close it"
     )
     previous = signal.signal(signal.SIGTERM, _raise_terminated)
@@ -279,7 +284,7 @@ def keep_viewer_open(
         while True:
             time.sleep(1.0)
     except (KeyboardInterrupt, Terminated):
-        say("track.py: viewer closed; the run was complete, so this is not an interruption (exit 0)")
+        say(f"{track_prog()}: viewer closed; the run was complete, so this is not an interruption (exit 0)")
     finally:
         signal.signal(signal.SIGTERM, previous)
 
