@@ -84,7 +84,7 @@ def test_help_is_plain_text_and_names_the_command_as_typed(module, argv, entry_p
     assert exc.value.code == 0
     text = capsys.readouterr().out
     assert text.startswith(f"usage: {' '.join([entry_point, *argv])} ")
-    for markup in ("``", ":class:", ":func:", ":data:", ":meth:", ":mod:", ":attr:", "::\n"):
+    for markup in ("`", ":class:", ":func:", ":data:", ":meth:", ":mod:", ":attr:", "::\n"):
         assert markup not in text, markup
     monkeypatch.setattr("sys.argv", ["scripts/x.py"])  # from a checkout: the script's own name
     with pytest.raises(SystemExit):

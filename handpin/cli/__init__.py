@@ -45,11 +45,12 @@ def command_name(prog: str) -> str:
 
 
 def plain(text: str) -> str:
-    """Docstring text without its reST markup, for ``--help``: ``x`` and :func:`~a.b.x` become x, ``::`` ``:``."""
+    """Docstring text without its reST markup, for ``--help``: ``x``, `x` and :func:`~a.b.x` become x, ``::`` ``:``."""
     text = re.sub(
         r":[a-z]+:`~?([^`]*?)`", lambda m: m.group(1).rsplit(".", 1)[-1] if "~" in m.group(0) else m.group(1), text
     )
     text = re.sub(r"``([^`]+)``", r"\1", text)
+    text = re.sub(r"`([^`\n]+)`", r"\1", text)  # reST's interpreted text, `track.py --demo`
     return re.sub(r"::$", ":", text, flags=re.M)
 
 
