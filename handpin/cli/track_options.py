@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
-from handpin.cli import positive_float, positive_int
+from handpin.cli import positive_float, positive_int, seed_int
 from handpin.cli.camera_options import add_camera_options
 from handpin.cli.track_run import DEBUG_EVERY, DEBUG_FIRST_SECONDS, DEBUG_MAX_IMAGES
 
@@ -127,6 +127,11 @@ def _add_output_options(p: ArgumentParser) -> None:
     )
     p.add_argument("--no-viz", action="store_true", help="no meshcat viewer")
     p.add_argument(
+        "--keep-viewer",
+        action="store_true",
+        help="keep the viewer open after the run ends, until Ctrl-C (then exit 0: the run was complete)",
+    )
+    p.add_argument(
         "--viz-url", metavar="URL", help="attach to a running meshcat server (its zmq URL) instead of starting one"
     )
     p.add_argument("--max-frames", type=positive_int, default=None, help="stop after N frames")
@@ -192,9 +197,10 @@ def _add_demo_options(p: ArgumentParser) -> None:
         "--seconds",
         type=positive_float,
         default=None,
-        help=f"length of the demo sequence [s] (default {DEMO_SECONDS:g})",
+        help=f"length of the demo's sequence [s], its neutral hold included (default {DEMO_SECONDS:g}); "
+        "then 2 s at rest",
     )
-    p.add_argument("--seed", type=int, default=None, help="random seed of the demo scene (default 0)")
+    p.add_argument("--seed", type=seed_int, default=None, help="random seed of the demo scene (default 0)")
     p.add_argument(
         "--realtime",
         dest="realtime",
