@@ -35,7 +35,7 @@ if TYPE_CHECKING:
     from handpin.io.sinks import MultiSink
     from handpin.model import HandModel
     from handpin.synthetic.demo import DemoRun
-    from handpin.tracker import TrackerConfig
+    from handpin.tracker import Tracker, TrackerConfig
     from handpin.vision.stereo import StereoRig
     from handpin.viz.viewer import HandViewer
 
@@ -77,6 +77,8 @@ def _check_args(args: argparse.Namespace) -> None:
         raise InputError("--viz-url and --no-viz contradict each other; give one")
     if args.cams and not args.calib:
         args.calib = _default_calib(args)
+    if args.lsl_wait is not None and not args.lsl:
+        raise InputError("--lsl-wait is for --lsl NAME")
     if args.debug_every is not None and not args.debug_images:
         raise InputError("--debug-every is for --debug-images DIR")
     if args.debug_images:  # last: it creates the folder
@@ -176,14 +178,25 @@ def _tracker_config(args: argparse.Namespace, live: bool) -> TrackerConfig:
     )
 
 
-def _open_outputs(args: argparse.Namespace, stack: contextlib.ExitStack) -> MultiSink | None:
-    from handpin.io.sinks import MultiSink, UdpSink, sink_for_path
+def _open_outputs(
+    args: argparse.Namespace, tracker: Tracker, fps: float | None, stack: contextlib.ExitStack
+) -> MultiSink | None:
+    from handpin.io.outputs import open_output
+    from handpin.io.sinks import MultiSink, Sink, UdpSink
 
-    sinks = []
+    sinks: list[Sink] = []
     if args.out:
-        sinks.append(stack.enter_context(sink_for_path(args.out)))
+        sinks.append(stack.enter_context(open_output(args.out, tracker)))
     if args.udp:
         sinks.append(stack.enter_context(UdpSink(args.udp)))
+    if args.lsl:
+        from handpin.io.lsl_outlet import LslSink
+
+        if args.lsl_wait:
+            print(f"--lsl {args.lsl}: waiting up to {args.lsl_wait:g} s for a consumer", file=sys.stderr)
+        sinks.append(
+            stack.enter_context(LslSink(args.lsl, tracker.hand.joint_names, fps, args.lsl_wait or 0.0, tracker.log))
+        )
     return MultiSink(sinks) if sinks else None
 
 
@@ -222,7 +235,7 @@ def track(args: argparse.Namespace) -> int:
             tracker = Tracker(hand, rig, lut, registration, _tracker_config(args, source.live), log=status.message)
         except InputError as exc:  # a registration of another side or hand length: name its file
             raise InputError(f"{args.registration}: {exc}" if registration is not None else str(exc)) from None
-        outputs = _open_outputs(args, stack)
+        outputs = _open_outputs(args, tracker, source.fps, stack)
         recorder = _open_recorder(args, source, rig, stack)
         debug = (
             DebugImages(args.debug_images, args.debug_every or DEBUG_EVERY, source.fps, status.message)

@@ -91,8 +91,24 @@ def _add_model_options(p: ArgumentParser) -> None:
 
 def _add_output_options(p: ArgumentParser) -> None:
     """Where the records, the recording, the debug images and the view go; when to stop."""
-    p.add_argument("--out", metavar="POSES.jsonl|.csv", help="write one record per frame")
+    p.add_argument(
+        "--out",
+        metavar="POSES.jsonl|.csv|.mcap",
+        help="write one record per frame; .mcap: ROS 2 joint states, /tf and the URDF (extra handpin[ros])",
+    )
     p.add_argument("--udp", metavar="HOST:PORT", help="send one JSON datagram per frame")
+    p.add_argument(
+        "--lsl",
+        metavar="NAME",
+        help="a Lab Streaming Layer outlet NAME: joint angles and keypoints per frame (extra handpin[lsl])",
+    )
+    p.add_argument(
+        "--lsl-wait",
+        type=positive_float,
+        default=None,
+        metavar="S",
+        help="with --lsl: wait up to S seconds for a consumer (e.g. LabRecorder) before tracking starts",
+    )
     p.add_argument(
         "--record",
         metavar="DIR",

@@ -132,13 +132,15 @@ def closing_line(args: argparse.Namespace, run: TrackRun) -> str:
         where.append(str(args.out))
     if args.udp:
         where.append(f"UDP {args.udp}")
+    if args.lsl:
+        where.append(f"the LSL outlet {args.lsl}")
     if run.recorder is not None:
         files = "videos, timestamps, rig" + (", registration" if run.tracker.registration is not None else "")
         where.append(f"the recording {run.recorder.directory} ({files})")
     line = (
         f"track.py: wrote {frames} to {' and '.join(where)}"
         if where
-        else f"track.py: tracked {frames}; nothing written (no --out, --udp or --record)"
+        else f"track.py: tracked {frames}; nothing written (no --out, --udp, --lsl or --record)"
     )
     if run.debug is not None:
         line += f"; {run.debug.written} debug images to {run.debug.folder}"

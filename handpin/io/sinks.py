@@ -36,7 +36,7 @@ from handpin.types import PathLike
 
 _S = TypeVar("_S", bound="Sink")
 
-SINK_EXTENSIONS = {".jsonl": "JsonlSink", ".csv": "CsvSink"}
+SINK_EXTENSIONS = {".jsonl": "JsonlSink", ".csv": "CsvSink", ".mcap": "McapSink"}  # .mcap: handpin.io.outputs
 
 
 class Sink:
