@@ -185,8 +185,10 @@ def _open_outputs(
     from handpin.io.sinks import MultiSink, Sink, UdpSink
 
     sinks: list[Sink] = []
-    if args.out:
-        sinks.append(stack.enter_context(open_output(args.out, tracker)))
+    for path in args.out or ():
+        if sum(Path(p).resolve() == Path(path).resolve() for p in args.out) > 1:
+            raise InputError(f"--out {path} is given twice; each output file once")
+        sinks.append(stack.enter_context(open_output(path, tracker)))
     if args.udp:
         sinks.append(stack.enter_context(UdpSink(args.udp)))
     if args.lsl:

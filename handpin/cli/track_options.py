@@ -93,8 +93,10 @@ def _add_output_options(p: ArgumentParser) -> None:
     """Where the records, the recording, the debug images and the view go; when to stop."""
     p.add_argument(
         "--out",
+        action="append",
         metavar="POSES.jsonl|.csv|.mcap",
-        help="write one record per frame; .mcap: ROS 2 joint states, /tf and the URDF (extra handpin[ros])",
+        help="write one record per frame, in the format of the extension (may be given several times); "
+        ".mcap: ROS 2 joint states, /tf and the URDF (extra handpin[ros])",
     )
     p.add_argument("--udp", metavar="HOST:PORT", help="send one JSON datagram per frame")
     p.add_argument(

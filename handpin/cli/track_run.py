@@ -128,8 +128,7 @@ def closing_line(args: argparse.Namespace, run: TrackRun) -> str:
     """One line: how many frames went where."""
     frames = f"{run.status.frames} frames ({run.registered_frames} registered)"
     where = []
-    if args.out:
-        where.append(str(args.out))
+    where.extend(str(out) for out in args.out or ())
     if args.udp:
         where.append(f"UDP {args.udp}")
     if args.lsl:
