@@ -48,9 +48,13 @@ def _channels(inlet):
 
 
 def _pull(inlet, n, deadline):
+    """Up to ``n`` samples and their timestamps, until the deadline or the outlet is gone."""
     samples, stamps = [], []
     while len(samples) < n and time.monotonic() < deadline:
-        chunk, times = inlet.pull_chunk(timeout=0.2)
+        try:
+            chunk, times = inlet.pull_chunk(timeout=0.2)
+        except pylsl.util.LostError:  # the outlet closed: everything it sent has arrived
+            break
         samples += chunk
         stamps += times
     return np.array(samples, dtype=float).reshape(-1, N_CHANNELS), np.array(stamps)
@@ -137,7 +141,7 @@ def test_a_300_frame_track_run_reaches_an_inlet(tmp_path):
     assert len(records) == 300
     assert info.channel_count() == N_CHANNELS and len(channels) == N_CHANNELS
     assert [c[0] for c in channels[:27]] == list(next(r["q"] for r in records if r["q"]))
-    assert len(samples) >= 0.99 * len(records)
+    assert len(samples) >= 0.99 * len(records), f"{len(samples)} of {len(records)} samples received"
     for row, record in zip(samples, records, strict=False):  # in order; none lost on the loopback
         if record["q"] is not None:
             np.testing.assert_allclose(row[:27], list(record["q"].values()), atol=1e-6)

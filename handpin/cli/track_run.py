@@ -127,7 +127,7 @@ class DebugImages:
 def closing_line(args: argparse.Namespace, run: TrackRun) -> str:
     """One line: how many frames went where."""
     frames = f"{run.status.frames} frames ({run.registered_frames} registered)"
-    where = []
+    where: list[str] = []
     where.extend(str(out) for out in args.out or ())
     if args.udp:
         where.append(f"UDP {args.udp}")

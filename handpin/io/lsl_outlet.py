@@ -16,7 +16,6 @@ import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, Callable
 
-from handpin._version import __version__
 from handpin.exceptions import InputError
 from handpin.io.sinks import Sink
 from handpin.model import KEYPOINT_NAMES
@@ -76,9 +75,7 @@ class LslSink(Sink):
         rate = float(fps) if fps and math.isfinite(fps) and fps > 0 else pylsl.IRREGULAR_RATE
         info = pylsl.StreamInfo(name, STREAM_TYPE, len(self.labels), rate, pylsl.cf_double64, f"handpin-{name}")
         desc = info.desc()
-        desc.append_child("acquisition").append_child_value("manufacturer", "handpin").append_child_value(
-            "version", __version__
-        )
+        desc.append_child("acquisition").append_child_value("manufacturer", "handpin")
         desc.append_child_value("reference_frame", "left camera: x right, y down, z forward (keypoints)")
         channels = desc.append_child("channels")
         for label, unit, kind in self.labels:
