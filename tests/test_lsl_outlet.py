@@ -3,6 +3,7 @@
 import os
 import subprocess
 import sys
+import threading
 import time
 import uuid
 from pathlib import Path
@@ -92,7 +93,6 @@ def test_an_inlet_receives_every_sample_of_300_frames_with_labels_units_and_came
         assert channels == channel_labels(hand.joint_names)
         assert channels[0] == (hand.joint_names[0], "radians", "JointAngle")
         assert channels[27] == ("kp_wrist_x", "meters", "PositionX") and channels[-1][0] == "kp_little_tip_z"
-        assert sink._outlet.wait_for_consumers(TIMEOUT)
         before = pylsl.local_clock()
         for record in records:
             sink.write(record)
@@ -106,6 +106,20 @@ def test_an_inlet_receives_every_sample_of_300_frames_with_labels_units_and_came
     # the camera's clock on LSL's: its steps kept, the first frame captured `latency` before it was pushed
     np.testing.assert_allclose(np.diff(stamps), 1 / 30.0, atol=1e-6)
     assert before - 0.012 - 0.05 < stamps[0] <= before - 0.012 + 1e-3
+
+
+def test_a_consumer_pulling_as_it_goes_gets_the_last_samples_of_a_run_that_closes_at_once(hand):
+    name = _name()
+    received = []
+    with LslSink(name, hand.joint_names, fps=30.0) as sink:
+        inlet = _inlet(name)
+        puller = threading.Thread(target=lambda: received.append(_pull(inlet, 300, time.monotonic() + TIMEOUT)))
+        puller.start()
+        for record in _records(hand, 300):
+            sink.write(record)
+    # closed right after the last sample: the outlet lingers while a consumer is connected
+    puller.join(TIMEOUT + 5)
+    assert len(received[0][0]) == 300
 
 
 def test_an_empty_name_or_other_joints_are_one_line_errors(hand):

@@ -13,6 +13,7 @@ Needs the optional extra ``handpin[lsl]`` (pylsl, which ships liblsl).
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, Callable
 
@@ -26,6 +27,7 @@ if TYPE_CHECKING:
 STREAM_TYPE = "MoCap"
 ANGLE_UNIT = "radians"
 POSITION_UNIT = "meters"
+CLOSE_LINGER = 0.5  # [s] the stream stays open after the last sample while a consumer is connected
 
 
 def import_pylsl() -> Any:
@@ -105,9 +107,11 @@ class LslSink(Sink):
         self.sent += 1
 
     def close(self) -> None:
-        """Close the outlet (idempotent); inlets see the stream end."""
+        """Close the outlet (idempotent), after :data:`CLOSE_LINGER` if a consumer is connected; inlets see it end."""
         if not self.closed:
             self.closed = True
+            if self._outlet.have_consumers():  # an inlet that pulls every few 100 ms gets the last samples too
+                time.sleep(CLOSE_LINGER)
             del self._outlet
 
     def __repr__(self) -> str:
