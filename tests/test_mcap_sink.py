@@ -43,7 +43,7 @@ def _run(tmp_path, hand):
     tracked = Tracked(hand)
     other = load_hand(0.18)
     jsonl, mcap = tmp_path / "p.jsonl", tmp_path / "p.mcap"
-    with MultiSink([JsonlSink(jsonl), open_output(mcap, tracked)]) as out:
+    with MultiSink([JsonlSink(jsonl), open_output(mcap, tracked=tracked)]) as out:
         for k in range(12):
             if k == 3:
                 tracked.registration = Registration(1.08, _rotation(rng), rng.normal(0, 0.3, 3))
@@ -169,14 +169,15 @@ def test_a_negative_timestamp_is_a_one_line_error(tmp_path, hand):
         frame=0, t=-1.0, q=hand.neutral(), joint_names=hand.joint_names, markers=np.zeros((6, 3)),
         marker_error=np.zeros(6),
     )  # fmt: skip
-    with open_output(tmp_path / "p.mcap", tracked) as sink, pytest.raises(InputError, match="MCAP times start at 0"):
-        sink.write(record)
+    with open_output(tmp_path / "p.mcap", tracked=tracked) as sink:
+        with pytest.raises(InputError, match="MCAP times start at 0"):
+            sink.write(record)
 
 
 def test_without_the_extra_the_error_names_it(tmp_path, hand, monkeypatch):
     monkeypatch.setitem(sys.modules, "mcap_ros2._dynamic", None)  # import fails as if not installed
     with pytest.raises(InputError, match=r"pip install 'handpin\[ros\]'"):
-        open_output(tmp_path / "p.mcap", Tracked(hand))
+        open_output(tmp_path / "p.mcap", tracked=Tracked(hand))
     assert not (tmp_path / "p.mcap").exists()
 
 

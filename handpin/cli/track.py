@@ -34,6 +34,7 @@ if TYPE_CHECKING:
     from handpin.io.recording import StereoRecorder
     from handpin.io.sinks import MultiSink
     from handpin.model import HandModel
+    from handpin.registration.similarity import Registration
     from handpin.synthetic.demo import DemoRun
     from handpin.tracker import Tracker, TrackerConfig
     from handpin.vision.stereo import StereoRig
@@ -62,6 +63,7 @@ def _check_args(args: argparse.Namespace) -> None:
     if args.cams:
         _check_cams(args)
     args.controls = camera_controls(args, args.cams, args.demo)
+    _check_outputs(args)
     if args.save_registration:
         _check_writable_folder("--save-registration", args.save_registration, Path(args.save_registration).parent)
     if args.fixed_colors and args.colors:
@@ -100,6 +102,24 @@ def _check_args(args: argparse.Namespace) -> None:
         else:
             args.registration = str(recording.registration)
             print(f"using the recording's registration {recording.registration}", file=sys.stderr)
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """No existing output file or non-empty output folder is replaced without ``--force``; formats known."""
+    from handpin.io.output_paths import check_distinct, check_output_file, check_output_folder
+    from handpin.io.outputs import output_format
+
+    args.out = args.out or []
+    for out in args.out:
+        output_format(out)
+        check_output_file(out, "--out", args.force)
+    if args.save_registration:
+        check_output_file(args.save_registration, "--save-registration", args.force)
+    check_distinct([("--out", out) for out in args.out] + [("--save-registration", args.save_registration)])
+    if args.record:
+        check_output_folder(args.record, "--record", args.force)
+    if args.debug_images:
+        check_output_folder(args.debug_images, "--debug-images", args.force)
 
 
 def _check_cams(args: argparse.Namespace) -> None:
@@ -182,13 +202,9 @@ def _open_outputs(
     args: argparse.Namespace, tracker: Tracker, fps: float | None, stack: contextlib.ExitStack
 ) -> MultiSink | None:
     from handpin.io.outputs import open_output
-    from handpin.io.sinks import MultiSink, Sink, UdpSink
+    from handpin.io.sinks import MultiSink, UdpSink
 
-    sinks: list[Sink] = []
-    for path in args.out or ():
-        if sum(Path(p).resolve() == Path(path).resolve() for p in args.out) > 1:
-            raise InputError(f"--out {path} is given twice; each output file once")
-        sinks.append(stack.enter_context(open_output(path, tracker)))
+    sinks = [stack.enter_context(open_output(out, tracked=tracker)) for out in args.out]
     if args.udp:
         sinks.append(stack.enter_context(UdpSink(args.udp)))
     if args.lsl:
@@ -200,6 +216,24 @@ def _open_outputs(
             stack.enter_context(LslSink(args.lsl, tracker.hand.joint_names, fps, args.lsl_wait or 0.0, tracker.log))
         )
     return MultiSink(sinks) if sinks else None
+
+
+def _start_outputs(
+    args: argparse.Namespace,
+    outputs: MultiSink | None,
+    hand: HandModel,
+    source: StereoSource,
+    registration: Registration | None,
+) -> None:
+    """The header record (and a given registration's record) to every output, before any frame."""
+    if outputs is None:
+        return
+    from handpin.io.metadata import header_record, registration_record
+
+    where = "demo" if args.demo else " ".join(args.cams)
+    outputs.start(header_record(hand, shape_file=args.shape, rig_file=args.calib, fps=source.fps, source=where))
+    if registration is not None:
+        outputs.registered(registration_record(registration, given=args.registration))
 
 
 def _open_viewer(args: argparse.Namespace, hand: HandModel, stack: contextlib.ExitStack) -> HandViewer | None:
@@ -238,6 +272,7 @@ def track(args: argparse.Namespace) -> int:
         except InputError as exc:  # a registration of another side or hand length: name its file
             raise InputError(f"{args.registration}: {exc}" if registration is not None else str(exc)) from None
         outputs = _open_outputs(args, tracker, source.fps, stack)
+        _start_outputs(args, outputs, hand, source, registration)
         recorder = _open_recorder(args, source, rig, stack)
         debug = (
             DebugImages(args.debug_images, args.debug_every or DEBUG_EVERY, source.fps, status.message)
@@ -247,6 +282,7 @@ def track(args: argparse.Namespace) -> int:
         viewer = _open_viewer(args, hand, stack)
         realtime = args.demo and (args.realtime if args.realtime is not None else viewer is not None)
         run = TrackRun(source, tracker, status, outputs, recorder, viewer, demo, debug, realtime, args.max_frames)
+        run.written_registration = registration
         try:
             code = track_loop(run)
         finally:
@@ -300,7 +336,9 @@ def _open_recorder(
         return None
     from handpin.io.recording import StereoRecorder
 
-    return stack.enter_context(StereoRecorder(args.record, source.fps or 30.0, source.image_size, rig=rig))
+    return stack.enter_context(
+        StereoRecorder(args.record, source.fps or 30.0, source.image_size, rig=rig, overwrite=args.force)
+    )
 
 
 def _save_registration(args: argparse.Namespace, run: TrackRun, given: bool) -> None:

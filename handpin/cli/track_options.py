@@ -94,9 +94,15 @@ def _add_output_options(p: ArgumentParser) -> None:
     p.add_argument(
         "--out",
         action="append",
-        metavar="POSES.jsonl|.csv|.mcap",
-        help="write one record per frame, in the format of the extension (may be given several times); "
-        ".mcap: ROS 2 joint states, /tf and the URDF (extra handpin[ros])",
+        metavar="POSES.jsonl|.csv|.bvh|.mcap",
+        help="write one record per frame; the extension picks the format (JSONL, CSV, BVH, MCAP: ROS 2 joint "
+        "states, /tf and the URDF, extra handpin[ros]); may be given several times; - is JSONL on standard output",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="overwrite existing output files (--out, --save-registration) and write into "
+        "non-empty --record / --debug-images folders",
     )
     p.add_argument("--udp", metavar="HOST:PORT", help="send one JSON datagram per frame")
     p.add_argument(
