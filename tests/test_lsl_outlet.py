@@ -151,7 +151,7 @@ def test_a_300_frame_track_run_reaches_an_inlet(tmp_path):
         finally:
             proc.kill()
     assert proc.returncode == 0, log.read_text()
-    records = read_jsonl(jsonl)
+    records = [r for r in read_jsonl(jsonl) if "type" not in r]  # the frames, not the header and registration
     assert len(records) == 300
     assert info.channel_count() == N_CHANNELS and len(channels) == N_CHANNELS
     assert [c[0] for c in channels[:27]] == list(next(r["q"] for r in records if r["q"]))

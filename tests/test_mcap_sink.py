@@ -20,6 +20,7 @@ mcap_reader = pytest.importorskip("mcap.reader")
 ros2_decoder = pytest.importorskip("mcap_ros2.decoder")
 
 SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "track.py"
+CONVERT = SCRIPT.with_name("convert.py")
 CAMERA = "camera_left_optical_frame"
 
 
@@ -182,13 +183,13 @@ def test_without_the_extra_the_error_names_it(tmp_path, hand, monkeypatch):
 
 
 @pytest.mark.slow
-def test_a_demo_run_written_to_mcap_and_jsonl_at_once_agrees(tmp_path):
+def test_a_demo_run_written_to_mcap_and_jsonl_at_once_agrees_and_converts_alike(tmp_path):
     mcap, jsonl = tmp_path / "p.mcap", tmp_path / "p.jsonl"
     argv = ["--demo", "--no-viz", "--seconds", "8", "--max-frames", "120", "--out", str(mcap), "--out", str(jsonl)]
     proc = subprocess.run([sys.executable, str(SCRIPT), *argv], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert f"to {mcap} and {jsonl}" in proc.stderr
-    registered = [r for r in read_jsonl(jsonl) if r["q"] is not None]
+    registered = [r for r in read_jsonl(jsonl) if "type" not in r and r["q"] is not None]  # frames, not header
     states = _messages(mcap, "/hand/joint_states")
     assert len(registered) > 30 and len(states) == len(registered)
     for (log_time, msg), record in zip(states, registered, strict=True):
@@ -201,3 +202,15 @@ def test_a_demo_run_written_to_mcap_and_jsonl_at_once_agrees(tmp_path):
         poses = _in_camera(msg.transforms)
         measured = np.array([poses[link][:3, 3] for link in _keypoint_links(urdf).values()])
         np.testing.assert_allclose(measured, record["keypoints"], atol=2e-6)
+    # the JSONL converted afterwards: its header and registration records give the same hand and TF
+    converted = tmp_path / "converted.mcap"
+    proc = subprocess.run([sys.executable, str(CONVERT), str(jsonl), str(converted)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert _messages(converted, "/robot_description")[-1][1].data == urdf
+    again = _messages(converted, "/tf")
+    assert len(again) == len(frames)
+    for (t0, a), (t1, b) in zip(frames, again, strict=True):
+        assert abs(t0 - t1) <= 500  # the JSONL's 1 us
+        pa, pb = _in_camera(a.transforms), _in_camera(b.transforms)
+        assert pa.keys() == pb.keys()
+        np.testing.assert_allclose([pa[k][:3, 3] for k in pa], [pb[k][:3, 3] for k in pa], atol=1e-5)

@@ -1,6 +1,7 @@
 """scripts/convert.py: a recorded poses file in another format, chosen by the output's extension.
 
     python scripts/convert.py poses.jsonl poses.bvh      # the hand's skeleton and its motion
+    python scripts/convert.py poses.jsonl poses.mcap     # ROS 2 joint states, /tf and the URDF
     python scripts/convert.py poses.jsonl poses.csv
     python scripts/convert.py poses.csv poses.jsonl
 
@@ -44,7 +45,7 @@ def build_parser() -> ArgumentParser:
         epilog="\n\n".join(__doc__.split("\n\n")[1:]),
     )
     p.add_argument("input", metavar="POSES.jsonl|.csv", help="the poses file to read")
-    p.add_argument("output", metavar="OUT.bvh|.jsonl|.csv", help="the file to write (- : standard output)")
+    p.add_argument("output", metavar="OUT.bvh|.mcap|.jsonl|.csv", help="the file to write (- : standard output)")
     p.add_argument("--fps", type=positive_float, default=None, help="the frame rate (default: the file's)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     return p

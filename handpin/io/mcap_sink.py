@@ -11,6 +11,9 @@ Topics (docs/mcap_lsl.md):
 Messages are stamped (header and log time) with the left camera's timestamp of the frame,
 the camera whose frame the keypoints are in. Frames without joint angles (before
 registration) get no JointState and no ``/tf``. Needs the optional extra ``handpin[ros]``.
+
+``track.py`` gives the tracker (:class:`TrackedHand`); ``convert.py`` gives nothing, and the
+sink follows the file's header and registration records instead (:class:`RecordedHand`).
 """
 
 from __future__ import annotations
@@ -52,6 +55,31 @@ LATCHED_QOS = (
 )
 
 
+class RecordedHand:
+    """The hand and registration a poses file's records describe: the header's model, each registration's."""
+
+    def __init__(self) -> None:
+        from handpin.model import load_hand
+
+        self.hand: HandModel = load_hand()  # a file without a header: the default model
+        self.registration: Registration | None = None
+        self._header: dict[str, Any] | None = None
+
+    def start(self, header: dict[str, Any]) -> None:
+        """The header record: the model the file was tracked with."""
+        from handpin.io.metadata import hand_from_metadata
+
+        self._header = header
+        self.hand = hand_from_metadata(header)
+
+    def registered(self, record: dict[str, Any]) -> None:
+        """A registration record: its similarity, and the model with its coarse proportions."""
+        from handpin.io.metadata import hand_from_metadata, registration_from_record
+
+        self.registration = registration_from_record(record)
+        self.hand = hand_from_metadata(self._header, record)
+
+
 class TrackedHand(Protocol):
     """What the sink reads each frame: the hand tracked with and the registration (a Tracker has both)."""
 
@@ -83,13 +111,15 @@ class McapSink(Sink):
 
     Args:
         path: the ``.mcap`` file to write; missing parent directories are created.
-        tracked: the tracker (or anything with ``hand`` and ``registration``), read at each frame.
+        tracked: the tracker (or anything with ``hand`` and ``registration``), read at each frame;
+            None: a :class:`RecordedHand` that ``start`` and ``registered`` feed (a recorded file).
     """
 
-    def __init__(self, path: PathLike, tracked: TrackedHand):
+    def __init__(self, path: PathLike, tracked: TrackedHand | None = None):
         (writer_class, compression), serialize = import_mcap()
         self.path = Path(path)
-        self.tracked = tracked
+        self._recorded = RecordedHand() if tracked is None else None
+        self.tracked: TrackedHand = tracked if tracked is not None else self._recorded  # type: ignore[assignment]
         self.frames_written = 0
         self._drawn: tuple[object, float, HandModel] | None = None  # (shape, scale, the hand drawn)
         try:
@@ -109,6 +139,16 @@ class McapSink(Sink):
             channel = self._writer.register_channel(topic, "cdr", schema, metadata)
             self._channels[topic] = (channel, serialize(kind, DEFINITIONS[kind])[kind])
         self._sequence = 0
+
+    def start(self, header: dict[str, Any]) -> None:
+        """The file's header record; used when no tracker was given (else the tracker's hand is the truth)."""
+        if self._recorded is not None:
+            self._recorded.start(header)
+
+    def registered(self, record: dict[str, Any]) -> None:
+        """A registration record; used when no tracker was given."""
+        if self._recorded is not None:
+            self._recorded.registered(record)
 
     def write(self, record: FrameRecord) -> None:
         """The frame's messages: the URDF if the hand drawn changed, JointState and TF once registered."""

@@ -37,12 +37,11 @@ def open_output(path: PathLike, fps: float | None = None, tracked: TrackedHand |
     """The sink of ``path``'s format; ``fps``: the BVH's frame rate (default: the header's); ``tracked``: for .mcap.
 
     ``tracked`` is the tracker (anything with ``hand`` and ``registration``), which an
-    ``.mcap`` output reads at every frame; without it ``.mcap`` is an InputError.
+    ``.mcap`` output reads at every frame; without it (``convert.py``) the file's header and
+    registration records say the hand and registration.
     """
     kind = output_format(path)
     if kind == ".mcap":
-        if tracked is None:
-            raise InputError(f"{path}: an .mcap output is written by track.py (it needs the tracked hand)")
         from handpin.io.mcap_sink import McapSink  # the optional extra handpin[ros], imported when asked for
 
         return McapSink(path, tracked)
