@@ -433,7 +433,7 @@ def test_sigterm_flushes_outputs_and_exits_143(tmp_path):
     )
     try:
         deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and (not out.exists() or out.read_text().count("\n") < 10):
+        while time.monotonic() < deadline and (not out.exists() or out.read_text().count("\n") < 11):  # header + 10
             time.sleep(0.2)
         assert out.exists(), "the demo wrote nothing"
         proc.send_signal(signal.SIGTERM)
