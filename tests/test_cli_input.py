@@ -145,7 +145,8 @@ def test_keep_viewer_holds_the_viewer_after_a_complete_run_until_ctrl_c_then_exi
     assert main([*argv, "--keep-viewer"]) == 0
     err = capsys.readouterr().err.splitlines()
     assert len(waited) == 3  # held open until Ctrl-C
-    assert len(out.read_text().splitlines()) == 40  # written and closed before the wait
+    frames = [line for line in out.read_text().splitlines() if '"type"' not in line]  # header, registration aside
+    assert len(frames) == 40  # written and closed before the wait
     held = next(i for i, line in enumerate(err) if "the viewer stays open at http://127.0.0.1:7000/static/" in line)
     assert "Ctrl-C" in err[held] and "run is complete" in err[held]
     assert err[held + 1].endswith("the run was complete, so this is not an interruption (exit 0)")

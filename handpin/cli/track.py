@@ -45,7 +45,7 @@ if TYPE_CHECKING:
     from handpin.model import HandModel
     from handpin.registration.similarity import Registration
     from handpin.synthetic.demo import DemoRun
-    from handpin.tracker import TrackerConfig
+    from handpin.tracker import Tracker, TrackerConfig
     from handpin.vision.stereo import StereoRig
     from handpin.viz.viewer import HandViewer
 
@@ -62,19 +62,8 @@ def build_parser() -> ArgumentParser:
     return p
 
 
-def _check_args(args: argparse.Namespace) -> None:
-    """Refuse contradictory options; fill the defaults that depend on the source (each one said aloud)."""
-    args.recording = None
-    if args.cams and (args.seconds is not None or args.seed is not None or args.realtime is not None):
-        raise InputError(
-            "--seconds, --seed, --realtime and --fast are for --demo; cameras and video files run at their own pace"
-        )
-    if args.cams:
-        _check_cams(args)
-    args.controls = camera_controls(args, args.cams, args.demo)
-    _check_outputs(args)
-    if args.save_registration:
-        _check_writable_folder("--save-registration", args.save_registration, Path(args.save_registration).parent)
+def _check_pairs(args: argparse.Namespace) -> None:
+    """Refuse options that contradict each other, or that need another option."""
     if args.fixed_colors and args.colors:
         raise InputError("--fixed-colors is the fixed default table and --colors your own: give one of them")
     if args.demo and args.calib:
@@ -88,10 +77,28 @@ def _check_args(args: argparse.Namespace) -> None:
         raise InputError("--viz-url and --no-viz contradict each other; give one")
     if args.keep_viewer and args.no_viz:
         raise InputError("--keep-viewer keeps the viewer open after the run; with --no-viz there is none")
-    if args.cams and not args.calib:
-        args.calib = _default_calib(args)
+    if args.lsl_wait is not None and not args.lsl:
+        raise InputError("--lsl-wait is for --lsl NAME")
     if args.debug_every is not None and not args.debug_images:
         raise InputError("--debug-every is for --debug-images DIR")
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    """Refuse contradictory options; fill the defaults that depend on the source (each one said aloud)."""
+    args.recording = None
+    if args.cams and (args.seconds is not None or args.seed is not None or args.realtime is not None):
+        raise InputError(
+            "--seconds, --seed, --realtime and --fast are for --demo; cameras and video files run at their own pace"
+        )
+    if args.cams:
+        _check_cams(args)
+    args.controls = camera_controls(args, args.cams, args.demo)
+    _check_outputs(args)
+    if args.save_registration:
+        _check_writable_folder("--save-registration", args.save_registration, Path(args.save_registration).parent)
+    _check_pairs(args)
+    if args.cams and not args.calib:
+        args.calib = _default_calib(args)
     if args.debug_images:  # last: it creates the folder
         _check_writable_folder("--debug-images", args.debug_images, Path(args.debug_images), create=True)
     recording = args.recording
@@ -207,13 +214,23 @@ def _tracker_config(args: argparse.Namespace, live: bool) -> TrackerConfig:
     )
 
 
-def _open_outputs(args: argparse.Namespace, stack: contextlib.ExitStack) -> MultiSink | None:
+def _open_outputs(
+    args: argparse.Namespace, tracker: Tracker, fps: float | None, stack: contextlib.ExitStack
+) -> MultiSink | None:
     from handpin.io.outputs import open_output
     from handpin.io.sinks import MultiSink, UdpSink
 
-    sinks = [stack.enter_context(open_output(out)) for out in args.out]
+    sinks = [stack.enter_context(open_output(out, tracked=tracker)) for out in args.out]
     if args.udp:
         sinks.append(stack.enter_context(UdpSink(args.udp)))
+    if args.lsl:
+        from handpin.io.lsl_outlet import LslSink
+
+        if args.lsl_wait:
+            print(f"--lsl {args.lsl}: waiting up to {args.lsl_wait:g} s for a consumer", file=sys.stderr)
+        sinks.append(
+            stack.enter_context(LslSink(args.lsl, tracker.hand.joint_names, fps, args.lsl_wait or 0.0, tracker.log))
+        )
     return MultiSink(sinks) if sinks else None
 
 
@@ -272,7 +289,7 @@ def track(args: argparse.Namespace) -> int:
                 tracker = Tracker(hand, rig, lut, registration, _tracker_config(args, source.live), log=status.message)
             except InputError as exc:  # a registration of another side or hand length: name its file
                 raise InputError(f"{args.registration}: {exc}" if registration is not None else str(exc)) from None
-            outputs = _open_outputs(args, stack)
+            outputs = _open_outputs(args, tracker, source.fps, stack)
             _start_outputs(args, outputs, hand, source, registration)
             recorder = _open_recorder(args, source, rig, stack)
             debug = (

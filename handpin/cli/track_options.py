@@ -94,9 +94,9 @@ def _add_output_options(p: ArgumentParser) -> None:
     p.add_argument(
         "--out",
         action="append",
-        metavar="POSES.jsonl|.csv|.bvh",
-        help="write one record per frame; the extension picks the format (JSONL, CSV, BVH); "
-        "may be given several times; - is JSONL on standard output",
+        metavar="POSES.jsonl|.csv|.bvh|.mcap",
+        help="write one record per frame; the extension picks the format (JSONL, CSV, BVH, MCAP: ROS 2 joint "
+        "states, /tf and the URDF, extra handpin[ros]); may be given several times; - is JSONL on standard output",
     )
     p.add_argument(
         "--force",
@@ -105,6 +105,18 @@ def _add_output_options(p: ArgumentParser) -> None:
         "non-empty --record / --debug-images folders",
     )
     p.add_argument("--udp", metavar="HOST:PORT", help="send one JSON datagram per frame")
+    p.add_argument(
+        "--lsl",
+        metavar="NAME",
+        help="a Lab Streaming Layer outlet NAME: joint angles and keypoints per frame (extra handpin[lsl])",
+    )
+    p.add_argument(
+        "--lsl-wait",
+        type=positive_float,
+        default=None,
+        metavar="S",
+        help="with --lsl: wait up to S seconds for a consumer (e.g. LabRecorder) before tracking starts",
+    )
     p.add_argument(
         "--record",
         metavar="DIR",
