@@ -3,7 +3,8 @@
 # short recording folder of the synthetic scene to try the commands on (sample/), `make lint` runs ruff
 # (check and format --check) and mypy (CI runs it before the tests).
 # All create a local virtual environment in .venv; each installs only what it needs: handpin for the demo
-# and the sample, plus the test tools for the tests, plus ruff and mypy for lint (one stamp file each).
+# and the sample, plus the test tools for the tests, plus ruff and mypy for lint (one stamp file each; mypy
+# checks the tests' optional packages too, so lint installs them).
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
@@ -21,7 +22,7 @@ $(VENV)/.test: $(VENV)/.runtime
 	$(PY) -m pip install --quiet -e '.[test]'
 	touch $@
 
-$(VENV)/.lint: $(VENV)/.runtime
+$(VENV)/.lint: $(VENV)/.test
 	$(PY) -m pip install --quiet -e '.[lint]'
 	touch $@
 

@@ -48,7 +48,12 @@ def test_make_demo_installs_only_what_the_demo_needs_and_keeps_the_viewer(tmp_pa
     installs = [line for line in demo if "pip install" in line and "--upgrade pip" not in line]
     assert installs and all(line.endswith("-e .") for line in installs)  # no test or lint extras
     assert demo[-1].endswith("scripts/track.py --demo --keep-viewer")
-    for target, extra in (("test", "'.[test]'"), ("test-fast", "'.[test]'"), ("lint", "'.[lint]'")):
+    # lint: mypy checks the code that imports the tests' optional packages, so it installs them too
+    for target, extras_wanted in (
+        ("test", {".", "'.[test]'"}),
+        ("test-fast", {".", "'.[test]'"}),
+        ("lint", {".", "'.[test]'", "'.[lint]'"}),
+    ):
         lines = _make_dry_run(target, tmp_path)
         extras = {line.rsplit(" ", 1)[1] for line in lines if "pip install" in line and "--upgrade pip" not in line}
-        assert extras == {".", extra}, target
+        assert extras == extras_wanted, target
