@@ -10,6 +10,7 @@ complement on the shared block. Residuals, weights and the derivation:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -20,7 +21,7 @@ from handpin.model import FINGERS
 
 if TYPE_CHECKING:
     from handpin.calibration._chain import ShapeChain
-    from handpin.types import FloatArray, IntArray
+    from handpin.types import BoolArray, FloatArray, IntArray
 
     State = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]  # theta, R, t, centres, q
 
@@ -183,32 +184,52 @@ def damped_step(
     return dq, ds
 
 
-def undetermined_parameters(A: FloatArray, B: FloatArray, C: FloatArray, sigma0: FloatArray) -> tuple[str, ...]:
-    """Shape parameters whose posterior standard deviation is near the prior's."""
+def posterior_std(A: FloatArray, B: FloatArray, C: FloatArray, err2: FloatArray, seen: BoolArray) -> FloatArray:
+    """(N_SHAPE,) each shape parameter's standard deviation from the fit [its units].
+
+    The inverse of the normal matrix at the solution, reduced to the shared block (Schur
+    complement), scaled by the marker residuals' variance per coordinate over the markers'
+    assumed :data:`MARKER_SIGMA`, and never below it (the per-frame poses absorb part of the
+    noise, so the residual alone would understate it). Inf where the matrix is singular.
+    """
     X = np.linalg.solve(A, B)
     Bf = B.reshape(-1, B.shape[2])
     S = C - Bf.T @ X.reshape(Bf.shape)
     try:
         cov = np.linalg.inv(S)
     except np.linalg.LinAlgError:
-        return PARAMETERS
-    post = np.sqrt(np.maximum(np.diag(cov)[:N_SHAPE], 0.0))
+        return np.full(N_SHAPE, np.inf)
+    n_obs = max(3 * int(seen.sum()), 1)
+    scale2 = max(float(np.sum(err2[seen])) / MARKER_SIGMA**2 / n_obs, 1.0)
+    return np.sqrt(np.maximum(np.diag(cov)[:N_SHAPE], 0.0) * scale2)
+
+
+def undetermined_parameters(std: FloatArray, sigma0: FloatArray) -> tuple[str, ...]:
+    """Shape parameters whose posterior standard deviation is above :data:`UNDETERMINED` x the prior's."""
     return tuple(
-        name for name, p, s in zip(PARAMETERS, post, sigma0, strict=True) if p > UNDETERMINED * s and name not in GAUGE
+        name for name, p, s in zip(PARAMETERS, std, sigma0, strict=True) if p > UNDETERMINED * s and name not in GAUGE
     )
 
 
 def levenberg_marquardt(
-    problem: Problem, state: State, lo: FloatArray, hi: FloatArray, iterations: int
+    problem: Problem,
+    state: State,
+    lo: FloatArray,
+    hi: FloatArray,
+    iterations: int,
+    progress: Callable[[int], None] | None = None,
 ) -> tuple[State, tuple[FloatArray, FloatArray, FloatArray, FloatArray]]:
     """Damped Gauss-Newton steps from ``state`` (theta, R, t, centres, q); each kept only if the cost went down.
 
-    Returns the final state and (A, B, C, squared marker residuals) there.
+    Returns the final state and (A, B, C, squared marker residuals) there. ``progress`` is
+    called with the iteration's number after each.
     """
     cost = problem.cost(*state)
     mu = 1e-3
     A, B, C, gq, gs, err2 = problem.normal(*state)
-    for _ in range(iterations):
+    for k in range(iterations):
+        if progress is not None:
+            progress(k)
         theta, R, t, centers, q = state
         dq, ds = damped_step(A, B, C, gq, gs, mu)
         trial = (

@@ -25,6 +25,7 @@ from handpin.model import MARKER_NAMES
 if TYPE_CHECKING:
     from handpin.calibration.protocol import TimedPhase
     from handpin.io.capture import StereoSource
+    from handpin.io.recording import StereoRecorder
     from handpin.tracker import Tracker
     from handpin.types import FloatArray
 
@@ -46,6 +47,7 @@ class Collected:
     phase: list[int] = field(default_factory=list)  # index into the schedule
     note: str | None = None  # the frames stopped before the protocol's end, or went on after it: said at the end
     failure: str | None = None  # the protocol never started: nothing measured
+    start: float | None = None  # [s] the source's time at the protocol's start (None: it did not start)
 
     def marker_array(self) -> FloatArray:
         """(F, 6, 3) the frames' markers [m, left camera], NaN = missing; (0, 6, 3) if none."""
@@ -145,16 +147,62 @@ class Guide:
         self._frames = 0
 
 
+class FitProgress:
+    """The fit's progress bar on stderr: redrawn in place on a terminal, a plain line per quarter off one."""
+
+    def __init__(self, label: str, stream: TextIO | None = None) -> None:
+        self.label = label
+        self.stream = stream or sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._started = time.perf_counter()
+        self._drawn = 0.0
+        self._quarter = -1
+
+    def __call__(self, done: float) -> None:
+        """``done``: the share of the fit done, 0 to 1."""
+        done = min(max(float(done), 0.0), 1.0)
+        elapsed = time.perf_counter() - self._started
+        if self.tty:
+            if time.perf_counter() - self._drawn >= REDRAW_SECONDS:
+                self._drawn = time.perf_counter()
+                filled = int(round(done * BAR_WIDTH))
+                bar = f"[{'#' * filled}{'-' * (BAR_WIDTH - filled)}]"
+                self.stream.write(f"\r\033[K  {bar} {self.label} {100 * done:3.0f} %, {elapsed:.0f} s")
+                self.stream.flush()
+        elif int(4 * done) > self._quarter:
+            self._quarter = int(4 * done)
+            print(f"  {self.label} {25 * self._quarter:3d} %, {elapsed:.0f} s", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        """The fit is done: the bar ends at 100 % on a line of its own."""
+        self._drawn = 0.0
+        if self.tty:
+            self(1.0)
+            self.stream.write("\n")
+            self.stream.flush()
+        elif self._quarter < 4:
+            self._quarter = 3
+            self(1.0)
+
+
 def collect(
-    source: StereoSource, tracker: Tracker, schedule: Sequence[TimedPhase], guide: Guide, start: float | None = None
+    source: StereoSource,
+    tracker: Tracker,
+    schedule: Sequence[TimedPhase],
+    guide: Guide,
+    start: float | None = None,
+    recorder: StereoRecorder | None = None,
+    got: Collected | None = None,
 ) -> Collected:
     """Step the tracker over the source and keep each protocol frame's triangulated markers.
 
     Video files: the protocol starts at ``start`` [s] of the videos (default 0) and the
     phases follow the frames' timestamps. Live cameras: it starts at the first frame with
     all six markers triangulated (given up after :data:`WAIT_SECONDS`), in real time.
+    ``recorder``: every frame is written to it first. ``got``: filled in place (what was
+    collected stays there when the run is interrupted).
     """
-    got = Collected()
+    got = Collected() if got is None else got
     total = schedule[-1][2]
     ends = [end for _, _, end, _ in schedule]
     t0 = None if source.live else (start or 0.0)
@@ -162,6 +210,8 @@ def collect(
     try:
         for frame in source:
             last_t = frame.t
+            if recorder is not None:
+                recorder.write(frame)
             tracker.step(frame)
             points = np.array(tracker.stats.points_cam, dtype=np.float64)
             points[~np.asarray(tracker.stats.triangulated, dtype=bool)] = np.nan
@@ -180,6 +230,7 @@ def collect(
                 else:
                     guide.waiting(tracker.missing())
                     continue
+            got.start = t0
             t = frame.t - t0
             if t < 0:  # a video before --start
                 continue

@@ -14,14 +14,21 @@ the protocol's held joints are priors on each phase's frames. The derivation:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from handpin.calibration._chain import PARAMETERS, ShapeChain, shape_vector, vector_shape
-from handpin.calibration._solver import GAUGE, N_SHAPE, Problem, levenberg_marquardt, undetermined_parameters
+from handpin.calibration._solver import (
+    GAUGE,
+    N_SHAPE,
+    Problem,
+    levenberg_marquardt,
+    posterior_std,
+    undetermined_parameters,
+)
 from handpin.calibration.protocol import HELD, STILL, check_phases, default_phases
 from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES, SIDES, load_hand
@@ -54,7 +61,10 @@ class ShapeFit:
         registration: camera -> model (rigid, scale 1), for a model built from ``shape``.
         residual_mm: RMS marker residual over all fitted frames [mm].
         q: (F, 27) each frame's joint angles [rad], within the limits.
-        undetermined: shape parameters the motion could not determine (left near the prior).
+        undetermined: shape parameters the motion could not determine: exactly at the prior.
+        std: each shape parameter's standard deviation (``PARAMETERS`` order, metres or
+            ratios): from the fit for the determined ones, the prior's for the others.
+        prior: the prior's values (``PARAMETERS`` order): the default proportions of the size.
     """
 
     shape: HandShape
@@ -62,6 +72,16 @@ class ShapeFit:
     residual_mm: float
     q: FloatArray
     undetermined: tuple[str, ...]
+    std: FloatArray
+    prior: FloatArray
+
+    def parameters(self) -> dict[str, float]:
+        """{shape parameter: its fitted value}, every parameter of ``PARAMETERS``."""
+        return {name: float(v) for name, v in zip(PARAMETERS, shape_vector(self.shape), strict=True)}
+
+    def uncertainty(self) -> dict[str, float]:
+        """{shape parameter: its standard deviation}, every parameter of ``PARAMETERS``."""
+        return {name: float(v) for name, v in zip(PARAMETERS, self.std, strict=True)}
 
 
 def _markers(markers_cam: ArrayLike) -> FloatArray:
@@ -198,6 +218,7 @@ def calibrate_shape(
     *,
     hand_length: float | None = None,
     max_frames: int = MAX_FRAMES,
+    progress: Callable[[float], None] | None = None,
 ) -> ShapeFit:
     """Fit a hand's shape, its registration and each frame's q to a range of motion of the six markers.
 
@@ -212,6 +233,7 @@ def calibrate_shape(
             from the neutral phase.
         max_frames: at most this many frames are fitted, evenly spread (the poses of the
             others come from the tracker's CCD in the fitted model).
+        progress: called now and then with the share of the fit done (0 to 1).
 
     Returns:
         :class:`ShapeFit`.
@@ -233,20 +255,40 @@ def calibrate_shape(
     chain = ShapeChain(hand)
     theta0 = shape_vector(hand.shape)
     sigma0 = _prior_sigma(hand.shape)
-    still = still_all[frames]
-    problem = Problem(chain, markers[frames], held_all[frames], still, n_centers, theta0, sigma0)
-    theta, q = theta0.copy(), hand.clip(q_all[frames])
-    centers = _centers(still, n_centers, q)
+    problem = Problem(chain, markers[frames], held_all[frames], still_all[frames], n_centers, theta0, sigma0)
+    q = hand.clip(q_all[frames])
+    state = (theta0.copy(), R, t, _centers(still_all[frames], n_centers, q), q)
     lo, hi = _bounds(hand.shape)
-    state, (A, B, C, err2) = levenberg_marquardt(problem, (theta, R, t, centers, q), lo, hi, MAX_ITERATIONS)
-    theta, R, t, centers, q = state
+    tick = _ticks(progress, 2 * MAX_ITERATIONS)
+    state, (A, B, C, err2) = levenberg_marquardt(problem, state, lo, hi, MAX_ITERATIONS, tick)
+    seen_rows = np.asarray(problem.w > 0, dtype=bool)
+    undetermined = undetermined_parameters(posterior_std(A, B, C, err2, seen_rows), sigma0)
+    # what the motion does not determine is held exactly at the prior, and the rest refitted with it there
+    fixed = np.isin(PARAMETERS, undetermined)
+    problem.sigma0 = np.where(fixed, GAUGE_SIGMA, sigma0)
+    lo, hi = np.where(fixed, theta0, lo), np.where(fixed, theta0, hi)
+    state = (np.where(fixed, theta0, state[0]), *state[1:])
+    state, (A, B, C, err2) = levenberg_marquardt(problem, state, lo, hi, MAX_ITERATIONS, _shifted(tick, MAX_ITERATIONS))
+    theta, R, t, _, q = state
+    std = np.where(fixed, sigma0, posterior_std(A, B, C, err2, seen_rows))
     shape = vector_shape(theta, hand.shape)
-    undetermined = undetermined_parameters(A, B, C, sigma0)
-    seen_rows = problem.w > 0
     residual_mm = float(np.sqrt(np.mean(err2[seen_rows]))) * 1000.0
     q_out = _final_q(shape, markers, R, t, frames, q)
     registration = Registration(1.0, R, t, shape.hand_length, side)
-    return ShapeFit(shape, registration, residual_mm, q_out, undetermined)
+    return ShapeFit(shape, registration, residual_mm, q_out, undetermined, std, theta0)
+
+
+def _ticks(progress: Callable[[float], None] | None, total: int) -> Callable[[int], None] | None:
+    """The solver's iteration number as the fit's share done, for ``progress``."""
+    if progress is None:
+        return None
+    report = progress
+    return lambda k: report(min(k / total, 1.0))
+
+
+def _shifted(tick: Callable[[int], None] | None, by: int) -> Callable[[int], None] | None:
+    """``tick`` for the second pass: its iterations counted after the first's."""
+    return None if tick is None else (lambda k: tick(k + by))
 
 
 def _final_q(
@@ -270,4 +312,4 @@ def _final_q(
     return fitted.clip(q)
 
 
-__all__ = ["ShapeFit", "calibrate_shape"]
+__all__ = ["PARAMETERS", "ShapeFit", "calibrate_shape"]

@@ -38,7 +38,7 @@ import numpy as np
 
 from handpin.calibration.protocol import PROTOCOL, PROTOCOL_SECONDS, protocol_schedule
 from handpin.calibration.session import Guide, collect, usable_problem
-from handpin.cli import EXIT_ERROR, EXIT_OK, ArgumentParser, parse, positive_float
+from handpin.cli import EXIT_ERROR, EXIT_INTERRUPTED, EXIT_OK, ArgumentParser, parse, positive_float
 from handpin.cli import run as run_cli
 from handpin.cli.camera_options import add_camera_options, camera_controls, fit_rig
 from handpin.exceptions import InputError
@@ -47,6 +47,7 @@ from handpin.shape.hand import SEGMENTS, HandShape
 
 if TYPE_CHECKING:
     from handpin.calibration.protocol import TimedPhase
+    from handpin.calibration.session import Collected
     from handpin.calibration.shape_fit import ShapeFit
     from handpin.io.camera_source import StereoSource
     from handpin.types import FloatArray
@@ -112,6 +113,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="video files: the time in the videos where the protocol starts [s] (default 0)",
     )
+    cams.add_argument(
+        "--record",
+        metavar="DIR",
+        help="keep the frames in this folder (a recording, as track.py --record makes), to rerun the fit "
+        "with --cams DIR; live, without it they go to a folder next to --out",
+    )
     add_camera_options(parser)
 
 
@@ -135,6 +142,7 @@ def run(args: argparse.Namespace) -> int:
                 ("--hand-length", args.hand_length),
                 ("--seconds", args.seconds),
                 ("--start", args.start),
+                ("--record", args.record),
                 ("--capture-size", args.capture_size),
                 ("--capture-fps", args.capture_fps),
                 ("--exposure", args.exposure),
@@ -264,23 +272,57 @@ def _from_keypoints(path: Path, side: str, out: Path) -> int:
 
 
 def _from_cameras(args: argparse.Namespace, out: Path) -> int:
-    """``--cams``: guide the protocol, fit, write, report."""
+    """``--cams``: guide the protocol (keeping the frames where asked), check it, fit, write, report."""
+    from handpin.calibration.session import Collected
+
+    cams, calib = _cameras(args)
+    schedule = protocol_schedule(args.seconds)
+    guide = Guide(schedule)
+    got = Collected()
+    record: list[Path] = []
+    try:
+        _run_protocol(args, cams, calib, schedule, guide, got, record)
+    except KeyboardInterrupt:
+        guide.close()
+        kept = f"; the frames are kept in {record[0]}: {_rerun(args, record[0], got, out)}" if record else ""
+        print(
+            f"{PROG}: interrupted {got.times[-1] if got.times else 0.0:.1f} s into the protocol{kept}", file=sys.stderr
+        )
+        return EXIT_INTERRUPTED
+    if got.note is not None:
+        print(f"{PROG}: {got.note}", file=sys.stderr)
+    markers = got.marker_array()
+    phases = got.phases(schedule)
+    problem = got.failure or usable_problem(markers, phases)
+    if problem is not None:
+        print(f"{PROG}: error: {problem}", file=sys.stderr)
+        return EXIT_ERROR
+    return _fit_and_report(args, cams, markers, phases, schedule, out, record)
+
+
+def _run_protocol(
+    args: argparse.Namespace,
+    cams: list[str],
+    calib: str,
+    schedule: Sequence[TimedPhase],
+    guide: Guide,
+    got: Collected,
+    record: list[Path],
+) -> None:
+    """Open the cameras (and the recorder), and collect the protocol's frames into ``got``."""
     import contextlib
 
-    from handpin.calibration.shape_fit import calibrate_shape
     from handpin.io.camera_source import VideoStereoSource
+    from handpin.io.recording import StereoRecorder
     from handpin.model import load_hand
     from handpin.tracker import SWAPPED_MESSAGE, Tracker, TrackerConfig
     from handpin.vision.colors import load_colors
     from handpin.vision.stereo import StereoRig
 
-    cams, calib = _cameras(args)
     controls = camera_controls(args, cams)
     rig = StereoRig.load(calib)
     lut = load_colors(args.colors)
     hand = load_hand(args.hand_length or DEFAULT_HAND_LENGTH, args.side)
-    schedule = protocol_schedule(args.seconds)
-    guide = Guide(schedule)
 
     def log(message: str) -> None:  # the registration's own prompts would contradict the protocol's
         if message == SWAPPED_MESSAGE:
@@ -290,21 +332,60 @@ def _from_cameras(args: argparse.Namespace, out: Path) -> int:
         source = stack.enter_context(VideoStereoSource(cams[0], cams[1], controls=controls, log=_say))
         rig = fit_rig(rig, source.image_size, calib, PROG, source.live)
         _check_start(source, args.start)
+        recorder = None
+        folder = Path(args.record) if args.record else (_frames_folder(Path(args.out)) if source.live else None)
+        if folder is not None:
+            size = source.image_size
+            recorder = stack.enter_context(
+                StereoRecorder(folder, source.fps or 30.0, size, rig=rig, overwrite=not args.record)
+            )
+            record.append(folder)
+            if not args.record:
+                guide.say(f"{PROG}: the frames are kept in {folder} (--record DIR to choose)")
         tracker = Tracker(hand, rig, lut, None, TrackerConfig(), log=log)
         _announce(guide, source, schedule, args.start)
-        got = collect(source, tracker, schedule, guide, args.start)
-    if got.note is not None:
-        print(f"{PROG}: {got.note}", file=sys.stderr)
-    markers = got.marker_array()
-    phases = got.phases(schedule)
-    problem = got.failure or usable_problem(markers, phases)
-    if problem is not None:
-        print(f"{PROG}: error: {problem}", file=sys.stderr)
-        return EXIT_ERROR
+        collect(source, tracker, schedule, guide, args.start, recorder, got)
+
+
+def _frames_folder(out: Path) -> Path:
+    """Where a live session keeps its frames without --record: next to the shape file."""
+    return out.with_name(out.stem + "_frames")
+
+
+def _rerun(args: argparse.Namespace, folder: Path, got: Collected, out: Path) -> str:
+    """The command that fits the kept frames again."""
+    start = f" --start {got.start:.2f}" if got.start else ""
+    seconds = f" --seconds {args.seconds:g}" if args.seconds else ""
+    side = f" --side {args.side}" if args.side != "right" else ""
+    return f"calibrate.py hand --cams {folder}{start}{seconds}{side} --out {out}"
+
+
+def _fit_and_report(
+    args: argparse.Namespace,
+    cams: list[str],
+    markers: FloatArray,
+    phases: list[tuple[str, int, int]],
+    schedule: Sequence[TimedPhase],
+    out: Path,
+    record: list[Path],
+) -> int:
+    """Fit the shape to the protocol's frames, check each phase showed its motion, write and report."""
+    from handpin.calibration.phase_check import protocol_problem
+    from handpin.calibration.session import FitProgress
+    from handpin.calibration.shape_fit import calibrate_shape
+
     print(f"{PROG}: fitting the shape to {len(markers)} frames ...", file=sys.stderr, flush=True)
     started = time.perf_counter()
-    fit = calibrate_shape(markers, args.side, phases, hand_length=args.hand_length)
+    bar = FitProgress("fit")
+    fit = calibrate_shape(markers, args.side, phases, hand_length=args.hand_length, progress=bar)
+    bar.close()
+    problem = protocol_problem(markers, phases, fit, schedule)
+    if problem is not None:
+        kept = f" (the frames are in {record[0]})" if record else ""
+        print(f"{PROG}: error: {problem}{kept}", file=sys.stderr)
+        return EXIT_ERROR
     fit.shape.save(out)
+    _append_uncertainty(out, fit)
     print(
         f"{PROG}: the shape of a {args.side} hand from {len(markers)} frames of {', '.join(cams)} "
         f"(fitted in {time.perf_counter() - started:.1f} s)"
@@ -345,49 +426,77 @@ def _say(line: str) -> None:
 def shape_report(shape: HandShape, fit: ShapeFit | None = None) -> str:
     """The fitted shape next to the default proportions of its hand length, as lines of text.
 
-    With ``fit`` (``calibrate_shape``): also the marker residual and what the motion could not
-    determine (marked ``*`` in the tables).
+    With ``fit`` (``calibrate_shape``): also each value's standard deviation, the marker residual
+    and what the motion could not determine (marked ``*``: exactly the default, the fit's prior).
     """
     default = HandShape.default(shape.hand_length, shape.side)
     undetermined = set(fit.undetermined) if fit is not None else set()
+    std = fit.uncertainty() if fit is not None else {}
 
     def mark(*names: str) -> str:
         return " *" if undetermined.intersection(names) else ""
 
+    def pm(*names: str) -> str:
+        return f"{1000 * max(std[n] for n in names):>6.1f}" if std else ""
+
     lines = [
         f"hand length {1000 * shape.hand_length:.1f} mm (the default proportions compared with are of it)",
         "",
-        f"{'segment':<18} {'default mm':>10} {'fitted mm':>10} {'change %':>9}",
+        f"{'segment':<18} {'default mm':>10} {'fitted mm':>10}{' +- mm' if std else ''} {'change %':>9}",
     ]
     for d in DIGITS:
         for segment, ref, value in zip(SEGMENTS[d], default.digits[d].lengths, shape.digits[d].lengths, strict=True):
             name = f"{d}_{segment}"
-            lines.append(
-                f"{name:<18} {1000 * ref:>10.1f} {1000 * value:>10.1f} {100 * (value / ref - 1):>+9.1f}" + mark(name)
-            )
-    lines += ["", f"{'joint (palm frame)':<18} {'default x, y, z mm':>22} {'fitted x, y, z mm':>22} {'moved mm':>9}"]
+            change = 100 * (value / ref - 1)
+            lines.append(f"{name:<18} {1000 * ref:>10.1f} {1000 * value:>10.1f}{pm(name)} {change:>+9.1f}" + mark(name))
+    lines += [
+        "",
+        f"{'joint (palm frame)':<18} {'default x, y, z mm':>22} {'fitted x, y, z mm':>22}{' +- mm' if std else ''}"
+        f" {'moved mm':>9}",
+    ]
     for d in DIGITS:
         base_ref, base = np.array(default.digits[d].base), np.array(shape.digits[d].base)
         name = f"{d}_{'cm' if d == 'thumb' else 'mp'}"
         moved = 1000 * np.linalg.norm(base - base_ref)
-        lines.append(
-            f"{name:<18} {_xyz(base_ref):>22} {_xyz(base):>22} {moved:>9.1f}" + mark(*(f"{d}_base_{c}" for c in "xyz"))
-        )
-    lines += [
-        "",
-        "DIP/PIP ratio: "
-        + ", ".join(f"{f} {shape.digits[f].dip_pip_ratio:.2f}{mark(f'{f}_dip_pip_ratio')}" for f in FINGERS)
-        + f" (default {default.digits['index'].dip_pip_ratio:.2f})",
-    ]
+        coords = [f"{d}_base_{c}" for c in "xyz"]
+        lines.append(f"{name:<18} {_xyz(base_ref):>22} {_xyz(base):>22}{pm(*coords)} {moved:>9.1f}" + mark(*coords))
+    ratios = ", ".join(
+        f"{f} {shape.digits[f].dip_pip_ratio:.2f}"
+        + (f" +- {std[f'{f}_dip_pip_ratio']:.2f}" if std else "")
+        + mark(f"{f}_dip_pip_ratio")
+        for f in FINGERS
+    )
+    lines += ["", f"DIP/PIP ratio: {ratios} (default {default.digits['index'].dip_pip_ratio:.2f})"]
     if fit is not None:
         lines.append(
-            f"residual: {fit.residual_mm:.2f} mm RMS (the markers from the fitted hand, over the fitted frames)"
+            f"residual: {fit.residual_mm:.2f} mm RMS (the markers from the fitted hand, over the fitted frames); "
+            "+- is one standard deviation from the fit (the largest coordinate's for a joint)"
         )
         if undetermined:
-            lines.append(f"* not determined by the motion (kept near the default): {', '.join(fit.undetermined)}")
+            lines.append(
+                "* not determined by the motion (exactly the default, +- the prior's spread): "
+                + ", ".join(fit.undetermined)
+            )
         else:
             lines.append("every shape parameter was determined by the motion")
     return "\n".join(lines)
+
+
+def _append_uncertainty(path: Path, fit: ShapeFit) -> None:
+    """Add to the shape file, as comments, each parameter's standard deviation and whether the motion determined it."""
+    from handpin.calibration.shape_fit import PARAMETERS
+
+    undetermined = set(fit.undetermined)
+    lines = [
+        "# calibrate.py hand: one standard deviation of each value from the fit [m, ratios]; 'prior' marks",
+        "# what the motion did not determine: exactly the default proportions of hand_length (+- the prior's).",
+    ]
+    values, std = fit.parameters(), fit.uncertainty()
+    for name in PARAMETERS:
+        value, sd = values[name], std[name]
+        lines.append(f"#   {name}: {value:.5f} +- {sd:.5f}{'  prior' if name in undetermined else ''}")
+    with open(path, "a", encoding="utf-8") as f:
+        f.write("\n".join(lines) + "\n")
 
 
 def _xyz(v: FloatArray) -> str:

@@ -135,19 +135,30 @@ def _twice(u: FloatArray) -> FloatArray:
 
 
 def range_of_motion(
-    hand: HandModel, fps: float = FPS, rng: RngLike = None, speed: float = 1.0
+    hand: HandModel,
+    fps: float = FPS,
+    rng: RngLike = None,
+    speed: float = 1.0,
+    *,
+    wander: float = 2.0,
+    late: Sequence[float] | None = None,
 ) -> tuple[FloatArray, list[tuple[str, int, int]]]:
     """A person following the calibration protocol with this hand: (q (F, 27) [rad], phases).
 
     Phases take the protocol's default seconds divided by ``speed``; ``phases`` is the
-    [(name, first frame, end frame), ...] of :func:`handpin.calibrate_shape`. Held joints
-    wander within about 2 degrees, the forearm and wrist within a few degrees (less in the
-    neutral phase), the DIP follows the hand's own ratio of the PIP.
+    [(name, first frame, end frame), ...] of :func:`handpin.calibrate_shape`, the protocol's
+    schedule (what the guide asks for). Held joints wander within about ``wander`` degrees,
+    the forearm and wrist within twice that (less in the neutral phase), the DIP follows the
+    hand's own ratio of the PIP. ``late``: per phase after the first, how many seconds late
+    (negative: early) the person moves on to it -- a protocol done loosely; the schedule
+    returned stays the asked-for one.
     """
     if not isinstance(fps, (int, float)) or not 1 <= fps <= 1000:
         raise InputError(f"fps must be a frame rate in [1, 1000], got {fps!r}")
     if not isinstance(speed, (int, float)) or not 0.25 <= speed <= 4:
         raise InputError(f"speed must be in [0.25, 4], got {speed!r}")
+    if not isinstance(wander, (int, float)) or not 0 <= wander <= 10:
+        raise InputError(f"wander must be in [0, 10] degrees, got {wander!r}")
     rng = as_rng(rng)
     qi = hand.q_index
     phases, start = [], 0
@@ -160,17 +171,32 @@ def range_of_motion(
     q = np.zeros((F, hand.nq))
     for joints in DIGIT_JOINTS.values():  # held joints: within a few degrees
         for j in joints:
-            q[:, qi[j]] = _wobble(t, rng, 2.0 * _D)
+            q[:, qi[j]] = _wobble(t, rng, wander * _D)
     calm = np.ones(F)
     a, b = phases[0][1], phases[0][2]
     calm[a:b] = 0.2
     for j in ELBOW_JOINTS + WRIST_JOINTS:
-        q[:, qi[j]] = calm * _wobble(t, rng, 4.0 * _D)
-    for name, a, b in phases:
+        q[:, qi[j]] = calm * _wobble(t, rng, 2.0 * wander * _D)
+    for name, a, b in _done(phases, late, fps, F):
         _add_phase(hand, q, t, name, a, b, rng)
     for f in FINGERS:  # the DIP follows the hand's ratio of the PIP, plus its own small wander
         q[:, qi[f"{f}_dip"]] += hand.shape.digits[f].dip_pip_ratio * q[:, qi[f"{f}_pip"]]
     return hand.clip(q), phases
+
+
+def _done(
+    phases: list[tuple[str, int, int]], late: Sequence[float] | None, fps: float, n_frames: int
+) -> list[tuple[str, int, int]]:
+    """The phases as the person does them: each boundary after the first phase moved by ``late`` [s]."""
+    if late is None:
+        return phases
+    if len(late) != len(phases) - 1 or not all(isinstance(v, (int, float)) and abs(v) <= 1.0 for v in late):
+        raise InputError(f"late must give {len(phases) - 1} shifts within +-1 s, got {late!r}")
+    starts = [0] + [
+        int(np.clip(a + round(s * fps), 1, n_frames - 1)) for (_, a, _), s in zip(phases[1:], late, strict=True)
+    ]
+    ends = starts[1:] + [n_frames]
+    return [(name, a, max(b, a + 2)) for (name, _, _), a, b in zip(phases, starts, ends, strict=True)]
 
 
 def _add_phase(

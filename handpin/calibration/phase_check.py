@@ -1,0 +1,133 @@
+"""Whether each phase of a fitted range of motion showed the protocol's motion, and held what it holds.
+
+:func:`phase_report` measures, per phase, on the poses :func:`~handpin.calibration.shape_fit.calibrate_shape`
+fitted (its held joints are priors, not constraints: held joints that moved show as moved)
+the amplitude of the motion the phase asks for (:data:`MOTION`) and how far the joints it
+holds wandered; :func:`protocol_problem` turns the first phase that falls short into one line
+naming the phase and the fix. The thresholds: ``docs/shape.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from handpin.calibration.protocol import HELD, PROTOCOL
+from handpin.model import DIGIT_JOINTS, FINGERS, load_hand
+
+if TYPE_CHECKING:
+    from handpin.calibration.protocol import TimedPhase
+    from handpin.calibration.shape_fit import ShapeFit
+    from handpin.model import HandModel
+    from handpin.types import FloatArray
+
+_D = 180.0 / math.pi
+# per phase: (what moves, the protocol's amplitude [deg], the least accepted [deg])
+MOTION: dict[str, tuple[str, float, float]] = {
+    "spread": ("the index and little fingers' spread (MP yaw)", 38.0, 15.0),
+    "knuckles": ("the knuckle bend (MP pitch)", 75.0, 30.0),
+    "hook": ("the finger curl (PIP)", 90.0, 35.0),
+    "fist": ("the fist's knuckle and finger bends (MP pitch and PIP)", 75.0, 30.0),
+    "thumb": ("the thumb's opposition (CM and MP joints)", 40.0, 15.0),
+    "wrist": ("the wrist circles (wrist pitch or yaw)", 35.0, 15.0),
+}
+HELD_LIMIT = 25.0  # [deg] the joints a phase holds: their median range (5th-95th percentile) at most this
+_FIX = {
+    "spread": "spread the fingers wide and close them, twice, with straight fingers",
+    "knuckles": "bend at the knuckles with straight fingers",
+    "hook": "curl the fingers with straight knuckles",
+    "fist": "make a full fist and open it",
+    "thumb": "touch the thumb tip to each fingertip",
+    "wrist": "circle the wrist with the hand flat",
+}
+
+
+@dataclass(frozen=True)
+class PhaseMeasure:
+    """One phase's motion as fitted: its amplitude and how far its held joints wandered [deg]."""
+
+    name: str
+    amplitude: float
+    held: float  # the held joints' median range; 0 when the phase holds none measured here
+
+
+def _range(q: FloatArray) -> FloatArray:
+    """Per column the 5th-95th percentile range [deg]."""
+    return np.asarray((np.percentile(q, 95, axis=0) - np.percentile(q, 5, axis=0)) * _D, dtype=float)
+
+
+def _amplitude(hand: HandModel, name: str, q: FloatArray) -> float:
+    """The amplitude [deg] of the motion phase ``name`` asks for, over its frames' q."""
+    qi = hand.q_index
+
+    def mean_range(joints: Sequence[str]) -> float:
+        return float(np.mean(_range(q[:, [qi[j] for j in joints]])))
+
+    if name == "spread":
+        return float(_range((q[:, qi["index_mp_yaw"]] - q[:, qi["little_mp_yaw"]])[:, None])[0])
+    if name == "knuckles":
+        return mean_range([f"{f}_mp_pitch" for f in FINGERS])
+    if name == "hook":
+        return mean_range([f"{f}_pip" for f in FINGERS])
+    if name == "fist":
+        return min(mean_range([f"{f}_mp_pitch" for f in FINGERS]), mean_range([f"{f}_pip" for f in FINGERS]))
+    if name == "thumb":
+        return float(np.max(_range(q[:, [qi[j] for j in DIGIT_JOINTS["thumb"][:3]]])))
+    if name == "wrist":
+        return float(np.max(_range(q[:, [qi["wrist_pitch"], qi["wrist_yaw"]]])))
+    return 0.0
+
+
+def _held(hand: HandModel, name: str, q: FloatArray) -> float:
+    """The median range [deg] of the finger joints phase ``name`` holds (the DIPs follow the PIPs: left out)."""
+    joints = [j for j in HELD[name] if j.split("_", 1)[0] in FINGERS and not j.endswith("_dip")]
+    if not joints or name == "neutral":
+        return 0.0
+    return float(np.median(_range(q[:, [hand.q_index[j] for j in joints]])))
+
+
+def phase_report(q: FloatArray, phases: Sequence[tuple[str, int, int]], side: str = "right") -> list[PhaseMeasure]:
+    """Each phase's amplitude and held-joint wander, from the fitted poses ``q`` (F, 27)."""
+    hand = load_hand(0.20, side)
+    out = []
+    for name, a, b in phases:
+        if name == "neutral" or b - a < 2:
+            continue
+        out.append(PhaseMeasure(name, _amplitude(hand, name, q[a:b]), _held(hand, name, q[a:b])))
+    return out
+
+
+def protocol_problem(
+    markers: FloatArray,
+    phases: Sequence[tuple[str, int, int]],
+    fit: ShapeFit,
+    schedule: Sequence[TimedPhase] | None = None,
+) -> str | None:
+    """Why the frames are not the protocol, in one line naming the phase and the fix; None if they are."""
+    names = [name for name, _, _ in phases]
+    missing = [name for name, _, _ in PROTOCOL if name not in names]
+    if missing:
+        return (
+            f"the {missing[0]} phase has no frames: the protocol was cut short (give the whole protocol: "
+            "longer videos, or --start earlier / --seconds shorter)"
+        )
+    del markers, schedule  # the fitted poses carry what is measured
+    for m in phase_report(fit.q, phases, fit.shape.side):
+        what, expected, least = MOTION[m.name]
+        if m.amplitude < least:
+            return (
+                f"the {m.name} phase did not show its motion: {what} moved {m.amplitude:.0f} deg, the protocol's is "
+                f"about {expected:.0f} (at least {least:.0f}): redo the protocol and {_FIX[m.name]}; if the "
+                "phases do not line up with the videos, --start (where it begins) or --seconds (its length)"
+            )
+        if m.held > HELD_LIMIT:
+            return (
+                f"the {m.name} phase moved what it holds still: the held finger joints ranged {m.held:.0f} deg "
+                f"(at most {HELD_LIMIT:.0f}): not the protocol (redo it: {_FIX[m.name]}, nothing else), or its "
+                "phases do not line up with the videos (--start, --seconds)"
+            )
+    return None
