@@ -20,22 +20,23 @@ from handpin.calibration.protocol import HELD, PROTOCOL
 from handpin.model import DIGIT_JOINTS, FINGERS, load_hand
 
 if TYPE_CHECKING:
-    from handpin.calibration.protocol import TimedPhase
-    from handpin.calibration.shape_fit import ShapeFit
     from handpin.model import HandModel
     from handpin.types import FloatArray
 
 _D = 180.0 / math.pi
 # per phase: (what moves, the protocol's amplitude [deg], the least accepted [deg])
+# (the least: about 40 % of the protocol's, below the smallest of loosely done protocols on hands +-20 %
+# off the default, and above what free motion shows in the phase's time, docs/shape.md)
 MOTION: dict[str, tuple[str, float, float]] = {
-    "spread": ("the index and little fingers' spread (MP yaw)", 38.0, 15.0),
+    "spread": ("the index and little fingers' spread (MP yaw)", 38.0, 20.0),
     "knuckles": ("the knuckle bend (MP pitch)", 75.0, 30.0),
-    "hook": ("the finger curl (PIP)", 90.0, 35.0),
-    "fist": ("the fist's knuckle and finger bends (MP pitch and PIP)", 75.0, 30.0),
+    "hook": ("the fingers' curl (MP + PIP + DIP)", 150.0, 60.0),
+    "fist": ("the fingers' curl (MP + PIP + DIP)", 225.0, 90.0),
     "thumb": ("the thumb's opposition (CM and MP joints)", 40.0, 15.0),
-    "wrist": ("the wrist circles (wrist pitch or yaw)", 35.0, 15.0),
+    "wrist": ("the wrist circles (wrist pitch or yaw)", 70.0, 25.0),
 }
 HELD_LIMIT = 25.0  # [deg] the joints a phase holds: their median range (5th-95th percentile) at most this
+HELD_CHECKED = ("spread", "knuckles")  # where the fit tells the held joints from the moving ones apart
 _FIX = {
     "spread": "spread the fingers wide and close them, twice, with straight fingers",
     "knuckles": "bend at the knuckles with straight fingers",
@@ -71,10 +72,9 @@ def _amplitude(hand: HandModel, name: str, q: FloatArray) -> float:
         return float(_range((q[:, qi["index_mp_yaw"]] - q[:, qi["little_mp_yaw"]])[:, None])[0])
     if name == "knuckles":
         return mean_range([f"{f}_mp_pitch" for f in FINGERS])
-    if name == "hook":
-        return mean_range([f"{f}_pip" for f in FINGERS])
-    if name == "fist":
-        return min(mean_range([f"{f}_mp_pitch" for f in FINGERS]), mean_range([f"{f}_pip" for f in FINGERS]))
+    if name in ("hook", "fist"):  # six markers do not split a curl between MP and PIP reliably: the whole curl
+        curl = np.stack([q[:, [qi[f"{f}_{j}"] for j in ("mp_pitch", "pip", "dip")]].sum(axis=1) for f in FINGERS], 1)
+        return float(np.mean(_range(curl)))
     if name == "thumb":
         return float(np.max(_range(q[:, [qi[j] for j in DIGIT_JOINTS["thumb"][:3]]])))
     if name == "wrist":
@@ -85,7 +85,7 @@ def _amplitude(hand: HandModel, name: str, q: FloatArray) -> float:
 def _held(hand: HandModel, name: str, q: FloatArray) -> float:
     """The median range [deg] of the finger joints phase ``name`` holds (the DIPs follow the PIPs: left out)."""
     joints = [j for j in HELD[name] if j.split("_", 1)[0] in FINGERS and not j.endswith("_dip")]
-    if not joints or name == "neutral":
+    if not joints or name not in HELD_CHECKED:
         return 0.0
     return float(np.median(_range(q[:, [hand.q_index[j] for j in joints]])))
 
@@ -101,13 +101,11 @@ def phase_report(q: FloatArray, phases: Sequence[tuple[str, int, int]], side: st
     return out
 
 
-def protocol_problem(
-    markers: FloatArray,
-    phases: Sequence[tuple[str, int, int]],
-    fit: ShapeFit,
-    schedule: Sequence[TimedPhase] | None = None,
-) -> str | None:
-    """Why the frames are not the protocol, in one line naming the phase and the fix; None if they are."""
+def protocol_problem(q: FloatArray, phases: Sequence[tuple[str, int, int]], side: str = "right") -> str | None:
+    """Why the poses ``q`` (F, 27, as fitted) are not the protocol, in one line naming the phase and the fix.
+
+    None if every phase showed its motion and held what it holds.
+    """
     names = [name for name, _, _ in phases]
     missing = [name for name, _, _ in PROTOCOL if name not in names]
     if missing:
@@ -115,8 +113,7 @@ def protocol_problem(
             f"the {missing[0]} phase has no frames: the protocol was cut short (give the whole protocol: "
             "longer videos, or --start earlier / --seconds shorter)"
         )
-    del markers, schedule  # the fitted poses carry what is measured
-    for m in phase_report(fit.q, phases, fit.shape.side):
+    for m in phase_report(q, phases, side):
         what, expected, least = MOTION[m.name]
         if m.amplitude < least:
             return (

@@ -49,6 +49,12 @@ class Collected:
     failure: str | None = None  # the protocol never started: nothing measured
     start: float | None = None  # [s] the source's time at the protocol's start (None: it did not start)
 
+    def add(self, points: FloatArray, t: float, phase: int) -> None:
+        """One protocol frame: its markers (6, 3), its time from the start [s], its phase's index."""
+        self.markers.append(points)
+        self.times.append(t)
+        self.phase.append(phase)
+
     def marker_array(self) -> FloatArray:
         """(F, 6, 3) the frames' markers [m, left camera], NaN = missing; (0, 6, 3) if none."""
         return np.array(self.markers, dtype=float).reshape(-1, len(MARKER_NAMES), 3)
@@ -203,8 +209,7 @@ def collect(
     collected stays there when the run is interrupted).
     """
     got = Collected() if got is None else got
-    total = schedule[-1][2]
-    ends = [end for _, _, end, _ in schedule]
+    total, ends = schedule[-1][2], [end for _, _, end, _ in schedule]
     t0 = None if source.live else (start or 0.0)
     waited_from, last_t = None, None
     try:
@@ -213,22 +218,14 @@ def collect(
             if recorder is not None:
                 recorder.write(frame)
             tracker.step(frame)
-            points = np.array(tracker.stats.points_cam, dtype=np.float64)
-            points[~np.asarray(tracker.stats.triangulated, dtype=bool)] = np.nan
+            points = _points(tracker)
             seen = int(np.isfinite(points).all(axis=1).sum())
             if t0 is None:  # live, before the start
                 waited_from = frame.t if waited_from is None else waited_from
-                if seen == len(MARKER_NAMES):
-                    t0 = frame.t
-                elif frame.t - waited_from > WAIT_SECONDS:
-                    got.failure = (
-                        f"no frame showed all six markers in {WAIT_SECONDS:g} s, the protocol did not "
-                        f"start (missing at the end: {', '.join(tracker.missing()) or 'none'}; check the "
-                        "lighting, --colors and --calib)"
-                    )
-                    break
-                else:
-                    guide.waiting(tracker.missing())
+                t0 = _started(frame.t, seen, waited_from, tracker, guide, got)
+                if t0 is None:
+                    if got.failure is not None:
+                        break
                     continue
             got.start = t0
             t = frame.t - t0
@@ -243,9 +240,7 @@ def collect(
                 break
             k = next(i for i, end in enumerate(ends) if t < end - TIME_EPS)
             guide.frame(k, t, seen)
-            got.markers.append(points)
-            got.times.append(t)
-            got.phase.append(k)
+            got.add(points, t, k)
         else:
             if not source.live and not got.times:
                 got.failure = f"the videos end at {last_t or 0.0:.2f} s, before the protocol's start (--start {t0:g} s)"
@@ -256,6 +251,28 @@ def collect(
     finally:
         guide.close()
     return got
+
+
+def _started(t: float, seen: int, waited_from: float, tracker: Tracker, guide: Guide, got: Collected) -> float | None:
+    """Live, before the start: ``t`` once all six markers are seen; None while waiting (a failure after too long)."""
+    if seen == len(MARKER_NAMES):
+        return t
+    if t - waited_from > WAIT_SECONDS:
+        got.failure = (
+            f"no frame showed all six markers in {WAIT_SECONDS:g} s, the protocol did not "
+            f"start (missing at the end: {', '.join(tracker.missing()) or 'none'}; check the "
+            "lighting, --colors and --calib)"
+        )
+    else:
+        guide.waiting(tracker.missing())
+    return None
+
+
+def _points(tracker: Tracker) -> FloatArray:
+    """(6, 3) the frame's triangulated markers [m, left camera], NaN where none."""
+    points = np.array(tracker.stats.points_cam, dtype=np.float64)
+    points[~np.asarray(tracker.stats.triangulated, dtype=bool)] = np.nan
+    return points
 
 
 def usable_problem(markers: FloatArray, phases: Sequence[tuple[str, int, int]]) -> str | None:

@@ -36,6 +36,7 @@ from handpin.registration.similarity import Registration, umeyama
 from handpin.shape.hand import HandShape
 
 if TYPE_CHECKING:
+    from handpin.calibration._solver import State
     from handpin.model import HandModel
     from handpin.types import ArrayLike, FloatArray, IntArray
 
@@ -258,24 +259,41 @@ def calibrate_shape(
     problem = Problem(chain, markers[frames], held_all[frames], still_all[frames], n_centers, theta0, sigma0)
     q = hand.clip(q_all[frames])
     state = (theta0.copy(), R, t, _centers(still_all[frames], n_centers, q), q)
-    lo, hi = _bounds(hand.shape)
-    tick = _ticks(progress, 2 * MAX_ITERATIONS)
-    state, (A, B, C, err2) = levenberg_marquardt(problem, state, lo, hi, MAX_ITERATIONS, tick)
-    seen_rows = np.asarray(problem.w > 0, dtype=bool)
-    undetermined = undetermined_parameters(posterior_std(A, B, C, err2, seen_rows), sigma0)
-    # what the motion does not determine is held exactly at the prior, and the rest refitted with it there
-    fixed = np.isin(PARAMETERS, undetermined)
-    problem.sigma0 = np.where(fixed, GAUGE_SIGMA, sigma0)
-    lo, hi = np.where(fixed, theta0, lo), np.where(fixed, theta0, hi)
-    state = (np.where(fixed, theta0, state[0]), *state[1:])
-    state, (A, B, C, err2) = levenberg_marquardt(problem, state, lo, hi, MAX_ITERATIONS, _shifted(tick, MAX_ITERATIONS))
+    state, std, undetermined, err2 = _two_passes(problem, state, _bounds(hand.shape), progress)
     theta, R, t, _, q = state
-    std = np.where(fixed, sigma0, posterior_std(A, B, C, err2, seen_rows))
+    seen_rows = np.asarray(problem.w > 0, dtype=bool)
     shape = vector_shape(theta, hand.shape)
     residual_mm = float(np.sqrt(np.mean(err2[seen_rows]))) * 1000.0
     q_out = _final_q(shape, markers, R, t, frames, q)
     registration = Registration(1.0, R, t, shape.hand_length, side)
     return ShapeFit(shape, registration, residual_mm, q_out, undetermined, std, theta0)
+
+
+def _two_passes(
+    problem: Problem,
+    state: State,
+    bounds: tuple[FloatArray, FloatArray],
+    progress: Callable[[float], None] | None,
+) -> tuple[State, FloatArray, tuple[str, ...], FloatArray]:
+    """The fit, then what it did not determine held exactly at the prior and the rest refitted with it there.
+
+    Returns the state, each shape parameter's standard deviation (the prior's for those held),
+    the undetermined ones' names and the squared marker residuals (F, 6).
+    """
+    lo, hi = bounds
+    theta0, sigma0 = problem.theta0, problem.sigma0
+    tick = _ticks(progress, 2 * MAX_ITERATIONS)
+    state, (A, B, C, err2) = levenberg_marquardt(problem, state, lo, hi, MAX_ITERATIONS, tick)
+    seen_rows = np.asarray(problem.w > 0, dtype=bool)
+    undetermined = undetermined_parameters(posterior_std(A, B, C, err2, seen_rows), sigma0)
+    fixed = np.isin(PARAMETERS, undetermined)
+    problem.sigma0 = np.where(fixed, GAUGE_SIGMA, sigma0)
+    lo, hi = np.where(fixed, theta0, lo), np.where(fixed, theta0, hi)
+    state = (np.where(fixed, theta0, state[0]), *state[1:])
+    state, (A, B, C, err2) = levenberg_marquardt(problem, state, lo, hi, MAX_ITERATIONS, _shifted(tick, MAX_ITERATIONS))
+    std = np.where(fixed, sigma0, posterior_std(A, B, C, err2, seen_rows))
+    problem.sigma0 = sigma0
+    return state, std, undetermined, err2
 
 
 def _ticks(progress: Callable[[float], None] | None, total: int) -> Callable[[int], None] | None:

@@ -41,14 +41,13 @@ from handpin.calibration.session import Guide, collect, usable_problem
 from handpin.cli import EXIT_ERROR, EXIT_INTERRUPTED, EXIT_OK, ArgumentParser, parse, positive_float
 from handpin.cli import run as run_cli
 from handpin.cli.camera_options import add_camera_options, camera_controls, fit_rig
+from handpin.cli.hand_report import append_uncertainty, shape_report
 from handpin.exceptions import InputError
-from handpin.model import DIGITS, FINGERS, KEYPOINT_NAMES
-from handpin.shape.hand import SEGMENTS, HandShape
+from handpin.model import KEYPOINT_NAMES
 
 if TYPE_CHECKING:
     from handpin.calibration.protocol import TimedPhase
     from handpin.calibration.session import Collected
-    from handpin.calibration.shape_fit import ShapeFit
     from handpin.io.camera_source import StereoSource
     from handpin.types import FloatArray
 
@@ -78,6 +77,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--out", required=True, metavar="HAND.yaml", help="the hand shape file to write")
     parser.add_argument("--side", choices=("right", "left"), default="right", help="the hand (default right)")
+    _add_camera_group(parser)
+    add_camera_options(parser)
+
+
+def _add_camera_group(parser: argparse.ArgumentParser) -> None:
+    """The options that apply with ``--cams``."""
     cams = parser.add_argument_group("with --cams")
     cams.add_argument(
         "--calib",
@@ -119,7 +124,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="keep the frames in this folder (a recording, as track.py --record makes), to rerun the fit "
         "with --cams DIR; live, without it they go to a folder next to --out",
     )
-    add_camera_options(parser)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -297,7 +301,7 @@ def _from_cameras(args: argparse.Namespace, out: Path) -> int:
     if problem is not None:
         print(f"{PROG}: error: {problem}", file=sys.stderr)
         return EXIT_ERROR
-    return _fit_and_report(args, cams, markers, phases, schedule, out, record)
+    return _fit_and_report(args, cams, markers, phases, out, record)
 
 
 def _run_protocol(
@@ -365,7 +369,6 @@ def _fit_and_report(
     cams: list[str],
     markers: FloatArray,
     phases: list[tuple[str, int, int]],
-    schedule: Sequence[TimedPhase],
     out: Path,
     record: list[Path],
 ) -> int:
@@ -379,13 +382,13 @@ def _fit_and_report(
     bar = FitProgress("fit")
     fit = calibrate_shape(markers, args.side, phases, hand_length=args.hand_length, progress=bar)
     bar.close()
-    problem = protocol_problem(markers, phases, fit, schedule)
+    problem = protocol_problem(fit.q, phases, args.side)
     if problem is not None:
         kept = f" (the frames are in {record[0]})" if record else ""
         print(f"{PROG}: error: {problem}{kept}", file=sys.stderr)
         return EXIT_ERROR
     fit.shape.save(out)
-    _append_uncertainty(out, fit)
+    append_uncertainty(out, fit)
     print(
         f"{PROG}: the shape of a {args.side} hand from {len(markers)} frames of {', '.join(cams)} "
         f"(fitted in {time.perf_counter() - started:.1f} s)"
@@ -418,90 +421,6 @@ def _announce(guide: Guide, source: StereoSource, schedule: Sequence[TimedPhase]
 def _say(line: str) -> None:
     """A camera's warning or report, on stderr."""
     print(f"{PROG}: {line}", file=sys.stderr)
-
-
-# -- the report ----------------------------------------------------------------------
-
-
-def shape_report(shape: HandShape, fit: ShapeFit | None = None) -> str:
-    """The fitted shape next to the default proportions of its hand length, as lines of text.
-
-    With ``fit`` (``calibrate_shape``): also each value's standard deviation, the marker residual
-    and what the motion could not determine (marked ``*``: exactly the default, the fit's prior).
-    """
-    default = HandShape.default(shape.hand_length, shape.side)
-    undetermined = set(fit.undetermined) if fit is not None else set()
-    std = fit.uncertainty() if fit is not None else {}
-
-    def mark(*names: str) -> str:
-        return " *" if undetermined.intersection(names) else ""
-
-    def pm(*names: str) -> str:
-        return f"{1000 * max(std[n] for n in names):>6.1f}" if std else ""
-
-    lines = [
-        f"hand length {1000 * shape.hand_length:.1f} mm (the default proportions compared with are of it)",
-        "",
-        f"{'segment':<18} {'default mm':>10} {'fitted mm':>10}{' +- mm' if std else ''} {'change %':>9}",
-    ]
-    for d in DIGITS:
-        for segment, ref, value in zip(SEGMENTS[d], default.digits[d].lengths, shape.digits[d].lengths, strict=True):
-            name = f"{d}_{segment}"
-            change = 100 * (value / ref - 1)
-            lines.append(f"{name:<18} {1000 * ref:>10.1f} {1000 * value:>10.1f}{pm(name)} {change:>+9.1f}" + mark(name))
-    lines += [
-        "",
-        f"{'joint (palm frame)':<18} {'default x, y, z mm':>22} {'fitted x, y, z mm':>22}{' +- mm' if std else ''}"
-        f" {'moved mm':>9}",
-    ]
-    for d in DIGITS:
-        base_ref, base = np.array(default.digits[d].base), np.array(shape.digits[d].base)
-        name = f"{d}_{'cm' if d == 'thumb' else 'mp'}"
-        moved = 1000 * np.linalg.norm(base - base_ref)
-        coords = [f"{d}_base_{c}" for c in "xyz"]
-        lines.append(f"{name:<18} {_xyz(base_ref):>22} {_xyz(base):>22}{pm(*coords)} {moved:>9.1f}" + mark(*coords))
-    ratios = ", ".join(
-        f"{f} {shape.digits[f].dip_pip_ratio:.2f}"
-        + (f" +- {std[f'{f}_dip_pip_ratio']:.2f}" if std else "")
-        + mark(f"{f}_dip_pip_ratio")
-        for f in FINGERS
-    )
-    lines += ["", f"DIP/PIP ratio: {ratios} (default {default.digits['index'].dip_pip_ratio:.2f})"]
-    if fit is not None:
-        lines.append(
-            f"residual: {fit.residual_mm:.2f} mm RMS (the markers from the fitted hand, over the fitted frames); "
-            "+- is one standard deviation from the fit (the largest coordinate's for a joint)"
-        )
-        if undetermined:
-            lines.append(
-                "* not determined by the motion (exactly the default, +- the prior's spread): "
-                + ", ".join(fit.undetermined)
-            )
-        else:
-            lines.append("every shape parameter was determined by the motion")
-    return "\n".join(lines)
-
-
-def _append_uncertainty(path: Path, fit: ShapeFit) -> None:
-    """Add to the shape file, as comments, each parameter's standard deviation and whether the motion determined it."""
-    from handpin.calibration.shape_fit import PARAMETERS
-
-    undetermined = set(fit.undetermined)
-    lines = [
-        "# calibrate.py hand: one standard deviation of each value from the fit [m, ratios]; 'prior' marks",
-        "# what the motion did not determine: exactly the default proportions of hand_length (+- the prior's).",
-    ]
-    values, std = fit.parameters(), fit.uncertainty()
-    for name in PARAMETERS:
-        value, sd = values[name], std[name]
-        lines.append(f"#   {name}: {value:.5f} +- {sd:.5f}{'  prior' if name in undetermined else ''}")
-    with open(path, "a", encoding="utf-8") as f:
-        f.write("\n".join(lines) + "\n")
-
-
-def _xyz(v: FloatArray) -> str:
-    """(3,) metres as 'x, y, z' millimetres."""
-    return ", ".join(f"{1000 * c:.1f}" for c in v)
 
 
 def _closing(out: Path) -> None:
