@@ -217,3 +217,47 @@ def test_bad_options_are_one_line_errors(tmp_path, capsys):
         assert _exit_code(["hand", *argv]) == 2, argv
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("calibrate.py hand: error: ") and match in err[0], (argv, err)
+
+
+def _grey_recording(folder, n=40):
+    scene = SyntheticScene(load_hand())
+    grey = np.full((scene.rig.image_size[1], scene.rig.image_size[0], 3), 128, np.uint8)
+    with StereoRecorder(folder, 30.0, scene.rig.image_size, rig=scene.rig) as recorder:
+        for i in range(n):
+            recorder.write(StereoFrame(i, i / 30.0, grey, grey))
+
+
+def test_record_keeps_every_frame_for_a_rerun(tmp_path, capsys):
+    from handpin.io.recording import find_recording, load_camera_timestamps
+
+    _grey_recording(tmp_path / "rec")
+    out, kept = tmp_path / "my_hand.yaml", tmp_path / "kept"
+    argv = ["hand", "--cams", str(tmp_path / "rec"), "--out", str(out), "--seconds", "2", "--record", str(kept)]
+    assert main(argv) == 1
+    assert capsys.readouterr().err.strip().splitlines()[-1].endswith(f"(the frames are in {kept})")
+    again = find_recording(kept)
+    assert again.rig is not None and len(load_camera_timestamps(kept / "timestamps.csv")) == 40
+
+
+def test_ctrl_c_keeps_the_frames_and_says_how_to_fit_them_again(tmp_path, capsys, monkeypatch):
+    import handpin.cli.calibrate_hand as cli
+
+    def interrupted(source, tracker, schedule, guide, start, recorder, got):
+        for frame in source:
+            recorder.write(frame)
+            got.start = 0.5
+            got.add(np.zeros((6, 3)), frame.t - 0.5, 0)
+            if frame.index == 20:
+                raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "collect", interrupted)
+    _grey_recording(tmp_path / "rec")
+    out, kept = tmp_path / "my_hand.yaml", tmp_path / "kept"
+    argv = ["hand", "--cams", str(tmp_path / "rec"), "--out", str(out), "--record", str(kept), "--seconds", "10"]
+    assert main(argv) == 130
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert last.startswith("calibrate.py hand: interrupted 0.2 s into the protocol; the frames are kept in")
+    assert f"calibrate.py hand --cams {kept} --start 0.50 --seconds 10 --out {out}" in last
+    from handpin.io.recording import load_camera_timestamps
+
+    assert len(load_camera_timestamps(kept / "timestamps.csv")) == 21

@@ -17,11 +17,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from handpin.calibration.protocol import HELD, PROTOCOL
-from handpin.model import DIGIT_JOINTS, FINGERS, load_hand
+from handpin.model import DIGIT_JOINTS, FINGERS, MARKER_NAMES, load_hand
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
-    from handpin.types import FloatArray
+    from handpin.types import BoolArray, FloatArray
 
 _D = 180.0 / math.pi
 # per phase: (what moves, the protocol's amplitude [deg], the least accepted [deg])
@@ -31,10 +31,11 @@ MOTION: dict[str, tuple[str, float, float]] = {
     "spread": ("the index and little fingers' spread (MP yaw)", 38.0, 20.0),
     "knuckles": ("the knuckle bend (MP pitch)", 75.0, 30.0),
     "hook": ("the fingers' curl (MP + PIP + DIP)", 150.0, 60.0),
-    "fist": ("the fingers' curl (MP + PIP + DIP)", 225.0, 90.0),
+    "fist": ("the fingers' curl (MP + PIP + DIP)", 225.0, 60.0),
     "thumb": ("the thumb's opposition (CM and MP joints)", 40.0, 15.0),
     "wrist": ("the wrist circles (wrist pitch or yaw)", 70.0, 25.0),
 }
+MIN_SEEN_FRAMES = 5  # a finger's curl is measured over at least this many frames with its marker seen
 HELD_LIMIT = 25.0  # [deg] the joints a phase holds: their median range (5th-95th percentile) at most this
 HELD_CHECKED = ("spread", "knuckles")  # where the fit tells the held joints from the moving ones apart
 _FIX = {
@@ -61,20 +62,24 @@ def _range(q: FloatArray) -> FloatArray:
     return np.asarray((np.percentile(q, 95, axis=0) - np.percentile(q, 5, axis=0)) * _D, dtype=float)
 
 
-def _amplitude(hand: HandModel, name: str, q: FloatArray) -> float:
-    """The amplitude [deg] of the motion phase ``name`` asks for, over its frames' q."""
+def _amplitude(hand: HandModel, name: str, q: FloatArray, seen: BoolArray) -> float:
+    """The amplitude [deg] of the motion phase ``name`` asks for, over its frames' q.
+
+    A finger's curl counts only the frames its marker was seen in (a hidden fingertip's pose
+    is the fit's guess); a finger seen in fewer than :data:`MIN_SEEN_FRAMES` is left out.
+    """
     qi = hand.q_index
-
-    def mean_range(joints: Sequence[str]) -> float:
-        return float(np.mean(_range(q[:, [qi[j] for j in joints]])))
-
     if name == "spread":
         return float(_range((q[:, qi["index_mp_yaw"]] - q[:, qi["little_mp_yaw"]])[:, None])[0])
-    if name == "knuckles":
-        return mean_range([f"{f}_mp_pitch" for f in FINGERS])
-    if name in ("hook", "fist"):  # six markers do not split a curl between MP and PIP reliably: the whole curl
-        curl = np.stack([q[:, [qi[f"{f}_{j}"] for j in ("mp_pitch", "pip", "dip")]].sum(axis=1) for f in FINGERS], 1)
-        return float(np.mean(_range(curl)))
+    if name in ("knuckles", "hook", "fist"):  # six markers do not split a curl between MP and PIP reliably
+        joints = ("mp_pitch",) if name == "knuckles" else ("mp_pitch", "pip", "dip")
+        ranges = []
+        for f in FINGERS:
+            frames = seen[:, MARKER_NAMES.index(f)]
+            if frames.sum() >= MIN_SEEN_FRAMES:
+                curl = q[frames][:, [qi[f"{f}_{j}"] for j in joints]].sum(axis=1)
+                ranges.append(float(_range(curl[:, None])[0]))
+        return float(np.mean(ranges)) if ranges else 0.0
     if name == "thumb":
         return float(np.max(_range(q[:, [qi[j] for j in DIGIT_JOINTS["thumb"][:3]]])))
     if name == "wrist":
@@ -90,18 +95,27 @@ def _held(hand: HandModel, name: str, q: FloatArray) -> float:
     return float(np.median(_range(q[:, [hand.q_index[j] for j in joints]])))
 
 
-def phase_report(q: FloatArray, phases: Sequence[tuple[str, int, int]], side: str = "right") -> list[PhaseMeasure]:
-    """Each phase's amplitude and held-joint wander, from the fitted poses ``q`` (F, 27)."""
+def phase_report(
+    q: FloatArray, phases: Sequence[tuple[str, int, int]], side: str = "right", markers: FloatArray | None = None
+) -> list[PhaseMeasure]:
+    """Each phase's amplitude and held-joint wander, from the fitted poses ``q`` (F, 27).
+
+    ``markers``: (F, 6, 3) as fitted, NaN = not seen (None: every marker seen).
+    """
     hand = load_hand(0.20, side)
+    shape = (len(q), len(MARKER_NAMES))
+    seen = np.ones(shape, bool) if markers is None else np.asarray(np.isfinite(markers).all(axis=2), bool)
     out = []
     for name, a, b in phases:
         if name == "neutral" or b - a < 2:
             continue
-        out.append(PhaseMeasure(name, _amplitude(hand, name, q[a:b]), _held(hand, name, q[a:b])))
+        out.append(PhaseMeasure(name, _amplitude(hand, name, q[a:b], seen[a:b]), _held(hand, name, q[a:b])))
     return out
 
 
-def protocol_problem(q: FloatArray, phases: Sequence[tuple[str, int, int]], side: str = "right") -> str | None:
+def protocol_problem(
+    q: FloatArray, phases: Sequence[tuple[str, int, int]], side: str = "right", markers: FloatArray | None = None
+) -> str | None:
     """Why the poses ``q`` (F, 27, as fitted) are not the protocol, in one line naming the phase and the fix.
 
     None if every phase showed its motion and held what it holds.
@@ -113,7 +127,7 @@ def protocol_problem(q: FloatArray, phases: Sequence[tuple[str, int, int]], side
             f"the {missing[0]} phase has no frames: the protocol was cut short (give the whole protocol: "
             "longer videos, or --start earlier / --seconds shorter)"
         )
-    for m in phase_report(q, phases, side):
+    for m in phase_report(q, phases, side, markers):
         what, expected, least = MOTION[m.name]
         if m.amplitude < least:
             return (

@@ -44,14 +44,15 @@ HELD: dict[str, tuple[str, ...]] = {
     "thumb": (),
     "wrist": tuple(j for joints in DIGIT_JOINTS.values() for j in joints),
 }
-# Joints held (about) still, wherever they are, in each phase. Without the wrist still, fingers
-# that move together cannot tell their MP joints from the wrist (a palm turned with them).
+# Joints held (about) still, wherever they are, in each phase. Without the forearm and the wrist
+# still, fingers that move together cannot tell their MP joints from the arm (a palm turned, or a
+# forearm rolled, with them): the forearm rests on the table through the finger phases.
+ARM_JOINTS = ELBOW_JOINTS + WRIST_JOINTS
 STILL: dict[str, tuple[str, ...]] = {
     **{name: () for name in HELD},
-    **{name: WRIST_JOINTS for name in ("spread", "knuckles", "hook", "fist")},
+    **{name: ARM_JOINTS for name in ("spread", "knuckles", "hook", "fist")},
     "thumb": ELBOW_JOINTS,
 }
-ARM_JOINTS = ELBOW_JOINTS + WRIST_JOINTS
 
 
 def default_phases(n_frames: int | None = None, fps: float = FPS) -> list[tuple[str, int, int]]:

@@ -51,6 +51,7 @@ RATIO_BOUNDS = (0.3, 1.0)
 GAUGE_SIGMA = 1e-6  # [m]
 MAX_FRAMES = 300  # frames fitted at most (evenly subsampled beyond)
 MAX_ITERATIONS = 60
+OUTLIER = 0.015  # [m] a marker this far from the first pass's hand is a misdetection (noise ~1 mm, shape error < 5)
 
 
 @dataclass(frozen=True)
@@ -252,6 +253,7 @@ def calibrate_shape(
     hand, R, t = _start(markers, side, hand_length, phase_list)
     held_all, still_all, n_centers = _held(phase_list, n_frames, hand)
     q_all = _initial_q(hand, markers, R, t)
+    q_all[still_all >= 0] = 0.0  # the arm held still starts where the neutral pose had it (the CCD turns it)
     frames = _fitted_frames(markers, max_frames)
     chain = ShapeChain(hand)
     theta0 = shape_vector(hand.shape)
@@ -286,11 +288,14 @@ def _two_passes(
     state, (A, B, C, err2) = levenberg_marquardt(problem, state, lo, hi, MAX_ITERATIONS, tick)
     seen_rows = np.asarray(problem.w > 0, dtype=bool)
     undetermined = undetermined_parameters(posterior_std(A, B, C, err2, seen_rows), sigma0)
+    # a marker this far from the fitted hand is another blob taken for it: left out of the second pass
+    problem.w = np.where(err2 > OUTLIER**2, 0.0, problem.w)
     fixed = np.isin(PARAMETERS, undetermined)
     problem.sigma0 = np.where(fixed, GAUGE_SIGMA, sigma0)
     lo, hi = np.where(fixed, theta0, lo), np.where(fixed, theta0, hi)
     state = (np.where(fixed, theta0, state[0]), *state[1:])
     state, (A, B, C, err2) = levenberg_marquardt(problem, state, lo, hi, MAX_ITERATIONS, _shifted(tick, MAX_ITERATIONS))
+    seen_rows = np.asarray(problem.w > 0, dtype=bool)
     std = np.where(fixed, sigma0, posterior_std(A, B, C, err2, seen_rows))
     problem.sigma0 = sigma0
     return state, std, undetermined, err2

@@ -299,7 +299,8 @@ def _from_cameras(args: argparse.Namespace, out: Path) -> int:
     phases = got.phases(schedule)
     problem = got.failure or usable_problem(markers, phases)
     if problem is not None:
-        print(f"{PROG}: error: {problem}", file=sys.stderr)
+        kept = f" (the frames are in {record[0]})" if record else ""
+        print(f"{PROG}: error: {problem}{kept}", file=sys.stderr)
         return EXIT_ERROR
     return _fit_and_report(args, cams, markers, phases, out, record)
 
@@ -382,7 +383,7 @@ def _fit_and_report(
     bar = FitProgress("fit")
     fit = calibrate_shape(markers, args.side, phases, hand_length=args.hand_length, progress=bar)
     bar.close()
-    problem = protocol_problem(fit.q, phases, args.side)
+    problem = protocol_problem(fit.q, phases, args.side, markers)
     if problem is not None:
         kept = f" (the frames are in {record[0]})" if record else ""
         print(f"{PROG}: error: {problem}{kept}", file=sys.stderr)
