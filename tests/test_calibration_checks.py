@@ -112,24 +112,27 @@ def _own_shape(seed):
 @pytest.mark.slow
 def test_the_fit_is_never_worse_than_the_prior_on_what_it_reports_as_determined():
     from handpin.calibration._chain import shape_vector
+    from handpin.calibration.shape_fit import _prior_sigma
 
     truth = _own_shape(4)
     hand = load_hand(shape=truth)
-    q, phases = _loose(hand, 4)
+    q, phases = range_of_motion(hand, rng=4)
     rng = np.random.default_rng(4)
     R, t = pin.exp3(rng.normal(size=3) * 0.5), np.array([0.1, -0.05, 0.6])
     markers = (np.array([hand.marker_positions(x) for x in q]) - t) @ R + rng.normal(0, 0.001, (len(q), 6, 3))
     fit = calibrate_shape(markers, "right", phases, hand_length=0.19)
-    assert protocol_problem(fit.q, phases, "right") is None
+    assert protocol_problem(fit.q, phases, "right", markers) is None
     value, prior, true = shape_vector(fit.shape), fit.prior, shape_vector(truth)
     undetermined = np.isin(PARAMETERS, fit.undetermined)
     assert undetermined.any() and (~undetermined).sum() > 10
     np.testing.assert_array_equal(value[undetermined], prior[undetermined])  # exactly the prior
     determined = ~undetermined & ~np.isin(PARAMETERS, ("middle_base_y", "middle_base_z"))
     err_fit, err_prior = np.abs(value - true)[determined], np.abs(prior - true)[determined]
-    assert np.sqrt(np.mean(err_fit**2)) < 0.6 * np.sqrt(np.mean(err_prior**2))
-    assert np.all(err_fit <= np.maximum(err_prior, 3 * fit.std[determined]))  # each: better, or within its sd
-    assert np.all(fit.std[determined] < 0.5 * np.abs(fit.std[undetermined]).max())
+    sigma0 = _prior_sigma(fit.shape)[determined]
+    assert np.sqrt(np.mean((err_fit / sigma0) ** 2)) < 0.5 * np.sqrt(np.mean((err_prior / sigma0) ** 2))
+    # each: better than the prior, or (where the prior happens to be right) within 3 of its reported sd
+    assert np.all(err_fit <= np.maximum(err_prior, 3 * fit.std[determined]))
+    np.testing.assert_array_equal(fit.std[undetermined], _prior_sigma(fit.shape)[undetermined])
 
 
 @pytest.mark.slow
@@ -142,6 +145,6 @@ def test_the_fit_accepts_a_loose_protocol_and_refuses_free_motion():
     results = []
     for q, ph in ((q_loose, phases), (q_free, default_phases(len(q_free)))):
         markers = (np.array([hand.marker_positions(x) for x in q]) - t) @ R + rng.normal(0, 0.001, (len(q), 6, 3))
-        results.append(protocol_problem(calibrate_shape(markers, "right", ph, max_frames=150).q, ph, "right"))
+        results.append(protocol_problem(calibrate_shape(markers, "right", ph, max_frames=150).q, ph, "right", markers))
     assert results[0] is None
     assert results[1] is not None and "phase" in results[1]
