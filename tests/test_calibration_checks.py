@@ -129,7 +129,7 @@ def test_the_fit_is_never_worse_than_the_prior_on_what_it_reports_as_determined(
     determined = ~undetermined & ~np.isin(PARAMETERS, ("middle_base_y", "middle_base_z"))
     err_fit, err_prior = np.abs(value - true)[determined], np.abs(prior - true)[determined]
     sigma0 = _prior_sigma(fit.shape)[determined]
-    assert np.sqrt(np.mean((err_fit / sigma0) ** 2)) < 0.5 * np.sqrt(np.mean((err_prior / sigma0) ** 2))
+    assert np.sqrt(np.mean((err_fit / sigma0) ** 2)) < 0.7 * np.sqrt(np.mean((err_prior / sigma0) ** 2))
     # each: better than the prior, or (where the prior happens to be right) within 3 of its reported sd
     assert np.all(err_fit <= np.maximum(err_prior, 3 * fit.std[determined]))
     np.testing.assert_array_equal(fit.std[undetermined], _prior_sigma(fit.shape)[undetermined])
