@@ -25,6 +25,7 @@ from handpin.model import MARKER_NAMES
 if TYPE_CHECKING:
     from handpin.calibration.protocol import TimedPhase
     from handpin.io.capture import StereoSource
+    from handpin.io.recording import StereoRecorder
     from handpin.tracker import Tracker
     from handpin.types import FloatArray
 
@@ -46,6 +47,13 @@ class Collected:
     phase: list[int] = field(default_factory=list)  # index into the schedule
     note: str | None = None  # the frames stopped before the protocol's end, or went on after it: said at the end
     failure: str | None = None  # the protocol never started: nothing measured
+    start: float | None = None  # [s] the source's time at the protocol's start (None: it did not start)
+
+    def add(self, points: FloatArray, t: float, phase: int) -> None:
+        """One protocol frame: its markers (6, 3), its time from the start [s], its phase's index."""
+        self.markers.append(points)
+        self.times.append(t)
+        self.phase.append(phase)
 
     def marker_array(self) -> FloatArray:
         """(F, 6, 3) the frames' markers [m, left camera], NaN = missing; (0, 6, 3) if none."""
@@ -145,41 +153,81 @@ class Guide:
         self._frames = 0
 
 
+class FitProgress:
+    """The fit's progress bar on stderr: redrawn in place on a terminal, a plain line per quarter off one."""
+
+    def __init__(self, label: str, stream: TextIO | None = None) -> None:
+        self.label = label
+        self.stream = stream or sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._started = time.perf_counter()
+        self._drawn = 0.0
+        self._quarter = -1
+
+    def __call__(self, done: float) -> None:
+        """``done``: the share of the fit done, 0 to 1."""
+        done = min(max(float(done), 0.0), 1.0)
+        elapsed = time.perf_counter() - self._started
+        if self.tty:
+            if time.perf_counter() - self._drawn >= REDRAW_SECONDS:
+                self._drawn = time.perf_counter()
+                filled = int(round(done * BAR_WIDTH))
+                bar = f"[{'#' * filled}{'-' * (BAR_WIDTH - filled)}]"
+                self.stream.write(f"\r\033[K  {bar} {self.label} {100 * done:3.0f} %, {elapsed:.0f} s")
+                self.stream.flush()
+        elif int(4 * done) > self._quarter:
+            self._quarter = int(4 * done)
+            print(f"  {self.label} {25 * self._quarter:3d} %, {elapsed:.0f} s", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        """The fit is done: the bar ends at 100 % on a line of its own."""
+        self._drawn = 0.0
+        if self.tty:
+            self(1.0)
+            self.stream.write("\n")
+            self.stream.flush()
+        elif self._quarter < 4:
+            self._quarter = 3
+            self(1.0)
+
+
 def collect(
-    source: StereoSource, tracker: Tracker, schedule: Sequence[TimedPhase], guide: Guide, start: float | None = None
+    source: StereoSource,
+    tracker: Tracker,
+    schedule: Sequence[TimedPhase],
+    guide: Guide,
+    start: float | None = None,
+    recorder: StereoRecorder | None = None,
+    got: Collected | None = None,
 ) -> Collected:
     """Step the tracker over the source and keep each protocol frame's triangulated markers.
 
     Video files: the protocol starts at ``start`` [s] of the videos (default 0) and the
     phases follow the frames' timestamps. Live cameras: it starts at the first frame with
     all six markers triangulated (given up after :data:`WAIT_SECONDS`), in real time.
+    ``recorder``: every frame is written to it first. ``got``: filled in place (what was
+    collected stays there when the run is interrupted).
     """
-    got = Collected()
-    total = schedule[-1][2]
-    ends = [end for _, _, end, _ in schedule]
+    got = Collected() if got is None else got
+    total, ends = schedule[-1][2], [end for _, _, end, _ in schedule]
     t0 = None if source.live else (start or 0.0)
     waited_from, last_t = None, None
     try:
         for frame in source:
             last_t = frame.t
+            if recorder is not None:
+                recorder.write(frame)
             tracker.step(frame)
-            points = np.array(tracker.stats.points_cam, dtype=np.float64)
-            points[~np.asarray(tracker.stats.triangulated, dtype=bool)] = np.nan
+            points = _points(tracker)
             seen = int(np.isfinite(points).all(axis=1).sum())
             if t0 is None:  # live, before the start
                 waited_from = frame.t if waited_from is None else waited_from
-                if seen == len(MARKER_NAMES):
-                    t0 = frame.t
-                elif frame.t - waited_from > WAIT_SECONDS:
-                    got.failure = (
-                        f"no frame showed all six markers in {WAIT_SECONDS:g} s, the protocol did not "
-                        f"start (missing at the end: {', '.join(tracker.missing()) or 'none'}; check the "
-                        "lighting, --colors and --calib)"
-                    )
-                    break
-                else:
-                    guide.waiting(tracker.missing())
+                t0 = _started(frame.t, seen, waited_from, tracker, guide, got)
+                if t0 is None:
+                    if got.failure is not None:
+                        break
                     continue
+            got.start = t0
             t = frame.t - t0
             if t < 0:  # a video before --start
                 continue
@@ -192,9 +240,7 @@ def collect(
                 break
             k = next(i for i, end in enumerate(ends) if t < end - TIME_EPS)
             guide.frame(k, t, seen)
-            got.markers.append(points)
-            got.times.append(t)
-            got.phase.append(k)
+            got.add(points, t, k)
         else:
             if not source.live and not got.times:
                 got.failure = f"the videos end at {last_t or 0.0:.2f} s, before the protocol's start (--start {t0:g} s)"
@@ -205,6 +251,28 @@ def collect(
     finally:
         guide.close()
     return got
+
+
+def _started(t: float, seen: int, waited_from: float, tracker: Tracker, guide: Guide, got: Collected) -> float | None:
+    """Live, before the start: ``t`` once all six markers are seen; None while waiting (a failure after too long)."""
+    if seen == len(MARKER_NAMES):
+        return t
+    if t - waited_from > WAIT_SECONDS:
+        got.failure = (
+            f"no frame showed all six markers in {WAIT_SECONDS:g} s, the protocol did not "
+            f"start (missing at the end: {', '.join(tracker.missing()) or 'none'}; check the "
+            "lighting, --colors and --calib)"
+        )
+    else:
+        guide.waiting(tracker.missing())
+    return None
+
+
+def _points(tracker: Tracker) -> FloatArray:
+    """(6, 3) the frame's triangulated markers [m, left camera], NaN where none."""
+    points = np.array(tracker.stats.points_cam, dtype=np.float64)
+    points[~np.asarray(tracker.stats.triangulated, dtype=bool)] = np.nan
+    return points
 
 
 def usable_problem(markers: FloatArray, phases: Sequence[tuple[str, int, int]]) -> str | None:

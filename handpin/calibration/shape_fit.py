@@ -14,14 +14,21 @@ the protocol's held joints are priors on each phase's frames. The derivation:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from handpin.calibration._chain import PARAMETERS, ShapeChain, shape_vector, vector_shape
-from handpin.calibration._solver import GAUGE, N_SHAPE, Problem, levenberg_marquardt, undetermined_parameters
+from handpin.calibration._solver import (
+    GAUGE,
+    N_SHAPE,
+    Problem,
+    levenberg_marquardt,
+    posterior_std,
+    undetermined_parameters,
+)
 from handpin.calibration.protocol import HELD, STILL, check_phases, default_phases
 from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES, SIDES, load_hand
@@ -29,6 +36,7 @@ from handpin.registration.similarity import Registration, umeyama
 from handpin.shape.hand import HandShape
 
 if TYPE_CHECKING:
+    from handpin.calibration._solver import State
     from handpin.model import HandModel
     from handpin.types import ArrayLike, FloatArray, IntArray
 
@@ -43,6 +51,7 @@ RATIO_BOUNDS = (0.3, 1.0)
 GAUGE_SIGMA = 1e-6  # [m]
 MAX_FRAMES = 300  # frames fitted at most (evenly subsampled beyond)
 MAX_ITERATIONS = 60
+OUTLIER = 0.015  # [m] a marker this far from the first pass's hand is a misdetection (noise ~1 mm, shape error < 5)
 
 
 @dataclass(frozen=True)
@@ -54,7 +63,10 @@ class ShapeFit:
         registration: camera -> model (rigid, scale 1), for a model built from ``shape``.
         residual_mm: RMS marker residual over all fitted frames [mm].
         q: (F, 27) each frame's joint angles [rad], within the limits.
-        undetermined: shape parameters the motion could not determine (left near the prior).
+        undetermined: shape parameters the motion could not determine: exactly at the prior.
+        std: each shape parameter's standard deviation (``PARAMETERS`` order, metres or
+            ratios): from the fit for the determined ones, the prior's for the others.
+        prior: the prior's values (``PARAMETERS`` order): the default proportions of the size.
     """
 
     shape: HandShape
@@ -62,6 +74,16 @@ class ShapeFit:
     residual_mm: float
     q: FloatArray
     undetermined: tuple[str, ...]
+    std: FloatArray
+    prior: FloatArray
+
+    def parameters(self) -> dict[str, float]:
+        """{shape parameter: its fitted value}, every parameter of ``PARAMETERS``."""
+        return {name: float(v) for name, v in zip(PARAMETERS, shape_vector(self.shape), strict=True)}
+
+    def uncertainty(self) -> dict[str, float]:
+        """{shape parameter: its standard deviation}, every parameter of ``PARAMETERS``."""
+        return {name: float(v) for name, v in zip(PARAMETERS, self.std, strict=True)}
 
 
 def _markers(markers_cam: ArrayLike) -> FloatArray:
@@ -198,6 +220,7 @@ def calibrate_shape(
     *,
     hand_length: float | None = None,
     max_frames: int = MAX_FRAMES,
+    progress: Callable[[float], None] | None = None,
 ) -> ShapeFit:
     """Fit a hand's shape, its registration and each frame's q to a range of motion of the six markers.
 
@@ -212,6 +235,7 @@ def calibrate_shape(
             from the neutral phase.
         max_frames: at most this many frames are fitted, evenly spread (the poses of the
             others come from the tracker's CCD in the fitted model).
+        progress: called now and then with the share of the fit done (0 to 1).
 
     Returns:
         :class:`ShapeFit`.
@@ -229,24 +253,65 @@ def calibrate_shape(
     hand, R, t = _start(markers, side, hand_length, phase_list)
     held_all, still_all, n_centers = _held(phase_list, n_frames, hand)
     q_all = _initial_q(hand, markers, R, t)
+    q_all[still_all >= 0] = 0.0  # the arm held still starts where the neutral pose had it (the CCD turns it)
     frames = _fitted_frames(markers, max_frames)
     chain = ShapeChain(hand)
     theta0 = shape_vector(hand.shape)
     sigma0 = _prior_sigma(hand.shape)
-    still = still_all[frames]
-    problem = Problem(chain, markers[frames], held_all[frames], still, n_centers, theta0, sigma0)
-    theta, q = theta0.copy(), hand.clip(q_all[frames])
-    centers = _centers(still, n_centers, q)
-    lo, hi = _bounds(hand.shape)
-    state, (A, B, C, err2) = levenberg_marquardt(problem, (theta, R, t, centers, q), lo, hi, MAX_ITERATIONS)
-    theta, R, t, centers, q = state
+    problem = Problem(chain, markers[frames], held_all[frames], still_all[frames], n_centers, theta0, sigma0)
+    q = hand.clip(q_all[frames])
+    state = (theta0.copy(), R, t, _centers(still_all[frames], n_centers, q), q)
+    state, std, undetermined, err2 = _two_passes(problem, state, _bounds(hand.shape), progress)
+    theta, R, t, _, q = state
+    seen_rows = np.asarray(problem.w > 0, dtype=bool)
     shape = vector_shape(theta, hand.shape)
-    undetermined = undetermined_parameters(A, B, C, sigma0)
-    seen_rows = problem.w > 0
     residual_mm = float(np.sqrt(np.mean(err2[seen_rows]))) * 1000.0
     q_out = _final_q(shape, markers, R, t, frames, q)
     registration = Registration(1.0, R, t, shape.hand_length, side)
-    return ShapeFit(shape, registration, residual_mm, q_out, undetermined)
+    return ShapeFit(shape, registration, residual_mm, q_out, undetermined, std, theta0)
+
+
+def _two_passes(
+    problem: Problem,
+    state: State,
+    bounds: tuple[FloatArray, FloatArray],
+    progress: Callable[[float], None] | None,
+) -> tuple[State, FloatArray, tuple[str, ...], FloatArray]:
+    """The fit, then what it did not determine held exactly at the prior and the rest refitted with it there.
+
+    Returns the state, each shape parameter's standard deviation (the prior's for those held),
+    the undetermined ones' names and the squared marker residuals (F, 6).
+    """
+    lo, hi = bounds
+    theta0, sigma0 = problem.theta0, problem.sigma0
+    tick = _ticks(progress, 2 * MAX_ITERATIONS)
+    state, (A, B, C, err2) = levenberg_marquardt(problem, state, lo, hi, MAX_ITERATIONS, tick)
+    seen_rows = np.asarray(problem.w > 0, dtype=bool)
+    undetermined = undetermined_parameters(posterior_std(A, B, C, err2, seen_rows), sigma0)
+    # a marker this far from the fitted hand is another blob taken for it: left out of the second pass
+    problem.w = np.where(err2 > OUTLIER**2, 0.0, problem.w)
+    fixed = np.isin(PARAMETERS, undetermined)
+    problem.sigma0 = np.where(fixed, GAUGE_SIGMA, sigma0)
+    lo, hi = np.where(fixed, theta0, lo), np.where(fixed, theta0, hi)
+    state = (np.where(fixed, theta0, state[0]), *state[1:])
+    state, (A, B, C, err2) = levenberg_marquardt(problem, state, lo, hi, MAX_ITERATIONS, _shifted(tick, MAX_ITERATIONS))
+    seen_rows = np.asarray(problem.w > 0, dtype=bool)
+    std = np.where(fixed, sigma0, posterior_std(A, B, C, err2, seen_rows))
+    problem.sigma0 = sigma0
+    return state, std, undetermined, err2
+
+
+def _ticks(progress: Callable[[float], None] | None, total: int) -> Callable[[int], None] | None:
+    """The solver's iteration number as the fit's share done, for ``progress``."""
+    if progress is None:
+        return None
+    report = progress
+    return lambda k: report(min(k / total, 1.0))
+
+
+def _shifted(tick: Callable[[int], None] | None, by: int) -> Callable[[int], None] | None:
+    """``tick`` for the second pass: its iterations counted after the first's."""
+    return None if tick is None else (lambda k: tick(k + by))
 
 
 def _final_q(
@@ -270,4 +335,4 @@ def _final_q(
     return fitted.clip(q)
 
 
-__all__ = ["ShapeFit", "calibrate_shape"]
+__all__ = ["PARAMETERS", "ShapeFit", "calibrate_shape"]
