@@ -42,6 +42,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="alternating rounds of every pipeline over the frames (default 3)",
     )
     parser.add_argument(
+        "--sizes",
+        metavar="WxH,...",
+        help="instead: the tracker at these camera sizes of one field of view, e.g. 640x480,1280x720,1920x1080, "
+        "with the MJPG decode and the paper's pipeline at 640x480 (benchmarks/e2e_sizes.py)",
+    )
+    parser.add_argument(
         "--viewer",
         action="store_true",
         help="also run handpin with the meshcat viewer attached (starts a meshcat server)",
@@ -139,6 +145,10 @@ def _median_round(rounds: list[dict[str, Any]]) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     """Render the frames, then time every pipeline over them in alternating rounds; print the table."""
+    if args.sizes:
+        from benchmarks.e2e_sizes import run_sizes
+
+        return run_sizes(args)
     from handpin.model import load_hand
     from handpin.tracker import TrackerConfig
 

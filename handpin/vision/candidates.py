@@ -24,6 +24,7 @@ from handpin.vision.colors import ColorModel, check_colors
 from handpin.vision.lut import check_bgr_image
 from handpin.vision.marker_gate import MarkerGate, blob_shape, muted
 from handpin.vision.markers import REFRESH_EVERY, WINDOW_MARGIN, FrameSearch
+from handpin.vision.sampled import AnyImage, SampledImage, as_array, refined, scaled
 from handpin.vision.white import brighter_than_surroundings
 
 if TYPE_CHECKING:
@@ -156,7 +157,9 @@ class CandidateDetector:
         background: learn static clutter as background.
         refresh_every: frames between whole-frame detections; 0 = never.
         refresh_offset: frames by which this camera's refreshes are shifted.
-        margin: how far [px] a window reaches beyond the predicted blob.
+        margin: how far [px of the sampled image] a window reaches beyond the predicted blob.
+        step: look at every step-th pixel of each row and column; None = the gate's ``sampling_step`` (1 for a
+            VGA camera). Candidates are found at that step and their centroids then measured at full resolution.
     """
 
     def __init__(
@@ -169,13 +172,18 @@ class CandidateDetector:
         refresh_every: int = REFRESH_EVERY,
         refresh_offset: int = 0,
         margin: int = WINDOW_MARGIN,
+        step: int | None = None,
     ) -> None:
         check_colors(colors)
         if not isinstance(gate, MarkerGate):
             raise InputError(f"gate must be a MarkerGate, got {type(gate).__name__}")
         self.colors, self.gate = colors, gate
-        self._min_area, self._max_area = gate.min_area, gate.max_area
-        self._near_px = gate.diameter_px(gate.working_range[0])  # window size of a marker of unknown size
+        # every step-th pixel: the work per marker does not grow with the camera's resolution; all the state below
+        # (windows, sizes, background) is in sampled pixels, what detect() returns in the image's own
+        self.step = gate.sampling_step if step is None else check_count("step", step, 1)
+        self._gate = gate.sampled(self.step)
+        self._min_area, self._max_area = self._gate.min_area, self._gate.max_area
+        self._near_px = self._gate.diameter_px(gate.working_range[0])  # window size of a marker of unknown size
         self.max_per_marker = check_count("max_per_marker", max_per_marker, 1)
         self.refresh_every = check_count("refresh_every", refresh_every, 0)
         self.refresh_offset = check_count("refresh_offset", refresh_offset, 0)
@@ -218,6 +226,20 @@ class CandidateDetector:
             predicted = np.asarray(predicted_uv, dtype=np.float64)
             if predicted.shape != (n, 2):
                 raise InputError(f"predicted_uv must be ({n}, 2) pixels or None, got shape {predicted.shape}")
+        s = self.step
+        if s == 1:
+            return self._detect(image, predicted)
+        sampled = self._detect(SampledImage(image, s), predicted / s)  # only what is labelled is read
+        kernel = self._white_kernel() * s
+        self.last = CameraCandidates(
+            tuple(tuple(refined(self.colors, image, c, s, kernel) for c in ok) for ok in sampled.accepted),
+            tuple(scaled(c, s) for c in sampled.rejected),
+        )
+        return self.last
+
+    def _detect(self, image: AnyImage, predicted: FloatArray) -> CameraCandidates:
+        """:meth:`detect` of an image at the detector's own sampling (``predicted`` in its pixels)."""
+        n = len(MARKER_NAMES)
         if image.shape != self._shape:
             self._shape = image.shape
             self.reset()
@@ -231,7 +253,7 @@ class CandidateDetector:
         rows = predicted.tolist()
         unknown = sum(not (math.isfinite(u) and math.isfinite(v)) for u, v in rows)
         # several colours to search for everywhere: labelling the frame once beats a colour box test each
-        labels = self.colors.label_unchecked(image) if refresh or unknown >= _LABEL_WHOLE_FROM else None
+        labels = self.colors.label_unchecked(as_array(image)) if refresh or unknown >= _LABEL_WHOLE_FROM else None
         search: FrameSearch | None = None
         for k, (u, v) in enumerate(rows):
             found: tuple[list[Candidate], list[Candidate]] | None = None
@@ -245,7 +267,7 @@ class CandidateDetector:
                 if labels is not None:
                     found = self._blobs(image, labels, k, 0, 0)
                 else:
-                    search = search or FrameSearch(self.colors, image, NOISE_AREA)
+                    search = search or FrameSearch(self.colors, as_array(image), NOISE_AREA)
                     region = search.region(k + 1)
                     found = ([], []) if region is None else self._blobs(image, region[0], k, region[1], region[2])
             ok, bad = found
@@ -257,7 +279,7 @@ class CandidateDetector:
         return self.last
 
     def _window(
-        self, image: Image, k: int, u: float, v: float, frame_labels: Image | None
+        self, image: AnyImage, k: int, u: float, v: float, frame_labels: Image | None
     ) -> tuple[list[Candidate], list[Candidate]] | None:
         """Candidates of marker k in a window around ``(u, v)`` [px], or None if the window keeps growing.
 
@@ -293,7 +315,9 @@ class CandidateDetector:
                 x1, y1 = max(x1, bx + bw + grow), max(y1, by + bh + grow)
         return None
 
-    def _blobs(self, image: Image, labels: Image, k: int, dx: int, dy: int) -> tuple[list[Candidate], list[Candidate]]:
+    def _blobs(
+        self, image: AnyImage, labels: Image, k: int, dx: int, dy: int
+    ) -> tuple[list[Candidate], list[Candidate]]:
         """(accepted, rejected) blobs of marker k in a label image cut at ``(dx, dy)`` [px] from ``image``.
 
         Accepted ones are sorted the most marker-like first (:meth:`_order`); beyond ``max_per_marker`` they
@@ -313,7 +337,7 @@ class CandidateDetector:
         order = self._order(k, rows, count)
         min_area, max_area, memory, limit = self._min_area, self._max_area, self.background, self.max_per_marker
         colors = self._color_model()
-        gate_reason = self.gate.reason
+        gate_reason = self._gate.reason
         ok: list[Candidate] = []
         bad: list[Candidate] = []
         small = 0
@@ -397,6 +421,7 @@ class CandidateDetector:
         chosen_uv = np.asarray(chosen_uv, dtype=np.float64)
         if chosen_uv.shape != (n, 2):
             raise InputError(f"chosen_uv must be ({n}, 2) pixels, got shape {chosen_uv.shape}")
+        chosen_uv = chosen_uv / self.step
         for k in range(n):
             observed = self._observed[k]
             chosen = _chosen_index(observed, chosen_uv[k])

@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from handpin.types import Image
     from handpin.vision.stereo import StereoRig
 
-__all__ = ["WORKING_RANGE", "MarkerGate", "blob_shape", "muted"]
+__all__ = ["MIN_SAMPLED_DIAMETER", "WORKING_RANGE", "MarkerGate", "blob_shape", "muted"]
 
 WORKING_RANGE = (0.25, 1.5)  # [m] nearest and farthest distance of a marker from a camera
 # The gate (docs/vision.md derives each bound):
@@ -37,6 +37,10 @@ MIN_SOLIDITY = 0.5  # area / convex hull area: a disc with a third left behind a
 # the default table lets its pixels be (paint is saturated; pastel, beige, skin and grey are not)
 SAT_FLOOR = (0.0, *(DEFAULT_HSV_RANGES[name].sat[0] for name in MARKER_NAMES[1:]))
 MAX_HOLES = 0.25  # unlabelled part of the outline's inside: a ring of inner radius R / 2 has 0.25, a disc 0
+# Detection may look at every n-th pixel of a row and column as long as the marker at the far end of the working
+# range still spans this many of them: a disc 3.5 samples across has 9.6 samples, above the gate's shape floor
+# (MIN_AREA_FLOOR), and a 10 mm bead at 1.5 m is 3.7 px wide to a 640x480 camera with a 60 degree field of view
+MIN_SAMPLED_DIAMETER = 3.5
 
 
 @dataclass(frozen=True)
@@ -85,6 +89,19 @@ class MarkerGate:
             raise InputError(f"camera must be 'left' or 'right', got {camera!r}")
         K = rig.K1 if camera == "left" else rig.K2
         return cls(diameter_m, math.sqrt(float(K[0, 0]) * float(K[1, 1])), working_range)
+
+    @functools.cached_property
+    def sampling_step(self) -> int:
+        """Every how many pixels detection may sample the image: the far marker still ``MIN_SAMPLED_DIAMETER`` wide.
+
+        1 for a VGA camera's field of view; 2 at 1280x720 and 3 at 1920x1080 for the same field of view, so the
+        work per marker stays what it is at 640x480 (``docs/vision.md``).
+        """
+        return max(1, int(self.diameter_px(self.working_range[1]) // MIN_SAMPLED_DIAMETER))
+
+    def sampled(self, step: int) -> MarkerGate:
+        """The gate of the image sampled at every ``step``-th pixel (its focal length ``focal_px / step``)."""
+        return self if step == 1 else MarkerGate(self.diameter_m, self.focal_px / step, self.working_range)
 
     def diameter_px(self, distance_m: float) -> float:
         """Apparent diameter [px] of the marker at ``distance_m``."""

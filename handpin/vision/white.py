@@ -21,6 +21,7 @@ import cv2
 
 if TYPE_CHECKING:
     from handpin.types import Image
+    from handpin.vision.sampled import AnyImage
 
 __all__ = ["WHITE_CONTRAST", "WHITE_RELATIVE", "brighter_than_surroundings"]
 
@@ -29,11 +30,11 @@ WHITE_RELATIVE = 0.1  # ... and this fraction of their level (a textured bright 
 _COARSE = 8  # the opening runs on pixels this many times smaller than the kernel (at least 1 px)
 
 
-def brighter_than_surroundings(image: Image, mask: Image, x: int, y: int, kernel_px: float) -> Image:
+def brighter_than_surroundings(image: AnyImage, mask: Image, x: int, y: int, kernel_px: float) -> Image:
     """The pixels of a 0/255 white ``mask`` cut at ``(x, y)`` from ``image`` that are brighter than their surroundings.
 
     Args:
-        image: the whole (H, W, 3) uint8 BGR image.
+        image: the whole (H, W, 3) uint8 BGR image (or one read at a step).
         mask: (h, w) 0/255 uint8 candidate white pixels of the region at ``(x, y)`` [px].
         x: [px] the region's left edge in ``image``.
         y: [px] its top edge.
