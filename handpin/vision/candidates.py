@@ -20,7 +20,7 @@ from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES
 from handpin.vision.background import BackgroundMemory, Region
 from handpin.vision.blobs import check_count, label_mask
-from handpin.vision.colors import ColorModel, check_colors
+from handpin.vision.colors import ColorDistance, ColorModel, check_colors
 from handpin.vision.lut import check_bgr_image
 from handpin.vision.marker_gate import MarkerGate, blob_shape, muted
 from handpin.vision.markers import REFRESH_EVERY, WINDOW_MARGIN, FrameSearch
@@ -106,35 +106,6 @@ class CameraCandidates:
         return cls(tuple(() for _ in MARKER_NAMES), ())
 
 
-class _ColorModel:
-    """Mean and inverse covariance (BGR) of the colours a table gives each marker."""
-
-    def __init__(self, colors: ColorModel) -> None:
-        cells = colors.cell_labels()
-        n = len(MARKER_NAMES)
-        self.mean = np.zeros((n, 3))
-        self.inv_cov = np.zeros((n, 3, 3))
-        for k in range(n):
-            r, g, b = np.nonzero(cells == k + 1)
-            if len(r) == 0:
-                continue
-            bgr = np.stack([b, g, r], axis=1) * 4.0 + 1.5
-            self.mean[k] = bgr.mean(axis=0)
-            cov = np.cov(bgr.T, bias=True) if len(bgr) > 1 else np.zeros((3, 3))
-            self.inv_cov[k] = np.linalg.inv(cov + np.eye(3))
-        self._params = [
-            (tuple(m), tuple(tuple(row) for row in c))
-            for m, c in zip(self.mean.tolist(), self.inv_cov.tolist(), strict=True)
-        ]
-
-    def distance(self, marker: int, b: float, g: float, r: float) -> float:
-        """Mahalanobis distance of one colour (B, G, R) to the marker's colours."""
-        (mb, mg, mr), ((a00, a01, a02), (_, a11, a12), (_, _, a22)) = self._params[marker]
-        db, dg, dr = b - mb, g - mg, r - mr
-        d2 = a00 * db * db + a11 * dg * dg + a22 * dr * dr + 2 * (a01 * db * dg + a02 * db * dr + a12 * dg * dr)
-        return math.sqrt(max(d2, 0.0))
-
-
 class CandidateDetector:
     """Per-camera detection of every marker-like blob of each colour.
 
@@ -189,7 +160,7 @@ class CandidateDetector:
         self.refresh_offset = check_count("refresh_offset", refresh_offset, 0)
         self.margin = check_count("margin", margin, 1)
         self.background: BackgroundMemory | None = BackgroundMemory(len(MARKER_NAMES)) if background else None
-        self._colors: _ColorModel | None = None
+        self._colors: ColorDistance | None = None
         self._shape: tuple[int, ...] | None = None
         self._frame = -1
         n = len(MARKER_NAMES)
@@ -404,9 +375,9 @@ class CandidateDetector:
         """[px] the side of a square wider than the white marker can look: from the markers' known sizes."""
         return (self._known_size(0) or LARGEST_BEAD * self._near_px) + WHITE_KERNEL_PX
 
-    def _color_model(self) -> _ColorModel:
+    def _color_model(self) -> ColorDistance:
         if self._colors is None:
-            self._colors = _ColorModel(self.colors)
+            self._colors = ColorDistance(self.colors)
         return self._colors
 
     # -- feedback -----------------------------------------------------------------------

@@ -14,19 +14,22 @@ its region. Only the adaptive one has state, so each camera gets its own
 from __future__ import annotations
 
 import copy
+import math
 from typing import TYPE_CHECKING, Protocol, Union
 
+import numpy as np
+
 from handpin.exceptions import InputError
+from handpin.model import MARKER_NAMES
 from handpin.vision.chroma import ChromaModel, Confirmed
 from handpin.vision.lut import ColorLUT
 
 if TYPE_CHECKING:
-    import numpy as np
     import numpy.typing as npt
 
     from handpin.types import Image
 
-__all__ = ["ColorModel", "Colors", "check_colors", "default_colors", "load_colors", "per_camera"]
+__all__ = ["ColorDistance", "ColorModel", "Colors", "check_colors", "default_colors", "load_colors", "per_camera"]
 
 
 class ColorModel(Protocol):
@@ -101,3 +104,32 @@ def per_camera(colors: Colors) -> tuple[Colors, Colors]:
     if colors.adaptive:
         return copy.deepcopy(colors), copy.deepcopy(colors)
     return colors, colors
+
+
+class ColorDistance:
+    """Mean and inverse covariance (BGR) of the colours a table gives each marker."""
+
+    def __init__(self, colors: ColorModel) -> None:
+        cells = colors.cell_labels()
+        n = len(MARKER_NAMES)
+        self.mean = np.zeros((n, 3))
+        self.inv_cov = np.zeros((n, 3, 3))
+        for k in range(n):
+            r, g, b = np.nonzero(cells == k + 1)
+            if len(r) == 0:
+                continue
+            bgr = np.stack([b, g, r], axis=1) * 4.0 + 1.5
+            self.mean[k] = bgr.mean(axis=0)
+            cov = np.cov(bgr.T, bias=True) if len(bgr) > 1 else np.zeros((3, 3))
+            self.inv_cov[k] = np.linalg.inv(cov + np.eye(3))
+        self._params = [
+            (tuple(m), tuple(tuple(row) for row in c))
+            for m, c in zip(self.mean.tolist(), self.inv_cov.tolist(), strict=True)
+        ]
+
+    def distance(self, marker: int, b: float, g: float, r: float) -> float:
+        """Mahalanobis distance of one colour (B, G, R) to the marker's colours."""
+        (mb, mg, mr), ((a00, a01, a02), (_, a11, a12), (_, _, a22)) = self._params[marker]
+        db, dg, dr = b - mb, g - mg, r - mr
+        d2 = a00 * db * db + a11 * dg * dg + a22 * dr * dr + 2 * (a01 * db * dg + a02 * db * dr + a12 * dg * dr)
+        return math.sqrt(max(d2, 0.0))
