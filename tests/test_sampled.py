@@ -20,13 +20,15 @@ def lut():
     return ColorLUT.default()
 
 
-@pytest.mark.parametrize(("size", "step"), [((640, 480), 1), ((1280, 720), 2), ((1920, 1080), 3)])
-def test_sampling_step_keeps_the_far_marker_as_wide_as_at_vga(size, step):
+@pytest.mark.parametrize(("size", "step"), [((640, 480), 1), ((1280, 720), 1), ((1920, 1080), 2), ((3840, 2160), 4)])
+def test_sampling_step_keeps_the_far_marker_wide_enough_for_the_gate(size, step):
     rig, _ = rig_for_hand(load_hand(), image_size=size)  # one field of view at every size
     gate = MarkerGate.for_camera(rig, "left", D)
     assert gate.sampling_step == step
     sampled = gate.sampled(step)
-    assert sampled.diameter_px(gate.working_range[1]) >= MIN_SAMPLED_DIAMETER
+    assert step == 1 or sampled.diameter_px(gate.working_range[1]) >= MIN_SAMPLED_DIAMETER
+    assert gate.sampled(step + 1).diameter_px(gate.working_range[1]) < MIN_SAMPLED_DIAMETER  # the largest step
+    assert sampled.min_area * step**2 <= gate.min_area + step**2  # it admits what the full image's gate does
     assert sampled.max_area == pytest.approx(gate.max_area / step**2, rel=0.05)
 
 
@@ -54,7 +56,7 @@ def _scene(scale, rng):
 @pytest.mark.parametrize("scale", [2, 3])
 def test_a_sampled_detector_finds_every_marker_at_full_resolution(lut, scale):
     image, centres = _scene(scale, np.random.default_rng(scale))
-    gate = MarkerGate(D, 554.0 * scale)  # a 60 degree field of view
+    gate = MarkerGate(D, 900.0 * scale)  # the far marker 6 px wide per step
     assert gate.sampling_step == scale
     for predicted in (None, centres + 3.0 * scale):  # whole frame, then windows near the markers
         found = CandidateDetector(lut, gate, refresh_every=0).detect(image, predicted)

@@ -38,9 +38,9 @@ MIN_SOLIDITY = 0.5  # area / convex hull area: a disc with a third left behind a
 SAT_FLOOR = (0.0, *(DEFAULT_HSV_RANGES[name].sat[0] for name in MARKER_NAMES[1:]))
 MAX_HOLES = 0.25  # unlabelled part of the outline's inside: a ring of inner radius R / 2 has 0.25, a disc 0
 # Detection may look at every n-th pixel of a row and column as long as the marker at the far end of the working
-# range still spans this many of them: a disc 3.5 samples across has 9.6 samples, above the gate's shape floor
-# (MIN_AREA_FLOOR), and a 10 mm bead at 1.5 m is 3.7 px wide to a 640x480 camera with a 60 degree field of view
-MIN_SAMPLED_DIAMETER = 3.5
+# range still spans this many of them: there the smallest blob the gate admits (MIN_VISIBLE of the disc) is no
+# smaller than MIN_AREA_FLOOR samples, so the sampled gate admits what the full image's would (5.5 samples)
+MIN_SAMPLED_DIAMETER = math.sqrt(MIN_AREA_FLOOR / (MIN_VISIBLE * math.pi / 4))
 
 
 @dataclass(frozen=True)
@@ -94,8 +94,8 @@ class MarkerGate:
     def sampling_step(self) -> int:
         """Every how many pixels detection may sample the image: the far marker still ``MIN_SAMPLED_DIAMETER`` wide.
 
-        1 for a VGA camera's field of view; 2 at 1280x720 and 3 at 1920x1080 for the same field of view, so the
-        work per marker stays what it is at 640x480 (``docs/vision.md``).
+        With a 10 mm bead and a 60 degree field of view: 1 up to 1280x720, 2 at 1920x1080, so the work per
+        marker grows far slower than the pixels (``docs/vision.md``).
         """
         return max(1, int(self.diameter_px(self.working_range[1]) // MIN_SAMPLED_DIAMETER))
 
