@@ -66,3 +66,11 @@ def test_a_sampled_detector_finds_every_marker_at_full_resolution(lut, scale):
             assert np.hypot(*(np.array(c.uv) - centres[k])) < 0.25  # measured at full resolution
             assert abs(c.area - f.area) <= 0.05 * f.area
             assert c.box[0] <= centres[k][0] <= c.box[0] + c.box[2]
+
+
+def test_window_margin_is_an_angle_and_in_samples():
+    vga, hd = MarkerGate(D, 554.0), MarkerGate(D, 1663.0)
+    assert vga.window_margin == 24  # what it was chosen as at 640x480
+    assert hd.window_margin == pytest.approx(3 * vga.window_margin, abs=1)
+    sampled = CandidateDetector(ColorLUT.default(), hd, refresh_every=0)
+    assert sampled.step == 2 and sampled.margin == hd.sampled(2).window_margin  # the same angle, in samples

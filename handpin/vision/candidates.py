@@ -23,7 +23,7 @@ from handpin.vision.blobs import check_count, label_mask
 from handpin.vision.colors import ColorDistance, ColorModel, check_colors
 from handpin.vision.lut import check_bgr_image
 from handpin.vision.marker_gate import MarkerGate, blob_shape, muted
-from handpin.vision.markers import REFRESH_EVERY, WINDOW_MARGIN, FrameSearch
+from handpin.vision.markers import REFRESH_EVERY, FrameSearch
 from handpin.vision.sampled import AnyImage, SampledImage, as_array, refined, scaled
 from handpin.vision.white import brighter_than_surroundings
 
@@ -128,7 +128,8 @@ class CandidateDetector:
         background: learn static clutter as background.
         refresh_every: frames between whole-frame detections; 0 = never.
         refresh_offset: frames by which this camera's refreshes are shifted.
-        margin: how far [px of the sampled image] a window reaches beyond the predicted blob.
+        margin: how far [px of the sampled image] a window reaches beyond the predicted blob; None = the
+            gate's ``window_margin`` (``WINDOW_ANGLE`` seen from the camera).
         step: look at every step-th pixel of each row and column; None = the gate's ``sampling_step`` (1 for a
             VGA camera). Candidates are found at that step and their centroids then measured at full resolution.
     """
@@ -142,7 +143,7 @@ class CandidateDetector:
         background: bool = True,
         refresh_every: int = REFRESH_EVERY,
         refresh_offset: int = 0,
-        margin: int = WINDOW_MARGIN,
+        margin: int | None = None,
         step: int | None = None,
     ) -> None:
         check_colors(colors)
@@ -158,7 +159,7 @@ class CandidateDetector:
         self.max_per_marker = check_count("max_per_marker", max_per_marker, 1)
         self.refresh_every = check_count("refresh_every", refresh_every, 0)
         self.refresh_offset = check_count("refresh_offset", refresh_offset, 0)
-        self.margin = check_count("margin", margin, 1)
+        self.margin = self._gate.window_margin if margin is None else check_count("margin", margin, 1)
         self.background: BackgroundMemory | None = BackgroundMemory(len(MARKER_NAMES)) if background else None
         self._colors: ColorDistance | None = None
         self._shape: tuple[int, ...] | None = None

@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from handpin.types import Image
     from handpin.vision.stereo import StereoRig
 
-__all__ = ["MIN_SAMPLED_DIAMETER", "WORKING_RANGE", "MarkerGate", "blob_shape", "muted"]
+__all__ = ["MIN_SAMPLED_DIAMETER", "WINDOW_ANGLE", "WORKING_RANGE", "MarkerGate", "blob_shape", "muted"]
 
 WORKING_RANGE = (0.25, 1.5)  # [m] nearest and farthest distance of a marker from a camera
 # The gate (docs/vision.md derives each bound):
@@ -41,6 +41,9 @@ MAX_HOLES = 0.25  # unlabelled part of the outline's inside: a ring of inner rad
 # range still spans this many of them: there the smallest blob the gate admits (MIN_VISIBLE of the disc) is no
 # smaller than MIN_AREA_FLOOR samples, so the sampled gate admits what the full image's would (5.5 samples)
 MIN_SAMPLED_DIAMETER = math.sqrt(MIN_AREA_FLOOR / (MIN_VISIBLE * math.pi / 4))
+# [rad] how far a marker may move off its constant-velocity prediction in one frame, as seen from the camera:
+# 22 mm at 0.5 m (24 px to a 640x480 camera with a 60 degree field of view, where it was chosen)
+WINDOW_ANGLE = 0.0433
 
 
 @dataclass(frozen=True)
@@ -98,6 +101,11 @@ class MarkerGate:
         marker grows far slower than the pixels (``docs/vision.md``).
         """
         return max(1, int(self.diameter_px(self.working_range[1]) // MIN_SAMPLED_DIAMETER))
+
+    @functools.cached_property
+    def window_margin(self) -> int:
+        """[px] how far a search window reaches beyond the predicted blob: ``WINDOW_ANGLE`` at this focal length."""
+        return max(1, math.ceil(WINDOW_ANGLE * self.focal_px))
 
     def sampled(self, step: int) -> MarkerGate:
         """The gate of the image sampled at every ``step``-th pixel (its focal length ``focal_px / step``)."""
