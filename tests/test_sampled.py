@@ -10,7 +10,7 @@ from handpin.synthetic.rig import rig_for_hand
 from handpin.vision.candidates import CandidateDetector
 from handpin.vision.lut import ColorLUT
 from handpin.vision.marker_gate import MIN_SAMPLED_DIAMETER, MarkerGate
-from handpin.vision.sampled import SampledImage, as_array
+from handpin.vision.sampled_image import SampledImage, as_array
 
 D = 0.01  # [m] the default hand's bead
 
@@ -69,8 +69,8 @@ def test_a_sampled_detector_finds_every_marker_at_full_resolution(lut, scale):
 
 
 def test_window_margin_is_an_angle_and_in_samples():
-    vga, hd = MarkerGate(D, 554.0), MarkerGate(D, 1663.0)
+    vga, hd = MarkerGate(D, 600.0), MarkerGate(D, 1800.0)
     assert vga.window_margin == 24  # what it was chosen as at 640x480
     assert hd.window_margin == pytest.approx(3 * vga.window_margin, abs=1)
     sampled = CandidateDetector(ColorLUT.default(), hd, refresh_every=0)
-    assert sampled.step == 2 and sampled.margin == hd.sampled(2).window_margin  # the same angle, in samples
+    assert sampled.step == 2 and sampled.margin == 36  # the same angle, in samples

@@ -8,8 +8,9 @@ pixel coordinates have pixel centres at integers (OpenCV's convention).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import NamedTuple, Sequence
+from typing import TYPE_CHECKING, NamedTuple, Sequence
 
 import cv2
 import numpy as np
@@ -19,7 +20,13 @@ from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES
 from handpin.types import BoolArray, FloatArray, Image
 
+if TYPE_CHECKING:
+    from cv2.typing import MatLike
+
 __all__ = [
+    "component_mask",
+    "cut_to_pixels",
+    "unlike_marker",
     "MIN_AREA",
     "Blob",
     "Detection",
@@ -137,3 +144,26 @@ def find_markers(labels: Image, min_area: int = MIN_AREA) -> Detection:
         raise InputError(f"labels must be an (H, W) uint8 label image, got {got}")
     min_area = check_count("min_area", min_area, 1)
     return Detection.from_blobs([largest_blob_of_label(labels, k, min_area) for k in range(1, len(MARKER_NAMES) + 1)])
+
+
+_DISC = math.pi / 4.0  # a disc's share of its bounding box
+
+
+def unlike_marker(w: int, h: int, area: int, expected: float) -> float:
+    """How unlike a marker a blob's box and area are: off the expected area (0 = unknown: largest first), no disc."""
+    if not expected:
+        return -float(area)
+    return abs(math.log(max(area, 1) / expected)) + abs(math.log(w / h)) + abs(math.log(area / (_DISC * w * h)))
+
+
+def cut_to_pixels(mask: Image, dx: int, dy: int, noise_area: int) -> tuple[Image, int, int] | None:
+    """A 0/255 mask cut at ``(dx, dy)`` cut to its pixels' box, and where that is; None if fewer than ``noise_area``."""
+    bx, by, bw, bh = cv2.boundingRect(mask)
+    if bw * bh < noise_area:  # no pixel (an empty box), or too few for a blob that is not noise
+        return None
+    return mask[by : by + bh, bx : bx + bw], dx + bx, dy + by
+
+
+def component_mask(components: MatLike, index: int) -> Image:
+    """0/255 ``uint8`` mask of one component of a connected-components image (or a crop of one)."""
+    return cv2.compare(components, index, cv2.CMP_EQ)  # type: ignore[call-overload]  # the stub lacks a scalar src2

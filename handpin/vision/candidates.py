@@ -9,9 +9,9 @@ at any working distance (:mod:`handpin.vision.marker_gate`). Static clutter is l
 
 from __future__ import annotations
 
+import functools
 import math
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 import cv2
 import numpy as np
@@ -19,17 +19,17 @@ import numpy as np
 from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES
 from handpin.vision.background import BackgroundMemory, Region
-from handpin.vision.blobs import check_count, label_mask
+from handpin.vision.blobs import check_count, component_mask, cut_to_pixels, label_mask, unlike_marker
+from handpin.vision.candidate import CameraCandidates, Candidate
 from handpin.vision.colors import ColorDistance, ColorModel, check_colors
 from handpin.vision.lut import check_bgr_image
-from handpin.vision.marker_gate import MarkerGate, blob_shape, muted
+from handpin.vision.marker_gate import MIN_SEARCH_DIAMETER, MarkerGate, blob_shape, muted
 from handpin.vision.markers import REFRESH_EVERY, FrameSearch
-from handpin.vision.sampled import AnyImage, SampledImage, as_array, refined, scaled
+from handpin.vision.sampled import coarse_blobs, refined, scaled
+from handpin.vision.sampled_image import AnyImage, SampledImage, as_array
 from handpin.vision.white import brighter_than_surroundings
 
 if TYPE_CHECKING:
-    from cv2.typing import MatLike
-
     from handpin.types import FloatArray, Image
 
 __all__ = ["MAX_PER_MARKER", "Candidate", "CameraCandidates", "CandidateDetector"]
@@ -39,86 +39,21 @@ NOISE_AREA = 4  # [px] smaller blobs are noise: not even reported as rejected
 MAX_TOO_SMALL = 8  # "too small" blobs reported per colour (the largest), for diagnostics
 _MAX_GROWTH = 6  # window enlargements before the colour is searched for in the whole frame
 _LABEL_WHOLE_FROM = 2  # markers without a prediction from which the whole frame is labelled at once
+_COARSE_MOST = 3 * MAX_PER_MARKER  # blobs per colour of the coarse whole-frame search looked at in windows
 # The white's surroundings are judged over a square as wide as the markers' blobs (max of w, h) plus this [px]:
 # the opening by it erases a disc up to 1.41 times as wide (one whose inscribed square it exceeds); while no
 # marker's size is known, the largest bead the nominal size allows at the near end of the working range.
 WHITE_KERNEL_PX, LARGEST_BEAD = 2.0, 1.6
-_DISC = math.pi / 4.0  # a disc's share of its bounding box
-
-
-@dataclass(frozen=True)
-class Candidate:
-    """One blob of a marker colour in one image.
-
-    Attributes:
-        marker: 0..5, ``MARKER_NAMES`` order.
-        uv: centroid (x, y) [px].
-        area: pixels of the blob.
-        box: bounding box (x, y, w, h) [px].
-        fill: area / area of the minimum enclosing circle (1 = a full disc); NaN = not measured.
-        elongation: major / minor axis of the blob's second moments (>= 1); NaN = not measured.
-        color_distance: Mahalanobis distance of the blob's mean colour to the colours the table gives the
-            marker (0 = their mean); NaN = not measured.
-        reason: None = accepted; else why rejected: "too large", "too small", "elongated", "hollow",
-            "background", "too many" (beyond ``max_per_marker``), "muted" (a coloured marker's blob whose mean
-            colour, the camera's balance divided out, is less saturated than its colour's floor).
-        solidity: area / convex hull area (1 = convex); NaN = not measured.
-        holes: fraction of the area inside the blob's outline that is not the blob (0 = no hole); NaN = not
-            measured.
-    """
-
-    marker: int
-    uv: tuple[float, float]
-    area: int
-    box: tuple[int, int, int, int]
-    fill: float
-    elongation: float
-    color_distance: float
-    reason: str | None = None
-    solidity: float = math.nan
-    holes: float = math.nan
-
-    @property
-    def name(self) -> str:
-        """The marker's name."""
-        return MARKER_NAMES[self.marker]
-
-
-@dataclass(frozen=True)
-class CameraCandidates:
-    """The candidates of one image.
-
-    Attributes:
-        accepted: 6 tuples, one per marker, the most marker-like first, at most ``max_per_marker`` each.
-        rejected: every other blob of at least ``NOISE_AREA`` pixels, with ``reason`` set.
-    """
-
-    accepted: tuple[tuple[Candidate, ...], ...]
-    rejected: tuple[Candidate, ...]
-
-    def uv(self, marker: int) -> FloatArray:
-        """(n, 2) float64 accepted centroids [px] of that marker, best first."""
-        return np.array([c.uv for c in self.accepted[marker]], dtype=np.float64).reshape(-1, 2)
-
-    @classmethod
-    def empty(cls) -> CameraCandidates:
-        """No candidate at all."""
-        return cls(tuple(() for _ in MARKER_NAMES), ())
 
 
 class CandidateDetector:
     """Per-camera detection of every marker-like blob of each colour.
 
-    Keep one per camera and feed it that camera's frames in order. Each marker
-    with a predicted position is looked for in a window around it (windows
-    grow until no blob touches their edge, so a blob found in a window is
-    whole); a marker with no prediction, or none accepted in its window, is
-    searched for in the whole frame, labelling only the rectangle its colour
-    box allows. Every ``refresh_every`` frames (0 = never) the whole frame is
-    labelled, so static clutter is seen and a marker that jumped is found; give
-    the second camera ``refresh_offset=refresh_every // 2``. After each frame,
-    :meth:`confirm` tells which candidates the tracker used, and the
-    background memory learns the others that stay put.
+    One per camera, fed its frames in order. A marker with a prediction is looked for in a window around it
+    (grown until no blob touches its edge); one with none, or none accepted there, in the whole frame (an HD
+    camera's read coarser, each blob then in a window), also every ``refresh_every`` frames (0 = never; give the
+    second camera ``refresh_offset=refresh_every // 2``). :meth:`confirm` after each frame tells which
+    candidates the tracker used; the background memory learns the others that stay put.
 
     Args:
         colors: the colour model that labels the pixels (:class:`~handpin.vision.lut.ColorLUT` or
@@ -154,6 +89,9 @@ class CandidateDetector:
         # (windows, sizes, background) is in sampled pixels, what detect() returns in the image's own
         self.step = gate.sampling_step if step is None else check_count("step", step, 1)
         self._gate = gate.sampled(self.step)
+        # the whole-frame search reads the image coarser still: the far marker as wide as to a VGA camera
+        self._coarse_step = max(self.step, int(gate.diameter_px(gate.working_range[1]) // MIN_SEARCH_DIAMETER))
+        self._coarse_gate = gate.sampled(self._coarse_step)
         self._min_area, self._max_area = self._gate.min_area, self._gate.max_area
         self._near_px = self._gate.diameter_px(gate.working_range[0])  # window size of a marker of unknown size
         self.max_per_marker = check_count("max_per_marker", max_per_marker, 1)
@@ -161,7 +99,6 @@ class CandidateDetector:
         self.refresh_offset = check_count("refresh_offset", refresh_offset, 0)
         self.margin = self._gate.window_margin if margin is None else check_count("margin", margin, 1)
         self.background: BackgroundMemory | None = BackgroundMemory(len(MARKER_NAMES)) if background else None
-        self._colors: ColorDistance | None = None
         self._shape: tuple[int, ...] | None = None
         self._frame = -1
         n = len(MARKER_NAMES)
@@ -225,8 +162,11 @@ class CandidateDetector:
         rows = predicted.tolist()
         unknown = sum(not (math.isfinite(u) and math.isfinite(v)) for u, v in rows)
         # several colours to search for everywhere: labelling the frame once beats a colour box test each
-        labels = self.colors.label_unchecked(as_array(image)) if refresh or unknown >= _LABEL_WHOLE_FROM else None
+        coarse = self._coarse_step > self.step
+        whole_labels = (refresh or unknown >= _LABEL_WHOLE_FROM) and not coarse
+        labels = self.colors.label_unchecked(as_array(image)) if whole_labels else None
         search: FrameSearch | None = None
+        places: list[list[tuple[float, float]]] | None = None
         for k, (u, v) in enumerate(rows):
             found: tuple[list[Candidate], list[Candidate]] | None = None
             if not refresh and math.isfinite(u) and math.isfinite(v):
@@ -236,7 +176,13 @@ class CandidateDetector:
             if found is None:
                 self.searched[k] = True
                 self._regions[k] = [whole]
-                if labels is not None:
+                if coarse:
+                    places = places or coarse_blobs(
+                        self.colors, image, self._coarse_step, self._coarse_gate, _COARSE_MOST
+                    )
+                    found = _around(functools.partial(self._window, image, k), places[k], self._areas())
+                    self._regions[k] = [whole]
+                elif labels is not None:
                     found = self._blobs(image, labels, k, 0, 0)
                 else:
                     search = search or FrameSearch(self.colors, as_array(image), NOISE_AREA)
@@ -251,7 +197,7 @@ class CandidateDetector:
         return self.last
 
     def _window(
-        self, image: AnyImage, k: int, u: float, v: float, frame_labels: Image | None
+        self, image: AnyImage, k: int, u: float, v: float, frame_labels: Image | None = None
     ) -> tuple[list[Candidate], list[Candidate]] | None:
         """Candidates of marker k in a window around ``(u, v)`` [px], or None if the window keeps growing.
 
@@ -295,9 +241,11 @@ class CandidateDetector:
         Accepted ones are sorted the most marker-like first (:meth:`_order`); beyond ``max_per_marker`` they
         are not measured (NaN measures), and :meth:`detect` marks them "too many".
         """
-        cut = _cut(label_mask(labels, k + 1), dx, dy)
+        cut = cut_to_pixels(label_mask(labels, k + 1), dx, dy, NOISE_AREA)
         if cut is not None and k == 0:  # the white: brighter than its own surroundings (vision/white.py)
-            cut = _cut(brighter_than_surroundings(image, *cut, self._white_kernel()), cut[1], cut[2])
+            cut = cut_to_pixels(
+                brighter_than_surroundings(image, *cut, self._white_kernel()), cut[1], cut[2], NOISE_AREA
+            )
         if cut is None:
             return [], []
         mask, dx, dy = cut
@@ -308,7 +256,7 @@ class CandidateDetector:
         centers = centroids.tolist()
         order = self._order(k, rows, count)
         min_area, max_area, memory, limit = self._min_area, self._max_area, self.background, self.max_per_marker
-        colors = self._color_model()
+        colors = self._color_distance
         gate_reason = self._gate.reason
         ok: list[Candidate] = []
         bad: list[Candidate] = []
@@ -334,7 +282,7 @@ class CandidateDetector:
             if len(ok) >= limit:  # surplus: not measured, but the background memory sees it
                 ok.append(Candidate(k, uv, area, box, nan, nan, nan))
                 continue
-            blob: Image = mask if count == 2 else _component_mask(components[y : y + h, x : x + w], i)
+            blob: Image = mask if count == 2 else component_mask(components[y : y + h, x : x + w], i)
             fill, elongation, solidity, holes = blob_shape(blob, area)
             bgr = cv2.mean(image[box[1] : box[1] + h, box[0] : box[0] + w], mask=blob)
             distance = colors.distance(k, bgr[0], bgr[1], bgr[2])
@@ -354,32 +302,24 @@ class CandidateDetector:
         """
         if count <= 2:
             return range(1, count)
-        known = sorted(area for area in self._area if area)
-        if not known:
-            return sorted(range(1, count), key=lambda i: -rows[i][4])
-        expected = float(known[len(known) // 2])
+        expected = self._areas()
+        return sorted(range(1, count), key=lambda i: unlike_marker(rows[i][2], rows[i][3], rows[i][4], expected))
 
-        def unlike(i: int) -> float:
-            _, _, w, h, area = rows[i]
-            return abs(math.log(max(area, 1) / expected)) + abs(math.log(w / h)) + abs(math.log(area / (_DISC * w * h)))
-
-        return sorted(range(1, count), key=unlike)
+    def _areas(self) -> float:
+        """[px] the median area of the markers' last chosen blobs; 0 = none known."""
+        return _median_known(self._area)
 
     def _known_size(self, k: int) -> float:
         """[px] marker k's last chosen blob's size (max of w, h), else the median of the other markers'; 0 = none."""
-        if self._size[k]:
-            return float(self._size[k])
-        known = sorted(size for size in self._size if size)
-        return float(known[len(known) // 2]) if known else 0.0
+        return float(self._size[k]) if self._size[k] else _median_known(self._size)
 
     def _white_kernel(self) -> float:
         """[px] the side of a square wider than the white marker can look: from the markers' known sizes."""
         return (self._known_size(0) or LARGEST_BEAD * self._near_px) + WHITE_KERNEL_PX
 
-    def _color_model(self) -> ColorDistance:
-        if self._colors is None:
-            self._colors = ColorDistance(self.colors)
-        return self._colors
+    @functools.cached_property
+    def _color_distance(self) -> ColorDistance:
+        return ColorDistance(self.colors)
 
     # -- feedback -----------------------------------------------------------------------
 
@@ -406,12 +346,26 @@ class CandidateDetector:
                 )
 
 
-def _cut(mask: Image, dx: int, dy: int) -> tuple[Image, int, int] | None:
-    """A 0/255 mask cut at ``(dx, dy)`` cut to its pixels' box, and where that is; None if too few pixels."""
-    bx, by, bw, bh = cv2.boundingRect(mask)
-    if bw * bh < NOISE_AREA:  # no pixel (an empty box), or too few for a blob that is not noise
-        return None
-    return mask[by : by + bh, bx : bx + bw], dx + bx, dy + by
+def _median_known(values: list[int]) -> float:
+    """The median of the non-zero values (the upper one of an even count); 0 = none."""
+    known = sorted(v for v in values if v)
+    return float(known[len(known) // 2]) if known else 0.0
+
+
+def _around(
+    window: Callable[[float, float], tuple[list[Candidate], list[Candidate]] | None],
+    places: list[tuple[float, float]],
+    expected: float,
+) -> tuple[list[Candidate], list[Candidate]]:
+    """A marker's candidates in ``window`` s around the coarse search's blobs of its colour, most marker-like first."""
+    ok: dict[tuple[float, float], Candidate] = {}
+    bad: dict[tuple[float, float], Candidate] = {}
+    for u, v in places:
+        found = window(u, v)
+        if found is not None:
+            ok.update((c.uv, c) for c in found[0])
+            bad.update((c.uv, c) for c in found[1])
+    return sorted(ok.values(), key=lambda c: unlike_marker(c.box[2], c.box[3], c.area, expected)), list(bad.values())
 
 
 def _with_reason(c: Candidate, reason: str) -> Candidate:
@@ -432,8 +386,3 @@ def _chosen_index(observed: list[Candidate], uv: FloatArray) -> int | None:
             if d2 < best_d2:
                 best, best_d2 = i, d2
     return best
-
-
-def _component_mask(components: MatLike, index: int) -> Image:
-    """0/255 ``uint8`` mask of one component of a connected-components image (or a crop of one)."""
-    return cv2.compare(components, index, cv2.CMP_EQ)  # type: ignore[call-overload]  # the stub lacks a scalar src2

@@ -23,7 +23,15 @@ if TYPE_CHECKING:
     from handpin.types import Image
     from handpin.vision.stereo import StereoRig
 
-__all__ = ["MIN_SAMPLED_DIAMETER", "WINDOW_ANGLE", "WORKING_RANGE", "MarkerGate", "blob_shape", "muted"]
+__all__ = [
+    "MIN_SAMPLED_DIAMETER",
+    "MIN_SEARCH_DIAMETER",
+    "WINDOW_ANGLE",
+    "WORKING_RANGE",
+    "MarkerGate",
+    "blob_shape",
+    "muted",
+]
 
 WORKING_RANGE = (0.25, 1.5)  # [m] nearest and farthest distance of a marker from a camera
 # The gate (docs/vision.md derives each bound):
@@ -41,9 +49,13 @@ MAX_HOLES = 0.25  # unlabelled part of the outline's inside: a ring of inner rad
 # range still spans this many of them: there the smallest blob the gate admits (MIN_VISIBLE of the disc) is no
 # smaller than MIN_AREA_FLOOR samples, so the sampled gate admits what the full image's would (5.5 samples)
 MIN_SAMPLED_DIAMETER = math.sqrt(MIN_AREA_FLOOR / (MIN_VISIBLE * math.pi / 4))
+# The whole-frame search (no prediction) may read coarser: the far marker as wide as a 10 mm bead at 1.5 m is to a
+# 640x480 camera with a 60 degree field of view (3.7 px), what whole-frame search was chosen on; each blob it finds
+# is then looked at in a window at the detection's own step
+MIN_SEARCH_DIAMETER = 3.5
 # [rad] how far a marker may move off its constant-velocity prediction in one frame, as seen from the camera:
-# 22 mm at 0.5 m (24 px to a 640x480 camera with a 60 degree field of view, where it was chosen)
-WINDOW_ANGLE = 0.0433
+# 20 mm at 0.5 m (the 24 px it was chosen as, to a 640x480 camera of focal length 600 px)
+WINDOW_ANGLE = 0.04
 
 
 @dataclass(frozen=True)

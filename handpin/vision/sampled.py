@@ -8,57 +8,22 @@ resolution in their own boxes. The reasoning is in ``docs/vision.md``.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Union
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
 from handpin.vision.blobs import label_mask
+from handpin.vision.sampled_image import AnyImage, SampledImage, as_array
 from handpin.vision.white import brighter_than_surroundings
 
 if TYPE_CHECKING:
     from handpin.types import Image
-    from handpin.vision.candidates import Candidate
+    from handpin.vision.candidate import Candidate
     from handpin.vision.colors import ColorModel
+    from handpin.vision.marker_gate import MarkerGate
 
-__all__ = ["SampledImage", "as_array", "refined", "scaled"]
-
-
-class SampledImage:
-    """Every ``step``-th pixel of each row and column of an image, read only where it is sliced.
-
-    Sample ``(i, j)`` is pixel ``(step i, step j)``; the last partial row and column are left out. Slicing
-    (``sampled[y0:y1, x0:x1]``) gives a contiguous (h, w, 3) array; :func:`as_array` the whole sampled image.
-    """
-
-    def __init__(self, image: Image, step: int) -> None:
-        self.image, self.step = image, int(step)
-        height, width = image.shape[:2]
-        self.shape: tuple[int, ...] = (height // self.step, width // self.step, 3)
-        self._whole: Image | None = None
-
-    def __getitem__(self, key: tuple[slice, slice]) -> Image:
-        rows, cols = key
-        y0, y1, _ = rows.indices(self.shape[0])
-        x0, x1, _ = cols.indices(self.shape[1])
-        if y1 <= y0 or x1 <= x0:
-            return np.zeros((max(y1 - y0, 0), max(x1 - x0, 0), 3), np.uint8)
-        s = self.step
-        crop = self.image[y0 * s : y1 * s, x0 * s : x1 * s]
-        # an exact integer ratio: INTER_NEAREST reads source pixel s i for sample i
-        return cv2.resize(crop, (x1 - x0, y1 - y0), interpolation=cv2.INTER_NEAREST)  # type: ignore[return-value]
-
-
-AnyImage = Union["Image", SampledImage]
-
-
-def as_array(image: AnyImage) -> Image:
-    """The whole image as an array (a sampled one read once, then kept)."""
-    if not isinstance(image, SampledImage):
-        return image
-    if image._whole is None:
-        image._whole = image[0 : image.shape[0], 0 : image.shape[1]]
-    return image._whole
+__all__ = ["coarse_blobs", "refined", "scaled"]
 
 
 def scaled(c: Candidate, s: int) -> Candidate:
@@ -90,3 +55,25 @@ def refined(colors: ColorModel, image: Image, c: Candidate, s: int, white_kernel
     bx, by, bw, bh = cv2.boundingRect(mask)
     uv = (x0 + m["m10"] / m["m00"], y0 + m["m01"] / m["m00"])
     return replace(c, uv=uv, area=int(m["m00"]), box=(x0 + bx, y0 + by, bw, bh))
+
+
+def coarse_blobs(
+    colors: ColorModel, image: AnyImage, step: int, gate: MarkerGate, most: int
+) -> list[list[tuple[float, float]]]:
+    """Per marker colour, where its blobs are in the image read at every ``step``-th pixel [in ``image``'s samples].
+
+    The whole-frame search of an HD camera: labelled once at the coarse step, ``most`` blobs of each colour at
+    most, as places for the detector's windows: those ``gate`` (that step's) admits by area, largest first, then
+    the too large and the too small, which the windows report as such.
+    """
+    full, own = (image.image, image.step) if isinstance(image, SampledImage) else (image, 1)
+    labels = colors.label_unchecked(as_array(SampledImage(full, step)))
+    out: list[list[tuple[float, float]]] = []
+    for k in range(len(colors.color_boxes)):
+        _, _, stats, centroids = cv2.connectedComponentsWithStats(label_mask(labels, k + 1), connectivity=8)
+        areas = stats[1:, cv2.CC_STAT_AREA]
+        # those the gate admits by area first, largest first, then the too large, then the too small (reasons)
+        rank = np.where(areas > gate.max_area, 1, np.where(areas < gate.min_area, 2, 0))
+        keep = np.lexsort((-areas, rank))[:most] + 1
+        out.append([(centroids[i, 0] * step / own, centroids[i, 1] * step / own) for i in keep.tolist()])
+    return out

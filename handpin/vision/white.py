@@ -21,7 +21,7 @@ import cv2
 
 if TYPE_CHECKING:
     from handpin.types import Image
-    from handpin.vision.sampled import AnyImage
+    from handpin.vision.sampled_image import AnyImage
 
 __all__ = ["WHITE_CONTRAST", "WHITE_RELATIVE", "brighter_than_surroundings"]
 

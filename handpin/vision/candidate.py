@@ -1,0 +1,79 @@
+"""One camera's marker candidates: :class:`Candidate` (one blob, measured) and :class:`CameraCandidates`.
+
+What :class:`~handpin.vision.candidates.CandidateDetector` returns (re-exported there).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from handpin.model import MARKER_NAMES
+
+if TYPE_CHECKING:
+    from handpin.types import FloatArray
+
+__all__ = ["CameraCandidates", "Candidate"]
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One blob of a marker colour in one image.
+
+    Attributes:
+        marker: 0..5, ``MARKER_NAMES`` order.
+        uv: centroid (x, y) [px].
+        area: pixels of the blob.
+        box: bounding box (x, y, w, h) [px].
+        fill: area / area of the minimum enclosing circle (1 = a full disc); NaN = not measured.
+        elongation: major / minor axis of the blob's second moments (>= 1); NaN = not measured.
+        color_distance: Mahalanobis distance of the blob's mean colour to the colours the table gives the
+            marker (0 = their mean); NaN = not measured.
+        reason: None = accepted; else why rejected: "too large", "too small", "elongated", "hollow",
+            "background", "too many" (beyond ``max_per_marker``), "muted" (a coloured marker's blob whose mean
+            colour, the camera's balance divided out, is less saturated than its colour's floor).
+        solidity: area / convex hull area (1 = convex); NaN = not measured.
+        holes: fraction of the area inside the blob's outline that is not the blob (0 = no hole); NaN = not
+            measured.
+    """
+
+    marker: int
+    uv: tuple[float, float]
+    area: int
+    box: tuple[int, int, int, int]
+    fill: float
+    elongation: float
+    color_distance: float
+    reason: str | None = None
+    solidity: float = math.nan
+    holes: float = math.nan
+
+    @property
+    def name(self) -> str:
+        """The marker's name."""
+        return MARKER_NAMES[self.marker]
+
+
+@dataclass(frozen=True)
+class CameraCandidates:
+    """The candidates of one image.
+
+    Attributes:
+        accepted: 6 tuples, one per marker, the most marker-like first, at most ``max_per_marker`` each.
+        rejected: every other blob of at least ``NOISE_AREA`` pixels, with ``reason`` set.
+    """
+
+    accepted: tuple[tuple[Candidate, ...], ...]
+    rejected: tuple[Candidate, ...]
+
+    def uv(self, marker: int) -> FloatArray:
+        """(n, 2) float64 accepted centroids [px] of that marker, best first."""
+        return np.array([c.uv for c in self.accepted[marker]], dtype=np.float64).reshape(-1, 2)
+
+    @classmethod
+    def empty(cls) -> CameraCandidates:
+        """No candidate at all."""
+        return cls(tuple(() for _ in MARKER_NAMES), ())
