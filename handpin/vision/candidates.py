@@ -25,7 +25,7 @@ from handpin.vision.colors import ColorDistance, ColorModel, check_colors
 from handpin.vision.lut import check_bgr_image
 from handpin.vision.marker_gate import MIN_SEARCH_DIAMETER, MarkerGate, blob_shape, muted
 from handpin.vision.markers import REFRESH_EVERY, FrameSearch
-from handpin.vision.sampled import coarse_blobs, refined, scaled
+from handpin.vision.sampled import CoarseSearch, refined, scaled
 from handpin.vision.sampled_image import AnyImage, SampledImage, as_array
 from handpin.vision.white import brighter_than_surroundings
 
@@ -166,7 +166,7 @@ class CandidateDetector:
         whole_labels = (refresh or unknown >= _LABEL_WHOLE_FROM) and not coarse
         labels = self.colors.label_unchecked(as_array(image)) if whole_labels else None
         search: FrameSearch | None = None
-        places: list[list[tuple[float, float]]] | None = None
+        places: CoarseSearch | None = None
         for k, (u, v) in enumerate(rows):
             found: tuple[list[Candidate], list[Candidate]] | None = None
             if not refresh and math.isfinite(u) and math.isfinite(v):
@@ -177,10 +177,10 @@ class CandidateDetector:
                 self.searched[k] = True
                 self._regions[k] = [whole]
                 if coarse:
-                    places = places or coarse_blobs(
-                        self.colors, image, self._coarse_step, self._coarse_gate, _COARSE_MOST
-                    )
-                    found = _around(functools.partial(self._window, image, k), places[k], self._areas())
+                    places = places or CoarseSearch(self.colors, image, self._coarse_step)
+                    kernel = self._white_kernel() * self.step / self._coarse_step
+                    spots = places.places(k, self._coarse_gate, _COARSE_MOST, kernel)
+                    found = _around(functools.partial(self._window, image, k), spots, self._areas())
                     self._regions[k] = [whole]
                 elif labels is not None:
                     found = self._blobs(image, labels, k, 0, 0)

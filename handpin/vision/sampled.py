@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from handpin.vision.blobs import label_mask
+from handpin.vision.markers import FrameSearch
 from handpin.vision.sampled_image import AnyImage, SampledImage, as_array
 from handpin.vision.white import brighter_than_surroundings
 
@@ -23,7 +24,7 @@ if TYPE_CHECKING:
     from handpin.vision.colors import ColorModel
     from handpin.vision.marker_gate import MarkerGate
 
-__all__ = ["coarse_blobs", "refined", "scaled"]
+__all__ = ["CoarseSearch", "refined", "scaled"]
 
 
 def scaled(c: Candidate, s: int) -> Candidate:
@@ -57,23 +58,34 @@ def refined(colors: ColorModel, image: Image, c: Candidate, s: int, white_kernel
     return replace(c, uv=uv, area=int(m["m00"]), box=(x0 + bx, y0 + by, bw, bh))
 
 
-def coarse_blobs(
-    colors: ColorModel, image: AnyImage, step: int, gate: MarkerGate, most: int
-) -> list[list[tuple[float, float]]]:
-    """Per marker colour, where its blobs are in the image read at every ``step``-th pixel [in ``image``'s samples].
+class CoarseSearch:
+    """The whole-frame search of an HD camera: the image read at every ``step``-th pixel, once, when first needed.
 
-    The whole-frame search of an HD camera: labelled once at the coarse step, ``most`` blobs of each colour at
-    most, as places for the detector's windows: those ``gate`` (that step's) admits by area, largest first, then
-    the too large and the too small, which the windows report as such.
+    Per marker colour, :meth:`places` says where its blobs are (in ``image``'s own samples), for the detector's
+    windows: labelled only in the rectangle the colour's box allows (:class:`~handpin.vision.markers.FrameSearch`),
+    the white's pixels only where brighter than their surroundings, ``most`` blobs of each colour at most:
+    those ``gate`` (that step's) admits by area, largest first, then the too large and the too small (which the
+    windows report as such).
     """
-    full, own = (image.image, image.step) if isinstance(image, SampledImage) else (image, 1)
-    labels = colors.label_unchecked(as_array(SampledImage(full, step)))
-    out: list[list[tuple[float, float]]] = []
-    for k in range(len(colors.color_boxes)):
-        _, _, stats, centroids = cv2.connectedComponentsWithStats(label_mask(labels, k + 1), connectivity=8)
+
+    def __init__(self, colors: ColorModel, image: AnyImage, step: int) -> None:
+        full, own = (image.image, image.step) if isinstance(image, SampledImage) else (image, 1)
+        self._image = as_array(SampledImage(full, step)) if step > 1 else full
+        self._search = FrameSearch(colors, self._image, 1)
+        self._scale = step / own
+
+    def places(self, k: int, gate: MarkerGate, most: int, white_kernel: float) -> list[tuple[float, float]]:
+        """Where marker k's colour has blobs [``image``'s samples]; ``white_kernel`` [px of the coarse image]."""
+        region = self._search.region(k + 1)
+        if region is None:
+            return []
+        labels, x, y = region
+        mask = label_mask(labels, k + 1)
+        if k == 0:
+            mask = brighter_than_surroundings(self._image, mask, x, y, white_kernel)
+        _, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
         areas = stats[1:, cv2.CC_STAT_AREA]
-        # those the gate admits by area first, largest first, then the too large, then the too small (reasons)
         rank = np.where(areas > gate.max_area, 1, np.where(areas < gate.min_area, 2, 0))
         keep = np.lexsort((-areas, rank))[:most] + 1
-        out.append([(centroids[i, 0] * step / own, centroids[i, 1] * step / own) for i in keep.tolist()])
-    return out
+        s = self._scale
+        return [((centroids[i, 0] + x) * s, (centroids[i, 1] + y) * s) for i in keep.tolist()]
