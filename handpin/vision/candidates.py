@@ -140,10 +140,13 @@ class CandidateDetector:
             return self._detect(image, predicted)
         sampled = self._detect(SampledImage(image, s), predicted / s)  # only what is labelled is read
         kernel = self._white_kernel() * s
-        self.last = CameraCandidates(
-            tuple(tuple(refined(self.colors, image, c, s, kernel) for c in ok) for ok in sampled.accepted),
-            tuple(scaled(c, s) for c in sampled.rejected),
-        )
+        rejected = [scaled(c, s) for c in sampled.rejected]
+        accepted = []
+        for ok in sampled.accepted:  # the area at full resolution has the last word (samples quantise it)
+            full = [refined(self.colors, image, c, s, kernel) for c in ok]
+            rejected.extend(_with_reason(c, why) for c in full if (why := _area_reason(self.gate, c.area)))
+            accepted.append(tuple(c for c in full if not _area_reason(self.gate, c.area)))
+        self.last = CameraCandidates(tuple(accepted), tuple(rejected))
         return self.last
 
     def _detect(self, image: AnyImage, predicted: FloatArray) -> CameraCandidates:
@@ -180,7 +183,7 @@ class CandidateDetector:
                     places = places or CoarseSearch(self.colors, image, self._coarse_step)
                     kernel = self._white_kernel() * self.step / self._coarse_step
                     spots = places.places(k, self._coarse_gate, _COARSE_MOST, kernel)
-                    found = _around(functools.partial(self._window, image, k), spots, self._areas())
+                    found = _around(functools.partial(self._window, image, k), spots, _median_known(self._area))
                     self._regions[k] = [whole]
                 elif labels is not None:
                     found = self._blobs(image, labels, k, 0, 0)
@@ -302,12 +305,8 @@ class CandidateDetector:
         """
         if count <= 2:
             return range(1, count)
-        expected = self._areas()
+        expected = _median_known(self._area)
         return sorted(range(1, count), key=lambda i: unlike_marker(rows[i][2], rows[i][3], rows[i][4], expected))
-
-    def _areas(self) -> float:
-        """[px] the median area of the markers' last chosen blobs; 0 = none known."""
-        return _median_known(self._area)
 
     def _known_size(self, k: int) -> float:
         """[px] marker k's last chosen blob's size (max of w, h), else the median of the other markers'; 0 = none."""
@@ -344,6 +343,11 @@ class CandidateDetector:
                 self.background.update(
                     k, [(c.uv[0], c.uv[1], c.area) for c in observed], chosen, self._regions[k], bool(learning)
                 )
+
+
+def _area_reason(gate: MarkerGate, area: int) -> str | None:
+    """Why a blob of this area [px] cannot be a marker by ``gate``, or None."""
+    return "too small" if area < gate.min_area else "too large" if area > gate.max_area else None
 
 
 def _median_known(values: list[int]) -> float:
