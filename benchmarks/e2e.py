@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from benchmarks.e2e_sizes import image_sizes
 from handpin.cli import int_at_least, positive_float
 
 if TYPE_CHECKING:
@@ -43,6 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--sizes",
+        type=image_sizes,
         metavar="WxH,...",
         help="instead: the tracker at these camera sizes of one field of view, e.g. 640x480,1280x720,1920x1080, "
         "with the MJPG decode and the paper's pipeline at 640x480 (benchmarks/e2e_sizes.py)",

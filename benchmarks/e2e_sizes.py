@@ -10,6 +10,7 @@ pipeline runs at 640x480 in the same rounds, for the default pipeline's fps rati
 
 from __future__ import annotations
 
+import argparse
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -17,8 +18,6 @@ import cv2
 import numpy as np
 
 if TYPE_CHECKING:
-    import argparse
-
     from handpin.model import HandModel
     from handpin.synthetic.scene import SyntheticScene
     from handpin.tracker import TrackerConfig
@@ -28,13 +27,13 @@ JPEG_QUALITY = 85
 CAMERA_FPS = 30.0
 
 
-def parse_sizes(text: str) -> list[tuple[int, int]]:
-    """``"640x480,1920x1080"`` -> [(640, 480), (1920, 1080)]; ValueError naming the bad one."""
+def image_sizes(text: str) -> list[tuple[int, int]]:
+    """``"640x480,1920x1080"`` -> [(640, 480), (1920, 1080)] (an argparse type: a bad one is a usage error)."""
     sizes = []
     for part in text.split(","):
         w, sep, h = part.strip().lower().partition("x")
         if not (sep and w.isdigit() and h.isdigit() and int(w) >= 64 and int(h) >= 48):
-            raise ValueError(f"image size must be WxH with W >= 64, H >= 48, got {part!r}")
+            raise argparse.ArgumentTypeError(f"image sizes are WxH,... with W >= 64, H >= 48, got {part!r}")
         sizes.append((int(w), int(h)))
     return sizes
 
@@ -96,7 +95,7 @@ def run_sizes(args: argparse.Namespace) -> int:
     from handpin.tracker import TrackerConfig
 
     hand = load_hand()
-    sizes = parse_sizes(args.sizes)
+    sizes = args.sizes
     scenes = {}
     for size in sizes:
         print(f"rendering {args.seconds:g} s at {size[0]}x{size[1]} (seed {args.seed}) ...", flush=True)
