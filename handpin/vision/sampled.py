@@ -1,9 +1,10 @@
-"""Detection at every n-th pixel: an image read at a step, and candidates brought back to full resolution.
+"""Detection at every n-th pixel: candidates brought back to full resolution, and the coarse whole-frame search.
 
 A camera with more pixels over the same field of view shows the same marker larger, not more of them; the
 candidate detector reads the image at the gate's ``sampling_step`` (:mod:`handpin.vision.marker_gate`), so its
-work per marker stays what it is at 640x480, and measures the centroids of the candidates it accepts at full
-resolution in their own boxes. The reasoning is in ``docs/vision.md``.
+work per marker grows far slower than the pixels, and measures the candidates it accepts at full resolution in
+their own boxes (:func:`refined`). Its whole-frame search reads coarser still (:class:`CoarseSearch`). The
+reasoning is in ``docs/vision.md``.
 """
 
 from __future__ import annotations
