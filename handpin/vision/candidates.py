@@ -200,15 +200,16 @@ class CandidateDetector:
         return self.last
 
     def _window(
-        self, image: AnyImage, k: int, u: float, v: float, frame_labels: Image | None = None
+        self, image: AnyImage, k: int, u: float, v: float, frame_labels: Image | None = None, pad: int | None = None
     ) -> tuple[list[Candidate], list[Candidate]] | None:
         """Candidates of marker k in a window around ``(u, v)`` [px], or None if the window keeps growing.
 
         ``frame_labels``: the whole frame's labels if this frame has them, else None (the window is labelled).
+        ``pad``: the window's half width [px] (a blob the coarse search found); None = the margin beyond the marker.
         """
         height, width = image.shape[:2]
         size = self._size[k] or self._near_px
-        pad = self.margin + int(math.ceil(size / 2))
+        pad = self.margin + int(math.ceil(size / 2)) if pad is None else pad
         cx, cy = int(round(u)), int(round(v))
         x0, y0, x1, y1 = cx - pad, cy - pad, cx + pad + 1, cy + pad + 1
         for _ in range(_MAX_GROWTH):
@@ -357,15 +358,15 @@ def _median_known(values: list[int]) -> float:
 
 
 def _around(
-    window: Callable[[float, float], tuple[list[Candidate], list[Candidate]] | None],
-    places: list[tuple[float, float]],
+    window: Callable[..., tuple[list[Candidate], list[Candidate]] | None],
+    places: list[tuple[float, float, int]],
     expected: float,
 ) -> tuple[list[Candidate], list[Candidate]]:
     """A marker's candidates in ``window`` s around the coarse search's blobs of its colour, most marker-like first."""
     ok: dict[tuple[float, float], Candidate] = {}
     bad: dict[tuple[float, float], Candidate] = {}
-    for u, v in places:
-        found = window(u, v)
+    for u, v, pad in places:
+        found = window(u, v, pad=pad)
         if found is not None:
             ok.update((c.uv, c) for c in found[0])
             bad.update((c.uv, c) for c in found[1])

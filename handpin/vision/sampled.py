@@ -9,6 +9,7 @@ reasoning is in ``docs/vision.md``.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import cv2
@@ -65,8 +66,8 @@ class CoarseSearch:
     Per marker colour, :meth:`places` says where its blobs are (in ``image``'s own samples), for the detector's
     windows: labelled only in the rectangle the colour's box allows (:class:`~handpin.vision.markers.FrameSearch`),
     the white's pixels only where brighter than their surroundings, ``most`` blobs of each colour at most:
-    those ``gate`` (that step's) admits by area, largest first, then the too large and the too small (which the
-    windows report as such).
+    those ``gate`` (that step's) admits by area, largest first, then the too large and the too small down to half
+    its smallest area (which the windows report as such).
     """
 
     def __init__(self, colors: ColorModel, image: AnyImage, step: int) -> None:
@@ -75,8 +76,8 @@ class CoarseSearch:
         self._search = FrameSearch(colors, self._image, 1)
         self._scale = step / own
 
-    def places(self, k: int, gate: MarkerGate, most: int, white_kernel: float) -> list[tuple[float, float]]:
-        """Where marker k's colour has blobs [``image``'s samples]; ``white_kernel`` [px of the coarse image]."""
+    def places(self, k: int, gate: MarkerGate, most: int, white_kernel: float) -> list[tuple[float, float, int]]:
+        """(x, y, half width) of marker k's colour's blobs [``image``'s samples]; ``white_kernel`` [coarse px]."""
         region = self._search.region(k + 1)
         if region is None:
             return []
@@ -87,6 +88,14 @@ class CoarseSearch:
         _, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
         areas = stats[1:, cv2.CC_STAT_AREA]
         rank = np.where(areas > gate.max_area, 1, np.where(areas < gate.min_area, 2, 0))
-        keep = np.lexsort((-areas, rank))[:most] + 1
-        s = self._scale
-        return [((centroids[i, 0] + x) * s, (centroids[i, 1] + y) * s) for i in keep.tolist()]
+        order = np.lexsort((-areas, rank))
+        keep = order[2 * areas[order] >= gate.min_area][:most] + 1  # not noise: half the smallest marker or more
+        s = self._scale  # each window as wide as its blob and a coarse sample all round, in image's samples
+        return [
+            (
+                (centroids[i, 0] + x) * s,
+                (centroids[i, 1] + y) * s,
+                math.ceil((max(stats[i, cv2.CC_STAT_WIDTH], stats[i, cv2.CC_STAT_HEIGHT]) / 2 + 1) * s) + 1,
+            )
+            for i in keep.tolist()
+        ]
