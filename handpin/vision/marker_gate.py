@@ -23,7 +23,15 @@ if TYPE_CHECKING:
     from handpin.types import Image
     from handpin.vision.stereo import StereoRig
 
-__all__ = ["WORKING_RANGE", "MarkerGate", "blob_shape", "muted"]
+__all__ = [
+    "MIN_SAMPLED_DIAMETER",
+    "MIN_SEARCH_DIAMETER",
+    "WINDOW_ANGLE",
+    "WORKING_RANGE",
+    "MarkerGate",
+    "blob_shape",
+    "muted",
+]
 
 WORKING_RANGE = (0.25, 1.5)  # [m] nearest and farthest distance of a marker from a camera
 # The gate (docs/vision.md derives each bound):
@@ -37,6 +45,17 @@ MIN_SOLIDITY = 0.5  # area / convex hull area: a disc with a third left behind a
 # the default table lets its pixels be (paint is saturated; pastel, beige, skin and grey are not)
 SAT_FLOOR = (0.0, *(DEFAULT_HSV_RANGES[name].sat[0] for name in MARKER_NAMES[1:]))
 MAX_HOLES = 0.25  # unlabelled part of the outline's inside: a ring of inner radius R / 2 has 0.25, a disc 0
+# Detection may look at every n-th pixel of a row and column as long as the marker at the far end of the working
+# range still spans this many of them: there the smallest blob the gate admits (MIN_VISIBLE of the disc) is no
+# smaller than MIN_AREA_FLOOR samples, so the sampled gate admits what the full image's would (5.5 samples)
+MIN_SAMPLED_DIAMETER = math.sqrt(MIN_AREA_FLOOR / (MIN_VISIBLE * math.pi / 4))
+# The whole-frame search (no prediction) may read coarser: the far marker as wide as a 10 mm bead at 1.5 m is to a
+# 640x480 camera with a 60 degree field of view (3.7 px), what whole-frame search was chosen on; each blob it finds
+# is then looked at in a window at the detection's own step
+MIN_SEARCH_DIAMETER = 3.5
+# [rad] how far a marker may move off its constant-velocity prediction in one frame, as seen from the camera:
+# 20 mm at 0.5 m (the 24 px it was chosen as, to a 640x480 camera of focal length 600 px)
+WINDOW_ANGLE = 0.04
 
 
 @dataclass(frozen=True)
@@ -85,6 +104,24 @@ class MarkerGate:
             raise InputError(f"camera must be 'left' or 'right', got {camera!r}")
         K = rig.K1 if camera == "left" else rig.K2
         return cls(diameter_m, math.sqrt(float(K[0, 0]) * float(K[1, 1])), working_range)
+
+    @functools.cached_property
+    def sampling_step(self) -> int:
+        """Every how many pixels detection may sample the image: the far marker still ``MIN_SAMPLED_DIAMETER`` wide.
+
+        With a 10 mm bead and a 60 degree field of view: 1 up to 1280x720, 2 at 1920x1080, so the work per
+        marker grows far slower than the pixels (``docs/vision.md``).
+        """
+        return max(1, int(self.diameter_px(self.working_range[1]) // MIN_SAMPLED_DIAMETER))
+
+    @functools.cached_property
+    def window_margin(self) -> int:
+        """[px] how far a search window reaches beyond the predicted blob: ``WINDOW_ANGLE`` at this focal length."""
+        return max(1, math.ceil(WINDOW_ANGLE * self.focal_px))
+
+    def sampled(self, step: int) -> MarkerGate:
+        """The gate of the image sampled at every ``step``-th pixel (its focal length ``focal_px / step``)."""
+        return self if step == 1 else MarkerGate(self.diameter_m, self.focal_px / step, self.working_range)
 
     def diameter_px(self, distance_m: float) -> float:
         """Apparent diameter [px] of the marker at ``distance_m``."""
