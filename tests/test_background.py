@@ -8,17 +8,11 @@ from handpin.exceptions import InputError
 from handpin.synthetic.images import MARKER_BGR
 from handpin.vision.background import FORGET_AFTER, LEARN_FRAMES, BackgroundMemory
 from handpin.vision.candidates import CandidateDetector
-from handpin.vision.lut import ColorLUT
 from handpin.vision.marker_gate import MarkerGate
 
 BLUE = 1  # the thumb's colour
 CLUTTER = (500, 300)  # [px] where the static blue blob is
 NONE = np.full((6, 2), np.nan)
-
-
-@pytest.fixture(scope="module")
-def lut():
-    return ColorLUT.default()
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,6 @@ from handpin.exceptions import InputError
 from handpin.synthetic.images import MARKER_BGR, SKIN_BGR
 from handpin.vision import candidates
 from handpin.vision.candidates import CameraCandidates, Candidate, CandidateDetector
-from handpin.vision.lut import ColorLUT
 from handpin.vision.marker_gate import BLUR_GROWTH, MIN_VISIBLE, MarkerGate
 from handpin.vision.stereo import StereoRig
 
@@ -21,11 +20,6 @@ Z = 0.6  # [m] where the test markers are: F * D / Z = 20 px across
 R = F * D / Z / 2  # [px] their radius
 GREY = (128, 128, 128)
 BLUE = 1  # the thumb's colour
-
-
-@pytest.fixture(scope="module")
-def lut():
-    return ColorLUT.default()
 
 
 @pytest.fixture(scope="module")

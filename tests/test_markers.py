@@ -12,11 +12,6 @@ from handpin.vision.markers import MarkerDetector
 SIZE = (640, 480)  # (width, height) px
 
 
-@pytest.fixture(scope="module")
-def lut():
-    return ColorLUT.default()
-
-
 def grid_centers(rng):
     """Six non-overlapping sub-pixel centres [px], one per cell of a 3 x 2 grid."""
     cells = np.array([(x, y) for y in (140, 340) for x in (120, 320, 520)], float)

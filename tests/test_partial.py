@@ -1,21 +1,14 @@
 """Partly covered markers: the outline gives the centre back, or the marker is dropped."""
 
 import numpy as np
-import pytest
 
 from handpin.synthetic.images import MARKER_BGR, SKIN_BGR, draw_sphere
-from handpin.vision.lut import ColorLUT
 from handpin.vision.markers import MarkerDetector
 from handpin.vision.partial import PartialMarkers
 
 CENTER = np.array([320.3, 240.6])  # [px], sub-pixel on purpose
 RADIUS = 9.0  # [px]
 RED = 2  # index marker (label 3), row 2
-
-
-@pytest.fixture(scope="module")
-def lut():
-    return ColorLUT.default()
 
 
 def _image(cover_from_x=None):

@@ -15,11 +15,6 @@ from handpin.vision.sampled_image import SampledImage, as_array
 D = 0.01  # [m] the default hand's bead
 
 
-@pytest.fixture(scope="module")
-def lut():
-    return ColorLUT.default()
-
-
 @pytest.mark.parametrize(("size", "step"), [((640, 480), 1), ((1280, 720), 1), ((1920, 1080), 2), ((3840, 2160), 4)])
 def test_sampling_step_keeps_the_far_marker_wide_enough_for_the_gate(size, step):
     rig, _ = rig_for_hand(load_hand(), image_size=size)  # one field of view at every size

@@ -24,11 +24,6 @@ def scene(hand):
     return SyntheticScene(hand, seed=5)
 
 
-@pytest.fixture(scope="module")
-def lut():
-    return handpin.ColorLUT.default()
-
-
 def _frame(scene, q, index):
     left, right, truth = scene.render(q, index, index / 30.0)
     return StereoFrame(index, index / 30.0, left, right), truth
