@@ -38,7 +38,11 @@ def _make_dry_run(target, tmp_path):
     if shutil.which("make") is None:
         pytest.skip("no make")
     done = subprocess.run(
-        ["make", "-n", "-B", target, f"VENV={tmp_path / 'venv'}"], cwd=ROOT, capture_output=True, text=True, check=True
+        ["make", "--no-print-directory", "-n", "-B", target, f"VENV={tmp_path / 'venv'}"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
     )
     return done.stdout.splitlines()
 

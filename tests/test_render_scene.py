@@ -42,5 +42,5 @@ def test_the_sample_recording_is_tracked_as_the_readme_says(tmp_path, capsys):
     )
     out = tmp_path / "poses.jsonl"
     assert track(["--cams", str(sample), "--no-viz", "--out", str(out)]) == 0
-    records = read_jsonl(out)
+    records = [r for r in read_jsonl(out) if "type" not in r]  # the frames: header and registration lines aside
     assert len(records) == 330 and sum(r["registered"] for r in records) > 250
