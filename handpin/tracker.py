@@ -38,7 +38,7 @@ if TYPE_CHECKING:
     from handpin.registration.similarity import Registration
     from handpin.stages.stereo_markers import Sighting
     from handpin.types import BoolArray, FloatArray, Image
-    from handpin.vision.candidates import CameraCandidates
+    from handpin.vision.candidate import CameraCandidates
     from handpin.vision.stereo import StereoRig
 
 __all__ = ["STAGES", "SWAPPED_MESSAGE", "FrameStats", "SmoothingConfig", "Tracker", "TrackerConfig"]

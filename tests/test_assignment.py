@@ -17,7 +17,7 @@ from handpin.vision.assignment import (
     AssignmentLimits,
     assign,
 )
-from handpin.vision.candidates import CameraCandidates, Candidate
+from handpin.vision.candidate import CameraCandidates, Candidate
 from handpin.vision.hand_group import place_template
 
 N = 6

@@ -10,7 +10,8 @@ import pytest
 from handpin.exceptions import InputError
 from handpin.synthetic.images import MARKER_BGR, SKIN_BGR
 from handpin.vision import candidates
-from handpin.vision.candidates import CameraCandidates, Candidate, CandidateDetector
+from handpin.vision.candidate import CameraCandidates, Candidate
+from handpin.vision.candidates import CandidateDetector
 from handpin.vision.marker_gate import BLUR_GROWTH, MIN_VISIBLE, MarkerGate
 from handpin.vision.stereo import StereoRig
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from handpin.cli.track import main
-from handpin.vision.candidates import CameraCandidates, Candidate
+from handpin.vision.candidate import CameraCandidates, Candidate
 from handpin.vision.debug import MARKER_BGR, REJECTED_BGR, draw_candidates, draw_stereo
 
 THUMB, INDEX = 1, 2

@@ -199,7 +199,7 @@ def test_the_occlusion_prediction_uses_real_time_steps():
 
 def _candidates(*markers):
     """CameraCandidates with the given centroids per marker (the other markers: none)."""
-    from handpin.vision.candidates import CameraCandidates, Candidate
+    from handpin.vision.candidate import CameraCandidates, Candidate
 
     rows = [
         tuple(Candidate(k, (float(u), float(v)), 50, (int(u) - 4, int(v) - 4, 8, 8), 1.0, 1.0, 0.0) for u, v in uvs)

@@ -46,7 +46,7 @@ from handpin.vision.stereo import CAMERAS
 
 if TYPE_CHECKING:
     from handpin.types import Image
-    from handpin.vision.candidates import Candidate
+    from handpin.vision.candidate import Candidate
 
 SAMPLE_NAMES = MARKER_NAMES + (BACKGROUND,)
 ASSUMED_FOV_DEG = 60.0  # [deg] horizontal field of view assumed without --calib (a common webcam's)

@@ -25,7 +25,7 @@ if TYPE_CHECKING:
     from handpin.types import FloatArray
     from handpin.vision.assignment import Assignment
     from handpin.vision.blobs import Detection
-    from handpin.vision.candidates import CameraCandidates
+    from handpin.vision.candidate import CameraCandidates
     from handpin.vision.stereo import StereoRig
 
     StereoCandidates = tuple[CameraCandidates, CameraCandidates]

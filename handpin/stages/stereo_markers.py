@@ -19,7 +19,8 @@ from handpin.model import MARKER_NAMES
 from handpin.vision import assignment
 from handpin.vision.assignment import AssignmentLimits, assign
 from handpin.vision.blobs import Blob, Detection, find_markers
-from handpin.vision.candidates import CameraCandidates, CandidateDetector
+from handpin.vision.candidate import CameraCandidates
+from handpin.vision.candidates import CandidateDetector
 from handpin.vision.hand_group import place_template
 from handpin.vision.marker_gate import MarkerGate
 from handpin.vision.markers import REFRESH_EVERY

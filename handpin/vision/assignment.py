@@ -1,7 +1,7 @@
 """Stereo assignment: which left and right blob is each marker.
 
 Each camera reports several candidate blobs per marker colour
-(:class:`~handpin.vision.candidates.CameraCandidates`). :func:`assign` pairs
+(:class:`~handpin.vision.candidate.CameraCandidates`). :func:`assign` pairs
 them: a left/right pair of a marker's colour is a possible marker if it meets
 the epipolar constraint, triangulates in front of both cameras inside the
 working volume and, when the tracker predicts the marker, lies near the
@@ -28,7 +28,7 @@ from handpin.vision.hand_group import fit_template, hand_center
 
 if TYPE_CHECKING:
     from handpin.types import ArrayLike, BoolArray, FloatArray, IntArray
-    from handpin.vision.candidates import CameraCandidates
+    from handpin.vision.candidate import CameraCandidates
     from handpin.vision.stereo import StereoRig
 
 __all__ = ["DEPTH_MARGIN", "Assignment", "AssignmentLimits", "assign"]

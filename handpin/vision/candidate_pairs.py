@@ -16,7 +16,7 @@ import numpy as np
 
 if TYPE_CHECKING:
     from handpin.types import FloatArray
-    from handpin.vision.candidates import CameraCandidates
+    from handpin.vision.candidate import CameraCandidates
     from handpin.vision.stereo import StereoRig
 
 __all__ = ["DIAMETER_RANGE", "MAX_AREA_RATIO", "SMEAR_SLACK", "Pairs", "all_pairs"]

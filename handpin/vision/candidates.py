@@ -32,7 +32,7 @@ from handpin.vision.white import brighter_than_surroundings
 if TYPE_CHECKING:
     from handpin.types import FloatArray, Image
 
-__all__ = ["MAX_PER_MARKER", "Candidate", "CameraCandidates", "CandidateDetector"]
+__all__ = ["MAX_PER_MARKER", "CandidateDetector"]
 
 MAX_PER_MARKER = 4  # candidates kept per marker colour
 NOISE_AREA = 4  # [px] smaller blobs are noise: not even reported as rejected

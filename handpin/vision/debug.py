@@ -20,7 +20,7 @@ from handpin.model import MARKER_NAMES
 
 if TYPE_CHECKING:
     from handpin.types import FloatArray, Image
-    from handpin.vision.candidates import CameraCandidates, Candidate
+    from handpin.vision.candidate import CameraCandidates, Candidate
 
 # BGR display colour per marker (MARKER_NAMES order), the default marker colours of DESIGN.md.
 MARKER_BGR: tuple[tuple[int, int, int], ...] = (

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
     from collections.abc import Sequence
 
     from handpin.types import ArrayLike, BoolArray, FloatArray, IntArray
-    from handpin.vision.candidates import CameraCandidates, Candidate
+    from handpin.vision.candidate import CameraCandidates, Candidate
 
 __all__ = ["compensate", "compensate_candidates"]
 
