@@ -1,6 +1,6 @@
 """One camera's marker candidates: :class:`Candidate` (one blob, measured) and :class:`CameraCandidates`.
 
-What :class:`~handpin.vision.candidates.CandidateDetector` returns (re-exported there).
+What :class:`~handpin.vision.candidates.CandidateDetector` returns.
 """
 
 from __future__ import annotations
