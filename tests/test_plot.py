@@ -116,7 +116,8 @@ def test_series_counts_markers_by_state_and_says_unknown_where_a_record_has_none
     }
     for state, counts in expected.items():
         np.testing.assert_array_equal(s.state_counts[state], counts, err_msg=state)
-    assert s.states_recorded
+    assert s.states_missing  # frame 5
+    assert not _series(_records()[:3]).states_missing
 
 
 def test_series_timing_and_delay():
@@ -255,6 +256,7 @@ def test_the_html_report_is_self_contained_with_every_figure_embedded(reports):
     assert [f'id="{s.name}"' in text for s in SECTIONS] == [True] * len(SECTIONS)
     assert "3 of 4 frames" in text  # the summary table
     assert "per-camera counts are not recorded" in text  # the markers figure says what it counts
+    assert "records without marker_state: measured or not" in text
 
 
 @pytest.mark.slow

@@ -46,8 +46,8 @@ STATE_STYLE = {  # state -> (legend label, colour)
 }
 NONE_TEXT = "none in this file"
 # Fixed margins of every figure [in]: above (title and legend), below (time axis), left (axis label), right.
-TOP_IN, BOTTOM_IN, LEFT_IN, RIGHT_IN = 0.75, 0.5, 0.9, 0.2
-TITLE_IN = 0.5  # [in] the one-image report's heading
+TOP_IN, BOTTOM_IN, LEFT_IN, RIGHT_IN = 0.45, 0.5, 0.9, 0.2
+TITLE_IN, SECTION_TITLE_IN = 0.5, 0.35  # [in] the one-image report's heading, and each section's
 
 
 @dataclass(frozen=True)
@@ -101,13 +101,15 @@ def section_pngs(series: ReportSeries) -> list[tuple[Section, bytes]]:
 
 def report_png(series: ReportSeries, title: str) -> bytes:
     """Every section in one tall PNG, each under its title, with ``title`` at the top."""
-    figure = _new_figure(TITLE_IN + sum(s.height_in for s in SECTIONS))
-    heights = [TITLE_IN, *(s.height_in for s in SECTIONS)]
+    heights = [TITLE_IN, *(SECTION_TITLE_IN + s.height_in for s in SECTIONS)]
+    figure = _new_figure(sum(heights))
     head, *parts = figure.subfigures(len(heights), 1, squeeze=False, height_ratios=heights)[:, 0].tolist()
     head.suptitle(title, fontsize="x-large", y=0.5, va="center")
     for section, part in zip(SECTIONS, parts, strict=True):
-        part.suptitle(section.title(series), fontsize="large")
-        section.draw(part, series)
+        ratios = [SECTION_TITLE_IN, section.height_in]
+        strip, body = part.subfigures(2, 1, squeeze=False, height_ratios=ratios)[:, 0].tolist()
+        strip.suptitle(section.title(series), fontsize="large", y=0.5, va="center")
+        section.draw(body, series)
     return _png(figure)
 
 
@@ -115,7 +117,7 @@ def _grid(figure: Figure | SubFigure, rows: int, cols: int, gap_in: float) -> Gr
     """A grid of ``rows`` x ``cols`` panels with fixed margins [in] and ``gap_in`` between rows.
 
     No layout engine: it costs seconds on a grid of 27 panels. Above the panels is room for a
-    title and a legend, below them for the time axis.
+    legend (or the joints' names), below them for the time axis.
     """
     height = figure.bbox.height / figure.dpi
     width = figure.bbox.width / figure.dpi
@@ -149,8 +151,8 @@ def _time_style(ax: Axes, series: ReportSeries) -> None:
     ax.grid(True, alpha=0.3)
 
 
-def _say_none(ax: Axes, text: str = NONE_TEXT) -> None:
-    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", color="0.4")
+def _say_none(ax: Axes, text: str = NONE_TEXT, y: float = 0.5) -> None:
+    ax.text(0.5, y, text, transform=ax.transAxes, ha="center", va="center", color="0.4")
 
 
 def _legend(ax: Axes, ncols: int) -> None:
@@ -218,10 +220,10 @@ def _draw_markers(figure: Figure | SubFigure, series: ReportSeries) -> None:
 
 
 def _markers_title(series: ReportSeries) -> str:
-    base = "Markers per frame, by how each was measured"
-    if not series.states_recorded:
-        return base + " (no marker_state in this file: measured or not; cameras unknown)"
-    return base + " (marker_state: per-camera counts are not recorded; seen = both cameras)"
+    title = "Markers per frame, by how each was measured (marker_state; per-camera counts are not recorded)"
+    if series.states_missing:
+        title += "; records without marker_state: measured or not"
+    return title
 
 
 def _draw_residuals(figure: Figure | SubFigure, series: ReportSeries) -> None:
@@ -229,8 +231,9 @@ def _draw_residuals(figure: Figure | SubFigure, series: ReportSeries) -> None:
     for m, name in enumerate(series.marker_names):
         ax.plot(series.t, series.residual_mm[:, m], color=MARKER_COLORS.get(name, f"C{m}"), lw=1, label=name)
     ax.set_ylabel("mm")
-    ax.set_ylim(bottom=0)
-    if _has_values(series.residual_mm):
+    if _has_values(series.residual_mm) and np.nanmax(series.residual_mm) > 0:
+        ax.set_yscale("log")  # a marker taken for another (tens of mm) beside the usual fraction of one
+        ax.set_ylabel("mm (log)")
         _legend(ax, len(series.marker_names))
     else:
         _say_none(ax)
@@ -243,9 +246,10 @@ def _draw_timing(figure: Figure | SubFigure, series: ReportSeries) -> None:
     totals.plot(series.t, series.total_ms, color="k", lw=1, label="total of the stages")
     totals.plot(series.t, series.latency_ms, color="tab:purple", lw=1, label="latency: capture to output")
     for ax, values in ((stages, series.stage_ms), (totals, np.concatenate([series.total_ms, series.latency_ms]))):
-        ax.set_ylabel("ms (log)")
+        ax.set_ylabel("ms")
         if _has_values(values) and np.nanmax(values) > 0:
             ax.set_yscale("log")  # a registration's hundreds of ms and a filter's microseconds on one axis
+            ax.set_ylabel("ms (log)")
             _legend(ax, 6)
         else:
             _say_none(ax)
@@ -259,8 +263,8 @@ def _draw_delay(figure: Figure | SubFigure, series: ReportSeries) -> None:
     ax.set_ylabel("ms")
     if _has_values(series.delay_ms) or _has_values(series.stamp_delay_ms):
         _legend(ax, 2)
-    else:
-        _say_none(ax)
+    if not _has_values(series.delay_ms):
+        _say_none(ax, "no delay estimate in this file", y=0.75)  # above the timestamps' line at 0
 
 
 SECTIONS: tuple[Section, ...] = (

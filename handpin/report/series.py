@@ -87,9 +87,9 @@ class ReportSeries:
         return [g for g in groups if g[1]] + ([("other joints", others)] if others else [])
 
     @property
-    def states_recorded(self) -> bool:
-        """True if some record said how its markers were measured (``marker_state`` not null)."""
-        return any(np.nansum(self.state_counts[s]) > 0 for s in RECORDED_STATES)
+    def states_missing(self) -> bool:
+        """True if some record measured markers without saying how (no ``marker_state``: older files)."""
+        return bool(np.nansum(self.state_counts["unknown"]) > 0)
 
     def summary(self) -> list[tuple[str, str]]:
         """(what, value) lines for the report's head: frames, registration, residual, latency, delay."""
