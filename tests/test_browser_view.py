@@ -197,3 +197,58 @@ def test_a_page_that_never_gets_ready_is_a_clear_error(viewer):
     with pytest.raises(BrowserError, match=r"timed out.*page errors"):
         screenshot(viewer.url, (320, 240), ready_js="false", timeout=2.0)
     assert time.monotonic() - started < 30.0
+
+
+def _fist(hand) -> np.ndarray:
+    q = hand.neutral()
+    for finger in ("index", "middle", "ring", "little"):
+        q[hand.q_index[f"{finger}_mp_pitch"]] = -1.2
+        q[hand.q_index[f"{finger}_pip"]] = -1.4
+        q[hand.q_index[f"{finger}_dip"]] = -0.9
+    return q
+
+
+def test_the_replay_shows_the_hand_and_moves_it_with_the_time_slider(hand):
+    from handpin.viz.camera import ViewCamera
+    from handpin.viz.replay import ReplayView, build_clip
+
+    open_q, fist = hand.neutral(), _fist(hand)
+    q = np.array([open_q] * 10 + [fist] * 10)
+    q[:2] = np.nan  # not registered yet: the rest pose
+    markers = np.array([hand.marker_positions(row) for row in np.nan_to_num(q)])
+    markers[:2] = np.nan
+    camera = ViewCamera.for_hand(hand)
+    clip = build_clip(hand, q, markers, fps=30.0)
+    with ReplayView(hand, clip, play=False, camera=camera) as view, Page(view.url, SIZE) as page:
+        opened, closed, back = view.pictures(page, [5, 15, 5], HIDE_PANEL_JS)
+    assert skin_mask(opened).mean() > 0.15 and skin_mask(closed).mean() > 0.05  # the hand is in view
+    # The open fingers were skin at frame 5 and are gone at frame 15: the slider moved the hand.
+    fingers = ("index", "middle", "ring", "little")
+    changed = np.abs(opened.astype(int) - closed.astype(int)).max(axis=2) > 40
+    for finger in fingers:
+        u, v = camera.project([hand.keypoints(open_q)[f"{finger}_dip"]], SIZE)[0]
+        window = (slice(int(v) - 4, int(v) + 5), slice(int(u) - 4, int(u) + 5))
+        assert skin_mask(opened)[window].any() and changed[window].mean() > 0.5, finger
+    # The measured markers move with it: the index marker's colour where frame 5 measured it, then not.
+    uv = camera.project([markers[5, 2]], SIZE)[0]
+    assert colour_mask(opened, "index")[disk(SIZE[::-1], uv, 4)].all()
+    assert not colour_mask(closed, "index")[disk(SIZE[::-1], uv, 4)].any()
+    # Back to frame 5: the same picture again.
+    assert np.abs(opened.astype(int) - back.astype(int)).max(axis=2).__gt__(40).mean() < 0.002
+
+
+def test_view_command_writes_a_screenshot_of_a_poses_file(hand, tmp_path, capsys):
+    from test_replay import write_poses
+
+    from handpin.cli.view import main
+    from handpin.viz.browser import decode_png
+
+    q = np.array([_fist(hand)] * 3 + [hand.neutral()] * 3)
+    path = write_poses(tmp_path / "p.jsonl", hand, q)
+    out = tmp_path / "replay.png"
+    assert main([str(path), "--frames", "3:", "--screenshot", str(out), "--size", "600x400"]) == 0
+    assert "viewer: http://" in capsys.readouterr().out
+    img = decode_png(out.read_bytes())
+    assert img.shape == (400, 600, 3) and skin_mask(img).mean() > 0.1
+    for name in ("wrist", "thumb", "index", "little"):
+        assert colour_mask(img, name).sum() > 30, name

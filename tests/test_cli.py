@@ -17,7 +17,7 @@ from handpin.exceptions import (
 )
 
 ROOT = Path(__file__).resolve().parent.parent
-MAINS = ("track", "calibrate", "export_urdf", "view_model", "render_scene", "convert")  # handpin.cli.<name>.main
+MAINS = ("track", "calibrate", "export_urdf", "view_model", "view", "render_scene", "convert")  # handpin.cli.<name>.main
 
 
 def _entry_points() -> dict:

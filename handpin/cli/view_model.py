@@ -2,6 +2,7 @@
 
     python scripts/view_model.py                          # q = 0 until Ctrl-C; prints the URL
     python scripts/view_model.py --animate --seconds 20   # natural motions with simulated markers
+    python scripts/view_model.py --shape my_hand.yaml     # a person's own hand (calibrate.py hand)
     python scripts/view_model.py --screenshot docs/hand_viewer.png    # the README picture
     python scripts/view_model.py --demo --after-frames 330 --screenshot docs/demo_midrun.png
     python scripts/view_model.py --capture http://127.0.0.1:7000/static/ --screenshot shot.png
@@ -57,9 +58,18 @@ def build_parser() -> ArgumentParser:
         epilog=__doc__.split("\n\n", 1)[1],
     )
     p.add_argument(
-        "--hand-length", type=positive_float, default=0.20, help="wrist crease to middle fingertip [m] (default 0.20)"
+        "--shape",
+        type=Path,
+        metavar="YAML",
+        help="show this person's hand shape (calibrate.py hand, handpin.HandShape.save)",
     )
-    p.add_argument("--side", choices=("right", "left"), default="right")
+    p.add_argument(
+        "--hand-length",
+        type=positive_float,
+        default=None,
+        help="wrist crease to middle fingertip [m] (default 0.20, or the shape's)",
+    )
+    p.add_argument("--side", choices=("right", "left"), default=None, help="default right, or the shape's")
     p.add_argument(
         "--viz-url",
         metavar="URL",
@@ -247,6 +257,15 @@ def _benchmark(viewer: HandViewer, hand: HandModel, seconds: float, rounds: int,
     )
 
 
+def model_for(args: argparse.Namespace) -> HandModel:
+    """The model to show: ``--shape``'s, else the default proportions of ``--hand-length`` and ``--side``."""
+    from handpin.model import load_hand
+
+    if args.shape is not None and not args.shape.is_file():
+        raise InputError(f"--shape {args.shape}: no such file (expected a hand shape YAML from calibrate.py hand)")
+    return load_hand(hand_length=args.hand_length, side=args.side, shape=args.shape)
+
+
 def _run(args: argparse.Namespace) -> int:
     _check(args)
     if args.demo:
@@ -256,12 +275,11 @@ def _run(args: argparse.Namespace) -> int:
 
         return _capture_page(args.capture, args.screenshot, args.size, ready_js(args.after_frames))
 
-    from handpin.model import load_hand
     from handpin.viz.camera import ViewCamera
     from handpin.viz.drawing import ready_js
     from handpin.viz.viewer import HandViewer
 
-    hand = load_hand(hand_length=args.hand_length, side=args.side)
+    hand = model_for(args)
     pose = screenshot_pose(hand) if args.screenshot is not None else None
     camera = ViewCamera.for_hand(hand, q=None if pose is None else pose[0])
     with HandViewer(hand, url=args.viz_url, rate_hz=args.rate, camera=camera) as viewer:

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Iterable
 import numpy as np
 import pinocchio as pin
 
-from handpin.exceptions import InputError
+from handpin.exceptions import InputError, ViewerError
 from handpin.model import MARKER_NAMES
 from handpin.viz.camera import ViewCamera
 from handpin.viz.server import REPLY_TIMEOUT_S, import_meshcat
@@ -46,6 +46,7 @@ ROOT = "handpin"  # below meshcat's default "/meshcat" root
 STAMP_PATH = "/handpin_stamp"  # a top-level empty node: position.x = number of the last draw
 CAMERA_PATH = "/Cameras/default"
 CAMERA_OBJECT = "/Cameras/default/rotated/<object>"
+SKIN_GROUP = "hand/visuals"  # Pinocchio's MeshcatVisualizer puts the URDF visuals of root node "hand" here
 _HIDDEN = np.diag([1e-9, 1e-9, 1e-9, 1.0])  # a transform that shrinks a node to nothing
 
 
@@ -164,14 +165,60 @@ class _SkinVisualizer:
         for geom in hand.visual_model.geometryObjects:  # the fixed offset of each geometry from its joint
             local = applyScalingOnHomegeneousTransform(geom.placement.homogeneous, geom.meshScale)
             root[self.pin.getViewerNodeName(geom, None)].set_transform(local)
+        if self.group != SKIN_GROUP:
+            raise ViewerError(f"Pinocchio named the skin's group {self.group!r}, the scene expects {SKIN_GROUP!r}")
+
+    def joint_node(self, joint_id: int) -> str:
+        """The node (relative to the scene root) that carries everything attached to a joint."""
+        return joint_node(self.pin.model, joint_id)
+
+
+def joint_node(model: pin.Model, joint_id: int) -> str:
+    """The node (relative to the scene root) that carries the skin and frames attached to a joint."""
+    return f"{SKIN_GROUP}/{model.names[joint_id]}"
+
+
+class NodePlacer:
+    """Where each moving node of the scene is for a pose: joint nodes, measured markers, residuals.
+
+    Needs no viewer: :class:`HandScene` sends these placements for a live draw, and the replay
+    (:mod:`handpin.viz.replay`) puts one per frame into an animation. :attr:`paths` are relative to
+    the scene root (``vis[ROOT]``), in the order :meth:`placements` returns the 4x4 matrices.
+    """
+
+    def __init__(self, hand: HandModel):
+        model = hand.model
+        self.hand = hand
+        self._data = model.createData()
         self.joint_ids = sorted(
             {int(g.parentJoint) for g in hand.visual_model.geometryObjects}
             | {int(model.frames[int(f)].parentJoint) for f in hand.marker_frame_ids}
         )
+        self._marker_fids = [int(i) for i in hand.marker_frame_ids]
+        self.joint_paths = [joint_node(model, j) for j in self.joint_ids]
+        self.target_paths = [f"targets/{name}" for name in MARKER_NAMES]
+        self.residual_paths = [f"residuals/{name}" for name in MARKER_NAMES]
+        self.paths = [*self.joint_paths, *self.target_paths, *self.residual_paths]
 
-    def joint_node(self, joint_id: int) -> str:
-        """The node (relative to the scene root) that carries everything attached to a joint."""
-        return f"{self.group}/{self.pin.model.names[joint_id]}"
+    def placements(self, q: FloatArray, measured: FloatArray | None) -> list[FloatArray]:
+        """The 4x4 placement of each node in :attr:`paths` [m, scene root frame] for a checked pose.
+
+        ``q`` (27,) [rad]; ``measured`` (6, 3) [m, model frame] or None. A marker not measured
+        (None, or a NaN row) hides its sphere and its residual (a transform that shrinks them to nothing).
+        """
+        model, data = self.hand.model, self._data
+        pin.forwardKinematics(model, data, q)
+        pin.updateFramePlacements(model, data)
+        joints = [data.oMi[j].homogeneous for j in self.joint_ids]
+        targets, residuals = [], []
+        for i, fid in enumerate(self._marker_fids):
+            if measured is None or not np.all(np.isfinite(measured[i])):
+                targets.append(_HIDDEN)
+                residuals.append(_HIDDEN)
+                continue
+            targets.append(_translation(measured[i]))
+            residuals.append(segment_matrix(np.array(data.oMf[fid].translation), measured[i]))
+        return [*joints, *targets, *residuals]
 
 
 class HandScene:
@@ -211,30 +258,27 @@ class HandScene:
         self.resend_tolerance = float(resend_tolerance)
         self._root = vis[ROOT]
         self._wire = TransformWire(vis.window.zmq_url, reply_timeout)
-        self._data = hand.model.createData()
         self._skin = _SkinVisualizer(hand, self._root)
+        self.placer = NodePlacer(hand)
         self._sent: dict[str, FloatArray] = {}  # path -> the last matrix sent there
-        self._joint_paths = [(j, self._root[self._skin.joint_node(j)].path.lower()) for j in self._skin.joint_ids]
+        self._paths = [self._root[p].path.lower() for p in self.placer.paths]  # absolute, as the wire sends them
         # The model's marker frames: triads fixed to their joint's node, so they cost nothing per draw.
-        self._marker_fids = [int(i) for i in hand.marker_frame_ids]
-        for fid in self._marker_fids:
+        for fid in (int(i) for i in hand.marker_frame_ids):
             frame = hand.model.frames[fid]
             node = self._root[f"{self._skin.joint_node(int(frame.parentJoint))}/{frame.name}"]
             node.set_object(_triad(mg, frame_axis_length))
             node.set_transform(frame.placement.homogeneous)
-        self._target_paths: list[str] = []
-        self._residual_paths: list[str] = []
-        for name in MARKER_NAMES:
+        for name, target_path, residual_path in zip(
+            MARKER_NAMES, self.placer.target_paths, self.placer.residual_paths, strict=True
+        ):
             color = rgb_int(MARKER_RGB[name])
             emissive = rgb_int(0.35 * np.asarray(MARKER_RGB[name]))
-            target = self._root[f"targets/{name}"]
+            target = self._root[target_path]
             target.set_object(mg.Sphere(marker_radius), mg.MeshPhongMaterial(color=color, emissive=emissive))
-            residual = self._root[f"residuals/{name}"]
+            residual = self._root[residual_path]
             residual.set_object(mg.Cylinder(1.0, residual_radius), mg.MeshBasicMaterial(color=color))
-            self._target_paths.append(target.path.lower())
-            self._residual_paths.append(residual.path.lower())
-            self._send(self._target_paths[-1], _HIDDEN)
-            self._send(self._residual_paths[-1], _HIDDEN)
+            self._send(target.path.lower(), _HIDDEN)
+            self._send(residual.path.lower(), _HIDDEN)
         self._wire.flush()
         vis["/Background"].set_property("top_color", list(BACKGROUND_TOP))
         vis["/Background"].set_property("bottom_color", list(BACKGROUND_BOTTOM))
@@ -300,19 +344,8 @@ class HandScene:
         """
         q = self.hand.check_q(q)
         measured = None if targets is None else self.check_targets(targets)
-        data = self._data
-        pin.forwardKinematics(self.hand.model, data, q)
-        for joint_id, path in self._joint_paths:
-            self._send(path, data.oMi[joint_id].homogeneous)
-        pin.updateFramePlacements(self.hand.model, data)
-        for i, fid in enumerate(self._marker_fids):
-            if measured is None or not np.all(np.isfinite(measured[i])):
-                self._send(self._target_paths[i], _HIDDEN)
-                self._send(self._residual_paths[i], _HIDDEN)
-                continue
-            model_marker = np.array(data.oMf[fid].translation)
-            self._send(self._target_paths[i], _translation(measured[i]))
-            self._send(self._residual_paths[i], segment_matrix(model_marker, measured[i]))
+        for path, matrix in zip(self._paths, self.placer.placements(q, measured), strict=True):
+            self._send(path, matrix)
         self.stamp = self.stamp + 1 if stamp is None else int(stamp)
         self._send(STAMP_PATH, _translation([self.stamp, 0.0, 0.0]), force=True)
         self._wire.flush()
