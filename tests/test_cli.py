@@ -17,7 +17,8 @@ from handpin.exceptions import (
 )
 
 ROOT = Path(__file__).resolve().parent.parent
-MAINS = ("track", "calibrate", "export_urdf", "view_model", "view", "render_scene", "convert")  # handpin.cli.<name>.main
+# handpin.cli.<name>.main
+MAINS = ("track", "calibrate", "export_urdf", "view_model", "view", "render_scene", "convert")
 
 
 def _entry_points() -> dict:
