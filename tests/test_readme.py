@@ -11,10 +11,11 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def _parsers():
     from benchmarks import SUBCOMMANDS as BENCHMARKS
-    from handpin.cli import export_urdf, render_scene, track, view_model
+    from handpin.cli import export_urdf, render_scene, track, view, view_model
     from handpin.cli.calibrate import SUBCOMMANDS as CALIBRATE
 
     parsers = [track.build_parser(), export_urdf.build_parser(), view_model.build_parser(), render_scene.build_parser()]
+    parsers.append(view.build_parser())
     for module_path, _ in [*CALIBRATE.values(), *BENCHMARKS.values()]:
         parser = ArgumentParser(prog=module_path)
         import_module(module_path).add_arguments(parser)
