@@ -49,19 +49,10 @@ def image_size(text: str) -> tuple[int, int]:
     return width, height
 
 
-def build_parser() -> ArgumentParser:
-    """The options of ``view_model.py``."""
-    p = ArgumentParser(
-        prog=PROG,
-        description=__doc__.split("\n\n")[0],
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=__doc__.split("\n\n", 1)[1],
-    )
+def _add_model_options(p: ArgumentParser) -> None:
+    """``--shape``, ``--hand-length``, ``--side``: the model to show."""
     p.add_argument(
-        "--shape",
-        type=Path,
-        metavar="YAML",
-        help="show this person's hand shape (calibrate.py hand, handpin.HandShape.save)",
+        "--shape", type=Path, metavar="YAML", help="show this person's hand shape (calibrate.py hand, HandShape.save)"
     )
     p.add_argument(
         "--hand-length",
@@ -70,6 +61,17 @@ def build_parser() -> ArgumentParser:
         help="wrist crease to middle fingertip [m] (default 0.20, or the shape's)",
     )
     p.add_argument("--side", choices=("right", "left"), default=None, help="default right, or the shape's")
+
+
+def build_parser() -> ArgumentParser:
+    """The options of ``view_model.py``."""
+    p = ArgumentParser(
+        prog=PROG,
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=__doc__.split("\n\n", 1)[1],
+    )
+    _add_model_options(p)
     p.add_argument(
         "--viz-url",
         metavar="URL",
