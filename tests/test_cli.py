@@ -18,7 +18,7 @@ from handpin.exceptions import (
 
 ROOT = Path(__file__).resolve().parent.parent
 # handpin.cli.<name>.main
-MAINS = ("track", "calibrate", "export_urdf", "view_model", "render_scene", "convert", "plot")
+MAINS = ("track", "calibrate", "export_urdf", "view_model", "view", "render_scene", "convert", "plot")
 
 
 def _entry_points() -> dict:
