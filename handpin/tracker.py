@@ -17,12 +17,13 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from handpin.io.frame import PREDICTED, SEEN, FrameRecord
+from handpin.io.frame import ONE, PREDICTED, SEEN, FrameRecord
 from handpin.registration.proportions import registration_shape
 from handpin.registration.registrar import OFF_REASON, NeutralRegistrar, check_registration_fits
 from handpin.stages.camera_delay import DelayCorrection
 from handpin.stages.color_learning import ColorLearner
 from handpin.stages.config import SmoothingConfig, TrackerConfig
+from handpin.stages.one_image import OneImageRays, one_image_rays
 from handpin.stages.pose import PoseSolver
 from handpin.stages.prediction import MarkerPredictor
 from handpin.stages.stereo_markers import StereoMarkerDetector
@@ -36,6 +37,7 @@ if TYPE_CHECKING:
     from handpin.model import HandModel
     from handpin.registration.neutral_fit import RegistrationFit
     from handpin.registration.similarity import Registration
+    from handpin.stages.prediction import Prediction
     from handpin.stages.stereo_markers import Sighting
     from handpin.types import BoolArray, FloatArray, Image
     from handpin.vision.candidate import CameraCandidates
@@ -62,6 +64,8 @@ class FrameStats:
         rejected: (6,) the marker had blobs in both images but no consistent pair.
         filled: (6,) triangulated from a centroid that a camera's occlusion filter
             filled in (the record's ``predicted``), not from both images.
+        one: (6,) placed from one image on its ray at the predicted depth (the record's ``one``;
+            :mod:`handpin.stages.one_image`).
         points_cam: (6, 3) the triangulated markers [m, left-camera frame], NaN
             where not triangulated.
         uv_left, uv_right: (6, 2) centroids of the blobs taken as the markers [px],
@@ -77,6 +81,7 @@ class FrameStats:
     triangulated: BoolArray = field(default_factory=lambda: np.zeros(6, bool))
     rejected: BoolArray = field(default_factory=lambda: np.zeros(6, bool))
     filled: BoolArray = field(default_factory=lambda: np.zeros(6, bool))
+    one: BoolArray = field(default_factory=lambda: np.zeros(6, bool))
     points_cam: FloatArray = field(default_factory=lambda: np.full((6, 3), np.nan))
     uv_left: FloatArray = field(default_factory=lambda: np.full((6, 2), np.nan))
     uv_right: FloatArray = field(default_factory=lambda: np.full((6, 2), np.nan))
@@ -177,7 +182,7 @@ class Tracker:
         self._predictor.reset()
 
     def missing(self) -> list[str]:
-        """What the last frame lacked: per marker not triangulated, the cameras that did not find it.
+        """What the last frame lacked: per marker not triangulated (or from one image), the cameras that lacked it.
 
         E.g. ``["thumb L", "index R"]``; a marker found in both images whose
         pair was still rejected is named alone.
@@ -185,7 +190,7 @@ class Tracker:
         out: list[str] = []
         s = self.stats
         for k, name in enumerate(self.hand.marker_names):
-            if s.triangulated[k]:
+            if s.triangulated[k] and not s.one[k]:  # one placed from one image still lacks the other
                 continue
             cameras = [c for c, seen in (("L", s.seen_left[k]), ("R", s.seen_right[k])) if not seen]
             out.extend([f"{name} {c}" for c in cameras] or [name])
@@ -216,11 +221,13 @@ class Tracker:
         ``t_cams``: the images' time stamps [s]; with a delay to compensate, the
         later camera's candidates are then assigned at the earlier camera's instant.
         """
-        sighting = self._sight(left, right, t_cams)
+        sighting, _ = self._sight(left, right, t_cams)
         return sighting.uv_left, sighting.uv_right
 
-    def _sight(self, left: Image, right: Image, t_cams: tuple[float, float] | None) -> Sighting:
-        """:meth:`detect`, returning the whole :class:`~handpin.stages.stereo_markers.Sighting`."""
+    def _sight(
+        self, left: Image, right: Image, t_cams: tuple[float, float] | None
+    ) -> tuple[Sighting, Prediction | None]:
+        """:meth:`detect`, returning the whole :class:`~handpin.stages.stereo_markers.Sighting` and the prediction."""
         prediction = self._predictor.predict(self.registration, self._pose.q) if self._markers.uses_prediction else None
         sighting = self._markers.detect(left, right, t_cams, prediction, self.registered)
         if sighting.looks_swapped:
@@ -231,12 +238,12 @@ class Tracker:
         # numpy's stubs type .all(axis=...) as "bool or array"; np.all(...) would be typed, and slower
         s.seen_left = np.isfinite(sighting.uv_left).all(axis=1)  # type: ignore[assignment]
         s.seen_right = np.isfinite(sighting.uv_right).all(axis=1)  # type: ignore[assignment]
-        return sighting
+        return sighting, prediction
 
     def step(self, frame: StereoFrame) -> FrameRecord:
         """Process one :class:`~handpin.io.capture.StereoFrame`."""
         t0 = time.perf_counter()
-        sighting = self._sight(frame.left, frame.right, (frame.t_left, frame.t_right))
+        sighting, prediction = self._sight(frame.left, frame.right, (frame.t_left, frame.t_right))
         uv_l, uv_r = sighting.uv_left, sighting.uv_right
         t_delay = time.perf_counter()
         # the delay's estimate from the tracks of the chosen centroids, before any fill-in
@@ -246,16 +253,20 @@ class Tracker:
         uv_r = self._occlusion[1].update(uv_r, frame.t_right)
         t1 = time.perf_counter()
         uv_l, uv_r = self._delay.compensate(uv_l, uv_r)  # the later camera's centroids to the earlier one's instant
-        points_cam, valid = self._triangulate(sighting, uv_l, uv_r)
+        points_cam, valid, rays = self._triangulate(sighting, uv_l, uv_r, prediction)
         t2 = time.perf_counter()
         self._register(points_cam)
         self._confirm(valid)
         t3 = time.perf_counter()
-        targets, errors = self._solve(points_cam)
+        targets, errors = self._solve(points_cam, rays)
         t4 = time.perf_counter()
         if self.registered:
             self._learner.learn(
-                self._predictor.frames, (frame.left, frame.right), sighting, self.stats.triangulated, errors
+                self._predictor.frames,
+                (frame.left, frame.right),
+                sighting,
+                self.stats.triangulated & ~self.stats.one,
+                errors,
             )
         t_adapted = time.perf_counter()
         q_out = self._pose.q if self.registration is None else self._pose.output(frame.t)
@@ -274,19 +285,22 @@ class Tracker:
         ms["latency"] = (time.monotonic() - frame.t_capture) * 1e3  # capture to output
         return self._record(frame, q_out, targets, errors, ms)
 
-    def _triangulate(self, sighting: Sighting, uv_l: FloatArray, uv_r: FloatArray) -> tuple[FloatArray, BoolArray]:
+    def _triangulate(
+        self, sighting: Sighting, uv_l: FloatArray, uv_r: FloatArray, prediction: Prediction | None
+    ) -> tuple[FloatArray, BoolArray, OneImageRays | None]:
         """This frame's checked 3-D points [m, left camera] and which are valid; into the stats and the history."""
         cfg = self.config
         points_cam, valid = triangulate_pairs(
             self.rig, uv_l, uv_r, sighting.assignment, cfg.max_reprojection_px, cfg.max_epipolar_px
         )
+        rays = self._from_one_image(uv_l, uv_r, points_cam, valid, prediction)
         off = self._registrar.still_off(points_cam, valid)
-        self._remember(sighting, points_cam, valid)
+        self._remember(sighting, points_cam, valid, rays.valid if rays is not None else np.zeros(len(valid), bool))
         if off is not None:
             reasons = list(self.stats.assignment_reasons)
             reasons[off] = OFF_REASON
             self.stats.assignment_reasons = tuple(reasons)
-        return points_cam, valid
+        return points_cam, valid, rays
 
     def _record(
         self, frame: StereoFrame, q: FloatArray, targets: FloatArray, errors: FloatArray, ms: dict[str, float]
@@ -297,8 +311,8 @@ class Tracker:
             keypoints = self.registration.inverse_apply(self.hand.keypoint_positions(q))
         measured: list[bool] = np.all(np.isfinite(targets), axis=1).tolist()
         states = tuple(
-            (PREDICTED if filled else SEEN) if m else None
-            for m, filled in zip(measured, self.stats.filled.tolist(), strict=True)
+            (PREDICTED if filled else ONE if one else SEEN) if m else None
+            for m, filled, one in zip(measured, self.stats.filled.tolist(), self.stats.one.tolist(), strict=True)
         )
         return FrameRecord(
             frame=frame.index,
@@ -317,14 +331,42 @@ class Tracker:
             marker_state=states,
         )
 
-    def _remember(self, sighting: Sighting, points_cam: FloatArray, valid: BoolArray) -> None:
+    def _from_one_image(
+        self,
+        uv_l: FloatArray,
+        uv_r: FloatArray,
+        points_cam: FloatArray,
+        valid: BoolArray,
+        prediction: Prediction | None,
+    ) -> OneImageRays | None:
+        """The rays of the markers a single image saw; in place, their points nearest the prediction for now.
+
+        A marker one camera saw and the other did not takes its ray even when that camera's occlusion
+        filter filled it in: the seen image's ray is a measurement, the filled-in centroid a guess. The
+        IK places it on its ray (:meth:`_solve`).
+        """
+        s = self.stats
+        filled = self._occlusion[0].predicted | self._occlusion[1].predicted
+        todo = (s.seen_left ^ s.seen_right) & (~valid | filled)
+        if prediction is None or prediction.points is None or not todo.any():
+            return None
+        seen_l = np.where(s.seen_left[:, None], uv_l, np.nan)
+        seen_r = np.where(s.seen_right[:, None], uv_r, np.nan)
+        rays = one_image_rays(self.rig, seen_l, seen_r, todo, prediction.points, prediction.gate_m)
+        points_cam[rays.valid], valid[rays.valid] = rays.near[rays.valid], True
+        return rays
+
+    def _remember(self, sighting: Sighting, points_cam: FloatArray, valid: BoolArray, one: BoolArray) -> None:
         """This frame's markers into the stats and the predictor's history."""
         s = self.stats
-        s.triangulated = valid  # seen in both images (or filled in) and consistent
-        s.filled = valid & (self._occlusion[0].predicted | self._occlusion[1].predicted)
+        s.triangulated = valid  # seen in both images (or filled in, or placed from one) and consistent
+        s.one = one
+        s.filled = valid & ~one & (self._occlusion[0].predicted | self._occlusion[1].predicted)
         s.points_cam = points_cam
-        s.rejected, s.assignment_reasons = rejected_and_reasons(sighting, s.seen_left, s.seen_right, valid)
-        self._predictor.remember(points_cam, valid)
+        # a marker placed from one image keeps the reason it has no pair
+        s.rejected, s.assignment_reasons = rejected_and_reasons(sighting, s.seen_left, s.seen_right, valid & ~one)
+        # a marker placed from one image has the prediction's depth: its history is the model's, not a track
+        self._predictor.remember(np.where(one[:, None], np.nan, points_cam), valid & ~one)
         self.ever_triangulated = self.ever_triangulated or bool(valid.any())
 
     def _register(self, points_cam: FloatArray) -> None:
@@ -352,13 +394,25 @@ class Tracker:
         learning = not holding and (self._predictor.moving() or not valid.any())
         self._markers.confirm(learning)
 
-    def _solve(self, points_cam: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """The IK of this frame's markers: (6, 3) targets [m, model frame] and (6,) errors [m], NaN unregistered."""
+    def _solve(self, points_cam: FloatArray, rays: OneImageRays | None) -> tuple[FloatArray, FloatArray]:
+        """The IK of this frame's markers: (6, 3) targets [m, model frame] and (6,) errors [m], NaN unregistered.
+
+        Markers seen in one image are fitted on their rays (``rays``); their points become the IK's.
+        """
         if self.registration is None:
             n = len(self.hand.marker_names)
             self.stats.iterations, self.stats.converged = 0, False
             return np.full((n, 3), np.nan), np.full(n, np.nan)
-        targets = self.registration.apply(points_cam)
-        result = self._pose.solve(targets)
+        reg = self.registration
+        targets = reg.apply(points_cam)
+        model_rays = None
+        if rays is not None and rays.valid.any():
+            origins = reg.apply(rays.origins)
+            ends = reg.apply(rays.origins + rays.directions)
+            model_rays = (origins, (ends - origins) / np.linalg.norm(ends - origins, axis=1, keepdims=True))
+        result = self._pose.solve(targets, model_rays)
+        if model_rays is not None:
+            one = rays.valid  # type: ignore[union-attr]  # model_rays only with rays
+            self.stats.points_cam[one] = reg.inverse_apply(targets[one])
         self.stats.iterations, self.stats.converged = result.iterations, result.converged
         return targets, result.marker_error

@@ -323,3 +323,29 @@ def test_a_clipped_white_teaches_no_tint_and_reset_forgets_the_scene_balance():
     model.reset()
     assert model._white_sat_max() == model.white.sat_max and np.all(model.scene_tint == 1.0)
     assert np.isnan(model.level)
+
+
+def test_a_learnt_white_follows_the_gain_and_balance_while_it_is_not_seen():
+    """Learnt under one gain and balance, the white is lost; the camera then drifts (gain 0.8, blue and red +-10 %):
+    its threshold and tint follow the scene's level and greys (a camera scales them all), so the white, when it
+    shows again under the new settings, is labelled white from its first frame."""
+    model = ChromaModel.default()
+    rng = np.random.default_rng(5)
+    base = discs((128, 128, 128), colors=[(215, 215, 215), *MARKER_BGR[1:]])  # a white under the clip
+    box = (CENTERS[0][0] - RADIUS, CENTERS[0][1] - RADIUS, 2 * RADIUS + 1, 2 * RADIUS + 1)
+    image = add_sensor_noise(base, rng, 2.0)
+    for _ in range(40):
+        for _ in range(BALANCE_EVERY):
+            model.observe(image)
+        model.adapt(image, [(0, box)])
+    learnt_threshold, learnt_tint = model.white_threshold, model.tint.copy()
+    hidden = base.copy()
+    cv2.circle(hidden, CENTERS[0], RADIUS + 1, (128, 128, 128), -1)  # the white gone: nothing to learn from
+    drifted = add_sensor_noise(drift(hidden, 0.8, 1.1, 0.9), rng, 2.0)
+    for _ in range(3 * BALANCE_EVERY):
+        model.observe(drifted)
+    assert model.white_threshold == pytest.approx(0.8 * learnt_threshold, abs=3.0)
+    np.testing.assert_allclose(model.tint, learnt_tint * [1.1, 0.9], atol=0.02)
+    back = add_sensor_noise(drift(base, 0.8, 1.1, 0.9), rng, 2.0)
+    model.observe(back)
+    assert np.mean(model.label(back)[disc_mask(CENTERS[0], RADIUS - 1)] == 1) > 0.9

@@ -53,7 +53,7 @@ def test_registers_from_the_neutral_hold_then_tracks(hand, scene, lut):
     assert set(record.ms) == {"detect", "triangulate", "register", "ik", "filter", "total", "latency"}
 
 
-def test_lost_and_one_camera_markers_are_missing_not_errors(hand, scene, lut):
+def test_one_camera_markers_are_placed_on_their_ray_and_lost_ones_missing(hand, scene, lut):
     tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration())
     q = hand.neutral()
     frame, truth = _frame(scene, q, 0)
@@ -67,8 +67,11 @@ def test_lost_and_one_camera_markers_are_missing_not_errors(hand, scene, lut):
         right[y - 14 : y + 14, x - 14 : x + 14] = scene.backgrounds[1][y - 14 : y + 14, x - 14 : x + 14]
         record = tracker.step(StereoFrame(i, frame.t, frame.left, right))
         assert not tracker.stats.seen_right[k] and tracker.stats.seen_left[k]
-        if i > 3:  # after the short prediction, missing
-            assert np.isnan(record.markers[k]).all() and np.isnan(record.marker_error[k])
+        # from the left image alone: on its ray (to a mm), at the model's depth (to a cm); the right's view lacking
+        assert record.marker_state[k] == "one" and tracker.stats.one[k] and tracker.missing() == ["ring R"]
+        placed, true = tracker.stats.points_cam[k], truth.markers_camera[k]
+        across = np.linalg.norm(np.cross(placed, true)) / np.linalg.norm(true)  # off the left camera's true ray
+        assert 1e3 * across < 1.0 and 1e3 * np.linalg.norm(placed - true) < 10.0
         others = np.delete(np.arange(6), k)
         assert np.isfinite(record.markers[others]).all()
     # all markers gone (lens covered): the tracker keeps its pose and goes on
@@ -337,8 +340,10 @@ def test_missing_names_the_marker_and_camera(hand, scene, lut):
     right = _hide(right, scene.backgrounds[1], truth.uv_right[ring])
     tracker.step(StereoFrame(1, 1 / 30.0, left, right))
     assert tracker.missing() == ["thumb L", "ring R"]
-    assert np.isnan(tracker.stats.points_cam[[thumb, ring]]).all()
-    assert np.isfinite(np.delete(tracker.stats.points_cam, [thumb, ring], axis=0)).all()
+    # each still has the other image's ray: placed on it at the model's depth (one image), reasons kept
+    assert tracker.stats.one[[thumb, ring]].all() and not np.delete(tracker.stats.one, [thumb, ring]).any()
+    np.testing.assert_allclose(tracker.stats.points_cam[[thumb, ring]], truth.markers_camera[[thumb, ring]], atol=2e-3)
+    assert np.isfinite(tracker.stats.points_cam).all()
     assert tracker.stats.assignment_reasons[thumb] == "not in the left image"
     assert tracker.stats.assignment_reasons[ring] == "not in the right image"
     # the thumb's right blob and the ring's left one were still taken (for a short fill-in)

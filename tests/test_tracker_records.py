@@ -61,20 +61,28 @@ def test_keypoints_are_null_until_registered_then_the_models_joints_in_the_left_
     assert len(written) == 21 and np.allclose(written, records[-1].keypoints, atol=1e-6)
 
 
-def test_marker_state_says_seen_predicted_or_null(hand, scene, lut):
-    tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration())
-    q = hand.neutral()
+def test_marker_state_says_seen_one_predicted_or_null(hand, scene, lut):
+    """Seen in both images; from one image (the other's view hidden); filled in while lost in both; then null."""
     k = hand.marker_names.index("ring")
-    states = []
-    for i in range(12):
-        frame, truth = _frame(scene, q, i)
-        right = _hide(frame.right, scene.backgrounds[1], truth.uv_right[k]) if i >= 3 else frame.right
-        record = tracker.step(StereoFrame(i, frame.t, frame.left, right))
-        states.append(record.to_dict()["marker_state"])  # FrameRecord holds it to the markers' nulls
-    assert all(s[m] == "seen" for s in states for m in hand.marker_names if m != "ring")
-    # seen in both images; then the right camera's prediction fills it in for max_gap frames; then it is missing
-    ring = [s["ring"] for s in states]
-    assert ring == ["seen"] * 3 + ["predicted"] * 3 + [None] * 6
+    q = hand.neutral()
+    ring = {}
+    for hidden in ("right", "both"):
+        tracker = Tracker(hand, scene.rig, lut, registration=scene.true_registration())
+        states = []
+        for i in range(12):
+            frame, truth = _frame(scene, q, i)
+            left, right = frame.left, frame.right
+            if i >= 3:
+                right = _hide(right, scene.backgrounds[1], truth.uv_right[k])
+                if hidden == "both":
+                    left = _hide(left, scene.backgrounds[0], truth.uv_left[k])
+            record = tracker.step(StereoFrame(i, frame.t, left, right))
+            states.append(record.to_dict()["marker_state"])  # FrameRecord holds it to the markers' nulls
+        assert all(s[m] == "seen" for s in states for m in hand.marker_names if m != "ring")
+        ring[hidden] = [s["ring"] for s in states]
+    assert ring["right"] == ["seen"] * 3 + ["one"] * 9
+    # both cameras' predictions fill it in for max_gap frames; then it is missing
+    assert ring["both"] == ["seen"] * 3 + ["predicted"] * 3 + [None] * 6
 
 
 def test_marker_state_is_null_before_registration_and_reaches_jsonl_and_csv(hand, scene, lut, tmp_path):

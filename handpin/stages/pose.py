@@ -4,9 +4,12 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from handpin.filters import OneEuroFilter
 from handpin.ik.ccd import solve_ccd
 from handpin.ik.config import CCDConfig
+from handpin.stages.one_image import nearest_on_rays
 
 if TYPE_CHECKING:
     from handpin.ik.problem import IKResult
@@ -42,8 +45,21 @@ class PoseSolver:
             self._filter.reset()
         self.restart()
 
-    def solve(self, targets: FloatArray) -> IKResult:
-        """Fit the model's markers to ``targets`` (6, 3) [m, model frame], from the last solution."""
+    def solve(self, targets: FloatArray, rays: tuple[FloatArray, FloatArray] | None = None) -> IKResult:
+        """Fit the model's markers to ``targets`` (6, 3) [m, model frame], from the last solution.
+
+        ``rays``: (origins, unit directions), (6, 3) each [model frame], of markers seen in one image
+        only (NaN rows for the others; their ``targets`` rows are ignored). The model is fitted
+        without them first; each one's target is then its ray's point nearest the model's marker,
+        and the fit is refined from there. ``targets`` gets those rows (in place).
+        """
+        one = None if rays is None else np.isfinite(rays[0]).all(axis=1)
+        if one is not None and one.any():
+            targets[one] = np.nan
+            first = solve_ccd(self.hand, targets, q0=self.q, config=self._config)
+            model = self.hand.marker_positions(first.q)
+            targets[one] = nearest_on_rays(model[one], rays[0][one], rays[1][one])  # type: ignore[index]
+            self.q = first.q
         result = solve_ccd(self.hand, targets, q0=self.q, config=self._config)
         self.q = result.q
         return result

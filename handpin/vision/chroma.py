@@ -71,6 +71,8 @@ class ChromaState:
         tint: the white marker's B/G and R/G.
         scene_tint: the B/G and R/G of the scene's near-neutral pixels (the camera's balance).
         white_level: [8-bit] the white marker's learnt brightness (mean of B, G, R); NaN = none yet.
+        white_gain: the white's learnt brightness over the scene's level it was seen at (a camera's gain
+            scales both, so the ratio holds while the white is not seen); NaN = none yet.
         level: the scene's level [8-bit] of the last ``observe()``; NaN = none yet.
         white_count: observations of the white in a row, each within ``DRIFT_MEMORY`` adapt calls.
         observed: (6, 3) each marker's last observation: hue offset [deg], S, NaN; the white's B/G, R/G, S'.
@@ -82,6 +84,7 @@ class ChromaState:
     tint: FloatArray = field(default_factory=lambda: np.ones(2))
     scene_tint: FloatArray = field(default_factory=lambda: np.ones(2))
     white_level: float = math.nan
+    white_gain: float = math.nan
     level: float = math.nan
     white_count: int = 0
     observed: FloatArray = field(default_factory=lambda: np.full((_N, 3), np.nan))
@@ -97,6 +100,9 @@ class ChromaState:
         self.white_level = (
             level if math.isnan(self.white_level) else self.white_level + rate * (level - self.white_level)
         )
+        if self.level > 0:
+            gain = level / self.level
+            self.white_gain = gain if math.isnan(self.white_gain) else self.white_gain + rate * (gain - self.white_gain)
         if call - self.seen[0] > DRIFT_MEMORY:
             self.white_count = 0  # lost for a while: the tint may be stale
         self.white_count += 1
@@ -265,8 +271,8 @@ class ChromaModel:
         if math.isnan(learnt.level):
             return 255.0 * w.ceiling * 0.9  # no scene seen yet: about the default table's 0.78
         threshold = w.relative * learnt.level
-        if self._white_learnt():
-            threshold = max(threshold, w.of_learnt * learnt.white_level)
+        if self._white_learnt():  # the learnt white, at the scene's current gain
+            threshold = max(threshold, w.of_learnt * learnt.white_gain * learnt.level)
         return min(max(threshold, 255.0 * w.floor), 255.0 * w.ceiling)
 
     def _white_due(self) -> bool:
@@ -300,6 +306,9 @@ class ChromaModel:
         if self._frames % BALANCE_EVERY == 0:  # a balance drifts over seconds
             scene = neutral_tint(grid, learnt.scene_tint)
             if scene is not None:
+                if self._white_learnt():  # a balance scales the white's B/G, R/G as it scales the greys'
+                    moved = learnt.tint * scene / learnt.scene_tint
+                    learnt.tint = np.clip(moved, 1.0 / TINT_LEASH, TINT_LEASH)
                 learnt.scene_tint, learnt.balance_at = scene, self._frames
         self._frames += 1
         if not self._white_learnt():  # until the white marker itself is learnt: the scene's greys say the balance

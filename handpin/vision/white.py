@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from handpin.types import Image
     from handpin.vision.sampled_image import AnyImage
 
-__all__ = ["WHITE_CONTRAST", "WHITE_RELATIVE", "brighter_than_surroundings"]
+__all__ = ["WHITE_CONTRAST", "WHITE_RELATIVE", "brighter_than_surroundings", "compact_part"]
 
 WHITE_CONTRAST = 16  # [8-bit levels] a white pixel is at least this much brighter than its surroundings (noise) ...
 WHITE_RELATIVE = 0.1  # ... and this fraction of their level (a textured bright floor's grain)
@@ -60,3 +60,21 @@ def brighter_than_surroundings(image: AnyImage, mask: Image, x: int, y: int, ker
     need = cv2.max(cv2.add(around, WHITE_CONTRAST), cv2.addWeighted(around, 1.0 + WHITE_RELATIVE, around, 0.0, 0.0))
     brighter = cv2.compare(gray[ry : ry + h, rx : rx + w], need, cv2.CMP_GE)
     return cv2.bitwise_and(mask, brighter)  # type: ignore[return-value]  # uint8 in, uint8 out
+
+
+def compact_part(mask: Image, width_px: int) -> Image:
+    """The part of a 0/255 ``mask`` that a disc ``width_px`` wide can cover, rim pixels kept.
+
+    A ball's image is at least as wide as the ball in every direction; a thinner bright structure
+    (a rim, a pipe, an edge's highlight) touching it would pull its centroid away. The mask's opening
+    by the disc (odd-sized, so symmetric) finds what is compact; the mask's pixels within a pixel of
+    that are kept, so a disc's ragged rim stays and its centroid does not move. Below 3 px the mask is
+    returned as it is (too small a disc to tell a structure from the marker).
+    """
+    if width_px < 3:
+        return mask
+    side = width_px | 1
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (side, side))
+    compact = cv2.morphologyEx(mask, cv2.MORPH_OPEN, disc)
+    near = cv2.dilate(compact, cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3)))
+    return cv2.bitwise_and(mask, near)  # type: ignore[return-value]  # uint8 in, uint8 out

@@ -1,0 +1,93 @@
+"""A marker seen in one image only: its point on that camera's ray, at the depth the model gives.
+
+One image fixes a marker's direction from the camera and leaves its depth open. A ray that misses the
+marker's prediction by more than its gate is not this marker. The model supplies the depth: the IK is
+solved without the marker, and the marker's target is then the point of its ray nearest the model's
+marker (:meth:`~handpin.stages.pose.PoseSolver.solve`). That is a measurement across the ray (two of its
+three coordinates) and the model's pose along it, the record's ``one`` (``docs/tracking.md``).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from handpin.types import BoolArray, FloatArray
+    from handpin.vision.stereo import StereoRig
+
+
+def camera_rays(rig: StereoRig, uv: FloatArray, camera: str) -> tuple[FloatArray, FloatArray]:
+    """(origin (3,), unit directions (N, 3)) [left camera frame] of the rays through (N, 2) observed pixels."""
+    ideal = rig.undistort(uv, camera)
+    K = rig.K1 if camera == "left" else rig.K2
+    x = (ideal[:, 0] - K[0, 2]) / K[0, 0]
+    y = (ideal[:, 1] - K[1, 2]) / K[1, 1]
+    directions = np.stack([x, y, np.ones_like(x)], axis=1)
+    origin = np.zeros(3)
+    if camera == "right":  # X_right = R X_left + T: the right camera sits at -R^T T, its rays turned by R^T
+        R, T = np.asarray(rig.R, np.float64), np.asarray(rig.T, np.float64).reshape(3)
+        origin = -R.T @ T
+        directions = directions @ R
+    return origin, directions / np.linalg.norm(directions, axis=1, keepdims=True)
+
+
+def nearest_on_rays(points: FloatArray, origins: FloatArray, directions: FloatArray) -> FloatArray:
+    """(N, 3) the points of the rays (origins, unit directions; (N, 3) each) nearest (N, 3) ``points``."""
+    depth = np.einsum("ij,ij->i", points - origins, directions)
+    return origins + depth[:, None] * directions
+
+
+class OneImageRays(NamedTuple):
+    """The rays of the markers seen in one image only, in the left camera's frame.
+
+    Attributes:
+        origins: (6, 3) [m] the camera's centre (NaN rows = no ray).
+        directions: (6, 3) unit directions.
+        valid: (6,) the marker has a ray that passes within its gate of its prediction.
+        near: (6, 3) [m] the ray's point nearest the prediction (NaN where not valid).
+    """
+
+    origins: FloatArray
+    directions: FloatArray
+    valid: BoolArray
+    near: FloatArray
+
+
+def one_image_rays(
+    rig: StereoRig,
+    uv_left: FloatArray,
+    uv_right: FloatArray,
+    single: BoolArray,
+    predicted: FloatArray,
+    gate_m: FloatArray,
+) -> OneImageRays:
+    """The :class:`OneImageRays` of the markers ``single`` seen in one image only.
+
+    Args:
+        rig: the calibrated rig.
+        uv_left: (6, 2) observed centroids [px] in the left image (NaN = not seen there).
+        uv_right: (6, 2) the same in the right image; a ``single`` marker has them in exactly one.
+        single: (6,) the markers to place from one image.
+        predicted: (6, 3) [m, left camera] where each marker should be this frame (NaN = no idea).
+        gate_m: (6,) how far from its prediction each marker may be [m].
+
+    A marker's ray is valid when it passes within its gate of the prediction, in front of the camera.
+    """
+    n = len(single)
+    origins: FloatArray = np.full((n, 3), np.nan)
+    directions: FloatArray = np.full((n, 3), np.nan)
+    valid: BoolArray = np.zeros(n, np.bool_)
+    known = single & np.isfinite(predicted).all(axis=1)
+    for camera, uv in (("left", uv_left), ("right", uv_right)):
+        mine = known & np.isfinite(uv).all(axis=1)
+        if mine.any():
+            origins[mine], directions[mine] = camera_rays(rig, uv[mine], camera)
+    near = np.full((n, 3), np.nan)
+    if known.any():
+        near[known] = nearest_on_rays(predicted[known], origins[known], directions[known])
+        ahead = np.einsum("ij,ij->i", near[known] - origins[known], directions[known]) > 0
+        valid[known] = ahead & (np.linalg.norm(near[known] - predicted[known], axis=1) <= gate_m[known])
+    origins[~valid], directions[~valid], near[~valid] = np.nan, np.nan, np.nan
+    return OneImageRays(origins, directions, valid, near)
