@@ -9,7 +9,7 @@ from handpin.model import load_hand
 from handpin.stages.one_image import camera_rays, nearest_on_rays, one_image_rays
 from handpin.stages.pose import PoseSolver
 from handpin.synthetic.rig import virtual_rig
-from handpin.vision.white import compact_part
+from handpin.vision.white import compact_blobs, compact_part
 
 
 @pytest.fixture(scope="module")
@@ -88,3 +88,27 @@ def test_compact_part_drops_a_thin_structure_touching_the_disc_and_keeps_its_cen
     assert np.linalg.norm(centroid(touching) - 40.0) > 10.0  # the pipe pulls the whole blob's centroid away ...
     assert np.linalg.norm(centroid(kept) - 40.0) < 0.5  # ... the compact part's stays within half a pixel
     assert compact_part(touching, 2) is touching  # too small a disc to tell: unchanged
+
+
+def _centroid(mask):
+    m = cv2.moments(mask, binaryImage=True)
+    return np.array([m["m10"], m["m01"]]) / m["m00"]
+
+
+def test_compact_blobs_cuts_only_blobs_with_something_attached_at_their_own_scale():
+    image = np.zeros((120, 200), np.uint8)
+    cv2.circle(image, (30, 30), 4, 255, -1)  # a far marker and a near one: lone discs, left as they are
+    cv2.circle(image, (80, 30), 14, 255, -1)
+    assert compact_blobs(image) is image
+    pipe = image.copy()
+    cv2.circle(pipe, (40, 90), 9, 255, -1)
+    cv2.line(pipe, (49, 90), (190, 80), 255, 3)  # a marker with a pipe attached
+    cut = compact_blobs(pipe)
+    assert not cut[60:, 52:].any() and np.array_equal(cut[:60], image[:60])  # the pipe gone, the discs untouched
+    assert np.linalg.norm(_centroid(cut[60:]) - (40.0, 30.0)) < 0.5
+    # a motion-blurred marker, an ellipse of aspect 3 along the diagonal: cut at most at its tips, centroid kept
+    blurred = np.zeros((120, 120), np.uint8)
+    cv2.ellipse(blurred, (60, 60), (24, 8), 45, 0, 360, 255, -1)
+    kept = compact_blobs(blurred)
+    assert np.count_nonzero(kept) > 0.8 * np.count_nonzero(blurred)
+    assert np.linalg.norm(_centroid(kept) - _centroid(blurred)) < 0.3

@@ -27,7 +27,7 @@ from handpin.vision.marker_gate import MIN_SEARCH_DIAMETER, MarkerGate, blob_sha
 from handpin.vision.markers import REFRESH_EVERY, FrameSearch
 from handpin.vision.sampled import CoarseSearch, refined, scaled
 from handpin.vision.sampled_image import AnyImage, SampledImage, as_array
-from handpin.vision.white import brighter_than_surroundings, compact_part
+from handpin.vision.white import brighter_than_surroundings, compact_blobs
 
 if TYPE_CHECKING:
     from handpin.types import FloatArray, Image
@@ -44,9 +44,6 @@ _COARSE_MOST = 3 * MAX_PER_MARKER  # blobs per colour of the coarse whole-frame 
 # the opening by it erases a disc up to 1.41 times as wide (one whose inscribed square it exceeds); while no
 # marker's size is known, the largest bead the nominal size allows at the near end of the working range.
 WHITE_KERNEL_PX, LARGEST_BEAD = 2.0, 1.6
-# A white blob keeps only what a disc this fraction of the marker's known size (else of the far marker's) covers:
-# a bright rim, pipe or edge narrower than that, touching the marker, is not part of it.
-WHITE_CORE = 0.5
 
 
 class CandidateDetector:
@@ -97,7 +94,6 @@ class CandidateDetector:
         self._coarse_gate = gate.sampled(self._coarse_step)
         self._min_area, self._max_area = self._gate.min_area, self._gate.max_area
         self._near_px = self._gate.diameter_px(gate.working_range[0])  # window size of a marker of unknown size
-        self._far_px = self._gate.diameter_px(gate.working_range[1])
         self.max_per_marker = check_count("max_per_marker", max_per_marker, 1)
         self.refresh_every = check_count("refresh_every", refresh_every, 0)
         self.refresh_offset = check_count("refresh_offset", refresh_offset, 0)
@@ -252,7 +248,7 @@ class CandidateDetector:
         cut = cut_to_pixels(label_mask(labels, k + 1), dx, dy, NOISE_AREA)
         if cut is not None and k == 0:  # the white: brighter than its own surroundings (vision/white.py)
             brighter = brighter_than_surroundings(image, *cut, self._white_kernel())
-            cut = cut_to_pixels(compact_part(brighter, self._white_core()), cut[1], cut[2], NOISE_AREA)
+            cut = cut_to_pixels(compact_blobs(brighter), cut[1], cut[2], NOISE_AREA)
         if cut is None:
             return [], []
         mask, dx, dy = cut
@@ -315,10 +311,6 @@ class CandidateDetector:
     def _known_size(self, k: int) -> float:
         """[px] marker k's last chosen blob's size (max of w, h), else the median of the other markers'; 0 = none."""
         return float(self._size[k]) if self._size[k] else _median_known(self._size)
-
-    def _white_core(self) -> int:
-        """[px] the narrowest a white marker's blob can be: half its known size, else half the far marker's."""
-        return int(WHITE_CORE * (self._known_size(0) or self._far_px))
 
     def _white_kernel(self) -> float:
         """[px] the side of a square wider than the white marker can look: from the markers' known sizes."""

@@ -18,15 +18,19 @@ import math
 from typing import TYPE_CHECKING
 
 import cv2
+import numpy as np
 
 if TYPE_CHECKING:
     from handpin.types import Image
     from handpin.vision.sampled_image import AnyImage
 
-__all__ = ["WHITE_CONTRAST", "WHITE_RELATIVE", "brighter_than_surroundings", "compact_part"]
+__all__ = ["WHITE_CONTRAST", "WHITE_RELATIVE", "brighter_than_surroundings", "compact_blobs", "compact_part"]
 
 WHITE_CONTRAST = 16  # [8-bit levels] a white pixel is at least this much brighter than its surroundings (noise) ...
 WHITE_RELATIVE = 0.1  # ... and this fraction of their level (a textured bright floor's grain)
+# A white blob over EXCESS times its widest inscribed disc (and filling less than _DISC_BOX of its box; a disc
+# fills pi / 4) keeps what a disc CORE times that one's width covers; blobs under _SPLIT_FROM px are left alone.
+EXCESS, CORE, _DISC_BOX, _SPLIT_FROM = 1.6, 0.8, 0.7, 20
 _COARSE = 8  # the opening runs on pixels this many times smaller than the kernel (at least 1 px)
 
 
@@ -73,8 +77,37 @@ def compact_part(mask: Image, width_px: int) -> Image:
     """
     if width_px < 3:
         return mask
-    side = width_px | 1
-    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (side, side))
+    half = (width_px | 1) // 2  # an odd disc, symmetric about its centre (OpenCV's MORPH_ELLIPSE is not quite)
+    grid = np.arange(-half, half + 1)
+    disc = ((grid[:, None] ** 2 + grid[None, :] ** 2) <= (half + 0.5) ** 2).astype(np.uint8)
     compact = cv2.morphologyEx(mask, cv2.MORPH_OPEN, disc)
     near = cv2.dilate(compact, cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3)))
     return cv2.bitwise_and(mask, near)  # type: ignore[return-value]  # uint8 in, uint8 out
+
+
+def compact_blobs(mask: Image) -> Image:
+    """A 0/255 ``mask`` with each blob that is more than a disc cut to its compact part (a new array if any is).
+
+    A blob's widest inscribed disc (its distance transform's peak, radius r) is the marker's if one is in
+    it; a blob of more than ``EXCESS`` times that disc's area, and not box-filling like a disc, has
+    something else attached (a rim, a pipe, a highlight), and keeps what a disc ``CORE`` x 2r wide covers
+    (:func:`compact_part`). The scale is the blob's own, so a lone marker, near or far, is never cut.
+    """
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    out = mask
+    for i, (x, y, w, h, area) in enumerate(stats.tolist()):
+        if i == 0 or area < _SPLIT_FROM or area >= _DISC_BOX * w * h:
+            continue
+        own = labels[y : y + h, x : x + w] == i
+        pad = 1 + max(w, h) // 2  # room for the disc all round: the image's edge must not shape the opening
+        blob = np.zeros((h + 2 * pad, w + 2 * pad), np.uint8)
+        blob[pad:-pad, pad:-pad][own] = 255
+        radius = float(cv2.distanceTransform(blob, cv2.DIST_L2, 5).max())
+        if area <= EXCESS * math.pi * radius * radius:
+            continue
+        core = compact_part(blob, int(CORE * 2.0 * radius))[pad:-pad, pad:-pad]
+        if out is mask:
+            out = mask.copy()
+        window = out[y : y + h, x : x + w]
+        window[own] = core[own]
+    return out
