@@ -188,3 +188,29 @@ def test_fit_shape_wrong_side_and_millimetres():
 def test_calibrate_shape_bad_input(kwargs, match):
     with pytest.raises(InputError, match=match):
         calibrate_shape(**kwargs)
+
+
+def test_a_palm_rolled_about_its_x_axis_is_turned_back_with_the_registration():
+    """Six markers cannot tell a roll of the palm about the wrist -> middle MP axis (the elbow's roll undoes it):
+    a fitted shape rolled 20 degrees comes back to the prior's palm, and the rotation is handed back so that
+    the registration can turn with it; a shape that is not rolled is left alone."""
+    from handpin.calibration.shape_fit import _without_palm_roll
+
+    prior = HandShape.default(0.2)
+    person = random_shape(np.random.default_rng(4), 0.2)
+    angle = np.radians(20.0)
+    rx = np.array([[1, 0, 0], [0, np.cos(angle), -np.sin(angle)], [0, np.sin(angle), np.cos(angle)]])
+    rolled = person.replace(
+        digits={
+            n: type(d)(tuple(rx @ np.asarray(d.base)), d.lengths, d.dip_pip_ratio) for n, d in person.digits.items()
+        }
+    )
+    back, roll = _without_palm_roll(rolled, prior)
+    direct, direct_roll = _without_palm_roll(person, prior)
+    # the same palm whatever roll the fit left in it (to the roll below which one is left alone, half a degree),
+    # and the rotation that got it there
+    np.testing.assert_allclose(roll @ rx, np.eye(3) if direct_roll is None else direct_roll, atol=0.01)
+    for name in person.digits:
+        np.testing.assert_allclose(back.digits[name].base, direct.digits[name].base, atol=5e-4)
+        assert back.digits[name].lengths == person.digits[name].lengths
+    assert _without_palm_roll(prior, prior) == (prior, None)
