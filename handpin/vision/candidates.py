@@ -27,7 +27,7 @@ from handpin.vision.marker_gate import MIN_SEARCH_DIAMETER, MarkerGate, blob_sha
 from handpin.vision.markers import REFRESH_EVERY, FrameSearch
 from handpin.vision.sampled import CoarseSearch, refined, scaled
 from handpin.vision.sampled_image import AnyImage, SampledImage, as_array
-from handpin.vision.white import brighter_than_surroundings
+from handpin.vision.white import brighter_than_surroundings, compact_blobs
 
 if TYPE_CHECKING:
     from handpin.types import FloatArray, Image
@@ -247,9 +247,8 @@ class CandidateDetector:
         """
         cut = cut_to_pixels(label_mask(labels, k + 1), dx, dy, NOISE_AREA)
         if cut is not None and k == 0:  # the white: brighter than its own surroundings (vision/white.py)
-            cut = cut_to_pixels(
-                brighter_than_surroundings(image, *cut, self._white_kernel()), cut[1], cut[2], NOISE_AREA
-            )
+            brighter = brighter_than_surroundings(image, *cut, self._white_kernel())
+            cut = cut_to_pixels(compact_blobs(brighter), cut[1], cut[2], NOISE_AREA)
         if cut is None:
             return [], []
         mask, dx, dy = cut
