@@ -79,6 +79,28 @@ class ArgumentParser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
 
 
+def doc_parser(prog: str, doc: str | None) -> ArgumentParser:
+    """An :class:`ArgumentParser` for ``prog``: the docstring ``doc``'s first paragraph, then the rest as written."""
+    paragraphs = (doc or "").split("\n\n")
+    return ArgumentParser(
+        prog=prog,
+        description=paragraphs[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="\n\n".join(paragraphs[1:]),
+    )
+
+
+def add_hand_size_options(p: argparse.ArgumentParser) -> None:
+    """``--hand-length`` and ``--side``, defaulting to a ``--shape`` file's values (None when not given)."""
+    p.add_argument(
+        "--hand-length",
+        type=positive_float,
+        default=None,
+        help="wrist crease to middle fingertip [m] (default 0.20, or the shape's)",
+    )
+    p.add_argument("--side", choices=("right", "left"), default=None, help="default right, or the shape's")
+
+
 def exit_code(error: HandpinError) -> int:
     """The exit code of a handpin error: 1 for a runtime failure, 2 for a user mistake."""
     return next(code for cls, code in EXIT_CODES if isinstance(error, cls))

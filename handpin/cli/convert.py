@@ -22,7 +22,7 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, NoReturn, Sequence
 
-from handpin.cli import EXIT_INTERRUPTED, EXIT_OK, ArgumentParser, parse, positive_float, run
+from handpin.cli import EXIT_INTERRUPTED, EXIT_OK, ArgumentParser, doc_parser, parse, positive_float, run
 from handpin.exceptions import InputError
 
 if TYPE_CHECKING:
@@ -38,12 +38,7 @@ class _Terminated(BaseException):
 
 def build_parser() -> ArgumentParser:
     """The options of ``convert.py``."""
-    p = ArgumentParser(
-        prog="convert.py",
-        description=__doc__.split("\n\n")[0],
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="\n\n".join(__doc__.split("\n\n")[1:]),
-    )
+    p = doc_parser("convert.py", __doc__)
     p.add_argument("input", metavar="POSES.jsonl|.csv", help="the poses file to read")
     p.add_argument("output", metavar="OUT.bvh|.mcap|.jsonl|.csv", help="the file to write (- : standard output)")
     p.add_argument("--fps", type=positive_float, default=None, help="the frame rate (default: the file's)")

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from handpin.cli import EXIT_OK, ArgumentParser, parse, positive_float, run
+from handpin.cli import EXIT_OK, ArgumentParser, add_hand_size_options, parse, positive_float, run
 from handpin.exceptions import InputError
 
 if TYPE_CHECKING:
@@ -26,13 +26,7 @@ def build_parser() -> ArgumentParser:
         help="the person's hand shape YAML (calibrate.py hand, handpin.HandShape.save); "
         "default: the standard proportions scaled to --hand-length",
     )
-    p.add_argument(
-        "--hand-length",
-        type=positive_float,
-        default=None,
-        help="wrist crease to middle fingertip [m] (default 0.20, or the shape's)",
-    )
-    p.add_argument("--side", choices=("right", "left"), default=None, help="default right, or the shape's")
+    add_hand_size_options(p)
     p.add_argument(
         "--forearm-length",
         type=positive_float,

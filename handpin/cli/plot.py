@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from handpin.cli import EXIT_OK, ArgumentParser, parse, run
+from handpin.cli import EXIT_OK, ArgumentParser, doc_parser, parse, run
 from handpin.exceptions import InputError
 
 FORMATS = (".html", ".htm", ".png")
@@ -26,12 +26,7 @@ FORMATS = (".html", ".htm", ".png")
 
 def build_parser() -> ArgumentParser:
     """The options of ``plot.py``."""
-    p = ArgumentParser(
-        prog="plot.py",
-        description=__doc__.split("\n\n")[0],
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="\n\n".join(__doc__.split("\n\n")[1:]),
-    )
+    p = doc_parser("plot.py", __doc__)
     p.add_argument("input", metavar="POSES.jsonl|.csv", help="the poses file to read (track.py --out)")
     p.add_argument("-o", "--output", required=True, metavar="REPORT.html|.png", help="the report to write")
     p.add_argument("--title", default=None, help="the report's heading (default: the poses file's name)")

@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
-from handpin.cli import EXIT_ERROR, EXIT_OK, ArgumentParser, parse, run
+from handpin.cli import EXIT_ERROR, EXIT_OK, ArgumentParser, doc_parser, parse, run
 from handpin.cli.camera_options import camera_controls, fit_rig
 from handpin.cli.track_options import DEFAULT_CALIB, DEMO_SECONDS, add_options
 from handpin.cli.track_run import (
@@ -52,12 +52,7 @@ if TYPE_CHECKING:
 
 def build_parser() -> ArgumentParser:
     """The options of ``track.py``."""
-    p = ArgumentParser(
-        prog="track.py",
-        description=__doc__.split("\n\n")[0],
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="\n\n".join(__doc__.split("\n\n")[1:]),
-    )
+    p = doc_parser("track.py", __doc__)
     add_options(p)
     return p
 

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any, NoReturn, Sequence
 
 import numpy as np
 
-from handpin.cli import EXIT_OK, ArgumentParser, parse, positive_float, run
+from handpin.cli import EXIT_OK, ArgumentParser, doc_parser, parse, positive_float, run
 from handpin.cli.view_model import image_size
 from handpin.exceptions import InputError, ViewerError
 from handpin.model import MARKER_NAMES
@@ -66,12 +66,7 @@ def frame_range(text: str) -> tuple[int | None, int | None]:
 
 def build_parser() -> ArgumentParser:
     """The options of ``view.py``."""
-    p = ArgumentParser(
-        prog=PROG,
-        description=__doc__.split("\n\n")[0],
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="\n\n".join(__doc__.split("\n\n")[1:]),
-    )
+    p = doc_parser(PROG, __doc__)
     p.add_argument("poses", metavar="POSES.jsonl|.csv", type=Path, help="a poses file (track.py --out)")
     p.add_argument("--shape", type=Path, metavar="YAML", help="show this hand shape (calibrate.py hand)")
     p.add_argument("--frames", type=frame_range, default=(None, None), metavar="A:B", help="replay frames A..B-1")

@@ -24,7 +24,16 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from handpin.cli import EXIT_ERROR, EXIT_OK, ArgumentParser, parse, positive_float, positive_int, run
+from handpin.cli import (
+    EXIT_ERROR,
+    EXIT_OK,
+    ArgumentParser,
+    add_hand_size_options,
+    parse,
+    positive_float,
+    positive_int,
+    run,
+)
 from handpin.exceptions import InputError, ViewerError
 
 if TYPE_CHECKING:
@@ -54,13 +63,7 @@ def _add_model_options(p: ArgumentParser) -> None:
     p.add_argument(
         "--shape", type=Path, metavar="YAML", help="show this person's hand shape (calibrate.py hand, HandShape.save)"
     )
-    p.add_argument(
-        "--hand-length",
-        type=positive_float,
-        default=None,
-        help="wrist crease to middle fingertip [m] (default 0.20, or the shape's)",
-    )
-    p.add_argument("--side", choices=("right", "left"), default=None, help="default right, or the shape's")
+    add_hand_size_options(p)
 
 
 def build_parser() -> ArgumentParser:
