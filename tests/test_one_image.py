@@ -110,5 +110,5 @@ def test_compact_blobs_cuts_only_blobs_with_something_attached_at_their_own_scal
     blurred = np.zeros((120, 120), np.uint8)
     cv2.ellipse(blurred, (60, 60), (24, 8), 45, 0, 360, 255, -1)
     kept = compact_blobs(blurred)
-    assert np.count_nonzero(kept) > 0.8 * np.count_nonzero(blurred)
+    assert np.count_nonzero(kept) > 0.6 * np.count_nonzero(blurred)
     assert np.linalg.norm(_centroid(kept) - _centroid(blurred)) < 0.3

@@ -70,7 +70,10 @@ def test_a_photo_backdrop_is_cut_to_the_image_and_shifted_for_the_right_camera()
 
 
 def _track_on_photo(name, seed, marker_offset):
-    """A neutral hold and a slow flexion over a photo; per frame the triangulated markers and their error [m]."""
+    """A neutral hold and a slow flexion over a photo; per frame the triangulated markers and their error [m].
+
+    The error of a marker placed from one image is its distance from the ray it was placed on.
+    """
     scene_hand = handpin.load_hand(marker_offset=marker_offset)  # the beads' real size; the tracker's is nominal
     effects = CameraEffects(jpeg_quality=85, vignetting=0.3)
     scene = SyntheticScene(scene_hand, seed=seed, backdrop=_photo(name), effects=effects)
@@ -85,6 +88,11 @@ def _track_on_photo(name, seed, marker_offset):
         tracker.step(StereoFrame(i, i / 30.0, left, right))
         s = tracker.stats
         error = np.linalg.norm(s.points_cam - truth.markers_camera, axis=1)
+        # a marker placed from one image has the model's depth: it is the right blob when on the true marker's ray
+        for k in np.flatnonzero(s.one):
+            centre = np.zeros(3) if s.seen_left[k] else -scene.rig.R.T @ np.ravel(scene.rig.T)
+            ray = (s.points_cam[k] - centre) / np.linalg.norm(s.points_cam[k] - centre)
+            error[k] = np.linalg.norm(np.cross(truth.markers_camera[k] - centre, ray))
         both = truth.visible_left & truth.visible_right
         rows.append((tracker.registered, s.triangulated.copy(), error, both))
     return rows

@@ -28,9 +28,10 @@ __all__ = ["WHITE_CONTRAST", "WHITE_RELATIVE", "brighter_than_surroundings", "co
 
 WHITE_CONTRAST = 16  # [8-bit levels] a white pixel is at least this much brighter than its surroundings (noise) ...
 WHITE_RELATIVE = 0.1  # ... and this fraction of their level (a textured bright floor's grain)
-# A white blob over EXCESS times its widest inscribed disc (and filling less than _DISC_BOX of its box; a disc
-# fills pi / 4) keeps what a disc CORE times that one's width covers; blobs under _SPLIT_FROM px are left alone.
-EXCESS, CORE, _DISC_BOX, _SPLIT_FROM = 1.6, 0.8, 0.7, 20
+# A white blob (holes filled) over EXCESS times its widest inscribed disc (and filling less than _DISC_BOX of its
+# box; a disc fills pi / 4) keeps what a disc CORE times that one's width covers; blobs under _SPLIT_FROM px are
+# left alone.
+EXCESS, CORE, _DISC_BOX, _SPLIT_FROM = 1.6, 0.9, 0.7, 20
 _COARSE = 8  # the opening runs on pixels this many times smaller than the kernel (at least 1 px)
 
 
@@ -88,7 +89,8 @@ def compact_part(mask: Image, width_px: int) -> Image:
 def compact_blobs(mask: Image) -> Image:
     """A 0/255 ``mask`` with each blob that is more than a disc cut to its compact part (a new array if any is).
 
-    A blob's widest inscribed disc (its distance transform's peak, radius r) is the marker's if one is in
+    A blob's widest inscribed disc (its distance transform's peak plus half a pixel, radius r; holes
+    filled, as a highlight or a clipped centre leaves them) is the marker's if one is in
     it; a blob of more than ``EXCESS`` times that disc's area, and not box-filling like a disc, has
     something else attached (a rim, a pipe, a highlight), and keeps what a disc ``CORE`` x 2r wide covers
     (:func:`compact_part`). The scale is the blob's own, so a lone marker, near or far, is never cut.
@@ -102,10 +104,15 @@ def compact_blobs(mask: Image) -> Image:
         pad = 1 + max(w, h) // 2  # room for the disc all round: the image's edge must not shape the opening
         blob = np.zeros((h + 2 * pad, w + 2 * pad), np.uint8)
         blob[pad:-pad, pad:-pad][own] = 255
-        radius = float(cv2.distanceTransform(blob, cv2.DIST_L2, 5).max())
-        if area <= EXCESS * math.pi * radius * radius:
+        # holes filled (a highlight or a clipped centre cut out of a marker does not make it less of a disc)
+        outside = blob.copy()
+        cv2.floodFill(outside, None, (0, 0), 128)
+        solid = np.where(outside == 0, np.uint8(255), blob)
+        # the distance to the nearest outside pixel's centre: the disc's radius is half a pixel more
+        radius = float(cv2.distanceTransform(solid, cv2.DIST_L2, 5).max()) + 0.5
+        if np.count_nonzero(solid) <= EXCESS * math.pi * radius * radius:
             continue
-        core = compact_part(blob, int(CORE * 2.0 * radius))[pad:-pad, pad:-pad]
+        core = cv2.bitwise_and(compact_part(solid, int(CORE * 2.0 * radius)), blob)[pad:-pad, pad:-pad]
         if out is mask:
             out = mask.copy()
         window = out[y : y + h, x : x + w]
