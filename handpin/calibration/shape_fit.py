@@ -293,10 +293,10 @@ def _without_palm_roll(shape: HandShape, prior: HandShape) -> tuple[HandShape, F
         return shape, None
     c, s = math.cos(angle), math.sin(angle)
     roll = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-    digits = {
-        name: replace(digit, base=tuple(float(v) for v in roll @ np.asarray(digit.base)))
-        for name, digit in shape.digits.items()
-    }
+    digits = {}
+    for name, digit in shape.digits.items():
+        x, y, z = (float(v) for v in roll @ np.asarray(digit.base))
+        digits[name] = replace(digit, base=(x, y, z))
     return shape.replace(digits=digits), roll
 
 
