@@ -295,8 +295,8 @@ def _without_palm_roll(shape: HandShape, prior: HandShape) -> tuple[HandShape, F
     roll = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
     digits = {}
     for name, digit in shape.digits.items():
-        x, y, z = (float(v) for v in roll @ np.asarray(digit.base))
-        digits[name] = replace(digit, base=(x, y, z))
+        bx, by, bz = (float(v) for v in roll @ np.asarray(digit.base))
+        digits[name] = replace(digit, base=(bx, by, bz))
     return shape.replace(digits=digits), roll
 
 
