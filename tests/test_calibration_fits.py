@@ -190,10 +190,10 @@ def test_calibrate_shape_bad_input(kwargs, match):
         calibrate_shape(**kwargs)
 
 
-def test_a_palm_rolled_about_its_x_axis_is_turned_back_with_the_registration():
+def test_a_palm_rolled_about_its_x_axis_is_turned_back():
     """Six markers cannot tell a roll of the palm about the wrist -> middle MP axis (the elbow's roll undoes it):
-    a fitted shape rolled 20 degrees comes back to the prior's palm, and the rotation is handed back so that
-    the registration can turn with it; a shape that is not rolled is left alone."""
+    a fitted shape rolled 20 degrees comes back to the prior's palm, with the rotation that does it; a shape that
+    is not rolled, or whose heights are mostly something else (an arch), is left alone."""
     from handpin.calibration.shape_fit import _without_palm_roll
 
     prior = HandShape.default(0.2)
@@ -214,3 +214,12 @@ def test_a_palm_rolled_about_its_x_axis_is_turned_back_with_the_registration():
         np.testing.assert_allclose(back.digits[name].base, direct.digits[name].base, atol=5e-4)
         assert back.digits[name].lengths == person.digits[name].lengths
     assert _without_palm_roll(prior, prior) == (prior, None)
+    # an arch: the index and little MP joints 8 mm below the palm's plane, the ring 4 mm, and a slight roll
+    heights = {"index": -0.008, "ring": -0.004, "little": -0.008, "thumb": 0.002}
+    arched = prior.replace(
+        digits={
+            n: type(d)((d.base[0], d.base[1], d.base[2] + heights.get(n, 0.0)), d.lengths, d.dip_pip_ratio)
+            for n, d in prior.digits.items()
+        }  # fmt: skip
+    )
+    assert _without_palm_roll(arched, prior) == (arched, None)

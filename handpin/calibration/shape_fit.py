@@ -50,7 +50,8 @@ LENGTH_BOUNDS = (0.6, 1.8)  # a fitted segment or forearm within these factors o
 BASE_BOUND = 0.12  # [hand lengths] a fitted base within this of its default, per coordinate
 RATIO_BOUNDS = (0.3, 1.0)
 GAUGE_SIGMA = 1e-6  # [m]
-ROLL_IGNORED = math.radians(0.5)  # a fitted palm roll smaller than this is left as it is
+ROLL_IGNORED = math.radians(0.5)  # a fitted palm roll smaller than this is left as it is ...
+ROLL_EXPLAINS = 0.8  # ... and one that explains less than this share of the bases' heights' departure from the prior
 MAX_FRAMES = 300  # frames fitted at most (evenly subsampled beyond)
 MAX_ITERATIONS = 60
 OUTLIER = 0.015  # [m] a marker this far from the first pass's hand is a misdetection (noise ~1 mm, shape error < 5)
@@ -268,8 +269,8 @@ def calibrate_shape(
     seen_rows = np.asarray(problem.w > 0, dtype=bool)
     shape, roll = _without_palm_roll(vector_shape(theta, hand.shape), hand.shape)
     residual_mm = float(np.sqrt(np.mean(err2[seen_rows]))) * 1000.0
-    if roll is not None:  # the model's frame turned with the palm: the registration turns, every q is the CCD's again
-        R, t, frames, q = roll @ R, roll @ t, frames[:0], q[:0]
+    if roll is not None:  # the elbow's roll takes the palm's back: every q is the CCD's again, the registration holds
+        frames, q = frames[:0], q[:0]
     q_out = _final_q(shape, markers, R, t, frames, q)
     registration = Registration(1.0, R, t, shape.hand_length, side)
     return ShapeFit(shape, registration, residual_mm, q_out, undetermined, std, theta0)
@@ -281,17 +282,22 @@ def _without_palm_roll(shape: HandShape, prior: HandShape) -> tuple[HandShape, F
     The x axis runs from the wrist through the middle finger's MP joint, and the wrist marker sits on it:
     a roll of the MP and CM joints about it is undone exactly by the elbow's roll, so six markers cannot
     tell it, and a fit lets the data's noise (or a renderer's other forearm) put it there (the validation's
-    other hand came out rolled 22 degrees, its registration with it). The roll removed is the one that
-    best aligns the bases with the prior's in the (y, z) plane; every base turns with it.
+    other hand came out rolled 22 degrees, and a neutral hold, at q = 0, then registers it tilted as much).
+    The roll is the one that best aligns the bases with the prior's in the (y, z) plane; it is removed when
+    it explains ``ROLL_EXPLAINS`` of the bases' heights' departure from the prior (what else the heights
+    show is the hand's, an arch for one). Every base turns with it; the camera -> model registration is
+    unchanged (the elbow's roll absorbs the palm's).
     """
     fitted = np.array([shape.digits[d].base for d in shape.digits])
     default = np.array([prior.digits[d].base for d in shape.digits])
     # the 2-D rotation (y, z) -> (y', z') nearest the prior: atan2 of the cross and dot sums
     y, z, y0, z0 = fitted[:, 1], fitted[:, 2], default[:, 1], default[:, 2]
     angle = math.atan2(float(np.sum(y * z0 - z * y0)), float(np.sum(y * y0 + z * z0)))
-    if abs(angle) < ROLL_IGNORED:
-        return shape, None
     c, s = math.cos(angle), math.sin(angle)
+    before = float(np.sum((z - z0) ** 2))
+    after = float(np.sum((s * y + c * z - z0) ** 2))
+    if abs(angle) < ROLL_IGNORED or after > (1.0 - ROLL_EXPLAINS) * before:
+        return shape, None
     roll = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
     digits = {}
     for name, digit in shape.digits.items():
