@@ -188,3 +188,15 @@ def test_fit_shape_wrong_side_and_millimetres():
 def test_calibrate_shape_bad_input(kwargs, match):
     with pytest.raises(InputError, match=match):
         calibrate_shape(**kwargs)
+
+
+@pytest.mark.slow
+def test_calibrate_shape_starts_from_the_size_the_neutral_phase_shows():
+    """A small hand (0.17 m) starts, and ends, at its own size: once a 0.20 m hand's scale was applied backwards."""
+    hand = load_hand(hand_length=0.17)
+    q, phases = range_of_motion(hand, rng=5, speed=2.0)
+    markers = np.array([hand.marker_positions(x) for x in q]) + np.random.default_rng(5).normal(0, 5e-4, (len(q), 6, 3))
+    fit = calibrate_shape(markers, "right", phases, max_frames=40)
+    assert fit.prior[PARAMETERS.index("middle_proximal")] == pytest.approx(0.17 * 0.266, rel=0.03)
+    assert fit.shape.hand_length == pytest.approx(0.17, rel=0.03)
+    assert fit.residual_mm < 2.0

@@ -156,7 +156,7 @@ def _start(
     if hand_length is None:  # the size of the default hand whose neutral markers fit best
         ref = load_hand(0.20, side)
         s, _, _ = umeyama(neutral, ref.marker_positions(ref.neutral()), with_scale=True)
-        hand_length = float(np.clip(0.20 * s, 0.10, 0.30))
+        hand_length = float(np.clip(0.20 / s, 0.10, 0.30))  # s maps the measured hand onto the 0.20 m one
     hand = load_hand(hand_length, side)
     _, R, t = umeyama(neutral, hand.marker_positions(hand.neutral()), with_scale=False)
     return hand, R, t
