@@ -17,6 +17,7 @@ SUBCOMMANDS = {
     "e2e": ("benchmarks.e2e", "whole pipeline fps from two images to joint angles"),
     "clutter": ("benchmarks.clutter", "registration, accuracy and wrong blobs in a cluttered room"),
     "shape": ("benchmarks.shape", "calibrate_shape and tracking on a population of hands"),
+    "hands": ("benchmarks.hands", "real-proportioned hands: registered from the neutral hold, calibrated, tracked"),
     "cameras": (
         "benchmarks.cameras",
         "late right camera and drifting exposure / white balance, with and without delay compensation",
@@ -25,5 +26,5 @@ SUBCOMMANDS = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run one benchmark subcommand (ik, vision, e2e, clutter, shape, cameras); returns the exit code."""
+    """Run one benchmark subcommand (ik, vision, e2e, clutter, shape, hands, cameras); returns the exit code."""
     return dispatch("benchmark.py", __doc__, SUBCOMMANDS, argv)
