@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import argparse
 import math
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -157,7 +157,9 @@ def _near_neutral(hand: HandModel, q: FloatArray, n: int, rng: np.random.Generat
 def _register(
     hand: HandModel, rig: StereoRig, hold: tuple[FloatArray, BoolArray], with_scale: bool
 ) -> tuple[Registration | None, str | None]:
-    """A hold (:func:`_sighted`) through the tracker's registrar: (the registration or None, the last problem or None).
+    """A hold (:func:`_sighted`) through the tracker's registrar: (the registration, or None and the last problem).
+
+    An accepted registration comes with the marker it left out as off, if any (else None).
 
     As in the tracker, markers that fit only with the images exchanged for ``SWAP_FRAMES``
     frames are reported as swapped cameras.
@@ -188,7 +190,8 @@ def _register(
             registrar.report(SWAPPED_MESSAGE, f)
         fit = registrar.add(frame, f, reasons)
         if fit is not None:
-            return fit.registration, None
+            off = None if registrar.off is None else f"the {hand.marker_names[registrar.off[0]]} marker left out as off"
+            return fit.registration, off
     return None, registrar.problem
 
 
@@ -268,6 +271,7 @@ def measure_hand(population: str, index: int, args: argparse.Namespace) -> dict[
     out: dict[str, Any] = {"noise_mm": float(np.sqrt(np.nanmean(np.sum((markers - exact) ** 2, axis=2)))) * 1e3}
     coarse, out["problem"] = _register(default, rig, hold, True)
     out["registered"] = coarse is not None
+    out["left_out"] = coarse is not None and out["problem"] is not None
     calibrated, out["phase_check"], out["residual_mm"] = _calibrated(shape, rng, args.pixel_noise, args.quick)
     calibrated_registration, out["calibrated_problem"] = _register(calibrated, rig, hold, False)
     out["calibrated_registered"] = calibrated_registration is not None
@@ -304,6 +308,7 @@ def summarise(results: list[dict[str, Any]]) -> dict[str, float]:
         "hands": float(n),
         "complete": float(len(complete)),
         "registered": sum(r["registered"] for r in results) / n,
+        "left_out": sum(r["left_out"] for r in results) / n,
         "mirror_refused": sum(r["mirror_refused"] for r in results) / n,
         "swap_refused": sum(r["swap_refused"] for r in results) / n,
         "calibrated_registered": sum(r["calibrated_registered"] for r in results) / n,
@@ -328,6 +333,7 @@ ROWS = (  # (key, label, format, goal or None)
     ("gap_calibrated", "gap closed by calibrate.py hand", "share", GOAL_CALIBRATED),
     ("mirror_refused", f"mirrored hands refused with '{MIRROR_HINT}'", "share", 1.0),
     ("swap_refused", "swapped cameras refused with the camera-order hint", "share", 1.0),
+    ("left_out", "registered without a marker taken for off (none is)", "share", None),
     ("calibrated_registered", "calibrated shape registered from the hold (track.py --shape)", "share", None),
     ("phase_check", "calibrations passing the phase check", "share", None),
 )
@@ -355,9 +361,31 @@ def format_table(summaries: dict[str, dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
+def _measure_all(jobs: list[tuple[str, int, argparse.Namespace]], processes: int) -> list[dict[str, Any]]:
+    """Every hand's results, in the order of ``jobs``, measured in ``processes`` processes; progress on stderr."""
+    import sys
+
+    def done(k: int) -> None:
+        print(f"  {k} of {len(jobs)} hands measured", file=sys.stderr, flush=True)
+
+    if processes == 1:
+        results = []
+        for job in jobs:
+            results.append(_one(job))
+            done(len(results))
+        return results
+    out: dict[int, dict[str, Any]] = {}
+    with ProcessPoolExecutor(max_workers=processes) as pool:
+        futures = {pool.submit(_one, job): k for k, job in enumerate(jobs)}
+        for future in as_completed(futures):
+            out[futures[future]] = future.result()
+            done(len(out))
+    return [out[k] for k in range(len(jobs))]
+
+
 def failures(r: dict[str, Any]) -> list[str]:
     """What went wrong with one hand, a line each: not registered, a refusal without its hint or none."""
-    lines = []
+    lines = [f"registered {r['problem']}"] if r["left_out"] else []
     if not r["registered"]:
         lines.append(f"not registered: {r['problem']}")
     if not r["calibrated_registered"]:
@@ -392,11 +420,7 @@ def run(args: argparse.Namespace) -> int:
         f"joints up to {args.off:g} deg off q = 0 in the neutral hold; {seconds:g} s of natural "
         f"motion tracked by the CCD at 30 fps, keypoints scored in the camera frame{' (--quick)' if args.quick else ''}"
     )
-    if args.jobs == 1:
-        results = [_one(job) for job in jobs]
-    else:
-        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            results = list(pool.map(_one, jobs))
+    results = _measure_all(jobs, args.jobs)
     summaries = {p: summarise([r for (q, _, _), r in zip(jobs, results, strict=True) if q == p]) for p in POPULATIONS}
     print(format_table(summaries))
     noise = " / ".join(f"{summaries[p]['noise_mm']:.2f}" for p in POPULATIONS)

@@ -14,7 +14,7 @@ from handpin.model import FINGERS, load_hand
 from handpin.registration.neutral_fit import estimate_registration
 from handpin.registration.similarity import Registration
 from handpin.shape.hand import HandShape
-from handpin.synthetic.population import natural_motion, population, random_shape, range_of_motion
+from handpin.synthetic.population import joint_shape, natural_motion, population, random_shape, range_of_motion
 
 
 @pytest.fixture(scope="module")
@@ -40,6 +40,29 @@ def test_population_is_seeded_and_within_the_spread():
         for name, length in shape.segment_lengths().items():
             assert 0.85 - 1e-9 <= length / default.segment_lengths()[name] <= 1.15 + 1e-9
         assert shape.digits["middle"].base[1:] == (0.0, 0.0)  # the palm frame's x axis
+
+
+def test_joint_shape_perturbs_size_joints_and_segments_independently_within_the_spread():
+    assert joint_shape(4) == joint_shape(4) and joint_shape(4) != joint_shape(5)
+    shapes = [joint_shape(np.random.default_rng(k), spread=0.2) for k in range(12)]
+    lengths = [s.hand_length for s in shapes]
+    assert all(0.17 - 1e-9 <= v <= 0.23 + 1e-9 for v in lengths) and np.std(lengths) > 0.01
+    factors = []
+    for shape in shapes:
+        default = HandShape.default(shape.hand_length)
+        for name, length in shape.segment_lengths().items():
+            factors.append(length / default.segment_lengths()[name])
+        for d, digit in shape.digits.items():
+            shift = np.abs(np.subtract(digit.base, default.digits[d].base)) / shape.hand_length
+            assert np.all(shift <= np.array([0.02, 0.02, 0.01]) + 1e-9), d
+    assert 0.8 - 1e-9 <= min(factors) and max(factors) <= 1.2 + 1e-9
+    assert min(factors) < 0.85 and max(factors) > 1.15  # each segment drawn on its own, over the whole spread
+    assert sum(s.digits["middle"].base[1] != 0.0 for s in shapes) == len(shapes)  # every joint moves, the middle's too
+    flat = joint_shape(6, spread=0.0)
+    default = HandShape.default(flat.hand_length)
+    assert all(flat.digits[d].lengths == pytest.approx(default.digits[d].lengths) for d in default.digits)
+    with pytest.raises(InputError, match="spread"):
+        joint_shape(1, spread=0.5)
 
 
 def test_shape_chain_is_the_model_of_the_shape():
