@@ -385,7 +385,7 @@ def _measure_all(jobs: list[tuple[str, int, argparse.Namespace]], processes: int
 
 def failures(r: dict[str, Any]) -> list[str]:
     """What went wrong with one hand, a line each: not registered, a refusal without its hint or none."""
-    lines = [f"registered {r['problem']}"] if r["left_out"] else []
+    lines = [f"registered, {r['problem']}"] if r["left_out"] else []
     if not r["registered"]:
         lines.append(f"not registered: {r['problem']}")
     if not r["calibrated_registered"]:
