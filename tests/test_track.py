@@ -98,10 +98,11 @@ def test_end_to_end_from_video_files(recording, hand, tmp_path):
     print(f"\nend to end: {acc}")
     assert acc.keypoint_mm <= 8.0
     assert acc.tip_mm <= 4.0
-    # while the index marker was hidden in one camera, it was reported missing (after a short
-    # prediction) and the tracker kept going
+    # while the index marker was hidden in one camera, it was placed from the other image (on its ray, at the
+    # model's depth: "one", or missing where that ray missed its prediction), and the tracker kept going
     hidden = [r for r in records if HIDDEN[0] + 5 <= r["frame"] < HIDDEN[1]]
-    assert hidden and all(r["markers"]["index"] is None for r in hidden)
+    assert hidden and all(r["marker_state"]["index"] in ("one", None) for r in hidden)
+    assert sum(r["marker_state"]["index"] == "one" for r in hidden) >= 0.8 * len(hidden)
     assert all(r["markers"]["middle"] is not None for r in hidden)
 
 
