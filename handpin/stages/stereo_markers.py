@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from handpin.model import MARKER_NAMES
+from handpin.stages.search_bounds import SearchBounds
 from handpin.vision import assignment
 from handpin.vision.assignment import AssignmentLimits, assign
 from handpin.vision.blobs import Blob, Detection, find_markers
@@ -217,7 +218,11 @@ class AssignedCandidates:
         the assignment checks the pairs there.
         """
         windows = self._windows(prediction)
-        found = (self._detectors[0].detect(left, windows[0]), self._detectors[1].detect(right, windows[1]))
+        bounds = SearchBounds(self.rig, prediction)  # a marker its window missed: looked for where it may be paired
+        found = (
+            self._detectors[0].detect(left, windows[0], bounds.for_camera(0)),
+            self._detectors[1].detect(right, windows[1], bounds.for_camera(1)),
+        )
         paired, moved = self._delay.to_earlier_instant(found, t_cams)
         template = prediction.template
         widen = self._delay.allowance(self._uv_last, self._uv_prev, ASSIGN_SLACK * self._config.max_epipolar_px)

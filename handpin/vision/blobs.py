@@ -116,9 +116,7 @@ def largest_blob(mask: Image, min_area: int, dx: int = 0, dy: int = 0) -> Blob |
     ``(dx, dy)`` [px] is added to the blob's coordinates: the position of the
     mask's window in the image it was cut from.
     """
-    h, w = mask.shape
-    ltype = cv2.CV_16U if ((h + 1) // 2) * ((w + 1) // 2) < 65535 else cv2.CV_32S  # enough component numbers
-    n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=ltype)
+    n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=label_type(mask))
     if n <= 1:
         return None
     i = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
@@ -126,6 +124,12 @@ def largest_blob(mask: Image, min_area: int, dx: int = 0, dy: int = 0) -> Blob |
     if area < min_area:
         return None
     return Blob(area, float(centroids[i, 0]) + dx, float(centroids[i, 1]) + dy, x + dx, y + dy, bw, bh)
+
+
+def label_type(mask: Image) -> int:
+    """The connected components' label type for a mask: 16 bits if they cannot run out (half as much work)."""
+    h, w = mask.shape
+    return cv2.CV_16U if ((h + 1) // 2) * ((w + 1) // 2) < 65535 else cv2.CV_32S  # 8-connected: enough numbers
 
 
 def largest_blob_of_label(labels: Image, label: int, min_area: int) -> Blob | None:

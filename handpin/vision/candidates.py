@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING, Callable, Optional
 
 import cv2
 import numpy as np
@@ -19,7 +19,7 @@ import numpy as np
 from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES
 from handpin.vision.background import BackgroundMemory, Region
-from handpin.vision.blobs import check_count, component_mask, cut_to_pixels, label_mask, unlike_marker
+from handpin.vision.blobs import check_count, component_mask, cut_to_pixels, label_mask, label_type, unlike_marker
 from handpin.vision.candidate import CameraCandidates, Candidate
 from handpin.vision.colors import ColorDistance, ColorModel, check_colors
 from handpin.vision.lut import check_bgr_image
@@ -31,6 +31,8 @@ from handpin.vision.white import brighter_than_surroundings, compact_blobs
 
 if TYPE_CHECKING:
     from handpin.types import FloatArray, Image
+
+Bounds = Callable[[int], Optional[Region]]  # marker index -> (x0, y0, x1, y1) [px] its pair lies in; None = anywhere
 
 __all__ = ["MAX_PER_MARKER", "CandidateDetector"]
 
@@ -108,6 +110,7 @@ class CandidateDetector:
         self._regions: list[list[Region]] = [[] for _ in range(n)]  # searched rectangles per marker
         self._size = [0] * n  # [px] the chosen blob's size (max of w, h), 0 = unknown
         self._area = [0] * n  # [px] the chosen blob's area, 0 = unknown
+        self._bounds: Bounds | None = None  # this frame's: where each marker's pair may be
 
     def reset(self) -> None:
         """Forget the markers' sizes and the background: the next frame starts afresh."""
@@ -120,12 +123,17 @@ class CandidateDetector:
 
     # -- detection ----------------------------------------------------------------------
 
-    def detect(self, image: Image, predicted_uv: FloatArray | None = None) -> CameraCandidates:
+    def detect(
+        self, image: Image, predicted_uv: FloatArray | None = None, bounds: Bounds | None = None
+    ) -> CameraCandidates:
         """The candidates of this camera's next frame.
 
         Args:
             image: (H, W, 3) uint8 BGR.
             predicted_uv: (6, 2) [px] where each marker is expected, NaN rows = no idea.
+            bounds: marker index -> the rectangle (x0, y0, x1, y1) [px] outside which no blob can become that
+                marker (the assignment's gate), or None = anywhere: a marker its window missed is searched for
+                there instead of in the whole frame. None = anywhere for every marker.
         """
         image = check_bgr_image(image)
         n = len(MARKER_NAMES)
@@ -136,6 +144,7 @@ class CandidateDetector:
             if predicted.shape != (n, 2):
                 raise InputError(f"predicted_uv must be ({n}, 2) pixels or None, got shape {predicted.shape}")
         s = self.step
+        self._bounds = bounds
         if s == 1:
             return self._detect(image, predicted)
         sampled = self._detect(SampledImage(image, s), predicted / s)  # only what is labelled is read
@@ -176,13 +185,16 @@ class CandidateDetector:
                 found = self._window(image, k, u, v, labels)
                 if found is not None and not found[0]:
                     found = None  # nothing accepted near the prediction: the marker may be anywhere
+            rect = None if refresh or found is not None else self._bound(k)
+            if rect is not None and 2 * (rect[2] - rect[0]) * (rect[3] - rect[1]) <= width * height:
+                found = self._window(image, k, 0.0, 0.0, labels, rect=rect)  # the assignment's gate bounds it
             if found is None:
                 self.searched[k] = True
                 self._regions[k] = [whole]
                 if coarse:
                     places = places or CoarseSearch(self.colors, image, self._coarse_step)
                     kernel = self._white_kernel() * self.step / self._coarse_step
-                    spots = places.places(k, self._coarse_gate, _COARSE_MOST, kernel)
+                    spots = places.places(k, self._coarse_gate, _COARSE_MOST, kernel, rect)
                     found = _around(functools.partial(self._window, image, k), spots, _median_known(self._area))
                     self._regions[k] = [whole]
                 elif labels is not None:
@@ -199,19 +211,42 @@ class CandidateDetector:
         self.last = CameraCandidates(tuple(accepted), tuple(rejected))
         return self.last
 
+    def _bound(self, k: int) -> Region | None:
+        """Marker k's search rectangle [px of the sampled image] from the bounds, widened; None = the whole frame.
+
+        Past half the frame, the whole-frame search (which bounds a colour by its box first) reads less.
+        """
+        rect = None if self._bounds is None else self._bounds(k)
+        if rect is None:
+            return None
+        s, pad = self.step, self.margin + int(math.ceil(self._near_px))  # a blob a window would reach
+        return rect[0] // s - pad, rect[1] // s - pad, -(-rect[2] // s) + pad, -(-rect[3] // s) + pad
+
     def _window(
-        self, image: AnyImage, k: int, u: float, v: float, frame_labels: Image | None = None, pad: int | None = None
+        self,
+        image: AnyImage,
+        k: int,
+        u: float,
+        v: float,
+        frame_labels: Image | None = None,
+        pad: int | None = None,
+        rect: Region | None = None,
     ) -> tuple[list[Candidate], list[Candidate]] | None:
         """Candidates of marker k in a window around ``(u, v)`` [px], or None if the window keeps growing.
 
         ``frame_labels``: the whole frame's labels if this frame has them, else None (the window is labelled).
         ``pad``: the window's half width [px] (a blob the coarse search found); None = the margin beyond the marker.
+        ``rect``: (x0, y0, x1, y1) [px]: this window instead of one around ``(u, v)``.
         """
         height, width = image.shape[:2]
-        size = self._size[k] or self._near_px
-        pad = self.margin + int(math.ceil(size / 2)) if pad is None else pad
-        cx, cy = int(round(u)), int(round(v))
-        x0, y0, x1, y1 = cx - pad, cy - pad, cx + pad + 1, cy + pad + 1
+        max_area = self._max_area
+        if rect is not None:
+            x0, y0, x1, y1 = rect
+        else:
+            size = self._size[k] or self._near_px
+            pad = self.margin + int(math.ceil(size / 2)) if pad is None else pad
+            cx, cy = int(round(u)), int(round(v))
+            x0, y0, x1, y1 = cx - pad, cy - pad, cx + pad + 1, cy + pad + 1
         for _ in range(_MAX_GROWTH):
             x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, width), min(y1, height)
             if x0 >= x1 or y0 >= y1:
@@ -220,13 +255,16 @@ class CandidateDetector:
                 self.colors.label_unchecked(image[y0:y1, x0:x1]) if frame_labels is None else frame_labels[y0:y1, x0:x1]
             )
             ok, bad = self._blobs(image, labels, k, x0, y0)
-            clipped = [
+            clipped = [  # a blob already too large where it is cut stays too large whole: not grown for
                 c.box
                 for c in ok + bad
-                if (c.box[0] == x0 and x0 > 0)
-                or (c.box[1] == y0 and y0 > 0)
-                or (c.box[0] + c.box[2] == x1 and x1 < width)
-                or (c.box[1] + c.box[3] == y1 and y1 < height)
+                if c.area <= max_area
+                and (
+                    (c.box[0] == x0 and x0 > 0)
+                    or (c.box[1] == y0 and y0 > 0)
+                    or (c.box[0] + c.box[2] == x1 and x1 < width)
+                    or (c.box[1] + c.box[3] == y1 and y1 < height)
+                )
             ]
             if not clipped:
                 self._regions[k] = [(x0, y0, x1, y1)]
@@ -252,9 +290,9 @@ class CandidateDetector:
         if cut is None:
             return [], []
         mask, dx, dy = cut
-        bh, bw = mask.shape
-        ltype = cv2.CV_16U if ((bh + 1) // 2) * ((bw + 1) // 2) < 65535 else cv2.CV_32S
-        count, components, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=ltype)
+        count, components, stats, centroids = cv2.connectedComponentsWithStats(
+            mask, connectivity=8, ltype=label_type(mask)
+        )
         rows = stats.tolist()
         centers = centroids.tolist()
         order = self._order(k, rows, count)
@@ -364,11 +402,15 @@ def _around(
     """A marker's candidates in ``window`` s around the coarse search's blobs of its colour, most marker-like first."""
     ok: dict[tuple[float, float], Candidate] = {}
     bad: dict[tuple[float, float], Candidate] = {}
+    boxes: list[tuple[int, int, int, int]] = []
     for u, v, pad in places:
+        if any(x <= u < x + w and y <= v < y + h for x, y, w, h in boxes):
+            continue  # a blob a window already measured whole (it touched no window edge): the same blob again
         found = window(u, v, pad=pad)
         if found is not None:
             ok.update((c.uv, c) for c in found[0])
             bad.update((c.uv, c) for c in found[1])
+            boxes.extend(c.box for c in found[0] + found[1])
     return sorted(ok.values(), key=lambda c: unlike_marker(c.box[2], c.box[3], c.area, expected)), list(bad.values())
 
 

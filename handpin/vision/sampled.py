@@ -15,13 +15,14 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from handpin.vision.blobs import label_mask
+from handpin.vision.blobs import cut_to_pixels, label_mask, label_type
 from handpin.vision.markers import FrameSearch
 from handpin.vision.sampled_image import AnyImage, SampledImage, as_array
 from handpin.vision.white import brighter_than_surroundings
 
 if TYPE_CHECKING:
     from handpin.types import Image
+    from handpin.vision.background import Region
     from handpin.vision.candidate import Candidate
     from handpin.vision.colors import ColorModel
     from handpin.vision.marker_gate import MarkerGate
@@ -76,8 +77,13 @@ class CoarseSearch:
         self._search = FrameSearch(colors, self._image, 1)
         self._scale = step / own
 
-    def places(self, k: int, gate: MarkerGate, most: int, white_kernel: float) -> list[tuple[float, float, int]]:
-        """(x, y, half width) of marker k's colour's blobs [``image``'s samples]; ``white_kernel`` [coarse px]."""
+    def places(
+        self, k: int, gate: MarkerGate, most: int, white_kernel: float, within: Region | None = None
+    ) -> list[tuple[float, float, int]]:
+        """(x, y, half width) of marker k's colour's blobs [``image``'s samples]; ``white_kernel`` [coarse px].
+
+        ``within``: (x0, y0, x1, y1) [``image``'s samples]: only the blobs whose centroid lies in it; None = all.
+        """
         region = self._search.region(k + 1)
         if region is None:
             return []
@@ -85,12 +91,20 @@ class CoarseSearch:
         mask = label_mask(labels, k + 1)
         if k == 0:
             mask = brighter_than_surroundings(self._image, mask, x, y, white_kernel)
-        _, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        cut = cut_to_pixels(mask, x, y, 1)  # the components of the pixels' box only: their stats cost per pixel
+        if cut is None:
+            return []
+        mask, x, y = cut
+        _, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=label_type(mask))
         areas = stats[1:, cv2.CC_STAT_AREA]
         rank = np.where(areas > gate.max_area, 1, np.where(areas < gate.min_area, 2, 0))
-        order = np.lexsort((-areas, rank))
-        keep = order[2 * areas[order] >= gate.min_area][:most] + 1  # not noise: half the smallest marker or more
         s = self._scale  # each window as wide as its blob and a coarse sample all round, in image's samples
+        if within is not None:  # a blob whose centre is outside cannot be the marker: not looked at
+            u, v = (centroids[1:, 0] + x) * s, (centroids[1:, 1] + y) * s
+            rank[(u < within[0]) | (u >= within[2]) | (v < within[1]) | (v >= within[3])] = 3
+        order = np.lexsort((-areas, rank))
+        order = order[rank[order] < 3]
+        keep = order[2 * areas[order] >= gate.min_area][:most] + 1  # not noise: half the smallest marker or more
         return [
             (
                 (centroids[i, 0] + x) * s,
