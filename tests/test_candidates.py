@@ -301,6 +301,20 @@ def test_a_prediction_with_nothing_near_it_searches_the_whole_frame(lut, gate):
     assert only(cands).uv == pytest.approx((500.0, 400.0), abs=0.3)
 
 
+def test_with_bounds_a_missed_marker_is_looked_for_only_where_it_may_be_paired(lut, gate):
+    image = disc(disc(canvas(), (500.0, 400.0), R), (300.0, 120.0), R)
+    predicted = np.full((6, 2), np.nan)
+    predicted[BLUE] = 100.0, 100.0  # nothing there
+    detector = CandidateDetector(lut, gate, refresh_every=0)
+    cands = detector.detect(image, predicted, bounds=lambda k: (250, 80, 350, 160) if k == BLUE else None)
+    assert not detector.searched[BLUE]  # not the whole frame ...
+    assert only(cands).uv == pytest.approx((300.0, 120.0), abs=0.3)  # ... the disc inside the bounds, not the other
+    nowhere = detector.detect(image, predicted, bounds=lambda k: (0, 300, 100, 380))
+    assert nowhere.accepted[BLUE] == () and not detector.searched[BLUE]
+    anywhere = detector.detect(image, predicted, bounds=lambda k: None)
+    assert detector.searched[BLUE] and len(anywhere.accepted[BLUE]) == 2
+
+
 def test_every_refresh_the_whole_frame_is_searched(lut, gate):
     image = disc(disc(canvas(), (200.0, 200.0), R), (500.0, 400.0), R)
     predicted = np.full((6, 2), np.nan)
