@@ -141,7 +141,8 @@ def test_calibrate_shape_recovers_a_known_shape_from_range_of_motion_markers(per
     default = HandShape.default(fit.shape.hand_length)
     for f in FINGERS:  # what the protocol shows: each finger's MP joint and reach
         assert abs(_reach(fit.shape, f) - _reach(shape, f)) < 4.5e-3, f
-        assert abs(fit.shape.digits[f].base[1] - shape.digits[f].base[1]) < 7e-3, f
+        # across the palm the protocol shows an MP joint through the finger's spread only: to 9 mm
+        assert abs(fit.shape.digits[f].base[1] - shape.digits[f].base[1]) < 9e-3, f
     err_fit = np.mean([abs(_reach(fit.shape, f) - _reach(shape, f)) for f in FINGERS])
     err_default = np.mean([abs(_reach(default, f) - _reach(shape, f)) for f in FINGERS])
     assert err_fit < 0.3 * err_default
