@@ -23,7 +23,7 @@ from handpin.registration.registrar import OFF_REASON, NeutralRegistrar, check_r
 from handpin.stages.camera_delay import DelayCorrection
 from handpin.stages.color_learning import ColorLearner
 from handpin.stages.config import SmoothingConfig, TrackerConfig
-from handpin.stages.one_image import OneImageRays, one_image_rays
+from handpin.stages.one_image import OneImageRays, rays_in_model, single_image_rays
 from handpin.stages.pose import PoseSolver
 from handpin.stages.prediction import MarkerPredictor
 from handpin.stages.stereo_markers import StereoMarkerDetector
@@ -293,7 +293,11 @@ class Tracker:
         points_cam, valid = triangulate_pairs(
             self.rig, uv_l, uv_r, sighting.assignment, cfg.max_reprojection_px, cfg.max_epipolar_px
         )
-        rays = self._from_one_image(uv_l, uv_r, points_cam, valid, prediction)
+        # a marker one camera saw takes that image's ray, even where the other camera's fill-in triangulated it
+        st, filled = self.stats, self._occlusion[0].predicted | self._occlusion[1].predicted
+        rays = single_image_rays(self.rig, uv_l, uv_r, (st.seen_left, st.seen_right), valid & ~filled, prediction)
+        if rays is not None:
+            points_cam[rays.valid], valid[rays.valid] = rays.near[rays.valid], True
         off = self._registrar.still_off(points_cam, valid)
         self._remember(sighting, points_cam, valid, rays.valid if rays is not None else np.zeros(len(valid), bool))
         if off is not None:
@@ -330,31 +334,6 @@ class Tracker:
             keypoints=keypoints,
             marker_state=states,
         )
-
-    def _from_one_image(
-        self,
-        uv_l: FloatArray,
-        uv_r: FloatArray,
-        points_cam: FloatArray,
-        valid: BoolArray,
-        prediction: Prediction | None,
-    ) -> OneImageRays | None:
-        """The rays of the markers a single image saw; in place, their points nearest the prediction for now.
-
-        A marker one camera saw and the other did not takes its ray even when that camera's occlusion
-        filter filled it in: the seen image's ray is a measurement, the filled-in centroid a guess. The
-        IK places it on its ray (:meth:`_solve`).
-        """
-        s = self.stats
-        filled = self._occlusion[0].predicted | self._occlusion[1].predicted
-        todo = (s.seen_left ^ s.seen_right) & (~valid | filled)
-        if prediction is None or prediction.points is None or not todo.any():
-            return None
-        seen_l = np.where(s.seen_left[:, None], uv_l, np.nan)
-        seen_r = np.where(s.seen_right[:, None], uv_r, np.nan)
-        rays = one_image_rays(self.rig, seen_l, seen_r, todo, prediction.points, prediction.gate_m)
-        points_cam[rays.valid], valid[rays.valid] = rays.near[rays.valid], True
-        return rays
 
     def _remember(self, sighting: Sighting, points_cam: FloatArray, valid: BoolArray, one: BoolArray) -> None:
         """This frame's markers into the stats and the predictor's history."""
@@ -405,11 +384,7 @@ class Tracker:
             return np.full((n, 3), np.nan), np.full(n, np.nan)
         reg = self.registration
         targets = reg.apply(points_cam)
-        model_rays = None
-        if rays is not None and rays.valid.any():
-            origins = reg.apply(rays.origins)
-            ends = reg.apply(rays.origins + rays.directions)
-            model_rays = (origins, (ends - origins) / np.linalg.norm(ends - origins, axis=1, keepdims=True))
+        model_rays = None if rays is None or not rays.valid.any() else rays_in_model(reg, rays)
         result = self._pose.solve(targets, model_rays)
         if model_rays is not None:
             one = rays.valid  # type: ignore[union-attr]  # model_rays only with rays

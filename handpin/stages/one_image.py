@@ -14,6 +14,8 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 if TYPE_CHECKING:
+    from handpin.registration.similarity import Registration
+    from handpin.stages.prediction import Prediction
     from handpin.types import BoolArray, FloatArray
     from handpin.vision.stereo import StereoRig
 
@@ -91,3 +93,37 @@ def one_image_rays(
         valid[known] = ahead & (np.linalg.norm(near[known] - predicted[known], axis=1) <= gate_m[known])
     origins[~valid], directions[~valid], near[~valid] = np.nan, np.nan, np.nan
     return OneImageRays(origins, directions, valid, near)
+
+
+def single_image_rays(
+    rig: StereoRig,
+    uv_left: FloatArray,
+    uv_right: FloatArray,
+    seen: tuple[BoolArray, BoolArray],
+    measured: BoolArray,
+    prediction: Prediction | None,
+) -> OneImageRays | None:
+    """The :class:`OneImageRays` of this frame's markers that one image saw and the other did not; None if none.
+
+    Args:
+        rig: the calibrated rig.
+        uv_left: (6, 2) this frame's centroids [px] in the left image, after the fill-in and the delay.
+        uv_right: the same in the right image.
+        seen: (left, right) (6,) each image's own sighting of each marker (before any fill-in).
+        measured: (6,) the markers already triangulated from both images' own sightings: left alone.
+        prediction: this frame's; None or without points (not registered, reacquiring): no rays.
+    """
+    seen_left, seen_right = seen
+    todo = (seen_left ^ seen_right) & ~measured
+    if prediction is None or prediction.points is None or not todo.any():
+        return None
+    uv_l = np.where(seen_left[:, None], uv_left, np.nan)
+    uv_r = np.where(seen_right[:, None], uv_right, np.nan)
+    return one_image_rays(rig, uv_l, uv_r, todo, prediction.points, prediction.gate_m)
+
+
+def rays_in_model(registration: Registration, rays: OneImageRays) -> tuple[FloatArray, FloatArray]:
+    """(origins, unit directions), (6, 3) each, of ``rays`` in the model's frame (NaN rows stay NaN)."""
+    origins = registration.apply(rays.origins)
+    ends = registration.apply(rays.origins + rays.directions)
+    return origins, (ends - origins) / np.linalg.norm(ends - origins, axis=1, keepdims=True)

@@ -27,6 +27,7 @@ from handpin.vision.marker_gate import MIN_SEARCH_DIAMETER, MarkerGate, blob_sha
 from handpin.vision.markers import REFRESH_EVERY, FrameSearch
 from handpin.vision.sampled import CoarseSearch, refined, scaled
 from handpin.vision.sampled_image import AnyImage, SampledImage, as_array
+from handpin.vision.search_window import grow_window
 from handpin.vision.white import brighter_than_surroundings, compact_blobs
 
 if TYPE_CHECKING:
@@ -39,7 +40,6 @@ __all__ = ["MAX_PER_MARKER", "CandidateDetector"]
 MAX_PER_MARKER = 4  # candidates kept per marker colour
 NOISE_AREA = 4  # [px] smaller blobs are noise: not even reported as rejected
 MAX_TOO_SMALL = 8  # "too small" blobs reported per colour (the largest), for diagnostics
-_MAX_GROWTH = 6  # window enlargements before the colour is searched for in the whole frame
 _LABEL_WHOLE_FROM = 2  # markers without a prediction from which the whole frame is labelled at once
 _COARSE_MOST = 3 * MAX_PER_MARKER  # blobs per colour of the coarse whole-frame search looked at in windows
 # The white's surroundings are judged over a square as wide as the markers' blobs (max of w, h) plus this [px]:
@@ -239,48 +239,31 @@ class CandidateDetector:
         ``rect``: (x0, y0, x1, y1) [px]: this window instead of one around ``(u, v)``.
         """
         height, width = image.shape[:2]
-        max_area = self._max_area
-        if rect is not None:
-            x0, y0, x1, y1 = rect
-        else:
+        if rect is None:
             size = self._size[k] or self._near_px
             pad = self.margin + int(math.ceil(size / 2)) if pad is None else pad
             cx, cy = int(round(u)), int(round(v))
-            x0, y0, x1, y1 = cx - pad, cy - pad, cx + pad + 1, cy + pad + 1
-        for _ in range(_MAX_GROWTH):
-            x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, width), min(y1, height)
-            if x0 >= x1 or y0 >= y1:
-                return [], []
-            labels = (
-                self.colors.label_unchecked(image[y0:y1, x0:x1]) if frame_labels is None else frame_labels[y0:y1, x0:x1]
-            )
-            ok, bad = self._blobs(image, labels, k, x0, y0)
-            clipped = [  # a blob already too large where it is cut stays too large whole: not grown for
-                c.box
-                for c in ok + bad
-                if c.area <= max_area
-                and (
-                    (c.box[0] == x0 and x0 > 0)
-                    or (c.box[1] == y0 and y0 > 0)
-                    or (c.box[0] + c.box[2] == x1 and x1 < width)
-                    or (c.box[1] + c.box[3] == y1 and y1 < height)
-                )
-            ]
-            if not clipped:
-                self._regions[k] = [(x0, y0, x1, y1)]
-                return ok, bad
-            for bx, by, bw, bh in clipped:  # grow the window around each blob that touches its edge
-                grow = self.margin + max(bw, bh) // 2
-                x0, y0 = min(x0, bx - grow), min(y0, by - grow)
-                x1, y1 = max(x1, bx + bw + grow), max(y1, by + bh + grow)
-        return None
+            rect = (cx - pad, cy - pad, cx + pad + 1, cy + pad + 1)
+
+        def blobs(x0: int, y0: int, x1: int, y1: int) -> tuple[list[Candidate], list[Candidate]]:
+            window = image[y0:y1, x0:x1]
+            labels = self.colors.label_unchecked(window) if frame_labels is None else frame_labels[y0:y1, x0:x1]
+            return self._blobs(image, labels, k, x0, y0)
+
+        grown = grow_window(rect, (width, height), blobs, self._max_area, self.margin)
+        if grown is None:
+            return None
+        ok, bad, region = grown
+        if region[0] < region[2] and region[1] < region[3]:
+            self._regions[k] = [region]
+        return ok, bad
 
     def _blobs(
         self, image: AnyImage, labels: Image, k: int, dx: int, dy: int
     ) -> tuple[list[Candidate], list[Candidate]]:
         """(accepted, rejected) blobs of marker k in a label image cut at ``(dx, dy)`` [px] from ``image``.
 
-        Accepted ones are sorted the most marker-like first (:meth:`_order`); beyond ``max_per_marker`` they
+        Accepted ones are sorted the most marker-like first (:func:`_best_first`); beyond ``max_per_marker`` they
         are not measured (NaN measures), and :meth:`detect` marks them "too many".
         """
         cut = cut_to_pixels(label_mask(labels, k + 1), dx, dy, NOISE_AREA)
@@ -295,7 +278,7 @@ class CandidateDetector:
         )
         rows = stats.tolist()
         centers = centroids.tolist()
-        order = self._order(k, rows, count)
+        order = _best_first(rows, count, _median_known(self._area))
         min_area, max_area, memory, limit = self._min_area, self._max_area, self.background, self.max_per_marker
         colors = self._color_distance
         gate_reason = self._gate.reason
@@ -334,25 +317,9 @@ class CandidateDetector:
             (ok if why is None else bad).append(cand)
         return ok, bad
 
-    def _order(self, k: int, rows: list[list[int]], count: int) -> list[int] | range:
-        """The components 1..count-1 best first: most like the markers seen lately, else largest first.
-
-        All beads are one size: a blob far larger or smaller in area than the markers' median lately, or
-        whose box is not a disc's (aspect 1, a quarter of it empty), is less likely one (a photo may hold
-        dozens of blobs of the colour). Measured on the components' stats, at no cost.
-        """
-        if count <= 2:
-            return range(1, count)
-        expected = _median_known(self._area)
-        return sorted(range(1, count), key=lambda i: unlike_marker(rows[i][2], rows[i][3], rows[i][4], expected))
-
-    def _known_size(self, k: int) -> float:
-        """[px] marker k's last chosen blob's size (max of w, h), else the median of the other markers'; 0 = none."""
-        return float(self._size[k]) if self._size[k] else _median_known(self._size)
-
     def _white_kernel(self) -> float:
         """[px] the side of a square wider than the white marker can look: from the markers' known sizes."""
-        return (self._known_size(0) or LARGEST_BEAD * self._near_px) + WHITE_KERNEL_PX
+        return (_known_size(self._size, 0) or LARGEST_BEAD * self._near_px) + WHITE_KERNEL_PX
 
     @functools.cached_property
     def _color_distance(self) -> ColorDistance:
@@ -386,6 +353,24 @@ class CandidateDetector:
 def _area_reason(gate: MarkerGate, area: int) -> str | None:
     """Why a blob of this area [px] cannot be a marker by ``gate``, or None."""
     return "too small" if area < gate.min_area else "too large" if area > gate.max_area else None
+
+
+def _best_first(rows: list[list[int]], count: int, expected: float) -> list[int] | range:
+    """The components 1..count-1 of ``rows`` (connected components' stats) best first: most marker-like.
+
+    All beads are one size: a blob far larger or smaller in area than the markers' median lately
+    (``expected``, 0 = none: largest first), or whose box is not a disc's (aspect 1, a quarter of it
+    empty), is less likely one (a photo may hold dozens of blobs of the colour). Measured on the
+    components' stats, at no cost.
+    """
+    if count <= 2:
+        return range(1, count)
+    return sorted(range(1, count), key=lambda i: unlike_marker(rows[i][2], rows[i][3], rows[i][4], expected))
+
+
+def _known_size(sizes: list[int], k: int) -> float:
+    """[px] marker k's last chosen blob's size (max of w, h), else the median of the other markers'; 0 = none."""
+    return float(sizes[k]) if sizes[k] else _median_known(sizes)
 
 
 def _median_known(values: list[int]) -> float:
