@@ -264,7 +264,8 @@ def test_a_demo_run_stopped_by_sigterm_leaves_a_whole_bvh_with_every_frame(tmp_p
     proc = subprocess.Popen([*argv, "--out", str(out), "--out", str(bvh)], stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and (not out.exists() or out.read_text().count('"frame"') < 90):
+        # frame lines only: the registration line has a "frame" too, but no "registered"
+        while time.monotonic() < deadline and (not out.exists() or out.read_text().count('"registered"') < 90):
             time.sleep(0.2)
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
