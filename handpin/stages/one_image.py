@@ -20,6 +20,12 @@ if TYPE_CHECKING:
     from handpin.vision.stereo import StereoRig
 
 
+# A ray from one image has no epipolar check to pass: it must pass within this [m] of the marker's prediction, or
+# within the marker's own gate if that is tighter (a look-alike on the wall is then left alone, as the clutter
+# benchmark's unseen room shows: 17 frames of a wrong index from one image with the 40-60 mm gates, 3 with this).
+ONE_IMAGE_GATE_M = 0.02
+
+
 def camera_rays(rig: StereoRig, uv: FloatArray, camera: str) -> tuple[FloatArray, FloatArray]:
     """(origin (3,), unit directions (N, 3)) [left camera frame] of the rays through (N, 2) observed pixels."""
     ideal = rig.undistort(uv, camera)
@@ -119,7 +125,7 @@ def single_image_rays(
         return None
     uv_l = np.where(seen_left[:, None], uv_left, np.nan)
     uv_r = np.where(seen_right[:, None], uv_right, np.nan)
-    return one_image_rays(rig, uv_l, uv_r, todo, prediction.points, prediction.gate_m)
+    return one_image_rays(rig, uv_l, uv_r, todo, prediction.points, np.minimum(prediction.gate_m, ONE_IMAGE_GATE_M))
 
 
 def rays_in_model(registration: Registration, rays: OneImageRays) -> tuple[FloatArray, FloatArray]:
