@@ -139,7 +139,7 @@ class Tracker:
         self._predictor = MarkerPredictor(hand)
         self._registrar = NeutralRegistrar(
             hand,
-            np.stack([np.zeros(3), -rig.R.T @ rig.T]),
+            rig.centres,
             self.log,
             frames=cfg.hold_frames,
             spread=cfg.hold_spread,

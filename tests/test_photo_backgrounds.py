@@ -90,7 +90,7 @@ def _track_on_photo(name, seed, marker_offset):
         error = np.linalg.norm(s.points_cam - truth.markers_camera, axis=1)
         # a marker placed from one image has the model's depth: it is the right blob when on the true marker's ray
         for k in np.flatnonzero(s.one):
-            centre = np.zeros(3) if s.seen_left[k] else -scene.rig.R.T @ np.ravel(scene.rig.T)
+            centre = scene.rig.centres[0 if s.seen_left[k] else 1]
             ray = (s.points_cam[k] - centre) / np.linalg.norm(s.points_cam[k] - centre)
             error[k] = np.linalg.norm(np.cross(truth.markers_camera[k] - centre, ray))
         both = truth.visible_left & truth.visible_right

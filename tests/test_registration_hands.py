@@ -25,7 +25,7 @@ def _neutral(shape, seed):
     scene = SyntheticScene(hand, clutter=False, noise_sigma=0.0, seed=seed)
     _, _, truth = scene.render(np.zeros(27))
     samples = truth.markers_camera + np.random.default_rng(seed).normal(scale=0.0005, size=(20, 6, 3))
-    return samples, np.stack([np.zeros(3), -scene.rig.R.T @ scene.rig.T]), scene.rig
+    return samples, scene.rig.centres, scene.rig
 
 
 @pytest.fixture(scope="module", params=["random_shape", "joint_shape"])

@@ -187,8 +187,7 @@ def rig_warnings(rig: StereoRig, square: float, sets: str) -> list[str]:
             f"the baseline is {baseline * 1000:.0f} mm, implausible for a stereo rig (expected "
             f"{BASELINE_RANGE[0] * 1000:.0f} mm to {BASELINE_RANGE[1]:g} m): {cause}"
         )
-    # p_right = R p_left + T: the right camera's centre in the left camera's frame is -R^T T
-    right_x = float((-rig.R.T @ rig.T)[0])
+    right_x = float(rig.centres[1, 0])  # the right camera's centre in the left camera's frame
     if right_x < 0:
         warnings.append(
             f"the right camera sits {-right_x * 1000:.0f} mm to the left of the left camera "

@@ -285,7 +285,7 @@ def show_cameras(viewer: HandViewer, registration: Registration, rig: StereoRig)
     mMl[:3, :3], mMl[:3, 3] = registration.rotation, registration.translation
     mMr = np.eye(4)
     mMr[:3, :3] = registration.rotation @ rig.R.T
-    mMr[:3, 3] = registration.apply((-rig.R.T @ rig.T)[None])[0]
+    mMr[:3, 3] = registration.apply(rig.centres[1:])[0]
     viewer.show_camera("left", mMl, rig.K1, rig.image_size)
     viewer.show_camera("right", mMr, rig.K2, rig.image_size)
 

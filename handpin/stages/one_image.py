@@ -33,11 +33,9 @@ def camera_rays(rig: StereoRig, uv: FloatArray, camera: str) -> tuple[FloatArray
     x = (ideal[:, 0] - K[0, 2]) / K[0, 0]
     y = (ideal[:, 1] - K[1, 2]) / K[1, 1]
     directions = np.stack([x, y, np.ones_like(x)], axis=1)
-    origin = np.zeros(3)
-    if camera == "right":  # X_right = R X_left + T: the right camera sits at -R^T T, its rays turned by R^T
-        R, T = np.asarray(rig.R, np.float64), np.asarray(rig.T, np.float64).reshape(3)
-        origin = -R.T @ T
-        directions = directions @ R
+    if camera == "right":  # X_right = R X_left + T: the right camera's rays turned by R^T
+        directions = directions @ np.asarray(rig.R, np.float64)
+    origin = rig.centres[0 if camera == "left" else 1]
     return origin, directions / np.linalg.norm(directions, axis=1, keepdims=True)
 
 

@@ -137,6 +137,11 @@ class StereoRig:
         return float(np.linalg.norm(self.T))
 
     @property
+    def centres(self) -> FloatArray:
+        """(2, 3) [m] both optical centres in the left camera's frame (``p_right = R p_left + T`` is 0 there)."""
+        return np.stack([np.zeros(3), -self.R.T @ np.ravel(self.T)])
+
+    @property
     def P1(self) -> np.ndarray:
         """(3, 4) projection of left-frame points to undistorted left pixels."""
         return self._cache.P1
