@@ -77,7 +77,7 @@ class SearchBounds:
                 box = (int(np.floor(u0)), int(np.floor(v0)), int(np.ceil(u1)) + 1, int(np.ceil(v1)) + 1)
                 old = rects[k]
                 rects[k] = box if old is None else _union(old, box)
-            out.append([None if bad[k] else rects[k] for k in range(n)])
+            out.append(rects)  # a marker with a corner behind the camera stays None: anywhere
         return out
 
 
