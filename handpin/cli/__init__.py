@@ -13,7 +13,7 @@ import os
 import re
 import sys
 from importlib import import_module
-from types import ModuleType
+from types import FrameType, ModuleType
 from typing import Any, Callable, NoReturn, Sequence
 
 from handpin.exceptions import HandpinError, HandpinRuntimeError, InputError
@@ -22,6 +22,7 @@ EXIT_OK = 0
 EXIT_ERROR = 1  # a runtime failure: a camera that stops, a viewer or browser that cannot start
 EXIT_USAGE = 2  # a user mistake: bad argument, bad file
 EXIT_INTERRUPTED = 130  # Ctrl-C, after outputs were flushed
+EXIT_TERMINATED = 143  # SIGTERM, after outputs were flushed
 
 # handpin's error classes -> exit code; the first class that matches wins, so subclasses come first.
 EXIT_CODES: tuple[tuple[type[HandpinError], int], ...] = (
@@ -77,6 +78,15 @@ class ArgumentParser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         """Print ``prog: error: message`` on one line and exit 2."""
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+class Terminated(BaseException):
+    """SIGTERM arrived; unwinds like Ctrl-C so every output is closed (install :func:`raise_terminated`)."""
+
+
+def raise_terminated(signum: int, frame: FrameType | None) -> NoReturn:
+    """A SIGTERM handler (``signal.signal(signal.SIGTERM, raise_terminated)``): raises :class:`Terminated`."""
+    raise Terminated()
 
 
 def doc_parser(prog: str, doc: str | None) -> ArgumentParser:

@@ -19,21 +19,25 @@ import os
 import signal
 import sys
 from pathlib import Path
-from types import FrameType
-from typing import TYPE_CHECKING, NoReturn, Sequence
+from typing import TYPE_CHECKING, Sequence
 
-from handpin.cli import EXIT_INTERRUPTED, EXIT_OK, ArgumentParser, doc_parser, parse, positive_float, run
+from handpin.cli import (
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_TERMINATED,
+    ArgumentParser,
+    Terminated,
+    doc_parser,
+    parse,
+    positive_float,
+    raise_terminated,
+    run,
+)
 from handpin.exceptions import InputError
 
 if TYPE_CHECKING:
     from handpin.io.poses_file import Poses
     from handpin.io.sinks import Sink
-
-EXIT_TERMINATED = 143
-
-
-class _Terminated(BaseException):
-    """SIGTERM arrived: unwinds so that the output is closed (and so complete)."""
 
 
 def build_parser() -> ArgumentParser:
@@ -77,7 +81,7 @@ def convert(args: argparse.Namespace) -> int:
     check_output_file(args.output, "output", args.force)
     poses = read_poses(args.input)
     names = _joint_names(poses)
-    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    previous = signal.signal(signal.SIGTERM, raise_terminated)
     code, written = EXIT_OK, 0
     try:
         with contextlib.ExitStack() as stack:
@@ -94,17 +98,13 @@ def convert(args: argparse.Namespace) -> int:
                         written += 1
             except KeyboardInterrupt:
                 code = EXIT_INTERRUPTED
-            except _Terminated:
+            except Terminated:
                 code = EXIT_TERMINATED
     finally:
         signal.signal(signal.SIGTERM, previous)
     stopped = "" if code == EXIT_OK else " (stopped early)"
     print(f"convert.py: wrote {written} frames of {args.input} to {args.output}{stopped}", file=sys.stderr)
     return code
-
-
-def _raise_terminated(signum: int, frame: FrameType | None) -> NoReturn:
-    raise _Terminated()
 
 
 def main(argv: Sequence[str] | None = None) -> int:

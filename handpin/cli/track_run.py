@@ -12,10 +12,17 @@ import signal
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import FrameType
-from typing import TYPE_CHECKING, Callable, NoReturn
+from typing import TYPE_CHECKING, Callable
 
-from handpin.cli import EXIT_ERROR, EXIT_INTERRUPTED, EXIT_OK, command_name
+from handpin.cli import (
+    EXIT_ERROR,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_TERMINATED,
+    Terminated,
+    command_name,
+    raise_terminated,
+)
 from handpin.exceptions import CaptureError
 
 if TYPE_CHECKING:
@@ -30,7 +37,6 @@ if TYPE_CHECKING:
     from handpin.vision.stereo import StereoRig
     from handpin.viz.viewer import HandViewer
 
-EXIT_TERMINATED = 143  # SIGTERM, after outputs were flushed
 DEBUG_FIRST_SECONDS = 2.0  # --debug-images: every frame this long (registration happens here), then 1 in N
 DEBUG_EVERY = 10
 DEBUG_MAX_IMAGES = 500  # bounds the folder's size on a long run
@@ -39,10 +45,6 @@ DEBUG_MAX_IMAGES = 500  # bounds the folder's size on a long run
 def track_prog() -> str:
     """How ``track.py``'s messages name it: ``track.py``, or ``handpin-track`` through the entry point."""
     return command_name("track.py")
-
-
-class Terminated(BaseException):
-    """SIGTERM arrived; unwinds like Ctrl-C so every output is closed."""
 
 
 @dataclass
@@ -201,7 +203,7 @@ def run_failure(args: argparse.Namespace, run: TrackRun) -> str | None:
 def track_loop(run: TrackRun) -> int:
     """Track every frame of the source; the exit code says how the run ended (``run.ending`` why, if early)."""
     status = run.status
-    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    previous = signal.signal(signal.SIGTERM, raise_terminated)
     start = time.perf_counter()
     code = EXIT_OK
     try:
@@ -298,7 +300,7 @@ def keep_viewer_open(
         f"{track_prog()}: the run is complete and its outputs are written; the viewer stays open at {viewer.url} "
         "(--keep-viewer): press Ctrl-C to close it"
     )
-    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    previous = signal.signal(signal.SIGTERM, raise_terminated)
     try:
         while True:
             time.sleep(1.0)
@@ -306,7 +308,3 @@ def keep_viewer_open(
         say(f"{track_prog()}: viewer closed; the run was complete, so this is not an interruption (exit 0)")
     finally:
         signal.signal(signal.SIGTERM, previous)
-
-
-def _raise_terminated(signum: int, frame: FrameType | None) -> NoReturn:
-    raise Terminated()

@@ -23,12 +23,21 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from types import FrameType
-from typing import TYPE_CHECKING, Any, NoReturn, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
-from handpin.cli import EXIT_OK, ArgumentParser, doc_parser, parse, positive_float, run
+from handpin.cli import (
+    EXIT_OK,
+    EXIT_TERMINATED,
+    ArgumentParser,
+    Terminated,
+    doc_parser,
+    parse,
+    positive_float,
+    raise_terminated,
+    run,
+)
 from handpin.cli.view_model import image_size
 from handpin.exceptions import InputError, ViewerError
 from handpin.model import MARKER_NAMES
@@ -41,12 +50,7 @@ if TYPE_CHECKING:
 
 PROG = "view.py"
 DEFAULT_FPS = 30.0  # [Hz] for a file that says nothing of its rate (one frame, no header)
-EXIT_TERMINATED = 143
 POLL_S = 0.5  # [s] between checks that the server is still running
-
-
-class _Terminated(BaseException):
-    """SIGTERM arrived: unwinds so that the server is stopped."""
 
 
 def frame_range(text: str) -> tuple[int | None, int | None]:
@@ -164,10 +168,6 @@ def select_frames(recording: Recording, bounds: tuple[int | None, int | None]) -
     return filled_poses(recording.hand, recording.q)[keep], recording.markers[keep]
 
 
-def _raise_terminated(signum: int, frame: FrameType | None) -> NoReturn:
-    raise _Terminated()
-
-
 def _check(args: argparse.Namespace) -> None:
     from handpin.io.output_paths import check_output_file
 
@@ -196,7 +196,7 @@ def _serve(view: ReplayView, shown: int, recording: Recording, args: argparse.Na
         flush=True,
     )
     main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
+    previous = signal.signal(signal.SIGTERM, raise_terminated) if main_thread else None
     try:
         while view.running:
             time.sleep(POLL_S)
@@ -204,7 +204,7 @@ def _serve(view: ReplayView, shown: int, recording: Recording, args: argparse.Na
     except KeyboardInterrupt:
         print(f"{PROG}: closed")
         return EXIT_OK
-    except _Terminated:
+    except Terminated:
         print(f"{PROG}: closed (SIGTERM)")
         return EXIT_TERMINATED
     finally:
