@@ -107,14 +107,11 @@ def _hand(poses: Poses, shape: Path | None) -> HandModel:
 
 def _frame_arrays(path: Path, number: int, record: dict[str, Any], joints: tuple[str, ...]) -> tuple[Any, Any]:
     """One frame record's (nq,) pose (NaN: no angles) and (6, 3) markers (NaN rows: not measured)."""
+    from handpin.io.poses_file import q_array
+
     where = f"{path}: frame {record.get('frame', f'record {number}')}"
-    q_obj = record.get("q")
-    q = np.full(len(joints), np.nan)
-    if q_obj is not None:
-        missing = [name for name in joints if name not in q_obj]
-        if missing:
-            raise InputError(f"{where}: no angle of joint {missing[0]} in q (a file of another hand model?)")
-        q = np.array([np.nan if q_obj[name] is None else q_obj[name] for name in joints], dtype=float)
+    angles = q_array(record, joints, where)
+    q = np.full(len(joints), np.nan) if angles is None else angles
     markers = np.full((len(MARKER_NAMES), 3), np.nan)
     for i, name in enumerate(MARKER_NAMES):
         value = (record.get("markers") or {}).get(name)

@@ -20,7 +20,7 @@ from handpin.io.frame import FrameRecord
 from handpin.io.metadata import HEADER, REGISTRATION
 from handpin.io.sinks import read_jsonl
 from handpin.model import KEYPOINT_NAMES, MARKER_NAMES
-from handpin.types import PathLike
+from handpin.types import FloatArray, PathLike
 
 _FIXED = {"frame", "t", "registered", "t_left", "t_right", "skew_ms"}
 
@@ -140,19 +140,28 @@ def _xyz(cells: dict[str, str], prefix: str) -> list[float] | None:
     return None if "" in values else [float(v) for v in values]
 
 
+def q_array(obj: dict[str, Any], joint_names: tuple[str, ...], where: str) -> FloatArray | None:
+    """A frame object's ``q`` as (nq,) radians in ``joint_names`` order (a null angle NaN); None if ``q`` is null.
+
+    A joint missing from ``q`` is an InputError naming it, after ``where`` (the file and frame).
+    """
+    q_obj = obj.get("q")
+    if q_obj is None:
+        return None
+    missing = [n for n in joint_names if n not in q_obj]
+    if missing:
+        raise InputError(f"{where}: no angle of joint {missing[0]} in q (a file of another hand model?)")
+    return np.array([np.nan if q_obj[n] is None else q_obj[n] for n in joint_names], dtype=float)
+
+
 def frame_record(obj: dict[str, Any], joint_names: tuple[str, ...]) -> FrameRecord:
     """A Poses JSONL frame object as a :class:`FrameRecord` (for writing it to another format).
 
     ``q`` null (not registered) becomes zeros with ``registered`` False; a joint missing from
     ``q`` is an InputError naming it.
     """
-    q_obj = obj.get("q")
-    q = np.zeros(len(joint_names))
-    if q_obj is not None:
-        missing = [n for n in joint_names if n not in q_obj]
-        if missing:
-            raise InputError(f"frame {obj.get('frame')}: no angle of joint {missing[0]} in q")
-        q = np.array([np.nan if q_obj[n] is None else q_obj[n] for n in joint_names], dtype=float)
+    angles = q_array(obj, joint_names, f"frame {obj.get('frame')}")
+    q = np.zeros(len(joint_names)) if angles is None else angles
     markers_obj = obj.get("markers") or {}
     names = tuple(markers_obj) or MARKER_NAMES
     markers = np.array([markers_obj.get(m) or (np.nan,) * 3 for m in names], dtype=float)
@@ -173,7 +182,7 @@ def frame_record(obj: dict[str, Any], joint_names: tuple[str, ...]) -> FrameReco
         marker_error=errors,
         ms={k: float(v) for k, v in (obj.get("ms") or {}).items() if v is not None},
         marker_names=names,
-        registered=bool(obj.get("registered", q_obj is not None)) and q_obj is not None,
+        registered=bool(obj.get("registered", angles is not None)) and angles is not None,
         t_cams=None if t_cams is None else (float(t_cams[0]), float(t_cams[1])),
         skew_ms=obj.get("skew_ms"),
         keypoints=kp,
