@@ -55,8 +55,8 @@ def test_a_still_hand_gives_no_estimate_and_keeps_a_previous_one(setup):
     estimator = DelayEstimator(setup[1])
     for t, uv_l, uv_r, _ in tracks(setup, 0.017, seconds=2.0, still=True):
         assert estimator.update(uv_l, uv_r, t, t) is None
-    assert estimator.delay_ms is None and estimator.last_fit is not None
-    assert estimator.last_fit.motion_px_s < estimator.min_motion_px_s
+    assert estimator.delay_ms is None
+    assert estimator.last_fit is None  # nothing moved: not even a fit was tried
     for t, uv_l, uv_r, _ in tracks(setup, 0.017, seconds=2.0):
         estimator.update(uv_l, uv_r, t, t)
     known = estimator.delay_ms
@@ -64,6 +64,21 @@ def test_a_still_hand_gives_no_estimate_and_keeps_a_previous_one(setup):
     for t, uv_l, uv_r, _ in tracks(setup, 0.017, seconds=2.0, still=True):
         estimator.update(uv_l, uv_r, 10.0 + t, 10.0 + t)
     assert estimator.delay_ms == known
+
+
+@pytest.mark.parametrize("delay_ms", [0.0, 33.0])
+def test_the_first_estimate_comes_within_a_quarter_second_of_the_motion_after_a_long_hold(setup, delay_ms):
+    """The still hold does not dilute the first fit's motion: the first fits look at the last 0.3 s only."""
+    estimator = DelayEstimator(setup[1])
+    hold = tracks(setup, delay_ms / 1e3, seconds=1.95, still=True)
+    for t, uv_l, uv_r, _ in hold:
+        estimator.update(uv_l, uv_r, t, t)
+    assert estimator.delay_ms is None
+    for i, (t, uv_l, uv_r, _) in enumerate(tracks(setup, delay_ms / 1e3, seconds=1.0)):
+        if estimator.update(uv_l, uv_r, 2.0 + t, 2.0 + t) is not None:
+            break
+    assert i <= 0.25 * FPS  # the 2 s history, still for all but these frames, waited for 11
+    assert estimator.delay_ms == pytest.approx(delay_ms, abs=3.0)
 
 
 def test_the_time_stamps_carry_the_coarse_delay(setup):

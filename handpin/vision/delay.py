@@ -54,8 +54,11 @@ class DelayEstimator:
         fixed_s: a known delay of the right camera's exposure behind the left one's [s]; then
             nothing is estimated and every frame pair has this delay (time stamps are not used).
         history_s: the tracks fitted [s].
-        min_history_s: the first fit waits for this much history [s].
-        update_every: frames between fits.
+        min_history_s: the regular fits wait for this much history [s].
+        update_every: frames between regular fits.
+        first_window_s: until the first good fit, one is tried every frame on only the last
+            this many seconds [s], so that the estimate is there a few frames after the hand
+            starts moving (a still hold in the history would dilute the motion for seconds).
         search_frames: the offsets searched span +- this many frame periods.
         smoothing: weight of a new fit against the current estimate (1 = take each fit).
         min_motion_px_s: a fit counts only if the markers move at least this fast across the
@@ -83,6 +86,7 @@ class DelayEstimator:
         min_motion_px_s: float = 20.0,
         max_uncertainty_s: float = 0.002,
         horizon_frames: float = 2.5,
+        first_window_s: float = 0.3,
     ) -> None:
         if fixed_s is not None and not (
             isinstance(fixed_s, (int, float)) and math.isfinite(fixed_s) and abs(fixed_s) < 1.0
@@ -93,6 +97,7 @@ class DelayEstimator:
             ("search_frames", search_frames),
             ("max_uncertainty_s", max_uncertainty_s),
             ("horizon_frames", horizon_frames),
+            ("first_window_s", first_window_s),
         ):
             if not (isinstance(value, (int, float)) and value > 0):
                 raise InputError(f"{name} must be a positive number, got {value!r}")
@@ -109,7 +114,7 @@ class DelayEstimator:
         self.history_s, self.min_history_s, self.update_every = float(history_s), float(min_history_s), update_every
         self.search_frames, self.smoothing = float(search_frames), float(smoothing)
         self.min_motion_px_s, self.max_uncertainty_s = float(min_motion_px_s), float(max_uncertainty_s)
-        self.horizon_frames = float(horizon_frames)
+        self.horizon_frames, self.first_window_s = float(horizon_frames), float(first_window_s)
         self.reset()
 
     def reset(self) -> None:
@@ -179,20 +184,31 @@ class DelayEstimator:
         while self._frames[0][0] < tl - self.history_s:
             self._frames.popleft()
         self._count += 1
-        if (
-            self.fixed_s is None
-            and self._count % self.update_every == 0
-            and tl - self._frames[0][0] >= self.min_history_s
-        ):
+        span = tl - self._frames[0][0]
+        if self.fixed_s is None and self.offset_s is None:
+            if span >= self.first_window_s and self._moving(tl - self.first_window_s):
+                self._refit(since=tl - self.first_window_s)
+        elif self.fixed_s is None and self._count % self.update_every == 0 and span >= self.min_history_s:
             self._refit()
         return self.delay_s
 
-    def _refit(self) -> None:
-        """Fit the history; take the fit into the estimate if the motion was enough to tell."""
+    def _moving(self, since: float) -> bool:
+        """Whether some marker moved across the left image since ``since`` at ``min_motion_px_s`` or more.
+
+        A cheap test before a fit (which costs milliseconds): the fit's own motion
+        test counts only the motion across the epipolar lines, which is less.
+        """
+        frames = [f for f in self._frames if f[0] >= since]
+        step = np.hypot(*(frames[-1][4] - frames[0][4]).T)
+        step = step[np.isfinite(step)]
+        return bool(len(step)) and float(step.max()) >= self.min_motion_px_s * (frames[-1][0] - frames[0][0])
+
+    def _refit(self, since: float = -math.inf) -> None:
+        """Fit the history from ``since`` [s, left time line]; take the fit if the motion was enough to tell."""
         period = self.period_s
         if period is None or not period > 0:
             return
-        frames = list(self._frames)
+        frames = [f for f in self._frames if f[0] >= since]
         t_left = np.array([f[0] for f in frames])
         t_right = np.array([f[1] for f in frames])
         # offsets around the one the time stamps suggest: the delay itself within +- search_frames
