@@ -75,7 +75,9 @@ def test_the_first_estimate_comes_within_a_quarter_second_of_the_motion_after_a_
         estimator.update(uv_l, uv_r, t, t)
     assert estimator.delay_ms is None
     motion = tracks(setup, delay_ms / 1e3, seconds=1.0)
-    frames = next(i for i, (t, uv_l, uv_r, _) in enumerate(motion) if estimator.update(uv_l, uv_r, 2.0 + t, 2.0 + t))
+    frames = next(
+        i for i, (t, uv_l, uv_r, _) in enumerate(motion) if estimator.update(uv_l, uv_r, 2.0 + t, 2.0 + t) is not None
+    )
     assert frames <= 0.25 * FPS  # the 2 s history, still for all but these frames, waited for 11
     assert estimator.delay_ms == pytest.approx(delay_ms, abs=3.0)
 
