@@ -274,6 +274,27 @@ def test_missing_targets_are_ignored(hand):
     assert nothing.iterations == 0 and np.all(np.isnan(nothing.marker_error))
 
 
+def test_a_ray_target_is_met_anywhere_on_its_ray(hand):
+    """A marker seen in one image aims at its ray: the fit ends on the ray, wherever the first guess was."""
+    rng = np.random.default_rng(12)
+    truth = hand.random_q(rng, 0.4)
+    q0 = hand.clip(truth + rng.normal(0, 3 * DEG, hand.nq))
+    targets = hand.marker_positions(truth)
+    k = 2  # the index marker, seen by a camera 0.4 m away
+    origin = targets[k] + np.array([0.05, -0.1, 0.38])
+    direction = (targets[k] - origin) / np.linalg.norm(targets[k] - origin)
+    origins, directions = np.full((6, 3), np.nan), np.full((6, 3), np.nan)
+    origins[k], directions[k] = origin, direction
+    targets[k] = origin + (np.linalg.norm(targets[k] - origin) - 0.04) * direction  # a first guess 40 mm short
+    cfg = CCDConfig.paper(max_sweeps=200, stall=0.0)
+    on_ray = solve_ccd(hand, targets, q0=q0, config=cfg, rays=(origins, directions))
+    placed = hand.marker_positions(on_ray.q)[k]
+    across = np.linalg.norm(np.cross(placed - origin, direction))
+    assert on_ray.marker_error[k] == pytest.approx(across, abs=1e-6)  # its error: the distance to the ray
+    assert across < 1e-3 and np.nanmax(on_ray.marker_error) < 1e-3
+    assert np.linalg.norm(placed - targets[k]) > 0.005  # it went where the model reaches, not to the guess
+
+
 def test_q0_outside_the_limits_is_clipped(hand):
     q0 = hand.upper + 0.5
     res = solve_ccd(hand, hand.marker_positions(hand.neutral()), q0=q0, config=CCDConfig(max_sweeps=1))

@@ -25,6 +25,7 @@ if TYPE_CHECKING:
     from handpin.ik.priors import PriorTerms
     from handpin.ik.problem import IKProblem
     from handpin.model import HandModel
+    from handpin.types import FloatArray
 
     SweepOut = tuple[float, float, float]  # objective decrease / 2, weighted and worst squared error [m^2]
     PalmOut = tuple[float, float, float, bool]  # the same and whether it was the final sweep
@@ -47,8 +48,22 @@ def _tip_weight(cfg: CCDConfig, lam_digit: float, tracking: bool, hand_length: f
 class Sweep:
     """The constants of one solve, and one sweep over q (a list, changed in place)."""
 
-    def __init__(self, hand: HandModel, problem: IKProblem, plan: Plan, terms: PriorTerms, cfg: CCDConfig) -> None:
+    def __init__(
+        self,
+        hand: HandModel,
+        problem: IKProblem,
+        plan: Plan,
+        terms: PriorTerms,
+        cfg: CCDConfig,
+        rays: tuple[FloatArray, FloatArray] | None = None,
+    ) -> None:
         self.model, self.data = hand.model, hand.data
+        # targets anywhere on a ray: row -> (origin, unit direction); each sweep ends by moving them onto the
+        # ray's point nearest its marker
+        self.rays: dict[int, tuple[list[float], list[float]]] = {}
+        if rays is not None:
+            for i in np.flatnonzero(np.isfinite(rays[0]).all(axis=1) & problem.seen).tolist():
+                self.rays[i] = (rays[0][i].tolist(), rays[1][i].tolist())
         self.stages = plan.stages
         self.ids = problem.frame_ids
         self.seen = [i for i, s in enumerate(problem.seen) if s]
@@ -115,6 +130,14 @@ class Sweep:
                 worst = d2
         return err2, worst
 
+    def onto_rays(self, E: Points) -> None:
+        """Move each ray's target to the ray's point nearest its marker at E (the targets are shared by all stages)."""
+        G = self.ctx.G
+        for i, ((ox, oy, oz), (dx, dy, dz)) in self.rays.items():
+            e = E[i]
+            depth = (e[0] - ox) * dx + (e[1] - oy) * dy + (e[2] - oz) * dz
+            G[i] = [ox + depth * dx, oy + depth * dy, oz + depth * dz]
+
     def _positions(self) -> Points:
         """The target frames' positions from Pinocchio's last frame placements."""
         oMf = self.data.oMf
@@ -141,11 +164,13 @@ class Sweep:
         if check_first and self.worst(E)[1] < self.tol2:
             return None
         gain, rows, E, predicted = self._palm_stage(rows, E, q)
+        self.onto_rays(E)
         err2, worst = self.worst(E)
         if not (self.every_sweep or last or worst < self.tol2 or 2.0 * gain <= self.stall * err2):
             self._geo = (rows, E)  # Pinocchio's geometry at q, for the next sweep
             return gain, err2, worst, False
         g, _ = self._stage(self._unsettled(E, predicted), self.ctx, rows, E, q)
+        self.onto_rays(E)
         err2, worst = self.worst(E)
         return gain + g, err2, worst, True
 
@@ -213,6 +238,7 @@ class Sweep:
             pin.updateFramePlacements(model, data)
             E = self._positions()
         g, _ = self._stage(digits, self.ctx, rows, E, q)
+        self.onto_rays(E)
         err2, worst = self.worst(E)
         return gain + g, err2, worst
 

@@ -22,7 +22,7 @@ from handpin.ik.problem import IKResult, finish, prepare
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
-    from handpin.types import ArrayLike
+    from handpin.types import ArrayLike, FloatArray
 
 __all__ = ["IKResult", "solve_ccd"]
 
@@ -67,6 +67,7 @@ def solve_ccd(
     config: CCDConfig | None = None,
     frames: Sequence[str] | None = None,
     q_prev: ArrayLike | None = None,
+    rays: tuple[FloatArray, FloatArray] | None = None,
 ) -> IKResult:
     """Fit the hand to target points by CCD.
 
@@ -80,6 +81,11 @@ def solve_ccd(
             ``<marker>_marker`` frames in ``MARKER_NAMES`` order).
         q_prev: the previous frame's q for the smoothness prior (default ``q0``;
             no smoothness when both are None).
+        rays: (origins, unit directions), (K, 3) each [m, model frame], NaN rows for point
+            targets: a row with a ray aims anywhere on that ray (a marker seen in one image).
+            Its target is moved to the ray's point nearest the marker after every sweep, so
+            the fit settles where the model and its priors meet the ray; its ``targets`` row
+            is the first guess, and its error is the marker's distance to the ray.
 
     Returns:
         :class:`IKResult` with q within the limits and errors by Pinocchio FK.
@@ -91,9 +97,11 @@ def solve_ccd(
     hard = cfg.hard_coupling and cfg.priors.coupled
     plan = build_plan(hand, problem.frame_ids, tuple(problem.seen.tolist()), cfg.priors.coupled, hard)
     terms = prior_terms(hand, cfg.priors, problem.q_prev)
-    sweep = Sweep(hand, problem, plan, terms, cfg)
+    sweep = Sweep(hand, problem, plan, terms, cfg, rays)
     q = problem.q0.tolist()
     if hard:  # start on the constraint
         _onto_coupling(q, plan, terms.ratio, hand)
     sweeps = _run(sweep, q, cfg)
+    for i in sweep.rays:
+        problem.targets[i] = sweep.ctx.G[i]
     return finish(hand, problem, np.array(q), sweeps, cfg.tol)

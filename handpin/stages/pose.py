@@ -50,17 +50,20 @@ class PoseSolver:
 
         ``rays``: (origins, unit directions), (6, 3) each [model frame], of markers seen in one image
         only (NaN rows for the others; their ``targets`` rows are ignored). The model is fitted
-        without them first; each one's target is then its ray's point nearest the model's marker,
-        and the fit is refined from there. ``targets`` gets those rows (in place).
+        without them first; each one then aims at its ray (its point nearest the model's marker,
+        re-chosen as the fit goes: :func:`~handpin.ik.ccd.solve_ccd`'s ``rays``). ``targets`` gets
+        those rows, the rays' points nearest the final model's markers (in place).
         """
         one = None if rays is None else np.isfinite(rays[0]).all(axis=1)
-        if one is not None and one.any():
-            targets[one] = np.nan
-            first = solve_ccd(self.hand, targets, q0=self.q, config=self._config)
-            model = self.hand.marker_positions(first.q)
-            targets[one] = nearest_on_rays(model[one], rays[0][one], rays[1][one])  # type: ignore[index]
-            self.q = first.q
-        result = solve_ccd(self.hand, targets, q0=self.q, config=self._config)
+        if rays is None or one is None or not one.any():
+            result = solve_ccd(self.hand, targets, q0=self.q, config=self._config)
+            self.q = result.q
+            return result
+        targets[one] = np.nan
+        first = solve_ccd(self.hand, targets, q0=self.q, config=self._config)
+        targets[one] = nearest_on_rays(self.hand.marker_positions(first.q)[one], rays[0][one], rays[1][one])
+        result = solve_ccd(self.hand, targets, q0=first.q, config=self._config, rays=rays)
+        targets[one] = nearest_on_rays(self.hand.marker_positions(result.q)[one], rays[0][one], rays[1][one])
         self.q = result.q
         return result
 
