@@ -317,3 +317,23 @@ def test_markers_larger_than_the_nominal_size_pass_and_a_merged_one_still_fails(
     # far larger than the largest bead the nominal size allows: not a marker, however many there are
     huge = assign(rig, camera(uv_l, 4 * disc_l), camera(uv_r, 4 * disc_r), SIZED)
     assert all(r == OVERSIZE for r in huge.reasons)
+
+
+def test_a_merged_blob_does_not_keep_the_other_camera_s_marker_out(setup):
+    """No pair: the right blob is the marker merged with a blob of its colour (too large, centroid off).
+
+    With the size check, the left candidate is the one taken from one image; without it, both cameras have a
+    candidate near the prediction and neither is taken.
+    """
+    rig, markers, template = setup
+    uv_l, uv_r = _views(rig, markers)
+    disc = np.pi / 4 * (rig.K1[0, 0] * 0.01 / markers[2, 2]) ** 2  # [px] the index's 10 mm ball
+    left = CameraCandidates(tuple((_candidate(k, uv_l[k], int(disc)),) for k in range(N)), ())
+    merged = _candidate(2, uv_r[2] + (0.0, 6.0), int(3 * disc))
+    right = CameraCandidates(tuple((merged,) if k == 2 else (_candidate(k, uv_r[k], int(disc)),) for k in range(N)), ())
+    result = assign(rig, left, right, SIZED, predicted=markers)
+    assert result.reasons[2] == NO_EPIPOLAR
+    np.testing.assert_allclose(result.uv_left[2], uv_l[2])
+    assert np.isnan(result.uv_right[2]).all() and result.index_right[2] is None
+    unsized = assign(rig, left, right, predicted=markers)
+    assert np.isnan(unsized.uv_left[2]).all() and np.isnan(unsized.uv_right[2]).all()

@@ -25,6 +25,7 @@ from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES
 from handpin.vision.candidate_pairs import Pairs, all_pairs
 from handpin.vision.hand_group import fit_template, hand_center
+from handpin.vision.one_camera import one_camera_choices
 
 if TYPE_CHECKING:
     from handpin.types import ArrayLike, BoolArray, FloatArray, IntArray
@@ -95,10 +96,11 @@ class Assignment:
 
     Attributes:
         uv_left, uv_right: (6, 2) chosen centroids [px], NaN = none. A marker
-            may have a centroid in one camera only: with a prediction, the one
-            candidate near it in a camera whose partner is missing (the
-            tracker then fills the other camera in for a short occlusion);
-            its ``points`` row stays NaN.
+            may have a centroid in one camera only: with a prediction, its
+            candidate near it in one camera when the other has none that can
+            be the marker (:mod:`~handpin.vision.one_camera`; the tracker then
+            places it on that camera's ray, or fills the other camera in for a
+            short occlusion); its ``points`` row stays NaN.
         points: (6, 3) triangulated [m, left-camera frame], NaN = missing.
         index_left, index_right: index into ``CameraCandidates.accepted[k]`` of
             the chosen candidate per marker, None = none.
@@ -182,7 +184,7 @@ def assign(
         reasons = [r or FEW for r in reasons]
     out_l, out_r, points, index_l, index_r, epipolar, reprojection = _chosen_rows(pairs, chosen, left, right, reasons)
     if bool(has_pred.any()) and any(c is None and predicted_k[k] for k, c in enumerate(chosen)):
-        _one_camera(rig, pred, gates, left, right, points, out_l, out_r, index_l, index_r)
+        _one_camera(rig, pred, gates, (left, right), points, (out_l, out_r), (index_l, index_r), pairs.diameter)
     return Assignment(out_l, out_r, points, tuple(index_l), tuple(index_r), tuple(reasons), epipolar, reprojection)
 
 
@@ -398,41 +400,14 @@ def _one_camera(
     rig: StereoRig,
     pred: FloatArray,
     gates: FloatArray,
-    left: CameraCandidates,
-    right: CameraCandidates,
+    cameras: tuple[CameraCandidates, CameraCandidates],
     points: FloatArray,
-    out_l: FloatArray,
-    out_r: FloatArray,
-    index_l: list[int | None],
-    index_r: list[int | None],
+    out: tuple[FloatArray, FloatArray],
+    index: tuple[list[int | None], list[int | None]],
+    diameter: float | None,
 ) -> None:
-    """For a predicted marker with no pair: the one candidate near its prediction in exactly one camera.
-
-    Near = within the gate's size in pixels at the prediction's depth around
-    its projection; and no candidate of that colour near it in the other
-    camera (then the pair failed for a reason a short fill-in would not cure).
-    """
-    todo = np.flatnonzero(np.isnan(points[:, 0]) & np.isfinite(pred).all(axis=1))
-    used = {(float(u), float(v)) for u, v in np.vstack([out_l, out_r]).tolist() if math.isfinite(u)}
-    found: list[list[int | None]] = []
-    for camera, cands in (("left", left), ("right", right)):
-        proj = rig.project_camera(pred[todo], camera)
-        depth = pred[todo, 2] if camera == "left" else pred[todo] @ rig.R[2] + rig.T[2]
-        K = rig.K1 if camera == "left" else rig.K2
-        gate_px = K[0, 0] * gates[todo] / np.maximum(depth, 1e-6)
-        row: list[int | None] = []
-        for i, k in enumerate(todo.tolist()):
-            uvs = cands.uv(k)
-            if not len(uvs) or not np.isfinite(proj[i, 0]):
-                row.append(None)
-                continue
-            d = np.linalg.norm(uvs - proj[i], axis=1)
-            j = int(np.argmin(d))
-            row.append(j if d[j] <= gate_px[i] and cands.accepted[k][j].uv not in used else None)
-        found.append(row)
-    for i, k in enumerate(todo.tolist()):
-        jl, jr = found[0][i], found[1][i]
-        if jl is not None and jr is None:
-            out_l[k], index_l[k] = left.accepted[k][jl].uv, jl
-        elif jr is not None and jl is None:
-            out_r[k], index_r[k] = right.accepted[k][jr].uv, jr
+    """For each predicted marker with no pair, its candidate in one camera (in place; :mod:`.one_camera`)."""
+    todo = np.flatnonzero(np.isnan(points[:, 0]) & np.isfinite(pred).all(axis=1)).tolist()
+    used = {(float(u), float(v)) for u, v in np.vstack(out).tolist() if math.isfinite(u)}
+    for k, (camera, j) in one_camera_choices(rig, pred, gates, cameras, todo, used, diameter).items():
+        out[camera][k], index[camera][k] = cameras[camera].accepted[k][j].uv, j

@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from handpin.vision.candidate import CameraCandidates
     from handpin.vision.stereo import StereoRig
 
-__all__ = ["DIAMETER_RANGE", "MAX_AREA_RATIO", "SMEAR_SLACK", "Pairs", "all_pairs"]
+__all__ = ["DIAMETER_RANGE", "MAX_AREA_RATIO", "SMEAR_SLACK", "Pairs", "all_pairs", "fits_marker"]
 
 # With the marker's diameter given, a blob may be at most this many times the area of the marker's disc at the
 # pair's distance, times what a linear motion smear of the blob's elongation adds (docs/tracking.md): larger is a
@@ -58,6 +58,7 @@ class Pairs:
     point_rows: list[list[float]]  # points
     epipolar_rows: list[float]
     reprojection_rows: list[float]
+    diameter: float | None = None  # [m] the markers' diameter the size check used this frame; None = no check
 
 
 def all_pairs(
@@ -96,8 +97,8 @@ def all_pairs(
     f_left, f_right = float(rig.K1[0, 0]), float(rig.K2[0, 0])
     z_right_rows = [r0 * x + r1 * y + r2 * z + tz for x, y, z in point_rows]
     smears = [_smears(e_l, e_r) for e_l, e_r in zip(elongation, right_elongation, strict=True)]
-    sized = (
-        [True] * len(point_rows)
+    sized, frame_diameter = (
+        ([True] * len(point_rows), None)
         if diameter is None
         else _sized(valid, point_rows, z_right_rows, marker, (area, right_area), smears, (f_left, f_right), diameter)
     )
@@ -119,7 +120,17 @@ def all_pairs(
         point_rows,
         epipolar,
         tri.reprojection_px.tolist(),
+        frame_diameter,
     )
+
+
+def fits_marker(area: float, elongation: float, focal_px: float, z: float, diameter: float) -> bool:
+    """Whether one blob of ``area`` px and ``elongation`` fits a marker of ``diameter`` [m] at depth ``z`` [m].
+
+    The pairs' size check (``MAX_AREA_RATIO``, the blob's own smear) for a blob with no partner: larger is a
+    marker merged with a blob of its colour, whose centroid is off.
+    """
+    return z > 0 and area <= _largest_area(focal_px * diameter / z, _smear(elongation))
 
 
 def _no_pairs() -> Pairs:
@@ -147,8 +158,11 @@ def _sized(
     smears: list[tuple[float, float]],
     focal: tuple[float, float],
     nominal: float,
-) -> list[bool]:
-    """Per pair: whether both blobs' areas fit the frame's marker diameter at its distance (invalid pairs pass)."""
+) -> tuple[list[bool], float]:
+    """Per pair: whether both blobs' areas fit the frame's marker diameter at its distance (invalid pairs pass).
+
+    Also the frame's diameter [m] (:func:`_frame_diameter`).
+    """
     (area_l, area_r), (f_left, f_right) = areas, focal
     # per valid pair: the diameter [m] its blobs' areas imply, the larger of the two cameras'
     implied = [
@@ -168,7 +182,7 @@ def _sized(
             and area_r[p] <= _largest_area(f_right * d / z_right[p], smears[p][1])
         )
         for p, row in enumerate(points)
-    ]
+    ], d
 
 
 def _implied_diameter(area: float, smear: float, focal_px: float, z: float) -> float:
