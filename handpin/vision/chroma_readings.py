@@ -50,26 +50,31 @@ def neutral_tint(pixels: Image, previous: FloatArray) -> FloatArray | None:
     balance or none (whichever leaves more) is divided out, then within ``NEUTRAL_NARROW`` of the first
     estimate, so skin and colours do not count. Dark or clipped pixels tell nothing.
     """
-    px = pixels.astype(np.float32)
-    keep = (px[:, 1] >= _DARK) & (px.max(axis=1) < CLIPPED)
-    ratios = px[keep][:, [0, 2]] / px[keep][:, [1]]
+    b, g, r = pixels[:, 0], pixels[:, 1], pixels[:, 2]
+    keep = (g >= _DARK) & (np.maximum(np.maximum(b, g), r) < CLIPPED)
+    green = g[keep].astype(np.float32)
+    # B/G and R/G apart: numpy's reductions and fancy indexing along a row of 3 cost more than the arithmetic
+    ratio_b, ratio_r = b[keep].astype(np.float32) / green, r[keep].astype(np.float32) / green
     least = NEUTRAL_SHARE * len(pixels)
 
     def neutral(around: FloatArray, width: float) -> BoolArray:
-        rel = ratios / around.astype(np.float32)
-        hi = np.maximum(np.maximum(rel[:, 0], rel[:, 1]), 1.0)
-        lo = np.minimum(np.minimum(rel[:, 0], rel[:, 1]), 1.0)
+        rel_b, rel_r = ratio_b / np.float32(around[0]), ratio_r / np.float32(around[1])
+        hi = np.maximum(np.maximum(rel_b, rel_r), np.float32(1.0))
+        lo = np.minimum(np.minimum(rel_b, rel_r), np.float32(1.0))
         return np.asarray(lo >= (1.0 - width) * hi)
+
+    def middle(chosen: BoolArray) -> FloatArray:
+        values = [median(ratio_b[chosen]), median(ratio_r[chosen])]
+        return np.clip(np.array(values, np.float64), 1.0 / TINT_LEASH, TINT_LEASH)
 
     # around the last balance or (a camera that jumped) around none: where more of the scene is grey
     wide = max((neutral(start, NEUTRAL_WIDE) for start in (previous, np.ones(2))), key=np.count_nonzero)
     if np.count_nonzero(wide) < least:
         return None
-    first = np.clip(median(ratios[wide]), 1.0 / TINT_LEASH, TINT_LEASH)
-    narrow = neutral(first, NEUTRAL_NARROW)
+    narrow = neutral(middle(wide).astype(np.float32), NEUTRAL_NARROW)
     if np.count_nonzero(narrow) < least:
         return None
-    return np.clip(median(ratios[narrow]), 1.0 / TINT_LEASH, TINT_LEASH).astype(np.float64)
+    return middle(narrow)
 
 
 def median(values: FloatArray) -> FloatArray:

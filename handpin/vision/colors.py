@@ -112,16 +112,21 @@ class ColorDistance:
     def __init__(self, colors: ColorModel) -> None:
         cells = colors.cell_labels()
         n = len(MARKER_NAMES)
+        # every labelled cell's colour once, the moments per label by weighted counts: not a pass per marker
+        flat = np.flatnonzero(cells)
+        labels = cells.reshape(-1)[flat]
+        r, g, b = np.unravel_index(flat, cells.shape)
+        bgr = [v * 4.0 + 1.5 for v in (b, g, r)]  # the cells' centres
+        count = np.bincount(labels, minlength=n + 1)[1:].astype(np.float64)
+        sums = np.array([np.bincount(labels, v, n + 1)[1:] for v in bgr]).T  # (n, 3)
+        products = np.array([[np.bincount(labels, u * v, n + 1)[1:] for v in bgr] for u in bgr]).transpose(2, 0, 1)
+        seen = count > 0
         self.mean = np.zeros((n, 3))
+        self.mean[seen] = sums[seen] / count[seen, None]
+        cov = np.zeros((n, 3, 3))
+        cov[seen] = products[seen] / count[seen, None, None] - self.mean[seen, :, None] * self.mean[seen, None, :]
         self.inv_cov = np.zeros((n, 3, 3))
-        for k in range(n):
-            r, g, b = np.nonzero(cells == k + 1)
-            if len(r) == 0:
-                continue
-            bgr = np.stack([b, g, r], axis=1) * 4.0 + 1.5
-            self.mean[k] = bgr.mean(axis=0)
-            cov = np.cov(bgr.T, bias=True) if len(bgr) > 1 else np.zeros((3, 3))
-            self.inv_cov[k] = np.linalg.inv(cov + np.eye(3))
+        self.inv_cov[seen] = np.linalg.inv(cov[seen] + np.eye(3))  # the population covariance, regularised
         self._params = [
             (tuple(m), tuple(tuple(row) for row in c))
             for m, c in zip(self.mean.tolist(), self.inv_cov.tolist(), strict=True)
