@@ -9,7 +9,7 @@ brightness and tint (:func:`white_reading`). The reasoning is in ``docs/vision.m
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
@@ -77,7 +77,7 @@ def neutral_tint(pixels: Image, previous: FloatArray) -> FloatArray | None:
     return middle(narrow)
 
 
-def median(values: FloatArray) -> FloatArray:
+def median(values: npt.NDArray[np.floating[Any]]) -> FloatArray:
     """The upper median along the first axis (by partition: numpy's median costs more than it does here)."""
     middle = len(values) // 2
     return np.asarray(np.partition(values, middle, axis=0)[middle], np.float64)
