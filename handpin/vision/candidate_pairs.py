@@ -88,10 +88,8 @@ def all_pairs(
         uvs_l, uvs_r, max_reprojection_px=max_reprojection_px, max_epipolar_px=max_epipolar_px
     )
     # per pair in plain Python: a frame has a few pairs, and numpy's per-call cost would dominate
-    near, far = depth
-    valid = tri.valid.tolist()
-    point_rows = tri.points.tolist()
-    inside = [near <= z <= far for _, _, z in point_rows]  # False for NaN (failed) rows
+    valid, point_rows = tri.valid.tolist(), tri.points.tolist()
+    inside = [depth[0] <= z <= depth[1] for _, _, z in point_rows]  # False for NaN (failed) rows
     r0, r1, r2 = rig.R[2].tolist()
     tz = float(rig.T[2])
     f_left, f_right = float(rig.K1[0, 0]), float(rig.K2[0, 0])
