@@ -374,10 +374,7 @@ class Tracker:
         self._markers.confirm(learning)
 
     def _solve(self, points_cam: FloatArray, rays: OneImageRays | None) -> tuple[FloatArray, FloatArray]:
-        """The IK of this frame's markers: (6, 3) targets [m, model frame] and (6,) errors [m], NaN unregistered.
-
-        Markers seen in one image are fitted on their rays (``rays``); their points become the IK's.
-        """
+        """The IK of this frame's markers (one-image ones on their rays): (6, 3) targets [m, model], (6,) errors [m]."""
         if self.registration is None:
             n = len(self.hand.marker_names)
             self.stats.iterations, self.stats.converged = 0, False
@@ -385,9 +382,11 @@ class Tracker:
         reg = self.registration
         targets = reg.apply(points_cam)
         model_rays = None if rays is None or not rays.valid.any() else rays_in_model(reg, rays)
-        result = self._pose.solve(targets, model_rays)
+        result = self._pose.solve(targets, model_rays, self.stats.filled)
+        dropped = self.stats.filled & ~np.isfinite(targets).all(axis=1)  # a filled-in marker the model refused
+        self.stats.filled, self.stats.triangulated = self.stats.filled & ~dropped, self.stats.triangulated & ~dropped
         if model_rays is not None:
             one = rays.valid  # type: ignore[union-attr]  # model_rays only with rays
-            self.stats.points_cam[one] = reg.inverse_apply(targets[one])
+            self.stats.points_cam[one] = reg.inverse_apply(targets[one])  # their points: the IK's
         self.stats.iterations, self.stats.converged = result.iterations, result.converged
         return targets, result.marker_error

@@ -72,6 +72,30 @@ def test_the_ik_puts_a_one_image_marker_on_its_ray_where_the_model_reaches():
     np.testing.assert_allclose(targets[k], nearest_on_rays(targets[[k]], origin[None], direction[None])[0])
 
 
+def test_a_filled_in_marker_the_model_cannot_meet_is_dropped_and_the_frame_fitted_without_it():
+    hand = load_hand()
+    rng = np.random.default_rng(4)
+    q_true = hand.clip(0.3 * (hand.lower + hand.upper) + rng.normal(0.0, 0.05, hand.model.nq))
+    truth = hand.marker_positions(q_true)
+    run_away = truth.copy()
+    out = (truth[4] - truth[0]) / np.linalg.norm(truth[4] - truth[0])
+    run_away[4] += 0.05 * out  # the ring's extrapolation, 50 mm further out than the finger reaches
+    near = truth.copy()
+    near[4] += [0.0, 0.0, 0.002]  # a good guess
+    guessed = np.array([False, False, False, False, True, False])
+    solutions = {}
+    for name, targets, flags in (("off", run_away, guessed), ("kept", run_away, None), ("near", near, guessed)):
+        solver = PoseSolver(hand, CCDConfig(), None)
+        solver.q = q_true.copy()
+        targets = targets.copy()
+        solutions[name] = (solver.solve(targets, guessed=flags), targets)
+    result, targets = solutions["off"]
+    assert np.isnan(targets[4]).all() and np.isnan(result.marker_error[4])  # dropped
+    assert 1e3 * np.nanmax(result.marker_error) < 1.0  # and the measured ones fitted without its pull
+    assert 1e3 * np.nanmax(solutions["kept"][0].marker_error[[0, 1, 2, 3, 5]]) > 1.0  # measured: it pulls them
+    assert np.isfinite(solutions["near"][1][4]).all()  # a guess the model meets stays
+
+
 def test_compact_part_drops_a_thin_structure_touching_the_disc_and_keeps_its_centroid():
     disc = np.zeros((80, 120), np.uint8)
     cv2.circle(disc, (40, 40), 9, 255, -1)

@@ -9,13 +9,18 @@ import numpy as np
 from handpin.filters import OneEuroFilter
 from handpin.ik.ccd import solve_ccd
 from handpin.ik.config import CCDConfig
+from handpin.registration.neutral_check import OFF_MM
 from handpin.stages.one_image import nearest_on_rays
 
 if TYPE_CHECKING:
     from handpin.ik.problem import IKResult
     from handpin.model import HandModel
     from handpin.stages.config import SmoothingConfig
-    from handpin.types import FloatArray
+    from handpin.types import BoolArray, FloatArray
+
+# A filled-in marker (a guess from its last sightings) the model cannot meet within this [m] together with the
+# others is a wrong guess: the registration's bound for a marker off its place on a real hand.
+GUESS_OFF_M = OFF_MM / 1e3
 
 
 class PoseSolver:
@@ -45,7 +50,12 @@ class PoseSolver:
             self._filter.reset()
         self.restart()
 
-    def solve(self, targets: FloatArray, rays: tuple[FloatArray, FloatArray] | None = None) -> IKResult:
+    def solve(
+        self,
+        targets: FloatArray,
+        rays: tuple[FloatArray, FloatArray] | None = None,
+        guessed: BoolArray | None = None,
+    ) -> IKResult:
         """Fit the model's markers to ``targets`` (6, 3) [m, model frame], from the last solution.
 
         ``rays``: (origins, unit directions), (6, 3) each [model frame], of markers seen in one image
@@ -53,7 +63,22 @@ class PoseSolver:
         without them first; each one then aims at its ray (its point nearest the model's marker,
         re-chosen as the fit goes: :func:`~handpin.ik.ccd.solve_ccd`'s ``rays``). ``targets`` gets
         those rows, the rays' points nearest the final model's markers (in place).
+
+        ``guessed``: (6,) the targets filled in rather than measured. One the fit leaves further
+        than :data:`GUESS_OFF_M` from its marker is dropped (its ``targets`` row becomes NaN) and
+        the frame is fitted again without it: an extrapolation that ran away from a fast finger
+        would otherwise drag the measured markers' fit along.
         """
+        start = self.q
+        result = self._solve(targets, rays)
+        if guessed is not None and (off := guessed & (result.marker_error > GUESS_OFF_M)).any():
+            targets[off] = np.nan
+            self.q = start
+            result = self._solve(targets, rays)
+        return result
+
+    def _solve(self, targets: FloatArray, rays: tuple[FloatArray, FloatArray] | None) -> IKResult:
+        """One fit of ``targets`` (and ``rays``) from the last solution, as :meth:`solve` describes."""
         one = None if rays is None else np.isfinite(rays[0]).all(axis=1)
         if rays is None or one is None or not one.any():
             result = solve_ccd(self.hand, targets, q0=self.q, config=self._config)
