@@ -57,11 +57,12 @@ def _open_sink(output: str, poses: Poses, fps: float | None) -> Sink:
 
 
 def _joint_names(poses: Poses) -> tuple[str, ...]:
-    if poses.header is not None and poses.header.get("joint_names"):
-        return tuple(poses.header["joint_names"])
-    for frame in poses.frames:
-        if frame.get("q"):
-            return tuple(frame["q"])
+    """The header's joint names, else the first frame's ``q`` keys, else the model's."""
+    from handpin.report.series import names_in_records
+
+    names = names_in_records(poses.header, "joint_names", poses.frames, ("q",))
+    if names:
+        return names
     from handpin.model import load_hand
 
     return load_hand().joint_names

@@ -230,13 +230,8 @@ def _draw_residuals(figure: Figure | SubFigure, series: ReportSeries) -> None:
     (ax,) = _time_axes(figure, series, 1)
     for m, name in enumerate(series.marker_names):
         ax.plot(series.t, series.residual_mm[:, m], color=MARKER_COLORS.get(name, f"C{m}"), lw=1, label=name)
-    ax.set_ylabel("mm")
-    if _has_values(series.residual_mm) and np.nanmax(series.residual_mm) > 0:
-        ax.set_yscale("log")  # a marker taken for another (tens of mm) beside the usual fraction of one
-        ax.set_ylabel("mm (log)")
-        _legend(ax, len(series.marker_names))
-    else:
-        _say_none(ax)
+    # log: a marker taken for another (tens of mm) beside the usual fraction of one
+    _log_axis_or_none(ax, series.residual_mm, "mm", len(series.marker_names))
 
 
 def _draw_timing(figure: Figure | SubFigure, series: ReportSeries) -> None:
@@ -245,14 +240,20 @@ def _draw_timing(figure: Figure | SubFigure, series: ReportSeries) -> None:
         stages.plot(series.t, series.stage_ms[:, s], lw=1, label=name)
     totals.plot(series.t, series.total_ms, color="k", lw=1, label="total of the stages")
     totals.plot(series.t, series.latency_ms, color="tab:purple", lw=1, label="latency: capture to output")
-    for ax, values in ((stages, series.stage_ms), (totals, np.concatenate([series.total_ms, series.latency_ms]))):
-        ax.set_ylabel("ms")
-        if _has_values(values) and np.nanmax(values) > 0:
-            ax.set_yscale("log")  # a registration's hundreds of ms and a filter's microseconds on one axis
-            ax.set_ylabel("ms (log)")
-            _legend(ax, 6)
-        else:
-            _say_none(ax)
+    # log: a registration's hundreds of ms and a filter's microseconds on one axis
+    _log_axis_or_none(stages, series.stage_ms, "ms", 6)
+    _log_axis_or_none(totals, np.concatenate([series.total_ms, series.latency_ms]), "ms", 6)
+
+
+def _log_axis_or_none(ax: Axes, values: FloatArray, unit: str, legend_columns: int) -> None:
+    """A log y axis in ``unit`` with the legend when ``values`` has a positive value, else the axis says none."""
+    ax.set_ylabel(unit)
+    if _has_values(values) and np.nanmax(values) > 0:
+        ax.set_yscale("log")
+        ax.set_ylabel(f"{unit} (log)")
+        _legend(ax, legend_columns)
+    else:
+        _say_none(ax)
 
 
 def _draw_delay(figure: Figure | SubFigure, series: ReportSeries) -> None:

@@ -131,8 +131,8 @@ def report_series(
     """
     if not frames:
         raise InputError("the file has no frame records (only a header or registrations?)")
-    joints = _names(header, "joint_names", frames, ("q",)) or tuple(JOINT_LIMITS_DEG)
-    markers = _names(header, "marker_names", frames, ("markers", "marker_error_mm")) or MARKER_NAMES
+    joints = names_in_records(header, "joint_names", frames, ("q",)) or tuple(JOINT_LIMITS_DEG)
+    markers = names_in_records(header, "marker_names", frames, ("markers", "marker_error_mm")) or MARKER_NAMES
     stage_keys = (k for f in frames if isinstance(f.get("ms"), dict) for k in f["ms"])  # a bad "ms": _row says
     stages = tuple(dict.fromkeys(k for k in stage_keys if k not in (TOTAL, LATENCY)))
     rows: list[dict[str, Any]] = []
@@ -191,7 +191,7 @@ def _series(
     )
 
 
-def _names(
+def names_in_records(
     header: Mapping[str, Any] | None, key: str, frames: Sequence[Mapping[str, Any]], fields: tuple[str, ...]
 ) -> tuple[str, ...]:
     """The header's list of names, else the keys of the first record that has one of ``fields``."""

@@ -221,6 +221,22 @@ class NodePlacer:
         return [*joints, *targets, *residuals]
 
 
+def check_markers(markers: ArrayLike, frames: int | None = None) -> FloatArray:
+    """``markers`` as a (6, 3) float array [m, model frame] in MARKER_NAMES order, or (frames, 6, 3) per frame.
+
+    NaN rows are markers not measured; any other shape is an InputError saying what is expected.
+    """
+    arr = np.asarray(markers, dtype=np.float64)
+    shape = (len(MARKER_NAMES), 3) if frames is None else (frames, len(MARKER_NAMES), 3)
+    if arr.shape != shape:
+        per = "" if frames is None else " per frame"
+        raise InputError(
+            f"markers must be {shape} metres{per} in the order {MARKER_NAMES} (NaN rows for markers not measured), "
+            f"got shape {arr.shape}"
+        )
+    return arr
+
+
 class HandScene:
     """The hand, its markers and residuals in a meshcat viewer; :meth:`draw` updates them.
 
@@ -324,16 +340,6 @@ class HandScene:
         )
         node.set_transform(mMc)
 
-    def check_targets(self, targets: ArrayLike) -> FloatArray:
-        """``targets`` as a (6, 3) float array in MARKER_NAMES order [m, model frame]; NaN rows = not seen."""
-        arr = np.asarray(targets, dtype=float)
-        if arr.shape != (len(MARKER_NAMES), 3):
-            raise InputError(
-                f"targets must be ({len(MARKER_NAMES)}, 3) metres in the order {MARKER_NAMES} "
-                f"(NaN rows for unseen markers), got shape {arr.shape}"
-            )
-        return arr
-
     def draw(self, q: ArrayLike, targets: ArrayLike | None = None, stamp: int | None = None) -> int:
         """Show the model at ``q`` (27,) [rad] and the measured markers ``targets`` (6, 3) [m] or None.
 
@@ -343,7 +349,7 @@ class HandScene:
         skipping nodes that did not move.
         """
         q = self.hand.check_q(q)
-        measured = None if targets is None else self.check_targets(targets)
+        measured = None if targets is None else check_markers(targets)
         for path, matrix in zip(self._paths, self.placer.placements(q, measured), strict=True):
             self._send(path, matrix)
         self.stamp = self.stamp + 1 if stamp is None else int(stamp)

@@ -17,9 +17,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from handpin.exceptions import InputError
-from handpin.model import MARKER_NAMES
 from handpin.viz.camera import ViewCamera
-from handpin.viz.drawing import ROOT, NodePlacer, ready_js
+from handpin.viz.drawing import ROOT, NodePlacer, check_markers, ready_js
 
 if TYPE_CHECKING:
     import meshcat
@@ -132,17 +131,6 @@ class ReplayClip:
                 {"path": f"{root_path}/{path}", "clip": {"fps": self.fps, "name": "default", "tracks": tracks}}
             )
         return animations
-
-
-def check_markers(markers: ArrayLike, frames: int) -> FloatArray:
-    """``markers`` as (frames, 6, 3) [m, model frame]; NaN rows are markers not measured."""
-    arr = np.asarray(markers, dtype=np.float64)
-    if arr.shape != (frames, len(MARKER_NAMES), 3):
-        raise InputError(
-            f"markers must be ({frames}, {len(MARKER_NAMES)}, 3) metres per frame in the order {MARKER_NAMES}, "
-            f"got shape {arr.shape}"
-        )
-    return arr
 
 
 def build_clip(hand: HandModel, q: ArrayLike, markers: ArrayLike, fps: float) -> ReplayClip:
