@@ -11,7 +11,8 @@ also with both cameras' auto exposure and white balance wandering
 a mirrored hand (a left hand rendered, the right-hand model tracked) and
 swapped cameras, which must not register; and data the scene was not tuned on
 (another hand length, another seed family, random joint trajectories instead
-of natural motions; clean and in a room). Each runs through handpin's
+of natural motions; clean and in a room); and the hand over real photographs (scikit-image's ``PHOTOS``,
+through MJPG at quality 85 and a wide lens's vignetting; none without scikit-image). Each runs through handpin's
 pipeline (adaptive colours, the default), handpin's with the fixed default
 colour table, and the 2004 paper's (``TrackerConfig.paper()``), on the same
 frames.
@@ -24,13 +25,22 @@ of their colour is in its view, the share of those views reported missing;
 detection (with assignment and triangulation) ms per stereo pair; and the
 tracker's registration message.
 
-A blob counts as *used* for a marker in a camera when the tracker's centroid
-there (``FrameStats.uv_left`` / ``uv_right``; for a tracker without them, the
-detector's centroid) went into a triangulated marker. It is *wrong* when the
-marker is truly hidden in that camera (coverage 0), or when it lies farther from
-the marker's true projection than max(3 px, half the marker's apparent radius)
-(max(3 px, the radius + 1 px) for a marker less than half in sight, whose
-visible part is a sliver of its disc).
+A blob counts as *used* for a marker in a camera when that camera's own sighting went into the marker's
+measurement: the marker has a 3-D point (``FrameStats.triangulated``) and the camera saw it
+(``FrameStats.seen_left`` / ``seen_right``: after the partly-covered correction, which drops a sliver it
+cannot centre). A marker triangulated from both images uses both; one placed on its ray from one image
+(``marker_state`` ``one``) uses that image only; a camera's fill-in of a short occlusion is no blob. The
+used blob is the chosen candidate (``FrameStats.uv_left`` / ``uv_right``, its ``area`` from
+``FrameStats.candidates``). It is *wrong* ("not that marker") when
+
+- the marker is truly hidden in that camera (coverage 0: nothing of it is in that image), or
+- its centroid lies off the marker's disc: farther than the apparent radius + 1 px from the true
+  projection (a blob of the marker's visible pixels, however small a part, has its centroid on the disc), or
+- it is larger than the marker's visible part can be, more than ``coverage * pi r^2`` plus a one-pixel
+  rim (``2 pi r``) [px], and its centroid is more than ``MERGE_SHIFT_PX`` from the centroid of the marker's
+  pixels in sight (``FrameTruth.visible_uv_*``): the marker merged with a blob of its colour, whose centroid is
+  pulled off (a rim of colour all round, from MJPG or an antialiased edge, leaves the centroid; the scenes
+  here have no motion blur).
 """
 
 from __future__ import annotations
@@ -38,7 +48,7 @@ from __future__ import annotations
 import argparse
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING, Callable, NamedTuple
 
 import numpy as np
 
@@ -49,17 +59,25 @@ if TYPE_CHECKING:
     from handpin.synthetic.evaluation import Accuracy, TrackedFrames
     from handpin.synthetic.scenarios import Scenario
     from handpin.synthetic.scene import FrameTruth
-    from handpin.tracker import Tracker, TrackerConfig
-    from handpin.types import BoolArray, FloatArray, Image
+    from handpin.tracker import FrameStats, TrackerConfig
+    from handpin.types import FloatArray
     from handpin.vision.colors import Colors
 
 FPS = 30.0
 DRIFT_SCENARIO = "room, auto exposure + white balance"
-NO_OBJECT = "no object"  # a wrong centroid on no room object: the marker's own blob, off its centre (a sliver)
+NO_OBJECT = "no object"  # a wrong centroid on no room object of the marker's colour
+HIDDEN, OFF, LARGER = "hidden", "off the marker", "merged"  # why a used blob is not the marker (wrong_blobs)
+# [px] a blob larger than its marker's visible part is another blob merged with it only when its centroid is pulled
+# off the visible part's by more than this: MJPG's half-resolution chroma and the antialiased edge add a rim of
+# the marker's colour all round, which moves the centroid by a fraction of a pixel
+MERGE_SHIFT_PX = 1.0
 UNSEEN_HAND_LENGTH = 0.17  # [m] a hand the defaults were not chosen on
 UNSEEN_SEED_OFFSET = 1000  # the unseen scenario's seeds: another family than the tuning seeds
 DETECTION_STAGES = ("detect", "assign", "triangulate")  # summed per frame where the tracker reports them
 CAMERAS = ("L", "R")
+# scikit-image's photographs behind the hand (the validation's motorcycle stays out): a colourful portrait with red,
+# blue and yellow, and a cup on a wooden table (warm, skin-like browns)
+PHOTOS = ("astronaut", "coffee")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -103,23 +121,34 @@ class Run:
         return self.tracked.registered_at
 
 
-def _capture_detections(tracker: Tracker) -> Callable[[], tuple[FloatArray, FloatArray] | None]:
-    """The centroids a tracker used per camera in its last frame: its stats, else the detector's output."""
-    if hasattr(tracker.stats, "uv_left") and hasattr(tracker.stats, "uv_right"):
-        return lambda: (
-            np.asarray(getattr(tracker.stats, "uv_left", None), float),
-            np.asarray(getattr(tracker.stats, "uv_right", None), float),
-        )
-    captured: dict[str, tuple[FloatArray, FloatArray]] = {}
-    detect = tracker.detect
+class UsedBlobs(NamedTuple):
+    """Per camera (left, right) the blobs a frame's markers were measured from.
 
-    def recording(left: Image, right: Image) -> tuple[FloatArray, FloatArray]:
-        uv = detect(left, right)
-        captured["uv"] = (np.asarray(uv[0], float), np.asarray(uv[1], float))
-        return uv
+    Attributes:
+        uv: (6, 2) each used blob's centroid as chosen [px] (NaN where that camera's blob was not used).
+        area: (6,) its area [px] (NaN where not used, or unknown: the paper's pipeline keeps no candidates).
+    """
 
-    setattr(tracker, "detect", recording)  # noqa: B010  # an instance attribute shadows the method
-    return lambda: captured.get("uv")
+    uv: tuple[FloatArray, FloatArray]
+    area: tuple[FloatArray, FloatArray]
+
+
+def used_blobs(stats: FrameStats) -> UsedBlobs:
+    """The blobs behind a frame's measured markers: a camera's own sighting of a marker with a 3-D point."""
+    uv_out, area_out = [], []
+    for c, (uv, seen) in enumerate(((stats.uv_left, stats.seen_left), (stats.uv_right, stats.seen_right))):
+        used = np.asarray(stats.triangulated, bool) & np.asarray(seen, bool) & np.isfinite(uv).all(axis=1)
+        uv_c = np.where(used[:, None], np.asarray(uv, float), np.nan)
+        area = np.full(len(uv_c), np.nan)
+        if stats.candidates is not None:
+            found = stats.candidates[c]
+            for k in np.flatnonzero(used):
+                blobs = [*found.accepted[k], *(b for b in found.rejected if b.marker == k)]
+                near = [b for b in blobs if abs(b.uv[0] - uv_c[k, 0]) + abs(b.uv[1] - uv_c[k, 1]) < 1e-6]
+                area[k] = near[0].area if near else np.nan
+        uv_out.append(uv_c)
+        area_out.append(area)
+    return UsedBlobs((uv_out[0], uv_out[1]), (area_out[0], area_out[1]))
 
 
 def _what_was_used(truth: FrameTruth, marker: int, camera: str, uv: FloatArray) -> str:
@@ -136,38 +165,62 @@ def _what_was_used(truth: FrameTruth, marker: int, camera: str, uv: FloatArray) 
     return f"{obj.place} {obj.size} {obj.kind}"
 
 
-def _score_frame(
-    run: Run,
-    truth: FrameTruth,
-    used_uv: tuple[FloatArray, FloatArray] | None,
-    triangulated: BoolArray,
-    names: tuple[str, ...],
-) -> None:
-    """Count a frame's wrong blobs and hidden-with-look-alike views."""
-    if used_uv is None:
-        return
+def wrong_blobs(
+    uv: FloatArray,
+    area: FloatArray,
+    true_uv: FloatArray,
+    visible_uv: FloatArray,
+    coverage: FloatArray,
+    radius: FloatArray,
+) -> list[str | None]:
+    """Per marker why the used blob of one camera is not the marker (``HIDDEN``, ``OFF``, ``LARGER``), else None.
+
+    ``uv`` (6, 2) and ``area`` (6,) of the used blobs (NaN = none used; an unknown area is not checked),
+    against the marker's truth in that image: ``true_uv`` (6, 2) and ``visible_uv`` (6, 2, the centroid of
+    its pixels in sight) [px], ``coverage`` (6,), ``radius`` (6,) [px].
+    """
+    out: list[str | None] = []
+    for k in range(len(uv)):
+        if not np.isfinite(uv[k]).all():
+            out.append(None)
+        elif coverage[k] <= 0.0:
+            out.append(HIDDEN)
+        elif not np.linalg.norm(uv[k] - true_uv[k]) <= radius[k] + 1.0:  # NaN truth: off
+            out.append(OFF)
+        elif (
+            area[k] > np.pi * radius[k] * (coverage[k] * radius[k] + 2.0)
+            and np.linalg.norm(uv[k] - visible_uv[k]) > MERGE_SHIFT_PX
+        ):
+            out.append(LARGER)
+        else:
+            out.append(None)
+    return out
+
+
+def score_frame(run: Run, truth: FrameTruth, used: UsedBlobs, names: tuple[str, ...]) -> None:
+    """Count a frame's wrong blobs (:func:`wrong_blobs`) and hidden-with-look-alike views into ``run``."""
     wrong_here = on_object = False
     per_camera = (
-        (truth.uv_left, truth.coverage_left, truth.radius_left, "left"),
-        (truth.uv_right, truth.coverage_right, truth.radius_right, "right"),
+        (truth.uv_left, truth.visible_uv_left, truth.coverage_left, truth.radius_left, "left"),
+        (truth.uv_right, truth.visible_uv_right, truth.coverage_right, truth.radius_right, "right"),
     )
-    for c, (uv, (true_uv, coverage, radius, camera)) in enumerate(zip(used_uv, per_camera, strict=True)):
-        used = np.isfinite(uv).all(axis=1) & np.asarray(triangulated, bool)
+    for c, (true_uv, visible_uv, coverage, radius, camera) in enumerate(per_camera):
+        uv = used.uv[c]
         r = np.full(len(uv), 5.0) if radius is None else np.asarray(radius, float)
-        tol = np.where(coverage >= 0.5, np.maximum(3.0, 0.5 * r), np.maximum(3.0, r + 1.0))
-        far = np.linalg.norm(np.nan_to_num(uv - true_uv, nan=1e9), axis=1) > tol
-        wrong = used & ((coverage <= 0.0) | far)
-        for k in np.flatnonzero(wrong):
+        seen_uv = true_uv if visible_uv is None else visible_uv
+        for k, why in enumerate(wrong_blobs(uv, used.area[c], true_uv, seen_uv, coverage, r)):
+            if why is None:
+                continue
             counts = run.wrong_by.setdefault(f"{names[k]} {CAMERAS[c]}", {})
-            what = _what_was_used(truth, int(k), camera, uv[k])
-            counts[what] = counts.get(what, 0) + 1
+            what = _what_was_used(truth, k, camera, uv[k])
+            counts[f"{what} ({why})"] = counts.get(f"{what} ({why})", 0) + 1
             on_object |= what != NO_OBJECT
-        wrong_here |= bool(wrong.any())
+            wrong_here = True
         if truth.clutter is not None:
-            for k in np.flatnonzero(coverage <= 0.0):
-                if len(truth.clutter.lookalikes(int(k), camera)):
+            for hidden in np.flatnonzero(coverage <= 0.0).tolist():
+                if len(truth.clutter.lookalikes(hidden, camera)):
                     run.hidden_views += 1
-                    run.hidden_missing += int(not used[k])
+                    run.hidden_missing += int(not np.isfinite(uv[hidden]).all())
     run.wrong_frames += int(wrong_here)
     run.object_frames += int(on_object)
 
@@ -191,21 +244,20 @@ def run_scenario(scenario: Scenario, configs: dict[str, tuple[TrackerConfig, Cal
     from handpin.tracker import Tracker
 
     hand = scenario.tracked_hand
-    runs, trackers, captures, logs = [], [], [], []
+    runs, trackers, logs = [], [], []
     for name, (config, colors) in configs.items():
         messages: list[str] = []
         tracker = Tracker(hand, scenario.scene.rig, colors(), None, config, log=messages.append)
         runs.append(Run(scenario.name, name))
         trackers.append(tracker)
-        captures.append(_capture_detections(tracker))
         logs.append(messages)
     for index, t, left, right, truth in scenario.frames():
         frame = StereoFrame(index, t, left, right)
-        for run, tracker, capture in zip(runs, trackers, captures, strict=True):
+        for run, tracker in zip(runs, trackers, strict=True):
             record = tracker.step(frame)
             run.frames += 1
             run.detect_ms.append(sum(record.ms.get(s, 0.0) for s in DETECTION_STAGES))
-            _score_frame(run, truth, capture(), tracker.stats.triangulated, hand.marker_names)
+            score_frame(run, truth, used_blobs(tracker.stats), hand.marker_names)
             if not np.any(truth.q):  # the neutral hold
                 run.hold_markers.append(int(np.count_nonzero(tracker.stats.triangulated)))
             if tracker.registered:
@@ -254,6 +306,31 @@ def build_scenarios(hand: HandModel, seconds: float, seed: int) -> list[Scenario
         Scenario(
             "unseen, room", SyntheticScene(other, seed=unseen_seed, room=RoomClutter()), q_other, hand=hand, fps=FPS
         ),
+        *_photo_scenarios(hand, q, seed),
+    ]
+
+
+def _photo_scenarios(hand: HandModel, q: FloatArray, seed: int) -> list[Scenario]:
+    """The hand over scikit-image's photographs (``PHOTOS``), sent as MJPG through a wide lens; none without it."""
+    from handpin.synthetic import SyntheticScene
+    from handpin.synthetic.camera_effects import CameraEffects
+    from handpin.synthetic.scenarios import Scenario
+
+    try:
+        from skimage import data
+    except ImportError:
+        return []
+    effects = CameraEffects(jpeg_quality=85, vignetting=0.3)
+    return [
+        Scenario(
+            f"photo: {name}",
+            SyntheticScene(
+                hand, seed=seed, backdrop=np.ascontiguousarray(getattr(data, name)()[..., ::-1]), effects=effects
+            ),
+            q,
+            fps=FPS,
+        )
+        for name in PHOTOS
     ]
 
 

@@ -28,7 +28,7 @@ from handpin.exceptions import InputError
 from handpin.registration.similarity import Registration
 from handpin.synthetic.camera_effects import CameraDrift, CameraEffects, interpolate_q
 from handpin.synthetic.images import cluttered_background, photo_background
-from handpin.synthetic.render import Camera, HandRenderer, Light
+from handpin.synthetic.render import Camera, HandRenderer, Light, visible_centroids
 from handpin.synthetic.rig import rig_for_hand
 
 if TYPE_CHECKING:
@@ -139,6 +139,8 @@ class FrameTruth:
         visible_left, visible_right: (6,) bool, coverage >= ``render.VISIBLE_COVERAGE``.
         radius_left, radius_right: (6,) apparent marker radii in each image [px].
         clutter: where each room object is in this frame (None without a room).
+        visible_uv_left, visible_uv_right: (6, 2) [px] the centroid of each marker's pixels in sight
+            (NaN where none is; None: not known).
         t_right: when the right image was exposed [s]; ``t`` plus the scene's right-camera delay
             (``q``, ``markers``, ``keypoints`` and ``markers_camera`` are of ``t``, the left
             image's instant; ``uv_right`` and the right camera's coverage are of ``t_right``).
@@ -160,6 +162,8 @@ class FrameTruth:
     radius_right: FloatArray | None = None
     clutter: ClutterTruth | None = None
     t_right: float | None = None
+    visible_uv_left: FloatArray | None = None
+    visible_uv_right: FloatArray | None = None
 
     def swapped(self) -> FrameTruth:
         """The truth of the same frame with its two images exchanged (left <-> right).
@@ -177,6 +181,8 @@ class FrameTruth:
             visible_right=self.visible_left,
             radius_left=self.radius_right,
             radius_right=self.radius_left,
+            visible_uv_left=self.visible_uv_right,
+            visible_uv_right=self.visible_uv_left,
             clutter=None if self.clutter is None else self.clutter.swapped(),
         )
 
@@ -308,6 +314,8 @@ class SyntheticScene:
             radius_right=views[1].radius_px,
             clutter=None if self.room is None else self._clutter_truth(float(t), t_right, views),
             t_right=t_right,
+            visible_uv_left=visible_centroids(views[0]),
+            visible_uv_right=visible_centroids(views[1]),
         )
         return left, right, truth
 
