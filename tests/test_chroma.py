@@ -171,6 +171,25 @@ def test_adaptation_cannot_wander_onto_another_colour():
     assert model.drifted() == ["ring"]
 
 
+def test_a_white_learnt_among_warm_greys_takes_its_own_tint_and_stays_white():
+    """The scene's greys are warm (R/G 1.21: beige walls, skin), the white marker is neutral: taken as the
+    white's tint, the greys' balance would leave it more saturated than the learnt white's limit (0.15), and
+    the white would be lost to a sliver of its disc, and no longer confirmed; learnt, its tint is its own."""
+    model = ChromaModel.default()
+    rng = np.random.default_rng(5)
+    image = add_sensor_noise(discs((128, 128, 155), colors=((220, 220, 220), *MARKER_BGR[1:])), rng, 2.0)
+    box = (CENTERS[0][0] - RADIUS, CENTERS[0][1] - RADIUS, 2 * RADIUS + 1, 2 * RADIUS + 1)
+    white = disc_mask(CENTERS[0], RADIUS - 1)
+    for _ in range(30):
+        for _ in range(BALANCE_EVERY):
+            model.observe(image)
+        if np.mean(model.label(image)[white] == 1) >= 0.5:  # as the tracker: confirmed only when found
+            model.adapt(image, [(0, box)])
+    assert model.scene_tint[1] > 1.15  # the greys say warm
+    np.testing.assert_allclose(model.tint, [1.0, 1.0], atol=0.03)
+    assert np.mean(model.label(image)[white] == 1) >= 0.9
+
+
 def test_white_adapts_its_tint_within_the_leash():
     model = ChromaModel.default()
     rng = np.random.default_rng(2)

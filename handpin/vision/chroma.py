@@ -75,6 +75,7 @@ class ChromaState:
             scales both, so the ratio holds while the white is not seen); NaN = none yet.
         level: the scene's level [8-bit] of the last ``observe()``; NaN = none yet.
         white_count: observations of the white in a row, each within ``DRIFT_MEMORY`` adapt calls.
+        own_tint, own_count: the mean B/G, R/G of the white's own readings in those (to ``WHITE_LEARNT``), how many.
         observed: (6, 3) each marker's last observation: hue offset [deg], S, NaN; the white's B/G, R/G, S'.
         seen: (6,) the adapt call of each marker's last observation.
         balance_at: the observe call of the last balance the scene's greys gave.
@@ -87,15 +88,19 @@ class ChromaState:
     white_gain: float = math.nan
     level: float = math.nan
     white_count: int = 0
+    own_tint: FloatArray = field(default_factory=lambda: np.ones(2))
+    own_count: int = 0
     observed: FloatArray = field(default_factory=lambda: np.full((_N, 3), np.nan))
     seen: IntArray = field(default_factory=lambda: np.full(_N, _NEVER))
     balance_at: int = _NEVER
 
-    def learn_white(self, level: float, ratios: list[float] | None, rate: float, call: int) -> None:
+    def learn_white(self, level: float, ratios: list[float] | None, rate: float, call: int, sat_max: float) -> None:
         """The white's brightness, and its tint (B/G, R/G) a step towards the ``ratios`` it was seen with.
 
         A white whose pixels gave no ratios (mostly clipped) is neutral as far as the camera can
-        tell: its brightness counts and it counts as seen, but its tint stays.
+        tell: its brightness counts and it counts as seen, but its tint stays. At the ``WHITE_LEARNT``-th
+        observation in a row, a white whose own readings (``own_tint``) the tint so far (the scene's greys: warm
+        walls, skin) leaves more saturated than ``sat_max`` (the learnt white's limit) takes them as its tint.
         """
         self.white_level = (
             level if math.isnan(self.white_level) else self.white_level + rate * (level - self.white_level)
@@ -104,8 +109,15 @@ class ChromaState:
             gain = level / self.level
             self.white_gain = gain if math.isnan(self.white_gain) else self.white_gain + rate * (gain - self.white_gain)
         if call - self.seen[0] > DRIFT_MEMORY:
-            self.white_count = 0  # lost for a while: the tint may be stale
+            self.white_count = self.own_count = 0  # lost for a while: the tint may be stale
         self.white_count += 1
+        if ratios is not None and self.white_count <= WHITE_LEARNT:
+            self.own_count += 1
+            self.own_tint = self.own_tint + (np.asarray(ratios) - self.own_tint) / self.own_count
+        if self.white_count == WHITE_LEARNT and self.own_count:  # learnt: not left outside its own limit
+            corrected = (float(self.own_tint[0] / self.tint[0]), 1.0, float(self.own_tint[1] / self.tint[1]))
+            if 1.0 - min(corrected) / max(corrected) > sat_max:
+                self.tint = np.clip(self.own_tint, 1.0 / TINT_LEASH, TINT_LEASH)
         if ratios is None:
             self.observed[0] = [math.nan, math.nan, 0.0]
             return
@@ -391,7 +403,7 @@ class ChromaModel:
             if not len(pixels):
                 continue
             if k == 0:
-                learnt.learn_white(*white_reading(pixels), self.white_rate, self._calls)
+                learnt.learn_white(*white_reading(pixels), self.white_rate, self._calls, self.white.sat_max_learnt)
             elif not learnt.learn_hue(k, next(hues), self.rate):
                 continue
             learnt.seen[k] = self._calls
