@@ -9,7 +9,7 @@ import pytest
 import handpin
 from handpin.exceptions import CalibrationError, InputError
 from handpin.registration.hand_length import fit_hand_length
-from handpin.registration.neutral_check import check_neutral_fit
+from handpin.registration.neutral_check import MAX_NEUTRAL_RMS_MM, check_neutral_fit
 from handpin.registration.neutral_fit import estimate_registration
 from handpin.registration.similarity import Registration, umeyama
 from handpin.synthetic import SyntheticScene
@@ -259,11 +259,11 @@ def test_neutral_check_refuses_a_displaced_marker_and_names_it(neutral, marker):
     displaced = samples.copy()
     displaced[:, handpin.MARKER_NAMES.index(marker)] += 0.015 * _back_normal(samples)
     check = check_neutral_fit(HANDS["right"], displaced, camera_centers=centers)
-    assert not check.ok and check.fit.rms_mm > 4.0
+    assert not check.ok and check.fit.rms_mm > MAX_NEUTRAL_RMS_MM
     match = re.search(r"the (\w+) marker is (\d+) mm off its place", check.message)
     assert match and match[1] == marker and 12 <= int(match[2]) <= 18
     assert check.message.startswith("neutral pose not accepted (residual ")
-    assert "limit 4.0 mm" in check.message and "\n" not in check.message
+    assert f"limit {MAX_NEUTRAL_RMS_MM:.1f} mm" in check.message and "\n" not in check.message
 
 
 def test_neutral_check_fits_the_size_of_a_smaller_or_larger_hand(neutral):
@@ -317,7 +317,9 @@ def test_neutral_check_registers_without_one_displaced_marker(neutral, marker, s
     check = check_neutral_fit(HANDS["right"], displaced, camera_centers=centers, leave_out_one=True)
     assert check.ok and check.left_out == k and 12 <= check.left_out_mm <= 18
     assert check.message.startswith(f"neutral pose accepted without the {marker} marker (")
-    assert "mm off): residual" in check.message and "of the other 5 (limit 4.0 mm)" in check.message
+    assert (
+        "mm off): residual" in check.message and f"of the other 5 (limit {MAX_NEUTRAL_RMS_MM:.1f} mm)" in check.message
+    )
     assert check.fit.rms_mm < 1.0 and np.isnan(check.fit.marker_residual_mm[k])
     assert check.per_marker_mm[k] == pytest.approx(check.left_out_mm)
     assert check.faces_cameras is True and check.mirror_rms_mm > check.fit.rms_mm  # the five tell the side
@@ -350,7 +352,10 @@ def test_neutral_check_refuses_two_displaced_markers(neutral, markers, seed):
         HANDS["right"], _displace(samples, markers, seed), camera_centers=centers, leave_out_one=True
     )
     assert not check.ok and check.left_out is None
-    assert check.message.startswith("neutral pose not accepted (residual ") and "limit 4.0 mm" in check.message
+    assert (
+        check.message.startswith("neutral pose not accepted (residual ")
+        and f"limit {MAX_NEUTRAL_RMS_MM:.1f} mm" in check.message
+    )
     match = re.search(r"the (\w+) marker is (\d+) mm off", check.message)
     assert (match and match[1] in markers) or check.message.endswith("calibrate.py hand) and give --shape")
 

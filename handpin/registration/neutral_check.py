@@ -16,21 +16,17 @@ import numpy as np
 
 from handpin.exceptions import InputError
 from handpin.registration.neutral_fit import RegistrationFit, neutral_markers
-from handpin.registration.proportions import (
-    GIVEN_SIZE_SIGMA,
-    SIZE_SIGMA,
-    coarse_registration,
-    fit_proportions,
-    neutral_design,
-)
+from handpin.registration.odd_marker import OddMarker, odd_marker
+from handpin.registration.proportions import GIVEN_SIZE_SIGMA, MARKER_SIGMA_MM, SIZE_SIGMA, coarse_registration
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
     from handpin.registration.similarity import Registration
     from handpin.types import ArrayLike, FloatArray
 
-# [mm] default limit of check_neutral_fit's RMS residual after the coarse fit: what no hand within
-# +-20 % per segment leaves with marker noise (docs/tracking.md, "Registration accepts real hands")
+# [mm] default limit of check_neutral_fit's RMS residual after the coarse fit: a population statistic, what
+# hands within +-20 % per segment leave with a hold near q = 0 and marker noise (on 120 hands of random_shape
+# at most 3.9 mm, with the reach of REACH_RANGE; docs/tracking.md, "Registration accepts real hands")
 MAX_NEUTRAL_RMS_MM = 4.0
 REFUSED = "neutral pose not accepted"  # how every refusal of check_neutral_fit begins
 # Another hypothesis (the other side, the cameras swapped) "fits much better" when its cost
@@ -41,9 +37,13 @@ COST_MARGIN = 9.0
 # fraction of the five's and by at least _ODD_MARGIN_MM.
 _ODD_RATIO = 0.5
 _ODD_MARGIN_MM = 1.0
-# [mm] a marker this far from where the other five place it, while they fit much better without it, is off
-# (twice the RMS limit: further than any marker of a real hand's coarse fit, docs/tracking.md)
+# [mm] six markers that pass hold one that is off when the other five fit at noise level (NOISE_MM) and it
+# lies this far from where they place them across its digit (what its reach cannot take up): twice the RMS limit
 OFF_MM = 2.0 * MAX_NEUTRAL_RMS_MM
+# [mm] five markers fit "at noise level" within this RMS: what the hold's median markers leave on a hand of
+# the model's own proportions; no hand within +-20 % per segment comes as close (on 120 hands of random_shape
+# the best five leave at least 0.56 mm)
+NOISE_MM = 0.5
 CALIBRATE_HINT = "for an unusual hand, calibrate its shape (calibrate.py hand) and give --shape"
 SWAPPED_HINT = "the cameras look swapped: give them in the other order, e.g. --cams RIGHT LEFT"
 # The back of the hand faces the cameras when the cosine between the back's normal and the
@@ -179,7 +179,7 @@ def _leave_out_one(
         return replace(check, left_out=int(unseen[0])) if check.ok else check
     if kind == _OK:  # six that pass may still hold one marker off that the proportions partly absorbed
         odd = _odd_one(hand, measured, opt)
-        if odd is None or not (_much_better(1000.0 * odd[0], check.fit.rms_mm) and 1000.0 * odd[2] > OFF_MM):
+        if odd is None or not _off_while_six_pass(hand, odd, check.fit.rms_mm):
             return check
         five = _without_the_odd_one(hand, measured, replace(check, ok=False), opt)
         return five if five.ok else check
@@ -211,19 +211,19 @@ def _without_the_odd_one(hand: HandModel, measured: FloatArray, check: NeutralCh
     odd, other_odd = _odd_one(hand, measured, opt), _odd_one(_other_side(hand), measured, opt)
     if odd is None or other_odd is None:
         return check
-    k, off_mm = odd[1], 1000.0 * odd[2]
+    k, off_mm = odd.index, odd.distance_mm
     five, other_five = measured.copy(), measured.copy()
-    five[k], other_five[other_odd[1]] = np.nan, np.nan
+    five[k], other_five[other_odd.index] = np.nan, np.nan
     try:
         check5, kind5 = _judge(hand, five, other_five, opt, None)
     except InputError:  # the five are collinear: no better than the six
         return check
     if kind5 in (_MIRRORED, _INVERTED):
         return check5
-    if not check5.ok or not _side_decided(check5):
-        return check
+    if not check5.ok or not _side_decided(check5) or check5.fit.rms_mm > MARKER_SIGMA_MM:
+        return check  # five that fit no better than a real hand's six are no evidence of a marker off
     second = _odd_one(hand, five, opt)  # the five must not hold a second marker that is off
-    if second is not None and _much_better(1000.0 * second[0], check5.fit.rms_mm):
+    if second is not None and _much_better(second.rms_mm, check5.fit.rms_mm):
         return check
     per_marker = check5.per_marker_mm.copy()
     per_marker[k] = off_mm
@@ -244,6 +244,20 @@ def _without_the_odd_one(hand: HandModel, measured: FloatArray, check: NeutralCh
 
 # what decided a check (_judge): accepted, a mirrored hand, the cameras swapped, a geometry facing away, the residual
 _OK, _MIRRORED, _SWAPPED, _INVERTED, _RESIDUAL = "ok", "mirrored", "swapped", "inverted", "residual"
+
+
+def _off_while_six_pass(hand: HandModel, odd: OddMarker, six_rms_mm: float) -> bool:
+    """Six markers that pass hold ``odd``, off the hand: evidence no real hand gives.
+
+    The five fit much better without it and at the markers' noise (:data:`NOISE_MM`),
+    and it lies further than :data:`OFF_MM` from
+    where they place it in a direction its own digit's reach cannot take up. Never the
+    wrist: five fingertips do not place it (a real hand's lies up to 30 mm from there).
+    """
+    if hand.marker_names[odd.index] == "wrist":
+        return False
+    at_noise = odd.rms_mm <= NOISE_MM
+    return at_noise and _much_better(odd.rms_mm, six_rms_mm) and odd.unexplained_mm > OFF_MM
 
 
 def _much_better(rms_mm: float, than_mm: float) -> bool:
@@ -348,10 +362,10 @@ def _residual_message(hand: HandModel, measured: FloatArray, opt: _Options, rms:
     """Why no fit is accepted: the marker off its place when the others fit a hand, else the shape."""
     residual = f"{REFUSED} (residual {rms:.1f} mm RMS, limit {opt.max_rms_mm:.1f} mm)"
     odd = _odd_one(hand, measured, opt)
-    if odd is not None and 1000.0 * odd[0] <= opt.max_rms_mm and _much_better(1000.0 * odd[0], rms):
-        name = hand.marker_names[odd[1]]
+    if odd is not None and odd.rms_mm <= opt.max_rms_mm and _much_better(odd.rms_mm, rms):
+        name = hand.marker_names[odd.index]
         return (
-            f"{residual}; the {name} marker is {1000.0 * odd[2]:.0f} mm off its place while the others fit "
+            f"{residual}; the {name} marker is {odd.distance_mm:.0f} mm off its place while the others fit "
             f"a hand: check where that marker sits (hand flat, fingers straight)"
         )
     shape = "hand of your shape" if not opt.free else "hand within +-20 % of the model's proportions"
@@ -420,29 +434,7 @@ def _faces_cameras(
     return None
 
 
-def _odd_one(hand: HandModel, measured: FloatArray, opt: _Options) -> tuple[float, int, float] | None:
-    """The marker without which the others fit best: (RMS of the others, its index, its distance [m]).
-
-    Each seen marker is left out in turn, and its distance is from where the
-    fit of the others places it (a least-squares fit of all six spreads one bad
-    marker's error over the others). None with too few markers to leave one out.
-    """
-    m0, J = neutral_design(hand)
+def _odd_one(hand: HandModel, measured: FloatArray, opt: _Options) -> OddMarker | None:
+    """:func:`~handpin.registration.odd_marker.odd_marker` with the fit's size prior."""
     size_sigma = SIZE_SIGMA if opt.with_scale else (GIVEN_SIZE_SIGMA if opt.free else 0.0)
-    seen = np.flatnonzero(np.all(np.isfinite(measured), axis=1))
-    best: tuple[float, int, float] | None = None
-    if len(seen) > 3:
-        for k in seen:
-            rest = measured.copy()
-            rest[k] = np.nan
-            try:
-                fit = fit_proportions(hand, rest, free=opt.free, size_sigma=size_sigma)
-            except InputError:
-                continue
-            placed = fit.scale * measured @ fit.rotation.T + fit.translation
-            distance = np.linalg.norm(placed - (m0 + J @ (fit.factors - 1.0)), axis=1)
-            others = distance[seen[seen != k]]
-            rms = float(np.sqrt(np.mean(others**2)))
-            if best is None or rms < best[0]:
-                best = (rms, int(k), float(distance[k]))
-    return best
+    return odd_marker(hand, measured, free=opt.free, size_sigma=size_sigma)

@@ -26,7 +26,11 @@ if TYPE_CHECKING:
     from handpin.types import FloatArray
 
 PROPORTION_NAMES = (*DIGITS, "spacing")  # per-digit reach (segment lengths x factor), then base y x factor
-PROPORTION_RANGE = 0.20  # every factor within 1 +- this (adult hands against the default)
+# Each reach factor within 1 +- REACH_RANGE: a digit's segments +-20 % (adult hands against the default) and
+# its MP / CM joint up to 20 % further out or in (index: 0.45 hand lengths, 18 % of its reach) add up to ~38 %.
+REACH_RANGE = 0.40
+SPACING_RANGE = 0.20  # the spacing factor within 1 +- this (the bases' y: +-20 %)
+PROPORTION_RANGE = (REACH_RANGE,) * 5 + (SPACING_RANGE,)  # per factor of PROPORTION_NAMES
 PROPORTION_SIGMA = 0.08  # [1] prior spread of each factor (per-segment anthropometric spread, a few per cent)
 SIZE_SIGMA = 0.10  # [1] prior spread of the hand's size with no length given (adult hand lengths)
 GIVEN_SIZE_SIGMA = 0.03  # [1] prior spread of a measured --hand-length (a ruler's +-5 mm on 0.2 m)
@@ -148,7 +152,7 @@ def fit_proportions(
         b = (placed - m0)[seen].reshape(-1)
         weight = (1.0 / (MARKER_SIGMA_MM * 1e-3)) ** 2
         normal = weight * A.T @ A + np.eye(len(p)) / PROPORTION_SIGMA**2
-        new = np.clip(np.linalg.solve(normal, weight * A.T @ b), -PROPORTION_RANGE, PROPORTION_RANGE)
+        new = np.clip(np.linalg.solve(normal, weight * A.T @ b), -np.asarray(PROPORTION_RANGE), PROPORTION_RANGE)
         done = np.abs(new - p).max() < _TOLERANCE
         p = new
         if done:
