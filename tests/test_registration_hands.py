@@ -10,6 +10,7 @@ import pytest
 
 import handpin
 from handpin.registration.neutral_check import SWAPPED_HINT, check_neutral_fit
+from handpin.registration.odd_marker import odd_marker
 from handpin.registration.proportions import proportioned, registration_shape
 from handpin.stages.triangulation import swapped_points
 from handpin.synthetic.population import joint_shape, random_shape
@@ -76,3 +77,30 @@ def test_the_proportions_are_what_the_tracker_builds_and_the_file_keeps(tmp_path
     loaded = handpin.Registration.load(path)
     assert loaded.proportions == pytest.approx(check.fit.registration.proportions)
     assert registration_shape(loaded) == registration_shape(check.fit.registration)
+
+
+def test_a_reach_beyond_20_percent_is_fitted_and_no_marker_is_taken_for_off():
+    """A middle finger 30 % further out (its MP joint and segments, a +-20 % hand's extreme): the reach takes it
+    up, with all six markers; a marker moved along its finger is a longer finger, never a marker off."""
+    factors = (1.0, 1.0, 1.3, 1.0, 1.0, 1.0)
+    samples, centers, rig = _neutral(proportioned(handpin.HandShape.default(), factors), 2)
+    check = check_neutral_fit(RIGHT, samples, camera_centers=centers, leave_out_one=True)
+    assert check.ok and check.left_out is None
+    assert check.fit.registration.proportions[2] > 1.2  # beyond what +-20 % allowed (the prior pulls toward 1)
+
+
+def test_the_odd_marker_is_off_across_its_digit_only():
+    """odd_marker: a ring marker moved 12 mm along its finger has nothing unexplained, 12 mm across it all of it."""
+    samples, centers, _ = _neutral(handpin.HandShape.default(), 3)
+    k = handpin.MARKER_NAMES.index("ring")
+    q0 = np.zeros(27)
+    along = RIGHT.keypoints(q0)["ring_tip"] - RIGHT.keypoints(q0)["ring_mp"]
+    fit = check_neutral_fit(RIGHT, samples, camera_centers=centers).fit.registration
+    along_cam = fit.rotation.T @ (along / np.linalg.norm(along))
+    across_cam = fit.rotation.T @ np.array([0.0, 0.0, 1.0])  # out of the back of the hand
+    for direction, unexplained in ((along_cam, 0.0), (across_cam, 12.0)):
+        moved = samples.copy()
+        moved[:, k] += 0.012 * direction
+        odd = odd_marker(RIGHT, moved.mean(axis=0), free=True, size_sigma=0.1)
+        assert odd is not None and odd.index == k
+        assert odd.unexplained_mm == pytest.approx(unexplained, abs=1.5)
