@@ -4,9 +4,9 @@ import math
 
 import numpy as np
 
-from benchmarks.clutter import HIDDEN, LARGER, OFF, used_blobs, wrong_blobs
+from benchmarks.wrong_blobs import HIDDEN, LARGER, OFF, used_blobs, wrong_blobs
 from handpin.synthetic import SyntheticScene
-from handpin.synthetic.render import visible_centroids
+from handpin.synthetic.scene import visible_centroids
 from handpin.tracker import FrameStats
 from handpin.vision.candidate import CameraCandidates, Candidate
 

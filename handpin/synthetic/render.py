@@ -386,26 +386,6 @@ class HandRenderer:
         return coverage
 
 
-def visible_centroids(view: View) -> FloatArray:
-    """(6, 2) [px] the centroid of each marker's pixels in sight in ``view`` (NaN where none is, or no labels).
-
-    Where a partly covered marker's visible part is centred, as the blob of exactly its pixels would be.
-    """
-    out = np.full((len(view.uv), 2), np.nan)
-    if view.labels is None or view.radius_px is None:
-        return out
-    h, w = view.labels.shape
-    for k, ((x, y), r) in enumerate(zip(view.uv, view.radius_px, strict=True)):
-        if not (view.coverage[k] > 0 and np.isfinite(x) and np.isfinite(y)):
-            continue
-        x0, y0 = max(int(np.floor(x - r - 2)), 0), max(int(np.floor(y - r - 2)), 0)
-        x1, y1 = min(int(np.ceil(x + r + 3)), w), min(int(np.ceil(y + r + 3)), h)
-        rows, cols = np.nonzero(view.labels[y0:y1, x0:x1] == k + 1)
-        if len(rows):
-            out[k] = (x0 + cols.mean(), y0 + rows.mean())
-    return out
-
-
 def renderer_for(hand: HandModel) -> HandRenderer:
     """The :class:`HandRenderer` of a hand model, made once and kept by the hand (``HandModel.memo``)."""
     return hand.memo("synthetic.renderer", lambda: HandRenderer(hand))

@@ -28,7 +28,7 @@ from handpin.exceptions import InputError
 from handpin.registration.similarity import Registration
 from handpin.synthetic.camera_effects import CameraDrift, CameraEffects, interpolate_q
 from handpin.synthetic.images import cluttered_background, photo_background
-from handpin.synthetic.render import Camera, HandRenderer, Light, visible_centroids
+from handpin.synthetic.render import Camera, HandRenderer, Light
 from handpin.synthetic.rig import rig_for_hand
 
 if TYPE_CHECKING:
@@ -122,6 +122,26 @@ class SensorNoise:
         w, h = self.image_size
         dx, dy = (int(v) for v in rng.integers(0, _NOISE_MARGIN + 1, 2))
         return cv2.add(image, self._field[dy : dy + h, dx : dx + w], dtype=cv2.CV_8U)  # type: ignore[return-value]  # CV_8U
+
+
+def visible_centroids(view: View) -> FloatArray:
+    """(6, 2) [px] the centroid of each marker's pixels in sight in ``view`` (NaN where none is, or no labels).
+
+    Where a partly covered marker's visible part is centred, as the blob of exactly its pixels would be.
+    """
+    out = np.full((len(view.uv), 2), np.nan)
+    if view.labels is None or view.radius_px is None:
+        return out
+    h, w = view.labels.shape
+    for k, ((x, y), r) in enumerate(zip(view.uv, view.radius_px, strict=True)):
+        if not (view.coverage[k] > 0 and np.isfinite(x) and np.isfinite(y)):
+            continue
+        x0, y0 = max(int(np.floor(x - r - 2)), 0), max(int(np.floor(y - r - 2)), 0)
+        x1, y1 = min(int(np.ceil(x + r + 3)), w), min(int(np.ceil(y + r + 3)), h)
+        rows, cols = np.nonzero(view.labels[y0:y1, x0:x1] == k + 1)
+        if len(rows):
+            out[k] = (x0 + cols.mean(), y0 + rows.mean())
+    return out
 
 
 @dataclass(frozen=True, eq=False)
