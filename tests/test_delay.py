@@ -55,8 +55,8 @@ def test_a_still_hand_gives_no_estimate_and_keeps_a_previous_one(setup):
     estimator = DelayEstimator(setup[1])
     for t, uv_l, uv_r, _ in tracks(setup, 0.017, seconds=2.0, still=True):
         assert estimator.update(uv_l, uv_r, t, t) is None
-    assert estimator.delay_ms is None
-    assert estimator.last_fit is None  # nothing moved: not even a fit was tried
+    assert estimator.delay_ms is None and estimator.last_fit is not None
+    assert estimator.last_fit.motion_px_s < estimator.min_motion_px_s
     for t, uv_l, uv_r, _ in tracks(setup, 0.017, seconds=2.0):
         estimator.update(uv_l, uv_r, t, t)
     known = estimator.delay_ms
@@ -80,6 +80,14 @@ def test_the_first_estimate_comes_within_a_quarter_second_of_the_motion_after_a_
     )
     assert frames <= 0.25 * FPS  # the 2 s history, still for all but these frames, waited for 11
     assert estimator.delay_ms == pytest.approx(delay_ms, abs=3.0)
+
+
+def test_the_whole_history_is_fitted_too_while_there_is_no_estimate(setup):
+    """Fits of the last moments alone never pass here (a window longer than the run): the regular ones still do."""
+    estimator = DelayEstimator(setup[1], first_window_s=5.0)
+    for t, uv_l, uv_r, _ in tracks(setup, 0.017, seconds=2.0):
+        estimator.update(uv_l, uv_r, t, t)
+    assert estimator.delay_ms == pytest.approx(17.0, abs=3.0)
 
 
 def test_the_time_stamps_carry_the_coarse_delay(setup):

@@ -56,9 +56,10 @@ class DelayEstimator:
         history_s: the tracks fitted [s].
         min_history_s: the regular fits wait for this much history [s].
         update_every: frames between regular fits.
-        first_window_s: until the first good fit, one is tried every frame on only the last
-            this many seconds [s], so that the estimate is there a few frames after the hand
-            starts moving (a still hold in the history would dilute the motion for seconds).
+        first_window_s: until the first good fit, one is also tried every frame on only the
+            last this many seconds [s] (besides the regular fits of the whole history), so that the
+            estimate is there a few frames after the hand starts moving (a still hold in the
+            history would dilute the motion for seconds).
         search_frames: the offsets searched span +- this many frame periods.
         smoothing: weight of a new fit against the current estimate (1 = take each fit).
         min_motion_px_s: a fit counts only if the markers move at least this fast across the
@@ -185,11 +186,12 @@ class DelayEstimator:
             self._frames.popleft()
         self._count += 1
         span = tl - self._frames[0][0]
-        if self.fixed_s is None and self.offset_s is None:
-            if span >= self.first_window_s and self._moving(tl - self.first_window_s):
-                self._refit(since=tl - self.first_window_s)
-        elif self.fixed_s is None and self._count % self.update_every == 0 and span >= self.min_history_s:
+        if self.fixed_s is not None:
+            return self.delay_s
+        if self._count % self.update_every == 0 and span >= self.min_history_s:
             self._refit()
+        if self.offset_s is None and span >= self.first_window_s and self._moving(tl - self.first_window_s):
+            self._refit(since=tl - self.first_window_s)  # no estimate yet: try the last moments alone too
         return self.delay_s
 
     def _moving(self, since: float) -> bool:
