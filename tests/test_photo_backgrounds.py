@@ -99,12 +99,12 @@ def _track_on_photo(name, seed, marker_offset):
 
 
 # Known gaps (issue 18), kept as strict expected failures so that a fix shows: 8 mm beads on the astronaut lose
-# the index ("too little in view"), 14 mm beads on the rocket lose wrist and thumb, and the coffee photo gives
-# one wrong index marker during the flexion, and the white fur of the cat keeps the wrist from pairing.
+# the index ("too little in view"), 14 mm beads on the rocket lose wrist and thumb, and the white fur of the cat
+# keeps the wrist from pairing. (The coffee photo's one wrong index during the flexion is gone since a filled-in
+# marker the fit cannot meet is dropped.)
 _GAPS = {
     "astronaut": "8 mm beads: index lost",
     "rocket": "14 mm beads: wrist and thumb lost",
-    "coffee": "a wrong index",
     "chelsea": "wrist lost on white fur",
 }
 CASES = [
