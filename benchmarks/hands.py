@@ -26,6 +26,7 @@ Gap closed = (err default - err model) / (err default - err true), of the popula
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import TYPE_CHECKING, Any
@@ -39,6 +40,7 @@ if TYPE_CHECKING:
 
     from handpin.model import HandModel
     from handpin.registration.similarity import Registration
+    from handpin.stages.config import TrackerConfig
     from handpin.types import BoolArray, FloatArray
     from handpin.vision.stereo import StereoRig
 
@@ -116,6 +118,7 @@ def _sighted(
     images given the wrong way round (the right one as the left).
     """
     from handpin.stages.config import TrackerConfig
+    from handpin.stages.stereo_markers import fits_only_swapped
     from handpin.stages.triangulation import triangulate_pairs
 
     cfg = TrackerConfig()
@@ -128,13 +131,17 @@ def _sighted(
         if swapped:
             uv_l, uv_r = uv_r, uv_l
         out[f], valid = triangulate_pairs(rig, uv_l, uv_r, None, cfg.max_reprojection_px, cfg.max_epipolar_px)
-        both, fitted = len(frame), int(valid.sum())
-        if 2 * fitted < both:
-            exchanged = rig.triangulate_checked(
-                uv_r, uv_l, max_reprojection_px=cfg.max_reprojection_px, max_epipolar_px=cfg.max_epipolar_px
-            )
-            only_swapped[f] = int(exchanged.valid.sum()) >= max(both - 1, 2 * fitted + 1)
+        exchanged = functools.partial(_fitted_exchanged, rig, uv_l, uv_r, cfg)  # called only when it matters
+        only_swapped[f] = fits_only_swapped(len(frame), int(valid.sum()), exchanged)
     return out, only_swapped
+
+
+def _fitted_exchanged(rig: StereoRig, uv_l: FloatArray, uv_r: FloatArray, cfg: TrackerConfig) -> int:
+    """How many markers meet the tracker's stereo thresholds with the two images exchanged."""
+    tri = rig.triangulate_checked(
+        uv_r, uv_l, max_reprojection_px=cfg.max_reprojection_px, max_epipolar_px=cfg.max_epipolar_px
+    )
+    return int(tri.valid.sum())
 
 
 def _near_neutral(hand: HandModel, q: FloatArray, n: int, rng: np.random.Generator, off_deg: float) -> FloatArray:

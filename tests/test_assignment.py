@@ -337,3 +337,19 @@ def test_a_merged_blob_does_not_keep_the_other_camera_s_marker_out(setup):
     assert np.isnan(result.uv_right[2]).all() and result.index_right[2] is None
     unsized = assign(rig, left, right, predicted=markers)
     assert np.isnan(unsized.uv_left[2]).all() and np.isnan(unsized.uv_right[2]).all()
+
+
+def test_the_camera_order_is_questioned_only_when_few_fit_as_given_and_nearly_all_exchanged():
+    from handpin.stages.stereo_markers import SWAP_MIN_MARKERS, fits_only_swapped
+
+    asked = []
+
+    def exchanged(n):
+        return lambda: asked.append(n) or n
+
+    assert fits_only_swapped(6, 0, exchanged(5))  # all but one fit exchanged
+    assert not fits_only_swapped(6, 0, exchanged(4))  # two do not: not the camera order
+    assert fits_only_swapped(6, 2, exchanged(5)) and not fits_only_swapped(6, 2, exchanged(4))  # > 2 x as many
+    assert not fits_only_swapped(6, 3, exchanged(6))  # half fit as given: never asked
+    assert not fits_only_swapped(SWAP_MIN_MARKERS - 1, 0, exchanged(3))  # too few found to tell
+    assert asked == [5, 4, 5, 4]

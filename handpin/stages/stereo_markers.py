@@ -28,6 +28,8 @@ from handpin.vision.markers import REFRESH_EVERY
 from handpin.vision.partial import PartialMarkers
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from handpin.stages.camera_delay import DelayCorrection
     from handpin.stages.config import TrackerConfig
     from handpin.stages.prediction import Prediction
@@ -41,6 +43,7 @@ if TYPE_CHECKING:
 ASSIGN_SLACK = 2.0
 HAND_MIN_MARKERS = 3  # a hand-like group (no prediction) needs this many markers, else no hand is in view
 SWAP_FRAMES = 3  # consecutive frames that fit only with the images swapped before saying so
+SWAP_MIN_MARKERS = 4  # markers found in both images before the camera order is questioned
 
 
 @dataclass
@@ -263,12 +266,11 @@ class AssignedCandidates:
     def _check_swapped(self, found: tuple[CameraCandidates, CameraCandidates], result: Assignment) -> bool:
         """Whether the markers have fitted the epipolar geometry only with the images swapped, ``SWAP_FRAMES`` on."""
         both = sum(bool(a) and bool(b) for a, b in zip(found[0].accepted, found[1].accepted, strict=True))
-        assigned = int(result.assigned.sum())
-        if both >= 4 and 2 * assigned < both:
-            swapped = assign(self.rig, found[1], found[0], self._limits(0.0))
-            fits = int(swapped.assigned.sum()) >= max(both - 1, 2 * assigned + 1)
-        else:
-            fits = False
+        fits = fits_only_swapped(
+            both,
+            int(result.assigned.sum()),
+            lambda: int(assign(self.rig, found[1], found[0], self._limits(0.0)).assigned.sum()),
+        )
         self._swap_streak = self._swap_streak + 1 if fits else 0
         return self._swap_streak >= SWAP_FRAMES
 
@@ -276,6 +278,19 @@ class AssignedCandidates:
         """Tell the candidate detectors which blobs were used, and whether the background may learn now."""
         self._detectors[0].confirm(self._chosen_uv[0], learning)
         self._detectors[1].confirm(self._chosen_uv[1], learning)
+
+
+def fits_only_swapped(both: int, fitted: int, fitted_swapped: Callable[[], int]) -> bool:
+    """The camera-order rule of one frame: the markers fit the epipolar geometry only with the images exchanged.
+
+    ``both``: markers found in both images; ``fitted``: how many of them fit as given;
+    ``fitted_swapped``: how many fit with the images exchanged (called only when it matters).
+    At least :data:`SWAP_MIN_MARKERS` found, fewer than half fitting as given, and all but one
+    fitting exchanged (and more than twice as many).
+    """
+    if both < SWAP_MIN_MARKERS or 2 * fitted >= both:
+        return False
+    return fitted_swapped() >= max(both - 1, 2 * fitted + 1)
 
 
 def _none_corrected(n: int) -> tuple[BoolArray, BoolArray]:
