@@ -39,17 +39,17 @@ def test_neutral_hold_with_a_spare_marker_prefers_all_six():
     hold = NeutralHold(frames=5, spare=1)
     results = [hold.add(frame(missing=[2]))] + [hold.add(frame()) for _ in range(5)]
     assert results == [False] * 5 + [True] and hold.left_out is None and np.isfinite(hold.samples()).all()
-    # a marker never seen: it waits another hold for it, then settles for the other five
+    # a marker never seen: it waits half a hold more for it (5 // 2 frames), then settles for the other five
     hold = NeutralHold(frames=5, spare=1)
-    results = [hold.add(frame(missing=[4])) for _ in range(10)]
-    assert results == [False] * 9 + [True] and hold.left_out == 4 and hold.collected == 5
+    results = [hold.add(frame(missing=[4])) for _ in range(7)]
+    assert results == [False] * 6 + [True] and hold.left_out == 4 and hold.collected == 5
     samples = hold.samples()
     assert np.isnan(samples[:, 4]).all() and np.isfinite(np.delete(samples, 4, axis=1)).all()
     assert hold.why_left_out() == "not triangulated in 5 of the 5 frames of the hold"
     # a marker that is not still: the same
     hold = NeutralHold(frames=5, spare=1)
-    results = [hold.add(frame(jitter=1)) for _ in range(10)]
-    assert results == [False] * 9 + [True] and hold.left_out == 1 and np.isnan(hold.samples()[:, 1]).all()
+    results = [hold.add(frame(jitter=1)) for _ in range(7)]
+    assert results == [False] * 6 + [True] and hold.left_out == 1 and np.isnan(hold.samples()[:, 1]).all()
     assert hold.why_left_out().startswith("not still in the hold: ")
     # two markers missing restart it; two not still never make a hold
     assert not hold.add(frame(missing=[0, 3])) and hold.collected == 0 and hold.left_out is None

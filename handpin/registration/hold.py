@@ -32,7 +32,10 @@ class NeutralHold:
             frame must have every marker. With 1 a frame may lack one marker; a
             marker that is not triangulated in every frame of the window, or not
             still, is left out, but only after the window has been still in the
-            others for another ``frames`` frames without a complete hold.
+            others for half a hold more (``frames // 2`` frames) without a complete
+            hold: time for the sixth to come into view, within a hold of 1.5 x
+            ``frames`` (a user's 1 s at 30 fps for the default 20), where a whole
+            extra hold let the hand move off before the five were taken.
     """
 
     def __init__(self, frames: int = 20, max_spread: float = 0.004, spare: int = 0) -> None:
@@ -89,7 +92,7 @@ class NeutralHold:
             self._short = 0
             return False
         self._short += 1
-        if self._short <= self.frames:  # wait another hold for all of them
+        if self._short <= self.frames // 2:  # wait half a hold more for all of them
             return False
         self._steady = steady
         return True
