@@ -90,6 +90,11 @@ class FrameStats:
     iterations: int = 0
     converged: bool = False
 
+    def drop(self, markers: BoolArray) -> None:
+        """Take back the ``markers`` (6,) as measured: the IK refused their filled-in points."""
+        self.filled, self.triangulated = self.filled & ~markers, self.triangulated & ~markers
+        self.points_cam[markers] = np.nan
+
 
 class Tracker:
     """Stereo frames -> :class:`FrameRecord` (joint angles, markers, residuals, timings).
@@ -384,7 +389,8 @@ class Tracker:
         model_rays = None if rays is None or not rays.valid.any() else rays_in_model(reg, rays)
         result = self._pose.solve(targets, model_rays, self.stats.filled)
         dropped = self.stats.filled & ~np.isfinite(targets).all(axis=1)  # a filled-in marker the model refused
-        self.stats.filled, self.stats.triangulated = self.stats.filled & ~dropped, self.stats.triangulated & ~dropped
+        self.stats.drop(dropped)
+        self._predictor.forget(dropped)
         if model_rays is not None:
             one = rays.valid  # type: ignore[union-attr]  # model_rays only with rays
             self.stats.points_cam[one] = reg.inverse_apply(targets[one])  # their points: the IK's

@@ -83,8 +83,8 @@ def test_the_first_estimate_comes_within_a_quarter_second_of_the_motion_after_a_
 
 
 def test_the_whole_history_is_fitted_too_while_there_is_no_estimate(setup):
-    """Fits of the last moments alone never pass here (a window longer than the run): the regular ones still do."""
-    estimator = DelayEstimator(setup[1], first_window_s=5.0)
+    """Fits of the last moments alone never run here (a window as long as the 2 s run): the regular ones still do."""
+    estimator = DelayEstimator(setup[1], first_window_s=2.0)
     for t, uv_l, uv_r, _ in tracks(setup, 0.017, seconds=2.0):
         estimator.update(uv_l, uv_r, t, t)
     assert estimator.delay_ms == pytest.approx(17.0, abs=3.0)
@@ -202,6 +202,8 @@ def test_arguments_are_checked(setup):
         DelayEstimator(rig, fixed_s=2.0)
     with pytest.raises(InputError, match="update_every"):
         DelayEstimator(rig, update_every=0)
+    with pytest.raises(InputError, match="first_window_s must be at most history_s"):
+        DelayEstimator(rig, first_window_s=3.0)
     estimator = DelayEstimator(rig)
     with pytest.raises(InputError, match="uv_left"):
         estimator.update(np.zeros((6, 3)), np.zeros((6, 2)), 0.0, 0.0)

@@ -293,6 +293,10 @@ def test_a_ray_target_is_met_anywhere_on_its_ray(hand):
     assert on_ray.marker_error[k] == pytest.approx(across, abs=1e-6)  # its error: the distance to the ray
     assert across < 1e-3 and np.nanmax(on_ray.marker_error) < 1e-3
     assert np.linalg.norm(placed - targets[k]) > 0.005  # it went where the model reaches, not to the guess
+    longer = solve_ccd(hand, targets, q0=q0, config=cfg, rays=(origins, 3.0 * directions))  # any length
+    np.testing.assert_allclose(longer.q, on_ray.q)
+    with pytest.raises(InputError, match=r"rays must be \(origins, directions\) of shape \(6, 3\)"):
+        solve_ccd(hand, targets, q0=q0, rays=(origins[:5], directions))
 
 
 def test_q0_outside_the_limits_is_clipped(hand):

@@ -489,7 +489,7 @@ def test_registers_without_a_marker_that_merges_with_a_same_colour_object(hand, 
 
 
 def test_registers_without_a_marker_hidden_for_the_whole_hold(hand, scene, lut):
-    """The thumb never in the right image: the hold waits another hold length for it, then registers from five."""
+    """The thumb never in the right image: the hold waits half a hold more for it, then registers from five."""
     k = hand.marker_names.index("thumb")
     q0 = hand.neutral()
     messages = []
@@ -499,7 +499,7 @@ def test_registers_without_a_marker_hidden_for_the_whole_hold(hand, scene, lut):
         left, right, truth = scene.render(q0, i, i / 30.0)
         right = _hide(right, scene.backgrounds[1], truth.uv_right[k])
         registered.append(tracker.step(StereoFrame(i, i / 30.0, left, right)).registered)
-    assert registered.index(True) == 19  # 10 frames still, then 10 more waiting for the sixth marker
+    assert registered.index(True) == 14  # 10 frames still, then 5 more waiting for the sixth marker
     assert messages[1].startswith(
         "registered without the thumb marker (not triangulated in 10 of the 10 frames "
         "of the hold: not in the right image) from 10 frames: residual "

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from handpin.exceptions import InputError
 from handpin.ik._plan import COUPLED, Plan, build_plan
 from handpin.ik._sweep import Sweep
 from handpin.ik.config import CCDConfig
@@ -60,6 +61,20 @@ def _run(sweep: Sweep, q: list[float], cfg: CCDConfig) -> int:
     return sweeps
 
 
+def _checked_rays(rays: tuple[FloatArray, FloatArray], k: int) -> tuple[FloatArray, FloatArray]:
+    """``rays`` as (K, 3) origins and unit directions (NaN rows: no ray), or an InputError saying what is expected."""
+    origins, directions = (np.asarray(a, dtype=float) for a in rays)
+    if origins.shape != (k, 3) or directions.shape != (k, 3):
+        raise InputError(
+            f"rays must be (origins, directions) of shape ({k}, 3) each, one row per target, "
+            f"got {origins.shape} and {directions.shape}"
+        )
+    length = np.linalg.norm(directions, axis=1, keepdims=True)
+    if np.any(length[np.isfinite(length)] == 0):
+        raise InputError("a ray's direction must not be zero")
+    return origins, directions / length
+
+
 def solve_ccd(
     hand: HandModel,
     targets: ArrayLike,
@@ -94,6 +109,7 @@ def solve_ccd(
     if q_prev is None:
         q_prev = q0
     problem = prepare(hand, targets, q0, frames, q_prev, cfg.weights)
+    rays = None if rays is None else _checked_rays(rays, len(problem.targets))
     hard = cfg.hard_coupling and cfg.priors.coupled
     plan = build_plan(hand, problem.frame_ids, tuple(problem.seen.tolist()), cfg.priors.coupled, hard)
     terms = prior_terms(hand, cfg.priors, problem.q_prev)

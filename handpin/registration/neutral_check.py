@@ -25,8 +25,8 @@ if TYPE_CHECKING:
     from handpin.types import ArrayLike, FloatArray
 
 # [mm] default limit of check_neutral_fit's RMS residual after the coarse fit: a population statistic, what
-# hands within +-20 % per segment leave with a hold near q = 0 and marker noise (on 120 hands of random_shape
-# at most 3.9 mm, with the reach of REACH_RANGE; docs/tracking.md, "Registration accepts real hands")
+# hands within +-20 % per segment leave with a hold near q = 0 and marker noise (chosen on random_shape hands,
+# with the reach of REACH_RANGE; the figures are in docs/tracking.md, "Registration accepts real hands")
 MAX_NEUTRAL_RMS_MM = 4.0
 REFUSED = "neutral pose not accepted"  # how every refusal of check_neutral_fit begins
 # Another hypothesis (the other side, the cameras swapped) "fits much better" when its cost
@@ -41,8 +41,8 @@ _ODD_MARGIN_MM = 1.0
 # lies this far from where they place them across its digit (what its reach cannot take up): twice the RMS limit
 OFF_MM = 2.0 * MAX_NEUTRAL_RMS_MM
 # [mm] five markers fit "at noise level" within this RMS: what the hold's median markers leave on a hand of
-# the model's own proportions; no hand within +-20 % per segment comes as close (on 120 hands of random_shape
-# the best five leave at least 0.56 mm)
+# the model's own proportions; few hands within +-20 % per segment come as close (docs/tracking.md has the
+# populations' figures), so the rule rests mostly on the sixth marker's distance across its digit (OFF_MM)
 NOISE_MM = 0.5
 CALIBRATE_HINT = "for an unusual hand, calibrate its shape (calibrate.py hand) and give --shape"
 SWAPPED_HINT = "the cameras look swapped: give them in the other order, e.g. --cams RIGHT LEFT"

@@ -9,7 +9,6 @@ import numpy as np
 from handpin.filters import OneEuroFilter
 from handpin.ik.ccd import solve_ccd
 from handpin.ik.config import CCDConfig
-from handpin.registration.neutral_check import OFF_MM
 from handpin.stages.one_image import nearest_on_rays
 
 if TYPE_CHECKING:
@@ -19,8 +18,9 @@ if TYPE_CHECKING:
     from handpin.types import BoolArray, FloatArray
 
 # A filled-in marker (a guess from its last sightings) the model cannot meet within this [m] together with the
-# others is a wrong guess: the registration's bound for a marker off its place on a real hand.
-GUESS_OFF_M = OFF_MM / 1e3
+# others is a wrong guess: twice the 4 mm RMS that a real hand's coarse fit may leave at its markers (the same
+# bound as the registration's for a marker off its place, ``registration.neutral_check.OFF_MM``).
+GUESS_OFF_M = 0.008
 
 
 class PoseSolver:

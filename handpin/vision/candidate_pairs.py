@@ -78,7 +78,7 @@ def all_pairs(
         for j, cr in enumerate(b)
     ]
     if not found:
-        return _no_pairs()
+        return _no_pairs(diameter)
     marker, il, ir = [f[0] for f in found], [f[1] for f in found], [f[2] for f in found]
     uv_l, uv_r = [f[3].uv for f in found], [f[4].uv for f in found]
     area, right_area = [float(f[3].area) for f in found], [float(f[4].area) for f in found]  # [px]
@@ -131,13 +131,13 @@ def fits_marker(area: float, elongation: float, focal_px: float, z: float, diame
     return z > 0 and area <= _largest_area(focal_px * diameter / z, _smear(elongation))
 
 
-def _no_pairs() -> Pairs:
-    """No pair at all."""
+def _no_pairs(diameter: float | None) -> Pairs:
+    """No pair at all; the size check's diameter is the nominal one (no pair to estimate it from)."""
     empty = np.zeros(0, np.intp)
     no: list[bool] = []
     return Pairs(
         empty, empty, empty, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 3)), np.zeros(0), np.zeros(0),
-        no, [], [], [], [], [], [], [],
+        no, [], [], [], [], [], [], [], diameter,
     )  # fmt: skip
 
 

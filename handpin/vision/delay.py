@@ -41,6 +41,8 @@ if TYPE_CHECKING:
 
 __all__ = ["DelayEstimator", "DelayPacing"]
 
+_MIN_FIT_FRAMES = 4  # a fit needs the four right frames around a left one (Catmull-Rom)
+
 
 class DelayEstimator:
     """The delay of the right camera behind the left, estimated online from the chosen marker tracks.
@@ -102,6 +104,8 @@ class DelayEstimator:
         ):
             if not (isinstance(value, (int, float)) and value > 0):
                 raise InputError(f"{name} must be a positive number, got {value!r}")
+        if not first_window_s <= history_s:
+            raise InputError(f"first_window_s must be at most history_s ({history_s!r} s), got {first_window_s!r}")
         if not 0 <= min_history_s <= history_s:
             raise InputError(f"min_history_s must be in [0, history_s], got {min_history_s!r}")
         if isinstance(update_every, bool) or not isinstance(update_every, int) or update_every < 1:
@@ -201,6 +205,8 @@ class DelayEstimator:
         test counts only the motion across the epipolar lines, which is less.
         """
         frames = [f for f in self._frames if f[0] >= since]
+        if len(frames) < _MIN_FIT_FRAMES:  # a gap in the frames, or a low rate: too few to fit
+            return False
         step = np.hypot(*(frames[-1][4] - frames[0][4]).T)
         step = step[np.isfinite(step)]
         return bool(len(step)) and float(step.max()) >= self.min_motion_px_s * (frames[-1][0] - frames[0][0])
