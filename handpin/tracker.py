@@ -389,8 +389,7 @@ class Tracker:
         model_rays = None if rays is None or not rays.valid.any() else rays_in_model(reg, rays)
         result = self._pose.solve(targets, model_rays, self.stats.filled)
         dropped = self.stats.filled & ~np.isfinite(targets).all(axis=1)  # a filled-in marker the model refused
-        self.stats.drop(dropped)
-        self._predictor.forget(dropped)
+        self.stats.drop(dropped)  # the predictor keeps it: forgetting it there made other_hand+shape 0.8 mm worse
         if model_rays is not None:
             one = rays.valid  # type: ignore[union-attr]  # model_rays only with rays
             self.stats.points_cam[one] = reg.inverse_apply(targets[one])  # their points: the IK's

@@ -83,7 +83,6 @@ class MarkerPredictor:
         self._last_cam = np.full((n, 3), np.nan)  # triangulated in the previous frame [m, left camera]
         self._prev_cam = np.full((n, 3), np.nan)  # and in the one before
         self._last_seen = np.full(n, -(10**9))  # frame count when each marker was last triangulated
-        self._seen_before = self._last_seen.copy()  # and before the last frame (forget)
         self._last_any = -(10**9)  # when any marker was
         self._recent: deque[FloatArray] = deque(maxlen=MOVING_FRAMES + 1)
 
@@ -117,20 +116,11 @@ class MarkerPredictor:
     def remember(self, points_cam: FloatArray, valid: BoolArray) -> None:
         """Keep this frame's triangulated markers (NaN rows where not ``valid``) and move to the next frame."""
         self._prev_cam, self._last_cam = self._last_cam, points_cam
-        self._seen_before = self._last_seen.copy()
         self._last_seen[valid] = self.frames
         if valid.any():
             self._last_any = self.frames
         self._recent.append(points_cam)
         self.frames += 1
-
-    def forget(self, markers: BoolArray) -> None:
-        """Take the last frame's ``markers`` (6,) back: they were not measured after all (NaN, last seen as before)."""
-        if markers.any():
-            self._last_cam = self._last_cam.copy()
-            self._last_cam[markers] = np.nan
-            self._recent[-1] = self._last_cam
-            self._last_seen[markers] = self._seen_before[markers]
 
     def moving(self) -> bool:
         """Some marker moved more than ``MOVING_M`` over the last ``MOVING_FRAMES`` frames."""
