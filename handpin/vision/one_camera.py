@@ -55,8 +55,7 @@ def one_camera_choices(
         return {}
     near = [_near(rig, pred, gates, cameras[c], todo, used, diameter, c) for c in (0, 1)]
     out: dict[int, tuple[int, int]] = {}
-    for i, k in enumerate(todo):
-        (jl, _), (jr, _) = near[0][i], near[1][i]
+    for k, jl, jr in zip(todo, near[0], near[1], strict=True):
         if jl is not None and jr is None:
             out[k] = (0, jl)
         elif jr is not None and jl is None:
@@ -73,13 +72,13 @@ def _near(
     used: set[tuple[float, float]],
     diameter: float | None,
     camera: int,
-) -> list[tuple[int | None, float]]:
-    """Per marker of ``todo``: one camera's candidate nearest its prediction and its distance across the ray [m]."""
+) -> list[int | None]:
+    """Per marker of ``todo``: one camera's candidate nearest its prediction (within the gate, of the marker's size)."""
     rows = pred[todo]
     proj = rig.project_camera(rows, "left" if camera == 0 else "right")
     depth = (rows[:, 2] if camera == 0 else rows @ rig.R[2] + rig.T[2]).tolist()
     focal = float((rig.K1 if camera == 0 else rig.K2)[0, 0])
-    out: list[tuple[int | None, float]] = []
+    out: list[int | None] = []
     for i, k in enumerate(todo):
         z, best, best_d = depth[i], None, math.inf
         if z > 0 and np.isfinite(proj[i]).all():
@@ -89,5 +88,5 @@ def _near(
                     continue
                 if diameter is None or fits_marker(c.area, c.elongation, focal, z, diameter):
                     best, best_d = j, d
-        out.append((best, best_d))
+        out.append(best)
     return out
