@@ -35,6 +35,9 @@ class IKResult:
         converged: every seen target within the solver's ``tol``.
         wall_time: seconds spent in the solver, checks and final FK included.
         frames: the K frame (or keypoint) names the rows of ``targets`` aimed at.
+        targets: (K, 3) [m] the targets ``marker_error`` is measured to (NaN rows: missing); a
+            row that aimed at a ray (:func:`~handpin.ik.ccd.solve_ccd`'s ``rays``) holds the ray's
+            point it ended at. None from a result built without them.
     """
 
     q: FloatArray
@@ -43,6 +46,7 @@ class IKResult:
     converged: bool
     wall_time: float
     frames: tuple[str, ...] = field(default=())
+    targets: FloatArray | None = None
 
     @property
     def max_error(self) -> float:
@@ -146,4 +150,5 @@ def finish(hand: HandModel, problem: IKProblem, q: ArrayLike, iterations: int, t
     err = errors_at(hand, problem, q)
     seen = err[problem.seen]
     converged = bool(seen.size == 0 or np.all(seen < tol))
-    return IKResult(q, err, int(iterations), converged, time.perf_counter() - problem.t_start, problem.frame_names)
+    elapsed = time.perf_counter() - problem.t_start
+    return IKResult(q, err, int(iterations), converged, elapsed, problem.frame_names, problem.targets)

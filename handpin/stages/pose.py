@@ -79,8 +79,7 @@ class PoseSolver:
 
     def _solve(self, targets: FloatArray, rays: tuple[FloatArray, FloatArray] | None) -> IKResult:
         """One fit of ``targets`` (and ``rays``) from the last solution, as :meth:`solve` describes."""
-        one = None if rays is None else np.isfinite(rays[0]).all(axis=1)
-        if rays is None or one is None or not one.any():
+        if rays is None or not (one := np.isfinite(rays[0]).all(axis=1)).any():
             result = solve_ccd(self.hand, targets, q0=self.q, config=self._config)
             self.q = result.q
             return result
@@ -88,7 +87,8 @@ class PoseSolver:
         first = solve_ccd(self.hand, targets, q0=self.q, config=self._config)
         targets[one] = nearest_on_rays(self.hand.marker_positions(first.q)[one], rays[0][one], rays[1][one])
         result = solve_ccd(self.hand, targets, q0=first.q, config=self._config, rays=rays)
-        targets[one] = nearest_on_rays(self.hand.marker_positions(result.q)[one], rays[0][one], rays[1][one])
+        assert result.targets is not None  # solve_ccd's results carry them
+        targets[one] = result.targets[one]  # the rays' points it ended at
         self.q = result.q
         return result
 
