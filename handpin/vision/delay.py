@@ -42,6 +42,8 @@ if TYPE_CHECKING:
 __all__ = ["DelayEstimator", "DelayPacing"]
 
 _MIN_FIT_FRAMES = 4  # a fit needs the four right frames around a left one (Catmull-Rom)
+# one frame of the history: t_left, t_right, the chosen centroids of each camera, and the same undistorted
+_Frame = tuple[float, float, "FloatArray", "FloatArray", "FloatArray", "FloatArray"]
 
 
 class DelayEstimator:
@@ -124,7 +126,7 @@ class DelayEstimator:
 
     def reset(self) -> None:
         """Forget the tracks and the estimate (a fixed delay stays)."""
-        self._frames: deque[tuple[float, float, FloatArray, FloatArray, FloatArray, FloatArray]] = deque()
+        self._frames: deque[_Frame] = deque()
         self._count = 0
         self.offset_s: float | None = None
         self.last_fit: DelayFit | None = None
@@ -194,29 +196,30 @@ class DelayEstimator:
             return self.delay_s
         if self._count % self.update_every == 0 and span >= self.min_history_s:
             self._refit()
-        if self.offset_s is None and span >= self.first_window_s and self._moving(tl - self.first_window_s):
-            self._refit(since=tl - self.first_window_s)  # no estimate yet: try the last moments alone too
+        if self.offset_s is None and span >= self.first_window_s:
+            recent = [f for f in self._frames if f[0] >= tl - self.first_window_s]
+            if self._moving(recent):
+                self._refit(recent)  # no estimate yet: try the last moments alone too
         return self.delay_s
 
-    def _moving(self, since: float) -> bool:
-        """Whether some marker moved across the left image since ``since`` at ``min_motion_px_s`` or more.
+    def _moving(self, frames: list[_Frame]) -> bool:
+        """Whether some marker moved across the left image over ``frames`` at ``min_motion_px_s`` or more.
 
         A cheap test before a fit (which costs milliseconds): the fit's own motion
         test counts only the motion across the epipolar lines, which is less.
         """
-        frames = [f for f in self._frames if f[0] >= since]
         if len(frames) < _MIN_FIT_FRAMES:  # a gap in the frames, or a low rate: too few to fit
             return False
         step = np.hypot(*(frames[-1][4] - frames[0][4]).T)
         step = step[np.isfinite(step)]
         return bool(len(step)) and float(step.max()) >= self.min_motion_px_s * (frames[-1][0] - frames[0][0])
 
-    def _refit(self, since: float = -math.inf) -> None:
-        """Fit the history from ``since`` [s, left time line]; take the fit if the motion was enough to tell."""
+    def _refit(self, frames: list[_Frame] | None = None) -> None:
+        """Fit ``frames`` (default the whole history); take the fit if the motion was enough to tell."""
         period = self.period_s
         if period is None or not period > 0:
             return
-        frames = [f for f in self._frames if f[0] >= since]
+        frames = list(self._frames) if frames is None else frames
         t_left = np.array([f[0] for f in frames])
         t_right = np.array([f[1] for f in frames])
         # offsets around the one the time stamps suggest: the delay itself within +- search_frames
