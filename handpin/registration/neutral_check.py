@@ -17,7 +17,7 @@ import numpy as np
 from handpin.exceptions import InputError
 from handpin.registration.neutral_fit import RegistrationFit, neutral_markers
 from handpin.registration.odd_marker import OddMarker, odd_marker
-from handpin.registration.proportions import GIVEN_SIZE_SIGMA, MARKER_SIGMA_MM, SIZE_SIGMA, coarse_registration
+from handpin.registration.proportions import MARKER_SIGMA_MM, coarse_registration, size_prior
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
@@ -436,5 +436,4 @@ def _faces_cameras(
 
 def _odd_one(hand: HandModel, measured: FloatArray, opt: _Options) -> OddMarker | None:
     """:func:`~handpin.registration.odd_marker.odd_marker` with the fit's size prior."""
-    size_sigma = SIZE_SIGMA if opt.with_scale else (GIVEN_SIZE_SIGMA if opt.free else 0.0)
-    return odd_marker(hand, measured, free=opt.free, size_sigma=size_sigma)
+    return odd_marker(hand, measured, free=opt.free, size_sigma=size_prior(opt.with_scale, opt.free))

@@ -183,6 +183,15 @@ def _similarity(
     return s, R, t
 
 
+def size_prior(with_scale: bool, free: bool) -> float:
+    """The scale's prior spread of a neutral fit (``fit_proportions``'s ``size_sigma``).
+
+    :data:`SIZE_SIGMA` when the registration keeps the scale; else :data:`GIVEN_SIZE_SIGMA` about
+    the model's length, or 0 (rigid) for a person's own shape (not ``free``).
+    """
+    return SIZE_SIGMA if with_scale else (GIVEN_SIZE_SIGMA if free else 0.0)
+
+
 def coarse_registration(
     hand: HandModel, measured: FloatArray, *, with_scale: bool = True, free: bool = True
 ) -> RegistrationFit:
@@ -193,8 +202,7 @@ def coarse_registration(
     hand length), and the registration is rigid with the model made the fitted size
     (its ``hand_length``). Not ``free`` (a person's own shape): rigid, the shape only checked.
     """
-    size_sigma = SIZE_SIGMA if with_scale else (GIVEN_SIZE_SIGMA if free else 0.0)
-    fit = fit_proportions(hand, measured, free=free, size_sigma=size_sigma)
+    fit = fit_proportions(hand, measured, free=free, size_sigma=size_prior(with_scale, free))
     factors = tuple(float(f) for f in fit.factors) if free else None
     if with_scale or not free:
         registration = Registration(fit.scale, fit.rotation, fit.translation, hand.hand_length, hand.side, factors)
