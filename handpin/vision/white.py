@@ -20,6 +20,8 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
+from handpin.vision.blobs import label_type
+
 if TYPE_CHECKING:
     from handpin.types import Image
     from handpin.vision.sampled_image import AnyImage
@@ -95,9 +97,7 @@ def compact_blobs(mask: Image) -> Image:
     something else attached (a rim, a pipe, a highlight), and keeps what a disc ``CORE`` x 2r wide covers
     (:func:`compact_part`). The scale is the blob's own, so a lone marker, near or far, is never cut.
     """
-    h, w = mask.shape
-    ltype = cv2.CV_16U if ((h + 1) // 2) * ((w + 1) // 2) < 65535 else cv2.CV_32S  # enough component numbers
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=ltype)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=label_type(mask))
     out = mask
     for i, (x, y, w, h, area) in enumerate(stats.tolist()):
         if i == 0 or area < _SPLIT_FROM or area >= _DISC_BOX * w * h:
