@@ -180,7 +180,7 @@ def _register(
     cfg = TrackerConfig()
     registrar = NeutralRegistrar(
         hand,
-        np.stack([np.zeros(3), -rig.R.T @ rig.T]),
+        rig.centres,
         lambda message: None,
         frames=cfg.hold_frames,
         spread=cfg.hold_spread,
