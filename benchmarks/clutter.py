@@ -233,23 +233,17 @@ def _photo_scenarios(hand: HandModel, q: FloatArray, seed: int) -> list[Scenario
     """The hand over scikit-image's photographs (``PHOTOS``), sent as MJPG through a wide lens; none without it."""
     from handpin.synthetic import SyntheticScene
     from handpin.synthetic.camera_effects import CameraEffects
+    from handpin.synthetic.images import sample_photo
     from handpin.synthetic.scenarios import Scenario
 
     try:
-        from skimage import data
+        photos = [(name, sample_photo(name)) for name in PHOTOS]
     except ImportError:
         return []
     effects = CameraEffects(jpeg_quality=85, vignetting=0.3)
     return [
-        Scenario(
-            f"photo: {name}",
-            SyntheticScene(
-                hand, seed=seed, backdrop=np.ascontiguousarray(getattr(data, name)()[..., ::-1]), effects=effects
-            ),
-            q,
-            fps=FPS,
-        )
-        for name in PHOTOS
+        Scenario(f"photo: {name}", SyntheticScene(hand, seed=seed, backdrop=photo, effects=effects), q, fps=FPS)
+        for name, photo in photos
     ]
 
 

@@ -11,22 +11,18 @@ import handpin
 from handpin.io.capture import StereoFrame
 from handpin.synthetic import SyntheticScene
 from handpin.synthetic.camera_effects import CameraEffects, jpeg_roundtrip, vignette
-from handpin.synthetic.images import photo_background
+from handpin.synthetic.images import photo_background, sample_photo
 from handpin.tracker import Tracker, TrackerConfig
 from handpin.vision.candidates import CandidateDetector
 from handpin.vision.chroma import ChromaModel
 from handpin.vision.colors import load_colors
 from handpin.vision.marker_gate import MarkerGate
 
-skimage_data = pytest.importorskip("skimage.data")
+pytest.importorskip("skimage.data")  # the sample photos (a test extra)
 
 PHOTOS = ("astronaut", "coffee", "chelsea", "rocket", "immunohistochemistry")
 # (gain, blue, red) of the drift's range: auto exposure +-25 %, white balance +-12 %
 SWEEP = ((1.0, 1.0, 1.0), (0.75, 1.12, 0.88), (1.25, 0.88, 1.12), (1.25, 1.12, 1.12), (0.75, 0.88, 0.88))
-
-
-def _photo(name):
-    return np.ascontiguousarray(getattr(skimage_data, name)()[..., ::-1])  # RGB -> BGR
 
 
 def _muted(image, sat_max):
@@ -45,7 +41,7 @@ def _camera(image, gain, blue, red):
 @pytest.mark.parametrize("name", PHOTOS)
 def test_muted_surfaces_of_a_photo_never_become_coloured_markers(name):
     """A photo at saturation 0.3 (pastel, beige, skin-like, grey) gives no candidate of a coloured marker."""
-    backdrop = photo_background(_muted(_photo(name), 0.3))
+    backdrop = photo_background(_muted(sample_photo(name), 0.3))
     gate = MarkerGate(0.01, 554.0)
     for setting in SWEEP:
         image = _camera(backdrop, *setting)
@@ -58,7 +54,7 @@ def test_muted_surfaces_of_a_photo_never_become_coloured_markers(name):
 
 
 def test_a_photo_backdrop_is_cut_to_the_image_and_shifted_for_the_right_camera():
-    photo = _photo("coffee")  # 600 x 400: scaled up to cover 640 x 480
+    photo = sample_photo("coffee")  # 600 x 400: scaled up to cover 640 x 480
     left, right = photo_background(photo, (640, 480)), photo_background(photo, (640, 480), -12)
     assert left.shape == right.shape == (480, 640, 3)
     np.testing.assert_array_equal(left[:, :-12], right[:, 12:])
@@ -76,7 +72,7 @@ def _track_on_photo(name, seed, marker_offset):
     """
     scene_hand = handpin.load_hand(marker_offset=marker_offset)  # the beads' real size; the tracker's is nominal
     effects = CameraEffects(jpeg_quality=85, vignetting=0.3)
-    scene = SyntheticScene(scene_hand, seed=seed, backdrop=_photo(name), effects=effects)
+    scene = SyntheticScene(scene_hand, seed=seed, backdrop=sample_photo(name), effects=effects)
     tracker = Tracker(handpin.load_hand(), scene.rig, load_colors(), config=TrackerConfig(hold_frames=15))
     q0 = np.zeros(len(scene_hand.joint_names))
     flex = np.array([0.6 if j.endswith(("_mp_pitch", "_pip")) and not j.startswith("thumb") else 0.0

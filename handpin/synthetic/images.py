@@ -30,6 +30,7 @@ Pixel = Union[Sequence[float], "FloatArray"]
 """A point (x, y) in an image [px], sub-pixel."""
 __all__ = [
     "photo_background",
+    "sample_photo",
     "MARKER_BGR",
     "DECOY_BGR",
     "SKIN_BGR",
@@ -132,6 +133,16 @@ def cluttered_background(rng: np.random.Generator, size: Sequence[int] = (640, 4
     lx, ly = rng.uniform(0, width), rng.uniform(0, height)
     falloff = 1.0 - 0.25 * np.hypot(xs - lx, ys - ly) / np.hypot(width, height)
     return np.clip(image * falloff[..., None], 0, 255).astype(np.uint8)
+
+
+def sample_photo(name: str) -> Image:
+    """One of scikit-image's sample photographs (``skimage.data.<name>``, e.g. ``"coffee"``) as (h, w, 3) BGR.
+
+    scikit-image is a test extra, imported here only: ImportError without it.
+    """
+    from skimage import data
+
+    return np.ascontiguousarray(getattr(data, name)()[..., ::-1])  # RGB -> BGR
 
 
 def photo_background(photo: Image, size: Sequence[int] = (640, 480), shift_px: int = 0) -> Image:
