@@ -291,6 +291,9 @@ def test_a_ray_target_is_met_anywhere_on_its_ray(hand):
     placed = hand.marker_positions(on_ray.q)[k]
     across = np.linalg.norm(np.cross(placed - origin, direction))
     assert on_ray.marker_error[k] == pytest.approx(across, abs=1e-6)  # its error: the distance to the ray
+    end = on_ray.targets[k]  # the ray's point it ended at, which that error is measured to
+    assert np.linalg.norm(np.cross(end - origin, direction)) < 1e-9
+    assert np.linalg.norm(placed - end) == pytest.approx(on_ray.marker_error[k], abs=1e-9)
     assert across < 1e-3 and np.nanmax(on_ray.marker_error) < 1e-3
     assert np.linalg.norm(placed - targets[k]) > 0.005  # it went where the model reaches, not to the guess
     longer = solve_ccd(hand, targets, q0=q0, config=cfg, rays=(origins, 3.0 * directions))  # any length
