@@ -18,6 +18,7 @@ SUBCOMMANDS = {
     "clutter": ("benchmarks.clutter", "registration, accuracy and wrong blobs in a cluttered room"),
     "shape": ("benchmarks.shape", "calibrate_shape and tracking on a population of hands"),
     "hands": ("benchmarks.hands", "real-proportioned hands: registered from the neutral hold, calibrated, tracked"),
+    "unseen": ("benchmarks.unseen", "the 15 joints six targets leave to the priors, with the person's fitted shape"),
     "cameras": (
         "benchmarks.cameras",
         "late right camera and drifting exposure / white balance, with and without delay compensation",
@@ -26,5 +27,5 @@ SUBCOMMANDS = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run one benchmark subcommand (ik, vision, e2e, clutter, shape, hands, cameras); returns the exit code."""
+    """Run one benchmark subcommand (ik, vision, e2e, clutter, shape, hands, unseen, cameras); returns the exit code."""
     return dispatch("benchmark.py", __doc__, SUBCOMMANDS, argv)
