@@ -14,7 +14,7 @@ with three shapes: the default proportions at the fitted hand length, the fitted
 shape, and the true shape (the project's own hands) or the shape fitted to the whole
 motion (recordings whose true shape is not in the model's terms).
 
-Recordings: the validation scenes' truth (``/work/shared/validation/*/truth.npz``,
+Recordings: the validation scenes' truth (``../shared/validation/*/truth.npz`` beside the checkout,
 rendered by another generator: data the project did not make) and a seeded population
 of the project's own hands (:func:`handpin.synthetic.population.population`) doing its
 natural motions.
@@ -37,7 +37,7 @@ if TYPE_CHECKING:
     from handpin.shape.hand import HandShape
     from handpin.types import FloatArray
 
-VALIDATION = Path("/work/shared/validation")
+VALIDATION = Path(__file__).resolve().parents[2] / "shared" / "validation"  # beside the checkout, as score.py is
 HOLD_FRAMES = 45  # the validation scenes' neutral hold [frames]
 FINGER_NAMES = ("index", "middle", "ring", "little")
 SIX = ("wrist", "thumb_tip", "index_tip", "middle_tip", "ring_tip", "little_tip")
