@@ -7,7 +7,7 @@ from handpin.exceptions import InputError
 from handpin.synthetic import images
 from handpin.vision.blobs import MIN_AREA, Blob, Detection, find_markers
 from handpin.vision.lut import MARKER_NAMES, ColorLUT
-from handpin.vision.markers import MarkerDetector
+from handpin.vision.markers import BOX_RETEST, FrameSearch, MarkerDetector
 
 SIZE = (640, 480)  # (width, height) px
 
@@ -232,3 +232,23 @@ def test_a_detection_from_blobs_holds_each_blob_in_its_row_and_nothing_elsewhere
     assert det.seen.tolist() == [True, False, True, False, False, False]
     with pytest.raises(InputError, match="at most one per marker"):
         Detection.from_blobs([None] * 7)
+
+
+def test_a_frame_search_skips_a_box_test_that_bounded_nothing_and_finds_the_same_blob(lut):
+    """A colour whose box holds most of the frame is labelled whole for BOX_RETEST searches, with the same blob."""
+    rng = np.random.default_rng(3)
+    k = 2  # the label searched for
+    lo, hi = (v.astype(int) for v in lut.color_boxes[k - 1])
+    inside = rng.integers(lo, hi + 1, (4000, 3)).astype(np.uint8)  # colours in the box that are not the marker's
+    background = inside[lut.label(inside[None])[0] == 0][0]
+    image = np.full((SIZE[1], SIZE[0], 3), background, np.uint8)
+    images.draw_sphere(image, np.array([300.4, 200.7]), 9.0, images.MARKER_BGR[k - 1])
+    expected = FrameSearch(lut, image, MIN_AREA).find(k)
+    assert expected is not None
+    memory = [0] * 6
+    for left in (BOX_RETEST, BOX_RETEST - 1, BOX_RETEST - 2):
+        search = FrameSearch(lut, image, MIN_AREA, memory)
+        assert search.find(k) == expected
+        assert memory[k - 1] == left
+    # a colour absent from the frame (its box holds none of it) is still ruled out by its box, every time
+    assert FrameSearch(lut, image, MIN_AREA, memory).region(6) is None and memory[5] == 0

@@ -111,6 +111,7 @@ class CandidateDetector:
         self._size = [0] * n  # [px] the chosen blob's size (max of w, h), 0 = unknown
         self._area = [0] * n  # [px] the chosen blob's area, 0 = unknown
         self._bounds: Bounds | None = None  # this frame's: where each marker's pair may be
+        self._unbounded = [0] * n  # per colour: whole-frame searches left that skip its box test (FrameSearch)
 
     def reset(self) -> None:
         """Forget the markers' sizes and the background: the next frame starts afresh."""
@@ -200,7 +201,7 @@ class CandidateDetector:
                 elif labels is not None:
                     found = self._blobs(image, labels, k, 0, 0)
                 else:
-                    search = search or FrameSearch(self.colors, as_array(image), NOISE_AREA)
+                    search = search or FrameSearch(self.colors, as_array(image), NOISE_AREA, self._unbounded)
                     region = search.region(k + 1)
                     found = ([], []) if region is None else self._blobs(image, region[0], k, region[1], region[2])
             ok, bad = found

@@ -28,6 +28,7 @@ from handpin.vision.lut import MARKER_NAMES, ColorLUT, check_bgr_image
 
 # ColorLUT, MARKER_NAMES, MIN_AREA, Detection and find_markers are re-exported: callers import them from here.
 __all__ = [
+    "BOX_RETEST",
     "MARKER_NAMES",
     "MIN_AREA",
     "REFRESH_EVERY",
@@ -43,6 +44,7 @@ WINDOW_MARGIN = 24  # [px] a window reaches this far (or half the blob size) bey
 REFRESH_EVERY = 30  # [frames] between whole-frame detections (a second of 30 Hz video)
 SUSPECT_FRACTION = 0.35  # a blob below this fraction of the marker's last normal area is re-searched
 _SUSPECT_DECAY = 0.97  # per frame: an old normal area fades, so a marker that truly shrank is accepted
+BOX_RETEST = 8  # whole-frame searches of a colour whose box held most of the frame before its box is tested again
 _MAX_GROWTH = 6  # window enlargements before a tracked marker is searched for in the whole frame
 
 
@@ -177,9 +179,12 @@ class FrameSearch:
     :class:`~handpin.vision.candidates.CandidateDetector` uses :meth:`region` too.
     """
 
-    def __init__(self, colors: ColorModel, image: Image, min_area: int):
+    def __init__(self, colors: ColorModel, image: Image, min_area: int, unbounded: list[int] | None = None):
         self.colors, self.image, self.min_area = colors, image, min_area
         self._labels: Image | None = None  # the whole frame's labels, once a search needs most of it
+        # per label: searches left that skip the box test, which bounded nothing lately (the caller's, kept
+        # over frames; None = always test). Either way every pixel of the label is in what is labelled.
+        self._unbounded = unbounded
 
     def region(self, label: int) -> tuple[Image, int, int] | None:
         """(labels, x, y): a labelled rectangle at ``(x, y)`` [px] holding every pixel of ``label``, or None.
@@ -188,6 +193,11 @@ class FrameSearch:
         """
         if self._labels is not None:
             return self._labels, 0, 0
+        skip = self._unbounded
+        if skip is not None and skip[label - 1] > 0:
+            skip[label - 1] -= 1
+            self._labels = self.colors.label_unchecked(self.image)
+            return self._labels, 0, 0
         lo, hi = self.colors.color_boxes[label - 1]
         candidates = cv2.inRange(self.image, lo, hi)
         if cv2.countNonZero(candidates) < self.min_area:
@@ -195,6 +205,8 @@ class FrameSearch:
         x, y, w, h = cv2.boundingRect(candidates)
         height, width = self.image.shape[:2]
         if 2 * w * h > width * height:
+            if skip is not None:  # a box that holds most of the scene: not tested again for a while
+                skip[label - 1] = BOX_RETEST
             self._labels = self.colors.label_unchecked(self.image)
             return self._labels, 0, 0
         return self.colors.label_unchecked(self.image[y : y + h, x : x + w]), x, y
