@@ -123,16 +123,33 @@ def test_the_fit_is_never_worse_than_the_prior_on_what_it_reports_as_determined(
     fit = calibrate_shape(markers, "right", phases, hand_length=0.19)
     assert protocol_problem(fit.q, phases, "right", markers) is None
     value, prior, true = shape_vector(fit.shape), fit.prior, shape_vector(truth)
+    sigma_all = _prior_sigma(HandShape.default(fit.shape.hand_length))  # the prior's, not of the fitted lengths
     undetermined = np.isin(PARAMETERS, fit.undetermined)
-    assert undetermined.any() and (~undetermined).sum() > 10
+    combined = np.isin(PARAMETERS, fit.combined)
+    assert undetermined.any() and combined.any() and (~undetermined & ~combined).sum() > 10
     np.testing.assert_array_equal(value[undetermined], prior[undetermined])  # exactly the prior
-    determined = ~undetermined & ~np.isin(PARAMETERS, ("middle_base_y", "middle_base_z"))
+    # what is held is exactly the prior's: every held combination of the fitted values (before the palm's roll)
+    unrolled = fit.shape
+    if fit.palm_roll is not None:
+        back = {n: dataclasses.replace(d, base=tuple(fit.palm_roll.T @ d.base)) for n, d in unrolled.digits.items()}
+        unrolled = unrolled.replace(digits=back)
+    np.testing.assert_allclose(fit.held @ ((shape_vector(unrolled) - prior) / sigma_all), 0.0, atol=1e-9)
+    assert [name for name, _ in fit.together] == list(fit.combined) and all(p for _, p in fit.together)
+    determined = ~undetermined & ~combined & ~np.isin(PARAMETERS, ("middle_base_y", "middle_base_z"))
     err_fit, err_prior = np.abs(value - true)[determined], np.abs(prior - true)[determined]
-    sigma0 = _prior_sigma(fit.shape)[determined]
+    sigma0 = sigma_all[determined]
     assert np.sqrt(np.mean((err_fit / sigma0) ** 2)) < 0.7 * np.sqrt(np.mean((err_prior / sigma0) ** 2))
     # each: better than the prior, or (where the prior happens to be right) within 3 of its reported sd
     assert np.all(err_fit <= np.maximum(err_prior, 3 * fit.std[determined]))
-    np.testing.assert_array_equal(fit.std[undetermined], _prior_sigma(fit.shape)[undetermined])
+    np.testing.assert_array_equal(fit.std[undetermined], sigma_all[undetermined])
+    # what was determined only in combination: those combinations (a finger's reach) closer than the prior's
+    free = ~np.isin(PARAMETERS, ("middle_base_y", "middle_base_z"))
+    shown = np.diag(free.astype(float)) - fit.held.T @ fit.held  # the projector onto the determined ones
+    white_fit, white_prior = (value - true) / sigma_all, (prior - true) / sigma_all
+    assert np.linalg.norm(shown @ white_fit) < 0.5 * np.linalg.norm(shown @ white_prior)
+    for f in ("index", "middle", "ring", "little"):
+        reach = [PARAMETERS.index(f"{f}_{p}") for p in ("base_x", "proximal", "middle", "distal")]
+        assert abs(np.sum(value[reach] - true[reach])) < abs(np.sum(prior[reach] - true[reach])), f
 
 
 @pytest.mark.slow

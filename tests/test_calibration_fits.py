@@ -146,7 +146,8 @@ def test_calibrate_shape_recovers_a_known_shape_from_range_of_motion_markers(per
     err_fit = np.mean([abs(_reach(fit.shape, f) - _reach(shape, f)) for f in FINGERS])
     err_default = np.mean([abs(_reach(default, f) - _reach(shape, f)) for f in FINGERS])
     assert err_fit < 0.3 * err_default
-    assert "middle_base_y" not in fit.undetermined and "thumb_metacarpal" in fit.undetermined
+    assert "middle_base_y" not in fit.undetermined + fit.combined
+    assert "thumb_metacarpal" in fit.undetermined + fit.combined
     # tracking another motion of the person: the fitted hand places the joints better than the default
     q_new = natural_motion(hand, 8.0, 30.0, rng=9, names=["grasp", "opposition"])
     new_cam = (np.array([hand.marker_positions(x) for x in q_new]) - t) @ R

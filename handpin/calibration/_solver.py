@@ -63,6 +63,8 @@ class Problem:
         self.still_w2 = np.where(still >= 0, 1.0 / STILL_SIGMA**2, 0.0)
         self.n_shared = N_SHAPE + 6 + n_centers
         self.theta0, self.sigma0 = theta0, sigma0
+        # (N_SHAPE, K) the shape moves only along these columns (None: every parameter on its own)
+        self.basis: FloatArray | None = None
         self.lower, self.upper = hand.lower, hand.upper
         self.pairs = [(hand.q_index[f"{f}_pip"], hand.q_index[f"{f}_dip"], _RATIO[f]) for f in FINGERS]
 
@@ -165,6 +167,30 @@ class Problem:
         return r, Jq_rows, Jsh_rows, err2
 
 
+def reduced(
+    basis: FloatArray | None, B: FloatArray, C: FloatArray, gs: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """B, C and g_s in the shared parameters with the shape moving only along ``basis``'s columns.
+
+    The shape's step is ``basis @ dz``: B's shape columns become ``B basis``, C's shape rows and
+    columns likewise, g_s's shape part ``basis^T g_s``. ``basis`` None: unchanged.
+    """
+    if basis is None:
+        return B, C, gs
+    T = np.zeros((C.shape[0], basis.shape[1] + C.shape[0] - N_SHAPE))
+    T[:N_SHAPE, : basis.shape[1]] = basis
+    T[N_SHAPE:, basis.shape[1] :] = np.eye(C.shape[0] - N_SHAPE)
+    return B @ T, T.T @ C @ T, T.T @ gs
+
+
+def _expanded(basis: FloatArray | None, ds: FloatArray) -> FloatArray:
+    """A step of :func:`reduced`'s parameters as one of all the shared ones."""
+    if basis is None:
+        return ds
+    k = basis.shape[1]
+    return np.concatenate([basis @ ds[:k], ds[k:]])
+
+
 def damped_step(
     A: FloatArray, B: FloatArray, C: FloatArray, gq: FloatArray, gs: FloatArray, mu: float
 ) -> tuple[FloatArray, FloatArray]:
@@ -184,24 +210,60 @@ def damped_step(
     return dq, ds
 
 
-def posterior_std(A: FloatArray, B: FloatArray, C: FloatArray, err2: FloatArray, seen: BoolArray) -> FloatArray:
-    """(N_SHAPE,) each shape parameter's standard deviation from the fit [its units].
+def posterior_cov(
+    A: FloatArray, B: FloatArray, C: FloatArray, err2: FloatArray, seen: BoolArray, basis: FloatArray | None = None
+) -> FloatArray:
+    """(N_SHAPE, N_SHAPE) the shape parameters' covariance from the fit [their units squared].
 
     The inverse of the normal matrix at the solution, reduced to the shared block (Schur
     complement), scaled by the marker residuals' variance per coordinate over the markers'
     assumed :data:`MARKER_SIGMA`, and never below it (the per-frame poses absorb part of the
-    noise, so the residual alone would understate it). Inf where the matrix is singular.
+    noise, so the residual alone would understate it). Inf where the matrix is singular. With a
+    ``basis`` (:func:`reduced`) the shape's covariance is that of its moves along it.
     """
+    B, C, _ = reduced(basis, B, C, np.zeros(C.shape[0]))
     X = np.linalg.solve(A, B)
     Bf = B.reshape(-1, B.shape[2])
     S = C - Bf.T @ X.reshape(Bf.shape)
     try:
         cov = np.linalg.inv(S)
     except np.linalg.LinAlgError:
-        return np.full(N_SHAPE, np.inf)
+        return np.full((N_SHAPE, N_SHAPE), np.inf)
     n_obs = max(3 * int(seen.sum()), 1)
     scale2 = max(float(np.sum(err2[seen])) / MARKER_SIGMA**2 / n_obs, 1.0)
-    return np.sqrt(np.maximum(np.diag(cov)[:N_SHAPE], 0.0) * scale2)
+    k = N_SHAPE if basis is None else basis.shape[1]
+    cov = cov[:k, :k] * scale2
+    if basis is not None:
+        cov = basis @ cov @ basis.T
+    return np.asarray(0.5 * (cov + cov.T))
+
+
+def posterior_std(
+    A: FloatArray, B: FloatArray, C: FloatArray, err2: FloatArray, seen: BoolArray, basis: FloatArray | None = None
+) -> FloatArray:
+    """(N_SHAPE,) each shape parameter's standard deviation from the fit (:func:`posterior_cov`) [its units]."""
+    return np.sqrt(np.maximum(np.diag(posterior_cov(A, B, C, err2, seen, basis)), 0.0))
+
+
+def determined_directions(cov: FloatArray, sigma0: FloatArray, free: BoolArray) -> FloatArray:
+    """(K, N_SHAPE) the combinations of the ``free`` parameters the fit determined, in prior standard deviations.
+
+    In units of the prior's standard deviations the prior's covariance is the identity; each
+    eigenvector of the posterior's whose standard deviation is at most :data:`UNDETERMINED` x
+    the prior's is a combination the motion determined: a finger's reach (its MP joint's
+    place plus its segments), say, while the segments one against another are left to the
+    prior. Rows are orthonormal (zero on the others); ``(row / sigma0) @ (theta - theta0)``
+    is the combination. None where the covariance is not finite.
+    """
+    idx = np.flatnonzero(free)
+    sub = cov[np.ix_(idx, idx)]
+    if not np.all(np.isfinite(sub)):
+        return np.zeros((0, N_SHAPE))
+    white = sub / np.outer(sigma0[idx], sigma0[idx])
+    values, vectors = np.linalg.eigh(0.5 * (white + white.T))
+    rows = np.zeros((int(np.sum(values <= UNDETERMINED**2)), N_SHAPE))
+    rows[:, idx] = vectors[:, values <= UNDETERMINED**2].T
+    return rows
 
 
 def undetermined_parameters(std: FloatArray, sigma0: FloatArray) -> tuple[str, ...]:
@@ -231,7 +293,9 @@ def levenberg_marquardt(
         if progress is not None:
             progress(k)
         theta, R, t, centers, q = state
-        dq, ds = damped_step(A, B, C, gq, gs, mu)
+        Br, Cr, gr = reduced(problem.basis, B, C, gs)
+        dq, ds = damped_step(A, Br, Cr, gq, gr, mu)
+        ds = _expanded(problem.basis, ds)
         trial = (
             np.clip(theta + ds[:N_SHAPE], lo, hi),
             pin.exp3(ds[N_SHAPE : N_SHAPE + 3]) @ R,

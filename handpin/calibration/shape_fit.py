@@ -16,19 +16,21 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from handpin.calibration._chain import PARAMETERS, ShapeChain, shape_vector, vector_shape
+from handpin.calibration._combinations import at_prior, complement, determined_combinations, together
 from handpin.calibration._solver import (
     GAUGE,
     N_SHAPE,
+    UNDETERMINED,
     Problem,
     levenberg_marquardt,
+    posterior_cov,
     posterior_std,
-    undetermined_parameters,
 )
 from handpin.calibration.protocol import HELD, STILL, check_phases, default_phases
 from handpin.exceptions import InputError
@@ -39,7 +41,7 @@ from handpin.shape.hand import HandShape
 if TYPE_CHECKING:
     from handpin.calibration._solver import State
     from handpin.model import HandModel
-    from handpin.types import ArrayLike, FloatArray, IntArray
+    from handpin.types import ArrayLike, BoolArray, FloatArray, IntArray
 
 LENGTH_PRIOR = 0.10  # the prior's standard deviation of a segment, as a fraction of its default
 BASE_PRIOR = 0.05  # [hand lengths] the prior's standard deviation of a base coordinate in the palm plane
@@ -66,10 +68,20 @@ class ShapeFit:
         registration: camera -> model (rigid, scale 1), for a model built from ``shape``.
         residual_mm: RMS marker residual over all fitted frames [mm].
         q: (F, 27) each frame's joint angles [rad], within the limits.
-        undetermined: shape parameters the motion could not determine: exactly at the prior.
+        undetermined: shape parameters the motion could not determine, alone or with others:
+            exactly at the prior.
         std: each shape parameter's standard deviation (``PARAMETERS`` order, metres or
             ratios): from the fit for the determined ones, the prior's for the others.
         prior: the prior's values (``PARAMETERS`` order): the default proportions of the size.
+        combined: shape parameters the motion determined only in combination with others
+            (a finger's segments through its reach, say): moved by what was determined,
+            in the prior's proportions, their split exactly the prior's.
+        held: (K, ``N_SHAPE``) the combinations held exactly at the prior, in prior standard
+            deviations: each ``row @ ((value - prior) / prior_std)`` is 0.
+        together: each of ``combined`` with the parameters it was determined together with
+            (name, partners): what they determine is shared among them, their split is the prior's.
+        palm_roll: (3, 3) the roll of the palm about its x axis taken out of the fitted bases
+            (which six markers cannot see), or None; ``held`` is of the bases before it.
     """
 
     shape: HandShape
@@ -79,6 +91,10 @@ class ShapeFit:
     undetermined: tuple[str, ...]
     std: FloatArray
     prior: FloatArray
+    combined: tuple[str, ...] = ()
+    held: FloatArray = field(default_factory=lambda: np.zeros((0, N_SHAPE)))
+    together: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    palm_roll: FloatArray | None = None
 
     def parameters(self) -> dict[str, float]:
         """{shape parameter: its fitted value}, every parameter of ``PARAMETERS``."""
@@ -264,7 +280,11 @@ def calibrate_shape(
     problem = Problem(chain, markers[frames], held_all[frames], still_all[frames], n_centers, theta0, sigma0)
     q = hand.clip(q_all[frames])
     state = (theta0.copy(), R, t, _centers(still_all[frames], n_centers, q), q)
-    state, std, undetermined, err2 = _two_passes(problem, state, _bounds(hand.shape), progress)
+    state, std, held, whole, alone, err2 = _two_passes(problem, state, _bounds(hand.shape), progress)
+    gauge = np.isin(PARAMETERS, GAUGE)
+    undetermined = tuple(n for n, w in zip(PARAMETERS, whole, strict=True) if w)
+    combined = tuple(n for n, w, a, g in zip(PARAMETERS, whole, alone, gauge, strict=True) if not (w or a or g))
+    groups = together(held, whole | gauge, combined)
     theta, R, t, _, q = state
     seen_rows = np.asarray(problem.w > 0, dtype=bool)
     shape, roll = _without_palm_roll(vector_shape(theta, hand.shape), hand.shape)
@@ -273,7 +293,7 @@ def calibrate_shape(
         frames, q = frames[:0], q[:0]
     q_out = _final_q(shape, markers, R, t, frames, q)
     registration = Registration(1.0, R, t, shape.hand_length, side)
-    return ShapeFit(shape, registration, residual_mm, q_out, undetermined, std, theta0)
+    return ShapeFit(shape, registration, residual_mm, q_out, undetermined, std, theta0, combined, held, groups, roll)
 
 
 def _without_palm_roll(shape: HandShape, prior: HandShape) -> tuple[HandShape, FloatArray | None]:
@@ -311,29 +331,35 @@ def _two_passes(
     state: State,
     bounds: tuple[FloatArray, FloatArray],
     progress: Callable[[float], None] | None,
-) -> tuple[State, FloatArray, tuple[str, ...], FloatArray]:
-    """The fit, then what it did not determine held exactly at the prior and the rest refitted with it there.
+) -> tuple[State, FloatArray, FloatArray, BoolArray, BoolArray, FloatArray]:
+    """The fit, then the combinations of the shape it did not determine held exactly at the prior, the rest refitted.
 
-    Returns the state, each shape parameter's standard deviation (the prior's for those held),
-    the undetermined ones' names and the squared marker residuals (F, 6).
+    Returns the state, each shape parameter's standard deviation (the first pass's for one not
+    determined on its own, the prior's for one held whole), the held combinations (K, N_SHAPE)
+    in prior standard deviations (:mod:`~handpin.calibration._combinations`), which parameters are
+    held whole and which the first pass determined on their own, and the squared marker residuals (F, 6).
     """
     lo, hi = bounds
     theta0, sigma0 = problem.theta0, problem.sigma0
     tick = _ticks(progress, 2 * MAX_ITERATIONS)
     state, (A, B, C, err2) = levenberg_marquardt(problem, state, lo, hi, MAX_ITERATIONS, tick)
     seen_rows = np.asarray(problem.w > 0, dtype=bool)
-    undetermined = undetermined_parameters(posterior_std(A, B, C, err2, seen_rows), sigma0)
+    cov = posterior_cov(A, B, C, err2, seen_rows)
+    determined, whole = determined_combinations(cov, sigma0)
     # a marker this far from the fitted hand is another blob taken for it: left out of the second pass
     problem.w = np.where(err2 > OUTLIER**2, 0.0, problem.w)
-    fixed = np.isin(PARAMETERS, undetermined)
-    problem.sigma0 = np.where(fixed, GAUGE_SIGMA, sigma0)
-    lo, hi = np.where(fixed, theta0, lo), np.where(fixed, theta0, hi)
-    state = (np.where(fixed, theta0, state[0]), *state[1:])
+    problem.basis = sigma0[:, None] * determined.T  # the shape moves only along what was determined
+    state = (at_prior(state[0], theta0, sigma0, determined), *state[1:])
     state, (A, B, C, err2) = levenberg_marquardt(problem, state, lo, hi, MAX_ITERATIONS, _shifted(tick, MAX_ITERATIONS))
+    state = (at_prior(state[0], theta0, sigma0, determined), *state[1:])
     seen_rows = np.asarray(problem.w > 0, dtype=bool)
-    std = np.where(fixed, sigma0, posterior_std(A, B, C, err2, seen_rows))
-    problem.sigma0 = sigma0
-    return state, std, undetermined, err2
+    first = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    std = posterior_std(A, B, C, err2, seen_rows, problem.basis)
+    alone = first <= UNDETERMINED * sigma0
+    std = np.where(alone, std, first)  # what only a combination shows keeps its own spread
+    std = np.where(whole, sigma0, std)
+    problem.basis = None
+    return state, std, complement(determined), whole, alone, err2
 
 
 def _ticks(progress: Callable[[float], None] | None, total: int) -> Callable[[int], None] | None:

@@ -1,7 +1,8 @@
 """What ``calibrate.py hand`` prints and adds to the shape file: the fitted shape against the default proportions.
 
-With a range-of-motion fit, each value's standard deviation and what the motion did not
-determine (exactly the default, the fit's prior).
+With a range-of-motion fit, each value's standard deviation, what the motion did not
+determine (exactly the default, the fit's prior) and what it determined only together with
+others (their split the default's).
 """
 
 from __future__ import annotations
@@ -27,10 +28,11 @@ def shape_report(shape: HandShape, fit: ShapeFit | None = None) -> str:
     """
     default = HandShape.default(shape.hand_length, shape.side)
     undetermined = set(fit.undetermined) if fit is not None else set()
+    combined = set(fit.combined) if fit is not None else set()
     std = fit.uncertainty() if fit is not None else {}
 
     def mark(*names: str) -> str:
-        return " *" if undetermined.intersection(names) else ""
+        return " *" if undetermined.intersection(names) else " ~" if combined.intersection(names) else ""
 
     def pm(*names: str) -> str:
         return f"{1000 * max(std[n] for n in names):>6.1f}" if std else ""
@@ -75,6 +77,12 @@ def shape_report(shape: HandShape, fit: ShapeFit | None = None) -> str:
             )
         else:
             lines.append("every shape parameter was determined by the motion")
+        if combined:
+            lines.append(
+                "~ determined only together with others (what they add up to is fitted, the split among them "
+                "is exactly the default proportions'): "
+                + "; ".join(f"{name} with {', '.join(partners)}" for name, partners in fit.together)
+            )
     return "\n".join(lines)
 
 
@@ -82,15 +90,19 @@ def append_uncertainty(path: Path, fit: ShapeFit) -> None:
     """Add to the shape file, as comments, each parameter's standard deviation and whether the motion determined it."""
     from handpin.calibration.shape_fit import PARAMETERS
 
-    undetermined = set(fit.undetermined)
+    undetermined, combined = set(fit.undetermined), dict(fit.together)
     lines = [
         "# calibrate.py hand: one standard deviation of each value from the fit [m, ratios]; 'prior' marks",
-        "# what the motion did not determine: exactly the default proportions of hand_length (+- the prior's).",
+        "# what the motion did not determine: exactly the default proportions of hand_length (+- the prior's);",
+        "# 'combined' what it determined only together with others: their sum fitted, their split the default's.",
     ]
     values, std = fit.parameters(), fit.uncertainty()
     for name in PARAMETERS:
         value, sd = values[name], std[name]
-        lines.append(f"#   {name}: {value:.5f} +- {sd:.5f}{'  prior' if name in undetermined else ''}")
+        tag = "  prior" if name in undetermined else ""
+        if name in combined:
+            tag = f"  combined with {', '.join(combined[name])}"
+        lines.append(f"#   {name}: {value:.5f} +- {sd:.5f}{tag}")
     with open(path, "a", encoding="utf-8") as f:
         f.write("\n".join(lines) + "\n")
 
