@@ -302,6 +302,38 @@ def test_a_ray_target_is_met_anywhere_on_its_ray(hand):
         solve_ccd(hand, targets, q0=q0, rays=(origins[:5], directions))
 
 
+def test_a_ray_targets_depth_settles_where_the_priors_put_it(hand):
+    """Along its ray only the priors price a marker's depth: the solve goes on until that depth settles.
+
+    With the other markers 3 mm off the model (a real hand is never the model) their errors dwarf what
+    a sweep gains along the ray, so the stall test alone stops the solve near the start's depth. The
+    known answer is the objective's minimum, which a solve without the stall test reaches.
+    """
+    rng = np.random.default_rng(21)
+    truth = hand.random_q(rng, 0.4)
+    markers = hand.marker_positions(truth)
+    k = 2  # the index marker, seen by one camera 0.4 m away
+    origin = markers[k] + np.array([0.05, -0.1, 0.38])
+    direction = (markers[k] - origin) / np.linalg.norm(markers[k] - origin)
+    origins, directions = np.full((6, 3), np.nan), np.full((6, 3), np.nan)
+    origins[k], directions[k] = origin, direction
+    q0 = truth.copy()
+    index = hand.joint_indices(DIGIT_JOINTS["index"])
+    q0[index] = hand.clip(truth + 0.25)[index]  # the finger flexed otherwise: its marker elsewhere on the ray
+    start = hand.marker_positions(q0)[k]
+    targets = markers + 0.003 * rng.standard_normal((6, 3))
+    targets[k] = origin + ((start - origin) @ direction) * direction  # the first guess: the start's point
+    cfg = CCDConfig(priors=Priors(rest_weight=0.0))
+    rays = (origins, directions)
+    exact = CCDConfig(priors=cfg.priors, stall=0.0, max_sweeps=2000)
+    minimum = solve_ccd(hand, targets, q0=q0, config=exact, q_prev=truth, rays=rays)
+    result = solve_ccd(hand, targets, q0=q0, config=cfg, q_prev=truth, rays=rays)
+    depth = [1e3 * (hand.marker_positions(r.q)[k] - origin) @ direction for r in (minimum, result)]
+    assert abs(1e3 * (start - origin) @ direction - depth[0]) > 5.0  # the start was not there
+    assert abs(depth[1] - depth[0]) < 2.5  # the depth settled near the minimum's (stopped on the stall: 10 mm short)
+    assert result.iterations < cfg.max_sweeps
+
+
 def test_q0_outside_the_limits_is_clipped(hand):
     q0 = hand.upper + 0.5
     res = solve_ccd(hand, hand.marker_positions(hand.neutral()), q0=q0, config=CCDConfig(max_sweeps=1))

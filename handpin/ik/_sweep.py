@@ -10,6 +10,7 @@ palm steps, 1-D steps on the tips weighed by what the digits can still do
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -81,6 +82,7 @@ class Sweep:
         )
         self.pairs = terms.pairs
         self.tol2 = cfg.tol**2
+        self._ray_depths: dict[int, float] = {}  # each ray target's depth [m] at the last rays_settled()
         self.settled2 = cfg.settled**2
         self.every_sweep, self.stall = cfg.every_sweep, cfg.stall
         self._geo: tuple[Rows, Points] | None = None
@@ -137,6 +139,22 @@ class Sweep:
             e = E[i]
             depth = (e[0] - ox) * dx + (e[1] - oy) * dy + (e[2] - oz) * dz
             G[i] = [ox + depth * dx, oy + depth * dy, oz + depth * dz]
+
+    def rays_settled(self) -> bool:
+        """No ray's target moved along its ray by ``tol`` or more since the last call (True without rays).
+
+        A ray leaves its marker's depth to the priors, whose pull along the ray is small beside the
+        other targets' errors: the stall test alone stops the solve long before that depth settles.
+        """
+        settled = True
+        G, last = self.ctx.G, self._ray_depths
+        for i, ((ox, oy, oz), (dx, dy, dz)) in self.rays.items():
+            g = G[i]
+            depth = (g[0] - ox) * dx + (g[1] - oy) * dy + (g[2] - oz) * dz
+            if (depth - last.get(i, math.inf)) ** 2 >= self.tol2:
+                settled = False
+            last[i] = depth
+        return settled
 
     def _positions(self) -> Points:
         """The target frames' positions from Pinocchio's last frame placements."""

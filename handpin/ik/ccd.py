@@ -38,7 +38,10 @@ def _onto_coupling(q: list[float], plan: Plan, ratio: tuple[float, ...], hand: H
 
 
 def _run(sweep: Sweep, q: list[float], cfg: CCDConfig) -> int:
-    """Sweep until every target is within ``tol``, the objective stalls or ``max_sweeps``; the sweeps run."""
+    """Sweep until every target is within ``tol`` or the objective stalls, and the rays' depths have settled.
+
+    Returns the sweeps run (at most ``max_sweeps``).
+    """
     sweeps = 0
     if sweep.palm is not None:
         while sweeps < cfg.max_sweeps and sweep.seen:
@@ -47,7 +50,8 @@ def _run(sweep: Sweep, q: list[float], cfg: CCDConfig) -> int:
                 break
             sweeps += 1
             gain, err2, worst, final = palm_out
-            if final and (worst < sweep.tol2 or 2.0 * gain <= cfg.stall * err2 or not cfg.every_sweep):
+            stop = worst < sweep.tol2 or 2.0 * gain <= cfg.stall * err2 or not cfg.every_sweep
+            if final and stop and sweep.rays_settled():  # a ray's depth, which only the priors move, has settled
                 break
         return sweeps
     while sweeps < cfg.max_sweeps and sweep.seen:
@@ -56,7 +60,7 @@ def _run(sweep: Sweep, q: list[float], cfg: CCDConfig) -> int:
             break
         sweeps += 1
         gain, err2, worst = out
-        if worst < sweep.tol2 or 2.0 * gain <= cfg.stall * err2:
+        if (worst < sweep.tol2 or 2.0 * gain <= cfg.stall * err2) and sweep.rays_settled():
             break
     return sweeps
 
@@ -100,7 +104,8 @@ def solve_ccd(
             targets: a row with a ray aims anywhere on that ray (a marker seen in one image).
             Its target is moved to the ray's point nearest the marker after every sweep, so
             the fit settles where the model and its priors meet the ray; its ``targets`` row
-            is the first guess, and its error is the marker's distance to the ray.
+            is the first guess, and its error is the marker's distance to the ray. The solve
+            ends only once the rays' targets have stopped moving along them (by ``tol``).
 
     Returns:
         :class:`IKResult` with q within the limits and errors by Pinocchio FK.
