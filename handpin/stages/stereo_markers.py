@@ -10,6 +10,7 @@ colour instead. See ``docs/tracking.md`` and ``docs/vision.md``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -21,6 +22,7 @@ from handpin.vision import assignment
 from handpin.vision.assignment import AssignmentLimits, assign
 from handpin.vision.blobs import Blob, Detection, find_markers
 from handpin.vision.candidate import CameraCandidates
+from handpin.vision.candidate_pairs import SIZE_MARKERS
 from handpin.vision.candidates import CandidateDetector
 from handpin.vision.hand_group import place_template
 from handpin.vision.marker_gate import MarkerGate
@@ -185,6 +187,7 @@ class AssignedCandidates:
         self._uv_prev = [np.full((n, 2), np.nan) for _ in range(2)]
         self._chosen_uv = [np.full((n, 2), np.nan) for _ in range(2)]  # this frame's chosen centroids, as detected
         self._hint: FloatArray | None = None  # (6, 3) with no prediction: where the hand-like group puts the markers
+        self._frame_diameter: float | None = None  # [m] the markers' diameter their blobs showed last
         self._swap_streak = 0
 
     def reset(self) -> None:
@@ -222,9 +225,10 @@ class AssignedCandidates:
         """
         windows = self._windows(prediction)
         bounds = SearchBounds(self.rig, prediction)  # a marker its window missed: looked for where it may be paired
+        sizes = self._expected_px(prediction)
         found = (
-            self._detectors[0].detect(left, windows[0], bounds.for_camera(0)),
-            self._detectors[1].detect(right, windows[1], bounds.for_camera(1)),
+            self._detectors[0].detect(left, windows[0], bounds.for_camera(0), sizes[0]),
+            self._detectors[1].detect(right, windows[1], bounds.for_camera(1), sizes[1]),
         )
         paired, moved = self._delay.to_earlier_instant(found, t_cams)
         template = prediction.template
@@ -242,6 +246,7 @@ class AssignedCandidates:
         # with no prediction: the template placed on the group found, for the next frame's windows (a marker a
         # larger look-alike kept out of the candidates is looked for where the hand says it is)
         self._hint = None if template is None else place_template(result.points, template)
+        self._frame_diameter = _blob_diameter(self.rig, found, result) or self._frame_diameter
         swapped = False if registered else self._check_swapped(found, result)
         detections = [_chosen_blobs(found[0], result.index_left), _chosen_blobs(found[1], result.index_right)]
         self._chosen_uv = [result.uv_left, result.uv_right]
@@ -251,6 +256,22 @@ class AssignedCandidates:
         return detections, Sighting(
             uv_l, uv_r, uv_l, uv_r, result.reasons, found, result, _none_corrected(len(uv_l)), swapped
         )
+
+    def _expected_px(self, prediction: Prediction) -> tuple[FloatArray | None, FloatArray | None]:
+        """Per camera the (6,) apparent diameters [px] of the markers at their predicted depths (NaN = unknown).
+
+        The markers' diameter their blobs showed last (:func:`_blob_diameter`) over the depth: where a blob is
+        larger, the detector measures the marker-sized disc inside it. None without a prediction.
+        """
+        points, diameter = prediction.points, self._frame_diameter
+        if points is None or diameter is None:
+            return None, None
+        depths = (points[:, 2], points @ self.rig.R[2] + self.rig.T[2])
+        out = []
+        for K, z in zip((self.rig.K1, self.rig.K2), depths, strict=True):
+            with np.errstate(invalid="ignore", divide="ignore"):
+                out.append(np.where(z > 0, float(K[0, 0]) * diameter / z, np.nan))
+        return out[0], out[1]
 
     def _limits(self, widen_px: float) -> AssignmentLimits:
         """The assignment's limits: ``ASSIGN_SLACK`` x the tracker's stereo thresholds, plus ``widen_px`` [px]."""
@@ -291,6 +312,28 @@ def fits_only_swapped(both: int, fitted: int, fitted_swapped: Callable[[], int])
     if both < SWAP_MIN_MARKERS or 2 * fitted >= both:
         return False
     return fitted_swapped() >= max(both - 1, 2 * fitted + 1)
+
+
+def _blob_diameter(rig: StereoRig, found: tuple[CameraCandidates, CameraCandidates], result: Assignment) -> float:
+    """[m] the markers' diameter the frame's paired blobs show: each marker's smaller view, the markers' median.
+
+    A blob's diameter is that of the disc of its area (its colour's rim included, as in every blob), at the pair's
+    depth in that camera; a marker merged with a blob of its colour in one image is the larger view. 0 with fewer
+    than ``SIZE_MARKERS`` markers paired (a lone blob tells nothing).
+    """
+    sizes = []
+    for k, (il, ir) in enumerate(zip(result.index_left, result.index_right, strict=True)):
+        point = result.points[k]
+        if il is None or ir is None or not np.isfinite(point).all():
+            continue
+        views = []
+        for K, z, c in (
+            (rig.K1, point[2], found[0].accepted[k][il]),
+            (rig.K2, point @ rig.R[2] + rig.T[2], found[1].accepted[k][ir]),
+        ):
+            views.append(math.sqrt(4.0 * c.area / math.pi) * float(z) / float(K[0, 0]))
+        sizes.append(min(views))
+    return float(np.median(sizes)) if len(sizes) >= SIZE_MARKERS else 0.0
 
 
 def _none_corrected(n: int) -> tuple[BoolArray, BoolArray]:

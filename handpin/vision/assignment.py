@@ -109,6 +109,8 @@ class Assignment:
             chosen pairs (as :class:`~handpin.vision.stereo.Triangulation` has
             them), NaN where no pair; so a caller with stricter thresholds need
             not triangulate the same pairs again.
+        diameter: [m] the markers' diameter the size check used this frame (the frame's own markers', see
+            :mod:`~handpin.vision.candidate_pairs`); None = no size check.
     """
 
     uv_left: FloatArray
@@ -119,6 +121,7 @@ class Assignment:
     reasons: tuple[str | None, ...]
     epipolar_px: FloatArray | None = None
     reprojection_px: FloatArray | None = None
+    diameter: float | None = None
 
     @property
     def assigned(self) -> np.ndarray:
@@ -185,7 +188,9 @@ def assign(
     out_l, out_r, points, index_l, index_r, epipolar, reprojection = _chosen_rows(pairs, chosen, left, right, reasons)
     if bool(has_pred.any()) and any(c is None and predicted_k[k] for k, c in enumerate(chosen)):
         _one_camera(rig, pred, gates, (left, right), points, (out_l, out_r), (index_l, index_r), pairs.diameter)
-    return Assignment(out_l, out_r, points, tuple(index_l), tuple(index_r), tuple(reasons), epipolar, reprojection)
+    return Assignment(
+        out_l, out_r, points, tuple(index_l), tuple(index_r), tuple(reasons), epipolar, reprojection, pairs.diameter
+    )
 
 
 def _pairs(rig: StereoRig, left: CameraCandidates, right: CameraCandidates, limits: AssignmentLimits) -> Pairs:

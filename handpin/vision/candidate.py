@@ -38,6 +38,8 @@ class Candidate:
         solidity: area / convex hull area (1 = convex); NaN = not measured.
         holes: fraction of the area inside the blob's outline that is not the blob (0 = no hole); NaN = not
             measured.
+        core: measured on the marker-sized disc inside a larger blob, the marker merged with a blob of its colour
+            (:mod:`~handpin.vision.merged`): ``uv``, ``area`` and ``box`` are that disc's; a less certain sighting.
     """
 
     marker: int
@@ -50,6 +52,7 @@ class Candidate:
     reason: str | None = None
     solidity: float = math.nan
     holes: float = math.nan
+    core: bool = False
 
     @property
     def name(self) -> str:

@@ -25,6 +25,7 @@ from handpin.vision.colors import ColorDistance, ColorModel, check_colors
 from handpin.vision.lut import check_bgr_image
 from handpin.vision.marker_gate import MIN_SEARCH_DIAMETER, MarkerGate, blob_shape, muted
 from handpin.vision.markers import REFRESH_EVERY, FrameSearch
+from handpin.vision.merged import expected_diameters, marker_core
 from handpin.vision.sampled import CoarseSearch, refined, scaled
 from handpin.vision.sampled_image import AnyImage, SampledImage, as_array
 from handpin.vision.search_window import grow_window
@@ -112,6 +113,8 @@ class CandidateDetector:
         self._area = [0] * n  # [px] the chosen blob's area, 0 = unknown
         self._bounds: Bounds | None = None  # this frame's: where each marker's pair may be
         self._unbounded = [0] * n  # per colour: whole-frame searches left that skip its box test (FrameSearch)
+        self._expected = [math.nan] * n  # [px] this frame's expected diameter of each marker, NaN = unknown
+        self._predicted: FloatArray = np.full((n, 2), np.nan)  # [px] this frame's predicted centroids
 
     def reset(self) -> None:
         """Forget the markers' sizes and the background: the next frame starts afresh."""
@@ -125,7 +128,11 @@ class CandidateDetector:
     # -- detection ----------------------------------------------------------------------
 
     def detect(
-        self, image: Image, predicted_uv: FloatArray | None = None, bounds: Bounds | None = None
+        self,
+        image: Image,
+        predicted_uv: FloatArray | None = None,
+        bounds: Bounds | None = None,
+        expected_px: FloatArray | None = None,
     ) -> CameraCandidates:
         """The candidates of this camera's next frame.
 
@@ -135,6 +142,9 @@ class CandidateDetector:
             bounds: marker index -> the rectangle (x0, y0, x1, y1) [px] outside which no blob can become that
                 marker (the assignment's gate), or None = anywhere: a marker its window missed is searched for
                 there instead of in the whole frame. None = anywhere for every marker.
+            expected_px: (6,) [px] each marker's expected apparent diameter (NaN = unknown), or None: a blob
+                larger than that marker can be is measured on the marker-sized disc inside it, where it has one
+                (:func:`~handpin.vision.merged.marker_core`; at full resolution only, ``step`` 1).
         """
         image = check_bgr_image(image)
         n = len(MARKER_NAMES)
@@ -146,6 +156,8 @@ class CandidateDetector:
                 raise InputError(f"predicted_uv must be ({n}, 2) pixels or None, got shape {predicted.shape}")
         s = self.step
         self._bounds = bounds
+        self._expected = expected_diameters(expected_px, n) if s == 1 else [math.nan] * n
+        self._predicted = predicted
         if s == 1:
             return self._detect(image, predicted)
         sampled = self._detect(SampledImage(image, s), predicted / s)  # only what is labelled is read
@@ -281,8 +293,6 @@ class CandidateDetector:
         centers = centroids.tolist()
         order = _best_first(rows, count, _median_known(self._area))
         min_area, max_area, memory, limit = self._min_area, self._max_area, self.background, self.max_per_marker
-        colors = self._color_distance
-        gate_reason = self._gate.reason
         ok: list[Candidate] = []
         bad: list[Candidate] = []
         small = 0
@@ -298,7 +308,8 @@ class CandidateDetector:
                 if small <= MAX_TOO_SMALL:
                     bad.append(Candidate(k, uv, area, box, nan, nan, nan, "too small"))
                 continue
-            if area > max_area:
+            expected = self._expected[k]
+            if area > max_area and not expected > 0:
                 bad.append(Candidate(k, uv, area, box, nan, nan, nan, "too large"))
                 continue
             if memory is not None and memory.is_background(k, uv[0], uv[1], area):
@@ -308,15 +319,31 @@ class CandidateDetector:
                 ok.append(Candidate(k, uv, area, box, nan, nan, nan))
                 continue
             blob: Image = mask if count == 2 else component_mask(components[y : y + h, x : x + w], i)
-            fill, elongation, solidity, holes = blob_shape(blob, area)
-            bgr = cv2.mean(image[box[1] : box[1] + h, box[0] : box[0] + w], mask=blob)
-            distance = colors.distance(k, bgr[0], bgr[1], bgr[2])
-            why = gate_reason(area, fill, elongation, solidity, holes) or muted(
-                k, bgr, getattr(self.colors, "scene_tint", None)
-            )
-            cand = Candidate(k, uv, area, box, fill, elongation, distance, why, solidity, holes)
-            (ok if why is None else bad).append(cand)
+            cand = self._measured(image, k, blob, uv, area, box)
+            (ok if cand.reason is None else bad).append(cand)
         return ok, bad
+
+    def _measured(
+        self, image: AnyImage, k: int, blob: Image, uv: tuple[float, float], area: int, box: tuple[int, int, int, int]
+    ) -> Candidate:
+        """One blob of marker k measured and gated: its marker-sized disc instead where it is larger (merged)."""
+        expected, core = self._expected[k], None
+        if expected > 0:
+            near = self._predicted[k]
+            core = marker_core(blob, box[0], box[1], expected, (float(near[0]), float(near[1])))
+        if core is not None:
+            blob, uv, area = core.mask, core.uv, core.area
+            box = (core.x, core.y, core.mask.shape[1], core.mask.shape[0])
+        elif area > self._max_area:
+            return Candidate(k, uv, area, box, math.nan, math.nan, math.nan, "too large")
+        fill, elongation, solidity, holes = blob_shape(blob, area)
+        x, y, w, h = box
+        bgr = cv2.mean(image[y : y + h, x : x + w], mask=blob)
+        distance = self._color_distance.distance(k, bgr[0], bgr[1], bgr[2])
+        why = self._gate.reason(area, fill, elongation, solidity, holes) or muted(
+            k, bgr, getattr(self.colors, "scene_tint", None)
+        )
+        return Candidate(k, uv, area, box, fill, elongation, distance, why, solidity, holes, core is not None)
 
     def _white_kernel(self) -> float:
         """[px] the side of a square wider than the white marker can look: from the markers' known sizes."""
@@ -402,7 +429,9 @@ def _around(
 
 def _with_reason(c: Candidate, reason: str) -> Candidate:
     """``c`` with another reason: ``dataclasses.replace(c, reason=reason)`` at a fraction of its cost."""
-    return Candidate(c.marker, c.uv, c.area, c.box, c.fill, c.elongation, c.color_distance, reason, c.solidity, c.holes)
+    return Candidate(
+        c.marker, c.uv, c.area, c.box, c.fill, c.elongation, c.color_distance, reason, c.solidity, c.holes, c.core
+    )
 
 
 def _chosen_index(observed: list[Candidate], uv: FloatArray) -> int | None:
