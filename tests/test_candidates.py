@@ -346,7 +346,7 @@ def test_an_empty_frame_has_no_candidates(lut, gate):
 
 
 def test_a_candidate_given_another_reason_keeps_every_other_field():
-    c = Candidate(3, (1.5, 2.5), 40, (1, 2, 7, 8), 0.8, 1.3, 2.5, None, 0.9, 0.05)
+    c = Candidate(3, (1.5, 2.5), 40, (1, 2, 7, 8), 0.8, 1.3, 2.5, None, 0.9, 0.05, True)
     assert candidates._with_reason(c, "too many") == dataclasses.replace(c, reason="too many")
     assert {f.name for f in dataclasses.fields(Candidate)} == {
         "marker",
@@ -359,4 +359,5 @@ def test_a_candidate_given_another_reason_keeps_every_other_field():
         "reason",
         "solidity",
         "holes",
+        "core",
     }
