@@ -11,6 +11,7 @@ colour instead. See ``docs/tracking.md`` and ``docs/vision.md``.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -22,7 +23,7 @@ from handpin.vision import assignment
 from handpin.vision.assignment import AssignmentLimits, assign
 from handpin.vision.blobs import Blob, Detection, find_markers
 from handpin.vision.candidate import CameraCandidates
-from handpin.vision.candidate_pairs import SIZE_MARKERS
+from handpin.vision.candidate_pairs import DIAMETER_RANGE, SIZE_MARKERS
 from handpin.vision.candidates import CandidateDetector
 from handpin.vision.hand_group import place_template
 from handpin.vision.marker_gate import MarkerGate
@@ -46,6 +47,7 @@ ASSIGN_SLACK = 2.0
 HAND_MIN_MARKERS = 3  # a hand-like group (no prediction) needs this many markers, else no hand is in view
 SWAP_FRAMES = 3  # consecutive frames that fit only with the images swapped before saying so
 SWAP_MIN_MARKERS = 4  # markers found in both images before the camera order is questioned
+DIAMETER_FRAMES = 30  # the markers' diameter their blobs show: the median of this many frames' (1 s at 30 fps)
 
 
 @dataclass
@@ -187,7 +189,8 @@ class AssignedCandidates:
         self._uv_prev = [np.full((n, 2), np.nan) for _ in range(2)]
         self._chosen_uv = [np.full((n, 2), np.nan) for _ in range(2)]  # this frame's chosen centroids, as detected
         self._hint: FloatArray | None = None  # (6, 3) with no prediction: where the hand-like group puts the markers
-        self._frame_diameter: float | None = None  # [m] the markers' diameter their blobs showed last
+        self._frame_diameter: float | None = None  # [m] the markers' diameter their blobs showed lately
+        self._diameters: deque[float] = deque(maxlen=DIAMETER_FRAMES)  # [m] what the last frames' blobs showed
         self._swap_streak = 0
 
     def reset(self) -> None:
@@ -246,7 +249,13 @@ class AssignedCandidates:
         # with no prediction: the template placed on the group found, for the next frame's windows (a marker a
         # larger look-alike kept out of the candidates is looked for where the hand says it is)
         self._hint = None if template is None else place_template(result.points, template)
-        self._frame_diameter = _blob_diameter(self.rig, found, result) or self._frame_diameter
+        shown = _blob_diameter(self.rig, found, result)
+        if shown > 0:  # the beads do not change size: the median of recent frames, a fist's hidden markers aside
+            self._diameters.append(shown)
+            low, high = DIAMETER_RANGE  # within the range of real beads the pairs' size check allows
+            self._frame_diameter = min(
+                max(float(np.median(self._diameters)), low * self._diameter), high * self._diameter
+            )
         swapped = False if registered else self._check_swapped(found, result)
         detections = [_chosen_blobs(found[0], result.index_left), _chosen_blobs(found[1], result.index_right)]
         self._chosen_uv = [result.uv_left, result.uv_right]
@@ -315,25 +324,23 @@ def fits_only_swapped(both: int, fitted: int, fitted_swapped: Callable[[], int])
 
 
 def _blob_diameter(rig: StereoRig, found: tuple[CameraCandidates, CameraCandidates], result: Assignment) -> float:
-    """[m] the markers' diameter the frame's paired blobs show: each marker's smaller view, the markers' median.
+    """[m] the markers' diameter the frame's paired blobs show: the median of their views in both cameras.
 
-    A blob's diameter is that of the disc of its area (its colour's rim included, as in every blob), at the pair's
-    depth in that camera; a marker merged with a blob of its colour in one image is the larger view. 0 with fewer
-    than ``SIZE_MARKERS`` markers paired (a lone blob tells nothing).
+    A view's diameter is that of the disc of its blob's area (its colour's rim included, as in every blob) at the
+    pair's depth in that camera; a marker merged with a blob of its colour in one image, or partly covered in one,
+    is one view among twice as many as markers. 0 with fewer than ``SIZE_MARKERS`` markers paired.
     """
-    sizes = []
+    views = []
     for k, (il, ir) in enumerate(zip(result.index_left, result.index_right, strict=True)):
         point = result.points[k]
         if il is None or ir is None or not np.isfinite(point).all():
             continue
-        views = []
         for K, z, c in (
             (rig.K1, point[2], found[0].accepted[k][il]),
             (rig.K2, point @ rig.R[2] + rig.T[2], found[1].accepted[k][ir]),
         ):
             views.append(math.sqrt(4.0 * c.area / math.pi) * float(z) / float(K[0, 0]))
-        sizes.append(min(views))
-    return float(np.median(sizes)) if len(sizes) >= SIZE_MARKERS else 0.0
+    return float(np.median(views)) if len(views) >= 2 * SIZE_MARKERS else 0.0
 
 
 def _none_corrected(n: int) -> tuple[BoolArray, BoolArray]:

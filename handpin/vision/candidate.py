@@ -16,7 +16,7 @@ from handpin.model import MARKER_NAMES
 if TYPE_CHECKING:
     from handpin.types import FloatArray
 
-__all__ = ["CameraCandidates", "Candidate"]
+__all__ = ["CameraCandidates", "Candidate", "chosen_index"]
 
 
 @dataclass(frozen=True)
@@ -80,3 +80,18 @@ class CameraCandidates:
     def empty(cls) -> CameraCandidates:
         """No candidate at all."""
         return cls(tuple(() for _ in MARKER_NAMES), ())
+
+
+def chosen_index(observed: list[Candidate], uv: FloatArray) -> int | None:
+    """The candidate whose box (grown by 2 px) holds ``uv``, nearest centroid first; None if none."""
+    if not np.isfinite(uv).all():
+        return None
+    best, best_d2 = None, math.inf
+    u, v = float(uv[0]), float(uv[1])
+    for i, c in enumerate(observed):
+        x, y, w, h = c.box
+        if x - 2 <= u <= x + w + 1 and y - 2 <= v <= y + h + 1:
+            d2 = (u - c.uv[0]) ** 2 + (v - c.uv[1]) ** 2
+            if d2 < best_d2:
+                best, best_d2 = i, d2
+    return best

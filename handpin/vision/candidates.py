@@ -20,7 +20,7 @@ from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES
 from handpin.vision.background import BackgroundMemory, Region
 from handpin.vision.blobs import check_count, component_mask, cut_to_pixels, label_mask, label_type, unlike_marker
-from handpin.vision.candidate import CameraCandidates, Candidate
+from handpin.vision.candidate import CameraCandidates, Candidate, chosen_index
 from handpin.vision.colors import ColorDistance, ColorModel, check_colors
 from handpin.vision.lut import check_bgr_image
 from handpin.vision.marker_gate import MIN_SEARCH_DIAMETER, MarkerGate, blob_shape, muted
@@ -34,6 +34,7 @@ from handpin.vision.white import brighter_than_surroundings, compact_blobs
 if TYPE_CHECKING:
     from handpin.types import FloatArray, Image
 
+Box = tuple[int, int, int, int]  # (x, y, w, h) [px]
 Bounds = Callable[[int], Optional[Region]]  # marker index -> (x0, y0, x1, y1) [px] its pair lies in; None = anywhere
 
 __all__ = ["MAX_PER_MARKER", "CandidateDetector"]
@@ -308,8 +309,7 @@ class CandidateDetector:
                 if small <= MAX_TOO_SMALL:
                     bad.append(Candidate(k, uv, area, box, nan, nan, nan, "too small"))
                 continue
-            expected = self._expected[k]
-            if area > max_area and not expected > 0:
+            if area > max_area:
                 bad.append(Candidate(k, uv, area, box, nan, nan, nan, "too large"))
                 continue
             if memory is not None and memory.is_background(k, uv[0], uv[1], area):
@@ -324,18 +324,28 @@ class CandidateDetector:
         return ok, bad
 
     def _measured(
-        self, image: AnyImage, k: int, blob: Image, uv: tuple[float, float], area: int, box: tuple[int, int, int, int]
+        self, image: AnyImage, k: int, blob: Image, uv: tuple[float, float], area: int, box: Box
     ) -> Candidate:
-        """One blob of marker k measured and gated: its marker-sized disc instead where it is larger (merged)."""
-        expected, core = self._expected[k], None
-        if expected > 0:
-            near = self._predicted[k]
-            core = marker_core(blob, box[0], box[1], expected, (float(near[0]), float(near[1])))
-        if core is not None:
-            blob, uv, area = core.mask, core.uv, core.area
-            box = (core.x, core.y, core.mask.shape[1], core.mask.shape[0])
-        elif area > self._max_area:
-            return Candidate(k, uv, area, box, math.nan, math.nan, math.nan, "too large")
+        """One blob of marker k measured and gated, or the marker-sized disc inside it where it has one.
+
+        A blob the gate admits that is larger than the marker at its depth is the marker merged with a blob of its
+        colour (:func:`~handpin.vision.merged.marker_core`).
+        """
+        whole = self._gated(image, k, blob, uv, area, box)
+        expected = self._expected[k]
+        if whole.reason is not None or not expected > 0:
+            return whole  # a blob the gate rejects is left rejected: its disc would be a fragment of clutter
+        near = self._predicted[k]
+        core = marker_core(blob, box[0], box[1], expected, (float(near[0]), float(near[1])))
+        if core is None:
+            return whole
+        disc = self._gated(image, k, core.mask, core.uv, core.area, (core.x, core.y, *core.mask.shape[::-1]), True)
+        return whole if disc.reason is not None else disc
+
+    def _gated(
+        self, image: AnyImage, k: int, blob: Image, uv: tuple[float, float], area: int, box: Box, core: bool = False
+    ) -> Candidate:
+        """The :class:`Candidate` of one blob of marker k (its 0/255 mask cut to ``box``), measured and gated."""
         fill, elongation, solidity, holes = blob_shape(blob, area)
         x, y, w, h = box
         bgr = cv2.mean(image[y : y + h, x : x + w], mask=blob)
@@ -343,7 +353,7 @@ class CandidateDetector:
         why = self._gate.reason(area, fill, elongation, solidity, holes) or muted(
             k, bgr, getattr(self.colors, "scene_tint", None)
         )
-        return Candidate(k, uv, area, box, fill, elongation, distance, why, solidity, holes, core is not None)
+        return Candidate(k, uv, area, box, fill, elongation, distance, why, solidity, holes, core)
 
     def _white_kernel(self) -> float:
         """[px] the side of a square wider than the white marker can look: from the markers' known sizes."""
@@ -368,7 +378,7 @@ class CandidateDetector:
         chosen_uv = chosen_uv / self.step
         for k in range(n):
             observed = self._observed[k]
-            chosen = _chosen_index(observed, chosen_uv[k])
+            chosen = chosen_index(observed, chosen_uv[k])
             if chosen is not None:
                 _, _, w, h = observed[chosen].box
                 self._size[k], self._area[k] = max(w, h), observed[chosen].area
@@ -432,18 +442,3 @@ def _with_reason(c: Candidate, reason: str) -> Candidate:
     return Candidate(
         c.marker, c.uv, c.area, c.box, c.fill, c.elongation, c.color_distance, reason, c.solidity, c.holes, c.core
     )
-
-
-def _chosen_index(observed: list[Candidate], uv: FloatArray) -> int | None:
-    """The candidate whose box (grown by 2 px) holds ``uv``, nearest centroid first; None if none."""
-    if not np.isfinite(uv).all():
-        return None
-    best, best_d2 = None, math.inf
-    u, v = float(uv[0]), float(uv[1])
-    for i, c in enumerate(observed):
-        x, y, w, h = c.box
-        if x - 2 <= u <= x + w + 1 and y - 2 <= v <= y + h + 1:
-            d2 = (u - c.uv[0]) ** 2 + (v - c.uv[1]) ** 2
-            if d2 < best_d2:
-                best, best_d2 = i, d2
-    return best

@@ -21,7 +21,16 @@ from handpin.exceptions import InputError
 if TYPE_CHECKING:
     from handpin.types import FloatArray, Image
 
-__all__ = ["CORE_AREA_RATIO", "CORE_FIT", "CORE_SHIFT_PX", "CORE_SPAN", "Core", "expected_diameters", "marker_core"]
+__all__ = [
+    "CORE_AREA_RATIO",
+    "CORE_FILL",
+    "CORE_FIT",
+    "CORE_SHIFT_PX",
+    "CORE_SPAN",
+    "Core",
+    "expected_diameters",
+    "marker_core",
+]
 
 # A blob is looked into when it has more than this many times the pixels of the marker's disc: a marker alone is at
 # most its disc plus a rim of colour bleed (MJPG's half-resolution chroma: a pixel all round, 1.3 times a 6 px
@@ -33,6 +42,9 @@ CORE_AREA_RATIO = 1.25
 CORE_FIT = 0.7
 # ... and a place at most this many expected radii across is a disc's centre (a smear or a broad patch is wider).
 CORE_SPAN = 0.8
+# ... and the blob fills at least this share of the disc there: a marker's disc is whole (allowing for a marker up to
+# a fifth smaller than expected); a thin region of clutter where a smaller disc just fits is not a marker.
+CORE_FILL = 0.6
 # [px] the blob is taken for merged only when its centroid is this far off the disc's centre: closer, the other
 # blob pulls it by less than the disc's own measure is off (a ragged or antialiased edge), and the blob stays whole.
 CORE_SHIFT_PX = 1.0
@@ -93,7 +105,8 @@ def marker_core(
     m = cv2.moments(blob, binaryImage=True)
     if math.hypot(m["m10"] / m["m00"] - cu, m["m01"] / m["m00"] - cv) <= CORE_SHIFT_PX:
         return None  # the blob's centroid is the disc's: nothing pulls it
-    return _disc_cut(blob, cu, cv, radius, x, y)
+    core = _disc_cut(blob, cu, cv, radius, x, y)
+    return core if core is not None and core.area >= CORE_FILL * math.pi * radius * radius else None
 
 
 def _nearest(
