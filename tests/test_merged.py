@@ -1,5 +1,6 @@
 """The marker-sized disc inside a blob where a marker touches a blob of its colour (vision/merged.py)."""
 
+import dataclasses
 import math
 
 import cv2
@@ -111,3 +112,30 @@ def test_the_detector_leaves_a_lone_and_a_blurred_marker_alone(lut):
     cv2.line(kernel, (0, 0), (24, 24), 1.0)  # smeared along its motion
     (blurred,) = detect(lut, cv2.filter2D(image, -1, kernel / kernel.sum()), 2 * R)
     assert not blurred.core and math.dist(blurred.uv, MARKER) <= 1.0
+
+
+def test_the_markers_diameter_is_the_median_of_their_paired_views():
+    from handpin.stages.stereo_markers import _blob_diameter
+    from handpin.vision.assignment import Assignment
+    from handpin.vision.candidate import CameraCandidates, Candidate
+    from tests.helpers_stereo import make_rig
+
+    rig = make_rig(distortion=False)
+    points = np.array([[0.02 * k - 0.05, 0.01, 0.5 + 0.02 * k] for k in range(6)])
+    z_right = points @ rig.R[2] + rig.T[2]
+    bead = 0.012  # [m]
+
+    def view(k, focal, z, scale=1.0):
+        return (Candidate(k, (0.0, 0.0), round(scale * math.pi / 4 * (focal * bead / z) ** 2), (0, 0, 1, 1), 1, 1, 0),)
+
+    def cameras(scales_left):
+        left = tuple(view(k, rig.K1[0, 0], points[k, 2], scales_left[k]) for k in range(6))
+        right = tuple(view(k, rig.K2[0, 0], z_right[k]) for k in range(6))
+        return CameraCandidates(left, ()), CameraCandidates(right, ())
+
+    chosen = Assignment(points[:, :2], points[:, :2], points, (0,) * 6, (0,) * 6, (None,) * 6)
+    assert _blob_diameter(rig, cameras([1.0] * 6), chosen) == pytest.approx(bead, rel=0.02)
+    # two markers merged in the left image (three times the area), one partly covered: the median holds
+    assert _blob_diameter(rig, cameras([3.0, 3.0, 0.4, 1.0, 1.0, 1.0]), chosen) == pytest.approx(bead, rel=0.02)
+    few = np.where(np.arange(6)[:, None] < 2, points, np.nan)
+    assert _blob_diameter(rig, cameras([1.0] * 6), dataclasses.replace(chosen, points=few)) == 0.0

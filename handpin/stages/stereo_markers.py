@@ -47,6 +47,7 @@ ASSIGN_SLACK = 2.0
 HAND_MIN_MARKERS = 3  # a hand-like group (no prediction) needs this many markers, else no hand is in view
 SWAP_FRAMES = 3  # consecutive frames that fit only with the images swapped before saying so
 SWAP_MIN_MARKERS = 4  # markers found in both images before the camera order is questioned
+MOTION_FRAMES_KEPT = 5  # a marker's image motion is known for this many frames after it was last measured
 DIAMETER_FRAMES = 30  # the markers' diameter their blobs show: the median of this many frames' (1 s at 30 fps)
 
 
@@ -191,6 +192,8 @@ class AssignedCandidates:
         self._hint: FloatArray | None = None  # (6, 3) with no prediction: where the hand-like group puts the markers
         self._frame_diameter: float | None = None  # [m] the markers' diameter their blobs showed lately
         self._diameters: deque[float] = deque(maxlen=DIAMETER_FRAMES)  # [m] what the last frames' blobs showed
+        self._moved = [np.full(n, np.nan) for _ in range(2)]  # [px] per camera each marker's last known move
+        self._moved_age = [np.zeros(n, np.int64) for _ in range(2)]  # frames since it was measured
         self._swap_streak = 0
 
     def reset(self) -> None:
@@ -245,6 +248,7 @@ class AssignedCandidates:
             gate_m=prediction.gate_m,
             reach=prediction.reach,
             template=template,
+            motion_px=self._motion(),
         )
         # with no prediction: the template placed on the group found, for the next frame's windows (a marker a
         # larger look-alike kept out of the candidates is looked for where the hand says it is)
@@ -281,6 +285,26 @@ class AssignedCandidates:
             with np.errstate(invalid="ignore", divide="ignore"):
                 out.append(np.where(z > 0, float(K[0, 0]) * diameter / z, np.nan))
         return out[0], out[1]
+
+    def _motion(self) -> tuple[FloatArray, FloatArray]:
+        """Per camera (6,) [px] how far each marker's chosen centroid moved in a frame lately (NaN = unknown).
+
+        The last frame's move where the marker was chosen in both of the last two frames, else the last one known
+        within ``MOTION_FRAMES_KEPT`` frames (a marker not chosen in a frame keeps the motion it had), else the
+        other camera's (both see the same motion, at about the same scale), else the fastest of the hand's markers
+        in that camera.
+        """
+        out = []
+        for c, (last, prev) in enumerate(zip(self._uv_last, self._uv_prev, strict=True)):
+            moved = np.linalg.norm(last - prev, axis=1)
+            known = np.isfinite(moved)
+            self._moved[c] = np.where(known, moved, self._moved[c])
+            self._moved_age[c] = np.where(known, 0, self._moved_age[c] + 1)
+            out.append(np.where(self._moved_age[c] <= MOTION_FRAMES_KEPT, self._moved[c], np.nan))
+        scale = float(self.rig.K2[0, 0] / self.rig.K1[0, 0])  # right px per left px at the same depth
+        left, right = out
+        both = np.where(np.isnan(left), right / scale, left), np.where(np.isnan(right), left * scale, right)
+        return _or_fastest(both[0]), _or_fastest(both[1])
 
     def _limits(self, widen_px: float) -> AssignmentLimits:
         """The assignment's limits: ``ASSIGN_SLACK`` x the tracker's stereo thresholds, plus ``widen_px`` [px]."""
@@ -341,6 +365,12 @@ def _blob_diameter(rig: StereoRig, found: tuple[CameraCandidates, CameraCandidat
         ):
             views.append(math.sqrt(4.0 * c.area / math.pi) * float(z) / float(K[0, 0]))
     return float(np.median(views)) if len(views) >= 2 * SIZE_MARKERS else 0.0
+
+
+def _or_fastest(moved: FloatArray) -> FloatArray:
+    """(6,) [px] each marker's motion, the fastest known marker's where unknown (all NaN if none is known)."""
+    known = moved[np.isfinite(moved)]
+    return moved if not len(known) else np.where(np.isnan(moved), known.max(), moved)
 
 
 def _none_corrected(n: int) -> tuple[BoolArray, BoolArray]:

@@ -139,6 +139,7 @@ def assign(
     gate_m: float | ArrayLike = 0.05,
     reach: tuple[ArrayLike, ArrayLike] | None = None,
     template: ArrayLike | None = None,
+    motion_px: tuple[FloatArray, FloatArray] | None = None,
 ) -> Assignment:
     """Choose each marker's left/right candidate pair (see the module docstring).
 
@@ -159,6 +160,9 @@ def assign(
             no prediction at all, of each marker's pairs near the hand the ones
             that best fit it under a similarity are chosen, and a marker still
             far from where the others put it is dropped.
+        motion_px: per camera (left, right) (6,) [px] each marker's image motion since the last frame, NaN =
+            unknown: a blob claims no more motion smear than that allows
+            (:func:`~handpin.vision.candidate_pairs.motion_smear`); None = unknown for all.
 
     Returns:
         The :class:`Assignment`.
@@ -169,7 +173,7 @@ def assign(
     pred = _prediction(predicted, n)
     gates = _gates(gate_m, n)
     shape = _template(template, n)
-    pairs = _pairs(rig, left, right, limits)
+    pairs = _pairs(rig, left, right, limits, motion_px)
     # numpy's stubs type .all(axis=...) as "bool or array"
     has_pred: BoolArray = np.isfinite(pred).all(axis=1)  # type: ignore[assignment]
     level, cost, free = _by_prediction(pairs, pred, has_pred, gates, reach)
@@ -187,18 +191,25 @@ def assign(
         reasons = [r or FEW for r in reasons]
     out_l, out_r, points, index_l, index_r, epipolar, reprojection = _chosen_rows(pairs, chosen, left, right, reasons)
     if bool(has_pred.any()) and any(c is None and predicted_k[k] for k, c in enumerate(chosen)):
-        _one_camera(rig, pred, gates, (left, right), points, (out_l, out_r), (index_l, index_r), pairs.diameter)
+        chosen_rows = (points, (out_l, out_r), (index_l, index_r))
+        _one_camera(rig, pred, gates, (left, right), chosen_rows, pairs.diameter, motion_px)
     return Assignment(
         out_l, out_r, points, tuple(index_l), tuple(index_r), tuple(reasons), epipolar, reprojection, pairs.diameter
     )
 
 
-def _pairs(rig: StereoRig, left: CameraCandidates, right: CameraCandidates, limits: AssignmentLimits) -> Pairs:
+def _pairs(
+    rig: StereoRig,
+    left: CameraCandidates,
+    right: CameraCandidates,
+    limits: AssignmentLimits,
+    motion_px: tuple[FloatArray, FloatArray] | None,
+) -> Pairs:
     """All pairs checked against ``limits``, the working range widened by ``DEPTH_MARGIN`` at either end."""
     near, far = limits.working_range
     depth = (near * (1 - DEPTH_MARGIN), far * (1 + DEPTH_MARGIN))
     return all_pairs(
-        rig, left, right, depth, limits.max_epipolar_px, limits.max_reprojection_px, limits.marker_diameter_m
+        rig, left, right, depth, limits.max_epipolar_px, limits.max_reprojection_px, limits.marker_diameter_m, motion_px
     )
 
 
@@ -406,13 +417,16 @@ def _one_camera(
     pred: FloatArray,
     gates: FloatArray,
     cameras: tuple[CameraCandidates, CameraCandidates],
-    points: FloatArray,
-    out: tuple[FloatArray, FloatArray],
-    index: tuple[list[int | None], list[int | None]],
+    chosen: tuple[FloatArray, tuple[FloatArray, FloatArray], tuple[list[int | None], list[int | None]]],
     diameter: float | None,
+    motion_px: tuple[FloatArray, FloatArray] | None,
 ) -> None:
-    """For each predicted marker with no pair, its candidate in one camera (in place; :mod:`.one_camera`)."""
+    """For each predicted marker with no pair, its candidate in one camera (in place; :mod:`.one_camera`).
+
+    ``chosen``: the points, the chosen centroids (left, right) and their candidate indices (left, right).
+    """
+    points, out, index = chosen
     todo = np.flatnonzero(np.isnan(points[:, 0]) & np.isfinite(pred).all(axis=1)).tolist()
     used = {(float(u), float(v)) for u, v in np.vstack(out).tolist() if math.isfinite(u)}
-    for k, (camera, j) in one_camera_choices(rig, pred, gates, cameras, todo, used, diameter).items():
+    for k, (camera, j) in one_camera_choices(rig, pred, gates, cameras, todo, used, diameter, motion_px).items():
         out[camera][k], index[camera][k] = cameras[camera].accepted[k][j].uv, j

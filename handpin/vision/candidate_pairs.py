@@ -19,7 +19,17 @@ if TYPE_CHECKING:
     from handpin.vision.candidate import CameraCandidates
     from handpin.vision.stereo import StereoRig
 
-__all__ = ["DIAMETER_RANGE", "MAX_AREA_RATIO", "SMEAR_SLACK", "Pairs", "all_pairs", "fits_marker"]
+__all__ = [
+    "DIAMETER_RANGE",
+    "MAX_AREA_RATIO",
+    "MOTION_FRAMES",
+    "SMEAR_SLACK",
+    "STILL_SMEAR",
+    "Pairs",
+    "all_pairs",
+    "fits_marker",
+    "motion_smear",
+]
 
 # With the marker's diameter given, a blob may be at most this many times the area of the marker's disc at the
 # pair's distance, times what a linear motion smear of the blob's elongation adds (docs/tracking.md): larger is a
@@ -35,6 +45,13 @@ SMEAR_SLACK = 1.0
 # diameter; with fewer than SIZE_MARKERS markers measured, the nominal one (docs/tracking.md).
 DIAMETER_RANGE = (1.0, 1.6)
 SIZE_MARKERS = 3
+# A smear is the marker's motion during the exposure, at most a frame: with the marker's image motion since the
+# last frame known, a blob may claim no more smear than MOTION_FRAMES times that motion (it may speed up), plus
+# the elongation a still ball shows off the optical axis (its outline an ellipse of aspect 1 / cos), plus
+# STILL_SMEAR diameters (a rim of colour bleed, a ragged edge); an elongated blob of a still marker is a merged
+# one (docs/vision.md).
+MOTION_FRAMES = 1.5
+STILL_SMEAR = 0.3
 
 
 @dataclass
@@ -69,8 +86,13 @@ def all_pairs(
     max_epipolar_px: float,
     max_reprojection_px: float,
     diameter: float | None,
+    motion_px: tuple[FloatArray, FloatArray] | None = None,
 ) -> Pairs:
-    """Every marker's left x right pairs, triangulated and checked in one call."""
+    """Every marker's left x right pairs, triangulated and checked in one call.
+
+    ``motion_px``: per camera (6,) [px] each marker's image motion since the last frame (NaN = unknown), which
+    bounds the smear its blobs may claim (``MOTION_FRAMES``); None = unknown for all.
+    """
     found = [
         (k, i, j, cl, cr)
         for k, (a, b) in enumerate(zip(left.accepted, right.accepted, strict=True))
@@ -98,7 +120,16 @@ def all_pairs(
     sized, frame_diameter = (
         ([True] * len(point_rows), None)
         if diameter is None
-        else _sized(valid, point_rows, z_right_rows, marker, (area, right_area), smears, (f_left, f_right), diameter)
+        else _sized(
+            valid,
+            (point_rows, z_right_rows, _right_rows(rig, point_rows)),
+            marker,
+            (area, right_area),
+            smears,
+            (f_left, f_right),
+            diameter,
+            motion_px,
+        )
     )
     epipolar = tri.epipolar_px.tolist()
     return Pairs(
@@ -122,13 +153,16 @@ def all_pairs(
     )
 
 
-def fits_marker(area: float, elongation: float, focal_px: float, z: float, diameter: float) -> bool:
+def fits_marker(
+    area: float, elongation: float, focal_px: float, z: float, diameter: float, most_smear: float = math.inf
+) -> bool:
     """Whether one blob of ``area`` px and ``elongation`` fits a marker of ``diameter`` [m] at depth ``z`` [m].
 
-    The pairs' size check (``MAX_AREA_RATIO``, the blob's own smear) for a blob with no partner: larger is a
-    marker merged with a blob of its colour, whose centroid is off.
+    The pairs' size check (``MAX_AREA_RATIO``, the blob's own smear up to ``most_smear`` diameters, what its
+    motion allows: :func:`motion_smear`) for a blob with no partner: larger is a marker merged with a blob of its
+    colour, whose centroid is off.
     """
-    return z > 0 and area <= _largest_area(focal_px * diameter / z, _smear(elongation))
+    return z > 0 and area <= _largest_area(focal_px * diameter / z, min(_smear(elongation), most_smear))
 
 
 def _no_pairs(diameter: float | None) -> Pairs:
@@ -149,19 +183,24 @@ def _smears(elongation_left: float, elongation_right: float) -> tuple[float, flo
 
 def _sized(
     valid: list[bool],
-    points: list[list[float]],
-    z_right: list[float],
+    rows: tuple[list[list[float]], list[float], list[float]],
     marker: list[int],
     areas: tuple[list[float], list[float]],
     smears: list[tuple[float, float]],
     focal: tuple[float, float],
     nominal: float,
+    motion_px: tuple[FloatArray, FloatArray] | None,
 ) -> tuple[list[bool], float]:
     """Per pair: whether both blobs' areas fit the frame's marker diameter at its distance (invalid pairs pass).
 
-    Also the frame's diameter [m] (:func:`_frame_diameter`).
+    ``rows``: the pairs' points (left camera), their depths in the right camera and distances from it. The smear
+    each blob claims counts only up to what its marker's motion allows (:func:`motion_smear`). Also the frame's
+    diameter [m] (:func:`_frame_diameter`).
     """
     (area_l, area_r), (f_left, f_right) = areas, focal
+    points, z_right, range_right = rows
+    unknown = [math.nan] * (max(marker, default=-1) + 1)
+    moved = (unknown, unknown) if motion_px is None else (motion_px[0].tolist(), motion_px[1].tolist())
     # per valid pair: the diameter [m] its blobs' areas imply, the larger of the two cameras'
     implied = [
         max(
@@ -173,14 +212,35 @@ def _sized(
         for p, row in enumerate(points)
     ]
     d = _frame_diameter(marker, implied, nominal)
-    return [
-        not valid[p]
-        or (
-            area_l[p] <= _largest_area(f_left * d / row[2], smears[p][0])
-            and area_r[p] <= _largest_area(f_right * d / z_right[p], smears[p][1])
-        )
-        for p, row in enumerate(points)
-    ], d
+    out = []
+    for p, row in enumerate(points):
+        if not valid[p]:
+            out.append(True)
+            continue
+        k, z_r = marker[p], z_right[p]
+        d_l, d_r = f_left * d / row[2], f_right * d / z_r
+        smear_l = min(smears[p][0], motion_smear(moved[0][k], d_l, row[2] / math.hypot(*row)))
+        smear_r = min(smears[p][1], motion_smear(moved[1][k], d_r, z_r / range_right[p]))
+        out.append(area_l[p] <= _largest_area(d_l, smear_l) and area_r[p] <= _largest_area(d_r, smear_r))
+    return out, d
+
+
+def motion_smear(motion_px: float, diameter_px: float, cos_off_axis: float) -> float:
+    """The largest smear [diameters] a blob of a marker that moved ``motion_px`` since the last frame may claim.
+
+    ``diameter_px``: its apparent diameter; ``cos_off_axis``: the cosine of the angle between its camera's
+    optical axis and the ray to it. Unknown motion (NaN): no bound (inf).
+    """
+    if not motion_px >= 0.0:
+        return math.inf
+    still = _smear(1.0 / max(cos_off_axis, 0.1))
+    return still + STILL_SMEAR + MOTION_FRAMES * motion_px / diameter_px
+
+
+def _right_rows(rig: StereoRig, points: list[list[float]]) -> list[float]:
+    """[m] each point's distance from the right camera's centre (NaN rows stay NaN)."""
+    cx, cy, cz = (float(v) for v in rig.centres[1])
+    return [math.sqrt((x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2) for x, y, z in points]
 
 
 def _implied_diameter(area: float, smear: float, focal_px: float, z: float) -> float:
