@@ -1,5 +1,7 @@
 """Stereo assignment: the pair of each marker among distractors, the working volume, the prediction gate."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -18,6 +20,7 @@ from handpin.vision.assignment import (
     assign,
 )
 from handpin.vision.candidate import CameraCandidates, Candidate
+from handpin.vision.candidate_pairs import MOTION_FRAMES, STILL_SMEAR, motion_smear
 from handpin.vision.hand_group import place_template
 
 N = 6
@@ -290,6 +293,33 @@ def test_an_elongated_blob_beside_a_round_one_is_not_a_smeared_marker(setup):
     smeared_r[2] *= 3.5
     both = assign(rig, camera(uv_l, merged, long_), camera(uv_r, smeared_r, long_), SIZED)
     assert both.reasons == (None,) * N
+
+
+def test_a_still_marker_claims_no_smear_and_a_moving_one_the_smear_of_its_motion(setup):
+    """A smear is the motion during the exposure (at most a frame): elongated blobs of still markers are merged."""
+    rig, markers, template = setup
+    uv_l, uv_r = _views(rig, markers)
+    d_l = rig.K1[0, 0] * 0.01 / markers[:, 2]  # [px] a 10 mm ball's diameter at each depth
+    d_r = rig.K2[0, 0] * 0.01 / markers[:, 2]
+
+    def camera(uvs, diameters, smear):  # the disc smeared over `smear` diameters, alike in both images
+        e = math.sqrt(1 + (2 * smear) ** 2 / 3)  # the elongation of that smear (candidate_pairs._smear inverted)
+        areas = np.pi / 4 * diameters**2 * (1 + 4 / np.pi * smear)
+        return CameraCandidates(
+            tuple((Candidate(k, tuple(uvs[k]), int(areas[k]), (0, 0, 10, 10), 0.5, e, 0.3),) for k in range(N)), ()
+        )
+
+    smeared = camera(uv_l, d_l, 2.0), camera(uv_r, d_r, 2.0)
+    assert assign(rig, *smeared, SIZED).reasons == (None,) * N  # motion unknown: the smear is believed
+    fast = (2.0 * d_l, 2.0 * d_r)  # [px] each marker moved two diameters in the last frame
+    assert assign(rig, *smeared, SIZED, motion_px=fast).reasons == (None,) * N
+    still = (np.zeros(N), np.zeros(N))
+    result = assign(rig, *smeared, SIZED, motion_px=still)
+    assert set(result.reasons) == {OVERSIZE} and np.isnan(result.points).all()
+    assert motion_smear(math.nan, 10.0, 1.0) == math.inf
+    assert motion_smear(0.0, 10.0, 1.0) == pytest.approx(STILL_SMEAR)
+    assert motion_smear(20.0, 10.0, 1.0) == pytest.approx(STILL_SMEAR + 2 * MOTION_FRAMES)
+    assert motion_smear(0.0, 10.0, math.cos(0.5)) > STILL_SMEAR  # off the axis a ball's outline is an ellipse
 
 
 def test_markers_larger_than_the_nominal_size_pass_and_a_merged_one_still_fails(setup):
