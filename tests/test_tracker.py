@@ -1,7 +1,6 @@
 """The Tracker on synthetic frames: registration from the hold, lost and mismatched markers, state."""
 
 import io
-import re
 
 import cv2
 import numpy as np
@@ -454,36 +453,36 @@ def _behind(image, uv, color, radius):
 
 
 def test_registers_without_a_marker_that_merges_with_a_same_colour_object(hand, scene, lut):
-    """In the right image the thumb marker merges with a disc of its colour behind it for the whole hold: its
-    centroid, and so its 3-D point, is off; the hand is registered from the other five, and the log says so."""
+    """In the right image the thumb marker merges with a disc of its colour behind it for the whole hold: the
+    blob is larger than a still marker can be there (no motion smears it), so the thumb is not triangulated;
+    the hand is registered from the other five after half a hold more, and the log says so."""
     k = hand.marker_names.index("thumb")
     q0 = hand.neutral()
     first, _, truth0 = scene.render(q0, 0, 0.0)
     color = _marker_color(first, truth0.uv_left[k])
     messages = []
     tracker = Tracker(hand, scene.rig, lut, config=TrackerConfig(hold_frames=10), log=messages.append)
-    for i in range(12):
+    registered = []
+    for i in range(18):
         left, right, truth = scene.render(q0, i, i / 30.0)
         right = _behind(right, truth.uv_right[k], color, truth.radius_right[k])
         record = tracker.step(StereoFrame(i, i / 30.0, left, right))
+        registered.append(record.registered)
     assert tracker.registered and tracker.registration_problem is None, messages
+    assert registered.index(True) == 14, messages  # 10 frames still, then 5 more waiting for the sixth marker
     line = next(m for m in messages if m.startswith("registered"))
-    match = re.match(
-        r"registered without the thumb marker \((\d+) mm off: a same-coloured object behind it\?\) "
-        r"from 10 frames: residual \d\.\d mm RMS of the other 5, scale ",
-        line,
-    )
-    assert match and 8 <= int(match[1]) <= 25, line
+    assert line.startswith(
+        "registered without the thumb marker (not triangulated in 10 of the 10 frames of the hold: "
+        "blob too large for its distance) from 10 frames: residual "
+    ), line
     truth_reg = scene.true_registration()
     markers = hand.marker_positions(q0) @ scene.cMm.rotation.T + scene.cMm.translation
     np.testing.assert_allclose(tracker.registration.apply(markers), truth_reg.apply(markers), atol=1e-3)
-    # while it stays where it was off it is not fed to the IK; once the object is gone it is a marker again
-    assert (
-        np.isnan(record.markers[k]).all()
-        and tracker.stats.assignment_reasons[k] == "off in the neutral pose, still there"
-    )
+    # the merged blob is never the thumb's: it is placed on the left image's ray; once the object is gone it is
+    # a marker again
+    assert record.marker_state[k] == "one" and tracker.stats.assignment_reasons[k] == "blob too large for its distance"
     assert np.isfinite(np.delete(record.markers, k, axis=0)).all()
-    for i in range(12, 15):
+    for i in range(18, 21):
         record = tracker.step(_frame(scene, q0, i)[0])
     assert np.isfinite(record.markers).all() and np.nanmax(record.marker_error) < 2e-3
 
