@@ -109,8 +109,6 @@ class Assignment:
             chosen pairs (as :class:`~handpin.vision.stereo.Triangulation` has
             them), NaN where no pair; so a caller with stricter thresholds need
             not triangulate the same pairs again.
-        diameter: [m] the markers' diameter the size check used this frame (the frame's own markers', see
-            :mod:`~handpin.vision.candidate_pairs`); None = no size check.
     """
 
     uv_left: FloatArray
@@ -121,7 +119,6 @@ class Assignment:
     reasons: tuple[str | None, ...]
     epipolar_px: FloatArray | None = None
     reprojection_px: FloatArray | None = None
-    diameter: float | None = None
 
     @property
     def assigned(self) -> np.ndarray:
@@ -160,9 +157,8 @@ def assign(
             no prediction at all, of each marker's pairs near the hand the ones
             that best fit it under a similarity are chosen, and a marker still
             far from where the others put it is dropped.
-        motion_px: per camera (left, right) (6,) [px] each marker's image motion since the last frame, NaN =
-            unknown: a blob claims no more motion smear than that allows
-            (:func:`~handpin.vision.candidate_pairs.motion_smear`); None = unknown for all.
+        motion_px: per camera (6,) [px] each marker's image motion in a frame (NaN = unknown): the most smear its
+            blobs may claim (:func:`~handpin.vision.candidate_pairs.motion_smear`); None = unknown for all.
 
     Returns:
         The :class:`Assignment`.
@@ -182,20 +178,26 @@ def assign(
     if free:
         _choose_free(pairs, np.array(free), pred, has_pred, reasons, cost, limits.hand_span_m, shape)
 
-    chosen = _choose(pairs, cost, left, right, n)
-    for k in range(n):
-        if chosen[k] is None and reasons[k] is None:
-            reasons[k] = TAKEN
-    if predicted is None and 0 < sum(c is not None for c in chosen) < limits.min_markers:
-        chosen = [None] * n
-        reasons = [r or FEW for r in reasons]
+    chosen, reasons = _final(_choose(pairs, cost, left, right, n), reasons, predicted is None, limits.min_markers)
     out_l, out_r, points, index_l, index_r, epipolar, reprojection = _chosen_rows(pairs, chosen, left, right, reasons)
     if bool(has_pred.any()) and any(c is None and predicted_k[k] for k, c in enumerate(chosen)):
-        chosen_rows = (points, (out_l, out_r), (index_l, index_r))
-        _one_camera(rig, pred, gates, (left, right), chosen_rows, pairs.diameter, motion_px)
-    return Assignment(
-        out_l, out_r, points, tuple(index_l), tuple(index_r), tuple(reasons), epipolar, reprojection, pairs.diameter
-    )
+        rows = (points, (out_l, out_r), (index_l, index_r))
+        _one_camera(rig, pred, gates, (left, right), rows, pairs.diameter, motion_px)
+    return Assignment(out_l, out_r, points, tuple(index_l), tuple(index_r), tuple(reasons), epipolar, reprojection)
+
+
+def _final(
+    chosen: list[int | None], reasons: list[str | None], no_prediction: bool, min_markers: int
+) -> tuple[list[int | None], list[str | None]]:
+    """The chosen pairs and the reasons, completed.
+
+    A marker whose pairs other markers took is ``TAKEN``; with no prediction at all, fewer than ``min_markers``
+    markers are no hand (``FEW``).
+    """
+    reasons = [TAKEN if c is None and r is None else r for c, r in zip(chosen, reasons, strict=True)]
+    if no_prediction and 0 < sum(c is not None for c in chosen) < min_markers:
+        return [None] * len(chosen), [r or FEW for r in reasons]
+    return chosen, reasons
 
 
 def _pairs(

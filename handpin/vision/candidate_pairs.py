@@ -16,7 +16,7 @@ import numpy as np
 
 if TYPE_CHECKING:
     from handpin.types import FloatArray
-    from handpin.vision.candidate import CameraCandidates
+    from handpin.vision.candidate import CameraCandidates, Candidate
     from handpin.vision.stereo import StereoRig
 
 __all__ = [
@@ -103,8 +103,6 @@ def all_pairs(
         return _no_pairs(diameter)
     marker, il, ir = [f[0] for f in found], [f[1] for f in found], [f[2] for f in found]
     uv_l, uv_r = [f[3].uv for f in found], [f[4].uv for f in found]
-    area, right_area = [float(f[3].area) for f in found], [float(f[4].area) for f in found]  # [px]
-    elongation, right_elongation = [f[3].elongation for f in found], [f[4].elongation for f in found]
     uvs_l, uvs_r = np.array(uv_l, dtype=np.float64), np.array(uv_r, dtype=np.float64)
     tri = rig.triangulate_checked(
         uvs_l, uvs_r, max_reprojection_px=max_reprojection_px, max_epipolar_px=max_epipolar_px
@@ -112,24 +110,10 @@ def all_pairs(
     # per pair in plain Python: a frame has a few pairs, and numpy's per-call cost would dominate
     valid, point_rows = tri.valid.tolist(), tri.points.tolist()
     inside = [depth[0] <= z <= depth[1] for _, _, z in point_rows]  # False for NaN (failed) rows
-    r0, r1, r2 = rig.R[2].tolist()
-    tz = float(rig.T[2])
-    f_left, f_right = float(rig.K1[0, 0]), float(rig.K2[0, 0])
-    z_right_rows = [r0 * x + r1 * y + r2 * z + tz for x, y, z in point_rows]
-    smears = [_smears(e_l, e_r) for e_l, e_r in zip(elongation, right_elongation, strict=True)]
     sized, frame_diameter = (
         ([True] * len(point_rows), None)
         if diameter is None
-        else _sized(
-            valid,
-            (point_rows, z_right_rows, _right_rows(rig, point_rows)),
-            marker,
-            (area, right_area),
-            smears,
-            (f_left, f_right),
-            diameter,
-            motion_px,
-        )
+        else _sized(rig, valid, point_rows, found, diameter, motion_px)
     )
     epipolar = tri.epipolar_px.tolist()
     return Pairs(
@@ -182,23 +166,27 @@ def _smears(elongation_left: float, elongation_right: float) -> tuple[float, flo
 
 
 def _sized(
+    rig: StereoRig,
     valid: list[bool],
-    rows: tuple[list[list[float]], list[float], list[float]],
-    marker: list[int],
-    areas: tuple[list[float], list[float]],
-    smears: list[tuple[float, float]],
-    focal: tuple[float, float],
+    points: list[list[float]],
+    found: list[tuple[int, int, int, Candidate, Candidate]],
     nominal: float,
     motion_px: tuple[FloatArray, FloatArray] | None,
 ) -> tuple[list[bool], float]:
     """Per pair: whether both blobs' areas fit the frame's marker diameter at its distance (invalid pairs pass).
 
-    ``rows``: the pairs' points (left camera), their depths in the right camera and distances from it. The smear
-    each blob claims counts only up to what its marker's motion allows (:func:`motion_smear`). Also the frame's
-    diameter [m] (:func:`_frame_diameter`).
+    ``found``: per pair (marker, left index, right index, left candidate, right candidate). The smear each blob
+    claims counts only up to what its marker's motion allows (:func:`motion_smear`). Also the frame's diameter
+    [m] (:func:`_frame_diameter`).
     """
-    (area_l, area_r), (f_left, f_right) = areas, focal
-    points, z_right, range_right = rows
+    marker = [f[0] for f in found]
+    area_l, area_r = [float(f[3].area) for f in found], [float(f[4].area) for f in found]  # [px]
+    smears = [_smears(f[3].elongation, f[4].elongation) for f in found]
+    r0, r1, r2 = rig.R[2].tolist()
+    tz = float(rig.T[2])
+    f_left, f_right = float(rig.K1[0, 0]), float(rig.K2[0, 0])
+    z_right = [r0 * x + r1 * y + r2 * z + tz for x, y, z in points]
+    range_right = _right_rows(rig, points)
     unknown = [math.nan] * (max(marker, default=-1) + 1)
     moved = (unknown, unknown) if motion_px is None else (motion_px[0].tolist(), motion_px[1].tolist())
     # per valid pair: the diameter [m] its blobs' areas imply, the larger of the two cameras'

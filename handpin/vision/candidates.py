@@ -23,9 +23,9 @@ from handpin.vision.blobs import check_count, component_mask, cut_to_pixels, lab
 from handpin.vision.candidate import CameraCandidates, Candidate, chosen_index
 from handpin.vision.colors import ColorDistance, ColorModel, check_colors
 from handpin.vision.lut import check_bgr_image
-from handpin.vision.marker_gate import MIN_SEARCH_DIAMETER, MarkerGate, blob_shape, muted
+from handpin.vision.marker_gate import MIN_SEARCH_DIAMETER, MarkerGate
 from handpin.vision.markers import REFRESH_EVERY, FrameSearch
-from handpin.vision.merged import expected_diameters, marker_core
+from handpin.vision.merged import expected_diameters, gated_candidate, merged_or_whole
 from handpin.vision.sampled import CoarseSearch, refined, scaled
 from handpin.vision.sampled_image import AnyImage, SampledImage, as_array
 from handpin.vision.search_window import grow_window
@@ -102,6 +102,7 @@ class CandidateDetector:
         self.refresh_every = check_count("refresh_every", refresh_every, 0)
         self.refresh_offset = check_count("refresh_offset", refresh_offset, 0)
         self.margin = self._gate.window_margin if margin is None else check_count("margin", margin, 1)
+        self._pad = self.margin + int(math.ceil(self._near_px))  # [px] beyond the bounds: a blob a window would reach
         self.background: BackgroundMemory | None = BackgroundMemory(len(MARKER_NAMES)) if background else None
         self._shape: tuple[int, ...] | None = None
         self._frame = -1
@@ -114,8 +115,8 @@ class CandidateDetector:
         self._area = [0] * n  # [px] the chosen blob's area, 0 = unknown
         self._bounds: Bounds | None = None  # this frame's: where each marker's pair may be
         self._unbounded = [0] * n  # per colour: whole-frame searches left that skip its box test (FrameSearch)
-        self._expected = [math.nan] * n  # [px] this frame's expected diameter of each marker, NaN = unknown
-        self._predicted: FloatArray = np.full((n, 2), np.nan)  # [px] this frame's predicted centroids
+        # this frame's: each marker's expected diameter [px] (NaN = unknown) and predicted centroid [px]
+        self._expected: tuple[list[float], FloatArray] = ([math.nan] * n, np.full((n, 2), np.nan))
 
     def reset(self) -> None:
         """Forget the markers' sizes and the background: the next frame starts afresh."""
@@ -157,8 +158,7 @@ class CandidateDetector:
                 raise InputError(f"predicted_uv must be ({n}, 2) pixels or None, got shape {predicted.shape}")
         s = self.step
         self._bounds = bounds
-        self._expected = expected_diameters(expected_px, n) if s == 1 else [math.nan] * n
-        self._predicted = predicted
+        self._expected = (expected_diameters(expected_px, n) if s == 1 else [math.nan] * n, predicted)
         if s == 1:
             return self._detect(image, predicted)
         sampled = self._detect(SampledImage(image, s), predicted / s)  # only what is labelled is read
@@ -199,7 +199,7 @@ class CandidateDetector:
                 found = self._window(image, k, u, v, labels)
                 if found is not None and not found[0]:
                     found = None  # nothing accepted near the prediction: the marker may be anywhere
-            rect = None if refresh or found is not None else self._bound(k)
+            rect = None if refresh or found is not None else _widened(self._bounds, k, self.step, self._pad)
             if rect is not None and 2 * (rect[2] - rect[0]) * (rect[3] - rect[1]) <= width * height:
                 found = self._window(image, k, 0.0, 0.0, labels, rect=rect)  # the assignment's gate bounds it
             if found is None:
@@ -224,17 +224,6 @@ class CandidateDetector:
             rejected.extend(_with_reason(c, "too many") for c in ok[self.max_per_marker :])
         self.last = CameraCandidates(tuple(accepted), tuple(rejected))
         return self.last
-
-    def _bound(self, k: int) -> Region | None:
-        """Marker k's search rectangle [px of the sampled image] from the bounds, widened; None = the whole frame.
-
-        Past half the frame, the whole-frame search (which bounds a colour by its box first) reads less.
-        """
-        rect = None if self._bounds is None else self._bounds(k)
-        if rect is None:
-            return None
-        s, pad = self.step, self.margin + int(math.ceil(self._near_px))  # a blob a window would reach
-        return rect[0] // s - pad, rect[1] // s - pad, -(-rect[2] // s) + pad, -(-rect[3] // s) + pad
 
     def _window(
         self,
@@ -319,41 +308,10 @@ class CandidateDetector:
                 ok.append(Candidate(k, uv, area, box, nan, nan, nan))
                 continue
             blob: Image = mask if count == 2 else component_mask(components[y : y + h, x : x + w], i)
-            cand = self._measured(image, k, blob, uv, area, box)
+            judge = functools.partial(gated_candidate, self._gate, self.colors, self._color_distance, image, k)
+            cand = merged_or_whole(judge, self._expected[0][k], self._expected[1][k], (blob, uv, area, box))
             (ok if cand.reason is None else bad).append(cand)
         return ok, bad
-
-    def _measured(
-        self, image: AnyImage, k: int, blob: Image, uv: tuple[float, float], area: int, box: Box
-    ) -> Candidate:
-        """One blob of marker k measured and gated, or the marker-sized disc inside it where it has one.
-
-        A blob the gate admits that is larger than the marker at its depth is the marker merged with a blob of its
-        colour (:func:`~handpin.vision.merged.marker_core`).
-        """
-        whole = self._gated(image, k, blob, uv, area, box)
-        expected = self._expected[k]
-        if whole.reason is not None or not expected > 0:
-            return whole  # a blob the gate rejects is left rejected: its disc would be a fragment of clutter
-        near = self._predicted[k]
-        core = marker_core(blob, box[0], box[1], expected, (float(near[0]), float(near[1])))
-        if core is None:
-            return whole
-        disc = self._gated(image, k, core.mask, core.uv, core.area, (core.x, core.y, *core.mask.shape[::-1]), True)
-        return whole if disc.reason is not None else disc
-
-    def _gated(
-        self, image: AnyImage, k: int, blob: Image, uv: tuple[float, float], area: int, box: Box, core: bool = False
-    ) -> Candidate:
-        """The :class:`Candidate` of one blob of marker k (its 0/255 mask cut to ``box``), measured and gated."""
-        fill, elongation, solidity, holes = blob_shape(blob, area)
-        x, y, w, h = box
-        bgr = cv2.mean(image[y : y + h, x : x + w], mask=blob)
-        distance = self._color_distance.distance(k, bgr[0], bgr[1], bgr[2])
-        why = self._gate.reason(area, fill, elongation, solidity, holes) or muted(
-            k, bgr, getattr(self.colors, "scene_tint", None)
-        )
-        return Candidate(k, uv, area, box, fill, elongation, distance, why, solidity, holes, core)
 
     def _white_kernel(self) -> float:
         """[px] the side of a square wider than the white marker can look: from the markers' known sizes."""
@@ -386,6 +344,19 @@ class CandidateDetector:
                 self.background.update(
                     k, [(c.uv[0], c.uv[1], c.area) for c in observed], chosen, self._regions[k], bool(learning)
                 )
+
+
+def _widened(bounds: Bounds | None, k: int, step: int, pad: int) -> Region | None:
+    """Marker k's search rectangle [px of the image sampled at ``step``] from the bounds, widened by ``pad``.
+
+    None = the whole frame. Past half the frame, the whole-frame search (which bounds a colour by its box first)
+    reads less.
+    """
+    rect = None if bounds is None else bounds(k)
+    if rect is None:
+        return None
+    s = step
+    return rect[0] // s - pad, rect[1] // s - pad, -(-rect[2] // s) + pad, -(-rect[3] // s) + pad
 
 
 def _area_reason(gate: MarkerGate, area: int) -> str | None:

@@ -1,5 +1,8 @@
 """A marker merged with a blob of its colour: the marker-sized disc inside the blob, found and measured.
 
+:func:`merged_or_whole` is the candidate detector's measure of one blob: the blob itself
+(:func:`gated_candidate`), or its marker-sized disc where the blob is larger than the marker.
+
 A marker that touches a blob of its own colour (a wall disc, a photo's red patch) makes one blob with it, whose
 centroid is pulled off the marker. Where the marker's apparent diameter is known (the camera's focal length, the
 markers' diameter and the predicted depth), :func:`marker_core` finds the place of a blob where a disc of about
@@ -11,15 +14,22 @@ merged with a broad patch) has no such place and is left whole. The reasoning is
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Callable, NamedTuple
 
 import cv2
 import numpy as np
 
 from handpin.exceptions import InputError
+from handpin.vision.candidate import Candidate
+from handpin.vision.marker_gate import blob_shape, muted
 
 if TYPE_CHECKING:
     from handpin.types import FloatArray, Image
+    from handpin.vision.colors import ColorDistance, ColorModel
+    from handpin.vision.marker_gate import MarkerGate
+    from handpin.vision.sampled_image import AnyImage
+
+Box = tuple[int, int, int, int]  # (x, y, w, h) [px]
 
 __all__ = [
     "CORE_AREA_RATIO",
@@ -29,7 +39,9 @@ __all__ = [
     "CORE_SPAN",
     "Core",
     "expected_diameters",
+    "gated_candidate",
     "marker_core",
+    "merged_or_whole",
 ]
 
 # A blob is looked into when it has more than this many times the pixels of the marker's disc: a marker alone is at
@@ -146,3 +158,47 @@ def expected_diameters(expected_px: FloatArray | None, n: int) -> list[float]:
     if rows.shape != (n,):
         raise InputError(f"expected_px must be ({n},) diameters in pixels or None, got shape {rows.shape}")
     return [float(v) for v in rows.tolist()]
+
+
+Judge = Callable[..., "Candidate"]  # (mask, uv, area, box, core=False) -> the blob's Candidate, measured and gated
+
+
+def merged_or_whole(
+    judge: Judge, expected: float, near: FloatArray, blob: tuple[Image, tuple[float, float], int, Box]
+) -> Candidate:
+    """One blob (mask cut to its box, centroid, area, box) measured and gated, or the marker-sized disc inside it.
+
+    A blob the gate admits that is larger than the marker at its depth (``expected`` [px] diameter, NaN =
+    unknown) is the marker merged with a blob of its colour (:func:`~handpin.vision.merged.marker_core`), measured
+    on the disc nearest ``near`` [px].
+    """
+    mask, uv, area, box = blob
+    whole = judge(mask, uv, area, box)
+    if whole.reason is not None or not expected > 0:
+        return whole  # a blob the gate rejects is left rejected: its disc would be a fragment of clutter
+    core = marker_core(mask, box[0], box[1], expected, (float(near[0]), float(near[1])))
+    if core is None:
+        return whole
+    disc = judge(core.mask, core.uv, core.area, (core.x, core.y, *core.mask.shape[::-1]), True)
+    return whole if disc.reason is not None else disc
+
+
+def gated_candidate(
+    gate: MarkerGate,
+    colors: ColorModel,
+    distances: ColorDistance,
+    image: AnyImage,
+    k: int,
+    blob: Image,
+    uv: tuple[float, float],
+    area: int,
+    box: Box,
+    core: bool = False,
+) -> Candidate:
+    """The :class:`Candidate` of one blob of marker k (its 0/255 mask cut to ``box``), measured and gated."""
+    fill, elongation, solidity, holes = blob_shape(blob, area)
+    x, y, w, h = box
+    bgr = cv2.mean(image[y : y + h, x : x + w], mask=blob)
+    distance = distances.distance(k, bgr[0], bgr[1], bgr[2])
+    why = gate.reason(area, fill, elongation, solidity, holes) or muted(k, bgr, getattr(colors, "scene_tint", None))
+    return Candidate(k, uv, area, box, fill, elongation, distance, why, solidity, holes, core)
