@@ -322,6 +322,34 @@ def test_a_still_marker_claims_no_smear_and_a_moving_one_the_smear_of_its_motion
     assert motion_smear(0.0, 10.0, math.cos(0.5)) > STILL_SMEAR  # off the axis a ball's outline is an ellipse
 
 
+def test_a_still_marker_merged_in_one_image_is_taken_from_the_other(setup):
+    """The thumb in front of a disc of its colour in the right image: elongated and twice its area, round on the
+    left. Still, no smear explains the blob: the thumb is placed from the left image alone."""
+    rig, markers, template = setup
+    uv_l, uv_r = _views(rig, markers)
+    d_l = rig.K1[0, 0] * 0.01 / markers[:, 2]  # [px] a 10 mm ball's diameter at each depth
+    d_r = rig.K2[0, 0] * 0.01 / markers[:, 2]
+
+    def camera(uvs, diameters, scale, elongation):
+        return CameraCandidates(
+            tuple(
+                (Candidate(k, tuple(uvs[k]), int(scale[k] * np.pi / 4 * diameters[k] ** 2), (0, 0, 9, 9), 0.6, e, 0.3),)
+                for k, e in enumerate(elongation)
+            ),
+            (),
+        )
+
+    merged, long_ = [1.0] * N, [1.05] * N
+    merged[1], long_[1] = 2.4, 1.4  # the thumb's blob in the right image
+    left, right = camera(uv_l, d_l, [1.0] * N, [1.05] * N), camera(uv_r, d_r, merged, long_)
+    believed = assign(rig, left, right, SIZED, predicted=markers)
+    assert believed.reasons == (None,) * N  # the elongation claims a smear the round view allows (SMEAR_SLACK)
+    still = assign(rig, left, right, SIZED, predicted=markers, motion_px=(np.zeros(N), np.zeros(N)))
+    assert still.reasons[1] == OVERSIZE and np.isnan(still.points[1]).all()
+    assert still.index_left[1] == 0 and still.index_right[1] is None  # placed on the left image's ray
+    assert np.isfinite(np.delete(still.points, 1, axis=0)).all()
+
+
 def test_markers_larger_than_the_nominal_size_pass_and_a_merged_one_still_fails(setup):
     """Beads of 14 mm for a nominal 10 mm: the frame's own markers give the size the check holds them to."""
     rig, markers, template = setup
