@@ -1,5 +1,7 @@
 """Stereo assignment: the pair of each marker among distractors, the working volume, the prediction gate."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -18,6 +20,7 @@ from handpin.vision.assignment import (
     assign,
 )
 from handpin.vision.candidate import CameraCandidates, Candidate
+from handpin.vision.candidate_pairs import MOTION_FRAMES, STILL_SMEAR, motion_smear
 from handpin.vision.hand_group import place_template
 
 N = 6
@@ -290,6 +293,61 @@ def test_an_elongated_blob_beside_a_round_one_is_not_a_smeared_marker(setup):
     smeared_r[2] *= 3.5
     both = assign(rig, camera(uv_l, merged, long_), camera(uv_r, smeared_r, long_), SIZED)
     assert both.reasons == (None,) * N
+
+
+def test_a_still_marker_claims_no_smear_and_a_moving_one_the_smear_of_its_motion(setup):
+    """A smear is the motion during the exposure (at most a frame): elongated blobs of still markers are merged."""
+    rig, markers, template = setup
+    uv_l, uv_r = _views(rig, markers)
+    d_l = rig.K1[0, 0] * 0.01 / markers[:, 2]  # [px] a 10 mm ball's diameter at each depth
+    d_r = rig.K2[0, 0] * 0.01 / markers[:, 2]
+
+    def camera(uvs, diameters, smear):  # the disc smeared over `smear` diameters, alike in both images
+        e = math.sqrt(1 + (2 * smear) ** 2 / 3)  # the elongation of that smear (candidate_pairs._smear inverted)
+        areas = np.pi / 4 * diameters**2 * (1 + 4 / np.pi * smear)
+        return CameraCandidates(
+            tuple((Candidate(k, tuple(uvs[k]), int(areas[k]), (0, 0, 10, 10), 0.5, e, 0.3),) for k in range(N)), ()
+        )
+
+    smeared = camera(uv_l, d_l, 2.0), camera(uv_r, d_r, 2.0)
+    assert assign(rig, *smeared, SIZED).reasons == (None,) * N  # motion unknown: the smear is believed
+    fast = (2.0 * d_l, 2.0 * d_r)  # [px] each marker moved two diameters in the last frame
+    assert assign(rig, *smeared, SIZED, motion_px=fast).reasons == (None,) * N
+    still = (np.zeros(N), np.zeros(N))
+    result = assign(rig, *smeared, SIZED, motion_px=still)
+    assert set(result.reasons) == {OVERSIZE} and np.isnan(result.points).all()
+    assert motion_smear(math.nan, 10.0, 1.0) == math.inf
+    assert motion_smear(0.0, 10.0, 1.0) == pytest.approx(STILL_SMEAR)
+    assert motion_smear(20.0, 10.0, 1.0) == pytest.approx(STILL_SMEAR + 2 * MOTION_FRAMES)
+    assert motion_smear(0.0, 10.0, math.cos(0.5)) > STILL_SMEAR  # off the axis a ball's outline is an ellipse
+
+
+def test_a_still_marker_merged_in_one_image_is_taken_from_the_other(setup):
+    """The thumb in front of a disc of its colour in the right image: elongated and twice its area, round on the
+    left. Still, no smear explains the blob: the thumb is placed from the left image alone."""
+    rig, markers, template = setup
+    uv_l, uv_r = _views(rig, markers)
+    d_l = rig.K1[0, 0] * 0.01 / markers[:, 2]  # [px] a 10 mm ball's diameter at each depth
+    d_r = rig.K2[0, 0] * 0.01 / markers[:, 2]
+
+    def camera(uvs, diameters, scale, elongation):
+        return CameraCandidates(
+            tuple(
+                (Candidate(k, tuple(uvs[k]), int(scale[k] * np.pi / 4 * diameters[k] ** 2), (0, 0, 9, 9), 0.6, e, 0.3),)
+                for k, e in enumerate(elongation)
+            ),
+            (),
+        )
+
+    merged, long_ = [1.0] * N, [1.05] * N
+    merged[1], long_[1] = 2.4, 1.4  # the thumb's blob in the right image
+    left, right = camera(uv_l, d_l, [1.0] * N, [1.05] * N), camera(uv_r, d_r, merged, long_)
+    believed = assign(rig, left, right, SIZED, predicted=markers)
+    assert believed.reasons == (None,) * N  # the elongation claims a smear the round view allows (SMEAR_SLACK)
+    still = assign(rig, left, right, SIZED, predicted=markers, motion_px=(np.zeros(N), np.zeros(N)))
+    assert still.reasons[1] == OVERSIZE and np.isnan(still.points[1]).all()
+    assert still.index_left[1] == 0 and still.index_right[1] is None  # placed on the left image's ray
+    assert np.isfinite(np.delete(still.points, 1, axis=0)).all()
 
 
 def test_markers_larger_than_the_nominal_size_pass_and_a_merged_one_still_fails(setup):

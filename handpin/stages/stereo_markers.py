@@ -10,6 +10,8 @@ colour instead. See ``docs/tracking.md`` and ``docs/vision.md``.
 
 from __future__ import annotations
 
+import math
+from collections import deque
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -21,6 +23,7 @@ from handpin.vision import assignment
 from handpin.vision.assignment import AssignmentLimits, assign
 from handpin.vision.blobs import Blob, Detection, find_markers
 from handpin.vision.candidate import CameraCandidates
+from handpin.vision.candidate_pairs import DIAMETER_RANGE, SIZE_MARKERS
 from handpin.vision.candidates import CandidateDetector
 from handpin.vision.hand_group import place_template
 from handpin.vision.marker_gate import MarkerGate
@@ -44,6 +47,8 @@ ASSIGN_SLACK = 2.0
 HAND_MIN_MARKERS = 3  # a hand-like group (no prediction) needs this many markers, else no hand is in view
 SWAP_FRAMES = 3  # consecutive frames that fit only with the images swapped before saying so
 SWAP_MIN_MARKERS = 4  # markers found in both images before the camera order is questioned
+MOTION_FRAMES_KEPT = 5  # a marker's image motion is known for this many frames after it was last measured
+DIAMETER_FRAMES = 30  # the markers' diameter their blobs show: the median of this many frames' (1 s at 30 fps)
 
 
 @dataclass
@@ -185,6 +190,10 @@ class AssignedCandidates:
         self._uv_prev = [np.full((n, 2), np.nan) for _ in range(2)]
         self._chosen_uv = [np.full((n, 2), np.nan) for _ in range(2)]  # this frame's chosen centroids, as detected
         self._hint: FloatArray | None = None  # (6, 3) with no prediction: where the hand-like group puts the markers
+        self._frame_diameter: float | None = None  # [m] the markers' diameter their blobs showed lately
+        self._diameters: deque[float] = deque(maxlen=DIAMETER_FRAMES)  # [m] what the last frames' blobs showed
+        self._moved = [np.full(n, np.nan) for _ in range(2)]  # [px] per camera each marker's last known move
+        self._moved_age = [np.zeros(n, np.int64) for _ in range(2)]  # frames since it was measured
         self._swap_streak = 0
 
     def reset(self) -> None:
@@ -222,9 +231,10 @@ class AssignedCandidates:
         """
         windows = self._windows(prediction)
         bounds = SearchBounds(self.rig, prediction)  # a marker its window missed: looked for where it may be paired
+        sizes = self._expected_px(prediction)
         found = (
-            self._detectors[0].detect(left, windows[0], bounds.for_camera(0)),
-            self._detectors[1].detect(right, windows[1], bounds.for_camera(1)),
+            self._detectors[0].detect(left, windows[0], bounds.for_camera(0), sizes[0]),
+            self._detectors[1].detect(right, windows[1], bounds.for_camera(1), sizes[1]),
         )
         paired, moved = self._delay.to_earlier_instant(found, t_cams)
         template = prediction.template
@@ -238,10 +248,18 @@ class AssignedCandidates:
             gate_m=prediction.gate_m,
             reach=prediction.reach,
             template=template,
+            motion_px=self._motion(),
         )
         # with no prediction: the template placed on the group found, for the next frame's windows (a marker a
         # larger look-alike kept out of the candidates is looked for where the hand says it is)
         self._hint = None if template is None else place_template(result.points, template)
+        shown = _blob_diameter(self.rig, found, result)
+        if shown > 0:  # the beads do not change size: the median of recent frames, a fist's hidden markers aside
+            self._diameters.append(shown)
+            low, high = DIAMETER_RANGE  # within the range of real beads the pairs' size check allows
+            self._frame_diameter = min(
+                max(float(np.median(self._diameters)), low * self._diameter), high * self._diameter
+            )
         swapped = False if registered else self._check_swapped(found, result)
         detections = [_chosen_blobs(found[0], result.index_left), _chosen_blobs(found[1], result.index_right)]
         self._chosen_uv = [result.uv_left, result.uv_right]
@@ -251,6 +269,42 @@ class AssignedCandidates:
         return detections, Sighting(
             uv_l, uv_r, uv_l, uv_r, result.reasons, found, result, _none_corrected(len(uv_l)), swapped
         )
+
+    def _expected_px(self, prediction: Prediction) -> tuple[FloatArray | None, FloatArray | None]:
+        """Per camera the (6,) apparent diameters [px] of the markers at their predicted depths (NaN = unknown).
+
+        The markers' diameter their blobs showed last (:func:`_blob_diameter`) over the depth: where a blob is
+        larger, the detector measures the marker-sized disc inside it. None without a prediction.
+        """
+        points, diameter = prediction.points, self._frame_diameter
+        if points is None or diameter is None:
+            return None, None
+        depths = (points[:, 2], points @ self.rig.R[2] + self.rig.T[2])
+        out = []
+        for K, z in zip((self.rig.K1, self.rig.K2), depths, strict=True):
+            with np.errstate(invalid="ignore", divide="ignore"):
+                out.append(np.where(z > 0, float(K[0, 0]) * diameter / z, np.nan))
+        return out[0], out[1]
+
+    def _motion(self) -> tuple[FloatArray, FloatArray]:
+        """Per camera (6,) [px] how far each marker's chosen centroid moved in a frame lately (NaN = unknown).
+
+        The last frame's move where the marker was chosen in both of the last two frames, else the last one known
+        within ``MOTION_FRAMES_KEPT`` frames (a marker not chosen in a frame keeps the motion it had), else the
+        other camera's (both see the same motion, at about the same scale), else the fastest of the hand's markers
+        in that camera.
+        """
+        out = []
+        for c, (last, prev) in enumerate(zip(self._uv_last, self._uv_prev, strict=True)):
+            moved = np.linalg.norm(last - prev, axis=1)
+            known = np.isfinite(moved)
+            self._moved[c] = np.where(known, moved, self._moved[c])
+            self._moved_age[c] = np.where(known, 0, self._moved_age[c] + 1)
+            out.append(np.where(self._moved_age[c] <= MOTION_FRAMES_KEPT, self._moved[c], np.nan))
+        scale = float(self.rig.K2[0, 0] / self.rig.K1[0, 0])  # right px per left px at the same depth
+        left, right = out
+        both = np.where(np.isnan(left), right / scale, left), np.where(np.isnan(right), left * scale, right)
+        return _or_fastest(both[0]), _or_fastest(both[1])
 
     def _limits(self, widen_px: float) -> AssignmentLimits:
         """The assignment's limits: ``ASSIGN_SLACK`` x the tracker's stereo thresholds, plus ``widen_px`` [px]."""
@@ -291,6 +345,32 @@ def fits_only_swapped(both: int, fitted: int, fitted_swapped: Callable[[], int])
     if both < SWAP_MIN_MARKERS or 2 * fitted >= both:
         return False
     return fitted_swapped() >= max(both - 1, 2 * fitted + 1)
+
+
+def _blob_diameter(rig: StereoRig, found: tuple[CameraCandidates, CameraCandidates], result: Assignment) -> float:
+    """[m] the markers' diameter the frame's paired blobs show: the median of their views in both cameras.
+
+    A view's diameter is that of the disc of its blob's area (its colour's rim included, as in every blob) at the
+    pair's depth in that camera; a marker merged with a blob of its colour in one image, or partly covered in one,
+    is one view among twice as many as markers. 0 with fewer than ``SIZE_MARKERS`` markers paired.
+    """
+    views = []
+    for k, (il, ir) in enumerate(zip(result.index_left, result.index_right, strict=True)):
+        point = result.points[k]
+        if il is None or ir is None or not np.isfinite(point).all():
+            continue
+        for K, z, c in (
+            (rig.K1, point[2], found[0].accepted[k][il]),
+            (rig.K2, point @ rig.R[2] + rig.T[2], found[1].accepted[k][ir]),
+        ):
+            views.append(math.sqrt(4.0 * c.area / math.pi) * float(z) / float(K[0, 0]))
+    return float(np.median(views)) if len(views) >= 2 * SIZE_MARKERS else 0.0
+
+
+def _or_fastest(moved: FloatArray) -> FloatArray:
+    """(6,) [px] each marker's motion, the fastest known marker's where unknown (all NaN if none is known)."""
+    known = moved[np.isfinite(moved)]
+    return moved if not len(known) else np.where(np.isnan(moved), known.max(), moved)
 
 
 def _none_corrected(n: int) -> tuple[BoolArray, BoolArray]:

@@ -136,6 +136,7 @@ def assign(
     gate_m: float | ArrayLike = 0.05,
     reach: tuple[ArrayLike, ArrayLike] | None = None,
     template: ArrayLike | None = None,
+    motion_px: tuple[FloatArray, FloatArray] | None = None,
 ) -> Assignment:
     """Choose each marker's left/right candidate pair (see the module docstring).
 
@@ -156,6 +157,8 @@ def assign(
             no prediction at all, of each marker's pairs near the hand the ones
             that best fit it under a similarity are chosen, and a marker still
             far from where the others put it is dropped.
+        motion_px: per camera (6,) [px] each marker's image motion in a frame (NaN = unknown): the most smear its
+            blobs may claim (:func:`~handpin.vision.candidate_pairs.motion_smear`); None = unknown for all.
 
     Returns:
         The :class:`Assignment`.
@@ -166,7 +169,7 @@ def assign(
     pred = _prediction(predicted, n)
     gates = _gates(gate_m, n)
     shape = _template(template, n)
-    pairs = _pairs(rig, left, right, limits)
+    pairs = _pairs(rig, left, right, limits, motion_px)
     # numpy's stubs type .all(axis=...) as "bool or array"
     has_pred: BoolArray = np.isfinite(pred).all(axis=1)  # type: ignore[assignment]
     level, cost, free = _by_prediction(pairs, pred, has_pred, gates, reach)
@@ -175,25 +178,40 @@ def assign(
     if free:
         _choose_free(pairs, np.array(free), pred, has_pred, reasons, cost, limits.hand_span_m, shape)
 
-    chosen = _choose(pairs, cost, left, right, n)
-    for k in range(n):
-        if chosen[k] is None and reasons[k] is None:
-            reasons[k] = TAKEN
-    if predicted is None and 0 < sum(c is not None for c in chosen) < limits.min_markers:
-        chosen = [None] * n
-        reasons = [r or FEW for r in reasons]
+    chosen, reasons = _final(_choose(pairs, cost, left, right, n), reasons, predicted is None, limits.min_markers)
     out_l, out_r, points, index_l, index_r, epipolar, reprojection = _chosen_rows(pairs, chosen, left, right, reasons)
     if bool(has_pred.any()) and any(c is None and predicted_k[k] for k, c in enumerate(chosen)):
-        _one_camera(rig, pred, gates, (left, right), points, (out_l, out_r), (index_l, index_r), pairs.diameter)
+        rows = (points, (out_l, out_r), (index_l, index_r))
+        _one_camera(rig, pred, gates, (left, right), rows, pairs.diameter, motion_px)
     return Assignment(out_l, out_r, points, tuple(index_l), tuple(index_r), tuple(reasons), epipolar, reprojection)
 
 
-def _pairs(rig: StereoRig, left: CameraCandidates, right: CameraCandidates, limits: AssignmentLimits) -> Pairs:
+def _final(
+    chosen: list[int | None], reasons: list[str | None], no_prediction: bool, min_markers: int
+) -> tuple[list[int | None], list[str | None]]:
+    """The chosen pairs and the reasons, completed.
+
+    A marker whose pairs other markers took is ``TAKEN``; with no prediction at all, fewer than ``min_markers``
+    markers are no hand (``FEW``).
+    """
+    reasons = [TAKEN if c is None and r is None else r for c, r in zip(chosen, reasons, strict=True)]
+    if no_prediction and 0 < sum(c is not None for c in chosen) < min_markers:
+        return [None] * len(chosen), [r or FEW for r in reasons]
+    return chosen, reasons
+
+
+def _pairs(
+    rig: StereoRig,
+    left: CameraCandidates,
+    right: CameraCandidates,
+    limits: AssignmentLimits,
+    motion_px: tuple[FloatArray, FloatArray] | None,
+) -> Pairs:
     """All pairs checked against ``limits``, the working range widened by ``DEPTH_MARGIN`` at either end."""
     near, far = limits.working_range
     depth = (near * (1 - DEPTH_MARGIN), far * (1 + DEPTH_MARGIN))
     return all_pairs(
-        rig, left, right, depth, limits.max_epipolar_px, limits.max_reprojection_px, limits.marker_diameter_m
+        rig, left, right, depth, limits.max_epipolar_px, limits.max_reprojection_px, limits.marker_diameter_m, motion_px
     )
 
 
@@ -401,13 +419,16 @@ def _one_camera(
     pred: FloatArray,
     gates: FloatArray,
     cameras: tuple[CameraCandidates, CameraCandidates],
-    points: FloatArray,
-    out: tuple[FloatArray, FloatArray],
-    index: tuple[list[int | None], list[int | None]],
+    chosen: tuple[FloatArray, tuple[FloatArray, FloatArray], tuple[list[int | None], list[int | None]]],
     diameter: float | None,
+    motion_px: tuple[FloatArray, FloatArray] | None,
 ) -> None:
-    """For each predicted marker with no pair, its candidate in one camera (in place; :mod:`.one_camera`)."""
+    """For each predicted marker with no pair, its candidate in one camera (in place; :mod:`.one_camera`).
+
+    ``chosen``: the points, the chosen centroids (left, right) and their candidate indices (left, right).
+    """
+    points, out, index = chosen
     todo = np.flatnonzero(np.isnan(points[:, 0]) & np.isfinite(pred).all(axis=1)).tolist()
     used = {(float(u), float(v)) for u, v in np.vstack(out).tolist() if math.isfinite(u)}
-    for k, (camera, j) in one_camera_choices(rig, pred, gates, cameras, todo, used, diameter).items():
+    for k, (camera, j) in one_camera_choices(rig, pred, gates, cameras, todo, used, diameter, motion_px).items():
         out[camera][k], index[camera][k] = cameras[camera].accepted[k][j].uv, j

@@ -20,11 +20,12 @@ from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES
 from handpin.vision.background import BackgroundMemory, Region
 from handpin.vision.blobs import check_count, component_mask, cut_to_pixels, label_mask, label_type, unlike_marker
-from handpin.vision.candidate import CameraCandidates, Candidate
+from handpin.vision.candidate import CameraCandidates, Candidate, chosen_index
 from handpin.vision.colors import ColorDistance, ColorModel, check_colors
 from handpin.vision.lut import check_bgr_image
-from handpin.vision.marker_gate import MIN_SEARCH_DIAMETER, MarkerGate, blob_shape, muted
+from handpin.vision.marker_gate import MIN_SEARCH_DIAMETER, MarkerGate
 from handpin.vision.markers import REFRESH_EVERY, FrameSearch
+from handpin.vision.merged import expected_diameters, gated_candidate, merged_or_whole
 from handpin.vision.sampled import CoarseSearch, refined, scaled
 from handpin.vision.sampled_image import AnyImage, SampledImage, as_array
 from handpin.vision.search_window import grow_window
@@ -33,6 +34,7 @@ from handpin.vision.white import brighter_than_surroundings, compact_blobs
 if TYPE_CHECKING:
     from handpin.types import FloatArray, Image
 
+Box = tuple[int, int, int, int]  # (x, y, w, h) [px]
 Bounds = Callable[[int], Optional[Region]]  # marker index -> (x0, y0, x1, y1) [px] its pair lies in; None = anywhere
 
 __all__ = ["MAX_PER_MARKER", "CandidateDetector"]
@@ -100,6 +102,7 @@ class CandidateDetector:
         self.refresh_every = check_count("refresh_every", refresh_every, 0)
         self.refresh_offset = check_count("refresh_offset", refresh_offset, 0)
         self.margin = self._gate.window_margin if margin is None else check_count("margin", margin, 1)
+        self._pad = self.margin + int(math.ceil(self._near_px))  # [px] beyond the bounds: a blob a window would reach
         self.background: BackgroundMemory | None = BackgroundMemory(len(MARKER_NAMES)) if background else None
         self._shape: tuple[int, ...] | None = None
         self._frame = -1
@@ -112,6 +115,8 @@ class CandidateDetector:
         self._area = [0] * n  # [px] the chosen blob's area, 0 = unknown
         self._bounds: Bounds | None = None  # this frame's: where each marker's pair may be
         self._unbounded = [0] * n  # per colour: whole-frame searches left that skip its box test (FrameSearch)
+        # this frame's: each marker's expected diameter [px] (NaN = unknown) and predicted centroid [px]
+        self._expected: tuple[list[float], FloatArray] = ([math.nan] * n, np.full((n, 2), np.nan))
 
     def reset(self) -> None:
         """Forget the markers' sizes and the background: the next frame starts afresh."""
@@ -125,7 +130,11 @@ class CandidateDetector:
     # -- detection ----------------------------------------------------------------------
 
     def detect(
-        self, image: Image, predicted_uv: FloatArray | None = None, bounds: Bounds | None = None
+        self,
+        image: Image,
+        predicted_uv: FloatArray | None = None,
+        bounds: Bounds | None = None,
+        expected_px: FloatArray | None = None,
     ) -> CameraCandidates:
         """The candidates of this camera's next frame.
 
@@ -135,6 +144,9 @@ class CandidateDetector:
             bounds: marker index -> the rectangle (x0, y0, x1, y1) [px] outside which no blob can become that
                 marker (the assignment's gate), or None = anywhere: a marker its window missed is searched for
                 there instead of in the whole frame. None = anywhere for every marker.
+            expected_px: (6,) [px] each marker's expected apparent diameter (NaN = unknown), or None: a blob
+                larger than that marker can be is measured on the marker-sized disc inside it, where it has one
+                (:func:`~handpin.vision.merged.marker_core`; at full resolution only, ``step`` 1).
         """
         image = check_bgr_image(image)
         n = len(MARKER_NAMES)
@@ -146,6 +158,7 @@ class CandidateDetector:
                 raise InputError(f"predicted_uv must be ({n}, 2) pixels or None, got shape {predicted.shape}")
         s = self.step
         self._bounds = bounds
+        self._expected = (expected_diameters(expected_px, n) if s == 1 else [math.nan] * n, predicted)
         if s == 1:
             return self._detect(image, predicted)
         sampled = self._detect(SampledImage(image, s), predicted / s)  # only what is labelled is read
@@ -186,7 +199,7 @@ class CandidateDetector:
                 found = self._window(image, k, u, v, labels)
                 if found is not None and not found[0]:
                     found = None  # nothing accepted near the prediction: the marker may be anywhere
-            rect = None if refresh or found is not None else self._bound(k)
+            rect = None if refresh or found is not None else _widened(self._bounds, k, self.step, self._pad)
             if rect is not None and 2 * (rect[2] - rect[0]) * (rect[3] - rect[1]) <= width * height:
                 found = self._window(image, k, 0.0, 0.0, labels, rect=rect)  # the assignment's gate bounds it
             if found is None:
@@ -211,17 +224,6 @@ class CandidateDetector:
             rejected.extend(_with_reason(c, "too many") for c in ok[self.max_per_marker :])
         self.last = CameraCandidates(tuple(accepted), tuple(rejected))
         return self.last
-
-    def _bound(self, k: int) -> Region | None:
-        """Marker k's search rectangle [px of the sampled image] from the bounds, widened; None = the whole frame.
-
-        Past half the frame, the whole-frame search (which bounds a colour by its box first) reads less.
-        """
-        rect = None if self._bounds is None else self._bounds(k)
-        if rect is None:
-            return None
-        s, pad = self.step, self.margin + int(math.ceil(self._near_px))  # a blob a window would reach
-        return rect[0] // s - pad, rect[1] // s - pad, -(-rect[2] // s) + pad, -(-rect[3] // s) + pad
 
     def _window(
         self,
@@ -281,8 +283,6 @@ class CandidateDetector:
         centers = centroids.tolist()
         order = _best_first(rows, count, _median_known(self._area))
         min_area, max_area, memory, limit = self._min_area, self._max_area, self.background, self.max_per_marker
-        colors = self._color_distance
-        gate_reason = self._gate.reason
         ok: list[Candidate] = []
         bad: list[Candidate] = []
         small = 0
@@ -308,14 +308,9 @@ class CandidateDetector:
                 ok.append(Candidate(k, uv, area, box, nan, nan, nan))
                 continue
             blob: Image = mask if count == 2 else component_mask(components[y : y + h, x : x + w], i)
-            fill, elongation, solidity, holes = blob_shape(blob, area)
-            bgr = cv2.mean(image[box[1] : box[1] + h, box[0] : box[0] + w], mask=blob)
-            distance = colors.distance(k, bgr[0], bgr[1], bgr[2])
-            why = gate_reason(area, fill, elongation, solidity, holes) or muted(
-                k, bgr, getattr(self.colors, "scene_tint", None)
-            )
-            cand = Candidate(k, uv, area, box, fill, elongation, distance, why, solidity, holes)
-            (ok if why is None else bad).append(cand)
+            judge = functools.partial(gated_candidate, self._gate, self.colors, self._color_distance, image, k)
+            cand = merged_or_whole(judge, self._expected[0][k], self._expected[1][k], (blob, uv, area, box))
+            (ok if cand.reason is None else bad).append(cand)
         return ok, bad
 
     def _white_kernel(self) -> float:
@@ -341,7 +336,7 @@ class CandidateDetector:
         chosen_uv = chosen_uv / self.step
         for k in range(n):
             observed = self._observed[k]
-            chosen = _chosen_index(observed, chosen_uv[k])
+            chosen = chosen_index(observed, chosen_uv[k])
             if chosen is not None:
                 _, _, w, h = observed[chosen].box
                 self._size[k], self._area[k] = max(w, h), observed[chosen].area
@@ -349,6 +344,19 @@ class CandidateDetector:
                 self.background.update(
                     k, [(c.uv[0], c.uv[1], c.area) for c in observed], chosen, self._regions[k], bool(learning)
                 )
+
+
+def _widened(bounds: Bounds | None, k: int, step: int, pad: int) -> Region | None:
+    """Marker k's search rectangle [px of the image sampled at ``step``] from the bounds, widened by ``pad``.
+
+    None = the whole frame. Past half the frame, the whole-frame search (which bounds a colour by its box first)
+    reads less.
+    """
+    rect = None if bounds is None else bounds(k)
+    if rect is None:
+        return None
+    s = step
+    return rect[0] // s - pad, rect[1] // s - pad, -(-rect[2] // s) + pad, -(-rect[3] // s) + pad
 
 
 def _area_reason(gate: MarkerGate, area: int) -> str | None:
@@ -402,19 +410,6 @@ def _around(
 
 def _with_reason(c: Candidate, reason: str) -> Candidate:
     """``c`` with another reason: ``dataclasses.replace(c, reason=reason)`` at a fraction of its cost."""
-    return Candidate(c.marker, c.uv, c.area, c.box, c.fill, c.elongation, c.color_distance, reason, c.solidity, c.holes)
-
-
-def _chosen_index(observed: list[Candidate], uv: FloatArray) -> int | None:
-    """The candidate whose box (grown by 2 px) holds ``uv``, nearest centroid first; None if none."""
-    if not np.isfinite(uv).all():
-        return None
-    best, best_d2 = None, math.inf
-    u, v = float(uv[0]), float(uv[1])
-    for i, c in enumerate(observed):
-        x, y, w, h = c.box
-        if x - 2 <= u <= x + w + 1 and y - 2 <= v <= y + h + 1:
-            d2 = (u - c.uv[0]) ** 2 + (v - c.uv[1]) ** 2
-            if d2 < best_d2:
-                best, best_d2 = i, d2
-    return best
+    return Candidate(
+        c.marker, c.uv, c.area, c.box, c.fill, c.elongation, c.color_distance, reason, c.solidity, c.holes, c.core
+    )
