@@ -281,10 +281,7 @@ def calibrate_shape(
     q = hand.clip(q_all[frames])
     state = (theta0.copy(), R, t, _centers(still_all[frames], n_centers, q), q)
     state, std, held, whole, alone, err2 = _two_passes(problem, state, _bounds(hand.shape), progress)
-    gauge = np.isin(PARAMETERS, GAUGE)
-    undetermined = tuple(n for n, w in zip(PARAMETERS, whole, strict=True) if w)
-    combined = tuple(n for n, w, a, g in zip(PARAMETERS, whole, alone, gauge, strict=True) if not (w or a or g))
-    groups = together(held, whole | gauge, combined)
+    undetermined, combined, groups = _classified(held, whole, alone)
     theta, R, t, _, q = state
     seen_rows = np.asarray(problem.w > 0, dtype=bool)
     shape, roll = _without_palm_roll(vector_shape(theta, hand.shape), hand.shape)
@@ -294,6 +291,19 @@ def calibrate_shape(
     q_out = _final_q(shape, markers, R, t, frames, q)
     registration = Registration(1.0, R, t, shape.hand_length, side)
     return ShapeFit(shape, registration, residual_mm, q_out, undetermined, std, theta0, combined, held, groups, roll)
+
+
+def _classified(
+    held: FloatArray, whole: BoolArray, alone: BoolArray
+) -> tuple[tuple[str, ...], tuple[str, ...], tuple[tuple[str, tuple[str, ...]], ...]]:
+    """The parameters held whole at the prior, those determined only together with others, and their partners.
+
+    "Together": neither held whole, determined alone nor a gauge; the partners are :func:`together`'s.
+    """
+    gauge = np.isin(PARAMETERS, GAUGE)
+    undetermined = tuple(n for n, w in zip(PARAMETERS, whole, strict=True) if w)
+    combined = tuple(n for n, w, a, g in zip(PARAMETERS, whole, alone, gauge, strict=True) if not (w or a or g))
+    return undetermined, combined, together(held, whole | gauge, combined)
 
 
 def _without_palm_roll(shape: HandShape, prior: HandShape) -> tuple[HandShape, FloatArray | None]:

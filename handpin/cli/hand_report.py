@@ -66,24 +66,30 @@ def shape_report(shape: HandShape, fit: ShapeFit | None = None) -> str:
     )
     lines += ["", f"DIP/PIP ratio: {ratios} (default {default.digits['index'].dip_pip_ratio:.2f})"]
     if fit is not None:
-        lines.append(
-            f"residual: {fit.residual_mm:.2f} mm RMS (the markers from the fitted hand, over the fitted frames); "
-            "+- is one standard deviation from the fit (the largest coordinate's for a joint)"
-        )
-        if undetermined:
-            lines.append(
-                "* not determined by the motion (exactly the default, +- the prior's spread): "
-                + ", ".join(fit.undetermined)
-            )
-        else:
-            lines.append("every shape parameter was determined by the motion")
-        if combined:
-            lines.append(
-                "~ determined only together with others (what they add up to is fitted, the split among them "
-                "is exactly the default proportions'): "
-                + "; ".join(f"{name} with {', '.join(partners)}" for name, partners in fit.together)
-            )
+        lines += _fit_lines(fit)
     return "\n".join(lines)
+
+
+def _fit_lines(fit: ShapeFit) -> list[str]:
+    """The lines under the tables: the residual, and what the motion did not determine, or only together."""
+    lines = [
+        f"residual: {fit.residual_mm:.2f} mm RMS (the markers from the fitted hand, over the fitted frames); "
+        "+- is one standard deviation from the fit (the largest coordinate's for a joint)"
+    ]
+    if fit.undetermined:
+        lines.append(
+            "* not determined by the motion (exactly the default, +- the prior's spread): "
+            + ", ".join(fit.undetermined)
+        )
+    else:
+        lines.append("every shape parameter was determined by the motion")
+    if fit.combined:
+        lines.append(
+            "~ determined only together with others (what they add up to is fitted, the split among them "
+            "is exactly the default proportions'): "
+            + "; ".join(f"{name} with {', '.join(partners)}" for name, partners in fit.together)
+        )
+    return lines
 
 
 def append_uncertainty(path: Path, fit: ShapeFit) -> None:
