@@ -274,6 +274,15 @@ def test_missing_targets_are_ignored(hand):
     assert nothing.iterations == 0 and np.all(np.isnan(nothing.marker_error))
 
 
+def _index_ray(markers):
+    """The index marker's ray from a camera 0.4 m away: (origin, direction, and both as (6, 3) rows, NaN elsewhere)."""
+    origin = markers[2] + np.array([0.05, -0.1, 0.38])
+    direction = (markers[2] - origin) / np.linalg.norm(markers[2] - origin)
+    origins, directions = np.full((6, 3), np.nan), np.full((6, 3), np.nan)
+    origins[2], directions[2] = origin, direction
+    return origin, direction, origins, directions
+
+
 def test_a_ray_target_is_met_anywhere_on_its_ray(hand):
     """A marker seen in one image aims at its ray: the fit ends on the ray, wherever the first guess was."""
     rng = np.random.default_rng(12)
@@ -281,10 +290,7 @@ def test_a_ray_target_is_met_anywhere_on_its_ray(hand):
     q0 = hand.clip(truth + rng.normal(0, 3 * DEG, hand.nq))
     targets = hand.marker_positions(truth)
     k = 2  # the index marker, seen by a camera 0.4 m away
-    origin = targets[k] + np.array([0.05, -0.1, 0.38])
-    direction = (targets[k] - origin) / np.linalg.norm(targets[k] - origin)
-    origins, directions = np.full((6, 3), np.nan), np.full((6, 3), np.nan)
-    origins[k], directions[k] = origin, direction
+    origin, direction, origins, directions = _index_ray(targets)
     targets[k] = origin + (np.linalg.norm(targets[k] - origin) - 0.04) * direction  # a first guess 40 mm short
     cfg = CCDConfig.paper(max_sweeps=200, stall=0.0)
     on_ray = solve_ccd(hand, targets, q0=q0, config=cfg, rays=(origins, directions))
@@ -313,10 +319,7 @@ def test_a_ray_targets_depth_settles_where_the_priors_put_it(hand):
     truth = hand.random_q(rng, 0.4)
     markers = hand.marker_positions(truth)
     k = 2  # the index marker, seen by one camera 0.4 m away
-    origin = markers[k] + np.array([0.05, -0.1, 0.38])
-    direction = (markers[k] - origin) / np.linalg.norm(markers[k] - origin)
-    origins, directions = np.full((6, 3), np.nan), np.full((6, 3), np.nan)
-    origins[k], directions[k] = origin, direction
+    origin, direction, origins, directions = _index_ray(markers)
     q0 = truth.copy()
     index = hand.joint_indices(DIGIT_JOINTS["index"])
     q0[index] = hand.clip(truth + 0.25)[index]  # the finger flexed otherwise: its marker elsewhere on the ray
