@@ -300,7 +300,8 @@ class Tracker:
         )
         # a marker one camera saw takes that image's ray, even where the other camera's fill-in triangulated it
         st, filled = self.stats, self._occlusion[0].predicted | self._occlusion[1].predicted
-        rays = single_image_rays(self.rig, uv_l, uv_r, (st.seen_left, st.seen_right), valid & ~filled, prediction)
+        seen = (st.seen_left, st.seen_right)
+        rays = single_image_rays(self.rig, uv_l, uv_r, seen, valid & ~filled, prediction, sighting.depth_range)
         if rays is not None:
             points_cam[rays.valid], valid[rays.valid] = rays.near[rays.valid], True
         off = self._registrar.still_off(points_cam, valid)

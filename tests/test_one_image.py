@@ -64,7 +64,7 @@ def test_the_ik_puts_a_one_image_marker_on_its_ray_where_the_model_reaches():
     solver.q = q_true + rng.normal(0.0, 0.05, hand.model.nq)
     targets = truth.copy()
     targets[k] = [9.0, 9.0, 9.0]  # ignored: the ray decides
-    result = solver.solve(targets, (origins, directions))
+    result = solver.solve(targets, (origins, directions, np.full((6, 2), np.nan)))
     placed = hand.marker_positions(result.q)[k]
     across = np.linalg.norm(np.cross(placed - origin, direction))
     assert 1e3 * across < 2.0  # on the ray, to the CCD's tolerance

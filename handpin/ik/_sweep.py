@@ -57,14 +57,18 @@ class Sweep:
         terms: PriorTerms,
         cfg: CCDConfig,
         rays: tuple[FloatArray, FloatArray] | None = None,
+        span: FloatArray | None = None,
     ) -> None:
         self.model, self.data = hand.model, hand.data
         # targets anywhere on a ray: row -> (origin, unit direction); each sweep ends by moving them onto the
-        # ray's point nearest its marker
+        # ray's point nearest its marker, within the ray's span (distances from the origin; +-inf = unbounded)
         self.rays: dict[int, tuple[list[float], list[float]]] = {}
+        self.spans: dict[int, tuple[float, float]] = {}
         if rays is not None:
             for i in np.flatnonzero(np.isfinite(rays[0]).all(axis=1) & problem.seen).tolist():
                 self.rays[i] = (rays[0][i].tolist(), rays[1][i].tolist())
+                low, high = (math.nan, math.nan) if span is None else span[i].tolist()
+                self.spans[i] = (-math.inf if math.isnan(low) else low, math.inf if math.isnan(high) else high)
         self.stages = plan.stages
         self.ids = problem.frame_ids
         self.seen = [i for i, s in enumerate(problem.seen) if s]
@@ -133,11 +137,12 @@ class Sweep:
         return err2, worst
 
     def onto_rays(self, E: Points) -> None:
-        """Move each ray's target to the ray's point nearest its marker at E (the targets are shared by all stages)."""
-        G = self.ctx.G
+        """Move each ray's target to the ray's point nearest its marker at E, within its span (targets: all stages')."""
+        G, spans = self.ctx.G, self.spans
         for i, ((ox, oy, oz), (dx, dy, dz)) in self.rays.items():
             e = E[i]
-            depth = (e[0] - ox) * dx + (e[1] - oy) * dy + (e[2] - oz) * dz
+            low, high = spans[i]
+            depth = min(max((e[0] - ox) * dx + (e[1] - oy) * dy + (e[2] - oz) * dz, low), high)
             G[i] = [ox + depth * dx, oy + depth * dy, oz + depth * dz]
 
     def rays_settled(self) -> bool:

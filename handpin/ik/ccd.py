@@ -79,6 +79,14 @@ def _checked_rays(rays: tuple[FloatArray, FloatArray], k: int) -> tuple[FloatArr
     return origins, directions / length
 
 
+def _checked_span(span: ArrayLike, k: int) -> FloatArray:
+    """``span`` as (K, 2) float, or an InputError saying what is expected."""
+    out = np.asarray(span, dtype=float)
+    if out.shape != (k, 2) or np.any(out[:, 0] > out[:, 1]):
+        raise InputError(f"ray_span must be ({k}, 2) (nearest, farthest) distances along the rays, got {out.shape}")
+    return out
+
+
 def solve_ccd(
     hand: HandModel,
     targets: ArrayLike,
@@ -87,6 +95,7 @@ def solve_ccd(
     frames: Sequence[str] | None = None,
     q_prev: ArrayLike | None = None,
     rays: tuple[FloatArray, FloatArray] | None = None,
+    ray_span: ArrayLike | None = None,
 ) -> IKResult:
     """Fit the hand to target points by CCD.
 
@@ -106,6 +115,8 @@ def solve_ccd(
             the fit settles where the model and its priors meet the ray; its ``targets`` row
             is the first guess, and its error is the marker's distance to the ray. The solve
             ends only once the rays' targets have stopped moving along them (by ``tol``).
+        ray_span: (K, 2) [m, model frame] with ``rays``: the stretch of each ray, as distances from its
+            origin along its direction, its target stays within (NaN = unbounded on that side).
 
     Returns:
         :class:`IKResult` with q within the limits and errors by Pinocchio FK.
@@ -118,7 +129,8 @@ def solve_ccd(
     hard = cfg.hard_coupling and cfg.priors.coupled
     plan = build_plan(hand, problem.frame_ids, tuple(problem.seen.tolist()), cfg.priors.coupled, hard)
     terms = prior_terms(hand, cfg.priors, problem.q_prev)
-    sweep = Sweep(hand, problem, plan, terms, cfg, rays)
+    span = None if rays is None or ray_span is None else _checked_span(ray_span, len(problem.targets))
+    sweep = Sweep(hand, problem, plan, terms, cfg, rays, span)
     q = problem.q0.tolist()
     if hard:  # start on the constraint
         _onto_coupling(q, plan, terms.ratio, hand)

@@ -53,13 +53,14 @@ class PoseSolver:
     def solve(
         self,
         targets: FloatArray,
-        rays: tuple[FloatArray, FloatArray] | None = None,
+        rays: tuple[FloatArray, FloatArray, FloatArray] | None = None,
         guessed: BoolArray | None = None,
     ) -> IKResult:
         """Fit the model's markers to ``targets`` (6, 3) [m, model frame], from the last solution.
 
-        ``rays``: (origins, unit directions), (6, 3) each [model frame], of markers seen in one image
-        only (NaN rows for the others; their ``targets`` rows are ignored). The model is fitted
+        ``rays``: (origins, unit directions) (6, 3) each, and spans (6, 2) [model frame], of markers seen
+        in one image only (NaN rows for the others; their ``targets`` rows are ignored; a span is the
+        stretch of its ray the marker's blob size allows, NaN = unbounded). The model is fitted
         without them first; each one then aims at its ray (its point nearest the model's marker,
         re-chosen as the fit goes: :func:`~handpin.ik.ccd.solve_ccd`'s ``rays``). ``targets`` gets
         those rows, the rays' points nearest the final model's markers (in place).
@@ -77,7 +78,7 @@ class PoseSolver:
             result = self._solve(targets, rays)
         return result
 
-    def _solve(self, targets: FloatArray, rays: tuple[FloatArray, FloatArray] | None) -> IKResult:
+    def _solve(self, targets: FloatArray, rays: tuple[FloatArray, FloatArray, FloatArray] | None) -> IKResult:
         """One fit of ``targets`` (and ``rays``) from the last solution, as :meth:`solve` describes."""
         if rays is None or not (one := np.isfinite(rays[0]).all(axis=1)).any():
             result = solve_ccd(self.hand, targets, q0=self.q, config=self._config)
@@ -85,8 +86,12 @@ class PoseSolver:
             return result
         targets[one] = np.nan
         first = solve_ccd(self.hand, targets, q0=self.q, config=self._config)
-        targets[one] = nearest_on_rays(self.hand.marker_positions(first.q)[one], rays[0][one], rays[1][one])
-        result = solve_ccd(self.hand, targets, q0=first.q, config=self._config, rays=rays)
+        origins, directions, span = rays
+        marker = self.hand.marker_positions(first.q)[one]
+        targets[one] = nearest_on_rays(marker, origins[one], directions[one], span[one])
+        result = solve_ccd(
+            self.hand, targets, q0=first.q, config=self._config, rays=(origins, directions), ray_span=span
+        )
         assert result.targets is not None  # solve_ccd's results carry them
         targets[one] = result.targets[one]  # the rays' points it ended at
         self.q = result.q

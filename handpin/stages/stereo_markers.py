@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from handpin.model import MARKER_NAMES
+from handpin.stages.blob_depth import BlobDepth, chosen_blobs, paired_depths
 from handpin.stages.search_bounds import SearchBounds
 from handpin.vision import assignment
 from handpin.vision.assignment import AssignmentLimits, assign
@@ -65,6 +66,8 @@ class Sighting:
         corrected: per camera, (6,) the markers whose centre was corrected.
         looks_swapped: the markers have fitted only with the images swapped for
             ``SWAP_FRAMES`` frames (checked while not registered).
+        depth_range: per camera (6, 2) [m] the depths in that camera each chosen blob's size allows
+            (:class:`~handpin.stages.blob_depth.BlobDepth`; NaN = none), None before it was calibrated.
     """
 
     uv_left: FloatArray
@@ -76,6 +79,7 @@ class Sighting:
     assignment: Assignment | None
     corrected: tuple[BoolArray, BoolArray]
     looks_swapped: bool = False
+    depth_range: tuple[FloatArray, FloatArray] | None = None
 
 
 class StereoMarkerDetector:
@@ -192,6 +196,7 @@ class AssignedCandidates:
         self._hint: FloatArray | None = None  # (6, 3) with no prediction: where the hand-like group puts the markers
         self._frame_diameter: float | None = None  # [m] the markers' diameter their blobs showed lately
         self._diameters: deque[float] = deque(maxlen=DIAMETER_FRAMES)  # [m] what the last frames' blobs showed
+        self._blob_depth = BlobDepth()  # the depth a blob's size allows, calibrated on the paired markers
         self._moved = [np.full(n, np.nan) for _ in range(2)]  # [px] per camera each marker's last known move
         self._moved_age = [np.zeros(n, np.int64) for _ in range(2)]  # frames since it was measured
         self._swap_streak = 0
@@ -260,6 +265,7 @@ class AssignedCandidates:
             self._frame_diameter = min(
                 max(float(np.median(self._diameters)), low * self._diameter), high * self._diameter
             )
+        depth_range = self._depth_range(found, result)
         swapped = False if registered else self._check_swapped(found, result)
         detections = [_chosen_blobs(found[0], result.index_left), _chosen_blobs(found[1], result.index_right)]
         self._chosen_uv = [result.uv_left, result.uv_right]
@@ -267,8 +273,19 @@ class AssignedCandidates:
         self._uv_prev, self._uv_last = self._uv_last, list(self._chosen_uv)
         uv_l, uv_r = self._chosen_uv
         return detections, Sighting(
-            uv_l, uv_r, uv_l, uv_r, result.reasons, found, result, _none_corrected(len(uv_l)), swapped
+            uv_l, uv_r, uv_l, uv_r, result.reasons, found, result, _none_corrected(len(uv_l)), swapped, depth_range
         )
+
+    def _depth_range(
+        self, found: tuple[CameraCandidates, CameraCandidates], result: Assignment
+    ) -> tuple[FloatArray, FloatArray] | None:
+        """The paired markers' views into the blob depth's ratios; per camera (6, 2) the depths each blob allows."""
+        if self._frame_diameter is None:
+            return None
+        blobs, f = chosen_blobs(found, result), (float(self.rig.K1[0, 0]), float(self.rig.K2[0, 0]))
+        size = (int(self.rig.image_size[0]), int(self.rig.image_size[1]))
+        self._blob_depth.learn(paired_depths(self.rig, result), blobs, f, size, self._frame_diameter)
+        return self._blob_depth.ranges(blobs, f, size, self._frame_diameter)
 
     def _expected_px(self, prediction: Prediction) -> tuple[FloatArray | None, FloatArray | None]:
         """Per camera the (6,) apparent diameters [px] of the markers at their predicted depths (NaN = unknown).

@@ -1,0 +1,123 @@
+"""A one-image marker's depth from its blob's size: the range, calibrated on paired views, and its use on the ray."""
+
+import math
+
+import numpy as np
+import pytest
+
+from handpin.exceptions import InputError
+from handpin.ik.ccd import solve_ccd
+from handpin.model import DIGIT_JOINTS, load_hand
+from handpin.stages.blob_depth import MIN_VIEWS, BlobDepth
+from handpin.stages.one_image import one_image_rays
+from handpin.synthetic.rig import virtual_rig
+from handpin.vision.candidate import Candidate
+
+F = 600.0  # [px] both cameras' focal length
+SIZE = (640, 480)
+D = 0.011  # [m] a bead size none of the scenes uses
+
+
+def _disc(z, covered=0.0, smear=0.0, at=(320.0, 240.0), diameter=D):
+    """A marker's blob at depth z [m]: a disc, ``covered`` of it hidden (the enclosing circle kept), or smeared
+    into a stadium ``smear`` diameters longer (its second moments: elongation sqrt(1 + 4/3 smear^2))."""
+    d = F * diameter / z
+    area = math.pi * d * d / 4 * (1.0 - covered) + smear * d * d
+    circle = math.pi * (d / 2 + smear * d / 2) ** 2
+    elongation = math.sqrt(1.0 + 4.0 / 3.0 * smear**2) if not covered else 1.0 + covered
+    box = (int(at[0] - d), int(at[1] - d), int(2 * d), int(2 * d))
+    return Candidate(0, at, int(round(area)), box, min(1.0, 0.88 * area / circle), elongation, 0.3)
+
+
+def _calibrated(rng, views=3 * MIN_VIEWS, smear=0.0):
+    """A BlobDepth that learnt from paired views (2 % noise on the diameter) between 0.25 and 0.5 m."""
+    depth = BlobDepth()
+    for _ in range(views // 12):
+        z = rng.uniform(0.25, 0.5, 6)
+        noisy = [D * (1 + 0.02 * rng.standard_normal()) for _ in z]
+        blobs = tuple([_disc(zk, smear=smear, diameter=dk) for zk, dk in zip(z, noisy, strict=True)] for _ in range(2))
+        depth.learn((z, z), blobs, (F, F), SIZE, D)
+    return depth
+
+
+def test_a_blobs_range_holds_its_depth_and_is_narrow_for_a_clean_disc():
+    depth = _calibrated(np.random.default_rng(1))
+    for z in (0.28, 0.35, 0.45):
+        ranges = depth.ranges(([_disc(z)] * 6, [None] * 6), (F, F), SIZE, D)
+        assert ranges is not None
+        low, high = ranges[0][0]
+        assert low <= z <= high
+        assert high - low < 0.2 * z  # a bound that catches a 50-90 mm error at 0.3 m
+        assert np.isnan(ranges[1]).all()  # the right camera chose no blob
+
+
+def test_a_covered_blob_still_holds_its_depth_and_a_smeared_one_in_a_run_that_smears():
+    z = 0.33
+    for depth, blob in (
+        (_calibrated(np.random.default_rng(2)), _disc(z, covered=0.35)),  # the enclosing circle keeps the diameter
+        (_calibrated(np.random.default_rng(2), smear=0.3), _disc(z, smear=0.3)),  # the run's pairs showed the smear
+    ):
+        ranges = depth.ranges(([blob] + [None] * 5, [None] * 6), (F, F), SIZE, D)
+        assert ranges is not None
+        low, high = ranges[0][0]
+        assert low <= z <= high
+
+
+def test_no_range_before_the_paired_views_or_for_a_blob_cut_by_the_border():
+    rng = np.random.default_rng(3)
+    assert BlobDepth().ranges(([_disc(0.3)] * 6, [None] * 6), (F, F), SIZE, D) is None
+    depth = _calibrated(rng)
+    edge = _disc(0.3, at=(2.0, 240.0))  # its box leaves the image
+    ranges = depth.ranges(([edge] + [None] * 5, [None] * 6), (F, F), SIZE, D)
+    assert ranges is not None and np.isnan(ranges[0]).all()
+    depth.reset()
+    assert depth.ranges(([_disc(0.3)] * 6, [None] * 6), (F, F), SIZE, D) is None
+
+
+def test_a_drifted_prediction_keeps_a_sized_sighting_and_its_point_within_the_blobs_range():
+    rig = virtual_rig()[0]
+    truth = np.array([[0.02, -0.03, 0.33]] * 6)
+    uv_l = rig.project_camera(truth, "left")
+    uv_r = np.full((6, 2), np.nan)
+    drifted = truth + [0.025, 0.0, 0.06]  # 60 mm deeper and 25 mm across the ray: beyond the 20 mm gate
+    single = np.ones(6, bool)
+    plain = one_image_rays(rig, uv_l, uv_r, single, drifted, np.full(6, 0.02))
+    assert not plain.valid.any()
+    z = truth[0, 2]
+    band = np.tile([z - 0.005, z + 0.005], (6, 1))
+    sized = one_image_rays(
+        rig, uv_l, uv_r, single, drifted, np.full(6, 0.02), (band, np.full((6, 2), np.nan)), np.full(6, 0.08)
+    )
+    assert sized.valid.all()
+    assert np.all(np.abs(sized.near[:, 2] - z) <= 0.005 + 1e-9)  # kept in the blob's range, not at the prediction's
+    assert np.all(sized.span[:, 0] < sized.span[:, 1])
+
+
+def test_the_ik_ends_a_one_image_marker_within_its_span():
+    """A known answer: the finger flexed otherwise puts the marker elsewhere on its ray; the span holds it at z."""
+    hand = load_hand()
+    rng = np.random.default_rng(5)
+    truth = hand.random_q(rng, 0.4)
+    markers = hand.marker_positions(truth)
+    k = 2  # the index marker, seen by one camera 0.4 m away
+    origin = markers[k] + np.array([0.05, -0.1, 0.38])
+    distance = float(np.linalg.norm(markers[k] - origin))
+    direction = (markers[k] - origin) / distance
+    origins, directions = np.full((6, 3), np.nan), np.full((6, 3), np.nan)
+    origins[k], directions[k] = origin, direction
+    q0 = truth.copy()
+    index = hand.joint_indices(DIGIT_JOINTS["index"])
+    q0[index] = hand.clip(truth + 0.3)[index]
+    targets = markers.copy()
+    targets[k] = hand.marker_positions(q0)[k]
+    z = distance + 0.015  # the depth the blob's size says, 15 mm beyond where the model meets the ray
+    free = solve_ccd(hand, targets, q0=q0, q_prev=q0, rays=(origins, directions))
+    assert abs((free.targets[k] - origin) @ direction - z) > 0.01  # the priors alone leave it off
+    span = np.full((6, 2), np.nan)
+    span[k] = z - 0.002, z + 0.002
+    held = solve_ccd(hand, targets, q0=q0, q_prev=q0, rays=(origins, directions), ray_span=span)
+    along = (held.targets[k] - origin) @ direction
+    assert z - 0.002 - 1e-9 <= along <= z + 0.002 + 1e-9  # the target ended within the span
+    assert 1e3 * held.marker_error[k] < 3.0  # and the model's marker reached it
+    with pytest.raises(InputError, match=r"ray_span must be \(6, 2\)"):
+        solve_ccd(hand, targets, q0=q0, rays=(origins, directions), ray_span=span[:, :1])
