@@ -75,22 +75,27 @@ def test_no_range_before_the_paired_views_or_for_a_blob_cut_by_the_border():
 
 
 def test_a_drifted_prediction_keeps_a_sized_sighting_and_its_point_within_the_blobs_range():
+    """Deep along the ray: the blob's range places the point; across the ray the one-image gate still holds."""
     rig = virtual_rig()[0]
     truth = np.array([[0.02, -0.03, 0.33]] * 6)
     uv_l = rig.project_camera(truth, "left")
     uv_r = np.full((6, 2), np.nan)
-    drifted = truth + [0.025, 0.0, 0.06]  # 60 mm deeper and 25 mm across the ray: beyond the 20 mm gate
-    single = np.ones(6, bool)
+    ray = truth[0] / np.linalg.norm(truth[0])  # the left camera sits at the origin
+    side = np.cross(ray, [0.0, 1.0, 0.0])
+    side /= np.linalg.norm(side)
+    single, z = np.ones(6, bool), truth[0, 2]
+    band = (np.tile([z - 0.005, z + 0.005], (6, 1)), np.full((6, 2), np.nan))
+    drifted = truth + 0.06 * ray + 0.01 * side  # 60 mm deeper, 10 mm across the ray
     plain = one_image_rays(rig, uv_l, uv_r, single, drifted, np.full(6, 0.02))
-    assert not plain.valid.any()
-    z = truth[0, 2]
-    band = np.tile([z - 0.005, z + 0.005], (6, 1))
-    sized = one_image_rays(
-        rig, uv_l, uv_r, single, drifted, np.full(6, 0.02), (band, np.full((6, 2), np.nan)), np.full(6, 0.08)
-    )
+    assert plain.valid.all() and np.all(plain.near[:, 2] > z + 0.05)  # without a range: at the drifted depth
+    sized = one_image_rays(rig, uv_l, uv_r, single, drifted, np.full(6, 0.02), band, np.full(6, 0.08))
     assert sized.valid.all()
     assert np.all(np.abs(sized.near[:, 2] - z) <= 0.005 + 1e-9)  # kept in the blob's range, not at the prediction's
     assert np.all(sized.span[:, 0] < sized.span[:, 1])
+    far_across = truth + 0.06 * ray + 0.025 * side  # a look-alike's ray, 25 mm off the prediction across
+    assert not one_image_rays(rig, uv_l, uv_r, single, far_across, np.full(6, 0.02), band, np.full(6, 0.08)).valid.any()
+    beyond = truth + 0.1 * ray  # the range's point 100 mm from the prediction: beyond its 80 mm gate
+    assert not one_image_rays(rig, uv_l, uv_r, single, beyond, np.full(6, 0.02), band, np.full(6, 0.08)).valid.any()
 
 
 def test_the_ik_ends_a_one_image_marker_within_its_span():

@@ -98,7 +98,9 @@ def one_image_rays(
         sized_gate_m: (6,) the gate [m] of a marker whose ray has a range (default ``gate_m``).
 
     A marker's ray is valid when it passes within its gate of the prediction, in front of the camera. Where the
-    blob's size gives a range, the ray's point is kept within it, and the gate is checked there.
+    blob's size gives a range, the ray's point is kept within it, and it must also lie within ``sized_gate_m`` of
+    the prediction there: the size bounds the depth, along the ray, and says nothing across it, where a look-alike
+    of the marker's colour (a bead-sized disc on a far wall) differs.
     """
     n = len(single)
     origins: FloatArray = np.full((n, 3), np.nan)
@@ -115,10 +117,15 @@ def one_image_rays(
                 span[mine] = depth_range[c][mine] / (directions[mine] @ z_axis)[:, None]
     near = np.full((n, 3), np.nan)
     if known.any():
+        across = np.linalg.norm(
+            nearest_on_rays(predicted[known], origins[known], directions[known]) - predicted[known], axis=1
+        )
         near[known] = nearest_on_rays(predicted[known], origins[known], directions[known], span[known])
         ahead = np.einsum("ij,ij->i", near[known] - origins[known], directions[known]) > 0
         gate = gate_m if sized_gate_m is None else np.where(np.isfinite(span).all(axis=1), sized_gate_m, gate_m)
-        valid[known] = ahead & (np.linalg.norm(near[known] - predicted[known], axis=1) <= gate[known])
+        valid[known] = (
+            ahead & (across <= gate_m[known]) & (np.linalg.norm(near[known] - predicted[known], axis=1) <= gate[known])
+        )
     origins[~valid], directions[~valid], near[~valid], span[~valid] = np.nan, np.nan, np.nan, np.nan
     return OneImageRays(origins, directions, valid, near, span)
 
