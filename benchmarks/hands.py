@@ -226,7 +226,7 @@ def _calibrated(shape: Any, rng: np.random.Generator, noise_px: float, quick: bo
     q_rom, phases = range_of_motion(true, rng=rng, speed=2.0 if quick else 1.0)
     markers, _ = _sighted(rig, _camera_points(true, q_rom, cMm), noise_px, rng)
     fit = calibrate_shape(markers, shape.side, phases, max_frames=QUICK_FRAMES if quick else MAX_FRAMES)
-    passed = protocol_problem(fit.q, phases, shape.side, markers) is None
+    passed = protocol_problem(fit.q, phases, shape.side, markers, fit.shape) is None
     return load_hand(shape=fit.shape), passed, fit.residual_mm
 
 

@@ -67,3 +67,24 @@ def test_a_quick_run_on_two_hands_prints_the_table(capsys):
     out = capsys.readouterr().out
     assert all(label in out for _, label, _, _ in ROWS)
     assert "registered from the neutral hold alone | 100% | 100% |" in out
+
+
+@pytest.mark.slow
+def test_a_hand_of_population_a_registers_from_its_hold_with_its_calibrated_shape():
+    """Hand 9 of A (seed 0): the fit once took its neutral mismatch into the held joints (5.7 mm at the hold)."""
+    import numpy as np
+
+    from benchmarks import hands as H
+    from handpin.model import load_hand
+    from handpin.synthetic.population import natural_motion
+
+    rng = np.random.default_rng([0, H.POPULATIONS.index("random_shape"), 8])  # as measure_hand draws it
+    shape = H._shape("random_shape", rng, 0.2)
+    true = load_hand(shape=shape)
+    rig, cMm = H._placement(true, rng)
+    n = int(round(H.HOLD * H.FPS))
+    q = H._near_neutral(true, natural_motion(true, H.HOLD + 10.0, H.FPS, rng, neutral_hold=H.HOLD), n, rng, 2.0)
+    markers, only_swapped = H._sighted(rig, H._camera_points(true, q, cMm), 0.2, rng)
+    calibrated, passed, _ = H._calibrated(shape, rng, 0.2, False)
+    registration, problem = H._register(calibrated, rig, (markers[:n], only_swapped[:n]), False)
+    assert passed and registration is not None, problem

@@ -165,3 +165,18 @@ def test_the_fit_accepts_a_loose_protocol_and_refuses_free_motion():
         results.append(protocol_problem(calibrate_shape(markers, "right", ph, max_frames=150).q, ph, "right", markers))
     assert results[0] is None
     assert results[1] is not None and "phase" in results[1]
+
+
+def test_a_shape_its_own_neutral_phase_does_not_fit_is_refused_naming_the_neutral_phase():
+    from handpin.calibration.phase_check import neutral_problem
+    from handpin.registration.proportions import scaled
+
+    shape = HandShape.default(0.19)
+    hand = load_hand(shape=shape)
+    q = np.zeros((60, hand.nq))
+    markers = np.array([hand.marker_positions(x) for x in q]) + np.random.default_rng(3).normal(0, 0.001, (60, 6, 3))
+    phases = default_phases(len(q))
+    assert neutral_problem(shape, markers, phases) is None
+    problem = neutral_problem(scaled(shape, 0.85), markers, phases)  # a shape 15 % small: ~10 mm off at the tips
+    assert problem is not None and problem.startswith("the neutral phase") and "mm RMS" in problem
+    assert protocol_problem(q, phases, "right", markers, scaled(shape, 0.85)) == problem

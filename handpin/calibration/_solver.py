@@ -27,6 +27,9 @@ if TYPE_CHECKING:
 
 MARKER_SIGMA = 1e-3  # [m] the markers' noise the residuals are scaled by
 HOLD_SIGMA = math.radians(4.0)  # how still a held joint is: "within a few degrees"
+# the neutral phase's joints: the registration pose, which the tracker's registrar takes for q = 0 exactly;
+# held this tightly the shape's q = 0 markers are the hold's, and a hold of the same hand registers
+NEUTRAL_SIGMA = math.radians(0.5)
 REST_SIGMA = 10.0  # [rad] the weak pull of every joint toward 0, which only breaks ties
 COUPLING_SIGMA = math.radians(5.0)  # DIP off ratio x PIP
 LIMIT_SIGMA = math.radians(1.0)  # beyond a joint limit
@@ -40,6 +43,8 @@ _RATIO = {f: PARAMETERS.index(f"{f}_dip_pip_ratio") for f in FINGERS}
 class Problem:
     """The least-squares problem over the fitted frames: residuals, Jacobians, normal equations.
 
+    ``q_sigma`` (F, 27) is each joint's prior standard deviation about 0 [rad] (:func:`hold_sigmas`).
+
     The shared parameters are the shape (``N_SHAPE``), the registration's rotation (3,
     ``R <- exp(omega) R``) and translation (3), and one centre per (phase, joint held still).
     """
@@ -48,7 +53,7 @@ class Problem:
         self,
         chain: ShapeChain,
         markers: FloatArray,
-        held: FloatArray,
+        q_sigma: FloatArray,
         still: IntArray,
         n_centers: int,
         theta0: FloatArray,
@@ -58,7 +63,7 @@ class Problem:
         self.chain = chain
         self.cam = np.nan_to_num(markers)  # (F, 6, 3)
         self.w = np.isfinite(markers).all(axis=2).astype(float) / MARKER_SIGMA  # (F, 6)
-        self.prior_w2 = np.where(held, 1.0 / HOLD_SIGMA**2, 1.0 / REST_SIGMA**2)  # (F, 27), toward 0
+        self.prior_w2 = 1.0 / q_sigma**2  # (F, 27), toward 0
         self.still = still  # (F, 27): index of the centre the joint is held still at, or -1
         self.still_w2 = np.where(still >= 0, 1.0 / STILL_SIGMA**2, 0.0)
         self.n_shared = N_SHAPE + 6 + n_centers
@@ -165,6 +170,12 @@ class Problem:
         Jq_rows = np.concatenate([Jq_rows, Jqc], axis=1)
         Jsh_rows = np.concatenate([Jsh_rows, Jsc], axis=1)
         return r, Jq_rows, Jsh_rows, err2
+
+
+def hold_sigmas(held: BoolArray, neutral: BoolArray) -> FloatArray:
+    """(F, 27) each joint's prior standard deviation about 0: held (F, 27), in the neutral phase (F,), or neither."""
+    sigma = np.where(held, HOLD_SIGMA, REST_SIGMA)
+    return np.asarray(np.where(held & neutral[:, None], NEUTRAL_SIGMA, sigma))
 
 
 def reduced(

@@ -4,7 +4,9 @@
 fitted (its held joints are priors, not constraints: held joints that moved show as moved)
 the amplitude of the motion the phase asks for (:data:`MOTION`) and how far the joints it
 holds wandered; :func:`protocol_problem` turns the first phase that falls short into one line
-naming the phase and the fix. The thresholds: ``docs/shape.md``.
+naming the phase and the fix; given the fitted shape, it first checks that the neutral phase
+passes the tracker's neutral check with it (:func:`neutral_problem`): a shape that does not
+would not register from a hold of the same hand. The thresholds: ``docs/shape.md``.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from handpin.model import DIGIT_JOINTS, FINGERS, MARKER_NAMES, load_hand
 
 if TYPE_CHECKING:
     from handpin.model import HandModel
+    from handpin.shape.hand import HandShape
     from handpin.types import BoolArray, FloatArray
 
 _D = 180.0 / math.pi
@@ -113,13 +116,44 @@ def phase_report(
     return out
 
 
+def neutral_problem(shape: HandShape, markers: FloatArray, phases: Sequence[tuple[str, int, int]]) -> str | None:
+    """Why the neutral phase's markers (F, 6, 3) would not register with ``shape``, in one line; None if they would.
+
+    The tracker's neutral check: the rigid fit of the model at q = 0 to the phase's per-marker
+    median within :data:`~handpin.registration.neutral_check.MAX_NEUTRAL_RMS_MM` RMS.
+    """
+    from handpin.registration.neutral_check import MAX_NEUTRAL_RMS_MM
+    from handpin.registration.neutral_fit import estimate_registration
+
+    frames = [np.asarray(markers[a:b]) for name, a, b in phases if name == "neutral"]
+    rows = np.concatenate(frames) if frames else np.zeros((0, len(MARKER_NAMES), 3))
+    if np.isfinite(rows).all(axis=2).any(axis=0).sum() < 3:
+        return None  # too little seen to judge (calibrate_shape refuses a neutral phase showing < 3 markers)
+    rms = estimate_registration(load_hand(shape=shape), rows, with_scale=False).rms_mm
+    if rms <= MAX_NEUTRAL_RMS_MM:
+        return None
+    return (
+        f"the neutral phase does not fit the calibrated shape at the registration pose (residual {rms:.1f} mm RMS, "
+        f"the tracker accepts {MAX_NEUTRAL_RMS_MM:.1f}): the shape would not register from a hold of this hand; "
+        "redo the protocol holding the registration pose still through the neutral phase (flat open hand, "
+        "fingers straight and together), or its phases do not line up with the videos (--start, --seconds)"
+    )
+
+
 def protocol_problem(
-    q: FloatArray, phases: Sequence[tuple[str, int, int]], side: str = "right", markers: FloatArray | None = None
+    q: FloatArray,
+    phases: Sequence[tuple[str, int, int]],
+    side: str = "right",
+    markers: FloatArray | None = None,
+    shape: HandShape | None = None,
 ) -> str | None:
     """Why the poses ``q`` (F, 27, as fitted) are not the protocol, in one line naming the phase and the fix.
 
-    None if every phase showed its motion and held what it holds.
+    None if every phase showed its motion and held what it holds. With the fitted ``shape``
+    (and ``markers``), first :func:`neutral_problem`.
     """
+    if shape is not None and markers is not None and (problem := neutral_problem(shape, markers, phases)):
+        return problem
     names = [name for name, _, _ in phases]
     missing = [name for name, _, _ in PROTOCOL if name not in names]
     if missing:

@@ -28,6 +28,7 @@ from handpin.calibration._solver import (
     N_SHAPE,
     UNDETERMINED,
     Problem,
+    hold_sigmas,
     levenberg_marquardt,
     posterior_cov,
     posterior_std,
@@ -194,17 +195,19 @@ def _initial_q(hand: HandModel, markers: FloatArray, R: FloatArray, t: FloatArra
 
 
 def _held(phases: list[tuple[str, int, int]], n_frames: int, hand: HandModel) -> tuple[FloatArray, IntArray, int]:
-    """Per frame and joint: held at 0 (F, 27) bool; the index of the centre it is held still at, or -1."""
+    """Per frame and joint: the prior's standard deviation about 0 (F, 27); the index of its still centre, or -1."""
     held = np.zeros((n_frames, hand.nq), dtype=bool)
+    neutral = np.zeros(n_frames, dtype=bool)
     still = np.full((n_frames, hand.nq), -1, dtype=int)
     n = 0
     for name, a, b in phases:
         if HELD[name]:
             held[a:b, hand.joint_indices(HELD[name])] = True
+        neutral[a:b] |= name == "neutral"
         for j in hand.joint_indices(STILL[name]):
             still[a:b, j] = n
             n += 1
-    return held, still, n
+    return hold_sigmas(held, neutral), still, n
 
 
 def _centers(still: IntArray, n: int, q: FloatArray) -> FloatArray:
@@ -270,14 +273,14 @@ def calibrate_shape(
     phase_list = default_phases(n_frames) if phases is None else check_phases(phases, n_frames)
     _check_options(hand_length, max_frames)
     hand, R, t = _start(markers, side, hand_length, phase_list)
-    held_all, still_all, n_centers = _held(phase_list, n_frames, hand)
+    q_sigma, still_all, n_centers = _held(phase_list, n_frames, hand)
     q_all = _initial_q(hand, markers, R, t)
     q_all[still_all >= 0] = 0.0  # the arm held still starts where the neutral pose had it (the CCD turns it)
     frames = _fitted_frames(markers, max_frames)
     chain = ShapeChain(hand)
     theta0 = shape_vector(hand.shape)
     sigma0 = _prior_sigma(hand.shape)
-    problem = Problem(chain, markers[frames], held_all[frames], still_all[frames], n_centers, theta0, sigma0)
+    problem = Problem(chain, markers[frames], q_sigma[frames], still_all[frames], n_centers, theta0, sigma0)
     q = hand.clip(q_all[frames])
     state = (theta0.copy(), R, t, _centers(still_all[frames], n_centers, q), q)
     state, std, held, whole, alone, err2 = _two_passes(problem, state, _bounds(hand.shape), progress)

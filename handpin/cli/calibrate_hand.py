@@ -386,7 +386,7 @@ def _fit_and_report(
     bar = FitProgress("fit")
     fit = calibrate_shape(markers, args.side, phases, hand_length=args.hand_length, progress=bar)
     bar.close()
-    problem = protocol_problem(fit.q, phases, args.side, markers)
+    problem = protocol_problem(fit.q, phases, args.side, markers, fit.shape)
     if problem is not None:
         kept = f" (the frames are in {record[0]})" if record else ""
         print(f"{PROG}: error: {problem}{kept}", file=sys.stderr)
