@@ -140,7 +140,7 @@ def test_calibrate_stereo_captures_at_the_size_asked_and_calibrates_at_it(tmp_pa
     def image(index, frame, size):  # the sensor's image at the mode's size, as a camera scales it
         return cv2.resize(pairs[frame % len(pairs)][index], size, interpolation=cv2.INTER_LINEAR)
 
-    monkeypatch.setattr(cv2, "VideoCapture", lambda index: ModeCamera(index, modes, image, frames=9))
+    monkeypatch.setattr(cv2, "VideoCapture", lambda index: ModeCamera(index, modes, image))
     out = tmp_path / "rig.yaml"
     argv = ["stereo", "--cams", "0", "1", "--pairs", "8", "--min-pairs", "6", "--interval", "0.001", "--board", "9x6"]
     code = calibrate.main([*argv, "--square", "0.025", "--out", str(out), "--capture-size", "1280x960"])
