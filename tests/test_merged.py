@@ -115,7 +115,8 @@ def test_the_detector_leaves_a_lone_and_a_blurred_marker_alone(lut):
 
 
 def test_the_markers_diameter_is_the_median_of_their_paired_views():
-    from handpin.stages.stereo_markers import _blob_diameter
+    from handpin.stages.blob_depth import chosen_blobs, paired_depths
+    from handpin.stages.stereo_markers import _blob_diameter, _focals
     from handpin.vision.assignment import Assignment
     from handpin.vision.candidate import CameraCandidates, Candidate
     from tests.helpers_stereo import make_rig
@@ -133,9 +134,12 @@ def test_the_markers_diameter_is_the_median_of_their_paired_views():
         right = tuple(view(k, rig.K2[0, 0], z_right[k]) for k in range(6))
         return CameraCandidates(left, ()), CameraCandidates(right, ())
 
+    def _diameter(found, result):  # as the tracker measures it: each marker's chosen blobs at the pair's depths
+        return _blob_diameter(chosen_blobs(found, result), paired_depths(rig, result), _focals(rig))
+
     chosen = Assignment(points[:, :2], points[:, :2], points, (0,) * 6, (0,) * 6, (None,) * 6)
-    assert _blob_diameter(rig, cameras([1.0] * 6), chosen) == pytest.approx(bead, rel=0.02)
+    assert _diameter(cameras([1.0] * 6), chosen) == pytest.approx(bead, rel=0.02)
     # two markers merged in the left image (three times the area), one partly covered: the median holds
-    assert _blob_diameter(rig, cameras([3.0, 3.0, 0.4, 1.0, 1.0, 1.0]), chosen) == pytest.approx(bead, rel=0.02)
+    assert _diameter(cameras([3.0, 3.0, 0.4, 1.0, 1.0, 1.0]), chosen) == pytest.approx(bead, rel=0.02)
     few = np.where(np.arange(6)[:, None] < 2, points, np.nan)
-    assert _blob_diameter(rig, cameras([1.0] * 6), dataclasses.replace(chosen, points=few)) == 0.0
+    assert _diameter(cameras([1.0] * 6), dataclasses.replace(chosen, points=few)) == 0.0

@@ -230,3 +230,11 @@ def test_a_rig_of_another_aspect_ratio_is_not_scaled(rig):
     hd = StereoRig((1280, 720), rig.K1, rig.D1, rig.K2, rig.D2, rig.R, rig.T)
     assert hd.scaled((1920, 1080)).image_size == (1920, 1080)
     assert hd.scaled((1366, 768)).image_size == (1366, 768)  # within a pixel of 16:9: scaled per axis
+
+
+def test_depth_is_along_each_cameras_optical_axis():
+    """A known answer: the left frame's z, and the right camera's z of R p + T."""
+    rig = make_rig(distortion=False)
+    points = np.array([[0.0, 0.0, 0.5], [0.1, -0.05, 0.7]])
+    np.testing.assert_allclose(rig.depth(points, "left"), [0.5, 0.7])
+    np.testing.assert_allclose(rig.depth(points, "right"), (points @ rig.R.T + np.ravel(rig.T))[:, 2], atol=1e-12)

@@ -110,4 +110,4 @@ def paired_depths(rig: StereoRig, result: Assignment) -> tuple[FloatArray, Float
         [a is not None and b is not None for a, b in zip(result.index_left, result.index_right, strict=True)]
     )
     points = np.where(paired[:, None], result.points, np.nan)
-    return points[:, 2], points @ np.asarray(rig.R, np.float64)[2] + float(np.asarray(rig.T).ravel()[2])
+    return rig.depth(points, "left"), rig.depth(points, "right")

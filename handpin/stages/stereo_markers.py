@@ -23,7 +23,7 @@ from handpin.stages.search_bounds import SearchBounds
 from handpin.vision import assignment
 from handpin.vision.assignment import AssignmentLimits, assign
 from handpin.vision.blobs import Blob, Detection, find_markers
-from handpin.vision.candidate import CameraCandidates
+from handpin.vision.candidate import CameraCandidates, Candidate
 from handpin.vision.candidate_pairs import DIAMETER_RANGE, SIZE_MARKERS
 from handpin.vision.candidates import CandidateDetector
 from handpin.vision.hand_group import place_template
@@ -258,14 +258,15 @@ class AssignedCandidates:
         # with no prediction: the template placed on the group found, for the next frame's windows (a marker a
         # larger look-alike kept out of the candidates is looked for where the hand says it is)
         self._hint = None if template is None else place_template(result.points, template)
-        shown = _blob_diameter(self.rig, found, result)
+        blobs, z_pairs = chosen_blobs(found, result), paired_depths(self.rig, result)
+        shown = _blob_diameter(blobs, z_pairs, _focals(self.rig))
         if shown > 0:  # the beads do not change size: the median of recent frames, a fist's hidden markers aside
             self._diameters.append(shown)
             low, high = DIAMETER_RANGE  # within the range of real beads the pairs' size check allows
             self._frame_diameter = min(
                 max(float(np.median(self._diameters)), low * self._diameter), high * self._diameter
             )
-        depth_range = self._depth_range(found, result)
+        depth_range = self._depth_range(blobs, z_pairs)
         swapped = False if registered else self._check_swapped(found, result)
         detections = [_chosen_blobs(found[0], result.index_left), _chosen_blobs(found[1], result.index_right)]
         self._chosen_uv = [result.uv_left, result.uv_right]
@@ -277,14 +278,16 @@ class AssignedCandidates:
         )
 
     def _depth_range(
-        self, found: tuple[CameraCandidates, CameraCandidates], result: Assignment
+        self, blobs: tuple[list[Candidate | None], ...], z_pairs: tuple[FloatArray, FloatArray]
     ) -> tuple[FloatArray, FloatArray] | None:
-        """The paired markers' views into the blob depth's ratios; per camera (6, 2) the depths each blob allows."""
+        """The paired markers' views into the blob depth's ratios; per camera (6, 2) the depths each blob allows.
+
+        ``blobs``: per camera each marker's chosen blob; ``z_pairs``: per camera the paired markers' depths.
+        """
         if self._frame_diameter is None:
             return None
-        blobs, f = chosen_blobs(found, result), (float(self.rig.K1[0, 0]), float(self.rig.K2[0, 0]))
-        size = (int(self.rig.image_size[0]), int(self.rig.image_size[1]))
-        self._blob_depth.learn(paired_depths(self.rig, result), blobs, f, size, self._frame_diameter)
+        f, size = _focals(self.rig), (int(self.rig.image_size[0]), int(self.rig.image_size[1]))
+        self._blob_depth.learn(z_pairs, blobs, f, size, self._frame_diameter)
         return self._blob_depth.ranges(blobs, f, size, self._frame_diameter)
 
     def _expected_px(self, prediction: Prediction) -> tuple[FloatArray | None, FloatArray | None]:
@@ -296,7 +299,7 @@ class AssignedCandidates:
         points, diameter = prediction.points, self._frame_diameter
         if points is None or diameter is None:
             return None, None
-        depths = (points[:, 2], points @ self.rig.R[2] + self.rig.T[2])
+        depths = (self.rig.depth(points, "left"), self.rig.depth(points, "right"))
         out = []
         for K, z in zip((self.rig.K1, self.rig.K2), depths, strict=True):
             with np.errstate(invalid="ignore", divide="ignore"):
@@ -364,23 +367,27 @@ def fits_only_swapped(both: int, fitted: int, fitted_swapped: Callable[[], int])
     return fitted_swapped() >= max(both - 1, 2 * fitted + 1)
 
 
-def _blob_diameter(rig: StereoRig, found: tuple[CameraCandidates, CameraCandidates], result: Assignment) -> float:
+def _focals(rig: StereoRig) -> tuple[float, float]:
+    """Both cameras' focal lengths [px] (x)."""
+    return float(rig.K1[0, 0]), float(rig.K2[0, 0])
+
+
+def _blob_diameter(
+    blobs: tuple[list[Candidate | None], ...], z_pairs: tuple[FloatArray, FloatArray], focals: tuple[float, float]
+) -> float:
     """[m] the markers' diameter the frame's paired blobs show: the median of their views in both cameras.
 
-    A view's diameter is that of the disc of its blob's area (its colour's rim included, as in every blob) at the
-    pair's depth in that camera; a marker merged with a blob of its colour in one image, or partly covered in one,
-    is one view among twice as many as markers. 0 with fewer than ``SIZE_MARKERS`` markers paired.
+    ``blobs``: per camera each marker's chosen blob; ``z_pairs``: per camera the paired markers' depths (NaN = not
+    paired). A view's diameter is that of the disc of its blob's area (its colour's rim included, as in every blob)
+    at the pair's depth in that camera; a marker merged with a blob of its colour in one image, or partly covered in
+    one, is one view among twice as many as markers. 0 with fewer than ``SIZE_MARKERS`` markers paired.
     """
-    views = []
-    for k, (il, ir) in enumerate(zip(result.index_left, result.index_right, strict=True)):
-        point = result.points[k]
-        if il is None or ir is None or not np.isfinite(point).all():
-            continue
-        for K, z, c in (
-            (rig.K1, point[2], found[0].accepted[k][il]),
-            (rig.K2, point @ rig.R[2] + rig.T[2], found[1].accepted[k][ir]),
-        ):
-            views.append(math.sqrt(4.0 * c.area / math.pi) * float(z) / float(K[0, 0]))
+    views = [
+        math.sqrt(4.0 * c.area / math.pi) * z / f
+        for chosen, zs, f in zip(blobs, z_pairs, focals, strict=True)
+        for c, z in zip(chosen, zs.tolist(), strict=True)
+        if c is not None and math.isfinite(z)
+    ]
     return float(np.median(views)) if len(views) >= 2 * SIZE_MARKERS else 0.0
 
 

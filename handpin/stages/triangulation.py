@@ -88,6 +88,6 @@ def swapped_points(rig: StereoRig, points_cam: FloatArray) -> FloatArray:
     flat = np.asarray(points_cam, dtype=np.float64).reshape(-1, 3)
     uv_l, uv_r = rig.project(flat)
     out = rig.triangulate(uv_r, uv_l)
-    in_front = (out[:, 2] > 0) & (out @ rig.R[2] + rig.T[2] > 0)
+    in_front = (rig.depth(out, "left") > 0) & (rig.depth(out, "right") > 0)
     out[~in_front] = np.nan
     return out.reshape(np.shape(points_cam))

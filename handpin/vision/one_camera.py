@@ -79,8 +79,8 @@ def _near(
 ) -> list[int | None]:
     """Per marker of ``todo``: one camera's candidate nearest its prediction (within the gate, of the marker's size)."""
     rows = pred[todo]
-    proj = rig.project_camera(rows, "left" if camera == 0 else "right")
-    depth = (rows[:, 2] if camera == 0 else rows @ rig.R[2] + rig.T[2]).tolist()
+    name = "left" if camera == 0 else "right"
+    proj, depth = rig.project_camera(rows, name), rig.depth(rows, name).tolist()
     focal = float((rig.K1 if camera == 0 else rig.K2)[0, 0])
     ranges = np.linalg.norm(rows - rig.centres[camera], axis=1).tolist()
     moved = None if motion_px is None else motion_px[camera]

@@ -219,9 +219,8 @@ class StereoRig:
     def scaled(self, image_size: tuple[int, int]) -> StereoRig:
         """This rig for images of ``(width, height)`` of the same aspect ratio: the sensor scaled, not cropped.
 
-        K (focal lengths, principal point, pixel centres at integers as OpenCV's resize has
-        them) scales with the image; D, R and T stay. InputError for another aspect ratio
-        (the widths the two scales predict differ by more than a pixel).
+        K (focal lengths, principal point, pixel centres at integers as OpenCV's resize has them) scales with the
+        image; D, R and T stay. InputError for another aspect ratio (the two scales' widths differ by over 1 px).
         """
         (w0, h0), (w, h) = self.image_size, (int(image_size[0]), int(image_size[1]))
         if w <= 0 or h <= 0 or abs(w0 * h - w * h0) > h0:
@@ -232,10 +231,9 @@ class StereoRig:
 
     # ------------------------------------------------------------ geometry
     def project(self, points: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        """Project (N, 3) left-frame points (m) into both images, with distortion.
+        """Project (N, 3) left-frame points (m) into both images, with distortion: ``(uv_left, uv_right)`` [px].
 
-        Returns ``(uv_left, uv_right)``, each (N, 2) pixels; a row is NaN where
-        the point is NaN or not in front of that camera.
+        Each is (N, 2); a row is NaN where the point is NaN or not in front of that camera.
         """
         points = _points(points, 3, "points")
         return self._project(points, "left"), self._project(points, "right")
@@ -245,10 +243,14 @@ class StereoRig:
         _check_camera(camera)
         return self._project(_points(points, 3, "points"), camera)
 
+    def depth(self, points: FloatArray, camera: str) -> FloatArray:
+        """(N,) [m] the depths of (N, 3) left-frame points along ``camera``'s optical axis ("left" or "right")."""
+        return points[:, 2] if camera == "left" else points @ self.R[2] + self.T[2]
+
     def _project(self, points: FloatArray, camera: str) -> FloatArray:
         """(N, 2) distorted pixels of (N, 3) left-frame points in one camera; NaN where not in front of it."""
         c = self._cache
-        depth = points[:, 2] if camera == "left" else points @ self.R[2] + self.T[2]
+        depth = self.depth(points, camera)
         ok = depth > 0  # False for NaN rows too
         if ok.all():  # the usual case, without the copies in and out of the rows in front
             uv, _ = cv2.projectPoints(
@@ -282,10 +284,9 @@ class StereoRig:
     def triangulate(self, uv_left: ArrayLike, uv_right: ArrayLike) -> FloatArray:
         """Triangulate matching observed pixels into (N, 3) left-frame points (m).
 
-        ``uv_left`` and ``uv_right`` are (N, 2) observed (distorted) pixels,
-        row i of each the same point; they are undistorted, then triangulated
-        linearly (DLT). A row NaN in either camera gives a NaN row. No check is
-        made that the pair is consistent: see :meth:`triangulate_checked`.
+        ``uv_left`` and ``uv_right`` are (N, 2) observed (distorted) pixels, row i of each the same point; they
+        are undistorted, then triangulated linearly (DLT). A row NaN in either camera gives a NaN row. No check
+        is made that the pair is consistent: see :meth:`triangulate_checked`.
         """
         uv_l, uv_r, ok = self._pair(uv_left, uv_right)
         out = np.full((len(ok), 3), np.nan)
