@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from handpin.calibration.protocol import HELD, PROTOCOL
+from handpin.calibration.protocol import HELD, PROTOCOL, phase_frames
 from handpin.model import DIGIT_JOINTS, FINGERS, MARKER_NAMES, load_hand
 
 if TYPE_CHECKING:
@@ -125,8 +125,7 @@ def neutral_problem(shape: HandShape, markers: FloatArray, phases: Sequence[tupl
     from handpin.registration.neutral_check import MAX_NEUTRAL_RMS_MM
     from handpin.registration.neutral_fit import estimate_registration
 
-    frames = [np.asarray(markers[a:b]) for name, a, b in phases if name == "neutral"]
-    rows = np.concatenate(frames) if frames else np.zeros((0, len(MARKER_NAMES), 3))
+    rows = phase_frames(np.asarray(markers), phases, "neutral")
     if np.isfinite(rows).all(axis=2).any(axis=0).sum() < 3:
         return None  # too little seen to judge (calibrate_shape refuses a neutral phase showing < 3 markers)
     rms = estimate_registration(load_hand(shape=shape), rows, with_scale=False).rms_mm

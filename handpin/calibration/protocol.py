@@ -115,3 +115,9 @@ def protocol_schedule(seconds: float | None = None) -> list[TimedPhase]:
         out.append(TimedPhase(name, start, start + length * scale, instruction))
         start += length * scale
     return out
+
+
+def phase_frames(markers: np.ndarray, phases: Sequence[tuple[str, int, int]], name: str) -> np.ndarray:
+    """The frames of ``markers`` (F, ...) in every phase called ``name``, in order (none: zero rows)."""
+    spans = [markers[a:b] for phase, a, b in phases if phase == name]
+    return np.concatenate(spans) if spans else markers[:0]

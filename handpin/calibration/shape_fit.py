@@ -33,7 +33,7 @@ from handpin.calibration._solver import (
     posterior_cov,
     posterior_std,
 )
-from handpin.calibration.protocol import HELD, STILL, check_phases, default_phases
+from handpin.calibration.protocol import HELD, STILL, check_phases, default_phases, phase_frames
 from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES, SIDES, load_hand
 from handpin.registration.similarity import Registration, umeyama
@@ -159,8 +159,9 @@ def _bounds(shape: HandShape) -> tuple[FloatArray, FloatArray]:
 
 def _neutral(markers: FloatArray, phases: list[tuple[str, int, int]]) -> FloatArray:
     """(6, 3) per-marker median over the neutral phase (or the first frames without one)."""
-    spans = [(a, b) for name, a, b in phases if name == "neutral"] or [(0, min(len(markers), 30))]
-    rows = np.concatenate([markers[a:b] for a, b in spans])
+    rows = phase_frames(markers, phases, "neutral")
+    if not len(rows):
+        rows = markers[: min(len(markers), 30)]
     with np.errstate(all="ignore"):
         neutral = np.nanmedian(rows, axis=0) if np.isfinite(rows).any() else rows[0]
     if np.isfinite(neutral).all(axis=1).sum() < 3:
