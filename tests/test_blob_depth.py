@@ -8,10 +8,13 @@ import pytest
 from handpin.exceptions import InputError
 from handpin.ik.ccd import solve_ccd
 from handpin.model import DIGIT_JOINTS, load_hand
+from handpin.stages import blob_depth
 from handpin.stages.blob_depth import MIN_VIEWS, BlobDepth
 from handpin.stages.one_image import one_image_rays
+from handpin.synthetic.images import draw_sphere
 from handpin.synthetic.rig import virtual_rig
 from handpin.vision.candidate import Candidate
+from handpin.vision.marker_gate import blob_shape
 
 F = 600.0  # [px] both cameras' focal length
 SIZE = (640, 480)
@@ -126,3 +129,98 @@ def test_the_ik_ends_a_one_image_marker_within_its_span():
     assert 1e3 * held.marker_error[k] < 3.0  # and the model's marker reached it
     with pytest.raises(InputError, match=r"ray_span must be \(6, 2\)"):
         solve_ccd(hand, targets, q0=q0, rays=(origins, directions), ray_span=span[:, :1])
+
+
+# A fast run drawn by the project's own sphere renderer: a blob is the mean of SUBFRAMES spheres along its smear (an
+# exposure of half a frame: a smear of half the frame's motion), cut where it is half as bright as the unlit rim
+SUBFRAMES = 8
+EXPOSURE = 0.5  # [frames]
+
+
+def _rendered(z, smear, cover, rng):
+    """A blob of a ball at depth z [m] smeared over ``smear`` diameters in a random direction, ``cover`` of its disc
+    hidden behind a straight edge (more than 0.5: a sliver), measured as the detector measures it."""
+    d = F * D / z
+    angle = rng.uniform(0.0, math.pi)
+    step = smear * d * np.array([math.cos(angle), math.sin(angle)])
+    half = int(math.ceil(d / 2 + smear * d / 2)) + 3
+    centre = np.array([half, half]) + rng.uniform(-0.5, 0.5, 2)
+    exposure = np.zeros((2 * half, 2 * half))
+    for t in np.linspace(-0.5, 0.5, SUBFRAMES):
+        frame = np.zeros((2 * half, 2 * half, 3), np.uint8)
+        draw_sphere(frame, tuple(centre + t * step), d / 2, (0, 0, 255))
+        exposure += frame[..., 2]
+    mask = exposure / SUBFRAMES > 0.5 * 0.45 * 255
+    if cover:
+        normal = rng.normal(size=2)
+        ys, xs = np.mgrid[0 : 2 * half, 0 : 2 * half]
+        edge = (1 - 2 * cover) * d / 2 * np.hypot(*normal)
+        mask &= (xs - centre[0]) * normal[0] + (ys - centre[1]) * normal[1] <= edge
+    ys, xs = np.nonzero(mask)
+    cut = np.ascontiguousarray(mask[ys.min() : ys.max() + 1, xs.min() : xs.max() + 1]).astype(np.uint8) * 255
+    fill, elongation, solidity, holes = blob_shape(cut, len(xs))
+    box = (300 + int(xs.min()), 220 + int(ys.min()), cut.shape[1], cut.shape[0])
+    return Candidate(0, (300 + xs.mean(), 220 + ys.mean()), len(xs), box, fill, elongation, 0.3, None, solidity, holes)
+
+
+def _fast_run(rng, covers, slivers, frames=40):
+    """A BlobDepth that learnt from a fast run's paired views (left camera) between 0.25 and 0.5 m: markers moving up
+    to two diameters a frame (smears of up to one), ``covers`` of the views partly covered, ``slivers`` of them
+    covered more than half; and the run's last views, with their depths."""
+    depth = BlobDepth()
+    for _ in range(frames):
+        z, smear, share = rng.uniform(0.25, 0.5, 6), rng.uniform(0.0, 1.0, 6), rng.random(6)
+        cover = np.where(share < slivers, rng.uniform(0.6, 0.9, 6), 0.0)
+        cover = np.where((share >= slivers) & (share < slivers + covers), rng.uniform(0.1, 0.4, 6), cover)
+        blobs = [_rendered(*view, rng) for view in zip(z, smear, cover, strict=True)]
+        moved = smear / EXPOSURE * F * D / z  # [px] per frame
+        depth.learn((z, np.full(6, np.nan)), (blobs, [None] * 6), (F, F), SIZE, D, (moved, np.full(6, np.nan)))
+    return depth
+
+
+def _range(depth, blob, moved_px):
+    motion = (np.array([moved_px] + [np.nan] * 5), np.full(6, np.nan))
+    ranges = depth.ranges(([blob] + [None] * 5, [None] * 6), (F, F), SIZE, D, motion)
+    assert ranges is not None
+    return ranges[0][0]
+
+
+def _circle_only(monkeypatch):
+    """Every view's quantile for every blob: the enclosing circle's bound as it was before the like views."""
+    monkeypatch.setattr(blob_depth, "FILL_BAND", math.inf)
+    monkeypatch.setattr(blob_depth, "SPEED_SLACK", math.inf)
+
+
+def test_a_fast_runs_smeared_one_image_blob_keeps_its_depth_in_a_tighter_range(monkeypatch):
+    """The slivers of a fast run no longer set a smeared blob's near end: its like views (as full, as fast) do."""
+    rng = np.random.default_rng(11)
+    depth, z = _fast_run(rng, covers=0.08, slivers=0.04), 0.33
+    smeared = [_rendered(z, 0.7, 0.0, rng) for _ in range(8)]
+    moved = 0.7 / EXPOSURE * F * D / z
+    ranges = np.array([_range(depth, blob, moved) for blob in smeared])
+    assert np.all((ranges[:, 0] <= z) & (z <= ranges[:, 1]))
+    missed = []  # the run's fresh views, smeared and covered as it was: the range stays a bound
+    for zk, smear in zip(rng.uniform(0.25, 0.5, 80), rng.uniform(0.0, 1.0, 80), strict=True):
+        cover = rng.uniform(0.1, 0.4) if rng.random() < 0.1 else 0.0
+        low, high = _range(depth, _rendered(zk, smear, cover, rng), smear / EXPOSURE * F * D / zk)
+        missed.append(not low <= zk <= high)
+    assert np.mean(missed) <= 0.05
+    _circle_only(monkeypatch)
+    circle = np.array([_range(depth, blob, moved) for blob in smeared])
+    assert np.all(ranges[:, 0] > circle[:, 0] + 0.05 * z)  # 16+ mm nearer at 0.33 m before
+
+
+def test_a_still_covered_blob_in_a_fast_run_is_not_bounded_by_the_smeared_ones(monkeypatch):
+    """A cover lowers the fill as a smear does but keeps the circle: the fast markers' smears of that fill, whose
+    circles are wider, do not bound a still marker's covered blob (it keeps every view's bound)."""
+    rng = np.random.default_rng(12)
+    depth, z = _fast_run(rng, covers=0.0, slivers=0.0), 0.33
+    covered = [_rendered(z, 0.0, 0.3, rng) for _ in range(8)]
+    ranges = np.array([_range(depth, blob, 0.5) for blob in covered])
+    assert np.all((ranges[:, 0] < 1.02 * z) & (z <= ranges[:, 1]))  # within the circle's half-pixel widening
+    monkeypatch.setattr(blob_depth, "SPEED_SLACK", math.inf)  # like fill alone: the smeared blobs would set it
+    like_fill = np.array([_range(depth, blob, 0.5) for blob in covered])
+    _circle_only(monkeypatch)
+    circle = np.array([_range(depth, blob, 0.5) for blob in covered])
+    assert np.allclose(ranges, circle)
+    assert np.all(like_fill[:, 0] > 1.1 * z)  # 10 % too far: the bound the motion keeps it from

@@ -243,6 +243,7 @@ class AssignedCandidates:
         )
         paired, moved = self._delay.to_earlier_instant(found, t_cams)
         template = prediction.template
+        motion = self._motion()  # per camera each marker's image motion per frame lately
         widen = self._delay.allowance(self._uv_last, self._uv_prev, ASSIGN_SLACK * self._config.max_epipolar_px)
         result = assign(
             self.rig,
@@ -253,7 +254,7 @@ class AssignedCandidates:
             gate_m=prediction.gate_m,
             reach=prediction.reach,
             template=template,
-            motion_px=self._motion(),
+            motion_px=motion,
         )
         # with no prediction: the template placed on the group found, for the next frame's windows (a marker a
         # larger look-alike kept out of the candidates is looked for where the hand says it is)
@@ -266,7 +267,7 @@ class AssignedCandidates:
             self._frame_diameter = min(
                 max(float(np.median(self._diameters)), low * self._diameter), high * self._diameter
             )
-        depth_range = self._depth_range(blobs, z_pairs)
+        depth_range = self._depth_range(blobs, z_pairs, motion)
         swapped = False if registered else self._check_swapped(found, result)
         detections = [_chosen_blobs(found[0], result.index_left), _chosen_blobs(found[1], result.index_right)]
         self._chosen_uv = [result.uv_left, result.uv_right]
@@ -278,17 +279,21 @@ class AssignedCandidates:
         )
 
     def _depth_range(
-        self, blobs: tuple[list[Candidate | None], ...], z_pairs: tuple[FloatArray, FloatArray]
+        self,
+        blobs: tuple[list[Candidate | None], ...],
+        z_pairs: tuple[FloatArray, FloatArray],
+        motion_px: tuple[FloatArray, FloatArray],
     ) -> tuple[FloatArray, FloatArray] | None:
         """The paired markers' views into the blob depth's ratios; per camera (6, 2) the depths each blob allows.
 
-        ``blobs``: per camera each marker's chosen blob; ``z_pairs``: per camera the paired markers' depths.
+        ``blobs``: per camera each marker's chosen blob; ``z_pairs``: per camera the paired markers' depths;
+        ``motion_px``: per camera each marker's image motion per frame (:meth:`_motion`).
         """
         if self._frame_diameter is None:
             return None
         f, size = _focals(self.rig), (int(self.rig.image_size[0]), int(self.rig.image_size[1]))
-        self._blob_depth.learn(z_pairs, blobs, f, size, self._frame_diameter)
-        return self._blob_depth.ranges(blobs, f, size, self._frame_diameter)
+        self._blob_depth.learn(z_pairs, blobs, f, size, self._frame_diameter, motion_px)
+        return self._blob_depth.ranges(blobs, f, size, self._frame_diameter, motion_px)
 
     def _expected_px(self, prediction: Prediction) -> tuple[FloatArray | None, FloatArray | None]:
         """Per camera the (6,) apparent diameters [px] of the markers at their predicted depths (NaN = unknown).
