@@ -113,8 +113,8 @@ class BlobDepth:
         if len(self._near) < MIN_VIEWS:
             return None
         views = np.array(self._near), np.array(self._fill), np.array(self._speed)
-        low_all = float(np.quantile(views[0], QUANTILE))
-        high = math.exp(float(np.quantile(self._far, 1.0 - QUANTILE)))
+        low_all = _quantile(views[0], QUANTILE)
+        high = math.exp(_quantile(np.array(self._far), 1.0 - QUANTILE))
         out = []
         for chosen, fc, moved in zip(blobs, f, _moved(motion_px), strict=True):
             band = np.full((len(chosen), 2), np.nan)
@@ -147,7 +147,16 @@ def _near_ratio(views: tuple[FloatArray, FloatArray, FloatArray], fill: float, s
     like = (np.abs(fills - fill) <= FILL_BAND) & (speeds <= MOTION_FRAMES * speed + SPEED_SLACK)  # NaN: False
     if int(np.count_nonzero(like)) < MIN_VIEWS:
         return low_all
-    return float(np.quantile(near[like], QUANTILE))
+    return _quantile(near[like], QUANTILE)
+
+
+def _quantile(values: FloatArray, q: float) -> float:
+    """The ``q`` quantile of ``values``, interpolated as :func:`numpy.quantile` does (a sort: several times faster)."""
+    ordered = np.sort(values)
+    at = q * (len(ordered) - 1)
+    i = int(at)
+    j = min(i + 1, len(ordered) - 1)
+    return float(ordered[i] + (ordered[j] - ordered[i]) * (at - i))
 
 
 def chosen_blobs(
