@@ -260,3 +260,28 @@ def test_calibrate_shape_starts_from_the_size_the_neutral_phase_shows():
     assert fit.prior[PARAMETERS.index("middle_proximal")] == pytest.approx(0.17 * 0.266, rel=0.03)
     assert fit.shape.hand_length == pytest.approx(0.17, rel=0.03)
     assert fit.residual_mm < 2.0
+
+
+def test_calibrate_shape_starts_from_the_coarse_proportions_of_the_neutral_phase_and_keeps_the_default_prior():
+    """A long index and a short little finger: the start has their reaches, the prior stays the default's."""
+    from dataclasses import replace
+
+    from handpin.calibration.shape_fit import _start
+
+    default = HandShape.default(0.20)
+    digits = dict(default.digits)
+    for name, factor in (("index", 1.2), ("little", 0.85)):
+        digits[name] = replace(digits[name], lengths=tuple(factor * v for v in digits[name].lengths))
+    person = load_hand(shape=default.replace(digits=digits))
+    cMm = pin.SE3(pin.rpy.rpyToMatrix(0.3, -0.2, 1.1), np.array([0.05, -0.02, 0.45]))
+    neutral = person.marker_positions(person.neutral()) @ cMm.rotation.T + cMm.translation
+    markers = np.repeat(neutral[None], 60, axis=0) + np.random.default_rng(2).normal(0, 3e-4, (60, 6, 3))
+    hand, start, R, t = _start(markers, "right", None, default_phases(60))
+    assert hand.shape == HandShape.default(hand.hand_length)  # the prior's centre
+    for name, factor in (("index", 1.2), ("little", 0.85)):  # most of the way there (the fit's prior pulls toward 1)
+        ratio = np.divide(start.digits[name].lengths, hand.shape.digits[name].lengths)
+        assert np.all(np.abs(ratio - factor) < 0.4 * abs(factor - 1.0)), name
+    assert start.digits["middle"].lengths == pytest.approx(hand.shape.digits["middle"].lengths, rel=0.04)
+    start_hand = load_hand(shape=start)
+    placed = markers.mean(axis=0) @ R.T + t  # the start's registration maps the hold onto its q = 0 markers
+    assert np.abs(placed - start_hand.marker_positions(start_hand.neutral())).max() < 2e-3

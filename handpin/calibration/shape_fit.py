@@ -36,6 +36,7 @@ from handpin.calibration._solver import (
 from handpin.calibration.protocol import HELD, STILL, check_phases, default_phases, phase_frames
 from handpin.exceptions import InputError
 from handpin.model import MARKER_NAMES, SIDES, load_hand
+from handpin.registration.proportions import coarse_registration, registration_shape
 from handpin.registration.similarity import Registration, umeyama
 from handpin.shape.hand import HandShape
 
@@ -171,16 +172,24 @@ def _neutral(markers: FloatArray, phases: list[tuple[str, int, int]]) -> FloatAr
 
 def _start(
     markers: FloatArray, side: str, hand_length: float | None, phases: list[tuple[str, int, int]]
-) -> tuple[HandModel, FloatArray, FloatArray]:
-    """The starting model (default proportions), and the rigid registration (R, t) of the neutral pose."""
+) -> tuple[HandModel, HandShape, FloatArray, FloatArray]:
+    """The prior's model (default proportions), the start's shape and its rigid registration (R, t).
+
+    The start is the coarse proportions that the tracker's registration fits to the neutral
+    hold (each digit's reach, the fingertips' spacing, the size about the prior's): from the
+    default proportions a hand whose reaches are far from them can settle in another basin
+    (a digit's base moved to make up for its segments). The prior stays the default
+    proportions: the neutral hold is part of the data the fit sees already.
+    """
     neutral = _neutral(markers, phases)
     if hand_length is None:  # the size of the default hand whose neutral markers fit best
         ref = load_hand(0.20, side)
         s, _, _ = umeyama(neutral, ref.marker_positions(ref.neutral()), with_scale=True)
         hand_length = float(np.clip(0.20 / s, 0.10, 0.30))  # s maps the measured hand onto the 0.20 m one
     hand = load_hand(hand_length, side)
-    _, R, t = umeyama(neutral, hand.marker_positions(hand.neutral()), with_scale=False)
-    return hand, R, t
+    registration = coarse_registration(hand, neutral, with_scale=False).registration
+    start = registration_shape(registration) or hand.shape  # (a coarse registration always has proportions)
+    return hand, start, registration.rotation, registration.translation
 
 
 def _initial_q(hand: HandModel, markers: FloatArray, R: FloatArray, t: FloatArray) -> FloatArray:
@@ -254,8 +263,8 @@ def calibrate_shape(
         phases: [(phase name, first frame, end frame), ...] of
             :data:`~handpin.calibration.protocol.PROTOCOL`; None = its default timing at 30 fps
             from frame 0. Frames outside every phase are fitted without held joints.
-        hand_length: [m] the size of the starting (and prior) default proportions; None =
-            from the neutral phase.
+        hand_length: [m] the size of the prior's default proportions (and the start's,
+            within a few per cent); None = from the neutral phase.
         max_frames: at most this many frames are fitted, evenly spread (the poses of the
             others come from the tracker's CCD in the fitted model).
         progress: called now and then with the share of the fit done (0 to 1).
@@ -273,9 +282,9 @@ def calibrate_shape(
     n_frames = len(markers)
     phase_list = default_phases(n_frames) if phases is None else check_phases(phases, n_frames)
     _check_options(hand_length, max_frames)
-    hand, R, t = _start(markers, side, hand_length, phase_list)
+    hand, start, R, t = _start(markers, side, hand_length, phase_list)
     q_sigma, still_all, n_centers = _held(phase_list, n_frames, hand)
-    q_all = _initial_q(hand, markers, R, t)
+    q_all = _initial_q(load_hand(shape=start), markers, R, t)
     q_all[still_all >= 0] = 0.0  # the arm held still starts where the neutral pose had it (the CCD turns it)
     frames = _fitted_frames(markers, max_frames)
     chain = ShapeChain(hand)
@@ -283,8 +292,9 @@ def calibrate_shape(
     sigma0 = _prior_sigma(hand.shape)
     problem = Problem(chain, markers[frames], q_sigma[frames], still_all[frames], n_centers, theta0, sigma0)
     q = hand.clip(q_all[frames])
-    state = (theta0.copy(), R, t, _centers(still_all[frames], n_centers, q), q)
-    state, std, held, whole, alone, err2 = _two_passes(problem, state, _bounds(hand.shape), progress)
+    lo, hi = _bounds(hand.shape)
+    state = (np.clip(shape_vector(start), lo, hi), R, t, _centers(still_all[frames], n_centers, q), q)
+    state, std, held, whole, alone, err2 = _two_passes(problem, state, (lo, hi), progress)
     undetermined, combined, groups = _classified(held, whole, alone)
     theta, R, t, _, q = state
     seen_rows = np.asarray(problem.w > 0, dtype=bool)
