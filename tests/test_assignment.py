@@ -411,3 +411,33 @@ def test_the_camera_order_is_questioned_only_when_few_fit_as_given_and_nearly_al
     assert not fits_only_swapped(6, 3, exchanged(6))  # half fit as given: never asked
     assert not fits_only_swapped(SWAP_MIN_MARKERS - 1, 0, exchanged(3))  # too few found to tell
     assert asked == [5, 4, 5, 4]
+
+
+def test_a_merged_blob_beside_a_round_one_is_refused_where_the_two_views_move_alike(setup):
+    """The run's first frames: the thumb in front of a marker-sized wall disc in the right image (2.3 times its
+    disc, elongation 1.28), round on the left (1.02), its motion not known yet. Both views see one motion: where their
+    image motions agree (or none is seen yet), the smears differ by no more than ``STILL_SMEAR``, and the merged
+    blob is refused; views that moved apart (a motion in depth) still allow it."""
+    rig, markers, template = setup
+    uv_l, uv_r = _views(rig, markers)
+    d_l = rig.K1[0, 0] * 0.01 / markers[:, 2]  # [px] a 10 mm ball's diameter at each depth
+    d_r = rig.K2[0, 0] * 0.01 / markers[:, 2]
+
+    def camera(uvs, diameters, scale, elongation):
+        return CameraCandidates(
+            tuple(
+                (Candidate(k, tuple(uvs[k]), int(scale[k] * np.pi / 4 * diameters[k] ** 2), (0, 0, 9, 9), 0.7, e, 0.3),)
+                for k, e in enumerate(elongation)
+            ),
+            (),
+        )
+
+    merged, long_, round_ = [1.0] * N, [1.05] * N, [1.05] * N
+    merged[1], long_[1], round_[1] = 2.3, 1.28, 1.02
+    left, right = camera(uv_l, d_l, [1.0] * N, round_), camera(uv_r, d_r, merged, long_)
+    assert assign(rig, left, right, SIZED, predicted=markers).reasons == (None,) * N  # unknown: SMEAR_SLACK
+    alike = assign(rig, left, right, SIZED, predicted=markers, views_differ_px=np.zeros(N))
+    assert alike.reasons[1] == OVERSIZE and alike.index_right[1] is None
+    assert np.isfinite(np.delete(alike.points, 1, axis=0)).all()
+    apart = assign(rig, left, right, SIZED, predicted=markers, views_differ_px=d_l)  # a diameter apart in a frame
+    assert apart.reasons == (None,) * N

@@ -255,6 +255,7 @@ class AssignedCandidates:
             reach=prediction.reach,
             template=template,
             motion_px=motion,
+            views_differ_px=self._views_differ(),
         )
         # with no prediction: the template placed on the group found, for the next frame's windows (a marker a
         # larger look-alike kept out of the candidates is looked for where the hand says it is)
@@ -330,6 +331,21 @@ class AssignedCandidates:
         left, right = out
         both = np.where(np.isnan(left), right / scale, left), np.where(np.isnan(right), left * scale, right)
         return _or_fastest(both[0]), _or_fastest(both[1])
+
+    def _views_differ(self) -> FloatArray:
+        """(6,) [left px] how far each marker's image motions in the two views differed in the last frame.
+
+        The right view's motion at the left's scale; where a marker was not chosen in both views in both of the
+        last two frames, the largest difference of the hand's markers that were; with none, 0: before any motion
+        is seen the two views are taken to agree (both see one motion), so a blob more elongated than its partner
+        claims no more smear than the partner's plus ``STILL_SMEAR``.
+        """
+        scale = float(self.rig.K2[0, 0] / self.rig.K1[0, 0])  # right px per left px at the same depth
+        moved_l = self._uv_last[0] - self._uv_prev[0]
+        moved_r = (self._uv_last[1] - self._uv_prev[1]) / scale
+        differ = np.linalg.norm(moved_l - moved_r, axis=1)
+        known = differ[np.isfinite(differ)]
+        return np.where(np.isnan(differ), known.max() if len(known) else 0.0, differ)
 
     def _limits(self, widen_px: float) -> AssignmentLimits:
         """The assignment's limits: ``ASSIGN_SLACK`` x the tracker's stereo thresholds, plus ``widen_px`` [px]."""

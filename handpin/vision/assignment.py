@@ -137,6 +137,7 @@ def assign(
     reach: tuple[ArrayLike, ArrayLike] | None = None,
     template: ArrayLike | None = None,
     motion_px: tuple[FloatArray, FloatArray] | None = None,
+    views_differ_px: FloatArray | None = None,
 ) -> Assignment:
     """Choose each marker's left/right candidate pair (see the module docstring).
 
@@ -159,6 +160,9 @@ def assign(
             far from where the others put it is dropped.
         motion_px: per camera (6,) [px] each marker's image motion in a frame (NaN = unknown): the most smear its
             blobs may claim (:func:`~handpin.vision.candidate_pairs.motion_smear`); None = unknown for all.
+        views_differ_px: (6,) [left px] how far each marker's image motions in the two views differ in a frame
+            (NaN = unknown): how much its two blobs' smears may differ
+            (:func:`~handpin.vision.candidate_pairs.all_pairs`); None = unknown for all.
 
     Returns:
         The :class:`Assignment`.
@@ -169,7 +173,7 @@ def assign(
     pred = _prediction(predicted, n)
     gates = _gates(gate_m, n)
     shape = _template(template, n)
-    pairs = _pairs(rig, left, right, limits, motion_px)
+    pairs = _pairs(rig, left, right, limits, (motion_px, views_differ_px))
     # numpy's stubs type .all(axis=...) as "bool or array"
     has_pred: BoolArray = np.isfinite(pred).all(axis=1)  # type: ignore[assignment]
     level, cost, free = _by_prediction(pairs, pred, has_pred, gates, reach)
@@ -205,14 +209,16 @@ def _pairs(
     left: CameraCandidates,
     right: CameraCandidates,
     limits: AssignmentLimits,
-    motion_px: tuple[FloatArray, FloatArray] | None,
+    motion: tuple[tuple[FloatArray, FloatArray] | None, FloatArray | None],
 ) -> Pairs:
-    """All pairs checked against ``limits``, the working range widened by ``DEPTH_MARGIN`` at either end."""
+    """All pairs checked against ``limits``, the working range widened by ``DEPTH_MARGIN`` at either end.
+
+    ``motion``: ``assign``'s ``motion_px`` and ``views_differ_px``.
+    """
     near, far = limits.working_range
     depth = (near * (1 - DEPTH_MARGIN), far * (1 + DEPTH_MARGIN))
-    return all_pairs(
-        rig, left, right, depth, limits.max_epipolar_px, limits.max_reprojection_px, limits.marker_diameter_m, motion_px
-    )
+    d, eps, rep = limits.marker_diameter_m, limits.max_epipolar_px, limits.max_reprojection_px
+    return all_pairs(rig, left, right, depth, eps, rep, d, motion[0], motion[1])
 
 
 def _gates(gate_m: float | ArrayLike, n: int) -> FloatArray:

@@ -36,8 +36,11 @@ __all__ = [
 # marker merged with a blob of its colour behind it, whose centroid is off.
 MAX_AREA_RATIO = 1.4
 # Both cameras see the same smear: the smear a blob's elongation claims counts only up to the other camera's
-# smear plus this many marker diameters (the two views of one motion differ by the angle between the cameras'
-# rays, a small fraction of the smear; docs/vision.md). An elongated blob beside a round one is a merged blob.
+# smear plus this many marker diameters where the marker's motion in the two views is unknown (the two views of
+# one motion differ by the angle between the cameras' rays, a small fraction of the smear; docs/vision.md). An
+# elongated blob beside a round one is a merged blob. Where the motion is known in both views, the two smears
+# differ by no more than the two image motions do over the exposure (MOTION_FRAMES times their difference in a
+# frame: what the angle between the rays and a motion in depth make of one motion), plus STILL_SMEAR.
 SMEAR_SLACK = 1.0
 # The markers' real diameter may differ from the nominal one (beads of 10-16 mm for a nominal 10): the size check
 # uses the frame's own markers' size, measured on the pairs that fit the stereo geometry (the upper median of
@@ -87,11 +90,14 @@ def all_pairs(
     max_reprojection_px: float,
     diameter: float | None,
     motion_px: tuple[FloatArray, FloatArray] | None = None,
+    views_differ_px: FloatArray | None = None,
 ) -> Pairs:
     """Every marker's left x right pairs, triangulated and checked in one call.
 
     ``motion_px``: per camera (6,) [px] each marker's image motion since the last frame (NaN = unknown), which
-    bounds the smear its blobs may claim (``MOTION_FRAMES``); None = unknown for all.
+    bounds the smear its blobs may claim (``MOTION_FRAMES``); None = unknown for all. ``views_differ_px``: (6,)
+    [left px] how far the two views' image motions in a frame differ (the right one at the left's scale; NaN or
+    None = unknown: ``SMEAR_SLACK``), which bounds how much the two blobs' smears may differ.
     """
     found = [
         (k, i, j, cl, cr)
@@ -113,7 +119,7 @@ def all_pairs(
     sized, frame_diameter = (
         ([True] * len(point_rows), None)
         if diameter is None
-        else _sized(rig, valid, point_rows, found, diameter, motion_px)
+        else _sized(rig, valid, point_rows, found, diameter, (motion_px, views_differ_px))
     )
     epipolar = tri.epipolar_px.tolist()
     return Pairs(
@@ -159,10 +165,21 @@ def _no_pairs(diameter: float | None) -> Pairs:
     )  # fmt: skip
 
 
-def _smears(elongation_left: float, elongation_right: float) -> tuple[float, float]:
-    """The smears (L / d) the two blobs' size checks allow: each at most the other's plus ``SMEAR_SLACK``."""
+def _smears(elongation_left: float, elongation_right: float, slack: float = SMEAR_SLACK) -> tuple[float, float]:
+    """The smears (L / d) the two blobs' size checks allow: each at most the other's plus ``slack`` diameters."""
     smear_l, smear_r = _smear(elongation_left), _smear(elongation_right)
-    return min(smear_l, smear_r + SMEAR_SLACK), min(smear_r, smear_l + SMEAR_SLACK)
+    return min(smear_l, smear_r + slack), min(smear_r, smear_l + slack)
+
+
+def _slack(differ_px: float, focal_px: float, z: float, diameter: float) -> float:
+    """[diameters] how much the two views' smears may differ, for image motions ``differ_px`` apart in a frame.
+
+    ``focal_px`` and ``z`` [m]: the left camera's focal length and the pair's depth; ``diameter`` [m]. Unknown
+    (NaN) differences, or depths: ``SMEAR_SLACK``.
+    """
+    if not (differ_px >= 0.0 and z > 0):
+        return SMEAR_SLACK
+    return min(SMEAR_SLACK, STILL_SMEAR + MOTION_FRAMES * differ_px * z / (focal_px * diameter))
 
 
 def _sized(
@@ -171,20 +188,27 @@ def _sized(
     points: list[list[float]],
     found: list[tuple[int, int, int, Candidate, Candidate]],
     nominal: float,
-    motion_px: tuple[FloatArray, FloatArray] | None,
+    motion: tuple[tuple[FloatArray, FloatArray] | None, FloatArray | None],
 ) -> tuple[list[bool], float]:
     """Per pair: whether both blobs' areas fit the frame's marker diameter at its distance (invalid pairs pass).
 
-    ``found``: per pair (marker, left index, right index, left candidate, right candidate). The smear each blob
-    claims counts only up to what its marker's motion allows (:func:`motion_smear`). Also the frame's diameter
-    [m] (:func:`_frame_diameter`).
+    ``found``: per pair (marker, left index, right index, left candidate, right candidate). ``motion``: per camera
+    each marker's image motion, and how far the two views' motions differ (``all_pairs``' ``motion_px`` and
+    ``views_differ_px``). The smear each blob claims counts only up to what its marker's motion allows
+    (:func:`motion_smear`) and up to the other blob's plus what the views' difference allows (:func:`_slack`).
+    Also the frame's diameter [m] (:func:`_frame_diameter`).
     """
+    motion_px, differ = motion
     marker = [f[0] for f in found]
     area_l, area_r = [float(f[3].area) for f in found], [float(f[4].area) for f in found]  # [px]
-    smears = [_smears(f[3].elongation, f[4].elongation) for f in found]
+    f_left, f_right = float(rig.K1[0, 0]), float(rig.K2[0, 0])
+    differs = [math.nan] * len(found) if differ is None else [float(differ[k]) for k in marker]
+    smears = [
+        _smears(f[3].elongation, f[4].elongation, _slack(differs[p], f_left, points[p][2], nominal))
+        for p, f in enumerate(found)
+    ]
     r0, r1, r2 = rig.R[2].tolist()
     tz = float(rig.T[2])
-    f_left, f_right = float(rig.K1[0, 0]), float(rig.K2[0, 0])
     z_right = [r0 * x + r1 * y + r2 * z + tz for x, y, z in points]
     range_right = _right_rows(rig, points)
     unknown = [math.nan] * (max(marker, default=-1) + 1)
