@@ -160,9 +160,8 @@ def assign(
             far from where the others put it is dropped.
         motion_px: per camera (6,) [px] each marker's image motion in a frame (NaN = unknown): the most smear its
             blobs may claim (:func:`~handpin.vision.candidate_pairs.motion_smear`); None = unknown for all.
-        views_differ_px: (6,) [left px] how far each marker's image motions in the two views differ in a frame
-            (NaN = unknown): how much its two blobs' smears may differ
-            (:func:`~handpin.vision.candidate_pairs.all_pairs`); None = unknown for all.
+        views_differ_px: (6,) [left px] how far each marker's motions in its two views differ in a frame (NaN, None:
+            unknown), which bounds how far its two blobs' smears differ (``candidate_pairs.all_pairs``).
 
     Returns:
         The :class:`Assignment`.
