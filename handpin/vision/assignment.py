@@ -160,8 +160,7 @@ def assign(
             far from where the others put it is dropped.
         motion_px: per camera (6,) [px] each marker's image motion in a frame (NaN = unknown): the most smear its
             blobs may claim (:func:`~handpin.vision.candidate_pairs.motion_smear`); None = unknown for all.
-        views_differ_px: (6,) [left px] how far each marker's motions in its two views differ in a frame (NaN, None:
-            unknown), which bounds how far its two blobs' smears differ (``candidate_pairs.all_pairs``).
+        views_differ_px: (6,) [left px] how far each marker's motions in its two views differ (NaN, None: unknown).
 
     Returns:
         The :class:`Assignment`.
