@@ -377,6 +377,41 @@ def test_markers_larger_than_the_nominal_size_pass_and_a_merged_one_still_fails(
     assert all(r == OVERSIZE for r in huge.reasons)
 
 
+def test_with_too_few_pairs_the_size_recent_frames_showed_holds_and_a_merged_blob_still_fails(setup):
+    """14 mm beads, only the index in both images and the thumb in the left alone: the frame cannot measure the
+    beads' size; the one recent frames showed (``shown_diameter_m``) is the size check's, for the pair and the
+    one-image candidate alike, within the range of real beads."""
+    rig, markers, template = setup
+    uv_l, uv_r = _views(rig, markers)
+    disc_l = np.pi / 4 * (rig.K1[0, 0] * 0.014 / markers[:, 2]) ** 2  # [px] a 14 mm ball's area at each depth
+    disc_r = np.pi / 4 * (rig.K2[0, 0] * 0.014 / markers[:, 2]) ** 2
+
+    def camera(uvs, areas, markers_in):
+        return CameraCandidates(
+            tuple(
+                (Candidate(k, tuple(uvs[k]), int(areas[k]), (0, 0, 10, 10), 0.9, 1.05, 0.3),) if k in markers_in else ()
+                for k in range(N)
+            ),
+            (),
+        )
+
+    left, right = camera(uv_l, disc_l, (1, 2)), camera(uv_r, disc_r, (2,))
+    nominal = assign(rig, left, right, SIZED, predicted=markers)
+    assert nominal.reasons[2] == OVERSIZE and np.isnan(nominal.uv_left[1]).all()  # held to 10 mm: neither
+    shown = AssignmentLimits(marker_diameter_m=0.01, shown_diameter_m=0.014)
+    result = assign(rig, left, right, shown, predicted=markers)
+    assert result.reasons[2] is None and np.isfinite(result.points[2]).all()
+    np.testing.assert_allclose(result.uv_left[1], uv_l[1])  # the thumb, from the left image
+    assert result.index_right[1] is None
+    # a blob of three times the beads' area is a merged one, whatever size recent frames claim (at most 1.6 x nominal)
+    merged = camera(uv_l, 3.0 * disc_l, (1, 2))
+    huge = AssignmentLimits(marker_diameter_m=0.01, shown_diameter_m=0.05)
+    out = assign(rig, merged, right, huge, predicted=markers)
+    assert out.reasons[2] == OVERSIZE and np.isnan(out.uv_left[1]).all()
+    with pytest.raises(InputError, match="shown_diameter_m"):
+        AssignmentLimits(marker_diameter_m=0.01, shown_diameter_m=-1.0)
+
+
 def test_a_merged_blob_does_not_keep_the_other_camera_s_marker_out(setup):
     """No pair: the right blob is the marker merged with a blob of its colour (too large, centroid off).
 

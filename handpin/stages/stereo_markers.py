@@ -356,6 +356,7 @@ class AssignedCandidates:
             ASSIGN_SLACK * cfg.max_reprojection_px + widen_px,
             min_markers=HAND_MIN_MARKERS,
             marker_diameter_m=self._diameter,
+            shown_diameter_m=self._frame_diameter,
         )
 
     def _check_swapped(self, found: tuple[CameraCandidates, CameraCandidates], result: Assignment) -> bool:

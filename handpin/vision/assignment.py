@@ -68,6 +68,8 @@ class AssignmentLimits:
             in either image is too large for the marker at the pair's distance
             (:data:`~handpin.vision.candidate_pairs.MAX_AREA_RATIO`, allowing for
             motion smear) is not the marker.
+        shown_diameter_m: the markers' diameter [m] recent frames showed: the size check's in a frame with too
+            few pairs to measure it (:func:`~handpin.vision.candidate_pairs.all_pairs`); None = the nominal one.
     """
 
     working_range: tuple[float, float] = (0.25, 1.5)
@@ -76,6 +78,7 @@ class AssignmentLimits:
     hand_span_m: float = 0.35
     min_markers: int = 1
     marker_diameter_m: float | None = None
+    shown_diameter_m: float | None = None
 
     def __post_init__(self) -> None:
         near, far = (float(v) for v in self.working_range)
@@ -87,6 +90,8 @@ class AssignmentLimits:
             raise InputError(f"hand_span_m must be a positive distance in metres, got {self.hand_span_m!r}")
         if self.marker_diameter_m is not None and not self.marker_diameter_m > 0:
             raise InputError(f"marker_diameter_m must be a positive diameter in metres, got {self.marker_diameter_m!r}")
+        if self.shown_diameter_m is not None and not self.shown_diameter_m > 0:
+            raise InputError(f"shown_diameter_m must be a positive diameter in metres, got {self.shown_diameter_m!r}")
         object.__setattr__(self, "working_range", (near, far))
 
 
@@ -216,7 +221,7 @@ def _pairs(
     near, far = limits.working_range
     depth = (near * (1 - DEPTH_MARGIN), far * (1 + DEPTH_MARGIN))
     d, eps, rep = limits.marker_diameter_m, limits.max_epipolar_px, limits.max_reprojection_px
-    return all_pairs(rig, left, right, depth, eps, rep, d, motion[0], motion[1])
+    return all_pairs(rig, left, right, depth, eps, rep, d, motion[0], motion[1], limits.shown_diameter_m)
 
 
 def _gates(gate_m: float | ArrayLike, n: int) -> FloatArray:

@@ -45,7 +45,8 @@ SMEAR_SLACK = 1.0
 # The markers' real diameter may differ from the nominal one (beads of 10-16 mm for a nominal 10): the size check
 # uses the frame's own markers' size, measured on the pairs that fit the stereo geometry (the upper median of
 # the markers' best pairs, so one or two merged markers do not move it), within this range of the nominal
-# diameter; with fewer than SIZE_MARKERS markers measured, the nominal one (docs/tracking.md).
+# diameter; with fewer than SIZE_MARKERS markers measured, the diameter recent frames showed (the tracker's median
+# of them), else the nominal one: a hand half out of the frame keeps its beads' size (docs/tracking.md).
 DIAMETER_RANGE = (1.0, 1.6)
 SIZE_MARKERS = 3
 # A smear is the marker's motion during the exposure, at most a frame: with the marker's image motion since the
@@ -91,6 +92,7 @@ def all_pairs(
     diameter: float | None,
     motion_px: tuple[FloatArray, FloatArray] | None = None,
     views_differ_px: FloatArray | None = None,
+    shown_diameter: float | None = None,
 ) -> Pairs:
     """Every marker's left x right pairs, triangulated and checked in one call.
 
@@ -98,6 +100,8 @@ def all_pairs(
     bounds the smear its blobs may claim (``MOTION_FRAMES``); None = unknown for all. ``views_differ_px``: (6,)
     [left px] how far the two views' image motions in a frame differ (the right one at the left's scale; NaN or
     None = unknown: ``SMEAR_SLACK``), which bounds how much the two blobs' smears may differ.
+    ``shown_diameter``: [m] the markers' diameter recent frames showed, the size check's in a frame with too few
+    pairs to measure it (fewer than ``SIZE_MARKERS`` markers); None = the nominal ``diameter``.
     """
     found = [
         (k, i, j, cl, cr)
@@ -106,7 +110,7 @@ def all_pairs(
         for j, cr in enumerate(b)
     ]
     if not found:
-        return _no_pairs(diameter)
+        return _no_pairs(None if diameter is None else _fallback(diameter, shown_diameter))
     marker, il, ir = [f[0] for f in found], [f[1] for f in found], [f[2] for f in found]
     uv_l, uv_r = [f[3].uv for f in found], [f[4].uv for f in found]
     uvs_l, uvs_r = np.array(uv_l, dtype=np.float64), np.array(uv_r, dtype=np.float64)
@@ -119,7 +123,7 @@ def all_pairs(
     sized, frame_diameter = (
         ([True] * len(point_rows), None)
         if diameter is None
-        else _sized(rig, valid, point_rows, found, diameter, (motion_px, views_differ_px))
+        else _sized(rig, valid, point_rows, found, diameter, (motion_px, views_differ_px), shown_diameter)
     )
     epipolar = tri.epipolar_px.tolist()
     return Pairs(
@@ -155,8 +159,18 @@ def fits_marker(
     return z > 0 and area <= _largest_area(focal_px * diameter / z, min(_smear(elongation), most_smear))
 
 
+def _fallback(nominal: float, shown: float | None) -> float:
+    """[m] the size check's diameter with too few pairs to measure it: the one recent frames showed, else nominal.
+
+    Within ``DIAMETER_RANGE`` x ``nominal``.
+    """
+    if shown is None or not shown > 0:
+        return nominal
+    return min(max(shown, DIAMETER_RANGE[0] * nominal), DIAMETER_RANGE[1] * nominal)
+
+
 def _no_pairs(diameter: float | None) -> Pairs:
-    """No pair at all; the size check's diameter is the nominal one (no pair to estimate it from)."""
+    """No pair at all; the size check's diameter is the fallback one (no pair to estimate it from)."""
     empty = np.zeros(0, np.intp)
     no: list[bool] = []
     return Pairs(
@@ -189,6 +203,7 @@ def _sized(
     found: list[tuple[int, int, int, Candidate, Candidate]],
     nominal: float,
     motion: tuple[tuple[FloatArray, FloatArray] | None, FloatArray | None],
+    shown: float | None = None,
 ) -> tuple[list[bool], float]:
     """Per pair: whether both blobs' areas fit the frame's marker diameter at its distance (invalid pairs pass).
 
@@ -223,7 +238,7 @@ def _sized(
         else math.nan
         for p, row in enumerate(points)
     ]
-    d = _frame_diameter(marker, implied, nominal)
+    d = _frame_diameter(marker, implied, nominal, shown)
     out = []
     for p, row in enumerate(points):
         if not valid[p]:
@@ -262,11 +277,12 @@ def _implied_diameter(area: float, smear: float, focal_px: float, z: float) -> f
     return math.sqrt(area / ((math.pi / 4.0) * (1.0 + (4.0 / math.pi) * smear))) * z / focal_px
 
 
-def _frame_diameter(marker: list[int], implied: list[float], nominal: float) -> float:
+def _frame_diameter(marker: list[int], implied: list[float], nominal: float, shown: float | None = None) -> float:
     """The markers' diameter [m] this frame's pairs imply, within ``DIAMETER_RANGE`` x ``nominal``.
 
     Per marker the smallest diameter its valid pairs imply (its best pair); of the markers, the upper median.
-    With fewer than ``SIZE_MARKERS`` markers measured, the nominal diameter (a lone blob tells nothing).
+    With fewer than ``SIZE_MARKERS`` markers measured, the diameter recent frames showed (``shown``), else the
+    nominal one (a lone blob tells nothing).
     """
     best: dict[int, float] = {}
     for k, d in zip(marker, implied, strict=True):
@@ -274,7 +290,7 @@ def _frame_diameter(marker: list[int], implied: list[float], nominal: float) -> 
             best[k] = d
     lo, hi = DIAMETER_RANGE[0] * nominal, DIAMETER_RANGE[1] * nominal
     if len(best) < SIZE_MARKERS:
-        return nominal
+        return _fallback(nominal, shown)
     sizes = sorted(best.values())
     return min(max(sizes[len(sizes) // 2], lo), hi)
 
