@@ -322,6 +322,17 @@ def test_a_still_marker_claims_no_smear_and_a_moving_one_the_smear_of_its_motion
     assert motion_smear(0.0, 10.0, math.cos(0.5)) > STILL_SMEAR  # off the axis a ball's outline is an ellipse
 
 
+def _round_blobs(uvs, diameters, scale, elongation, fill):
+    """One candidate per marker: at ``uvs``, ``scale`` x a disc of ``diameters`` [px] in area, of this elongation."""
+    return CameraCandidates(
+        tuple(
+            (Candidate(k, tuple(uvs[k]), int(scale[k] * np.pi / 4 * diameters[k] ** 2), (0, 0, 9, 9), fill, e, 0.3),)
+            for k, e in enumerate(elongation)
+        ),
+        (),
+    )
+
+
 def test_a_still_marker_merged_in_one_image_is_taken_from_the_other(setup):
     """The thumb in front of a disc of its colour in the right image: elongated and twice its area, round on the
     left. Still, no smear explains the blob: the thumb is placed from the left image alone."""
@@ -331,13 +342,7 @@ def test_a_still_marker_merged_in_one_image_is_taken_from_the_other(setup):
     d_r = rig.K2[0, 0] * 0.01 / markers[:, 2]
 
     def camera(uvs, diameters, scale, elongation):
-        return CameraCandidates(
-            tuple(
-                (Candidate(k, tuple(uvs[k]), int(scale[k] * np.pi / 4 * diameters[k] ** 2), (0, 0, 9, 9), 0.6, e, 0.3),)
-                for k, e in enumerate(elongation)
-            ),
-            (),
-        )
+        return _round_blobs(uvs, diameters, scale, elongation, fill=0.6)
 
     merged, long_ = [1.0] * N, [1.05] * N
     merged[1], long_[1] = 2.4, 1.4  # the thumb's blob in the right image
@@ -459,13 +464,7 @@ def test_a_merged_blob_beside_a_round_one_is_refused_where_the_two_views_move_al
     d_r = rig.K2[0, 0] * 0.01 / markers[:, 2]
 
     def camera(uvs, diameters, scale, elongation):
-        return CameraCandidates(
-            tuple(
-                (Candidate(k, tuple(uvs[k]), int(scale[k] * np.pi / 4 * diameters[k] ** 2), (0, 0, 9, 9), 0.7, e, 0.3),)
-                for k, e in enumerate(elongation)
-            ),
-            (),
-        )
+        return _round_blobs(uvs, diameters, scale, elongation, fill=0.7)
 
     merged, long_, round_ = [1.0] * N, [1.05] * N, [1.05] * N
     merged[1], long_[1], round_[1] = 2.3, 1.28, 1.02

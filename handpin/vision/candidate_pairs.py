@@ -96,12 +96,10 @@ def all_pairs(
 ) -> Pairs:
     """Every marker's left x right pairs, triangulated and checked in one call.
 
-    ``motion_px``: per camera (6,) [px] each marker's image motion since the last frame (NaN = unknown), which
-    bounds the smear its blobs may claim (``MOTION_FRAMES``); None = unknown for all. ``views_differ_px``: (6,)
-    [left px] how far the two views' image motions in a frame differ (the right one at the left's scale; NaN or
-    None = unknown: ``SMEAR_SLACK``), which bounds how much the two blobs' smears may differ.
-    ``shown_diameter``: [m] the markers' diameter recent frames showed, the size check's in a frame with too few
-    pairs to measure it (fewer than ``SIZE_MARKERS`` markers); None = the nominal ``diameter``.
+    ``motion_px``: per camera (6,) [px] each marker's image motion in a frame (NaN / None = unknown), which bounds
+    the smear its blobs may claim (``MOTION_FRAMES``); ``views_differ_px``: (6,) [left px] how far the two views'
+    motions differ (None = unknown: ``SMEAR_SLACK``), which bounds how much their smears may differ;
+    ``shown_diameter``: [m] the beads' size recent frames showed, for a frame of fewer than ``SIZE_MARKERS`` pairs.
     """
     found = [
         (k, i, j, cl, cr)
@@ -117,8 +115,7 @@ def all_pairs(
     tri = rig.triangulate_checked(
         uvs_l, uvs_r, max_reprojection_px=max_reprojection_px, max_epipolar_px=max_epipolar_px
     )
-    # per pair in plain Python: a frame has a few pairs, and numpy's per-call cost would dominate
-    valid, point_rows = tri.valid.tolist(), tri.points.tolist()
+    valid, point_rows = tri.valid.tolist(), tri.points.tolist()  # plain Python: numpy's per-call cost dominates
     inside = [depth[0] <= z <= depth[1] for _, _, z in point_rows]  # False for NaN (failed) rows
     sized, frame_diameter = (
         ([True] * len(point_rows), None)
