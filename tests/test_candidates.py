@@ -227,7 +227,8 @@ def test_several_blobs_of_one_colour_are_all_kept_largest_first_and_capped(lut, 
     radii = rng.permutation(np.arange(7.0, 13.0))  # six discs, all marker-like
     image = canvas()
     centers = spread_discs(image, radii)
-    cands = whole(lut, gate).detect(image)
+    # no marker's size known yet: twice the cap (a room's largest blobs of a colour may all be wall objects)
+    cands = whole(lut, gate, max_per_marker=2).detect(image)
     best = cands.accepted[BLUE]
     assert len(best) == 4
     assert [c.area for c in best] == sorted((c.area for c in best), reverse=True)
@@ -236,8 +237,16 @@ def test_several_blobs_of_one_colour_are_all_kept_largest_first_and_capped(lut, 
     assert cands.uv(BLUE).shape == (4, 2) and cands.uv(0).shape == (0, 2)
     surplus = [c for c in cands.rejected if c.reason == "too many"]
     assert len(surplus) == 2 and max(c.area for c in surplus) <= min(c.area for c in best)
-    two = whole(lut, gate, max_per_marker=2).detect(image)
-    assert two.accepted[BLUE] == best[:2]
+    assert len(whole(lut, gate).detect(image).accepted[BLUE]) == 6  # the default cap of 4, doubled
+    one = whole(lut, gate, max_per_marker=1).detect(image)
+    assert one.accepted[BLUE] == best[:2]
+    # once a marker's blob is chosen its size is known, and the cap is max_per_marker
+    detector = whole(lut, gate, max_per_marker=2)
+    detector.detect(image)
+    chosen = np.full((6, 2), np.nan)
+    chosen[BLUE] = best[0].uv
+    detector.confirm(chosen, learning=False)
+    assert len(detector.detect(image).accepted[BLUE]) == 2
 
 
 def test_each_colour_has_its_own_candidates(lut, gate):

@@ -219,9 +219,9 @@ class CandidateDetector:
                     found = ([], []) if region is None else self._blobs(image, region[0], k, region[1], region[2])
             ok, bad = found
             self._observed[k] = ok
-            accepted.append(tuple(ok[: self.max_per_marker]))
+            accepted.append(tuple(ok[: self._cap()]))
             rejected.extend(bad)
-            rejected.extend(_with_reason(c, "too many") for c in ok[self.max_per_marker :])
+            rejected.extend(_with_reason(c, "too many") for c in ok[self._cap() :])
         self.last = CameraCandidates(tuple(accepted), tuple(rejected))
         return self.last
 
@@ -282,7 +282,7 @@ class CandidateDetector:
         rows = stats.tolist()
         centers = centroids.tolist()
         order = _best_first(rows, count, _median_known(self._area))
-        min_area, max_area, memory, limit = self._min_area, self._max_area, self.background, self.max_per_marker
+        min_area, max_area, memory, limit = self._min_area, self._max_area, self.background, self._cap()
         ok: list[Candidate] = []
         bad: list[Candidate] = []
         small = 0
@@ -312,6 +312,14 @@ class CandidateDetector:
             cand = merged_or_whole(judge, self._expected[0][k], self._expected[1][k], (blob, uv, area, box))
             (ok if cand.reason is None else bad).append(cand)
         return ok, bad
+
+    def _cap(self) -> int:
+        """Candidates kept per marker: ``max_per_marker``, twice that while no marker's size is known.
+
+        Before any size is known they are kept largest first, and a room's largest blobs of a colour may all
+        be wall objects larger than the beads (the hand-like group then picks the markers among more).
+        """
+        return self.max_per_marker if _median_known(self._area) else 2 * self.max_per_marker
 
     def _white_kernel(self) -> float:
         """[px] the side of a square wider than the white marker can look: from the markers' known sizes."""

@@ -74,23 +74,30 @@ def fit_template(
     choice = {k: tried[0] for k, tried in options.items()}
     dropped: list[int] = []
     if len(choice) >= 3:
-        for _ in range(2):
-            for k, tried in options.items():
-                if len(tried) > 1:
-                    fits = []
-                    for p in tried:
-                        choice[k] = p
-                        fits.append(float(_residuals(points[list(choice.values())], template[list(choice)]).sum()))
-                    choice[k] = tried[int(np.argmin(fits))]
+        _descend(points, template, options, choice)
         # the odd one out: the marker whose absence fits the rest best (none is, while all fit the whole well: a
-        # marker that far off leaves a large residual in the fit of all)
+        # marker that far off leaves a large residual in the fit of all); the others are chosen again without it
+        # (a wrong pair of it may have drawn another marker's choice to a wrong pair that fits it)
         while len(choice) > 3:
             odd = _odd_one_out(points, template, choice)
             if odd is None:
                 break
-            del choice[odd]
+            del choice[odd], options[odd]
             dropped.append(odd)
+            _descend(points, template, options, choice)
     return choice, dropped
+
+
+def _descend(points: FloatArray, template: FloatArray, options: dict[int, list[int]], choice: dict[int, int]) -> None:
+    """Twice over the markers, each one's pair (in place) the one of its options that fits the others best."""
+    for _ in range(2):
+        for k, tried in options.items():
+            if len(tried) > 1:
+                fits = []
+                for p in tried:
+                    choice[k] = p
+                    fits.append(float(_residuals(points[list(choice.values())], template[list(choice)]).sum()))
+                choice[k] = tried[int(np.argmin(fits))]
 
 
 def _odd_one_out(points: FloatArray, template: FloatArray, choice: dict[int, int]) -> int | None:
