@@ -16,6 +16,7 @@ from handpin.synthetic.camera_effects import CameraEffects
 from handpin.synthetic.evaluation import accuracy, jitter_at_rest
 from handpin.synthetic.motions import natural_sequence
 from handpin.tracker import SmoothingConfig, Tracker, TrackerConfig
+from handpin.vision.candidates import MAX_PER_MARKER
 
 
 @pytest.fixture(scope="module")
@@ -264,9 +265,10 @@ def test_registers_beside_a_look_alike_and_keeps_a_hidden_marker_missing(hand, s
 
 
 def test_registers_when_larger_look_alikes_crowd_out_the_marker(hand, scene, lut):
-    """Five discs of the thumb's colour, each larger than the thumb marker looks, in both images: the detector
-    keeps only the largest few candidates of a colour, so the thumb is first found where the other markers say it
-    should be (the neutral hand placed on them), and the hand is registered as on a plain background."""
+    """More discs of the thumb's colour than the detector keeps before any size is known (twice its cap), each
+    larger than the thumb marker looks, in both images: it keeps only the largest few candidates of a colour, so
+    the thumb is first found where the other markers say it should be (the neutral hand placed on them), and the
+    hand is registered as on a plain background."""
     k = hand.marker_names.index("thumb")
     rng = np.random.default_rng(4)
     q0 = hand.neutral()
@@ -274,7 +276,7 @@ def test_registers_when_larger_look_alikes_crowd_out_the_marker(hand, scene, lut
     color = _marker_color(first, truth0.uv_left[k])
     spots = [[], []]
     for side, uv in enumerate((truth0.uv_left, truth0.uv_right)):
-        while len(spots[side]) < 5:
+        while len(spots[side]) < 2 * MAX_PER_MARKER + 1:
             spot = rng.uniform((20, 20), (620, 460))
             if np.min(np.linalg.norm(uv - spot, axis=1)) > 60:  # away from the hand's markers
                 spots[side].append(spot)
