@@ -259,11 +259,12 @@ class Tracker:
         t1 = time.perf_counter()
         uv_l, uv_r = self._delay.compensate(uv_l, uv_r)  # the later camera's centroids to the earlier one's instant
         points_cam, valid, rays = self._triangulate(sighting, uv_l, uv_r, prediction)
+        reacquired = self._predictor.outside_gate(prediction, points_cam) & ~self.stats.one & ~self.stats.filled
         t2 = time.perf_counter()
         self._register(points_cam)
         self._confirm(valid)
         t3 = time.perf_counter()
-        targets, errors = self._solve(points_cam, rays)
+        targets, errors = self._solve(points_cam, rays, reacquired)
         t4 = time.perf_counter()
         if self.registered:
             self._learner.learn(
@@ -379,8 +380,14 @@ class Tracker:
         learning = not holding and (self._predictor.moving() or not valid.any())
         self._markers.confirm(learning)
 
-    def _solve(self, points_cam: FloatArray, rays: OneImageRays | None) -> tuple[FloatArray, FloatArray]:
-        """The IK of this frame's markers (one-image ones on their rays): (6, 3) targets [m, model], (6,) errors [m]."""
+    def _solve(
+        self, points_cam: FloatArray, rays: OneImageRays | None, reacquired: BoolArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """The IK of this frame's markers (one-image ones on their rays): (6, 3) targets [m, model], (6,) errors [m].
+
+        Like a filled-in marker, one found again in its finger's reach but outside its gate (``reacquired``) is a
+        guess: the model refuses it if it cannot meet it (a wall's blob beside the hand, not the finger).
+        """
         if self.registration is None:
             n = len(self.hand.marker_names)
             self.stats.iterations, self.stats.converged = 0, False
@@ -388,9 +395,11 @@ class Tracker:
         reg = self.registration
         targets = reg.apply(points_cam)
         model_rays = None if rays is None or not rays.valid.any() else rays_in_model(reg, rays)
-        result = self._pose.solve(targets, model_rays, self.stats.filled)
-        dropped = self.stats.filled & ~np.isfinite(targets).all(axis=1)  # a filled-in marker the model refused
-        self.stats.drop(dropped)  # the predictor keeps it: forgetting it there made other_hand+shape 0.8 mm worse
+        guessed = self.stats.filled | reacquired
+        result = self._pose.solve(targets, model_rays, guessed)
+        dropped = guessed & ~np.isfinite(targets).all(axis=1)  # a filled-in or reacquired marker the model refused
+        self.stats.drop(dropped)
+        self._predictor.forget_lost(dropped)
         if model_rays is not None:
             one = rays.valid  # type: ignore[union-attr]  # model_rays only with rays
             self.stats.points_cam[one] = reg.inverse_apply(targets[one])  # their points: the IK's

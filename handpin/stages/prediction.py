@@ -83,6 +83,7 @@ class MarkerPredictor:
         self._last_cam = np.full((n, 3), np.nan)  # triangulated in the previous frame [m, left camera]
         self._prev_cam = np.full((n, 3), np.nan)  # and in the one before
         self._last_seen = np.full(n, -(10**9))  # frame count when each marker was last triangulated
+        self._seen_before = self._last_seen.copy()  # ... and before the last frame remembered
         self._last_any = -(10**9)  # when any marker was
         self._recent: deque[FloatArray] = deque(maxlen=MOVING_FRAMES + 1)
 
@@ -116,11 +117,31 @@ class MarkerPredictor:
     def remember(self, points_cam: FloatArray, valid: BoolArray) -> None:
         """Keep this frame's triangulated markers (NaN rows where not ``valid``) and move to the next frame."""
         self._prev_cam, self._last_cam = self._last_cam, points_cam
+        self._seen_before = self._last_seen.copy()
         self._last_seen[valid] = self.frames
         if valid.any():
             self._last_any = self.frames
         self._recent.append(points_cam)
         self.frames += 1
+
+    def outside_gate(self, prediction: Prediction | None, points_cam: FloatArray) -> BoolArray:
+        """(6,) the ``points_cam`` [m, left camera] farther from their ``prediction`` than its gate (taken in reach)."""
+        if prediction is None or prediction.points is None:
+            return np.zeros(len(points_cam), bool)
+        d = np.linalg.norm(points_cam - prediction.points, axis=1)
+        out: BoolArray = d > prediction.gate_m  # NaN compares False
+        return out
+
+    def forget_lost(self, markers: BoolArray) -> None:
+        """Take back the last frame's points of those ``markers`` (6,) the model refused that were lost before it.
+
+        A refused marker triangulated in the frame before stays in the history (a fast finger's fill-in: forgetting
+        it made other_hand+shape 0.8 mm worse); one found again after it was lost (a wall's blob within its
+        finger's reach, or a fill-in from that blob's track) stays lost, so its reach, not the blob, is searched.
+        """
+        lost = markers & (self._seen_before < self.frames - 2)
+        self._last_cam[lost] = np.nan
+        self._last_seen[lost] = self._seen_before[lost]
 
     def moving(self) -> bool:
         """Some marker moved more than ``MOVING_M`` over the last ``MOVING_FRAMES`` frames."""
