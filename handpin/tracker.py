@@ -95,6 +95,16 @@ class FrameStats:
         self.filled, self.triangulated = self.filled & ~markers, self.triangulated & ~markers
         self.points_cam[markers] = np.nan
 
+    def missing(self, names: tuple[str, ...]) -> list[str]:
+        """Per marker (of ``names``) not triangulated, or placed from one image, the cameras that lacked it."""
+        out: list[str] = []
+        for k, name in enumerate(names):
+            if self.triangulated[k] and not self.one[k]:  # one placed from one image still lacks the other
+                continue
+            cameras = [c for c, seen in (("L", self.seen_left[k]), ("R", self.seen_right[k])) if not seen]
+            out.extend([f"{name} {c}" for c in cameras] or [name])
+        return out
+
 
 class Tracker:
     """Stereo frames -> :class:`FrameRecord` (joint angles, markers, residuals, timings).
@@ -187,19 +197,8 @@ class Tracker:
         self._predictor.reset()
 
     def missing(self) -> list[str]:
-        """What the last frame lacked: per marker not triangulated (or from one image), the cameras that lacked it.
-
-        E.g. ``["thumb L", "index R"]``; a marker found in both images whose
-        pair was still rejected is named alone.
-        """
-        out: list[str] = []
-        s = self.stats
-        for k, name in enumerate(self.hand.marker_names):
-            if s.triangulated[k] and not s.one[k]:  # one placed from one image still lacks the other
-                continue
-            cameras = [c for c, seen in (("L", s.seen_left[k]), ("R", s.seen_right[k])) if not seen]
-            out.extend([f"{name} {c}" for c in cameras] or [name])
-        return out
+        """What the last frame lacked, e.g. ``["thumb L", "index R"]`` (a marker whose pair was rejected: alone)."""
+        return self.stats.missing(self.hand.marker_names)
 
     def color_drift(self) -> list[str]:
         """Markers whose colour has left its region in a camera, e.g. ``["index L"]`` (adaptive colours only).

@@ -193,6 +193,7 @@ class CandidateDetector:
         labels = self.colors.label_unchecked(as_array(image)) if whole_labels else None
         search: FrameSearch | None = None
         places: CoarseSearch | None = None
+        cap = _kept_per_marker(self.max_per_marker, self._area)
         for k, (u, v) in enumerate(rows):
             found: tuple[list[Candidate], list[Candidate]] | None = None
             if not refresh and math.isfinite(u) and math.isfinite(v):
@@ -219,9 +220,9 @@ class CandidateDetector:
                     found = ([], []) if region is None else self._blobs(image, region[0], k, region[1], region[2])
             ok, bad = found
             self._observed[k] = ok
-            accepted.append(tuple(ok[: self._cap()]))
+            accepted.append(tuple(ok[:cap]))
             rejected.extend(bad)
-            rejected.extend(_with_reason(c, "too many") for c in ok[self._cap() :])
+            rejected.extend(_with_reason(c, "too many") for c in ok[cap:])
         self.last = CameraCandidates(tuple(accepted), tuple(rejected))
         return self.last
 
@@ -282,7 +283,8 @@ class CandidateDetector:
         rows = stats.tolist()
         centers = centroids.tolist()
         order = _best_first(rows, count, _median_known(self._area))
-        min_area, max_area, memory, limit = self._min_area, self._max_area, self.background, self._cap()
+        min_area, max_area, memory = self._min_area, self._max_area, self.background
+        limit = _kept_per_marker(self.max_per_marker, self._area)
         ok: list[Candidate] = []
         bad: list[Candidate] = []
         small = 0
@@ -312,14 +314,6 @@ class CandidateDetector:
             cand = merged_or_whole(judge, self._expected[0][k], self._expected[1][k], (blob, uv, area, box))
             (ok if cand.reason is None else bad).append(cand)
         return ok, bad
-
-    def _cap(self) -> int:
-        """Candidates kept per marker: ``max_per_marker``, twice that while no marker's size is known.
-
-        Before any size is known they are kept largest first, and a room's largest blobs of a colour may all
-        be wall objects larger than the beads (the hand-like group then picks the markers among more).
-        """
-        return self.max_per_marker if _median_known(self._area) else 2 * self.max_per_marker
 
     def _white_kernel(self) -> float:
         """[px] the side of a square wider than the white marker can look: from the markers' known sizes."""
@@ -388,6 +382,15 @@ def _best_first(rows: list[list[int]], count: int, expected: float) -> list[int]
 def _known_size(sizes: list[int], k: int) -> float:
     """[px] marker k's last chosen blob's size (max of w, h), else the median of the other markers'; 0 = none."""
     return float(sizes[k]) if sizes[k] else _median_known(sizes)
+
+
+def _kept_per_marker(max_per_marker: int, areas: list[int]) -> int:
+    """Candidates kept per marker: ``max_per_marker``, twice that while no marker's size (``areas``) is known.
+
+    Before any size is known they are kept largest first, and a room's largest blobs of a colour may all
+    be wall objects larger than the beads (the hand-like group then picks the markers among more).
+    """
+    return max_per_marker if _median_known(areas) else 2 * max_per_marker
 
 
 def _median_known(values: list[int]) -> float:
