@@ -6,7 +6,7 @@ import pytest
 
 from handpin.io.capture import StereoFrame
 from handpin.registration.similarity import Registration
-from handpin.stages.prediction import GATE_M, GATE_MAX_M, REACH_MARGIN_M, MarkerPredictor
+from handpin.stages.prediction import GATE_M, GATE_MAX_M, REACH_MARGIN_M, REACQUIRE_FRAMES, MarkerPredictor
 from handpin.synthetic import SyntheticScene
 from handpin.tracker import Tracker, TrackerConfig
 
@@ -98,3 +98,24 @@ def test_a_refused_marker_stays_lost_unless_it_was_seen_the_frame_before(hand):
     moved[thumb] += (0.0, 0.0, 0.9 * GATE_MAX_M)
     assert predictor.outside_gate(prediction, moved).tolist() == [k == index for k in range(6)]
     assert not predictor.outside_gate(None, moved).any()
+
+
+def test_a_refused_lone_marker_does_not_keep_a_lost_hand_seen(hand):
+    """The whole hand lost, a wall blob in the thumb's reach taken and refused frame after frame: the hand counts as
+    unseen since its last real sighting, so the hand-like group search comes back; the caller's points stay as given."""
+    predictor = MarkerPredictor(hand)
+    identity = Registration(1.0, np.eye(3), np.zeros(3))
+    q0 = hand.neutral()
+    points = hand.marker_positions(q0)
+    thumb = hand.marker_names.index("thumb")
+    predictor.remember(points, np.ones(6, bool))  # the hand seen once
+    for _ in range(REACQUIRE_FRAMES + 2):
+        predictor.remember(np.full((6, 3), np.nan), np.zeros(6, bool))  # then nothing
+    wall = np.full((6, 3), np.nan)
+    wall[thumb] = points[thumb] + 0.05
+    given = wall.copy()
+    for _ in range(3):  # the wall blob taken as the thumb, refused by the model, every frame
+        predictor.remember(wall, np.arange(6) == thumb)
+        predictor.forget_lost(np.arange(6) == thumb)
+    np.testing.assert_array_equal(wall, given)  # the caller's array untouched
+    assert predictor.predict(identity, q0).points is None  # a hand-like group is looked for again

@@ -65,10 +65,10 @@ class PoseSolver:
         re-chosen as the fit goes: :func:`~handpin.ik.ccd.solve_ccd`'s ``rays``). ``targets`` gets
         those rows, the rays' points nearest the final model's markers (in place).
 
-        ``guessed``: (6,) the targets filled in rather than measured. One the fit leaves further
-        than :data:`GUESS_OFF_M` from its marker is dropped (its ``targets`` row becomes NaN) and
-        the frame is fitted again without it: an extrapolation that ran away from a fast finger
-        would otherwise drag the measured markers' fit along.
+        ``guessed``: (6,) the targets filled in rather than measured, or found again outside their
+        gate. One the fit leaves further than :data:`GUESS_OFF_M` from its marker is dropped (its
+        ``targets`` row becomes NaN) and the frame is fitted again without it: an extrapolation that
+        ran away from a fast finger would otherwise drag the measured markers' fit along.
         """
         start = self.q
         result = self._solve(targets, rays)

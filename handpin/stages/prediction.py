@@ -85,6 +85,7 @@ class MarkerPredictor:
         self._last_seen = np.full(n, -(10**9))  # frame count when each marker was last triangulated
         self._seen_before = self._last_seen.copy()  # ... and before the last frame remembered
         self._last_any = -(10**9)  # when any marker was
+        self._any_before = self._last_any  # ... and before the last frame remembered
         self._recent: deque[FloatArray] = deque(maxlen=MOVING_FRAMES + 1)
 
     def predict(self, registration: Registration | None, q: FloatArray) -> Prediction:
@@ -118,6 +119,7 @@ class MarkerPredictor:
         """Keep this frame's triangulated markers (NaN rows where not ``valid``) and move to the next frame."""
         self._prev_cam, self._last_cam = self._last_cam, points_cam
         self._seen_before = self._last_seen.copy()
+        self._any_before = self._last_any
         self._last_seen[valid] = self.frames
         if valid.any():
             self._last_any = self.frames
@@ -140,8 +142,13 @@ class MarkerPredictor:
         finger's reach, or a fill-in from that blob's track) stays lost, so its reach, not the blob, is searched.
         """
         lost = markers & (self._seen_before < self.frames - 2)
+        if not lost.any():
+            return
+        self._last_cam = self._last_cam.copy()  # the caller's array (and the history's) stays as given
         self._last_cam[lost] = np.nan
         self._last_seen[lost] = self._seen_before[lost]
+        if not (self._last_seen == self.frames - 1).any():  # nothing else was seen: the hand was not either
+            self._last_any = self._any_before
 
     def moving(self) -> bool:
         """Some marker moved more than ``MOVING_M`` over the last ``MOVING_FRAMES`` frames."""

@@ -33,8 +33,9 @@ class Candidate:
         color_distance: Mahalanobis distance of the blob's mean colour to the colours the table gives the
             marker (0 = their mean); NaN = not measured.
         reason: None = accepted; else why rejected: "too large", "too small", "elongated", "hollow",
-            "background", "too many" (beyond ``max_per_marker``), "muted" (a coloured marker's blob whose mean
-            colour, the camera's balance divided out, is less saturated than its colour's floor).
+            "background", "too many" (beyond ``max_per_marker``, twice that before any size is known), "muted"
+            (a coloured marker's blob whose mean colour, the camera's balance divided out, is less saturated than
+            its colour's floor).
         solidity: area / convex hull area (1 = convex); NaN = not measured.
         holes: fraction of the area inside the blob's outline that is not the blob (0 = no hole); NaN = not
             measured.
@@ -65,7 +66,8 @@ class CameraCandidates:
     """The candidates of one image.
 
     Attributes:
-        accepted: 6 tuples, one per marker, the most marker-like first, at most ``max_per_marker`` each.
+        accepted: 6 tuples, one per marker, the most marker-like first, at most ``max_per_marker`` each
+            (twice that while no marker's size is known).
         rejected: every other blob of at least ``NOISE_AREA`` pixels, with ``reason`` set.
     """
 

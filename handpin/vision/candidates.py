@@ -39,7 +39,7 @@ Bounds = Callable[[int], Optional[Region]]  # marker index -> (x0, y0, x1, y1) [
 
 __all__ = ["MAX_PER_MARKER", "CandidateDetector"]
 
-MAX_PER_MARKER = 4  # candidates kept per marker colour
+MAX_PER_MARKER = 4  # candidates kept per marker colour (twice that while no marker's size is known)
 NOISE_AREA = 4  # [px] smaller blobs are noise: not even reported as rejected
 MAX_TOO_SMALL = 8  # "too small" blobs reported per colour (the largest), for diagnostics
 _LABEL_WHOLE_FROM = 2  # markers without a prediction from which the whole frame is labelled at once
@@ -63,7 +63,8 @@ class CandidateDetector:
         colors: the colour model that labels the pixels (:class:`~handpin.vision.lut.ColorLUT` or
             :class:`~handpin.vision.chroma.ChromaModel`).
         gate: what a marker looks like in this camera.
-        max_per_marker: accepted candidates kept per marker, nearest the markers' known size first (else largest).
+        max_per_marker: accepted candidates kept per marker, nearest the markers' known size first (else largest,
+            and twice as many: :func:`_kept_per_marker`).
         background: learn static clutter as background.
         refresh_every: frames between whole-frame detections; 0 = never.
         refresh_offset: frames by which this camera's refreshes are shifted.
@@ -267,8 +268,8 @@ class CandidateDetector:
     ) -> tuple[list[Candidate], list[Candidate]]:
         """(accepted, rejected) blobs of marker k in a label image cut at ``(dx, dy)`` [px] from ``image``.
 
-        Accepted ones are sorted the most marker-like first (:func:`_best_first`); beyond ``max_per_marker`` they
-        are not measured (NaN measures), and :meth:`detect` marks them "too many".
+        Accepted ones are sorted the most marker-like first (:func:`_best_first`); beyond
+        :func:`_kept_per_marker` of them they are not measured (NaN measures), and :meth:`detect` marks them "too many".
         """
         cut = cut_to_pixels(label_mask(labels, k + 1), dx, dy, NOISE_AREA)
         if cut is not None and k == 0:  # the white: brighter than its own surroundings (vision/white.py)

@@ -62,7 +62,7 @@ def fit_template(
     than 3 remain and the fit of all leaves one more than a third of
     ``TEMPLATE_MAX_M`` off, the odd one out (the marker without which the others fit
     best) is dropped if it is more than ``TEMPLATE_MAX_M`` from where the template
-    fitted to the others puts it.
+    fitted to the others puts it, and the others' pairs are chosen again without it.
 
     Returns:
         ``{marker: pair}`` of the markers kept, and the markers dropped, in order.
