@@ -24,7 +24,7 @@ from handpin.vision import assignment
 from handpin.vision.assignment import AssignmentLimits, assign
 from handpin.vision.blobs import Blob, Detection, find_markers
 from handpin.vision.candidate import CameraCandidates, Candidate
-from handpin.vision.candidate_pairs import DIAMETER_RANGE, SIZE_MARKERS
+from handpin.vision.candidate_pairs import SIZE_MARKERS, within_bead_range
 from handpin.vision.candidates import CandidateDetector
 from handpin.vision.hand_group import place_template
 from handpin.vision.marker_gate import MarkerGate
@@ -264,10 +264,8 @@ class AssignedCandidates:
         shown = _blob_diameter(blobs, z_pairs, _focals(self.rig))
         if shown > 0:  # the beads do not change size: the median of recent frames, a fist's hidden markers aside
             self._diameters.append(shown)
-            low, high = DIAMETER_RANGE  # within the range of real beads the pairs' size check allows
-            self._frame_diameter = min(
-                max(float(np.median(self._diameters)), low * self._diameter), high * self._diameter
-            )
+            # within the range of real beads the pairs' size check allows
+            self._frame_diameter = within_bead_range(float(np.median(self._diameters)), self._diameter)
         depth_range = self._depth_range(blobs, z_pairs, motion)
         swapped = False if registered else self._check_swapped(found, result)
         detections = [_chosen_blobs(found[0], result.index_left), _chosen_blobs(found[1], result.index_right)]
@@ -307,9 +305,9 @@ class AssignedCandidates:
             return None, None
         depths = (self.rig.depth(points, "left"), self.rig.depth(points, "right"))
         out = []
-        for K, z in zip((self.rig.K1, self.rig.K2), depths, strict=True):
+        for f, z in zip(_focals(self.rig), depths, strict=True):
             with np.errstate(invalid="ignore", divide="ignore"):
-                out.append(np.where(z > 0, float(K[0, 0]) * diameter / z, np.nan))
+                out.append(np.where(z > 0, f * diameter / z, np.nan))
         return out[0], out[1]
 
     def _motion(self) -> tuple[FloatArray, FloatArray]:
@@ -327,7 +325,7 @@ class AssignedCandidates:
             self._moved[c] = np.where(known, moved, self._moved[c])
             self._moved_age[c] = np.where(known, 0, self._moved_age[c] + 1)
             out.append(np.where(self._moved_age[c] <= MOTION_FRAMES_KEPT, self._moved[c], np.nan))
-        scale = float(self.rig.K2[0, 0] / self.rig.K1[0, 0])  # right px per left px at the same depth
+        scale = _right_per_left(self.rig)
         left, right = out
         both = np.where(np.isnan(left), right / scale, left), np.where(np.isnan(right), left * scale, right)
         return _or_fastest(both[0]), _or_fastest(both[1])
@@ -340,12 +338,9 @@ class AssignedCandidates:
         is seen the two views are taken to agree (both see one motion), so a blob more elongated than its partner
         claims no more smear than the partner's plus ``STILL_SMEAR``.
         """
-        scale = float(self.rig.K2[0, 0] / self.rig.K1[0, 0])  # right px per left px at the same depth
         moved_l = self._uv_last[0] - self._uv_prev[0]
-        moved_r = (self._uv_last[1] - self._uv_prev[1]) / scale
-        differ = np.linalg.norm(moved_l - moved_r, axis=1)
-        known = differ[np.isfinite(differ)]
-        return np.where(np.isnan(differ), known.max() if len(known) else 0.0, differ)
+        moved_r = (self._uv_last[1] - self._uv_prev[1]) / _right_per_left(self.rig)
+        return np.nan_to_num(_or_fastest(np.linalg.norm(moved_l - moved_r, axis=1)), nan=0.0)
 
     def _limits(self, widen_px: float) -> AssignmentLimits:
         """The assignment's limits: ``ASSIGN_SLACK`` x the tracker's stereo thresholds, plus ``widen_px`` [px]."""
@@ -392,6 +387,12 @@ def fits_only_swapped(both: int, fitted: int, fitted_swapped: Callable[[], int])
 def _focals(rig: StereoRig) -> tuple[float, float]:
     """Both cameras' focal lengths [px] (x)."""
     return float(rig.K1[0, 0]), float(rig.K2[0, 0])
+
+
+def _right_per_left(rig: StereoRig) -> float:
+    """Right-image pixels per left-image pixel at the same depth (the focal lengths' ratio)."""
+    f_left, f_right = _focals(rig)
+    return f_right / f_left
 
 
 def _blob_diameter(

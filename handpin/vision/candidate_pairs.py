@@ -29,6 +29,7 @@ __all__ = [
     "all_pairs",
     "fits_marker",
     "motion_smear",
+    "within_bead_range",
 ]
 
 # With the marker's diameter given, a blob may be at most this many times the area of the marker's disc at the
@@ -163,7 +164,12 @@ def _fallback(nominal: float, shown: float | None) -> float:
     """
     if shown is None or not shown > 0:
         return nominal
-    return min(max(shown, DIAMETER_RANGE[0] * nominal), DIAMETER_RANGE[1] * nominal)
+    return within_bead_range(shown, nominal)
+
+
+def within_bead_range(diameter: float, nominal: float) -> float:
+    """[m] ``diameter`` clipped into ``DIAMETER_RANGE`` x ``nominal``, the range of real beads."""
+    return min(max(diameter, DIAMETER_RANGE[0] * nominal), DIAMETER_RANGE[1] * nominal)
 
 
 def _no_pairs(diameter: float | None) -> Pairs:
@@ -285,11 +291,10 @@ def _frame_diameter(marker: list[int], implied: list[float], nominal: float, sho
     for k, d in zip(marker, implied, strict=True):
         if d == d and d < best.get(k, math.inf):  # d == d: not NaN
             best[k] = d
-    lo, hi = DIAMETER_RANGE[0] * nominal, DIAMETER_RANGE[1] * nominal
     if len(best) < SIZE_MARKERS:
         return _fallback(nominal, shown)
     sizes = sorted(best.values())
-    return min(max(sizes[len(sizes) // 2], lo), hi)
+    return within_bead_range(sizes[len(sizes) // 2], nominal)
 
 
 def _smear(elongation: float) -> float:
